@@ -1,0 +1,1 @@
+fn main() { soltex_core::main() }

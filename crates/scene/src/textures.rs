@@ -1,0 +1,60 @@
+//! The interface through which the renderer calls the scene's texture functions. Implemented by
+//! the script stage (reference interpreter) and by `shade` (compiled, batched); the renderer
+//! sees only this trait. Knows nothing about how the functions are evaluated.
+
+use glam::Vec3;
+use std::fmt;
+
+/// A runtime fault inside a texture function (division by zero, NaN, a loop past the per-call
+/// limit), already rendered as a located diagnostic (`file:line:col: error: …` and the source
+/// line).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TexFault(pub String);
+
+impl fmt::Display for TexFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for TexFault {}
+
+/// One fragment's inputs and outputs of `MODIFCOUL` (report § ): the procedure may change
+/// `color`, `w`, `n`, `tmin`, `tmax`, `m` and `trans`.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ModCoulIo {
+    /// Normalised texture coordinate t (SPEC §7.1); object coordinates without `init_text`.
+    pub old_coord: Vec3,
+    /// World position.
+    pub coord: Vec3,
+    /// Unperturbed normal.
+    pub normal: Vec3,
+    pub color: Vec3,
+    pub w: f32,
+    pub n: f32,
+    pub tmin: f32,
+    pub tmax: f32,
+    pub m: f32,
+    pub trans: bool,
+}
+
+/// The texture functions of one scene, frozen at `image`. `figure` is an index into
+/// `Scene::figures`. Every method works on a batch (a span of fragments) at once.
+pub trait TextureFns: Send + Sync {
+    /// Whether `figure` has a height function (its own from `init_text2`, or the global `BUMP`).
+    fn has_bump(&self, figure: usize) -> bool;
+    fn has_modcoul(&self) -> bool;
+    fn has_fog(&self) -> bool;
+    /// Height at each normalised texture coordinate `t[i]` for `figure`.
+    fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault>;
+    /// `MODIFCOUL` on each fragment of `figure`.
+    fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault>;
+    /// `FOG(point, eye, colour)` on each lit fragment; `colors` is changed in place.
+    fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault>;
+}
+
+impl fmt::Debug for dyn TextureFns {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("TextureFns")
+    }
+}

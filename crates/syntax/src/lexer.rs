@@ -1,0 +1,1 @@
+//! Tokens. (being written)
