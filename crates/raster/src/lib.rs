@@ -1,1 +1,3 @@
-//! placeholder
+//! The multithreaded scanline core and its passes. (being written)
+pub mod frame;
+pub use frame::{Frame, Layer};

@@ -1,0 +1,2 @@
+//! Frame-level criterion benchmarks (being written).
+fn main() {}
