@@ -17,5 +17,5 @@ mod render;
 pub mod span;
 
 pub use diag::{Diagnostic, Label, Severity};
-pub use parser::parse;
+pub use parser::{parse, parse_expr};
 pub use span::{FileId, SourceFile, SourceMap, Span};
