@@ -51,6 +51,9 @@ pub trait TextureFns: Send + Sync {
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault>;
     /// `FOG(point, eye, colour)` on each lit fragment; `colors` is changed in place.
     fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault>;
+    /// The implementation itself, so that a later stage can find what it was built from (the
+    /// compiler in `shade` reads the script's frozen texture program this way).
+    fn as_any(&self) -> &dyn std::any::Any;
 }
 
 impl fmt::Debug for dyn TextureFns {
