@@ -16,7 +16,11 @@ pub struct Ident {
 impl Ident {
     pub fn new(name: impl Into<String>, span: Span) -> Ident {
         let name = name.into();
-        Ident { key: name.to_lowercase(), name, span }
+        Ident {
+            key: name.to_lowercase(),
+            name,
+            span,
+        }
     }
 }
 
@@ -48,7 +52,10 @@ pub struct Header {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Item {
     /// `uses 'file.stx';` (several strings may follow one `uses`: one item each).
-    Uses { path: String, span: Span },
+    Uses {
+        path: String,
+        span: Span,
+    },
     /// One entry of a `const` section: `NAME [: type] = expr;`
     Const(ConstDecl),
     /// One entry of a `var` section: `a, b: type;` or `a := expr;` or `a: type := expr;`
@@ -90,7 +97,12 @@ pub enum TypeExpr {
     /// `real`, `integer`, `vector`, `fig`, `reccoul`, … (resolved by the checker).
     Named(Ident),
     /// `array[lo..hi] of T`
-    Array { lo: Box<Expr>, hi: Box<Expr>, elem: Box<TypeExpr>, span: Span },
+    Array {
+        lo: Box<Expr>,
+        hi: Box<Expr>,
+        elem: Box<TypeExpr>,
+        span: Span,
+    },
 }
 
 impl TypeExpr {
@@ -172,16 +184,41 @@ pub struct Stmt {
 pub enum StmtKind {
     Empty,
     /// `target := value` — target is a name, field access or index.
-    Assign { target: Expr, value: Expr },
+    Assign {
+        target: Expr,
+        value: Expr,
+    },
     /// A procedure call, `p` or `p(a, b)`.
-    Call { callee: Ident, args: Vec<Expr> },
+    Call {
+        callee: Ident,
+        args: Vec<Expr>,
+    },
     Block(Block),
-    If { cond: Expr, then_branch: Box<Stmt>, else_branch: Option<Box<Stmt>> },
-    For { var: Ident, from: Expr, to: Expr, downto: bool, body: Box<Stmt> },
-    While { cond: Expr, body: Box<Stmt> },
-    Repeat { body: Vec<Stmt>, cond: Expr },
+    If {
+        cond: Expr,
+        then_branch: Box<Stmt>,
+        else_branch: Option<Box<Stmt>>,
+    },
+    For {
+        var: Ident,
+        from: Expr,
+        to: Expr,
+        downto: bool,
+        body: Box<Stmt>,
+    },
+    While {
+        cond: Expr,
+        body: Box<Stmt>,
+    },
+    Repeat {
+        body: Vec<Stmt>,
+        cond: Expr,
+    },
     /// `with r1, r2 do stmt`
-    With { records: Vec<Expr>, body: Box<Stmt> },
+    With {
+        records: Vec<Expr>,
+        body: Box<Stmt>,
+    },
     /// `draw F1, F2, …`
     Draw(Vec<Expr>),
 }
@@ -229,11 +266,27 @@ pub enum ExprKind {
     Vector(Vec<Expr>),
     /// A bare name: a variable, a constant, or a call of a routine without parameters.
     Name(Ident),
-    Call { callee: Ident, args: Vec<Expr> },
-    Field { base: Box<Expr>, field: Ident },
-    Index { base: Box<Expr>, index: Box<Expr> },
-    Unary { op: UnaryOp, operand: Box<Expr> },
-    Binary { op: BinaryOp, lhs: Box<Expr>, rhs: Box<Expr> },
+    Call {
+        callee: Ident,
+        args: Vec<Expr>,
+    },
+    Field {
+        base: Box<Expr>,
+        field: Ident,
+    },
+    Index {
+        base: Box<Expr>,
+        index: Box<Expr>,
+    },
+    Unary {
+        op: UnaryOp,
+        operand: Box<Expr>,
+    },
+    Binary {
+        op: BinaryOp,
+        lhs: Box<Expr>,
+        rhs: Box<Expr>,
+    },
     /// Stands in for an expression that failed to parse (already reported).
     Error,
 }

@@ -140,7 +140,10 @@ const KEYWORDS: &[(&str, TokenKind)] = &[
 
 /// The keyword spelled `word` (any case), if it is one.
 pub fn keyword(word: &str) -> Option<TokenKind> {
-    KEYWORDS.iter().find(|(k, _)| k.eq_ignore_ascii_case(word)).map(|(_, t)| t.clone())
+    KEYWORDS
+        .iter()
+        .find(|(k, _)| k.eq_ignore_ascii_case(word))
+        .map(|(_, t)| t.clone())
 }
 
 impl TokenKind {
@@ -173,7 +176,10 @@ impl TokenKind {
             TokenKind::Gt => ">",
             TokenKind::LVec => "<<",
             TokenKind::RVec => ">>",
-            kw => KEYWORDS.iter().find(|(_, t)| t == kw).map_or("?", |(k, _)| k),
+            kw => KEYWORDS
+                .iter()
+                .find(|(_, t)| t == kw)
+                .map_or("?", |(k, _)| k),
         };
         format!("`{fixed}`")
     }
@@ -181,10 +187,20 @@ impl TokenKind {
 
 /// Splits `text` into tokens (comments and blanks dropped), ending with [`TokenKind::Eof`].
 pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Diagnostic>) {
-    let mut lx = Lexer { file, text, bytes: text.as_bytes(), pos: 0, toks: Vec::new(), diags: Vec::new() };
+    let mut lx = Lexer {
+        file,
+        text,
+        bytes: text.as_bytes(),
+        pos: 0,
+        toks: Vec::new(),
+        diags: Vec::new(),
+    };
     lx.run();
     let end = text.len();
-    lx.toks.push(Token { kind: TokenKind::Eof, span: Span::new(file, end, end) });
+    lx.toks.push(Token {
+        kind: TokenKind::Eof,
+        span: Span::new(file, end, end),
+    });
     (lx.toks, lx.diags)
 }
 
@@ -335,7 +351,9 @@ impl Lexer<'_> {
         self.pos += 1;
         let mut value = String::new();
         loop {
-            let Some(c) = self.text[self.pos..].chars().next() else { break };
+            let Some(c) = self.text[self.pos..].chars().next() else {
+                break;
+            };
             match c {
                 '\'' if self.peek(1) == b'\'' => {
                     value.push('\'');
@@ -396,7 +414,11 @@ impl Lexer<'_> {
     }
 
     fn stray(&mut self, start: usize, c: char) {
-        let shown = if c.is_control() { format!("U+{:04X}", c as u32) } else { format!("`{c}`") };
+        let shown = if c.is_control() {
+            format!("U+{:04X}", c as u32)
+        } else {
+            format!("`{c}`")
+        };
         let mut d = Diagnostic::error(format!("unexpected character {shown}"), self.span(start));
         if c == '"' {
             d = d.with_note("strings are written in single quotes: 'VASE'");
@@ -419,29 +441,40 @@ mod tests {
 
     fn texts(text: &str) -> Vec<String> {
         let (toks, _) = lex(FileId(0), text);
-        toks.iter().map(|t| text[t.span.range()].to_string()).collect()
+        toks.iter()
+            .map(|t| text[t.span.range()].to_string())
+            .collect()
     }
 
     use TokenKind as T;
 
     #[test]
     fn keywords_are_case_insensitive() {
-        assert_eq!(kinds("BEGIN Begin begin"), vec![T::Begin, T::Begin, T::Begin, T::Eof]);
+        assert_eq!(
+            kinds("BEGIN Begin begin"),
+            vec![T::Begin, T::Begin, T::Begin, T::Eof]
+        );
         assert_eq!(kinds("ExTeRn Foo"), vec![T::Ident, T::Ident, T::Eof]);
         assert_eq!(kinds("TRUE false"), vec![T::True, T::False, T::Eof]);
     }
 
     #[test]
     fn numbers() {
-        assert_eq!(kinds("12 0.5 1e-3 1.5E+2 2E3"), vec![
-            T::Int(12),
-            T::Real(0.5),
-            T::Real(1e-3),
-            T::Real(150.0),
-            T::Real(2000.0),
-            T::Eof
-        ]);
-        assert_eq!(kinds("1..10"), vec![T::Int(1), T::DotDot, T::Int(10), T::Eof]);
+        assert_eq!(
+            kinds("12 0.5 1e-3 1.5E+2 2E3"),
+            vec![
+                T::Int(12),
+                T::Real(0.5),
+                T::Real(1e-3),
+                T::Real(150.0),
+                T::Real(2000.0),
+                T::Eof
+            ]
+        );
+        assert_eq!(
+            kinds("1..10"),
+            vec![T::Int(1), T::DotDot, T::Int(10), T::Eof]
+        );
         assert_eq!(kinds("1,49"), vec![T::Int(1), T::Comma, T::Int(49), T::Eof]);
         assert_eq!(texts("2e x"), vec!["2", "e", "x", ""]);
         assert_eq!(kinds("3.x"), vec![T::Int(3), T::Dot, T::Ident, T::Eof]);
@@ -457,12 +490,15 @@ mod tests {
 
     #[test]
     fn strings_with_doubled_quote() {
-        assert_eq!(kinds("'VASE' 'l''orange' ''"), vec![
-            T::Str("VASE".into()),
-            T::Str("l'orange".into()),
-            T::Str(String::new()),
-            T::Eof
-        ]);
+        assert_eq!(
+            kinds("'VASE' 'l''orange' ''"),
+            vec![
+                T::Str("VASE".into()),
+                T::Str("l'orange".into()),
+                T::Str(String::new()),
+                T::Eof
+            ]
+        );
     }
 
     #[test]
@@ -477,10 +513,13 @@ mod tests {
 
     #[test]
     fn comments() {
-        assert_eq!(kinds("a { x } b (* y \n z *) c // d\n e"), vec![T::Ident; 4]
-            .into_iter()
-            .chain([T::Eof])
-            .collect::<Vec<_>>());
+        assert_eq!(
+            kinds("a { x } b (* y \n z *) c // d\n e"),
+            vec![T::Ident; 4]
+                .into_iter()
+                .chain([T::Eof])
+                .collect::<Vec<_>>()
+        );
         assert_eq!(kinds("(a)"), vec![T::LParen, T::Ident, T::RParen, T::Eof]);
     }
 
@@ -496,32 +535,38 @@ mod tests {
 
     #[test]
     fn punctuation() {
-        assert_eq!(kinds(":= <= >= <> .. . , ; : ( ) [ ] + - * / = < > << >>"), vec![
-            T::Assign,
-            T::Le,
-            T::Ge,
-            T::Ne,
-            T::DotDot,
-            T::Dot,
-            T::Comma,
-            T::Semi,
-            T::Colon,
-            T::LParen,
-            T::RParen,
-            T::LBracket,
-            T::RBracket,
-            T::Plus,
-            T::Minus,
-            T::Star,
-            T::Slash,
-            T::Eq,
-            T::Lt,
-            T::Gt,
-            T::LVec,
-            T::RVec,
-            T::Eof
-        ]);
-        assert_eq!(texts("<< -45, -45>>"), vec!["<<", "-", "45", ",", "-", "45", ">>", ""]);
+        assert_eq!(
+            kinds(":= <= >= <> .. . , ; : ( ) [ ] + - * / = < > << >>"),
+            vec![
+                T::Assign,
+                T::Le,
+                T::Ge,
+                T::Ne,
+                T::DotDot,
+                T::Dot,
+                T::Comma,
+                T::Semi,
+                T::Colon,
+                T::LParen,
+                T::RParen,
+                T::LBracket,
+                T::RBracket,
+                T::Plus,
+                T::Minus,
+                T::Star,
+                T::Slash,
+                T::Eq,
+                T::Lt,
+                T::Gt,
+                T::LVec,
+                T::RVec,
+                T::Eof
+            ]
+        );
+        assert_eq!(
+            texts("<< -45, -45>>"),
+            vec!["<<", "-", "45", ",", "-", "45", ">>", ""]
+        );
         assert_eq!(texts("a.b.c"), vec!["a", ".", "b", ".", "c", ""]);
     }
 
@@ -537,7 +582,10 @@ mod tests {
 
     #[test]
     fn non_ascii_identifiers_and_crlf() {
-        assert_eq!(texts("Lumière := π;\r\n"), vec!["Lumière", ":=", "π", ";", ""]);
+        assert_eq!(
+            texts("Lumière := π;\r\n"),
+            vec!["Lumière", ":=", "π", ";", ""]
+        );
     }
 
     #[test]

@@ -56,6 +56,8 @@ struct Parser<'a> {
     depth: u32,
     /// Set once the depth cap was hit: everything up to the next statement boundary is dropped.
     too_deep: bool,
+    /// Token index of the last reported error: no second error before a token is consumed.
+    last_error_at: Option<usize>,
 }
 
 /// Where list recovery may resume.
@@ -78,17 +80,30 @@ fn is_sync(k: &T) -> bool {
 }
 
 fn is_decl_start(k: &T) -> bool {
-    matches!(k, T::Const | T::Var | T::Param | T::Uses | T::Function | T::Procedure | T::Transform)
+    matches!(
+        k,
+        T::Const | T::Var | T::Param | T::Uses | T::Function | T::Procedure | T::Transform
+    )
 }
 
 impl<'a> Parser<'a> {
     fn new(file: FileId, text: &'a str) -> Parser<'a> {
         let (toks, diags) = lex(file, text);
-        Parser { file, text, toks, pos: 0, diags, depth: 0, too_deep: false }
+        Parser {
+            file,
+            text,
+            toks,
+            pos: 0,
+            diags,
+            depth: 0,
+            too_deep: false,
+            last_error_at: None,
+        }
     }
 
     fn finish(mut self) -> Vec<Diagnostic> {
-        self.diags.sort_by_key(|d| d.primary_span().map(|s| (s.start, s.end)));
+        self.diags
+            .sort_by_key(|d| d.primary_span().map(|s| (s.start, s.end)));
         if self.diags.len() > MAX_DIAGNOSTICS {
             self.diags.truncate(MAX_DIAGNOSTICS);
             if let Some(last) = self.diags.last_mut() {
@@ -140,7 +155,11 @@ impl<'a> Parser<'a> {
 
     /// End of the last consumed token.
     fn prev_end(&self) -> usize {
-        if self.pos == 0 { 0 } else { self.toks[self.pos - 1].span.end as usize }
+        if self.pos == 0 {
+            0
+        } else {
+            self.toks[self.pos - 1].span.end as usize
+        }
     }
 
     fn span_from(&self, start: usize) -> Span {
@@ -169,9 +188,15 @@ impl<'a> Parser<'a> {
             return;
         }
         let at = d.primary_span().map(|s| s.start);
-        if self.diags.iter().any(|e| e.primary_span().map(|s| s.start) == at) {
+        if self.last_error_at == Some(self.pos)
+            || self
+                .diags
+                .iter()
+                .any(|e| e.primary_span().map(|s| s.start) == at)
+        {
             return;
         }
+        self.last_error_at = Some(self.pos);
         if self.too_deep && !d.message.starts_with("nesting") {
             return;
         }
@@ -231,9 +256,12 @@ impl<'a> Parser<'a> {
             if !self.too_deep {
                 let span = self.tok().span;
                 self.report(
-                    Diagnostic::error(format!("nesting is too deep (more than {MAX_DEPTH} levels)"), span)
-                        .with_primary_text("parsing stopped here")
-                        .with_note("split the expression or statement into smaller parts"),
+                    Diagnostic::error(
+                        format!("nesting is too deep (more than {MAX_DEPTH} levels)"),
+                        span,
+                    )
+                    .with_primary_text("parsing stopped here")
+                    .with_note("split the expression or statement into smaller parts"),
                 );
                 self.too_deep = true;
             }
@@ -252,7 +280,9 @@ impl<'a> Parser<'a> {
     fn file(&mut self) -> File {
         let start = 0;
         let header = self.header();
-        let is_module = header.as_ref().is_some_and(|h| h.kind == HeaderKind::Module);
+        let is_module = header
+            .as_ref()
+            .is_some_and(|h| h.kind == HeaderKind::Module);
         let mut items = Vec::new();
         let mut main = None;
         loop {
@@ -270,7 +300,10 @@ impl<'a> Parser<'a> {
                         break;
                     }
                     let span = b.span;
-                    items.push(Item::Stmt(Stmt { kind: StmtKind::Block(b), span }));
+                    items.push(Item::Stmt(Stmt {
+                        kind: StmtKind::Block(b),
+                        span,
+                    }));
                     self.end_of_top_stmt();
                 }
                 T::End => {
@@ -280,7 +313,11 @@ impl<'a> Parser<'a> {
                         self.after_final_end();
                         break;
                     }
-                    let msg = if is_module { "expected `.` after the module's final `end`" } else { "`end` without a matching `begin`" };
+                    let msg = if is_module {
+                        "expected `.` after the module's final `end`"
+                    } else {
+                        "`end` without a matching `begin`"
+                    };
                     self.report(Diagnostic::error(msg, t.span));
                     self.eat(&T::Dot);
                 }
@@ -302,14 +339,22 @@ impl<'a> Parser<'a> {
                 self.bump();
             }
         }
-        File { header, items, main, span: Span::new(self.file, start, self.text.len()) }
+        File {
+            header,
+            items,
+            main,
+            span: Span::new(self.file, start, self.text.len()),
+        }
     }
 
     fn after_final_end(&mut self) {
         if !self.at(&T::Eof) {
             let span = self.tok().span;
             self.report(Diagnostic::error(
-                format!("unexpected {} after the final `end.`", self.found()),
+                format!(
+                    "expected end of file after the final `end.`, found {}",
+                    self.found()
+                ),
                 span,
             ));
             while !self.at(&T::Eof) {
@@ -334,7 +379,9 @@ impl<'a> Parser<'a> {
         };
         let start = self.start();
         self.bump();
-        let name = self.ident("a program or module name").unwrap_or_else(|| self.missing_ident());
+        let name = self
+            .ident("a program or module name")
+            .unwrap_or_else(|| self.missing_ident());
         let mut params = Vec::new();
         if self.eat(&T::LParen) {
             loop {
@@ -354,7 +401,12 @@ impl<'a> Parser<'a> {
             self.recover();
         }
         self.eat(&T::Semi);
-        Some(Header { kind, name, params, span: self.span_from(start) })
+        Some(Header {
+            kind,
+            name,
+            params,
+            span: self.span_from(start),
+        })
     }
 
     /// One `uses`/`const`/`var`/`param` section or one routine, appended to `items`.
@@ -391,8 +443,11 @@ impl<'a> Parser<'a> {
                 let kw = self.bump();
                 if !top {
                     self.report(
-                        Diagnostic::error("`param` declarations are only allowed at file level", kw.span)
-                            .with_note("a param is a global the user sets with `--set NAME=VALUE`"),
+                        Diagnostic::error(
+                            "`param` declarations are only allowed at file level",
+                            kw.span,
+                        )
+                        .with_note("a param is a global the user sets with `--set NAME=VALUE`"),
                     );
                 }
                 loop {
@@ -458,7 +513,11 @@ impl<'a> Parser<'a> {
     fn const_entry(&mut self) -> Option<ConstDecl> {
         let start = self.start();
         let name = self.ident("a constant name")?;
-        let ty = if self.eat(&T::Colon) { Some(self.ty()) } else { None };
+        let ty = if self.eat(&T::Colon) {
+            Some(self.ty())
+        } else {
+            None
+        };
         if !self.expect(&T::Eq) {
             if self.at(&T::Assign) {
                 self.bump();
@@ -467,7 +526,12 @@ impl<'a> Parser<'a> {
             }
         }
         let value = self.expr();
-        Some(ConstDecl { name, ty, value, span: self.span_from(start) })
+        Some(ConstDecl {
+            name,
+            ty,
+            value,
+            span: self.span_from(start),
+        })
     }
 
     fn var_entry(&mut self) -> Option<VarDecl> {
@@ -476,13 +540,26 @@ impl<'a> Parser<'a> {
         while self.eat(&T::Comma) {
             names.push(self.ident("a variable name")?);
         }
-        let ty = if self.eat(&T::Colon) { Some(self.ty()) } else { None };
-        let init = if self.eat(&T::Assign) { Some(self.expr()) } else { None };
+        let ty = if self.eat(&T::Colon) {
+            Some(self.ty())
+        } else {
+            None
+        };
+        let init = if self.eat(&T::Assign) {
+            Some(self.expr())
+        } else {
+            None
+        };
         if ty.is_none() && init.is_none() {
             self.error_here("expected `:` and a type, or `:=` and a value");
             return None;
         }
-        Some(VarDecl { names, ty, init, span: self.span_from(start) })
+        Some(VarDecl {
+            names,
+            ty,
+            init,
+            span: self.span_from(start),
+        })
     }
 
     fn param_entry(&mut self) -> Option<ParamDecl> {
@@ -503,7 +580,13 @@ impl<'a> Parser<'a> {
             }
             _ => None,
         };
-        Some(ParamDecl { name, ty, default, prompt, span: self.span_from(start) })
+        Some(ParamDecl {
+            name,
+            ty,
+            default,
+            prompt,
+            span: self.span_from(start),
+        })
     }
 
     // ----- routines -------------------------------------------------------------------
@@ -547,12 +630,20 @@ impl<'a> Parser<'a> {
         let is_extern = self.at(&T::Ident) && {
             let t = self.tok();
             let w = self.text_of(t);
-            ["extern", "external", "forward"].iter().any(|k| k.eq_ignore_ascii_case(w))
+            ["extern", "external", "forward"]
+                .iter()
+                .any(|k| k.eq_ignore_ascii_case(w))
         };
         if is_extern {
             self.bump();
             self.expect(&T::Semi);
-            return Some(Routine { kind, name, sig, body: RoutineBody::Extern, span: self.span_from(start) });
+            return Some(Routine {
+                kind,
+                name,
+                sig,
+                body: RoutineBody::Extern,
+                span: self.span_from(start),
+            });
         }
         let mut decls = Vec::new();
         while is_decl_start(self.kind()) {
@@ -565,16 +656,28 @@ impl<'a> Parser<'a> {
         let body = if self.at(&T::Begin) {
             self.block()
         } else {
-            self.error_here(&format!("expected `begin` (the body of `{}`) or `extern`", name.name));
+            self.error_here(&format!(
+                "expected `begin` (the body of `{}`) or `extern`",
+                name.name
+            ));
             self.recover();
             let s = self.start();
-            Block { stmts: Vec::new(), span: Span::new(self.file, s, s) }
+            Block {
+                stmts: Vec::new(),
+                span: Span::new(self.file, s, s),
+            }
         };
         // The routine's closing `;` (a final `end.` of the file belongs to the file).
         if !self.at(&T::Dot) {
             self.expect(&T::Semi);
         }
-        Some(Routine { kind, name, sig, body: RoutineBody::Block { decls, body }, span: self.span_from(start) })
+        Some(Routine {
+            kind,
+            name,
+            sig,
+            body: RoutineBody::Block { decls, body },
+            span: self.span_from(start),
+        })
     }
 
     /// `[ '(' groups ')' ] [':' type]`
@@ -594,7 +697,9 @@ impl<'a> Parser<'a> {
             }
             if !self.expect(&T::RParen) {
                 // Skip to the `)` of this list if it is on the way; never past a `;`+keyword.
-                while !matches!(self.kind(), T::RParen | T::Eof | T::Begin | T::End) && !is_decl_start(self.kind()) {
+                while !matches!(self.kind(), T::RParen | T::Eof | T::Begin | T::End)
+                    && !is_decl_start(self.kind())
+                {
                     if self.at(&T::Semi) && !matches!(self.nth(1), T::Ident | T::Var) {
                         break;
                     }
@@ -607,15 +712,22 @@ impl<'a> Parser<'a> {
             let colon = self.bump();
             let t = self.ty();
             if kind != RoutineKind::Function {
-                self.report(Diagnostic::error("only a function has a result type", colon.span));
+                self.report(Diagnostic::error(
+                    "only a function has a result type",
+                    colon.span,
+                ));
             }
             Some(t)
         } else {
             if kind == RoutineKind::Function {
                 let e = self.prev_end();
-                self.report(
-                    Diagnostic::error(format!("expected `:` and the function's result type, found {}", self.found()), Span::new(self.file, e, e)),
-                );
+                self.report(Diagnostic::error(
+                    format!(
+                        "expected `:` and the function's result type, found {}",
+                        self.found()
+                    ),
+                    Span::new(self.file, e, e),
+                ));
             }
             None
         };
@@ -641,7 +753,11 @@ impl<'a> Parser<'a> {
                 span: self.span_from(start),
             });
         }
-        let mode = if self.eat(&T::Var) { ParamMode::Var } else { ParamMode::Value };
+        let mode = if self.eat(&T::Var) {
+            ParamMode::Var
+        } else {
+            ParamMode::Value
+        };
         let mut names = vec![self.ident("a parameter name")?];
         while self.eat(&T::Comma) {
             names.push(self.ident("a parameter name")?);
@@ -650,7 +766,13 @@ impl<'a> Parser<'a> {
             return None;
         }
         let ty = self.ty();
-        Some(ParamGroup { mode, names, ty: Some(ty), sig: None, span: self.span_from(start) })
+        Some(ParamGroup {
+            mode,
+            names,
+            ty: Some(ty),
+            sig: None,
+            span: self.span_from(start),
+        })
     }
 
     // ----- types ----------------------------------------------------------------------
@@ -714,7 +836,10 @@ impl<'a> Parser<'a> {
         if !self.expect(&T::End) {
             // `end` missing: resume at the enclosing level.
         }
-        Block { stmts, span: self.span_from(start) }
+        Block {
+            stmts,
+            span: self.span_from(start),
+        }
     }
 
     /// Statements separated by `;` up to one of `closers` (not consumed).
@@ -723,7 +848,10 @@ impl<'a> Parser<'a> {
         loop {
             let before = self.pos;
             let s = self.stmt();
-            stmts.push(s);
+            // An empty statement in a list carries nothing (`begin end`, `x := 1;;`).
+            if !matches!(s.kind, StmtKind::Empty) {
+                stmts.push(s);
+            }
             if self.eat(&T::Semi) {
                 continue;
             }
@@ -731,7 +859,11 @@ impl<'a> Parser<'a> {
                 break;
             }
             // Something that is neither `;` nor a closer: report and resume.
-            let want = closers.iter().map(|c| c.describe()).collect::<Vec<_>>().join(" or ");
+            let want = closers
+                .iter()
+                .map(|c| c.describe())
+                .collect::<Vec<_>>()
+                .join(" or ");
             let msg = format!("expected `;` or {want}, found {}", self.found());
             let span = self.tok().span;
             self.report(Diagnostic::error(msg, span));
@@ -748,8 +880,15 @@ impl<'a> Parser<'a> {
     }
 
     fn empty_stmt(&self) -> Stmt {
-        let s = if self.pos == 0 { self.start() } else { self.prev_end() };
-        Stmt { kind: StmtKind::Empty, span: Span::new(self.file, s, s) }
+        let s = if self.pos == 0 {
+            self.start()
+        } else {
+            self.prev_end()
+        };
+        Stmt {
+            kind: StmtKind::Empty,
+            span: Span::new(self.file, s, s),
+        }
     }
 
     fn stmt(&mut self) -> Stmt {
@@ -775,12 +914,22 @@ impl<'a> Parser<'a> {
                 let cond = self.expr();
                 self.expect(&T::Then);
                 let then_branch = Box::new(self.stmt());
-                let else_branch = if self.eat(&T::Else) { Some(Box::new(self.stmt())) } else { None };
-                StmtKind::If { cond, then_branch, else_branch }
+                let else_branch = if self.eat(&T::Else) {
+                    Some(Box::new(self.stmt()))
+                } else {
+                    None
+                };
+                StmtKind::If {
+                    cond,
+                    then_branch,
+                    else_branch,
+                }
             }
             T::For => {
                 self.bump();
-                let var = self.ident("the loop variable").unwrap_or_else(|| self.missing_ident());
+                let var = self
+                    .ident("the loop variable")
+                    .unwrap_or_else(|| self.missing_ident());
                 self.expect(&T::Assign);
                 let from = self.expr();
                 let downto = match self.kind() {
@@ -797,13 +946,22 @@ impl<'a> Parser<'a> {
                 let to = self.expr();
                 self.expect(&T::Do);
                 let body = Box::new(self.stmt());
-                StmtKind::For { var, from, to, downto, body }
+                StmtKind::For {
+                    var,
+                    from,
+                    to,
+                    downto,
+                    body,
+                }
             }
             T::While => {
                 self.bump();
                 let cond = self.expr();
                 self.expect(&T::Do);
-                StmtKind::While { cond, body: Box::new(self.stmt()) }
+                StmtKind::While {
+                    cond,
+                    body: Box::new(self.stmt()),
+                }
             }
             T::Repeat => {
                 self.bump();
@@ -819,7 +977,10 @@ impl<'a> Parser<'a> {
                     records.push(self.expr());
                 }
                 self.expect(&T::Do);
-                StmtKind::With { records, body: Box::new(self.stmt()) }
+                StmtKind::With {
+                    records,
+                    body: Box::new(self.stmt()),
+                }
             }
             T::Draw => {
                 self.bump();
@@ -831,7 +992,10 @@ impl<'a> Parser<'a> {
             }
             _ => return self.empty_stmt(),
         };
-        Stmt { kind, span: self.span_from(start) }
+        Stmt {
+            kind,
+            span: self.span_from(start),
+        }
     }
 
     fn assign_or_call(&mut self) -> Stmt {
@@ -840,17 +1004,29 @@ impl<'a> Parser<'a> {
         if self.at(&T::Assign) {
             let op = self.bump();
             let value = self.expr();
-            if !matches!(target.kind, ExprKind::Name(_) | ExprKind::Field { .. } | ExprKind::Index { .. } | ExprKind::Error) {
+            if !matches!(
+                target.kind,
+                ExprKind::Name(_)
+                    | ExprKind::Field { .. }
+                    | ExprKind::Index { .. }
+                    | ExprKind::Error
+            ) {
                 self.report(
                     Diagnostic::error("cannot assign to this", target.span)
                         .with_primary_text("not a variable, field or array element")
                         .with_label(op.span, ""),
                 );
             }
-            return Stmt { kind: StmtKind::Assign { target, value }, span: self.span_from(start) };
+            return Stmt {
+                kind: StmtKind::Assign { target, value },
+                span: self.span_from(start),
+            };
         }
         let kind = match target.kind {
-            ExprKind::Name(callee) => StmtKind::Call { callee, args: Vec::new() },
+            ExprKind::Name(callee) => StmtKind::Call {
+                callee,
+                args: Vec::new(),
+            },
             ExprKind::Call { callee, args } => StmtKind::Call { callee, args },
             ExprKind::Error => StmtKind::Empty,
             _ => {
@@ -860,7 +1036,8 @@ impl<'a> Parser<'a> {
                 } else {
                     format!("expected `:=` after this, found {}", self.found())
                 };
-                let d = Diagnostic::error(msg, span).with_note("a field or element alone is not a statement");
+                let d = Diagnostic::error(msg, span)
+                    .with_note("a field or element alone is not a statement");
                 self.report(d);
                 StmtKind::Empty
             }
@@ -876,20 +1053,35 @@ impl<'a> Parser<'a> {
             let target = match kind {
                 StmtKind::Call { callee, args } if args.is_empty() => {
                     let span = callee.span;
-                    Expr { kind: ExprKind::Name(callee), span }
+                    Expr {
+                        kind: ExprKind::Name(callee),
+                        span,
+                    }
                 }
-                _ => Expr { kind: ExprKind::Error, span },
+                _ => Expr {
+                    kind: ExprKind::Error,
+                    span,
+                },
             };
-            return Stmt { kind: StmtKind::Assign { target, value }, span: self.span_from(start) };
+            return Stmt {
+                kind: StmtKind::Assign { target, value },
+                span: self.span_from(start),
+            };
         }
-        Stmt { kind, span: self.span_from(start) }
+        Stmt {
+            kind,
+            span: self.span_from(start),
+        }
     }
 
     // ----- expressions ----------------------------------------------------------------
 
     fn error_expr(&self, start: usize) -> Expr {
         let end = self.prev_end().max(start);
-        Expr { kind: ExprKind::Error, span: Span::new(self.file, start, end) }
+        Expr {
+            kind: ExprKind::Error,
+            span: Span::new(self.file, start, end),
+        }
     }
 
     fn expr(&mut self) -> Expr {
@@ -905,7 +1097,9 @@ impl<'a> Parser<'a> {
     fn relational(&mut self) -> Expr {
         let start = self.start();
         let lhs = self.simple();
-        let Some(op) = rel_op(self.kind()) else { return lhs };
+        let Some(op) = rel_op(self.kind()) else {
+            return lhs;
+        };
         self.bump();
         let rhs = self.simple();
         let e = binary(op, lhs, rhs, self.span_from(start));
@@ -932,26 +1126,41 @@ impl<'a> Parser<'a> {
         let mut lhs = if let Some(op) = sign {
             self.bump();
             let operand = self.term();
-            Expr { kind: ExprKind::Unary { op, operand: Box::new(operand) }, span: self.span_from(start) }
+            Expr {
+                kind: ExprKind::Unary {
+                    op,
+                    operand: Box::new(operand),
+                },
+                span: self.span_from(start),
+            }
         } else {
             self.term()
         };
+        let mut chain = 0;
         loop {
             let op = match self.kind() {
                 T::Plus => BinaryOp::Add,
                 T::Minus => BinaryOp::Sub,
                 T::Or => BinaryOp::Or,
-                _ => return lhs,
+                _ => break,
             };
+            // Each operator of a chain deepens the (left-leaning) tree: count it.
+            if !self.enter() {
+                break;
+            }
+            chain += 1;
             self.bump();
             let rhs = self.term();
             lhs = binary(op, lhs, rhs, self.span_from(start));
         }
+        self.depth -= chain;
+        lhs
     }
 
     fn term(&mut self) -> Expr {
         let start = self.start();
         let mut lhs = self.factor();
+        let mut chain = 0;
         loop {
             let op = match self.kind() {
                 T::Star => BinaryOp::Mul,
@@ -959,12 +1168,18 @@ impl<'a> Parser<'a> {
                 T::Div => BinaryOp::IntDiv,
                 T::Mod => BinaryOp::Mod,
                 T::And => BinaryOp::And,
-                _ => return lhs,
+                _ => break,
             };
+            if !self.enter() {
+                break;
+            }
+            chain += 1;
             self.bump();
             let rhs = self.factor();
             lhs = binary(op, lhs, rhs, self.span_from(start));
         }
+        self.depth -= chain;
+        lhs
     }
 
     fn factor(&mut self) -> Expr {
@@ -981,19 +1196,35 @@ impl<'a> Parser<'a> {
         }
         let operand = self.factor();
         self.leave();
-        Expr { kind: ExprKind::Unary { op, operand: Box::new(operand) }, span: self.span_from(start) }
+        Expr {
+            kind: ExprKind::Unary {
+                op,
+                operand: Box::new(operand),
+            },
+            span: self.span_from(start),
+        }
     }
 
     fn postfix(&mut self) -> Expr {
         let start = self.start();
         let mut e = self.primary();
+        let mut chain = 0;
         loop {
+            if matches!(self.kind(), T::LParen | T::Dot | T::LBracket) {
+                if !self.enter() {
+                    break;
+                }
+                chain += 1;
+            }
             match self.kind() {
                 T::LParen => {
                     let lp = self.bump();
                     let args = self.args(&T::RParen);
                     e = match e.kind {
-                        ExprKind::Name(callee) => Expr { kind: ExprKind::Call { callee, args }, span: self.span_from(start) },
+                        ExprKind::Name(callee) => Expr {
+                            kind: ExprKind::Call { callee, args },
+                            span: self.span_from(start),
+                        },
                         ExprKind::Error => self.error_expr(start),
                         _ => {
                             self.report(
@@ -1008,27 +1239,41 @@ impl<'a> Parser<'a> {
                     self.bump();
                     let t = self.bump();
                     let field = Ident::new(self.text_of(&t), t.span);
-                    e = Expr { kind: ExprKind::Field { base: Box::new(e), field }, span: self.span_from(start) };
+                    e = Expr {
+                        kind: ExprKind::Field {
+                            base: Box::new(e),
+                            field,
+                        },
+                        span: self.span_from(start),
+                    };
                 }
                 T::LBracket => {
                     self.bump();
                     let index = self.expr();
                     if self.at(&T::Comma) {
                         let sp = self.tok().span;
-                        self.report(Diagnostic::error("arrays have one dimension: one index only", sp));
+                        self.report(Diagnostic::error(
+                            "arrays have one dimension: one index only",
+                            sp,
+                        ));
                         while self.eat(&T::Comma) {
                             let _ = self.expr();
                         }
                     }
                     self.expect(&T::RBracket);
                     e = Expr {
-                        kind: ExprKind::Index { base: Box::new(e), index: Box::new(index) },
+                        kind: ExprKind::Index {
+                            base: Box::new(e),
+                            index: Box::new(index),
+                        },
                         span: self.span_from(start),
                     };
                 }
-                _ => return e,
+                _ => break,
             }
         }
+        self.depth -= chain;
+        e
     }
 
     /// Comma-separated expressions up to `close` (consumed).
@@ -1072,29 +1317,43 @@ impl<'a> Parser<'a> {
             T::False => ExprKind::Bool(false),
             T::Ident => {
                 let t = self.bump();
-                return Expr { kind: ExprKind::Name(Ident::new(self.text_of(&t), t.span)), span: t.span };
+                return Expr {
+                    kind: ExprKind::Name(Ident::new(self.text_of(&t), t.span)),
+                    span: t.span,
+                };
             }
             T::LParen => {
                 self.bump();
                 let inner = self.expr();
                 self.expect(&T::RParen);
                 // Parentheses are not a node; widen the span to include them.
-                return Expr { kind: inner.kind, span: self.span_from(start) };
+                return Expr {
+                    kind: inner.kind,
+                    span: self.span_from(start),
+                };
             }
             T::LVec => {
                 let open = self.bump();
                 let comps = self.args(&T::RVec);
                 let span = self.span_from(start);
-                if !(2..=3).contains(&comps.len()) && !comps.iter().any(|c| matches!(c.kind, ExprKind::Error)) {
+                if !(2..=3).contains(&comps.len())
+                    && !comps.iter().any(|c| matches!(c.kind, ExprKind::Error))
+                {
                     self.report(
                         Diagnostic::error(
-                            format!("a vector literal has 2 or 3 components, not {}", comps.len()),
+                            format!(
+                                "a vector literal has 2 or 3 components, not {}",
+                                comps.len()
+                            ),
                             span,
                         )
                         .with_label(open.span, ""),
                     );
                 }
-                return Expr { kind: ExprKind::Vector(comps), span };
+                return Expr {
+                    kind: ExprKind::Vector(comps),
+                    span,
+                };
             }
             _ => {
                 self.error_here("expected an expression");
@@ -1102,12 +1361,18 @@ impl<'a> Parser<'a> {
             }
         };
         self.bump();
-        Expr { kind, span: self.span_from(start) }
+        Expr {
+            kind,
+            span: self.span_from(start),
+        }
     }
 }
 
 fn starts_stmt(k: &T) -> bool {
-    matches!(k, T::Ident | T::Begin | T::If | T::For | T::While | T::Repeat | T::With | T::Draw)
+    matches!(
+        k,
+        T::Ident | T::Begin | T::If | T::For | T::While | T::Repeat | T::With | T::Draw
+    )
 }
 
 fn rel_op(k: &T) -> Option<BinaryOp> {
@@ -1123,5 +1388,16 @@ fn rel_op(k: &T) -> Option<BinaryOp> {
 }
 
 fn binary(op: BinaryOp, lhs: Expr, rhs: Expr, span: Span) -> Expr {
-    Expr { kind: ExprKind::Binary { op, lhs: Box::new(lhs), rhs: Box::new(rhs) }, span }
+    Expr {
+        kind: ExprKind::Binary {
+            op,
+            lhs: Box::new(lhs),
+            rhs: Box::new(rhs),
+        },
+        span,
+    }
 }
+
+#[cfg(test)]
+#[path = "parser_tests.rs"]
+mod tests;

@@ -22,14 +22,22 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
         let (line, col) = f.line_col(label.span.start as usize);
         let (end_line, end_col) = f.line_col(label.span.end as usize);
         let text = f.line_text(line);
-        let width = if end_line == line { end_col.saturating_sub(col).max(1) } else { 1 };
+        let width = if end_line == line {
+            end_col.saturating_sub(col).max(1)
+        } else {
+            1
+        };
         let gutter = line.to_string();
         let pad = " ".repeat(gutter.len());
         if i > 0 {
             out.push_str(&format!("{pad} = {}:{}:{}\n", f.name, line, col));
         }
         out.push_str(&format!("{pad} |\n{gutter} | {text}\n"));
-        let lead: String = text.chars().take(col - 1).map(|c| if c == '\t' { '\t' } else { ' ' }).collect();
+        let lead: String = text
+            .chars()
+            .take(col - 1)
+            .map(|c| if c == '\t' { '\t' } else { ' ' })
+            .collect();
         let mark = if i == 0 { "^" } else { "-" };
         out.push_str(&format!("{pad} | {lead}{}", mark.repeat(width)));
         if !label.message.is_empty() {
