@@ -275,7 +275,8 @@ impl Lexer<'_> {
                         format!("unterminated comment: `{open}` has no closing `{close}`"),
                         Span::new(self.file, start, start + open_len),
                     )
-                    .with_primary_text("comment starts here"),
+                    .with_primary_text("comment starts here")
+                    .with_note("everything after it is part of the comment"),
                 );
                 self.pos = self.bytes.len();
             }

@@ -58,6 +58,9 @@ struct Parser<'a> {
     too_deep: bool,
     /// Token index of the last reported error: no second error before a token is consumed.
     last_error_at: Option<usize>,
+    /// Start offsets of the lexer's diagnostics: a parse error right after one of them is its
+    /// echo (`x := 1 @ 2` is a stray `@`, not a missing `;`) and is not reported.
+    lex_errors: Vec<u32>,
 }
 
 /// Where list recovery may resume.
@@ -89,6 +92,12 @@ fn is_decl_start(k: &T) -> bool {
 impl<'a> Parser<'a> {
     fn new(file: FileId, text: &'a str) -> Parser<'a> {
         let (toks, diags) = lex(file, text);
+        let mut lex_errors: Vec<u32> = diags
+            .iter()
+            .filter_map(|d| d.primary_span())
+            .map(|s| s.start)
+            .collect();
+        lex_errors.sort_unstable();
         Parser {
             file,
             text,
@@ -98,6 +107,7 @@ impl<'a> Parser<'a> {
             depth: 0,
             too_deep: false,
             last_error_at: None,
+            lex_errors,
         }
     }
 
@@ -197,6 +207,11 @@ impl<'a> Parser<'a> {
             return;
         }
         self.last_error_at = Some(self.pos);
+        let (lo, hi) = (self.prev_end() as u32, self.tok().span.end);
+        let i = self.lex_errors.partition_point(|&s| s < lo);
+        if self.lex_errors.get(i).is_some_and(|&s| s <= hi) {
+            return;
+        }
         if self.too_deep && !d.message.starts_with("nesting") {
             return;
         }
@@ -283,6 +298,9 @@ impl<'a> Parser<'a> {
         let is_module = header
             .as_ref()
             .is_some_and(|h| h.kind == HeaderKind::Module);
+        let is_program = header
+            .as_ref()
+            .is_some_and(|h| h.kind == HeaderKind::Program);
         let mut items = Vec::new();
         let mut main = None;
         loop {
@@ -297,6 +315,18 @@ impl<'a> Parser<'a> {
                     if self.eat(&T::Dot) {
                         main = Some(b);
                         self.after_final_end();
+                        break;
+                    }
+                    if is_program && self.at(&T::Eof) {
+                        let e = self.prev_end();
+                        self.report(
+                            Diagnostic::error(
+                                "expected `.` after the main block's `end`",
+                                Span::new(self.file, e, e),
+                            )
+                            .with_note("a program ends with `end.`"),
+                        );
+                        main = Some(b);
                         break;
                     }
                     let span = b.span;
@@ -866,7 +896,16 @@ impl<'a> Parser<'a> {
                 .join(" or ");
             let msg = format!("expected `;` or {want}, found {}", self.found());
             let span = self.tok().span;
-            self.report(Diagnostic::error(msg, span));
+            if starts_stmt(self.kind()) && self.pos > 0 {
+                // Most likely a `;` forgotten at the end of the previous statement.
+                let e = self.prev_end();
+                let d = Diagnostic::error(msg, Span::new(self.file, e, e))
+                    .with_primary_text("a `;` may be missing here")
+                    .with_label(span, "the next statement starts here");
+                self.report(d);
+            } else {
+                self.report(Diagnostic::error(msg, span));
+            }
             if self.pos == before || !starts_stmt(self.kind()) {
                 self.bump();
                 self.recover();
@@ -1333,22 +1372,19 @@ impl<'a> Parser<'a> {
                 };
             }
             T::LVec => {
-                let open = self.bump();
+                self.bump();
                 let comps = self.args(&T::RVec);
                 let span = self.span_from(start);
                 if !(2..=3).contains(&comps.len())
                     && !comps.iter().any(|c| matches!(c.kind, ExprKind::Error))
                 {
-                    self.report(
-                        Diagnostic::error(
-                            format!(
-                                "a vector literal has 2 or 3 components, not {}",
-                                comps.len()
-                            ),
-                            span,
-                        )
-                        .with_label(open.span, ""),
-                    );
+                    self.report(Diagnostic::error(
+                        format!(
+                            "a vector literal has 2 or 3 components, not {}",
+                            comps.len()
+                        ),
+                        span,
+                    ));
                 }
                 return Expr {
                     kind: ExprKind::Vector(comps),
