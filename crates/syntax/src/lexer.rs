@@ -236,6 +236,10 @@ impl Lexer<'_> {
     }
 
     fn run(&mut self) {
+        // A BOM is normally stripped by `SourceFile::new`; tolerate one in raw text too.
+        if self.text.starts_with('\u{feff}') {
+            self.pos = 3;
+        }
         while self.pos < self.bytes.len() {
             let start = self.pos;
             let b = self.bytes[self.pos];
@@ -351,10 +355,7 @@ impl Lexer<'_> {
     fn string(&mut self, start: usize) {
         self.pos += 1;
         let mut value = String::new();
-        loop {
-            let Some(c) = self.text[self.pos..].chars().next() else {
-                break;
-            };
+        while let Some(c) = self.text[self.pos..].chars().next() {
             match c {
                 '\'' if self.peek(1) == b'\'' => {
                     value.push('\'');
@@ -587,6 +588,13 @@ mod tests {
             texts("Lumière := π;\r\n"),
             vec!["Lumière", ":=", "π", ";", ""]
         );
+    }
+
+    #[test]
+    fn leading_bom_is_skipped() {
+        assert_eq!(texts("\u{feff}begin"), vec!["begin", ""]);
+        let (_, d) = lex(FileId(0), "a \u{feff}");
+        assert_eq!(d.len(), 1, "a BOM elsewhere is a stray character");
     }
 
     #[test]

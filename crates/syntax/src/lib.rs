@@ -8,6 +8,12 @@
 //!
 //! This crate knows nothing about types, name resolution or the file system: `uses` lines are
 //! returned as items for the script stage to resolve.
+//!
+//! Entry points: [`parse`] (a file), [`parse_expr`] (one expression, for `soltex eval`),
+//! [`diag::render`] (a diagnostic as `file:line:col: error: …` plus a caret snippet),
+//! [`dump::file`] (a compact S-expression of a tree, for snapshot tests). The lexical and
+//! grammatical choices (reserved words, `-a*b = -(a*b)`, how a `var` section ends, main block
+//! versus compound statement, the nesting cap) are listed in [`lexer`] and [`parser`].
 
 pub mod ast;
 pub mod diag;

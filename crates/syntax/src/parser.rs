@@ -24,6 +24,18 @@ use crate::diag::Diagnostic;
 use crate::lexer::{Token, TokenKind as T, lex};
 use crate::span::{FileId, Span};
 
+const ELSE_NOTE: &str = "there is no `;` before `else`: `if c then s1 else s2`";
+
+trait NoteIf {
+    fn with_note_if(self, cond: bool, note: &str) -> Self;
+}
+
+impl NoteIf for Diagnostic {
+    fn with_note_if(self, cond: bool, note: &str) -> Diagnostic {
+        if cond { self.with_note(note) } else { self }
+    }
+}
+
 /// How deeply statements, expressions and types may nest.
 pub const MAX_DEPTH: u32 = 256;
 /// After this many diagnostics the parser stops reporting (it still finishes the tree).
@@ -355,7 +367,16 @@ impl<'a> Parser<'a> {
                 _ => {
                     let s = self.stmt();
                     if matches!(s.kind, StmtKind::Empty) && self.pos == before {
-                        self.error_here("expected a declaration or a statement");
+                        let span = self.tok().span;
+                        let d = Diagnostic::error(
+                            format!(
+                                "expected a declaration or a statement, found {}",
+                                self.found()
+                            ),
+                            span,
+                        )
+                        .with_note_if(self.at(&T::Else), ELSE_NOTE);
+                        self.report(d);
                         self.bump();
                         self.recover();
                     } else {
@@ -414,11 +435,8 @@ impl<'a> Parser<'a> {
             .unwrap_or_else(|| self.missing_ident());
         let mut params = Vec::new();
         if self.eat(&T::LParen) {
-            loop {
-                match self.ident("a name") {
-                    Some(i) => params.push(i),
-                    None => break,
-                }
+            while let Some(i) = self.ident("a name") {
+                params.push(i);
                 if !self.eat(&T::Comma) {
                     break;
                 }
@@ -715,11 +733,8 @@ impl<'a> Parser<'a> {
         let mut params = Vec::new();
         if self.eat(&T::LParen) {
             if !self.at(&T::RParen) {
-                loop {
-                    match self.param_group() {
-                        Some(g) => params.push(g),
-                        None => break,
-                    }
+                while let Some(g) = self.param_group() {
+                    params.push(g);
                     if !self.eat(&T::Semi) {
                         break;
                     }
@@ -904,7 +919,9 @@ impl<'a> Parser<'a> {
                     .with_label(span, "the next statement starts here");
                 self.report(d);
             } else {
-                self.report(Diagnostic::error(msg, span));
+                self.report(
+                    Diagnostic::error(msg, span).with_note_if(self.at(&T::Else), ELSE_NOTE),
+                );
             }
             if self.pos == before || !starts_stmt(self.kind()) {
                 self.bump();

@@ -424,3 +424,12 @@ fn param_only_at_file_level() {
         vec!["`param` declarations are only allowed at file level"]
     );
 }
+
+#[test]
+fn semicolon_before_else_gets_a_note() {
+    for src in ["if a then b; else c;", "begin if a then b; else c end."] {
+        let (_, d) = parse(FileId(0), src);
+        assert_eq!(d.len(), 1, "{src}: {d:#?}");
+        assert!(d[0].notes[0].contains("no `;` before `else`"), "{src}");
+    }
+}

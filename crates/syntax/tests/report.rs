@@ -111,6 +111,15 @@ fn debut_tex() {
     assert_eq!(params, 15);
 }
 
+/// The fresh scene of SPEC §10 (flat declarations, then a main block).
+#[test]
+fn spec_vase() {
+    let f = port("vase");
+    assert!(f.header.is_none());
+    assert!(matches!(&f.items[0], Item::Uses { path, .. } if path == "fog.stx"));
+    assert_eq!(f.main.as_ref().map(|b| b.stmts.len()), Some(20));
+}
+
 /// Every port is pure ASCII apart from the report's French accents, and parses the same with
 /// CRLF line ends and a BOM (SourceFile strips the BOM).
 #[test]
