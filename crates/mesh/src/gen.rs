@@ -144,7 +144,7 @@ pub fn sphere(radius: f32, slices: u32, stacks: u32) -> Result<Mesh, MeshError> 
     let slices = count(G, "the number of slices", slices, 3)?;
     let stacks = count(G, "the number of stacks", stacks, 2)?;
     let (ns, nt) = (u64::from(slices), u64::from(stacks));
-    limit(G, 2 * ns * nt)?;
+    limit(G, 2u64.saturating_mul(ns).saturating_mul(nt))?;
     let mut b = Builder::with_capacity(ns * (nt - 1) + 2, 2 * ns * (nt - 1));
     let north = b.vertex(Vec3::new(0.0, r, 0.0), Vec3::Y);
     let ring0 = north + 1;
@@ -189,7 +189,7 @@ pub fn cuboid(min: Vec3, max: Vec3) -> Result<Mesh, MeshError> {
     let b = finite_vec(G, "the second corner", max)?;
     let (lo, hi) = (a.min(b), a.max(b));
     let e = hi - lo;
-    if !(e.x > 0.0 && e.y > 0.0 && e.z > 0.0) || !e.is_finite() {
+    if !(e.x > 0.0 && e.y > 0.0 && e.z > 0.0 && e.is_finite()) {
         return Err(MeshError::bad(
             G,
             format!("the corners {min} and {max} do not span a box of positive finite size"),
@@ -305,7 +305,7 @@ pub fn torus(major: f32, minor: f32, n: u32, m: u32) -> Result<Mesh, MeshError> 
     let n = count(G, "the number of segments around the axis", n, 3)?;
     let m = count(G, "the number of segments around the tube", m, 3)?;
     let (nn, nm) = (u64::from(n), u64::from(m));
-    limit(G, 2 * nn * nm)?;
+    limit(G, 2u64.saturating_mul(nn).saturating_mul(nm))?;
     let mut b = Builder::with_capacity(nn * nm, 2 * nn * nm);
     for i in 0..n {
         let (c, s) = around(f64::from(i), n);
@@ -365,7 +365,10 @@ pub fn lathe(profile: &[Vec2], slices: u32) -> Result<Mesh, MeshError> {
         ));
     }
     let ns = u64::from(slices);
-    limit(G, 2 * ns * (pts.len() as u64 - 1))?;
+    limit(
+        G,
+        2u64.saturating_mul(ns).saturating_mul(pts.len() as u64 - 1),
+    )?;
     // Orientation: the signed area of the profile closed along the axis (shoelace).
     let mut closed = pts.clone();
     closed.push(Vec2::new(0.0, pts[pts.len() - 1].y));
@@ -394,10 +397,11 @@ pub fn lathe(profile: &[Vec2], slices: u32) -> Result<Mesh, MeshError> {
     // segment starts with the same normal.
     let mut last: Option<(usize, Vec2, u32)> = None;
     let ring = |b: &mut Builder, k: usize, n2: Vec2, last: &Option<(usize, Vec2, u32)>| {
-        if let Some((lk, ln, base)) = *last {
-            if lk == k && ln == n2 {
-                return base;
-            }
+        if let Some((lk, ln, base)) = *last
+            && lk == k
+            && ln == n2
+        {
+            return base;
         }
         let p = pts[k];
         let pole = p.x == 0.0;
@@ -441,7 +445,7 @@ pub fn grid(origin: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32) -> Result<Mesh, Me
     let nu = count(G, "the number of u steps", nu, 1)?;
     let nv = count(G, "the number of v steps", nv, 1)?;
     let (au, av) = (u64::from(nu), u64::from(nv));
-    limit(G, 2 * au * av)?;
+    limit(G, 2u64.saturating_mul(au).saturating_mul(av))?;
     let n = u.cross(v).normalize_or_zero();
     if n == Vec3::ZERO || !n.is_finite() {
         return Err(MeshError::bad(
@@ -463,4 +467,317 @@ pub fn grid(origin: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32) -> Result<Mesh, Me
         }
     }
     b.finish(G)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Checks every generator promises: valid, unit normals, each triangle wound so that its
+    /// geometric normal agrees with its vertex normals.
+    fn check(m: &Mesh) {
+        m.validate().expect("valid");
+        for n in &m.normals {
+            assert!((n.length() - 1.0).abs() < 1e-5, "normal {n}");
+        }
+        for t in &m.tris {
+            let [a, b, c] = t.v.map(|i| m.positions[i as usize]);
+            let g = (b - a).cross(c - a);
+            assert!(g.length() > 0.0, "zero-area triangle kept");
+            for &i in &t.v {
+                assert!(
+                    g.dot(m.normals[i as usize]) > 0.0,
+                    "triangle {t:?} winds against its normals"
+                );
+            }
+        }
+        let mut faces: Vec<u32> = m.tris.iter().map(|t| t.face).collect();
+        faces.dedup();
+        assert_eq!(
+            faces,
+            (1..=m.face_count).collect::<Vec<_>>(),
+            "faces consecutive"
+        );
+    }
+
+    /// Signed volume Σ a·(b×c)/6: positive for a closed surface wound outward.
+    fn volume(m: &Mesh) -> f64 {
+        m.tris
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.v.map(|i| m.positions[i as usize].as_dvec3());
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+
+    fn close(a: Vec3, b: Vec3) -> bool {
+        (a - b).abs().max_element() < 1e-5
+    }
+
+    #[test]
+    fn sphere_counts_normals_bounds() {
+        let m = sphere(2.0, 8, 4).unwrap();
+        check(&m);
+        assert_eq!(m.face_count, 32);
+        assert_eq!(m.tris.len(), 48);
+        for (n, p) in m.normals.iter().zip(&m.positions) {
+            assert!((p.length() - 2.0).abs() < 1e-5);
+            assert!(close(*n, *p / 2.0), "normal {n} at {p}");
+        }
+        let (lo, hi) = m.bounds().unwrap();
+        assert_eq!(lo.y, -2.0);
+        assert_eq!(hi.y, 2.0);
+        assert!((hi.x - 2.0).abs() < 1e-6 && lo.x > -2.0 - 1e-6);
+        let e = m.extrema();
+        assert_eq!(e[3], Vec3::new(0.0, 2.0, 0.0), "north pole is ymax");
+        let m = sphere(1.0, 64, 32).unwrap();
+        let v = volume(&m);
+        assert!((v - 4.0 / 3.0 * std::f64::consts::PI).abs() < 0.02, "{v}");
+        let m = sphere(1.0, 3, 2).unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len()), (6, 6));
+    }
+
+    #[test]
+    fn cube_and_box() {
+        let m = cube(2.0).unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len(), m.positions.len()), (6, 12, 24));
+        assert_eq!(m.bounds(), Some((Vec3::splat(-1.0), Vec3::splat(1.0))));
+        assert!((volume(&m) - 8.0).abs() < 1e-9);
+        for (n, p) in m.normals.iter().zip(&m.positions) {
+            assert!(n.dot(*p) > 0.0);
+            assert_eq!(n.abs().max_element(), 1.0, "flat axis normal");
+        }
+        for f in 1..=6 {
+            assert_eq!(m.tris.iter().filter(|t| t.face == f).count(), 2);
+        }
+        let (a, b) = (Vec3::new(1.0, 2.0, 3.0), Vec3::new(4.0, 6.0, 8.0));
+        let m = cuboid(a, b).unwrap();
+        check(&m);
+        assert_eq!(m.bounds(), Some((a, b)));
+        assert!((volume(&m) - 60.0).abs() < 1e-6);
+        let m2 = cuboid(Vec3::new(4.0, 2.0, 8.0), Vec3::new(1.0, 6.0, 3.0)).unwrap();
+        assert_eq!(m2.bounds(), Some((a, b)), "corners in any order");
+    }
+
+    #[test]
+    fn cylinder_and_cone() {
+        let m = cylinder(1.5, 3.0, 16).unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len()), (18, 64));
+        let (lo, hi) = m.bounds().unwrap();
+        assert_eq!((lo.y, hi.y), (0.0, 3.0));
+        assert!((hi.x - 1.5).abs() < 1e-6 && (lo.x + 1.5).abs() < 1e-6);
+        let c = Vec3::new(0.0, 1.5, 0.0);
+        for (n, p) in m.normals.iter().zip(&m.positions) {
+            assert!(n.dot(*p - c) > 0.0);
+        }
+        let v = volume(&m);
+        let want = std::f64::consts::PI * 1.5 * 1.5 * 3.0;
+        assert!(v > 0.0 && (v - want).abs() / want < 0.03, "{v}");
+        // The side normals are horizontal, the caps' vertical.
+        assert!(m.normals.iter().all(|n| n.y == 0.0 || n.y.abs() == 1.0));
+
+        let m = cone(1.0, 2.0, 12).unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len()), (13, 24));
+        let (lo, hi) = m.bounds().unwrap();
+        assert_eq!((lo.y, hi.y), (0.0, 2.0));
+        let c = Vec3::new(0.0, 0.5, 0.0);
+        for (n, p) in m.normals.iter().zip(&m.positions) {
+            assert!(n.dot(*p - c) > 0.0);
+        }
+        assert!(volume(&m) > 0.0);
+        // Side normals lean up by the slope: n·(h, r) direction in the meridian plane.
+        let side = m.normals[0];
+        assert!(close(side, Vec3::new(2.0, 1.0, 0.0).normalize()), "{side}");
+    }
+
+    #[test]
+    fn torus_counts_and_outward() {
+        let m = torus(3.0, 1.0, 8, 8).unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len()), (64, 128));
+        for (n, p) in m.normals.iter().zip(&m.positions) {
+            let ring = Vec3::new(p.x, 0.0, p.z).normalize() * 3.0;
+            assert!(n.dot(*p - ring) > 0.0);
+            assert!(((*p - ring).length() - 1.0).abs() < 1e-5);
+        }
+        let (lo, hi) = m.bounds().unwrap();
+        assert_eq!((lo.y, hi.y), (-1.0, 1.0));
+        assert!((hi.x - 4.0).abs() < 1e-6);
+        assert!(volume(&m) > 0.0);
+    }
+
+    #[test]
+    fn lathe_vase_and_orientation() {
+        let p: Vec<Vec2> = [
+            (0.0, 0.0),
+            (15.0, 0.0),
+            (25.0, 20.0),
+            (20.0, 50.0),
+            (12.0, 70.0),
+            (16.0, 90.0),
+        ]
+        .iter()
+        .map(|&(r, y)| Vec2::new(r, y))
+        .collect();
+        let m = lathe(&p, 64).unwrap();
+        check(&m);
+        assert_eq!(m.face_count, 5 * 64);
+        assert_eq!(m.tris.len(), 64 + 4 * 128);
+        let (lo, hi) = m.bounds().unwrap();
+        assert_eq!((lo.y, hi.y), (0.0, 90.0));
+        assert!((hi.x - 25.0).abs() < 1e-4);
+        // The foot is flat (a crease at the rim) and faces down.
+        assert!(
+            m.tris
+                .iter()
+                .take(64)
+                .all(|t| t.v.iter().all(|&i| m.normals[i as usize] == Vec3::NEG_Y))
+        );
+        // The side at the widest point faces out.
+        let (i, _) = m
+            .positions
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| q.y == 20.0)
+            .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
+            .unwrap();
+        assert!(m.normals[i].x > 0.5);
+        // The same profile listed top to bottom gives the same outward normals.
+        let rev: Vec<Vec2> = p.iter().rev().copied().collect();
+        let r = lathe(&rev, 64).unwrap();
+        check(&r);
+        let n_at = |m: &Mesh, y: f32| {
+            let i = m
+                .positions
+                .iter()
+                .position(|q| q.y == y && q.z == 0.0 && q.x > 0.0)
+                .unwrap();
+            m.normals[i]
+        };
+        assert!(close(n_at(&m, 50.0), n_at(&r, 50.0)));
+        // A closed profile gives a closed, outward solid.
+        let sq: Vec<Vec2> = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+            .iter()
+            .map(|&(r, y)| Vec2::new(r, y))
+            .collect();
+        let m = lathe(&sq, 64).unwrap();
+        check(&m);
+        let v = volume(&m);
+        assert!((v - std::f64::consts::PI).abs() < 0.01, "{v}");
+        // Points on the axis between two poles (a degenerate segment) are skipped.
+        let m = lathe(
+            &[
+                Vec2::new(0.0, 0.0),
+                Vec2::new(0.0, 1.0),
+                Vec2::new(1.0, 1.0),
+            ],
+            8,
+        )
+        .unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len()), (8, 8));
+        // Repeated points are ignored.
+        let m = lathe(
+            &[
+                Vec2::new(1.0, 0.0),
+                Vec2::new(1.0, 0.0),
+                Vec2::new(1.0, 1.0),
+            ],
+            8,
+        )
+        .unwrap();
+        assert_eq!(m.face_count, 8);
+    }
+
+    #[test]
+    fn grid_patch() {
+        let m = grid(
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 3.0),
+            3,
+            2,
+        )
+        .unwrap();
+        check(&m);
+        assert_eq!((m.face_count, m.tris.len(), m.positions.len()), (6, 12, 12));
+        assert_eq!(
+            m.bounds(),
+            Some((Vec3::new(1.0, 0.0, 0.0), Vec3::new(3.0, 0.0, 3.0)))
+        );
+        assert!(
+            m.normals.iter().all(|&n| n == Vec3::NEG_Y),
+            "u × v = x × z = −y"
+        );
+    }
+
+    #[test]
+    fn bad_parameters_are_errors() {
+        let nan = f32::NAN;
+        let inf = f32::INFINITY;
+        for r in [nan, inf, -1.0, 0.0] {
+            assert!(sphere(r, 8, 4).is_err());
+            assert!(cube(r).is_err());
+            assert!(cylinder(r, 1.0, 8).is_err());
+            assert!(cylinder(1.0, r, 8).is_err());
+            assert!(cone(r, 1.0, 8).is_err());
+            assert!(cone(1.0, r, 8).is_err());
+            assert!(torus(r, 1.0, 8, 8).is_err());
+            assert!(torus(3.0, r, 8, 8).is_err());
+            assert!(lathe(&[Vec2::new(1.0, 0.0), Vec2::new(r, 1.0)], 8).is_err() || r == 0.0);
+        }
+        assert!(sphere(1.0, 2, 4).is_err());
+        assert!(sphere(1.0, 8, 1).is_err());
+        assert!(cylinder(1.0, 1.0, 0).is_err());
+        assert!(torus(1.0, 1.0, 2, 8).is_err());
+        assert!(grid(Vec3::ZERO, Vec3::X, Vec3::Z, 0, 1).is_err());
+        assert!(
+            grid(Vec3::ZERO, Vec3::X, Vec3::X * 2.0, 1, 1).is_err(),
+            "parallel edges"
+        );
+        assert!(grid(Vec3::NAN, Vec3::X, Vec3::Z, 1, 1).is_err());
+        assert!(
+            cuboid(Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0)).is_err(),
+            "flat box"
+        );
+        assert!(cuboid(Vec3::ZERO, Vec3::splat(inf)).is_err());
+        assert!(
+            cuboid(Vec3::splat(-3e38), Vec3::splat(3e38)).is_err(),
+            "extent overflows"
+        );
+        assert!(lathe(&[Vec2::new(1.0, 0.0)], 8).is_err());
+        assert!(lathe(&[], 8).is_err());
+        assert!(
+            lathe(&[Vec2::new(0.0, 0.0), Vec2::new(0.0, 1.0)], 8).is_err(),
+            "no area"
+        );
+        assert!(lathe(&[Vec2::new(-1.0, 0.0), Vec2::new(1.0, 1.0)], 8).is_err());
+        // Absurd counts are refused before allocating.
+        let big = u32::MAX;
+        for e in [
+            sphere(1.0, big, big).unwrap_err(),
+            cylinder(1.0, 1.0, big).unwrap_err(),
+            cone(1.0, 1.0, big).unwrap_err(),
+            torus(2.0, 1.0, big, 3).unwrap_err(),
+            grid(Vec3::ZERO, Vec3::X, Vec3::Z, big, big).unwrap_err(),
+            lathe(&[Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0)], big).unwrap_err(),
+        ] {
+            assert!(matches!(e, MeshError::TooLarge { .. }), "{e:?}");
+            assert!(e.to_string().contains("limit"), "{e}");
+        }
+        assert!(
+            sphere(1.0, 2048, 1024).is_ok(),
+            "exactly 2^22 triangles is allowed"
+        );
+        let e = sphere(-1.0, 8, 4).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "sphere: the radius must be a positive finite number, not -1"
+        );
+    }
 }

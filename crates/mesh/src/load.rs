@@ -300,7 +300,7 @@ fn gltf_mesh(
             Some(i) => i.into_u32().collect(),
             None => (0..positions.len() as u32).collect(),
         };
-        if indices.len() % 3 != 0 {
+        if !indices.len().is_multiple_of(3) {
             return Err(invalid(
                 path,
                 format!("{part} has {} indices, not a multiple of 3", indices.len()),
@@ -320,17 +320,17 @@ fn gltf_mesh(
             .collect();
         check_indices(path, &tris, positions.len(), &part)?;
         let given: Option<Vec<Vec3>> = reader.read_normals().map(|n| n.map(Vec3::from).collect());
-        if let Some(g) = &given {
-            if g.len() != positions.len() {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "{part} has {} normals for {} vertices",
-                        g.len(),
-                        positions.len()
-                    ),
-                ));
-            }
+        if let Some(g) = &given
+            && g.len() != positions.len()
+        {
+            return Err(invalid(
+                path,
+                format!(
+                    "{part} has {} normals for {} vertices",
+                    g.len(),
+                    positions.len()
+                ),
+            ));
         }
         let mut m = Mesh {
             positions,
