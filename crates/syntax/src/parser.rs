@@ -253,6 +253,28 @@ impl<'a> Parser<'a> {
         false
     }
 
+    /// Like [`Parser::expect`], but when `k` is missing and appears further on before the
+    /// next statement boundary, skips to it: `if a , then b` is one slip, not a cascade.
+    fn expect_skipping(&mut self, k: &T) -> bool {
+        if self.expect(k) {
+            return true;
+        }
+        let mut n = 0;
+        loop {
+            let t = self.nth(n);
+            if t == k {
+                for _ in 0..=n {
+                    self.bump();
+                }
+                return false;
+            }
+            if is_sync(t) || matches!(t, T::Then | T::Do | T::Else) || n > 64 {
+                return false;
+            }
+            n += 1;
+        }
+    }
+
     fn ident(&mut self, what: &str) -> Option<Ident> {
         if self.at(&T::Ident) {
             let t = self.bump();
@@ -355,7 +377,9 @@ impl<'a> Parser<'a> {
                         self.after_final_end();
                         break;
                     }
-                    let msg = if is_module {
+                    let last = matches!(self.kind(), T::Eof)
+                        || (matches!(self.kind(), T::Semi) && matches!(self.nth(1), T::Eof));
+                    let msg = if is_module && last {
                         "expected `.` after the module's final `end`"
                     } else {
                         "`end` without a matching `begin`"
@@ -661,6 +685,16 @@ impl<'a> Parser<'a> {
         r
     }
 
+    /// At `extern`, `external` or `forward` (ordinary names elsewhere).
+    fn at_extern(&self) -> bool {
+        self.at(&T::Ident) && {
+            let w = self.text_of(self.tok());
+            ["extern", "external", "forward"]
+                .iter()
+                .any(|k| k.eq_ignore_ascii_case(w))
+        }
+    }
+
     fn routine_rest(&mut self, start: usize, kind: RoutineKind) -> Option<Routine> {
         let name = match self.ident("a routine name") {
             Some(n) => n,
@@ -671,18 +705,11 @@ impl<'a> Parser<'a> {
             }
         };
         let sig = self.signature(kind);
-        if !self.expect(&T::Semi) {
+        if !self.expect(&T::Semi) && !self.at_extern() {
             self.recover();
             self.eat(&T::Semi);
         }
-        let is_extern = self.at(&T::Ident) && {
-            let t = self.tok();
-            let w = self.text_of(t);
-            ["extern", "external", "forward"]
-                .iter()
-                .any(|k| k.eq_ignore_ascii_case(w))
-        };
-        if is_extern {
+        if self.at_extern() {
             self.bump();
             self.expect(&T::Semi);
             return Some(Routine {
@@ -968,7 +995,7 @@ impl<'a> Parser<'a> {
             T::If => {
                 self.bump();
                 let cond = self.expr();
-                self.expect(&T::Then);
+                self.expect_skipping(&T::Then);
                 let then_branch = Box::new(self.stmt());
                 let else_branch = if self.eat(&T::Else) {
                     Some(Box::new(self.stmt()))
@@ -1000,7 +1027,7 @@ impl<'a> Parser<'a> {
                     self.bump();
                 }
                 let to = self.expr();
-                self.expect(&T::Do);
+                self.expect_skipping(&T::Do);
                 let body = Box::new(self.stmt());
                 StmtKind::For {
                     var,
@@ -1013,7 +1040,7 @@ impl<'a> Parser<'a> {
             T::While => {
                 self.bump();
                 let cond = self.expr();
-                self.expect(&T::Do);
+                self.expect_skipping(&T::Do);
                 StmtKind::While {
                     cond,
                     body: Box::new(self.stmt()),
@@ -1032,7 +1059,7 @@ impl<'a> Parser<'a> {
                 while self.eat(&T::Comma) {
                     records.push(self.expr());
                 }
-                self.expect(&T::Do);
+                self.expect_skipping(&T::Do);
                 StmtKind::With {
                     records,
                     body: Box::new(self.stmt()),

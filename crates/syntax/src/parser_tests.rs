@@ -433,3 +433,34 @@ fn semicolon_before_else_gets_a_note() {
         assert!(d[0].notes[0].contains("no `;` before `else`"), "{src}");
     }
 }
+
+#[test]
+fn missing_semicolon_before_extern_is_one_error() {
+    let (f, d) = parse(
+        FileId(0),
+        "procedure p(a: real) extern;\nprocedure q; extern;",
+    );
+    assert_eq!(d.len(), 1, "{d:#?}");
+    assert_eq!(d[0].message, "expected `;`, found a name `extern`");
+    assert_eq!(f.items.len(), 2);
+}
+
+#[test]
+fn stray_token_before_then_or_do_is_one_error_each() {
+    let src = "begin\n if a = 'VASE' , then x := 1\n else if a = 'MURS' , then begin y := 2 end\n else if b, then;\n while c ) do z := 3\nend.";
+    let (f, d) = parse(FileId(0), src);
+    let msgs: Vec<_> = d.iter().map(|d| d.message.as_str()).collect();
+    assert_eq!(
+        msgs,
+        vec![
+            "expected `then`, found `,`",
+            "expected `then`, found `,`",
+            "expected `then`, found `,`",
+            "expected `do`, found `)`",
+        ]
+    );
+    assert_eq!(
+        dump::file(&f),
+        "(main (if (= a 'VASE') (:= x 1) (if (= a 'MURS') (begin (:= y 2)) (if b (empty)))) (while c (:= z 3)))\n"
+    );
+}
