@@ -1,0 +1,73 @@
+//! The image stage's error type. Every variant belongs to the CLI's exit-code class *Io*.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// Why a picture could not be written. All of these map to exit status 1 (Io).
+#[derive(Debug)]
+pub enum ImageError {
+    /// The output path's extension is neither `.png` nor `.exr`.
+    UnsupportedExtension { path: PathBuf },
+    /// The directory the output should go to does not exist (or is not a directory).
+    MissingDirectory { dir: PathBuf },
+    /// A file-system operation failed; `action` says which (`create`, `write`, `rename`, …).
+    Io {
+        action: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The options cannot be honoured (e.g. `--depth 12`).
+    BadOptions(String),
+    /// The frame is inconsistent (sizes disagree, empty picture).
+    BadFrame(String),
+    /// A colour value is NaN (SPEC §5: an error, not a black pixel).
+    NanPixel { x: u32, y: u32 },
+    /// The encoder failed (`format` is `PNG` or `EXR`).
+    Encode {
+        format: &'static str,
+        message: String,
+    },
+}
+
+impl fmt::Display for ImageError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ImageError::UnsupportedExtension { path } => write!(
+                f,
+                "cannot write `{}`: the output must end in .png or .exr",
+                path.display()
+            ),
+            ImageError::MissingDirectory { dir } => {
+                write!(
+                    f,
+                    "cannot write into `{}`: no such directory",
+                    dir.display()
+                )
+            }
+            ImageError::Io {
+                action,
+                path,
+                source,
+            } => {
+                write!(f, "cannot {action} `{}`: {source}", path.display())
+            }
+            ImageError::BadOptions(msg) => write!(f, "bad output options: {msg}"),
+            ImageError::BadFrame(msg) => write!(f, "cannot write the picture: {msg}"),
+            ImageError::NanPixel { x, y } => {
+                write!(f, "pixel ({x}, {y}) has a NaN colour (not a number)")
+            }
+            ImageError::Encode { format, message } => {
+                write!(f, "{format} encoding failed: {message}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ImageError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ImageError::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}

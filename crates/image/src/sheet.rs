@@ -1,0 +1,209 @@
+//! The contact sheet of `soltex batch`: a grid of scaled tiles, each with its label drawn
+//! underneath in the built-in 5×7 font. Knows nothing about scenes or files.
+//!
+//! Layout (all sizes in pixels):
+//! ```text
+//! ┌──────────────────────────────────────┐   GUTTER around and between cells
+//! │ ┌──────────┐ ┌──────────┐            │   a tile: tile_width wide, its height keeping
+//! │ │  tile    │ │  tile    │            │   the aspect ratio; cells are as tall as the
+//! │ └──────────┘ └──────────┘            │   tallest tile, tiles sit at the cell's top
+//! │  label        label                  │   LABEL_H band: white text on the dark ground,
+//! │ ┌──────────┐                         │   centred, cut with ".." when too long
+//! ```
+//! The ground is dark grey ([`SHEET_BACKGROUND`]) and the label text white, so labels are
+//! legible whatever the renders look like.
+
+use crate::OutputOptions;
+use crate::font::{GLYPH_H, GLYPH_W, dot};
+use crate::transfer::to_rgba8;
+use image::imageops::{FilterType, resize};
+use image::{Rgba, RgbaImage};
+use soltex_raster::Frame;
+
+/// Space around and between cells.
+pub const GUTTER: u32 = 4;
+/// Height of the label band under each tile: the glyph plus 2 pixels above and below.
+pub const LABEL_H: u32 = GLYPH_H + 4;
+/// Horizontal advance of one character (glyph plus 1 pixel of spacing).
+pub const ADVANCE: u32 = GLYPH_W + 1;
+/// The sheet's ground colour.
+pub const SHEET_BACKGROUND: Rgba<u8> = Rgba([24, 24, 24, 255]);
+/// The label colour.
+pub const LABEL_COLOUR: Rgba<u8> = Rgba([255, 255, 255, 255]);
+
+/// A frame as an 8-bit display-referred image (what [`to_rgba8`] gives), e.g. for a tile.
+pub fn to_rgba_image(frame: &Frame, opts: &OutputOptions) -> RgbaImage {
+    RgbaImage::from_raw(frame.width, frame.height, to_rgba8(frame, opts))
+        .unwrap_or_else(|| RgbaImage::new(frame.width, frame.height))
+}
+
+/// Lays `tiles` out in a grid of `columns` columns (0 is taken as 1), each scaled to
+/// `tile_width` pixels wide (0 is taken as 1) keeping its aspect ratio, with its label under
+/// it (see the module doc). An empty list gives a `GUTTER`×`GUTTER` ground-coloured image.
+pub fn contact_sheet(tiles: &[(String, RgbaImage)], columns: u32, tile_width: u32) -> RgbaImage {
+    let columns = columns.max(1);
+    let tile_width = tile_width.max(1);
+    let scaled: Vec<RgbaImage> = tiles
+        .iter()
+        .map(|(_, img)| scale(img, tile_width))
+        .collect();
+    let tallest = scaled.iter().map(|t| t.height()).max().unwrap_or(0);
+    let cell_h = tallest + LABEL_H;
+    let used_columns = columns.min(tiles.len() as u32);
+    let rows = (tiles.len() as u32).div_ceil(columns);
+    let width = GUTTER.saturating_add(used_columns.saturating_mul(tile_width + GUTTER));
+    let height = GUTTER.saturating_add(rows.saturating_mul(cell_h + GUTTER));
+    let mut sheet = RgbaImage::from_pixel(width, height, SHEET_BACKGROUND);
+    for (i, ((label, _), tile)) in tiles.iter().zip(&scaled).enumerate() {
+        let (col, row) = (i as u32 % columns, i as u32 / columns);
+        let x0 = GUTTER + col * (tile_width + GUTTER);
+        let y0 = GUTTER + row * (cell_h + GUTTER);
+        image::imageops::replace(&mut sheet, tile, i64::from(x0), i64::from(y0));
+        draw_label(&mut sheet, label, x0, y0 + tallest + 2, tile_width);
+    }
+    sheet
+}
+
+/// `img` resized to `width` wide, its height keeping the aspect ratio (at least 1 pixel).
+fn scale(img: &RgbaImage, width: u32) -> RgbaImage {
+    if img.width() == 0 || img.height() == 0 {
+        return RgbaImage::from_pixel(width, 1, SHEET_BACKGROUND);
+    }
+    if img.width() == width {
+        return img.clone();
+    }
+    let h = (u64::from(img.height()) * u64::from(width) + u64::from(img.width()) / 2)
+        / u64::from(img.width());
+    let h = h.clamp(1, u64::from(u32::MAX)) as u32;
+    resize(img, width, h, FilterType::Triangle)
+}
+
+/// The characters of `label` that fit in `width` pixels; a label cut short ends in "..".
+fn fit_label(label: &str, width: u32) -> Vec<char> {
+    let max = ((width + 1) / ADVANCE) as usize;
+    let chars: Vec<char> = label.chars().collect();
+    if chars.len() <= max {
+        return chars;
+    }
+    let mut cut: Vec<char> = chars.into_iter().take(max.saturating_sub(2)).collect();
+    cut.extend(std::iter::repeat_n('.', max.min(2)));
+    cut
+}
+
+/// Draws `label` centred in a `width`-wide band whose glyph tops are at row `y`.
+fn draw_label(sheet: &mut RgbaImage, label: &str, x: u32, y: u32, width: u32) {
+    let chars = fit_label(label, width);
+    let text_w = (chars.len() as u32 * ADVANCE).saturating_sub(1);
+    let x0 = x + width.saturating_sub(text_w) / 2;
+    for (i, &ch) in chars.iter().enumerate() {
+        let gx = x0 + i as u32 * ADVANCE;
+        for col in 0..GLYPH_W {
+            for row in 0..GLYPH_H {
+                let (px, py) = (gx + col, y + row);
+                if dot(ch, col, row) && px < sheet.width() && py < sheet.height() {
+                    sheet.put_pixel(px, py, LABEL_COLOUR);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn solid(w: u32, h: u32, v: u8) -> RgbaImage {
+        RgbaImage::from_pixel(w, h, Rgba([v, v / 2, 0, 255]))
+    }
+
+    #[test]
+    fn dimensions_follow_the_layout() {
+        let tiles: Vec<(String, RgbaImage)> = (0..5)
+            .map(|i| (format!("t{i}"), solid(64, 32, 200)))
+            .collect();
+        let sheet = contact_sheet(&tiles, 2, 32);
+        // Tiles scale to 32×16; 2 columns, 3 rows.
+        assert_eq!(sheet.width(), GUTTER + 2 * (32 + GUTTER));
+        assert_eq!(sheet.height(), GUTTER + 3 * (16 + LABEL_H + GUTTER));
+        // Fewer tiles than columns: the sheet is only as wide as it needs.
+        let sheet = contact_sheet(&tiles[..1], 4, 32);
+        assert_eq!(
+            sheet.dimensions(),
+            (GUTTER + 32 + GUTTER, GUTTER + 16 + LABEL_H + GUTTER)
+        );
+        assert_eq!(contact_sheet(&[], 3, 100).dimensions(), (GUTTER, GUTTER));
+        // Degenerate arguments do not panic.
+        let odd = vec![("e".to_string(), RgbaImage::new(0, 0))];
+        let _ = contact_sheet(&odd, 0, 0);
+    }
+
+    #[test]
+    fn tiles_and_labels_land_where_expected() {
+        let tiles = vec![
+            ("T".to_string(), solid(40, 20, 200)),
+            ("L".to_string(), solid(40, 40, 100)),
+        ];
+        let sheet = contact_sheet(&tiles, 2, 40);
+        let tallest = 40;
+        // Tile pixels: inside each tile's rectangle the tile's colour.
+        assert_eq!(
+            sheet.get_pixel(GUTTER + 5, GUTTER + 5).0,
+            [200, 100, 0, 255]
+        );
+        assert_eq!(
+            sheet.get_pixel(GUTTER + 40 + GUTTER + 5, GUTTER + 35).0,
+            [100, 50, 0, 255]
+        );
+        // Below the shorter first tile, the ground shows.
+        assert_eq!(*sheet.get_pixel(GUTTER + 5, GUTTER + 30), SHEET_BACKGROUND);
+        // Label "T": one glyph centred in the 40-wide band: x0 = 4 + (40 − 5)/2 = 21.
+        let (lx, ly) = (GUTTER + (40 - GLYPH_W) / 2, GUTTER + tallest + 2);
+        for col in 0..GLYPH_W {
+            assert_eq!(
+                *sheet.get_pixel(lx + col, ly),
+                LABEL_COLOUR,
+                "T's bar, col {col}"
+            );
+        }
+        for row in 1..GLYPH_H {
+            assert_eq!(*sheet.get_pixel(lx + 2, ly + row), LABEL_COLOUR, "T's stem");
+            assert_eq!(
+                *sheet.get_pixel(lx, ly + row),
+                SHEET_BACKGROUND,
+                "beside the stem"
+            );
+        }
+        assert_eq!(*sheet.get_pixel(lx - 1, ly), SHEET_BACKGROUND);
+        // Label "L" of the second tile: the left column and the bottom row.
+        let lx2 = lx + 40 + GUTTER;
+        for row in 0..GLYPH_H {
+            assert_eq!(*sheet.get_pixel(lx2, ly + row), LABEL_COLOUR);
+        }
+        assert_eq!(*sheet.get_pixel(lx2 + 4, ly + GLYPH_H - 1), LABEL_COLOUR);
+        assert_eq!(*sheet.get_pixel(lx2 + 4, ly), SHEET_BACKGROUND);
+        // Nothing bright in the gutters.
+        for y in 0..sheet.height() {
+            assert_eq!(*sheet.get_pixel(1, y), SHEET_BACKGROUND);
+        }
+    }
+
+    #[test]
+    fn long_labels_are_cut() {
+        assert_eq!(fit_label("abc", 40).len(), 3);
+        let cut: String = fit_label("a-very-long-scene-name", 40)
+            .into_iter()
+            .collect();
+        // 40 px hold (40 + 1) / 6 = 6 characters.
+        assert_eq!(cut, "a-ve..");
+        assert_eq!(fit_label("abc", 5).len(), 1);
+        assert!(fit_label("abc", 1).len() <= 1);
+    }
+
+    #[test]
+    fn frame_tiles() {
+        let f = Frame::filled(3, 2, glam::Vec3::new(1.0, 0.0, 0.0));
+        let img = to_rgba_image(&f, &OutputOptions::default());
+        assert_eq!(img.dimensions(), (3, 2));
+        assert_eq!(img.get_pixel(2, 1).0, [255, 0, 0, 255]);
+    }
+}
