@@ -30,6 +30,11 @@ impl Frame {
     /// A frame filled with one colour (alpha 0), no layers.
     pub fn filled(width: u32, height: u32, background: Vec3) -> Frame {
         let px = [background.x, background.y, background.z, 0.0];
-        Frame { width, height, rgba: vec![px; width as usize * height as usize], layers: Vec::new() }
+        Frame {
+            width,
+            height,
+            rgba: vec![px; width as usize * height as usize],
+            layers: Vec::new(),
+        }
     }
 }

@@ -1,3 +1,350 @@
-//! The multithreaded scanline core and its passes. (being written)
+//! The multithreaded scanline core and its passes: `Scene` in, [`Frame`] out.
+//!
+//! # Design
+//! A frame is made in three steps.
+//!
+//! 1. **Setup, once** (`setup`): every triangle of every figure becomes a [`setup`] surface
+//!    (world-space plane, barycentric solve, vertex normals) listed in (figure, triangle)
+//!    order, so a surface's index *is* its tie-break key. Each is clipped in camera space
+//!    against a near plane (10⁻³ of the eye–interest distance), projected, turned into three
+//!    edge equations (two-sided: nothing is culled) and binned into bands of 16 rows.
+//!    Triangles with NaN/infinite vertices or no area are skipped.
+//! 2. **Bands, in parallel**: a pool of `threads` workers claims bands from an atomic counter.
+//!    Each band is sampled (`band`): n×n stratified samples per pixel decide which surfaces
+//!    own which samples (ties broken by (depth, figure, triangle)); each visible surface of a
+//!    pixel becomes one *fragment* with a coverage mask, and its attributes — world point,
+//!    normal, dP/dx, dP/dy — are computed once at the centroid of its samples. Shading then
+//!    runs once per fragment, in passes over the whole band (`passes`, `texture`):
+//!    material → texture (bump, `MODIFCOUL`) → lighting → fog → composite and resolve.
+//!    Texture functions are called once per pass per band with the whole band's points.
+//! 3. **Output**: each band writes only its own rows of the [`Frame`] (the frame buffer is
+//!    split into disjoint band chunks up front; no `unsafe`).
+//!
+//! **Determinism:** no result depends on which thread rendered a band or on the order
+//! triangles were drawn in; the output is bit-identical for any thread count.
+//!
+//! Errors never panic: a degenerate camera, an image too large, a texture-function fault or
+//! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
+//! error of the topmost band is reported.
+
 pub mod frame;
 pub use frame::{Frame, Layer};
+
+mod band;
+mod passes;
+mod pick;
+mod setup;
+mod texture;
+pub mod view;
+
+pub use pick::{Pick, pick};
+
+use soltex_scene::{Scene, TexFault};
+use std::fmt;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// An extra per-pixel layer the caller wants in the [`Frame`] (see [`Layer`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Aov {
+    /// Distance along the line of sight of the nearest surface (infinity on the background).
+    Depth,
+    /// The shading normal of the nearest surface, world space (0 on the background).
+    Normal,
+    /// The world point of the nearest surface (0 on the background).
+    Position,
+    /// t of the nearest surface (SPEC §7.1); world coordinates for a figure without a texture
+    /// space; 0 on the background.
+    TexCoord,
+}
+
+impl Aov {
+    fn layer(self, pixels: usize) -> Layer {
+        let (name, channels): (&'static str, &'static [&'static str]) = match self {
+            Aov::Depth => ("depth", &["Z"]),
+            Aov::Normal => ("normal", &["X", "Y", "Z"]),
+            Aov::Position => ("position", &["X", "Y", "Z"]),
+            Aov::TexCoord => ("texcoord", &["X", "Y", "Z"]),
+        };
+        Layer {
+            name,
+            channels,
+            data: vec![0.0; pixels * channels.len()],
+        }
+    }
+}
+
+/// How to render.
+#[derive(Clone, Default)]
+pub struct RenderOptions<'a> {
+    /// Worker threads; 0 = all cores.
+    pub threads: usize,
+    pub aovs: Vec<Aov>,
+    /// Called after each band with (bands done, total bands), from any worker thread.
+    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+}
+
+/// Why a render failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RenderError {
+    /// The render would need more memory than the renderer's hard limit.
+    TooLarge { needed_bytes: u64, limit: u64 },
+    /// A texture function failed; the message is already located in the scene file.
+    Texture(TexFault),
+    /// A camera or image setting that defines no picture (eye = interest, up parallel to the
+    /// line of sight, empty window or viewport, empty image, …).
+    Degenerate(String),
+    /// A NaN or infinite colour reached a pixel (says which pixel and figure).
+    NaN(String),
+    /// A setting outside its range (e.g. `antialias` outside 1..=8).
+    BadSetting(String),
+    /// `pick` was asked for a pixel outside the image.
+    PixelOutside {
+        x: u32,
+        y: u32,
+        width: u32,
+        height: u32,
+    },
+}
+
+impl fmt::Display for RenderError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RenderError::TooLarge {
+                needed_bytes,
+                limit,
+            } => write!(
+                f,
+                "the render needs about {} MiB, more than the limit of {} MiB",
+                needed_bytes.div_ceil(1 << 20),
+                limit / (1 << 20)
+            ),
+            RenderError::Texture(t) => write!(f, "{t}"),
+            RenderError::Degenerate(m) => write!(f, "degenerate view: {m}"),
+            RenderError::NaN(m) => write!(f, "{m}"),
+            RenderError::BadSetting(m) => write!(f, "{m}"),
+            RenderError::PixelOutside {
+                x,
+                y,
+                width,
+                height,
+            } => {
+                write!(f, "pixel ({x}, {y}) is outside the {width}×{height} image")
+            }
+        }
+    }
+}
+
+impl std::error::Error for RenderError {}
+
+/// The renderer refuses frames needing more than this (a sanity bound; the CLI applies the
+/// user's `--max-memory` through [`estimate_memory`]).
+pub const HARD_MEMORY_LIMIT: u64 = 1 << 40;
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Approximate bytes a render of `scene` will need: the frame with every AOV, the setup
+/// tables, per-worker band buffers (one per core, at the scene's antialiasing) and the bump
+/// tables. Grows with the image size, the antialiasing and the scene.
+pub fn estimate_memory(scene: &Scene) -> u64 {
+    let s = &scene.settings;
+    let (w, h) = (s.width as u64, s.height as u64);
+    let aa = s.antialias.clamp(1, 8) as u64;
+    let pixels = w * h;
+    let frame = pixels * (16 + 40);
+    let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
+    let setup_bytes = tris * (std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
+    let band_pixels = w * setup::BAND_ROWS as u64;
+    // Depth buffer per sample, and fragments (~1.5 per pixel) per band.
+    let per_worker = band_pixels * aa * aa * 8
+        + band_pixels * 2 * std::mem::size_of::<band::Frag>() as u64
+        + band_pixels * 24;
+    let tables: u64 = scene
+        .figures
+        .iter()
+        .filter_map(|f| f.texture.as_ref()?.table_size)
+        .map(|n| (n as u64).pow(3) * 4)
+        .sum();
+    frame + setup_bytes + per_worker * cores() as u64 + tables
+}
+
+/// Renders `scene` into a [`Frame`].
+pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError> {
+    let st = &scene.settings;
+    let (width, height) = (st.width, st.height);
+    if !(1..=8).contains(&st.antialias) {
+        return Err(RenderError::BadSetting(format!(
+            "antialias({}) is outside 1..8",
+            st.antialias
+        )));
+    }
+    let needed = estimate_memory(scene);
+    if needed > HARD_MEMORY_LIMIT {
+        return Err(RenderError::TooLarge {
+            needed_bytes: needed,
+            limit: HARD_MEMORY_LIMIT,
+        });
+    }
+    let view = view::View::new(&scene.camera, width, height)?;
+    let n = st.antialias;
+    let pixels = width as usize * height as usize;
+
+    let tables = texture::build_tables(scene, opts.threads)?;
+    let setup = setup::build(scene, &view, height);
+    let transparency_on = scene.flags.transparency;
+    let modcoul_on =
+        scene.flags.modcoul && scene.textures.as_ref().is_some_and(|t| t.has_modcoul());
+    let layer_fig: Vec<bool> = scene
+        .figures
+        .iter()
+        .map(|f| transparency_on && (modcoul_on || f.transp.is_some()))
+        .collect();
+
+    let mut frame = Frame::filled(width, height, scene.background);
+    frame.layers = opts.aovs.iter().map(|a| a.layer(pixels)).collect();
+    let nbands = setup.bins.len();
+    let band_px = setup::BAND_ROWS as usize * width as usize;
+
+    // Split the frame into disjoint band chunks: each band writes only its own rows.
+    let mut outs: Vec<Mutex<Option<passes::BandOut>>> = Vec::with_capacity(nbands);
+    {
+        let mut layer_chunks: Vec<_> = frame
+            .layers
+            .iter_mut()
+            .zip(&opts.aovs)
+            .map(|(l, a)| (*a, l.data.chunks_mut(band_px * l.channels.len())))
+            .collect();
+        for rgba in frame.rgba.chunks_mut(band_px) {
+            let layers = layer_chunks
+                .iter_mut()
+                .filter_map(|(a, it)| Some((*a, it.next()?)))
+                .collect();
+            outs.push(Mutex::new(Some(passes::BandOut { rgba, layers })));
+        }
+    }
+
+    let threads = if opts.threads == 0 {
+        cores()
+    } else {
+        opts.threads
+    }
+    .clamp(1, nbands.max(1));
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let errors: Mutex<Vec<(usize, RenderError)>> = Mutex::new(Vec::new());
+    let ctx = Ctx {
+        scene,
+        view: &view,
+        setup: &setup,
+        layer_fig: &layer_fig,
+        tables: &tables,
+        n,
+        width,
+        height,
+    };
+    let worker = || {
+        let mut scratch = Work::default();
+        loop {
+            // Check for failure before claiming: a claimed band is always rendered, so the
+            // topmost failing band is always found.
+            if failed.load(Ordering::Relaxed) {
+                break;
+            }
+            let b = next.fetch_add(1, Ordering::Relaxed);
+            if b >= nbands {
+                break;
+            }
+            let out = outs[b].lock().ok().and_then(|mut g| g.take());
+            let Some(mut out) = out else { continue };
+            if let Err(e) = ctx.band(b, &mut scratch, &mut out) {
+                failed.store(true, Ordering::Relaxed);
+                if let Ok(mut v) = errors.lock() {
+                    v.push((b, e));
+                }
+                break;
+            }
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if let Some(p) = opts.progress {
+                p(d, nbands);
+            }
+        }
+    };
+    if threads == 1 {
+        worker();
+    } else {
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(worker);
+            }
+        });
+    }
+    drop(outs);
+    let mut errors = errors.into_inner().unwrap_or_default();
+    errors.sort_by_key(|e| e.0);
+    if let Some((_, e)) = errors.into_iter().next() {
+        return Err(e);
+    }
+    Ok(frame)
+}
+
+/// What every band reads.
+struct Ctx<'a> {
+    scene: &'a Scene,
+    view: &'a view::View,
+    setup: &'a setup::Setup,
+    layer_fig: &'a [bool],
+    tables: &'a texture::Tables,
+    n: u32,
+    width: u32,
+    height: u32,
+}
+
+/// Per-worker scratch.
+#[derive(Default)]
+struct Work {
+    raster: band::Scratch,
+    tex: texture::Scratch,
+    pts: Vec<glam::Vec3>,
+    cols: Vec<glam::Vec3>,
+}
+
+impl Ctx<'_> {
+    fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+        let mut frags = band::rasterise(
+            self.setup,
+            self.view,
+            self.layer_fig,
+            self.width,
+            self.height,
+            self.n,
+            b,
+            &mut w.raster,
+        );
+        passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
+        texture::texture_pass(
+            self.scene,
+            self.view,
+            self.tables,
+            &mut frags.frags,
+            &mut w.tex,
+        )?;
+        passes::lighting(self.scene, self.view, &mut frags.frags);
+        passes::fog(self.scene, &mut frags.frags, &mut w.pts, &mut w.cols)?;
+        passes::resolve(
+            self.scene,
+            self.view,
+            self.setup,
+            &frags,
+            self.layer_fig,
+            self.width,
+            self.n,
+            out,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,347 @@
+//! One band of rows: visibility sampling of the band's triangles into per-pixel fragment
+//! lists, then per-fragment attribute setup (world point, normal, screen-space derivatives).
+//! Knows nothing about lighting, texture functions or compositing (see `passes`).
+//!
+//! Sampling: `n × n` samples per pixel on a regular grid at `((i + ½)/n, (j + ½)/n)`; sample
+//! `j·n + i` is bit `j·n + i` of a fragment's 64-bit coverage mask (n ≤ 8).
+//!
+//! Surfaces come in two classes. *Opaque* surfaces go through a per-sample depth buffer and
+//! only the nearest owns a sample, ties broken by (depth, figure, triangle) — the surface
+//! index. *Layer* surfaces (those that may be transparent: a `settransp` figure while
+//! transparency is on, or every figure when `MODIFCOUL` may switch transparency per fragment)
+//! keep every sample they cover in front of the nearest opaque one. The composite re-sorts
+//! them per sample by the exact depth at the sample, so the result never depends on the order
+//! in which triangles were drawn.
+//!
+//! Attributes are evaluated once per fragment at the centroid of its covered samples (inside
+//! the triangle because triangles are convex; a full pixel's centroid is its centre), by
+//! intersecting the ray through that raster point with the triangle's plane — exact
+//! perspective-correct interpolation — and interpolating the vertex normals barycentrically.
+//! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection.
+
+use crate::setup::{BAND_ROWS, Setup, depth_at, inside};
+use crate::view::View;
+use glam::Vec3;
+
+/// One visible surface in one pixel.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Frag {
+    pub surf: u32,
+    pub fig: u32,
+    pub face: u32,
+    pub mask: u64,
+    /// Covered samples / n².
+    pub coverage: f32,
+    /// Depth along the line of sight at the attribute point.
+    pub depth: f32,
+    /// Raster point where the attributes were evaluated.
+    pub sx: f32,
+    pub sy: f32,
+    /// World point.
+    pub p: Vec3,
+    /// Interpolated normal, unit, turned to face the eye (two-sided); the unperturbed normal.
+    pub n: Vec3,
+    /// Shading normal (after the bump step).
+    pub ns: Vec3,
+    /// World-space derivatives of P per raster pixel.
+    pub dpdx: Vec3,
+    pub dpdy: Vec3,
+    /// Normalised texture coordinate t (SPEC §7.1), or object coordinates without a texture
+    /// space.
+    pub t: Vec3,
+    pub color: Vec3,
+    pub w: f32,
+    pub nexp: f32,
+    pub tmin: f32,
+    pub tmax: f32,
+    pub m: f32,
+    pub trans: bool,
+    /// Colour after lighting (and fog).
+    pub lit: Vec3,
+}
+
+/// A band's fragments: pixel `k` (row-major within the band) owns
+/// `frags[start[k] .. start[k + 1]]`, sorted by (depth, surface).
+pub struct BandFrags {
+    pub y0: u32,
+    pub rows: u32,
+    pub start: Vec<u32>,
+    pub frags: Vec<Frag>,
+}
+
+/// Per-thread scratch buffers, reused from band to band.
+#[derive(Default)]
+pub struct Scratch {
+    zbuf: Vec<(f32, u32)>,
+    acc: Vec<u64>,
+    touched: Vec<u32>,
+    layer: Vec<(u32, u32, u64)>,
+    pix: Vec<(u32, u32, u64)>,
+}
+
+/// Calls `f(pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band and
+/// the viewport.
+#[inline]
+fn for_samples(
+    st: &crate::setup::ScreenTri,
+    view: &View,
+    width: u32,
+    y0: u32,
+    y1: u32,
+    n: u32,
+    mut f: impl FnMut(u32, u32, f64, f64),
+) {
+    let nf = n as f64;
+    let ys = (st.ymin.floor().max(0.0) as u32).max(y0).max(view.vp_y0);
+    let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
+        .min(y1)
+        .min(view.vp_y1);
+    let kx0 = (view.vp_x0 * n) as i64;
+    let kx1 = (view.vp_x1.min(width) * n) as i64;
+    for py in ys..ye {
+        for j in 0..n {
+            let sy = py as f64 + (j as f64 + 0.5) / nf;
+            if sy < st.ymin || sy > st.ymax {
+                continue;
+            }
+            let (mut xl, mut xr) = (st.xmin, st.xmax);
+            let mut empty = false;
+            for e in &st.edges {
+                let r = e[1] * sy + e[2];
+                if e[0] > 0.0 {
+                    xl = xl.max(-r / e[0]);
+                } else if e[0] < 0.0 {
+                    xr = xr.min(-r / e[0]);
+                } else if r < 0.0 {
+                    empty = true;
+                }
+            }
+            if empty || !(xl <= xr) {
+                continue;
+            }
+            // Candidate sample columns, widened by one on each side, then tested exactly.
+            let k0 = ((xl * nf - 0.5).ceil() as i64 - 1).max(kx0);
+            let k1 = ((xr * nf - 0.5).floor() as i64 + 1).min(kx1 - 1);
+            let row = (py - y0) * width;
+            for k in k0..=k1 {
+                let sx = (k as f64 + 0.5) / nf;
+                if st.edges.iter().all(|e| inside(e, sx, sy)) {
+                    let k = k as u32;
+                    f(row + k / n, j * n + k % n, sx, sy);
+                }
+            }
+        }
+    }
+}
+
+/// Rasterises band `band` into fragments (attributes filled, colours not yet).
+#[allow(clippy::too_many_arguments)]
+pub fn rasterise(
+    setup: &Setup,
+    view: &View,
+    layer_fig: &[bool],
+    width: u32,
+    height: u32,
+    n: u32,
+    band: usize,
+    scratch: &mut Scratch,
+) -> BandFrags {
+    let y0 = band as u32 * BAND_ROWS;
+    let y1 = (y0 + BAND_ROWS).min(height);
+    let rows = y1 - y0;
+    let npix = (rows * width) as usize;
+    let nn = (n * n) as usize;
+    let bin = &setup.bins[band];
+
+    // Pass 1: the opaque depth buffer.
+    scratch.zbuf.clear();
+    scratch.zbuf.resize(npix * nn, (f32::INFINITY, u32::MAX));
+    let mut any_layer = false;
+    for &ti in bin {
+        let st = &setup.tris[ti as usize];
+        let s = &setup.surfs[st.surf as usize];
+        if layer_fig[s.fig as usize] {
+            any_layer = true;
+            continue;
+        }
+        let plane = &setup.depth_planes[st.surf as usize];
+        let zbuf = &mut scratch.zbuf;
+        for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
+            let d = depth_at(view, plane, sx, sy) as f32;
+            if !(d > 0.0) {
+                return;
+            }
+            let slot = &mut zbuf[pix as usize * nn + smp as usize];
+            if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
+                *slot = (d, st.surf);
+            }
+        });
+    }
+
+    // Opaque fragments: group each pixel's samples by owner.
+    scratch.pix.clear();
+    for pix in 0..npix {
+        let samples = &scratch.zbuf[pix * nn..(pix + 1) * nn];
+        let first = scratch.pix.len();
+        for (smp, &(_, surf)) in samples.iter().enumerate() {
+            if surf == u32::MAX {
+                continue;
+            }
+            match scratch.pix[first..].iter_mut().find(|e| e.1 == surf) {
+                Some(e) => e.2 |= 1u64 << smp,
+                None => scratch.pix.push((pix as u32, surf, 1u64 << smp)),
+            }
+        }
+    }
+
+    // Pass 2: layer surfaces keep every sample they cover in front of the opaque one.
+    scratch.layer.clear();
+    if any_layer {
+        scratch.acc.clear();
+        scratch.acc.resize(npix, 0);
+        for &ti in bin {
+            let st = &setup.tris[ti as usize];
+            let s = &setup.surfs[st.surf as usize];
+            if !layer_fig[s.fig as usize] {
+                continue;
+            }
+            let plane = &setup.depth_planes[st.surf as usize];
+            let (zbuf, acc, touched) = (&scratch.zbuf, &mut scratch.acc, &mut scratch.touched);
+            touched.clear();
+            for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
+                let d = depth_at(view, plane, sx, sy) as f32;
+                if !(d > 0.0) {
+                    return;
+                }
+                let slot = zbuf[pix as usize * nn + smp as usize];
+                if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
+                    let a = &mut acc[pix as usize];
+                    if *a == 0 {
+                        touched.push(pix);
+                    }
+                    *a |= 1u64 << smp;
+                }
+            });
+            for &pix in touched.iter() {
+                let mask = std::mem::take(&mut acc[pix as usize]);
+                // Pieces of one near-clipped triangle come one after another: merge them.
+                match scratch.layer.last_mut() {
+                    Some(e) if e.0 == pix && e.1 == st.surf => e.2 |= mask,
+                    _ => scratch.layer.push((pix, st.surf, mask)),
+                }
+            }
+        }
+        scratch.pix.extend_from_slice(&scratch.layer);
+        // Pieces of the same surface may have been split across non-adjacent entries.
+        scratch.pix.sort_unstable_by_key(|e| (e.0, e.1));
+        scratch.pix.dedup_by(|b, a| {
+            if a.0 == b.0 && a.1 == b.1 {
+                a.2 |= b.2;
+                true
+            } else {
+                false
+            }
+        });
+    }
+
+    // Attribute setup per fragment.
+    let mut frags = Vec::with_capacity(scratch.pix.len());
+    let mut start = vec![0u32; npix + 1];
+    for &(pix, surf, mask) in &scratch.pix {
+        start[pix as usize + 1] += 1;
+        let px = pix % width;
+        let py = y0 + pix / width;
+        frags.push(fragment(setup, view, n, px, py, surf, mask));
+    }
+    for k in 0..npix {
+        start[k + 1] += start[k];
+    }
+    // Depth order within each pixel, ties by surface (figure, triangle).
+    for k in 0..npix {
+        let (a, b) = (start[k] as usize, start[k + 1] as usize);
+        if b - a > 1 {
+            frags[a..b].sort_by(|x, y| x.depth.total_cmp(&y.depth).then(x.surf.cmp(&y.surf)));
+        }
+    }
+    BandFrags {
+        y0,
+        rows,
+        start,
+        frags,
+    }
+}
+
+/// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.
+fn fragment(setup: &Setup, view: &View, n: u32, px: u32, py: u32, surf: u32, mask: u64) -> Frag {
+    let s = &setup.surfs[surf as usize];
+    let count = mask.count_ones();
+    let (mut cx, mut cy) = (0.0f64, 0.0f64);
+    let mut m = mask;
+    while m != 0 {
+        let b = m.trailing_zeros();
+        m &= m - 1;
+        cx += (b % n) as f64 + 0.5;
+        cy += (b / n) as f64 + 0.5;
+    }
+    let sx = px as f64 + cx / (count as f64 * n as f64);
+    let sy = py as f64 + cy / (count as f64 * n as f64);
+
+    // Ray–plane intersection: P(x, y) = o + t·dir with t = (d − n·o)/(n·dir).
+    let (o, dir) = view.ray(sx, sy);
+    let (dox, ddx, doy, ddy) = view.ray_differentials();
+    let ng = s.ng;
+    let ndir = ng.dot(dir);
+    let t = (s.plane_d - ng.dot(o)) / ndir;
+    let (mut p, mut dpdx, mut dpdy) = if t.is_finite() && ndir.abs() > 1e-12 {
+        let p = o + dir * t;
+        // dP/dx = do/dx + t·ddir/dx + dt/dx·dir, dt/dx = −(n·do/dx + t·n·ddir/dx)/(n·dir).
+        let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
+        let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
+        (p, dox + ddx * t + dir * dtdx, doy + ddy * t + dir * dtdy)
+    } else {
+        (s.centroid(), Vec3::ZERO, Vec3::ZERO)
+    };
+    let b = s.bary_clamped(p);
+    if !p.is_finite() {
+        p = s.point(b);
+    }
+    // Edge-on surfaces give huge derivatives; bound them to keep later steps finite.
+    let limit = 1e6 * (view.eye - p).length().max(1.0);
+    for d in [&mut dpdx, &mut dpdy] {
+        if !d.is_finite() || d.length() > limit {
+            *d = d.clamp_length_max(limit);
+            if !d.is_finite() {
+                *d = Vec3::ZERO;
+            }
+        }
+    }
+    let ni = s.normals[0] * b.x + s.normals[1] * b.y + s.normals[2] * b.z;
+    // Two-sided: the face seen from the eye decides the side of every normal.
+    let side = if ng.dot(view.to_eye(p)) < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let ng_f = ng * side;
+    let mut nrm = (ni * side).normalize_or(ng_f);
+    if nrm.dot(ng_f) < -0.999 {
+        nrm = ng_f;
+    }
+    let depth = (p - view.eye).dot(view.forward);
+    Frag {
+        surf,
+        fig: s.fig,
+        face: s.face,
+        mask,
+        coverage: count as f32 / (n * n) as f32,
+        depth,
+        sx: sx as f32,
+        sy: sy as f32,
+        p,
+        n: nrm,
+        ns: nrm,
+        dpdx,
+        dpdy,
+        ..Frag::default()
+    }
+}

@@ -1,0 +1,231 @@
+//! The shading stages over one band's fragments, each a separate pass:
+//! material → texture (bump, then `MODIFCOUL`, in `texture.rs`) → lighting → fog →
+//! transparency composite and resolve. Knows nothing about rasterisation (see `band`).
+
+use crate::band::{BandFrags, Frag};
+use crate::setup::{Setup, depth_at};
+use crate::view::View;
+use crate::{Aov, RenderError};
+use glam::Vec3;
+use soltex_scene::{Refl, Scene};
+
+/// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
+/// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
+/// `init_text`, its world coordinates (the figure's object coordinates as drawn).
+pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+    for f in frags {
+        let fig = &scene.figures[f.fig as usize];
+        f.color = fig.color;
+        let r = fig
+            .refl
+            .get((f.face as usize).wrapping_sub(1))
+            .copied()
+            .unwrap_or_default();
+        let Refl { w, n } = r;
+        f.w = w;
+        f.nexp = n;
+        match fig.transp {
+            Some(t) => {
+                f.tmin = t.tmin;
+                f.tmax = t.tmax;
+                f.m = t.m;
+                f.trans = transparency_on;
+            }
+            None => {
+                f.tmin = 0.0;
+                f.tmax = 0.0;
+                f.m = 0.0;
+                f.trans = false;
+            }
+        }
+        f.t = match &fig.texture {
+            Some(ts) => crate::texture::tex_coord(ts, f.p),
+            None => f.p,
+        };
+    }
+}
+
+/// Phong as SPEC §6: `I = Ia·C + Σj Lj·C·max(0, N·Lj) + W·Σj Lj·max(0, N·Mj)^n`, with
+/// `Lj = −normalize(direction)`, `Mj = normalize(Lj + V)`, V toward the eye, N the shading
+/// normal (already facing the eye). Linear and unclamped.
+pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
+    let lights: Vec<(Vec3, Vec3)> = scene
+        .lights
+        .iter()
+        .filter_map(|l| {
+            let d = (-l.direction).try_normalize()?;
+            Some((d, l.color))
+        })
+        .collect();
+    for f in frags {
+        let c = f.color;
+        let n = f.ns;
+        let v = view.to_eye(f.p);
+        let mut i = scene.ambient * c;
+        for &(l, lc) in &lights {
+            i += lc * c * n.dot(l).max(0.0);
+            if f.w != 0.0
+                && let Some(m) = (l + v).try_normalize()
+            {
+                i += f.w * lc * n.dot(m).max(0.0).powf(f.nexp);
+            }
+        }
+        f.lit = i;
+    }
+}
+
+/// `FOG(point, eye, colour)` over every fragment of the band, one batch (SPEC §7.5).
+pub fn fog(
+    scene: &Scene,
+    frags: &mut [Frag],
+    pts: &mut Vec<Vec3>,
+    cols: &mut Vec<Vec3>,
+) -> Result<(), RenderError> {
+    let Some(tex) = scene.textures.as_ref() else {
+        return Ok(());
+    };
+    if !(scene.flags.fog && tex.has_fog()) || frags.is_empty() {
+        return Ok(());
+    }
+    pts.clear();
+    cols.clear();
+    pts.extend(frags.iter().map(|f| f.p));
+    cols.extend(frags.iter().map(|f| f.lit));
+    tex.fog(scene.camera.eye, pts, cols)
+        .map_err(RenderError::Texture)?;
+    for (f, c) in frags.iter_mut().zip(cols.iter()) {
+        f.lit = *c;
+    }
+    Ok(())
+}
+
+/// Kay–Greenberg transmittance (SPEC §7.4): `T = tmin + (tmax − tmin)·(1 − (1 − |Nz|)^m)`,
+/// Nz the shading normal's component along the line of sight; clamped to [0, 1].
+#[inline]
+pub fn transmittance(f: &Frag, view: &View) -> f32 {
+    let nz = f.ns.dot(view.to_eye(f.p)).abs().min(1.0);
+    let t = f.tmin + (f.tmax - f.tmin) * (1.0 - (1.0 - nz).powf(f.m));
+    if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// Where a band writes: its rows of the frame and of each AOV layer.
+pub struct BandOut<'a> {
+    pub rgba: &'a mut [[f32; 4]],
+    pub layers: Vec<(Aov, &'a mut [f32])>,
+}
+
+/// Composites each pixel's fragments over the background and writes the band's rows.
+/// A pixel whose fragments are all opaque-class has disjoint masks: colour is the
+/// coverage-weighted sum plus the background for the uncovered rest. Otherwise every sample
+/// is composited on its own: its fragments re-sorted by the exact depth at the sample (ties
+/// by surface), front to back, `C = T·C_behind + (1 − T)·C_layer`, down to the first opaque
+/// surface or the background.
+#[allow(clippy::too_many_arguments)]
+pub fn resolve(
+    scene: &Scene,
+    view: &View,
+    setup: &Setup,
+    band: &BandFrags,
+    layer_fig: &[bool],
+    width: u32,
+    n: u32,
+    out: &mut BandOut,
+) -> Result<(), RenderError> {
+    let nn = (n * n) as usize;
+    let bg = scene.background;
+    let trans_t: Vec<f32> = band
+        .frags
+        .iter()
+        .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
+        .collect();
+    let mut order: Vec<(f32, u32, usize)> = Vec::new();
+    for k in 0..(band.rows * width) as usize {
+        let (a, b) = (band.start[k] as usize, band.start[k + 1] as usize);
+        let fr = &band.frags[a..b];
+        let px = k as u32 % width;
+        let py = band.y0 + k as u32 / width;
+        let (rgb, alpha) = if fr.is_empty() {
+            (bg, 0.0)
+        } else if fr.iter().all(|f| !layer_fig[f.fig as usize]) {
+            let mut c = Vec3::ZERO;
+            let mut cov = 0.0;
+            for f in fr {
+                c += f.lit * f.coverage;
+                cov += f.coverage;
+            }
+            (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
+        } else {
+            let mut c = Vec3::ZERO;
+            let mut covered = 0u32;
+            for smp in 0..nn {
+                order.clear();
+                let sx = px as f64 + ((smp as u32 % n) as f64 + 0.5) / n as f64;
+                let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
+                for (i, f) in fr.iter().enumerate() {
+                    if f.mask >> smp & 1 == 1 {
+                        let d = depth_at(view, &setup.depth_planes[f.surf as usize], sx, sy);
+                        order.push((d as f32, f.surf, i));
+                    }
+                }
+                if order.is_empty() {
+                    c += bg;
+                    continue;
+                }
+                covered += 1;
+                order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                let mut acc = Vec3::ZERO;
+                let mut through = 1.0f32;
+                for &(_, _, i) in &order {
+                    let f = &fr[i];
+                    if f.trans {
+                        let t = trans_t[a + i];
+                        acc += f.lit * (through * (1.0 - t));
+                        through *= t;
+                    } else {
+                        acc += f.lit * through;
+                        through = 0.0;
+                        break;
+                    }
+                }
+                c += acc + bg * through;
+            }
+            (c / nn as f32, covered as f32 / nn as f32)
+        };
+        if !rgb.is_finite() {
+            let culprit = fr.iter().find(|f| !f.lit.is_finite()).or(fr.first());
+            let name = culprit
+                .map(|f| {
+                    let fig = &scene.figures[f.fig as usize];
+                    if fig.name.is_empty() {
+                        format!("figure #{}", f.fig + 1)
+                    } else {
+                        format!("figure '{}'", fig.name)
+                    }
+                })
+                .unwrap_or_else(|| "the background".to_string());
+            return Err(RenderError::NaN(format!(
+                "a NaN or infinite colour reached pixel ({px}, {py}) from {name}"
+            )));
+        }
+        out.rgba[k] = [rgb.x, rgb.y, rgb.z, alpha];
+        let front = fr.first();
+        for (aov, data) in out.layers.iter_mut() {
+            match aov {
+                Aov::Depth => data[k] = front.map_or(f32::INFINITY, |f| f.depth),
+                Aov::Normal | Aov::Position | Aov::TexCoord => {
+                    let v = front.map_or(Vec3::ZERO, |f| match aov {
+                        Aov::Normal => f.ns,
+                        Aov::Position => f.p,
+                        _ => f.t,
+                    });
+                    data[3 * k..3 * k + 3].copy_from_slice(&v.to_array());
+                }
+            }
+        }
+    }
+    Ok(())
+}

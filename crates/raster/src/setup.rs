@@ -1,0 +1,301 @@
+//! Triangle setup, done once per frame: the world-space surface table (one entry per
+//! triangle of every figure, in (figure, triangle) order), near-plane clipping in camera
+//! space, projection to raster space, edge equations and the binning of the projected pieces
+//! into bands of rows. Knows nothing about samples, fragments or shading.
+
+use crate::view::View;
+use glam::{DVec2, Vec3};
+use soltex_scene::Scene;
+
+/// One world-space triangle of one figure. Its index in the surface table orders ties:
+/// surfaces are listed by (figure, triangle), so comparing indices compares (figure, triangle).
+#[derive(Clone, Copy, Debug)]
+pub struct Surf {
+    pub fig: u32,
+    pub tri: u32,
+    pub face: u32,
+    pub p0: Vec3,
+    pub e1: Vec3,
+    pub e2: Vec3,
+    /// Unit geometric normal (`e1 × e2` normalised) and the plane offset `ng · p0`.
+    pub ng: Vec3,
+    pub plane_d: f32,
+    pub normals: [Vec3; 3],
+    // Barycentric solve: for q = P − p0, (b1, b2) = inv · (q·e1, q·e2).
+    d00: f32,
+    d01: f32,
+    d11: f32,
+    inv_den: f32,
+}
+
+impl Surf {
+    fn new(fig: u32, tri: u32, face: u32, p: [Vec3; 3], n: [Vec3; 3]) -> Option<Surf> {
+        let e1 = p[1] - p[0];
+        let e2 = p[2] - p[0];
+        let c = e1.cross(e2);
+        let len = c.length();
+        if !(len.is_finite() && len > 0.0) {
+            return None;
+        }
+        let ng = c / len;
+        let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+        let den = d00 * d11 - d01 * d01;
+        if !(den.is_finite() && den > 0.0) {
+            return None;
+        }
+        let normals = n.map(|v| {
+            if v.is_finite() {
+                v.normalize_or(ng)
+            } else {
+                ng
+            }
+        });
+        Some(Surf {
+            fig,
+            tri,
+            face,
+            p0: p[0],
+            e1,
+            e2,
+            ng,
+            plane_d: ng.dot(p[0]),
+            normals,
+            d00,
+            d01,
+            d11,
+            inv_den: 1.0 / den,
+        })
+    }
+
+    /// Barycentric coordinates (b0, b1, b2) of a point of the plane, clamped into the triangle.
+    #[inline]
+    pub fn bary_clamped(&self, p: Vec3) -> Vec3 {
+        let q = p - self.p0;
+        let (d20, d21) = (q.dot(self.e1), q.dot(self.e2));
+        let b1 = (self.d11 * d20 - self.d01 * d21) * self.inv_den;
+        let b2 = (self.d00 * d21 - self.d01 * d20) * self.inv_den;
+        let b = Vec3::new(1.0 - b1 - b2, b1, b2);
+        if b.min_element() >= 0.0 && b.is_finite() {
+            return b;
+        }
+        let b = if b.is_finite() {
+            b.max(Vec3::ZERO)
+        } else {
+            Vec3::splat(1.0)
+        };
+        let s = b.x + b.y + b.z;
+        if s > 0.0 {
+            b / s
+        } else {
+            Vec3::splat(1.0 / 3.0)
+        }
+    }
+
+    #[inline]
+    pub fn point(&self, b: Vec3) -> Vec3 {
+        self.p0 + self.e1 * b.y + self.e2 * b.z
+    }
+
+    #[inline]
+    pub fn centroid(&self) -> Vec3 {
+        self.p0 + (self.e1 + self.e2) / 3.0
+    }
+}
+
+/// One projected triangle (a whole surface or a piece of a near-clipped one): three edge
+/// equations `A·x + B·y + C ≥ 0` inside (oriented so), its raster bounding box and the depth
+/// plane. Perspective: `1/depth = qa·x + qb·y + qc`; parallel: `depth = qa·x + qb·y + qc`.
+#[derive(Clone, Copy, Debug)]
+pub struct ScreenTri {
+    pub surf: u32,
+    pub edges: [[f64; 3]; 3],
+    pub xmin: f64,
+    pub xmax: f64,
+    pub ymin: f64,
+    pub ymax: f64,
+}
+
+/// Everything the bands need, built once.
+pub struct Setup {
+    pub surfs: Vec<Surf>,
+    /// Per surface: the depth plane (see [`ScreenTri`]).
+    pub depth_planes: Vec<[f64; 3]>,
+    pub tris: Vec<ScreenTri>,
+    /// Per band: indices into `tris`, in increasing order.
+    pub bins: Vec<Vec<u32>>,
+}
+
+/// Rows per band.
+pub const BAND_ROWS: u32 = 16;
+
+/// Depth at raster point (x, y) on a surface's plane.
+#[inline]
+pub fn depth_at(view: &View, plane: &[f64; 3], x: f64, y: f64) -> f64 {
+    let v = plane[0] * x + plane[1] * y + plane[2];
+    if view.perspective { 1.0 / v } else { v }
+}
+
+/// The world-space surface table alone (also used by `pick`).
+pub fn surfaces(scene: &Scene) -> Vec<Surf> {
+    let mut surfs = Vec::new();
+    for (fi, fig) in scene.figures.iter().enumerate() {
+        let m = &fig.mesh;
+        for (ti, t) in m.tris.iter().enumerate() {
+            let get = |i: u32| m.positions.get(i as usize).copied();
+            let (Some(a), Some(b), Some(c)) = (get(t.v[0]), get(t.v[1]), get(t.v[2])) else {
+                continue;
+            };
+            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+                continue; // NaN/inf vertices are skipped, never drawn.
+            }
+            let nrm = |i: u32| m.normals.get(i as usize).copied().unwrap_or(Vec3::ZERO);
+            if let Some(s) = Surf::new(
+                fi as u32,
+                ti as u32,
+                t.face,
+                [a, b, c],
+                [nrm(t.v[0]), nrm(t.v[1]), nrm(t.v[2])],
+            ) {
+                surfs.push(s);
+            }
+        }
+    }
+    surfs
+}
+
+/// Clips a camera-space polygon against `z ≥ near` (Sutherland–Hodgman, one plane).
+fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
+    out.clear();
+    for i in 0..poly.len() {
+        let a = poly[i];
+        let b = poly[(i + 1) % poly.len()];
+        let (ina, inb) = (a.z >= near, b.z >= near);
+        if ina {
+            out.push(a);
+        }
+        if ina != inb {
+            let t = (near - a.z) / (b.z - a.z);
+            let mut p = a + (b - a) * t;
+            p.z = near;
+            out.push(p);
+        }
+    }
+}
+
+/// Builds the surface table, projects and clips every triangle, and bins the pieces.
+pub fn build(scene: &Scene, view: &View, height: u32) -> Setup {
+    let surfs = surfaces(scene);
+    let nbands = height.div_ceil(BAND_ROWS) as usize;
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
+    let mut tris = Vec::new();
+    let mut depth_planes = Vec::with_capacity(surfs.len());
+    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
+    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    let mut clipped = Vec::with_capacity(4);
+    for (si, s) in surfs.iter().enumerate() {
+        depth_planes.push(depth_plane(view, s));
+        let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
+        let poly: &[Vec3] = if cam.iter().all(|c| c.z >= view.near) {
+            &cam
+        } else if cam.iter().all(|c| c.z < view.near) {
+            continue; // Wholly behind the near plane.
+        } else {
+            clip_near(&cam, view.near, &mut clipped);
+            &clipped
+        };
+        if poly.len() < 3 {
+            continue;
+        }
+        let r: Vec<DVec2> = poly.iter().map(|c| view.raster_from_camera(*c)).collect();
+        // Fan the (convex) clipped polygon into triangles sharing r[0].
+        for k in 1..r.len() - 1 {
+            let v = [r[0], r[k], r[k + 1]];
+            let Some(st) = screen_tri(si as u32, v) else {
+                continue;
+            };
+            if st.xmax < vx0 || st.xmin > vx1 || st.ymax < vy0 || st.ymin > vy1 {
+                continue; // Off the viewport.
+            }
+            let idx = tris.len() as u32;
+            let b0 = (st.ymin.max(vy0) / BAND_ROWS as f64).floor().max(0.0) as usize;
+            let b1 = ((st.ymax.min(vy1) / BAND_ROWS as f64).floor().max(0.0) as usize)
+                .min(nbands.saturating_sub(1));
+            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                bin.push(idx);
+            }
+            tris.push(st);
+        }
+    }
+    Setup {
+        surfs,
+        depth_planes,
+        tris,
+        bins,
+    }
+}
+
+/// The plane of 1/depth (perspective) or depth (parallel) over raster space.
+fn depth_plane(view: &View, s: &Surf) -> [f64; 3] {
+    let n = s.ng.as_dvec3();
+    let d = s.plane_d as f64;
+    let (f, r, u) = (
+        view.forward.as_dvec3(),
+        view.right.as_dvec3(),
+        view.up.as_dvec3(),
+    );
+    let eye = view.eye.as_dvec3();
+    if view.perspective {
+        // dir(x, y) = f + r·(x − bx)/ax + u·(by − y)/ay; depth = (d − n·eye)/(n·dir).
+        let k = d - n.dot(eye);
+        let (nr, nu, nf) = (n.dot(r) / view.ax, n.dot(u) / view.ay, n.dot(f));
+        let a = nr / k;
+        let b = -nu / k;
+        let c = (nf - nr * view.bx + nu * view.by) / k;
+        [a, b, c]
+    } else {
+        // origin(x, y) = eye + r·(x − bx)/ax + u·(by − y)/ay; depth = (d − n·origin)/(n·f).
+        let nf = n.dot(f);
+        let (nr, nu) = (n.dot(r) / view.ax, n.dot(u) / view.ay);
+        let a = -nr / nf;
+        let b = nu / nf;
+        let c = (d - n.dot(eye) + nr * view.bx - nu * view.by) / nf;
+        [a, b, c]
+    }
+}
+
+fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
+    if !v.iter().all(|p| p.is_finite()) {
+        return None;
+    }
+    let area = (v[1] - v[0]).perp_dot(v[2] - v[0]);
+    if area == 0.0 || !area.is_finite() {
+        return None;
+    }
+    let sign = area.signum();
+    let mut edges = [[0.0; 3]; 3];
+    for (i, e) in edges.iter_mut().enumerate() {
+        let a = v[i];
+        let b = v[(i + 1) % 3];
+        // e(p) = (b − a) × (p − a), positive inside for a counter-clockwise (area > 0) order.
+        let ea = -(b.y - a.y);
+        let eb = b.x - a.x;
+        let ec = -(ea * a.x + eb * a.y);
+        *e = [ea * sign, eb * sign, ec * sign];
+    }
+    Some(ScreenTri {
+        surf,
+        edges,
+        xmin: v[0].x.min(v[1].x).min(v[2].x),
+        xmax: v[0].x.max(v[1].x).max(v[2].x),
+        ymin: v[0].y.min(v[1].y).min(v[2].y),
+        ymax: v[0].y.max(v[1].y).max(v[2].y),
+    })
+}
+
+/// Top-left style tie rule: a sample exactly on an edge belongs to the triangle on one side
+/// only, so shared edges are neither doubled nor dropped.
+#[inline]
+pub fn inside(e: &[f64; 3], x: f64, y: f64) -> bool {
+    let v = e[0] * x + e[1] * y + e[2];
+    v > 0.0 || (v == 0.0 && (e[0] > 0.0 || (e[0] == 0.0 && e[1] > 0.0)))
+}

@@ -1,0 +1,481 @@
+//! Unit tests of the whole core: analytic renders, determinism, clipping, coverage, memory
+//! estimate and the scanline-versus-BVH agreement. (Texture-pass tests live in `tex_tests`.)
+
+use super::*;
+use glam::{Affine3A, Vec2, Vec3};
+use soltex_mesh::Mesh;
+use soltex_mesh::r#gen;
+use soltex_scene::{Camera, Figure, Light, Projection, Refl, Settings};
+
+pub(crate) fn figure(mesh: Mesh, color: Vec3) -> Figure {
+    let faces = mesh.face_count as usize;
+    Figure {
+        name: String::new(),
+        mesh,
+        color,
+        refl: vec![Refl::default(); faces],
+        transp: None,
+        texture: None,
+    }
+}
+
+pub(crate) fn scene_with(figures: Vec<Figure>, w: u32, h: u32, aa: u32) -> Scene {
+    Scene {
+        figures,
+        lights: vec![Light {
+            number: 1,
+            color: Vec3::splat(0.7),
+            direction: Vec3::new(1.0, -1.0, 1.0),
+        }],
+        ambient: Vec3::splat(0.2),
+        background: Vec3::new(0.5, 0.5, 1.0),
+        settings: Settings {
+            width: w,
+            height: h,
+            antialias: aa,
+            ..Settings::default()
+        },
+        ..Scene::default()
+    }
+}
+
+/// A parallel camera looking along +z at the origin with a window of `w × h` world units, so
+/// that one world unit is one pixel on a `w × h` image.
+pub(crate) fn pixel_camera(w: u32, h: u32) -> Camera {
+    Camera {
+        eye: Vec3::new(0.0, 0.0, -100.0),
+        interest: Vec3::ZERO,
+        up: Vec3::Y,
+        projection: Projection::Parallel,
+        window: Some((
+            Vec2::new(-(w as f32) / 2.0, -(h as f32) / 2.0),
+            Vec2::new(w as f32 / 2.0, h as f32 / 2.0),
+        )),
+        viewport: None,
+    }
+}
+
+/// A 1-face square in the plane z = `z`, normal toward −z (toward the default eye).
+pub(crate) fn square(lo: Vec2, hi: Vec2, z: f32) -> Mesh {
+    r#gen::grid(
+        Vec3::new(lo.x, lo.y, z),
+        Vec3::new(0.0, hi.y - lo.y, 0.0),
+        Vec3::new(hi.x - lo.x, 0.0, 0.0),
+        1,
+        1,
+    )
+    .unwrap()
+}
+
+fn px(f: &Frame, x: u32, y: u32) -> [f32; 4] {
+    f.rgba[(y * f.width + x) as usize]
+}
+
+fn opts(threads: usize) -> RenderOptions<'static> {
+    RenderOptions {
+        threads,
+        ..RenderOptions::default()
+    }
+}
+
+#[test]
+fn square_faces_the_eye() {
+    let m = square(Vec2::splat(-1.0), Vec2::splat(1.0), 0.0);
+    assert!(m.normals[0].z < -0.99, "{:?}", m.normals[0]);
+}
+
+#[test]
+fn flat_face_lit_head_on_is_exact_phong() {
+    let (w, h) = (40, 30);
+    let mut fig = figure(
+        square(Vec2::splat(-100.0), Vec2::splat(100.0), 0.0),
+        Vec3::new(0.8, 0.4, 0.2),
+    );
+    fig.refl = vec![Refl { w: 0.5, n: 7.0 }];
+    let mut scene = scene_with(vec![fig], w, h, 2);
+    scene.camera = pixel_camera(w, h);
+    // Light travels along +z, i.e. comes from the eye's side: N·L = 1 and, the view being
+    // parallel, M = L so N·M = 1.
+    scene.lights = vec![Light {
+        number: 1,
+        color: Vec3::new(0.6, 0.7, 0.8),
+        direction: Vec3::Z,
+    }];
+    scene.ambient = Vec3::splat(0.25);
+    let f = render(&scene, &opts(1)).unwrap();
+    let c = Vec3::new(0.8, 0.4, 0.2);
+    let l = Vec3::new(0.6, 0.7, 0.8);
+    let want = 0.25 * c + l * c + 0.5 * l;
+    for y in 0..h {
+        for x in 0..w {
+            let p = px(&f, x, y);
+            let got = Vec3::new(p[0], p[1], p[2]);
+            assert!(
+                (got - want).abs().max_element() < 1e-5,
+                "({x},{y}) {got} vs {want}"
+            );
+            assert_eq!(p[3], 1.0);
+        }
+    }
+}
+
+#[test]
+fn perspective_highlight_matches_formula() {
+    // Perspective camera: V varies per pixel; check one pixel against the formula with the
+    // point `pick` finds.
+    let mut fig = figure(
+        square(Vec2::splat(-500.0), Vec2::splat(500.0), 0.0),
+        Vec3::ONE,
+    );
+    fig.refl = vec![Refl { w: 1.0, n: 20.0 }];
+    let mut scene = scene_with(vec![fig], 64, 48, 1);
+    scene.lights = vec![Light {
+        number: 1,
+        color: Vec3::ONE,
+        direction: Vec3::new(0.3, -0.2, 1.0),
+    }];
+    scene.ambient = Vec3::ZERO;
+    let f = render(&scene, &opts(2)).unwrap();
+    for (x, y) in [(5, 5), (32, 24), (60, 40)] {
+        let hit = pick(&scene, x, y).unwrap().unwrap();
+        let n = -Vec3::Z;
+        let l = -Vec3::new(0.3, -0.2, 1.0).normalize();
+        let v = (scene.camera.eye - hit.point).normalize();
+        let m = (l + v).normalize();
+        let want = n.dot(l).max(0.0) + n.dot(m).max(0.0).powf(20.0);
+        let got = px(&f, x, y)[0];
+        assert!((got - want).abs() < 1e-4, "({x},{y}) {got} vs {want}");
+    }
+}
+
+#[test]
+fn background_pixels_are_the_background() {
+    let fig = figure(square(Vec2::splat(-5.0), Vec2::splat(5.0), 0.0), Vec3::ONE);
+    let scene = scene_with(vec![fig], 50, 40, 3);
+    let f = render(&scene, &opts(0)).unwrap();
+    assert_eq!(px(&f, 0, 0), [0.5, 0.5, 1.0, 0.0]);
+    assert_eq!(px(&f, 49, 39), [0.5, 0.5, 1.0, 0.0]);
+    assert_eq!(px(&f, 25, 20)[3], 1.0);
+    // An empty scene is all background.
+    let f = render(&scene_with(vec![], 8, 8, 1), &opts(1)).unwrap();
+    assert!(f.rgba.iter().all(|p| *p == [0.5, 0.5, 1.0, 0.0]));
+}
+
+pub(crate) fn sphere_scene(w: u32, h: u32, aa: u32) -> Scene {
+    let mut sphere = figure(
+        r#gen::sphere(60.0, 32, 16).unwrap(),
+        Vec3::new(1.0, 0.5, 0.1),
+    );
+    sphere.refl = vec![Refl { w: 0.6, n: 30.0 }; sphere.mesh.face_count as usize];
+    let mut floor = figure(
+        r#gen::grid(
+            Vec3::new(-200.0, -60.0, -200.0),
+            Vec3::new(400.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 400.0),
+            4,
+            4,
+        )
+        .unwrap(),
+        Vec3::splat(0.7),
+    );
+    floor.name = "FLOOR".into();
+    let mut scene = scene_with(vec![sphere, floor], w, h, aa);
+    scene.camera.eye = Vec3::new(40.0, 90.0, -300.0);
+    scene
+}
+
+#[test]
+fn determinism_across_thread_counts() {
+    let mut scene = sphere_scene(97, 61, 3);
+    let a = render(
+        &scene,
+        &RenderOptions {
+            threads: 1,
+            aovs: vec![Aov::Depth, Aov::Normal],
+            progress: None,
+        },
+    )
+    .unwrap();
+    for t in [2, 3, 0] {
+        let b = render(
+            &scene,
+            &RenderOptions {
+                threads: t,
+                aovs: vec![Aov::Depth, Aov::Normal],
+                progress: None,
+            },
+        )
+        .unwrap();
+        assert!(a == b, "threads {t} differ");
+    }
+    // Draw order does not matter either.
+    let f1 = render(&scene, &opts(2)).unwrap();
+    scene.figures.reverse();
+    let f2 = render(&scene, &opts(2)).unwrap();
+    assert_eq!(f1.rgba, f2.rgba);
+}
+
+#[test]
+fn progress_reports_every_band() {
+    let scene = sphere_scene(40, 70, 1);
+    let count = AtomicUsize::new(0);
+    let cb = |_d: usize, total: usize| {
+        assert_eq!(total, 5);
+        count.fetch_add(1, Ordering::Relaxed);
+    };
+    render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            aovs: vec![],
+            progress: Some(&cb),
+        },
+    )
+    .unwrap();
+    assert_eq!(count.load(Ordering::Relaxed), 5);
+}
+
+#[test]
+fn near_plane_straddling_figure() {
+    // A floor from behind the eye to far ahead: the lower half of the image is floor.
+    let floor = figure(
+        r#gen::grid(
+            Vec3::new(-1000.0, -50.0, -2000.0),
+            Vec3::new(2000.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 4000.0),
+            1,
+            1,
+        )
+        .unwrap(),
+        Vec3::ONE,
+    );
+    let scene = scene_with(vec![floor], 60, 40, 2);
+    let f = render(&scene, &opts(2)).unwrap();
+    let cov: f32 = f.rgba.iter().map(|p| p[3]).sum::<f32>() / (60.0 * 40.0);
+    assert!((0.40..0.52).contains(&cov), "coverage {cov}");
+    // Bottom row fully covered, top row empty.
+    assert!((0..60).all(|x| px(&f, x, 39)[3] == 1.0));
+    assert!((0..60).all(|x| px(&f, x, 0)[3] == 0.0));
+    assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
+    // A triangle with a vertex exactly at the eye and one behind it.
+    let mut m = Mesh::default();
+    m.positions = vec![
+        Vec3::new(0.0, 0.0, -300.0),
+        Vec3::new(10.0, -20.0, -400.0),
+        Vec3::new(-10.0, -20.0, 100.0),
+    ];
+    m.normals = vec![Vec3::Y; 3];
+    m.tris = vec![soltex_mesh::Tri {
+        v: [0, 1, 2],
+        face: 1,
+    }];
+    m.face_count = 1;
+    let scene = scene_with(vec![figure(m, Vec3::ONE)], 30, 20, 2);
+    let f = render(&scene, &opts(1)).unwrap();
+    assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn off_screen_and_nan_geometry() {
+    let far_right = figure(
+        square(Vec2::new(1000.0, -5.0), Vec2::new(1010.0, 5.0), 0.0),
+        Vec3::ONE,
+    );
+    let behind = figure(
+        square(Vec2::splat(-5.0), Vec2::splat(5.0), -400.0),
+        Vec3::ONE,
+    );
+    let scene = scene_with(vec![far_right, behind], 30, 20, 2);
+    let f = render(&scene, &opts(1)).unwrap();
+    assert!(f.rgba.iter().all(|p| p[3] == 0.0));
+    // Partly off screen: a square covering the right half and beyond.
+    let half = figure(
+        square(Vec2::new(0.0, -500.0), Vec2::new(5000.0, 500.0), 0.0),
+        Vec3::ONE,
+    );
+    let mut scene = scene_with(vec![half], 30, 20, 1);
+    scene.camera = pixel_camera(30, 20);
+    let f = render(&scene, &opts(1)).unwrap();
+    assert_eq!(px(&f, 14, 10)[3], 0.0);
+    assert_eq!(px(&f, 15, 10)[3], 1.0);
+    assert_eq!(px(&f, 29, 0)[3], 1.0);
+    // NaN vertices are skipped.
+    let mut m = square(Vec2::splat(-5.0), Vec2::splat(5.0), 0.0);
+    m.positions[0] = Vec3::NAN;
+    let scene = scene_with(vec![figure(m, Vec3::ONE)], 30, 20, 1);
+    let f = render(&scene, &opts(1)).unwrap();
+    assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
+}
+
+#[test]
+fn aa_edge_coverage_is_the_covered_fraction() {
+    let (w, h) = (20, 10);
+    for (edge, n) in [(0.3f32, 8u32), (0.5, 4), (0.75, 4), (0.6, 5)] {
+        // Square covering x < edge − 10 (pixel column 0 spans x ∈ [−10, −9]).
+        let fig = figure(
+            square(
+                Vec2::new(-100.0, -100.0),
+                Vec2::new(-10.0 + edge, 100.0),
+                0.0,
+            ),
+            Vec3::ONE,
+        );
+        let mut scene = scene_with(vec![fig], w, h, n);
+        scene.camera = pixel_camera(w, h);
+        scene.lights.clear();
+        scene.ambient = Vec3::ONE;
+        scene.background = Vec3::ZERO;
+        let f = render(&scene, &opts(1)).unwrap();
+        let p = px(&f, 0, 5);
+        let want = ((edge * n as f32 - 0.5).floor() + 1.0) / n as f32;
+        assert!(
+            (p[3] - want).abs() < 1e-6,
+            "edge {edge} n {n}: {} vs {want}",
+            p[3]
+        );
+        assert!((p[3] - edge).abs() <= 0.5 / n as f32 + 1e-6);
+        assert!((p[0] - p[3]).abs() < 1e-6);
+        assert_eq!(px(&f, 1, 5)[3], 0.0);
+    }
+}
+
+#[test]
+fn shared_edges_are_neither_doubled_nor_dropped() {
+    // A 10×10 grid of quads: every sample inside is owned by exactly one triangle (coverage
+    // exactly 1, never more, even with the layer path that would double-count).
+    let mut fig = figure(
+        r#gen::grid(
+            Vec3::new(-7.3, -6.1, 0.0),
+            Vec3::new(0.0, 13.7, 0.0),
+            Vec3::new(14.9, 0.0, 0.0),
+            10,
+            10,
+        )
+        .unwrap(),
+        Vec3::ONE,
+    );
+    fig.transp = Some(soltex_scene::Transp {
+        tmin: 0.5,
+        tmax: 0.5,
+        m: 1.0,
+    });
+    let mut scene = scene_with(vec![fig], 20, 16, 4);
+    scene.camera = pixel_camera(20, 16);
+    scene.flags.transparency = true;
+    scene.lights.clear();
+    scene.ambient = Vec3::ONE;
+    scene.background = Vec3::ZERO;
+    let f = render(&scene, &opts(1)).unwrap();
+    // Interior pixels: half transmitted over black: 0.5 exactly.
+    for y in 3..12 {
+        for x in 4..16 {
+            let p = px(&f, x, y);
+            assert!((p[0] - 0.5).abs() < 1e-6 && p[3] == 1.0, "({x},{y}) {p:?}");
+        }
+    }
+}
+
+#[test]
+fn memory_estimate_grows() {
+    let a = estimate_memory(&sphere_scene(100, 100, 1));
+    let b = estimate_memory(&sphere_scene(200, 100, 1));
+    let c = estimate_memory(&sphere_scene(200, 100, 4));
+    assert!(a < b && b < c, "{a} {b} {c}");
+    assert!(a > 100 * 100 * 16);
+}
+
+#[test]
+fn bad_settings_are_errors() {
+    let mut scene = sphere_scene(10, 10, 9);
+    assert!(matches!(
+        render(&scene, &opts(1)),
+        Err(RenderError::BadSetting(_))
+    ));
+    scene.settings.antialias = 1;
+    scene.camera.up = Vec3::new(0.0, 0.0, 5.0);
+    scene.camera.eye = Vec3::new(0.0, 0.0, -300.0);
+    let e = render(&scene, &opts(1)).unwrap_err();
+    assert!(matches!(e, RenderError::Degenerate(_)), "{e}");
+    scene.settings.width = 0;
+    assert!(render(&scene, &opts(1)).is_err());
+    assert!(matches!(
+        pick(&sphere_scene(10, 10, 1), 10, 0),
+        Err(RenderError::PixelOutside { .. })
+    ));
+}
+
+#[test]
+fn viewport_outside_is_background() {
+    let fig = figure(
+        square(Vec2::splat(-1000.0), Vec2::splat(1000.0), 0.0),
+        Vec3::ONE,
+    );
+    let mut scene = scene_with(vec![fig], 40, 20, 1);
+    scene.camera.viewport = Some((Vec2::new(0.5, 0.0), Vec2::new(1.0, 0.5)));
+    let f = render(&scene, &opts(1)).unwrap();
+    // Viewport: columns 20..40, rows 10..20 (y up from the bottom).
+    assert_eq!(px(&f, 10, 15)[3], 0.0);
+    assert_eq!(px(&f, 30, 5)[3], 0.0);
+    assert_eq!(px(&f, 30, 15)[3], 1.0);
+}
+
+#[test]
+fn scanline_agrees_with_bvh_pick() {
+    let mut scene = sphere_scene(120, 90, 1);
+    // Move the sphere so figures overlap interestingly and rotate it a bit.
+    scene.figures[0]
+        .mesh
+        .transform(&Affine3A::from_rotation_y(0.3));
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    let view = view::View::new(&scene.camera, w, h).unwrap();
+    let setup = setup::build(&scene, &view, h);
+    let layer = vec![false; scene.figures.len()];
+    let bvh = pick::SceneBvh::new(&scene);
+    let mut scratch = band::Scratch::default();
+    let (mut checked, mut disagree) = (0, 0);
+    for b in 0..setup.bins.len() {
+        let bf = band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch);
+        for k in 0..(bf.rows * w) as usize {
+            if k % 7 != 0 {
+                continue;
+            }
+            let (x, y) = (k as u32 % w, bf.y0 + k as u32 / w);
+            let scan = bf.frags[bf.start[k] as usize..bf.start[k + 1] as usize]
+                .first()
+                .map(|f| f.surf as usize);
+            let ray = bvh.cast(&view, x as f64 + 0.5, y as f64 + 0.5).map(|h| h.0);
+            checked += 1;
+            if scan != ray {
+                let s = scan.map(|s| (setup.surfs[s].fig, setup.surfs[s].face));
+                let r = ray.map(|s| (setup.surfs[s].fig, setup.surfs[s].face));
+                if s != r {
+                    disagree += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked}");
+    assert!(
+        disagree * 100 <= checked,
+        "{disagree} of {checked} pixels disagree"
+    );
+}
+
+/// Writes a frame as a binary PPM (sRGB-ish gamma 2.2, for eyeballing only).
+pub(crate) fn dump_ppm(f: &Frame, path: &str) {
+    let mut out = format!("P6 {} {} 255\n", f.width, f.height).into_bytes();
+    for p in &f.rgba {
+        for c in &p[..3] {
+            out.push((c.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8);
+        }
+    }
+    let _ = std::fs::write(path, out);
+}
+
+#[test]
+#[ignore = "writes /tmp/raster-*.ppm for looking at"]
+fn dump_images() {
+    let mut s = sphere_scene(320, 240, 4);
+    s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
+    dump_ppm(&render(&s, &opts(0)).unwrap(), "/tmp/raster-sphere.ppm");
+}
