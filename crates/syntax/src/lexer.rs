@@ -194,6 +194,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Diagnostic>) {
         pos: 0,
         toks: Vec::new(),
         diags: Vec::new(),
+        last_stray: None,
     };
     lx.run();
     let end = text.len();
@@ -211,7 +212,12 @@ struct Lexer<'a> {
     pos: usize,
     toks: Vec<Token>,
     diags: Vec<Diagnostic>,
+    /// Index in `diags` of the last stray-character diagnostic, to merge runs.
+    last_stray: Option<usize>,
 }
+
+/// Lexical diagnostics kept at most (more than the parser reports, so it can say some were cut).
+const MAX_DIAGNOSTICS: usize = 200;
 
 fn is_ident_start(c: char) -> bool {
     c == '_' || c.is_alphabetic()
@@ -274,7 +280,7 @@ impl Lexer<'_> {
             Some(i) => self.pos += i + close.len(),
             None => {
                 let open = &self.text[start..start + open_len];
-                self.diags.push(
+                self.push_diag(
                     Diagnostic::error(
                         format!("unterminated comment: `{open}` has no closing `{close}`"),
                         Span::new(self.file, start, start + open_len),
@@ -327,7 +333,7 @@ impl Lexer<'_> {
             match s.parse::<f64>() {
                 Ok(v) if v.is_finite() => TokenKind::Real(v),
                 _ => {
-                    self.diags.push(Diagnostic::error(
+                    self.push_diag(Diagnostic::error(
                         format!("number `{s}` is out of range"),
                         self.span(start),
                     ));
@@ -338,7 +344,7 @@ impl Lexer<'_> {
             match s.parse::<i64>() {
                 Ok(v) => TokenKind::Int(v),
                 Err(_) => {
-                    self.diags.push(
+                    self.push_diag(
                         Diagnostic::error(
                             format!("integer `{s}` is too large"),
                             self.span(start),
@@ -372,7 +378,7 @@ impl Lexer<'_> {
                 }
             }
         }
-        self.diags.push(
+        self.push_diag(
             Diagnostic::error("unterminated string", self.span(start))
                 .with_primary_text("this string has no closing quote on its line")
                 .with_note("a quote inside a string is written twice: 'l''orange'"),
@@ -416,6 +422,30 @@ impl Lexer<'_> {
     }
 
     fn stray(&mut self, start: usize, c: char) {
+        // A run of stray characters is one diagnostic (a pasted binary is not a million).
+        if let Some(i) = self.last_stray {
+            if self.diags[i].labels[0].span.end as usize == start {
+                let span = Span::new(
+                    self.file,
+                    self.diags[i].labels[0].span.start as usize,
+                    self.pos,
+                );
+                let run = &self.text[span.range()];
+                let shown: String = run
+                    .chars()
+                    .take(16)
+                    .map(|c| if c.is_control() { '\u{fffd}' } else { c })
+                    .collect();
+                let more = if run.chars().nth(16).is_some() {
+                    "…"
+                } else {
+                    ""
+                };
+                self.diags[i].labels[0].span = span;
+                self.diags[i].message = format!("unexpected characters `{shown}{more}`");
+                return;
+            }
+        }
         let shown = if c.is_control() {
             format!("U+{:04X}", c as u32)
         } else {
@@ -427,7 +457,18 @@ impl Lexer<'_> {
         } else if c == '}' {
             d = d.with_note("a `}` with no `{` before it");
         }
-        self.diags.push(d);
+        self.last_stray = Some(self.diags.len());
+        self.push_diag(d);
+    }
+
+    /// Records a diagnostic; past [`MAX_DIAGNOSTICS`] they are dropped (the parser notes that
+    /// some were not reported).
+    fn push_diag(&mut self, d: Diagnostic) {
+        if self.diags.len() < MAX_DIAGNOSTICS {
+            self.diags.push(d);
+        } else {
+            self.last_stray = None;
+        }
     }
 }
 
@@ -580,6 +621,22 @@ mod tests {
         assert_eq!(diags[0].message, "unexpected character `@`");
         assert_eq!(diags[3].message, "unexpected character `•`");
         assert_eq!(diags[3].primary_span().map(|s| s.range()), Some(10..13));
+    }
+
+    #[test]
+    fn runs_of_stray_characters_are_one_diagnostic_and_diagnostics_are_capped() {
+        let (_, d) = lex(FileId(0), "x @@@ y ##");
+        assert_eq!(d.len(), 2);
+        assert_eq!(d[0].message, "unexpected characters `@@@`");
+        assert_eq!(d[0].primary_span().map(|s| s.range()), Some(2..5));
+        let (_, d) = lex(FileId(0), &"@".repeat(100_000));
+        assert_eq!(d.len(), 1);
+        assert_eq!(
+            d[0].message,
+            format!("unexpected characters `{}…`", "@".repeat(16))
+        );
+        let (_, d) = lex(FileId(0), &"@ ".repeat(100_000));
+        assert_eq!(d.len(), MAX_DIAGNOSTICS);
     }
 
     #[test]

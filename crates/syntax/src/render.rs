@@ -86,6 +86,45 @@ fn shown_line(text: &str) -> String {
         .collect()
 }
 
+/// Longest source line shown whole; a longer one is cut to a window around the caret.
+const MAX_LINE: usize = 160;
+const WINDOW_BEFORE: usize = 60;
+const WINDOW: usize = 120;
+
+/// The line as shown (see [`shown_line`]; cut to a window with `…` when very long), the blank
+/// lead up to the caret (tabs kept so the caret lines up), and the caret width.
+fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
+    let chars: Vec<char> = shown_line(line).chars().collect();
+    let at = (col - 1).min(chars.len());
+    let (lo, hi) = if chars.len() > MAX_LINE {
+        let lo = at.saturating_sub(WINDOW_BEFORE);
+        (lo, (lo + WINDOW).min(chars.len()))
+    } else {
+        (0, chars.len())
+    };
+    let mut text = String::new();
+    let mut lead = String::new();
+    if lo > 0 {
+        text.push('…');
+        lead.push(' ');
+    }
+    text.extend(&chars[lo..hi]);
+    if hi < chars.len() {
+        text.push('…');
+    }
+    lead.extend(
+        chars[lo..at]
+            .iter()
+            .map(|&c| if c == '\t' { '\t' } else { ' ' }),
+    );
+    let width = if hi < chars.len() {
+        width.min(hi - at).max(1)
+    } else {
+        width
+    };
+    (text, lead, width)
+}
+
 /// Renders one diagnostic. `color` adds ANSI colours (never in tests or when piped).
 pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
     let st = Style { on: color };
@@ -125,12 +164,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
                 p.col
             );
         }
-        let text = shown_line(p.file.line_text(p.line));
-        let lead: String = text
-            .chars()
-            .take(p.col - 1)
-            .map(|c| if c == '\t' { '\t' } else { ' ' })
-            .collect();
+        let (text, lead, width) = window(p.file.line_text(p.line), p.col, p.width);
         let (mark, code) = if i == 0 {
             ("^", sev_code)
         } else {
@@ -142,10 +176,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
             "{} {bar} {text}",
             st.paint("1;34", &format!("{:>gutter_w$}", p.line))
         );
-        let mut caret = format!(
-            "{pad} {bar} {lead}{}",
-            st.paint(code, &mark.repeat(p.width))
-        );
+        let mut caret = format!("{pad} {bar} {lead}{}", st.paint(code, &mark.repeat(width)));
         if !label.message.is_empty() {
             caret.push(' ');
             caret.push_str(&st.paint(code, &label.message));
@@ -229,6 +260,19 @@ mod tests {
             render(&map, &d, false),
             "scene.stx:1:2: error: m\n  |\n1 | ab\n  |  ^\n"
         );
+    }
+
+    #[test]
+    fn long_lines_are_cut_around_the_caret() {
+        let text = "x".repeat(1000) + "@" + &"y".repeat(1000);
+        let (map, d) = one(&text, 1000, 1001, "m");
+        let r = render(&map, &d, false);
+        let want_line = format!("1 | …{}@{}…\n", "x".repeat(60), "y".repeat(59));
+        let want_caret = format!("  | {}^\n", " ".repeat(61));
+        assert!(r.starts_with("scene.stx:1:1001: error: m\n"), "{r}");
+        assert!(r.contains(&want_line), "{r}");
+        assert!(r.ends_with(&want_caret), "{r}");
+        assert!(r.len() < 400);
     }
 
     #[test]
