@@ -1,0 +1,117 @@
+//! Test harness for driving the real `soltex` binary (ripgrep's `tests/util.rs`): a fresh
+//! temporary [`Dir`] per test and a [`TestCommand`] that runs the binary inside it. Knows
+//! nothing about scenes.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh, empty directory under `target/` for one test.
+pub struct Dir {
+    pub path: PathBuf,
+}
+
+impl Dir {
+    pub fn new(name: &str) -> Dir {
+        let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+        let path = root().join("target").join("soltex-tests").join(format!("{name}-{}-{n}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir_all(&path).expect("create test dir");
+        Dir { path }
+    }
+
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.path.join(name);
+        if let Some(parent) = p.parent() {
+            std::fs::create_dir_all(parent).expect("create parent");
+        }
+        std::fs::write(&p, text).expect("write file");
+        p
+    }
+
+    pub fn write_bytes(&self, name: &str, bytes: &[u8]) -> PathBuf {
+        let p = self.path.join(name);
+        std::fs::write(&p, bytes).expect("write file");
+        p
+    }
+
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+
+    /// A command running `soltex ARGS` with this directory as the working directory.
+    pub fn soltex(&self, args: &[&str]) -> TestCommand {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_soltex"));
+        cmd.current_dir(&self.path).args(args).env("NO_COLOR", "1").env_remove("SOLTEX_SHADERS");
+        TestCommand { cmd }
+    }
+
+    /// Every file in the directory (names), sorted.
+    pub fn files(&self) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(&self.path)
+            .map(|r| r.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .unwrap_or_default();
+        v.sort();
+        v
+    }
+}
+
+pub struct TestCommand {
+    pub cmd: Command,
+}
+
+/// What a finished run printed and returned.
+pub struct Run {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl TestCommand {
+    pub fn arg(mut self, a: impl AsRef<std::ffi::OsStr>) -> TestCommand {
+        self.cmd.arg(a);
+        self
+    }
+
+    pub fn run(mut self) -> Run {
+        let out: Output = self.cmd.output().expect("run soltex");
+        Run {
+            code: out.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        }
+    }
+
+    /// Runs and asserts success, returning stdout.
+    pub fn ok(self) -> Run {
+        let r = self.run();
+        assert_eq!(r.code, 0, "soltex failed\nstdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+        r
+    }
+
+    /// Runs and asserts the exit code.
+    pub fn fails_with(self, code: i32) -> Run {
+        let r = self.run();
+        assert_eq!(r.code, code, "expected exit {code}\nstdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+        assert!(!r.stderr.contains("panicked"), "soltex panicked:\n{}", r.stderr);
+        r
+    }
+}
+
+/// Absolute path of a file in the repository.
+pub fn repo(path: &str) -> PathBuf {
+    root().join(path)
+}
+
+pub fn exists(p: &Path) -> bool {
+    p.exists()
+}
