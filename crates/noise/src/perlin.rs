@@ -29,7 +29,7 @@ const PERM: [u8; 256] = [
 pub const MAX_OCTAVES: u32 = 32;
 
 #[inline]
-fn perm(i: u64) -> u64 {
+pub(crate) fn perm(i: u64) -> u64 {
     u64::from(PERM[(i & 255) as usize])
 }
 
@@ -50,7 +50,7 @@ fn lerp(t: f64, a: f64, b: f64) -> f64 {
 
 /// Dot product of the offset with one of Perlin's 12 edge gradients (hash low 4 bits).
 #[inline]
-fn grad(h: u64, x: f64, y: f64, z: f64) -> f64 {
+pub(crate) fn grad(h: u64, x: f64, y: f64, z: f64) -> f64 {
     let h = h & 15;
     let u = if h < 8 { x } else { y };
     let v = if h < 4 {
@@ -110,11 +110,11 @@ pub(crate) fn noise_mod(x: f64, y: f64, z: f64, m: u64) -> f64 {
             ),
         ),
     );
-    // The gradient set bounds |n| by about 1.04 at rare points; the contract is [-1, 1].
+    // The sum can slightly exceed 1 in magnitude at rare points; the contract is [-1, 1].
     n.clamp(-1.0, 1.0)
 }
 
-fn modulus(period: Option<u32>) -> u64 {
+pub(crate) fn modulus(period: Option<u32>) -> u64 {
     match period {
         Some(p) if p > 0 => u64::from(p),
         // No period (or the meaningless 0): Perlin's own 256-periodic table.
