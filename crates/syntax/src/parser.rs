@@ -1,4 +1,4 @@
-//! Tokens to [`ast::File`] (SPEC §3): a recursive-descent parser that never aborts. Owns the
+//! Tokens to [`crate::ast::File`] (SPEC §3): a recursive-descent parser that never aborts. Owns the
 //! grammar, error recovery and the nesting-depth cap. Knows nothing about types, names or
 //! files: `uses` paths are returned as items.
 //!
@@ -16,8 +16,20 @@
 //!   is a declaration then an assignment.
 //! - At file level, a `begin … end` followed by `.` is the main block; followed by anything
 //!   else it is a compound statement.
+//!   With a `program` header, a final `begin … end` without the `.` is reported and still
+//!   taken as the main block. A bare `end.` closes a `module` only.
 //! - Nesting deeper than [`MAX_DEPTH`] is reported once and the rest of that construct
-//!   skipped, so no input can overflow the stack.
+//!   skipped, so no input can overflow the stack. Each operator of a chain (`a + b + …`,
+//!   `a.b.c`, `a[i][j]`) counts as a level, because the tree it builds is that deep: so the
+//!   tree handed to later stages is never deeper than about [`MAX_DEPTH`] either.
+//! - Empty statements inside `begin … end` and `repeat … until` are dropped (`begin end` has
+//!   no statements); as the branch of `if`/`for`/`while`/`with` they are kept
+//!   ([`StmtKind::Empty`]: the report's `ELSE IF Nom = 'TABLE' THEN;`).
+//! - `( e )` is not a node: the inner expression's span is widened to the parentheses.
+//! - `-45` is `Unary(Neg, Int(45))`; no constant folding happens here.
+//! - `true`/`false` are literals; `PI` and every built-in are plain names.
+//! - A vector literal must have 2 or 3 components (checked here). `param` and `uses` are
+//!   accepted only at file level (a diagnostic otherwise).
 
 use crate::ast::*;
 use crate::diag::Diagnostic;
