@@ -1,1 +1,532 @@
-//! placeholder
+//! The scene language's middle: load a scene and its `uses` modules, check them into one
+//! resolved, typed program, and run it to build [`soltex_scene::Scene`]s.
+//!
+//! The central type is [`Program`]: the checked program ([`hir::Hir`] — every name resolved to
+//! a frame slot, a global or a built-in id, every expression typed and spanned) plus the
+//! [`SourceMap`] of every file it came from. [`Program::run`] interprets the script once, top to
+//! bottom (SPEC §5); each `image` snapshots the scene built so far into a plain-data `Scene`,
+//! attaches the texture functions frozen over the globals of that moment
+//! ([`textures::InterpretedTextures`]) and hands it to the caller's [`Host`].
+//!
+//! Stages inside: [`modules`] (file loading, `uses` search order and cycles) → [`check`]
+//! (names, types, `extern` lines, texture-function rules) → [`interp`] (statements, limits)
+//! with [`world`] (scene-building built-ins). [`builtins`] is the one table of built-ins.
+//!
+//! The interpreter runs on a thread of its own with a large stack (so that the recursion
+//! limit, [`SCRIPT_DEPTH_LIMIT`] nested calls, is reached long before the native stack is);
+//! the host is only ever called on the caller's thread.
+//!
+//! This crate knows nothing about rasterising or image files.
+
+pub mod builtins;
+pub mod check;
+pub mod hir;
+pub mod interp;
+pub mod modules;
+pub mod textures;
+pub mod types;
+pub mod value;
+pub mod world;
+
+#[cfg(test)]
+mod tests;
+
+use crate::check::ParamDef;
+use crate::hir::Hir;
+use crate::interp::{FigBump, Globals, Interp, Limits, RtError};
+use crate::types::Type;
+use crate::value::Value;
+use soltex_scene::{Scene, TextureFns};
+use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc;
+
+/// Nested calls allowed in the scene script.
+pub const SCRIPT_DEPTH_LIMIT: u32 = 10_000;
+/// Native stack of the interpreter thread (reserved, touched only as deep as the script goes).
+const SCRIPT_STACK_BYTES: usize = 1 << 30;
+
+/// How a run is configured (the command line's options that concern the script).
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// `--set NAME=VALUE`.
+    pub sets: Vec<(String, String)>,
+    /// `--lib DIR`, searched for `uses` after the including file's directory.
+    pub lib_dirs: Vec<PathBuf>,
+    /// The project's `shaders-cpu/`, searched last.
+    pub shaders_dir: Option<PathBuf>,
+    /// ANSI colour in diagnostics.
+    pub color: bool,
+    /// Loop iterations allowed in the whole script.
+    pub script_iteration_limit: u64,
+    /// Loop iterations allowed per texture-function call.
+    pub texture_iteration_limit: u64,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            sets: Vec::new(),
+            lib_dirs: Vec::new(),
+            shaders_dir: None,
+            color: false,
+            script_iteration_limit: 100_000_000,
+            texture_iteration_limit: 10_000,
+        }
+    }
+}
+
+/// What kind of failure, deciding the exit status.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// A file could not be read or written (exit 1).
+    Io,
+    /// Anything wrong in the scene's text or its run (exit 2).
+    Scene,
+    /// The renderer failed (exit 3).
+    Render,
+}
+
+/// A failure with every diagnostic already rendered.
+#[derive(Clone, Debug)]
+pub struct Failure {
+    pub kind: ErrorKind,
+    pub rendered: String,
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.rendered.trim_end())
+    }
+}
+
+impl std::error::Error for Failure {}
+
+/// What a host reports when it cannot take an image.
+#[derive(Clone, Debug)]
+pub struct HostError {
+    pub kind: ErrorKind,
+    pub message: String,
+}
+
+/// The caller's side of a run: takes each image and each printed line.
+pub trait Host {
+    /// Frame numbers start at 1.
+    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError>;
+    fn writeln(&mut self, line: &str) {
+        eprintln!("{line}")
+    }
+}
+
+/// A `param` as `soltex params` lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamInfo {
+    pub name: String,
+    pub ty: String,
+    pub default: String,
+    pub prompt: String,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunSummary {
+    pub frames: u32,
+}
+
+/// A parsed, resolved and checked scene with its modules.
+pub struct Program {
+    sources: Arc<SourceMap>,
+    hir: Arc<Hir>,
+    params: Vec<ParamDef>,
+    base_dir: PathBuf,
+}
+
+fn render_all(sources: &SourceMap, diags: &[Diagnostic], color: bool) -> String {
+    diags
+        .iter()
+        .map(|d| soltex_syntax::diag::render(sources, d, color))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn fail(kind: ErrorKind, sources: &SourceMap, diags: &[Diagnostic], color: bool) -> Failure {
+    Failure {
+        kind,
+        rendered: render_all(sources, diags, color),
+    }
+}
+
+impl Program {
+    /// Reads, parses, resolves `uses` and checks a scene file.
+    pub fn load(path: &Path, opts: &Options) -> Result<Program, Failure> {
+        let text = std::fs::read_to_string(path).map_err(|e| Failure {
+            kind: ErrorKind::Io,
+            rendered: format!("error: cannot read {}: {e}", path.display()),
+        })?;
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let dir = if dir.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            dir
+        };
+        Program::from_text(&path.display().to_string(), &text, &dir, Some(path), opts)
+    }
+
+    /// Checks a scene given as text (tests); `uses` and `load` are relative to the current
+    /// directory.
+    pub fn load_source(name: &str, text: &str, opts: &Options) -> Result<Program, Failure> {
+        Program::from_text(name, text, Path::new("."), None, opts)
+    }
+
+    fn from_text(
+        name: &str,
+        text: &str,
+        dir: &Path,
+        path: Option<&Path>,
+        opts: &Options,
+    ) -> Result<Program, Failure> {
+        let loaded = modules::load_tree(name, text, dir, path, opts);
+        let mut diags = loaded.diags;
+        if diags
+            .iter()
+            .any(|d| d.severity == soltex_syntax::Severity::Error)
+        {
+            return Err(fail(loaded.kind, &loaded.sources, &diags, opts.color));
+        }
+        let files: Vec<&soltex_syntax::ast::File> = loaded.files.iter().collect();
+        let (checked, check_diags) = check::check(&files);
+        diags.extend(check_diags);
+        if !diags.is_empty() {
+            return Err(fail(ErrorKind::Scene, &loaded.sources, &diags, opts.color));
+        }
+        Ok(Program {
+            sources: Arc::new(loaded.sources),
+            hir: Arc::new(checked.hir),
+            params: checked.params,
+            base_dir: dir.to_path_buf(),
+        })
+    }
+
+    /// The checked program (for crate shade and tools).
+    pub fn hir(&self) -> &Hir {
+        &self.hir
+    }
+
+    pub fn sources(&self) -> &SourceMap {
+        &self.sources
+    }
+
+    /// The scene's params, in declaration order.
+    pub fn params(&self) -> Vec<ParamInfo> {
+        self.params
+            .iter()
+            .map(|p| ParamInfo {
+                name: p.name.clone(),
+                ty: p.ty.to_string(),
+                default: show_value(&p.default),
+                prompt: p.prompt.clone(),
+            })
+            .collect()
+    }
+
+    /// The globals' initial values with `--set` applied.
+    fn initial_globals(&self, opts: &Options) -> Result<Vec<Value>, Failure> {
+        let mut globals: Vec<Value> = self
+            .hir
+            .globals
+            .iter()
+            .map(|g| Value::default_of(&g.ty))
+            .collect();
+        for p in &self.params {
+            globals[p.global as usize] = p.default.clone();
+        }
+        let mut errors = Vec::new();
+        for (name, text) in &opts.sets {
+            let key = name.trim().to_lowercase();
+            let Some(p) = self.params.iter().find(|p| p.name.to_lowercase() == key) else {
+                let list = if self.params.is_empty() {
+                    "this scene has no params".to_string()
+                } else {
+                    format!(
+                        "its params are: {}",
+                        self.params
+                            .iter()
+                            .map(|p| format!("{} ({})", p.name, p.ty))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                };
+                errors.push(format!(
+                    "error: --set {name}: the scene has no param `{name}`; {list}"
+                ));
+                continue;
+            };
+            match parse_param(&p.ty, text) {
+                Ok(v) => globals[p.global as usize] = v,
+                Err(why) => errors.push(format!(
+                    "error: --set {name}={text}: {why} (param `{}` is {})",
+                    p.name, p.ty
+                )),
+            }
+        }
+        if errors.is_empty() {
+            Ok(globals)
+        } else {
+            Err(Failure {
+                kind: ErrorKind::Scene,
+                rendered: errors.join("\n"),
+            })
+        }
+    }
+
+    /// Runs the script, handing each `image` to the host.
+    pub fn run(&self, opts: &Options, host: &mut dyn Host) -> Result<RunSummary, Failure> {
+        let mut globals = self.initial_globals(opts)?;
+        let (tx, rx) = mpsc::channel::<Msg>();
+        let result = std::thread::scope(|s| {
+            let worker = std::thread::Builder::new()
+                .name("soltex-script".into())
+                .stack_size(SCRIPT_STACK_BYTES)
+                .spawn_scoped(s, move || self.interpret(&mut globals, opts, tx));
+            let worker = match worker {
+                Ok(w) => w,
+                Err(e) => {
+                    return Err(Failure {
+                        kind: ErrorKind::Io,
+                        rendered: format!("error: cannot start the interpreter: {e}"),
+                    });
+                }
+            };
+            for msg in rx {
+                match msg {
+                    Msg::Line(l) => host.writeln(&l),
+                    Msg::Image(scene, frame, reply) => {
+                        let _ = reply.send(host.image(*scene, frame));
+                    }
+                }
+            }
+            match worker.join() {
+                Ok(r) => r,
+                Err(_) => Err(Failure {
+                    kind: ErrorKind::Scene,
+                    rendered: "error: internal error: the interpreter panicked".into(),
+                }),
+            }
+        })?;
+        Ok(result)
+    }
+
+    fn interpret(
+        &self,
+        globals: &mut Vec<Value>,
+        opts: &Options,
+        tx: mpsc::Sender<Msg>,
+    ) -> Result<RunSummary, Failure> {
+        let line_tx = tx.clone();
+        let mut out = move |l: &str| {
+            let _ = line_tx.send(Msg::Line(l.to_string()));
+        };
+        let mut frames = 0u32;
+        let mut on_image =
+            |snap: world::Snapshot, g: &[Value], span: Span| -> Result<(), RtError> {
+                frames += 1;
+                let scene = self.finish_scene(snap, g, opts);
+                let (rtx, rrx) = mpsc::channel();
+                if tx.send(Msg::Image(Box::new(scene), frames, rtx)).is_err() {
+                    return Err(RtError::new("internal error: the host went away", span));
+                }
+                match rrx.recv() {
+                    Ok(Ok(())) => Ok(()),
+                    Ok(Err(he)) => {
+                        let msg = he
+                            .message
+                            .strip_prefix("error: ")
+                            .unwrap_or(&he.message)
+                            .to_string();
+                        let mut e = RtError::new(msg, span);
+                        e.kind = he.kind;
+                        Err(e)
+                    }
+                    Err(_) => Err(RtError::new("internal error: the host went away", span)),
+                }
+            };
+        let mut world = world::SceneWorld::new(self.base_dir.clone(), &mut out, &mut on_image);
+        let bumps: Vec<Option<FigBump>> = Vec::new();
+        let mut it = Interp::new(
+            &self.hir.routines,
+            Globals::Owned(globals),
+            &mut world,
+            &bumps,
+            Limits {
+                iterations: opts.script_iteration_limit,
+                depth: SCRIPT_DEPTH_LIMIT,
+            },
+        );
+        let r = it.run_main(&self.hir.main);
+        drop(it);
+        let frames = world.frames;
+        match r {
+            Ok(()) => Ok(RunSummary { frames }),
+            Err(e) => {
+                let kind = e.kind;
+                Err(fail(
+                    kind,
+                    &self.sources,
+                    &[e.into_diagnostic()],
+                    opts.color,
+                ))
+            }
+        }
+    }
+
+    /// Names the figures' bump functions and attaches the texture functions.
+    fn finish_scene(&self, snap: world::Snapshot, globals: &[Value], opts: &Options) -> Scene {
+        let mut scene = snap.scene;
+        let hir = &self.hir;
+        for (f, t) in scene.figures.iter_mut().zip(&snap.table_fns) {
+            if let (Some(ts), Some(rid)) = (&mut f.texture, t) {
+                ts.bump = hir.routines.get(*rid as usize).map(|r| r.name.clone());
+            }
+        }
+        let any = hir.bump.is_some()
+            || hir.modifcoul.is_some()
+            || hir.fog.is_some()
+            || snap.table_fns.iter().any(Option::is_some);
+        if any {
+            let figures = scene
+                .figures
+                .iter()
+                .zip(&snap.table_fns)
+                .map(|(f, t)| {
+                    let bump = match (t, hir.bump) {
+                        (Some(rid), _) => Some(FigBump {
+                            routine: *rid,
+                            name: None,
+                        }),
+                        (None, Some(b)) => {
+                            let takes_name = hir
+                                .routines
+                                .get(b as usize)
+                                .is_some_and(|r| r.sig.params.len() == 4);
+                            Some(FigBump {
+                                routine: b,
+                                name: takes_name.then(|| f.name.clone()),
+                            })
+                        }
+                        (None, None) => None,
+                    };
+                    textures::FigureTex {
+                        name: f.name.clone(),
+                        bump,
+                    }
+                })
+                .collect();
+            let t = textures::InterpretedTextures::new(
+                self.hir.clone(),
+                globals.to_vec(),
+                figures,
+                self.sources.clone(),
+                opts.color,
+                opts.texture_iteration_limit,
+            );
+            scene.textures = Some(Arc::new(t) as Arc<dyn TextureFns>);
+        }
+        scene
+    }
+}
+
+enum Msg {
+    Line(String),
+    Image(Box<Scene>, u32, mpsc::Sender<Result<(), HostError>>),
+}
+
+/// A value as `params` and `eval` print it (strings quoted in `params`).
+fn show_value(v: &Value) -> String {
+    match v {
+        Value::Str(s) => format!("'{}'", s.replace('\'', "''")),
+        v => v.to_string(),
+    }
+}
+
+/// Parses a `--set` value for a param of type `ty`.
+fn parse_param(ty: &Type, text: &str) -> Result<Value, String> {
+    let t = text.trim();
+    match ty {
+        Type::Int => t
+            .parse::<i64>()
+            .map(Value::Int)
+            .map_err(|_| format!("`{t}` is not an integer")),
+        Type::Real => match t.parse::<f64>() {
+            Ok(r) if r.is_finite() => Ok(Value::Real(r)),
+            _ => Err(format!("`{t}` is not a number")),
+        },
+        Type::Bool => match t.to_lowercase().as_str() {
+            "true" | "1" | "yes" => Ok(Value::Bool(true)),
+            "false" | "0" | "no" => Ok(Value::Bool(false)),
+            _ => Err(format!("`{t}` is not a boolean (true or false)")),
+        },
+        Type::Str => {
+            let s = text
+                .strip_prefix('\'')
+                .and_then(|s| s.strip_suffix('\''))
+                .unwrap_or(text);
+            Ok(Value::Str(s.to_string()))
+        }
+        Type::Vector => {
+            let inner = t
+                .strip_prefix("<<")
+                .and_then(|s| s.strip_suffix(">>"))
+                .unwrap_or(t);
+            let parts: Result<Vec<f64>, _> =
+                inner.split(',').map(|p| p.trim().parse::<f64>()).collect();
+            match parts {
+                Ok(p) if (p.len() == 2 || p.len() == 3) && p.iter().all(|x| x.is_finite()) => {
+                    Ok(Value::Vector(glam::DVec3::new(
+                        p[0],
+                        p[1],
+                        p.get(2).copied().unwrap_or(0.0),
+                    )))
+                }
+                _ => Err(format!("`{t}` is not a vector (write x,y,z or <<x,y,z>>)")),
+            }
+        }
+        _ => Err("this param's type cannot be set from the command line".into()),
+    }
+}
+
+/// Evaluates an expression over the built-ins (`soltex eval`): `0.4375`, `<<1, 2, 3>>`.
+pub fn eval_expr(text: &str, opts: &Options) -> Result<String, Failure> {
+    let mut sources = SourceMap::new();
+    let file = sources.add("<expr>", text);
+    let (e, diags) = soltex_syntax::parser::parse_expr(file, sources.get(file).text.as_str());
+    if !diags.is_empty() {
+        return Err(fail(ErrorKind::Scene, &sources, &diags, opts.color));
+    }
+    let (x, diags) = check::check_expr(&e);
+    if !diags.is_empty() {
+        return Err(fail(ErrorKind::Scene, &sources, &diags, opts.color));
+    }
+    if matches!(x.ty, Type::Void) {
+        let d = Diagnostic::error("this is a procedure call: it has no value to print", x.span);
+        return Err(fail(ErrorKind::Scene, &sources, &[d], opts.color));
+    }
+    let mut globals = Vec::new();
+    let mut world = interp::NoWorld;
+    let mut it = Interp::new(
+        &[],
+        Globals::Owned(&mut globals),
+        &mut world,
+        &[],
+        Limits {
+            iterations: opts.script_iteration_limit,
+            depth: 64,
+        },
+    );
+    match it.eval(&x, 0) {
+        Ok(v) => Ok(v.to_string()),
+        Err(e) => Err(fail(e.kind, &sources, &[e.into_diagnostic()], opts.color)),
+    }
+}
+
+#[allow(unused)]
+fn _file_id_used(_: FileId) {}

@@ -1,0 +1,976 @@
+//! The reference interpreter of the checked program ([`Hir`]): statements, expressions, calls
+//! with value / `var` / routine parameters, the pure built-ins (math, vectors, random, noise),
+//! and every runtime limit (iterations, recursion depth, division by zero, integer overflow,
+//! non-finite reals, array bounds, unassigned figures), each a located [`RtError`].
+//!
+//! Locals live on one value stack: a frame is the slots `base..base + frame.len()`; a `var`
+//! parameter or a `with` record is a [`Value::Ref`] to a [`Place`] in an older frame or in the
+//! globals. Scene-building built-ins, `draw` and output go to a [`World`]; this module knows
+//! nothing about figures, cameras or the renderer.
+
+use crate::ErrorKind;
+use crate::builtins::{self, B, Kind};
+use crate::hir::*;
+use crate::value::{Place, Root, RoutineVal, Value, str_cmp, str_eq};
+use glam::DVec3;
+use soltex_syntax::{Diagnostic, Span};
+
+/// A located runtime error.
+#[derive(Debug, Clone)]
+pub struct RtError {
+    pub kind: ErrorKind,
+    pub message: String,
+    pub span: Span,
+    pub notes: Vec<String>,
+}
+
+impl RtError {
+    pub fn new(message: impl Into<String>, span: Span) -> RtError {
+        RtError {
+            kind: ErrorKind::Scene,
+            message: message.into(),
+            span,
+            notes: Vec::new(),
+        }
+    }
+
+    pub fn note(mut self, n: impl Into<String>) -> RtError {
+        self.notes.push(n.into());
+        self
+    }
+
+    pub fn into_diagnostic(self) -> Diagnostic {
+        let mut d = Diagnostic::error(self.message, self.span);
+        d.notes = self.notes;
+        d
+    }
+}
+
+pub type Rt<T> = Result<T, RtError>;
+
+/// What the interpreter cannot do by itself: build the scene and print.
+pub trait World {
+    /// A built-in of kind [`Kind::Scene`]. `args` hold the evaluated arguments; for `var`
+    /// parameters (`extrema`) the world writes the results into them.
+    /// `globals` are the script's globals as they stand (frozen into the texture functions at
+    /// `image`).
+    fn scene_builtin(
+        &mut self,
+        id: B,
+        args: &mut [Value],
+        span: Span,
+        globals: &[Value],
+    ) -> Rt<Value>;
+    fn draw(&mut self, figs: &[Value], span: Span) -> Rt<()>;
+    fn output(&mut self, text: &str);
+}
+
+/// A world with no scene (constant folding, `eval`, texture functions). The checker keeps
+/// scene built-ins out of texture functions, so reaching these is reported, not assumed away.
+pub struct NoWorld;
+
+impl World for NoWorld {
+    fn scene_builtin(
+        &mut self,
+        id: B,
+        _args: &mut [Value],
+        span: Span,
+        _globals: &[Value],
+    ) -> Rt<Value> {
+        let name = builtins::BUILTINS
+            .iter()
+            .find(|b| b.id == id)
+            .map_or("?", |b| b.name);
+        Err(RtError::new(
+            format!("`{name}` builds the scene and cannot be used here"),
+            span,
+        ))
+    }
+    fn draw(&mut self, _figs: &[Value], span: Span) -> Rt<()> {
+        Err(RtError::new("`draw` cannot be used here", span))
+    }
+    fn output(&mut self, _text: &str) {}
+}
+
+/// The global variables: owned by the script run, or a frozen copy shared by texture calls.
+pub enum Globals<'a> {
+    Owned(&'a mut Vec<Value>),
+    Frozen(&'a [Value]),
+}
+
+impl Globals<'_> {
+    fn get(&self, i: usize) -> Option<&Value> {
+        match self {
+            Globals::Owned(v) => v.get(i),
+            Globals::Frozen(v) => v.get(i),
+        }
+    }
+}
+
+/// The height function behind `RoutineVal::FigureBump(n)`: the routine to call and, for a
+/// global BUMP declaring a 4th parameter, the figure's name to pass.
+#[derive(Clone, Debug)]
+pub struct FigBump {
+    pub routine: RoutineId,
+    pub name: Option<String>,
+}
+
+pub struct Limits {
+    pub iterations: u64,
+    pub depth: u32,
+}
+
+pub struct Interp<'a> {
+    pub routines: &'a [Routine],
+    pub globals: Globals<'a>,
+    pub world: &'a mut dyn World,
+    pub fig_bumps: &'a [Option<FigBump>],
+    pub stack: Vec<Value>,
+    pub limits: Limits,
+    pub iterations: u64,
+    depth: u32,
+    rng: u64,
+    /// Text of `write` calls not yet ended by a `writeln`.
+    pending: String,
+}
+
+fn splitmix(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = x;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Evaluates a constant expression (the checker has made sure it is one).
+pub fn eval_const(e: &Expr) -> Rt<Value> {
+    let mut globals = Vec::new();
+    let mut world = NoWorld;
+    let mut it = Interp::new(
+        &[],
+        Globals::Owned(&mut globals),
+        &mut world,
+        &[],
+        Limits {
+            iterations: 1_000_000,
+            depth: 64,
+        },
+    );
+    it.eval(e, 0)
+}
+
+fn real_ok(r: f64, span: Span, what: &str) -> Rt<Value> {
+    if r.is_finite() {
+        Ok(Value::Real(r))
+    } else {
+        let kind = if r.is_nan() {
+            "NaN"
+        } else {
+            "an infinite value"
+        };
+        Err(RtError::new(format!("{what} gave {kind}"), span))
+    }
+}
+
+fn vec_ok(v: DVec3, span: Span, what: &str) -> Rt<Value> {
+    if v.is_finite() {
+        Ok(Value::Vector(v))
+    } else {
+        Err(RtError::new(
+            format!("{what} gave a vector with a NaN or infinite component"),
+            span,
+        ))
+    }
+}
+
+fn read_path(v: &Value, steps: &[u32]) -> Option<Value> {
+    let Some((&first, rest)) = steps.split_first() else {
+        return Some(v.clone());
+    };
+    match v {
+        Value::Array(items) => read_path(items.get(first as usize)?, rest),
+        Value::RecCoul { coul, .. } if first == 0 => read_path(&Value::Color(*coul), rest),
+        _ => v.field(first as u8),
+    }
+}
+
+fn write_path(v: &mut Value, steps: &[u32], new: Value) -> bool {
+    let Some((&first, rest)) = steps.split_first() else {
+        *v = new;
+        return true;
+    };
+    match v {
+        Value::Array(items) => match items.get_mut(first as usize) {
+            Some(x) => write_path(x, rest, new),
+            None => false,
+        },
+        Value::Vector(c) | Value::Color(c) => {
+            c[first as usize % 3] = new.as_real();
+            true
+        }
+        Value::RecCoul { coul, w, n } => match first {
+            0 => {
+                let mut c = Value::Color(*coul);
+                let ok = write_path(&mut c, rest, new);
+                *coul = c.as_vec();
+                ok
+            }
+            1 => {
+                *w = new.as_real();
+                true
+            }
+            _ => {
+                *n = new.as_real();
+                true
+            }
+        },
+        _ => false,
+    }
+}
+
+impl<'a> Interp<'a> {
+    pub fn new(
+        routines: &'a [Routine],
+        globals: Globals<'a>,
+        world: &'a mut dyn World,
+        fig_bumps: &'a [Option<FigBump>],
+        limits: Limits,
+    ) -> Interp<'a> {
+        Interp {
+            routines,
+            globals,
+            world,
+            fig_bumps,
+            stack: Vec::with_capacity(256),
+            limits,
+            iterations: 0,
+            depth: 0,
+            rng: splitmix(0),
+            pending: String::new(),
+        }
+    }
+
+    /// Runs a body as the outermost frame (the script's main body).
+    pub fn run_main(&mut self, body: &Body) -> Rt<()> {
+        let base = self.stack.len();
+        for l in &body.frame {
+            self.stack.push(Value::default_of(&l.ty));
+        }
+        let r = self.block(&body.stmts, base);
+        self.stack.truncate(base);
+        if !self.pending.is_empty() {
+            let p = std::mem::take(&mut self.pending);
+            self.world.output(&p);
+        }
+        r
+    }
+
+    fn tick(&mut self, span: Span) -> Rt<()> {
+        self.iterations += 1;
+        if self.iterations > self.limits.iterations {
+            return Err(RtError::new(
+                format!(
+                    "the loop limit of {} iterations was passed",
+                    self.limits.iterations
+                ),
+                span,
+            )
+            .note(
+                "a loop that never ends? (the limit is --script-iterations / per texture call)",
+            ));
+        }
+        Ok(())
+    }
+
+    // ------------------------------------------------------------------ places
+
+    fn place(&mut self, p: &PlaceExpr, base: usize) -> Rt<Place> {
+        match p {
+            PlaceExpr::Local(s) => {
+                let abs = base + *s as usize;
+                match self.stack.get(abs) {
+                    Some(Value::Ref(pl)) => Ok(*pl),
+                    _ => Ok(Place::new(Root::Stack(abs as u32))),
+                }
+            }
+            PlaceExpr::Global(g) => Ok(Place::new(Root::Global(*g))),
+            PlaceExpr::Field(b, i) => {
+                let mut pl = self.place(b, base)?;
+                pl.push(*i as u32);
+                Ok(pl)
+            }
+            PlaceExpr::Index {
+                base: b,
+                index,
+                lo,
+                hi,
+            } => {
+                let mut pl = self.place(b, base)?;
+                let i = self.eval(index, base)?.as_int();
+                if i < *lo || i > *hi {
+                    return Err(RtError::new(
+                        format!("index {i} is outside the array's bounds {lo}..{hi}"),
+                        index.span,
+                    ));
+                }
+                if !pl.push((i - lo) as u32) {
+                    return Err(RtError::new(
+                        "this element is nested too deeply",
+                        index.span,
+                    ));
+                }
+                Ok(pl)
+            }
+        }
+    }
+
+    fn root(&self, r: Root) -> Option<&Value> {
+        match r {
+            Root::Stack(i) => self.stack.get(i as usize),
+            Root::Global(g) => self.globals.get(g as usize),
+        }
+    }
+
+    fn read(&self, pl: &Place, span: Span) -> Rt<Value> {
+        self.root(pl.root)
+            .and_then(|v| read_path(v, pl.steps()))
+            .ok_or_else(|| {
+                RtError::new("internal error: a place that does not exist was read", span)
+            })
+    }
+
+    fn write(&mut self, pl: &Place, v: Value, span: Span) -> Rt<()> {
+        let slot = match pl.root {
+            Root::Stack(i) => self.stack.get_mut(i as usize),
+            Root::Global(g) => match &mut self.globals {
+                Globals::Owned(gs) => gs.get_mut(g as usize),
+                Globals::Frozen(_) => {
+                    return Err(RtError::new(
+                        "a texture function may not assign a global",
+                        span,
+                    ));
+                }
+            },
+        };
+        let ok = match slot {
+            Some(root) => write_path(root, pl.steps(), v),
+            None => false,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(RtError::new(
+                "internal error: a place that does not exist was written",
+                span,
+            ))
+        }
+    }
+
+    // ------------------------------------------------------------------ statements
+
+    fn block(&mut self, stmts: &[Stmt], base: usize) -> Rt<()> {
+        for s in stmts {
+            self.stmt(s, base)?;
+        }
+        Ok(())
+    }
+
+    fn stmt(&mut self, s: &Stmt, base: usize) -> Rt<()> {
+        match &s.kind {
+            StmtKind::Assign { target, value } => {
+                let v = self.eval(value, base)?;
+                let pl = self.place(target, base)?;
+                self.write(&pl, v, s.span)
+            }
+            StmtKind::Call(c) => self.call(c, base).map(|_| ()),
+            StmtKind::If {
+                cond,
+                then_branch,
+                else_branch,
+            } => {
+                if self.eval(cond, base)?.as_bool() {
+                    self.block(then_branch, base)
+                } else {
+                    self.block(else_branch, base)
+                }
+            }
+            StmtKind::While { cond, body } => {
+                while self.eval(cond, base)?.as_bool() {
+                    self.tick(s.span)?;
+                    self.block(body, base)?;
+                }
+                Ok(())
+            }
+            StmtKind::Repeat { body, cond } => loop {
+                self.tick(s.span)?;
+                self.block(body, base)?;
+                if self.eval(cond, base)?.as_bool() {
+                    return Ok(());
+                }
+            },
+            StmtKind::For {
+                var,
+                from,
+                to,
+                downto,
+                body,
+                ..
+            } => {
+                let from = self.eval(from, base)?.as_int();
+                let to = self.eval(to, base)?.as_int();
+                if (!downto && from > to) || (*downto && from < to) {
+                    return Ok(());
+                }
+                let pl = self.place(var, base)?;
+                self.write(&pl, Value::Int(from), s.span)?;
+                loop {
+                    self.tick(s.span)?;
+                    self.block(body, base)?;
+                    let i = self.read(&pl, s.span)?.as_int();
+                    if i == to {
+                        return Ok(());
+                    }
+                    let next = if *downto {
+                        i.checked_sub(1)
+                    } else {
+                        i.checked_add(1)
+                    };
+                    let Some(next) = next else { return Ok(()) };
+                    self.write(&pl, Value::Int(next), s.span)?;
+                }
+            }
+            StmtKind::With { slot, record, body } => {
+                let pl = self.place(record, base)?;
+                let abs = base + *slot as usize;
+                if let Some(v) = self.stack.get_mut(abs) {
+                    *v = Value::Ref(pl);
+                }
+                self.block(body, base)
+            }
+            StmtKind::Draw(figs) => {
+                let mut v = Vec::with_capacity(figs.len());
+                for f in figs {
+                    v.push(self.eval(f, base)?);
+                }
+                self.world.draw(&v, s.span)
+            }
+        }
+    }
+
+    // ------------------------------------------------------------------ expressions
+
+    pub fn eval(&mut self, e: &Expr, base: usize) -> Rt<Value> {
+        match &e.kind {
+            ExprKind::Lit(v) => Ok(v.clone()),
+            ExprKind::Place(p) => {
+                if let PlaceExpr::Local(s) = p {
+                    // Fast path: a plain local.
+                    match self.stack.get(base + *s as usize) {
+                        Some(Value::Ref(pl)) => {
+                            let pl = *pl;
+                            return self.read(&pl, e.span);
+                        }
+                        Some(v) => return Ok(v.clone()),
+                        None => {}
+                    }
+                }
+                let pl = self.place(p, base)?;
+                self.read(&pl, e.span)
+            }
+            ExprKind::FieldOf(b, i) => {
+                let v = self.eval(b, base)?;
+                v.field(*i)
+                    .ok_or_else(|| RtError::new("internal error: field of a non-record", e.span))
+            }
+            ExprKind::IndexOf {
+                base: b,
+                index,
+                lo,
+                hi,
+            } => {
+                let v = self.eval(b, base)?;
+                let i = self.eval(index, base)?.as_int();
+                if i < *lo || i > *hi {
+                    return Err(RtError::new(
+                        format!("index {i} is outside the array's bounds {lo}..{hi}"),
+                        index.span,
+                    ));
+                }
+                match v {
+                    Value::Array(mut items) if ((i - lo) as usize) < items.len() => {
+                        Ok(items.swap_remove((i - lo) as usize))
+                    }
+                    _ => Err(RtError::new("internal error: index of a non-array", e.span)),
+                }
+            }
+            ExprKind::Widen(x) => Ok(Value::Real(self.eval(x, base)?.as_real())),
+            ExprKind::Vector(c) => {
+                let x = self.eval(&c[0], base)?.as_real();
+                let y = self.eval(&c[1], base)?.as_real();
+                let z = self.eval(&c[2], base)?.as_real();
+                Ok(Value::Vector(DVec3::new(x, y, z)))
+            }
+            ExprKind::Unary(op, x) => {
+                let v = self.eval(x, base)?;
+                match op {
+                    UnOp::NegInt => v
+                        .as_int()
+                        .checked_neg()
+                        .map(Value::Int)
+                        .ok_or_else(|| RtError::new("integer overflow", e.span)),
+                    UnOp::NegReal => Ok(Value::Real(-v.as_real())),
+                    UnOp::NegVec => Ok(Value::Vector(-v.as_vec())),
+                    UnOp::Not => Ok(Value::Bool(!v.as_bool())),
+                }
+            }
+            ExprKind::Binary(op, l, r) => self.binary(*op, l, r, e.span, base),
+            ExprKind::Call(c) => self.call(c, base),
+            ExprKind::Routine(r) => Ok(match r {
+                RoutineRef::User(id) => Value::Routine(RoutineVal::User(*id)),
+                RoutineRef::Local(s) => self
+                    .stack
+                    .get(base + *s as usize)
+                    .cloned()
+                    .unwrap_or(Value::Real(0.0)),
+            }),
+        }
+    }
+
+    fn binary(&mut self, op: BinOp, l: &Expr, r: &Expr, span: Span, base: usize) -> Rt<Value> {
+        // Short-circuit boolean operators.
+        if op == BinOp::And || op == BinOp::Or {
+            let a = self.eval(l, base)?.as_bool();
+            if (op == BinOp::And && !a) || (op == BinOp::Or && a) {
+                return Ok(Value::Bool(a));
+            }
+            return Ok(Value::Bool(self.eval(r, base)?.as_bool()));
+        }
+        let a = self.eval(l, base)?;
+        let b = self.eval(r, base)?;
+        let ov = || RtError::new("integer overflow", span);
+        let int = |x: Option<i64>| x.map(Value::Int).ok_or_else(ov);
+        match op {
+            BinOp::AddInt => int(a.as_int().checked_add(b.as_int())),
+            BinOp::SubInt => int(a.as_int().checked_sub(b.as_int())),
+            BinOp::MulInt => int(a.as_int().checked_mul(b.as_int())),
+            BinOp::DivInt | BinOp::Mod => {
+                if b.as_int() == 0 {
+                    let w = if op == BinOp::Mod { "mod" } else { "div" };
+                    return Err(RtError::new(
+                        format!("division by zero (`{w}` by 0)"),
+                        r.span,
+                    ));
+                }
+                if op == BinOp::Mod {
+                    int(a.as_int().checked_rem(b.as_int()))
+                } else {
+                    int(a.as_int().checked_div(b.as_int()))
+                }
+            }
+            BinOp::AddReal => real_ok(a.as_real() + b.as_real(), span, "this addition"),
+            BinOp::SubReal => real_ok(a.as_real() - b.as_real(), span, "this subtraction"),
+            BinOp::MulReal => real_ok(a.as_real() * b.as_real(), span, "this multiplication"),
+            BinOp::DivReal => {
+                if b.as_real() == 0.0 {
+                    return Err(RtError::new("division by zero", r.span));
+                }
+                real_ok(a.as_real() / b.as_real(), span, "this division")
+            }
+            BinOp::AddVec => vec_ok(a.as_vec() + b.as_vec(), span, "this addition"),
+            BinOp::SubVec => vec_ok(a.as_vec() - b.as_vec(), span, "this subtraction"),
+            BinOp::MulVecReal => vec_ok(a.as_vec() * b.as_real(), span, "this multiplication"),
+            BinOp::MulRealVec => vec_ok(b.as_vec() * a.as_real(), span, "this multiplication"),
+            BinOp::DivVecReal => {
+                if b.as_real() == 0.0 {
+                    return Err(RtError::new("division by zero", r.span));
+                }
+                vec_ok(a.as_vec() / b.as_real(), span, "this division")
+            }
+            BinOp::And | BinOp::Or => unreachable_bool(),
+            BinOp::Cmp(c, t) => {
+                use std::cmp::Ordering;
+                let ord: Option<Ordering> = match t {
+                    CmpTy::Int => Some(a.as_int().cmp(&b.as_int())),
+                    CmpTy::Real => a.as_real().partial_cmp(&b.as_real()),
+                    CmpTy::Bool => Some(a.as_bool().cmp(&b.as_bool())),
+                    CmpTy::Str => Some(str_cmp(a.as_str(), b.as_str())),
+                    CmpTy::Vec => Some(if a.as_vec() == b.as_vec() {
+                        Ordering::Equal
+                    } else {
+                        Ordering::Less
+                    }),
+                    CmpTy::Fig => Some(if a == b {
+                        Ordering::Equal
+                    } else {
+                        Ordering::Less
+                    }),
+                };
+                let eq = match t {
+                    CmpTy::Str => str_eq(a.as_str(), b.as_str()),
+                    _ => ord == Some(Ordering::Equal),
+                };
+                Ok(Value::Bool(match c {
+                    CmpOp::Eq => eq,
+                    CmpOp::Ne => !eq,
+                    CmpOp::Lt => ord == Some(Ordering::Less),
+                    CmpOp::Le => matches!(ord, Some(Ordering::Less | Ordering::Equal)),
+                    CmpOp::Gt => ord == Some(Ordering::Greater),
+                    CmpOp::Ge => matches!(ord, Some(Ordering::Greater | Ordering::Equal)),
+                }))
+            }
+        }
+    }
+
+    // ------------------------------------------------------------------ calls
+
+    fn call(&mut self, c: &Call, base: usize) -> Rt<Value> {
+        match c.callee {
+            Callee::User(id) => self.call_user(id, &c.args, base, c.span),
+            Callee::Param(s) => match self.stack.get(base + s as usize) {
+                Some(Value::Routine(RoutineVal::User(id))) => {
+                    let id = *id;
+                    self.call_user(id, &c.args, base, c.span)
+                }
+                Some(Value::Routine(RoutineVal::FigureBump(f))) => {
+                    let f = *f;
+                    let mut xyz = [0.0; 3];
+                    for (i, a) in c.args.iter().take(3).enumerate() {
+                        if let Arg::Value(e) = a {
+                            xyz[i] = self.eval(e, base)?.as_real();
+                        }
+                    }
+                    self.figure_bump(f, xyz, c.span)
+                }
+                _ => Err(RtError::new(
+                    "internal error: call through a slot holding no routine",
+                    c.span,
+                )),
+            },
+            Callee::Builtin(b) => self.builtin(b, &c.args, base, c.span),
+        }
+    }
+
+    fn enter(&mut self, span: Span) -> Rt<()> {
+        self.depth += 1;
+        if self.depth > self.limits.depth {
+            return Err(RtError::new(
+                format!(
+                    "the recursion limit of {} nested calls was passed",
+                    self.limits.depth
+                ),
+                span,
+            )
+            .note("a recursion that never ends?"));
+        }
+        Ok(())
+    }
+
+    fn call_user(&mut self, id: RoutineId, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
+        let Some(r) = self.routines.get(id as usize) else {
+            return Err(RtError::new("internal error: unknown routine", span));
+        };
+        self.enter(span)?;
+        let new_base = self.stack.len();
+        for a in args {
+            let v = match a {
+                Arg::Value(e) => self.eval(e, base),
+                Arg::Var(p, _) => self.place(p, base).map(Value::Ref),
+            };
+            match v {
+                Ok(v) => self.stack.push(v),
+                Err(e) => {
+                    self.stack.truncate(new_base);
+                    self.depth -= 1;
+                    return Err(e);
+                }
+            }
+        }
+        let out = self.run_frame(r, new_base);
+        self.stack.truncate(new_base);
+        self.depth -= 1;
+        out
+    }
+
+    /// Runs routine `r` whose arguments are already at `new_base..`.
+    fn run_frame(&mut self, r: &'a Routine, new_base: usize) -> Rt<Value> {
+        for l in &r.body.frame[r.sig.params.len().min(r.body.frame.len())..] {
+            self.stack.push(Value::default_of(&l.ty));
+        }
+        self.block(&r.body.stmts, new_base)?;
+        Ok(match r.result {
+            Some(s) => std::mem::replace(&mut self.stack[new_base + s as usize], Value::Int(0)),
+            None => Value::Real(0.0),
+        })
+    }
+
+    /// Calls a routine with plain values; `var` parameters get a reference to their value's
+    /// copy, and the (possibly changed) values are returned beside the result.
+    pub fn call_values(
+        &mut self,
+        id: RoutineId,
+        vals: Vec<Value>,
+        span: Span,
+    ) -> Rt<(Value, Vec<Value>)> {
+        let Some(r) = self.routines.get(id as usize) else {
+            return Err(RtError::new("internal error: unknown routine", span));
+        };
+        self.enter(span)?;
+        let scratch = self.stack.len();
+        let n = vals.len();
+        self.stack.extend(vals);
+        let new_base = self.stack.len();
+        for i in 0..n {
+            let var = r
+                .sig
+                .params
+                .get(i)
+                .is_some_and(|p| p.mode == crate::types::Mode::Var);
+            let v = if var {
+                Value::Ref(Place::new(Root::Stack((scratch + i) as u32)))
+            } else {
+                self.stack[scratch + i].clone()
+            };
+            self.stack.push(v);
+        }
+        let out = self.run_frame(r, new_base);
+        self.stack.truncate(new_base);
+        let back: Vec<Value> = self.stack.drain(scratch..).collect();
+        self.depth -= 1;
+        out.map(|v| (v, back))
+    }
+
+    /// The height of figure `f` at `xyz` (MODIFCOUL's `hauteur`).
+    pub fn figure_bump(&mut self, f: u32, xyz: [f64; 3], span: Span) -> Rt<Value> {
+        let Some(Some(fb)) = self.fig_bumps.get(f as usize) else {
+            return Ok(Value::Real(0.0));
+        };
+        let fb = fb.clone();
+        let mut vals = vec![
+            Value::Real(xyz[0]),
+            Value::Real(xyz[1]),
+            Value::Real(xyz[2]),
+        ];
+        if let Some(n) = fb.name {
+            vals.push(Value::Str(n));
+        }
+        let (v, _) = self.call_values(fb.routine, vals, span)?;
+        Ok(v)
+    }
+
+    fn builtin(&mut self, id: B, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
+        let mut vals: Vec<Value> = Vec::with_capacity(args.len());
+        for a in args {
+            vals.push(match a {
+                Arg::Value(e) => self.eval(e, base)?,
+                Arg::Var(p, s) => {
+                    let pl = self.place(p, base)?;
+                    self.read(&pl, *s)?
+                }
+            });
+        }
+        let def = builtins::BUILTINS.iter().find(|b| b.id == id);
+        let kind = def.map_or(Kind::Pure, |b| b.kind);
+        let name = def.map_or("?", |b| b.name);
+        match kind {
+            Kind::Pure => pure(id, name, &vals, span),
+            Kind::NoOp => Ok(Value::Real(0.0)),
+            Kind::ExternOnly => Err(RtError::new(format!("`{name}` cannot be called"), span)),
+            Kind::Random => match id {
+                B::Randomize => {
+                    self.rng = splitmix(vals.first().map_or(0, |v| v.as_int()) as u64);
+                    Ok(Value::Real(0.0))
+                }
+                _ => {
+                    // xorshift64* (Vigna): deterministic for a given seed.
+                    let mut x = self.rng;
+                    x ^= x >> 12;
+                    x ^= x << 25;
+                    x ^= x >> 27;
+                    self.rng = x;
+                    let r = x.wrapping_mul(0x2545_F491_4F6C_DD1D);
+                    Ok(Value::Real((r >> 11) as f64 / (1u64 << 53) as f64))
+                }
+            },
+            Kind::Output => {
+                let mut text = std::mem::take(&mut self.pending);
+                for v in &vals {
+                    text.push_str(&v.to_string());
+                }
+                if id == B::Writeln {
+                    self.world.output(&text);
+                } else {
+                    self.pending = text;
+                }
+                Ok(Value::Real(0.0))
+            }
+            Kind::Scene => {
+                let globals: &[Value] = match &self.globals {
+                    Globals::Owned(g) => g,
+                    Globals::Frozen(g) => g,
+                };
+                let out = self.world.scene_builtin(id, &mut vals, span, globals)?;
+                // Copy `var` results back (extrema).
+                for (a, v) in args.iter().zip(vals) {
+                    if let Arg::Var(p, s) = a {
+                        let pl = self.place(p, base)?;
+                        self.write(&pl, v, *s)?;
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+}
+
+fn unreachable_bool() -> Rt<Value> {
+    Ok(Value::Bool(false))
+}
+
+fn to_int(r: f64, name: &str, span: Span) -> Rt<Value> {
+    if !r.is_finite() || r.abs() >= 9.2e18 {
+        return Err(RtError::new(
+            format!("`{name}` of {r} does not fit in an integer"),
+            span,
+        ));
+    }
+    Ok(Value::Int(r as i64))
+}
+
+fn period(v: Option<&Value>, span: Span) -> Rt<Option<u32>> {
+    match v {
+        None => Ok(None),
+        Some(v) => match v.as_int() {
+            0 => Ok(None),
+            p if p > 0 && p <= 1 << 20 => Ok(Some(p as u32)),
+            p => Err(RtError::new(
+                format!("a noise period must be a positive integer (at most 2^20), not {p}"),
+                span,
+            )),
+        },
+    }
+}
+
+fn octaves(v: &Value, span: Span) -> Rt<u32> {
+    match v.as_int() {
+        o @ 0..=32 => Ok(o as u32),
+        o => Err(RtError::new(
+            format!("octaves must be between 0 and 32, not {o}"),
+            span,
+        )),
+    }
+}
+
+/// The pure built-ins: a function of the arguments only.
+pub fn pure(id: B, name: &str, a: &[Value], span: Span) -> Rt<Value> {
+    let r = |i: usize| a.get(i).map_or(0.0, |v| v.as_real());
+    let iv = |i: usize| a.get(i).map_or(0, |v| v.as_int());
+    let v = |i: usize| a.get(i).map_or(DVec3::ZERO, |v| v.as_vec());
+    let what = format!("`{name}`");
+    let is_int = matches!(a.first(), Some(Value::Int(_)));
+    let domain = |cond: bool, msg: &str| -> Rt<()> {
+        if cond {
+            Ok(())
+        } else {
+            Err(RtError::new(format!("`{name}` {msg}"), span))
+        }
+    };
+    match id {
+        B::Abs if is_int => iv(0)
+            .checked_abs()
+            .map(Value::Int)
+            .ok_or_else(|| RtError::new("integer overflow", span)),
+        B::Abs => real_ok(r(0).abs(), span, &what),
+        B::Sqr if is_int => iv(0)
+            .checked_mul(iv(0))
+            .map(Value::Int)
+            .ok_or_else(|| RtError::new("integer overflow", span)),
+        B::Sqr => real_ok(r(0) * r(0), span, &what),
+        B::Sqrt => {
+            domain(r(0) >= 0.0, &format!("of a negative number ({})", r(0)))?;
+            real_ok(r(0).sqrt(), span, &what)
+        }
+        B::Sin => real_ok(r(0).sin(), span, &what),
+        B::Cos => real_ok(r(0).cos(), span, &what),
+        B::Tan => real_ok(r(0).tan(), span, &what),
+        B::Arctan => real_ok(r(0).atan(), span, &what),
+        B::Atan2 => real_ok(r(0).atan2(r(1)), span, &what),
+        B::Exp => real_ok(r(0).exp(), span, &what),
+        B::Ln | B::Log10 => {
+            domain(
+                r(0) > 0.0,
+                &format!("of a number that is not positive ({})", r(0)),
+            )?;
+            real_ok(
+                if id == B::Ln { r(0).ln() } else { r(0).log10() },
+                span,
+                &what,
+            )
+        }
+        B::Pow => real_ok(r(0).powf(r(1)), span, &what),
+        B::Floor => to_int(r(0).floor(), name, span),
+        B::Ceil => to_int(r(0).ceil(), name, span),
+        B::Trunc => to_int(r(0).trunc(), name, span),
+        B::Round => to_int(r(0).round(), name, span),
+        B::Frac => real_ok(r(0).fract(), span, &what),
+        B::Min if is_int && matches!(a.get(1), Some(Value::Int(_))) => {
+            Ok(Value::Int(iv(0).min(iv(1))))
+        }
+        B::Max if is_int && matches!(a.get(1), Some(Value::Int(_))) => {
+            Ok(Value::Int(iv(0).max(iv(1))))
+        }
+        B::Min => real_ok(r(0).min(r(1)), span, &what),
+        B::Max => real_ok(r(0).max(r(1)), span, &what),
+        B::Clamp if a.iter().all(|x| matches!(x, Value::Int(_))) => {
+            domain(iv(1) <= iv(2), "needs lo <= hi")?;
+            Ok(Value::Int(iv(0).clamp(iv(1), iv(2))))
+        }
+        B::Clamp => {
+            domain(r(1) <= r(2), "needs lo <= hi")?;
+            real_ok(r(0).clamp(r(1), r(2)), span, &what)
+        }
+        B::Mix if matches!(a.first(), Some(Value::Vector(_))) => {
+            vec_ok(v(0) + (v(1) - v(0)) * r(2), span, &what)
+        }
+        B::Mix => real_ok(r(0) + (r(1) - r(0)) * r(2), span, &what),
+        B::Smoothstep => {
+            let (e0, e1, x) = (r(0), r(1), r(2));
+            if e0 == e1 {
+                return Ok(Value::Real(if x < e0 { 0.0 } else { 1.0 }));
+            }
+            let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+            real_ok(t * t * (3.0 - 2.0 * t), span, &what)
+        }
+        B::ProjX => Ok(Value::Real(v(0).x)),
+        B::ProjY => Ok(Value::Real(v(0).y)),
+        B::ProjZ => Ok(Value::Real(v(0).z)),
+        B::Dot => real_ok(v(0).dot(v(1)), span, &what),
+        B::Cross => vec_ok(v(0).cross(v(1)), span, &what),
+        B::Norm => real_ok(v(0).length(), span, &what),
+        B::Normalize => {
+            let l = v(0).length();
+            domain(l > 0.0, "of a zero vector")?;
+            vec_ok(v(0) / l, span, &what)
+        }
+        B::Vec => vec_ok(DVec3::new(r(0), r(1), r(2)), span, &what),
+        B::Hasard => real_ok(soltex_noise::hasard(r(0), r(1), r(2), r(3)), span, &what),
+        B::Noise => real_ok(
+            soltex_noise::noise(r(0), r(1), r(2), period(a.get(3), span)?),
+            span,
+            &what,
+        ),
+        B::Fbm | B::Turbulence => {
+            let o = octaves(a.get(3).unwrap_or(&Value::Int(0)), span)?;
+            let p = period(a.get(4), span)?;
+            let x = if id == B::Fbm {
+                soltex_noise::fbm(r(0), r(1), r(2), o, p)
+            } else {
+                soltex_noise::turbulence(r(0), r(1), r(2), o, p)
+            };
+            real_ok(x, span, &what)
+        }
+        _ => Err(RtError::new(
+            format!("internal error: `{name}` is not a pure built-in"),
+            span,
+        )),
+    }
+}

@@ -1,0 +1,134 @@
+//! Loading a scene and the modules it `uses` (SPEC §3): each `uses 'file.stx'` is looked up
+//! relative to the including file, then in each `--lib` directory, then in the project's
+//! `shaders-cpu/`; a module is loaded once however often it is named; a cycle is a located
+//! error naming the chain. Every file goes into one [`SourceMap`] so all diagnostics render
+//! alike. The result lists files modules-first (a module before any file that uses it).
+//! Knows nothing about names or types.
+
+use crate::{ErrorKind, Options};
+use soltex_syntax::ast;
+use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
+use std::path::{Path, PathBuf};
+
+pub struct Loaded {
+    pub sources: SourceMap,
+    /// Modules first, the scene last.
+    pub files: Vec<ast::File>,
+    pub diags: Vec<Diagnostic>,
+    /// The kind of the failure when `diags` has errors (a module that exists but cannot be
+    /// read is `Io`).
+    pub kind: ErrorKind,
+}
+
+struct Loader<'a> {
+    opts: &'a Options,
+    sources: SourceMap,
+    files: Vec<ast::File>,
+    diags: Vec<Diagnostic>,
+    kind: ErrorKind,
+    /// Canonical paths of files loaded or being loaded.
+    done: Vec<PathBuf>,
+    /// The chain of files being loaded (canonical path, display name).
+    stack: Vec<(PathBuf, String)>,
+}
+
+/// Most modules one scene may pull in (a guard against pathological trees).
+const MAX_MODULES: usize = 1000;
+
+pub fn load_tree(
+    name: &str,
+    text: &str,
+    dir: &Path,
+    path: Option<&Path>,
+    opts: &Options,
+) -> Loaded {
+    let mut l = Loader {
+        opts,
+        sources: SourceMap::new(),
+        files: Vec::new(),
+        diags: Vec::new(),
+        kind: ErrorKind::Scene,
+        done: Vec::new(),
+        stack: Vec::new(),
+    };
+    let canon = path
+        .and_then(|p| p.canonicalize().ok())
+        .unwrap_or_else(|| PathBuf::from(format!("<{name}>")));
+    l.file(name, text, dir, canon);
+    Loaded {
+        sources: l.sources,
+        files: l.files,
+        diags: l.diags,
+        kind: l.kind,
+    }
+}
+
+impl Loader<'_> {
+    fn file(&mut self, name: &str, text: &str, dir: &Path, canon: PathBuf) {
+        let id: FileId = self.sources.add(name, text);
+        let (tree, diags) = soltex_syntax::parse(id, self.sources.get(id).text.as_str());
+        self.diags.extend(diags);
+        self.done.push(canon.clone());
+        self.stack.push((canon, name.to_string()));
+        for item in &tree.items {
+            if let ast::Item::Uses { path, span } = item {
+                self.uses(path, *span, dir);
+            }
+        }
+        self.stack.pop();
+        self.files.push(tree);
+    }
+
+    fn uses(&mut self, rel: &str, span: Span, dir: &Path) {
+        let mut tried: Vec<PathBuf> = vec![dir.join(rel)];
+        tried.extend(self.opts.lib_dirs.iter().map(|d| d.join(rel)));
+        if let Some(s) = &self.opts.shaders_dir {
+            tried.push(s.join(rel));
+        }
+        let Some(found) = tried.iter().find(|p| p.is_file()).cloned() else {
+            let list: Vec<String> = tried.iter().map(|p| p.display().to_string()).collect();
+            self.diags.push(
+                Diagnostic::error(format!("module '{rel}' not found"), span)
+                    .with_note(format!("looked in: {}", list.join(", ")))
+                    .with_note("add a directory with --lib DIR"),
+            );
+            return;
+        };
+        let canon = found.canonicalize().unwrap_or_else(|_| found.clone());
+        if let Some(pos) = self.stack.iter().position(|(p, _)| *p == canon) {
+            let mut chain: Vec<String> = self.stack[pos..].iter().map(|(_, n)| n.clone()).collect();
+            chain.push(found.display().to_string());
+            self.diags.push(
+                Diagnostic::error(format!("`uses` cycle: {}", chain.join(" → ")), span)
+                    .with_primary_text("this closes the cycle"),
+            );
+            return;
+        }
+        if self.done.contains(&canon) {
+            return;
+        }
+        if self.done.len() >= MAX_MODULES {
+            self.diags.push(Diagnostic::error(
+                format!("more than {MAX_MODULES} modules"),
+                span,
+            ));
+            return;
+        }
+        let text = match std::fs::read_to_string(&found) {
+            Ok(t) => t,
+            Err(e) => {
+                self.kind = ErrorKind::Io;
+                self.diags.push(Diagnostic::error(
+                    format!("cannot read module {}: {e}", found.display()),
+                    span,
+                ));
+                return;
+            }
+        };
+        let sub_dir = found
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        self.file(&found.display().to_string(), &text, &sub_dir, canon);
+    }
+}
