@@ -36,7 +36,8 @@ use crate::diag::Diagnostic;
 use crate::lexer::{Token, TokenKind as T, lex};
 use crate::span::{FileId, Span};
 
-const ELSE_NOTE: &str = "there is no `;` before `else`: `if c then s1 else s2`";
+const ELSE_NOTE: &str = "an `else` must follow its `if … then` statement directly: look for a \
+                         `;` or an extra `end` before it (`if c then s1 else s2`)";
 
 trait NoteIf {
     fn with_note_if(self, cond: bool, note: &str) -> Self;
@@ -303,6 +304,18 @@ impl<'a> Parser<'a> {
         Ident::new("", Span::new(self.file, s, s))
     }
 
+    /// Skips an unexpected token and what hangs on it. A stray `else` takes the statement
+    /// after it along (the rest of an `if` chain cut off by an extra `end`), so that the
+    /// chain's remaining `end … else` do not each report again.
+    fn skip_stray(&mut self) {
+        if self.eat(&T::Else) {
+            let _ = self.stmt();
+        } else {
+            self.bump();
+        }
+        self.recover();
+    }
+
     /// Skips to a point where a list may resume (does not consume the sync token).
     fn recover(&mut self) {
         while !is_sync(self.kind()) {
@@ -400,6 +413,7 @@ impl<'a> Parser<'a> {
                     self.eat(&T::Dot);
                 }
                 k if is_decl_start(k) => self.decl_section(&mut items, true),
+                _ if self.at_type_section() => self.skip_type_section(),
                 _ => {
                     let s = self.stmt();
                     if matches!(s.kind, StmtKind::Empty) && self.pos == before {
@@ -413,8 +427,7 @@ impl<'a> Parser<'a> {
                         )
                         .with_note_if(self.at(&T::Else), ELSE_NOTE);
                         self.report(d);
-                        self.bump();
-                        self.recover();
+                        self.skip_stray();
                     } else {
                         items.push(Item::Stmt(s));
                         self.end_of_top_stmt();
@@ -707,6 +720,30 @@ impl<'a> Parser<'a> {
         }
     }
 
+    /// At a Pascal `TYPE name =` section (not part of the language: SPEC §3, §9).
+    fn at_type_section(&self) -> bool {
+        self.at(&T::Ident)
+            && self.text_of(self.tok()).eq_ignore_ascii_case("type")
+            && *self.nth(1) == T::Ident
+            && *self.nth(2) == T::Eq
+    }
+
+    /// Reports a `TYPE` section once and skips it up to the next declaration or `begin`.
+    fn skip_type_section(&mut self) {
+        let kw = self.bump();
+        self.report(
+            Diagnostic::error("`type` sections are not supported", kw.span)
+                .with_primary_text("delete this section")
+                .with_note(
+                    "the report's record types are built in: `color` (r, g, b), `reccoul` \
+                     (coul: color; w, n: real), `alfa`; files are read with `load(...)`",
+                ),
+        );
+        while !self.at(&T::Eof) && !self.at(&T::Begin) && !is_decl_start(self.kind()) {
+            self.bump();
+        }
+    }
+
     fn routine_rest(&mut self, start: usize, kind: RoutineKind) -> Option<Routine> {
         let name = match self.ident("a routine name") {
             Some(n) => n,
@@ -733,7 +770,11 @@ impl<'a> Parser<'a> {
             });
         }
         let mut decls = Vec::new();
-        while is_decl_start(self.kind()) {
+        while is_decl_start(self.kind()) || self.at_type_section() {
+            if self.at_type_section() {
+                self.skip_type_section();
+                continue;
+            }
             if self.at(&T::Uses) {
                 let t = self.tok().span;
                 self.report(Diagnostic::error("`uses` is only allowed at file level", t));
@@ -755,8 +796,18 @@ impl<'a> Parser<'a> {
             }
         };
         // The routine's closing `;` (a final `end.` of the file belongs to the file).
-        if !self.at(&T::Dot) {
-            self.expect(&T::Semi);
+        if !self.at(&T::Dot) && !self.eat(&T::Semi) {
+            let e = self.prev_end();
+            let d = Diagnostic::error(
+                format!(
+                    "expected `;` after the body of `{}`, found {}",
+                    name.name,
+                    self.found()
+                ),
+                Span::new(self.file, e, e),
+            )
+            .with_note_if(self.at(&T::Else), ELSE_NOTE);
+            self.report(d);
         }
         Some(Routine {
             kind,
@@ -963,8 +1014,7 @@ impl<'a> Parser<'a> {
                 );
             }
             if self.pos == before || !starts_stmt(self.kind()) {
-                self.bump();
-                self.recover();
+                self.skip_stray();
                 self.eat(&T::Semi);
             }
             if closers.contains(self.kind()) || self.at(&T::Eof) || is_decl_start(self.kind()) {

@@ -430,7 +430,7 @@ fn semicolon_before_else_gets_a_note() {
     for src in ["if a then b; else c;", "begin if a then b; else c end."] {
         let (_, d) = parse(FileId(0), src);
         assert_eq!(d.len(), 1, "{src}: {d:#?}");
-        assert!(d[0].notes[0].contains("no `;` before `else`"), "{src}");
+        assert!(d[0].notes[0].contains("an `else` must follow"), "{src}");
     }
 }
 
@@ -463,4 +463,35 @@ fn stray_token_before_then_or_do_is_one_error_each() {
         dump::file(&f),
         "(main (if (= a 'VASE') (:= x 1) (if (= a 'MURS') (begin (:= y 2)) (if b (empty)))) (while c (:= z 3)))\n"
     );
+}
+
+#[test]
+fn type_sections_are_one_clear_error() {
+    let src = "MODULE M;\nTYPE\n  alfa = PACKED ARRAY [ 1..10 ] OF CHAR;\n  RecCoul = RECORD\n    Coul : Color;\n    W,N : Real;\n  END;\n\nPROCEDURE P; BEGIN END;\nEND.";
+    let (f, d) = parse(FileId(0), src);
+    assert_eq!(d.len(), 1, "{d:#?}");
+    assert_eq!(d[0].message, "`type` sections are not supported");
+    assert_eq!(dump::file(&f), "(module M)\n(procedure P () (begin))\n");
+    // `type` is still an ordinary name elsewhere.
+    assert_eq!(
+        ok("type := 1; var type: integer;"),
+        "(:= type 1)\n(var (type) integer)\n"
+    );
+}
+
+#[test]
+fn an_extra_end_inside_an_if_chain_is_not_a_cascade() {
+    // MZACT as transcribed: an `END;` repeated at a page break cuts the `else if` chain.
+    let src = "MODULE M;\nPROCEDURE P;\nBEGIN\n  IF Z < 1 THEN BEGIN\n    R := 1;\n  END;\nEND ELSE IF Z < 2 THEN BEGIN\n  R := 2;\nEND ELSE IF Z < 3 THEN BEGIN\n  R := 3;\nEND ELSE BEGIN\n  R := 4;\nEND;\nEND;\nEND.";
+    let (f, d) = parse(FileId(0), src);
+    let msgs: Vec<_> = d.iter().map(|d| d.message.as_str()).collect();
+    assert_eq!(
+        msgs,
+        vec![
+            "expected `;` after the body of `P`, found `else`",
+            "`end` without a matching `begin`"
+        ]
+    );
+    assert!(d[0].notes[0].contains("extra `end`"));
+    assert_eq!(f.items.len(), 1);
 }
