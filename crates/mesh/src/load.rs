@@ -202,8 +202,38 @@ fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
 const MAX_NODE_DEPTH: usize = 256;
 
 fn load_gltf(path: &Path) -> Result<Mesh, MeshError> {
-    let gltf = gltf::Gltf::open(path).map_err(|e| gltf_error(path, e))?;
-    let doc = gltf.document;
+    // Last line of defence: the `gltf` crates index their own arrays while validating and
+    // reading; a panic there must not take the program down (SPEC §8).
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| load_gltf_inner(path)))
+        .unwrap_or_else(|_| Err(parse_error(path, "the glTF reader failed on this file")))
+}
+
+fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
+    let bytes = std::fs::read(path).map_err(|e| io_error(path, e.to_string()))?;
+    let gltf =
+        gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| gltf_error(path, e))?;
+    // gltf-json 1.4's validation indexes `accessors` by a primitive's POSITION before checking
+    // it (a panic on a bad index): check attribute indices first, then validate.
+    let root = gltf.document.into_json();
+    for (mi, mesh) in root.meshes.iter().enumerate() {
+        for (pi, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(bad) = prim
+                .attributes
+                .values()
+                .find(|a| a.value() >= root.accessors.len())
+            {
+                return Err(parse_error(
+                    path,
+                    format!(
+                        "mesh {mi} primitive {pi} names accessor {} but there are only {}",
+                        bad.value(),
+                        root.accessors.len()
+                    ),
+                ));
+            }
+        }
+    }
+    let doc = gltf::Document::from_json(root).map_err(|e| gltf_error(path, e))?;
     let buffers =
         gltf::import_buffers(&doc, path.parent(), gltf.blob).map_err(|e| gltf_error(path, e))?;
     let mut parts = Vec::new();
@@ -289,6 +319,48 @@ fn gltf_mesh(
                     prim.mode()
                 ),
             });
+        }
+        // The `gltf` reader asserts (in debug builds) or panics on these instead of failing.
+        use gltf::accessor::{DataType, Dimensions};
+        use gltf::mesh::Semantic;
+        let check = |acc: gltf::Accessor, what: &str, dims: Dimensions, types: &[DataType]| {
+            let elem = acc.size();
+            let stride_ok = acc
+                .view()
+                .is_none_or(|v| v.stride().is_none_or(|s| s >= elem));
+            if acc.dimensions() != dims || !types.contains(&acc.data_type()) {
+                Err(MeshError::Unsupported {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "{part}: {what} is {:?} of {:?}; expected {dims:?} of {types:?}",
+                        acc.dimensions(),
+                        acc.data_type()
+                    ),
+                })
+            } else if acc.sparse().is_some() {
+                Err(MeshError::Unsupported {
+                    path: path.to_path_buf(),
+                    message: format!("{part}: {what} is a sparse accessor"),
+                })
+            } else if acc.count() == 0 || !stride_ok {
+                Err(parse_error(
+                    path,
+                    format!("{part}: {what} is empty or has a bad byte stride"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        match prim.get(&Semantic::Positions) {
+            Some(acc) => check(acc, "POSITION", Dimensions::Vec3, &[DataType::F32])?,
+            None => return Err(parse_error(path, format!("{part} has no POSITION"))),
+        }
+        if let Some(acc) = prim.get(&Semantic::Normals) {
+            check(acc, "NORMAL", Dimensions::Vec3, &[DataType::F32])?;
+        }
+        if let Some(acc) = prim.indices() {
+            let types = [DataType::U8, DataType::U16, DataType::U32];
+            check(acc, "the index accessor", Dimensions::Scalar, &types)?;
         }
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
         let positions: Vec<Vec3> = reader
@@ -548,5 +620,74 @@ mod tests {
         assert_ne!(nan, src);
         let e = load_model(&write(&dir, "nan.gltf", nan.as_bytes()));
         assert!(e.is_err(), "{e:?}");
+    }
+
+    /// Every number of the fixtures replaced in turn by hostile values: loading must give
+    /// a mesh or an error, never a panic.
+    #[test]
+    fn mutated_gltf_never_panics() {
+        let dir = scratch("mutate");
+        let src = std::fs::read_to_string(data("quad.gltf")).unwrap();
+        let bytes = src.as_bytes();
+        let mut spans = Vec::new();
+        let mut i = 0;
+        while i < bytes.len() {
+            if bytes[i].is_ascii_digit() && (i == 0 || !bytes[i - 1].is_ascii_alphanumeric()) {
+                let start = i;
+                while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
+                    i += 1;
+                }
+                spans.push((start, i));
+            } else {
+                i += 1;
+            }
+        }
+        assert!(spans.len() > 30, "{}", spans.len());
+        let path = dir.join("m.gltf");
+        for &(a, b) in &spans {
+            for v in [
+                "0",
+                "1",
+                "3",
+                "7",
+                "13",
+                "4294967295",
+                "99999999999",
+                "1e30",
+            ] {
+                let mutated = format!("{}{v}{}", &src[..a], &src[b..]);
+                std::fs::write(&path, &mutated).unwrap();
+                let r = std::panic::catch_unwind(|| load_model(&path));
+                assert!(
+                    r.is_ok(),
+                    "panic with {v} at {a}: {}",
+                    &src[a.saturating_sub(40)..b]
+                );
+            }
+        }
+        // OBJ numbers likewise.
+        let src = std::fs::read_to_string(data("mixed.obj")).unwrap();
+        let path = dir.join("m.obj");
+        for (k, ch) in src.char_indices() {
+            if !ch.is_ascii_digit() {
+                continue;
+            }
+            for v in ["0", "-9", "99999999999", "nan", "1e39", "x"] {
+                let mutated = format!("{}{v}{}", &src[..k], &src[k + 1..]);
+                std::fs::write(&path, &mutated).unwrap();
+                let r = std::panic::catch_unwind(|| load_model(&path));
+                assert!(r.is_ok(), "OBJ panic with {v} at {k}");
+            }
+        }
+        // And the GLB truncated or corrupted at every byte.
+        let glb = std::fs::read(data("tetra.glb")).unwrap();
+        let path = dir.join("m.glb");
+        for k in 0..glb.len() {
+            let mut g = glb.clone();
+            g[k] ^= 0xA5;
+            std::fs::write(&path, &g).unwrap();
+            let r = std::panic::catch_unwind(|| load_model(&path));
+            assert!(r.is_ok(), "panic with byte {k} flipped");
+        }
     }
 }
