@@ -423,28 +423,25 @@ impl Lexer<'_> {
 
     fn stray(&mut self, start: usize, c: char) {
         // A run of stray characters is one diagnostic (a pasted binary is not a million).
-        if let Some(i) = self.last_stray {
-            if self.diags[i].labels[0].span.end as usize == start {
-                let span = Span::new(
-                    self.file,
-                    self.diags[i].labels[0].span.start as usize,
-                    self.pos,
-                );
-                let run = &self.text[span.range()];
-                let shown: String = run
-                    .chars()
-                    .take(16)
-                    .map(|c| if c.is_control() { '\u{fffd}' } else { c })
-                    .collect();
-                let more = if run.chars().nth(16).is_some() {
-                    "…"
-                } else {
-                    ""
-                };
-                self.diags[i].labels[0].span = span;
-                self.diags[i].message = format!("unexpected characters `{shown}{more}`");
-                return;
-            }
+        if let Some(prev) = self.last_stray.and_then(|i| self.diags.get_mut(i))
+            && let Some(label) = prev.labels.first_mut()
+            && label.span.end as usize == start
+        {
+            let span = Span::new(self.file, label.span.start as usize, self.pos);
+            let run = &self.text[span.range()];
+            let shown: String = run
+                .chars()
+                .take(16)
+                .map(|c| if c.is_control() { '\u{fffd}' } else { c })
+                .collect();
+            let more = if run.chars().nth(16).is_some() {
+                "…"
+            } else {
+                ""
+            };
+            label.span = span;
+            prev.message = format!("unexpected characters `{shown}{more}`");
+            return;
         }
         let shown = if c.is_control() {
             format!("U+{:04X}", c as u32)
