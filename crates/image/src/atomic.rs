@@ -131,6 +131,21 @@ mod tests {
     }
 
     #[test]
+    fn rgba_pictures_are_written_as_png_only() {
+        let dir = TempDir::new("sheet");
+        let img = image::RgbaImage::from_pixel(3, 2, image::Rgba([1, 2, 3, 255]));
+        crate::write_png_image(&dir.0.join("sheet.png"), &img).unwrap();
+        assert_eq!(
+            image::open(dir.0.join("sheet.png")).unwrap().to_rgba8(),
+            img
+        );
+        assert!(crate::write_png_image(&dir.0.join("sheet.exr"), &img).is_err());
+        let empty = image::RgbaImage::new(0, 0);
+        assert!(crate::write_png_image(&dir.0.join("empty.png"), &empty).is_err());
+        assert_eq!(dir.entries(), vec!["sheet.png"]);
+    }
+
+    #[test]
     fn bad_extension_fails_before_any_work() {
         let dir = TempDir::new("ext");
         let err =

@@ -41,7 +41,7 @@ pub mod transfer;
 
 pub use error::ImageError;
 pub use exr_out::encode_exr;
-pub use png_out::encode_png;
+pub use png_out::{encode_png, encode_rgba8_png};
 pub use sheet::{contact_sheet, to_rgba_image};
 pub use transfer::{srgb_oetf, to_rgba8, to_rgba16};
 
@@ -136,6 +136,19 @@ pub fn write_frame(path: &Path, frame: &Frame, opts: &OutputOptions) -> Result<(
         Format::Png => encode_png(frame, opts)?,
         Format::Exr => encode_exr(frame)?,
     };
+    atomic::write_atomic(path, &bytes)
+}
+
+/// Writes an 8-bit RGBA picture (a contact sheet) to a `.png` path, atomically like
+/// [`write_frame`]. Any other extension is an error.
+pub fn write_png_image(path: &Path, img: &image::RgbaImage) -> Result<(), ImageError> {
+    if Format::from_path(path)? != Format::Png {
+        return Err(ImageError::UnsupportedExtension {
+            path: path.to_path_buf(),
+        });
+    }
+    atomic::check_directory(path)?;
+    let bytes = encode_rgba8_png(img)?;
     atomic::write_atomic(path, &bytes)
 }
 

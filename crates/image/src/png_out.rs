@@ -37,6 +37,26 @@ pub fn encode_png(frame: &Frame, opts: &OutputOptions) -> Result<Vec<u8>, ImageE
     Ok(bytes)
 }
 
+/// Encodes an 8-bit RGBA picture (e.g. a [`crate::contact_sheet`]) as PNG bytes, as is.
+pub fn encode_rgba8_png(img: &image::RgbaImage) -> Result<Vec<u8>, ImageError> {
+    if img.width() == 0 || img.height() == 0 {
+        return Err(ImageError::BadFrame(format!(
+            "the picture is {}×{}: both sides must be at least 1",
+            img.width(),
+            img.height()
+        )));
+    }
+    let mut bytes = Vec::new();
+    let encoder =
+        PngEncoder::new_with_quality(&mut bytes, CompressionType::Default, FilterType::Adaptive);
+    img.write_with_encoder(encoder)
+        .map_err(|e| ImageError::Encode {
+            format: "PNG",
+            message: e.to_string(),
+        })?;
+    Ok(bytes)
+}
+
 fn size_error(frame: &Frame) -> ImageError {
     ImageError::BadFrame(format!(
         "{}×{} is too large for one buffer",
