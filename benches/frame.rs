@@ -1,2 +1,150 @@
-//! Frame-level criterion benchmarks (being written).
-fn main() {}
+//! Frame-level criterion benchmarks of the scanline core (soltex-raster): a 128×64 sphere and
+//! a room-like scene (walls, a table, a lathe vase), at the report's 767×575 and at
+//! 1280×1024, antialiasing 1 and 4, 1 and 2 threads; and the orange with and without its
+//! bump texture (a Rust `TextureFns` standing in for the compiled shader). Scenes are built
+//! directly as `Scene` values (no script). Results: `benches/README.md`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use glam::{Vec2, Vec3};
+use soltex_mesh::{Mesh, r#gen};
+use soltex_raster::{RenderOptions, render};
+use soltex_scene::{
+    Figure, Light, ModCoulIo, Refl, Scene, Settings, TexFault, TextureFns, TextureSpace,
+};
+use std::hint::black_box;
+use std::sync::Arc;
+use std::time::Duration;
+
+fn figure(mesh: Mesh, color: Vec3, w: f32, n: f32) -> Figure {
+    let faces = mesh.face_count as usize;
+    Figure {
+        name: String::new(),
+        mesh,
+        color,
+        refl: vec![Refl { w, n }; faces],
+        transp: None,
+        texture: None,
+    }
+}
+
+fn base(figures: Vec<Figure>, width: u32, height: u32, aa: u32) -> Scene {
+    Scene {
+        figures,
+        lights: vec![Light {
+            number: 1,
+            color: Vec3::splat(0.7),
+            direction: Vec3::new(160.0, -320.0, 90.0),
+        }],
+        ambient: Vec3::splat(0.3),
+        background: Vec3::new(0.5, 0.5, 1.0),
+        settings: Settings { width, height, antialias: aa, ..Settings::default() },
+        ..Scene::default()
+    }
+}
+
+fn sphere(width: u32, height: u32, aa: u32) -> Scene {
+    let s = figure(r#gen::sphere(100.0, 128, 64).unwrap(), Vec3::new(1.0, 0.55, 0.1), 0.5, 20.0);
+    base(vec![s], width, height, aa)
+}
+
+fn room(width: u32, height: u32, aa: u32) -> Scene {
+    let b = |lo: [f32; 3], hi: [f32; 3], c: [f32; 3]| {
+        figure(r#gen::cuboid(Vec3::from(lo), Vec3::from(hi)).unwrap(), Vec3::from(c), 0.1, 10.0)
+    };
+    let mut figs = vec![
+        b([-200.0, -10.0, -200.0], [200.0, 0.0, 200.0], [0.6, 0.5, 0.4]), // floor
+        b([-200.0, 0.0, 200.0], [200.0, 250.0, 210.0], [0.8, 0.8, 0.7]),  // back wall
+        b([-210.0, 0.0, -200.0], [-200.0, 250.0, 200.0], [0.7, 0.8, 0.8]), // left wall
+        b([-80.0, 60.0, 0.0], [80.0, 66.0, 100.0], [0.5, 0.3, 0.1]),    // table top
+    ];
+    for (x, z) in [(-75.0, 5.0), (70.0, 5.0), (-75.0, 90.0), (70.0, 90.0)] {
+        figs.push(b([x, 0.0, z], [x + 5.0, 60.0, z + 5.0], [0.4, 0.25, 0.1]));
+    }
+    let profile = [(0.0, 0.0), (15.0, 0.0), (25.0, 20.0), (20.0, 50.0), (12.0, 70.0), (16.0, 90.0)]
+        .map(|(r, y)| Vec2::new(r, y));
+    let mut vase = r#gen::lathe(&profile, 64).unwrap();
+    vase.transform(&glam::Affine3A::from_translation(Vec3::new(0.0, 66.0, 50.0)));
+    figs.push(figure(vase, Vec3::new(0.2, 0.4, 0.9), 0.6, 30.0));
+    let mut s = base(figs, width, height, aa);
+    s.camera.eye = Vec3::new(60.0, 160.0, -250.0);
+    s.camera.interest = Vec3::new(0.0, 80.0, 50.0);
+    s.camera.projection = soltex_scene::Projection::Perspective { fov_y_deg: 50.0 };
+    s
+}
+
+/// The report's orange bump (§V-1, photo 20), written in Rust.
+struct OrangeBump;
+
+impl TextureFns for OrangeBump {
+    fn has_bump(&self, _figure: usize) -> bool {
+        true
+    }
+    fn has_modcoul(&self) -> bool {
+        false
+    }
+    fn has_fog(&self) -> bool {
+        false
+    }
+    fn bump(&self, _figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
+        let tau = std::f32::consts::TAU;
+        for (p, o) in t.iter().zip(out.iter_mut()) {
+            let h = (p.x * 37.0 + p.y * 17.0 + p.z * 11.0).sin() * 0.5 + 0.5;
+            *o = (tau * (3.0 * p.x + 2.0 * (0.8 * h + 1.0 + (tau * 4.0 * p.y).cos()))).sin();
+        }
+        Ok(())
+    }
+    fn modifcoul(&self, _figure: usize, _io: &mut [ModCoulIo]) -> Result<(), TexFault> {
+        Ok(())
+    }
+    fn fog(&self, _eye: Vec3, _p: &[Vec3], _c: &mut [Vec3]) -> Result<(), TexFault> {
+        Ok(())
+    }
+}
+
+fn orange(textured: bool) -> Scene {
+    let mut s = sphere(767, 575, 4);
+    let r = 100.0 / 2.0;
+    s.figures[0].texture = Some(TextureSpace {
+        min: Vec3::ZERO,
+        extent: Vec3::splat(r),
+        init_from_world: glam::Affine3A::IDENTITY,
+        bump: None,
+        table_size: None,
+    });
+    s.flags.texture = textured;
+    s.textures = Some(Arc::new(OrangeBump));
+    s
+}
+
+fn frame(c: &mut Criterion) {
+    let mut run = |name: String, scene: Scene, threads: usize| {
+        let opts = RenderOptions { threads, ..RenderOptions::default() };
+        c.bench_function(&name, |b| b.iter(|| black_box(render(&scene, &opts).unwrap())));
+    };
+    for aa in [1, 4] {
+        for t in [1, 2] {
+            run(format!("sphere128x64/767x575/aa{aa}/t{t}"), sphere(767, 575, aa), t);
+        }
+    }
+    for (w, h) in [(767, 575), (1280, 1024)] {
+        for aa in [1, 4] {
+            for t in [1, 2] {
+                run(format!("room/{w}x{h}/aa{aa}/t{t}"), room(w, h, aa), t);
+            }
+        }
+    }
+    for t in [1, 2] {
+        run(format!("orange/767x575/aa4/plain/t{t}"), orange(false), t);
+        run(format!("orange/767x575/aa4/bump/t{t}"), orange(true), t);
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    targets = frame
+}
+criterion_main!(benches);
