@@ -206,3 +206,50 @@ end
 "#,
     );
 }
+
+#[test]
+fn type_section() {
+    assert_diag(
+        r#"MODULE M;
+TYPE
+  RecCoul = RECORD
+    Coul : Color;
+  END;
+PROCEDURE P; BEGIN END;
+END.
+"#,
+        r#"scene.stx:2:1: error: `type` sections are not supported
+  |
+2 | TYPE
+  | ^^^^ delete this section
+  = note: the report's record types are built in: `color` (r, g, b), `reccoul` (coul: color; w, n: real), `alfa`; files are read with `load(...)`
+"#,
+    );
+}
+
+#[test]
+fn extra_end_before_else() {
+    assert_diag(
+        r#"procedure p;
+begin
+  if z < 1 then begin
+    r := 1;
+  end;
+end else begin
+  r := 2;
+end;
+end;
+"#,
+        r#"scene.stx:6:4: error: expected `;` after the body of `p`, found `else`
+  |
+6 | end else begin
+  |    ^
+  = note: an `else` must follow its `if … then` statement directly: look for a `;` or an extra `end` before it (`if c then s1 else s2`)
+
+scene.stx:9:1: error: `end` without a matching `begin`
+  |
+9 | end;
+  | ^^^
+"#,
+    );
+}
