@@ -96,6 +96,9 @@ impl TextureFns for OrangeBump {
     fn modifcoul(&self, _figure: usize, _io: &mut [ModCoulIo]) -> Result<(), TexFault> {
         Ok(())
     }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
     fn fog(&self, _eye: Vec3, _p: &[Vec3], _c: &mut [Vec3]) -> Result<(), TexFault> {
         Ok(())
     }

@@ -34,9 +34,6 @@ pub struct Frag {
     pub coverage: f32,
     /// Depth along the line of sight at the attribute point.
     pub depth: f32,
-    /// Raster point where the attributes were evaluated.
-    pub sx: f32,
-    pub sy: f32,
     /// World point.
     pub p: Vec3,
     /// Interpolated normal, unit, turned to face the eye (two-sided); the unperturbed normal.
@@ -335,8 +332,6 @@ fn fragment(setup: &Setup, view: &View, n: u32, px: u32, py: u32, surf: u32, mas
         mask,
         coverage: count as f32 / (n * n) as f32,
         depth,
-        sx: sx as f32,
-        sy: sy as f32,
         p,
         n: nrm,
         ns: nrm,

@@ -191,7 +191,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let n = st.antialias;
     let pixels = width as usize * height as usize;
 
-    let tables = texture::build_tables(scene, opts.threads)?;
+    let prep = texture::prepare(scene, &view, opts.threads)?;
     let setup = setup::build(scene, &view, height);
     let transparency_on = scene.flags.transparency;
     let modcoul_on =
@@ -240,7 +240,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         view: &view,
         setup: &setup,
         layer_fig: &layer_fig,
-        tables: &tables,
+        prep: &prep,
         n,
         width,
         height,
@@ -296,7 +296,7 @@ struct Ctx<'a> {
     view: &'a view::View,
     setup: &'a setup::Setup,
     layer_fig: &'a [bool],
-    tables: &'a texture::Tables,
+    prep: &'a texture::Prep,
     n: u32,
     width: u32,
     height: u32,
@@ -326,8 +326,8 @@ impl Ctx<'_> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
             self.scene,
-            self.view,
-            self.tables,
+            &self.setup.surfs,
+            self.prep,
             &mut frags.frags,
             &mut w.tex,
         )?;
@@ -348,3 +348,5 @@ impl Ctx<'_> {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tex_tests;

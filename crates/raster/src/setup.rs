@@ -12,7 +12,6 @@ use soltex_scene::Scene;
 #[derive(Clone, Copy, Debug)]
 pub struct Surf {
     pub fig: u32,
-    pub tri: u32,
     pub face: u32,
     pub p0: Vec3,
     pub e1: Vec3,
@@ -29,7 +28,7 @@ pub struct Surf {
 }
 
 impl Surf {
-    fn new(fig: u32, tri: u32, face: u32, p: [Vec3; 3], n: [Vec3; 3]) -> Option<Surf> {
+    fn new(fig: u32, face: u32, p: [Vec3; 3], n: [Vec3; 3]) -> Option<Surf> {
         let e1 = p[1] - p[0];
         let e2 = p[2] - p[0];
         let c = e1.cross(e2);
@@ -52,7 +51,6 @@ impl Surf {
         });
         Some(Surf {
             fig,
-            tri,
             face,
             p0: p[0],
             e1,
@@ -140,7 +138,7 @@ pub fn surfaces(scene: &Scene) -> Vec<Surf> {
     let mut surfs = Vec::new();
     for (fi, fig) in scene.figures.iter().enumerate() {
         let m = &fig.mesh;
-        for (ti, t) in m.tris.iter().enumerate() {
+        for t in &m.tris {
             let get = |i: u32| m.positions.get(i as usize).copied();
             let (Some(a), Some(b), Some(c)) = (get(t.v[0]), get(t.v[1]), get(t.v[2])) else {
                 continue;
@@ -151,7 +149,6 @@ pub fn surfaces(scene: &Scene) -> Vec<Surf> {
             let nrm = |i: u32| m.normals.get(i as usize).copied().unwrap_or(Vec3::ZERO);
             if let Some(s) = Surf::new(
                 fi as u32,
-                ti as u32,
                 t.face,
                 [a, b, c],
                 [nrm(t.v[0]), nrm(t.v[1]), nrm(t.v[2])],

@@ -5,36 +5,442 @@
 
 use crate::RenderError;
 use crate::band::Frag;
+use crate::setup::Surf;
 use crate::view::View;
-use glam::Vec3;
-use soltex_scene::{Scene, TextureSpace};
+use glam::{Affine3A, Vec3};
+use soltex_scene::{Footprint, ModCoulIo, Scene, TextureFns, TextureSpace};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Bump tables (`init_text2`), per figure.
+/// Relief constant of the bump step: `k = K_RELIEF · max(E)`, E the texture box's extent.
+///
+/// `N' = normalize(N − k·(Fu·U + Fv·V))` tilts the normal as if the surface were displaced by
+/// `k·F` world units: a `BUMP` in [-1, 1] moves the surface by at most 2 % of the texture
+/// box's largest side. Scaling k with the box, not with the world, makes the relief look the
+/// same whatever the figure's size, and makes the report's repetition factor change only the
+/// width of the relief and `Fact` only its height (report §V-1). 0.02 was chosen by rendering
+/// the report's Chapter V functions: `sin(2π(x + 2(1 + cos 2πy)))` (photo 3, A = 1, B = 20,
+/// Fact = 1) reaches ~60° of tilt on its steep flanks and ~7° along x, giving visible
+/// ridges without turning the steep ones black; Fact = 1.5 darkens the flanks, as the report
+/// warns steep reliefs do (§II-3).
+pub const K_RELIEF: f32 = 0.02;
+
+/// Default `init_text2` table size when none is given.
+pub const DEFAULT_TABLE: u32 = 64;
+/// The largest table accepted (512³ floats = 512 MiB).
+pub const MAX_TABLE: u32 = 512;
+
+/// Per-figure data prepared once per frame: bump tables (`init_text2`, report §) and the
+/// report's per-figure pixel footprint (`bumpfootprint('figure')`, §II-1.3).
 #[derive(Default)]
-pub struct Tables {
-    pub per_fig: Vec<Option<Vec<f32>>>,
+pub struct Prep {
+    tables: Vec<Option<Table>>,
+    /// (DX, DY): world displacement per pixel step in x and in y, per figure.
+    footprint: Vec<Option<(Vec3, Vec3)>>,
+}
+
+#[cfg(test)]
+impl Prep {
+    /// The per-figure footprint (DX, DY), when `bumpfootprint('figure')` computed one.
+    pub fn footprint_of(&self, fig: usize) -> Option<(Vec3, Vec3)> {
+        self.footprint.get(fig).copied().flatten()
+    }
+}
+
+/// F sampled at `i/(n−1)` on each axis over [0, 1]³, x fastest.
+pub struct Table {
+    n: usize,
+    v: Vec<f32>,
+}
+
+impl Table {
+    /// Trilinear interpolation at t ∈ [0, 1]³.
+    #[inline]
+    pub fn eval(&self, t: Vec3) -> f32 {
+        let n = self.n;
+        let s = (t.clamp(Vec3::ZERO, Vec3::ONE)) * (n - 1) as f32;
+        let i = s.floor().min(Vec3::splat((n - 2) as f32));
+        let f = s - i;
+        let (x, y, z) = (i.x as usize, i.y as usize, i.z as usize);
+        let at = |a: usize, b: usize, c: usize| self.v[(c * n + b) * n + a];
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let c00 = lerp(at(x, y, z), at(x + 1, y, z), f.x);
+        let c10 = lerp(at(x, y + 1, z), at(x + 1, y + 1, z), f.x);
+        let c01 = lerp(at(x, y, z + 1), at(x + 1, y, z + 1), f.x);
+        let c11 = lerp(at(x, y + 1, z + 1), at(x + 1, y + 1, z + 1), f.x);
+        lerp(lerp(c00, c10, f.y), lerp(c01, c11, f.y), f.z)
+    }
+}
+
+fn fig_name(scene: &Scene, fig: usize) -> String {
+    match scene.figures.get(fig) {
+        Some(f) if !f.name.is_empty() => format!("figure '{}'", f.name),
+        _ => format!("figure #{}", fig + 1),
+    }
+}
+
+fn check_finite(scene: &Scene, fig: usize, t: &[Vec3], v: &[f32]) -> Result<(), RenderError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(RenderError::NaN(format!(
+            "the bump function of {} returned {} at t = ({}, {}, {})",
+            fig_name(scene, fig),
+            v[i],
+            t[i].x,
+            t[i].y,
+            t[i].z
+        ))),
+    }
+}
+
+/// Whether the bump step runs for figure `fig`.
+fn bumps(scene: &Scene, fig: usize) -> Option<(&TextureSpace, &dyn TextureFns)> {
+    let tex = scene.textures.as_deref()?;
+    let ts = scene.figures.get(fig)?.texture.as_ref()?;
+    (scene.flags.texture && tex.has_bump(fig)).then_some((ts, tex))
+}
+
+/// Builds the bump tables (in parallel, bands of z-slices claimed from a counter, one
+/// `bump` batch per slice) and the per-figure footprints.
+pub fn prepare(scene: &Scene, view: &View, threads: usize) -> Result<Prep, RenderError> {
+    let mut prep = Prep::default();
+    for fig in 0..scene.figures.len() {
+        let table = match bumps(scene, fig) {
+            Some((ts, tex)) if ts.table_size.is_some() => {
+                let n = ts.table_size.unwrap_or(DEFAULT_TABLE);
+                if !(2..=MAX_TABLE).contains(&n) {
+                    return Err(RenderError::BadSetting(format!(
+                        "the bump table size {n} of {} is outside 2..{MAX_TABLE}",
+                        fig_name(scene, fig)
+                    )));
+                }
+                Some(build_table(scene, tex, fig, n as usize, threads)?)
+            }
+            _ => None,
+        };
+        prep.tables.push(table);
+        let fp = match (scene.settings.footprint, bumps(scene, fig)) {
+            (Footprint::Figure, Some((ts, _))) => figure_footprint(scene, view, fig, ts),
+            _ => None,
+        };
+        prep.footprint.push(fp);
+    }
+    Ok(prep)
+}
+
+fn build_table(
+    scene: &Scene,
+    tex: &dyn TextureFns,
+    fig: usize,
+    n: usize,
+    threads: usize,
+) -> Result<Table, RenderError> {
+    let mut v = vec![0.0f32; n * n * n];
+    let slices: Vec<Mutex<&mut [f32]>> = v.chunks_mut(n * n).map(Mutex::new).collect();
+    let next = AtomicUsize::new(0);
+    let errors: Mutex<Vec<(usize, RenderError)>> = Mutex::new(Vec::new());
+    let step = 1.0 / (n - 1) as f32;
+    let work = || {
+        let mut pts = Vec::with_capacity(n * n);
+        loop {
+            let z = next.fetch_add(1, Ordering::Relaxed);
+            if z >= n {
+                break;
+            }
+            pts.clear();
+            for y in 0..n {
+                for x in 0..n {
+                    pts.push(Vec3::new(x as f32, y as f32, z as f32) * step);
+                }
+            }
+            let Ok(mut out) = slices[z].lock() else { break };
+            let r = tex
+                .bump(fig, &pts, &mut out)
+                .map_err(RenderError::Texture)
+                .and_then(|()| check_finite(scene, fig, &pts, &out));
+            if let Err(e) = r {
+                if let Ok(mut es) = errors.lock() {
+                    es.push((z, e));
+                }
+                break;
+            }
+        }
+    };
+    let threads = if threads == 0 {
+        crate::cores()
+    } else {
+        threads
+    }
+    .clamp(1, n);
+    if threads == 1 {
+        work();
+    } else {
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(work);
+            }
+        });
+    }
+    drop(slices);
+    let mut errors = errors.into_inner().unwrap_or_default();
+    errors.sort_by_key(|e| e.0);
+    if let Some((_, e)) = errors.into_iter().next() {
+        return Err(e);
+    }
+    Ok(Table { n, v })
+}
+
+/// The report's per-figure estimate (§II-1.3): for each axis of the figure's initial frame,
+/// the segment through the figure's centre across its extent is projected; if it spans A
+/// pixels in x and B in y for a length dx, one pixel in x moves `dx·A/(A² + B²)` along that
+/// axis and one pixel in y `dx·B/(A² + B²)`. The three components make DX and DY (initial
+/// coordinates), returned mapped to world space. `None` (per-pixel footprint used instead)
+/// when the figure is behind the eye or projects to nothing.
+fn figure_footprint(
+    scene: &Scene,
+    view: &View,
+    fig: usize,
+    ts: &TextureSpace,
+) -> Option<(Vec3, Vec3)> {
+    let f = scene.figures.get(fig)?;
+    let world_from_init: Affine3A = ts.init_from_world.inverse();
+    if !world_from_init.is_finite() {
+        return None;
+    }
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for p in &f.mesh.positions {
+        let q = ts.init_from_world.transform_point3(*p);
+        if q.is_finite() {
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let c = (lo + hi) / 2.0;
+    let (mut dx, mut dy) = (Vec3::ZERO, Vec3::ZERO);
+    for axis in 0..3 {
+        let len = hi[axis] - lo[axis];
+        if len <= 0.0 {
+            continue;
+        }
+        let (mut a, mut b) = (c, c);
+        a[axis] = lo[axis];
+        b[axis] = hi[axis];
+        let (ca, cb) = (
+            view.camera_from_world(world_from_init.transform_point3(a)),
+            view.camera_from_world(world_from_init.transform_point3(b)),
+        );
+        if ca.z < view.near || cb.z < view.near {
+            return None;
+        }
+        let d = view.raster_from_camera(cb) - view.raster_from_camera(ca);
+        let (pa, pb) = (d.x.abs() as f32, d.y.abs() as f32);
+        let den = pa * pa + pb * pb;
+        if den > 0.0 {
+            dx[axis] = len * pa / den;
+            dy[axis] = len * pb / den;
+        }
+    }
+    let (wx, wy) = (
+        world_from_init.transform_vector3(dx),
+        world_from_init.transform_vector3(dy),
+    );
+    (wx.is_finite() && wy.is_finite() && (wx != Vec3::ZERO || wy != Vec3::ZERO)).then_some((wx, wy))
 }
 
 /// Per-worker scratch of the texture pass.
 #[derive(Default)]
 pub struct Scratch {
-    pub pts: Vec<Vec3>,
-    pub vals: Vec<f32>,
+    order: Vec<u32>,
+    pts: Vec<Vec3>,
+    vals: Vec<f32>,
+    frame: Vec<(Vec3, Vec3, f32, f32)>,
+    io: Vec<ModCoulIo>,
 }
 
-/// Builds the bump tables (phase 2; none yet).
-pub fn build_tables(_scene: &Scene, _threads: usize) -> Result<Tables, RenderError> {
-    Ok(Tables::default())
-}
-
-/// The texture pass (inert until the bump and `MODIFCOUL` stages land).
+/// The texture pass: bump (when `settexture` is on and the figure has a texture space and a
+/// height function), then `MODIFCOUL` (when `setmodcoul` is on and the scene defines one).
+/// Fragments are grouped by figure and each texture function is called once per figure per
+/// band, with every fragment of that figure in the band.
 pub fn texture_pass(
-    _scene: &Scene,
-    _view: &View,
-    _tables: &Tables,
-    _frags: &mut [Frag],
-    _scratch: &mut Scratch,
+    scene: &Scene,
+    surfs: &[Surf],
+    prep: &Prep,
+    frags: &mut [Frag],
+    sc: &mut Scratch,
 ) -> Result<(), RenderError> {
+    let Some(tex) = scene.textures.as_deref() else {
+        return Ok(());
+    };
+    let modcoul = scene.flags.modcoul && tex.has_modcoul();
+    if !(scene.flags.texture || modcoul) || frags.is_empty() {
+        return Ok(());
+    }
+    sc.order.clear();
+    sc.order.extend(0..frags.len() as u32);
+    sc.order.sort_by_key(|&i| frags[i as usize].fig);
+    let mut a = 0;
+    while a < sc.order.len() {
+        let fig = frags[sc.order[a] as usize].fig as usize;
+        let mut b = a;
+        while b < sc.order.len() && frags[sc.order[b] as usize].fig as usize == fig {
+            b += 1;
+        }
+        let run = &sc.order[a..b];
+        if let Some((ts, tex)) = bumps(scene, fig) {
+            bump_run(
+                scene,
+                surfs,
+                prep,
+                fig,
+                ts,
+                tex,
+                run,
+                frags,
+                &mut sc.pts,
+                &mut sc.vals,
+                &mut sc.frame,
+            )?;
+        }
+        if modcoul {
+            modcoul_run(scene, tex, fig, run, frags, &mut sc.io)?;
+        }
+        a = b;
+    }
+    Ok(())
+}
+
+/// Normal perturbation of one figure's fragments (report Chapter II, SPEC §7.2).
+#[allow(clippy::too_many_arguments)]
+fn bump_run(
+    scene: &Scene,
+    surfs: &[Surf],
+    prep: &Prep,
+    fig: usize,
+    ts: &TextureSpace,
+    tex: &dyn TextureFns,
+    run: &[u32],
+    frags: &mut [Frag],
+    pts: &mut Vec<Vec3>,
+    vals: &mut Vec<f32>,
+    frame: &mut Vec<(Vec3, Vec3, f32, f32)>,
+) -> Result<(), RenderError> {
+    let fp = prep.footprint.get(fig).copied().flatten();
+    let scale = ts.extent.max_element().max(f32::MIN_POSITIVE);
+    // Steps are kept within [1e-6, 1]·(largest box side): never zero, never across the box.
+    let (dmin, dmax) = (1e-6 * scale, scale);
+    pts.clear();
+    frame.clear();
+    for &i in run {
+        let f = &frags[i as usize];
+        let n = f.n;
+        // The tangent Dp: dP/dx when usable, else a triangle edge, else any perpendicular.
+        let mut dp = f.dpdx;
+        if dp.cross(n).length_squared() <= 1e-12 * dp.length_squared().max(f32::MIN_POSITIVE)
+            || dp == Vec3::ZERO
+        {
+            dp = surfs.get(f.surf as usize).map_or(Vec3::ZERO, |s| s.e1);
+        }
+        // Report §II-1.1: U = normalize(Dp × N), V = N × U.
+        let u = dp
+            .cross(n)
+            .try_normalize()
+            .unwrap_or_else(|| n.any_orthonormal_vector());
+        let v = n.cross(u);
+        // Steps: twice the distance between two pixels, measured on the surface along U and V
+        // (report §II-1.3), from the per-pixel derivatives or the per-figure estimate.
+        let (dx, dy) = fp.unwrap_or((f.dpdx, f.dpdy));
+        let foot = |a: Vec3| 2.0 * (dx.dot(a).powi(2) + dy.dot(a).powi(2)).sqrt();
+        let clampd = |d: f32| {
+            if d.is_finite() {
+                d.clamp(dmin, dmax)
+            } else {
+                dmax
+            }
+        };
+        let (du, dv) = (clampd(foot(u)), clampd(foot(v)));
+        for p in [f.p + u * du, f.p - u * du, f.p + v * dv, f.p - v * dv] {
+            pts.push(tex_coord(ts, p));
+        }
+        frame.push((u, v, du, dv));
+    }
+    vals.clear();
+    vals.resize(pts.len(), 0.0);
+    match prep.tables.get(fig).and_then(|t| t.as_ref()) {
+        Some(table) => {
+            for (o, t) in vals.iter_mut().zip(pts.iter()) {
+                *o = table.eval(*t);
+            }
+        }
+        None => {
+            tex.bump(fig, pts, vals).map_err(RenderError::Texture)?;
+            check_finite(scene, fig, pts, vals)?;
+        }
+    }
+    let k = K_RELIEF * scale;
+    for (j, &i) in run.iter().enumerate() {
+        let f = &mut frags[i as usize];
+        let (u, v, du, dv) = frame[j];
+        let h = &vals[4 * j..4 * j + 4];
+        // Central differences along U and V (report §II-1.2).
+        let fu = (h[0] - h[1]) / (2.0 * du);
+        let fv = (h[2] - h[3]) / (2.0 * dv);
+        let g = u * fu + v * fv;
+        let d = f.n - k * g;
+        f.ns = match d.try_normalize() {
+            Some(ns) => ns,
+            // Overflow: the limit of an infinitely steep relief is the tangent −g.
+            None => (-g)
+                .try_normalize()
+                .filter(|_| d != Vec3::ZERO)
+                .unwrap_or(f.n),
+        };
+    }
+    Ok(())
+}
+
+/// `MODIFCOUL` on one figure's fragments (SPEC §7.4): it may change colour, W, n and the
+/// transparency parameters of each fragment.
+fn modcoul_run(
+    scene: &Scene,
+    tex: &dyn TextureFns,
+    fig: usize,
+    run: &[u32],
+    frags: &mut [Frag],
+    io: &mut Vec<ModCoulIo>,
+) -> Result<(), RenderError> {
+    io.clear();
+    let has_transp = scene.figures.get(fig).is_some_and(|f| f.transp.is_some());
+    io.extend(run.iter().map(|&i| {
+        let f = &frags[i as usize];
+        ModCoulIo {
+            old_coord: f.t,
+            coord: f.p,
+            normal: f.n,
+            color: f.color,
+            w: f.w,
+            n: f.nexp,
+            tmin: f.tmin,
+            tmax: f.tmax,
+            m: f.m,
+            trans: has_transp,
+        }
+    }));
+    tex.modifcoul(fig, io).map_err(RenderError::Texture)?;
+    let on = scene.flags.transparency;
+    for (r, &i) in io.iter().zip(run) {
+        let f = &mut frags[i as usize];
+        f.color = r.color;
+        f.w = r.w;
+        f.nexp = r.n;
+        f.tmin = r.tmin;
+        f.tmax = r.tmax;
+        f.m = r.m;
+        f.trans = on && r.trans;
+    }
     Ok(())
 }
 
