@@ -1,1 +1,543 @@
-//! placeholder
+//! soltex-shade: the scene's texture functions compiled to batched SIMD code.
+//!
+//! The texture functions (`BUMP`, `MODIFCOUL`, `FOG` and whatever they call) run for every
+//! shaded fragment — five times each for the bump's central differences — so they are the hot
+//! path of a render. This crate turns them into code that processes a whole span of fragments
+//! at once, eight lanes at a time with `wide::f32x8`, the way OSL's batched back end does.
+//!
+//! # What is compiled
+//! At `image` the script stage freezes every global the texture functions read. From there:
+//!
+//! ```text
+//! script's checked program ──lower.rs──▶ ir::Function (one per texture function; globals are
+//!   (+ frozen globals)                    immediates, calls inlined, vectors split into x,y,z)
+//!        ──opt.rs──▶ one specialised Function per figure (figure name folded, constants
+//!                    folded, dead branches dropped, CSE, DCE, small loops unrolled)
+//!        ──codegen.rs──▶ vm::Code (flat, masked: both sides of a branch under masks,
+//!                        loops while any lane is active, fault checks)
+//!        ──vm.rs──▶ run over batches of BATCH points (simd.rs: the built-ins on f32x8)
+//! ```
+//! Compiler and runtime meet at data structures (the IR, then `Code`), never at source text.
+//!
+//! # How batches flow
+//! The renderer calls [`CompiledTextures`] through `soltex_scene::TextureFns` with a span of
+//! fragments. Each call is cut into batches of [`vm::BATCH`] points; each batch's inputs are
+//! written lane by lane into the input registers of a per-thread register file (the tail of a
+//! partial chunk repeats the last point, so it neither faults nor loops on its own), the code
+//! runs, and the outputs are read back. A fault (division by zero, NaN, a loop past the
+//! per-call limit) stops the call with a [`TexFault`] naming the scene's line and column.
+//!
+//! # Numbers
+//! Reals are `f32` in compiled code (the interpreter uses `f64`); integers are exact `f32`
+//! (|n| < 2²⁴); booleans are lane masks. Each built-in's accuracy is stated in simd.rs; the
+//! differential tests state the end-to-end epsilon they hold to.
+//!
+//! # AVX2
+//! See vm.rs: the batch loop is compiled for the baseline target and again with
+//! `avx2,fma`, selected at run time; full-width AVX needs `-C target-cpu=x86-64-v3`.
+
+pub mod codegen;
+pub mod ir;
+pub mod opt;
+pub mod simd;
+pub mod texshade;
+pub mod vm;
+
+#[cfg(test)]
+mod tests;
+
+use glam::Vec3;
+use soltex_scene::{ModCoulIo, TexFault, TextureFns};
+use std::cell::RefCell;
+use std::fmt;
+use std::sync::Arc;
+use wide::f32x8;
+
+/// Default iterations allowed per loop per texture call (SPEC §5).
+pub const LOOP_LIMIT: u32 = 10_000;
+
+/// Why the texture functions could not be compiled; the caller keeps the interpreter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CompileError(pub String);
+
+impl fmt::Display for CompileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for CompileError {}
+
+impl From<codegen::CodegenError> for CompileError {
+    fn from(e: codegen::CodegenError) -> CompileError {
+        CompileError(e.0)
+    }
+}
+
+impl From<ir::IrError> for CompileError {
+    fn from(e: ir::IrError) -> CompileError {
+        CompileError(e.0)
+    }
+}
+
+/// Compilation options.
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    pub loop_limit: u32,
+    pub isa: vm::Isa,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            loop_limit: LOOP_LIMIT,
+            isa: vm::Isa::detect(),
+        }
+    }
+}
+
+/// One compiled, specialised texture function.
+#[derive(Debug)]
+pub struct Kernel {
+    code: vm::Code,
+    isa: vm::Isa,
+}
+
+thread_local! {
+    /// Per-thread register file and loop counters, reused across calls.
+    static SCRATCH: RefCell<(Vec<f32x8>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// The input registers of one batch, written lane by lane.
+pub struct Lanes<'a> {
+    file: &'a mut [f32],
+    regs: &'a [u32],
+}
+
+impl Lanes<'_> {
+    /// Input (or output) `j`, lane `i` (< `vm::BATCH`).
+    #[inline(always)]
+    pub fn set(&mut self, j: usize, i: usize, v: f32) {
+        let r = self.regs[j] as usize;
+        self.file[r * vm::BATCH + i] = v;
+    }
+
+    #[inline(always)]
+    pub fn get(&self, j: usize, i: usize) -> f32 {
+        let r = self.regs[j] as usize;
+        self.file[r * vm::BATCH + i]
+    }
+
+    #[inline(always)]
+    pub fn set_bool(&mut self, j: usize, i: usize, b: bool) {
+        self.set(j, i, if b { f32::from_bits(u32::MAX) } else { 0.0 });
+    }
+
+    #[inline(always)]
+    pub fn get_bool(&self, j: usize, i: usize) -> bool {
+        self.get(j, i).to_bits() != 0
+    }
+}
+
+/// Splits a pre-rendered location into its `file:line:col` head and the snippet after it.
+fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
+    let loc = code
+        .locs
+        .get(f.loc as usize)
+        .map(String::as_str)
+        .unwrap_or("<texture>");
+    let (head, rest) = match loc.split_once('\n') {
+        Some((h, r)) => (h, Some(r)),
+        None => (loc, None),
+    };
+    let what = match f.kind {
+        vm::FaultKind::DivZero => "division by zero".to_string(),
+        vm::FaultKind::Nan => "the result is not a number (NaN)".to_string(),
+        vm::FaultKind::LoopLimit => {
+            format!(
+                "loop ran more than {} iterations in one call",
+                code.loop_limit
+            )
+        }
+    };
+    let mut s = format!("{head}: error: {what} in texture function {}", code.name);
+    if let Some(r) = rest {
+        s.push('\n');
+        s.push_str(r);
+    }
+    TexFault(s)
+}
+
+impl Kernel {
+    /// Specialises `f` for `figure_name`, optimises and generates code.
+    pub fn compile(
+        f: &ir::Function,
+        figure_name: &str,
+        opts: &Options,
+    ) -> Result<Kernel, CompileError> {
+        let mut g = f.clone();
+        opt::optimise(&mut g, figure_name);
+        let code = codegen::generate(&g, opts.loop_limit)?;
+        Ok(Kernel {
+            code,
+            isa: opts.isa,
+        })
+    }
+
+    pub fn code(&self) -> &vm::Code {
+        &self.code
+    }
+
+    pub fn with_isa(mut self, isa: vm::Isa) -> Kernel {
+        self.isa = isa;
+        self
+    }
+
+    /// Runs over `n` points: `load(base, lanes)` fills inputs for points `base..base+len`
+    /// (lane `i` is point `base + i`), `store(base, lanes)` reads the outputs back.
+    pub fn run(
+        &self,
+        n: usize,
+        mut load: impl FnMut(usize, usize, &mut Lanes),
+        mut store: impl FnMut(usize, usize, &Lanes),
+    ) -> Result<(), TexFault> {
+        let mut go = |file: &mut Vec<f32x8>, counters: &mut Vec<u32>| -> Result<(), TexFault> {
+            let code = &self.code;
+            file.clear();
+            file.resize(code.file_len(), f32x8::ZERO);
+            counters.clear();
+            counters.resize(code.counters as usize, 0);
+            code.load_consts(file);
+            let mut base = 0;
+            while base < n {
+                let len = (n - base).min(vm::BATCH);
+                let nchunks = len.div_ceil(8);
+                {
+                    let flat: &mut [f32] = bytemuck::cast_slice_mut(file.as_mut_slice());
+                    let mut lanes = Lanes {
+                        file: flat,
+                        regs: &code.inputs,
+                    };
+                    load(base, len, &mut lanes);
+                    // Pad the last chunk with copies of the last point.
+                    for j in 0..code.inputs.len() {
+                        let last = lanes.get(j, len - 1);
+                        for i in len..nchunks * 8 {
+                            lanes.set(j, i, last);
+                        }
+                    }
+                }
+                vm::run_batch(code, file, nchunks, counters, self.isa).map_err(|mut f| {
+                    f.lane = base + f.lane.min(len - 1);
+                    render_fault(code, f)
+                })?;
+                let flat: &mut [f32] = bytemuck::cast_slice_mut(file.as_mut_slice());
+                let lanes = Lanes {
+                    file: flat,
+                    regs: &code.outputs,
+                };
+                store(base, len, &lanes);
+                base += len;
+            }
+            Ok(())
+        };
+        SCRATCH.with(|s| match s.try_borrow_mut() {
+            Ok(mut g) => {
+                let (file, counters) = &mut *g;
+                go(file, counters)
+            }
+            Err(_) => go(&mut Vec::new(), &mut Vec::new()),
+        })
+    }
+
+    /// Structure-of-arrays form: `inputs[j][i]` is input `j` of point `i`.
+    pub fn run_soa(&self, inputs: &[&[f32]], outputs: &mut [&mut [f32]]) -> Result<(), TexFault> {
+        let n = inputs.iter().map(|s| s.len()).min().unwrap_or(0);
+        let n = outputs.iter().map(|s| s.len()).fold(n, usize::min);
+        if inputs.len() != self.code.inputs.len() || outputs.len() != self.code.outputs.len() {
+            return Err(TexFault(format!(
+                "internal error: {} called with {} inputs and {} outputs (expects {} and {})",
+                self.code.name,
+                inputs.len(),
+                outputs.len(),
+                self.code.inputs.len(),
+                self.code.outputs.len()
+            )));
+        }
+        self.run(
+            n,
+            |base, len, l| {
+                for (j, s) in inputs.iter().enumerate() {
+                    for i in 0..len {
+                        l.set(j, i, s[base + i]);
+                    }
+                }
+            },
+            |base, len, l| {
+                for (j, s) in outputs.iter_mut().enumerate() {
+                    for i in 0..len {
+                        s[base + i] = l.get(j, i);
+                    }
+                }
+            },
+        )
+    }
+}
+
+/// One figure as the texture stage sees it.
+#[derive(Clone, Debug)]
+pub struct FigureTex {
+    /// The name given by `putnamefig` ('' when none).
+    pub name: String,
+    /// Index into [`TextureProgram::bumps`] of its height function, if it has one.
+    pub bump: Option<usize>,
+}
+
+/// The texture functions of a scene in IR form, before specialisation.
+///
+/// Interfaces (inputs → outputs, in this order):
+/// - a bump: `x, y, z` → `h`;
+/// - `modifcoul`: `old.xyz, coord.xyz, normal.xyz, color.rgb, w, n, tmin, tmax, m, trans` →
+///   `color.rgb, w, n, tmin, tmax, m, trans` (`trans` Bool, the rest Real);
+/// - `fog`: `point.xyz, eye.xyz, cc.rgb` → `cc.rgb`.
+#[derive(Clone, Debug, Default)]
+pub struct TextureProgram {
+    pub figures: Vec<FigureTex>,
+    pub bumps: Vec<ir::Function>,
+    /// `modifcoul` for each figure, before specialisation (its `hauteur` is that figure's bump,
+    /// already inlined by the lowering): indexed like `figures`.
+    pub modifcoul: Option<Vec<ir::Function>>,
+    pub fog: Option<ir::Function>,
+}
+
+/// The compiled texture functions of a scene.
+#[derive(Debug)]
+pub struct CompiledTextures {
+    bump: Vec<Option<Arc<Kernel>>>,
+    modifcoul: Option<Vec<Arc<Kernel>>>,
+    fog: Option<Kernel>,
+}
+
+/// Number of inputs/outputs of each interface.
+const BUMP_IO: (usize, usize) = (3, 1);
+const MODCOUL_IO: (usize, usize) = (18, 9);
+const FOG_IO: (usize, usize) = (9, 3);
+
+fn check_io(f: &ir::Function, io: (usize, usize), what: &str) -> Result<(), CompileError> {
+    if f.inputs.len() != io.0 || f.outputs.len() != io.1 {
+        return Err(CompileError(format!(
+            "{what} {} has {} inputs and {} outputs; the interface wants {} and {}",
+            f.name,
+            f.inputs.len(),
+            f.outputs.len(),
+            io.0,
+            io.1
+        )));
+    }
+    Ok(())
+}
+
+impl CompiledTextures {
+    /// Specialises and compiles every function of `p` (one kernel per distinct figure name and
+    /// function).
+    pub fn from_program(
+        p: &TextureProgram,
+        opts: &Options,
+    ) -> Result<CompiledTextures, CompileError> {
+        let mut cache: std::collections::HashMap<(usize, String), Arc<Kernel>> = Default::default();
+        let mut bump = Vec::with_capacity(p.figures.len());
+        for fig in &p.figures {
+            let k = match fig.bump {
+                None => None,
+                Some(i) => {
+                    let f = p
+                        .bumps
+                        .get(i)
+                        .ok_or_else(|| CompileError(format!("bump {i} missing")))?;
+                    check_io(f, BUMP_IO, "bump")?;
+                    let key = (i, fig.name.trim_end().to_string());
+                    Some(match cache.get(&key) {
+                        Some(k) => k.clone(),
+                        None => {
+                            let k = Arc::new(Kernel::compile(f, &fig.name, opts)?);
+                            cache.insert(key, k.clone());
+                            k
+                        }
+                    })
+                }
+            };
+            bump.push(k);
+        }
+        let modifcoul = match &p.modifcoul {
+            None => None,
+            Some(fs) => {
+                if fs.len() != p.figures.len() {
+                    return Err(CompileError("one modifcoul per figure expected".into()));
+                }
+                let mut v = Vec::with_capacity(fs.len());
+                for (f, fig) in fs.iter().zip(&p.figures) {
+                    check_io(f, MODCOUL_IO, "modifcoul")?;
+                    v.push(Arc::new(Kernel::compile(f, &fig.name, opts)?));
+                }
+                Some(v)
+            }
+        };
+        let fog = match &p.fog {
+            None => None,
+            Some(f) => {
+                check_io(f, FOG_IO, "fog")?;
+                Some(Kernel::compile(f, "", opts)?)
+            }
+        };
+        Ok(CompiledTextures {
+            bump,
+            modifcoul,
+            fog,
+        })
+    }
+
+    /// The compiled bump of `figure` (for tests and benchmarks).
+    pub fn bump_kernel(&self, figure: usize) -> Option<&Kernel> {
+        self.bump.get(figure).and_then(|k| k.as_deref())
+    }
+
+    pub fn modifcoul_kernel(&self, figure: usize) -> Option<&Kernel> {
+        self.modifcoul
+            .as_ref()
+            .and_then(|v| v.get(figure))
+            .map(|k| &**k)
+    }
+
+    pub fn fog_kernel(&self) -> Option<&Kernel> {
+        self.fog.as_ref()
+    }
+}
+
+fn no_fn(what: &str, figure: usize) -> TexFault {
+    TexFault(format!(
+        "internal error: no compiled {what} for figure {}",
+        figure + 1
+    ))
+}
+
+impl TextureFns for CompiledTextures {
+    fn has_bump(&self, figure: usize) -> bool {
+        self.bump.get(figure).is_some_and(|k| k.is_some())
+    }
+
+    fn has_modcoul(&self) -> bool {
+        self.modifcoul.is_some()
+    }
+
+    fn has_fog(&self) -> bool {
+        self.fog.is_some()
+    }
+
+    fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
+        let k = self
+            .bump_kernel(figure)
+            .ok_or_else(|| no_fn("bump", figure))?;
+        let n = t.len().min(out.len());
+        k.run(
+            n,
+            |base, len, l| {
+                for (i, p) in t[base..base + len].iter().enumerate() {
+                    l.set(0, i, p.x);
+                    l.set(1, i, p.y);
+                    l.set(2, i, p.z);
+                }
+            },
+            |base, len, l| {
+                for (i, o) in out[base..base + len].iter_mut().enumerate() {
+                    *o = l.get(0, i);
+                }
+            },
+        )
+    }
+
+    fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
+        let k = self
+            .modifcoul_kernel(figure)
+            .ok_or_else(|| no_fn("modifcoul", figure))?;
+        let n = io.len();
+        // Two closures need the slice (one reads, one writes, never at once).
+        let io_cell = RefCell::new(io);
+        k.run(
+            n,
+            |base, len, l| {
+                let io = io_cell.borrow();
+                for (i, f) in io[base..base + len].iter().enumerate() {
+                    let vals = [
+                        f.old_coord.x,
+                        f.old_coord.y,
+                        f.old_coord.z,
+                        f.coord.x,
+                        f.coord.y,
+                        f.coord.z,
+                        f.normal.x,
+                        f.normal.y,
+                        f.normal.z,
+                        f.color.x,
+                        f.color.y,
+                        f.color.z,
+                        f.w,
+                        f.n,
+                        f.tmin,
+                        f.tmax,
+                        f.m,
+                    ];
+                    for (j, v) in vals.into_iter().enumerate() {
+                        l.set(j, i, v);
+                    }
+                    l.set_bool(17, i, f.trans);
+                }
+            },
+            |base, len, l| {
+                let mut io = io_cell.borrow_mut();
+                for (i, f) in io[base..base + len].iter_mut().enumerate() {
+                    f.color = Vec3::new(l.get(0, i), l.get(1, i), l.get(2, i));
+                    f.w = l.get(3, i);
+                    f.n = l.get(4, i);
+                    f.tmin = l.get(5, i);
+                    f.tmax = l.get(6, i);
+                    f.m = l.get(7, i);
+                    f.trans = l.get_bool(8, i);
+                }
+            },
+        )
+    }
+
+    fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault> {
+        let k = self
+            .fog
+            .as_ref()
+            .ok_or_else(|| TexFault("internal error: no compiled fog".into()))?;
+        let n = points.len().min(colors.len());
+        let cell = RefCell::new(colors);
+        k.run(
+            n,
+            |base, len, l| {
+                let colors = cell.borrow();
+                for i in 0..len {
+                    let (p, c) = (points[base + i], colors[base + i]);
+                    for (j, v) in [p.x, p.y, p.z, eye.x, eye.y, eye.z, c.x, c.y, c.z]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        l.set(j, i, v);
+                    }
+                }
+            },
+            |base, len, l| {
+                let mut colors = cell.borrow_mut();
+                for i in 0..len {
+                    colors[base + i] = Vec3::new(l.get(0, i), l.get(1, i), l.get(2, i));
+                }
+            },
+        )
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+}

@@ -1,0 +1,520 @@
+//! Code generation: a specialised [`ir::Function`] (structured, scalar semantics) → flat
+//! masked [`vm::Code`] for the batched VM. Owns mask introduction, constant registers,
+//! fault checks and loop counters; knows nothing about the scene language or about how the VM
+//! runs an instruction.
+//!
+//! Schematically, for
+//! ```text
+//! if x > 0.5 then v := sin(x) else v := 0;  while v < 1 do v := v * 2
+//! ```
+//! we generate code that resembles (every line is one loop over the batch's lanes):
+//! ```text
+//!     c0 := 0.5; c1 := 0; c2 := 1; c3 := 2          (constant registers, loaded once per call)
+//!     t0 := x > c0                                    (a mask)
+//!     m1 := t0                 SkipIfNone m1 → L1     (then-side under mask m1)
+//!     t1 := sin(x);  v := m1 ? t1 : v
+//! L1: m2 := ¬t0                SkipIfNone m2 → L2     (else-side under mask m2)
+//!     v := m2 ? c1 : v
+//! L2: a := all-true            LoopInit k0            (lanes still looping)
+//! L3: t2 := v < c2;  a := a ∧ t2
+//!     LoopTest a, k0 → L4      (leave when no lane is active; fault past the per-call limit)
+//!     t3 := v * c3;  v := a ? t3 : v
+//!     Jump L3
+//! L4: CheckNan out …           (outputs; and after sqrt/ln/log10/pow, under the current mask)
+//! ```
+//! Both sides of a branch run under their masks (skipped when no lane takes them); a variable
+//! assigned under a mask keeps its old value on inactive lanes, temporaries are written on all
+//! lanes (their inactive lanes are never read). Divisions are preceded by a zero check under
+//! the current mask, so a lane that took the other branch never faults.
+
+use crate::ir::{self, BinOp, Block, Function, Imm, Node, NoiseFn, Op, Operand, RegKind, Ty, UnOp};
+use crate::opt;
+use crate::vm::{Code, Inst};
+use std::collections::{HashMap, HashSet};
+use std::fmt;
+
+/// Why a function cannot be compiled (the caller keeps the interpreter).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CodegenError(pub String);
+
+impl fmt::Display for CodegenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for CodegenError {}
+
+struct Gen<'a> {
+    f: &'a Function,
+    insts: Vec<Inst>,
+    nregs: u32,
+    consts: HashMap<u32, u32>,
+    const_list: Vec<(u32, f32)>,
+    counters: u32,
+    true_reg: Option<u32>,
+}
+
+fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
+    Ok(match i {
+        Imm::Real(r) => *r as f32,
+        Imm::Int(n) => *n as f32,
+        Imm::Bool(true) => f32::from_bits(u32::MAX),
+        Imm::Bool(false) => 0.0,
+        Imm::Str(s) => {
+            return Err(CodegenError(format!(
+                "the string '{s}' is used at run time (only figure-name comparisons that fold per figure are compiled)"
+            )));
+        }
+    })
+}
+
+impl Gen<'_> {
+    /// Whether `r` is a language variable (registers made here are temporaries).
+    fn is_var(&self, r: u32) -> bool {
+        self.f
+            .regs
+            .get(r as usize)
+            .is_some_and(|i| i.kind == RegKind::Var)
+    }
+
+    fn new_reg(&mut self) -> u32 {
+        self.nregs += 1;
+        self.nregs - 1
+    }
+
+    fn konst(&mut self, v: f32) -> u32 {
+        if let Some(&r) = self.consts.get(&v.to_bits()) {
+            return r;
+        }
+        let r = self.new_reg();
+        self.consts.insert(v.to_bits(), r);
+        self.const_list.push((r, v));
+        r
+    }
+
+    fn operand(&mut self, o: &Operand) -> Result<u32, CodegenError> {
+        match o {
+            Operand::Reg(r) => {
+                if self.f.ty(*r) == Ty::Str {
+                    return Err(CodegenError(format!(
+                        "a string value ({}) is used at run time in {}",
+                        self.f.regs[*r as usize].name, self.f.name
+                    )));
+                }
+                Ok(*r)
+            }
+            Operand::Imm(i) => {
+                let v = imm_bits(i)?;
+                Ok(self.konst(v))
+            }
+        }
+    }
+
+    fn imm_u32(&self, o: &Operand, what: &str) -> Result<u32, CodegenError> {
+        match o {
+            Operand::Imm(i) if i.as_f64() >= 0.0 && i.as_f64() <= f64::from(u32::MAX) => {
+                Ok(i.as_f64() as u32)
+            }
+            _ => Err(CodegenError(format!(
+                "the {what} of a noise call must be a constant once globals are frozen"
+            ))),
+        }
+    }
+
+    fn all_true(&mut self) -> u32 {
+        match self.true_reg {
+            Some(r) => r,
+            None => {
+                let r = self.konst(f32::from_bits(u32::MAX));
+                self.true_reg = Some(r);
+                r
+            }
+        }
+    }
+
+    /// `dst := value-register`, under `mask` when `dst` is a variable.
+    fn write(&mut self, dst: u32, src: u32, mask: Option<u32>) {
+        match mask {
+            Some(m) if self.is_var(dst) => {
+                self.insts.push(Inst::Tern {
+                    op: ir::TernOp::Select,
+                    d: dst,
+                    a: m,
+                    b: src,
+                    c: dst,
+                });
+            }
+            _ => {
+                if src != dst {
+                    self.insts.push(Inst::Copy { d: dst, a: src });
+                }
+            }
+        }
+    }
+
+    /// The register an op writes: `dst` itself, or a fresh temporary to be selected into it.
+    fn target(&mut self, dst: u32, mask: Option<u32>) -> u32 {
+        if mask.is_some() && self.is_var(dst) {
+            self.new_reg()
+        } else {
+            dst
+        }
+    }
+
+    fn inst(&mut self, i: &ir::Inst, mask: Option<u32>) -> Result<(), CodegenError> {
+        if self.f.ty(i.dst) == Ty::Str {
+            return Err(CodegenError(format!(
+                "a string variable ({}) is assigned at run time in {}",
+                self.f.regs[i.dst as usize].name, self.f.name
+            )));
+        }
+        match &i.op {
+            Op::Copy(a) => {
+                let a = self.operand(a)?;
+                self.write(i.dst, a, mask);
+            }
+            Op::FigureName => {
+                return Err(CodegenError("the figure name was not specialised".into()));
+            }
+            Op::Un(op, a) => {
+                let a = self.operand(a)?;
+                let t = self.target(i.dst, mask);
+                self.insts.push(Inst::Un { op: *op, d: t, a });
+                if matches!(op, UnOp::Sqrt | UnOp::Ln | UnOp::Log10) {
+                    self.insts.push(Inst::CheckNan {
+                        src: t,
+                        mask,
+                        loc: i.loc,
+                    });
+                }
+                self.write(i.dst, t, mask);
+            }
+            Op::Bin(op, a, b) => {
+                let divisor_checked = matches!(op, BinOp::Div | BinOp::IDiv | BinOp::Mod)
+                    && !b.imm().is_some_and(|v| v.as_f64() != 0.0);
+                let (a, b) = (self.operand(a)?, self.operand(b)?);
+                if divisor_checked {
+                    self.insts.push(Inst::CheckNonZero {
+                        src: b,
+                        mask,
+                        loc: i.loc,
+                    });
+                }
+                let t = self.target(i.dst, mask);
+                self.insts.push(Inst::Bin {
+                    op: *op,
+                    d: t,
+                    a,
+                    b,
+                });
+                if matches!(op, BinOp::Pow | BinOp::Div) {
+                    self.insts.push(Inst::CheckNan {
+                        src: t,
+                        mask,
+                        loc: i.loc,
+                    });
+                }
+                self.write(i.dst, t, mask);
+            }
+            Op::Tern(op, a, b, c) => {
+                let (a, b, c) = (self.operand(a)?, self.operand(b)?, self.operand(c)?);
+                let t = self.target(i.dst, mask);
+                self.insts.push(Inst::Tern {
+                    op: *op,
+                    d: t,
+                    a,
+                    b,
+                    c,
+                });
+                self.write(i.dst, t, mask);
+            }
+            Op::Noise(n, args) => {
+                let (x, y, z) = (
+                    self.operand(&args[0])?,
+                    self.operand(&args[1])?,
+                    self.operand(&args[2])?,
+                );
+                let t = self.target(i.dst, mask);
+                let inst = match n {
+                    NoiseFn::Hasard => {
+                        let rep = self.operand(&args[3])?;
+                        Inst::Hasard { d: t, x, y, z, rep }
+                    }
+                    NoiseFn::Noise => {
+                        let period = self.imm_u32(&args[3], "period")?;
+                        Inst::Noise {
+                            d: t,
+                            x,
+                            y,
+                            z,
+                            period,
+                        }
+                    }
+                    NoiseFn::Fbm | NoiseFn::Turbulence => {
+                        let octaves = self.imm_u32(&args[3], "octave count")?;
+                        let period = self.imm_u32(&args[4], "period")?;
+                        if *n == NoiseFn::Fbm {
+                            Inst::Fbm {
+                                d: t,
+                                x,
+                                y,
+                                z,
+                                octaves,
+                                period,
+                            }
+                        } else {
+                            Inst::Turbulence {
+                                d: t,
+                                x,
+                                y,
+                                z,
+                                octaves,
+                                period,
+                            }
+                        }
+                    }
+                };
+                self.insts.push(inst);
+                self.write(i.dst, t, mask);
+            }
+        }
+        Ok(())
+    }
+
+    /// A mask for "`mask` and `cond`" (`negate`: and not `cond`).
+    fn and_mask(&mut self, mask: Option<u32>, cond: u32, negate: bool) -> u32 {
+        let c = if negate {
+            let n = self.new_reg();
+            self.insts.push(Inst::Un {
+                op: UnOp::Not,
+                d: n,
+                a: cond,
+            });
+            n
+        } else {
+            cond
+        };
+        match mask {
+            None => c,
+            Some(m) => {
+                let r = self.new_reg();
+                self.insts.push(Inst::Bin {
+                    op: BinOp::And,
+                    d: r,
+                    a: m,
+                    b: c,
+                });
+                r
+            }
+        }
+    }
+
+    fn here(&self) -> u32 {
+        self.insts.len() as u32
+    }
+
+    fn patch(&mut self, at: usize, to: u32) {
+        match &mut self.insts[at] {
+            Inst::SkipIfNone { to: t, .. } | Inst::Jump { to: t } => *t = to,
+            Inst::LoopTest { exit, .. } => *exit = to,
+            _ => {}
+        }
+    }
+
+    fn guarded(&mut self, m: u32, b: &Block) -> Result<(), CodegenError> {
+        let at = self.insts.len();
+        self.insts.push(Inst::SkipIfNone { mask: m, to: 0 });
+        self.block(b, Some(m))?;
+        let end = self.here();
+        self.patch(at, end);
+        Ok(())
+    }
+
+    /// `loop { head; active ∧= cond; if none active { break } body; tail }`.
+    fn lp(
+        &mut self,
+        mask: Option<u32>,
+        head: &dyn Fn(&mut Self, u32) -> Result<u32, CodegenError>,
+        body: &dyn Fn(&mut Self, u32) -> Result<(), CodegenError>,
+        loc: ir::Loc,
+    ) -> Result<(), CodegenError> {
+        let active = self.new_reg();
+        let start = match mask {
+            Some(m) => m,
+            None => self.all_true(),
+        };
+        self.insts.push(Inst::Copy {
+            d: active,
+            a: start,
+        });
+        let counter = self.counters;
+        self.counters += 1;
+        self.insts.push(Inst::LoopInit { counter });
+        let top = self.here();
+        let cond = head(self, active)?;
+        self.insts.push(Inst::Bin {
+            op: BinOp::And,
+            d: active,
+            a: active,
+            b: cond,
+        });
+        let test = self.insts.len();
+        self.insts.push(Inst::LoopTest {
+            active,
+            exit: 0,
+            counter,
+            loc,
+        });
+        body(self, active)?;
+        self.insts.push(Inst::Jump { to: top });
+        let end = self.here();
+        self.patch(test, end);
+        Ok(())
+    }
+
+    fn block(&mut self, b: &Block, mask: Option<u32>) -> Result<(), CodegenError> {
+        for node in b {
+            match node {
+                Node::Inst(i) => self.inst(i, mask)?,
+                Node::If {
+                    cond, then_, else_, ..
+                } => match cond {
+                    Operand::Imm(Imm::Bool(c)) => {
+                        self.block(if *c { then_ } else { else_ }, mask)?
+                    }
+                    _ => {
+                        let c = self.operand(cond)?;
+                        if !then_.is_empty() {
+                            let m = self.and_mask(mask, c, false);
+                            self.guarded(m, then_)?;
+                        }
+                        if !else_.is_empty() {
+                            let m = self.and_mask(mask, c, true);
+                            self.guarded(m, else_)?;
+                        }
+                    }
+                },
+                Node::Loop {
+                    head,
+                    cond,
+                    body,
+                    loc,
+                } => {
+                    self.lp(
+                        mask,
+                        &|g, active| {
+                            g.block(head, Some(active))?;
+                            g.operand(cond)
+                        },
+                        &|g, active| g.block(body, Some(active)),
+                        *loc,
+                    )?;
+                }
+                Node::For {
+                    var,
+                    from,
+                    to,
+                    down,
+                    body,
+                    loc,
+                } => {
+                    let from = self.operand(from)?;
+                    let to = self.operand(to)?;
+                    self.write(*var, from, mask);
+                    // The bound is evaluated once (Pascal), into a register of its own.
+                    let lim = self.new_reg();
+                    self.insts.push(Inst::Copy { d: lim, a: to });
+                    let one = self.konst(1.0);
+                    let (var, down) = (*var, *down);
+                    self.lp(
+                        mask,
+                        &|g, _| {
+                            let c = g.new_reg();
+                            let op = if down { BinOp::Ge } else { BinOp::Le };
+                            g.insts.push(Inst::Bin {
+                                op,
+                                d: c,
+                                a: var,
+                                b: lim,
+                            });
+                            Ok(c)
+                        },
+                        &|g, active| {
+                            g.block(body, Some(active))?;
+                            let t = g.new_reg();
+                            let op = if down { BinOp::Sub } else { BinOp::Add };
+                            g.insts.push(Inst::Bin {
+                                op,
+                                d: t,
+                                a: var,
+                                b: one,
+                            });
+                            g.write(var, t, Some(active));
+                            Ok(())
+                        },
+                        *loc,
+                    )?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Generates VM code for `f` (already specialised and optimised). Fails on what the VM cannot
+/// run: a string left at run time, a noise period or octave count that is not a constant.
+pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
+    f.validate().map_err(|e| CodegenError(e.0))?;
+    let mut g = Gen {
+        f,
+        insts: Vec::new(),
+        nregs: f.regs.len() as u32,
+        consts: HashMap::new(),
+        const_list: Vec::new(),
+        counters: 0,
+        true_reg: None,
+    };
+    // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
+    let outputs: HashSet<u32> = f.outputs.iter().copied().collect();
+    let inputs: HashSet<u32> = f.inputs.iter().copied().collect();
+    let mut entry: Vec<u32> = opt::live_in(&f.body, &outputs)
+        .into_iter()
+        .filter(|r| !inputs.contains(r))
+        .collect();
+    entry.sort_unstable();
+    for r in entry {
+        if f.ty(r) == Ty::Str {
+            return Err(CodegenError(format!(
+                "string variable {} read at run time",
+                f.regs[r as usize].name
+            )));
+        }
+        let z = g.konst(0.0);
+        g.insts.push(Inst::Copy { d: r, a: z });
+    }
+    g.block(&f.body, None)?;
+    // A NaN reaching a result is an error, reported at the function (SPEC §5).
+    for &r in &f.outputs {
+        if f.ty(r) == Ty::Real {
+            g.insts.push(Inst::CheckNan {
+                src: r,
+                mask: None,
+                loc: f.loc,
+            });
+        }
+    }
+    let code = Code {
+        name: f.name.clone(),
+        insts: g.insts,
+        nregs: g.nregs,
+        consts: g.const_list,
+        inputs: f.inputs.clone(),
+        outputs: f.outputs.clone(),
+        counters: g.counters,
+        locs: f.locs.clone(),
+        loop_limit,
+    };
+    code.validate().map_err(CodegenError)?;
+    Ok(code)
+}

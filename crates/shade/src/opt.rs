@@ -1,0 +1,835 @@
+//! Specialisation: the optimising pass between lowering and code generation (OSL's
+//! `RuntimeOptimizer` before its back ends). Owns the rewrites of a [`Function`]; knows nothing
+//! about SIMD, batches or the scene language's source.
+//!
+//! 1. [`specialise`] replaces the figure name by a constant, so that `Nom = 'VASE'` folds and a
+//!    `BUMP` that dispatches on the name becomes one straight function per figure.
+//! 2. [`fold`] is one forward pass doing, together:
+//!    constant folding (frozen globals are already immediates), copy propagation,
+//!    common-subexpression elimination (a table keyed by operation and operands, commutative
+//!    operands sorted), dead-branch removal (an `If` whose condition folded keeps one side),
+//!    and full unrolling of `For` loops with constant bounds and a small trip count (so that the
+//!    loop-invariant `sin(2πz)` of the report's table function is computed once: 12 sines → 8).
+//!    Facts are dropped for every register a region may write; at the end of an `If` only the
+//!    facts both sides agree on survive; inside a loop only the facts about registers the loop
+//!    does not write.
+//! 3. [`dce`] removes instructions whose results are never read (backward liveness; loops to a
+//!    fixpoint), except divisions that could fault.
+//!
+//! [`optimise`] runs them in order until nothing changes (at most a few rounds).
+
+use crate::ir::*;
+use std::collections::{HashMap, HashSet};
+
+/// Largest trip count of a `For` that [`fold`] unrolls.
+pub const UNROLL_MAX_TRIPS: i64 = 32;
+/// Largest number of instructions an unrolled `For` may produce.
+pub const UNROLL_MAX_INSTS: usize = 4000;
+
+/// Replaces [`Op::FigureName`] by the constant `name`.
+pub fn specialise(f: &mut Function, name: &str) {
+    fn walk(b: &mut Block, name: &str) {
+        for n in b {
+            match n {
+                Node::Inst(i) => {
+                    if i.op == Op::FigureName {
+                        i.op = Op::Copy(Operand::str(name));
+                    }
+                }
+                Node::If { then_, else_, .. } => {
+                    walk(then_, name);
+                    walk(else_, name);
+                }
+                Node::Loop { head, body, .. } => {
+                    walk(head, name);
+                    walk(body, name);
+                }
+                Node::For { body, .. } => walk(body, name),
+            }
+        }
+    }
+    walk(&mut f.body, name);
+}
+
+/// Specialise for `figure_name`, then fold and remove dead code to a fixpoint.
+pub fn optimise(f: &mut Function, figure_name: &str) {
+    specialise(f, figure_name);
+    for _ in 0..4 {
+        let before = f.body.clone();
+        fold(f);
+        dce(f);
+        if f.body == before {
+            break;
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Forward pass.
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum OpKey {
+    R(Reg),
+    I(ImmKey),
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum Key {
+    Un(UnOp, OpKey),
+    Bin(BinOp, OpKey, OpKey),
+    Tern(TernOp, OpKey, OpKey, OpKey),
+    Noise(NoiseFn, [OpKey; 5]),
+}
+
+impl Key {
+    fn uses(&self, r: Reg) -> bool {
+        let u = |k: &OpKey| *k == OpKey::R(r);
+        match self {
+            Key::Un(_, a) => u(a),
+            Key::Bin(_, a, b) => u(a) || u(b),
+            Key::Tern(_, a, b, c) => u(a) || u(b) || u(c),
+            Key::Noise(_, a) => a.iter().any(u),
+        }
+    }
+}
+
+fn opkey(o: &Operand) -> OpKey {
+    match o {
+        Operand::Reg(r) => OpKey::R(*r),
+        Operand::Imm(i) => OpKey::I(i.key()),
+    }
+}
+
+fn key_of(op: &Op) -> Option<Key> {
+    Some(match op {
+        Op::Un(u, a) => Key::Un(*u, opkey(a)),
+        Op::Bin(b, x, y) => {
+            let (mut kx, mut ky) = (opkey(x), opkey(y));
+            let commutative = matches!(
+                b,
+                BinOp::Add
+                    | BinOp::Mul
+                    | BinOp::Min
+                    | BinOp::Max
+                    | BinOp::And
+                    | BinOp::Or
+                    | BinOp::Eq
+                    | BinOp::Ne
+            );
+            if commutative && format!("{ky:?}") < format!("{kx:?}") {
+                std::mem::swap(&mut kx, &mut ky);
+            }
+            Key::Bin(*b, kx, ky)
+        }
+        Op::Tern(t, a, b, c) => Key::Tern(*t, opkey(a), opkey(b), opkey(c)),
+        Op::Noise(n, a) => Key::Noise(
+            *n,
+            [
+                opkey(&a[0]),
+                opkey(&a[1]),
+                opkey(&a[2]),
+                opkey(&a[3]),
+                opkey(&a[4]),
+            ],
+        ),
+        Op::Copy(_) | Op::FigureName => return None,
+    })
+}
+
+#[derive(Clone, Default, Debug)]
+struct Env {
+    consts: HashMap<Reg, Imm>,
+    /// dst → src: `dst` currently holds the same value as `src`.
+    copies: HashMap<Reg, Reg>,
+    cse: HashMap<Key, Reg>,
+}
+
+impl Env {
+    fn kill(&mut self, r: Reg) {
+        self.consts.remove(&r);
+        self.copies.retain(|d, s| *d != r && *s != r);
+        self.cse.retain(|k, v| *v != r && !k.uses(r));
+    }
+
+    fn subst(&self, o: &mut Operand) {
+        if let Operand::Reg(r) = o {
+            if let Some(c) = self.consts.get(r) {
+                *o = Operand::Imm(c.clone());
+            } else if let Some(s) = self.copies.get(r) {
+                *o = Operand::Reg(*s);
+            }
+        }
+    }
+
+    /// The facts both environments hold.
+    fn meet(a: &Env, b: &Env) -> Env {
+        Env {
+            consts: a
+                .consts
+                .iter()
+                .filter(|(k, v)| b.consts.get(k).is_some_and(|w| w.key() == v.key()))
+                .map(|(k, v)| (*k, v.clone()))
+                .collect(),
+            copies: a
+                .copies
+                .iter()
+                .filter(|(k, v)| b.copies.get(k) == Some(v))
+                .map(|(k, v)| (*k, *v))
+                .collect(),
+            cse: a
+                .cse
+                .iter()
+                .filter(|(k, v)| b.cse.get(k) == Some(v))
+                .map(|(k, v)| (k.clone(), *v))
+                .collect(),
+        }
+    }
+}
+
+/// Registers written anywhere in `b`.
+pub fn written(b: &Block, out: &mut HashSet<Reg>) {
+    for n in b {
+        match n {
+            Node::Inst(i) => {
+                out.insert(i.dst);
+            }
+            Node::If { then_, else_, .. } => {
+                written(then_, out);
+                written(else_, out);
+            }
+            Node::Loop { head, body, .. } => {
+                written(head, out);
+                written(body, out);
+            }
+            Node::For { var, body, .. } => {
+                out.insert(*var);
+                written(body, out);
+            }
+        }
+    }
+}
+
+fn is_nonzero_imm(o: &Operand) -> bool {
+    o.imm()
+        .is_some_and(|i| !matches!(i, Imm::Str(_)) && i.as_f64() != 0.0)
+}
+
+/// Algebraic identities that need no constant on both sides.
+fn simplify(op: &Op) -> Option<Op> {
+    let is = |o: &Operand, v: f64| {
+        o.imm()
+            .is_some_and(|i| matches!(i, Imm::Real(_) | Imm::Int(_)) && i.as_f64() == v)
+    };
+    match op {
+        Op::Bin(BinOp::Add, a, b) if is(b, 0.0) => Some(Op::Copy(a.clone())),
+        Op::Bin(BinOp::Add, a, b) if is(a, 0.0) => Some(Op::Copy(b.clone())),
+        Op::Bin(BinOp::Sub, a, b) if is(b, 0.0) => Some(Op::Copy(a.clone())),
+        Op::Bin(BinOp::Mul, a, b) if is(b, 1.0) => Some(Op::Copy(a.clone())),
+        Op::Bin(BinOp::Mul, a, b) if is(a, 1.0) => Some(Op::Copy(b.clone())),
+        Op::Bin(BinOp::Div, a, b) if is(b, 1.0) => Some(Op::Copy(a.clone())),
+        Op::Bin(BinOp::And, a, Operand::Imm(Imm::Bool(true)))
+        | Op::Bin(BinOp::And, Operand::Imm(Imm::Bool(true)), a)
+        | Op::Bin(BinOp::Or, a, Operand::Imm(Imm::Bool(false)))
+        | Op::Bin(BinOp::Or, Operand::Imm(Imm::Bool(false)), a) => Some(Op::Copy(a.clone())),
+        Op::Bin(BinOp::And, _, Operand::Imm(Imm::Bool(false)))
+        | Op::Bin(BinOp::And, Operand::Imm(Imm::Bool(false)), _) => {
+            Some(Op::Copy(Operand::bool(false)))
+        }
+        Op::Bin(BinOp::Or, _, Operand::Imm(Imm::Bool(true)))
+        | Op::Bin(BinOp::Or, Operand::Imm(Imm::Bool(true)), _) => {
+            Some(Op::Copy(Operand::bool(true)))
+        }
+        Op::Tern(TernOp::Select, Operand::Imm(Imm::Bool(c)), a, b) => {
+            Some(Op::Copy(if *c { a.clone() } else { b.clone() }))
+        }
+        _ => None,
+    }
+}
+
+/// Folds one instruction in place and records what it establishes.
+fn fold_inst(f: &Function, i: &mut Inst, env: &mut Env) {
+    for o in i.op.operands_mut() {
+        env.subst(o);
+    }
+    let dst_ty = f.ty(i.dst);
+    let all_imm = i.op != Op::FigureName && i.op.operands().iter().all(|o| o.imm().is_some());
+    if all_imm {
+        let divides_by_zero = matches!(&i.op, Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, b) if !is_nonzero_imm(b));
+        let vals: Vec<Imm> =
+            i.op.operands()
+                .iter()
+                .filter_map(|o| o.imm().cloned())
+                .collect();
+        if !divides_by_zero {
+            if let Some(v) = fold_op(&i.op, &vals, dst_ty) {
+                // A NaN or infinity is left to the run time, which reports it where it arises.
+                let finite = !matches!(v, Imm::Real(r) if !r.is_finite());
+                if finite {
+                    i.op = Op::Copy(Operand::Imm(v));
+                }
+            }
+        }
+    } else if let Some(s) = simplify(&i.op) {
+        i.op = s;
+        for o in i.op.operands_mut() {
+            env.subst(o);
+        }
+    }
+    match &i.op {
+        Op::Copy(Operand::Imm(v)) => {
+            let v = v.clone();
+            env.kill(i.dst);
+            env.consts.insert(i.dst, v);
+        }
+        Op::Copy(Operand::Reg(s)) => {
+            let s = *s;
+            if s != i.dst && env.copies.get(&i.dst) != Some(&s) {
+                env.kill(i.dst);
+                // Copy of a differently typed register (integer → real) is still the same lanes.
+                env.copies.insert(i.dst, s);
+            }
+        }
+        op => {
+            let key = key_of(op);
+            if let Some(k) = &key {
+                if let Some(&h) = env.cse.get(k) {
+                    if h == i.dst {
+                        // `dst` already holds this value (an unrolled loop recomputing a
+                        // loop-invariant temporary): the instruction is a no-op.
+                        i.op = Op::Copy(Operand::Reg(h));
+                        return;
+                    }
+                    if f.ty(h) == dst_ty {
+                        i.op = Op::Copy(Operand::Reg(h));
+                        env.kill(i.dst);
+                        env.copies.insert(i.dst, h);
+                        return;
+                    }
+                }
+            }
+            env.kill(i.dst);
+            if let Some(k) = key {
+                if !k.uses(i.dst) {
+                    env.cse.insert(k, i.dst);
+                }
+            }
+        }
+    }
+}
+
+fn fold_block(f: &Function, b: Block, env: &mut Env, out: &mut Block) {
+    for node in b {
+        match node {
+            Node::Inst(mut i) => {
+                fold_inst(f, &mut i, env);
+                out.push(Node::Inst(i));
+            }
+            Node::If {
+                mut cond,
+                then_,
+                else_,
+                loc,
+            } => {
+                env.subst(&mut cond);
+                match cond {
+                    // Dead-branch removal: keep the side the condition selects.
+                    Operand::Imm(Imm::Bool(c)) => {
+                        fold_block(f, if c { then_ } else { else_ }, env, out);
+                    }
+                    cond => {
+                        let mut et = env.clone();
+                        let mut t = Vec::new();
+                        fold_block(f, then_, &mut et, &mut t);
+                        let mut ee = env.clone();
+                        let mut e = Vec::new();
+                        fold_block(f, else_, &mut ee, &mut e);
+                        *env = Env::meet(&et, &ee);
+                        if !(t.is_empty() && e.is_empty()) {
+                            out.push(Node::If {
+                                cond,
+                                then_: t,
+                                else_: e,
+                                loc,
+                            });
+                        }
+                    }
+                }
+            }
+            Node::Loop {
+                head,
+                cond,
+                body,
+                loc,
+            } => {
+                let mut w = HashSet::new();
+                written(&head, &mut w);
+                written(&body, &mut w);
+                for r in &w {
+                    env.kill(*r);
+                }
+                let mut eh = env.clone();
+                let mut h = Vec::new();
+                fold_block(f, head, &mut eh, &mut h);
+                let mut cond = cond;
+                eh.subst(&mut cond);
+                if cond == Operand::bool(false) {
+                    // The head runs once and the loop exits.
+                    out.extend(h);
+                    *env = eh;
+                    continue;
+                }
+                let mut bd = Vec::new();
+                fold_block(f, body, &mut eh, &mut bd);
+                out.push(Node::Loop {
+                    head: h,
+                    cond,
+                    body: bd,
+                    loc,
+                });
+            }
+            Node::For {
+                var,
+                mut from,
+                mut to,
+                down,
+                body,
+                loc,
+            } => {
+                env.subst(&mut from);
+                env.subst(&mut to);
+                if let (Some(a), Some(z)) = (from.imm().cloned(), to.imm().cloned()) {
+                    let (a, z) = (a.as_f64() as i64, z.as_f64() as i64);
+                    let trips = if down { a - z + 1 } else { z - a + 1 }.max(0);
+                    let size = Function {
+                        body: body.clone(),
+                        ..f.clone()
+                    }
+                    .inst_count();
+                    if trips <= UNROLL_MAX_TRIPS
+                        && (trips as usize) * (size + 1) <= UNROLL_MAX_INSTS
+                    {
+                        // Full unrolling: the counter becomes a constant in each copy.
+                        for k in 0..trips {
+                            let iv = if down { a - k } else { a + k };
+                            let mut set = Inst {
+                                dst: var,
+                                op: Op::Copy(Operand::int(iv)),
+                                loc,
+                            };
+                            fold_inst(f, &mut set, env);
+                            out.push(Node::Inst(set));
+                            fold_block(f, body.clone(), env, out);
+                        }
+                        continue;
+                    }
+                }
+                let mut w = HashSet::new();
+                written(&body, &mut w);
+                w.insert(var);
+                for r in &w {
+                    env.kill(*r);
+                }
+                let mut eb = env.clone();
+                let mut bd = Vec::new();
+                fold_block(f, body, &mut eb, &mut bd);
+                out.push(Node::For {
+                    var,
+                    from,
+                    to,
+                    down,
+                    body: bd,
+                    loc,
+                });
+            }
+        }
+    }
+}
+
+/// Constant folding, copy propagation, CSE, dead-branch removal and unrolling (one pass).
+pub fn fold(f: &mut Function) {
+    let body = std::mem::take(&mut f.body);
+    let mut out = Vec::new();
+    let mut env = Env::default();
+    fold_block(f, body, &mut env, &mut out);
+    f.body = out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Liveness and dead-code elimination.
+
+fn op_regs(op: &Op, out: &mut HashSet<Reg>) {
+    for o in op.operands() {
+        if let Operand::Reg(r) = o {
+            out.insert(*r);
+        }
+    }
+}
+
+fn operand_reg(o: &Operand, out: &mut HashSet<Reg>) {
+    if let Operand::Reg(r) = o {
+        out.insert(*r);
+    }
+}
+
+/// Registers live before `b`, given those live after it.
+pub fn live_in(b: &Block, live_out: &HashSet<Reg>) -> HashSet<Reg> {
+    let mut live = live_out.clone();
+    for node in b.iter().rev() {
+        match node {
+            Node::Inst(i) => {
+                live.remove(&i.dst);
+                op_regs(&i.op, &mut live);
+            }
+            Node::If {
+                cond, then_, else_, ..
+            } => {
+                let mut l = live_in(then_, &live);
+                l.extend(live_in(else_, &live));
+                operand_reg(cond, &mut l);
+                live = l;
+            }
+            Node::Loop {
+                head, cond, body, ..
+            } => {
+                live = loop_live(head, cond, body, &live).0;
+            }
+            Node::For {
+                var,
+                from,
+                to,
+                body,
+                ..
+            } => {
+                live = for_live(*var, from, to, body, &live).0;
+            }
+        }
+    }
+    live
+}
+
+/// (live before the loop = before the head, live after the head (into the test)).
+fn loop_live(
+    head: &Block,
+    cond: &Operand,
+    body: &Block,
+    out: &HashSet<Reg>,
+) -> (HashSet<Reg>, HashSet<Reg>) {
+    let mut lh = out.clone();
+    loop {
+        let mut after_head = out.clone();
+        after_head.extend(live_in(body, &lh));
+        operand_reg(cond, &mut after_head);
+        let mut next = live_in(head, &after_head);
+        next.extend(lh.iter().copied());
+        if next == lh {
+            return (lh, after_head);
+        }
+        lh = next;
+    }
+}
+
+/// (live before the `For`, live after the body).
+fn for_live(
+    var: Reg,
+    from: &Operand,
+    to: &Operand,
+    body: &Block,
+    out: &HashSet<Reg>,
+) -> (HashSet<Reg>, HashSet<Reg>) {
+    // The code generator reads `var` in the test and increments it after the body.
+    let mut lb = out.clone();
+    lb.insert(var);
+    loop {
+        let mut next = live_in(body, &lb);
+        next.extend(lb.iter().copied());
+        next.insert(var);
+        if next == lb {
+            break;
+        }
+        lb = next;
+    }
+    let mut before = lb.clone();
+    before.remove(&var);
+    before.extend(out.iter().copied());
+    if out.contains(&var) {
+        before.insert(var);
+    }
+    operand_reg(from, &mut before);
+    operand_reg(to, &mut before);
+    (before, lb)
+}
+
+/// Whether an instruction may be deleted when its result is dead.
+fn removable(i: &Inst) -> bool {
+    match &i.op {
+        Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, b) => is_nonzero_imm(b),
+        _ => true,
+    }
+}
+
+fn dce_block(b: &mut Block, live: &mut HashSet<Reg>) {
+    let mut out: Vec<Node> = Vec::with_capacity(b.len());
+    for node in std::mem::take(b).into_iter().rev() {
+        match node {
+            Node::Inst(i) => {
+                let nop = i.op == Op::Copy(Operand::Reg(i.dst));
+                if nop || (!live.contains(&i.dst) && removable(&i)) {
+                    continue;
+                }
+                live.remove(&i.dst);
+                op_regs(&i.op, live);
+                out.push(Node::Inst(i));
+            }
+            Node::If {
+                cond,
+                mut then_,
+                mut else_,
+                loc,
+            } => {
+                let mut lt = live.clone();
+                dce_block(&mut then_, &mut lt);
+                let mut le = live.clone();
+                dce_block(&mut else_, &mut le);
+                if then_.is_empty() && else_.is_empty() {
+                    continue;
+                }
+                lt.extend(le);
+                operand_reg(&cond, &mut lt);
+                *live = lt;
+                out.push(Node::If {
+                    cond,
+                    then_,
+                    else_,
+                    loc,
+                });
+            }
+            Node::Loop {
+                mut head,
+                cond,
+                mut body,
+                loc,
+            } => {
+                let (before, mut after_head) = loop_live(&head, &cond, &body, live);
+                let mut lb = before.clone();
+                dce_block(&mut body, &mut lb);
+                dce_block(&mut head, &mut after_head);
+                *live = before;
+                out.push(Node::Loop {
+                    head,
+                    cond,
+                    body,
+                    loc,
+                });
+            }
+            Node::For {
+                var,
+                from,
+                to,
+                down,
+                mut body,
+                loc,
+            } => {
+                let (before, mut lb) = for_live(var, &from, &to, &body, live);
+                dce_block(&mut body, &mut lb);
+                *live = before;
+                out.push(Node::For {
+                    var,
+                    from,
+                    to,
+                    down,
+                    body,
+                    loc,
+                });
+            }
+        }
+    }
+    out.reverse();
+    *b = out;
+}
+
+/// Removes dead instructions (outputs are live at the end).
+pub fn dce(f: &mut Function) {
+    let mut live: HashSet<Reg> = f.outputs.iter().copied().collect();
+    dce_block(&mut f.body, &mut live);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval1(f: &Function, inputs: &[f64], name: &str) -> Vec<f64> {
+        let ins: Vec<Imm> = inputs.iter().map(|v| Imm::Real(*v)).collect();
+        match eval(f, &ins, name, 10_000) {
+            Ok(v) => v.iter().map(Imm::as_f64).collect(),
+            Err(e) => panic!("{e:?}"),
+        }
+    }
+
+    /// BUMP dispatching on the figure name, as DEBUT_TEX does.
+    fn dispatching_bump() -> Function {
+        let mut b = Builder::new("BUMP", "t.stx:1:1");
+        let l = b.loc("t.stx:2:3");
+        let x = b.input(Ty::Real, "x");
+        let res = b.var(Ty::Real, "bump");
+        let name = b.val(Op::FigureName, l);
+        let is_vase = b.bin(BinOp::Eq, name.clone(), Operand::str("VASE  "), l);
+        b.if_(
+            is_vase,
+            l,
+            |b| {
+                let s = b.un(UnOp::Sin, x, l);
+                b.assign(res, s, l);
+            },
+            |b| {
+                let is_murs = b.bin(BinOp::Eq, name, Operand::str("MURS"), l);
+                b.if_(
+                    is_murs,
+                    l,
+                    |b| {
+                        let c = b.un(UnOp::Cos, x, l);
+                        b.assign(res, c, l);
+                    },
+                    |_| {},
+                );
+            },
+        );
+        b.output(res);
+        b.finish().unwrap()
+    }
+
+    #[test]
+    fn figure_names_fold_to_straight_functions() {
+        let f = dispatching_bump();
+        for (name, sins, coss) in [("VASE", 1, 0), ("MURS", 0, 1), ("TABLE", 0, 0)] {
+            let mut g = f.clone();
+            optimise(&mut g, name);
+            let ifs = g
+                .body
+                .iter()
+                .filter(|n| matches!(n, Node::If { .. }))
+                .count();
+            assert_eq!(ifs, 0, "{name}: {:#?}", g.body);
+            assert_eq!(
+                g.count_ops(&|o| matches!(o, Op::Un(UnOp::Sin, _))),
+                sins,
+                "{name}"
+            );
+            assert_eq!(
+                g.count_ops(&|o| matches!(o, Op::Un(UnOp::Cos, _))),
+                coss,
+                "{name}"
+            );
+            for x in [0.0, 0.3, 1.7] {
+                assert_eq!(eval1(&f, &[x], name), eval1(&g, &[x], name), "{name} {x}");
+            }
+        }
+        let mut t = f.clone();
+        optimise(&mut t, "TABLE");
+        assert!(t.inst_count() <= 1, "TABLE returns 0: {:#?}", t.body);
+    }
+
+    #[test]
+    fn cse_and_copy_propagation() {
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let x = b.input(Ty::Real, "x");
+        let v = b.var(Ty::Real, "v");
+        let a1 = b.bin(BinOp::Mul, Operand::real(2.0), x, l);
+        let s1 = b.un(UnOp::Sin, a1, l);
+        b.assign(v, x, l);
+        let a2 = b.bin(BinOp::Mul, v, Operand::real(2.0), l);
+        let s2 = b.un(UnOp::Sin, a2, l);
+        let r = b.bin(BinOp::Add, s1, s2, l);
+        let out = b.var(Ty::Real, "out");
+        b.assign(out, r, l);
+        b.output(out);
+        let f = b.finish().unwrap();
+        let mut g = f.clone();
+        optimise(&mut g, "");
+        assert_eq!(
+            g.count_ops(&|o| matches!(o, Op::Un(UnOp::Sin, _))),
+            1,
+            "{:#?}",
+            g.body
+        );
+        assert_eq!(g.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))), 1);
+        assert!(g.inst_count() <= 4, "{:#?}", g.body);
+        assert_eq!(eval1(&f, &[0.7], ""), eval1(&g, &[0.7], ""));
+    }
+
+    #[test]
+    fn reassigned_variables_are_not_propagated_past_loops() {
+        // v := 1; while v < x do v := v * 2; out := v  — v is not a constant after the loop.
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let x = b.input(Ty::Real, "x");
+        let v = b.var(Ty::Real, "v");
+        b.assign(v, Operand::real(1.0), l);
+        b.while_(
+            l,
+            |b| b.bin(BinOp::Lt, v, x, l),
+            |b| {
+                let d = b.bin(BinOp::Mul, v, Operand::real(2.0), l);
+                b.assign(v, d, l);
+            },
+        );
+        b.output(v);
+        let f = b.finish().unwrap();
+        let mut g = f.clone();
+        optimise(&mut g, "");
+        for x in [0.5, 3.0, 100.0] {
+            assert_eq!(eval1(&f, &[x], ""), eval1(&g, &[x], ""));
+        }
+        assert_eq!(eval1(&g, &[100.0], ""), vec![128.0]);
+    }
+
+    #[test]
+    fn if_meet_keeps_agreed_constants_only() {
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let x = b.input(Ty::Real, "x");
+        let (u, w) = (b.var(Ty::Real, "u"), b.var(Ty::Real, "w"));
+        let c = b.bin(BinOp::Gt, x, Operand::real(0.0), l);
+        b.if_(
+            c,
+            l,
+            |b| {
+                b.assign(u, Operand::real(2.0), l);
+                b.assign(w, Operand::real(1.0), l);
+            },
+            |b| {
+                b.assign(u, Operand::real(2.0), l);
+                b.assign(w, Operand::real(5.0), l);
+            },
+        );
+        let s = b.bin(BinOp::Add, u, w, l);
+        let out = b.var(Ty::Real, "out");
+        b.assign(out, s, l);
+        b.output(out);
+        let f = b.finish().unwrap();
+        let mut g = f.clone();
+        optimise(&mut g, "");
+        for x in [-1.0, 1.0] {
+            assert_eq!(eval1(&f, &[x], ""), eval1(&g, &[x], ""));
+        }
+        // u folded to 2 after the if: the add reads an immediate 2.
+        let has_imm_add = g.count_ops(&|o| {
+            matches!(o, Op::Bin(BinOp::Add, a, b) if *a == Operand::real(2.0) || *b == Operand::real(2.0))
+        });
+        assert_eq!(has_imm_add, 1, "{:#?}", g.body);
+    }
+
+    #[test]
+    fn divisions_that_may_fault_survive_dce() {
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let x = b.input(Ty::Real, "x");
+        let _dead = b.bin(BinOp::Div, Operand::real(1.0), x, l);
+        let _dead2 = b.bin(BinOp::Div, x, Operand::real(4.0), l);
+        let out = b.var(Ty::Real, "out");
+        b.output(out);
+        let mut f = b.finish().unwrap();
+        optimise(&mut f, "");
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 1);
+    }
+}

@@ -1,0 +1,605 @@
+//! Unit tests of the whole compile → run path on hand-written IR: every op against the scalar
+//! f64 meaning of the IR (`ir::eval`), divergent control flow under masks, located faults, and
+//! the texshade differential tests of the orange bump and the table wood against plain f64
+//! Rust. Owns no production code.
+
+use crate::ir::*;
+use crate::texshade::*;
+use crate::*;
+use glam::Vec3;
+
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f32 {
+        (lo + (hi - lo) * self.next()) as f32
+    }
+}
+
+fn opts() -> Options {
+    Options::default()
+}
+
+/// Runs `f` compiled over `pts` (one Vec of inputs per point) and compares every output with
+/// `ir::eval` in f64 (inputs rounded to f32 first). Returns the worst error, measured as
+/// |a − b| / max(1, |b|).
+fn compare_with_eval(f: &Function, name: &str, pts: &[Vec<f32>]) -> f64 {
+    let k = Kernel::compile(f, name, &opts()).unwrap_or_else(|e| panic!("{e}"));
+    let nin = f.inputs.len();
+    let cols: Vec<Vec<f32>> = (0..nin)
+        .map(|j| pts.iter().map(|p| p[j]).collect())
+        .collect();
+    let ins: Vec<&[f32]> = cols.iter().map(|c| c.as_slice()).collect();
+    let mut outs: Vec<Vec<f32>> = vec![vec![0.0; pts.len()]; f.outputs.len()];
+    {
+        let mut o: Vec<&mut [f32]> = outs.iter_mut().map(|c| c.as_mut_slice()).collect();
+        k.run_soa(&ins, &mut o).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let mut worst = 0.0f64;
+    for (i, p) in pts.iter().enumerate() {
+        let imm: Vec<Imm> = f
+            .inputs
+            .iter()
+            .zip(p)
+            .map(|(r, v)| match f.ty(*r) {
+                Ty::Bool => Imm::Bool(*v != 0.0),
+                Ty::Int => Imm::Int(*v as i64),
+                _ => Imm::Real(f64::from(*v)),
+            })
+            .collect();
+        let r = eval(f, &imm, name, 10_000).unwrap_or_else(|e| panic!("{e:?}"));
+        for (j, rv) in r.iter().enumerate() {
+            let got = outs[j][i];
+            let want = rv.as_f64();
+            let got = if f.ty(f.outputs[j]) == Ty::Bool {
+                f64::from(u8::from(got.to_bits() != 0))
+            } else {
+                f64::from(got)
+            };
+            let e = (got - want).abs() / want.abs().max(1.0);
+            assert!(
+                e.is_finite(),
+                "output {j} at point {i} {p:?}: {got} vs {want}"
+            );
+            worst = worst.max(e);
+        }
+    }
+    worst
+}
+
+/// A function `out := op(inputs…)` with `n` real inputs.
+fn one_op(op: impl FnOnce(&[Reg]) -> Op, n: usize, out_ty: Ty) -> Function {
+    let mut b = Builder::new("f", "t.stx:1:1");
+    let l = b.fn_loc();
+    let ins: Vec<Reg> = (0..n)
+        .map(|i| b.input(Ty::Real, &format!("a{i}")))
+        .collect();
+    let out = b.var(out_ty, "out");
+    b.emit(out, op(&ins), l);
+    b.output(out);
+    b.finish().unwrap()
+}
+
+fn points(n: usize, dims: usize, lo: f64, hi: f64, seed: u64) -> Vec<Vec<f32>> {
+    let mut g = Lcg(seed);
+    (0..n)
+        .map(|_| (0..dims).map(|_| g.range(lo, hi)).collect())
+        .collect()
+}
+
+#[test]
+fn every_unary_op_matches_f64() {
+    use UnOp::*;
+    // (op, range, tolerance): the simd.rs accuracy plus the f32 rounding of the input.
+    let cases = [
+        (Neg, -100.0, 100.0, 0.0),
+        (Abs, -100.0, 100.0, 0.0),
+        (Sqr, -100.0, 100.0, 1e-7),
+        (Sqrt, 0.0, 1e4, 1e-7),
+        (Sin, -100.0, 100.0, 7e-6),
+        (Cos, -100.0, 100.0, 7e-6),
+        (Tan, -1.5, 1.5, 2e-6),
+        (Atan, -100.0, 100.0, 3e-7),
+        (Exp, -20.0, 20.0, 5e-7),
+        (Ln, 1e-3, 1e4, 3e-7),
+        (Log10, 1e-3, 1e4, 3e-7),
+        (Floor, -100.0, 100.0, 0.0),
+        (Ceil, -100.0, 100.0, 0.0),
+        (Trunc, -100.0, 100.0, 0.0),
+        (Round, -100.0, 100.0, 0.0),
+        (Frac, -100.0, 100.0, 1e-6),
+    ];
+    for (u, lo, hi, tol) in cases {
+        let ty = if matches!(u, Floor | Ceil | Trunc | Round) {
+            Ty::Int
+        } else {
+            Ty::Real
+        };
+        let f = one_op(|r| Op::Un(u, r[0].into()), 1, ty);
+        let e = compare_with_eval(&f, "", &points(300, 1, lo, hi, 3));
+        assert!(e <= tol, "{u:?}: {e:e} > {tol:e}");
+    }
+    let not = one_op(|r| Op::Un(UnOp::Not, Operand::Reg(r[0])), 1, Ty::Bool);
+    // Not of a real register is meaningless; test it through a comparison instead below.
+    let _ = not;
+}
+
+#[test]
+fn every_binary_and_ternary_op_matches_f64() {
+    use BinOp::*;
+    let cases = [
+        (Add, 1.2e-7),
+        (Sub, 1.2e-7),
+        (Mul, 1e-7),
+        (Div, 1e-7),
+        (Min, 0.0),
+        (Max, 0.0),
+        (Atan2, 4e-7),
+        (Lt, 0.0),
+        (Le, 0.0),
+        (Gt, 0.0),
+        (Ge, 0.0),
+        (Eq, 0.0),
+        (Ne, 0.0),
+    ];
+    for (o, tol) in cases {
+        let ty = if matches!(o, Lt | Le | Gt | Ge | Eq | Ne) {
+            Ty::Bool
+        } else {
+            Ty::Real
+        };
+        let f = one_op(|r| Op::Bin(o, r[0].into(), r[1].into()), 2, ty);
+        let mut pts = points(300, 2, -10.0, 10.0, 9);
+        pts.push(vec![2.5, 2.5]); // equality
+        let e = compare_with_eval(&f, "", &pts);
+        assert!(e <= tol, "{o:?}: {e:e} > {tol:e}");
+    }
+    let pow = one_op(|r| Op::Bin(Pow, r[0].into(), r[1].into()), 2, Ty::Real);
+    let pts: Vec<Vec<f32>> = points(300, 2, 0.0, 1.0, 4)
+        .into_iter()
+        .map(|p| vec![1e-3 + p[0] * 20.0, p[1] * 6.0 - 3.0])
+        .collect();
+    assert!(compare_with_eval(&pow, "", &pts) <= 3e-6);
+    // Integer div and mod on integral inputs.
+    for o in [IDiv, Mod] {
+        let f = one_op(|r| Op::Bin(o, r[0].into(), r[1].into()), 2, Ty::Int);
+        let pts: Vec<Vec<f32>> = points(300, 2, -50.0, 50.0, 5)
+            .into_iter()
+            .map(|p| {
+                vec![
+                    p[0].trunc(),
+                    if p[1].trunc() == 0.0 {
+                        3.0
+                    } else {
+                        p[1].trunc()
+                    },
+                ]
+            })
+            .collect();
+        assert_eq!(compare_with_eval(&f, "", &pts), 0.0, "{o:?}");
+    }
+    // And / Or / Not over comparison masks; Select.
+    let mut b = Builder::new("f", "t:1:1");
+    let l = b.fn_loc();
+    let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
+    let p = b.bin(BinOp::Gt, x, Operand::real(0.0), l);
+    let q = b.bin(BinOp::Lt, y, Operand::real(1.0), l);
+    let a = b.bin(BinOp::And, p.clone(), q.clone(), l);
+    let o = b.bin(BinOp::Or, p, q, l);
+    let na = b.un(UnOp::Not, a.clone(), l);
+    let s = b.val(Op::Tern(TernOp::Select, o.clone(), x.into(), y.into()), l);
+    let outs = [
+        b.var(Ty::Bool, "a"),
+        b.var(Ty::Bool, "o"),
+        b.var(Ty::Bool, "na"),
+        b.var(Ty::Real, "s"),
+    ];
+    for (r, v) in outs.iter().zip([a, o, na, s]) {
+        b.assign(*r, v, l);
+        b.output(*r);
+    }
+    let f = b.finish().unwrap();
+    assert_eq!(
+        compare_with_eval(&f, "", &points(300, 2, -3.0, 3.0, 6)),
+        0.0
+    );
+    // Ternaries.
+    for (t, lo, hi, tol) in [
+        (TernOp::Clamp, -5.0, 5.0, 0.0),
+        (TernOp::Mix, -5.0, 5.0, 1e-6),
+        (TernOp::Smoothstep, -5.0, 5.0, 1e-6),
+    ] {
+        let f = match t {
+            TernOp::Smoothstep | TernOp::Clamp => one_op(
+                |r| Op::Tern(t, r[0].into(), Operand::real(-1.0), Operand::real(2.0)),
+                1,
+                Ty::Real,
+            ),
+            _ => one_op(
+                |r| Op::Tern(t, r[0].into(), r[1].into(), r[2].into()),
+                3,
+                Ty::Real,
+            ),
+        };
+        let f = if t == TernOp::Smoothstep {
+            one_op(
+                |r| Op::Tern(t, Operand::real(-1.0), Operand::real(2.0), r[0].into()),
+                1,
+                Ty::Real,
+            )
+        } else {
+            f
+        };
+        let e = compare_with_eval(&f, "", &points(300, 3, lo, hi, 8));
+        assert!(e <= tol, "{t:?}: {e:e}");
+    }
+}
+
+#[test]
+fn noise_ops_match_f64() {
+    for (nf, a3, a4, tol) in [
+        (NoiseFn::Hasard, Operand::real(2.0), Operand::int(0), 2e-6),
+        (NoiseFn::Noise, Operand::int(4), Operand::int(0), 3e-6),
+        (NoiseFn::Fbm, Operand::int(5), Operand::int(0), 5e-6),
+        (NoiseFn::Turbulence, Operand::int(5), Operand::int(2), 5e-6),
+    ] {
+        let f = one_op(
+            |r| {
+                Op::Noise(
+                    nf,
+                    Box::new([
+                        r[0].into(),
+                        r[1].into(),
+                        r[2].into(),
+                        a3.clone(),
+                        a4.clone(),
+                    ]),
+                )
+            },
+            3,
+            Ty::Real,
+        );
+        // Hasard: keep away from cell faces (see simd::hasard).
+        let pts: Vec<Vec<f32>> = (0..400)
+            .map(|i| {
+                let c = |k: usize| ((i * 7 + k * 13) % 64) as f32 / 64.0 + 0.37 / 64.0 - 0.5;
+                vec![c(0) * 3.0, c(1) * 3.0, c(2) * 3.0]
+            })
+            .collect();
+        let e = compare_with_eval(&f, "", &pts);
+        assert!(e <= tol, "{nf:?}: {e:e}");
+    }
+}
+
+/// v := 0; if x > 0.5 then v := sin(x) else v := cos(x)*2;
+/// while v < y do v := v*2 + 0.1;  (divergent trip counts)
+/// repeat v := v - 0.25 until v < x;
+/// for i := 1 to round(y) do v := v + i   (bounds not constant: a real loop)
+fn divergent() -> Function {
+    let mut b = Builder::new("div", "t.stx:1:1");
+    let l = b.loc("t.stx:2:1");
+    let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
+    let v = b.var(Ty::Real, "v");
+    let i = b.var(Ty::Int, "i");
+    let c = b.bin(BinOp::Gt, x, Operand::real(0.5), l);
+    b.if_(
+        c,
+        l,
+        |b| {
+            let s = b.un(UnOp::Sin, x, l);
+            b.assign(v, s, l);
+        },
+        |b| {
+            let s = b.un(UnOp::Cos, x, l);
+            let s = b.bin(BinOp::Mul, s, Operand::real(2.0), l);
+            b.assign(v, s, l);
+        },
+    );
+    b.while_(
+        l,
+        |b| b.bin(BinOp::Lt, v, y, l),
+        |b| {
+            let d = b.bin(BinOp::Mul, v, Operand::real(2.0), l);
+            let d = b.bin(BinOp::Add, d, Operand::real(0.1), l);
+            b.assign(v, d, l);
+        },
+    );
+    b.repeat(
+        l,
+        |b| {
+            let d = b.bin(BinOp::Sub, v, Operand::real(0.25), l);
+            b.assign(v, d, l);
+        },
+        |b| b.bin(BinOp::Lt, v, x, l),
+    );
+    let hi = b.un(UnOp::Round, y, l);
+    b.for_(i, Operand::int(1), hi, false, l, |b| {
+        let d = b.bin(BinOp::Add, v, i, l);
+        b.assign(v, d, l);
+    });
+    b.output(v);
+    b.finish().unwrap()
+}
+
+#[test]
+fn divergent_if_while_repeat_for_under_masks() {
+    let f = divergent();
+    // Many batch sizes, including a partial chunk and more than one batch.
+    for n in [1usize, 7, 13, 128, 300] {
+        let pts = points(n, 2, 0.0, 1.0, n as u64)
+            .into_iter()
+            .map(|p| vec![p[0], p[1] * 40.0])
+            .collect::<Vec<_>>();
+        let e = compare_with_eval(&f, "", &pts);
+        assert!(e <= 1e-5, "n = {n}: {e:e}");
+    }
+}
+
+#[test]
+fn loop_limit_fault_is_located() {
+    // while x < 10 do x := x * 1  — never ends on lanes with x < 10.
+    let mut b = Builder::new("BUMP", "scene.stx:3:10");
+    let l = b.loc("scene.stx:5:3\n  | while x < 10 do x := x * 1;\n  | ^");
+    let x = b.input(Ty::Real, "x");
+    let _y = b.input(Ty::Real, "y");
+    let _z = b.input(Ty::Real, "z");
+    let v = b.var(Ty::Real, "v");
+    b.assign(v, x, l);
+    b.while_(
+        l,
+        |b| b.bin(BinOp::Lt, v, Operand::real(10.0), l),
+        |b| {
+            let d = b.bin(BinOp::Mul, v, Operand::real(1.0001), l);
+            let d = b.bin(BinOp::Sub, d, Operand::real(0.0001), l);
+            b.assign(v, d, l);
+        },
+    );
+    b.output(v);
+    let f = b.finish().unwrap();
+    let k = Kernel::compile(&f, "", &opts()).unwrap();
+    let xs = [20.0f32, 30.0, 1.0, 40.0];
+    let zero = [0.0f32; 4];
+    let mut out = [0.0f32; 4];
+    let err = k
+        .run_soa(&[&xs, &zero, &zero], &mut [&mut out])
+        .unwrap_err();
+    assert!(
+        err.0
+            .starts_with("scene.stx:5:3: error: loop ran more than 10000 iterations"),
+        "{}",
+        err.0
+    );
+    assert!(err.0.contains("while x < 10"), "{}", err.0);
+    // Lanes that all leave the loop run fine.
+    let xs = [20.0f32, 30.0, 11.0, 40.0];
+    k.run_soa(&[&xs, &zero, &zero], &mut [&mut out]).unwrap();
+    assert_eq!(out, xs);
+}
+
+#[test]
+fn division_by_zero_is_located_and_masked() {
+    // v := 1 / x;   and, guarded:   if x <> 0 then w := 1 / x
+    let build = |guarded: bool| {
+        let mut b = Builder::new("BUMP", "scene.stx:1:10");
+        let l = b.loc("scene.stx:4:12\n  | bump := 1 / x;");
+        let x = b.input(Ty::Real, "x");
+        let v = b.var(Ty::Real, "v");
+        if guarded {
+            let c = b.bin(BinOp::Ne, x, Operand::real(0.0), l);
+            b.if_(
+                c,
+                l,
+                |b| {
+                    let d = b.bin(BinOp::Div, Operand::real(1.0), x, l);
+                    b.assign(v, d, l);
+                },
+                |_| {},
+            );
+        } else {
+            let d = b.bin(BinOp::Div, Operand::real(1.0), x, l);
+            b.assign(v, d, l);
+        }
+        b.output(v);
+        b.finish().unwrap()
+    };
+    let xs = [2.0f32, 4.0, 0.0, 8.0, 1.0];
+    let mut out = [0.0f32; 5];
+    let e = Kernel::compile(&build(false), "", &opts())
+        .unwrap()
+        .run_soa(&[&xs], &mut [&mut out])
+        .unwrap_err();
+    assert!(
+        e.0.starts_with("scene.stx:4:12: error: division by zero"),
+        "{}",
+        e.0
+    );
+    Kernel::compile(&build(true), "", &opts())
+        .unwrap()
+        .run_soa(&[&xs], &mut [&mut out])
+        .unwrap();
+    assert_eq!(out, [0.5, 0.25, 0.0, 0.125, 1.0]);
+}
+
+#[test]
+fn nan_reaching_an_output_is_an_error() {
+    let f = one_op(|r| Op::Un(UnOp::Sqrt, r[0].into()), 1, Ty::Real);
+    let k = Kernel::compile(&f, "", &opts()).unwrap();
+    let mut out = [0.0f32; 3];
+    let e = k
+        .run_soa(&[&[1.0, -1.0, 4.0]], &mut [&mut out])
+        .unwrap_err();
+    assert!(e.0.contains("not a number"), "{}", e.0);
+}
+
+fn program(bump: Function, names: &[&str]) -> TextureProgram {
+    TextureProgram {
+        figures: names
+            .iter()
+            .map(|n| FigureTex {
+                name: n.to_string(),
+                bump: Some(0),
+            })
+            .collect(),
+        bumps: vec![bump],
+        modifcoul: None,
+        fog: None,
+    }
+}
+
+/// Orange bump: compiled vs f64 Rust over a 32³ grid of [0,1]³. Epsilon 2e-5: the sine's
+/// argument reaches 2π·12.4 ≈ 78, where f32 rounding of the argument alone is ≈ 5e-6.
+#[test]
+fn differential_orange_bump() {
+    let tex = CompiledTextures::from_program(&program(orange_ir(), &["ORANGE"]), &opts()).unwrap();
+    let pts = grid(32, Vec3::ZERO, Vec3::ONE);
+    let got = eval_bump(&tex, 0, &pts).unwrap();
+    let want: Vec<f64> = pts
+        .iter()
+        .map(|p| orange_f64(p.x.into(), p.y.into(), p.z.into()))
+        .collect();
+    let (e, i) = max_err(&got, &want);
+    assert!(e <= 2e-5, "orange: {e:e} at {:?}", pts[i]);
+    // The hand-written benchmark versions agree too.
+    let mut w = vec![0.0; pts.len()];
+    orange_wide(&pts, &mut w);
+    assert!(max_err(&w, &want).0 <= 2e-5);
+    orange_scalar(&pts, &mut w);
+    assert!(max_err(&w, &want).0 <= 2e-5);
+    // 2π is folded once; one sin, one cos, one hasard remain.
+    let k = tex.bump_kernel(0).unwrap().code();
+    let count = |p: &dyn Fn(&vm::Inst) -> bool| k.insts.iter().filter(|i| p(i)).count();
+    assert_eq!(
+        count(&|i| matches!(i, vm::Inst::Un { op: UnOp::Sin, .. })),
+        1
+    );
+    assert_eq!(count(&|i| matches!(i, vm::Inst::Hasard { .. })), 1);
+}
+
+/// Table wood (photo 35): compiled MODIFCOUL vs f64 Rust over a 64² grid of the table top, and
+/// untouched colour on other figures and below y = 0.99. Epsilon 1e-5 on the colour (f32 sines
+/// of arguments up to 4·8π + 8 ≈ 109).
+#[test]
+fn differential_table_wood() {
+    let wood = wood_ir(&PHOTO35);
+    let names = ["VASE", "TABLE"];
+    let p = TextureProgram {
+        figures: names
+            .iter()
+            .map(|n| FigureTex {
+                name: n.to_string(),
+                bump: None,
+            })
+            .collect(),
+        bumps: vec![],
+        modifcoul: Some(vec![wood.clone(), wood]),
+        fog: None,
+    };
+    let tex = CompiledTextures::from_program(&p, &opts()).unwrap();
+    let mut io = table_top(64);
+    // A few points below the top: unchanged.
+    for f in io.iter_mut().step_by(17) {
+        f.old_coord.y = 0.5;
+    }
+    let orig = io.clone();
+    tex.modifcoul(1, &mut io).unwrap();
+    let mut worst = 0.0f64;
+    for (a, o) in io.iter().zip(&orig) {
+        let t = o.old_coord;
+        match wood_tt_f64(t.x.into(), t.y.into(), t.z.into(), &PHOTO35) {
+            None => assert_eq!(a.color, o.color),
+            Some(tt) => {
+                for c in 0..3 {
+                    let want = tt * f64::from(o.color[c]);
+                    worst = worst.max((f64::from(a.color[c]) - want).abs());
+                }
+            }
+        }
+    }
+    assert!(worst <= 1e-5, "wood: {worst:e}");
+    // Another figure: MODIFCOUL does nothing, and compiles to (almost) nothing.
+    let mut io2 = orig.clone();
+    tex.modifcoul(0, &mut io2).unwrap();
+    assert_eq!(io2, orig);
+    let vase = tex.modifcoul_kernel(0).unwrap().code();
+    assert!(
+        !vase
+            .insts
+            .iter()
+            .any(|i| matches!(i, vm::Inst::Un { op: UnOp::Sin, .. }))
+    );
+    // CSE + unrolling: 12 sines in the source loop become 8 (STACK.md).
+    let table = tex.modifcoul_kernel(1).unwrap().code();
+    let sines = table
+        .insts
+        .iter()
+        .filter(|i| matches!(i, vm::Inst::Un { op: UnOp::Sin, .. }))
+        .count();
+    assert_eq!(sines, 8);
+    // Hand-written versions agree.
+    let mut w = orig.clone();
+    wood_wide(&mut w, &PHOTO35);
+    let mut s = orig.clone();
+    wood_scalar(&mut s, &PHOTO35);
+    for ((a, b), c) in w.iter().zip(&s).zip(&io) {
+        assert!((a.color - c.color).abs().max_element() <= 2e-5);
+        assert!((b.color - c.color).abs().max_element() <= 2e-5);
+    }
+}
+
+#[test]
+fn baseline_and_avx2_copies_agree() {
+    let f = divergent();
+    let pts = points(200, 2, 0.0, 1.0, 77);
+    let xs: Vec<f32> = pts.iter().map(|p| p[0]).collect();
+    let ys: Vec<f32> = pts.iter().map(|p| p[1] * 30.0).collect();
+    let mut a = vec![0.0; 200];
+    let mut b = vec![0.0; 200];
+    let k = Kernel::compile(&f, "", &opts()).unwrap();
+    k.with_isa(vm::Isa::Baseline)
+        .run_soa(&[&xs, &ys], &mut [&mut a])
+        .unwrap();
+    let k = Kernel::compile(&f, "", &opts()).unwrap();
+    k.with_isa(vm::Isa::Avx2)
+        .run_soa(&[&xs, &ys], &mut [&mut b])
+        .unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "{x} {y}");
+    }
+}
+
+#[test]
+fn unsupported_string_use_is_a_compile_error() {
+    // out := (name = other_input_string): a string compared at run time cannot be compiled.
+    let mut b = Builder::new("f", "t:1:1");
+    let l = b.fn_loc();
+    let s = b.input(Ty::Str, "s");
+    let _x = b.input(Ty::Real, "x");
+    let c = b.bin(BinOp::Eq, s, Operand::str("A"), l);
+    let out = b.var(Ty::Bool, "out");
+    b.assign(out, c, l);
+    b.output(out);
+    let f = b.finish().unwrap();
+    assert!(Kernel::compile(&f, "", &opts()).is_err());
+}
+
+#[test]
+fn every_rs_file_opens_with_a_module_doc() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "rs") {
+            let s = std::fs::read_to_string(&p).unwrap();
+            assert!(
+                s.starts_with("//!"),
+                "{} lacks a //! module doc",
+                p.display()
+            );
+        }
+    }
+}

@@ -1,0 +1,564 @@
+//! The batched virtual machine: executes generated [`Code`] over a batch of up to [`BATCH`]
+//! points held structure-of-arrays in a register file of `wide::f32x8`. Owns the op loops, the
+//! run-time fault checks and the AVX2 dispatch; knows nothing about the scene language or how
+//! the code was produced (codegen.rs).
+//!
+//! # Design
+//! The register file is `nregs × CHUNKS` vectors: register `r` is `CHUNKS = BATCH/8`
+//! consecutive `f32x8`. Executing an instruction is one `match` on its op code and then a tight
+//! loop over the batch's chunks with the op's lane function inlined: no per-lane dispatch and
+//! no function pointers (../shared/STACK.md: a `fn` pointer per op loses 30–40 %; a `match`
+//! per op per batch measured equal to hand-written SIMD). Register indices are checked once,
+//! when the code is built ([`Code::validate`]), so the loops index without bounds checks.
+//!
+//! # AVX2
+//! `wide` chooses its implementation of `f32x8` at compile time: with the default x86-64 target
+//! it is two SSE halves, with `-C target-cpu=x86-64-v3` (or `-C target-feature=+avx2,+fma`) one
+//! AVX register. The whole batch loop is compiled twice: once for the baseline target and once
+//! inside `#[target_feature(enable = "avx2,fma")]`, picked at run time by
+//! `is_x86_feature_detected!` (cached). Because `wide` was compiled for SSE, the AVX2 copy gets
+//! only what LLVM can re-encode (VEX three-operand SSE, the compiler's own scalar code with
+//! AVX2/FMA), not 256-bit arithmetic; the numbers are in benches/README.md. Full-width AVX2
+//! needs the build flag above, which is the documented way to build soltex for a known machine
+//! (`RUSTFLAGS="-C target-cpu=native" cargo build --release`); the default build stays
+//! portable to every x86-64.
+
+use crate::ir::{BinOp, Loc, TernOp, UnOp};
+use crate::simd;
+use wide::f32x8;
+
+/// Points per batch: 128 lanes, 16 chunks of 8. STACK.md: 64 or more get nearly all the gain;
+/// 128 keeps a 40-register program's file (20 KiB) inside L1.
+pub const BATCH: usize = 128;
+/// `f32x8` chunks per register.
+pub const CHUNKS: usize = BATCH / 8;
+
+pub type R = u32;
+
+/// One instruction of generated code.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Inst {
+    Copy {
+        d: R,
+        a: R,
+    },
+    Un {
+        op: UnOp,
+        d: R,
+        a: R,
+    },
+    Bin {
+        op: BinOp,
+        d: R,
+        a: R,
+        b: R,
+    },
+    Tern {
+        op: TernOp,
+        d: R,
+        a: R,
+        b: R,
+        c: R,
+    },
+    Hasard {
+        d: R,
+        x: R,
+        y: R,
+        z: R,
+        rep: R,
+    },
+    Noise {
+        d: R,
+        x: R,
+        y: R,
+        z: R,
+        period: u32,
+    },
+    Fbm {
+        d: R,
+        x: R,
+        y: R,
+        z: R,
+        octaves: u32,
+        period: u32,
+    },
+    Turbulence {
+        d: R,
+        x: R,
+        y: R,
+        z: R,
+        octaves: u32,
+        period: u32,
+    },
+    /// Jump to `to` when no lane of `mask` is set.
+    SkipIfNone {
+        mask: R,
+        to: u32,
+    },
+    Jump {
+        to: u32,
+    },
+    /// Resets loop counter `counter`.
+    LoopInit {
+        counter: u32,
+    },
+    /// Leaves the loop (jump to `exit`) when no lane of `active` is set; otherwise counts one
+    /// iteration and faults past the per-call limit.
+    LoopTest {
+        active: R,
+        exit: u32,
+        counter: u32,
+        loc: Loc,
+    },
+    /// Faults if `src` is 0 on a lane where `mask` (or every lane, `None`) is set.
+    CheckNonZero {
+        src: R,
+        mask: Option<R>,
+        loc: Loc,
+    },
+    /// Faults if `src` is NaN on a lane where `mask` is set.
+    CheckNan {
+        src: R,
+        mask: Option<R>,
+        loc: Loc,
+    },
+}
+
+/// Generated code for one specialised texture function.
+#[derive(Clone, Debug)]
+pub struct Code {
+    pub name: String,
+    pub insts: Vec<Inst>,
+    pub nregs: u32,
+    /// Registers preloaded with a constant (bit pattern) at the start of a call.
+    pub consts: Vec<(R, f32)>,
+    pub inputs: Vec<R>,
+    pub outputs: Vec<R>,
+    pub counters: u32,
+    pub locs: Vec<String>,
+    /// Iterations allowed per loop per call (SPEC §5: 10⁴ per texture call).
+    pub loop_limit: u32,
+}
+
+/// What went wrong, and where.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultKind {
+    DivZero,
+    Nan,
+    LoopLimit,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fault {
+    pub kind: FaultKind,
+    pub loc: Loc,
+    /// Index in the batch of the first faulting point.
+    pub lane: usize,
+}
+
+impl Code {
+    /// Checks every register and jump target, so that [`run_batch`] may index unchecked.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.nregs;
+        let len = self.insts.len() as u32;
+        let ok = |r: R| {
+            if r < n {
+                Ok(())
+            } else {
+                Err(format!("register {r} ≥ {n}"))
+            }
+        };
+        let target = |t: u32| {
+            if t <= len {
+                Ok(())
+            } else {
+                Err(format!("jump to {t} > {len}"))
+            }
+        };
+        let loc = |l: Loc| {
+            if (l as usize) < self.locs.len() {
+                Ok(())
+            } else {
+                Err(format!("location {l}"))
+            }
+        };
+        for i in &self.insts {
+            match *i {
+                Inst::Copy { d, a } | Inst::Un { d, a, .. } => {
+                    ok(d)?;
+                    ok(a)?;
+                }
+                Inst::Bin { d, a, b, .. } => {
+                    ok(d)?;
+                    ok(a)?;
+                    ok(b)?;
+                }
+                Inst::Tern { d, a, b, c, .. }
+                | Inst::Hasard {
+                    d,
+                    x: a,
+                    y: b,
+                    z: c,
+                    rep: _,
+                } => {
+                    ok(d)?;
+                    ok(a)?;
+                    ok(b)?;
+                    ok(c)?;
+                    if let Inst::Hasard { rep, .. } = *i {
+                        ok(rep)?;
+                    }
+                }
+                Inst::Noise { d, x, y, z, .. }
+                | Inst::Fbm { d, x, y, z, .. }
+                | Inst::Turbulence { d, x, y, z, .. } => {
+                    ok(d)?;
+                    ok(x)?;
+                    ok(y)?;
+                    ok(z)?;
+                }
+                Inst::SkipIfNone { mask, to } => {
+                    ok(mask)?;
+                    target(to)?;
+                }
+                Inst::Jump { to } => target(to)?,
+                Inst::LoopInit { counter } => {
+                    if counter >= self.counters {
+                        return Err(format!("counter {counter}"));
+                    }
+                }
+                Inst::LoopTest {
+                    active,
+                    exit,
+                    counter,
+                    loc: l,
+                } => {
+                    ok(active)?;
+                    target(exit)?;
+                    loc(l)?;
+                    if counter >= self.counters {
+                        return Err(format!("counter {counter}"));
+                    }
+                }
+                Inst::CheckNonZero { src, mask, loc: l } | Inst::CheckNan { src, mask, loc: l } => {
+                    ok(src)?;
+                    if let Some(m) = mask {
+                        ok(m)?;
+                    }
+                    loc(l)?;
+                }
+            }
+        }
+        for &(r, _) in &self.consts {
+            ok(r)?;
+        }
+        for &r in self.inputs.iter().chain(&self.outputs) {
+            ok(r)?;
+        }
+        Ok(())
+    }
+
+    /// Length of the register file, in `f32x8`.
+    pub fn file_len(&self) -> usize {
+        self.nregs as usize * CHUNKS
+    }
+
+    /// Writes the constants into a register file of [`Code::file_len`] vectors.
+    pub fn load_consts(&self, regs: &mut [f32x8]) {
+        for &(r, v) in &self.consts {
+            let base = r as usize * CHUNKS;
+            if let Some(dst) = regs.get_mut(base..base + CHUNKS) {
+                dst.fill(f32x8::splat(v));
+            }
+        }
+    }
+}
+
+/// Which compiled copy of the batch loop runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Whatever the build's target allows (SSE2 on a default x86-64 build).
+    Baseline,
+    /// The copy compiled with `avx2,fma` enabled (x86-64 with both features only).
+    Avx2,
+}
+
+impl Isa {
+    /// The best copy this machine can run.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::sync::OnceLock;
+            static HAS: OnceLock<bool> = OnceLock::new();
+            if *HAS.get_or_init(|| {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }) {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    }
+}
+
+/// Runs `code` over one batch whose inputs are already in `regs` (constants loaded), using
+/// `nchunks` ≤ [`CHUNKS`] chunks. Faults name the first faulting lane.
+pub fn run_batch(
+    code: &Code,
+    regs: &mut [f32x8],
+    nchunks: usize,
+    counters: &mut [u32],
+    isa: Isa,
+) -> Result<(), Fault> {
+    // The unchecked indexing below relies on these (Code::validate checked the registers).
+    if regs.len() < code.file_len() || nchunks > CHUNKS || counters.len() < code.counters as usize {
+        return Err(Fault {
+            kind: FaultKind::Nan,
+            loc: 0,
+            lane: 0,
+        });
+    }
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Avx2 && Isa::detect() == Isa::Avx2 {
+        // Safety: the CPU supports avx2 and fma (checked just above).
+        return unsafe { run_avx2(code, regs, nchunks, counters) };
+    }
+    let _ = isa;
+    run_body(code, regs, nchunks, counters)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_avx2(
+    code: &Code,
+    regs: &mut [f32x8],
+    nchunks: usize,
+    counters: &mut [u32],
+) -> Result<(), Fault> {
+    run_body(code, regs, nchunks, counters)
+}
+
+/// The op loops. `p` is the register file's base; `d`, `a`, … register numbers.
+macro_rules! lanes {
+    ($p:ident, $n:ident, |$k:ident| $body:expr) => {
+        for $k in 0..$n {
+            $body;
+        }
+    };
+}
+
+#[inline(always)]
+fn run_body(code: &Code, regs: &mut [f32x8], n: usize, counters: &mut [u32]) -> Result<(), Fault> {
+    let p = regs.as_mut_ptr();
+    // Safety (for every `at`): `r < code.nregs` for every register of `code` (validated when the
+    // code was generated), `k < n ≤ CHUNKS` and `regs.len() ≥ nregs·CHUNKS` (checked by
+    // run_batch), so `r·CHUNKS + k` is in bounds. Reads and writes go through the raw pointer
+    // one element at a time, so a destination equal to a source is fine.
+    let at = |r: R, k: usize| unsafe { p.add(r as usize * CHUNKS + k) };
+    macro_rules! un {
+        ($d:expr, $a:expr, |$x:ident| $e:expr) => {{
+            let (d, a) = ($d, $a);
+            lanes!(p, n, |k| unsafe {
+                let $x = *at(a, k);
+                *at(d, k) = $e;
+            })
+        }};
+    }
+    macro_rules! bin {
+        ($d:expr, $a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
+            let (d, a, b) = ($d, $a, $b);
+            lanes!(p, n, |k| unsafe {
+                let $x = *at(a, k);
+                let $y = *at(b, k);
+                *at(d, k) = $e;
+            })
+        }};
+    }
+    macro_rules! tern {
+        ($d:expr, $a:expr, $b:expr, $c:expr, |$x:ident, $y:ident, $z:ident| $e:expr) => {{
+            let (d, a, b, c) = ($d, $a, $b, $c);
+            lanes!(p, n, |k| unsafe {
+                let $x = *at(a, k);
+                let $y = *at(b, k);
+                let $z = *at(c, k);
+                *at(d, k) = $e;
+            })
+        }};
+    }
+    let any = |m: R| -> bool {
+        let mut acc = f32x8::ZERO;
+        // Safety: as `at`.
+        lanes!(p, n, |k| acc |= unsafe { *at(m, k) });
+        acc.any()
+    };
+    let first_lane = |bad: &dyn Fn(usize) -> f32x8| -> usize {
+        for k in 0..n {
+            let m = bad(k).to_bitmask();
+            if m != 0 {
+                return k * 8 + m.trailing_zeros() as usize;
+            }
+        }
+        0
+    };
+    let bool_of = |m: f32x8| m;
+    let t = simd::mask_true();
+    let mut pc = 0usize;
+    let insts = &code.insts[..];
+    while pc < insts.len() {
+        match insts[pc] {
+            Inst::Copy { d, a } => un!(d, a, |x| x),
+            Inst::Un { op, d, a } => match op {
+                UnOp::Neg => un!(d, a, |x| -x),
+                UnOp::Not => un!(d, a, |x| x ^ t),
+                UnOp::Abs => un!(d, a, |x| simd::abs(x)),
+                UnOp::Sqr => un!(d, a, |x| x * x),
+                UnOp::Sqrt => un!(d, a, |x| simd::sqrt(x)),
+                UnOp::Sin => un!(d, a, |x| simd::sin(x)),
+                UnOp::Cos => un!(d, a, |x| simd::cos(x)),
+                UnOp::Tan => un!(d, a, |x| simd::tan(x)),
+                UnOp::Atan => un!(d, a, |x| simd::atan(x)),
+                UnOp::Exp => un!(d, a, |x| simd::exp(x)),
+                UnOp::Ln => un!(d, a, |x| simd::ln(x)),
+                UnOp::Log10 => un!(d, a, |x| simd::log10(x)),
+                UnOp::Floor => un!(d, a, |x| simd::floor(x)),
+                UnOp::Ceil => un!(d, a, |x| simd::ceil(x)),
+                UnOp::Trunc => un!(d, a, |x| simd::trunc(x)),
+                UnOp::Round => un!(d, a, |x| simd::round(x)),
+                UnOp::Frac => un!(d, a, |x| simd::frac(x)),
+            },
+            Inst::Bin { op, d, a, b } => match op {
+                BinOp::Add => bin!(d, a, b, |x, y| x + y),
+                BinOp::Sub => bin!(d, a, b, |x, y| x - y),
+                BinOp::Mul => bin!(d, a, b, |x, y| x * y),
+                BinOp::Div => bin!(d, a, b, |x, y| x / y),
+                BinOp::IDiv => bin!(d, a, b, |x, y| simd::int_div(x, y)),
+                BinOp::Mod => bin!(d, a, b, |x, y| simd::int_mod(x, y)),
+                BinOp::Min => bin!(d, a, b, |x, y| simd::min(x, y)),
+                BinOp::Max => bin!(d, a, b, |x, y| simd::max(x, y)),
+                BinOp::Pow => bin!(d, a, b, |x, y| simd::pow(x, y)),
+                BinOp::Atan2 => bin!(d, a, b, |x, y| simd::atan2(x, y)),
+                BinOp::And => bin!(d, a, b, |x, y| x & y),
+                BinOp::Or => bin!(d, a, b, |x, y| x | y),
+                BinOp::Lt => bin!(d, a, b, |x, y| bool_of(x.simd_lt(y))),
+                BinOp::Le => bin!(d, a, b, |x, y| bool_of(x.simd_le(y))),
+                BinOp::Gt => bin!(d, a, b, |x, y| bool_of(x.simd_gt(y))),
+                BinOp::Ge => bin!(d, a, b, |x, y| bool_of(x.simd_ge(y))),
+                BinOp::Eq => bin!(d, a, b, |x, y| bool_of(x.simd_eq(y))),
+                BinOp::Ne => bin!(d, a, b, |x, y| bool_of(x.simd_ne(y))),
+            },
+            Inst::Tern { op, d, a, b, c } => match op {
+                TernOp::Clamp => tern!(d, a, b, c, |x, y, z| simd::clamp(x, y, z)),
+                TernOp::Mix => tern!(d, a, b, c, |x, y, z| simd::mix(x, y, z)),
+                TernOp::Smoothstep => tern!(d, a, b, c, |x, y, z| simd::smoothstep(x, y, z)),
+                TernOp::Select => tern!(d, a, b, c, |m, y, z| m.select(y, z)),
+            },
+            Inst::Hasard { d, x, y, z, rep } => {
+                for k in 0..n {
+                    // Safety: as `at`.
+                    unsafe {
+                        *at(d, k) = simd::hasard(*at(x, k), *at(y, k), *at(z, k), *at(rep, k));
+                    }
+                }
+            }
+            Inst::Noise { d, x, y, z, period } => {
+                tern!(d, x, y, z, |a, b, c| simd::noise(a, b, c, period))
+            }
+            Inst::Fbm {
+                d,
+                x,
+                y,
+                z,
+                octaves,
+                period,
+            } => {
+                tern!(d, x, y, z, |a, b, c| simd::fbm(a, b, c, octaves, period))
+            }
+            Inst::Turbulence {
+                d,
+                x,
+                y,
+                z,
+                octaves,
+                period,
+            } => {
+                tern!(d, x, y, z, |a, b, c| simd::turbulence(
+                    a, b, c, octaves, period
+                ))
+            }
+            Inst::SkipIfNone { mask, to } => {
+                if !any(mask) {
+                    pc = to as usize;
+                    continue;
+                }
+            }
+            Inst::Jump { to } => {
+                pc = to as usize;
+                continue;
+            }
+            Inst::LoopInit { counter } => counters[counter as usize] = 0,
+            Inst::LoopTest {
+                active,
+                exit,
+                counter,
+                loc,
+            } => {
+                if !any(active) {
+                    pc = exit as usize;
+                    continue;
+                }
+                let c = &mut counters[counter as usize];
+                *c += 1;
+                if *c > code.loop_limit {
+                    // Safety: as `at`.
+                    let lane = first_lane(&|k| unsafe { *at(active, k) });
+                    return Err(Fault {
+                        kind: FaultKind::LoopLimit,
+                        loc,
+                        lane,
+                    });
+                }
+            }
+            Inst::CheckNonZero { src, mask, loc } => {
+                // Safety: as `at`.
+                let bad = |k: usize| unsafe {
+                    let z = (*at(src, k)).simd_eq(f32x8::ZERO);
+                    match mask {
+                        Some(m) => z & *at(m, k),
+                        None => z,
+                    }
+                };
+                let mut acc = f32x8::ZERO;
+                lanes!(p, n, |k| acc |= bad(k));
+                if acc.any() {
+                    return Err(Fault {
+                        kind: FaultKind::DivZero,
+                        loc,
+                        lane: first_lane(&bad),
+                    });
+                }
+            }
+            Inst::CheckNan { src, mask, loc } => {
+                // Safety: as `at`.
+                let bad = |k: usize| unsafe {
+                    let v = *at(src, k);
+                    let z = v.simd_ne(v);
+                    match mask {
+                        Some(m) => z & *at(m, k),
+                        None => z,
+                    }
+                };
+                let mut acc = f32x8::ZERO;
+                lanes!(p, n, |k| acc |= bad(k));
+                if acc.any() {
+                    return Err(Fault {
+                        kind: FaultKind::Nan,
+                        loc,
+                        lane: first_lane(&bad),
+                    });
+                }
+            }
+        }
+        pc += 1;
+    }
+    Ok(())
+}
