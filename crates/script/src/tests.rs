@@ -499,10 +499,19 @@ fn scene_defaults_and_validation() {
         err("var f: fig; begin f := cube(1); setrefl(f, 7, 1, 1) end.")
             .contains("face 7 does not exist")
     );
+    let e = err(
+        "function b(x, y, z: real): real; begin end;\nvar f: fig;\nbegin f := cube(1); init_text2(f, 0, 1, 0, 1, 0, 1, b, 1) end.",
+    );
     assert!(
-        err("var f: fig; begin f := cube(1); init_text2(f, 0,1,0,1,0,1, b, 1) end.\n")
-            .contains("unknown")
-            || true
+        e.contains("test.stx:3:") && e.contains("table size must be 2..256"),
+        "{e}"
+    );
+    let e = err(
+        "function b(x, y: real): real; begin end;\nvar f: fig;\nbegin f := cube(1); init_text2(f, 0, 1, 0, 1, 0, 1, b) end.",
+    );
+    assert!(
+        e.contains("test.stx:3:") && e.contains("is expected"),
+        "{e}"
     );
     assert!(err("bumpfootprint('nope')").contains("'pixel' or 'figure'"));
     assert!(err("var f: fig; begin f := sphere(-1, 8, 8) end.").contains("test.stx:1:"));
@@ -1135,4 +1144,49 @@ fn eval_expressions() {
             .contains("unknown routine")
     );
     assert!(eval_expr("1 +", &o).is_err());
+}
+
+#[test]
+#[ignore]
+fn show_messages() {
+    for src in [
+        "var x: real;\nbegin\n  x := 'a' + 1;\n  y := 2\nend.",
+        "var g: real;\nfunction bump(x, y, z: real): real;\nbegin g := x; bump := 0 end;\nbegin end.",
+        "var i: integer;\nbegin\n  for i := 1 to 3 do i := i div (i - i)\nend.",
+        "PROCEDURE PERSCAM( O, I: VECTOR; A : REAL); EXTERN;\nbegin end.",
+    ] {
+        match run_with(src, &Options::default()) {
+            Ok(_) => println!("ok"),
+            Err(f) => println!("{}\n-----", f.rendered),
+        }
+    }
+}
+
+#[test]
+fn texture_recursion_is_bounded_and_fits_a_small_stack() {
+    let src = "
+var depth: integer;
+function r(n: integer): real;
+var a, b: vector; c: reccoul;
+begin if n <= 0 then r := 0 else r := 1 + r(n - 1) * 1 end;
+function bump(x, y, z: real): real; begin bump := r(depth) end;
+var f: fig;
+begin f := cube(1); depth := 60; draw f; image; depth := 1000; image end.";
+    let m = run(src);
+    let ok = m.scenes[0].textures.clone().unwrap();
+    let deep = m.scenes[1].textures.clone().unwrap();
+    // 60 nested interpreted calls on a 256 KiB native stack (rayon's threads have 2 MiB).
+    let h = std::thread::Builder::new()
+        .stack_size(256 * 1024)
+        .spawn(move || {
+            let mut h = [0.0f32];
+            ok.bump(0, &[glam::Vec3::ZERO], &mut h).map(|_| h[0])
+        })
+        .unwrap()
+        .join()
+        .unwrap();
+    assert_eq!(h, Ok(60.0));
+    let mut h = [0.0f32];
+    let e = deep.bump(0, &[glam::Vec3::ZERO], &mut h).unwrap_err();
+    assert!(e.0.contains("recursion limit of 64"), "{}", e.0);
 }

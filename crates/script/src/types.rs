@@ -38,6 +38,10 @@ impl ArrayType {
     pub fn len(&self) -> usize {
         (self.hi - self.lo + 1).max(0) as usize
     }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

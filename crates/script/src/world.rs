@@ -66,6 +66,9 @@ pub struct Snapshot {
     pub table_fns: Vec<Option<u32>>,
 }
 
+/// What `image` calls: the snapshot, the globals at that moment, the `image` call's span.
+pub type OnImage<'h> = &'h mut dyn FnMut(Snapshot, &[Value], Span) -> Rt<()>;
+
 /// The state the scene-building built-ins change.
 pub struct SceneWorld<'h> {
     pub figs: Vec<FigData>,
@@ -81,7 +84,7 @@ pub struct SceneWorld<'h> {
     /// Called for `writeln` lines.
     pub out: &'h mut dyn FnMut(&str),
     /// Called at `image` with the snapshot; returns the host's verdict.
-    pub on_image: &'h mut dyn FnMut(Snapshot, &[Value], Span) -> Rt<()>,
+    pub on_image: OnImage<'h>,
     pub frames: u32,
 }
 
@@ -121,7 +124,7 @@ impl<'h> SceneWorld<'h> {
     pub fn new(
         base_dir: PathBuf,
         out: &'h mut dyn FnMut(&str),
-        on_image: &'h mut dyn FnMut(Snapshot, &[Value], Span) -> Rt<()>,
+        on_image: OnImage<'h>,
     ) -> SceneWorld<'h> {
         let d = Scene::default();
         SceneWorld {
