@@ -36,7 +36,7 @@ pub struct Checked {
 }
 
 /// Largest array a declaration may ask for.
-const MAX_ARRAY_LEN: i64 = 1 << 24;
+const MAX_ARRAY_LEN: i64 = 1 << 20;
 
 #[derive(Clone, Debug)]
 enum GSym {
@@ -72,9 +72,21 @@ struct Ctx {
     frame: Vec<Local>,
     names: HashMap<String, LSym>,
     withs: Vec<(Slot, Type)>,
+    /// The record each `with` slot refers to (for the purity rule).
+    with_places: HashMap<Slot, PlaceExpr>,
 }
 
 impl Ctx {
+    fn new(routine: Option<RoutineId>) -> Ctx {
+        Ctx {
+            routine,
+            frame: Vec::new(),
+            names: HashMap::new(),
+            withs: Vec::new(),
+            with_places: HashMap::new(),
+        }
+    }
+
     fn slot(&mut self, name: &str, ty: Type, kind: LocalKind) -> Slot {
         self.frame.push(Local {
             name: name.to_string(),
@@ -138,12 +150,7 @@ pub fn check_expr(e: &ast::Expr) -> (Expr, Vec<Diagnostic>) {
         table_fns: Vec::new(),
         main_owner: 0,
     };
-    let mut cx = Ctx {
-        routine: None,
-        frame: Vec::new(),
-        names: HashMap::new(),
-        withs: Vec::new(),
-    };
+    let mut cx = Ctx::new(None);
     let out = c.expr(&mut cx, e);
     (out, c.diags)
 }
@@ -220,12 +227,7 @@ impl<'a> Checker<'a> {
         }
 
         // Pass C: globals whose type comes from their initialiser, then every body.
-        let mut main = Ctx {
-            routine: None,
-            frame: Vec::new(),
-            names: HashMap::new(),
-            withs: Vec::new(),
-        };
+        let mut main = Ctx::new(None);
         let mut stmts = Vec::new();
         for f in files {
             for item in &f.items {
@@ -354,12 +356,7 @@ impl<'a> Checker<'a> {
                 p.ty.span(),
             );
         }
-        let mut cx = Ctx {
-            routine: None,
-            frame: Vec::new(),
-            names: HashMap::new(),
-            withs: Vec::new(),
-        };
+        let mut cx = Ctx::new(None);
         let e = self.expr(&mut cx, &p.default);
         let e = self.coerce(e, &ty, "the param's default");
         let default = self
@@ -463,12 +460,7 @@ impl<'a> Checker<'a> {
     }
 
     fn const_int(&mut self, e: &ast::Expr) -> Option<i64> {
-        let mut cx = Ctx {
-            routine: None,
-            frame: Vec::new(),
-            names: HashMap::new(),
-            withs: Vec::new(),
-        };
+        let mut cx = Ctx::new(None);
         let x = self.expr(&mut cx, e);
         if x.ty.is_error() {
             return None;
@@ -772,12 +764,7 @@ impl<'a> Checker<'a> {
     fn routine_body(&mut self, id: RoutineId) -> Body {
         let r = self.routines[id as usize].ast;
         let sig = self.sig_of(id);
-        let mut cx = Ctx {
-            routine: Some(id),
-            frame: Vec::new(),
-            names: HashMap::new(),
-            withs: Vec::new(),
-        };
+        let mut cx = Ctx::new(Some(id));
         let mut i = 0;
         if r.kind == ast::RoutineKind::Transform {
             cx.slot("figure", Type::Fig, LocalKind::Param);
@@ -900,7 +887,10 @@ impl<'a> Checker<'a> {
         let mut at = p;
         loop {
             match at {
-                PlaceExpr::Local(_) => return,
+                PlaceExpr::Local(s) => match cx.with_places.get(s) {
+                    Some(p) => at = p,
+                    None => return,
+                },
                 PlaceExpr::Global(g) => {
                     let name = self.global_defs[*g as usize].name.clone();
                     self.effect(cx, Effect::GlobalWrite(name), span);
@@ -1046,6 +1036,7 @@ impl<'a> Checker<'a> {
                     };
                     let slot = cx.slot("with record", e.ty.clone(), LocalKind::Hidden);
                     cx.withs.push((slot, e.ty.clone()));
+                    cx.with_places.insert(slot, place.clone());
                     slots.push((slot, place));
                 }
                 let mut inner = self.block(cx, body);
@@ -1579,12 +1570,7 @@ impl<'a> Checker<'a> {
                 None
             }
             ConstState::Pending(c) => {
-                let mut cx = Ctx {
-                    routine: None,
-                    frame: Vec::new(),
-                    names: HashMap::new(),
-                    withs: Vec::new(),
-                };
+                let mut cx = Ctx::new(None);
                 // A constant referring to itself comes back here as InProgress.
                 let e = self.expr(&mut cx, &c.value);
                 if let ConstState::Failed = self.consts[idx] {

@@ -427,7 +427,7 @@ impl<'a> Interp<'a> {
                     self.tick(s.span)?;
                     self.block(body, base)?;
                     let i = self.read(&pl, s.span)?.as_int();
-                    if i == to {
+                    if (!downto && i >= to) || (*downto && i <= to) {
                         return Ok(());
                     }
                     let next = if *downto {

@@ -11,9 +11,9 @@
 //!   and `image` shows — the report forbids such changes; either reading is defensible).
 //!   Drawing one figure twice before one `image` draws it once.
 //! - `rotate(F, origin, angle, axis)` turns by `angle` degrees about the line through `origin`
-//!   along `axis`, with glam's `Affine3A::from_axis_angle` sense (right-hand rule about the
-//!   axis in glam's formulas; in the left-handed world of SPEC §6 that reads clockwise when
-//!   looking along +axis... i.e. exactly the matrix glam builds).
+//!   along `axis`, with glam's `Affine3A::from_axis_angle` convention: a positive angle follows
+//!   the right-hand rule about the axis in the coordinates' own terms, so 90° about +z takes
+//!   +x to +y and 90° about +y takes +z to +x.
 //! - `translate`, `rotate`, `scale` move the mesh and compose the inverse into the figure's
 //!   `init_from_world`, so an initialised texture space moves with the figure.
 //! - A figure's colour defaults to white; `putcolor` takes Tektronix HLS.
