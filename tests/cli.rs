@@ -1,0 +1,168 @@
+//! Command-line tests that drive the real `soltex` binary: each subcommand, exit codes, located
+//! messages, and that a failed render leaves no file. Knows nothing about the crates' internals.
+
+mod util;
+
+use util::{Dir, repo};
+
+const SPHERE: &str = "
+var f: fig;
+begin
+  f := sphere(40, 24, 16);
+  putcolor(f, 150, 0.5, 0.8);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.7, 0.7, 0.7>>, <<160, -320, 90>>);
+  diffuse(<<0.2, 0.2, 0.2>>);
+  bckcolor(0, 0.75, 1);
+  draw f;
+  image;
+end.
+";
+
+#[test]
+fn version_and_help() {
+    let d = Dir::new("version");
+    let r = d.soltex(&["--version"]).ok();
+    assert!(r.stdout.starts_with("soltex "), "{}", r.stdout);
+    let r = d.soltex(&["--help"]).ok();
+    for cmd in ["render", "check", "params", "eval", "pick", "batch"] {
+        assert!(r.stdout.contains(cmd), "--help does not mention {cmd}:\n{}", r.stdout);
+    }
+}
+
+#[test]
+fn eval_prints_values() {
+    let d = Dir::new("eval");
+    assert_eq!(d.soltex(&["eval", "1 + 2 * 3"]).ok().stdout.trim(), "7");
+    assert_eq!(d.soltex(&["eval", "7 div 2"]).ok().stdout.trim(), "3");
+    assert_eq!(d.soltex(&["eval", "<<1, 2>> + <<1, 1, 1>>"]).ok().stdout.trim(), "<<2, 3, 1>>");
+    let h: f64 = d.soltex(&["eval", "hasard(0.1, 0.2, 0.3)"]).ok().stdout.trim().parse().unwrap();
+    assert!((h - soltex_noise::hasard(0.1, 0.2, 0.3, 0.0)).abs() < 1e-12);
+    let r = d.soltex(&["eval", "1 +"]).fails_with(2);
+    assert!(r.stderr.contains("error:"), "{}", r.stderr);
+}
+
+#[test]
+fn check_accepts_the_report_ports() {
+    let d = Dir::new("ports");
+    for scene in ["scenes/report/orange.stx", "scenes/report/scene.stx"] {
+        let path = repo(scene);
+        let r = d.soltex(&["check", path.to_str().unwrap()]).ok();
+        assert!(r.stderr.contains("ok (1 image)"), "{scene}: {}", r.stderr);
+    }
+}
+
+#[test]
+fn params_lists_the_scene_prompts() {
+    let d = Dir::new("params");
+    let path = repo("scenes/report/scene.stx");
+    let r = d.soltex(&["params", path.to_str().unwrap()]).ok();
+    for name in ["Repetition_Vase", "Per_X", "FactT", "Omega"] {
+        assert!(r.stdout.contains(name), "params lacks {name}:\n{}", r.stdout);
+    }
+    assert!(r.stdout.contains("+Periode en X (Vase) ?"), "prompt missing:\n{}", r.stdout);
+}
+
+#[test]
+fn set_overrides_and_rejects_unknown_params() {
+    let d = Dir::new("set");
+    d.write("p.stx", "param n: integer := 3 'how many';\nbegin writeln(n * 2); end.\n");
+    let r = d.soltex(&["check", "p.stx", "--set", "n=5"]).ok();
+    assert!(r.stderr.contains("10"), "{}", r.stderr);
+    let r = d.soltex(&["check", "p.stx", "--set", "m=5"]).fails_with(2);
+    assert!(r.stderr.contains('m') && r.stderr.contains('n'), "{}", r.stderr);
+    let r = d.soltex(&["check", "p.stx", "--set", "n=abc"]).fails_with(2);
+    assert!(r.stderr.contains("abc"), "{}", r.stderr);
+}
+
+#[test]
+fn a_typo_is_located_with_a_caret() {
+    let d = Dir::new("typo");
+    d.write("t.stx", "var f: fig;\nbegin\n  f := sphere(40, 24, 16);\n  drow f;\nend.\n");
+    let r = d.soltex(&["check", "t.stx"]).fails_with(2);
+    let first = r.stderr.lines().next().unwrap_or("");
+    assert!(first.starts_with("t.stx:4:"), "first line should locate the typo: {}", r.stderr);
+    assert!(r.stderr.contains("drow f;"), "source line missing: {}", r.stderr);
+    assert!(r.stderr.contains('^'), "caret missing: {}", r.stderr);
+}
+
+#[test]
+fn render_writes_png_and_exr() {
+    let d = Dir::new("render");
+    d.write("s.stx", SPHERE);
+    d.soltex(&["render", "s.stx", "-o", "s.png", "--size", "64x48"]).ok();
+    let img = image::open(d.join("s.png")).expect("png decodes").to_rgba8();
+    assert_eq!(img.dimensions(), (64, 48));
+    // The background is hls(0, 0.75, 1) = (0.5, 0.5, 1) linear: sRGB 188, 188, 255.
+    assert_eq!(img.get_pixel(0, 0).0, [188, 188, 255, 255]);
+    d.soltex(&["render", "s.stx", "-o", "s.exr", "--size", "64x48", "--aov", "depth,normal"]).ok();
+    assert!(d.join("s.exr").is_file());
+    assert_eq!(d.files().iter().filter(|f| f.contains("tmp")).count(), 0, "temp files left: {:?}", d.files());
+}
+
+#[test]
+fn render_is_deterministic_across_thread_counts() {
+    let d = Dir::new("threads");
+    d.write("s.stx", SPHERE);
+    d.soltex(&["render", "s.stx", "-o", "a.png", "--size", "96x64", "--aa", "3", "--threads", "1"]).ok();
+    d.soltex(&["render", "s.stx", "-o", "b.png", "--size", "96x64", "--aa", "3", "--threads", "2"]).ok();
+    d.soltex(&["render", "s.stx", "-o", "c.png", "--size", "96x64", "--aa", "3", "--threads", "3"]).ok();
+    let a = std::fs::read(d.join("a.png")).unwrap();
+    assert_eq!(a, std::fs::read(d.join("b.png")).unwrap());
+    assert_eq!(a, std::fs::read(d.join("c.png")).unwrap());
+}
+
+#[test]
+fn each_image_writes_the_next_frame() {
+    let d = Dir::new("frames");
+    d.write("two.stx", &SPHERE.replace("image;\nend.", "image;\n  translate(f, <<20, 0, 0>>);\n  image;\nend."));
+    d.soltex(&["render", "two.stx", "-o", "out.png", "--size", "32x24"]).ok();
+    assert!(d.join("out.png").is_file());
+    assert!(d.join("out-0002.png").is_file());
+}
+
+#[test]
+fn failed_renders_leave_no_file() {
+    let d = Dir::new("nofile");
+    d.write("s.stx", SPHERE);
+    // Unwritable or missing output directory: I/O error.
+    let r = d.soltex(&["render", "s.stx", "-o", "missing/dir/s.png", "--size", "32x24"]).fails_with(1);
+    assert!(r.stderr.contains("missing"), "{}", r.stderr);
+    // A runtime error in the script after `image` started nothing.
+    d.write("late.stx", &SPHERE.replace("image;", "image;\n  f := sphere(1/0, 3, 3);"));
+    d.soltex(&["render", "late.stx", "-o", "late.png", "--size", "32x24"]).fails_with(2);
+    // Too large for the memory limit: render error, nothing written.
+    let r = d.soltex(&["render", "s.stx", "-o", "big.png", "--size", "16384x16384", "--aa", "8", "--max-memory", "64"]).fails_with(3);
+    assert!(r.stderr.contains("max-memory"), "{}", r.stderr);
+    assert!(!d.join("big.png").exists());
+    // A bad extension is refused.
+    d.soltex(&["render", "s.stx", "-o", "s.jpg", "--size", "32x24"]).fails_with(1);
+    let left: Vec<_> = d.files().into_iter().filter(|f| !f.ends_with(".stx") && f != "late.png").collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+}
+
+#[test]
+fn io_and_scene_errors_have_distinct_codes() {
+    let d = Dir::new("codes");
+    d.soltex(&["check", "nothere.stx"]).fails_with(1);
+    d.soltex(&["check", "."]).fails_with(1);
+    d.write("div.stx", "var x: real;\nbegin\n  x := 1/0;\nend.\n");
+    let r = d.soltex(&["check", "div.stx"]).fails_with(2);
+    assert!(r.stderr.starts_with("div.stx:3:10: error: division by zero"), "{}", r.stderr);
+    d.write("empty.stx", "");
+    d.soltex(&["render", "empty.stx", "-o", "e.png"]).fails_with(2);
+    d.write_bytes("bin.stx", &[0xff, 0xfe, 0x00, 0x41]);
+    let r = d.soltex(&["check", "bin.stx"]).run();
+    assert!(r.code == 1 || r.code == 2, "invalid UTF-8 exit {}: {}", r.code, r.stderr);
+    assert!(!r.stderr.contains("panicked"));
+}
+
+#[test]
+fn pick_names_the_figure_under_a_pixel() {
+    let d = Dir::new("pick");
+    d.write("s.stx", &SPHERE.replace("putcolor", "putnamefig(f, 'BALL');\n  putcolor"));
+    let r = d.soltex(&["pick", "s.stx", "32", "24", "--size", "64x48"]).ok();
+    assert!(r.stdout.contains("'BALL'"), "{}", r.stdout);
+    let r = d.soltex(&["pick", "s.stx", "0", "0", "--size", "64x48"]).ok();
+    assert!(r.stdout.contains("background"), "{}", r.stdout);
+}
