@@ -43,7 +43,7 @@ fn base(figures: Vec<Figure>, width: u32, height: u32, aa: u32) -> Scene {
 }
 
 fn sphere(width: u32, height: u32, aa: u32) -> Scene {
-    let s = figure(r#gen::sphere(100.0, 128, 64).unwrap(), Vec3::new(1.0, 0.55, 0.1), 0.5, 20.0);
+    let s = figure(r#gen::sphere(60.0, 128, 64).unwrap(), Vec3::new(1.0, 0.55, 0.1), 0.5, 20.0);
     base(vec![s], width, height, aa)
 }
 
@@ -106,7 +106,7 @@ impl TextureFns for OrangeBump {
 
 fn orange(textured: bool) -> Scene {
     let mut s = sphere(767, 575, 4);
-    let r = 100.0 / 2.0;
+    let r = 60.0 / 2.0;
     s.figures[0].texture = Some(TextureSpace {
         min: Vec3::ZERO,
         extent: Vec3::splat(r),

@@ -19,7 +19,7 @@
 //! perspective-correct interpolation — and interpolating the vertex normals barycentrically.
 //! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection.
 
-use crate::setup::{BAND_ROWS, Setup, depth_at, inside};
+use crate::setup::{BAND_ROWS, Setup, inside};
 use crate::view::View;
 use glam::Vec3;
 
@@ -102,7 +102,7 @@ fn for_samples(
                 continue;
             }
             let (mut xl, mut xr) = (st.xmin, st.xmax);
-            let mut empty = false;
+            let (mut empty, mut on_edge) = (false, false);
             for e in &st.edges {
                 let r = e[1] * sy + e[2];
                 if e[0] > 0.0 {
@@ -111,24 +111,43 @@ fn for_samples(
                     xr = xr.min(-r / e[0]);
                 } else if r < 0.0 {
                     empty = true;
+                } else if r == 0.0 {
+                    on_edge = true; // The row runs along a horizontal edge: test every sample.
                 }
             }
             if empty || !(xl <= xr) {
                 continue;
             }
-            // Candidate sample columns, widened by one on each side, then tested exactly.
-            let k0 = ((xl * nf - 0.5).ceil() as i64 - 1).max(kx0);
-            let k1 = ((xr * nf - 0.5).floor() as i64 + 1).min(kx1 - 1);
+            // Candidate sample columns, widened by one on each side. Only the two outermost
+            // on each side are tested exactly: the others lie a whole sample step inside the
+            // span, where every edge function is positive.
+            let c0 = (xl * nf - 0.5).ceil() as i64;
+            let c1 = (xr * nf - 0.5).floor() as i64;
+            let k0 = (c0 - 1).max(kx0);
+            let k1 = (c1 + 1).min(kx1 - 1);
             let row = (py - y0) * width;
             for k in k0..=k1 {
                 let sx = (k as f64 + 0.5) / nf;
-                if st.edges.iter().all(|e| inside(e, sx, sy)) {
+                let exact = on_edge || k <= c0 || k >= c1;
+                if !exact || st.edges.iter().all(|e| inside(e, sx, sy)) {
                     let k = k as u32;
                     f(row + k / n, j * n + k % n, sx, sy);
                 }
             }
         }
     }
+}
+
+/// A key that orders samples by depth, smaller = nearer, without a division: `−1/depth`
+/// in perspective (the plane gives 1/depth), the depth itself in parallel projection.
+/// `None` at or behind the eye.
+#[inline(always)]
+fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
+    let v = plane[0] * x + plane[1] * y + plane[2];
+    if !(v > 0.0) {
+        return None;
+    }
+    Some(if persp { -v as f32 } else { v as f32 })
 }
 
 /// Rasterises band `band` into fragments (attributes filled, colours not yet).
@@ -150,7 +169,8 @@ pub fn rasterise(
     let nn = (n * n) as usize;
     let bin = &setup.bins[band];
 
-    // Pass 1: the opaque depth buffer.
+    let persp = view.perspective;
+    // Pass 1: the opaque depth buffer (of depth keys).
     scratch.zbuf.clear();
     scratch.zbuf.resize(npix * nn, (f32::INFINITY, u32::MAX));
     let mut any_layer = false;
@@ -164,10 +184,9 @@ pub fn rasterise(
         let plane = &setup.depth_planes[st.surf as usize];
         let zbuf = &mut scratch.zbuf;
         for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
-            let d = depth_at(view, plane, sx, sy) as f32;
-            if !(d > 0.0) {
+            let Some(d) = depth_key(persp, plane, sx, sy) else {
                 return;
-            }
+            };
             let slot = &mut zbuf[pix as usize * nn + smp as usize];
             if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
                 *slot = (d, st.surf);
@@ -206,10 +225,9 @@ pub fn rasterise(
             let (zbuf, acc, touched) = (&scratch.zbuf, &mut scratch.acc, &mut scratch.touched);
             touched.clear();
             for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
-                let d = depth_at(view, plane, sx, sy) as f32;
-                if !(d > 0.0) {
+                let Some(d) = depth_key(persp, plane, sx, sy) else {
                     return;
-                }
+                };
                 let slot = zbuf[pix as usize * nn + smp as usize];
                 if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
                     let a = &mut acc[pix as usize];

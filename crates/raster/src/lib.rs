@@ -27,6 +27,9 @@
 //! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
 //! error of the topmost band is reported.
 
+// `!(a <= b)` is deliberate throughout: it is true for NaN, which must take the safe branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod frame;
 pub use frame::{Frame, Layer};
 
@@ -152,22 +155,24 @@ pub fn estimate_memory(scene: &Scene) -> u64 {
     let s = &scene.settings;
     let (w, h) = (s.width as u64, s.height as u64);
     let aa = s.antialias.clamp(1, 8) as u64;
-    let pixels = w * h;
-    let frame = pixels * (16 + 40);
+    let pixels = w.saturating_mul(h);
+    let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    let setup_bytes = tris * (std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
-    let band_pixels = w * setup::BAND_ROWS as u64;
-    // Depth buffer per sample, and fragments (~1.5 per pixel) per band.
-    let per_worker = band_pixels * aa * aa * 8
-        + band_pixels * 2 * std::mem::size_of::<band::Frag>() as u64
-        + band_pixels * 24;
+    let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
+    let band_pixels = w.saturating_mul(setup::BAND_ROWS as u64);
+    // Depth buffer per sample, and fragments (~2 per pixel) per band.
+    let per_worker =
+        band_pixels.saturating_mul(aa * aa * 8 + 2 * std::mem::size_of::<band::Frag>() as u64 + 24);
     let tables: u64 = scene
         .figures
         .iter()
         .filter_map(|f| f.texture.as_ref()?.table_size)
-        .map(|n| (n as u64).pow(3) * 4)
+        .map(|n| (n.min(texture::MAX_TABLE) as u64).pow(3) * 4)
         .sum();
-    frame + setup_bytes + per_worker * cores() as u64 + tables
+    frame
+        .saturating_add(setup_bytes)
+        .saturating_add(per_worker.saturating_mul(cores() as u64))
+        .saturating_add(tables)
 }
 
 /// Renders `scene` into a [`Frame`].

@@ -398,6 +398,18 @@ fn bad_settings_are_errors() {
     assert!(matches!(e, RenderError::Degenerate(_)), "{e}");
     scene.settings.width = 0;
     assert!(render(&scene, &opts(1)).is_err());
+    let mut huge = sphere_scene(u32::MAX, u32::MAX, 8);
+    huge.figures[0].texture = Some(soltex_scene::TextureSpace {
+        min: Vec3::ZERO,
+        extent: Vec3::ONE,
+        init_from_world: Affine3A::IDENTITY,
+        bump: None,
+        table_size: Some(u32::MAX),
+    });
+    assert!(matches!(
+        render(&huge, &opts(1)),
+        Err(RenderError::TooLarge { .. })
+    ));
     assert!(matches!(
         pick(&sphere_scene(10, 10, 1), 10, 0),
         Err(RenderError::PixelOutside { .. })
@@ -478,4 +490,51 @@ fn dump_images() {
     let mut s = sphere_scene(320, 240, 4);
     s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
     dump_ppm(&render(&s, &opts(0)).unwrap(), "/tmp/raster-sphere.ppm");
+}
+
+#[test]
+#[ignore = "timing printout; run with --release --nocapture"]
+fn time_sphere() {
+    let mut s = sphere_scene(767, 575, 4);
+    s.figures.truncate(1);
+    s.figures[0].mesh = r#gen::sphere(100.0, 128, 64).unwrap();
+    for t in [1, 2, 1, 2] {
+        let t0 = std::time::Instant::now();
+        let reps = 5;
+        for _ in 0..reps {
+            render(&s, &opts(t)).unwrap();
+        }
+        eprintln!("threads {t}: {:?} per frame", t0.elapsed() / reps);
+    }
+    let view = view::View::new(&s.camera, 767, 575).unwrap();
+    let t0 = std::time::Instant::now();
+    let setup = setup::build(&s, &view, 575);
+    eprintln!("setup {:?}", t0.elapsed());
+    let mut sc = band::Scratch::default();
+    let layer = vec![false];
+    let t0 = std::time::Instant::now();
+    let mut nf = 0;
+    for b in 0..setup.bins.len() {
+        nf += band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc)
+            .frags
+            .len();
+    }
+    eprintln!("rasterise {:?} ({nf} fragments)", t0.elapsed());
+}
+
+#[test]
+fn every_source_file_opens_with_a_module_doc() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src");
+    let entries = std::fs::read_dir(dir).unwrap();
+    for e in entries {
+        let path = e.unwrap().path();
+        if path.extension().is_some_and(|x| x == "rs") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert!(
+                text.starts_with("//!"),
+                "{} lacks a //! module doc",
+                path.display()
+            );
+        }
+    }
 }

@@ -574,3 +574,34 @@ fn textured_render_is_deterministic_across_threads() {
     }
     let _ = r#gen::cube(1.0);
 }
+
+#[test]
+#[ignore = "writes /tmp/raster-bump-*.ppm for looking at"]
+fn dump_bump_images() {
+    use std::f32::consts::TAU;
+    let photo = |a: f32, b: f32, d: f32, fact: f32| {
+        move |t: Vec3| fact * (TAU * (a * t.x + b / 10.0 * (1.0 + (TAU * d * t.y).cos()))).sin()
+    };
+    let cases: Vec<(&str, f32, Box<BumpFn>)> = vec![
+        ("photo3", 1.0, Box::new(photo(1.0, 20.0, 1.0, 1.0))),
+        ("photo4", 5.0, Box::new(photo(1.0, 20.0, 1.0, 1.0))),
+        ("photo5", 4.0, Box::new(photo(1.0, 10.0, 2.0, 1.5))),
+        ("photo6", 2.0, Box::new(photo(1.0, 50.0, 1.0, 0.5))),
+    ];
+    for (name, rep, b) in cases {
+        let mut s = sphere_scene(320, 240, 3);
+        s.figures.truncate(1);
+        s.figures[0].mesh = r#gen::sphere(60.0, 64, 32).unwrap();
+        s.camera.eye = Vec3::new(0.0, 120.0, -300.0);
+        s.camera.projection = soltex_scene::Projection::Perspective { fov_y_deg: 30.0 };
+        s.lights[0].direction = Vec3::new(160.0, -320.0, 90.0);
+        s.figures[0].texture = Some(space(Vec3::splat(-60.0 / rep), Vec3::splat(120.0 / rep)));
+        s.flags.texture = true;
+        s.textures = Some(Arc::new(Mock {
+            bump: Some(b),
+            ..Mock::default()
+        }));
+        let f = render(&s, &opts(0, vec![])).unwrap();
+        super::tests::dump_ppm(&f, &format!("/tmp/raster-bump-{name}.ppm"));
+    }
+}
