@@ -563,6 +563,25 @@ pub static BUILTINS: &[Builtin] = &[
     ),
 ];
 
+/// The table entry of an implementation id (the first, for ids with aliases).
+pub fn by_id(id: B) -> &'static Builtin {
+    static INDEX: std::sync::OnceLock<Vec<u16>> = std::sync::OnceLock::new();
+    let index = INDEX.get_or_init(|| {
+        let mut v = vec![u16::MAX; BUILTINS.len() + 1];
+        for (i, b) in BUILTINS.iter().enumerate().rev() {
+            let k = b.id as usize;
+            if k >= v.len() {
+                v.resize(k + 1, u16::MAX);
+            }
+            v[k] = i as u16;
+        }
+        v
+    });
+    let i = index.get(id as usize).copied().unwrap_or(u16::MAX);
+    // Every id has an entry (checked by a test); the fallback keeps this total.
+    BUILTINS.get(i as usize).unwrap_or(&BUILTINS[0])
+}
+
 /// Looks a built-in up by its lower-case key.
 pub fn lookup(key: &str) -> Option<&'static Builtin> {
     BUILTINS.iter().find(|b| b.name == key)
@@ -584,6 +603,10 @@ mod tests {
             );
         }
         assert_eq!(lookup("init_text2").map(|b| b.id), Some(B::InitText2));
+        for b in BUILTINS {
+            assert_eq!(by_id(b.id).id, b.id, "{}", b.name);
+        }
+        assert_eq!(by_id(B::SetTransparency).name, "settransparency");
         assert!(lookup("hasard").is_some_and(|b| b.arity_ok(3) && b.arity_ok(4) && !b.arity_ok(5)));
     }
 }

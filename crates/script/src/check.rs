@@ -1155,7 +1155,7 @@ impl<'a> Checker<'a> {
         match &e.kind {
             ast::ExprKind::Int(i) => lit(Value::Int(*i), Type::Int),
             ast::ExprKind::Real(r) => lit(Value::Real(*r), Type::Real),
-            ast::ExprKind::Str(s) => lit(Value::Str(s.clone()), Type::Str),
+            ast::ExprKind::Str(s) => lit(Value::Str(s.as_str().into()), Type::Str),
             ast::ExprKind::Bool(b) => lit(Value::Bool(*b), Type::Bool),
             ast::ExprKind::Error => Self::error_expr(span),
             ast::ExprKind::Vector(items) => {

@@ -112,7 +112,7 @@ impl Globals<'_> {
 #[derive(Clone, Debug)]
 pub struct FigBump {
     pub routine: RoutineId,
-    pub name: Option<String>,
+    pub name: Option<std::sync::Arc<str>>,
 }
 
 pub struct Limits {
@@ -159,6 +159,15 @@ pub fn eval_const(e: &Expr) -> Rt<Value> {
     it.eval(e, 0)
 }
 
+/// `this addition` stays as is; a built-in's name is quoted.
+fn quote(what: &str) -> String {
+    if what.starts_with("this ") {
+        what.to_string()
+    } else {
+        format!("`{what}`")
+    }
+}
+
 fn real_ok(r: f64, span: Span, what: &str) -> Rt<Value> {
     if r.is_finite() {
         Ok(Value::Real(r))
@@ -168,7 +177,7 @@ fn real_ok(r: f64, span: Span, what: &str) -> Rt<Value> {
         } else {
             "an infinite value"
         };
-        Err(RtError::new(format!("{what} gave {kind}"), span))
+        Err(RtError::new(format!("{} gave {kind}", quote(what)), span))
     }
 }
 
@@ -177,7 +186,10 @@ fn vec_ok(v: DVec3, span: Span, what: &str) -> Rt<Value> {
         Ok(Value::Vector(v))
     } else {
         Err(RtError::new(
-            format!("{what} gave a vector with a NaN or infinite component"),
+            format!(
+                "{} gave a vector with a NaN or infinite component",
+                quote(what)
+            ),
             span,
         ))
     }
@@ -744,16 +756,17 @@ impl<'a> Interp<'a> {
         let Some(Some(fb)) = self.fig_bumps.get(f as usize) else {
             return Ok(Value::Real(0.0));
         };
-        let fb = fb.clone();
-        let mut vals = vec![
+        let routine = fb.routine;
+        let mut vals = Vec::with_capacity(4);
+        vals.extend([
             Value::Real(xyz[0]),
             Value::Real(xyz[1]),
             Value::Real(xyz[2]),
-        ];
-        if let Some(n) = fb.name {
-            vals.push(Value::Str(n));
+        ]);
+        if let Some(n) = &fb.name {
+            vals.push(Value::Str(n.clone()));
         }
-        let (v, _) = self.call_values(fb.routine, vals, span)?;
+        let (v, _) = self.call_values(routine, vals, span)?;
         Ok(v)
     }
 
@@ -768,9 +781,9 @@ impl<'a> Interp<'a> {
                 }
             });
         }
-        let def = builtins::BUILTINS.iter().find(|b| b.id == id);
-        let kind = def.map_or(Kind::Pure, |b| b.kind);
-        let name = def.map_or("?", |b| b.name);
+        let def = builtins::by_id(id);
+        let kind = def.kind;
+        let name = def.name;
         match kind {
             Kind::Pure => pure(id, name, &vals, span),
             Kind::NoOp => Ok(Value::Real(0.0)),
@@ -865,7 +878,7 @@ pub fn pure(id: B, name: &str, a: &[Value], span: Span) -> Rt<Value> {
     let r = |i: usize| a.get(i).map_or(0.0, |v| v.as_real());
     let iv = |i: usize| a.get(i).map_or(0, |v| v.as_int());
     let v = |i: usize| a.get(i).map_or(DVec3::ZERO, |v| v.as_vec());
-    let what = format!("`{name}`");
+    let what = name;
     let is_int = matches!(a.first(), Some(Value::Int(_)));
     let domain = |cond: bool, msg: &str| -> Rt<()> {
         if cond {
@@ -879,22 +892,22 @@ pub fn pure(id: B, name: &str, a: &[Value], span: Span) -> Rt<Value> {
             .checked_abs()
             .map(Value::Int)
             .ok_or_else(|| RtError::new("integer overflow", span)),
-        B::Abs => real_ok(r(0).abs(), span, &what),
+        B::Abs => real_ok(r(0).abs(), span, what),
         B::Sqr if is_int => iv(0)
             .checked_mul(iv(0))
             .map(Value::Int)
             .ok_or_else(|| RtError::new("integer overflow", span)),
-        B::Sqr => real_ok(r(0) * r(0), span, &what),
+        B::Sqr => real_ok(r(0) * r(0), span, what),
         B::Sqrt => {
             domain(r(0) >= 0.0, &format!("of a negative number ({})", r(0)))?;
-            real_ok(r(0).sqrt(), span, &what)
+            real_ok(r(0).sqrt(), span, what)
         }
-        B::Sin => real_ok(r(0).sin(), span, &what),
-        B::Cos => real_ok(r(0).cos(), span, &what),
-        B::Tan => real_ok(r(0).tan(), span, &what),
-        B::Arctan => real_ok(r(0).atan(), span, &what),
-        B::Atan2 => real_ok(r(0).atan2(r(1)), span, &what),
-        B::Exp => real_ok(r(0).exp(), span, &what),
+        B::Sin => real_ok(r(0).sin(), span, what),
+        B::Cos => real_ok(r(0).cos(), span, what),
+        B::Tan => real_ok(r(0).tan(), span, what),
+        B::Arctan => real_ok(r(0).atan(), span, what),
+        B::Atan2 => real_ok(r(0).atan2(r(1)), span, what),
+        B::Exp => real_ok(r(0).exp(), span, what),
         B::Ln | B::Log10 => {
             domain(
                 r(0) > 0.0,
@@ -903,60 +916,60 @@ pub fn pure(id: B, name: &str, a: &[Value], span: Span) -> Rt<Value> {
             real_ok(
                 if id == B::Ln { r(0).ln() } else { r(0).log10() },
                 span,
-                &what,
+                what,
             )
         }
-        B::Pow => real_ok(r(0).powf(r(1)), span, &what),
+        B::Pow => real_ok(r(0).powf(r(1)), span, what),
         B::Floor => to_int(r(0).floor(), name, span),
         B::Ceil => to_int(r(0).ceil(), name, span),
         B::Trunc => to_int(r(0).trunc(), name, span),
         B::Round => to_int(r(0).round(), name, span),
-        B::Frac => real_ok(r(0).fract(), span, &what),
+        B::Frac => real_ok(r(0).fract(), span, what),
         B::Min if is_int && matches!(a.get(1), Some(Value::Int(_))) => {
             Ok(Value::Int(iv(0).min(iv(1))))
         }
         B::Max if is_int && matches!(a.get(1), Some(Value::Int(_))) => {
             Ok(Value::Int(iv(0).max(iv(1))))
         }
-        B::Min => real_ok(r(0).min(r(1)), span, &what),
-        B::Max => real_ok(r(0).max(r(1)), span, &what),
+        B::Min => real_ok(r(0).min(r(1)), span, what),
+        B::Max => real_ok(r(0).max(r(1)), span, what),
         B::Clamp if a.iter().all(|x| matches!(x, Value::Int(_))) => {
             domain(iv(1) <= iv(2), "needs lo <= hi")?;
             Ok(Value::Int(iv(0).clamp(iv(1), iv(2))))
         }
         B::Clamp => {
             domain(r(1) <= r(2), "needs lo <= hi")?;
-            real_ok(r(0).clamp(r(1), r(2)), span, &what)
+            real_ok(r(0).clamp(r(1), r(2)), span, what)
         }
         B::Mix if matches!(a.first(), Some(Value::Vector(_))) => {
-            vec_ok(v(0) + (v(1) - v(0)) * r(2), span, &what)
+            vec_ok(v(0) + (v(1) - v(0)) * r(2), span, what)
         }
-        B::Mix => real_ok(r(0) + (r(1) - r(0)) * r(2), span, &what),
+        B::Mix => real_ok(r(0) + (r(1) - r(0)) * r(2), span, what),
         B::Smoothstep => {
             let (e0, e1, x) = (r(0), r(1), r(2));
             if e0 == e1 {
                 return Ok(Value::Real(if x < e0 { 0.0 } else { 1.0 }));
             }
             let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
-            real_ok(t * t * (3.0 - 2.0 * t), span, &what)
+            real_ok(t * t * (3.0 - 2.0 * t), span, what)
         }
         B::ProjX => Ok(Value::Real(v(0).x)),
         B::ProjY => Ok(Value::Real(v(0).y)),
         B::ProjZ => Ok(Value::Real(v(0).z)),
-        B::Dot => real_ok(v(0).dot(v(1)), span, &what),
-        B::Cross => vec_ok(v(0).cross(v(1)), span, &what),
-        B::Norm => real_ok(v(0).length(), span, &what),
+        B::Dot => real_ok(v(0).dot(v(1)), span, what),
+        B::Cross => vec_ok(v(0).cross(v(1)), span, what),
+        B::Norm => real_ok(v(0).length(), span, what),
         B::Normalize => {
             let l = v(0).length();
             domain(l > 0.0, "of a zero vector")?;
-            vec_ok(v(0) / l, span, &what)
+            vec_ok(v(0) / l, span, what)
         }
-        B::Vec => vec_ok(DVec3::new(r(0), r(1), r(2)), span, &what),
-        B::Hasard => real_ok(soltex_noise::hasard(r(0), r(1), r(2), r(3)), span, &what),
+        B::Vec => vec_ok(DVec3::new(r(0), r(1), r(2)), span, what),
+        B::Hasard => real_ok(soltex_noise::hasard(r(0), r(1), r(2), r(3)), span, what),
         B::Noise => real_ok(
             soltex_noise::noise(r(0), r(1), r(2), period(a.get(3), span)?),
             span,
-            &what,
+            what,
         ),
         B::Fbm | B::Turbulence => {
             let o = octaves(a.get(3).unwrap_or(&Value::Int(0)), span)?;
@@ -966,7 +979,7 @@ pub fn pure(id: B, name: &str, a: &[Value], span: Span) -> Rt<Value> {
             } else {
                 soltex_noise::turbulence(r(0), r(1), r(2), o, p)
             };
-            real_ok(x, span, &what)
+            real_ok(x, span, what)
         }
         _ => Err(RtError::new(
             format!("internal error: `{name}` is not a pure built-in"),

@@ -410,7 +410,7 @@ impl Program {
                                 .is_some_and(|r| r.sig.params.len() == 4);
                             Some(FigBump {
                                 routine: b,
-                                name: takes_name.then(|| f.name.clone()),
+                                name: takes_name.then(|| f.name.as_str().into()),
                             })
                         }
                         (None, None) => None,
@@ -470,7 +470,7 @@ fn parse_param(ty: &Type, text: &str) -> Result<Value, String> {
                 .strip_prefix('\'')
                 .and_then(|s| s.strip_suffix('\''))
                 .unwrap_or(text);
-            Ok(Value::Str(s.to_string()))
+            Ok(Value::Str(s.into()))
         }
         Type::Vector => {
             let inner = t

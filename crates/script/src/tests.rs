@@ -1704,3 +1704,41 @@ fn for_loop_variable_changed_in_the_body_still_ends() {
         vec!["2"]
     );
 }
+
+#[test]
+#[ignore]
+fn bench_interpreted_bump() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let opts = Options {
+        shaders_dir: Some(root.join("shaders-cpu")),
+        ..Options::default()
+    };
+    let p = Program::load_source("scene.stx", SCENE_PORT, &opts).unwrap();
+    let mut m = Mock::default();
+    p.run(&opts, &mut m).unwrap();
+    let tex = m.scenes[0].textures.clone().unwrap();
+    let pts: Vec<glam::Vec3> = (0..100_000)
+        .map(|i| glam::Vec3::new((i % 317) as f32 / 317.0, (i % 101) as f32 / 101.0, 0.3))
+        .collect();
+    let mut h = vec![0.0f32; pts.len()];
+    let t = std::time::Instant::now();
+    tex.bump(0, &pts, &mut h).unwrap();
+    println!(
+        "bump: {:.0} ns/point",
+        t.elapsed().as_nanos() as f64 / pts.len() as f64
+    );
+    let mut io: Vec<ModCoulIo> = pts
+        .iter()
+        .map(|p| ModCoulIo {
+            old_coord: *p + glam::Vec3::Y,
+            color: glam::Vec3::ONE,
+            ..Default::default()
+        })
+        .collect();
+    let t = std::time::Instant::now();
+    tex.modifcoul(1, &mut io).unwrap();
+    println!(
+        "modifcoul (table wood): {:.0} ns/point",
+        t.elapsed().as_nanos() as f64 / pts.len() as f64
+    );
+}

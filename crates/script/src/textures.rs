@@ -157,11 +157,11 @@ impl TextureFns for InterpretedTextures {
         let Some(id) = self.hir.modifcoul else {
             return Ok(());
         };
-        let name = self
+        let name: std::sync::Arc<str> = self
             .figures
             .get(figure)
-            .map(|f| f.name.clone())
-            .unwrap_or_default();
+            .map_or("", |f| f.name.as_str())
+            .into();
         let span = self.span_of(id);
         self.with_interp(|it| {
             for x in io.iter_mut() {

@@ -5,6 +5,7 @@
 use crate::types::Type;
 use glam::DVec3;
 use std::fmt;
+use std::sync::Arc;
 
 /// A handle to a figure in the run's arena. `F2 := F1` copies the handle: both names then
 /// denote the same figure (aliasing, as MIRA's pointer-based figures did); `copy(F)` makes a
@@ -68,7 +69,7 @@ pub enum Value {
     Int(i64),
     Real(f64),
     Bool(bool),
-    Str(String),
+    Str(Arc<str>),
     Vector(DVec3),
     Color(DVec3),
     RecCoul {
@@ -91,7 +92,7 @@ impl Value {
             Type::Int => Value::Int(0),
             Type::Real | Type::Error | Type::Void => Value::Real(0.0),
             Type::Bool => Value::Bool(false),
-            Type::Str => Value::Str(String::new()),
+            Type::Str => Value::Str(Arc::from("")),
             Type::Vector => Value::Vector(DVec3::ZERO),
             Type::Color => Value::Color(DVec3::ZERO),
             Type::RecCoul => Value::RecCoul {
