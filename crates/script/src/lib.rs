@@ -139,6 +139,7 @@ pub struct Program {
     hir: Arc<Hir>,
     params: Vec<ParamDef>,
     base_dir: PathBuf,
+    warnings: Vec<String>,
 }
 
 fn render_all(sources: &SourceMap, diags: &[Diagnostic], color: bool) -> String {
@@ -196,15 +197,27 @@ impl Program {
         let files: Vec<&soltex_syntax::ast::File> = loaded.files.iter().collect();
         let (checked, check_diags) = check::check(&files);
         diags.extend(check_diags);
-        if !diags.is_empty() {
-            return Err(fail(ErrorKind::Scene, &loaded.sources, &diags, opts.color));
+        let is_error = |d: &Diagnostic| d.severity == soltex_syntax::Severity::Error;
+        if diags.iter().any(is_error) {
+            let errors: Vec<Diagnostic> = diags.into_iter().filter(is_error).collect();
+            return Err(fail(ErrorKind::Scene, &loaded.sources, &errors, opts.color));
         }
+        let warnings = diags
+            .iter()
+            .map(|d| soltex_syntax::diag::render(&loaded.sources, d, opts.color))
+            .collect();
         Ok(Program {
             sources: Arc::new(loaded.sources),
             hir: Arc::new(checked.hir),
             params: checked.params,
             base_dir: dir.to_path_buf(),
+            warnings,
         })
+    }
+
+    /// Rendered warnings of loading and checking (`run` also prints them through the host).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// The checked program (for crate shade and tools).
@@ -282,6 +295,9 @@ impl Program {
     /// Runs the script, handing each `image` to the host.
     pub fn run(&self, opts: &Options, host: &mut dyn Host) -> Result<RunSummary, Failure> {
         let mut globals = self.initial_globals(opts)?;
+        for w in &self.warnings {
+            host.writeln(w.trim_end());
+        }
         let (tx, rx) = mpsc::channel::<Msg>();
         let result = std::thread::scope(|s| {
             let worker = std::thread::Builder::new()

@@ -1742,3 +1742,29 @@ fn bench_interpreted_bump() {
         t.elapsed().as_nanos() as f64 / pts.len() as f64
     );
 }
+
+/// Diagnostics snapshots: a broken scene beside its exact rendered message.
+#[test]
+fn diagnostic_snapshots() {
+    let e = err(
+        "var vase: fig;\nbegin\n  vase := sphere(10, 32, 16);\n  putcolor(vase, 'red', 0.5, 1)\nend.",
+    );
+    assert_eq!(
+        e,
+        "test.stx:4:3: error: `putcolor` cannot be called with (fig, alfa, real, integer)
+  |
+4 |   putcolor(vase, 'red', 0.5, 1)
+  |   ^^^^^^^^^^^^^^^^^^^^^^^^^^^^^
+  = note: expected putcolor(fig, real, real, real)
+"
+    );
+    let e = err("var n: integer;\nbegin\n  n := 10 div (n - n)\nend.");
+    assert_eq!(
+        e,
+        "test.stx:3:15: error: division by zero (`div` by 0)
+  |
+3 |   n := 10 div (n - n)
+  |               ^^^^^^^
+"
+    );
+}
