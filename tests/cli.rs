@@ -166,3 +166,64 @@ fn pick_names_the_figure_under_a_pixel() {
     let r = d.soltex(&["pick", "s.stx", "0", "0", "--size", "64x48"]).ok();
     assert!(r.stdout.contains("background"), "{}", r.stdout);
 }
+
+#[test]
+fn exr_background_is_the_linear_hls_colour() {
+    use exr::prelude::*;
+    let d = Dir::new("exr");
+    d.write("s.stx", SPHERE);
+    d.soltex(&["render", "s.stx", "-o", "s.exr", "--size", "64x48", "--aov", "depth,normal,position"]).ok();
+    let img = read_all_flat_layers_from_file(d.join("s.exr")).expect("EXR reads back");
+    let layer = &img.layer_data[0];
+    let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    for want in ["R", "G", "B", "A", "depth.Z", "normal.X", "position.Y"] {
+        assert!(names.iter().any(|n| n == want), "channel {want} missing from {names:?}");
+    }
+    let value = |name: &str, x: usize, y: usize| -> f32 {
+        let ch = layer.channel_data.list.iter().find(|c| c.name.to_string() == name).unwrap();
+        ch.sample_data.value_by_flat_index(y * 64 + x).to_f32()
+    };
+    // hls(0, 0.75, 1) in the Tektronix convention is (0.5, 0.5, 1), stored linear as is.
+    assert_eq!((value("R", 0, 0), value("G", 0, 0), value("B", 0, 0), value("A", 0, 0)), (0.5, 0.5, 1.0, 0.0));
+    // The sphere covers the centre: alpha 1, depth about 300 - 40.
+    assert_eq!(value("A", 32, 24), 1.0);
+    let z = value("depth.Z", 32, 24);
+    assert!((z - 260.0).abs() < 2.0, "depth at the centre {z}");
+}
+
+#[test]
+fn obj_and_gltf_models_load_relative_to_the_scene() {
+    let d = Dir::new("models");
+    for f in ["tetra.obj", "quad.gltf", "tetra.glb"] {
+        std::fs::copy(repo(&format!("crates/mesh/tests/data/{f}")), d.join(&format!("models/{f}")))
+            .or_else(|_| {
+                std::fs::create_dir_all(d.join("models"))?;
+                std::fs::copy(repo(&format!("crates/mesh/tests/data/{f}")), d.join(&format!("models/{f}")))
+            })
+            .unwrap();
+    }
+    d.write(
+        "m.stx",
+        "var a, b, c: fig;\nbegin\n  a := load('models/tetra.obj');\n  b := load('models/quad.gltf');\n  c := load('models/tetra.glb');\n  writeln(nbpolygones(a), ' ', nbpolygones(b), ' ', nbpolygones(c));\n  scale(a, <<20, 20, 20>>);\n  perscam(<<0, 0, -100>>, <<0, 0, 0>>, <<0, 1, 0>>, 40);\n  point(1, <<1, 1, 1>>, <<0, 0, 1>>);\n  draw a, b, c;\n  image;\nend.\n",
+    );
+    let r = d.soltex(&["render", "m.stx", "-o", "m.png", "--size", "48x32"]).ok();
+    assert!(r.stderr.contains("4 2"), "polygon counts: {}", r.stderr);
+    d.write("missing.stx", "var a: fig;\nbegin\n  a := load('models/none.obj');\nend.\n");
+    let r = d.soltex(&["check", "missing.stx"]).run();
+    assert_ne!(r.code, 0);
+    assert!(r.stderr.contains("none.obj") && r.stderr.contains("missing.stx:3:"), "{}", r.stderr);
+}
+
+#[test]
+fn batch_survives_a_broken_scene() {
+    let d = Dir::new("batch");
+    d.write("in/a.stx", &format!("{{ First: a sphere }}\n{SPHERE}"));
+    d.write("in/b.stx", "{ Broken }\nbegin\n  x := ;\nend.\n");
+    d.write("in/c.stx", &format!("{{ Third: another sphere }}\n{}", SPHERE.replace("150", "30")));
+    let r = d.soltex(&["batch", "in", "-o", "out", "--size", "48x32"]).run();
+    assert_ne!(r.code, 0, "a failing scene must fail the batch: {}", r.stderr);
+    assert!(r.stderr.contains("b.stx"), "failure not listed: {}", r.stderr);
+    assert!(d.join("out/a.png").is_file() && d.join("out/c.png").is_file(), "{}", r.stderr);
+    let sheet = image::open(d.join("out/contact-sheet.png")).expect("contact sheet").to_rgba8();
+    assert!(sheet.width() > 256, "sheet should hold two tiles side by side: {}", sheet.width());
+}
