@@ -89,6 +89,7 @@ fn for_samples(
     mut f: impl FnMut(u32, u32, f64, f64),
 ) {
     let nf = n as f64;
+    let inv_n = 1.0 / nf;
     let ys = (st.ymin.floor().max(0.0) as u32).max(y0).max(view.vp_y0);
     let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
         .min(y1)
@@ -97,7 +98,7 @@ fn for_samples(
     let kx1 = (view.vp_x1.min(width) * n) as i64;
     for py in ys..ye {
         for j in 0..n {
-            let sy = py as f64 + (j as f64 + 0.5) / nf;
+            let sy = py as f64 + (j as f64 + 0.5) * inv_n;
             if sy < st.ymin || sy > st.ymax {
                 continue;
             }
@@ -125,13 +126,22 @@ fn for_samples(
             let c1 = (xr * nf - 0.5).floor() as i64;
             let k0 = (c0 - 1).max(kx0);
             let k1 = (c1 + 1).min(kx1 - 1);
+            if k0 > k1 {
+                continue;
+            }
             let row = (py - y0) * width;
+            // Pixel and sub-column of sample column k, stepped without divisions.
+            let (mut pix, mut i) = (row + k0 as u32 / n, k0 as u32 % n);
             for k in k0..=k1 {
-                let sx = (k as f64 + 0.5) / nf;
+                let sx = (k as f64 + 0.5) * inv_n;
                 let exact = on_edge || k <= c0 || k >= c1;
                 if !exact || st.edges.iter().all(|e| inside(e, sx, sy)) {
-                    let k = k as u32;
-                    f(row + k / n, j * n + k % n, sx, sy);
+                    f(pix, j * n + i, sx, sy);
+                }
+                i += 1;
+                if i == n {
+                    i = 0;
+                    pix += 1;
                 }
             }
         }

@@ -56,8 +56,8 @@ pub enum Aov {
     Normal,
     /// The world point of the nearest surface (0 on the background).
     Position,
-    /// t of the nearest surface (SPEC §7.1); world coordinates for a figure without a texture
-    /// space; 0 on the background.
+    /// t of the nearest surface (SPEC §7.1); 0 for a figure without a texture space and on
+    /// the background.
     TexCoord,
 }
 

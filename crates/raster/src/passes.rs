@@ -220,7 +220,9 @@ pub fn resolve(
                     let v = front.map_or(Vec3::ZERO, |f| match aov {
                         Aov::Normal => f.ns,
                         Aov::Position => f.p,
-                        _ => f.t,
+                        // t only where the figure has a texture space (Frame's contract).
+                        _ if scene.figures[f.fig as usize].texture.is_some() => f.t,
+                        _ => Vec3::ZERO,
                     });
                     data[3 * k..3 * k + 3].copy_from_slice(&v.to_array());
                 }

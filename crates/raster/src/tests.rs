@@ -538,3 +538,75 @@ fn every_source_file_opens_with_a_module_doc() {
         }
     }
 }
+
+#[test]
+fn aov_layers() {
+    let mut fig = figure(
+        square(Vec2::splat(-50.0), Vec2::splat(50.0), 0.0),
+        Vec3::ONE,
+    );
+    fig.texture = Some(soltex_scene::TextureSpace {
+        min: Vec3::ZERO,
+        extent: Vec3::new(100.0, 100.0, 1.0),
+        init_from_world: Affine3A::IDENTITY,
+        bump: None,
+        table_size: None,
+    });
+    let scene = scene_with(vec![fig], 32, 24, 2);
+    let all = vec![Aov::Depth, Aov::Normal, Aov::Position, Aov::TexCoord];
+    let f = render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            aovs: all,
+            progress: None,
+        },
+    )
+    .unwrap();
+    let names: Vec<_> = f
+        .layers
+        .iter()
+        .map(|l| (l.name, l.channels.len(), l.data.len()))
+        .collect();
+    assert_eq!(
+        names,
+        vec![
+            ("depth", 1, 32 * 24),
+            ("normal", 3, 3 * 32 * 24),
+            ("position", 3, 3 * 32 * 24),
+            ("texcoord", 3, 3 * 32 * 24)
+        ]
+    );
+    let k = (12 * 32 + 16) as usize;
+    // Depth is the distance along the line of sight: the plane z = 0 is 300 away everywhere.
+    assert!((f.layers[0].data[k] - 300.0).abs() < 1e-3);
+    assert!((Vec3::from_slice(&f.layers[1].data[3 * k..]) + Vec3::Z).length() < 1e-6);
+    let p = Vec3::from_slice(&f.layers[2].data[3 * k..]);
+    assert!(p.z.abs() < 1e-3);
+    let t = Vec3::from_slice(&f.layers[3].data[3 * k..]);
+    assert!(
+        (t - Vec3::new(p.x.abs() / 100.0, p.y.abs() / 100.0, 0.0)).length() < 1e-5,
+        "{t} {p}"
+    );
+    // Background: infinite depth; a figure without a texture space: texcoord 0.
+    let scene = scene_with(
+        vec![figure(
+            square(Vec2::splat(-5.0), Vec2::splat(5.0), 0.0),
+            Vec3::ONE,
+        )],
+        32,
+        24,
+        1,
+    );
+    let f = render(
+        &scene,
+        &RenderOptions {
+            threads: 1,
+            aovs: vec![Aov::Depth, Aov::TexCoord],
+            progress: None,
+        },
+    )
+    .unwrap();
+    assert_eq!(f.layers[0].data[0], f32::INFINITY);
+    assert!(f.layers[1].data.iter().all(|v| *v == 0.0));
+}
