@@ -29,8 +29,8 @@ pub struct Hir {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GlobalKind {
     Var,
-    /// A `param` (overridable by `--set`); its index into [`Hir::params`]-like lists is kept by
-    /// the program.
+    /// A `param` (overridable by `--set`; its default and prompt are in
+    /// [`crate::check::ParamDef`]).
     Param,
 }
 

@@ -16,6 +16,19 @@
 //! limit, [`SCRIPT_DEPTH_LIMIT`] nested calls, is reached long before the native stack is);
 //! the host is only ever called on the caller's thread.
 //!
+//! Language decisions where the report or SPEC leave room (each documented where it lives):
+//! - `color` has fields r, g, b; h, l, s are accepted as aliases of them (the report's variant
+//!   record overlays HLS on RGB) — [`types`].
+//! - Figures are handles: `F2 := F1` aliases one figure, `copy(F)` makes a new one; a drawn
+//!   figure is snapshotted at `image`, not at `draw` — [`world`].
+//! - Texture functions (BUMP, MODIFCOUL, FOG, `init_text2` functions and all they call) may not
+//!   assign globals (also through `var` arguments or `with`), nor call scene, `random` or
+//!   output built-ins — [`check`].
+//! - Nested routines are not supported (a clear error); `extern` lines are checked for arity
+//!   only (their parameter types may name the report's deleted TYPE declarations).
+//! - Recursion: [`SCRIPT_DEPTH_LIMIT`] nested calls in the script,
+//!   [`textures::TEXTURE_DEPTH_LIMIT`] inside one texture evaluation.
+//!
 //! This crate knows nothing about rasterising or image files.
 
 pub mod builtins;
