@@ -15,9 +15,10 @@
 //!     t1 := sin(x);  v := m1 ? t1 : v
 //! L1: m2 := ¬t0                SkipIfNone m2 → L2     (else-side under mask m2)
 //!     v := m2 ? c1 : v
-//! L2: a := all-true            LoopInit k0            (lanes still looping)
+//! L2: a := all-true                                   (lanes still looping)
 //! L3: t2 := v < c2;  a := a ∧ t2
-//!     LoopTest a, k0 → L4      (leave when no lane is active; fault past the per-call limit)
+//!     LoopTest a → L4          (leave when no lane is active; count an iteration on each
+//!                               active lane, fault when one passes the per-call limit)
 //!     t3 := v * c3;  v := a ? t3 : v
 //!     Jump L3
 //! L4: CheckNan out …           (outputs; and after sqrt/ln/log10/pow, under the current mask)
@@ -51,8 +52,10 @@ struct Gen<'a> {
     nregs: u32,
     consts: HashMap<u32, u32>,
     const_list: Vec<(u32, f32)>,
-    counters: u32,
+    iter_reg: Option<u32>,
     true_reg: Option<u32>,
+    /// Exit set of the current masked region (see `is_var`).
+    exit: HashSet<u32>,
 }
 
 fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
@@ -322,10 +325,30 @@ impl Gen<'_> {
         }
     }
 
-    fn guarded(&mut self, m: u32, b: &Block) -> Result<(), CodegenError> {
+    /// Runs `body` with `exit` added to the region's exit set (the variables whose values on
+    /// inactive lanes may still be read: a write to one of them under a mask must select).
+    fn region<T>(
+        &mut self,
+        exit: &HashSet<u32>,
+        body: impl FnOnce(&mut Self) -> Result<T, CodegenError>,
+    ) -> Result<T, CodegenError> {
+        let saved = self.exit.clone();
+        self.exit.extend(exit.iter().copied());
+        let r = body(self);
+        self.exit = saved;
+        r
+    }
+
+    fn guarded(
+        &mut self,
+        m: u32,
+        b: &Block,
+        out: &HashSet<u32>,
+        exit: &HashSet<u32>,
+    ) -> Result<(), CodegenError> {
         let at = self.insts.len();
         self.insts.push(Inst::SkipIfNone { mask: m, to: 0 });
-        self.block(b, Some(m))?;
+        self.region(exit, |g| g.block(b, Some(m), out))?;
         let end = self.here();
         self.patch(at, end);
         Ok(())
@@ -335,6 +358,7 @@ impl Gen<'_> {
     fn lp(
         &mut self,
         mask: Option<u32>,
+        exit: &HashSet<u32>,
         head: &dyn Fn(&mut Self, u32) -> Result<u32, CodegenError>,
         body: &dyn Fn(&mut Self, u32) -> Result<(), CodegenError>,
         loc: ir::Loc,
@@ -348,50 +372,68 @@ impl Gen<'_> {
             d: active,
             a: start,
         });
-        let counter = self.counters;
-        self.counters += 1;
-        self.insts.push(Inst::LoopInit { counter });
-        let top = self.here();
-        let cond = head(self, active)?;
-        self.insts.push(Inst::Bin {
-            op: BinOp::And,
-            d: active,
-            a: active,
-            b: cond,
-        });
-        let test = self.insts.len();
-        self.insts.push(Inst::LoopTest {
-            active,
-            exit: 0,
-            counter,
-            loc,
-        });
-        body(self, active)?;
-        self.insts.push(Inst::Jump { to: top });
-        let end = self.here();
-        self.patch(test, end);
-        Ok(())
+        if self.iter_reg.is_none() {
+            self.iter_reg = Some(self.new_reg());
+        }
+        self.region(exit, |g| {
+            let top = g.here();
+            let cond = head(g, active)?;
+            g.insts.push(Inst::Bin {
+                op: BinOp::And,
+                d: active,
+                a: active,
+                b: cond,
+            });
+            let test = g.insts.len();
+            g.insts.push(Inst::LoopTest {
+                active,
+                exit: 0,
+                loc,
+            });
+            body(g, active)?;
+            g.insts.push(Inst::Jump { to: top });
+            let end = g.here();
+            g.patch(test, end);
+            Ok(())
+        })
     }
 
-    fn block(&mut self, b: &Block, mask: Option<u32>) -> Result<(), CodegenError> {
-        for node in b {
+    /// Generates `b` under `mask`; `out` is what is live after `b` (scalar semantics).
+    fn block(
+        &mut self,
+        b: &Block,
+        mask: Option<u32>,
+        out: &HashSet<u32>,
+    ) -> Result<(), CodegenError> {
+        // What is live after each node.
+        let mut after = vec![HashSet::new(); b.len()];
+        let mut live = out.clone();
+        for (i, node) in b.iter().enumerate().rev() {
+            after[i] = live.clone();
+            live = opt::live_in(std::slice::from_ref(node), &live);
+        }
+        for (node, out) in b.iter().zip(&after) {
             match node {
                 Node::Inst(i) => self.inst(i, mask)?,
                 Node::If {
                     cond, then_, else_, ..
                 } => match cond {
                     Operand::Imm(Imm::Bool(c)) => {
-                        self.block(if *c { then_ } else { else_ }, mask)?
+                        self.block(if *c { then_ } else { else_ }, mask, out)?
                     }
                     _ => {
                         let c = self.operand(cond)?;
+                        // The then-side runs first: lanes bound for the else-side must keep
+                        // what the else-side reads.
+                        let mut then_out = opt::live_in(else_, out);
+                        then_out.extend(out.iter().copied());
                         if !then_.is_empty() {
                             let m = self.and_mask(mask, c, false);
-                            self.guarded(m, then_)?;
+                            self.guarded(m, then_, &then_out, &then_out)?;
                         }
                         if !else_.is_empty() {
                             let m = self.and_mask(mask, c, true);
-                            self.guarded(m, else_)?;
+                            self.guarded(m, else_, out, out)?;
                         }
                     }
                 },
@@ -401,13 +443,15 @@ impl Gen<'_> {
                     body,
                     loc,
                 } => {
+                    let (before, after_head) = opt::loop_live(head, cond, body, out);
                     self.lp(
                         mask,
+                        out,
                         &|g, active| {
-                            g.block(head, Some(active))?;
+                            g.block(head, Some(active), &after_head)?;
                             g.operand(cond)
                         },
-                        &|g, active| g.block(body, Some(active)),
+                        &|g, active| g.block(body, Some(active), &before),
                         *loc,
                     )?;
                 }
@@ -419,6 +463,7 @@ impl Gen<'_> {
                     body,
                     loc,
                 } => {
+                    let (_, body_out) = opt::for_live(*var, from, to, body, out);
                     let from = self.operand(from)?;
                     let to = self.operand(to)?;
                     self.write(*var, from, mask);
@@ -429,6 +474,7 @@ impl Gen<'_> {
                     let (var, down) = (*var, *down);
                     self.lp(
                         mask,
+                        out,
                         &|g, _| {
                             let c = g.new_reg();
                             let op = if down { BinOp::Ge } else { BinOp::Le };
@@ -441,7 +487,7 @@ impl Gen<'_> {
                             Ok(c)
                         },
                         &|g, active| {
-                            g.block(body, Some(active))?;
+                            g.block(body, Some(active), &body_out)?;
                             let t = g.new_reg();
                             let op = if down { BinOp::Sub } else { BinOp::Add };
                             g.insts.push(Inst::Bin {
@@ -472,8 +518,9 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         nregs: f.regs.len() as u32,
         consts: HashMap::new(),
         const_list: Vec::new(),
-        counters: 0,
+        iter_reg: None,
         true_reg: None,
+        exit: HashSet::new(),
     };
     // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
     let outputs: HashSet<u32> = f.outputs.iter().copied().collect();
@@ -493,10 +540,28 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         let z = g.konst(0.0);
         g.insts.push(Inst::Copy { d: r, a: z });
     }
-    g.block(&f.body, None)?;
+    g.block(&f.body, None, &outputs)?;
+    // Outputs the body never writes that are inputs come back unchanged: the caller need not
+    // store them, nor load inputs that only feed them.
+    let mut written = HashSet::new();
+    opt::written(&f.body, &mut written);
+    let outputs_written: Vec<bool> = f
+        .outputs
+        .iter()
+        .map(|r| written.contains(r) || !inputs.contains(r))
+        .collect();
+    let live_outs: HashSet<u32> = f
+        .outputs
+        .iter()
+        .zip(&outputs_written)
+        .filter(|(_, w)| **w)
+        .map(|(r, _)| *r)
+        .collect();
+    let live_at_entry = opt::live_in(&f.body, &live_outs);
+    let inputs_needed: Vec<bool> = f.inputs.iter().map(|r| live_at_entry.contains(r)).collect();
     // A NaN reaching a result is an error, reported at the function (SPEC §5).
-    for &r in &f.outputs {
-        if f.ty(r) == Ty::Real {
+    for (&r, &w) in f.outputs.iter().zip(&outputs_written) {
+        if w && f.ty(r) == Ty::Real {
             g.insts.push(Inst::CheckNan {
                 src: r,
                 mask: None,
@@ -511,7 +576,9 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         consts: g.const_list,
         inputs: f.inputs.clone(),
         outputs: f.outputs.clone(),
-        counters: g.counters,
+        inputs_needed,
+        outputs_written,
+        iter_reg: g.iter_reg,
         locs: f.locs.clone(),
         loop_limit,
     };

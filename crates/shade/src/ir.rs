@@ -828,11 +828,32 @@ pub fn eval(
         regs[*r as usize] = v.clone();
     }
     let name = Imm::Str(Arc::from(figure_name));
-    eval_block(f, &f.body, &mut regs, &name, loop_limit)?;
+    let mut budget = Budget {
+        used: 0,
+        limit: loop_limit,
+    };
+    eval_block(f, &f.body, &mut regs, &name, &mut budget)?;
     Ok(f.outputs
         .iter()
         .map(|r| regs[*r as usize].clone())
         .collect())
+}
+
+/// Loop iterations of one call: shared by all its loops, as in the interpreter.
+struct Budget {
+    used: u64,
+    limit: u64,
+}
+
+impl Budget {
+    fn tick(&mut self, loc: Loc) -> Result<(), EvalFault> {
+        self.used += 1;
+        if self.used > self.limit {
+            Err(EvalFault::LoopLimit(loc))
+        } else {
+            Ok(())
+        }
+    }
 }
 
 fn eval_block(
@@ -840,7 +861,7 @@ fn eval_block(
     b: &Block,
     regs: &mut Vec<Imm>,
     name: &Imm,
-    limit: u64,
+    limit: &mut Budget,
 ) -> Result<(), EvalFault> {
     let get = |regs: &Vec<Imm>, o: &Operand| match o {
         Operand::Reg(r) => regs[*r as usize].clone(),
@@ -877,20 +898,14 @@ fn eval_block(
                 cond,
                 body,
                 loc,
-            } => {
-                let mut n = 0u64;
-                loop {
-                    eval_block(f, head, regs, name, limit)?;
-                    if get(regs, cond) != Imm::Bool(true) {
-                        break;
-                    }
-                    n += 1;
-                    if n > limit {
-                        return Err(EvalFault::LoopLimit(*loc));
-                    }
-                    eval_block(f, body, regs, name, limit)?;
+            } => loop {
+                eval_block(f, head, regs, name, limit)?;
+                if get(regs, cond) != Imm::Bool(true) {
+                    break;
                 }
-            }
+                limit.tick(*loc)?;
+                eval_block(f, body, regs, name, limit)?;
+            },
             Node::For {
                 var,
                 from,
@@ -904,13 +919,9 @@ fn eval_block(
                     get(regs, to).as_f64() as i64,
                 );
                 let ty = f.ty(*var);
-                let mut n = 0u64;
                 let mut i = a;
                 while (!down && i <= z) || (*down && i >= z) {
-                    n += 1;
-                    if n > limit {
-                        return Err(EvalFault::LoopLimit(*loc));
-                    }
+                    limit.tick(*loc)?;
                     regs[*var as usize] = Imm::of(ty, i as f64);
                     eval_block(f, body, regs, name, limit)?;
                     i += if *down { -1 } else { 1 };

@@ -104,17 +104,26 @@ pub struct Kernel {
 }
 
 thread_local! {
-    /// Per-thread register file and loop counters, reused across calls.
-    static SCRATCH: RefCell<(Vec<f32x8>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    /// Per-thread register file, reused across calls.
+    static SCRATCH: RefCell<Vec<f32x8>> = const { RefCell::new(Vec::new()) };
 }
 
 /// The input registers of one batch, written lane by lane.
 pub struct Lanes<'a> {
     file: &'a mut [f32],
     regs: &'a [u32],
+    /// `inputs_needed` or `outputs_written`.
+    flags: &'a [bool],
 }
 
 impl Lanes<'_> {
+    /// Whether input `j` is read by the code (loading the others may be skipped), or output
+    /// `j` may have changed (storing the others may be skipped).
+    #[inline(always)]
+    pub fn used(&self, j: usize) -> bool {
+        self.flags.get(j).copied().unwrap_or(true)
+    }
+
     /// Input (or output) `j`, lane `i` (< `vm::BATCH`).
     #[inline(always)]
     pub fn set(&mut self, j: usize, i: usize, v: f32) {
@@ -201,12 +210,10 @@ impl Kernel {
         mut load: impl FnMut(usize, usize, &mut Lanes),
         mut store: impl FnMut(usize, usize, &Lanes),
     ) -> Result<(), TexFault> {
-        let mut go = |file: &mut Vec<f32x8>, counters: &mut Vec<u32>| -> Result<(), TexFault> {
+        let mut go = |file: &mut Vec<f32x8>| -> Result<(), TexFault> {
             let code = &self.code;
             file.clear();
             file.resize(code.file_len(), f32x8::ZERO);
-            counters.clear();
-            counters.resize(code.counters as usize, 0);
             code.load_consts(file);
             let mut base = 0;
             while base < n {
@@ -217,6 +224,7 @@ impl Kernel {
                     let mut lanes = Lanes {
                         file: flat,
                         regs: &code.inputs,
+                        flags: &code.inputs_needed,
                     };
                     load(base, len, &mut lanes);
                     // Pad the last chunk with copies of the last point.
@@ -227,7 +235,7 @@ impl Kernel {
                         }
                     }
                 }
-                vm::run_batch(code, file, nchunks, counters, self.isa).map_err(|mut f| {
+                vm::run_batch(code, file, nchunks, self.isa).map_err(|mut f| {
                     f.lane = base + f.lane.min(len - 1);
                     render_fault(code, f)
                 })?;
@@ -235,6 +243,7 @@ impl Kernel {
                 let lanes = Lanes {
                     file: flat,
                     regs: &code.outputs,
+                    flags: &code.outputs_written,
                 };
                 store(base, len, &lanes);
                 base += len;
@@ -242,11 +251,8 @@ impl Kernel {
             Ok(())
         };
         SCRATCH.with(|s| match s.try_borrow_mut() {
-            Ok(mut g) => {
-                let (file, counters) = &mut *g;
-                go(file, counters)
-            }
-            Err(_) => go(&mut Vec::new(), &mut Vec::new()),
+            Ok(mut file) => go(&mut file),
+            Err(_) => go(&mut Vec::new()),
         })
     }
 
@@ -466,42 +472,62 @@ impl TextureFns for CompiledTextures {
             n,
             |base, len, l| {
                 let io = io_cell.borrow();
-                for (i, f) in io[base..base + len].iter().enumerate() {
-                    let vals = [
-                        f.old_coord.x,
-                        f.old_coord.y,
-                        f.old_coord.z,
-                        f.coord.x,
-                        f.coord.y,
-                        f.coord.z,
-                        f.normal.x,
-                        f.normal.y,
-                        f.normal.z,
-                        f.color.x,
-                        f.color.y,
-                        f.color.z,
-                        f.w,
-                        f.n,
-                        f.tmin,
-                        f.tmax,
-                        f.m,
-                    ];
-                    for (j, v) in vals.into_iter().enumerate() {
-                        l.set(j, i, v);
+                let span = &io[base..base + len];
+                // Column by column, only the inputs the code reads.
+                for j in 0..MODCOUL_IO.0 {
+                    if !l.used(j) {
+                        continue;
                     }
-                    l.set_bool(17, i, f.trans);
+                    if j == 17 {
+                        for (i, f) in span.iter().enumerate() {
+                            l.set_bool(j, i, f.trans);
+                        }
+                        continue;
+                    }
+                    let get: fn(&ModCoulIo) -> f32 = match j {
+                        0 => |f| f.old_coord.x,
+                        1 => |f| f.old_coord.y,
+                        2 => |f| f.old_coord.z,
+                        3 => |f| f.coord.x,
+                        4 => |f| f.coord.y,
+                        5 => |f| f.coord.z,
+                        6 => |f| f.normal.x,
+                        7 => |f| f.normal.y,
+                        8 => |f| f.normal.z,
+                        9 => |f| f.color.x,
+                        10 => |f| f.color.y,
+                        11 => |f| f.color.z,
+                        12 => |f| f.w,
+                        13 => |f| f.n,
+                        14 => |f| f.tmin,
+                        15 => |f| f.tmax,
+                        _ => |f| f.m,
+                    };
+                    for (i, f) in span.iter().enumerate() {
+                        l.set(j, i, get(f));
+                    }
                 }
             },
             |base, len, l| {
                 let mut io = io_cell.borrow_mut();
-                for (i, f) in io[base..base + len].iter_mut().enumerate() {
-                    f.color = Vec3::new(l.get(0, i), l.get(1, i), l.get(2, i));
-                    f.w = l.get(3, i);
-                    f.n = l.get(4, i);
-                    f.tmin = l.get(5, i);
-                    f.tmax = l.get(6, i);
-                    f.m = l.get(7, i);
-                    f.trans = l.get_bool(8, i);
+                let span = &mut io[base..base + len];
+                for j in 0..MODCOUL_IO.1 {
+                    if !l.used(j) {
+                        continue;
+                    }
+                    for (i, f) in span.iter_mut().enumerate() {
+                        match j {
+                            0 => f.color.x = l.get(0, i),
+                            1 => f.color.y = l.get(1, i),
+                            2 => f.color.z = l.get(2, i),
+                            3 => f.w = l.get(3, i),
+                            4 => f.n = l.get(4, i),
+                            5 => f.tmin = l.get(5, i),
+                            6 => f.tmax = l.get(6, i),
+                            7 => f.m = l.get(7, i),
+                            _ => f.trans = l.get_bool(8, i),
+                        }
+                    }
                 }
             },
         )
@@ -518,20 +544,30 @@ impl TextureFns for CompiledTextures {
             n,
             |base, len, l| {
                 let colors = cell.borrow();
-                for i in 0..len {
-                    let (p, c) = (points[base + i], colors[base + i]);
-                    for (j, v) in [p.x, p.y, p.z, eye.x, eye.y, eye.z, c.x, c.y, c.z]
-                        .into_iter()
-                        .enumerate()
-                    {
+                for j in 0..FOG_IO.0 {
+                    if !l.used(j) {
+                        continue;
+                    }
+                    for i in 0..len {
+                        let (p, c) = (points[base + i], colors[base + i]);
+                        let v = match j {
+                            0..3 => p[j],
+                            3..6 => eye[j - 3],
+                            _ => c[j - 6],
+                        };
                         l.set(j, i, v);
                     }
                 }
             },
             |base, len, l| {
                 let mut colors = cell.borrow_mut();
-                for i in 0..len {
-                    colors[base + i] = Vec3::new(l.get(0, i), l.get(1, i), l.get(2, i));
+                for j in 0..FOG_IO.1 {
+                    if !l.used(j) {
+                        continue;
+                    }
+                    for i in 0..len {
+                        colors[base + i][j] = l.get(j, i);
+                    }
                 }
             },
         )

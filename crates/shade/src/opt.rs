@@ -472,7 +472,7 @@ fn operand_reg(o: &Operand, out: &mut HashSet<Reg>) {
 }
 
 /// Registers live before `b`, given those live after it.
-pub fn live_in(b: &Block, live_out: &HashSet<Reg>) -> HashSet<Reg> {
+pub fn live_in(b: &[Node], live_out: &HashSet<Reg>) -> HashSet<Reg> {
     let mut live = live_out.clone();
     for node in b.iter().rev() {
         match node {
@@ -508,7 +508,7 @@ pub fn live_in(b: &Block, live_out: &HashSet<Reg>) -> HashSet<Reg> {
 }
 
 /// (live before the loop = before the head, live after the head (into the test)).
-fn loop_live(
+pub(crate) fn loop_live(
     head: &Block,
     cond: &Operand,
     body: &Block,
@@ -529,7 +529,7 @@ fn loop_live(
 }
 
 /// (live before the `For`, live after the body).
-fn for_live(
+pub(crate) fn for_live(
     var: Reg,
     from: &Operand,
     to: &Operand,

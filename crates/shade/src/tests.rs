@@ -342,6 +342,35 @@ fn divergent_if_while_repeat_for_under_masks() {
 }
 
 #[test]
+fn then_side_does_not_clobber_what_the_else_side_reads() {
+    // v := x; if x > 0.5 then begin v := 2; out := v end else out := v + 1
+    // (v is dead after the if, but the else-side, generated after the then-side, reads it.)
+    let mut b = Builder::new("f", "t:1:1");
+    let l = b.fn_loc();
+    let x = b.input(Ty::Real, "x");
+    let (v, out) = (b.var(Ty::Real, "v"), b.var(Ty::Real, "out"));
+    let s = b.un(UnOp::Sin, x, l);
+    b.assign(v, s, l);
+    let c = b.bin(BinOp::Gt, x, Operand::real(0.5), l);
+    b.if_(
+        c,
+        l,
+        |b| {
+            b.assign(v, Operand::real(2.0), l);
+            let w = b.bin(BinOp::Mul, v, x, l);
+            b.assign(out, w, l);
+        },
+        |b| {
+            let w = b.bin(BinOp::Add, v, Operand::real(1.0), l);
+            b.assign(out, w, l);
+        },
+    );
+    b.output(out);
+    let f = b.finish().unwrap();
+    assert!(compare_with_eval(&f, "", &points(100, 1, 0.0, 1.0, 12)) <= 1e-6);
+}
+
+#[test]
 fn loop_limit_fault_is_located() {
     // while x < 10 do x := x * 1  — never ends on lanes with x < 10.
     let mut b = Builder::new("BUMP", "scene.stx:3:10");

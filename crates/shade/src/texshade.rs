@@ -103,6 +103,26 @@ pub fn orange_scalar(t: &[Vec3], out: &mut [f32]) {
 
 /// Hand-written `wide` f32x8 Rust (benchmark (b)), same input and output as the trait call.
 pub fn orange_wide(t: &[Vec3], out: &mut [f32]) {
+    orange_wide_body(t, out)
+}
+
+/// [`orange_wide`] compiled with `avx2,fma` enabled (as the VM's AVX2 copy is); falls back to
+/// the baseline on machines without them.
+pub fn orange_wide_avx2(t: &[Vec3], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::vm::Isa::detect() == crate::vm::Isa::Avx2 {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn go(t: &[Vec3], out: &mut [f32]) {
+            orange_wide_body(t, out)
+        }
+        // Safety: the CPU has avx2 and fma (just checked).
+        return unsafe { go(t, out) };
+    }
+    orange_wide_body(t, out)
+}
+
+#[inline(always)]
+fn orange_wide_body(t: &[Vec3], out: &mut [f32]) {
     let n = t.len().min(out.len());
     let two_pi = f32x8::splat(2.0 * REPORT_PI as f32);
     let mut i = 0;
@@ -215,6 +235,25 @@ pub fn wood_scalar(io: &mut [ModCoulIo], p: &WoodParams) {
 /// Hand-written `wide` f32x8 `MODIFCOUL` for the table (benchmark (b)): the invariant
 /// `sin(2πz)`, `sin(2πx)` hoisted by hand (8 sines), the `IF Y > 0.99` as a select.
 pub fn wood_wide(io: &mut [ModCoulIo], p: &WoodParams) {
+    wood_wide_body(io, p)
+}
+
+/// [`wood_wide`] compiled with `avx2,fma` enabled; falls back to the baseline elsewhere.
+pub fn wood_wide_avx2(io: &mut [ModCoulIo], p: &WoodParams) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::vm::Isa::detect() == crate::vm::Isa::Avx2 {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn go(io: &mut [ModCoulIo], p: &WoodParams) {
+            wood_wide_body(io, p)
+        }
+        // Safety: the CPU has avx2 and fma (just checked).
+        return unsafe { go(io, p) };
+    }
+    wood_wide_body(io, p)
+}
+
+#[inline(always)]
+fn wood_wide_body(io: &mut [ModCoulIo], p: &WoodParams) {
     let n = io.len();
     let pi = REPORT_PI as f32;
     let two_pi = f32x8::splat(2.0 * pi);

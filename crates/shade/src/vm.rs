@@ -98,16 +98,13 @@ pub enum Inst {
     Jump {
         to: u32,
     },
-    /// Resets loop counter `counter`.
-    LoopInit {
-        counter: u32,
-    },
     /// Leaves the loop (jump to `exit`) when no lane of `active` is set; otherwise counts one
-    /// iteration and faults past the per-call limit.
+    /// iteration on every active lane (in [`Code::iter_reg`], zeroed at the start of each
+    /// batch) and faults when a lane passes the per-call limit. As in the interpreter, the
+    /// budget is per call (per point), shared by all the loops of the call.
     LoopTest {
         active: R,
         exit: u32,
-        counter: u32,
         loc: Loc,
     },
     /// Faults if `src` is 0 on a lane where `mask` (or every lane, `None`) is set.
@@ -134,7 +131,12 @@ pub struct Code {
     pub consts: Vec<(R, f32)>,
     pub inputs: Vec<R>,
     pub outputs: Vec<R>,
-    pub counters: u32,
+    /// Per input: whether the code reads it (the caller may skip loading the others).
+    pub inputs_needed: Vec<bool>,
+    /// Per output: whether the code may change it (the others are inputs passed through).
+    pub outputs_written: Vec<bool>,
+    /// The per-lane iteration count register, when the code has loops.
+    pub iter_reg: Option<R>,
     pub locs: Vec<String>,
     /// Iterations allowed per loop per call (SPEC §5: 10⁴ per texture call).
     pub loop_limit: u32,
@@ -222,22 +224,16 @@ impl Code {
                     target(to)?;
                 }
                 Inst::Jump { to } => target(to)?,
-                Inst::LoopInit { counter } => {
-                    if counter >= self.counters {
-                        return Err(format!("counter {counter}"));
-                    }
-                }
                 Inst::LoopTest {
                     active,
                     exit,
-                    counter,
                     loc: l,
                 } => {
                     ok(active)?;
                     target(exit)?;
                     loc(l)?;
-                    if counter >= self.counters {
-                        return Err(format!("counter {counter}"));
+                    if self.iter_reg.is_none() {
+                        return Err("a loop without an iteration register".into());
                     }
                 }
                 Inst::CheckNonZero { src, mask, loc: l } | Inst::CheckNan { src, mask, loc: l } => {
@@ -252,7 +248,12 @@ impl Code {
         for &(r, _) in &self.consts {
             ok(r)?;
         }
-        for &r in self.inputs.iter().chain(&self.outputs) {
+        for &r in self
+            .inputs
+            .iter()
+            .chain(&self.outputs)
+            .chain(&self.iter_reg)
+        {
             ok(r)?;
         }
         Ok(())
@@ -303,39 +304,32 @@ impl Isa {
 
 /// Runs `code` over one batch whose inputs are already in `regs` (constants loaded), using
 /// `nchunks` ≤ [`CHUNKS`] chunks. Faults name the first faulting lane.
-pub fn run_batch(
-    code: &Code,
-    regs: &mut [f32x8],
-    nchunks: usize,
-    counters: &mut [u32],
-    isa: Isa,
-) -> Result<(), Fault> {
+pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> Result<(), Fault> {
     // The unchecked indexing below relies on these (Code::validate checked the registers).
-    if regs.len() < code.file_len() || nchunks > CHUNKS || counters.len() < code.counters as usize {
+    if regs.len() < code.file_len() || nchunks > CHUNKS {
         return Err(Fault {
             kind: FaultKind::Nan,
             loc: 0,
             lane: 0,
         });
     }
+    if let Some(r) = code.iter_reg {
+        let base = r as usize * CHUNKS;
+        regs[base..base + CHUNKS].fill(f32x8::ZERO);
+    }
     #[cfg(target_arch = "x86_64")]
     if isa == Isa::Avx2 && Isa::detect() == Isa::Avx2 {
         // Safety: the CPU supports avx2 and fma (checked just above).
-        return unsafe { run_avx2(code, regs, nchunks, counters) };
+        return unsafe { run_avx2(code, regs, nchunks) };
     }
     let _ = isa;
-    run_body(code, regs, nchunks, counters)
+    run_body(code, regs, nchunks)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2(
-    code: &Code,
-    regs: &mut [f32x8],
-    nchunks: usize,
-    counters: &mut [u32],
-) -> Result<(), Fault> {
-    run_body(code, regs, nchunks, counters)
+unsafe fn run_avx2(code: &Code, regs: &mut [f32x8], nchunks: usize) -> Result<(), Fault> {
+    run_body(code, regs, nchunks)
 }
 
 /// The op loops. `p` is the register file's base; `d`, `a`, … register numbers.
@@ -348,7 +342,7 @@ macro_rules! lanes {
 }
 
 #[inline(always)]
-fn run_body(code: &Code, regs: &mut [f32x8], n: usize, counters: &mut [u32]) -> Result<(), Fault> {
+fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
     let p = regs.as_mut_ptr();
     // Safety (for every `at`): `r < code.nregs` for every register of `code` (validated when the
     // code was generated), `k < n ≤ CHUNKS` and `regs.len() ≥ nregs·CHUNKS` (checked by
@@ -495,22 +489,28 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize, counters: &mut [u32]) -> 
                 pc = to as usize;
                 continue;
             }
-            Inst::LoopInit { counter } => counters[counter as usize] = 0,
-            Inst::LoopTest {
-                active,
-                exit,
-                counter,
-                loc,
-            } => {
-                if !any(active) {
+            Inst::LoopTest { active, exit, loc } => {
+                let it = code.iter_reg.unwrap_or(0);
+                let limit = f32x8::splat(code.loop_limit as f32);
+                let mut live = f32x8::ZERO;
+                let mut over = f32x8::ZERO;
+                for k in 0..n {
+                    // Safety: as `at`.
+                    unsafe {
+                        let a = *at(active, k);
+                        let c = *at(it, k) + (a & f32x8::ONE);
+                        *at(it, k) = c;
+                        live |= a;
+                        over |= c.simd_gt(limit);
+                    }
+                }
+                if !live.any() {
                     pc = exit as usize;
                     continue;
                 }
-                let c = &mut counters[counter as usize];
-                *c += 1;
-                if *c > code.loop_limit {
+                if over.any() {
                     // Safety: as `at`.
-                    let lane = first_lane(&|k| unsafe { *at(active, k) });
+                    let lane = first_lane(&|k| unsafe { (*at(it, k)).simd_gt(limit) });
                     return Err(Fault {
                         kind: FaultKind::LoopLimit,
                         loc,
