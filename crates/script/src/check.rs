@@ -1548,11 +1548,24 @@ impl<'a> Checker<'a> {
                 span,
             };
         }
-        self.diags.push(Diagnostic::error(
-            format!("unknown name `{}`", id.name),
-            span,
-        ));
+        let d = Diagnostic::error(format!("unknown name `{}`", id.name), span);
+        let d = self.with_suggestion(d, cx, &id.key);
+        self.diags.push(d);
         Self::error_expr(span)
+    }
+
+    /// Adds "did you mean …?" when a name in scope is one or two edits away.
+    fn with_suggestion(&self, d: Diagnostic, cx: &Ctx, key: &str) -> Diagnostic {
+        let names = cx
+            .names
+            .keys()
+            .map(String::as_str)
+            .chain(self.globals.keys().map(String::as_str))
+            .chain(builtins::BUILTINS.iter().map(|b| b.name));
+        match suggest(key, names) {
+            Some(n) => d.with_note(format!("did you mean `{n}`?")),
+            None => d,
+        }
     }
 
     fn global_const(&mut self, idx: usize) -> Option<(Value, Type)> {
@@ -1664,10 +1677,9 @@ impl<'a> Checker<'a> {
             for a in args {
                 let _ = self.expr(cx, a);
             }
-            self.diags.push(Diagnostic::error(
-                format!("unknown routine `{}`", callee.name),
-                callee.span,
-            ));
+            let d = Diagnostic::error(format!("unknown routine `{}`", callee.name), callee.span);
+            let d = self.with_suggestion(d, cx, &callee.key);
+            self.diags.push(d);
             return None;
         };
         self.builtin_call(cx, b, callee, args, span, want_value)
@@ -2011,4 +2023,32 @@ fn is_const(e: &Expr) -> bool {
                     .all(|a| matches!(a, Arg::Value(e) if is_const(e)))
         }
     }
+}
+
+/// The closest of `names` to `key` within a small edit distance (ties: the first).
+fn suggest<'n>(key: &str, names: impl Iterator<Item = &'n str>) -> Option<&'n str> {
+    let limit = if key.chars().count() <= 3 { 1 } else { 2 };
+    let mut best: Option<(usize, &str)> = None;
+    for n in names {
+        let d = edit_distance(key, n);
+        if d <= limit && best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, n));
+        }
+    }
+    best.map(|(_, n)| n)
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.iter().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
 }

@@ -1768,3 +1768,13 @@ fn diagnostic_snapshots() {
 "
     );
 }
+
+#[test]
+fn unknown_names_get_a_suggestion() {
+    let e = err(
+        "var vase: fig;\nbegin vase := sphere(1, 8, 4); putcolr(vase, 0, 0.5, 1); draw vse end.",
+    );
+    assert!(e.contains("did you mean `putcolor`?"), "{e}");
+    assert!(e.contains("did you mean `vase`?"), "{e}");
+    assert!(!err("begin zzzzqqq end.").contains("did you mean"));
+}
