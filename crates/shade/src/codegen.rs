@@ -180,6 +180,29 @@ impl Gen<'_> {
             Op::FigureName => {
                 return Err(CodegenError("the figure name was not specialised".into()));
             }
+            Op::Pick(elems, idx, lo) => {
+                let mut table = Vec::with_capacity(elems.len());
+                for e in elems.iter() {
+                    match e {
+                        Operand::Imm(v) => table.push(imm_bits(v)?),
+                        Operand::Reg(_) => {
+                            return Err(CodegenError(
+                                "a local array indexed by a value known only at run time".into(),
+                            ));
+                        }
+                    }
+                }
+                let idx = self.operand(idx)?;
+                let t = self.target(i.dst, mask);
+                self.insts.push(Inst::Table {
+                    d: t,
+                    idx,
+                    lo: *lo,
+                    table: table.into(),
+                    loc: i.loc,
+                });
+                self.write(i.dst, t, mask);
+            }
             Op::Un(op, a) => {
                 let a = self.operand(a)?;
                 let t = self.target(i.dst, mask);

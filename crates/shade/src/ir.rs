@@ -216,6 +216,10 @@ pub enum Op {
     Tern(TernOp, Operand, Operand, Operand),
     /// A noise built-in; `args` as [`NoiseFn`] says (unused trailing ones are `Int(0)`).
     Noise(NoiseFn, Box<[Operand; 5]>),
+    /// `elems[index − lo]`: an array element chosen by a run-time index (the `Int` operand).
+    /// Folds to a copy once the index is a constant (e.g. in an unrolled loop); otherwise the
+    /// elements must all be immediates (a frozen global array: a table lookup).
+    Pick(Box<[Operand]>, Operand, i64),
     /// The name of the figure being shaded (`Str`): replaced by a constant in specialisation
     /// (opt.rs), so that `Nom = 'VASE'` folds per figure.
     FigureName,
@@ -229,6 +233,7 @@ impl Op {
             Op::Bin(_, a, b) => vec![a, b],
             Op::Tern(_, a, b, c) => vec![a, b, c],
             Op::Noise(_, args) => args.iter().collect(),
+            Op::Pick(e, i, _) => e.iter().chain(std::iter::once(i)).collect(),
             Op::FigureName => vec![],
         }
     }
@@ -239,6 +244,7 @@ impl Op {
             Op::Bin(_, a, b) => vec![a, b],
             Op::Tern(_, a, b, c) => vec![a, b, c],
             Op::Noise(_, args) => args.iter_mut().collect(),
+            Op::Pick(e, i, _) => e.iter_mut().chain(std::iter::once(i)).collect(),
             Op::FigureName => vec![],
         }
     }
@@ -572,6 +578,7 @@ impl Builder {
                 }
             }
             Op::Tern(..) | Op::Noise(..) => Ty::Real,
+            Op::Pick(e, ..) => e.first().map_or(Ty::Real, |o| self.operand_ty(o)),
             Op::FigureName => Ty::Str,
         }
     }
@@ -679,6 +686,31 @@ impl Builder {
         });
     }
 
+    /// Starts collecting nodes into a new block (for callers that cannot use closures).
+    pub fn begin_block(&mut self) {
+        self.blocks.push(Vec::new());
+    }
+
+    /// Ends the block begun by [`Builder::begin_block`] and returns it.
+    pub fn end_block(&mut self) -> Block {
+        if self.blocks.len() > 1 {
+            self.blocks.pop().unwrap_or_default()
+        } else {
+            Vec::new()
+        }
+    }
+
+    /// Appends a node (or a whole block) to the current block.
+    pub fn push_node(&mut self, n: Node) {
+        self.push(n);
+    }
+
+    pub fn extend(&mut self, b: Block) {
+        for n in b {
+            self.push(n);
+        }
+    }
+
     fn sub(&mut self, f: impl FnOnce(&mut Builder)) -> Block {
         self.blocks.push(Vec::new());
         f(self);
@@ -707,6 +739,13 @@ pub fn fold_op(op: &Op, vals: &[Imm], dst_ty: Ty) -> Option<Imm> {
     let v = match op {
         Op::Copy(_) => return vals.first().cloned().map(|v| retype(v, dst_ty)),
         Op::FigureName => return None,
+        Op::Pick(e, _, lo) => {
+            let k = vals.get(e.len())?.as_f64() as i64 - lo;
+            if k < 0 || k as usize >= e.len() {
+                return None;
+            }
+            return vals.get(k as usize).cloned().map(|v| retype(v, dst_ty));
+        }
         Op::Un(u, _) => {
             let x = f(0);
             match u {

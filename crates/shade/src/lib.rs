@@ -38,11 +38,14 @@
 
 pub mod codegen;
 pub mod ir;
+pub mod lower;
 pub mod opt;
 pub mod simd;
 pub mod texshade;
 pub mod vm;
 
+#[cfg(test)]
+mod difftests;
 #[cfg(test)]
 mod tests;
 
@@ -148,28 +151,34 @@ impl Lanes<'_> {
     }
 }
 
-/// Splits a pre-rendered location into its `file:line:col` head and the snippet after it.
+/// Renders a fault at its pre-rendered location. Locations from the lowering are whole
+/// diagnostics rendered by soltex-syntax with [`lower::MSG_SLOT`] standing for the message (so
+/// a compiled fault looks like the interpreter's); hand-written ones are `file:line:col` and an
+/// optional snippet after a newline.
 fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
     let loc = code
         .locs
         .get(f.loc as usize)
         .map(String::as_str)
         .unwrap_or("<texture>");
+    // The interpreter's wording (soltex-script interp.rs).
+    let what = match f.kind {
+        vm::FaultKind::DivZero => "division by zero".to_string(),
+        vm::FaultKind::IndexRange => "array index out of range".to_string(),
+        vm::FaultKind::Nan => "this expression gave NaN".to_string(),
+        vm::FaultKind::LoopLimit => format!(
+            "the loop limit of {} iterations was passed",
+            code.loop_limit
+        ),
+    };
+    if loc.contains(lower::MSG_SLOT) {
+        return TexFault(loc.replacen(lower::MSG_SLOT, &what, 1));
+    }
     let (head, rest) = match loc.split_once('\n') {
         Some((h, r)) => (h, Some(r)),
         None => (loc, None),
     };
-    let what = match f.kind {
-        vm::FaultKind::DivZero => "division by zero".to_string(),
-        vm::FaultKind::Nan => "the result is not a number (NaN)".to_string(),
-        vm::FaultKind::LoopLimit => {
-            format!(
-                "loop ran more than {} iterations in one call",
-                code.loop_limit
-            )
-        }
-    };
-    let mut s = format!("{head}: error: {what} in texture function {}", code.name);
+    let mut s = format!("{head}: error: {what} (in {})", code.name);
     if let Some(r) = rest {
         s.push('\n');
         s.push_str(r);
@@ -576,4 +585,76 @@ impl TextureFns for CompiledTextures {
     fn as_any(&self) -> &dyn std::any::Any {
         self
     }
+}
+
+/// Compiles the texture functions of a scene from the script's reference implementation
+/// (`soltex_script::textures::InterpretedTextures`, reached through `as_any`). Returns `Err`
+/// for anything not compiled (the caller keeps `textures` then), including a `textures` that
+/// is not the script's.
+pub fn compile(textures: &dyn TextureFns) -> Result<CompiledTextures, CompileError> {
+    compile_with(textures, &Options::default())
+}
+
+/// [`compile`] with explicit options.
+pub fn compile_with(
+    textures: &dyn TextureFns,
+    opts: &Options,
+) -> Result<CompiledTextures, CompileError> {
+    let it = textures
+        .as_any()
+        .downcast_ref::<soltex_script::textures::InterpretedTextures>()
+        .ok_or_else(|| CompileError("the texture functions are not the script's".into()))?;
+    let hir = it.program();
+    let (globals, sources) = (it.globals(), it.sources());
+    let mut p = TextureProgram::default();
+    for (i, fig) in it.figures().iter().enumerate() {
+        let bump = match &fig.bump {
+            Some(fb) => {
+                let f = lower::lower(
+                    hir,
+                    globals,
+                    sources,
+                    lower::Entry::Bump,
+                    fb.routine,
+                    Some(fb),
+                    &fig.name,
+                )?;
+                p.bumps.push(f);
+                Some(p.bumps.len() - 1)
+            }
+            None => None,
+        };
+        let _ = i;
+        p.figures.push(FigureTex {
+            name: fig.name.clone(),
+            bump,
+        });
+    }
+    if let Some(m) = hir.modifcoul {
+        let mut v = Vec::with_capacity(p.figures.len());
+        for fig in it.figures() {
+            v.push(lower::lower(
+                hir,
+                globals,
+                sources,
+                lower::Entry::Modifcoul,
+                m,
+                fig.bump.as_ref(),
+                &fig.name,
+            )?);
+        }
+        p.modifcoul = Some(v);
+    }
+    if let Some(fg) = hir.fog {
+        p.fog = Some(lower::lower(
+            hir,
+            globals,
+            sources,
+            lower::Entry::Fog,
+            fg,
+            None,
+            "",
+        )?);
+    }
+    CompiledTextures::from_program(&p, opts)
 }

@@ -22,7 +22,7 @@ use crate::ir::*;
 use std::collections::{HashMap, HashSet};
 
 /// Largest trip count of a `For` that [`fold`] unrolls.
-pub const UNROLL_MAX_TRIPS: i64 = 32;
+pub const UNROLL_MAX_TRIPS: i64 = 64;
 /// Largest number of instructions an unrolled `For` may produce.
 pub const UNROLL_MAX_INSTS: usize = 4000;
 
@@ -132,7 +132,7 @@ fn key_of(op: &Op) -> Option<Key> {
                 opkey(&a[4]),
             ],
         ),
-        Op::Copy(_) | Op::FigureName => return None,
+        Op::Copy(_) | Op::FigureName | Op::Pick(..) => return None,
     })
 }
 
@@ -238,6 +238,14 @@ fn simplify(op: &Op) -> Option<Op> {
         Op::Bin(BinOp::Or, _, Operand::Imm(Imm::Bool(true)))
         | Op::Bin(BinOp::Or, Operand::Imm(Imm::Bool(true)), _) => {
             Some(Op::Copy(Operand::bool(true)))
+        }
+        Op::Pick(e, Operand::Imm(i), lo) => {
+            let k = i.as_f64() as i64 - lo;
+            if k >= 0 && (k as usize) < e.len() {
+                Some(Op::Copy(e[k as usize].clone()))
+            } else {
+                None
+            }
         }
         Op::Tern(TernOp::Select, Operand::Imm(Imm::Bool(c)), a, b) => {
             Some(Op::Copy(if *c { a.clone() } else { b.clone() }))

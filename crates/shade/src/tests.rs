@@ -400,7 +400,7 @@ fn loop_limit_fault_is_located() {
         .unwrap_err();
     assert!(
         err.0
-            .starts_with("scene.stx:5:3: error: loop ran more than 10000 iterations"),
+            .starts_with("scene.stx:5:3: error: the loop limit of 10000 iterations was passed"),
         "{}",
         err.0
     );
@@ -463,7 +463,7 @@ fn nan_reaching_an_output_is_an_error() {
     let e = k
         .run_soa(&[&[1.0, -1.0, 4.0]], &mut [&mut out])
         .unwrap_err();
-    assert!(e.0.contains("not a number"), "{}", e.0);
+    assert!(e.0.contains("gave NaN"), "{}", e.0);
 }
 
 fn program(bump: Function, names: &[&str]) -> TextureProgram {

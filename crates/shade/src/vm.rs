@@ -90,6 +90,15 @@ pub enum Inst {
         octaves: u32,
         period: u32,
     },
+    /// `d := table[idx − lo]` per lane (a frozen global array read at a run-time index);
+    /// an index outside the table faults.
+    Table {
+        d: R,
+        idx: R,
+        lo: i64,
+        table: std::sync::Arc<[f32]>,
+        loc: Loc,
+    },
     /// Jump to `to` when no lane of `mask` is set.
     SkipIfNone {
         mask: R,
@@ -146,6 +155,7 @@ pub struct Code {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FaultKind {
     DivZero,
+    IndexRange,
     Nan,
     LoopLimit,
 }
@@ -218,6 +228,11 @@ impl Code {
                     ok(x)?;
                     ok(y)?;
                     ok(z)?;
+                }
+                Inst::Table { d, idx, loc: l, .. } => {
+                    ok(d)?;
+                    ok(idx)?;
+                    loc(l)?;
                 }
                 Inst::SkipIfNone { mask, to } => {
                     ok(mask)?;
@@ -478,6 +493,34 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 tern!(d, x, y, z, |a, b, c| simd::turbulence(
                     a, b, c, octaves, period
                 ))
+            }
+            Inst::Table {
+                d,
+                idx,
+                lo,
+                ref table,
+                loc,
+            } => {
+                for k in 0..n {
+                    // Safety: as `at`.
+                    let ix = unsafe { *at(idx, k) }.to_array();
+                    let mut v = [0f32; 8];
+                    for l in 0..8 {
+                        let i = ix[l] as i64 - lo;
+                        match usize::try_from(i).ok().and_then(|i| table.get(i)) {
+                            Some(x) => v[l] = *x,
+                            None => {
+                                return Err(Fault {
+                                    kind: FaultKind::IndexRange,
+                                    loc,
+                                    lane: k * 8 + l,
+                                });
+                            }
+                        }
+                    }
+                    // Safety: as `at`.
+                    unsafe { *at(d, k) = f32x8::new(v) };
+                }
             }
             Inst::SkipIfNone { mask, to } => {
                 if !any(mask) {
