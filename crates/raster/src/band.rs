@@ -272,11 +272,12 @@ pub fn rasterise(
     // Attribute setup per fragment.
     let mut frags = Vec::with_capacity(scratch.pix.len());
     let mut start = vec![0u32; npix + 1];
+    let diffs = view.ray_differentials();
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
         let px = pix % width;
         let py = y0 + pix / width;
-        frags.push(fragment(setup, view, n, px, py, surf, mask));
+        frags.push(fragment(setup, view, diffs, n, px, py, surf, mask));
     }
     for k in 0..npix {
         start[k + 1] += start[k];
@@ -297,7 +298,17 @@ pub fn rasterise(
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.
-fn fragment(setup: &Setup, view: &View, n: u32, px: u32, py: u32, surf: u32, mask: u64) -> Frag {
+#[allow(clippy::too_many_arguments)]
+fn fragment(
+    setup: &Setup,
+    view: &View,
+    diffs: (Vec3, Vec3, Vec3, Vec3),
+    n: u32,
+    px: u32,
+    py: u32,
+    surf: u32,
+    mask: u64,
+) -> Frag {
     let s = &setup.surfs[surf as usize];
     let count = mask.count_ones();
     let (mut cx, mut cy) = (0.0f64, 0.0f64);
@@ -313,7 +324,7 @@ fn fragment(setup: &Setup, view: &View, n: u32, px: u32, py: u32, surf: u32, mas
 
     // Ray–plane intersection: P(x, y) = o + t·dir with t = (d − n·o)/(n·dir).
     let (o, dir) = view.ray(sx, sy);
-    let (dox, ddx, doy, ddy) = view.ray_differentials();
+    let (dox, ddx, doy, ddy) = diffs;
     let ng = s.ng;
     let ndir = ng.dot(dir);
     let t = (s.plane_d - ng.dot(o)) / ndir;
@@ -331,9 +342,10 @@ fn fragment(setup: &Setup, view: &View, n: u32, px: u32, py: u32, surf: u32, mas
         p = s.point(b);
     }
     // Edge-on surfaces give huge derivatives; bound them to keep later steps finite.
-    let limit = 1e6 * (view.eye - p).length().max(1.0);
+    let limit2 = 1e12 * (view.eye - p).length_squared().max(1.0);
     for d in [&mut dpdx, &mut dpdy] {
-        if !d.is_finite() || d.length() > limit {
+        if !d.is_finite() || d.length_squared() > limit2 {
+            let limit = limit2.sqrt();
             *d = d.clamp_length_max(limit);
             if !d.is_finite() {
                 *d = Vec3::ZERO;

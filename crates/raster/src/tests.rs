@@ -610,3 +610,31 @@ fn aov_layers() {
     assert_eq!(f.layers[0].data[0], f32::INFINITY);
     assert!(f.layers[1].data.iter().all(|v| *v == 0.0));
 }
+
+#[test]
+#[ignore = "timing printout; run with --release --nocapture"]
+fn time_room() {
+    let b = |lo: [f32; 3], hi: [f32; 3]| {
+        figure(
+            r#gen::cuboid(Vec3::from(lo), Vec3::from(hi)).unwrap(),
+            Vec3::ONE,
+        )
+    };
+    let figs = vec![
+        b([-200.0, -10.0, -200.0], [200.0, 0.0, 200.0]),
+        b([-200.0, 0.0, 200.0], [200.0, 250.0, 210.0]),
+        b([-210.0, 0.0, -200.0], [-200.0, 250.0, 200.0]),
+        b([-80.0, 60.0, 0.0], [80.0, 66.0, 100.0]),
+    ];
+    let mut s = scene_with(figs, 767, 575, 1);
+    s.camera.eye = Vec3::new(60.0, 160.0, -250.0);
+    s.camera.interest = Vec3::new(0.0, 80.0, 50.0);
+    s.camera.projection = Projection::Perspective { fov_y_deg: 50.0 };
+    for t in [1, 2] {
+        let t0 = std::time::Instant::now();
+        for _ in 0..5 {
+            render(&s, &opts(t)).unwrap();
+        }
+        eprintln!("room threads {t}: {:?} per frame", t0.elapsed() / 5);
+    }
+}

@@ -40,6 +40,8 @@ pub struct View {
     pub bx: f64,
     pub ay: f64,
     pub by: f64,
+    inv_ax: f64,
+    inv_ay: f64,
     /// Near clipping distance along the line of sight.
     pub near: f32,
     /// Viewport in whole pixels: columns `x0..x1`, rows `y0..y1` (rows from the top).
@@ -154,6 +156,8 @@ impl View {
             bx,
             ay,
             by,
+            inv_ax: 1.0 / ax,
+            inv_ay: 1.0 / ay,
             near: (1e-3 * dist).max(1e-6),
             vp_x0: vx0 as u32,
             vp_x1: vx1 as u32,
@@ -187,13 +191,11 @@ impl View {
     /// `forward` is 1 (so the ray parameter is the depth), in world space.
     #[inline]
     pub fn ray(&self, x: f64, y: f64) -> (Vec3, Vec3) {
+        let cx = ((x - self.bx) * self.inv_ax) as f32;
+        let cy = ((self.by - y) * self.inv_ay) as f32;
         if self.perspective {
-            let cx = ((x - self.bx) / self.ax) as f32;
-            let cy = ((self.by - y) / self.ay) as f32;
             (self.eye, self.forward + self.right * cx + self.up * cy)
         } else {
-            let cx = ((x - self.bx) / self.ax) as f32;
-            let cy = ((self.by - y) / self.ay) as f32;
             (self.eye + self.right * cx + self.up * cy, self.forward)
         }
     }
@@ -202,8 +204,8 @@ impl View {
     /// `(d_origin/dx, d_dir/dx, d_origin/dy, d_dir/dy)`.
     #[inline]
     pub fn ray_differentials(&self) -> (Vec3, Vec3, Vec3, Vec3) {
-        let rx = self.right / self.ax as f32;
-        let uy = -self.up / self.ay as f32;
+        let rx = self.right * self.inv_ax as f32;
+        let uy = -self.up * self.inv_ay as f32;
         if self.perspective {
             (Vec3::ZERO, rx, Vec3::ZERO, uy)
         } else {
