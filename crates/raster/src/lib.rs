@@ -197,7 +197,12 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let pixels = width as usize * height as usize;
 
     let prep = texture::prepare(scene, &view, opts.threads)?;
-    let setup = setup::build(scene, &view, height);
+    let threads = if opts.threads == 0 {
+        cores()
+    } else {
+        opts.threads
+    };
+    let setup = setup::build(scene, &view, height, threads);
     let transparency_on = scene.flags.transparency;
     let modcoul_on =
         scene.flags.modcoul && scene.textures.as_ref().is_some_and(|t| t.has_modcoul());
@@ -207,7 +212,13 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         .map(|f| transparency_on && (modcoul_on || f.transp.is_some()))
         .collect();
 
-    let mut frame = Frame::filled(width, height, scene.background);
+    // Zeroed (lazily mapped) memory: `resolve` writes every pixel, the background included.
+    let mut frame = Frame {
+        width,
+        height,
+        rgba: vec![[0.0; 4]; pixels],
+        layers: Vec::new(),
+    };
     frame.layers = opts.aovs.iter().map(|a| a.layer(pixels)).collect();
     let nbands = setup.bins.len();
     let band_px = setup::BAND_ROWS as usize * width as usize;

@@ -179,11 +179,59 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
     }
 }
 
-/// Builds the surface table, projects and clips every triangle, and bins the pieces.
-pub fn build(scene: &Scene, view: &View, height: u32) -> Setup {
+/// Builds the surface table, projects and clips every triangle (in parallel over contiguous
+/// chunks of the table, merged in order so the result does not depend on `threads`), and
+/// bins the pieces.
+pub fn build(scene: &Scene, view: &View, height: u32, threads: usize) -> Setup {
     let surfs = surfaces(scene);
     let nbands = height.div_ceil(BAND_ROWS) as usize;
+    let chunk = surfs.len().div_ceil(threads.max(1)).max(1024);
+    let parts: Vec<(Vec<[f64; 3]>, Vec<ScreenTri>)> = if surfs.len() <= chunk {
+        vec![project(view, &surfs, 0)]
+    } else {
+        std::thread::scope(|sc| {
+            let handles: Vec<_> = surfs
+                .chunks(chunk)
+                .enumerate()
+                .map(|(c, part)| sc.spawn(move || project(view, part, c * chunk)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|_| (Vec::new(), Vec::new())))
+                .collect()
+        })
+    };
+    let mut depth_planes = Vec::with_capacity(surfs.len());
+    let mut tris = Vec::new();
+    for (dp, ts) in parts {
+        depth_planes.extend(dp);
+        tris.extend(ts);
+    }
+    if depth_planes.len() != surfs.len() {
+        // A projection worker panicked (it cannot, but never index out of bounds).
+        depth_planes.resize(surfs.len(), [0.0, 0.0, -1.0]);
+        tris.clear();
+    }
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
+    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    for (idx, st) in tris.iter().enumerate() {
+        let b0 = (st.ymin.max(vy0) / BAND_ROWS as f64).floor().max(0.0) as usize;
+        let b1 = ((st.ymax.min(vy1) / BAND_ROWS as f64).floor().max(0.0) as usize)
+            .min(nbands.saturating_sub(1));
+        for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+            bin.push(idx as u32);
+        }
+    }
+    Setup {
+        surfs,
+        depth_planes,
+        tris,
+        bins,
+    }
+}
+
+/// Depth planes and projected pieces of `surfs`, whose first index is `base`.
+fn project(view: &View, surfs: &[Surf], base: usize) -> (Vec<[f64; 3]>, Vec<ScreenTri>) {
     let mut tris = Vec::new();
     let mut depth_planes = Vec::with_capacity(surfs.len());
     let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
@@ -203,32 +251,23 @@ pub fn build(scene: &Scene, view: &View, height: u32) -> Setup {
         if poly.len() < 3 {
             continue;
         }
-        let r: Vec<DVec2> = poly.iter().map(|c| view.raster_from_camera(*c)).collect();
+        let mut r = [DVec2::ZERO; 4];
+        for (o, c) in r.iter_mut().zip(poly) {
+            *o = view.raster_from_camera(*c);
+        }
         // Fan the (convex) clipped polygon into triangles sharing r[0].
-        for k in 1..r.len() - 1 {
+        for k in 1..poly.len() - 1 {
             let v = [r[0], r[k], r[k + 1]];
-            let Some(st) = screen_tri(si as u32, v) else {
+            let Some(st) = screen_tri((base + si) as u32, v) else {
                 continue;
             };
             if st.xmax < vx0 || st.xmin > vx1 || st.ymax < vy0 || st.ymin > vy1 {
                 continue; // Off the viewport.
             }
-            let idx = tris.len() as u32;
-            let b0 = (st.ymin.max(vy0) / BAND_ROWS as f64).floor().max(0.0) as usize;
-            let b1 = ((st.ymax.min(vy1) / BAND_ROWS as f64).floor().max(0.0) as usize)
-                .min(nbands.saturating_sub(1));
-            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-                bin.push(idx);
-            }
             tris.push(st);
         }
     }
-    Setup {
-        surfs,
-        depth_planes,
-        tris,
-        bins,
-    }
+    (depth_planes, tris)
 }
 
 /// The plane of 1/depth (perspective) or depth (parallel) over raster space.

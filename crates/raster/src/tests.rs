@@ -208,6 +208,13 @@ fn determinism_across_thread_counts() {
         .unwrap();
         assert!(a == b, "threads {t} differ");
     }
+    // A mesh large enough for the setup to be split across threads.
+    let mut big = sphere_scene(64, 48, 2);
+    big.figures[0].mesh = r#gen::sphere(60.0, 128, 64).unwrap();
+    big.figures[0].refl = vec![Refl { w: 0.5, n: 9.0 }; big.figures[0].mesh.face_count as usize];
+    let b1 = render(&big, &opts(1)).unwrap();
+    assert_eq!(b1, render(&big, &opts(2)).unwrap());
+    assert_eq!(b1, render(&big, &opts(3)).unwrap());
     // Draw order does not matter either.
     let f1 = render(&scene, &opts(2)).unwrap();
     scene.figures.reverse();
@@ -440,7 +447,7 @@ fn scanline_agrees_with_bvh_pick() {
         .transform(&Affine3A::from_rotation_y(0.3));
     let (w, h) = (scene.settings.width, scene.settings.height);
     let view = view::View::new(&scene.camera, w, h).unwrap();
-    let setup = setup::build(&scene, &view, h);
+    let setup = setup::build(&scene, &view, h, 2);
     let layer = vec![false; scene.figures.len()];
     let bvh = pick::SceneBvh::new(&scene);
     let mut scratch = band::Scratch::default();
@@ -508,7 +515,7 @@ fn time_sphere() {
     }
     let view = view::View::new(&s.camera, 767, 575).unwrap();
     let t0 = std::time::Instant::now();
-    let setup = setup::build(&s, &view, 575);
+    let setup = setup::build(&s, &view, 575, 1);
     eprintln!("setup {:?}", t0.elapsed());
     let mut sc = band::Scratch::default();
     let layer = vec![false];

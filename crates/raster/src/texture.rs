@@ -403,7 +403,13 @@ fn bump_run(
 }
 
 /// `MODIFCOUL` on one figure's fragments (SPEC §7.4): it may change colour, W, n and the
-/// transparency parameters of each fragment.
+/// transparency parameters of each fragment. Inputs: `old_coord` = t (object coordinates —
+/// the figure's world coordinates as drawn — when it has no texture space), `coord` = the
+/// world point, `normal` = the unperturbed normal (facing the eye), the figure's colour, the
+/// face's W and n, the figure's `settransp` values (0, 0, 0 when it has none: a fragment
+/// that MODIFCOUL makes transparent without setting them is opaque, T = 0) and
+/// `trans = figure has settransp`. The returned `trans` only counts while
+/// `settransparency(true)`.
 fn modcoul_run(
     scene: &Scene,
     tex: &dyn TextureFns,

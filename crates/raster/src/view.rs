@@ -17,6 +17,8 @@
 //! - `viewport(lo, hi)` are fractions of the full image, x from the left, **y up from the
 //!   bottom** as in MIRA. The window is mapped onto it preserving its aspect ratio, centred;
 //!   pixels outside the viewport show the background.
+//! - Both projections clip at a near plane 10⁻³·D in front of the eye: nothing behind the
+//!   eye is drawn, even by `parcam`.
 
 use crate::RenderError;
 use glam::{DVec2, Vec3};
