@@ -5,7 +5,11 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "soltex", version, about = "Solid-texturing scanline renderer (Brossard, Camarero & Thalmann, 1985)")]
+#[command(
+    name = "soltex",
+    version,
+    about = "Solid-texturing scanline renderer (Brossard, Camarero & Thalmann, 1985)"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -83,6 +87,9 @@ pub struct RenderArgs {
     /// Print the time of each stage.
     #[arg(short, long)]
     pub verbose: bool,
+    /// Run texture functions in the reference interpreter instead of compiled batched code.
+    #[arg(long)]
+    pub interpret: bool,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -136,10 +143,19 @@ pub enum AovArg {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH, e.g. 767x575, got `{s}`"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WxH, e.g. 767x575, got `{s}`"))?;
     let parse = |v: &str| -> Result<u32, String> {
-        let n: u32 = v.trim().parse().map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
-        if (1..=16384).contains(&n) { Ok(n) } else { Err(format!("{n} is out of range 1..=16384")) }
+        let n: u32 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
+        if (1..=16384).contains(&n) {
+            Ok(n)
+        } else {
+            Err(format!("{n} is out of range 1..=16384"))
+        }
     };
     Ok((parse(w)?, parse(h)?))
 }

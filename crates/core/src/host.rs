@@ -34,7 +34,10 @@ fn apply_view(scene: &mut Scene, view: &ViewArgs) {
 }
 
 fn render_error(e: impl std::fmt::Display) -> HostError {
-    HostError { kind: ErrorKind::Render, message: e.to_string() }
+    HostError {
+        kind: ErrorKind::Render,
+        message: e.to_string(),
+    }
 }
 
 /// `render`: each `image` renders the scene and writes the next frame.
@@ -47,6 +50,7 @@ pub struct RenderHost {
     max_memory: u64,
     progress: bool,
     verbose: bool,
+    interpret: bool,
     /// Files written, in order (for batch's contact sheet).
     pub written: Vec<PathBuf>,
 }
@@ -79,6 +83,7 @@ impl RenderHost {
             max_memory: o.max_memory.saturating_mul(1 << 20),
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
+            interpret: args.interpret,
             written: Vec::new(),
         }
     }
@@ -98,6 +103,16 @@ impl Host for RenderHost {
                 self.max_memory >> 20
             )));
         }
+        let t_compile = Instant::now();
+        if !self.interpret {
+            compile_textures(&mut scene, self.verbose);
+        }
+        if self.verbose {
+            eprintln!(
+                "frame {frame}: compile {:.3} s",
+                t_compile.elapsed().as_secs_f64()
+            );
+        }
         let path = soltex_image::frame_path(&self.out, frame);
         let bar = self.progress.then(|| {
             let bar = ProgressBar::new(1);
@@ -115,16 +130,25 @@ impl Host for RenderHost {
             }
         };
         let t0 = Instant::now();
-        let opts = RenderOptions { threads: self.threads, aovs: self.aovs.clone(), progress: Some(&report) };
+        let opts = RenderOptions {
+            threads: self.threads,
+            aovs: self.aovs.clone(),
+            progress: Some(&report),
+        };
         let result = soltex_raster::render(&scene, &opts);
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
         let picture = result.map_err(render_error)?;
         let t1 = Instant::now();
-        let output = OutputOptions { dither: scene.settings.dither, ..self.output.clone() };
-        soltex_image::write_frame(&path, &picture, &output)
-            .map_err(|e| HostError { kind: ErrorKind::Io, message: format!("error: {e}") })?;
+        let output = OutputOptions {
+            dither: scene.settings.dither,
+            ..self.output.clone()
+        };
+        soltex_image::write_frame(&path, &picture, &output).map_err(|e| HostError {
+            kind: ErrorKind::Io,
+            message: format!("error: {e}"),
+        })?;
         if self.verbose {
             eprintln!(
                 "frame {frame}: render {:.3} s, write {:.3} s → {}",
@@ -138,6 +162,22 @@ impl Host for RenderHost {
     }
 }
 
+/// Replaces the script's interpreted texture functions by `shade`'s compiled, batched ones.
+/// A function the compiler does not support keeps the interpreter (same results, slower).
+fn compile_textures(scene: &mut Scene, verbose: bool) {
+    let Some(textures) = &scene.textures else {
+        return;
+    };
+    match soltex_shade::compile(textures.as_ref()) {
+        Ok(compiled) => scene.textures = Some(std::sync::Arc::new(compiled)),
+        Err(e) => {
+            if verbose {
+                eprintln!("texture functions stay interpreted: {e}");
+            }
+        }
+    }
+}
+
 /// `pick`: the first `image` answers the query; later ones are ignored.
 pub struct PickHost {
     view: ViewArgs,
@@ -148,7 +188,12 @@ pub struct PickHost {
 
 impl PickHost {
     pub fn new(view: ViewArgs, x: u32, y: u32) -> PickHost {
-        PickHost { view, x, y, result: None }
+        PickHost {
+            view,
+            x,
+            y,
+            result: None,
+        }
     }
 }
 
@@ -160,14 +205,21 @@ impl Host for PickHost {
         apply_view(&mut scene, &self.view);
         let (w, h) = (scene.settings.width, scene.settings.height);
         if self.x >= w || self.y >= h {
-            return Err(render_error(format!("error: pixel ({}, {}) is outside the {w}×{h} image", self.x, self.y)));
+            return Err(render_error(format!(
+                "error: pixel ({}, {}) is outside the {w}×{h} image",
+                self.x, self.y
+            )));
         }
         let hit = soltex_raster::pick(&scene, self.x, self.y).map_err(render_error)?;
         self.result = Some(match hit {
             None => format!("pixel ({}, {}): background", self.x, self.y),
             Some(p) => {
                 let fig = &scene.figures[p.figure];
-                let name = if fig.name.is_empty() { "(unnamed)".to_string() } else { format!("'{}'", fig.name) };
+                let name = if fig.name.is_empty() {
+                    "(unnamed)".to_string()
+                } else {
+                    format!("'{}'", fig.name)
+                };
                 format!(
                     "pixel ({}, {}): figure {} {name}, face {}, point <<{}, {}, {}>>",
                     self.x,
@@ -197,9 +249,15 @@ fn caption(path: &Path) -> String {
     } else {
         ""
     };
-    let line = body.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    let line = body
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("");
     if line.is_empty() {
-        path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
     } else {
         line.to_string()
     }
@@ -208,19 +266,33 @@ fn caption(path: &Path) -> String {
 /// `batch DIR -o OUTDIR`: renders every `*.stx` of DIR, continuing past failures, then writes
 /// `OUTDIR/contact-sheet.png`.
 pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
-    let io = |message: String| Failure { kind: ErrorKind::Io, rendered: message };
-    let entries = std::fs::read_dir(&args.dir)
-        .map_err(|e| io(format!("error: cannot read folder {}: {e}", args.dir.display())))?;
+    let io = |message: String| Failure {
+        kind: ErrorKind::Io,
+        rendered: message,
+    };
+    let entries = std::fs::read_dir(&args.dir).map_err(|e| {
+        io(format!(
+            "error: cannot read folder {}: {e}",
+            args.dir.display()
+        ))
+    })?;
     let mut scenes: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("stx")))
         .collect();
     scenes.sort();
     if scenes.is_empty() {
-        return Err(io(format!("error: no .stx scenes in {}", args.dir.display())));
+        return Err(io(format!(
+            "error: no .stx scenes in {}",
+            args.dir.display()
+        )));
     }
-    std::fs::create_dir_all(&args.output)
-        .map_err(|e| io(format!("error: cannot create folder {}: {e}", args.output.display())))?;
+    std::fs::create_dir_all(&args.output).map_err(|e| {
+        io(format!(
+            "error: cannot create folder {}: {e}",
+            args.output.display()
+        ))
+    })?;
 
     let total = scenes.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
@@ -250,7 +322,11 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                     let t0 = Instant::now();
                     let outcome = render_one(scene, args, (args.jobs > 1).then_some(1));
                     let line = match &outcome {
-                        Ok(_) => format!("ok    {} ({:.1} s)", scene.display(), t0.elapsed().as_secs_f64()),
+                        Ok(_) => format!(
+                            "ok    {} ({:.1} s)",
+                            scene.display(),
+                            t0.elapsed().as_secs_f64()
+                        ),
                         Err(_) => format!("FAIL  {}", scene.display()),
                     };
                     say(line);
@@ -278,7 +354,10 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                 if let Some(first) = paths.first() {
                     match image::open(first) {
                         Ok(img) => tiles.push((caption(&scenes[*i]), img.to_rgba8())),
-                        Err(e) => failures.push((scenes[*i].clone(), format!("cannot read back {}: {e}", first.display()))),
+                        Err(e) => failures.push((
+                            scenes[*i].clone(),
+                            format!("cannot read back {}: {e}", first.display()),
+                        )),
                     }
                 }
             }
@@ -306,17 +385,35 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         for (path, message) in &failures {
             text.push_str(&format!("--- {}\n{}\n", path.display(), message.trim_end()));
         }
-        Err(Failure { kind: ErrorKind::Render, rendered: text })
+        Err(Failure {
+            kind: ErrorKind::Render,
+            rendered: text,
+        })
     }
 }
 
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png`.
-fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> Result<Vec<PathBuf>, String> {
-    let opts = Options { lib_dirs: args.libs.clone(), shaders_dir: crate::shaders_dir(), ..Options::default() };
+fn render_one(
+    scene: &Path,
+    args: &BatchArgs,
+    threads: Option<usize>,
+) -> Result<Vec<PathBuf>, String> {
+    let opts = Options {
+        lib_dirs: args.libs.clone(),
+        shaders_dir: crate::shaders_dir(),
+        ..Options::default()
+    };
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
-    let stem = scene.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+    let stem = scene
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
     let render_args = RenderArgs {
-        script: crate::cli::ScriptArgs { scene: scene.to_path_buf(), sets: Vec::new(), libs: args.libs.clone() },
+        script: crate::cli::ScriptArgs {
+            scene: scene.to_path_buf(),
+            sets: Vec::new(),
+            libs: args.libs.clone(),
+        },
         output: args.output.join(format!("{stem}.png")),
         view: args.view.clone(),
         output_opts: crate::cli::OutputArgs {
@@ -328,11 +425,15 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> Result<
         threads: threads.unwrap_or(0),
         quiet: true,
         verbose: false,
+        interpret: false,
     };
     let mut host = RenderHost::new(&render_args);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {
-        return Err(format!("{}: error: the scene never calls `image`", scene.display()));
+        return Err(format!(
+            "{}: error: the scene never calls `image`",
+            scene.display()
+        ));
     }
     Ok(host.written)
 }

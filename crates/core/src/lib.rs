@@ -45,7 +45,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
-            eprintln!("{}: ok ({} image{})", args.scene.display(), summary.frames, plural(summary.frames));
+            eprintln!(
+                "{}: ok ({} image{})",
+                args.scene.display(),
+                summary.frames,
+                plural(summary.frames)
+            );
             Ok(())
         }
         Command::Params(args) => {
@@ -94,7 +99,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             match host.result {
                 None => Err(Failure {
                     kind: ErrorKind::Scene,
-                    rendered: format!("{}: error: the scene never calls `image`", script.scene.display()),
+                    rendered: format!(
+                        "{}: error: the scene never calls `image`",
+                        script.scene.display()
+                    ),
                 }),
                 Some(line) => {
                     println!("{line}");
