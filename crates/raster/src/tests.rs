@@ -504,15 +504,23 @@ fn dump_images() {
 fn time_sphere() {
     let mut s = sphere_scene(767, 575, 4);
     s.figures.truncate(1);
-    s.figures[0].mesh = r#gen::sphere(100.0, 128, 64).unwrap();
-    for t in [1, 2, 1, 2] {
-        let t0 = std::time::Instant::now();
-        let reps = 5;
-        for _ in 0..reps {
+    s.figures[0].mesh = r#gen::sphere(60.0, 128, 64).unwrap();
+    s.camera.eye = Vec3::new(0.0, 0.0, -300.0);
+    // Interleaved runs, best of 15 each: the least disturbed frame on a shared machine.
+    let mut best = [std::time::Duration::MAX; 2];
+    for _ in 0..15 {
+        for (i, t) in [1, 2].into_iter().enumerate() {
+            let t0 = std::time::Instant::now();
             render(&s, &opts(t)).unwrap();
+            best[i] = best[i].min(t0.elapsed());
         }
-        eprintln!("threads {t}: {:?} per frame", t0.elapsed() / reps);
     }
+    eprintln!(
+        "sphere 767x575 aa4 best of 15: t1 {:?}, t2 {:?}, ratio {:.2}",
+        best[0],
+        best[1],
+        best[0].as_secs_f64() / best[1].as_secs_f64()
+    );
     let view = view::View::new(&s.camera, 767, 575).unwrap();
     let t0 = std::time::Instant::now();
     let setup = setup::build(&s, &view, 575, 1);
