@@ -74,11 +74,15 @@ fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
 
 impl Gen<'_> {
     /// Whether `r` is a language variable (registers made here are temporaries).
+    /// Whether a write to `r` under a mask must keep the inactive lanes: `r` is a language
+    /// variable (registers made here are temporaries) whose old value may still be read on a
+    /// lane outside the mask (it is in the region's exit set).
     fn is_var(&self, r: u32) -> bool {
         self.f
             .regs
             .get(r as usize)
             .is_some_and(|i| i.kind == RegKind::Var)
+            && self.exit.contains(&r)
     }
 
     fn new_reg(&mut self) -> u32 {

@@ -810,6 +810,9 @@ pub fn fold_op(op: &Op, vals: &[Imm], dst_ty: Ty) -> Option<Imm> {
                 TernOp::Clamp => x.max(y).min(z),
                 TernOp::Mix => x + (y - x) * z,
                 TernOp::Smoothstep => {
+                    if x == y {
+                        return Some(Imm::of(dst_ty, if z < x { 0.0 } else { 1.0 }));
+                    }
                     let t = ((z - x) / (y - x)).clamp(0.0, 1.0);
                     t * t * (3.0 - 2.0 * t)
                 }

@@ -35,6 +35,27 @@
 //! # AVX2
 //! See vm.rs: the batch loop is compiled for the baseline target and again with
 //! `avx2,fma`, selected at run time; full-width AVX needs `-C target-cpu=x86-64-v3`.
+//!
+//! # Entry points
+//! [`compile`] takes the scene's `TextureFns` (the script's `InterpretedTextures`, reached
+//! through `as_any`) and returns [`CompiledTextures`] or a [`CompileError`] — the caller then
+//! keeps the interpreter. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
+//! benchmarks); [`texshade`] evaluates functions over grids without the rasteriser.
+//!
+//! # Where compiled code differs from the interpreter (by design, documented)
+//! - Arithmetic is `f32` (the interpreter's is `f64`); the differential tests hold every
+//!   project scene to 2e-4 (relative above 1), and measure ≤ 2e-4 worst, ≤ 1e-5 typical.
+//! - The interpreter checks every real operation for NaN and infinity; compiled code checks
+//!   for NaN after `sqrt`, `ln`, `log10`, `pow` and `/`, and on every result, and does not
+//!   report infinities that do not become NaN. Domain errors (`sqrt` of a negative number)
+//!   are reported as NaN at the same place, with the NaN wording.
+//! - Integer overflow is not detected (integers are exact `f32` below 2²⁴); `clamp` with
+//!   lo > hi is not reported.
+//! - `for` loops with constant bounds are unrolled (≤ 64 trips) and no longer count towards
+//!   the per-call iteration budget; every other loop iteration counts per point, all loops of
+//!   a call sharing the budget, as in the interpreter.
+//! - Dead code is removed: a fault the interpreter would raise in a computation whose value
+//!   is never used is not raised, except for divisions, which are kept.
 
 pub mod codegen;
 pub mod ir;
@@ -428,13 +449,6 @@ impl CompiledTextures {
     }
 }
 
-fn no_fn(what: &str, figure: usize) -> TexFault {
-    TexFault(format!(
-        "internal error: no compiled {what} for figure {}",
-        figure + 1
-    ))
-}
-
 impl TextureFns for CompiledTextures {
     fn has_bump(&self, figure: usize) -> bool {
         self.bump.get(figure).is_some_and(|k| k.is_some())
@@ -449,9 +463,11 @@ impl TextureFns for CompiledTextures {
     }
 
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
-        let k = self
-            .bump_kernel(figure)
-            .ok_or_else(|| no_fn("bump", figure))?;
+        // Like the interpreter: no height function means a height of 0.
+        let Some(k) = self.bump_kernel(figure) else {
+            out.iter_mut().for_each(|o| *o = 0.0);
+            return Ok(());
+        };
         let n = t.len().min(out.len());
         k.run(
             n,
@@ -471,9 +487,10 @@ impl TextureFns for CompiledTextures {
     }
 
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
-        let k = self
-            .modifcoul_kernel(figure)
-            .ok_or_else(|| no_fn("modifcoul", figure))?;
+        // Like the interpreter: no MODIFCOUL (or no such figure) changes nothing.
+        let Some(k) = self.modifcoul_kernel(figure) else {
+            return Ok(());
+        };
         let n = io.len();
         // Two closures need the slice (one reads, one writes, never at once).
         let io_cell = RefCell::new(io);
@@ -543,10 +560,9 @@ impl TextureFns for CompiledTextures {
     }
 
     fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault> {
-        let k = self
-            .fog
-            .as_ref()
-            .ok_or_else(|| TexFault("internal error: no compiled fog".into()))?;
+        let Some(k) = self.fog.as_ref() else {
+            return Ok(());
+        };
         let n = points.len().min(colors.len());
         let cell = RefCell::new(colors);
         k.run(

@@ -139,11 +139,14 @@ pub fn mix(a: f32x8, b: f32x8, t: f32x8) -> f32x8 {
 }
 
 /// `smoothstep(e0, e1, x)`: t = clamp((x − e0)/(e1 − e0), 0, 1), t²(3 − 2t) (a few f32
-/// roundings: within 5e-7 of f64).
+/// roundings: within 5e-7 of f64); with e0 = e1 a step (0 below e0, 1 from e0 on), as the
+/// interpreter does.
 #[inline(always)]
 pub fn smoothstep(e0: f32x8, e1: f32x8, x: f32x8) -> f32x8 {
     let t = ((x - e0) / (e1 - e0)).max(f32x8::ZERO).min(f32x8::ONE);
-    t * t * (f32x8::splat(3.0) - f32x8::splat(2.0) * t)
+    let s = t * t * (f32x8::splat(3.0) - f32x8::splat(2.0) * t);
+    let step = x.simd_lt(e0).select(f32x8::ZERO, f32x8::ONE);
+    e0.simd_eq(e1).select(step, s)
 }
 
 /// `arctan x`. Within 2e-7 of f64 on [-100, 100].
@@ -549,6 +552,12 @@ mod tests {
         assert!(pow(f32x8::splat(-2.0), f32x8::splat(0.5)).to_array()[0].is_nan());
         assert_eq!(pow(f32x8::splat(0.0), f32x8::splat(2.0)).to_array()[0], 0.0);
         assert_eq!(pow(f32x8::splat(5.0), f32x8::splat(0.0)).to_array()[0], 1.0);
+        let st = smoothstep(
+            f32x8::ONE,
+            f32x8::ONE,
+            f32x8::new([0.0, 1.0, 2.0, 0.5, 1.0, 3.0, -1.0, 1.5]),
+        );
+        assert_eq!(st.to_array(), [0.0, 1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0]);
     }
 
     #[test]

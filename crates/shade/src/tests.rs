@@ -632,3 +632,28 @@ fn every_rs_file_opens_with_a_module_doc() {
         }
     }
 }
+
+#[test]
+#[ignore]
+fn dump_wood_code() {
+    let wood = wood_ir(&PHOTO35);
+    let mut g = wood.clone();
+    crate::opt::optimise(&mut g, "TABLE");
+    for n in &g.body {
+        match n {
+            Node::Inst(i) => eprintln!("top {:?} := {:?}", i.dst, i.op),
+            Node::If { cond, then_, .. } => eprintln!("top if {cond:?} ({} nodes)", then_.len()),
+            _ => eprintln!("top other"),
+        }
+    }
+    let k = Kernel::compile(&wood, "TABLE", &opts()).unwrap();
+    for (i, inst) in k.code().insts.iter().enumerate() {
+        eprintln!("{i:3} {inst:?}");
+    }
+    eprintln!("nregs {} consts {}", k.code().nregs, k.code().consts.len());
+    eprintln!(
+        "in {:?} out {:?}",
+        k.code().inputs_needed,
+        k.code().outputs_written
+    );
+}
