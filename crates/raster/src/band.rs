@@ -94,8 +94,8 @@ fn for_samples(
     let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
         .min(y1)
         .min(view.vp_y1);
-    let kx0 = (view.vp_x0 * n) as i64;
-    let kx1 = (view.vp_x1.min(width) * n) as i64;
+    let kx0 = view.vp_x0 as i64 * n as i64;
+    let kx1 = view.vp_x1.min(width) as i64 * n as i64;
     for py in ys..ye {
         for j in 0..n {
             let sy = py as f64 + (j as f64 + 0.5) * inv_n;
@@ -124,8 +124,8 @@ fn for_samples(
             // span, where every edge function is positive.
             let c0 = (xl * nf - 0.5).ceil() as i64;
             let c1 = (xr * nf - 0.5).floor() as i64;
-            let k0 = (c0 - 1).max(kx0);
-            let k1 = (c1 + 1).min(kx1 - 1);
+            let k0 = c0.saturating_sub(1).max(kx0);
+            let k1 = c1.saturating_add(1).min(kx1 - 1);
             if k0 > k1 {
                 continue;
             }

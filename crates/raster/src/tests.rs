@@ -417,6 +417,12 @@ fn bad_settings_are_errors() {
         render(&huge, &opts(1)),
         Err(RenderError::TooLarge { .. })
     ));
+    let wide = sphere_scene(1 << 21, 1, 1);
+    assert!(matches!(
+        render(&wide, &opts(1)),
+        Err(RenderError::BadSetting(_))
+    ));
+    assert!(pick(&wide, 0, 0).is_err());
     assert!(matches!(
         pick(&sphere_scene(10, 10, 1), 10, 0),
         Err(RenderError::PixelOutside { .. })

@@ -24,6 +24,9 @@ use crate::RenderError;
 use glam::{DVec2, Vec3};
 use soltex_scene::{Camera, Projection};
 
+/// The largest image side accepted (pixel indices within a band stay in `u32`).
+pub const MAX_SIDE: u32 = 1 << 20;
+
 /// The vertical field of view a `parcam` without `window` borrows (degrees).
 pub const PARCAM_DEFAULT_FOV_DEG: f32 = 28.0;
 
@@ -84,6 +87,11 @@ impl View {
         if width == 0 || height == 0 {
             return Err(degenerate(format!(
                 "the image size {width}×{height} is empty"
+            )));
+        }
+        if width > MAX_SIDE || height > MAX_SIDE {
+            return Err(RenderError::BadSetting(format!(
+                "the image size {width}×{height} exceeds the largest side of {MAX_SIDE} pixels"
             )));
         }
         let (w, h) = (width as f64, height as f64);
