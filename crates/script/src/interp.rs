@@ -22,31 +22,46 @@ pub struct RtError {
     pub message: String,
     pub span: Span,
     pub notes: Vec<String>,
+    /// The calls that led here, innermost first: each call's span and the routine called.
+    pub trace: Vec<(Span, String)>,
 }
 
+/// How many calls of the trace a diagnostic shows.
+const TRACE_SHOWN: usize = 4;
+
 impl RtError {
-    pub fn new(message: impl Into<String>, span: Span) -> RtError {
-        RtError {
+    /// Boxed: errors are rare, and a small `Err` keeps every interpreter frame small (deep
+    /// texture recursion runs on the renderer's ordinary thread stacks).
+    pub fn new(message: impl Into<String>, span: Span) -> Box<RtError> {
+        Box::new(RtError {
             kind: ErrorKind::Scene,
             message: message.into(),
             span,
             notes: Vec::new(),
-        }
+            trace: Vec::new(),
+        })
     }
 
-    pub fn note(mut self, n: impl Into<String>) -> RtError {
+    pub fn note(mut self: Box<Self>, n: impl Into<String>) -> Box<RtError> {
         self.notes.push(n.into());
         self
     }
 
-    pub fn into_diagnostic(self) -> Diagnostic {
+    pub fn into_diagnostic(self: Box<Self>) -> Diagnostic {
         let mut d = Diagnostic::error(self.message, self.span);
+        let hidden = self.trace.len().saturating_sub(TRACE_SHOWN);
+        for (span, name) in self.trace.into_iter().take(TRACE_SHOWN) {
+            d = d.with_label(span, format!("in `{name}`, called here"));
+        }
         d.notes = self.notes;
+        if hidden > 0 {
+            d.notes.push(format!("… and {hidden} more calls"));
+        }
         d
     }
 }
 
-pub type Rt<T> = Result<T, RtError>;
+pub type Rt<T> = Result<T, Box<RtError>>;
 
 /// What the interpreter cannot do by itself: build the scene and print.
 pub trait World {
@@ -697,7 +712,12 @@ impl<'a> Interp<'a> {
                 }
             }
         }
-        let out = self.run_frame(r, new_base);
+        let out = self.run_frame(r, new_base).map_err(|mut e| {
+            if e.trace.len() <= TRACE_SHOWN {
+                e.trace.push((span, r.name.clone()));
+            }
+            e
+        });
         self.stack.truncate(new_base);
         self.depth -= 1;
         out
@@ -771,6 +791,18 @@ impl<'a> Interp<'a> {
     }
 
     fn builtin(&mut self, id: B, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
+        let def = builtins::by_id(id);
+        // Pure built-ins (the texture functions' hot path) take at most 5 arguments: evaluate
+        // them into a fixed array, without a heap allocation.
+        if def.kind == Kind::Pure && args.len() <= 5 {
+            let mut vals: [Value; 5] = std::array::from_fn(|_| Value::Int(0));
+            for (slot, a) in vals.iter_mut().zip(args) {
+                if let Arg::Value(e) = a {
+                    *slot = self.eval(e, base)?;
+                }
+            }
+            return pure(id, def.name, &vals[..args.len()], span);
+        }
         let mut vals: Vec<Value> = Vec::with_capacity(args.len());
         for a in args {
             vals.push(match a {
@@ -781,7 +813,6 @@ impl<'a> Interp<'a> {
                 }
             });
         }
-        let def = builtins::by_id(id);
         let kind = def.kind;
         let name = def.name;
         match kind {

@@ -357,7 +357,7 @@ impl Program {
         };
         let mut frames = 0u32;
         let mut on_image =
-            |snap: world::Snapshot, g: &[Value], span: Span| -> Result<(), RtError> {
+            |snap: world::Snapshot, g: &[Value], span: Span| -> Result<(), Box<RtError>> {
                 frames += 1;
                 let scene = self.finish_scene(snap, g, opts);
                 let (rtx, rrx) = mpsc::channel();

@@ -1778,3 +1778,19 @@ fn unknown_names_get_a_suggestion() {
     assert!(e.contains("did you mean `vase`?"), "{e}");
     assert!(!err("begin zzzzqqq end.").contains("did you mean"));
 }
+
+#[test]
+fn runtime_errors_show_the_calls_that_led_there() {
+    let e = err(
+        "function f(x: real): real;\nbegin f := 1 / x end;\nfunction g(x: real): real;\nbegin g := f(x) end;\nbegin writeln(g(0)) end.",
+    );
+    assert!(e.starts_with("test.stx:2:"), "{e}");
+    assert!(
+        e.contains("= test.stx:4:") && e.contains("in `f`, called here"),
+        "{e}"
+    );
+    assert!(
+        e.contains("= test.stx:5:") && e.contains("in `g`, called here"),
+        "{e}"
+    );
+}

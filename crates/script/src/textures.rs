@@ -81,7 +81,7 @@ impl InterpretedTextures {
         &self.sources
     }
 
-    fn fault(&self, e: RtError) -> TexFault {
+    fn fault(&self, e: Box<RtError>) -> TexFault {
         TexFault(soltex_syntax::diag::render(
             &self.sources,
             &e.into_diagnostic(),
@@ -91,7 +91,7 @@ impl InterpretedTextures {
 
     fn with_interp<T>(
         &self,
-        f: impl FnOnce(&mut Interp<'_>) -> Result<T, RtError>,
+        f: impl FnOnce(&mut Interp<'_>) -> Result<T, Box<RtError>>,
     ) -> Result<T, TexFault> {
         let mut world = NoWorld;
         let mut it = Interp::new(

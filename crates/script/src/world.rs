@@ -99,7 +99,7 @@ fn f(v: &Value) -> f32 {
     v.as_real() as f32
 }
 
-fn mesh_err(e: MeshError, span: Span) -> RtError {
+fn mesh_err(e: MeshError, span: Span) -> Box<RtError> {
     let kind = if matches!(e, MeshError::Io { .. }) {
         ErrorKind::Io
     } else {
