@@ -659,3 +659,87 @@ fn time_room() {
         eprintln!("room threads {t}: {:?} per frame", t0.elapsed() / 5);
     }
 }
+
+#[test]
+fn wild_inputs_never_panic() {
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let pick_f = |r: u64| -> f32 {
+        match r % 12 {
+            0 => f32::NAN,
+            1 => f32::INFINITY,
+            2 => -1e30,
+            3 => 1e30,
+            4 => 0.0,
+            5 => 1e-30,
+            6 => -300.0,
+            _ => ((r >> 8) % 2000) as f32 / 10.0 - 100.0,
+        }
+    };
+    for case in 0..400 {
+        let nv = 3 + (rnd() % 6) as usize;
+        let mut m = Mesh::default();
+        for _ in 0..nv {
+            m.positions
+                .push(Vec3::new(pick_f(rnd()), pick_f(rnd()), pick_f(rnd())));
+            m.normals
+                .push(Vec3::new(pick_f(rnd()), pick_f(rnd()), pick_f(rnd())));
+        }
+        for _ in 0..nv {
+            let v = [
+                (rnd() % (nv as u64 + 1)) as u32,
+                (rnd() % nv as u64) as u32,
+                (rnd() % nv as u64) as u32,
+            ];
+            m.tris.push(soltex_mesh::Tri {
+                v,
+                face: (rnd() % 3) as u32,
+            });
+        }
+        m.face_count = 2;
+        let mut fig = figure(m, Vec3::new(pick_f(rnd()).abs().min(1.0), 0.5, 0.5));
+        if case % 3 == 0 {
+            fig.transp = Some(soltex_scene::Transp {
+                tmin: pick_f(rnd()),
+                tmax: 0.5,
+                m: pick_f(rnd()),
+            });
+        }
+        let mut s = scene_with(
+            vec![fig],
+            1 + (rnd() % 24) as u32,
+            1 + (rnd() % 20) as u32,
+            1 + (rnd() % 8) as u32,
+        );
+        s.flags.transparency = case % 2 == 0;
+        if case % 4 == 0 {
+            s.camera.eye = Vec3::new(pick_f(rnd()), pick_f(rnd()), pick_f(rnd()));
+            s.camera.up = Vec3::new(pick_f(rnd()), pick_f(rnd()), pick_f(rnd()));
+        }
+        if case % 5 == 0 {
+            s.camera.projection = Projection::Parallel;
+        }
+        if case % 7 == 0 {
+            s.camera.window = Some((
+                Vec2::new(pick_f(rnd()), pick_f(rnd())),
+                Vec2::new(pick_f(rnd()), pick_f(rnd())),
+            ));
+            s.camera.viewport =
+                Some((Vec2::new(pick_f(rnd()), 0.0), Vec2::new(1.0, pick_f(rnd()))));
+        }
+        let _ = render(
+            &s,
+            &RenderOptions {
+                threads: 1 + case % 3,
+                aovs: vec![Aov::Depth, Aov::Normal],
+                progress: None,
+            },
+        );
+        let _ = pick(&s, 0, 0);
+    }
+}
