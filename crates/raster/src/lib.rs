@@ -3,7 +3,7 @@
 //! # Design
 //! A frame is made in three steps.
 //!
-//! 1. **Setup, once** (`setup`): every triangle of every figure becomes a [`setup`] surface
+//! 1. **Setup, once** (`setup`): every triangle of every figure becomes a surface
 //!    (world-space plane, barycentric solve, vertex normals) listed in (figure, triangle)
 //!    order, so a surface's index *is* its tie-break key. Each is clipped in camera space
 //!    against a near plane (10⁻³ of the eye–interest distance), projected, turned into three
@@ -16,12 +16,19 @@
 //!    normal, dP/dx, dP/dy — are computed once at the centroid of its samples. Shading then
 //!    runs once per fragment, in passes over the whole band (`passes`, `texture`):
 //!    material → texture (bump, `MODIFCOUL`) → lighting → fog → composite and resolve.
-//!    Texture functions are called once per pass per band with the whole band's points.
+//!    `BUMP` and `MODIFCOUL` are called once per figure per band with all of that figure's
+//!    fragments (4 bump points each), `FOG` once per band; `init_text2` tables are filled
+//!    before the bands, in parallel z-slices.
+//!    Surfaces that may be transparent (a `settransp` figure while `settransparency` is on,
+//!    or every figure when `MODIFCOUL` may switch transparency per fragment) keep all their
+//!    samples in front of the nearest opaque one, and such pixels are composited per sample
+//!    in exact per-sample depth order (Kay–Greenberg transmittance, SPEC §7.4).
 //! 3. **Output**: each band writes only its own rows of the [`Frame`] (the frame buffer is
 //!    split into disjoint band chunks up front; no `unsafe`).
 //!
-//! **Determinism:** no result depends on which thread rendered a band or on the order
-//! triangles were drawn in; the output is bit-identical for any thread count.
+//! **Determinism:** no result depends on which thread rendered a band; the output is
+//! bit-identical for any thread count. Draw order matters only for exact depth ties between
+//! figures (coplanar faces), which the lower figure index wins.
 //!
 //! Errors never panic: a degenerate camera, an image too large, a texture-function fault or
 //! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
