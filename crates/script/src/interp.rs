@@ -47,7 +47,7 @@ impl RtError {
         self
     }
 
-    pub fn into_diagnostic(self: Box<Self>) -> Diagnostic {
+    pub fn into_diagnostic(self) -> Diagnostic {
         let mut d = Diagnostic::error(self.message, self.span);
         let hidden = self.trace.len().saturating_sub(TRACE_SHOWN);
         for (span, name) in self.trace.into_iter().take(TRACE_SHOWN) {

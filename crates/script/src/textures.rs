@@ -81,7 +81,7 @@ impl InterpretedTextures {
         &self.sources
     }
 
-    fn fault(&self, e: Box<RtError>) -> TexFault {
+    fn fault(&self, e: RtError) -> TexFault {
         TexFault(soltex_syntax::diag::render(
             &self.sources,
             &e.into_diagnostic(),
@@ -104,7 +104,7 @@ impl InterpretedTextures {
                 depth: TEXTURE_DEPTH_LIMIT,
             },
         );
-        f(&mut it).map_err(|e| self.fault(e))
+        f(&mut it).map_err(|e| self.fault(*e))
     }
 
     fn span_of(&self, id: RoutineId) -> soltex_syntax::Span {
