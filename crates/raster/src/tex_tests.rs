@@ -145,6 +145,30 @@ fn linear_bump_tilts_the_normal_exactly() {
 }
 
 #[test]
+fn relief_follows_a_figure_scaled_after_init_text() {
+    // The grid as if it had been half as big at init_text and scaled ×2 since: initial
+    // coordinates = world / 2, box extent 50. t and the world gradient are those of the
+    // unscaled test, and so must be the tilt.
+    let a = 10.0;
+    let mock = Mock {
+        bump: Some(Box::new(move |t: Vec3| a * t.x)),
+        ..Mock::default()
+    };
+    let mut s = flat_bump_scene(mock, None);
+    let ts = s.figures[0].texture.as_mut().unwrap();
+    ts.init_from_world = Affine3A::from_scale(Vec3::splat(0.5));
+    ts.extent = Vec3::new(50.0, 50.0, 0.5);
+    let f = render(&s, &opts(1, vec![Aov::Normal])).unwrap();
+    let k = texture::K_RELIEF * 100.0;
+    let want = (Vec3::new(0.0, 0.0, -1.0) - k * Vec3::new(a / 100.0, 0.0, 0.0)).normalize();
+    assert!(
+        (normal_at(&f, 20, 20) - want).length() < 1e-4,
+        "{}",
+        normal_at(&f, 20, 20)
+    );
+}
+
+#[test]
 fn bump_is_off_without_settexture() {
     let mock = Mock {
         bump: Some(Box::new(|t: Vec3| 10.0 * t.x)),

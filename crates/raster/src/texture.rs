@@ -12,7 +12,8 @@ use soltex_scene::{Footprint, ModCoulIo, Scene, TextureFns, TextureSpace};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Relief constant of the bump step: `k = K_RELIEF · max(E)`, E the texture box's extent.
+/// Relief constant of the bump step: `k = K_RELIEF · max(E)`, E the texture box's extent
+/// (in world units: times the figure's scaling since `init_text`).
 ///
 /// `N' = normalize(N − k·(Fu·U + Fv·V))` tilts the normal as if the surface were displaced by
 /// `k·F` world units: a `BUMP` in [-1, 1] moves the surface by at most 2 % of the texture
@@ -20,10 +21,28 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// same whatever the figure's size, and makes the report's repetition factor change only the
 /// width of the relief and `Fact` only its height (report §V-1). 0.02 was chosen by rendering
 /// the report's Chapter V functions: `sin(2π(x + 2(1 + cos 2πy)))` (photo 3, A = 1, B = 20,
-/// Fact = 1) reaches ~60° of tilt on its steep flanks and ~7° along x, giving visible
-/// ridges without turning the steep ones black; Fact = 1.5 darkens the flanks, as the report
-/// warns steep reliefs do (§II-3).
+/// Fact = 1) reaches 58° of tilt on its steepest flanks (t-slope 8π² ≈ 79) and 7° along x
+/// (2π): renders of photos 3–6 (Fact 0.5–1.5, repetition 1–5) show clear ridges and the
+/// mirror symmetry without black areas. Steeper reliefs darken, as the report warns (§II-3).
 pub const K_RELIEF: f32 = 0.02;
+
+/// The texture box's largest side in world units: `max(E)` times the figure's scaling since
+/// `init_text` (the cube root of the volume change of `init_from_world`'s inverse), so a
+/// figure scaled after `init_text` keeps the same relief relative to its size.
+fn box_side_in_world(ts: &TextureSpace) -> f32 {
+    let det = ts.init_from_world.matrix3.determinant().abs();
+    let grow = if det.is_finite() && det > 0.0 {
+        det.powf(-1.0 / 3.0)
+    } else {
+        1.0
+    };
+    let side = ts.extent.max_element() * grow;
+    if side.is_finite() && side > 0.0 {
+        side
+    } else {
+        1.0
+    }
+}
 
 /// Default `init_text2` table size when none is given.
 pub const DEFAULT_TABLE: u32 = 64;
@@ -329,7 +348,7 @@ fn bump_run(
     frame: &mut Vec<(Vec3, Vec3, f32, f32)>,
 ) -> Result<(), RenderError> {
     let fp = prep.footprint.get(fig).copied().flatten();
-    let scale = ts.extent.max_element().max(f32::MIN_POSITIVE);
+    let scale = box_side_in_world(ts);
     // Steps are kept within [1e-6, 1]·(largest box side): never zero, never across the box.
     let (dmin, dmax) = (1e-6 * scale, scale);
     pts.clear();
