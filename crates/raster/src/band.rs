@@ -122,8 +122,8 @@ fn for_samples(
             // Candidate sample columns, widened by one on each side. Only the two outermost
             // on each side are tested exactly: the others lie a whole sample step inside the
             // span, where every edge function is positive.
-            let c0 = (xl * nf - 0.5).ceil() as i64;
-            let c1 = (xr * nf - 0.5).floor() as i64;
+            let c0 = ceil_i64(xl * nf - 0.5);
+            let c1 = floor_i64(xr * nf - 0.5);
             let k0 = c0.saturating_sub(1).max(kx0);
             let k1 = c1.saturating_add(1).min(kx1 - 1);
             if k0 > k1 {
@@ -145,6 +145,28 @@ fn for_samples(
                 }
             }
         }
+    }
+}
+
+/// ⌈x⌉ and ⌊x⌋ as saturating integers, inline (the baseline x86-64 target has no rounding
+/// instruction, so `f64::ceil` is a library call in the hot loop).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x {
+        i.saturating_add(1)
+    } else {
+        i
+    }
+}
+
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x {
+        i.saturating_sub(1)
+    } else {
+        i
     }
 }
 
@@ -378,5 +400,30 @@ fn fragment(
         dpdx,
         dpdy,
         ..Frag::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_rounding() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1.2,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            1.7,
+            1e30,
+            -1e30,
+            f64::NAN,
+        ] {
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 }
