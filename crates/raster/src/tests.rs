@@ -265,18 +265,19 @@ fn near_plane_straddling_figure() {
     assert!((0..60).all(|x| px(&f, x, 0)[3] == 0.0));
     assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
     // A triangle with a vertex exactly at the eye and one behind it.
-    let mut m = Mesh::default();
-    m.positions = vec![
-        Vec3::new(0.0, 0.0, -300.0),
-        Vec3::new(10.0, -20.0, -400.0),
-        Vec3::new(-10.0, -20.0, 100.0),
-    ];
-    m.normals = vec![Vec3::Y; 3];
-    m.tris = vec![soltex_mesh::Tri {
-        v: [0, 1, 2],
-        face: 1,
-    }];
-    m.face_count = 1;
+    let m = Mesh {
+        positions: vec![
+            Vec3::new(0.0, 0.0, -300.0),
+            Vec3::new(10.0, -20.0, -400.0),
+            Vec3::new(-10.0, -20.0, 100.0),
+        ],
+        normals: vec![Vec3::Y; 3],
+        tris: vec![soltex_mesh::Tri {
+            v: [0, 1, 2],
+            face: 1,
+        }],
+        face_count: 1,
+    };
     let scene = scene_with(vec![figure(m, Vec3::ONE)], 30, 20, 2);
     let f = render(&scene, &opts(1)).unwrap();
     assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));

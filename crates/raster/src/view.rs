@@ -260,14 +260,18 @@ mod tests {
 
     #[test]
     fn degenerate_cameras() {
-        let mut c = Camera::default();
-        c.interest = c.eye;
+        let c = Camera {
+            interest: Camera::default().eye,
+            ..Camera::default()
+        };
         assert!(matches!(
             View::new(&c, 10, 10),
             Err(RenderError::Degenerate(_))
         ));
-        let mut c = Camera::default();
-        c.up = Vec3::Z;
+        let c = Camera {
+            up: Vec3::Z,
+            ..Camera::default()
+        };
         assert!(matches!(
             View::new(&c, 10, 10),
             Err(RenderError::Degenerate(_))
