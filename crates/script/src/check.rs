@@ -272,7 +272,7 @@ impl<'a> Checker<'a> {
             let name = self.routines[*id as usize].ast.name.name.clone();
             roots.push((*id, format!("{name} (passed to init_text2)")));
         }
-        self.check_purity(&roots);
+        let texture_routines = self.check_purity(&roots);
 
         let routines = (0..n)
             .map(|id| {
@@ -311,6 +311,7 @@ impl<'a> Checker<'a> {
             bump,
             modifcoul,
             fog,
+            texture_routines,
         };
         (
             Checked {
@@ -704,9 +705,11 @@ impl<'a> Checker<'a> {
 
     /// Texture functions and everything they call may not assign globals nor build the scene
     /// (SPEC §5).
-    fn check_purity(&mut self, roots: &[(RoutineId, String)]) {
+    /// Returns every routine reachable from a root.
+    fn check_purity(&mut self, roots: &[(RoutineId, String)]) -> Vec<RoutineId> {
         let n = self.routines.len();
         let mut reported = vec![false; n];
+        let mut reachable = vec![false; n];
         for (root, what) in roots {
             // Breadth-first from the root, remembering how each routine was reached.
             let mut parent: Vec<Option<RoutineId>> = vec![None; n];
@@ -714,6 +717,7 @@ impl<'a> Checker<'a> {
             let mut queue = std::collections::VecDeque::from([*root]);
             seen[*root as usize] = true;
             while let Some(r) = queue.pop_front() {
+                reachable[r as usize] = true;
                 if !reported[r as usize] && !self.effects[r as usize].is_empty() {
                     reported[r as usize] = true;
                     let mut chain = vec![self.routines[r as usize].ast.name.name.clone()];
@@ -757,6 +761,9 @@ impl<'a> Checker<'a> {
                 }
             }
         }
+        (0..n as RoutineId)
+            .filter(|&r| reachable[r as usize])
+            .collect()
     }
 
     // ---------------------------------------------------------------- bodies

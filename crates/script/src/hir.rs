@@ -24,6 +24,9 @@ pub struct Hir {
     pub bump: Option<RoutineId>,
     pub modifcoul: Option<RoutineId>,
     pub fog: Option<RoutineId>,
+    /// Every routine reachable from BUMP, MODIFCOUL, FOG or a function passed to
+    /// `init_text2` (what the texture compiler must lower), in id order.
+    pub texture_routines: Vec<RoutineId>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -1794,3 +1794,27 @@ fn runtime_errors_show_the_calls_that_led_there() {
         "{e}"
     );
 }
+
+#[test]
+fn the_program_lists_what_texture_functions_reach() {
+    let src = "
+function leaf(x: real): real; begin leaf := x end;
+function mid(x: real): real; begin mid := leaf(x) end;
+function bump(x, y, z: real): real; begin bump := mid(x) end;
+function table(x, y, z: real): real; begin table := 0 end;
+procedure unrelated; begin end;
+var f: fig;
+begin unrelated; f := cube(1); init_text2(f, 0, 1, 0, 1, 0, 1, table) end.";
+    let p = Program::load_source("t.stx", src, &Options::default()).unwrap();
+    let hir = p.hir();
+    let names: Vec<&str> = hir
+        .texture_routines
+        .iter()
+        .map(|&r| hir.routines[r as usize].name.as_str())
+        .collect();
+    assert_eq!(names, ["leaf", "mid", "bump", "table"]);
+    assert_eq!(
+        hir.bump.map(|r| hir.routines[r as usize].key.as_str()),
+        Some("bump")
+    );
+}
