@@ -5,7 +5,7 @@
 //! renderer hands over (a span of `Vec3` texture points, or of `ModCoulIo`) through the same
 //! kind of call. Results are written by hand into `benches/README.md`.
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group};
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TextureFns};
 use soltex_shade::texshade::{self, PHOTO35};
@@ -210,5 +210,55 @@ fn wood(c: &mut Criterion) {
     g.finish();
 }
 
+/// Interleaved min-of-N timings of (b) and (c), printed before the criterion runs: on a shared
+/// machine the minimum of many short runs is far steadier than a mean.
+fn ratios() {
+    let pts = orange_points();
+    let mut out = vec![0f32; SPAN];
+    let io: Vec<ModCoulIo> = texshade::table_top(23).into_iter().take(SPAN).collect();
+    let mut work = io.clone();
+    let time = |f: &mut dyn FnMut()| {
+        let t = std::time::Instant::now();
+        f();
+        t.elapsed().as_nanos() as f64 / SPAN as f64
+    };
+    for isa in [Isa::Baseline, Isa::Avx2] {
+        let (o, w) = compiled(isa);
+        let mut best = [f64::MAX; 4];
+        for _ in 0..400 {
+            best[0] = best[0].min(time(&mut || match isa {
+                Isa::Baseline => texshade::orange_wide(black_box(&pts), &mut out),
+                Isa::Avx2 => texshade::orange_wide_avx2(black_box(&pts), &mut out),
+            }));
+            best[1] = best[1].min(time(&mut || {
+                o.bump(0, black_box(&pts), &mut out).expect("no fault")
+            }));
+            work.copy_from_slice(&io);
+            best[2] = best[2].min(time(&mut || match isa {
+                Isa::Baseline => texshade::wood_wide(black_box(&mut work), &PHOTO35),
+                Isa::Avx2 => texshade::wood_wide_avx2(black_box(&mut work), &PHOTO35),
+            }));
+            work.copy_from_slice(&io);
+            best[3] = best[3].min(time(&mut || {
+                w.modifcoul(0, black_box(&mut work)).expect("no fault")
+            }));
+        }
+        println!(
+            "min-of-400 {isa:?}: orange b {:.1} ns, c {:.1} ns (c/b {:.2}); wood b {:.1} ns, c {:.1} ns (c/b {:.2})",
+            best[0],
+            best[1],
+            best[1] / best[0],
+            best[2],
+            best[3],
+            best[3] / best[2]
+        );
+    }
+}
+
 criterion_group! { name = benches; config = config(); targets = orange, wood }
-criterion_main!(benches);
+
+fn main() {
+    ratios();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

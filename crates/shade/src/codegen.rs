@@ -56,6 +56,10 @@ struct Gen<'a> {
     true_reg: Option<u32>,
     /// Exit set of the current masked region (see `is_var`).
     exit: HashSet<u32>,
+    /// Reads of each IR register (for the multiply-add peephole).
+    uses: HashMap<u32, usize>,
+    /// Index of the last jump target (see `here`).
+    label: usize,
 }
 
 fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
@@ -73,7 +77,6 @@ fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
 }
 
 impl Gen<'_> {
-    /// Whether `r` is a language variable (registers made here are temporaries).
     /// Whether a write to `r` under a mask must keep the inactive lanes: `r` is a language
     /// variable (registers made here are temporaries) whose old value may still be read on a
     /// lane outside the mask (it is in the region's exit set).
@@ -232,12 +235,16 @@ impl Gen<'_> {
                     });
                 }
                 let t = self.target(i.dst, mask);
-                self.insts.push(Inst::Bin {
-                    op: *op,
-                    d: t,
-                    a,
-                    b,
-                });
+                if *op == BinOp::Add {
+                    self.add(t, a, b);
+                } else {
+                    self.insts.push(Inst::Bin {
+                        op: *op,
+                        d: t,
+                        a,
+                        b,
+                    });
+                }
                 if matches!(op, BinOp::Pow | BinOp::Div) {
                     self.insts.push(Inst::CheckNan {
                         src: t,
@@ -340,8 +347,64 @@ impl Gen<'_> {
         }
     }
 
-    fn here(&self) -> u32 {
+    /// A position other code jumps to (no peephole may reach across it).
+    fn here(&mut self) -> u32 {
+        self.label = self.insts.len();
         self.insts.len() as u32
+    }
+
+    /// Emits `d := a + b`, fusing it with the instruction just emitted when that is
+    /// `t := x·y` and `t` is a temporary read only here: `d := x·y + other` (one pass over
+    /// the batch instead of two).
+    fn add(&mut self, d: u32, a: u32, b: u32) {
+        // Look back through the current straight run (after the last jump target, no control
+        // instruction in between, so no pending jump patch refers past the removed one) for
+        // `t := x·y` with `t` read only here and x, y, t untouched since.
+        let mut k = self.insts.len();
+        while k > self.label {
+            k -= 1;
+            match self.insts[k] {
+                Inst::Bin {
+                    op: BinOp::Mul,
+                    d: t,
+                    a: x,
+                    b: y,
+                } if t == a || t == b => {
+                    let other = if t == a { b } else { a };
+                    let single = self.uses.get(&t) == Some(&1) && !self.is_ir_var(t);
+                    let clobbered = self.insts[k + 1..].iter().any(|i| {
+                        writes(i).is_some_and(|w| w == x || w == y || w == t || w == other)
+                    });
+                    if single && other != t && !clobbered {
+                        self.insts.remove(k);
+                        self.insts.push(Inst::Tern {
+                            op: ir::TernOp::MulAdd,
+                            d,
+                            a: x,
+                            b: y,
+                            c: other,
+                        });
+                        return;
+                    }
+                    break;
+                }
+                Inst::SkipIfNone { .. } | Inst::Jump { .. } | Inst::LoopTest { .. } => break,
+                _ => {}
+            }
+        }
+        self.insts.push(Inst::Bin {
+            op: BinOp::Add,
+            d,
+            a,
+            b,
+        });
+    }
+
+    fn is_ir_var(&self, r: u32) -> bool {
+        self.f
+            .regs
+            .get(r as usize)
+            .is_none_or(|i| i.kind == RegKind::Var)
     }
 
     fn patch(&mut self, at: usize, to: u32) {
@@ -535,6 +598,75 @@ impl Gen<'_> {
     }
 }
 
+/// The register an instruction writes, if any.
+fn writes(i: &Inst) -> Option<u32> {
+    match *i {
+        Inst::Copy { d, .. }
+        | Inst::Un { d, .. }
+        | Inst::Bin { d, .. }
+        | Inst::Tern { d, .. }
+        | Inst::Hasard { d, .. }
+        | Inst::Noise { d, .. }
+        | Inst::Fbm { d, .. }
+        | Inst::Turbulence { d, .. }
+        | Inst::Table { d, .. } => Some(d),
+        _ => None,
+    }
+}
+
+/// How many times each register is read (operands, conditions, bounds, outputs).
+fn count_uses(f: &Function) -> HashMap<u32, usize> {
+    fn walk(b: &Block, u: &mut HashMap<u32, usize>) {
+        let op = |o: &Operand, u: &mut HashMap<u32, usize>| {
+            if let Operand::Reg(r) = o {
+                *u.entry(*r).or_insert(0) += 1;
+            }
+        };
+        for n in b {
+            match n {
+                Node::Inst(i) => {
+                    for o in i.op.operands() {
+                        op(o, u);
+                    }
+                }
+                Node::If {
+                    cond, then_, else_, ..
+                } => {
+                    op(cond, u);
+                    walk(then_, u);
+                    walk(else_, u);
+                }
+                Node::Loop {
+                    head, cond, body, ..
+                } => {
+                    op(cond, u);
+                    walk(head, u);
+                    walk(body, u);
+                }
+                Node::For {
+                    var,
+                    from,
+                    to,
+                    body,
+                    ..
+                } => {
+                    // The loop reads its variable in the test and the increment.
+                    *u.entry(*var).or_insert(0) += 2;
+                    op(from, u);
+                    op(to, u);
+                    walk(body, u);
+                }
+            }
+        }
+    }
+    let mut u = HashMap::new();
+    walk(&f.body, &mut u);
+    for r in &f.outputs {
+        *u.entry(*r).or_insert(0) += 1;
+    }
+    u
+}
+
 /// Generates VM code for `f` (already specialised and optimised). Fails on what the VM cannot
 /// run: a string left at run time, a noise period or octave count that is not a constant.
 pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
@@ -548,6 +680,8 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         iter_reg: None,
         true_reg: None,
         exit: HashSet::new(),
+        uses: count_uses(f),
+        label: 0,
     };
     // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
     let outputs: HashSet<u32> = f.outputs.iter().copied().collect();

@@ -193,6 +193,9 @@ pub enum TernOp {
     Clamp,
     Mix,
     Smoothstep,
+    /// `a·b + c`, rounded twice (a multiplication then an addition, not a fused FMA, so
+    /// results do not depend on the machine). Made by the code generator's peephole.
+    MulAdd,
     /// `a ? b : c` with `a` a mask.
     Select,
 }
@@ -809,6 +812,7 @@ pub fn fold_op(op: &Op, vals: &[Imm], dst_ty: Ty) -> Option<Imm> {
             match t {
                 TernOp::Clamp => x.max(y).min(z),
                 TernOp::Mix => x + (y - x) * z,
+                TernOp::MulAdd => x * y + z,
                 TernOp::Smoothstep => {
                     if x == y {
                         return Some(Imm::of(dst_ty, if z < x { 0.0 } else { 1.0 }));

@@ -242,8 +242,12 @@ impl Kernel {
     ) -> Result<(), TexFault> {
         let mut go = |file: &mut Vec<f32x8>| -> Result<(), TexFault> {
             let code = &self.code;
-            file.clear();
-            file.resize(code.file_len(), f32x8::ZERO);
+            // No clearing: every register is written before it is read (inputs, constants,
+            // live-in variables zeroed by the code itself, temporaries), so stale values from
+            // an earlier call are never observed.
+            if file.len() < code.file_len() {
+                file.resize(code.file_len(), f32x8::ZERO);
+            }
             code.load_consts(file);
             let mut base = 0;
             while base < n {
@@ -499,60 +503,63 @@ impl TextureFns for CompiledTextures {
             |base, len, l| {
                 let io = io_cell.borrow();
                 let span = &io[base..base + len];
-                // Column by column, only the inputs the code reads.
-                for j in 0..MODCOUL_IO.0 {
-                    if !l.used(j) {
-                        continue;
-                    }
-                    if j == 17 {
-                        for (i, f) in span.iter().enumerate() {
-                            l.set_bool(j, i, f.trans);
+                // Column by column, only the inputs the code reads (each loop inlined).
+                macro_rules! col {
+                    ($j:expr, |$f:ident| $e:expr) => {
+                        if l.used($j) {
+                            for (i, $f) in span.iter().enumerate() {
+                                l.set($j, i, $e);
+                            }
                         }
-                        continue;
-                    }
-                    let get: fn(&ModCoulIo) -> f32 = match j {
-                        0 => |f| f.old_coord.x,
-                        1 => |f| f.old_coord.y,
-                        2 => |f| f.old_coord.z,
-                        3 => |f| f.coord.x,
-                        4 => |f| f.coord.y,
-                        5 => |f| f.coord.z,
-                        6 => |f| f.normal.x,
-                        7 => |f| f.normal.y,
-                        8 => |f| f.normal.z,
-                        9 => |f| f.color.x,
-                        10 => |f| f.color.y,
-                        11 => |f| f.color.z,
-                        12 => |f| f.w,
-                        13 => |f| f.n,
-                        14 => |f| f.tmin,
-                        15 => |f| f.tmax,
-                        _ => |f| f.m,
                     };
+                }
+                col!(0, |f| f.old_coord.x);
+                col!(1, |f| f.old_coord.y);
+                col!(2, |f| f.old_coord.z);
+                col!(3, |f| f.coord.x);
+                col!(4, |f| f.coord.y);
+                col!(5, |f| f.coord.z);
+                col!(6, |f| f.normal.x);
+                col!(7, |f| f.normal.y);
+                col!(8, |f| f.normal.z);
+                col!(9, |f| f.color.x);
+                col!(10, |f| f.color.y);
+                col!(11, |f| f.color.z);
+                col!(12, |f| f.w);
+                col!(13, |f| f.n);
+                col!(14, |f| f.tmin);
+                col!(15, |f| f.tmax);
+                col!(16, |f| f.m);
+                if l.used(17) {
                     for (i, f) in span.iter().enumerate() {
-                        l.set(j, i, get(f));
+                        l.set_bool(17, i, f.trans);
                     }
                 }
             },
             |base, len, l| {
                 let mut io = io_cell.borrow_mut();
                 let span = &mut io[base..base + len];
-                for j in 0..MODCOUL_IO.1 {
-                    if !l.used(j) {
-                        continue;
-                    }
-                    for (i, f) in span.iter_mut().enumerate() {
-                        match j {
-                            0 => f.color.x = l.get(0, i),
-                            1 => f.color.y = l.get(1, i),
-                            2 => f.color.z = l.get(2, i),
-                            3 => f.w = l.get(3, i),
-                            4 => f.n = l.get(4, i),
-                            5 => f.tmin = l.get(5, i),
-                            6 => f.tmax = l.get(6, i),
-                            7 => f.m = l.get(7, i),
-                            _ => f.trans = l.get_bool(8, i),
+                macro_rules! col {
+                    ($j:expr, |$f:ident, $v:ident| $e:expr) => {
+                        if l.used($j) {
+                            for (i, $f) in span.iter_mut().enumerate() {
+                                let $v = l.get($j, i);
+                                $e;
+                            }
                         }
+                    };
+                }
+                col!(0, |f, v| f.color.x = v);
+                col!(1, |f, v| f.color.y = v);
+                col!(2, |f, v| f.color.z = v);
+                col!(3, |f, v| f.w = v);
+                col!(4, |f, v| f.n = v);
+                col!(5, |f, v| f.tmin = v);
+                col!(6, |f, v| f.tmax = v);
+                col!(7, |f, v| f.m = v);
+                if l.used(8) {
+                    for (i, f) in span.iter_mut().enumerate() {
+                        f.trans = l.get_bool(8, i);
                     }
                 }
             },

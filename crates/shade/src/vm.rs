@@ -459,6 +459,7 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 TernOp::Clamp => tern!(d, a, b, c, |x, y, z| simd::clamp(x, y, z)),
                 TernOp::Mix => tern!(d, a, b, c, |x, y, z| simd::mix(x, y, z)),
                 TernOp::Smoothstep => tern!(d, a, b, c, |x, y, z| simd::smoothstep(x, y, z)),
+                TernOp::MulAdd => tern!(d, a, b, c, |x, y, z| x * y + z),
                 TernOp::Select => tern!(d, a, b, c, |m, y, z| m.select(y, z)),
             },
             Inst::Hasard { d, x, y, z, rep } => {
