@@ -563,7 +563,59 @@ impl<'a> Interp<'a> {
         }
     }
 
+    /// Evaluates a real-typed expression to an `f64` without building [`Value`]s on the way:
+    /// the texture functions' arithmetic is nearly all real. Same checks as [`Self::eval`].
+    fn eval_real(&mut self, e: &Expr, base: usize) -> Rt<f64> {
+        match &e.kind {
+            ExprKind::Lit(Value::Real(r)) => Ok(*r),
+            ExprKind::Place(PlaceExpr::Local(s)) => match self.stack.get(base + *s as usize) {
+                Some(Value::Real(r)) => Ok(*r),
+                _ => Ok(self.eval(e, base)?.as_real()),
+            },
+            ExprKind::Place(PlaceExpr::Global(g)) => match self.globals.get(*g as usize) {
+                Some(Value::Real(r)) => Ok(*r),
+                _ => Ok(self.eval(e, base)?.as_real()),
+            },
+            ExprKind::Widen(x) => match &x.kind {
+                ExprKind::Lit(Value::Int(i)) => Ok(*i as f64),
+                ExprKind::Place(PlaceExpr::Global(g)) => match self.globals.get(*g as usize) {
+                    Some(Value::Int(i)) => Ok(*i as f64),
+                    _ => Ok(self.eval(x, base)?.as_int() as f64),
+                },
+                _ => Ok(self.eval(x, base)?.as_int() as f64),
+            },
+            ExprKind::Unary(UnOp::NegReal, x) => Ok(-self.eval_real(x, base)?),
+            ExprKind::Binary(
+                op @ (BinOp::AddReal | BinOp::SubReal | BinOp::MulReal | BinOp::DivReal),
+                l,
+                r,
+            ) => {
+                let a = self.eval_real(l, base)?;
+                let b = self.eval_real(r, base)?;
+                real_op(*op, a, b, e.span, r.span)
+            }
+            _ => Ok(self.eval(e, base)?.as_real()),
+        }
+    }
+
     fn binary(&mut self, op: BinOp, l: &Expr, r: &Expr, span: Span, base: usize) -> Rt<Value> {
+        if let BinOp::AddReal | BinOp::SubReal | BinOp::MulReal | BinOp::DivReal = op {
+            let a = self.eval_real(l, base)?;
+            let b = self.eval_real(r, base)?;
+            return real_op(op, a, b, span, r.span).map(Value::Real);
+        }
+        if let BinOp::Cmp(c, CmpTy::Real) = op {
+            let a = self.eval_real(l, base)?;
+            let b = self.eval_real(r, base)?;
+            return Ok(Value::Bool(match c {
+                CmpOp::Eq => a == b,
+                CmpOp::Ne => a != b,
+                CmpOp::Lt => a < b,
+                CmpOp::Le => a <= b,
+                CmpOp::Gt => a > b,
+                CmpOp::Ge => a >= b,
+            }));
+        }
         // Short-circuit boolean operators.
         if op == BinOp::And || op == BinOp::Or {
             let a = self.eval(l, base)?.as_bool();
@@ -798,7 +850,11 @@ impl<'a> Interp<'a> {
             let mut vals: [Value; 5] = std::array::from_fn(|_| Value::Int(0));
             for (slot, a) in vals.iter_mut().zip(args) {
                 if let Arg::Value(e) = a {
-                    *slot = self.eval(e, base)?;
+                    *slot = if e.ty == crate::types::Type::Real {
+                        Value::Real(self.eval_real(e, base)?)
+                    } else {
+                        self.eval(e, base)?
+                    };
                 }
             }
             return pure(id, def.name, &vals[..args.len()], span);
@@ -863,6 +919,26 @@ impl<'a> Interp<'a> {
                 Ok(out)
             }
         }
+    }
+}
+
+/// A real operation with the language's checks (division by zero, non-finite results).
+fn real_op(op: BinOp, a: f64, b: f64, span: Span, rhs: Span) -> Rt<f64> {
+    let (r, what) = match op {
+        BinOp::AddReal => (a + b, "this addition"),
+        BinOp::SubReal => (a - b, "this subtraction"),
+        BinOp::MulReal => (a * b, "this multiplication"),
+        _ => {
+            if b == 0.0 {
+                return Err(RtError::new("division by zero", rhs));
+            }
+            (a / b, "this division")
+        }
+    };
+    if r.is_finite() {
+        Ok(r)
+    } else {
+        real_ok(r, span, what).map(|_| r)
     }
 }
 
