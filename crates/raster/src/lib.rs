@@ -104,7 +104,9 @@ pub enum RenderError {
     /// A camera or image setting that defines no picture (eye = interest, up parallel to the
     /// line of sight, empty window or viewport, empty image, …).
     Degenerate(String),
-    /// A NaN or infinite colour reached a pixel (says which pixel and figure).
+    /// A NaN or infinite colour reached a pixel (says which pixel and figure), or a height
+    /// function returned one (says which figure and t). Texture functions that detect their
+    /// own NaN report it as [`RenderError::Texture`] with the scene location instead.
     NaN(String),
     /// A setting outside its range (e.g. `antialias` outside 1..=8).
     BadSetting(String),
