@@ -243,6 +243,25 @@ fn ratios() {
                 w.modifcoul(0, black_box(&mut work)).expect("no fault")
             }));
         }
+        // The call's own cost: the same span below the table top (the body is skipped).
+        let below: Vec<ModCoulIo> = io
+            .iter()
+            .map(|f| ModCoulIo {
+                old_coord: Vec3::new(f.old_coord.x, 0.5, f.old_coord.z),
+                ..*f
+            })
+            .collect();
+        let mut wb = below.clone();
+        let mut overhead = f64::MAX;
+        for _ in 0..400 {
+            wb.copy_from_slice(&below);
+            overhead = overhead.min(time(&mut || {
+                w.modifcoul(0, black_box(&mut wb)).expect("no fault")
+            }));
+        }
+        println!(
+            "min-of-400 {isa:?}: wood c with the body skipped (call overhead) {overhead:.1} ns"
+        );
         println!(
             "min-of-400 {isa:?}: orange b {:.1} ns, c {:.1} ns (c/b {:.2}); wood b {:.1} ns, c {:.1} ns (c/b {:.2})",
             best[0],

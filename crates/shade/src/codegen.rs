@@ -730,7 +730,14 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
             });
         }
     }
+    let mut is_const = vec![false; g.nregs as usize];
+    for &(r, _) in &g.const_list {
+        if let Some(c) = is_const.get_mut(r as usize) {
+            *c = true;
+        }
+    }
     let code = Code {
+        is_const,
         name: f.name.clone(),
         insts: g.insts,
         nregs: g.nregs,

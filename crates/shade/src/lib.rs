@@ -149,6 +149,24 @@ impl Lanes<'_> {
     }
 
     /// Input (or output) `j`, lane `i` (< `vm::BATCH`).
+    /// Input `j`'s lanes (`vm::BATCH` of them), to fill in one loop.
+    #[inline(always)]
+    pub fn column_mut(&mut self, j: usize) -> &mut [f32] {
+        let r = self.regs.get(j).map_or(0, |r| *r as usize);
+        self.file
+            .get_mut(r * vm::BATCH..(r + 1) * vm::BATCH)
+            .unwrap_or_default()
+    }
+
+    /// Output `j`'s lanes.
+    #[inline(always)]
+    pub fn column(&self, j: usize) -> &[f32] {
+        let r = self.regs.get(j).map_or(0, |r| *r as usize);
+        self.file
+            .get(r * vm::BATCH..(r + 1) * vm::BATCH)
+            .unwrap_or_default()
+    }
+
     #[inline(always)]
     pub fn set(&mut self, j: usize, i: usize, v: f32) {
         let r = self.regs[j] as usize;
@@ -262,10 +280,11 @@ impl Kernel {
                     };
                     load(base, len, &mut lanes);
                     // Pad the last chunk with copies of the last point.
-                    for j in 0..code.inputs.len() {
-                        let last = lanes.get(j, len - 1);
-                        for i in len..nchunks * 8 {
-                            lanes.set(j, i, last);
+                    if len % 8 != 0 {
+                        for j in 0..code.inputs.len() {
+                            let col = lanes.column_mut(j);
+                            let last = col[len - 1];
+                            col[len..nchunks * 8].fill(last);
                         }
                     }
                 }
@@ -476,16 +495,15 @@ impl TextureFns for CompiledTextures {
         k.run(
             n,
             |base, len, l| {
-                for (i, p) in t[base..base + len].iter().enumerate() {
-                    l.set(0, i, p.x);
-                    l.set(1, i, p.y);
-                    l.set(2, i, p.z);
+                let span = &t[base..base + len];
+                for j in 0..3 {
+                    for (d, p) in l.column_mut(j).iter_mut().zip(span) {
+                        *d = p[j];
+                    }
                 }
             },
             |base, len, l| {
-                for (i, o) in out[base..base + len].iter_mut().enumerate() {
-                    *o = l.get(0, i);
-                }
+                out[base..base + len].copy_from_slice(&l.column(0)[..len]);
             },
         )
     }
@@ -507,8 +525,8 @@ impl TextureFns for CompiledTextures {
                 macro_rules! col {
                     ($j:expr, |$f:ident| $e:expr) => {
                         if l.used($j) {
-                            for (i, $f) in span.iter().enumerate() {
-                                l.set($j, i, $e);
+                            for (d, $f) in l.column_mut($j).iter_mut().zip(span) {
+                                *d = $e;
                             }
                         }
                     };
@@ -542,8 +560,8 @@ impl TextureFns for CompiledTextures {
                 macro_rules! col {
                     ($j:expr, |$f:ident, $v:ident| $e:expr) => {
                         if l.used($j) {
-                            for (i, $f) in span.iter_mut().enumerate() {
-                                let $v = l.get($j, i);
+                            for ($f, $v) in span.iter_mut().zip(l.column($j)) {
+                                let $v = *$v;
                                 $e;
                             }
                         }

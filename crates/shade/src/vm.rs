@@ -140,6 +140,8 @@ pub struct Code {
     pub consts: Vec<(R, f32)>,
     pub inputs: Vec<R>,
     pub outputs: Vec<R>,
+    /// Per register: whether it is a constant register (same value in every chunk).
+    pub is_const: Vec<bool>,
     /// Per input: whether the code reads it (the caller may skip loading the others).
     pub inputs_needed: Vec<bool>,
     /// Per output: whether the code may change it (the others are inputs passed through).
@@ -373,14 +375,33 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
             })
         }};
     }
+    // A constant register holds the same vector in every chunk: its load is hoisted out of
+    // the chunk loop (one load per op instead of one per chunk).
+    let konst = |r: R| code.is_const.get(r as usize).copied().unwrap_or(false);
     macro_rules! bin {
         ($d:expr, $a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
             let (d, a, b) = ($d, $a, $b);
-            lanes!(p, n, |k| unsafe {
-                let $x = *at(a, k);
-                let $y = *at(b, k);
-                *at(d, k) = $e;
-            })
+            if konst(b) {
+                // Safety: as `at` (chunk 0 exists).
+                let $y = unsafe { *at(b, 0) };
+                lanes!(p, n, |k| unsafe {
+                    let $x = *at(a, k);
+                    *at(d, k) = $e;
+                })
+            } else if konst(a) {
+                // Safety: as `at`.
+                let $x = unsafe { *at(a, 0) };
+                lanes!(p, n, |k| unsafe {
+                    let $y = *at(b, k);
+                    *at(d, k) = $e;
+                })
+            } else {
+                lanes!(p, n, |k| unsafe {
+                    let $x = *at(a, k);
+                    let $y = *at(b, k);
+                    *at(d, k) = $e;
+                })
+            }
         }};
     }
     macro_rules! tern {
@@ -459,6 +480,11 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 TernOp::Clamp => tern!(d, a, b, c, |x, y, z| simd::clamp(x, y, z)),
                 TernOp::Mix => tern!(d, a, b, c, |x, y, z| simd::mix(x, y, z)),
                 TernOp::Smoothstep => tern!(d, a, b, c, |x, y, z| simd::smoothstep(x, y, z)),
+                TernOp::MulAdd if konst(a) => {
+                    // Safety: as `at`.
+                    let x = unsafe { *at(a, 0) };
+                    lanes!(p, n, |k| unsafe { *at(d, k) = x * *at(b, k) + *at(c, k) })
+                }
                 TernOp::MulAdd => tern!(d, a, b, c, |x, y, z| x * y + z),
                 TernOp::Select => tern!(d, a, b, c, |m, y, z| m.select(y, z)),
             },
