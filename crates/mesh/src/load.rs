@@ -234,8 +234,7 @@ fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
         }
     }
     let doc = gltf::Document::from_json(root).map_err(|e| gltf_error(path, e))?;
-    let buffers =
-        gltf::import_buffers(&doc, path.parent(), gltf.blob).map_err(|e| gltf_error(path, e))?;
+    let buffers = gltf_buffers(path, &doc, gltf.blob)?;
     let mut parts = Vec::new();
     let mut total: u64 = 0;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
@@ -281,6 +280,39 @@ fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
     }
     let refs: Vec<&Mesh> = parts.iter().collect();
     Ok(Mesh::merge(&refs))
+}
+
+/// The document's buffers (`gltf::import_buffers`, one by one so that an unreadable external
+/// buffer is named in the message instead of being reported as the .gltf file itself).
+fn gltf_buffers(
+    path: &Path,
+    doc: &gltf::Document,
+    mut blob: Option<Vec<u8>>,
+) -> Result<Vec<gltf::buffer::Data>, MeshError> {
+    let mut buffers = Vec::new();
+    for buffer in doc.buffers() {
+        let data =
+            gltf::buffer::Data::from_source_and_blob(buffer.source(), path.parent(), &mut blob)
+                .map_err(|e| match (e, buffer.source()) {
+                    (gltf::Error::Io(e), gltf::buffer::Source::Uri(uri)) => io_error(
+                        path,
+                        format!("its buffer {} '{uri}' cannot be read: {e}", buffer.index()),
+                    ),
+                    (e, _) => gltf_error(path, e),
+                })?;
+        if data.len() < buffer.length() {
+            return Err(gltf_error(
+                path,
+                gltf::Error::BufferLength {
+                    buffer: buffer.index(),
+                    expected: buffer.length(),
+                    actual: data.len(),
+                },
+            ));
+        }
+        buffers.push(data);
+    }
+    Ok(buffers)
 }
 
 fn gltf_error(path: &Path, e: gltf::Error) -> MeshError {
@@ -689,5 +721,22 @@ mod tests {
             let r = std::panic::catch_unwind(|| load_model(&path));
             assert!(r.is_ok(), "panic with byte {k} flipped");
         }
+    }
+
+    #[test]
+    fn a_missing_gltf_buffer_is_named() {
+        let dir = scratch("buffer");
+        let text = std::fs::read_to_string(data("quad.gltf")).expect("fixture");
+        let start = text.find("data:application").expect("embedded buffer");
+        let end = start + text[start..].find('"').expect("end of uri");
+        let broken = format!("{}no-such-buffer.bin{}", &text[..start], &text[end..]);
+        let p = write(&dir, "nobuf.gltf", broken.as_bytes());
+        let e = load_model(&p).unwrap_err();
+        assert!(matches!(e, MeshError::Io { .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("nobuf.gltf") && msg.contains("'no-such-buffer.bin'"),
+            "{msg}"
+        );
     }
 }
