@@ -57,6 +57,7 @@ pub struct Frag {
     pub lit: Vec3,
 }
 
+#[derive(Default)]
 /// A band's fragments: pixel `k` (row-major within the band) owns
 /// `frags[start[k] .. start[k + 1]]`, sorted by (depth, surface).
 pub struct BandFrags {
@@ -182,7 +183,7 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
     Some(if persp { -v as f32 } else { v as f32 })
 }
 
-/// Rasterises band `band` into fragments (attributes filled, colours not yet).
+/// Rasterises band `band` into `out`'s fragments (attributes filled, colours not yet).
 #[allow(clippy::too_many_arguments)]
 pub fn rasterise(
     setup: &Setup,
@@ -193,7 +194,8 @@ pub fn rasterise(
     n: u32,
     band: usize,
     scratch: &mut Scratch,
-) -> BandFrags {
+    out: &mut BandFrags,
+) {
     let y0 = band as u32 * BAND_ROWS;
     let y1 = (y0 + BAND_ROWS).min(height);
     let rows = y1 - y0;
@@ -292,8 +294,11 @@ pub fn rasterise(
     }
 
     // Attribute setup per fragment.
-    let mut frags = Vec::with_capacity(scratch.pix.len());
-    let mut start = vec![0u32; npix + 1];
+    // The band's buffers are reused from band to band (no allocation per band).
+    let BandFrags { start, frags, .. } = out;
+    frags.clear();
+    start.clear();
+    start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
@@ -311,12 +316,8 @@ pub fn rasterise(
             frags[a..b].sort_by(|x, y| x.depth.total_cmp(&y.depth).then(x.surf.cmp(&y.surf)));
         }
     }
-    BandFrags {
-        y0,
-        rows,
-        start,
-        frags,
-    }
+    out.y0 = y0;
+    out.rows = rows;
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.

@@ -331,6 +331,7 @@ struct Ctx<'a> {
 #[derive(Default)]
 struct Work {
     raster: band::Scratch,
+    frags: band::BandFrags,
     tex: texture::Scratch,
     pts: Vec<glam::Vec3>,
     cols: Vec<glam::Vec3>,
@@ -338,7 +339,8 @@ struct Work {
 
 impl Ctx<'_> {
     fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
-        let mut frags = band::rasterise(
+        let mut frags = std::mem::take(&mut w.frags);
+        band::rasterise(
             self.setup,
             self.view,
             self.layer_fig,
@@ -347,7 +349,19 @@ impl Ctx<'_> {
             self.n,
             b,
             &mut w.raster,
+            &mut frags,
         );
+        let r = self.shade(&mut frags, w, out);
+        w.frags = frags;
+        r
+    }
+
+    fn shade(
+        &self,
+        frags: &mut band::BandFrags,
+        w: &mut Work,
+        out: &mut passes::BandOut,
+    ) -> Result<(), RenderError> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
             self.scene,
@@ -362,7 +376,7 @@ impl Ctx<'_> {
             self.scene,
             self.view,
             self.setup,
-            &frags,
+            frags,
             self.layer_fig,
             self.width,
             self.n,

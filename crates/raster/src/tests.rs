@@ -460,7 +460,8 @@ fn scanline_agrees_with_bvh_pick() {
     let mut scratch = band::Scratch::default();
     let (mut checked, mut disagree) = (0, 0);
     for b in 0..setup.bins.len() {
-        let bf = band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch);
+        let mut bf = band::BandFrags::default();
+        band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch, &mut bf);
         for k in 0..(bf.rows * w) as usize {
             if k % 7 != 0 {
                 continue;
@@ -537,9 +538,9 @@ fn time_sphere() {
     let t0 = std::time::Instant::now();
     let mut nf = 0;
     for b in 0..setup.bins.len() {
-        nf += band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc)
-            .frags
-            .len();
+        let mut bf = band::BandFrags::default();
+        band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc, &mut bf);
+        nf += bf.frags.len();
     }
     eprintln!("rasterise {:?} ({nf} fragments)", t0.elapsed());
 }
