@@ -149,6 +149,13 @@ fn for_samples(
     }
 }
 
+/// The mask of all n×n samples.
+#[inline]
+fn full_mask(n: u32) -> u64 {
+    let nn = n * n;
+    if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 }
+}
+
 /// ⌈x⌉ and ⌊x⌋ as saturating integers, inline (the baseline x86-64 target has no rounding
 /// instruction, so `f64::ceil` is a library call in the hot loop).
 #[inline(always)]
@@ -230,8 +237,17 @@ pub fn rasterise(
 
     // Opaque fragments: group each pixel's samples by owner.
     scratch.pix.clear();
+    let full = full_mask(n);
     for pix in 0..npix {
         let samples = &scratch.zbuf[pix * nn..(pix + 1) * nn];
+        // Common case: one owner (or none) for the whole pixel.
+        let s0 = samples[0].1;
+        if samples.iter().all(|e| e.1 == s0) {
+            if s0 != u32::MAX {
+                scratch.pix.push((pix as u32, s0, full));
+            }
+            continue;
+        }
         let first = scratch.pix.len();
         for (smp, &(_, surf)) in samples.iter().enumerate() {
             if surf == u32::MAX {
@@ -334,16 +350,22 @@ fn fragment(
 ) -> Frag {
     let s = &setup.surfs[surf as usize];
     let count = mask.count_ones();
-    let (mut cx, mut cy) = (0.0f64, 0.0f64);
-    let mut m = mask;
-    while m != 0 {
-        let b = m.trailing_zeros();
-        m &= m - 1;
-        cx += (b % n) as f64 + 0.5;
-        cy += (b / n) as f64 + 0.5;
-    }
-    let sx = px as f64 + cx / (count as f64 * n as f64);
-    let sy = py as f64 + cy / (count as f64 * n as f64);
+    let (sx, sy) = if mask == full_mask(n) {
+        (px as f64 + 0.5, py as f64 + 0.5)
+    } else {
+        let (mut cx, mut cy) = (0.0f64, 0.0f64);
+        let mut m = mask;
+        while m != 0 {
+            let b = m.trailing_zeros();
+            m &= m - 1;
+            cx += (b % n) as f64 + 0.5;
+            cy += (b / n) as f64 + 0.5;
+        }
+        (
+            px as f64 + cx / (count as f64 * n as f64),
+            py as f64 + cy / (count as f64 * n as f64),
+        )
+    };
 
     // Ray–plane intersection: P(x, y) = o + t·dir with t = (d − n·o)/(n·dir).
     let (o, dir) = view.ray(sx, sy);
