@@ -57,8 +57,14 @@ use std::sync::mpsc;
 
 /// Nested calls allowed in the scene script.
 pub const SCRIPT_DEPTH_LIMIT: u32 = 10_000;
-/// Native stack of the interpreter thread (reserved, touched only as deep as the script goes).
-const SCRIPT_STACK_BYTES: usize = 1 << 30;
+/// Native stacks to try for the interpreter thread (reserved, touched only as deep as the script
+/// goes), largest first, each with the recursion limit it safely holds (a call level takes a
+/// few kilobytes; the margin covers deeply nested expressions).
+const STACKS: [(usize, u32); 3] = [
+    (1 << 30, SCRIPT_DEPTH_LIMIT),
+    (1 << 28, 2_500),
+    (1 << 26, 600),
+];
 
 /// How a run is configured (the command line's options that concern the script).
 #[derive(Clone, Debug)]
@@ -307,24 +313,36 @@ impl Program {
 
     /// Runs the script, handing each `image` to the host.
     pub fn run(&self, opts: &Options, host: &mut dyn Host) -> Result<RunSummary, Failure> {
-        let mut globals = self.initial_globals(opts)?;
+        // Reports --set errors before anything runs (the worker recomputes them).
+        self.initial_globals(opts)?;
         for w in &self.warnings {
             host.writeln(w.trim_end());
         }
         let (tx, rx) = mpsc::channel::<Msg>();
         let result = std::thread::scope(|s| {
-            let worker = std::thread::Builder::new()
-                .name("soltex-script".into())
-                .stack_size(SCRIPT_STACK_BYTES)
-                .spawn_scoped(s, move || self.interpret(&mut globals, opts, tx));
-            let worker = match worker {
-                Ok(w) => w,
-                Err(e) => {
-                    return Err(Failure {
-                        kind: ErrorKind::Io,
-                        rendered: format!("error: cannot start the interpreter: {e}"),
-                    });
+            // The largest stack the system grants, with a recursion limit to match.
+            let mut worker = None;
+            let mut why = String::new();
+            for (bytes, depth) in STACKS {
+                let tx = tx.clone();
+                let spawned = std::thread::Builder::new()
+                    .name("soltex-script".into())
+                    .stack_size(bytes)
+                    .spawn_scoped(s, move || self.interpret(opts, depth, tx));
+                match spawned {
+                    Ok(w) => {
+                        worker = Some(w);
+                        break;
+                    }
+                    Err(e) => why = e.to_string(),
                 }
+            }
+            drop(tx);
+            let Some(worker) = worker else {
+                return Err(Failure {
+                    kind: ErrorKind::Io,
+                    rendered: format!("error: cannot start the interpreter: {why}"),
+                });
             };
             for msg in rx {
                 match msg {
@@ -347,10 +365,12 @@ impl Program {
 
     fn interpret(
         &self,
-        globals: &mut Vec<Value>,
         opts: &Options,
+        depth: u32,
         tx: mpsc::Sender<Msg>,
     ) -> Result<RunSummary, Failure> {
+        let mut globals = self.initial_globals(opts)?;
+        let globals = &mut globals;
         let line_tx = tx.clone();
         let mut out = move |l: &str| {
             let _ = line_tx.send(Msg::Line(l.to_string()));
@@ -388,7 +408,7 @@ impl Program {
             &bumps,
             Limits {
                 iterations: opts.script_iteration_limit,
-                depth: SCRIPT_DEPTH_LIMIT,
+                depth,
             },
         );
         let r = it.run_main(&self.hir.main);
