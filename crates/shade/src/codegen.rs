@@ -373,7 +373,9 @@ impl Gen<'_> {
                     let other = if t == a { b } else { a };
                     let single = self.uses.get(&t) == Some(&1) && !self.is_ir_var(t);
                     let clobbered = self.insts[k + 1..].iter().any(|i| {
-                        writes(i).is_some_and(|w| w == x || w == y || w == t || w == other)
+                        // `other` may change in between: the fused op reads it where the
+                        // addition was.
+                        writes(i).is_some_and(|w| w == x || w == y || w == t)
                     });
                     if single && other != t && !clobbered {
                         self.insts.remove(k);

@@ -255,7 +255,7 @@ fn simplify(op: &Op) -> Option<Op> {
 }
 
 /// Folds one instruction in place and records what it establishes.
-fn fold_inst(f: &Function, i: &mut Inst, env: &mut Env) {
+fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
     for o in i.op.operands_mut() {
         env.subst(o);
     }
@@ -325,7 +325,7 @@ fn fold_inst(f: &Function, i: &mut Inst, env: &mut Env) {
     }
 }
 
-fn fold_block(f: &Function, b: Block, env: &mut Env, out: &mut Block) {
+fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
     for node in b {
         match node {
             Node::Inst(mut i) => {
@@ -408,11 +408,7 @@ fn fold_block(f: &Function, b: Block, env: &mut Env, out: &mut Block) {
                 if let (Some(a), Some(z)) = (from.imm().cloned(), to.imm().cloned()) {
                     let (a, z) = (a.as_f64() as i64, z.as_f64() as i64);
                     let trips = if down { a - z + 1 } else { z - a + 1 }.max(0);
-                    let size = Function {
-                        body: body.clone(),
-                        ..f.clone()
-                    }
-                    .inst_count();
+                    let size = block_size(&body);
                     if trips <= UNROLL_MAX_TRIPS
                         && (trips as usize) * (size + 1) <= UNROLL_MAX_INSTS
                     {
@@ -426,7 +422,10 @@ fn fold_block(f: &Function, b: Block, env: &mut Env, out: &mut Block) {
                             };
                             fold_inst(f, &mut set, env);
                             out.push(Node::Inst(set));
-                            fold_block(f, body.clone(), env, out);
+                            // Each copy gets its own temporaries, so they stay single-assignment
+                            // (the code generator's peephole and masks rely on it).
+                            let copy = rename_temps(f, body.clone());
+                            fold_block(f, copy, env, out);
                         }
                         continue;
                     }
@@ -451,6 +450,95 @@ fn fold_block(f: &Function, b: Block, env: &mut Env, out: &mut Block) {
             }
         }
     }
+}
+
+fn block_size(b: &Block) -> usize {
+    b.iter()
+        .map(|n| match n {
+            Node::Inst(_) => 1,
+            Node::If { then_, else_, .. } => block_size(then_) + block_size(else_),
+            Node::Loop { head, body, .. } => block_size(head) + block_size(body),
+            Node::For { body, .. } => block_size(body),
+        })
+        .sum()
+}
+
+/// `b` with every temporary it defines replaced by a fresh one (added to `f.regs`).
+fn rename_temps(f: &mut Function, mut b: Block) -> Block {
+    fn defs(b: &Block, f: &Function, out: &mut Vec<Reg>) {
+        for n in b {
+            match n {
+                Node::Inst(i) => {
+                    if f.regs
+                        .get(i.dst as usize)
+                        .is_some_and(|r| r.kind == RegKind::Temp)
+                        && !out.contains(&i.dst)
+                    {
+                        out.push(i.dst);
+                    }
+                }
+                Node::If { then_, else_, .. } => {
+                    defs(then_, f, out);
+                    defs(else_, f, out);
+                }
+                Node::Loop { head, body, .. } => {
+                    defs(head, f, out);
+                    defs(body, f, out);
+                }
+                Node::For { body, .. } => defs(body, f, out),
+            }
+        }
+    }
+    fn apply(b: &mut Block, m: &HashMap<Reg, Reg>) {
+        let o = |x: &mut Operand| {
+            if let Operand::Reg(r) = x {
+                if let Some(n) = m.get(r) {
+                    *r = *n;
+                }
+            }
+        };
+        for n in b {
+            match n {
+                Node::Inst(i) => {
+                    if let Some(d) = m.get(&i.dst) {
+                        i.dst = *d;
+                    }
+                    for x in i.op.operands_mut() {
+                        o(x);
+                    }
+                }
+                Node::If {
+                    cond, then_, else_, ..
+                } => {
+                    o(cond);
+                    apply(then_, m);
+                    apply(else_, m);
+                }
+                Node::Loop {
+                    head, cond, body, ..
+                } => {
+                    o(cond);
+                    apply(head, m);
+                    apply(body, m);
+                }
+                Node::For { from, to, body, .. } => {
+                    o(from);
+                    o(to);
+                    apply(body, m);
+                }
+            }
+        }
+    }
+    let mut d = Vec::new();
+    defs(&b, f, &mut d);
+    let mut m = HashMap::new();
+    for r in d {
+        let info = f.regs[r as usize].clone();
+        f.regs.push(info);
+        m.insert(r, (f.regs.len() - 1) as Reg);
+    }
+    apply(&mut b, &m);
+    b
 }
 
 /// Constant folding, copy propagation, CSE, dead-branch removal and unrolling (one pass).

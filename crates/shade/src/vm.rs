@@ -27,9 +27,11 @@ use crate::ir::{BinOp, Loc, TernOp, UnOp};
 use crate::simd;
 use wide::f32x8;
 
-/// Points per batch: 128 lanes, 16 chunks of 8. STACK.md: 64 or more get nearly all the gain;
-/// 128 keeps a 40-register program's file (20 KiB) inside L1.
-pub const BATCH: usize = 128;
+/// Points per batch: 64 lanes, 8 chunks of 8. Measured (benches/texfn.rs, min-of-400
+/// ratios to hand-written SIMD) with 32 / 64 / 128 / 256: the table wood gave 1.20 / 1.12 /
+/// 1.19 / 1.22, the orange 1.04 / 1.02 / 1.06 / 1.02 — 64 keeps a program's registers and
+/// the span's columns in L1 while still amortising the per-op dispatch.
+pub const BATCH: usize = 64;
 /// `f32x8` chunks per register.
 pub const CHUNKS: usize = BATCH / 8;
 
