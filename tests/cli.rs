@@ -227,3 +227,15 @@ fn batch_survives_a_broken_scene() {
     let sheet = image::open(d.join("out/contact-sheet.png")).expect("contact sheet").to_rgba8();
     assert!(sheet.width() > 256, "sheet should hold two tiles side by side: {}", sheet.width());
 }
+
+/// The scene printed in README.md runs and renders as written.
+#[test]
+fn readme_scene_renders() {
+    let readme = std::fs::read_to_string(repo("README.md")).unwrap();
+    let start = readme.find("{ A grooved vase. }").expect("README scene");
+    let end = start + readme[start..].find("end.").expect("end.") + 4;
+    let d = Dir::new("readme");
+    d.write("vase.stx", &readme[start..end]);
+    d.soltex(&["render", "vase.stx", "-o", "vase.png", "--size", "64x48", "--set", "fact=2"]).ok();
+    assert!(d.join("vase.png").is_file());
+}
