@@ -917,10 +917,10 @@ fn eval_block(
         match node {
             Node::Inst(i) => {
                 let vals: Vec<Imm> = i.op.operands().into_iter().map(|o| get(regs, o)).collect();
-                if let Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, _) = i.op {
-                    if vals[1].as_f64() == 0.0 {
-                        return Err(EvalFault::DivZero(i.loc));
-                    }
+                if let Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, _) = i.op
+                    && vals[1].as_f64() == 0.0
+                {
+                    return Err(EvalFault::DivZero(i.loc));
                 }
                 let v = if i.op == Op::FigureName {
                     name.clone()

@@ -280,7 +280,7 @@ impl Kernel {
                     };
                     load(base, len, &mut lanes);
                     // Pad the last chunk with copies of the last point.
-                    if len % 8 != 0 {
+                    if !len.is_multiple_of(8) {
                         for j in 0..code.inputs.len() {
                             let col = lanes.column_mut(j);
                             let last = col[len - 1];

@@ -220,7 +220,7 @@ impl<'a> Lowerer<'a> {
                 .unwrap_or_default()
                 .to_vec(),
             Err(ix) => {
-                let n = if size == 0 { 0 } else { all.len() / size };
+                let n = all.len().checked_div(size).unwrap_or(0);
                 (0..size)
                     .map(|c| {
                         let elems: Vec<Operand> =

@@ -268,13 +268,11 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
                 .iter()
                 .filter_map(|o| o.imm().cloned())
                 .collect();
-        if !divides_by_zero {
-            if let Some(v) = fold_op(&i.op, &vals, dst_ty) {
-                // A NaN or infinity is left to the run time, which reports it where it arises.
-                let finite = !matches!(v, Imm::Real(r) if !r.is_finite());
-                if finite {
-                    i.op = Op::Copy(Operand::Imm(v));
-                }
+        if !divides_by_zero && let Some(v) = fold_op(&i.op, &vals, dst_ty) {
+            // A NaN or infinity is left to the run time, which reports it where it arises.
+            let finite = !matches!(v, Imm::Real(r) if !r.is_finite());
+            if finite {
+                i.op = Op::Copy(Operand::Imm(v));
             }
         }
     } else if let Some(s) = simplify(&i.op) {
@@ -299,27 +297,27 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
         }
         op => {
             let key = key_of(op);
-            if let Some(k) = &key {
-                if let Some(&h) = env.cse.get(k) {
-                    if h == i.dst {
-                        // `dst` already holds this value (an unrolled loop recomputing a
-                        // loop-invariant temporary): the instruction is a no-op.
-                        i.op = Op::Copy(Operand::Reg(h));
-                        return;
-                    }
-                    if f.ty(h) == dst_ty {
-                        i.op = Op::Copy(Operand::Reg(h));
-                        env.kill(i.dst);
-                        env.copies.insert(i.dst, h);
-                        return;
-                    }
+            if let Some(k) = &key
+                && let Some(&h) = env.cse.get(k)
+            {
+                if h == i.dst {
+                    // `dst` already holds this value (an unrolled loop recomputing a
+                    // loop-invariant temporary): the instruction is a no-op.
+                    i.op = Op::Copy(Operand::Reg(h));
+                    return;
+                }
+                if f.ty(h) == dst_ty {
+                    i.op = Op::Copy(Operand::Reg(h));
+                    env.kill(i.dst);
+                    env.copies.insert(i.dst, h);
+                    return;
                 }
             }
             env.kill(i.dst);
-            if let Some(k) = key {
-                if !k.uses(i.dst) {
-                    env.cse.insert(k, i.dst);
-                }
+            if let Some(k) = key
+                && !k.uses(i.dst)
+            {
+                env.cse.insert(k, i.dst);
             }
         }
     }
@@ -491,10 +489,10 @@ fn rename_temps(f: &mut Function, mut b: Block) -> Block {
     }
     fn apply(b: &mut Block, m: &HashMap<Reg, Reg>) {
         let o = |x: &mut Operand| {
-            if let Operand::Reg(r) = x {
-                if let Some(n) = m.get(r) {
-                    *r = *n;
-                }
+            if let Operand::Reg(r) = x
+                && let Some(n) = m.get(r)
+            {
+                *r = *n;
             }
         };
         for n in b {
