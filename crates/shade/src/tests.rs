@@ -371,6 +371,50 @@ fn then_side_does_not_clobber_what_the_else_side_reads() {
 }
 
 #[test]
+fn loop_inside_a_branch_with_region_local_variables() {
+    // if x > 0.3 then begin s := 0; i := 0; while i < y do begin s := s + x; i := i + 1 end;
+    //   out := s end else out := -1
+    // (s and i are dead after the if: their writes need no select, except s inside the loop,
+    // which lanes that already left must keep).
+    let mut b = Builder::new("f", "t:1:1");
+    let l = b.fn_loc();
+    let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
+    let (s, i, out) = (
+        b.var(Ty::Real, "s"),
+        b.var(Ty::Real, "i"),
+        b.var(Ty::Real, "out"),
+    );
+    let c = b.bin(BinOp::Gt, x, Operand::real(0.3), l);
+    b.if_(
+        c,
+        l,
+        |b| {
+            b.assign(s, Operand::real(0.0), l);
+            b.assign(i, Operand::real(0.0), l);
+            b.while_(
+                l,
+                |b| b.bin(BinOp::Lt, i, y, l),
+                |b| {
+                    let t = b.bin(BinOp::Add, s, x, l);
+                    b.assign(s, t, l);
+                    let t = b.bin(BinOp::Add, i, Operand::real(1.0), l);
+                    b.assign(i, t, l);
+                },
+            );
+            b.assign(out, s, l);
+        },
+        |b| b.assign(out, Operand::real(-1.0), l),
+    );
+    b.output(out);
+    let f = b.finish().unwrap();
+    let pts: Vec<Vec<f32>> = points(200, 2, 0.0, 1.0, 21)
+        .into_iter()
+        .map(|p| vec![p[0], (p[1] * 12.0).floor()])
+        .collect();
+    assert!(compare_with_eval(&f, "", &pts) <= 1e-6);
+}
+
+#[test]
 fn loop_limit_fault_is_located() {
     // while x < 10 do x := x * 1  — never ends on lanes with x < 10.
     let mut b = Builder::new("BUMP", "scene.stx:3:10");
