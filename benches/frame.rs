@@ -37,33 +37,65 @@ fn base(figures: Vec<Figure>, width: u32, height: u32, aa: u32) -> Scene {
         }],
         ambient: Vec3::splat(0.3),
         background: Vec3::new(0.5, 0.5, 1.0),
-        settings: Settings { width, height, antialias: aa, ..Settings::default() },
+        settings: Settings {
+            width,
+            height,
+            antialias: aa,
+            ..Settings::default()
+        },
         ..Scene::default()
     }
 }
 
 fn sphere(width: u32, height: u32, aa: u32) -> Scene {
-    let s = figure(r#gen::sphere(60.0, 128, 64).unwrap(), Vec3::new(1.0, 0.55, 0.1), 0.5, 20.0);
+    let s = figure(
+        r#gen::sphere(60.0, 128, 64).unwrap(),
+        Vec3::new(1.0, 0.55, 0.1),
+        0.5,
+        20.0,
+    );
     base(vec![s], width, height, aa)
 }
 
 fn room(width: u32, height: u32, aa: u32) -> Scene {
     let b = |lo: [f32; 3], hi: [f32; 3], c: [f32; 3]| {
-        figure(r#gen::cuboid(Vec3::from(lo), Vec3::from(hi)).unwrap(), Vec3::from(c), 0.1, 10.0)
+        figure(
+            r#gen::cuboid(Vec3::from(lo), Vec3::from(hi)).unwrap(),
+            Vec3::from(c),
+            0.1,
+            10.0,
+        )
     };
     let mut figs = vec![
-        b([-200.0, -10.0, -200.0], [200.0, 0.0, 200.0], [0.6, 0.5, 0.4]), // floor
-        b([-200.0, 0.0, 200.0], [200.0, 250.0, 210.0], [0.8, 0.8, 0.7]),  // back wall
-        b([-210.0, 0.0, -200.0], [-200.0, 250.0, 200.0], [0.7, 0.8, 0.8]), // left wall
-        b([-80.0, 60.0, 0.0], [80.0, 66.0, 100.0], [0.5, 0.3, 0.1]),    // table top
+        b(
+            [-200.0, -10.0, -200.0],
+            [200.0, 0.0, 200.0],
+            [0.6, 0.5, 0.4],
+        ), // floor
+        b([-200.0, 0.0, 200.0], [200.0, 250.0, 210.0], [0.8, 0.8, 0.7]), // back wall
+        b(
+            [-210.0, 0.0, -200.0],
+            [-200.0, 250.0, 200.0],
+            [0.7, 0.8, 0.8],
+        ), // left wall
+        b([-80.0, 60.0, 0.0], [80.0, 66.0, 100.0], [0.5, 0.3, 0.1]),     // table top
     ];
     for (x, z) in [(-75.0, 5.0), (70.0, 5.0), (-75.0, 90.0), (70.0, 90.0)] {
         figs.push(b([x, 0.0, z], [x + 5.0, 60.0, z + 5.0], [0.4, 0.25, 0.1]));
     }
-    let profile = [(0.0, 0.0), (15.0, 0.0), (25.0, 20.0), (20.0, 50.0), (12.0, 70.0), (16.0, 90.0)]
-        .map(|(r, y)| Vec2::new(r, y));
+    let profile = [
+        (0.0, 0.0),
+        (15.0, 0.0),
+        (25.0, 20.0),
+        (20.0, 50.0),
+        (12.0, 70.0),
+        (16.0, 90.0),
+    ]
+    .map(|(r, y)| Vec2::new(r, y));
     let mut vase = r#gen::lathe(&profile, 64).unwrap();
-    vase.transform(&glam::Affine3A::from_translation(Vec3::new(0.0, 66.0, 50.0)));
+    vase.transform(&glam::Affine3A::from_translation(Vec3::new(
+        0.0, 66.0, 50.0,
+    )));
     figs.push(figure(vase, Vec3::new(0.2, 0.4, 0.9), 0.6, 30.0));
     let mut s = base(figs, width, height, aa);
     s.camera.eye = Vec3::new(60.0, 160.0, -250.0);
@@ -119,14 +151,83 @@ fn orange(textured: bool) -> Scene {
     s
 }
 
+/// Keeps the first `image` of a script.
+struct Capture(Option<Scene>);
+
+impl soltex_script::Host for Capture {
+    fn image(&mut self, scene: Scene, _frame: u32) -> Result<(), soltex_script::HostError> {
+        self.0.get_or_insert(scene);
+        Ok(())
+    }
+    fn writeln(&mut self, _line: &str) {}
+}
+
+/// A scene as the CLI builds it: the script run, its texture functions compiled by shade.
+fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let opts = soltex_script::Options {
+        shaders_dir: Some(root.join("shaders-cpu")),
+        ..soltex_script::Options::default()
+    };
+    let program =
+        soltex_script::Program::load_source(name, text, &opts).expect("bench scene loads");
+    let mut host = Capture(None);
+    program.run(&opts, &mut host).expect("bench scene runs");
+    let mut scene = host.0.expect("bench scene calls image");
+    if let Some(t) = &scene.textures {
+        scene.textures = Some(Arc::new(
+            soltex_shade::compile(t.as_ref()).expect("textures compile"),
+        ));
+    }
+    scene.settings.width = width;
+    scene.settings.height = height;
+    scene.settings.antialias = aa;
+    scene
+}
+
+/// The report's orange (photo 20's function and parameters) evaluated directly per fragment
+/// (`init_text`, not the table of `init_text2`), through the compiled back end.
+const ORANGE_DIRECT: &str = "
+uses 'chapter5.stx';
+function bump(x, y, z: real): real;
+begin
+  bump := stripes(x, y, z, 2, 40, 0.6, 1, 0.8);
+end;
+var f: fig; xmin, xmax, ymin, ymax, zmin, zmax: vector;
+begin
+  f := sphere(40, 64, 48);
+  putcolor(f, 160, 0.5, 1);
+  extrema(f, xmin, xmax, ymin, ymax, zmin, zmax);
+  init_text(f, projx(xmin)/4, projx(xmax)/4, projy(ymin)/4, projy(ymax)/4, projz(zmin)/4, projz(zmax)/4);
+  settexture(true);
+  bckcolor(0, 0.75, 1);
+  window(<<-45, -45>>, <<45, 45>>);
+  viewport(<<0, 0>>, inqmaxviewport);
+  perscam(<<0, 180, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.6, 0.6, 0.6>>, <<160, -320, 90>>);
+  diffuse(<<0.5, 0.6, 0.6>>);
+  draw f;
+  image;
+end.
+";
+
 fn frame(c: &mut Criterion) {
     let mut run = |name: String, scene: Scene, threads: usize| {
-        let opts = RenderOptions { threads, ..RenderOptions::default() };
-        c.bench_function(&name, |b| b.iter(|| black_box(render(&scene, &opts).unwrap())));
+        let opts = RenderOptions {
+            threads,
+            ..RenderOptions::default()
+        };
+        c.bench_function(&name, |b| {
+            b.iter(|| black_box(render(&scene, &opts).unwrap()))
+        });
     };
     for aa in [1, 4] {
         for t in [1, 2] {
-            run(format!("sphere128x64/767x575/aa{aa}/t{t}"), sphere(767, 575, aa), t);
+            run(
+                format!("sphere128x64/767x575/aa{aa}/t{t}"),
+                sphere(767, 575, aa),
+                t,
+            );
         }
     }
     for (w, h) in [(767, 575), (1280, 1024)] {
@@ -139,6 +240,36 @@ fn frame(c: &mut Criterion) {
     for t in [1, 2] {
         run(format!("orange/767x575/aa4/plain/t{t}"), orange(false), t);
         run(format!("orange/767x575/aa4/bump/t{t}"), orange(true), t);
+    }
+    // Through the script and the compiled texture functions, as `soltex render` does.
+    let textured = scripted("orange.stx", ORANGE_DIRECT, 767, 575, 4);
+    let mut plain = textured.clone();
+    plain.flags.texture = false;
+    for t in [1, 2] {
+        run(
+            format!("orange-script/767x575/aa4/plain/t{t}"),
+            plain.clone(),
+            t,
+        );
+        run(
+            format!("orange-script/767x575/aa4/compiled-bump/t{t}"),
+            textured.clone(),
+            t,
+        );
+    }
+    let room = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/photos/photo35.stx"
+    ))
+    .unwrap();
+    for (w, h) in [(767, 575), (1280, 1024)] {
+        for aa in [1, 4] {
+            run(
+                format!("report-room/{w}x{h}/aa{aa}/t2"),
+                scripted("photo35.stx", &room, w, h, aa),
+                2,
+            );
+        }
     }
 }
 
