@@ -18,9 +18,22 @@ fn golden(folder: &str, stem: &str) {
     let d = Dir::new(&format!("golden-{stem}"));
     let scene = repo(&format!("{folder}/{stem}.stx"));
     let out = d.join("out.png");
-    d.soltex(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--size", "160x120", "-q"]).ok();
+    d.soltex(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--size",
+        "160x120",
+        "-q",
+    ])
+    .ok();
     let img = image::open(&out).expect("rendered PNG decodes").to_rgba8();
-    assert_golden(&format!("{}-{stem}", folder.rsplit('/').next().unwrap_or(folder)), &img, Tolerance::RENDER);
+    assert_golden(
+        &format!("{}-{stem}", folder.rsplit('/').next().unwrap_or(folder)),
+        &img,
+        Tolerance::RENDER,
+    );
 }
 
 #[test]
@@ -40,9 +53,10 @@ macro_rules! photos {
 }
 
 photos!(
-    photo01, photo02, photo03, photo04, photo05, photo06, photo07, photo08, photo09, photo10, photo11, photo12,
-    photo13, photo14, photo15, photo16, photo17, photo18, photo19, photo20, photo21, photo22, photo23, photo24,
-    photo25, photo26, photo27, photo28, photo29, photo30, photo31, photo32, photo33, photo34, photo35,
+    photo01, photo02, photo03, photo04, photo05, photo06, photo07, photo08, photo09, photo10,
+    photo11, photo12, photo13, photo14, photo15, photo16, photo17, photo18, photo19, photo20,
+    photo21, photo22, photo23, photo24, photo25, photo26, photo27, photo28, photo29, photo30,
+    photo31, photo32, photo33, photo34, photo35,
 );
 
 /// Every photo scene is listed above (a new scene without a golden test fails here).

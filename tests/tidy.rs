@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let path = entry.path();
         let name = entry.file_name();
@@ -26,7 +28,11 @@ fn every_rust_file_starts_with_a_module_doc() {
     for dir in ["crates", "tests", "benches", "fuzz"] {
         rust_files(&root.join(dir), &mut files);
     }
-    assert!(files.len() > 10, "found only {} .rs files: is the walk broken?", files.len());
+    assert!(
+        files.len() > 10,
+        "found only {} .rs files: is the walk broken?",
+        files.len()
+    );
     let missing: Vec<String> = files
         .iter()
         .filter(|p| {
@@ -35,5 +41,9 @@ fn every_rust_file_starts_with_a_module_doc() {
         })
         .map(|p| p.strip_prefix(root).unwrap_or(p).display().to_string())
         .collect();
-    assert!(missing.is_empty(), "these files do not open with a `//!` doc:\n{}", missing.join("\n"));
+    assert!(
+        missing.is_empty(),
+        "these files do not open with a `//!` doc:\n{}",
+        missing.join("\n")
+    );
 }

@@ -23,7 +23,10 @@ pub struct Dir {
 impl Dir {
     pub fn new(name: &str) -> Dir {
         let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-        let path = root().join("target").join("soltex-tests").join(format!("{name}-{}-{n}", std::process::id()));
+        let path = root()
+            .join("target")
+            .join("soltex-tests")
+            .join(format!("{name}-{}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&path);
         std::fs::create_dir_all(&path).expect("create test dir");
         Dir { path }
@@ -51,14 +54,21 @@ impl Dir {
     /// A command running `soltex ARGS` with this directory as the working directory.
     pub fn soltex(&self, args: &[&str]) -> TestCommand {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_soltex"));
-        cmd.current_dir(&self.path).args(args).env("NO_COLOR", "1").env_remove("SOLTEX_SHADERS");
+        cmd.current_dir(&self.path)
+            .args(args)
+            .env("NO_COLOR", "1")
+            .env_remove("SOLTEX_SHADERS");
         TestCommand { cmd }
     }
 
     /// Every file in the directory (names), sorted.
     pub fn files(&self) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(&self.path)
-            .map(|r| r.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+            .map(|r| {
+                r.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
             .unwrap_or_default();
         v.sort();
         v
@@ -94,15 +104,27 @@ impl TestCommand {
     /// Runs and asserts success, returning stdout.
     pub fn ok(self) -> Run {
         let r = self.run();
-        assert_eq!(r.code, 0, "soltex failed\nstdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
+        assert_eq!(
+            r.code, 0,
+            "soltex failed\nstdout:\n{}\nstderr:\n{}",
+            r.stdout, r.stderr
+        );
         r
     }
 
     /// Runs and asserts the exit code.
     pub fn fails_with(self, code: i32) -> Run {
         let r = self.run();
-        assert_eq!(r.code, code, "expected exit {code}\nstdout:\n{}\nstderr:\n{}", r.stdout, r.stderr);
-        assert!(!r.stderr.contains("panicked"), "soltex panicked:\n{}", r.stderr);
+        assert_eq!(
+            r.code, code,
+            "expected exit {code}\nstdout:\n{}\nstderr:\n{}",
+            r.stdout, r.stderr
+        );
+        assert!(
+            !r.stderr.contains("panicked"),
+            "soltex panicked:\n{}",
+            r.stderr
+        );
         r
     }
 }

@@ -16,7 +16,11 @@ pub fn hls_to_rgb(h: f64, l: f64, s: f64) -> Vec3 {
     }
     // Tektronix 0° (blue) is classic 240°; Tektronix 120° (red) is classic 0°.
     let h = (h - 120.0).rem_euclid(360.0);
-    let m2 = if l <= 0.5 { l * (1.0 + s) } else { l + s - l * s };
+    let m2 = if l <= 0.5 {
+        l * (1.0 + s)
+    } else {
+        l + s - l * s
+    };
     let m1 = 2.0 * l - m2;
     let channel = |hue: f64| {
         let hue = hue.rem_euclid(360.0);
@@ -30,7 +34,11 @@ pub fn hls_to_rgb(h: f64, l: f64, s: f64) -> Vec3 {
             m1
         }
     };
-    Vec3::new(channel(h + 120.0) as f32, channel(h) as f32, channel(h - 120.0) as f32)
+    Vec3::new(
+        channel(h + 120.0) as f32,
+        channel(h) as f32,
+        channel(h - 120.0) as f32,
+    )
 }
 
 #[cfg(test)]

@@ -141,7 +141,13 @@ pub struct Settings {
 impl Default for Settings {
     /// The AED767 of the report: 767 × 575, no antialiasing, no dithering.
     fn default() -> Settings {
-        Settings { width: 767, height: 575, antialias: 1, dither: 0, footprint: Footprint::Pixel }
+        Settings {
+            width: 767,
+            height: 575,
+            antialias: 1,
+            dither: 0,
+            footprint: Footprint::Pixel,
+        }
     }
 }
 
