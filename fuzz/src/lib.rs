@@ -240,3 +240,32 @@ mod tests {
         );
     }
 }
+
+/// The kept corpus replayed with crate shade in the loop (`cd fuzz && cargo test`); the root
+/// test `tests/fuzz_corpus.rs` replays it without shade.
+#[cfg(all(test, feature = "shade"))]
+mod replay_with_shade {
+    fn replay(target: &str, run: fn(&[u8]) -> Result<(), String>) {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../tests/fuzz-corpus")
+            .join(target);
+        let mut failures = Vec::new();
+        for e in std::fs::read_dir(&dir).expect("corpus folder").flatten() {
+            let data = std::fs::read(e.path()).expect("corpus file");
+            if let Err(why) = run(&data) {
+                failures.push(format!("{}: {why}", e.path().display()));
+            }
+        }
+        assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    }
+
+    #[test]
+    fn texture_compiler_corpus() {
+        replay("texture_compiler", super::texture_compiler);
+    }
+
+    #[test]
+    fn parse_check_run_corpus() {
+        replay("parse_check_run", super::parse_check_run);
+    }
+}
