@@ -16,4 +16,4 @@ mod perlin;
 
 pub use batch::{fbm_batch, hasard_batch, noise_batch, turbulence_batch};
 pub use hasard::{HAS, has_y_index, has_z_index, hasard};
-pub use perlin::{MAX_OCTAVES, fbm, noise, turbulence};
+pub use perlin::{MAX_OCTAVES, PERM, fbm, noise, turbulence};
