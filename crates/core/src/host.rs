@@ -51,6 +51,8 @@ pub struct RenderHost {
     progress: bool,
     verbose: bool,
     interpret: bool,
+    /// Seconds spent in `image` (compile, render, write): the rest of a run is the script.
+    pub image_seconds: f64,
     /// Files written, in order (for batch's contact sheet).
     pub written: Vec<PathBuf>,
 }
@@ -84,6 +86,7 @@ impl RenderHost {
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
             interpret: args.interpret,
+            image_seconds: 0.0,
             written: Vec::new(),
         }
     }
@@ -157,6 +160,7 @@ impl Host for RenderHost {
                 path.display()
             );
         }
+        self.image_seconds += t_compile.elapsed().as_secs_f64();
         self.written.push(path);
         Ok(())
     }

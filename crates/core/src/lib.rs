@@ -79,7 +79,12 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if args.verbose {
                 eprintln!("parse+check: {:.3} s", t0.elapsed().as_secs_f64());
             }
+            let t1 = std::time::Instant::now();
             let summary = program.run(&opts, &mut host)?;
+            if args.verbose {
+                let script = t1.elapsed().as_secs_f64() - host.image_seconds;
+                eprintln!("script: {script:.3} s (without its images)");
+            }
             if summary.frames == 0 {
                 return Err(Failure {
                     kind: ErrorKind::Scene,

@@ -1,0 +1,92 @@
+//! End-to-end checks of the fog and colour passes through the real binary, where the report
+//! gives the exact answer: photo 34's ground fog (report §V-3) on a plane at known heights.
+//! Knows nothing about the renderer's internals: it reads the linear EXR the CLI writes.
+
+mod util;
+
+use util::Dir;
+
+/// A vertical plane z = 0 spanning y ∈ [-10, 70], lit by ambient light only (so the lit colour
+/// is exactly the figure's colour C), seen by a parallel camera whose window maps pixel row r
+/// of a 100×100 image to y = 50 − (r + ½).
+const PLANE: &str = "
+uses 'fog.stx';
+var f: fig;
+begin
+  f := grid(<<-60, -10, 0>>, <<120, 0, 0>>, <<0, 80, 0>>, 1, 1);
+  putrgb(f, 0.2, 0.4, 0.6);
+  parcam(<<0, 0, -100>>, <<0, 0, 0>>, <<0, 1, 0>>);
+  window(<<-50, -50>>, <<50, 50>>);
+  viewport(<<0, 0>>, inqmaxviewport);
+  resolution(100, 100);
+  diffuse(<<1, 1, 1>>);
+  bckcolor(0, 0, 0);
+  setfog(true);
+  draw f;
+  image;
+end.
+";
+
+fn rgb_at(path: &std::path::Path, x: usize, y: usize) -> [f32; 3] {
+    use exr::prelude::*;
+    let img = read_all_flat_layers_from_file(path).expect("EXR reads back");
+    let layer = &img.layer_data[0];
+    let get = |name: &str| {
+        let ch = layer
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .unwrap();
+        ch.sample_data.value_by_flat_index(y * 100 + x).to_f32()
+    };
+    [get("R"), get("G"), get("B")]
+}
+
+fn check_fog(extra: &[&str]) {
+    let d = Dir::new("fog34");
+    d.write("plane.stx", PLANE);
+    let shaders = util::repo("shaders-cpu");
+    let mut args = vec![
+        "render",
+        "plane.stx",
+        "-o",
+        "plane.exr",
+        "--lib",
+        shaders.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    d.soltex(&args).ok();
+    let c = [0.2f32, 0.4, 0.6];
+    for row in [5usize, 10, 20, 30, 40, 49, 55] {
+        let y = 50.0 - (row as f32 + 0.5);
+        // Report §V-3, photo 34: IF Y < 40 THEN TT := Y/40; colour := 1 − TT + TT·colour.
+        let want: Vec<f32> = c
+            .iter()
+            .map(|&k| {
+                if y < 40.0 {
+                    1.0 - y / 40.0 + y / 40.0 * k
+                } else {
+                    k
+                }
+            })
+            .collect();
+        let got = rgb_at(&d.join("plane.exr"), 50, row);
+        for i in 0..3 {
+            assert!(
+                (got[i] - want[i]).abs() < 1e-4,
+                "row {row} (y = {y}): got {got:?}, want {want:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn photo34_fog_gives_the_reports_blend_compiled() {
+    check_fog(&[]);
+}
+
+#[test]
+fn photo34_fog_gives_the_reports_blend_interpreted() {
+    check_fog(&["--interpret"]);
+}
