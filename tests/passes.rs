@@ -90,3 +90,70 @@ fn photo34_fog_gives_the_reports_blend_compiled() {
 fn photo34_fog_gives_the_reports_blend_interpreted() {
     check_fog(&["--interpret"]);
 }
+
+/// A plane crossing x = 0 whose texture box starts at x = 0 is mirrored there (report §I-3,
+/// photo 5): the perturbed normals at x and −x are mirror images. The same plane moved into
+/// x ≥ 0 before `init_text` (the report's recipe to avoid the symmetry) is not mirrored.
+fn normals_x(mirrored: bool) -> Vec<(f32, f32)> {
+    use exr::prelude::*;
+    let setup = if mirrored {
+        "init_text(f, 0, 50, 0, 50, 0, 1);"
+    } else {
+        "translate(f, <<60, 60, 0>>); init_text(f, 10, 110, 10, 110, 0, 1); translate(f, <<-60, -60, 0>>);"
+    };
+    let scene = format!(
+        "function bump(x, y, z: real): real;\nbegin\n  bump := 3 * x * x;\nend;\n\
+         var f: fig;\nbegin\n  f := grid(<<-50, -50, 0>>, <<100, 0, 0>>, <<0, 100, 0>>, 4, 4);\n  {setup}\n\
+         settexture(true);\n  parcam(<<0, 0, -100>>, <<0, 0, 0>>, <<0, 1, 0>>);\n\
+         window(<<-50, -50>>, <<50, 50>>);\n  viewport(<<0, 0>>, inqmaxviewport);\n  resolution(100, 100);\n\
+         point(1, <<1, 1, 1>>, <<0, 0, 1>>);\n  draw f;\n  image;\nend.\n"
+    );
+    let d = Dir::new(if mirrored { "mirror" } else { "nomirror" });
+    d.write("m.stx", &scene);
+    d.soltex(&["render", "m.stx", "-o", "m.exr", "--aov", "normal"])
+        .ok();
+    let img = read_all_flat_layers_from_file(d.join("m.exr")).expect("EXR reads back");
+    let layer = &img.layer_data[0];
+    let ch = layer
+        .channel_data
+        .list
+        .iter()
+        .find(|c| c.name.to_string() == "normal.X")
+        .unwrap();
+    let row = 37;
+    (0..50)
+        .map(|x| {
+            let left = ch.sample_data.value_by_flat_index(row * 100 + x).to_f32();
+            let right = ch
+                .sample_data
+                .value_by_flat_index(row * 100 + 99 - x)
+                .to_f32();
+            (left, right)
+        })
+        .collect()
+}
+
+#[test]
+fn texture_space_is_mirrored_at_x_0() {
+    let pairs = normals_x(true);
+    let tilt = pairs.iter().map(|(l, _)| l.abs()).fold(0.0f32, f32::max);
+    assert!(
+        tilt > 0.05,
+        "the relief should tilt the normals (max |n.x| = {tilt})"
+    );
+    for (x, (l, r)) in pairs.iter().enumerate() {
+        assert!(
+            (l + r).abs() < 2e-3,
+            "column {x}: n.x = {l} and mirrored {r} should be opposite"
+        );
+    }
+    let moved = normals_x(false);
+    let worst = moved
+        .iter()
+        .map(|(l, r)| (l + r).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        worst > 0.05,
+        "a figure moved off x = 0 before init_text must not be mirrored ({worst})"
+    );
+}
