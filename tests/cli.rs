@@ -61,7 +61,12 @@ fn eval_prints_values() {
 #[test]
 fn check_accepts_the_report_ports() {
     let d = Dir::new("ports");
-    for scene in ["scenes/report/orange.stx", "scenes/report/scene.stx"] {
+    for scene in [
+        "scenes/report/orange.stx",
+        "scenes/report/scene.stx",
+        "scenes/report/die_mcube.stx",
+        "scenes/report/vase_mzact.stx",
+    ] {
         let path = repo(scene);
         let r = d.soltex(&["check", path.to_str().unwrap()]).ok();
         assert!(r.stderr.contains("ok (1 image)"), "{scene}: {}", r.stderr);

@@ -1,4 +1,4 @@
-//! Golden-image tests: every scene of `scenes/report/` and `scenes/photos/` rendered by the real
+//! Golden-image tests: every scene of `scenes/photos/` (and so the ports of `scenes/report/`) rendered by the real
 //! binary at a small size and compared with `tests/golden/<name>.png`.
 //!
 //! Metric (soltex-testkit): the largest 8-bit channel difference per pixel; a picture passes
@@ -36,14 +36,22 @@ fn golden(folder: &str, stem: &str) {
     );
 }
 
+/// The ports in `scenes/report/` are the photo scenes (their golden tests cover both).
 #[test]
-fn report_orange() {
-    golden("scenes/report", "orange");
-}
-
-#[test]
-fn report_scene() {
-    golden("scenes/report", "scene");
+fn report_ports_are_the_photo_scenes() {
+    for (port, photo) in [
+        ("orange", "photo20"),
+        ("scene", "photo35"),
+        ("die_mcube", "photo12"),
+        ("vase_mzact", "photo10"),
+    ] {
+        let a = std::fs::read(repo(&format!("scenes/report/{port}.stx"))).unwrap();
+        let b = std::fs::read(repo(&format!("scenes/photos/{photo}.stx"))).unwrap();
+        assert!(
+            a == b,
+            "scenes/report/{port}.stx differs from scenes/photos/{photo}.stx"
+        );
+    }
 }
 
 macro_rules! photos {
