@@ -4,7 +4,8 @@
 //!
 //! Exit codes: 0 success, 1 I/O (a file that cannot be read or written), 2 scene error
 //! (syntax, types, a runtime fault in the script), 3 render error (a fault in a texture
-//! function, a render too large for `--max-memory`, a degenerate camera).
+//! function, a render too large for `--max-memory`, a NaN reaching a pixel). A degenerate camera
+//! is a scene error, reported at its `perscam`/`parcam` line.
 
 mod cli;
 mod host;
@@ -86,13 +87,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 eprintln!("script: {script:.3} s (without its images)");
             }
             if summary.frames == 0 {
-                return Err(Failure {
-                    kind: ErrorKind::Scene,
-                    rendered: format!(
-                        "{}: error: the scene never calls `image`, so there is nothing to render",
-                        args.script.scene.display()
-                    ),
-                });
+                return Err(no_image(&program));
             }
             Ok(())
         }
@@ -102,13 +97,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
             match host.result {
-                None => Err(Failure {
-                    kind: ErrorKind::Scene,
-                    rendered: format!(
-                        "{}: error: the scene never calls `image`",
-                        script.scene.display()
-                    ),
-                }),
+                None => Err(no_image(&program)),
                 Some(line) => {
                     println!("{line}");
                     Ok(())
@@ -116,6 +105,25 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
         }
         Command::Batch(args) => host::batch(&args),
+    }
+}
+
+/// "Nothing to render", located at the end of the scene's text (where an `image;` is missing).
+fn no_image(program: &Program) -> Failure {
+    let sources = program.sources();
+    let main = soltex_syntax::FileId(0);
+    let text = &sources.get(main).text;
+    let end = text.trim_end().len();
+    let start = text[..end].char_indices().next_back().map_or(0, |(i, _)| i);
+    let d = soltex_syntax::Diagnostic::error(
+        "the scene never calls `image`, so there is nothing to render",
+        soltex_syntax::Span::new(main, start, end),
+    )
+    .with_primary_text("the script ends here")
+    .with_note("`draw` the figures, then `image;` renders them");
+    Failure {
+        kind: ErrorKind::Scene,
+        rendered: soltex_syntax::diag::render(sources, &d, false),
     }
 }
 

@@ -179,10 +179,26 @@ fn fail(kind: ErrorKind, sources: &SourceMap, diags: &[Diagnostic], color: bool)
 impl Program {
     /// Reads, parses, resolves `uses` and checks a scene file.
     pub fn load(path: &Path, opts: &Options) -> Result<Program, Failure> {
-        let text = std::fs::read_to_string(path).map_err(|e| Failure {
+        let bytes = std::fs::read(path).map_err(|e| Failure {
             kind: ErrorKind::Io,
             rendered: format!("error: cannot read {}: {e}", path.display()),
         })?;
+        let text = match String::from_utf8(bytes) {
+            Ok(text) => text,
+            Err(e) => {
+                // Locate the first byte that is not UTF-8 in the text as far as it is readable.
+                let at = e.utf8_error().valid_up_to();
+                let lossy = String::from_utf8_lossy(e.as_bytes()).into_owned();
+                let mut sources = SourceMap::new();
+                let id = sources.add(path.display().to_string(), lossy);
+                // In the lossy text the bad byte became U+FFFD, three bytes long.
+                let span = Span::new(id, at, at + '\u{fffd}'.len_utf8());
+                let d = Diagnostic::error("this file is not UTF-8 text", span)
+                    .with_primary_text("the first byte that is not UTF-8")
+                    .with_note("scene files are UTF-8 (a BOM and CRLF line ends are accepted)");
+                return Err(fail(ErrorKind::Scene, &sources, &[d], opts.color));
+            }
+        };
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let dir = if dir.as_os_str().is_empty() {
             PathBuf::from(".")
@@ -205,6 +221,13 @@ impl Program {
         path: Option<&Path>,
         opts: &Options,
     ) -> Result<Program, Failure> {
+        if text.trim_start_matches('\u{feff}').trim().is_empty() {
+            let mut sources = SourceMap::new();
+            let id = sources.add(name, text);
+            let d = Diagnostic::error("the scene is empty", Span::new(id, 0, 0))
+                .with_note("a scene declares figures and calls `image` to render them");
+            return Err(fail(ErrorKind::Scene, &sources, &[d], opts.color));
+        }
         let loaded = modules::load_tree(name, text, dir, path, opts);
         let mut diags = loaded.diags;
         if diags

@@ -176,6 +176,25 @@ impl<'h> SceneWorld<'h> {
         if !t.is_finite() {
             return Err(RtError::new("this transformation is not finite", span));
         }
+        // The figure's new extent must stay within f32 (a scale of 1e30 twice overflows).
+        if let Some((lo, hi)) = fd.mesh.bounds() {
+            let corners = (0..8).map(|i| {
+                glam::Vec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                )
+            });
+            if corners
+                .into_iter()
+                .any(|c| !t.transform_point3(c).is_finite())
+            {
+                return Err(RtError::new(
+                    "this transformation moves the figure beyond the range of coordinates (about 3.4e38)",
+                    span,
+                ));
+            }
+        }
         if let Some(ts) = &mut fd.texture {
             if t.matrix3.determinant().abs() < 1e-20 {
                 return Err(RtError::new(
