@@ -24,6 +24,9 @@ pub struct RtError {
     pub notes: Vec<String>,
     /// The calls that led here, innermost first: each call's span and the routine called.
     pub trace: Vec<(Span, String)>,
+    /// A diagnostic the host already rendered (a located fault in a texture function during
+    /// `image`): reported as it is, with where the script called `image` as a note.
+    pub rendered: Option<String>,
 }
 
 /// How many calls of the trace a diagnostic shows.
@@ -39,6 +42,7 @@ impl RtError {
             span,
             notes: Vec::new(),
             trace: Vec::new(),
+            rendered: None,
         })
     }
 

@@ -417,6 +417,19 @@ impl Program {
                             .to_string();
                         let mut e = RtError::new(msg, span);
                         e.kind = he.kind;
+                        // A texture fault is already a located diagnostic: keep it whole.
+                        if he
+                            .message
+                            .lines()
+                            .next()
+                            .is_some_and(|l| l.contains(": error: "))
+                        {
+                            e.rendered = Some(format!(
+                                "{}\n  = note: while rendering the `image` at {}",
+                                he.message.trim_end(),
+                                self.sources.locate(span)
+                            ));
+                        }
                         Err(e)
                     }
                     Err(_) => Err(RtError::new("internal error: the host went away", span)),
@@ -441,6 +454,9 @@ impl Program {
             Ok(()) => Ok(RunSummary { frames }),
             Err(e) => {
                 let kind = e.kind;
+                if let Some(rendered) = e.rendered {
+                    return Err(Failure { kind, rendered });
+                }
                 Err(fail(
                     kind,
                     &self.sources,
