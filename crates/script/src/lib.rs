@@ -318,10 +318,12 @@ impl Program {
             };
             match parse_param(&p.ty, text) {
                 Ok(v) => globals[p.global as usize] = v,
-                Err(why) => errors.push(format!(
-                    "error: --set {name}={text}: {why} (param `{}` is {})",
-                    p.name, p.ty
-                )),
+                Err(why) => {
+                    // Located at the param's declaration, which says what it takes.
+                    let d = Diagnostic::error(format!("--set {name}={text}: {why}"), p.span)
+                        .with_primary_text(format!("param `{}` is {}", p.name, p.ty));
+                    errors.push(soltex_syntax::diag::render(&self.sources, &d, opts.color));
+                }
             }
         }
         if errors.is_empty() {
@@ -329,7 +331,7 @@ impl Program {
         } else {
             Err(Failure {
                 kind: ErrorKind::Scene,
-                rendered: errors.join("\n"),
+                rendered: errors.join("\n").trim_end().to_string(),
             })
         }
     }
