@@ -473,3 +473,38 @@ fn readme_scene_renders() {
     .ok();
     assert!(d.join("vase.png").is_file());
 }
+
+/// `-v` prints the time of each stage; without it (and piped) nothing but the scene's output.
+#[test]
+fn verbose_prints_stage_times() {
+    let d = Dir::new("verbose");
+    d.write("s.stx", SPHERE);
+    let r = d
+        .soltex(&["render", "s.stx", "-o", "s.png", "--size", "32x24", "-v"])
+        .ok();
+    for stage in [
+        "parse+check",
+        "script",
+        "compile",
+        "rasterise",
+        "texture",
+        "lighting",
+        "fog",
+        "resolve",
+        "write",
+    ] {
+        assert!(
+            r.stderr.contains(stage),
+            "-v does not time `{stage}`:\n{}",
+            r.stderr
+        );
+    }
+    let r = d
+        .soltex(&["render", "s.stx", "-o", "s.png", "--size", "32x24"])
+        .ok();
+    assert!(
+        r.stderr.trim().is_empty(),
+        "a quiet render printed:\n{}",
+        r.stderr
+    );
+}

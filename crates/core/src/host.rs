@@ -133,10 +133,12 @@ impl Host for RenderHost {
             }
         };
         let t0 = Instant::now();
+        let times = soltex_raster::StageTimes::default();
         let opts = RenderOptions {
             threads: self.threads,
             aovs: self.aovs.clone(),
             progress: Some(&report),
+            stage_times: self.verbose.then_some(&times),
         };
         let result = soltex_raster::render(&scene, &opts);
         if let Some(bar) = &bar {
@@ -153,6 +155,15 @@ impl Host for RenderHost {
             message: format!("error: {e}"),
         })?;
         if self.verbose {
+            let stages: Vec<String> = times
+                .seconds()
+                .iter()
+                .map(|(name, s)| format!("{name} {s:.3} s"))
+                .collect();
+            eprintln!(
+                "frame {frame}: passes (CPU time over the workers): {}",
+                stages.join(", ")
+            );
             eprintln!(
                 "frame {frame}: render {:.3} s, write {:.3} s → {}",
                 (t1 - t0).as_secs_f64(),

@@ -92,6 +92,52 @@ pub struct RenderOptions<'a> {
     pub aovs: Vec<Aov>,
     /// Called after each band with (bands done, total bands), from any worker thread.
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+    /// When given, the time of each stage is added to it (`soltex render -v`).
+    pub stage_times: Option<&'a StageTimes>,
+}
+
+/// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
+/// parallel stages add up to more than the wall time).
+#[derive(Debug, Default)]
+pub struct StageTimes {
+    /// Texture tables, triangle setup and binning (before the bands).
+    pub setup: std::sync::atomic::AtomicU64,
+    /// Coverage samples and fragment lists.
+    pub rasterise: std::sync::atomic::AtomicU64,
+    /// Materials and the texture pass (bump, MODIFCOUL).
+    pub texture: std::sync::atomic::AtomicU64,
+    pub lighting: std::sync::atomic::AtomicU64,
+    pub fog: std::sync::atomic::AtomicU64,
+    /// Transparency composite and resolve to pixels.
+    pub resolve: std::sync::atomic::AtomicU64,
+}
+
+impl StageTimes {
+    /// `(name, seconds)` per stage, in pipeline order.
+    pub fn seconds(&self) -> [(&'static str, f64); 6] {
+        let s = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed) as f64 * 1e-9;
+        [
+            ("setup", s(&self.setup)),
+            ("rasterise", s(&self.rasterise)),
+            ("texture", s(&self.texture)),
+            ("lighting", s(&self.lighting)),
+            ("fog", s(&self.fog)),
+            ("resolve", s(&self.resolve)),
+        ]
+    }
+}
+
+/// Adds the time since `*t` to `slot` and restarts `*t` (when timing is on).
+fn lap(
+    times: Option<&StageTimes>,
+    slot: fn(&StageTimes) -> &std::sync::atomic::AtomicU64,
+    t: &mut std::time::Instant,
+) {
+    if let Some(times) = times {
+        let now = std::time::Instant::now();
+        slot(times).fetch_add((now - *t).as_nanos() as u64, Ordering::Relaxed);
+        *t = now;
+    }
 }
 
 /// Why a render failed.
@@ -205,6 +251,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let n = st.antialias;
     let pixels = width as usize * height as usize;
 
+    let mut t_setup = std::time::Instant::now();
     let prep = texture::prepare(scene, &view, opts.threads)?;
     let threads = if opts.threads == 0 {
         cores()
@@ -212,6 +259,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         opts.threads
     };
     let setup = setup::build(scene, &view, height, threads);
+    lap(opts.stage_times, |s| &s.setup, &mut t_setup);
     let transparency_on = scene.flags.transparency;
     let modcoul_on =
         scene.flags.modcoul && scene.textures.as_ref().is_some_and(|t| t.has_modcoul());
@@ -269,6 +317,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         n,
         width,
         height,
+        times: opts.stage_times,
     };
     let worker = || {
         let mut scratch = Work::default();
@@ -325,6 +374,7 @@ struct Ctx<'a> {
     n: u32,
     width: u32,
     height: u32,
+    times: Option<&'a StageTimes>,
 }
 
 /// Per-worker scratch.
@@ -339,6 +389,7 @@ struct Work {
 
 impl Ctx<'_> {
     fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+        let mut t = std::time::Instant::now();
         let mut frags = std::mem::take(&mut w.frags);
         band::rasterise(
             self.setup,
@@ -351,7 +402,8 @@ impl Ctx<'_> {
             &mut w.raster,
             &mut frags,
         );
-        let r = self.shade(&mut frags, w, out);
+        lap(self.times, |s| &s.rasterise, &mut t);
+        let r = self.shade(&mut frags, w, out, &mut t);
         w.frags = frags;
         r
     }
@@ -361,6 +413,7 @@ impl Ctx<'_> {
         frags: &mut band::BandFrags,
         w: &mut Work,
         out: &mut passes::BandOut,
+        t: &mut std::time::Instant,
     ) -> Result<(), RenderError> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
@@ -370,9 +423,12 @@ impl Ctx<'_> {
             &mut frags.frags,
             &mut w.tex,
         )?;
+        lap(self.times, |s| &s.texture, t);
         passes::lighting(self.scene, self.view, &mut frags.frags);
+        lap(self.times, |s| &s.lighting, t);
         passes::fog(self.scene, &mut frags.frags, &mut w.pts, &mut w.cols)?;
-        passes::resolve(
+        lap(self.times, |s| &s.fog, t);
+        let r = passes::resolve(
             self.scene,
             self.view,
             self.setup,
@@ -381,7 +437,9 @@ impl Ctx<'_> {
             self.width,
             self.n,
             out,
-        )
+        );
+        lap(self.times, |s| &s.resolve, t);
+        r
     }
 }
 

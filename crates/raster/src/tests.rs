@@ -193,6 +193,7 @@ fn determinism_across_thread_counts() {
             threads: 1,
             aovs: vec![Aov::Depth, Aov::Normal],
             progress: None,
+            stage_times: None,
         },
     )
     .unwrap();
@@ -203,6 +204,7 @@ fn determinism_across_thread_counts() {
                 threads: t,
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
+                stage_times: None,
             },
         )
         .unwrap();
@@ -236,6 +238,7 @@ fn progress_reports_every_band() {
             threads: 2,
             aovs: vec![],
             progress: Some(&cb),
+            stage_times: None,
         },
     )
     .unwrap();
@@ -583,6 +586,7 @@ fn aov_layers() {
             threads: 2,
             aovs: all,
             progress: None,
+            stage_times: None,
         },
     )
     .unwrap();
@@ -627,6 +631,7 @@ fn aov_layers() {
             threads: 1,
             aovs: vec![Aov::Depth, Aov::TexCoord],
             progress: None,
+            stage_times: None,
         },
     )
     .unwrap();
@@ -740,6 +745,7 @@ fn wild_inputs_never_panic() {
                 threads: 1 + case % 3,
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
+                stage_times: None,
             },
         );
         let _ = pick(&s, 0, 0);

@@ -86,6 +86,7 @@ fn opts(threads: usize, aovs: Vec<Aov>) -> RenderOptions<'static> {
         threads,
         aovs,
         progress: None,
+        stage_times: None,
     }
 }
 
