@@ -307,7 +307,7 @@ impl<'a> Interp<'a> {
                 span,
             )
             .note(
-                "a loop that never ends? (the limit is --script-iterations / per texture call)",
+                "a loop that never ends? (SPEC §5: 10^8 iterations in all in the script, 10^4 per texture call)",
             ));
         }
         Ok(())
