@@ -328,7 +328,6 @@ fn pick_names_the_figure_under_a_pixel() {
 
 #[test]
 fn exr_background_is_the_linear_hls_colour() {
-    use exr::prelude::*;
     let d = Dir::new("exr");
     d.write("s.stx", SPHERE);
     d.soltex(&[
@@ -342,29 +341,15 @@ fn exr_background_is_the_linear_hls_colour() {
         "depth,normal,position",
     ])
     .ok();
-    let img = read_all_flat_layers_from_file(d.join("s.exr")).expect("EXR reads back");
-    let layer = &img.layer_data[0];
-    let names: Vec<String> = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| c.name.to_string())
-        .collect();
+    let img = util::Exr::read(&d.join("s.exr"));
+    let names = img.names();
     for want in ["R", "G", "B", "A", "depth.Z", "normal.X", "position.Y"] {
         assert!(
-            names.iter().any(|n| n == want),
+            names.contains(&want),
             "channel {want} missing from {names:?}"
         );
     }
-    let value = |name: &str, x: usize, y: usize| -> f32 {
-        let ch = layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == name)
-            .unwrap();
-        ch.sample_data.value_by_flat_index(y * 64 + x).to_f32()
-    };
+    let value = |name: &str, x: usize, y: usize| img.at(name, x, y);
     // hls(0, 0.75, 1) in the Tektronix convention is (0.5, 0.5, 1), stored linear as is.
     assert_eq!(
         (

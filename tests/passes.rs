@@ -27,22 +27,6 @@ begin
 end.
 ";
 
-fn rgb_at(path: &std::path::Path, x: usize, y: usize) -> [f32; 3] {
-    use exr::prelude::*;
-    let img = read_all_flat_layers_from_file(path).expect("EXR reads back");
-    let layer = &img.layer_data[0];
-    let get = |name: &str| {
-        let ch = layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == name)
-            .unwrap();
-        ch.sample_data.value_by_flat_index(y * 100 + x).to_f32()
-    };
-    [get("R"), get("G"), get("B")]
-}
-
 fn check_fog(extra: &[&str]) {
     let d = Dir::new("fog34");
     d.write("plane.stx", PLANE);
@@ -57,6 +41,7 @@ fn check_fog(extra: &[&str]) {
     ];
     args.extend_from_slice(extra);
     d.soltex(&args).ok();
+    let img = util::Exr::read(&d.join("plane.exr"));
     let c = [0.2f32, 0.4, 0.6];
     for row in [5usize, 10, 20, 30, 40, 49, 55] {
         let y = 50.0 - (row as f32 + 0.5);
@@ -71,7 +56,11 @@ fn check_fog(extra: &[&str]) {
                 }
             })
             .collect();
-        let got = rgb_at(&d.join("plane.exr"), 50, row);
+        let got = [
+            img.at("R", 50, row),
+            img.at("G", 50, row),
+            img.at("B", 50, row),
+        ];
         for i in 0..3 {
             assert!(
                 (got[i] - want[i]).abs() < 1e-4,
@@ -95,7 +84,6 @@ fn photo34_fog_gives_the_reports_blend_interpreted() {
 /// photo 5): the perturbed normals at x and −x are mirror images. The same plane moved into
 /// x ≥ 0 before `init_text` (the report's recipe to avoid the symmetry) is not mirrored.
 fn normals_x(mirrored: bool) -> Vec<(f32, f32)> {
-    use exr::prelude::*;
     let setup = if mirrored {
         "init_text(f, 0, 50, 0, 50, 0, 1);"
     } else {
@@ -112,24 +100,10 @@ fn normals_x(mirrored: bool) -> Vec<(f32, f32)> {
     d.write("m.stx", &scene);
     d.soltex(&["render", "m.stx", "-o", "m.exr", "--aov", "normal"])
         .ok();
-    let img = read_all_flat_layers_from_file(d.join("m.exr")).expect("EXR reads back");
-    let layer = &img.layer_data[0];
-    let ch = layer
-        .channel_data
-        .list
-        .iter()
-        .find(|c| c.name.to_string() == "normal.X")
-        .unwrap();
+    let img = util::Exr::read(&d.join("m.exr"));
     let row = 37;
     (0..50)
-        .map(|x| {
-            let left = ch.sample_data.value_by_flat_index(row * 100 + x).to_f32();
-            let right = ch
-                .sample_data
-                .value_by_flat_index(row * 100 + 99 - x)
-                .to_f32();
-            (left, right)
-        })
+        .map(|x| (img.at("normal.X", x, row), img.at("normal.X", 99 - x, row)))
         .collect()
 }
 

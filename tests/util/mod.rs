@@ -137,3 +137,48 @@ pub fn repo(path: &str) -> PathBuf {
 pub fn exists(p: &Path) -> bool {
     p.exists()
 }
+
+/// An EXR file read back: its width and each channel's samples by name (`R`, `depth.Z`, …).
+pub struct Exr {
+    pub width: usize,
+    pub channels: Vec<(String, Vec<f32>)>,
+}
+
+impl Exr {
+    /// Reads every channel of the first layer of `path` once.
+    pub fn read(path: &Path) -> Exr {
+        use exr::prelude::*;
+        let img = read_all_flat_layers_from_file(path).expect("EXR reads back");
+        let layer = &img.layer_data[0];
+        let n = layer.size.area();
+        let channels = layer
+            .channel_data
+            .list
+            .iter()
+            .map(|c| {
+                let v = (0..n)
+                    .map(|i| c.sample_data.value_by_flat_index(i).to_f32())
+                    .collect();
+                (c.name.to_string(), v)
+            })
+            .collect();
+        Exr {
+            width: layer.size.width(),
+            channels,
+        }
+    }
+
+    pub fn names(&self) -> Vec<&str> {
+        self.channels.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    /// The value of channel `name` at pixel (x, y); panics naming the channel if it is absent.
+    pub fn at(&self, name: &str, x: usize, y: usize) -> f32 {
+        let (_, v) = self
+            .channels
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no channel {name} in {:?}", self.names()));
+        v[y * self.width + x]
+    }
+}
