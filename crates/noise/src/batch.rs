@@ -16,6 +16,7 @@
 //!   bit-identical after rounding.
 
 use crate::hasard;
+use crate::lanes;
 use crate::perlin::{MAX_OCTAVES, modulus, noise_mod, perm};
 use wide::f32x8;
 
@@ -77,7 +78,7 @@ fn noise8(x: [f32; 8], y: [f32; 8], z: [f32; 8], m: u64) -> [f32; 8] {
     // Out-of-range lanes are computed as 0 here and replaced by the scalar path below.
     let clean = |a: [f32; 8]| f32x8::new(std::array::from_fn(|l| if good[l] { a[l] } else { 0.0 }));
     let (vx, vy, vz) = (clean(x), clean(y), clean(z));
-    let (x0, y0, z0) = (vx.floor(), vy.floor(), vz.floor());
+    let (x0, y0, z0) = (lanes::floor(vx), lanes::floor(vy), lanes::floor(vz));
     let (fx, fy, fz) = (vx - x0, vy - y0, vz - z0);
     let (x0, y0, z0) = (x0.to_array(), y0.to_array(), z0.to_array());
     // Corner gradients, per corner and axis, one lane per point. Corner c has offsets

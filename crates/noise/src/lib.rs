@@ -12,6 +12,7 @@
 
 mod batch;
 mod hasard;
+pub mod lanes;
 mod perlin;
 
 pub use batch::{fbm_batch, hasard_batch, noise_batch, turbulence_batch};

@@ -41,6 +41,7 @@ pub mod frame;
 pub use frame::{Frame, Layer};
 
 mod band;
+mod bump;
 mod passes;
 mod pick;
 mod setup;

@@ -182,7 +182,7 @@ fn bump_is_off_without_settexture() {
 }
 
 #[test]
-fn bump_is_batched_per_figure_per_band() {
+fn bump_is_batched_per_figure_per_band_in_blocks() {
     let mock = Arc::new(Mock {
         bump: Some(Box::new(|t: Vec3| (9.0 * t.x).sin())),
         ..Mock::default()
@@ -192,9 +192,11 @@ fn bump_is_batched_per_figure_per_band() {
     render(&s, &opts(1, vec![])).unwrap();
     let calls = mock.bump_calls.load(Ordering::Relaxed);
     let points = mock.bump_points.load(Ordering::Relaxed);
-    // 40 rows = 3 bands, one figure: at most 3 calls, 4 points per covered pixel.
-    assert!(calls <= 3 && calls > 0, "{calls} calls");
-    assert_eq!(points % 4, 0);
+    // 40 rows = 3 bands of at most 16 × 40 fragments, one figure: at most
+    // ⌈640 / BLOCK⌉ calls per band, 4 points per covered pixel in chunks of 8 fragments.
+    let per_band = (16 * 40usize).div_ceil(crate::bump::BLOCK);
+    assert!(calls <= 3 * per_band && calls > 0, "{calls} calls");
+    assert_eq!(points % 32, 0);
     assert!(points >= 4 * 40 * 40, "{points}");
 }
 

@@ -5,6 +5,7 @@
 
 use crate::RenderError;
 use crate::band::Frag;
+use crate::bump;
 use crate::setup::Surf;
 use crate::view::View;
 use glam::{Affine3A, Vec3};
@@ -29,7 +30,7 @@ pub const K_RELIEF: f32 = 0.02;
 /// The texture box's largest side in world units: `max(E)` times the figure's scaling since
 /// `init_text` (the cube root of the volume change of `init_from_world`'s inverse), so a
 /// figure scaled after `init_text` keeps the same relief relative to its size.
-fn box_side_in_world(ts: &TextureSpace) -> f32 {
+pub(crate) fn box_side_in_world(ts: &TextureSpace) -> f32 {
     let det = ts.init_from_world.matrix3.determinant().abs();
     let grow = if det.is_finite() && det > 0.0 {
         det.powf(-1.0 / 3.0)
@@ -58,11 +59,15 @@ pub struct Prep {
     footprint: Vec<Option<(Vec3, Vec3)>>,
 }
 
-#[cfg(test)]
 impl Prep {
     /// The per-figure footprint (DX, DY), when `bumpfootprint('figure')` computed one.
     pub fn footprint_of(&self, fig: usize) -> Option<(Vec3, Vec3)> {
         self.footprint.get(fig).copied().flatten()
+    }
+
+    /// The figure's `init_text2` table, if it has one.
+    pub fn table_of(&self, fig: usize) -> Option<&Table> {
+        self.tables.get(fig).and_then(|t| t.as_ref())
     }
 }
 
@@ -98,16 +103,25 @@ fn fig_name(scene: &Scene, fig: usize) -> String {
     }
 }
 
-fn check_finite(scene: &Scene, fig: usize, t: &[Vec3], v: &[f32]) -> Result<(), RenderError> {
-    match v.iter().position(|x| !x.is_finite()) {
+/// A `RenderError::NaN` for the first height that is not finite, with its point
+/// `(x[i], y[i], z[i])`.
+pub(crate) fn check_finite(
+    scene: &Scene,
+    fig: usize,
+    x: &[f32],
+    y: &[f32],
+    z: &[f32],
+    v: &[f32],
+) -> Result<(), RenderError> {
+    match v.iter().position(|h| !h.is_finite()) {
         None => Ok(()),
         Some(i) => Err(RenderError::NaN(format!(
             "the bump function of {} returned {} at t = ({}, {}, {})",
             fig_name(scene, fig),
             v[i],
-            t[i].x,
-            t[i].y,
-            t[i].z
+            x[i],
+            y[i],
+            z[i]
         ))),
     }
 }
@@ -176,7 +190,10 @@ fn build_table(
             let r = tex
                 .bump(fig, &pts, &mut out)
                 .map_err(RenderError::Texture)
-                .and_then(|()| check_finite(scene, fig, &pts, &out));
+                .and_then(|()| {
+                    let col = |j: usize| pts.iter().map(|p| p[j]).collect::<Vec<f32>>();
+                    check_finite(scene, fig, &col(0), &col(1), &col(2), &out)
+                });
             if let Err(e) = r {
                 if let Ok(mut es) = errors.lock() {
                     es.push((z, e));
@@ -274,9 +291,7 @@ fn figure_footprint(
 #[derive(Default)]
 pub struct Scratch {
     order: Vec<u32>,
-    pts: Vec<Vec3>,
-    vals: Vec<f32>,
-    frame: Vec<(Vec3, Vec3, f32, f32)>,
+    bump: bump::Scratch,
     io: Vec<ModCoulIo>,
 }
 
@@ -310,113 +325,12 @@ pub fn texture_pass(
         }
         let run = &sc.order[a..b];
         if let Some((ts, tex)) = bumps(scene, fig) {
-            bump_run(
-                scene,
-                surfs,
-                prep,
-                fig,
-                ts,
-                tex,
-                run,
-                frags,
-                &mut sc.pts,
-                &mut sc.vals,
-                &mut sc.frame,
-            )?;
+            bump::bump_run(scene, surfs, prep, fig, ts, tex, run, frags, &mut sc.bump)?;
         }
         if modcoul {
             modcoul_run(scene, tex, fig, run, frags, &mut sc.io)?;
         }
         a = b;
-    }
-    Ok(())
-}
-
-/// Normal perturbation of one figure's fragments (report Chapter II, SPEC §7.2).
-#[allow(clippy::too_many_arguments)]
-fn bump_run(
-    scene: &Scene,
-    surfs: &[Surf],
-    prep: &Prep,
-    fig: usize,
-    ts: &TextureSpace,
-    tex: &dyn TextureFns,
-    run: &[u32],
-    frags: &mut [Frag],
-    pts: &mut Vec<Vec3>,
-    vals: &mut Vec<f32>,
-    frame: &mut Vec<(Vec3, Vec3, f32, f32)>,
-) -> Result<(), RenderError> {
-    let fp = prep.footprint.get(fig).copied().flatten();
-    let scale = box_side_in_world(ts);
-    // Steps are kept within [1e-6, 1]·(largest box side): never zero, never across the box.
-    let (dmin, dmax) = (1e-6 * scale, scale);
-    pts.clear();
-    frame.clear();
-    for &i in run {
-        let f = &frags[i as usize];
-        let n = f.n;
-        // The tangent Dp: dP/dx when usable, else a triangle edge, else any perpendicular.
-        let mut dp = f.dpdx;
-        if dp.cross(n).length_squared() <= 1e-12 * dp.length_squared().max(f32::MIN_POSITIVE)
-            || dp == Vec3::ZERO
-        {
-            dp = surfs.get(f.surf as usize).map_or(Vec3::ZERO, |s| s.e1);
-        }
-        // Report §II-1.1: U = normalize(Dp × N), V = N × U.
-        let u = dp
-            .cross(n)
-            .try_normalize()
-            .unwrap_or_else(|| n.any_orthonormal_vector());
-        let v = n.cross(u);
-        // Steps: twice the distance between two pixels, measured on the surface along U and V
-        // (report §II-1.3), from the per-pixel derivatives or the per-figure estimate.
-        let (dx, dy) = fp.unwrap_or((f.dpdx, f.dpdy));
-        let foot = |a: Vec3| 2.0 * (dx.dot(a).powi(2) + dy.dot(a).powi(2)).sqrt();
-        let clampd = |d: f32| {
-            if d.is_finite() {
-                d.clamp(dmin, dmax)
-            } else {
-                dmax
-            }
-        };
-        let (du, dv) = (clampd(foot(u)), clampd(foot(v)));
-        for p in [f.p + u * du, f.p - u * du, f.p + v * dv, f.p - v * dv] {
-            pts.push(tex_coord(ts, p));
-        }
-        frame.push((u, v, du, dv));
-    }
-    vals.clear();
-    vals.resize(pts.len(), 0.0);
-    match prep.tables.get(fig).and_then(|t| t.as_ref()) {
-        Some(table) => {
-            for (o, t) in vals.iter_mut().zip(pts.iter()) {
-                *o = table.eval(*t);
-            }
-        }
-        None => {
-            tex.bump(fig, pts, vals).map_err(RenderError::Texture)?;
-            check_finite(scene, fig, pts, vals)?;
-        }
-    }
-    let k = K_RELIEF * scale;
-    for (j, &i) in run.iter().enumerate() {
-        let f = &mut frags[i as usize];
-        let (u, v, du, dv) = frame[j];
-        let h = &vals[4 * j..4 * j + 4];
-        // Central differences along U and V (report §II-1.2).
-        let fu = (h[0] - h[1]) / (2.0 * du);
-        let fv = (h[2] - h[3]) / (2.0 * dv);
-        let g = u * fu + v * fv;
-        let d = f.n - k * g;
-        f.ns = match d.try_normalize() {
-            Some(ns) => ns,
-            // Overflow: the limit of an infinitely steep relief is the tangent −g.
-            None => (-g)
-                .try_normalize()
-                .filter(|_| d != Vec3::ZERO)
-                .unwrap_or(f.n),
-        };
     }
     Ok(())
 }

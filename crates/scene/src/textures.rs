@@ -47,6 +47,22 @@ pub trait TextureFns: Send + Sync {
     fn has_fog(&self) -> bool;
     /// Height at each normalised texture coordinate `t[i]` for `figure`.
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault>;
+    /// `bump` in structure-of-arrays form: the height at `(x[i], y[i], z[i])` into `out[i]`,
+    /// for `i < out.len()` (every slice at least that long). The renderer's bump pass calls
+    /// this one; the default goes through [`TextureFns::bump`], a batched back end reads the
+    /// columns as they are.
+    fn bump_soa(
+        &self,
+        figure: usize,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), TexFault> {
+        let n = out.len();
+        let t: Vec<Vec3> = (0..n).map(|i| Vec3::new(x[i], y[i], z[i])).collect();
+        self.bump(figure, &t, out)
+    }
     /// `MODIFCOUL` on each fragment of `figure`.
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault>;
     /// `FOG(point, eye, colour)` on each lit fragment; `colors` is changed in place.

@@ -508,6 +508,35 @@ impl TextureFns for CompiledTextures {
         )
     }
 
+    fn bump_soa(
+        &self,
+        figure: usize,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), TexFault> {
+        let Some(k) = self.bump_kernel(figure) else {
+            out.iter_mut().for_each(|o| *o = 0.0);
+            return Ok(());
+        };
+        let n = out.len();
+        let cols = [&x[..n], &y[..n], &z[..n]];
+        k.run(
+            n,
+            |base, len, l| {
+                for (j, c) in cols.iter().enumerate() {
+                    if l.used(j) {
+                        l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
+                    }
+                }
+            },
+            |base, len, l| {
+                out[base..base + len].copy_from_slice(&l.column(0)[..len]);
+            },
+        )
+    }
+
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
         // Like the interpreter: no MODIFCOUL (or no such figure) changes nothing.
         let Some(k) = self.modifcoul_kernel(figure) else {

@@ -11,6 +11,7 @@
 //! comparisons produce them.
 
 use bytemuck::cast;
+use soltex_noise::lanes;
 use wide::{f32x8, i32x8};
 
 /// All lanes true.
@@ -78,13 +79,26 @@ pub fn pow(a: f32x8, b: f32x8) -> f32x8 {
 /// `floor x` (exact).
 #[inline(always)]
 pub fn floor(x: f32x8) -> f32x8 {
-    x.floor()
+    floor_r::<false>(x)
+}
+
+/// `floor x` in code that has (`R`) or may lack SSE4.1's rounding instruction (the VM's
+/// copies; see `soltex_noise::lanes`). Every `_r` function below is its plain namesake with
+/// that choice.
+#[inline(always)]
+pub fn floor_r<const R: bool>(x: f32x8) -> f32x8 {
+    lanes::floor_in::<R>(x)
 }
 
 /// `ceil x` (exact).
 #[inline(always)]
 pub fn ceil(x: f32x8) -> f32x8 {
-    x.ceil()
+    ceil_r::<false>(x)
+}
+
+#[inline(always)]
+pub fn ceil_r<const R: bool>(x: f32x8) -> f32x8 {
+    lanes::ceil_in::<R>(x)
 }
 
 /// `trunc x`: toward zero (exact).
@@ -208,10 +222,10 @@ static HAS_T: HasTables = has_tables();
 /// Cell of one scaled coordinate: (cell number mod 32 as i32, fraction). Non-finite input gives
 /// a NaN fraction (which propagates) and cell 0.
 #[inline(always)]
-fn has_cell(v: f32x8) -> (i32x8, f32x8) {
-    let f = v.floor();
+fn has_cell<const R: bool>(v: f32x8) -> (i32x8, f32x8) {
+    let f = floor_r::<R>(v);
     let d = v - f;
-    let k = f - f32x8::splat(32.0) * (f * f32x8::splat(1.0 / 32.0)).floor();
+    let k = f - f32x8::splat(32.0) * floor_r::<R>(f * f32x8::splat(1.0 / 32.0));
     let finite = f.is_finite();
     // Guard: rounding in the reduction may give exactly 32 for tiny negative f.
     let ki = finite.select(k, f32x8::ZERO).trunc_int() & i32x8::splat(31);
@@ -226,11 +240,16 @@ fn has_cell(v: f32x8) -> (i32x8, f32x8) {
 /// rounding may pick the neighbouring cell (Hasard jumps across faces; report §II).
 #[inline(always)]
 pub fn hasard(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
+    hasard_r::<false>(x, y, z, rep)
+}
+
+#[inline(always)]
+pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
     let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
     let s = f32x8::splat(32.0) * rep;
-    let (x0, dx) = has_cell(x * s);
-    let (y0, dy) = has_cell(y * s);
-    let (z0, dz) = has_cell(z * s);
+    let (x0, dx) = has_cell::<R>(x * s);
+    let (y0, dy) = has_cell::<R>(y * s);
+    let (z0, dz) = has_cell::<R>(z * s);
     let (xi, yi, zi) = (x0.to_array(), y0.to_array(), z0.to_array());
     let t = &HAS_T;
     let mut hx0 = [0f32; 8];
@@ -276,8 +295,8 @@ fn perm(i: u32) -> u32 {
 /// Lattice cell along one axis with modulus `m`: (index mod m, next index mod m, fraction),
 /// per lane. Non-finite lanes get cell 0 (the caller turns them into NaN).
 #[inline(always)]
-fn noise_cell(v: f32x8, m: u32) -> ([u32; 8], [u32; 8], f32x8) {
-    let f = v.floor();
+fn noise_cell<const R: bool>(v: f32x8, m: u32) -> ([u32; 8], [u32; 8], f32x8) {
+    let f = floor_r::<R>(v);
     let d = v - f;
     let fa = f.to_array();
     let mut i0 = [0u32; 8];
@@ -315,12 +334,12 @@ fn grad(h: i32x8, x: f32x8, y: f32x8, z: f32x8) -> f32x8 {
 
 /// Noise with the lattice wrapping every `m` units (m = 256: Perlin's own table).
 #[inline(always)]
-fn noise_mod(x: f32x8, y: f32x8, z: f32x8, m: u32) -> f32x8 {
+fn noise_mod<const R: bool>(x: f32x8, y: f32x8, z: f32x8, m: u32) -> f32x8 {
     let m = m.max(1);
     let finite = x.is_finite() & y.is_finite() & z.is_finite();
-    let (x0, x1, fx) = noise_cell(x, m);
-    let (y0, y1, fy) = noise_cell(y, m);
-    let (z0, z1, fz) = noise_cell(z, m);
+    let (x0, x1, fx) = noise_cell::<R>(x, m);
+    let (y0, y1, fy) = noise_cell::<R>(y, m);
+    let (z0, z1, fz) = noise_cell::<R>(z, m);
     // Hash of the eight corners, lane by lane (hash(ix, iy, iz) = p[p[p[ix] + iy] + iz]).
     let mut h = [[0i32; 8]; 8];
     for l in 0..8 {
@@ -366,11 +385,23 @@ pub fn noise_modulus(period: u32) -> u32 {
 /// as ≈ |x|·1e-7).
 #[inline(always)]
 pub fn noise(x: f32x8, y: f32x8, z: f32x8, period: u32) -> f32x8 {
-    noise_mod(x, y, z, noise_modulus(period))
+    noise_r::<false>(x, y, z, period)
 }
 
 #[inline(always)]
-fn octaves_sum(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32, abs: bool) -> f32x8 {
+pub fn noise_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, period: u32) -> f32x8 {
+    noise_mod::<R>(x, y, z, noise_modulus(period))
+}
+
+#[inline(always)]
+fn octaves_sum<const R: bool>(
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+    octaves: u32,
+    period: u32,
+    abs: bool,
+) -> f32x8 {
     let mut sum = f32x8::ZERO;
     let mut scale = 1.0f32;
     for i in 0..octaves.min(soltex_noise::MAX_OCTAVES) {
@@ -380,7 +411,7 @@ fn octaves_sum(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32, abs: boo
             period.checked_shl(i).unwrap_or(u32::MAX)
         };
         let s = f32x8::splat(scale);
-        let n = noise_mod(x * s, y * s, z * s, m);
+        let n = noise_mod::<R>(x * s, y * s, z * s, m);
         let n = if abs { n.abs() } else { n };
         sum += n * f32x8::splat(1.0 / scale);
         scale *= 2.0;
@@ -392,13 +423,29 @@ fn octaves_sum(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32, abs: boo
 /// [-10, 10]³ with up to 8 octaves.
 #[inline(always)]
 pub fn fbm(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32) -> f32x8 {
-    octaves_sum(x, y, z, octaves, period, false)
+    fbm_r::<false>(x, y, z, octaves, period)
+}
+
+#[inline(always)]
+pub fn fbm_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32) -> f32x8 {
+    octaves_sum::<R>(x, y, z, octaves, period, false)
 }
 
 /// `turbulence(x, y, z, octaves, period)`: Σ |noise(2ⁱp)|/2ⁱ. Same accuracy as [`fbm`].
 #[inline(always)]
 pub fn turbulence(x: f32x8, y: f32x8, z: f32x8, octaves: u32, period: u32) -> f32x8 {
-    octaves_sum(x, y, z, octaves, period, true)
+    turbulence_r::<false>(x, y, z, octaves, period)
+}
+
+#[inline(always)]
+pub fn turbulence_r<const R: bool>(
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+    octaves: u32,
+    period: u32,
+) -> f32x8 {
+    octaves_sum::<R>(x, y, z, octaves, period, true)
 }
 
 #[cfg(test)]

@@ -306,18 +306,11 @@ pub enum Isa {
 impl Isa {
     /// The best copy this machine can run.
     pub fn detect() -> Isa {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::sync::OnceLock;
-            static HAS: OnceLock<bool> = OnceLock::new();
-            if *HAS.get_or_init(|| {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }) {
-                return Isa::Avx2;
-            }
+        if soltex_noise::lanes::has_avx2() {
+            Isa::Avx2
+        } else {
+            Isa::Baseline
         }
-        Isa::Baseline
     }
 }
 
@@ -342,13 +335,13 @@ pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> R
         return unsafe { run_avx2(code, regs, nchunks) };
     }
     let _ = isa;
-    run_body(code, regs, nchunks)
+    run_body::<false>(code, regs, nchunks)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn run_avx2(code: &Code, regs: &mut [f32x8], nchunks: usize) -> Result<(), Fault> {
-    run_body(code, regs, nchunks)
+    run_body::<true>(code, regs, nchunks)
 }
 
 /// The op loops. `p` is the register file's base; `d`, `a`, … register numbers.
@@ -360,8 +353,9 @@ macro_rules! lanes {
     };
 }
 
+/// `ROUND`: this copy is compiled with SSE4.1's rounding instruction (see `simd::floor_r`).
 #[inline(always)]
-fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
+fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
     let p = regs.as_mut_ptr();
     // Safety (for every `at`): `r < code.nregs` for every register of `code` (validated when the
     // code was generated), `k < n ≤ CHUNKS` and `regs.len() ≥ nregs·CHUNKS` (checked by
@@ -452,8 +446,8 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 UnOp::Exp => un!(d, a, |x| simd::exp(x)),
                 UnOp::Ln => un!(d, a, |x| simd::ln(x)),
                 UnOp::Log10 => un!(d, a, |x| simd::log10(x)),
-                UnOp::Floor => un!(d, a, |x| simd::floor(x)),
-                UnOp::Ceil => un!(d, a, |x| simd::ceil(x)),
+                UnOp::Floor => un!(d, a, |x| simd::floor_r::<ROUND>(x)),
+                UnOp::Ceil => un!(d, a, |x| simd::ceil_r::<ROUND>(x)),
                 UnOp::Trunc => un!(d, a, |x| simd::trunc(x)),
                 UnOp::Round => un!(d, a, |x| simd::round(x)),
                 UnOp::Frac => un!(d, a, |x| simd::frac(x)),
@@ -494,12 +488,15 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 for k in 0..n {
                     // Safety: as `at`.
                     unsafe {
-                        *at(d, k) = simd::hasard(*at(x, k), *at(y, k), *at(z, k), *at(rep, k));
+                        *at(d, k) =
+                            simd::hasard_r::<ROUND>(*at(x, k), *at(y, k), *at(z, k), *at(rep, k));
                     }
                 }
             }
             Inst::Noise { d, x, y, z, period } => {
-                tern!(d, x, y, z, |a, b, c| simd::noise(a, b, c, period))
+                tern!(d, x, y, z, |a, b, c| simd::noise_r::<ROUND>(
+                    a, b, c, period
+                ))
             }
             Inst::Fbm {
                 d,
@@ -509,7 +506,9 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 octaves,
                 period,
             } => {
-                tern!(d, x, y, z, |a, b, c| simd::fbm(a, b, c, octaves, period))
+                tern!(d, x, y, z, |a, b, c| simd::fbm_r::<ROUND>(
+                    a, b, c, octaves, period
+                ))
             }
             Inst::Turbulence {
                 d,
@@ -519,7 +518,7 @@ fn run_body(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
                 octaves,
                 period,
             } => {
-                tern!(d, x, y, z, |a, b, c| simd::turbulence(
+                tern!(d, x, y, z, |a, b, c| simd::turbulence_r::<ROUND>(
                     a, b, c, octaves, period
                 ))
             }

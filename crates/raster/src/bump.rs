@@ -1,0 +1,468 @@
+//! The bump step of the texture pass (report Chapter II, SPEC §7.2), eight fragments at a
+//! time in `wide::f32x8` lanes: the tangent frame U, V, the steps ΔU, ΔV, the texture
+//! coordinates of the four offset points P ± ΔU·U, P ± ΔV·V, one structure-of-arrays height
+//! call for all of a figure's fragments in the band, then the perturbed normals.
+//!
+//! Every lane computes exactly what the scalar formulas compute (the same operations in the
+//! same order, no fused multiply-add), so a fragment's result does not depend on which lane
+//! or chunk it falls in. The rare degenerate cases — a tangent parallel to the normal, a
+//! cross product that cannot be normalised, a perturbed normal that overflows — take a
+//! scalar path for the lanes concerned.
+
+use crate::RenderError;
+use crate::band::Frag;
+use crate::setup::Surf;
+use crate::texture::{FACE_TOLERANCE, K_RELIEF, Prep, box_side_in_world, check_finite};
+use glam::{Affine3A, Vec3};
+use soltex_noise::lanes;
+use soltex_scene::{Scene, TextureFns, TextureSpace};
+use wide::f32x8;
+
+/// Fragments per chunk (the lane count).
+const L: usize = 8;
+
+/// Three coordinates of eight vectors.
+#[derive(Clone, Copy)]
+struct V3 {
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+}
+
+impl V3 {
+    #[inline(always)]
+    fn splat(v: Vec3) -> V3 {
+        V3 {
+            x: f32x8::splat(v.x),
+            y: f32x8::splat(v.y),
+            z: f32x8::splat(v.z),
+        }
+    }
+
+    /// Gathers `get(frag)` for the chunk's fragments.
+    #[inline(always)]
+    fn gather(frags: &[Frag], idx: &[usize; L], get: impl Fn(&Frag) -> Vec3) -> V3 {
+        let (mut x, mut y, mut z) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
+        for (l, &i) in idx.iter().enumerate() {
+            let v = get(&frags[i]);
+            (x[l], y[l], z[l]) = (v.x, v.y, v.z);
+        }
+        V3 {
+            x: f32x8::from(x),
+            y: f32x8::from(y),
+            z: f32x8::from(z),
+        }
+    }
+
+    #[inline(always)]
+    fn lane(&self, l: usize) -> Vec3 {
+        Vec3::new(
+            self.x.as_array()[l],
+            self.y.as_array()[l],
+            self.z.as_array()[l],
+        )
+    }
+
+    #[inline(always)]
+    fn set_lane(&mut self, l: usize, v: Vec3) {
+        self.x.as_mut_array()[l] = v.x;
+        self.y.as_mut_array()[l] = v.y;
+        self.z.as_mut_array()[l] = v.z;
+    }
+
+    /// As `Vec3::dot`: (x·x' + y·y') + z·z'.
+    #[inline(always)]
+    fn dot(self, o: V3) -> f32x8 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    /// As `Vec3::cross`.
+    #[inline(always)]
+    fn cross(self, o: V3) -> V3 {
+        V3 {
+            x: self.y * o.z - o.y * self.z,
+            y: self.z * o.x - o.z * self.x,
+            z: self.x * o.y - o.x * self.y,
+        }
+    }
+
+    #[inline(always)]
+    fn scale(self, s: f32x8) -> V3 {
+        V3 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+
+    #[inline(always)]
+    fn add(self, o: V3) -> V3 {
+        V3 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+            z: self.z + o.z,
+        }
+    }
+
+    #[inline(always)]
+    fn sub(self, o: V3) -> V3 {
+        V3 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+
+    /// As `Vec3::try_normalize`: `v · (1/|v|)`, and the mask of the lanes where that
+    /// reciprocal is finite and positive (the others are left to the caller).
+    #[inline(always)]
+    fn try_normalize(self) -> (V3, f32x8) {
+        let rcp = f32x8::ONE / self.dot(self).sqrt();
+        let ok = finite(rcp) & rcp.simd_gt(f32x8::ZERO);
+        (self.scale(rcp), ok)
+    }
+}
+
+/// Lanes that are neither infinite nor NaN.
+#[inline(always)]
+fn finite(v: f32x8) -> f32x8 {
+    v.abs().simd_lt(f32x8::splat(f32::INFINITY))
+}
+
+/// `texture::wrap` on eight lanes (`ROUND`: compiled with SSE4.1, see `lanes::floor_in`).
+#[inline(always)]
+fn wrap<const ROUND: bool>(v: f32x8) -> f32x8 {
+    let inside =
+        v.simd_ge(f32x8::splat(-FACE_TOLERANCE)) & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
+    let kept = v.max(f32x8::ZERO).min(f32x8::ONE);
+    let repeated = finite(v).select(v - lanes::floor_in::<ROUND>(v), f32x8::ZERO);
+    inside.select(kept, repeated)
+}
+
+/// The texture space's map from world points to texture coordinates, in lanes.
+struct TexMap {
+    cols: [V3; 3],
+    translation: V3,
+    min: V3,
+    extent: V3,
+}
+
+impl TexMap {
+    fn new(ts: &TextureSpace) -> TexMap {
+        let m: Affine3A = ts.init_from_world;
+        TexMap {
+            cols: [
+                V3::splat(m.matrix3.x_axis.into()),
+                V3::splat(m.matrix3.y_axis.into()),
+                V3::splat(m.matrix3.z_axis.into()),
+            ],
+            translation: V3::splat(m.translation.into()),
+            min: V3::splat(ts.min),
+            extent: V3::splat(ts.extent),
+        }
+    }
+
+    /// `texture::tex_coord_init` of eight points in the figure's initial coordinates.
+    #[inline(always)]
+    fn coord<const ROUND: bool>(&self, q: V3) -> V3 {
+        V3 {
+            x: wrap::<ROUND>((q.x.abs() - self.min.x) / self.extent.x),
+            y: wrap::<ROUND>((q.y.abs() - self.min.y) / self.extent.y),
+            z: wrap::<ROUND>((q.z.abs() - self.min.z) / self.extent.z),
+        }
+    }
+
+    /// The linear part of the map (for displacements).
+    #[inline(always)]
+    fn vector(&self, v: V3) -> V3 {
+        let [a, b, c] = self.cols;
+        a.scale(v.x).add(b.scale(v.y)).add(c.scale(v.z))
+    }
+
+    /// The affine map (as glam applies it).
+    #[inline(always)]
+    fn point(&self, p: V3) -> V3 {
+        self.vector(p).add(self.translation)
+    }
+}
+
+/// What a chunk keeps between the height call and the normals.
+struct Chunk {
+    n: V3,
+    u: V3,
+    v: V3,
+    du: f32x8,
+    dv: f32x8,
+}
+
+/// Per-worker scratch of the bump step.
+#[derive(Default)]
+pub struct Scratch {
+    /// The offset points' texture coordinates, chunk by chunk: chunk c's four offsets
+    /// (+U, −U, +V, −V) are at `32c + 8k + lane`.
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+    heights: Vec<f32>,
+    chunks: Vec<Chunk>,
+}
+
+/// What every chunk of one run shares.
+#[derive(Clone, Copy)]
+struct Run<'a> {
+    surfs: &'a [Surf],
+    run: &'a [u32],
+    /// The per-figure footprint (DX, DY), else the fragments' own derivatives.
+    footprint: Option<(Vec3, Vec3)>,
+    map: &'a TexMap,
+    /// Step bounds, in world units.
+    dmin: f32x8,
+    dmax: f32x8,
+    /// The relief constant k (world units).
+    k: f32x8,
+}
+
+/// Normal perturbation of one figure's fragments `run` (indices into `frags`).
+#[allow(clippy::too_many_arguments)]
+pub fn bump_run(
+    scene: &Scene,
+    surfs: &[Surf],
+    prep: &Prep,
+    fig: usize,
+    ts: &TextureSpace,
+    tex: &dyn TextureFns,
+    run: &[u32],
+    frags: &mut [Frag],
+    sc: &mut Scratch,
+) -> Result<(), RenderError> {
+    if run.is_empty() {
+        return Ok(());
+    }
+    let scale = box_side_in_world(ts);
+    let map = TexMap::new(ts);
+    let r = Run {
+        surfs,
+        run,
+        footprint: prep.footprint_of(fig),
+        map: &map,
+        // Steps are kept within [1e-6, 1]·(largest box side): never zero, never across the
+        // box.
+        dmin: f32x8::splat(1e-6 * scale),
+        dmax: f32x8::splat(scale),
+        k: f32x8::splat(K_RELIEF * scale),
+    };
+    // Blocks of BLOCK fragments: the points, heights and frames of a block stay in the
+    // first-level cache between the three steps.
+    for block in run.chunks(BLOCK) {
+        let r = Run { run: block, ..r };
+        dispatch(&r, frags, sc, Stage::Offsets);
+        match prep.table_of(fig) {
+            Some(table) => {
+                for (i, h) in sc.heights.iter_mut().enumerate() {
+                    *h = table.eval(Vec3::new(sc.x[i], sc.y[i], sc.z[i]));
+                }
+            }
+            None => {
+                tex.bump_soa(fig, &sc.x, &sc.y, &sc.z, &mut sc.heights)
+                    .map_err(RenderError::Texture)?;
+                check_finite(scene, fig, &sc.x, &sc.y, &sc.z, &sc.heights)?;
+            }
+        }
+        dispatch(&r, frags, sc, Stage::Normals);
+    }
+    Ok(())
+}
+
+/// Fragments per height call: 128 fragments = 512 points (eight of the compiled code's
+/// batches), 8 KiB of heights and 24 KiB of coordinates.
+pub(crate) const BLOCK: usize = 128;
+
+#[derive(Clone, Copy)]
+enum Stage {
+    Offsets,
+    Normals,
+}
+
+/// Runs a stage in the AVX2 copy when the CPU has it (the same results: no fused
+/// multiply-add is introduced, every operation rounds as in the baseline copy).
+fn dispatch(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
+    #[cfg(target_arch = "x86_64")]
+    if lanes::has_avx2() {
+        // Safety: the CPU supports avx2 and fma (checked just above).
+        return unsafe { stage_avx2(r, frags, sc, stage) };
+    }
+    stage_body::<false>(r, frags, sc, stage)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn stage_avx2(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
+    stage_body::<true>(r, frags, sc, stage)
+}
+
+#[inline(always)]
+fn stage_body<const ROUND: bool>(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
+    match stage {
+        Stage::Offsets => offsets::<ROUND>(r, frags, sc),
+        Stage::Normals => normals(r, frags, sc),
+    }
+}
+
+/// The tangent frames, steps and the four offset points' texture coordinates of every chunk.
+#[inline(always)]
+fn offsets<const ROUND: bool>(r: &Run, frags: &[Frag], sc: &mut Scratch) {
+    let run = r.run;
+    let nchunks = run.len().div_ceil(L);
+    let npts = nchunks * 4 * L;
+    for col in [&mut sc.x, &mut sc.y, &mut sc.z, &mut sc.heights] {
+        // Every element is written before it is read: resizing only sets the length.
+        col.resize(npts, 0.0);
+        col.truncate(npts);
+    }
+    sc.chunks.clear();
+    for c in 0..nchunks {
+        // The chunk's fragments; a short last chunk repeats its last fragment.
+        let idx: [usize; L] = std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)] as usize);
+        let p = V3::gather(frags, &idx, |f| f.p);
+        let n = V3::gather(frags, &idx, |f| f.n);
+        let dpdx = V3::gather(frags, &idx, |f| f.dpdx);
+        let (dx, dy) = match r.footprint {
+            Some((a, b)) => (V3::splat(a), V3::splat(b)),
+            None => (dpdx, V3::gather(frags, &idx, |f| f.dpdy)),
+        };
+        // The tangent Dp: dP/dx when usable, else a triangle edge.
+        let mut dp = dpdx;
+        let mut cr = dp.cross(n);
+        let d2 = dp.dot(dp);
+        let unusable = cr
+            .dot(cr)
+            .simd_le(f32x8::splat(1e-12) * d2.max(f32x8::splat(f32::MIN_POSITIVE)))
+            | (dp.x.simd_eq(f32x8::ZERO) & dp.y.simd_eq(f32x8::ZERO) & dp.z.simd_eq(f32x8::ZERO));
+        if unusable.any() {
+            let m = unusable.to_array();
+            for l in (0..L).filter(|&l| m[l] != 0.0) {
+                let e1 = r
+                    .surfs
+                    .get(frags[idx[l]].surf as usize)
+                    .map_or(Vec3::ZERO, |s| s.e1);
+                dp.set_lane(l, e1);
+            }
+            cr = dp.cross(n);
+        }
+        // Report §II-1.1: U = normalize(Dp × N), V = N × U; any perpendicular when Dp × N
+        // cannot be normalised.
+        let (mut u, ok) = cr.try_normalize();
+        if !ok.all() {
+            let m = ok.to_array();
+            for l in (0..L).filter(|&l| m[l] == 0.0) {
+                u.set_lane(l, n.lane(l).any_orthonormal_vector());
+            }
+        }
+        let v = n.cross(u);
+        // Steps: twice the distance between two pixels, measured on the surface along U and
+        // V (report §II-1.3), from the per-pixel derivatives or the per-figure estimate.
+        let step = |a: V3| {
+            let (ex, ey) = (dx.dot(a), dy.dot(a));
+            let d = f32x8::splat(2.0) * (ex * ex + ey * ey).sqrt();
+            finite(d).select(d.max(r.dmin).min(r.dmax), r.dmax)
+        };
+        let (du, dv) = (step(u), step(v));
+        // P ± ΔU·U, P ± ΔV·V in the figure's initial coordinates: P mapped once, the
+        // displacements through the linear part.
+        let q = r.map.point(p);
+        let (qu, qv) = (r.map.vector(u.scale(du)), r.map.vector(v.scale(dv)));
+        for (k, q) in [q.add(qu), q.sub(qu), q.add(qv), q.sub(qv)]
+            .into_iter()
+            .enumerate()
+        {
+            let t = r.map.coord::<ROUND>(q);
+            let at = (4 * c + k) * L;
+            sc.x[at..at + L].copy_from_slice(t.x.as_array());
+            sc.y[at..at + L].copy_from_slice(t.y.as_array());
+            sc.z[at..at + L].copy_from_slice(t.z.as_array());
+        }
+        sc.chunks.push(Chunk { n, u, v, du, dv });
+    }
+}
+
+/// The perturbed normals from the heights (report §II-1.2).
+#[inline(always)]
+fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) {
+    let run = r.run;
+    let two = f32x8::splat(2.0);
+    for (c, ch) in sc.chunks.iter().enumerate() {
+        let h = |j: usize| {
+            let at = (4 * c + j) * L;
+            f32x8::from(&sc.heights[at..at + L])
+        };
+        // Central differences along U and V.
+        let fu = (h(0) - h(1)) / (two * ch.du);
+        let fv = (h(2) - h(3)) / (two * ch.dv);
+        let g = ch.u.scale(fu).add(ch.v.scale(fv));
+        let d = ch.n.sub(g.scale(r.k));
+        let (ns, ok) = d.try_normalize();
+        let m = ok.to_array();
+        for l in 0..L.min(run.len() - c * L) {
+            let f = &mut frags[run[c * L + l] as usize];
+            f.ns = if m[l] != 0.0 {
+                ns.lane(l)
+            } else {
+                // Overflow: the limit of an infinitely steep relief is the tangent −g.
+                let (g, d) = (g.lane(l), d.lane(l));
+                (-g).try_normalize()
+                    .filter(|_| d != Vec3::ZERO)
+                    .unwrap_or(f.n)
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::texture::wrap as wrap1;
+
+    #[test]
+    fn lanes_floor_and_wrap_match_scalar() {
+        let vals = [
+            -3.5f32,
+            -1.0,
+            -0.99999994,
+            -1e-4,
+            -1.5e-4,
+            -0.0,
+            0.0,
+            0.25,
+            0.9999,
+            1.0,
+            1.00005,
+            1.0002,
+            2.75,
+            8_388_607.5,
+            16_777_216.0,
+            -8_388_609.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e30,
+            -1e30,
+            7.0,
+            -7.0,
+            3.0e-8,
+        ];
+        for w in vals.chunks(L) {
+            let mut a = [0.0f32; L];
+            a[..w.len()].copy_from_slice(w);
+            let v = f32x8::from(a);
+            let (fl, wr) = (lanes::floor(v).to_array(), wrap::<false>(v).to_array());
+            for l in 0..w.len() {
+                let s = a[l];
+                if s.is_finite() {
+                    assert_eq!(fl[l], s.floor(), "floor({s})");
+                }
+                // Equal values (the lanes may turn −0 into +0).
+                assert_eq!(wr[l], wrap1(s), "wrap({s})");
+            }
+        }
+    }
+}
