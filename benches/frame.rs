@@ -107,6 +107,12 @@ fn room(width: u32, height: u32, aa: u32) -> Scene {
 /// The report's orange bump (§V-1, photo 20), written in Rust.
 struct OrangeBump;
 
+fn orange_height(p: Vec3) -> f32 {
+    let tau = std::f32::consts::TAU;
+    let h = (p.x * 37.0 + p.y * 17.0 + p.z * 11.0).sin() * 0.5 + 0.5;
+    (tau * (3.0 * p.x + 2.0 * (0.8 * h + 1.0 + (tau * 4.0 * p.y).cos()))).sin()
+}
+
 impl TextureFns for OrangeBump {
     fn has_bump(&self, _figure: usize) -> bool {
         true
@@ -118,10 +124,21 @@ impl TextureFns for OrangeBump {
         false
     }
     fn bump(&self, _figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
-        let tau = std::f32::consts::TAU;
         for (p, o) in t.iter().zip(out.iter_mut()) {
-            let h = (p.x * 37.0 + p.y * 17.0 + p.z * 11.0).sin() * 0.5 + 0.5;
-            *o = (tau * (3.0 * p.x + 2.0 * (0.8 * h + 1.0 + (tau * 4.0 * p.y).cos()))).sin();
+            *o = orange_height(*p);
+        }
+        Ok(())
+    }
+    fn bump_soa(
+        &self,
+        _figure: usize,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), TexFault> {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = orange_height(Vec3::new(x[i], y[i], z[i]));
         }
         Ok(())
     }

@@ -420,7 +420,155 @@ fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::texture::wrap as wrap1;
+    use crate::texture::{tex_coord, wrap as wrap1};
+    use glam::Quat;
+
+    /// Fragments with varied frames, among them the degenerate ones the scalar paths serve:
+    /// dP/dx zero, dP/dx along the normal, a normal with no usable tangent.
+    fn fragments(n: usize) -> Vec<Frag> {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        };
+        (0..n)
+            .map(|i| {
+                let p = Vec3::new(next(), next(), next()) * 50.0;
+                let nrm = Vec3::new(next(), next(), next() + 0.1).normalize();
+                let mut dpdx = Vec3::new(next(), next(), next()) * 0.3;
+                let dpdy = Vec3::new(next(), next(), next()) * 0.3;
+                match i % 11 {
+                    3 => dpdx = Vec3::ZERO,
+                    7 => dpdx = nrm * 0.2,
+                    _ => {}
+                }
+                Frag {
+                    p,
+                    n: nrm,
+                    dpdx,
+                    dpdy,
+                    surf: u32::MAX,
+                    ..Frag::default()
+                }
+            })
+            .collect()
+    }
+
+    fn space() -> TextureSpace {
+        TextureSpace {
+            min: Vec3::new(-10.0, -20.0, 0.0),
+            extent: Vec3::new(30.0, 25.0, 40.0),
+            init_from_world: Affine3A::from_scale_rotation_translation(
+                Vec3::new(1.5, 0.8, 1.1),
+                Quat::from_euler(glam::EulerRot::XYZ, 0.3, -0.7, 1.1),
+                Vec3::new(3.0, -4.0, 7.0),
+            ),
+            bump: None,
+            table_size: None,
+        }
+    }
+
+    fn height(t: Vec3) -> f32 {
+        (9.0 * t.x).sin() + t.y * t.z
+    }
+
+    /// Runs the offsets and normals of one block in the copy `avx2` (baseline when false).
+    fn run_copy(frags: &mut [Frag], run: &[u32], ts: &TextureSpace, avx2: bool) -> Scratch {
+        let map = TexMap::new(ts);
+        let scale = box_side_in_world(ts);
+        let r = Run {
+            surfs: &[],
+            run,
+            footprint: None,
+            map: &map,
+            dmin: f32x8::splat(1e-6 * scale),
+            dmax: f32x8::splat(scale),
+            k: f32x8::splat(K_RELIEF * scale),
+        };
+        let mut sc = Scratch::default();
+        let stage = |frags: &mut [Frag], sc: &mut Scratch, st: Stage| {
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // Safety: the caller checked lanes::has_avx2().
+                return unsafe { stage_avx2(&r, frags, sc, st) };
+            }
+            stage_body::<false>(&r, frags, sc, st)
+        };
+        stage(frags, &mut sc, Stage::Offsets);
+        for i in 0..sc.heights.len() {
+            sc.heights[i] = height(Vec3::new(sc.x[i], sc.y[i], sc.z[i]));
+        }
+        stage(frags, &mut sc, Stage::Normals);
+        sc
+    }
+
+    #[test]
+    fn avx2_copy_gives_the_same_bits_as_the_baseline() {
+        if !lanes::has_avx2() {
+            return; // Nothing to compare on this CPU.
+        }
+        let ts = space();
+        let base = fragments(101);
+        let run: Vec<u32> = (0..base.len() as u32).rev().collect();
+        let (mut a, mut b) = (base.clone(), base);
+        let (sa, sb) = (
+            run_copy(&mut a, &run, &ts, false),
+            run_copy(&mut b, &run, &ts, true),
+        );
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&sa.x), bits(&sb.x));
+        assert_eq!(bits(&sa.y), bits(&sb.y));
+        assert_eq!(bits(&sa.z), bits(&sb.z));
+        for (fa, fb) in a.iter().zip(&b) {
+            assert_eq!(
+                fa.ns.to_array().map(f32::to_bits),
+                fb.ns.to_array().map(f32::to_bits)
+            );
+        }
+    }
+
+    /// Against SPEC §7.2 written out per fragment with glam (the scalar formulas).
+    #[test]
+    fn lanes_agree_with_the_scalar_formulas() {
+        let ts = space();
+        let mut frags = fragments(77);
+        let run: Vec<u32> = (0..frags.len() as u32).collect();
+        let before = frags.clone();
+        run_copy(&mut frags, &run, &ts, false);
+        let scale = box_side_in_world(&ts);
+        let k = K_RELIEF * scale;
+        for (f, g) in before.iter().zip(&frags) {
+            let n = f.n;
+            let mut dp = f.dpdx;
+            if dp.cross(n).length_squared() <= 1e-12 * dp.length_squared().max(f32::MIN_POSITIVE)
+                || dp == Vec3::ZERO
+            {
+                dp = Vec3::ZERO; // No surface table here: the edge fallback is zero too.
+            }
+            let u = dp
+                .cross(n)
+                .try_normalize()
+                .unwrap_or_else(|| n.any_orthonormal_vector());
+            let v = n.cross(u);
+            let foot = |a: Vec3| {
+                let d = 2.0 * (f.dpdx.dot(a).powi(2) + f.dpdy.dot(a).powi(2)).sqrt();
+                d.clamp(1e-6 * scale, scale)
+            };
+            let (du, dv) = (foot(u), foot(v));
+            let h = |q: Vec3| height(tex_coord(&ts, q));
+            let fu = (h(f.p + u * du) - h(f.p - u * du)) / (2.0 * du);
+            let fv = (h(f.p + v * dv) - h(f.p - v * dv)) / (2.0 * dv);
+            let want = (n - k * (u * fu + v * fv)).normalize();
+            assert!(
+                (g.ns - want).length() < 2e-4,
+                "{:?} vs {want:?} at {:?}",
+                g.ns,
+                f.p
+            );
+        }
+    }
 
     #[test]
     fn lanes_floor_and_wrap_match_scalar() {

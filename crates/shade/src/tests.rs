@@ -554,6 +554,34 @@ fn differential_orange_bump() {
     assert_eq!(count(&|i| matches!(i, vm::Inst::Hasard { .. })), 1);
 }
 
+/// The structure-of-arrays entry (the renderer's) gives the same bits as the `&[Vec3]` one,
+/// for spans that end inside a batch and inside a chunk, and writes only `out.len()` values.
+#[test]
+fn bump_soa_is_bump() {
+    let tex = CompiledTextures::from_program(&program(orange_ir(), &["ORANGE"]), &opts()).unwrap();
+    let pts = grid(9, Vec3::ZERO, Vec3::ONE);
+    for n in [1, 7, 8, 63, 64, 65, 200, pts.len()] {
+        let t = &pts[..n];
+        let mut a = vec![0.0; n];
+        tex.bump(0, t, &mut a).unwrap();
+        let col = |j: usize| t.iter().map(|p| p[j]).chain([9.0; 3]).collect::<Vec<f32>>();
+        let mut b = vec![f32::NAN; n + 3];
+        tex.bump_soa(0, &col(0), &col(1), &col(2), &mut b[..n])
+            .unwrap();
+        assert_eq!(
+            a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            b[..n].iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            "{n} points"
+        );
+        assert!(b[n..].iter().all(|x| x.is_nan()));
+    }
+    // No height function: heights of 0, as through `bump`.
+    let mut z = vec![1.0; 5];
+    tex.bump_soa(7, &[0.5; 5], &[0.5; 5], &[0.5; 5], &mut z)
+        .unwrap();
+    assert_eq!(z, vec![0.0; 5]);
+}
+
 /// Table wood (photo 35): compiled MODIFCOUL vs f64 Rust over a 64² grid of the table top, and
 /// untouched colour on other figures and below y = 0.99. Epsilon 1e-5 on the colour (f32 sines
 /// of arguments up to 4·8π + 8 ≈ 109).
