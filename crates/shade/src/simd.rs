@@ -82,9 +82,10 @@ pub fn floor(x: f32x8) -> f32x8 {
     floor_r::<false>(x)
 }
 
-/// `floor x` in code that has (`R`) or may lack SSE4.1's rounding instruction (the VM's
-/// copies; see `soltex_noise::lanes`). Every `_r` function below is its plain namesake with
-/// that choice.
+/// `floor x` in the VM's AVX2 copy (`R`) or its baseline copy: `R` picks the instructions
+/// that copy has (SSE4.1's rounding, see `soltex_noise::lanes`; AVX2's gathers in
+/// [`hasard_r`], taken only where the CPU has them). Every `_r` function below is its plain
+/// namesake with that choice, and gives the same bits either way.
 #[inline(always)]
 pub fn floor_r<const R: bool>(x: f32x8) -> f32x8 {
     lanes::floor_in::<R>(x)
@@ -250,6 +251,17 @@ pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x
     let (x0, dx) = has_cell::<R>(x * s);
     let (y0, dy) = has_cell::<R>(y * s);
     let (z0, dz) = has_cell::<R>(z * s);
+    #[cfg(target_arch = "x86_64")]
+    if R && lanes::has_avx2() {
+        // Safety: the CPU has AVX2 (just checked; a cached flag); the indices are in 0..32.
+        let [hx0, hx1, hy0, hy1, hz0, hz1] = unsafe { has_gather(x0, y0, z0) };
+        let lerp = |a: f32x8, b: f32x8, t: f32x8| a + (b - a) * t;
+        let ax = lerp(hx0, hx1, dx);
+        let ay = lerp(hy0, hy1, dx);
+        let az = lerp(hz0, hz1, dx);
+        let ay0 = lerp(ax, ay, dy);
+        return lerp(az, ay0, dz);
+    }
     let (xi, yi, zi) = (x0.to_array(), y0.to_array(), z0.to_array());
     let t = &HAS_T;
     let mut hx0 = [0f32; 8];
@@ -279,6 +291,38 @@ pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x
     let az = lerp(f32x8::new(hz0), f32x8::new(hz1), dx);
     let ay0 = lerp(ax, ay, dy);
     lerp(az, ay0, dz)
+}
+
+/// The six Hasard lookups of eight points with AVX2 gathers: Has(X0), Has(X1), HasY(Y0),
+/// HasY(Y1), HasZ(Z0), HasZ(Z1).
+///
+/// # Safety
+/// The CPU must have AVX2; every index must be in 0..32.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn has_gather(x0: i32x8, y0: i32x8, z0: i32x8) -> [f32x8; 6] {
+    use std::arch::x86_64::{_mm256_i32gather_ps, _mm256_loadu_si256, _mm256_storeu_ps};
+    let t = &HAS_T;
+    let next = |i: i32x8| (i + i32x8::splat(1)) & i32x8::splat(31);
+    let g = |tab: &[f32; 32], i: i32x8| -> f32x8 {
+        let idx: [i32; 8] = cast(i);
+        let mut out = [0f32; 8];
+        // Safety: AVX2 is there (the caller's contract); the loads and stores move 8 lanes
+        // between arrays of 8; every index is in 0..32 and the table has 32 entries.
+        unsafe {
+            let r = _mm256_i32gather_ps::<4>(tab.as_ptr(), _mm256_loadu_si256(idx.as_ptr().cast()));
+            _mm256_storeu_ps(out.as_mut_ptr(), r);
+        }
+        f32x8::new(out)
+    };
+    [
+        g(&t.x, x0),
+        g(&t.x, next(x0)),
+        g(&t.y, y0),
+        g(&t.y, next(y0)),
+        g(&t.z, z0),
+        g(&t.z, next(z0)),
+    ]
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -640,6 +684,9 @@ mod tests {
             let y: [f32; 8] = std::array::from_fn(|_| g.range(-4.0, 4.0));
             let z: [f32; 8] = std::array::from_fn(|_| g.range(-4.0, 4.0));
             let h = hasard(lanes(x), lanes(y), lanes(z), f32x8::splat(rep)).to_array();
+            // The AVX2 copy's gathers (the table walk where the CPU lacks them): same bits.
+            let h2 = hasard_r::<true>(lanes(x), lanes(y), lanes(z), f32x8::splat(rep));
+            assert_eq!(h.map(f32::to_bits), h2.to_array().map(f32::to_bits));
             for l in 0..8 {
                 if face_dist(x[l], rep)
                     .min(face_dist(y[l], rep))

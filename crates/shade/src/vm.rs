@@ -353,7 +353,7 @@ macro_rules! lanes {
     };
 }
 
-/// `ROUND`: this copy is compiled with SSE4.1's rounding instruction (see `simd::floor_r`).
+/// `ROUND`: this is the AVX2 copy (SSE4.1's rounding, AVX2's gathers; see `simd::floor_r`).
 #[inline(always)]
 fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
     let p = regs.as_mut_ptr();
