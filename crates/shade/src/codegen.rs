@@ -738,7 +738,7 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
             *c = true;
         }
     }
-    let code = Code {
+    let mut code = Code {
         is_const,
         name: f.name.clone(),
         insts: g.insts,
@@ -752,6 +752,8 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         locs: f.locs.clone(),
         loop_limit,
     };
+    code.validate().map_err(CodegenError)?;
+    crate::regalloc::compact(&mut code);
     code.validate().map_err(CodegenError)?;
     Ok(code)
 }

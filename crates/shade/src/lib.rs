@@ -15,6 +15,7 @@
 //!                    folded, dead branches dropped, CSE, DCE, small loops unrolled)
 //!        ──codegen.rs──▶ vm::Code (flat, masked: both sides of a branch under masks,
 //!                        loops while any lane is active, fault checks)
+//!        ──regalloc.rs──▶ the same code over shared register slots (live ranges)
 //!        ──vm.rs──▶ run over batches of BATCH points (simd.rs: the built-ins on f32x8)
 //! ```
 //! Compiler and runtime meet at data structures (the IR, then `Code`), never at source text.
@@ -33,8 +34,9 @@
 //! differential tests state the end-to-end epsilon they hold to.
 //!
 //! # AVX2
-//! See vm.rs: the batch loop is compiled for the baseline target and again with
-//! `avx2,fma`, selected at run time; full-width AVX needs `-C target-cpu=x86-64-v3`.
+//! See vm.rs: the batch loop is compiled for the baseline target and again for machines with
+//! AVX2 (SSE4.1 code that calls AVX2 gathers), selected at run time; full-width AVX needs
+//! `-C target-cpu=x86-64-v3`.
 //!
 //! # Entry points
 //! [`compile`] takes the scene's `TextureFns` (the script's `InterpretedTextures`, reached
@@ -61,6 +63,7 @@ pub mod codegen;
 pub mod ir;
 pub mod lower;
 pub mod opt;
+pub mod regalloc;
 pub mod simd;
 pub mod texshade;
 pub mod vm;

@@ -246,22 +246,48 @@ pub fn hasard(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
 
 #[inline(always)]
 pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
-    let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
-    let s = f32x8::splat(32.0) * rep;
-    let (x0, dx) = has_cell::<R>(x * s);
-    let (y0, dy) = has_cell::<R>(y * s);
-    let (z0, dz) = has_cell::<R>(z * s);
     #[cfg(target_arch = "x86_64")]
     if R && lanes::has_avx2() {
-        // Safety: the CPU has AVX2 (just checked; a cached flag); the indices are in 0..32.
+        // Safety: the CPU has AVX2 (just checked; a cached flag).
+        return unsafe { hasard_avx2(x, y, z, rep) };
+    }
+    hasard_walk::<R>(x, y, z, rep)
+}
+
+/// [`hasard`] in AVX2 code, with gathers (a call of its own: the VM's copies are SSE code,
+/// and VEX-encoded code in between would cost more than the gathers save).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+unsafe fn hasard_avx2(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
+    let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
+    let s = f32x8::splat(32.0) * rep;
+    let (x0, dx) = has_cell::<true>(x * s);
+    let (y0, dy) = has_cell::<true>(y * s);
+    let (z0, dz) = has_cell::<true>(z * s);
+    {
+        // Safety: AVX2 (the caller's contract); the indices are in 0..32.
         let [hx0, hx1, hy0, hy1, hz0, hz1] = unsafe { has_gather(x0, y0, z0) };
         let lerp = |a: f32x8, b: f32x8, t: f32x8| a + (b - a) * t;
         let ax = lerp(hx0, hx1, dx);
         let ay = lerp(hy0, hy1, dx);
         let az = lerp(hz0, hz1, dx);
         let ay0 = lerp(ax, ay, dy);
-        return lerp(az, ay0, dz);
+        lerp(az, ay0, dz)
     }
+}
+
+/// [`hasard`] reading the tables lane by lane.
+#[inline(always)]
+fn hasard_walk<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
+    let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
+    let s = f32x8::splat(32.0) * rep;
+    let (x0, dx) = has_cell::<R>(x * s);
+    let (y0, dy) = has_cell::<R>(y * s);
+    let (z0, dz) = has_cell::<R>(z * s);
     let (xi, yi, zi) = (x0.to_array(), y0.to_array(), z0.to_array());
     let t = &HAS_T;
     let mut hx0 = [0f32; 8];

@@ -654,7 +654,7 @@ fn differential_table_wood() {
 }
 
 #[test]
-fn baseline_and_avx2_copies_agree() {
+fn baseline_and_avx2_copies_give_the_same_bits() {
     let f = divergent();
     let pts = points(200, 2, 0.0, 1.0, 77);
     let xs: Vec<f32> = pts.iter().map(|p| p[0]).collect();
@@ -669,9 +669,46 @@ fn baseline_and_avx2_copies_agree() {
     k.with_isa(vm::Isa::Avx2)
         .run_soa(&[&xs, &ys], &mut [&mut b])
         .unwrap();
+    // The same operations in the same order: the same bits.
     for (x, y) in a.iter().zip(&b) {
-        assert!((x - y).abs() <= 1e-6 * x.abs().max(1.0), "{x} {y}");
+        assert_eq!(x.to_bits(), y.to_bits(), "{x} {y}");
     }
+    // And on the two benchmark functions (Hasard's gathers, floors, sines).
+    let orange = |isa| {
+        let o = Options { isa, ..opts() };
+        let tex = CompiledTextures::from_program(&program(orange_ir(), &["ORANGE"]), &o).unwrap();
+        let pts = grid(17, Vec3::splat(-0.3), Vec3::splat(1.7));
+        eval_bump(&tex, 0, &pts).unwrap()
+    };
+    assert_eq!(
+        orange(vm::Isa::Baseline)
+            .iter()
+            .map(|h| h.to_bits())
+            .collect::<Vec<_>>(),
+        orange(vm::Isa::Avx2)
+            .iter()
+            .map(|h| h.to_bits())
+            .collect::<Vec<_>>()
+    );
+    let wood = |isa| {
+        let o = Options { isa, ..opts() };
+        let p = TextureProgram {
+            figures: vec![FigureTex {
+                name: "TABLE".into(),
+                bump: None,
+            }],
+            bumps: vec![],
+            modifcoul: Some(vec![wood_ir(&PHOTO35)]),
+            fog: None,
+        };
+        let tex = CompiledTextures::from_program(&p, &o).unwrap();
+        let mut io = table_top(40);
+        tex.modifcoul(0, &mut io).unwrap();
+        io.iter()
+            .map(|f| f.color.to_array().map(f32::to_bits))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(wood(vm::Isa::Baseline), wood(vm::Isa::Avx2));
 }
 
 #[test]
@@ -728,4 +765,26 @@ fn dump_wood_code() {
         k.code().inputs_needed,
         k.code().outputs_written
     );
+}
+
+/// Register allocation: the table wood's code (18 inputs, 9 outputs, 11 constants, its loop
+/// unrolled) needed one register per IR value, 139; sharing slots between values whose live
+/// ranges do not meet leaves what is live at once. The differential tests above check that
+/// the shared slots change no result (loops, masks and both sides of branches included).
+#[test]
+fn registers_are_shared_between_disjoint_live_ranges() {
+    let k = Kernel::compile(&wood_ir(&PHOTO35), "TABLE", &opts()).unwrap();
+    let c = k.code();
+    let pinned = 18 + c.consts.len();
+    assert!(
+        (c.nregs as usize) < pinned + 16,
+        "{} registers for {pinned} pinned ones",
+        c.nregs
+    );
+    c.validate().unwrap();
+    // Inputs, outputs and constants keep slots of their own.
+    let mut seen = std::collections::HashSet::new();
+    for &r in c.inputs.iter().chain(c.consts.iter().map(|(r, _)| r)) {
+        assert!(seen.insert(r), "register {r} pinned twice");
+    }
 }

@@ -15,11 +15,15 @@
 //! `wide` chooses its implementation of `f32x8` at compile time: with the default x86-64 target
 //! it is two SSE halves, with `-C target-cpu=x86-64-v3` (or `-C target-feature=+avx2,+fma`) one
 //! AVX register. The whole batch loop is compiled twice: once for the baseline target and once
-//! inside `#[target_feature(enable = "avx2,fma")]`, picked at run time by
-//! `is_x86_feature_detected!` (cached). Because `wide` was compiled for SSE, the AVX2 copy gets
-//! only what LLVM can re-encode (VEX three-operand SSE, the compiler's own scalar code with
-//! AVX2/FMA), not 256-bit arithmetic; the numbers are in benches/README.md. Full-width AVX2
-//! needs the build flag above, which is the documented way to build soltex for a known machine
+//! inside `#[target_feature(enable = "sse4.1")]` for machines with AVX2 (picked at run time by
+//! `is_x86_feature_detected!("avx2")`, cached, through [`Isa::detect`]). That second copy gets
+//! SSE4.1's rounding (`floor`, `ceil` in one instruction instead of a call per lane) and calls
+//! out to one AVX2 function, Hasard's table reads as gathers (`simd::hasard_r`). It is not
+//! compiled with `avx2` itself: `wide`'s SSE code re-encoded as VEX measured slower on the
+//! sine-heavy table wood (20.5 against 18.6 ns per point, benches/README.md) and no faster
+//! elsewhere. Both copies perform the same IEEE operations in the same order (no fused
+//! multiply-add), so they give the same bits (tested). Full-width 256-bit arithmetic needs the
+//! build flag above, the documented way to build soltex for a known machine
 //! (`RUSTFLAGS="-C target-cpu=native" cargo build --release`); the default build stays
 //! portable to every x86-64.
 
@@ -299,7 +303,7 @@ impl Code {
 pub enum Isa {
     /// Whatever the build's target allows (SSE2 on a default x86-64 build).
     Baseline,
-    /// The copy compiled with `avx2,fma` enabled (x86-64 with both features only).
+    /// The copy for machines with AVX2 and FMA (x86-64 only): SSE4.1 code plus AVX2 gathers.
     Avx2,
 }
 
@@ -331,16 +335,16 @@ pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> R
     }
     #[cfg(target_arch = "x86_64")]
     if isa == Isa::Avx2 && Isa::detect() == Isa::Avx2 {
-        // Safety: the CPU supports avx2 and fma (checked just above).
-        return unsafe { run_avx2(code, regs, nchunks) };
+        // Safety: the CPU supports avx2 and fma, hence SSE4.1 (checked just above).
+        return unsafe { run_avx2_machine(code, regs, nchunks) };
     }
     let _ = isa;
     run_body::<false>(code, regs, nchunks)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn run_avx2(code: &Code, regs: &mut [f32x8], nchunks: usize) -> Result<(), Fault> {
+#[target_feature(enable = "sse4.1")]
+unsafe fn run_avx2_machine(code: &Code, regs: &mut [f32x8], nchunks: usize) -> Result<(), Fault> {
     run_body::<true>(code, regs, nchunks)
 }
 
@@ -353,7 +357,8 @@ macro_rules! lanes {
     };
 }
 
-/// `ROUND`: this is the AVX2 copy (SSE4.1's rounding, AVX2's gathers; see `simd::floor_r`).
+/// `ROUND`: this is the copy for AVX2 machines (SSE4.1's rounding, AVX2's gathers; see
+/// `simd::floor_r`).
 #[inline(always)]
 fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
     let p = regs.as_mut_ptr();
