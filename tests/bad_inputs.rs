@@ -168,7 +168,9 @@ fn bad_inputs() {
         if r.code != 0 && !left.is_empty() {
             problems.push(format!("a failed run left files behind: {left:?}"));
         }
-        if r.code == 2 && !is_located(&stderr) {
+        // Exit 2 is also a command-line usage error (clap's), which has no location.
+        let usage = stderr.contains("For more information, try '--help'.");
+        if r.code == 2 && !usage && !is_located(&stderr) {
             problems.push("a scene error (exit 2) without file:line:col".to_string());
         }
         let actual = format!("{}\n{}", r.code, stderr);

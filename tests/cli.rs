@@ -271,9 +271,15 @@ fn failed_renders_leave_no_file() {
         .fails_with(3);
     assert!(r.stderr.contains("max-memory"), "{}", r.stderr);
     assert!(!d.join("big.png").exists());
-    // A bad extension is refused.
-    d.soltex(&["render", "s.stx", "-o", "s.jpg", "--size", "32x24"])
-        .fails_with(1);
+    // A bad extension is refused before the scene runs, as a usage error.
+    let r = d
+        .soltex(&["render", "s.stx", "-o", "s.jpg", "--size", "32x24"])
+        .fails_with(2);
+    assert!(
+        r.stderr.contains("must end in .png or .exr"),
+        "{}",
+        r.stderr
+    );
     let left: Vec<_> = d
         .files()
         .into_iter()

@@ -72,7 +72,7 @@ pub struct RenderArgs {
     #[command(flatten)]
     pub script: ScriptArgs,
     /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …
-    #[arg(short, long, value_name = "OUT")]
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
     pub output: PathBuf,
     #[command(flatten)]
     pub view: ViewArgs,
@@ -147,17 +147,33 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("expected WxH, e.g. 767x575, got `{s}`"))?;
     let parse = |v: &str| -> Result<u32, String> {
-        let n: u32 = v
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
+        let v = v.trim();
+        let n: u32 = match v.parse() {
+            Ok(n) => n,
+            // All digits, just too many of them.
+            Err(_) if !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit()) => u32::MAX,
+            Err(_) => return Err(format!("`{v}` is not a whole number of pixels")),
+        };
         if (1..=16384).contains(&n) {
             Ok(n)
         } else {
-            Err(format!("{n} is out of range 1..=16384"))
+            Err(format!("{v} is out of range 1..=16384"))
         }
     };
     Ok((parse(w)?, parse(h)?))
+}
+
+/// The output's format comes from its extension: refused before the scene runs.
+fn parse_output(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    match p
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+    {
+        Some(e) if e == "png" || e == "exr" => Ok(p),
+        _ => Err(format!("`{s}` must end in .png or .exr")),
+    }
 }
 
 fn parse_depth(s: &str) -> Result<u8, String> {

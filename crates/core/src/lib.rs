@@ -3,9 +3,10 @@
 //! owns no rendering or language logic.
 //!
 //! Exit codes: 0 success, 1 I/O (a file that cannot be read or written), 2 scene error
-//! (syntax, types, a runtime fault in the script), 3 render error (a fault in a texture
-//! function, a render too large for `--max-memory`, a NaN reaching a pixel). A degenerate camera
-//! is a scene error, reported at its `perscam`/`parcam` line.
+//! (syntax, types, a runtime fault in the script; also clap's usage errors, before the scene
+//! runs), 3 render error (a fault in a texture function, a render too large for
+//! `--max-memory`, a NaN reaching a pixel). A degenerate camera is a scene error, reported at
+//! its `perscam`/`parcam` line.
 
 mod cli;
 mod host;

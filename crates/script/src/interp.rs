@@ -22,8 +22,11 @@ pub struct RtError {
     pub message: String,
     pub span: Span,
     pub notes: Vec<String>,
-    /// The calls that led here, innermost first: each call's span and the routine called.
-    pub trace: Vec<(Span, String)>,
+    /// The calls that led here, innermost first: each call's span, the routine called and
+    /// how many times in a row that same call was made (a recursion counts once per level).
+    /// At most [`TRACE_SHOWN`] entries are kept; `trace_total` counts every call.
+    pub trace: Vec<(Span, String, usize)>,
+    pub trace_total: usize,
     /// A diagnostic the host already rendered (a located fault in a texture function during
     /// `image`): reported as it is, with where the script called `image` as a note.
     pub rendered: Option<String>,
@@ -42,6 +45,7 @@ impl RtError {
             span,
             notes: Vec::new(),
             trace: Vec::new(),
+            trace_total: 0,
             rendered: None,
         })
     }
@@ -53,13 +57,19 @@ impl RtError {
 
     pub fn into_diagnostic(self) -> Diagnostic {
         let mut d = Diagnostic::error(self.message, self.span);
-        let hidden = self.trace.len().saturating_sub(TRACE_SHOWN);
-        for (span, name) in self.trace.into_iter().take(TRACE_SHOWN) {
-            d = d.with_label(span, format!("in `{name}`, called here"));
+        let shown: usize = self.trace.iter().map(|t| t.2).sum();
+        let hidden = self.trace_total.saturating_sub(shown);
+        for (span, name, times) in self.trace {
+            let label = match times {
+                1 => format!("in `{name}`, called here"),
+                n => format!("in `{name}`, called here ({n} nested calls)"),
+            };
+            d = d.with_label(span, label);
         }
         d.notes = self.notes;
         if hidden > 0 {
-            d.notes.push(format!("… and {hidden} more calls"));
+            let s = if hidden == 1 { "" } else { "s" };
+            d.notes.push(format!("… and {hidden} more call{s}"));
         }
         d
     }
@@ -769,9 +779,16 @@ impl<'a> Interp<'a> {
             }
         }
         let out = self.run_frame(r, new_base).map_err(|mut e| {
-            if e.trace.len() <= TRACE_SHOWN {
-                e.trace.push((span, r.name.clone()));
+            // Only the innermost calls are kept, each run of the same call as one entry
+            // (until the first other call, so the count stays that of the innermost run).
+            let all_kept = e.trace_total == e.trace.iter().map(|t| t.2).sum::<usize>();
+            let room = e.trace.len() < TRACE_SHOWN;
+            match e.trace.last_mut() {
+                Some(last) if all_kept && last.0 == span && last.1 == r.name => last.2 += 1,
+                _ if all_kept && room => e.trace.push((span, r.name.clone(), 1)),
+                _ => {}
             }
+            e.trace_total += 1;
             e
         });
         self.stack.truncate(new_base);

@@ -63,6 +63,19 @@ pub fn load_tree(
     }
 }
 
+/// `p` without its `.` components (`./files/a.stx` → `files/a.stx`), for messages.
+fn tidy(p: &Path) -> PathBuf {
+    let t: PathBuf = p
+        .components()
+        .filter(|c| !matches!(c, std::path::Component::CurDir))
+        .collect();
+    if t.as_os_str().is_empty() {
+        p.to_path_buf()
+    } else {
+        t
+    }
+}
+
 impl Loader<'_> {
     fn file(&mut self, name: &str, text: &str, dir: &Path, canon: PathBuf) {
         let id: FileId = self.sources.add(name, text);
@@ -85,7 +98,7 @@ impl Loader<'_> {
         if let Some(s) = &self.opts.shaders_dir {
             tried.push(s.join(rel));
         }
-        let Some(found) = tried.iter().find(|p| p.is_file()).cloned() else {
+        let Some(found) = tried.iter().find(|p| p.is_file()).map(|p| tidy(p)) else {
             let list: Vec<String> = tried.iter().map(|p| p.display().to_string()).collect();
             self.diags.push(
                 Diagnostic::error(format!("module '{rel}' not found"), span)
