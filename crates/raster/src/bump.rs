@@ -134,9 +134,17 @@ fn finite(v: f32x8) -> f32x8 {
 fn wrap<const ROUND: bool>(v: f32x8) -> f32x8 {
     let inside =
         v.simd_ge(f32x8::splat(-FACE_TOLERANCE)) & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
-    let kept = v.max(f32x8::ZERO).min(f32x8::ONE);
-    let repeated = finite(v).select(v - lanes::floor_in::<ROUND>(v), f32x8::ZERO);
-    inside.select(kept, repeated)
+    let kept = || v.max(f32x8::ZERO).min(f32x8::ONE);
+    let fin = finite(v);
+    // The usual cases take one path for all eight lanes (the same bits as the general one).
+    if inside.all() {
+        return kept();
+    }
+    let frac = v - lanes::floor_in::<ROUND>(v);
+    if !inside.any() && fin.all() {
+        return frac;
+    }
+    inside.select(kept(), fin.select(frac, f32x8::ZERO))
 }
 
 /// The texture space's map from world points to texture coordinates, in lanes.
@@ -598,7 +606,10 @@ mod tests {
             -7.0,
             3.0e-8,
         ];
-        for w in vals.chunks(L) {
+        // Mixed chunks, and chunks wholly inside [0, 1] or wholly outside (the fast paths).
+        let inside = [0.0f32, 0.1, 0.5, 1.0, 1.00005, -0.00005, 0.75, 0.999];
+        let outside = [1.5f32, -0.5, 3.25, -7.75, 2.0, 1.0002, 100.5, -0.0002];
+        for w in vals.chunks(L).chain([&inside[..], &outside[..]]) {
             let mut a = [0.0f32; L];
             a[..w.len()].copy_from_slice(w);
             let v = f32x8::from(a);

@@ -113,6 +113,10 @@ pub(crate) fn check_finite(
     z: &[f32],
     v: &[f32],
 ) -> Result<(), RenderError> {
+    // A branch-free pass first (vectorised), the search only when something is wrong.
+    if v.iter().fold(true, |ok, h| ok & h.is_finite()) {
+        return Ok(());
+    }
     match v.iter().position(|h| !h.is_finite()) {
         None => Ok(()),
         Some(i) => Err(RenderError::NaN(format!(

@@ -226,10 +226,10 @@ static HAS_T: HasTables = has_tables();
 fn has_cell<const R: bool>(v: f32x8) -> (i32x8, f32x8) {
     let f = floor_r::<R>(v);
     let d = v - f;
-    let k = f - f32x8::splat(32.0) * floor_r::<R>(f * f32x8::splat(1.0 / 32.0));
-    let finite = f.is_finite();
-    // Guard: rounding in the reduction may give exactly 32 for tiny negative f.
-    let ki = finite.select(k, f32x8::ZERO).trunc_int() & i32x8::splat(31);
+    // f mod 32 in two's complement: exact for |f| < 2³¹ (f is an integer), and 0 beyond,
+    // where every f32 is a multiple of 256 — as it is for infinities and NaN.
+    let small = f.abs().simd_lt(f32x8::splat(2_147_483_648.0));
+    let ki = small.select(f, f32x8::ZERO).trunc_int() & i32x8::splat(31);
     (ki, d)
 }
 
@@ -697,6 +697,46 @@ mod tests {
         let r = if rep == 0.0 { 1.0 } else { f64::from(rep) };
         let s = f64::from(v) * 32.0 * r;
         (s - s.round()).abs()
+    }
+
+    #[test]
+    fn hasard_cells_are_exact_mod_32() {
+        let mut vals = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            31.9,
+            32.0,
+            -32.0,
+            -1e-7,
+            1e7,
+            -1e7,
+            16_777_217.0,
+            3e9,
+            -3e9,
+            2_147_483_648.0,
+            -2_147_483_648.0,
+            1e30,
+            -1e30,
+        ];
+        let mut g = Lcg(5);
+        vals.extend((0..200).map(|_| g.range(-1e6, 1e6)));
+        for w in vals.chunks(8) {
+            let mut a = [0.0f32; 8];
+            a[..w.len()].copy_from_slice(w);
+            for (k, d) in [has_cell::<false>(lanes(a)), has_cell::<true>(lanes(a))] {
+                let (k, d) = (k.to_array(), d.to_array());
+                for (l, &v) in w.iter().enumerate() {
+                    let f = f64::from(v.floor());
+                    assert_eq!(k[l] as f64, f.rem_euclid(32.0), "cell of {v:e}");
+                    assert_eq!(d[l], v - v.floor(), "fraction of {v:e}");
+                }
+            }
+        }
+        let (k, d) = has_cell::<false>(f32x8::splat(f32::INFINITY));
+        assert_eq!(k.to_array()[0], 0);
+        assert!(d.to_array()[0].is_nan());
     }
 
     #[test]
