@@ -100,6 +100,10 @@ pub struct OutputArgs {
     /// PNG bit depth.
     #[arg(long, default_value_t = 8, value_parser = parse_depth)]
     pub depth: u8,
+    /// PNG deflate effort: fast (default; files about 30 % larger) or best (smallest files,
+    /// slower to write). The pixels are the same.
+    #[arg(long, value_enum, default_value_t = Compression::Fast)]
+    pub png_compression: Compression,
     /// Extra EXR layers, comma separated: depth,normal,position,texcoord.
     #[arg(long, value_delimiter = ',', value_enum)]
     pub aov: Vec<AovArg>,
@@ -132,6 +136,12 @@ pub struct BatchArgs {
 pub enum Display {
     Srgb,
     Raw,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    Fast,
+    Best,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

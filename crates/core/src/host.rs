@@ -2,9 +2,9 @@
 //! or pick), and the `batch` command that runs many scenes. Glue between the script, raster
 //! and image stages; owns no rendering logic.
 
-use crate::cli::{AovArg, BatchArgs, Display, RenderArgs, ViewArgs};
+use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
-use soltex_image::{DisplayMode, OutputOptions};
+use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
 use soltex_scene::Scene;
 use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
@@ -70,6 +70,10 @@ impl RenderHost {
                 },
                 depth: o.depth,
                 dither: 0,
+                compression: match o.png_compression {
+                    Compression::Fast => PngCompression::Fast,
+                    Compression::Best => PngCompression::Best,
+                },
             },
             aovs: o
                 .aov
@@ -434,6 +438,7 @@ fn render_one(
         output_opts: crate::cli::OutputArgs {
             display: Display::Srgb,
             depth: 8,
+            png_compression: Compression::Fast,
             aov: Vec::new(),
             max_memory: 8192,
         },

@@ -70,15 +70,29 @@ pub struct OutputOptions {
     /// (values k/(d−1), k = 0…d−1; d = 1 is treated as 2 levels, a dithered black/white
     /// threshold per channel). Applied after the display transform, to 8- and 16-bit PNG alike.
     pub dither: u32,
+    /// How hard PNG output is deflated (`--png-compression`).
+    pub compression: PngCompression,
+}
+
+/// PNG deflate effort. `Fast` (the default) writes a 767×575 textured frame in about 10 ms
+/// with files about 30 % larger than zlib's default level, which takes about 75 ms (measured
+/// on the orange, photo 20); `Best` spends more time for the smallest files. The pixels are
+/// the same either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PngCompression {
+    #[default]
+    Fast,
+    Best,
 }
 
 impl Default for OutputOptions {
-    /// sRGB, 8-bit, no dithering.
+    /// sRGB, 8-bit, no dithering, fast deflate.
     fn default() -> Self {
         OutputOptions {
             display: DisplayMode::Srgb,
             depth: 8,
             dither: 0,
+            compression: PngCompression::Fast,
         }
     }
 }

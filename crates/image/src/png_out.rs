@@ -1,7 +1,7 @@
 //! PNG encoding of a frame (8- or 16-bit RGBA, display-referred). Knows nothing about files.
 
 use crate::transfer::{to_rgba8, to_rgba16};
-use crate::{ImageError, OutputOptions, validate_frame};
+use crate::{ImageError, OutputOptions, PngCompression, validate_frame};
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::{ImageBuffer, Rgba};
 use soltex_raster::Frame;
@@ -17,8 +17,11 @@ pub fn encode_png(frame: &Frame, opts: &OutputOptions) -> Result<Vec<u8>, ImageE
     }
     validate_frame(frame)?;
     let mut bytes = Vec::new();
-    let encoder =
-        PngEncoder::new_with_quality(&mut bytes, CompressionType::Default, FilterType::Adaptive);
+    let level = match opts.compression {
+        PngCompression::Fast => CompressionType::Fast,
+        PngCompression::Best => CompressionType::Best,
+    };
+    let encoder = PngEncoder::new_with_quality(&mut bytes, level, FilterType::Adaptive);
     let encoded = if opts.depth == 8 {
         let buf: ImageBuffer<Rgba<u8>, _> =
             ImageBuffer::from_raw(frame.width, frame.height, to_rgba8(frame, opts))
@@ -116,6 +119,23 @@ mod tests {
         let p = img.get_pixel(5, 2);
         assert_eq!(p[0], (srgb_oetf(5.0 / 15.0) * 65535.0).round() as u16);
         assert_eq!(p[3], 65535);
+    }
+
+    #[test]
+    fn compression_levels_keep_the_pixels() {
+        let f = gradient();
+        let fast = encode_png(&f, &OutputOptions::default()).unwrap();
+        let best = encode_png(
+            &f,
+            &OutputOptions {
+                compression: PngCompression::Best,
+                ..OutputOptions::default()
+            },
+        )
+        .unwrap();
+        let px = |b: &[u8]| image::load_from_memory(b).unwrap().to_rgba8().into_raw();
+        assert_eq!(px(&fast), px(&best));
+        assert!(best.len() <= fast.len(), "{} > {}", best.len(), fast.len());
     }
 
     #[test]

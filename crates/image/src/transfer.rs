@@ -91,7 +91,88 @@ fn pixel(frame: &Frame, i: usize) -> [f32; 4] {
     frame.rgba.get(i).copied().unwrap_or([0.0; 4])
 }
 
+/// Every pixel of the frame in order, as [`pixel`] reads them.
+fn frame_pixels(frame: &Frame) -> impl Iterator<Item = [f32; 4]> + '_ {
+    let n = frame.width as usize * frame.height as usize;
+    (0..n).map(|i| pixel(frame, i))
+}
+
+/// `quantise(display_value(c, Srgb), _, _, 0, 255)` — the 8-bit sRGB code of a linear value
+/// without dithering, the default PNG — by table instead of a `powf` per channel, with the
+/// same result for every f32 (tested).
+///
+/// The code is a non-decreasing step function of c. `start[k]` is the least f32 whose code
+/// is k (found once by bisection over the ordered bit patterns of positive floats, using the
+/// exact function); `bucket[b]` is the code at the start of the bits-range `b << 16`, so a
+/// lookup is a table read and at most a few comparisons with the next `start` values.
+struct Srgb8 {
+    start: [f32; 256],
+    bucket: Vec<u8>,
+}
+
+/// Bits of 1.0: every c ≥ 1.0 is code 255, every c ≤ 0 (and NaN) code 0.
+const ONE_BITS: u32 = 0x3f80_0000;
+const BUCKET_SHIFT: u32 = 16;
+
+impl Srgb8 {
+    fn exact(c: f32) -> u8 {
+        quantise(display_value(c, DisplayMode::Srgb), 0, 0, 0, 255) as u8
+    }
+
+    fn new() -> Srgb8 {
+        let mut start = [0.0f32; 256];
+        for (k, s) in start.iter_mut().enumerate().skip(1) {
+            // The least positive bit pattern whose code reaches k.
+            let (mut lo, mut hi) = (0u32, ONE_BITS);
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if u32::from(Self::exact(f32::from_bits(mid))) >= k as u32 {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            *s = f32::from_bits(lo);
+        }
+        let buckets = (ONE_BITS >> BUCKET_SHIFT) as usize + 1;
+        let bucket = (0..buckets)
+            .map(|b| Self::exact(f32::from_bits((b as u32) << BUCKET_SHIFT)))
+            .collect();
+        Srgb8 { start, bucket }
+    }
+
+    #[inline]
+    fn code(&self, c: f32) -> u8 {
+        if !(c > 0.0) {
+            return 0; // ≤ 0 and NaN
+        }
+        let bits = c.to_bits();
+        if bits >= ONE_BITS {
+            return 255;
+        }
+        let mut k = self.bucket[(bits >> BUCKET_SHIFT) as usize];
+        while k < 255 && c >= self.start[usize::from(k) + 1] {
+            k += 1;
+        }
+        k
+    }
+}
+
+fn srgb8() -> &'static Srgb8 {
+    static T: std::sync::OnceLock<Srgb8> = std::sync::OnceLock::new();
+    T.get_or_init(Srgb8::new)
+}
+
 fn convert<T>(frame: &Frame, opts: &OutputOptions, max: u32, cast: impl Fn(u32) -> T) -> Vec<T> {
+    if max == 255 && opts.dither == 0 && opts.display == DisplayMode::Srgb {
+        let t = srgb8();
+        return frame_pixels(frame)
+            .flat_map(|p| {
+                let q = |c: f32| cast(u32::from(t.code(c)));
+                [q(p[0]), q(p[1]), q(p[2]), cast(max)]
+            })
+            .collect();
+    }
     let w = frame.width as usize;
     let n = w * frame.height as usize;
     let mut out = Vec::with_capacity(n * 4);
@@ -149,6 +230,40 @@ mod tests {
             assert!(v > last);
             last = v;
         }
+    }
+
+    /// The table gives the exact function's code for every f32 tried: both sides of every
+    /// step, a sweep of bit patterns over (0, 1], and the special values.
+    #[test]
+    fn srgb8_table_is_the_exact_function() {
+        let t = Srgb8::new();
+        let mut vals = vec![
+            0.0f32,
+            -0.0,
+            -1.0,
+            1.0,
+            1.0f32.next_down(),
+            2.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            1e-45,
+        ];
+        for &s in &t.start[1..] {
+            vals.extend([s, s.next_down(), s.next_up()]);
+        }
+        vals.extend((0..ONE_BITS).step_by(4099).map(f32::from_bits));
+        for c in vals {
+            assert_eq!(
+                t.code(c),
+                Srgb8::exact(c),
+                "code of {c:e} ({:#x})",
+                c.to_bits()
+            );
+        }
+        // Every code is reached, in order.
+        assert!(t.start.windows(2).all(|w| w[0] < w[1]));
     }
 
     #[test]
