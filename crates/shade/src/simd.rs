@@ -263,31 +263,44 @@ pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x
 #[target_feature(enable = "avx2")]
 #[inline(never)]
 unsafe fn hasard_avx2(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
-    let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
-    let s = f32x8::splat(32.0) * rep;
-    let (x0, dx) = has_cell::<true>(x * s);
-    let (y0, dy) = has_cell::<true>(y * s);
-    let (z0, dz) = has_cell::<true>(z * s);
-    {
-        // Safety: AVX2 (the caller's contract); the indices are in 0..32.
-        let [hx0, hx1, hy0, hy1, hz0, hz1] = unsafe { has_gather(x0, y0, z0) };
-        let lerp = |a: f32x8, b: f32x8, t: f32x8| a + (b - a) * t;
-        let ax = lerp(hx0, hx1, dx);
-        let ay = lerp(hy0, hy1, dx);
-        let az = lerp(hz0, hz1, dx);
-        let ay0 = lerp(ax, ay, dy);
-        lerp(az, ay0, dz)
-    }
+    // Safety: AVX2 (the caller's contract); the indices are in 0..32 (has_cell).
+    hasard_with::<true>(x, y, z, rep, |a, b, c| unsafe { has_gather(a, b, c) })
 }
 
 /// [`hasard`] reading the tables lane by lane.
 #[inline(always)]
 fn hasard_walk<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
+    hasard_with::<R>(x, y, z, rep, has_walk)
+}
+
+/// Hasard around a table reader: `lookup(X0, Y0, Z0)` returns Has(X0), Has(X1), HasY(Y0),
+/// HasY(Y1), HasZ(Z0), HasZ(Z1), each cell in 0..32.
+#[inline(always)]
+fn hasard_with<const R: bool>(
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+    rep: f32x8,
+    lookup: impl FnOnce(i32x8, i32x8, i32x8) -> [f32x8; 6],
+) -> f32x8 {
     let rep = rep.simd_eq(f32x8::ZERO).select(f32x8::ONE, rep);
     let s = f32x8::splat(32.0) * rep;
     let (x0, dx) = has_cell::<R>(x * s);
     let (y0, dy) = has_cell::<R>(y * s);
     let (z0, dz) = has_cell::<R>(z * s);
+    let [hx0, hx1, hy0, hy1, hz0, hz1] = lookup(x0, y0, z0);
+    let lerp = |a: f32x8, b: f32x8, t: f32x8| a + (b - a) * t;
+    // Three lookups interpolated along X, as the report writes it (§I-2), then Y, then Z.
+    let ax = lerp(hx0, hx1, dx);
+    let ay = lerp(hy0, hy1, dx);
+    let az = lerp(hz0, hz1, dx);
+    let ay0 = lerp(ax, ay, dy);
+    lerp(az, ay0, dz)
+}
+
+/// The six lookups lane by lane (no gather instruction assumed).
+#[inline(always)]
+fn has_walk(x0: i32x8, y0: i32x8, z0: i32x8) -> [f32x8; 6] {
     let (xi, yi, zi) = (x0.to_array(), y0.to_array(), z0.to_array());
     let t = &HAS_T;
     let mut hx0 = [0f32; 8];
@@ -310,13 +323,14 @@ fn hasard_walk<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8
         hz0[l] = t.z[c];
         hz1[l] = t.z[(c + 1) & 31];
     }
-    let lerp = |a: f32x8, b: f32x8, t: f32x8| a + (b - a) * t;
-    // Three lookups interpolated along X, as the report writes it (§I-2), then Y, then Z.
-    let ax = lerp(f32x8::new(hx0), f32x8::new(hx1), dx);
-    let ay = lerp(f32x8::new(hy0), f32x8::new(hy1), dx);
-    let az = lerp(f32x8::new(hz0), f32x8::new(hz1), dx);
-    let ay0 = lerp(ax, ay, dy);
-    lerp(az, ay0, dz)
+    [
+        f32x8::new(hx0),
+        f32x8::new(hx1),
+        f32x8::new(hy0),
+        f32x8::new(hy1),
+        f32x8::new(hz0),
+        f32x8::new(hz1),
+    ]
 }
 
 /// The six Hasard lookups of eight points with AVX2 gathers: Has(X0), Has(X1), HasY(Y0),
