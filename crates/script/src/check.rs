@@ -74,6 +74,8 @@ struct Ctx {
     withs: Vec<(Slot, Type)>,
     /// The record each `with` slot refers to (for the purity rule).
     with_places: HashMap<Slot, PlaceExpr>,
+    /// (with slot, name) pairs already warned about (one warning per `with` and name).
+    warned_aliases: std::collections::HashSet<(Slot, String)>,
 }
 
 impl Ctx {
@@ -84,6 +86,7 @@ impl Ctx {
             names: HashMap::new(),
             withs: Vec::new(),
             with_places: HashMap::new(),
+            warned_aliases: std::collections::HashSet::new(),
         }
     }
 
@@ -1437,6 +1440,27 @@ impl<'a> Checker<'a> {
         // 1. Fields of the records opened by `with`, innermost first.
         for (slot, ty) in cx.withs.iter().rev() {
             if let Some((idx, fty)) = ty.field(&id.key) {
+                // `h`, `l`, `s` are a colour's r, g, b under their HLS names: a local of that
+                // name (a sum `s`, say) is hidden here, which is easy to miss.
+                let alias = *ty == Type::Color && matches!(id.key.as_str(), "h" | "l" | "s");
+                if alias
+                    && matches!(cx.names.get(&id.key), Some(LSym::Slot(_)))
+                    && cx.warned_aliases.insert((*slot, id.key.clone()))
+                {
+                    let field = ["r", "g", "b"][idx as usize];
+                    let mut d = Diagnostic::error(
+                        format!(
+                            "`{}` here is the colour's field {field} (its HLS name), not the local `{}`",
+                            id.key, id.key
+                        ),
+                        span,
+                    )
+                    .with_note(format!(
+                        "inside `with`, a colour's h, l, s name its r, g, b; rename the local to reach it"
+                    ));
+                    d.severity = soltex_syntax::Severity::Warning;
+                    self.diags.push(d);
+                }
                 return Expr {
                     kind: ExprKind::Place(PlaceExpr::Field(Box::new(PlaceExpr::Local(*slot)), idx)),
                     ty: fty,

@@ -18,7 +18,10 @@
 //!
 //! Language decisions where the report or SPEC leave room (each documented where it lives):
 //! - `color` has fields r, g, b; h, l, s are accepted as aliases of them (the report's variant
-//!   record overlays HLS on RGB) — [`types`].
+//!   record overlays HLS on RGB) — [`types`]. Inside `with` on a colour, as in Pascal, its
+//!   fields hide locals of the same name; when one of the aliases h, l, s hides a local, the
+//!   checker warns (once per `with` and name): the report's MCUBE relies on the field `b`
+//!   hiding a local `b`, but a local sum `s` turning into the blue channel is a surprise.
 //! - Figures are handles: `F2 := F1` aliases one figure, `copy(F)` makes a new one; a drawn
 //!   figure is snapshotted at `image`, not at `draw` — [`world`].
 //! - Texture functions (BUMP, MODIFCOUL, FOG, `init_text2` functions and all they call) may not

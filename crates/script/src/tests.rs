@@ -182,6 +182,47 @@ end.";
 }
 
 #[test]
+fn hls_alias_hiding_a_local_is_a_warning() {
+    let src = "
+var c: color;
+procedure p(var k: color);
+var s, h: real;
+begin
+  s := 0.25; h := 1;
+  with k do begin s := s * 2; s := s + 0.1; r := h end;
+  writeln(s);
+end;
+begin p(c); writeln(c.b) end.";
+    let prog = Program::load_source("test.stx", src, &Options::default()).unwrap();
+    let w = prog.warnings();
+    // One warning per name and `with` (s twice, h once), located, naming the field.
+    assert_eq!(w.len(), 2, "{w:#?}");
+    assert!(
+        w[0].contains("test.stx:7:19: warning: `s` here is the colour's field b"),
+        "{}",
+        w[0]
+    );
+    assert!(
+        w[1].contains("`h` here is the colour's field r"),
+        "{}",
+        w[1]
+    );
+    // And the meaning is unchanged: the field b is assigned (0·2 + 0.1), the local kept.
+    let o = out(src);
+    assert_eq!(o[o.len() - 2..], ["0.25", "0.1"]);
+    // The report's MCUBE case (a local `b` hidden by the field `b`) is the language's rule and
+    // gives no warning; neither does any project scene (project_scenes_run loads them all).
+    let mcube = "
+var c: color;
+procedure p(var k: color);
+var b: real;
+begin b := -1; with k do b := 0.9 end;
+begin p(c) end.";
+    let prog = Program::load_source("m.stx", mcube, &Options::default()).unwrap();
+    assert!(prog.warnings().is_empty(), "{:#?}", prog.warnings());
+}
+
+#[test]
 fn arrays_and_bounds() {
     let src = "
 var a: array[-2..2] of real; i: integer;
@@ -376,6 +417,9 @@ fn project_scenes_run() {
         for p in paths {
             n += 1;
             let r = Program::load(&p, &opts).and_then(|prog| {
+                if !prog.warnings().is_empty() {
+                    failures.push(format!("{}: {}", p.display(), prog.warnings().join("\n")));
+                }
                 let mut m = Mock::default();
                 prog.run(&opts, &mut m).map(|_| m)
             });
