@@ -672,6 +672,16 @@ fn count_uses(f: &Function) -> HashMap<u32, usize> {
 /// Generates VM code for `f` (already specialised and optimised). Fails on what the VM cannot
 /// run: a string left at run time, a noise period or octave count that is not a constant.
 pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
+    generate_with(f, loop_limit, true)
+}
+
+/// [`generate`], with or without register allocation (`regalloc::compact`; the tests compare
+/// the two).
+pub(crate) fn generate_with(
+    f: &Function,
+    loop_limit: u32,
+    compact: bool,
+) -> Result<Code, CodegenError> {
     f.validate().map_err(|e| CodegenError(e.0))?;
     let mut g = Gen {
         f,
@@ -753,7 +763,9 @@ pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
         loop_limit,
     };
     code.validate().map_err(CodegenError)?;
-    crate::regalloc::compact(&mut code);
-    code.validate().map_err(CodegenError)?;
+    if compact {
+        crate::regalloc::compact(&mut code);
+        code.validate().map_err(CodegenError)?;
+    }
     Ok(code)
 }

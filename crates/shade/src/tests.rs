@@ -788,3 +788,147 @@ fn registers_are_shared_between_disjoint_live_ranges() {
         assert!(seen.insert(r), "register {r} pinned twice");
     }
 }
+
+/// Random structured programs (assignments, nested `if`, `while` loops whose trip count
+/// differs per lane, `repeat`), compiled with and without register allocation: every output
+/// lane has the same bits, or both fault alike. The allocator only renames storage, so any
+/// difference is a liveness bug (a slot reused while its value is still needed — across a
+/// loop's back edge, on the other side of a branch, under a mask).
+#[test]
+fn register_allocation_changes_no_bit_of_random_programs() {
+    use std::cell::Cell;
+    struct Rng(Cell<u64>);
+    impl Rng {
+        fn below(&self, n: u32) -> u32 {
+            let s = self
+                .0
+                .get()
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            self.0.set(s);
+            ((s >> 33) % u64::from(n)) as u32
+        }
+    }
+    fn expr(b: &mut Builder, r: &Rng, regs: &[Reg], depth: u32, l: Loc) -> Operand {
+        match r.below(if depth == 0 { 3 } else { 7 }) {
+            0 | 1 => regs[r.below(regs.len() as u32) as usize].into(),
+            2 => Operand::real([0.5, -1.25, 2.0, 3.0, 0.1][r.below(5) as usize]),
+            3 | 4 => {
+                let op = [BinOp::Add, BinOp::Sub, BinOp::Mul, BinOp::Min, BinOp::Max]
+                    [r.below(5) as usize];
+                let a = expr(b, r, regs, depth - 1, l);
+                let c = expr(b, r, regs, depth - 1, l);
+                b.bin(op, a, c, l)
+            }
+            _ => {
+                let op = [
+                    UnOp::Sin,
+                    UnOp::Cos,
+                    UnOp::Abs,
+                    UnOp::Floor,
+                    UnOp::Frac,
+                    UnOp::Neg,
+                ][r.below(6) as usize];
+                let a = expr(b, r, regs, depth - 1, l);
+                b.un(op, a, l)
+            }
+        }
+    }
+    /// `v := clamp(e, -50, 50)` (bounded, so no infinity or NaN arises).
+    fn assign(b: &mut Builder, r: &Rng, v: Reg, regs: &[Reg], l: Loc) {
+        let e = expr(b, r, regs, 3, l);
+        let lo = b.bin(BinOp::Max, e, Operand::real(-50.0), l);
+        let e = b.bin(BinOp::Min, lo, Operand::real(50.0), l);
+        b.assign(v, e, l);
+    }
+    fn block(b: &mut Builder, r: &Rng, vars: &[Reg], regs: &[Reg], depth: u32, l: Loc) {
+        for _ in 0..1 + r.below(3) {
+            let v = vars[r.below(vars.len() as u32) as usize];
+            match r.below(if depth == 0 { 1 } else { 4 }) {
+                0 => assign(b, r, v, regs, l),
+                1 => {
+                    let e = expr(b, r, regs, 2, l);
+                    let c = b.bin(BinOp::Gt, e, Operand::real(0.3), l);
+                    b.if_(
+                        c,
+                        l,
+                        |b| block(b, r, vars, regs, depth - 1, l),
+                        |b| block(b, r, vars, regs, depth - 1, l),
+                    );
+                }
+                2 => {
+                    // k := 0; while k < floor(4·x + 1) do begin …; k := k + 1 end
+                    let k = b.var(Ty::Real, "k");
+                    b.assign(k, Operand::real(0.0), l);
+                    let x = regs[0];
+                    b.while_(
+                        l,
+                        |b| {
+                            let t = b.bin(BinOp::Mul, x, Operand::real(4.0), l);
+                            let t = b.bin(BinOp::Add, t, Operand::real(1.0), l);
+                            let n = b.un(UnOp::Floor, t, l);
+                            b.bin(BinOp::Lt, k, n, l)
+                        },
+                        |b| {
+                            block(b, r, vars, regs, depth - 1, l);
+                            let k1 = b.bin(BinOp::Add, k, Operand::real(1.0), l);
+                            b.assign(k, k1, l);
+                        },
+                    );
+                }
+                _ => {
+                    // repeat …; v := v + 1 until v > y (at most ~100 rounds: v ≥ −50)
+                    let y = regs[1];
+                    b.repeat(
+                        l,
+                        |b| {
+                            block(b, r, vars, regs, depth - 1, l);
+                            let v1 = b.bin(BinOp::Add, v, Operand::real(1.0), l);
+                            b.assign(v, v1, l);
+                        },
+                        |b| b.bin(BinOp::Gt, v, y, l),
+                    );
+                }
+            }
+        }
+    }
+    let pts = points(150, 2, 0.0, 1.0, 99);
+    let cols: Vec<Vec<f32>> = (0..2).map(|j| pts.iter().map(|p| p[j]).collect()).collect();
+    let mut tried = 0;
+    for seed in 0..150u64 {
+        let r = Rng(Cell::new(seed * 7919 + 1));
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
+        let vars: Vec<Reg> = (0..3).map(|i| b.var(Ty::Real, &format!("v{i}"))).collect();
+        let regs: Vec<Reg> = [x, y].into_iter().chain(vars.iter().copied()).collect();
+        for &v in &vars {
+            b.assign(v, x, l);
+        }
+        block(&mut b, &r, &vars, &regs, 3, l);
+        let (s, t) = (b.bin(BinOp::Add, vars[0], vars[1], l), vars[2]);
+        let out = b.var(Ty::Real, "out");
+        let sum = b.bin(BinOp::Add, s, t, l);
+        b.assign(out, sum, l);
+        b.output(out);
+        let f = b.finish().unwrap();
+        let mut g = f.clone();
+        crate::opt::optimise(&mut g, "");
+        let run = |compact: bool, isa: vm::Isa| {
+            let code = crate::codegen::generate_with(&g, 10_000, compact).unwrap();
+            let k = Kernel { code, isa };
+            let mut o = vec![0.0f32; pts.len()];
+            let res = k.run_soa(&[&cols[0], &cols[1]], &mut [&mut o]);
+            (
+                res.map_err(|e| e.0),
+                o.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            )
+        };
+        let want = run(false, vm::Isa::Baseline);
+        for isa in [vm::Isa::Baseline, vm::Isa::Avx2] {
+            assert_eq!(run(true, isa), want, "seed {seed}, {isa:?}");
+        }
+        tried += 1;
+    }
+    assert_eq!(tried, 150);
+}
