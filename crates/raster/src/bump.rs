@@ -1,7 +1,9 @@
 //! The bump step of the texture pass (report Chapter II, SPEC §7.2), eight fragments at a
 //! time in `wide::f32x8` lanes: the tangent frame U, V, the steps ΔU, ΔV, the texture
 //! coordinates of the four offset points P ± ΔU·U, P ± ΔV·V, one structure-of-arrays height
-//! call for all of a figure's fragments in the band, then the perturbed normals.
+//! call (`TextureFns::bump_soa`) per block of [`BLOCK`] fragments of one figure in a band,
+//! then the perturbed normals. The lane code is compiled twice, for the baseline target and
+//! with `avx2,fma` (picked at run time; measured no faster or slower than an SSE4.1 copy).
 //!
 //! Every lane computes exactly what the scalar formulas compute (the same operations in the
 //! same order, no fused multiply-add), so a fragment's result does not depend on which lane
