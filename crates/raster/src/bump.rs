@@ -14,7 +14,7 @@
 use crate::RenderError;
 use crate::band::Frag;
 use crate::setup::Surf;
-use crate::texture::{FACE_TOLERANCE, K_RELIEF, Prep, box_side_in_world, check_finite};
+use crate::texture::{FACE_TOLERANCE, K_RELIEF, Prep, Table, box_side_in_world, check_finite};
 use glam::{Affine3A, Vec3};
 use soltex_noise::lanes;
 use soltex_scene::{Scene, TextureFns, TextureSpace};
@@ -267,11 +267,7 @@ pub fn bump_run(
         let r = Run { run: block, ..r };
         dispatch(&r, frags, sc, Stage::Offsets);
         match prep.table_of(fig) {
-            Some(table) => {
-                for (i, h) in sc.heights.iter_mut().enumerate() {
-                    *h = table.eval(Vec3::new(sc.x[i], sc.y[i], sc.z[i]));
-                }
-            }
+            Some(table) => dispatch(&r, frags, sc, Stage::Table(table)),
             None => {
                 tex.bump_soa(fig, &sc.x, &sc.y, &sc.z, &mut sc.heights)
                     .map_err(RenderError::Texture)?;
@@ -288,8 +284,10 @@ pub fn bump_run(
 pub(crate) const BLOCK: usize = 128;
 
 #[derive(Clone, Copy)]
-enum Stage {
+enum Stage<'t> {
     Offsets,
+    /// The heights from an `init_text2` table.
+    Table(&'t Table),
     Normals,
 }
 
@@ -314,7 +312,52 @@ unsafe fn stage_avx2(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage
 fn stage_body<const ROUND: bool>(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
     match stage {
         Stage::Offsets => offsets::<ROUND>(r, frags, sc),
+        Stage::Table(t) => table_heights::<ROUND>(t, sc),
         Stage::Normals => normals(r, frags, sc),
+    }
+}
+
+/// `Table::eval` of every offset point, eight at a time: the cell and weights in lanes (the
+/// scalar code's operations in its order, so the same bits), the eight corners read per lane.
+#[inline(always)]
+fn table_heights<const ROUND: bool>(t: &Table, sc: &mut Scratch) {
+    let n = t.n;
+    let last = f32x8::splat((n - 1) as f32);
+    let top = f32x8::splat((n - 2) as f32);
+    let cell = |c: &[f32]| {
+        let s = f32x8::from(c).max(f32x8::ZERO).min(f32x8::ONE) * last;
+        let i = lanes::floor_in::<ROUND>(s).min(top);
+        (i, s - i)
+    };
+    let lerp = |a: f32x8, b: f32x8, w: f32x8| a + (b - a) * w;
+    for k in (0..sc.heights.len()).step_by(L) {
+        let (ix, fx) = cell(&sc.x[k..k + L]);
+        let (iy, fy) = cell(&sc.y[k..k + L]);
+        let (iz, fz) = cell(&sc.z[k..k + L]);
+        let (ix, iy, iz) = (ix.to_array(), iy.to_array(), iz.to_array());
+        let mut c = [[0.0f32; L]; 8];
+        for l in 0..L {
+            // Cells are in 0..n−1 on each axis (clamped above), so every corner is in the
+            // table; `get` keeps a broken invariant a zero, not a panic.
+            let b = (iz[l] as usize * n + iy[l] as usize) * n + ix[l] as usize;
+            let at = |o: usize| t.v.get(b + o).copied().unwrap_or(0.0);
+            let (row, slice) = (n, n * n);
+            c[0][l] = at(0);
+            c[1][l] = at(1);
+            c[2][l] = at(row);
+            c[3][l] = at(row + 1);
+            c[4][l] = at(slice);
+            c[5][l] = at(slice + 1);
+            c[6][l] = at(slice + row);
+            c[7][l] = at(slice + row + 1);
+        }
+        let c = c.map(f32x8::from);
+        let c00 = lerp(c[0], c[1], fx);
+        let c10 = lerp(c[2], c[3], fx);
+        let c01 = lerp(c[4], c[5], fx);
+        let c11 = lerp(c[6], c[7], fx);
+        let h = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        sc.heights[k..k + L].copy_from_slice(h.as_array());
     }
 }
 
@@ -512,6 +555,57 @@ mod tests {
         }
         stage(frags, &mut sc, Stage::Normals);
         sc
+    }
+
+    #[test]
+    fn table_lanes_are_the_scalar_trilinear_lookup() {
+        let n = 5;
+        let v: Vec<f32> = (0..n * n * n)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+            .collect();
+        let t = Table { n, v };
+        let mut sc = Scratch::default();
+        let mut pts = vec![
+            Vec3::ZERO,
+            Vec3::ONE,
+            Vec3::new(1.0, 0.0, 0.5),
+            Vec3::new(0.25, 0.75, 0.999_999),
+            Vec3::new(-0.5, 1.5, 0.5), // clamped
+        ];
+        let mut seed = 7u32;
+        for _ in 0..203 {
+            let mut r = || {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (seed >> 8) as f32 / (1u32 << 24) as f32
+            };
+            pts.push(Vec3::new(r(), r(), r()));
+        }
+        pts.truncate(pts.len() / L * L);
+        sc.x = pts.iter().map(|p| p.x).collect();
+        sc.y = pts.iter().map(|p| p.y).collect();
+        sc.z = pts.iter().map(|p| p.z).collect();
+        sc.heights = vec![0.0; pts.len()];
+        for round in [false, true] {
+            if round {
+                if !lanes::has_avx2() {
+                    continue;
+                }
+                #[cfg(target_arch = "x86_64")]
+                {
+                    #[target_feature(enable = "avx2,fma")]
+                    unsafe fn go(t: &Table, sc: &mut Scratch) {
+                        table_heights::<true>(t, sc)
+                    }
+                    // Safety: the CPU has avx2 and fma (just checked).
+                    unsafe { go(&t, &mut sc) };
+                }
+            } else {
+                table_heights::<false>(&t, &mut sc);
+            }
+            for (p, h) in pts.iter().zip(&sc.heights) {
+                assert_eq!(h.to_bits(), t.eval(*p).to_bits(), "at {p:?}");
+            }
+        }
     }
 
     #[test]

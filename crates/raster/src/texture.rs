@@ -73,13 +73,14 @@ impl Prep {
 
 /// F sampled at `i/(n−1)` on each axis over [0, 1]³, x fastest.
 pub struct Table {
-    n: usize,
-    v: Vec<f32>,
+    pub(crate) n: usize,
+    pub(crate) v: Vec<f32>,
 }
 
 impl Table {
-    /// Trilinear interpolation at t ∈ [0, 1]³.
-    #[inline]
+    /// Trilinear interpolation at t ∈ [0, 1]³ (the scalar reference of the bump step's
+    /// eight-lane lookup, `bump::table_heights`).
+    #[cfg(test)]
     pub fn eval(&self, t: Vec3) -> f32 {
         let n = self.n;
         let s = (t.clamp(Vec3::ZERO, Vec3::ONE)) * (n - 1) as f32;
