@@ -296,6 +296,9 @@ fn figure_footprint(
 #[derive(Default)]
 pub struct Scratch {
     order: Vec<u32>,
+    /// Per figure: where its fragments start in `order` (and the fill cursor).
+    start: Vec<u32>,
+    next: Vec<u32>,
     bump: bump::Scratch,
     io: Vec<ModCoulIo>,
 }
@@ -318,24 +321,38 @@ pub fn texture_pass(
     if !(scene.flags.texture || modcoul) || frags.is_empty() {
         return Ok(());
     }
+    // The fragments grouped by figure, in band order within a figure: a counting sort
+    // (figures are few; a comparison sort reading `fig` through the index cost 4 % of a
+    // frame with several figures).
+    let nfig = frags.iter().map(|f| f.fig as usize + 1).max().unwrap_or(0);
+    sc.start.clear();
+    sc.start.resize(nfig + 1, 0);
+    for f in frags.iter() {
+        sc.start[f.fig as usize + 1] += 1;
+    }
+    for k in 1..=nfig {
+        sc.start[k] += sc.start[k - 1];
+    }
     sc.order.clear();
-    sc.order.extend(0..frags.len() as u32);
-    sc.order.sort_by_key(|&i| frags[i as usize].fig);
-    let mut a = 0;
-    while a < sc.order.len() {
-        let fig = frags[sc.order[a] as usize].fig as usize;
-        let mut b = a;
-        while b < sc.order.len() && frags[sc.order[b] as usize].fig as usize == fig {
-            b += 1;
+    sc.order.resize(frags.len(), 0);
+    sc.next.clear();
+    sc.next.extend_from_slice(&sc.start[..nfig]);
+    for (i, f) in frags.iter().enumerate() {
+        let slot = &mut sc.next[f.fig as usize];
+        sc.order[*slot as usize] = i as u32;
+        *slot += 1;
+    }
+    for fig in 0..nfig {
+        let run = &sc.order[sc.start[fig] as usize..sc.start[fig + 1] as usize];
+        if run.is_empty() {
+            continue;
         }
-        let run = &sc.order[a..b];
         if let Some((ts, tex)) = bumps(scene, fig) {
             bump::bump_run(scene, surfs, prep, fig, ts, tex, run, frags, &mut sc.bump)?;
         }
         if modcoul {
             modcoul_run(scene, tex, fig, run, frags, &mut sc.io)?;
         }
-        a = b;
     }
     Ok(())
 }
