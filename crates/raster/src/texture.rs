@@ -350,7 +350,7 @@ pub fn texture_pass(
         if let Some((ts, tex)) = bumps(scene, fig) {
             bump::bump_run(scene, surfs, prep, fig, ts, tex, run, frags, &mut sc.bump)?;
         }
-        if modcoul {
+        if modcoul && tex.modcoul_acts_on(fig) {
             modcoul_run(scene, tex, fig, run, frags, &mut sc.io)?;
         }
     }

@@ -44,6 +44,13 @@ pub trait TextureFns: Send + Sync {
     /// Whether `figure` has a height function (its own from `init_text2`, or the global `BUMP`).
     fn has_bump(&self, figure: usize) -> bool;
     fn has_modcoul(&self) -> bool;
+    /// Whether `MODIFCOUL` may change (or fault on) the fragments of `figure`; `false` lets the
+    /// renderer skip the call. A back end that specialises per figure knows when the code
+    /// left for a figure is empty.
+    fn modcoul_acts_on(&self, figure: usize) -> bool {
+        let _ = figure;
+        self.has_modcoul()
+    }
     fn has_fog(&self) -> bool;
     /// Height at each normalised texture coordinate `t[i]` for `figure`.
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault>;

@@ -488,6 +488,13 @@ impl TextureFns for CompiledTextures {
         self.fog.is_some()
     }
 
+    fn modcoul_acts_on(&self, figure: usize) -> bool {
+        // Specialised for this figure to no instruction at all (its name fails every test):
+        // nothing to change, nothing that could fault.
+        self.modifcoul_kernel(figure)
+            .is_some_and(|k| !k.code().insts.is_empty())
+    }
+
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
         // Like the interpreter: no height function means a height of 0.
         let Some(k) = self.bump_kernel(figure) else {

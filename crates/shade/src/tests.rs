@@ -767,6 +767,36 @@ fn dump_wood_code() {
     );
 }
 
+/// A figure for which MODIFCOUL specialises to nothing is skipped by the renderer
+/// (`modcoul_acts_on`); the table keeps its code.
+#[test]
+fn modifcoul_folded_away_for_other_figures_is_skipped() {
+    let p = TextureProgram {
+        figures: vec![
+            FigureTex {
+                name: "TABLE".into(),
+                bump: None,
+            },
+            FigureTex {
+                name: "WALL".into(),
+                bump: None,
+            },
+        ],
+        bumps: vec![],
+        modifcoul: Some(vec![wood_ir(&PHOTO35), wood_ir(&PHOTO35)]),
+        fog: None,
+    };
+    let tex = CompiledTextures::from_program(&p, &opts()).unwrap();
+    assert!(tex.modcoul_acts_on(0));
+    assert!(!tex.modcoul_acts_on(1));
+    assert!(!tex.modcoul_acts_on(2), "no such figure");
+    // And running it anyway changes nothing.
+    let mut io = table_top(4);
+    let before = io.clone();
+    tex.modifcoul(1, &mut io).unwrap();
+    assert_eq!(io, before);
+}
+
 /// Register allocation: the table wood's code (18 inputs, 9 outputs, 11 constants, its loop
 /// unrolled) needed one register per IR value, 139; sharing slots between values whose live
 /// ranges do not meet leaves what is live at once. The differential tests above check that
