@@ -13,9 +13,10 @@
 //! span. Registers the caller or the VM sees — inputs, outputs, constants, the iteration
 //! counter — keep slots of their own for the whole call.
 //!
-//! Sharing a slot never changes what a lane computes: generated code writes every lane it
-//! later reads (the register file is not cleared between calls either, SPEC-wise a slot's
-//! stale lanes are never observed).
+//! Sharing a slot never changes what a lane computes: generated code writes every lane before
+//! it reads it (which is also why the register file need not be cleared between calls), so
+//! whatever an earlier value left in a slot is never observed. The tests compare random
+//! programs with and without this pass, bit for bit.
 
 use crate::vm::{Code, Inst, R};
 
