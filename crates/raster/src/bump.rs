@@ -154,7 +154,8 @@ struct TexMap {
     cols: [V3; 3],
     translation: V3,
     min: V3,
-    extent: V3,
+    /// 1 / extent, per axis (as `texture::tex_coord_init` multiplies).
+    inv_extent: V3,
 }
 
 impl TexMap {
@@ -168,7 +169,7 @@ impl TexMap {
             ],
             translation: V3::splat(m.translation.into()),
             min: V3::splat(ts.min),
-            extent: V3::splat(ts.extent),
+            inv_extent: V3::splat(ts.extent.recip()),
         }
     }
 
@@ -176,9 +177,9 @@ impl TexMap {
     #[inline(always)]
     fn coord<const ROUND: bool>(&self, q: V3) -> V3 {
         V3 {
-            x: wrap::<ROUND>((q.x.abs() - self.min.x) / self.extent.x),
-            y: wrap::<ROUND>((q.y.abs() - self.min.y) / self.extent.y),
-            z: wrap::<ROUND>((q.z.abs() - self.min.z) / self.extent.z),
+            x: wrap::<ROUND>((q.x.abs() - self.min.x) * self.inv_extent.x),
+            y: wrap::<ROUND>((q.y.abs() - self.min.y) * self.inv_extent.y),
+            z: wrap::<ROUND>((q.z.abs() - self.min.z) * self.inv_extent.z),
         }
     }
 
