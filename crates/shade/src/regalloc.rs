@@ -69,9 +69,109 @@ fn for_each_reg(i: &mut Inst, mut f: impl FnMut(&mut R)) {
     }
 }
 
-/// Renumbers `code`'s registers (see the module documentation). The result has the same
-/// instructions over fewer registers; `code` must be valid (`Code::validate`).
+/// The register an instruction writes, if it writes one.
+fn dest(i: &mut Inst) -> Option<&mut R> {
+    match i {
+        Inst::Copy { d, .. }
+        | Inst::Un { d, .. }
+        | Inst::Bin { d, .. }
+        | Inst::Tern { d, .. }
+        | Inst::Hasard { d, .. }
+        | Inst::Noise { d, .. }
+        | Inst::Fbm { d, .. }
+        | Inst::Turbulence { d, .. }
+        | Inst::Table { d, .. } => Some(d),
+        Inst::SkipIfNone { .. }
+        | Inst::Jump { .. }
+        | Inst::LoopTest { .. }
+        | Inst::CheckNonZero { .. }
+        | Inst::CheckNan { .. } => None,
+    }
+}
+
+/// Copy coalescing: `t := op(…); v := t` with the temporary `t` mentioned nowhere else
+/// becomes `v := op(…)` (every op reads its operands before it writes, chunk by chunk, so `v`
+/// may be among them). Only when no jump lands on the copy, so both instructions always run
+/// together. Jump targets are renumbered.
+fn coalesce_copies(code: &mut Code) {
+    let n = code.nregs as usize;
+    let mut pinned = vec![false; n];
+    for &r in code
+        .inputs
+        .iter()
+        .chain(&code.outputs)
+        .chain(&code.iter_reg)
+    {
+        if let Some(p) = pinned.get_mut(r as usize) {
+            *p = true;
+        }
+    }
+    for &(r, _) in &code.consts {
+        if let Some(p) = pinned.get_mut(r as usize) {
+            *p = true;
+        }
+    }
+    let mut mentions = vec![0usize; n];
+    let mut targets = vec![false; code.insts.len() + 1];
+    for inst in code.insts.iter_mut() {
+        for_each_reg(inst, |r| {
+            if let Some(m) = mentions.get_mut(*r as usize) {
+                *m += 1;
+            }
+        });
+        match *inst {
+            Inst::SkipIfNone { to, .. } | Inst::Jump { to } => targets[to as usize] = true,
+            Inst::LoopTest { exit, .. } => targets[exit as usize] = true,
+            _ => {}
+        }
+    }
+    let mut remove = vec![false; code.insts.len()];
+    for k in 1..code.insts.len() {
+        let Inst::Copy { d, a } = code.insts[k] else {
+            continue;
+        };
+        let a_ok = a != d && !pinned[a as usize] && mentions[a as usize] == 2;
+        if !a_ok || targets[k] || remove[k - 1] {
+            continue;
+        }
+        if let Some(w) = dest(&mut code.insts[k - 1])
+            && *w == a
+        {
+            *w = d;
+            remove[k] = true;
+        }
+    }
+    if !remove.iter().any(|&r| r) {
+        return;
+    }
+    // New index of every old position (len included, a valid jump target).
+    let mut new_index = Vec::with_capacity(code.insts.len() + 1);
+    let mut kept = 0u32;
+    for &r in &remove {
+        new_index.push(kept);
+        kept += u32::from(!r);
+    }
+    new_index.push(kept);
+    let old = std::mem::take(&mut code.insts);
+    code.insts = old
+        .into_iter()
+        .zip(&remove)
+        .filter(|(_, r)| !**r)
+        .map(|(mut i, _)| {
+            match &mut i {
+                Inst::SkipIfNone { to, .. } | Inst::Jump { to } => *to = new_index[*to as usize],
+                Inst::LoopTest { exit, .. } => *exit = new_index[*exit as usize],
+                _ => {}
+            }
+            i
+        })
+        .collect();
+}
+
+/// Renumbers `code`'s registers (see the module documentation), after coalescing copies into
+/// the instruction that computed their value. `code` must be valid (`Code::validate`).
 pub fn compact(code: &mut Code) {
+    coalesce_copies(code);
     let n = code.nregs as usize;
     // Live spans (first, last mention); None = never mentioned.
     let mut span: Vec<Option<(usize, usize)>> = vec![None; n];
@@ -184,4 +284,90 @@ pub fn compact(code: &mut Code) {
     }
     code.is_const = is_const;
     code.nregs = nregs;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ir::BinOp;
+
+    fn code(insts: Vec<Inst>, nregs: u32) -> Code {
+        Code {
+            name: "t".into(),
+            insts,
+            nregs,
+            consts: vec![],
+            inputs: vec![0, 1],
+            outputs: vec![2],
+            is_const: vec![false; nregs as usize],
+            inputs_needed: vec![true, true],
+            outputs_written: vec![true],
+            iter_reg: None,
+            locs: vec!["t:1:1".into()],
+            loop_limit: 10,
+        }
+    }
+
+    fn add(d: R, a: R, b: R) -> Inst {
+        Inst::Bin {
+            op: BinOp::Add,
+            d,
+            a,
+            b,
+        }
+    }
+
+    #[test]
+    fn a_copy_of_a_fresh_temporary_is_folded_into_its_definition() {
+        // t3 := x + y; out := t3; t4 := out + x; out := t4
+        let mut c = code(
+            vec![
+                add(3, 0, 1),
+                Inst::Copy { d: 2, a: 3 },
+                add(4, 2, 0),
+                Inst::Copy { d: 2, a: 4 },
+            ],
+            5,
+        );
+        compact(&mut c);
+        assert_eq!(c.insts, vec![add(2, 0, 1), add(2, 2, 0)]);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn copies_that_a_jump_lands_on_or_of_shared_values_stay() {
+        // A jump to the copy: the definition may not have run on that path.
+        let mut c = code(
+            vec![
+                Inst::SkipIfNone { mask: 0, to: 2 },
+                add(3, 0, 1),
+                Inst::Copy { d: 2, a: 3 },
+            ],
+            4,
+        );
+        compact(&mut c);
+        assert_eq!(c.insts.len(), 3);
+        assert!(matches!(c.insts[0], Inst::SkipIfNone { to: 2, .. }));
+        // A temporary read again after the copy is not a fresh one.
+        let mut c = code(
+            vec![add(3, 0, 1), Inst::Copy { d: 2, a: 3 }, add(2, 2, 3)],
+            4,
+        );
+        compact(&mut c);
+        assert_eq!(c.insts.len(), 3);
+        // Removing a copy renumbers the jumps behind it.
+        let mut c = code(
+            vec![
+                add(3, 0, 1),
+                Inst::Copy { d: 2, a: 3 },
+                Inst::SkipIfNone { mask: 0, to: 4 },
+                add(2, 2, 0),
+            ],
+            4,
+        );
+        compact(&mut c);
+        assert_eq!(c.insts.len(), 3);
+        assert!(matches!(c.insts[1], Inst::SkipIfNone { to: 3, .. }));
+        c.validate().unwrap();
+    }
 }
