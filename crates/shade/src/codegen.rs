@@ -375,7 +375,7 @@ impl Gen<'_> {
                     let clobbered = self.insts[k + 1..].iter().any(|i| {
                         // `other` may change in between: the fused op reads it where the
                         // addition was.
-                        writes(i).is_some_and(|w| w == x || w == y || w == t)
+                        Inst::dest(i).is_some_and(|w| w == x || w == y || w == t)
                     });
                     if single && other != t && !clobbered {
                         self.insts.remove(k);
@@ -597,22 +597,6 @@ impl Gen<'_> {
             }
         }
         Ok(())
-    }
-}
-
-/// The register an instruction writes, if any.
-fn writes(i: &Inst) -> Option<u32> {
-    match *i {
-        Inst::Copy { d, .. }
-        | Inst::Un { d, .. }
-        | Inst::Bin { d, .. }
-        | Inst::Tern { d, .. }
-        | Inst::Hasard { d, .. }
-        | Inst::Noise { d, .. }
-        | Inst::Fbm { d, .. }
-        | Inst::Turbulence { d, .. }
-        | Inst::Table { d, .. } => Some(d),
-        _ => None,
     }
 }
 

@@ -69,26 +69,6 @@ fn for_each_reg(i: &mut Inst, mut f: impl FnMut(&mut R)) {
     }
 }
 
-/// The register an instruction writes, if it writes one.
-fn dest(i: &mut Inst) -> Option<&mut R> {
-    match i {
-        Inst::Copy { d, .. }
-        | Inst::Un { d, .. }
-        | Inst::Bin { d, .. }
-        | Inst::Tern { d, .. }
-        | Inst::Hasard { d, .. }
-        | Inst::Noise { d, .. }
-        | Inst::Fbm { d, .. }
-        | Inst::Turbulence { d, .. }
-        | Inst::Table { d, .. } => Some(d),
-        Inst::SkipIfNone { .. }
-        | Inst::Jump { .. }
-        | Inst::LoopTest { .. }
-        | Inst::CheckNonZero { .. }
-        | Inst::CheckNan { .. } => None,
-    }
-}
-
 /// Copy coalescing: `t := op(…); v := t` with the temporary `t` mentioned nowhere else
 /// becomes `v := op(…)` (every op reads its operands before it writes, chunk by chunk, so `v`
 /// may be among them). Only when no jump lands on the copy, so both instructions always run
@@ -134,7 +114,7 @@ fn coalesce_copies(code: &mut Code) {
         if !a_ok || targets[k] || remove[k - 1] {
             continue;
         }
-        if let Some(w) = dest(&mut code.insts[k - 1])
+        if let Some(w) = code.insts[k - 1].dest_mut()
             && *w == a
         {
             *w = d;

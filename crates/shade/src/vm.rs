@@ -136,6 +136,44 @@ pub enum Inst {
     },
 }
 
+impl Inst {
+    /// The register the instruction writes, if it writes one.
+    pub fn dest(&self) -> Option<R> {
+        match *self {
+            Inst::Copy { d, .. }
+            | Inst::Un { d, .. }
+            | Inst::Bin { d, .. }
+            | Inst::Tern { d, .. }
+            | Inst::Hasard { d, .. }
+            | Inst::Noise { d, .. }
+            | Inst::Fbm { d, .. }
+            | Inst::Turbulence { d, .. }
+            | Inst::Table { d, .. } => Some(d),
+            _ => None,
+        }
+    }
+
+    /// The same, to rewrite it.
+    pub fn dest_mut(&mut self) -> Option<&mut R> {
+        match self {
+            Inst::Copy { d, .. }
+            | Inst::Un { d, .. }
+            | Inst::Bin { d, .. }
+            | Inst::Tern { d, .. }
+            | Inst::Hasard { d, .. }
+            | Inst::Noise { d, .. }
+            | Inst::Fbm { d, .. }
+            | Inst::Turbulence { d, .. }
+            | Inst::Table { d, .. } => Some(d),
+            Inst::SkipIfNone { .. }
+            | Inst::Jump { .. }
+            | Inst::LoopTest { .. }
+            | Inst::CheckNonZero { .. }
+            | Inst::CheckNan { .. } => None,
+        }
+    }
+}
+
 /// Generated code for one specialised texture function.
 #[derive(Clone, Debug)]
 pub struct Code {
