@@ -136,41 +136,38 @@ pub enum Inst {
     },
 }
 
-impl Inst {
-    /// The register the instruction writes, if it writes one.
-    pub fn dest(&self) -> Option<R> {
-        match *self {
-            Inst::Copy { d, .. }
-            | Inst::Un { d, .. }
-            | Inst::Bin { d, .. }
-            | Inst::Tern { d, .. }
-            | Inst::Hasard { d, .. }
-            | Inst::Noise { d, .. }
-            | Inst::Fbm { d, .. }
-            | Inst::Turbulence { d, .. }
-            | Inst::Table { d, .. } => Some(d),
-            _ => None,
-        }
-    }
-
-    /// The same, to rewrite it.
-    pub fn dest_mut(&mut self) -> Option<&mut R> {
-        match self {
-            Inst::Copy { d, .. }
-            | Inst::Un { d, .. }
-            | Inst::Bin { d, .. }
-            | Inst::Tern { d, .. }
-            | Inst::Hasard { d, .. }
-            | Inst::Noise { d, .. }
-            | Inst::Fbm { d, .. }
-            | Inst::Turbulence { d, .. }
-            | Inst::Table { d, .. } => Some(d),
+/// `Some(f(d))` for the instructions that write a register `d`, else `None` (one list of
+/// them for [`Inst::dest`] and [`Inst::dest_mut`]).
+macro_rules! with_dest {
+    ($i:expr, |$d:ident| $e:expr) => {
+        match $i {
+            Inst::Copy { $d, .. }
+            | Inst::Un { $d, .. }
+            | Inst::Bin { $d, .. }
+            | Inst::Tern { $d, .. }
+            | Inst::Hasard { $d, .. }
+            | Inst::Noise { $d, .. }
+            | Inst::Fbm { $d, .. }
+            | Inst::Turbulence { $d, .. }
+            | Inst::Table { $d, .. } => Some($e),
             Inst::SkipIfNone { .. }
             | Inst::Jump { .. }
             | Inst::LoopTest { .. }
             | Inst::CheckNonZero { .. }
             | Inst::CheckNan { .. } => None,
         }
+    };
+}
+
+impl Inst {
+    /// The register the instruction writes, if it writes one.
+    pub fn dest(&self) -> Option<R> {
+        with_dest!(*self, |d| d)
+    }
+
+    /// The same, to rewrite it.
+    pub fn dest_mut(&mut self) -> Option<&mut R> {
+        with_dest!(self, |d| d)
     }
 }
 
