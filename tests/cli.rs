@@ -147,6 +147,33 @@ fn render_writes_png_and_exr() {
     assert_eq!(img.dimensions(), (64, 48));
     // The background is hls(0, 0.75, 1) = (0.5, 0.5, 1) linear: sRGB 188, 188, 255.
     assert_eq!(img.get_pixel(0, 0).0, [188, 188, 255, 255]);
+    // --png-compression best: a smaller (or equal) file with the same pixels.
+    d.soltex(&[
+        "render",
+        "s.stx",
+        "-o",
+        "best.png",
+        "--size",
+        "64x48",
+        "--png-compression",
+        "best",
+    ])
+    .ok();
+    let best = image::open(d.join("best.png"))
+        .expect("png decodes")
+        .to_rgba8();
+    assert_eq!(best.as_raw(), img.as_raw());
+    let size = |f: &str| std::fs::metadata(d.join(f)).map(|m| m.len()).unwrap_or(0);
+    assert!(size("best.png") <= size("s.png"));
+    d.soltex(&[
+        "render",
+        "s.stx",
+        "-o",
+        "x.png",
+        "--png-compression",
+        "tiny",
+    ])
+    .fails_with(2);
     d.soltex(&[
         "render",
         "s.stx",
