@@ -18,7 +18,7 @@ use crate::texture::{FACE_TOLERANCE, K_RELIEF, Prep, Table, box_side_in_world, c
 use glam::{Affine3A, Vec3};
 use soltex_noise::lanes;
 use soltex_scene::{Scene, TextureFns, TextureSpace};
-use wide::f32x8;
+use wide::{f32x8, i32x8};
 
 /// Fragments per chunk (the lane count).
 const L: usize = 8;
@@ -335,24 +335,30 @@ fn table_heights<const ROUND: bool>(t: &Table, sc: &mut Scratch) {
         let (ix, fx) = cell(&sc.x[k..k + L]);
         let (iy, fy) = cell(&sc.y[k..k + L]);
         let (iz, fz) = cell(&sc.z[k..k + L]);
-        let (ix, iy, iz) = (ix.to_array(), iy.to_array(), iz.to_array());
-        let mut c = [[0.0f32; L]; 8];
-        for l in 0..L {
-            // Cells are in 0..n−1 on each axis (clamped above), so every corner is in the
-            // table; `get` keeps a broken invariant a zero, not a panic.
-            let b = (iz[l] as usize * n + iy[l] as usize) * n + ix[l] as usize;
-            let at = |o: usize| t.v.get(b + o).copied().unwrap_or(0.0);
-            let (row, slice) = (n, n * n);
-            c[0][l] = at(0);
-            c[1][l] = at(1);
-            c[2][l] = at(row);
-            c[3][l] = at(row + 1);
-            c[4][l] = at(slice);
-            c[5][l] = at(slice + 1);
-            c[6][l] = at(slice + row);
-            c[7][l] = at(slice + row + 1);
-        }
-        let c = c.map(f32x8::from);
+        // The cell's first corner, in i32 lanes (n ≤ MAX_TABLE, so n³ < 2³¹; the cells are
+        // whole numbers in 0..n−1, exact in f32).
+        let ni = i32x8::splat(n as i32);
+        let base = ((iz.trunc_int() * ni + iy.trunc_int()) * ni + ix.trunc_int()).to_array();
+        let base: [usize; L] = base.map(|b| b.max(0) as usize);
+        // Cells are in 0..n−1 on each axis (clamped above), so every corner is in the table;
+        // `get` keeps a broken invariant a zero, not a panic. Each corner's eight lanes are
+        // built from loaded scalars directly (no store to a stack array and vector reload).
+        let (row, slice) = (n, n * n);
+        let corner = |o: usize| {
+            f32x8::new(std::array::from_fn(|l| {
+                t.v.get(base[l] + o).copied().unwrap_or(0.0)
+            }))
+        };
+        let c = [
+            corner(0),
+            corner(1),
+            corner(row),
+            corner(row + 1),
+            corner(slice),
+            corner(slice + 1),
+            corner(slice + row),
+            corner(slice + row + 1),
+        ];
         let c00 = lerp(c[0], c[1], fx);
         let c10 = lerp(c[2], c[3], fx);
         let c01 = lerp(c[4], c[5], fx);
