@@ -4,7 +4,7 @@
 //! bump texture (a Rust `TextureFns` standing in for the compiled shader). Scenes are built
 //! directly as `Scene` values (no script). Results: `benches/README.md`.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, criterion_group};
 use glam::{Vec2, Vec3};
 use soltex_mesh::{Mesh, r#gen};
 use soltex_raster::{RenderOptions, render};
@@ -274,6 +274,28 @@ fn frame(c: &mut Criterion) {
             t,
         );
     }
+    // The report's ORANGE program itself (photo 20): its BUMP tabulated by INIT_TEXT2 (64³,
+    // built by the compiled code in every frame) and read by trilinear interpolation.
+    let orange20 = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/photos/photo20.stx"
+    ))
+    .unwrap();
+    let textured = scripted("photo20.stx", &orange20, 767, 575, 4);
+    let mut plain = textured.clone();
+    plain.flags.texture = false;
+    for t in [1, 2] {
+        run(
+            format!("report-orange/767x575/aa4/plain/t{t}"),
+            plain.clone(),
+            t,
+        );
+        run(
+            format!("report-orange/767x575/aa4/table-bump/t{t}"),
+            textured.clone(),
+            t,
+        );
+    }
     let room = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/photos/photo35.stx"
@@ -290,6 +312,52 @@ fn frame(c: &mut Criterion) {
     }
 }
 
+/// Interleaved minimum-of-N frame times of the textured and plain oranges, printed before the
+/// criterion runs: on a shared 2-vCPU machine the two-thread medians of separate criterion
+/// groups can move 20 % between runs; alternating the two frames and keeping each one's best
+/// time compares them under the same conditions.
+fn ratios() {
+    let orange20 = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/photos/photo20.stx"
+    ))
+    .unwrap();
+    let pairs = [
+        (
+            "orange-script",
+            scripted("orange.stx", ORANGE_DIRECT, 767, 575, 4),
+        ),
+        (
+            "report-orange",
+            scripted("photo20.stx", &orange20, 767, 575, 4),
+        ),
+    ];
+    for (name, textured) in pairs {
+        let mut plain = textured.clone();
+        plain.flags.texture = false;
+        for threads in [1, 2] {
+            let opts = RenderOptions {
+                threads,
+                ..RenderOptions::default()
+            };
+            let time = |s: &Scene| {
+                let t = std::time::Instant::now();
+                black_box(render(s, &opts).unwrap());
+                t.elapsed().as_secs_f64() * 1e3
+            };
+            let (mut p, mut x) = (f64::MAX, f64::MAX);
+            for _ in 0..25 {
+                p = p.min(time(&plain));
+                x = x.min(time(&textured));
+            }
+            println!(
+                "min-of-25 {name}/767x575/aa4/t{threads}: plain {p:.1} ms, textured {x:.1} ms, textured/plain {:.3}",
+                x / p
+            );
+        }
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
@@ -298,4 +366,9 @@ criterion_group! {
         .measurement_time(Duration::from_secs(2));
     targets = frame
 }
-criterion_main!(benches);
+
+fn main() {
+    ratios();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
