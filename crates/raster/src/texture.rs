@@ -179,26 +179,26 @@ fn build_table(
     let errors: Mutex<Vec<(usize, RenderError)>> = Mutex::new(Vec::new());
     let step = 1.0 / (n - 1) as f32;
     let work = || {
-        let mut pts = Vec::with_capacity(n * n);
+        // One slice's points as columns (x fastest), filled once: only z changes per slice.
+        let (mut xs, mut ys) = (Vec::with_capacity(n * n), Vec::with_capacity(n * n));
+        for y in 0..n {
+            for x in 0..n {
+                xs.push(x as f32 * step);
+                ys.push(y as f32 * step);
+            }
+        }
+        let mut zs = vec![0.0f32; n * n];
         loop {
             let z = next.fetch_add(1, Ordering::Relaxed);
             if z >= n {
                 break;
             }
-            pts.clear();
-            for y in 0..n {
-                for x in 0..n {
-                    pts.push(Vec3::new(x as f32, y as f32, z as f32) * step);
-                }
-            }
+            zs.fill(z as f32 * step);
             let Ok(mut out) = slices[z].lock() else { break };
             let r = tex
-                .bump(fig, &pts, &mut out)
+                .bump_soa(fig, &xs, &ys, &zs, &mut out)
                 .map_err(RenderError::Texture)
-                .and_then(|()| {
-                    let col = |j: usize| pts.iter().map(|p| p[j]).collect::<Vec<f32>>();
-                    check_finite(scene, fig, &col(0), &col(1), &col(2), &out)
-                });
+                .and_then(|()| check_finite(scene, fig, &xs, &ys, &zs, &out));
             if let Err(e) = r {
                 if let Ok(mut es) = errors.lock() {
                     es.push((z, e));
