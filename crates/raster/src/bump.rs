@@ -344,9 +344,16 @@ fn table_heights<const ROUND: bool>(t: &Table, sc: &mut Scratch) {
         // `get` keeps a broken invariant a zero, not a panic. Each corner's eight lanes are
         // built from loaded scalars directly (no store to a stack array and vector reload).
         let (row, slice) = (n, n * n);
+        let far = slice + row + 1;
+        let inside = base.iter().all(|&b| b + far < t.v.len());
         let corner = |o: usize| {
             f32x8::new(std::array::from_fn(|l| {
-                t.v.get(base[l] + o).copied().unwrap_or(0.0)
+                if inside {
+                    // Safety: base[l] + o ≤ base[l] + far < len, checked for the chunk above.
+                    unsafe { *t.v.get_unchecked(base[l] + o) }
+                } else {
+                    t.v.get(base[l] + o).copied().unwrap_or(0.0)
+                }
             }))
         };
         let c = [
