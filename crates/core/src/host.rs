@@ -152,7 +152,7 @@ impl Host for RenderHost {
         let t1 = Instant::now();
         let output = OutputOptions {
             dither: scene.settings.dither,
-            ..self.output.clone()
+            ..self.output
         };
         soltex_image::write_frame(&path, &picture, &output).map_err(|e| HostError {
             kind: ErrorKind::Io,

@@ -143,8 +143,8 @@ impl Srgb8 {
 
     #[inline]
     fn code(&self, c: f32) -> u8 {
-        if !(c > 0.0) {
-            return 0; // ≤ 0 and NaN
+        if c.is_nan() || c <= 0.0 {
+            return 0;
         }
         let bits = c.to_bits();
         if bits >= ONE_BITS {

@@ -1455,9 +1455,9 @@ impl<'a> Checker<'a> {
                         ),
                         span,
                     )
-                    .with_note(format!(
-                        "inside `with`, a colour's h, l, s name its r, g, b; rename the local to reach it"
-                    ));
+                    .with_note(
+                        "inside `with`, a colour's h, l, s name its r, g, b; rename the local to reach it",
+                    );
                     d.severity = soltex_syntax::Severity::Warning;
                     self.diags.push(d);
                 }

@@ -430,9 +430,9 @@ fn noise_mod<const R: bool>(x: f32x8, y: f32x8, z: f32x8, m: u32) -> f32x8 {
         let px = [perm(x0[l]), perm(x1[l])];
         let ys = [y0[l] & 255, y1[l] & 255];
         let zs = [z0[l] & 255, z1[l] & 255];
-        for c in 0..8 {
+        for (c, hc) in h.iter_mut().enumerate() {
             let (a, b, d) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-            h[c][l] = perm(perm(px[a] + ys[b]) + zs[d]) as i32;
+            hc[l] = perm(perm(px[a] + ys[b]) + zs[d]) as i32;
         }
     }
     let one = f32x8::ONE;
