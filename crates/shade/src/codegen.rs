@@ -410,10 +410,8 @@ impl Gen<'_> {
     }
 
     fn patch(&mut self, at: usize, to: u32) {
-        match &mut self.insts[at] {
-            Inst::SkipIfNone { to: t, .. } | Inst::Jump { to: t } => *t = to,
-            Inst::LoopTest { exit, .. } => *exit = to,
-            _ => {}
+        if let Some(t) = self.insts[at].target_mut() {
+            *t = to;
         }
     }
 

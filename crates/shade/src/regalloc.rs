@@ -20,53 +20,15 @@
 
 use crate::vm::{Code, Inst, R};
 
-/// Calls `f` on every register an instruction mentions.
-fn for_each_reg(i: &mut Inst, mut f: impl FnMut(&mut R)) {
-    match i {
-        Inst::Copy { d, a } | Inst::Un { d, a, .. } => {
-            f(d);
-            f(a);
-        }
-        Inst::Bin { d, a, b, .. } => {
-            f(d);
-            f(a);
-            f(b);
-        }
-        Inst::Tern { d, a, b, c, .. } => {
-            f(d);
-            f(a);
-            f(b);
-            f(c);
-        }
-        Inst::Hasard { d, x, y, z, rep } => {
-            f(d);
-            f(x);
-            f(y);
-            f(z);
-            f(rep);
-        }
-        Inst::Noise { d, x, y, z, .. }
-        | Inst::Fbm { d, x, y, z, .. }
-        | Inst::Turbulence { d, x, y, z, .. } => {
-            f(d);
-            f(x);
-            f(y);
-            f(z);
-        }
-        Inst::Table { d, idx, .. } => {
-            f(d);
-            f(idx);
-        }
-        Inst::SkipIfNone { mask, .. } => f(mask),
-        Inst::Jump { .. } => {}
-        Inst::LoopTest { active, .. } => f(active),
-        Inst::CheckNonZero { src, mask, .. } | Inst::CheckNan { src, mask, .. } => {
-            f(src);
-            if let Some(m) = mask {
-                f(m);
-            }
-        }
-    }
+/// The registers the caller or the VM sees, which keep slots of their own: inputs, outputs,
+/// the iteration counter and the constants, in that order.
+fn pinned(code: &Code) -> impl Iterator<Item = R> + '_ {
+    code.inputs
+        .iter()
+        .chain(&code.outputs)
+        .chain(&code.iter_reg)
+        .copied()
+        .chain(code.consts.iter().map(|&(r, _)| r))
 }
 
 /// Copy coalescing: `t := op(…); v := t` with the temporary `t` mentioned nowhere else
@@ -75,34 +37,22 @@ fn for_each_reg(i: &mut Inst, mut f: impl FnMut(&mut R)) {
 /// together. Jump targets are renumbered.
 fn coalesce_copies(code: &mut Code) {
     let n = code.nregs as usize;
-    let mut pinned = vec![false; n];
-    for &r in code
-        .inputs
-        .iter()
-        .chain(&code.outputs)
-        .chain(&code.iter_reg)
-    {
-        if let Some(p) = pinned.get_mut(r as usize) {
-            *p = true;
-        }
-    }
-    for &(r, _) in &code.consts {
-        if let Some(p) = pinned.get_mut(r as usize) {
+    let mut is_pinned = vec![false; n];
+    for r in pinned(code) {
+        if let Some(p) = is_pinned.get_mut(r as usize) {
             *p = true;
         }
     }
     let mut mentions = vec![0usize; n];
     let mut targets = vec![false; code.insts.len() + 1];
     for inst in code.insts.iter_mut() {
-        for_each_reg(inst, |r| {
+        inst.for_each_reg(|r| {
             if let Some(m) = mentions.get_mut(*r as usize) {
                 *m += 1;
             }
         });
-        match *inst {
-            Inst::SkipIfNone { to, .. } | Inst::Jump { to } => targets[to as usize] = true,
-            Inst::LoopTest { exit, .. } => targets[exit as usize] = true,
-            _ => {}
+        if let Some(&mut t) = inst.target_mut() {
+            targets[t as usize] = true;
         }
     }
     let mut remove = vec![false; code.insts.len()];
@@ -110,7 +60,7 @@ fn coalesce_copies(code: &mut Code) {
         let Inst::Copy { d, a } = code.insts[k] else {
             continue;
         };
-        let a_ok = a != d && !pinned[a as usize] && mentions[a as usize] == 2;
+        let a_ok = a != d && !is_pinned[a as usize] && mentions[a as usize] == 2;
         if !a_ok || targets[k] || remove[k - 1] {
             continue;
         }
@@ -138,10 +88,8 @@ fn coalesce_copies(code: &mut Code) {
         .zip(&remove)
         .filter(|(_, r)| !**r)
         .map(|(mut i, _)| {
-            match &mut i {
-                Inst::SkipIfNone { to, .. } | Inst::Jump { to } => *to = new_index[*to as usize],
-                Inst::LoopTest { exit, .. } => *exit = new_index[*exit as usize],
-                _ => {}
+            if let Some(t) = i.target_mut() {
+                *t = new_index[*t as usize];
             }
             i
         })
@@ -156,7 +104,7 @@ pub fn compact(code: &mut Code) {
     // Live spans (first, last mention); None = never mentioned.
     let mut span: Vec<Option<(usize, usize)>> = vec![None; n];
     for (k, inst) in code.insts.iter_mut().enumerate() {
-        for_each_reg(inst, |r| {
+        inst.for_each_reg(|r| {
             if let Some(s) = span.get_mut(*r as usize) {
                 *s = Some(match *s {
                     None => (k, k),
@@ -200,15 +148,7 @@ pub fn compact(code: &mut Code) {
             next += 1;
         }
     };
-    for &r in code
-        .inputs
-        .iter()
-        .chain(&code.outputs)
-        .chain(&code.iter_reg)
-    {
-        pin(r, &mut map);
-    }
-    for &(r, _) in &code.consts {
+    for r in pinned(code) {
         pin(r, &mut map);
     }
     // Linear scan over the others, by start of span; a slot is free once its last value's
@@ -247,7 +187,7 @@ pub fn compact(code: &mut Code) {
         }
     };
     for inst in &mut code.insts {
-        for_each_reg(inst, remap);
+        inst.for_each_reg(remap);
     }
     for r in code.inputs.iter_mut().chain(code.outputs.iter_mut()) {
         remap(r);

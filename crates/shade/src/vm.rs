@@ -169,6 +169,65 @@ impl Inst {
     pub fn dest_mut(&mut self) -> Option<&mut R> {
         with_dest!(self, |d| d)
     }
+
+    /// Calls `f` on every register the instruction mentions (read or written).
+    pub fn for_each_reg(&mut self, mut f: impl FnMut(&mut R)) {
+        match self {
+            Inst::Copy { d, a } | Inst::Un { d, a, .. } => {
+                f(d);
+                f(a);
+            }
+            Inst::Bin { d, a, b, .. } => {
+                f(d);
+                f(a);
+                f(b);
+            }
+            Inst::Tern { d, a, b, c, .. } => {
+                f(d);
+                f(a);
+                f(b);
+                f(c);
+            }
+            Inst::Hasard { d, x, y, z, rep } => {
+                f(d);
+                f(x);
+                f(y);
+                f(z);
+                f(rep);
+            }
+            Inst::Noise { d, x, y, z, .. }
+            | Inst::Fbm { d, x, y, z, .. }
+            | Inst::Turbulence { d, x, y, z, .. } => {
+                f(d);
+                f(x);
+                f(y);
+                f(z);
+            }
+            Inst::Table { d, idx, .. } => {
+                f(d);
+                f(idx);
+            }
+            Inst::SkipIfNone { mask, .. } => f(mask),
+            Inst::Jump { .. } => {}
+            Inst::LoopTest { active, .. } => f(active),
+            Inst::CheckNonZero { src, mask, .. } | Inst::CheckNan { src, mask, .. } => {
+                f(src);
+                if let Some(m) = mask {
+                    f(m);
+                }
+            }
+        }
+    }
+
+    /// The instruction index a jump goes to (`SkipIfNone`, `Jump`, a loop's exit), to read
+    /// or patch.
+    pub fn target_mut(&mut self) -> Option<&mut u32> {
+        match self {
+            Inst::SkipIfNone { to, .. } | Inst::Jump { to } => Some(to),
+            Inst::LoopTest { exit, .. } => Some(exit),
+            _ => None,
+        }
+    }
 }
 
 /// Generated code for one specialised texture function.
@@ -238,69 +297,28 @@ impl Code {
             }
         };
         for i in &self.insts {
-            match *i {
-                Inst::Copy { d, a } | Inst::Un { d, a, .. } => {
-                    ok(d)?;
-                    ok(a)?;
+            let mut i = i.clone();
+            let mut bad = Ok(());
+            i.for_each_reg(|r| {
+                if bad.is_ok() {
+                    bad = ok(*r);
                 }
-                Inst::Bin { d, a, b, .. } => {
-                    ok(d)?;
-                    ok(a)?;
-                    ok(b)?;
-                }
-                Inst::Tern { d, a, b, c, .. }
-                | Inst::Hasard {
-                    d,
-                    x: a,
-                    y: b,
-                    z: c,
-                    rep: _,
-                } => {
-                    ok(d)?;
-                    ok(a)?;
-                    ok(b)?;
-                    ok(c)?;
-                    if let Inst::Hasard { rep, .. } = *i {
-                        ok(rep)?;
-                    }
-                }
-                Inst::Noise { d, x, y, z, .. }
-                | Inst::Fbm { d, x, y, z, .. }
-                | Inst::Turbulence { d, x, y, z, .. } => {
-                    ok(d)?;
-                    ok(x)?;
-                    ok(y)?;
-                    ok(z)?;
-                }
-                Inst::Table { d, idx, loc: l, .. } => {
-                    ok(d)?;
-                    ok(idx)?;
-                    loc(l)?;
-                }
-                Inst::SkipIfNone { mask, to } => {
-                    ok(mask)?;
-                    target(to)?;
-                }
-                Inst::Jump { to } => target(to)?,
-                Inst::LoopTest {
-                    active,
-                    exit,
-                    loc: l,
-                } => {
-                    ok(active)?;
-                    target(exit)?;
+            });
+            bad?;
+            if let Some(t) = i.target_mut() {
+                target(*t)?;
+            }
+            match i {
+                Inst::Table { loc: l, .. }
+                | Inst::CheckNonZero { loc: l, .. }
+                | Inst::CheckNan { loc: l, .. } => loc(l)?,
+                Inst::LoopTest { loc: l, .. } => {
                     loc(l)?;
                     if self.iter_reg.is_none() {
                         return Err("a loop without an iteration register".into());
                     }
                 }
-                Inst::CheckNonZero { src, mask, loc: l } | Inst::CheckNan { src, mask, loc: l } => {
-                    ok(src)?;
-                    if let Some(m) = mask {
-                        ok(m)?;
-                    }
-                    loc(l)?;
-                }
+                _ => {}
             }
         }
         for &(r, _) in &self.consts {
