@@ -458,6 +458,25 @@ impl CompiledTextures {
         })
     }
 
+    /// The heights of `n` points of `figure` into `out[..n]`, their inputs put into the lanes
+    /// by `load` (both `bump` entry points). Like the interpreter, no height function means
+    /// heights of 0 (all of `out`).
+    fn heights(
+        &self,
+        figure: usize,
+        n: usize,
+        out: &mut [f32],
+        load: impl FnMut(usize, usize, &mut Lanes),
+    ) -> Result<(), TexFault> {
+        let Some(k) = self.bump_kernel(figure) else {
+            out.fill(0.0);
+            return Ok(());
+        };
+        k.run(n, load, |base, len, l| {
+            out[base..base + len].copy_from_slice(&l.column(0)[..len]);
+        })
+    }
+
     /// The compiled bump of `figure` (for tests and benchmarks).
     pub fn bump_kernel(&self, figure: usize) -> Option<&Kernel> {
         self.bump.get(figure).and_then(|k| k.as_deref())
@@ -496,26 +515,15 @@ impl TextureFns for CompiledTextures {
     }
 
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
-        // Like the interpreter: no height function means a height of 0.
-        let Some(k) = self.bump_kernel(figure) else {
-            out.iter_mut().for_each(|o| *o = 0.0);
-            return Ok(());
-        };
         let n = t.len().min(out.len());
-        k.run(
-            n,
-            |base, len, l| {
-                let span = &t[base..base + len];
-                for j in 0..3 {
-                    for (d, p) in l.column_mut(j).iter_mut().zip(span) {
-                        *d = p[j];
-                    }
+        self.heights(figure, n, out, |base, len, l| {
+            let span = &t[base..base + len];
+            for j in 0..3 {
+                for (d, p) in l.column_mut(j).iter_mut().zip(span) {
+                    *d = p[j];
                 }
-            },
-            |base, len, l| {
-                out[base..base + len].copy_from_slice(&l.column(0)[..len]);
-            },
-        )
+            }
+        })
     }
 
     fn bump_soa(
@@ -526,25 +534,15 @@ impl TextureFns for CompiledTextures {
         z: &[f32],
         out: &mut [f32],
     ) -> Result<(), TexFault> {
-        let Some(k) = self.bump_kernel(figure) else {
-            out.iter_mut().for_each(|o| *o = 0.0);
-            return Ok(());
-        };
         let n = out.len();
         let cols = [&x[..n], &y[..n], &z[..n]];
-        k.run(
-            n,
-            |base, len, l| {
-                for (j, c) in cols.iter().enumerate() {
-                    if l.used(j) {
-                        l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
-                    }
+        self.heights(figure, n, out, |base, len, l| {
+            for (j, c) in cols.iter().enumerate() {
+                if l.used(j) {
+                    l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
                 }
-            },
-            |base, len, l| {
-                out[base..base + len].copy_from_slice(&l.column(0)[..len]);
-            },
-        )
+            }
+        })
     }
 
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
