@@ -5,11 +5,13 @@
 //! then the perturbed normals. The lane code is compiled twice, for the baseline target and
 //! with `avx2,fma` (picked at run time; measured no faster or slower than an SSE4.1 copy).
 //!
-//! Every lane computes exactly what the scalar formulas compute (the same operations in the
-//! same order, no fused multiply-add), so a fragment's result does not depend on which lane
-//! or chunk it falls in. The rare degenerate cases — a tangent parallel to the normal, a
-//! cross product that cannot be normalised, a perturbed normal that overflows — take a
-//! scalar path for the lanes concerned.
+//! Lanes are independent (no operation mixes them, no fused multiply-add), so a fragment's
+//! result does not depend on which lane or chunk it falls in, nor on which copy runs. The
+//! formulas are SPEC §7.2's, with one rearrangement: the offset points are mapped to the
+//! figure's initial coordinates as `M·P + M·(ΔU·U)` rather than `M·(P + ΔU·U)`, which rounds
+//! differently from the scalar formulas by a few ulps (tested against them). The rare
+//! degenerate cases — a tangent parallel to the normal, a cross product that cannot be
+//! normalised, a perturbed normal that overflows — take a scalar path for the lanes concerned.
 
 use crate::RenderError;
 use crate::band::Frag;
@@ -336,13 +338,13 @@ fn table_heights<const ROUND: bool>(t: &Table, sc: &mut Scratch) {
         let (iy, fy) = cell(&sc.y[k..k + L]);
         let (iz, fz) = cell(&sc.z[k..k + L]);
         // The cell's first corner, in i32 lanes (n ≤ MAX_TABLE, so n³ < 2³¹; the cells are
-        // whole numbers in 0..n−1, exact in f32).
+        // whole numbers in 0..=n−2, exact in f32).
         let ni = i32x8::splat(n as i32);
         let base = ((iz.trunc_int() * ni + iy.trunc_int()) * ni + ix.trunc_int()).to_array();
         let base: [usize; L] = base.map(|b| b.max(0) as usize);
-        // Cells are in 0..n−1 on each axis (clamped above), so every corner is in the table;
-        // `get` keeps a broken invariant a zero, not a panic. Each corner's eight lanes are
-        // built from loaded scalars directly (no store to a stack array and vector reload).
+        // Cells are in 0..=n−2 on each axis (clamped above), so every corner is in the table
+        // and `inside` holds; the checked path keeps a broken invariant a zero, not a panic.
+        // Each corner's eight lanes are built from loaded scalars directly.
         let (row, slice) = (n, n * n);
         let far = slice + row + 1;
         let inside = base.iter().all(|&b| b + far < t.v.len());
@@ -382,9 +384,8 @@ fn offsets<const ROUND: bool>(r: &Run, frags: &[Frag], sc: &mut Scratch) {
     let nchunks = run.len().div_ceil(L);
     let npts = nchunks * 4 * L;
     for col in [&mut sc.x, &mut sc.y, &mut sc.z, &mut sc.heights] {
-        // Every element is written before it is read: resizing only sets the length.
+        // Every element is written before it is read: only the length matters.
         col.resize(npts, 0.0);
-        col.truncate(npts);
     }
     sc.chunks.clear();
     for c in 0..nchunks {

@@ -430,8 +430,8 @@ pub fn init_point(ts: &TextureSpace, world: Vec3) -> Vec3 {
 /// `t = wrap((|p| − min) / E)` per axis, p in the figure's initial coordinates.
 #[inline]
 pub fn tex_coord_init(ts: &TextureSpace, p: Vec3) -> Vec3 {
-    // Times the reciprocal, not divided: the bump step's lanes do the same (a division per
-    // axis and offset point cost them 1 ms a frame), and the two must agree to the bit.
+    // Times the reciprocal, not divided, as the bump step's lanes do (a division per axis and
+    // offset point cost them 1 ms a frame), so both map a point the same way.
     let q = (p.abs() - ts.min) * ts.extent.recip();
     Vec3::new(wrap(q.x), wrap(q.y), wrap(q.z))
 }
