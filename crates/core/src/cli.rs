@@ -176,13 +176,9 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 /// The output's format comes from its extension: refused before the scene runs.
 fn parse_output(s: &str) -> Result<PathBuf, String> {
     let p = PathBuf::from(s);
-    match p
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-    {
-        Some(e) if e == "png" || e == "exr" => Ok(p),
-        _ => Err(format!("`{s}` must end in .png or .exr")),
+    match soltex_image::Format::from_path(&p) {
+        Ok(_) => Ok(p),
+        Err(_) => Err(format!("`{s}` must end in .png or .exr")),
     }
 }
 
