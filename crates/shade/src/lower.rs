@@ -40,6 +40,22 @@ const MAX_INLINE_DEPTH: usize = 32;
 
 type R<T> = Result<T, CompileError>;
 
+/// Routine `id` of the checked program.
+fn routine(hir: &Hir, id: RoutineId) -> R<&hir::Routine> {
+    hir.routines
+        .get(id as usize)
+        .ok_or_else(|| CompileError("unknown routine".into()))
+}
+
+/// Routine `id`, called with `nargs` arguments (as many as it has parameters).
+fn called(hir: &Hir, id: RoutineId, nargs: usize) -> R<&hir::Routine> {
+    let r = routine(hir, id)?;
+    if nargs != r.sig.params.len() {
+        return err(format!("{} called with {nargs} arguments", r.name));
+    }
+    Ok(r)
+}
+
 fn err<T>(msg: impl Into<String>) -> R<T> {
     Err(CompileError(msg.into()))
 }
@@ -656,16 +672,10 @@ impl<'a> Lowerer<'a> {
         let Some(fb) = self.fig_bump else {
             return Ok(vec![Operand::real(0.0)]);
         };
-        let routine = self
-            .hir
-            .routines
-            .get(fb.routine as usize)
-            .ok_or_else(|| CompileError("unknown routine".into()))?;
         let mut args = xyz;
         if let Some(n) = &fb.name {
             args.push(self.name_operand(n, span));
         }
-        let _ = routine;
         self.inline_values(fb.routine, args, span)
     }
 
@@ -680,18 +690,7 @@ impl<'a> Lowerer<'a> {
 
     /// Inlines `id` with already-evaluated value arguments (all by value).
     fn inline_values(&mut self, id: RoutineId, args: Vec<Operand>, span: Span) -> R<Vec<Operand>> {
-        let routine = self
-            .hir
-            .routines
-            .get(id as usize)
-            .ok_or_else(|| CompileError("unknown routine".into()))?;
-        if args.len() != routine.sig.params.len() {
-            return err(format!(
-                "{} called with {} arguments",
-                routine.name,
-                args.len()
-            ));
-        }
+        let routine = called(self.hir, id, args.len())?;
         let mut slots = Vec::new();
         let loc = self.loc(span);
         for (a, p) in args.into_iter().zip(&routine.sig.params) {
@@ -710,18 +709,7 @@ impl<'a> Lowerer<'a> {
         fr: &mut Frame,
         span: Span,
     ) -> R<Option<Vec<Operand>>> {
-        let routine = self
-            .hir
-            .routines
-            .get(id as usize)
-            .ok_or_else(|| CompileError("unknown routine".into()))?;
-        if args.len() != routine.sig.params.len() {
-            return err(format!(
-                "{} called with {} arguments",
-                routine.name,
-                args.len()
-            ));
-        }
+        let routine = called(self.hir, id, args.len())?;
         let loc = self.loc(span);
         let mut slots = Vec::with_capacity(args.len());
         for (a, p) in args.iter().zip(&routine.sig.params) {
@@ -765,10 +753,7 @@ impl<'a> Lowerer<'a> {
         span: Span,
     ) -> R<Option<Vec<Operand>>> {
         let hir = self.hir;
-        let routine = hir
-            .routines
-            .get(id as usize)
-            .ok_or_else(|| CompileError("unknown routine".into()))?;
+        let routine = routine(hir, id)?;
         if self.stack.contains(&id) {
             return err(format!(
                 "{} is recursive (recursion is not compiled)",
@@ -979,10 +964,7 @@ pub fn lower(
     fig_bump: Option<&FigBump>,
     fig_name: &str,
 ) -> Result<ir::Function, CompileError> {
-    let r = hir
-        .routines
-        .get(routine as usize)
-        .ok_or_else(|| CompileError("unknown routine".into()))?;
+    let r = self::routine(hir, routine)?;
     let head = soltex_syntax::diag::render(sources, &Diagnostic::error(MSG_SLOT, r.span), false);
     let mut l = Lowerer {
         hir,
