@@ -72,6 +72,20 @@ fn stats(pairs: &[(f64, f64)]) -> (f64, f64) {
     (worst, bad as f64 / pairs.len().max(1) as f64)
 }
 
+/// Adds `label`'s worst error and outlier share to `report`; `Err` when more than
+/// `OUTLIERS` of the (compiled, interpreted) pairs differ by more than `EPS`.
+fn judge(report: &mut String, label: &str, pairs: &[(f64, f64)]) -> Result<(), String> {
+    let (w, o) = stats(pairs);
+    *report += &format!("{label}: worst {w:.1e}, outliers {:.2}%\n", o * 100.0);
+    if o > OUTLIERS {
+        return Err(format!(
+            "{label}: {:.2}% of values differ by more than {EPS:e}",
+            o * 100.0
+        ));
+    }
+    Ok(())
+}
+
 /// Runs every texture function of `tex` both ways over grids; `Err` describes a disagreement.
 fn differential(
     what: &str,
@@ -107,17 +121,7 @@ fn differential(
                 .zip(&a)
                 .map(|(x, y)| (f64::from(*x), f64::from(*y)))
                 .collect();
-            let (w, o) = stats(&pairs);
-            report += &format!(
-                "{what}: fig {f} bump: worst {w:.1e}, outliers {:.2}%\n",
-                o * 100.0
-            );
-            if o > OUTLIERS {
-                return Err(format!(
-                    "{what}: fig {f} bump: {:.2}% of points differ by more than {EPS:e}",
-                    o * 100.0
-                ));
-            }
+            judge(&mut report, &format!("{what}: fig {f} bump"), &pairs)?;
         }
         if interp.has_modcoul() {
             let io: Vec<ModCoulIo> = pts
@@ -165,17 +169,7 @@ fn differential(
                     pairs.push((1.0, 0.0));
                 }
             }
-            let (w, o) = stats(&pairs);
-            report += &format!(
-                "{what}: fig {f} modifcoul: worst {w:.1e}, outliers {:.2}%\n",
-                o * 100.0
-            );
-            if o > OUTLIERS {
-                return Err(format!(
-                    "{what}: fig {f} modifcoul: {:.2}% of values differ",
-                    o * 100.0
-                ));
-            }
+            judge(&mut report, &format!("{what}: fig {f} modifcoul"), &pairs)?;
         }
     }
     if interp.has_fog() {
@@ -198,11 +192,7 @@ fn differential(
                     .zip(&a)
                     .flat_map(|(x, y)| (0..3).map(move |k| (f64::from(x[k]), f64::from(y[k]))))
                     .collect();
-                let (w, o) = stats(&pairs);
-                report += &format!("{what}: fog: worst {w:.1e}, outliers {:.2}%\n", o * 100.0);
-                if o > OUTLIERS {
-                    return Err(format!("{what}: fog: {:.2}% differ", o * 100.0));
-                }
+                judge(&mut report, &format!("{what}: fog"), &pairs)?;
             }
             (Err(_), Err(_)) => {}
             (x, y) => return Err(format!("{what}: fog: interpreter {x:?}, compiled {y:?}")),
