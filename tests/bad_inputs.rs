@@ -16,6 +16,7 @@
 
 mod util;
 
+use soltex_syntax::diag::is_located;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use util::{Dir, root};
@@ -57,23 +58,6 @@ fn copy_tree(from: &Path, to: &Path) {
             std::fs::copy(&src, &dst).expect("copy case file");
         }
     }
-}
-
-/// Whether `text` contains `something:LINE:COL`.
-fn is_located(text: &str) -> bool {
-    let b = text.as_bytes();
-    let digits = |mut i: usize| {
-        let start = i;
-        while i < b.len() && b[i].is_ascii_digit() {
-            i += 1;
-        }
-        (i > start).then_some(i)
-    };
-    (1..b.len()).any(|i| {
-        b[i] == b':'
-            && !b[i - 1].is_ascii_whitespace()
-            && digits(i + 1).is_some_and(|j| j < b.len() && b[j] == b':' && digits(j + 1).is_some())
-    })
 }
 
 /// The command line of a case, from its first line.
@@ -203,12 +187,4 @@ fn bad_inputs() {
         cases.len(),
         failures.join("\n\n")
     );
-}
-
-#[test]
-fn locations_are_recognised() {
-    assert!(is_located("a.stx:3:12: error: division by zero"));
-    assert!(!is_located(
-        "error: cannot read a.stx: Is a directory (os error 21)"
-    ));
 }

@@ -62,22 +62,7 @@ pub fn options() -> Options {
     }
 }
 
-/// Whether `text` contains `something:LINE:COL` (a located diagnostic header).
-pub fn is_located(text: &str) -> bool {
-    let b = text.as_bytes();
-    let digits = |mut i: usize| {
-        let start = i;
-        while i < b.len() && b[i].is_ascii_digit() {
-            i += 1;
-        }
-        (i > start).then_some(i)
-    };
-    (1..b.len()).any(|i| {
-        b[i] == b':'
-            && !b[i - 1].is_ascii_whitespace()
-            && digits(i + 1).is_some_and(|j| j < b.len() && b[j] == b':' && digits(j + 1).is_some())
-    })
-}
+pub use soltex_syntax::diag::is_located;
 
 fn check_failure(f: &Failure) -> Result<(), String> {
     if f.rendered.contains("panicked") || f.rendered.contains("internal error") {
@@ -221,14 +206,6 @@ pub fn texture_compiler(data: &[u8]) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn located_headers() {
-        assert!(is_located("fuzz.stx:3:12: error: division by zero"));
-        assert!(is_located("x\n./a b.stx:10:1: error"));
-        assert!(!is_located("error: cannot read x.stx: No such file"));
-        assert!(!is_located("at 3:4"));
-    }
 
     #[test]
     fn seeds_run() {

@@ -65,5 +65,40 @@ impl Diagnostic {
 
 pub use crate::render::render;
 
+/// Whether a rendered message contains a located header, `something:LINE:COL` (what
+/// [`render`] writes for every diagnostic with a span). The tests and the fuzz harness use it
+/// to hold every scene error to a location.
+pub fn is_located(text: &str) -> bool {
+    let b = text.as_bytes();
+    let digits = |mut i: usize| {
+        let start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            i += 1;
+        }
+        (i > start).then_some(i)
+    };
+    (1..b.len()).any(|i| {
+        b[i] == b':'
+            && !b[i - 1].is_ascii_whitespace()
+            && digits(i + 1).is_some_and(|j| j < b.len() && b[j] == b':' && digits(j + 1).is_some())
+    })
+}
+
+#[cfg(test)]
+mod located_tests {
+    use super::is_located;
+
+    #[test]
+    fn located_headers() {
+        assert!(is_located("fuzz.stx:3:12: error: division by zero"));
+        assert!(is_located("x\n./a b.stx:10:1: error"));
+        assert!(!is_located("error: cannot read x.stx: No such file"));
+        assert!(!is_located(
+            "error: cannot read a.stx: Is a directory (os error 21)"
+        ));
+        assert!(!is_located("at 3:4"));
+    }
+}
+
 #[allow(unused)]
 fn _assert_send(_: &SourceMap) {}
