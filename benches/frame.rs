@@ -168,17 +168,6 @@ fn orange(textured: bool) -> Scene {
     s
 }
 
-/// Keeps the first `image` of a script.
-struct Capture(Option<Scene>);
-
-impl soltex_script::Host for Capture {
-    fn image(&mut self, scene: Scene, _frame: u32) -> Result<(), soltex_script::HostError> {
-        self.0.get_or_insert(scene);
-        Ok(())
-    }
-    fn writeln(&mut self, _line: &str) {}
-}
-
 /// A scene as the CLI builds it: the script run, its texture functions compiled by shade.
 fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -188,9 +177,9 @@ fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
     };
     let program =
         soltex_script::Program::load_source(name, text, &opts).expect("bench scene loads");
-    let mut host = Capture(None);
+    let mut host = soltex_script::Collect::new(1);
     program.run(&opts, &mut host).expect("bench scene runs");
-    let mut scene = host.0.expect("bench scene calls image");
+    let mut scene = host.scenes.pop().expect("bench scene calls image");
     if let Some(t) = &scene.textures {
         scene.textures = Some(Arc::new(
             soltex_shade::compile(t.as_ref()).expect("textures compile"),

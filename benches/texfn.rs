@@ -62,17 +62,6 @@ fn compiled(isa: Isa) -> (CompiledTextures, CompiledTextures) {
 
 /// The script's interpreter over a small scene with the same functions (benchmark (d)).
 fn interpreted() -> Option<(Arc<dyn TextureFns>, Arc<dyn TextureFns>)> {
-    struct Grab(Option<Arc<dyn TextureFns>>);
-    impl soltex_script::Host for Grab {
-        fn image(
-            &mut self,
-            scene: soltex_scene::Scene,
-            _frame: u32,
-        ) -> Result<(), soltex_script::HostError> {
-            self.0 = scene.textures.clone();
-            Ok(())
-        }
-    }
     let run = |src: &str| -> Option<Arc<dyn TextureFns>> {
         let opts = soltex_script::Options::default();
         let p = match soltex_script::Program::load_source("bench.stx", src, &opts) {
@@ -82,12 +71,12 @@ fn interpreted() -> Option<(Arc<dyn TextureFns>, Arc<dyn TextureFns>)> {
                 return None;
             }
         };
-        let mut host = Grab(None);
+        let mut host = soltex_script::Collect::new(1);
         if let Err(e) = p.run(&opts, &mut host) {
             eprintln!("texfn bench: interpreter scene failed: {e}");
             return None;
         }
-        host.0
+        host.scenes.pop()?.textures
     };
     let orange = run("const PI = 3.1415926;
          function bump(x, y, z: real): real;

@@ -19,8 +19,8 @@
 #![allow(unexpected_cfgs)]
 
 use glam::Vec3;
-use soltex_scene::{ModCoulIo, Scene, TextureFns};
-use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
+use soltex_scene::{ModCoulIo, TextureFns};
+use soltex_script::{Collect, ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 
 /// Scene name given to `load_source` (messages then read `fuzz.stx:L:C`).
@@ -77,16 +77,6 @@ fn check_failure(f: &Failure) -> Result<(), String> {
     Ok(())
 }
 
-/// A host that drops every image and every line (target 1).
-struct NullHost;
-
-impl Host for NullHost {
-    fn image(&mut self, _scene: Scene, _frame: u32) -> Result<(), HostError> {
-        Ok(())
-    }
-    fn writeln(&mut self, _line: &str) {}
-}
-
 /// Target 1: the bytes as a whole scene file, checked and run.
 pub fn parse_check_run(data: &[u8]) -> Result<(), String> {
     let text = String::from_utf8_lossy(data);
@@ -96,26 +86,11 @@ pub fn parse_check_run(data: &[u8]) -> Result<(), String> {
         Err(f) => return check_failure(&f),
     };
     let _ = program.params();
-    match program.run(&opts, &mut NullHost) {
+    // Every image and every line dropped (target 1).
+    match program.run(&opts, &mut Collect::new(0)) {
         Ok(_) => Ok(()),
         Err(f) => check_failure(&f),
     }
-}
-
-/// A host that keeps the first few scenes (target 2).
-#[derive(Default)]
-struct CaptureHost {
-    scenes: Vec<Scene>,
-}
-
-impl Host for CaptureHost {
-    fn image(&mut self, scene: Scene, _frame: u32) -> Result<(), HostError> {
-        if self.scenes.len() < 2 {
-            self.scenes.push(scene);
-        }
-        Ok(())
-    }
-    fn writeln(&mut self, _line: &str) {}
 }
 
 /// Texture coordinates the functions are evaluated at: corners, centre and a spread, eleven of
@@ -188,7 +163,8 @@ pub fn texture_compiler(data: &[u8]) -> Result<(), String> {
         Ok(p) => p,
         Err(f) => return check_failure(&f),
     };
-    let mut host = CaptureHost::default();
+    // The first few scenes (target 2).
+    let mut host = Collect::new(2);
     if let Err(f) = program.run(&opts, &mut host) {
         check_failure(&f)?;
     }

@@ -141,6 +141,33 @@ pub trait Host {
     }
 }
 
+/// A host that keeps the first `limit` scenes a script images and prints nothing: for the
+/// tests, benchmarks and fuzz harness that look at the scenes themselves.
+#[derive(Debug)]
+pub struct Collect {
+    pub scenes: Vec<Scene>,
+    pub limit: usize,
+}
+
+impl Collect {
+    pub fn new(limit: usize) -> Collect {
+        Collect {
+            scenes: Vec::new(),
+            limit,
+        }
+    }
+}
+
+impl Host for Collect {
+    fn image(&mut self, scene: Scene, _frame: u32) -> Result<(), HostError> {
+        if self.scenes.len() < self.limit {
+            self.scenes.push(scene);
+        }
+        Ok(())
+    }
+    fn writeln(&mut self, _line: &str) {}
+}
+
 /// A `param` as `soltex params` lists it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamInfo {

@@ -19,23 +19,6 @@ const EPS: f64 = 2e-4;
 /// faces, and f32 rounding of a coordinate can put a point just across one (simd::hasard).
 const OUTLIERS: f64 = 0.01;
 
-struct Grab(Vec<(Arc<dyn TextureFns>, Vec<String>)>);
-
-impl soltex_script::Host for Grab {
-    fn image(
-        &mut self,
-        scene: soltex_scene::Scene,
-        _frame: u32,
-    ) -> Result<(), soltex_script::HostError> {
-        if let Some(t) = scene.textures.clone() {
-            self.0
-                .push((t, scene.figures.iter().map(|f| f.name.clone()).collect()));
-        }
-        Ok(())
-    }
-    fn writeln(&mut self, _line: &str) {}
-}
-
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
@@ -51,9 +34,20 @@ fn run_source(src: &str) -> Vec<(Arc<dyn TextureFns>, Vec<String>)> {
     let opts = script_opts();
     let p = soltex_script::Program::load_source("test.stx", src, &opts)
         .unwrap_or_else(|e| panic!("{e}"));
-    let mut g = Grab(Vec::new());
+    let mut g = soltex_script::Collect::new(usize::MAX);
     p.run(&opts, &mut g).unwrap_or_else(|e| panic!("{e}"));
-    g.0
+    textures_of(g.scenes)
+}
+
+/// The texture functions of the scenes that have any, with their figures' names.
+fn textures_of(scenes: Vec<soltex_scene::Scene>) -> Vec<(Arc<dyn TextureFns>, Vec<String>)> {
+    scenes
+        .into_iter()
+        .filter_map(|s| {
+            let names = s.figures.iter().map(|f| f.name.clone()).collect();
+            s.textures.map(|t| (t, names))
+        })
+        .collect()
 }
 
 /// Compares one comparison list; returns (worst error, outlier fraction).
@@ -236,12 +230,12 @@ fn every_project_scene_compiles_and_agrees_with_the_interpreter() {
                 continue;
             }
         };
-        let mut g = Grab(Vec::new());
+        let mut g = soltex_script::Collect::new(usize::MAX);
         if let Err(e) = p.run(&opts, &mut g) {
             report += &format!("{name}: does not run: {e}\n");
             continue;
         }
-        for (k, (tex, figs)) in g.0.iter().enumerate() {
+        for (k, (tex, figs)) in textures_of(g.scenes).iter().enumerate() {
             if !(0..figs.len()).any(|f| tex.has_bump(f)) && !tex.has_modcoul() && !tex.has_fog() {
                 continue;
             }
