@@ -84,6 +84,9 @@ pub fn is_located(text: &str) -> bool {
     })
 }
 
+#[allow(unused)]
+fn _assert_send(_: &SourceMap) {}
+
 #[cfg(test)]
 mod located_tests {
     use super::is_located;
@@ -99,6 +102,3 @@ mod located_tests {
         assert!(!is_located("at 3:4"));
     }
 }
-
-#[allow(unused)]
-fn _assert_send(_: &SourceMap) {}
