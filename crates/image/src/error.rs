@@ -10,6 +10,12 @@ pub enum ImageError {
     UnsupportedExtension { path: PathBuf },
     /// The directory the output should go to does not exist (or is not a directory).
     MissingDirectory { dir: PathBuf },
+    /// Something other than a regular file exists at the output path (a directory, a FIFO, a
+    /// device, a socket, a symbolic link to anything): soltex neither writes into it nor
+    /// replaces it. `what` describes it ("a named pipe (FIFO)", "a symbolic link to `x`").
+    NotRegular { path: PathBuf, what: String },
+    /// The write was abandoned because the process is stopping on a signal.
+    Interrupted { path: PathBuf },
     /// A file-system operation failed; `action` says which (`create`, `write`, `rename`, …).
     Io {
         action: &'static str,
@@ -44,6 +50,23 @@ impl fmt::Display for ImageError {
                     dir.display()
                 )
             }
+            ImageError::NotRegular { path, what } => {
+                let rule = if what.starts_with("a symbolic link") {
+                    "soltex never writes through a link nor replaces one"
+                } else {
+                    "soltex writes a new file or replaces a regular one, nothing else"
+                };
+                write!(
+                    f,
+                    "cannot write `{}`: it is {what}, not a regular file ({rule})",
+                    path.display()
+                )
+            }
+            ImageError::Interrupted { path } => write!(
+                f,
+                "the write of `{}` was abandoned: soltex is stopping on a signal",
+                path.display()
+            ),
             ImageError::Io {
                 action,
                 path,

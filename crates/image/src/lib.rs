@@ -14,9 +14,12 @@
 //!    dithering to `d` levels per channel when `afftype(d)` asked for it.
 //! 2. An encoder — [`encode_png`] or the EXR encoder ([`encode_exr`]), both into memory, so a
 //!    failure while encoding never touches the file system.
-//! 3. [`atomic`] — the bytes go to a temporary file in the target's directory, which is then
-//!    renamed over the target; on any error the temporary file is removed. A failed render
-//!    leaves no partial file (SPEC §8).
+//! 3. [`atomic`] — the one writer of every output file: the bytes go to an anonymous
+//!    (`O_TMPFILE`) or exclusively created, randomly named temporary in the target's
+//!    directory, are synced, and become the target by `linkat` or `rename`; on any error or
+//!    signal nothing partial remains. A target that exists and is not a regular file (a
+//!    directory, FIFO, device, socket or symbolic link) is refused ([`check_output`], which the
+//!    CLI calls before rendering). A failed render leaves no partial file (SPEC §8).
 //!
 //! **PNG alpha.** PNGs are RGBA with alpha = 255 (16-bit: 65535) everywhere: the background
 //! colour (`bckcolor`) is part of the picture, as on the report's AED767 display, so a PNG
@@ -42,7 +45,7 @@ pub mod transfer;
 pub use error::ImageError;
 pub use exr_out::encode_exr;
 pub use png_out::{encode_png, encode_rgba8_png};
-pub use sheet::{contact_sheet, to_rgba_image};
+pub use sheet::{contact_sheet, thumbnail, to_rgba_image};
 pub use transfer::{srgb_oetf, to_rgba8, to_rgba16};
 
 use soltex_raster::Frame;
@@ -139,13 +142,23 @@ pub fn frame_path(base: &Path, frame: u32) -> PathBuf {
     base.with_file_name(name)
 }
 
-/// Writes `frame` to `path` in the format of its extension (`.png` or `.exr`,
-/// case-insensitive), atomically: either the complete file appears at `path` or nothing
-/// changes there. An unknown extension or a missing directory is reported before any
-/// encoding work.
-pub fn write_frame(path: &Path, frame: &Frame, opts: &OutputOptions) -> Result<(), ImageError> {
+/// Checks, before any work, that a picture can be written at `path`: its extension is `.png`
+/// or `.exr`, its directory exists, and nothing but a regular file is there (a directory,
+/// FIFO, device, socket or symbolic link is refused: [`ImageError::NotRegular`]). Returns the
+/// format. The writer checks again when it writes.
+pub fn check_output(path: &Path) -> Result<Format, ImageError> {
     let format = Format::from_path(path)?;
     atomic::check_directory(path)?;
+    atomic::check_target(path)?;
+    Ok(format)
+}
+
+/// Writes `frame` to `path` in the format of its extension (`.png` or `.exr`,
+/// case-insensitive), atomically: either the complete file appears at `path` or nothing
+/// changes there. An unknown extension, a missing directory or a target that is not a regular
+/// file is reported before any encoding work.
+pub fn write_frame(path: &Path, frame: &Frame, opts: &OutputOptions) -> Result<(), ImageError> {
+    let format = check_output(path)?;
     let bytes = match format {
         Format::Png => encode_png(frame, opts)?,
         Format::Exr => encode_exr(frame)?,
@@ -156,12 +169,11 @@ pub fn write_frame(path: &Path, frame: &Frame, opts: &OutputOptions) -> Result<(
 /// Writes an 8-bit RGBA picture (a contact sheet) to a `.png` path, atomically like
 /// [`write_frame`]. Any other extension is an error.
 pub fn write_png_image(path: &Path, img: &image::RgbaImage) -> Result<(), ImageError> {
-    if Format::from_path(path)? != Format::Png {
+    if check_output(path)? != Format::Png {
         return Err(ImageError::UnsupportedExtension {
             path: path.to_path_buf(),
         });
     }
-    atomic::check_directory(path)?;
     let bytes = encode_rgba8_png(img)?;
     atomic::write_atomic(path, &bytes)
 }

@@ -37,6 +37,13 @@ pub fn to_rgba_image(frame: &Frame, opts: &OutputOptions) -> RgbaImage {
         .unwrap_or_else(|| RgbaImage::new(frame.width, frame.height))
 }
 
+/// A frame as a contact-sheet tile: its 8-bit display-referred image scaled to `width` pixels
+/// wide (0 is taken as 1) keeping the aspect ratio, exactly as [`contact_sheet`] scales it, so
+/// a batch keeps only small tiles in memory instead of re-reading the files it wrote.
+pub fn thumbnail(frame: &Frame, opts: &OutputOptions, width: u32) -> RgbaImage {
+    scale(&to_rgba_image(frame, opts), width.max(1))
+}
+
 /// Lays `tiles` out in a grid of `columns` columns (0 is taken as 1), each scaled to
 /// `tile_width` pixels wide (0 is taken as 1) keeping its aspect ratio, with its label under
 /// it (see the module doc). An empty list gives a `GUTTER`×`GUTTER` ground-coloured image.
@@ -197,6 +204,18 @@ mod tests {
         assert_eq!(cut, "a-ve..");
         assert_eq!(fit_label("abc", 5).len(), 1);
         assert!(fit_label("abc", 1).len() <= 1);
+    }
+
+    #[test]
+    fn thumbnails_are_what_the_sheet_would_scale() {
+        let f = Frame::filled(64, 32, glam::Vec3::new(0.0, 1.0, 0.0));
+        let opts = OutputOptions::default();
+        let t = thumbnail(&f, &opts, 16);
+        assert_eq!(t.dimensions(), (16, 8));
+        assert_eq!(t, scale(&to_rgba_image(&f, &opts), 16));
+        // A tile already at the sheet's width is used as it is.
+        let sheet = contact_sheet(&[("g".to_string(), t.clone())], 1, 16);
+        assert_eq!(*sheet.get_pixel(GUTTER, GUTTER), *t.get_pixel(0, 0));
     }
 
     #[test]
