@@ -7,10 +7,12 @@ use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
 use soltex_scene::Scene;
-use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
+use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+use crate::stop::note;
 
 /// `check`: runs the script; `image` only validates and counts.
 #[derive(Default)]
@@ -19,6 +21,9 @@ pub struct CheckHost;
 impl Host for CheckHost {
     fn image(&mut self, _scene: Scene, _frame: u32) -> Result<(), HostError> {
         Ok(())
+    }
+    fn writeln(&mut self, line: &str) {
+        note(line);
     }
 }
 
@@ -55,6 +60,10 @@ pub struct RenderHost {
     pub image_seconds: f64,
     /// Files written, in order (for batch's contact sheet).
     pub written: Vec<PathBuf>,
+    /// When set, the first frame is also kept as a contact-sheet tile this many pixels wide.
+    pub thumbnail_width: Option<u32>,
+    /// The first frame's tile (see `thumbnail_width`).
+    pub thumbnail: Option<image::RgbaImage>,
 }
 
 impl RenderHost {
@@ -92,12 +101,20 @@ impl RenderHost {
             interpret: args.interpret,
             image_seconds: 0.0,
             written: Vec::new(),
+            thumbnail_width: None,
+            thumbnail: None,
         }
     }
 }
 
 impl Host for RenderHost {
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
+        let path = soltex_image::frame_path(&self.out, frame);
+        // Refused before rendering: an output that exists and is not a regular file.
+        soltex_image::check_output(&path).map_err(|e| HostError {
+            kind: ErrorKind::Io,
+            message: format!("error: {e}"),
+        })?;
         apply_view(&mut scene, &self.view);
         let needed = soltex_raster::estimate_memory(&scene);
         if needed > self.max_memory {
@@ -115,12 +132,11 @@ impl Host for RenderHost {
             compile_textures(&mut scene, self.verbose);
         }
         if self.verbose {
-            eprintln!(
+            note(format_args!(
                 "frame {frame}: compile {:.3} s",
                 t_compile.elapsed().as_secs_f64()
-            );
+            ));
         }
-        let path = soltex_image::frame_path(&self.out, frame);
         let bar = self.progress.then(|| {
             let bar = ProgressBar::new(1);
             bar.set_style(
@@ -158,26 +174,32 @@ impl Host for RenderHost {
             kind: ErrorKind::Io,
             message: format!("error: {e}"),
         })?;
+        if let (Some(width), None) = (self.thumbnail_width, &self.thumbnail) {
+            self.thumbnail = Some(soltex_image::thumbnail(&picture, &output, width));
+        }
         if self.verbose {
             let stages: Vec<String> = times
                 .seconds()
                 .iter()
                 .map(|(name, s)| format!("{name} {s:.3} s"))
                 .collect();
-            eprintln!(
+            note(format_args!(
                 "frame {frame}: passes (CPU time over the workers): {}",
                 stages.join(", ")
-            );
-            eprintln!(
+            ));
+            note(format_args!(
                 "frame {frame}: render {:.3} s, write {:.3} s → {}",
                 (t1 - t0).as_secs_f64(),
                 t1.elapsed().as_secs_f64(),
                 path.display()
-            );
+            ));
         }
         self.image_seconds += t_compile.elapsed().as_secs_f64();
         self.written.push(path);
         Ok(())
+    }
+    fn writeln(&mut self, line: &str) {
+        note(line);
     }
 }
 
@@ -191,7 +213,7 @@ fn compile_textures(scene: &mut Scene, verbose: bool) {
         Ok(compiled) => scene.textures = Some(std::sync::Arc::new(compiled)),
         Err(e) => {
             if verbose {
-                eprintln!("texture functions stay interpreted: {e}");
+                note(format_args!("texture functions stay interpreted: {e}"));
             }
         }
     }
@@ -253,6 +275,9 @@ impl Host for PickHost {
         });
         Ok(())
     }
+    fn writeln(&mut self, line: &str) {
+        note(line);
+    }
 }
 
 /// The caption of a scene: its first comment's first line (`{ Photo 20: "Orange" }`).
@@ -282,8 +307,74 @@ fn caption(path: &Path) -> String {
     }
 }
 
+/// The name of the contact sheet in a batch's output folder.
+const CONTACT_SHEET: &str = "contact-sheet.png";
+
+/// Width of a contact-sheet tile.
+const TILE_WIDTH: u32 = 256;
+
+/// Why two scenes of a batch cannot both be rendered into one folder, if they cannot: their
+/// first frames would have names equal up to case (one file on a case-insensitive file
+/// system, and a surprise on any other), or one's name is a later frame of the other's
+/// (`a.stx` writes `a-0002.png` for its second `image`; `a-0002.stx` writes `a-0002.png`),
+/// or one would write over the contact sheet.
+fn collisions(scenes: &[PathBuf]) -> Vec<String> {
+    let stem = |p: &Path| {
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let sheet_stem = CONTACT_SHEET.trim_end_matches(".png");
+    let mut problems = Vec::new();
+    for (i, a) in scenes.iter().enumerate() {
+        let sa = stem(a);
+        let la = sa.to_lowercase();
+        if la == sheet_stem {
+            problems.push(format!(
+                "`{}` would write `{sa}.png`, the name of the contact sheet",
+                a.display()
+            ));
+        }
+        for b in &scenes[i + 1..] {
+            let sb = stem(b);
+            let lb = sb.to_lowercase();
+            if la == lb {
+                problems.push(format!(
+                    "`{}` and `{}` would both write `{sa}.png` (names that differ only in \
+                     case are one file on many file systems)",
+                    a.display(),
+                    b.display()
+                ));
+                continue;
+            }
+            for (x, lx, y, ly) in [(a, &la, b, &lb), (b, &lb, a, &la)] {
+                if let Some(n) = later_frame_of(lx, ly) {
+                    problems.push(format!(
+                        "`{}` would write `{}.png`, the name of frame {n} of `{}`",
+                        x.display(),
+                        stem(x),
+                        y.display()
+                    ));
+                }
+            }
+        }
+    }
+    problems
+}
+
+/// `Some(n)` when `name` is the stem of frame n ≥ 2 of a render whose first frame is `base`
+/// (`base-0002`, … as `soltex_image::frame_path` numbers them).
+fn later_frame_of(name: &str, base: &str) -> Option<u32> {
+    let digits = name.strip_prefix(base)?.strip_prefix('-')?;
+    let n: u32 = digits.parse().ok()?;
+    (n >= 2 && digits.bytes().all(|b| b.is_ascii_digit()) && format!("{n:04}") == digits)
+        .then_some(n)
+}
+
 /// `batch DIR -o OUTDIR`: renders every `*.stx` of DIR, continuing past failures, then writes
-/// `OUTDIR/contact-sheet.png`.
+/// `OUTDIR/contact-sheet.png` through the atomic writer from tiles kept in memory. Before
+/// anything renders it refuses scenes whose outputs would collide and outputs that exist and
+/// are not regular files. A failed scene's message is the one `render` gives for it.
 pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     let io = |message: String| Failure {
         kind: ErrorKind::Io,
@@ -306,12 +397,35 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
             args.dir.display()
         )));
     }
+    let clashes = collisions(&scenes);
+    if !clashes.is_empty() {
+        return Err(io(format!(
+            "error: the scenes' outputs in `{}` would collide, nothing was rendered:\n{}",
+            args.output.display(),
+            clashes
+                .iter()
+                .map(|c| format!("  {c}"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        )));
+    }
     std::fs::create_dir_all(&args.output).map_err(|e| {
         io(format!(
             "error: cannot create folder {}: {e}",
             args.output.display()
         ))
     })?;
+    let outputs = scenes
+        .iter()
+        .map(|s| output_of(s, args))
+        .chain([args.output.join(CONTACT_SHEET)]);
+    let refused: Vec<String> = outputs
+        .filter_map(|p| soltex_image::check_output(&p).err())
+        .map(|e| format!("error: {e}"))
+        .collect();
+    if !refused.is_empty() {
+        return Err(io(refused.join("\n")));
+    }
 
     let total = scenes.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
@@ -324,11 +438,11 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     });
     let say = |line: String| match &bar {
         Some(bar) => bar.println(line),
-        None => eprintln!("{line}"),
+        None => note(line),
     };
     let jobs = args.jobs.max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, Result<Vec<PathBuf>, String>)>> = Default::default();
+    let results: std::sync::Mutex<Vec<(usize, Result<Option<image::RgbaImage>, String>)>> = Default::default();
     std::thread::scope(|s| {
         for _ in 0..jobs.min(total) {
             s.spawn(|| {
@@ -367,37 +481,21 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
 
     let mut tiles = Vec::new();
     let mut failures = Vec::new();
-    for (i, outcome) in &results {
+    for (i, outcome) in results {
         match outcome {
-            Ok(paths) => {
-                if let Some(first) = paths.first() {
-                    match image::open(first) {
-                        Ok(img) => tiles.push((caption(&scenes[*i]), img.to_rgba8())),
-                        Err(e) => failures.push((
-                            scenes[*i].clone(),
-                            format!("cannot read back {}: {e}", first.display()),
-                        )),
-                    }
-                }
-            }
-            Err(message) => failures.push((scenes[*i].clone(), message.clone())),
+            Ok(Some(tile)) => tiles.push((caption(&scenes[i]), tile)),
+            Ok(None) => {}
+            Err(message) => failures.push((scenes[i].clone(), message)),
         }
     }
     if !tiles.is_empty() {
-        let sheet = soltex_image::contact_sheet(&tiles, 5, 256);
-        let path = args.output.join("contact-sheet.png");
-        let tmp = args.output.join(".contact-sheet.png.tmp");
-        sheet
-            .save_with_format(&tmp, image::ImageFormat::Png)
-            .and_then(|()| std::fs::rename(&tmp, &path).map_err(image::ImageError::IoError))
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&tmp);
-                io(format!("error: cannot write {}: {e}", path.display()))
-            })?;
-        eprintln!("contact sheet: {}", path.display());
+        let sheet = soltex_image::contact_sheet(&tiles, 5, TILE_WIDTH);
+        let path = args.output.join(CONTACT_SHEET);
+        soltex_image::write_png_image(&path, &sheet).map_err(|e| io(format!("error: {e}")))?;
+        note(format_args!("contact sheet: {}", path.display()));
     }
     if failures.is_empty() {
-        eprintln!("{total} scenes rendered");
+        note(format_args!("{total} scenes rendered"));
         Ok(())
     } else {
         let mut text = format!("{} of {total} scenes failed:\n", failures.len());
@@ -411,29 +509,32 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     }
 }
 
-/// Runs one scene of a batch, writing `OUTDIR/<stem>.png`.
-fn render_one(
-    scene: &Path,
-    args: &BatchArgs,
-    threads: Option<usize>,
-) -> Result<Vec<PathBuf>, String> {
-    let opts = Options {
-        lib_dirs: args.libs.clone(),
-        shaders_dir: crate::shaders_dir(),
-        ..Options::default()
-    };
-    let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
+/// `OUTDIR/<stem>.png`, the first frame of a batched scene.
+fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
     let stem = scene
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "scene".into());
+    args.output.join(format!("{stem}.png"))
+}
+
+/// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
+/// options and its messages are those of `render` for the same scene. Gives the first
+/// frame's contact-sheet tile.
+fn render_one(
+    scene: &Path,
+    args: &BatchArgs,
+    threads: Option<usize>,
+) -> Result<Option<image::RgbaImage>, String> {
+    let opts = crate::script_options(&[], &args.libs).map_err(|f| f.rendered)?;
+    let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
     let render_args = RenderArgs {
         script: crate::cli::ScriptArgs {
             scene: scene.to_path_buf(),
             sets: Vec::new(),
             libs: args.libs.clone(),
         },
-        output: args.output.join(format!("{stem}.png")),
+        output: output_of(scene, args),
         view: args.view.clone(),
         output_opts: crate::cli::OutputArgs {
             display: Display::Srgb,
@@ -448,12 +549,39 @@ fn render_one(
         interpret: false,
     };
     let mut host = RenderHost::new(&render_args);
+    host.thumbnail_width = Some(TILE_WIDTH);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {
-        return Err(format!(
-            "{}: error: the scene never calls `image`",
-            scene.display()
-        ));
+        return Err(crate::no_image(&program).rendered);
     }
-    Ok(host.written)
+    Ok(host.thumbnail)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paths(names: &[&str]) -> Vec<PathBuf> {
+        names.iter().map(|n| Path::new("in").join(n)).collect()
+    }
+
+    #[test]
+    fn colliding_outputs_are_found() {
+        assert!(collisions(&paths(&["a.stx", "b.stx", "a-2.stx", "a-00002.stx"])).is_empty());
+        let c = collisions(&paths(&["a.stx", "a.STX"]));
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!(c[0].contains("`in/a.stx` and `in/a.STX`"), "{c:?}");
+        // Unicode case folding, not only ASCII.
+        assert_eq!(collisions(&paths(&["Été.stx", "été.stx"])).len(), 1);
+        let c = collisions(&paths(&["A-0002.stx", "a.stx"]));
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!(c[0].contains("frame 2 of `in/a.stx`"), "{c:?}");
+        let c = collisions(&paths(&["Contact-Sheet.stx"]));
+        assert!(c[0].contains("contact sheet"), "{c:?}");
+        assert_eq!(later_frame_of("a-0002", "a"), Some(2));
+        assert_eq!(later_frame_of("a-12345", "a"), Some(12345));
+        assert_eq!(later_frame_of("a-0001", "a"), None);
+        assert_eq!(later_frame_of("a-+002", "a"), None);
+        assert_eq!(later_frame_of("ab-0002", "a"), None);
+    }
 }

@@ -2,33 +2,46 @@
 //! image) and turns every failure into a message and an exit code. This crate is glue only: it
 //! owns no rendering or language logic.
 //!
-//! Exit codes: 0 success, 1 I/O (a file that cannot be read or written), 2 scene error
-//! (syntax, types, a runtime fault in the script; also clap's usage errors, before the scene
-//! runs), 3 render error (a fault in a texture function, a render too large for
-//! `--max-memory`, a NaN reaching a pixel). A degenerate camera is a scene error, reported at
-//! its `perscam`/`parcam` line.
+//! Exit codes: 0 success (also when standard output is closed by its reader), 1 I/O (a file
+//! that cannot be read or written, an output that exists and is not a regular file, a full
+//! standard output), 2 scene error (syntax, types, a runtime fault in the script; also clap's
+//! usage errors, before the scene runs), 3 render error (a fault in a texture function, a
+//! render too large for `--max-memory`, a NaN reaching a pixel), 128 + n on signal n (130
+//! SIGINT, 143 SIGTERM, 129 SIGHUP; see [`stop`]). A degenerate camera is a scene error,
+//! reported at its `perscam`/`parcam` line.
 
 mod cli;
 mod host;
+mod stop;
 
 use clap::Parser;
 use cli::{Cli, Command};
 use soltex_script::{ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use stop::{Stop, note, print};
 
 /// Entry point of the `soltex` binary.
 pub fn main() -> ExitCode {
+    stop::install_signal_handlers();
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(f) => {
+        Ok(()) | Err(Stop::BrokenPipe) => ExitCode::SUCCESS,
+        Err(Stop::Failed(f)) => {
             let text = f.rendered.trim_end();
             if !text.is_empty() {
-                eprintln!("{text}");
+                note(text);
             }
             ExitCode::from(exit_code(f.kind))
         }
+    }
+}
+
+/// An output-file problem found before any work, as a failure of class I/O (exit 1).
+fn output_failure(e: soltex_image::ImageError) -> Failure {
+    Failure {
+        kind: ErrorKind::Io,
+        rendered: format!("error: {e}"),
     }
 }
 
@@ -40,19 +53,19 @@ fn exit_code(kind: ErrorKind) -> u8 {
     }
 }
 
-fn run(cli: Cli) -> Result<(), Failure> {
+fn run(cli: Cli) -> Result<(), Stop> {
     match cli.command {
         Command::Check(args) => {
             let opts = script_options(&args.sets, &args.libs)?;
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
-            eprintln!(
+            note(format_args!(
                 "{}: ok ({} image{})",
                 args.scene.display(),
                 summary.frames,
                 plural(summary.frames)
-            );
+            ));
             Ok(())
         }
         Command::Params(args) => {
@@ -60,35 +73,45 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let program = Program::load(&args.scene, &opts)?;
             let params = program.params();
             if params.is_empty() {
-                println!("{} has no params", args.scene.display());
+                print(format_args!("{} has no params", args.scene.display()))?;
             }
             for p in params {
-                println!("{} : {} := {}    {}", p.name, p.ty, p.default, p.prompt);
+                print(format_args!(
+                    "{} : {} := {}    {}",
+                    p.name, p.ty, p.default, p.prompt
+                ))?;
             }
             Ok(())
         }
         Command::Eval { expr } => {
             let opts = script_options(&[], &[])?;
             let value = soltex_script::eval_expr(&expr, &opts)?;
-            println!("{value}");
+            print(value)?;
             Ok(())
         }
         Command::Render(args) => {
+            // An output that exists and is not a regular file is refused before any work: the
+            // first frame's name and every later frame's that exists (each is checked again
+            // before it is rendered, and by the writer).
+            soltex_image::check_frame_outputs(&args.output).map_err(output_failure)?;
             let opts = script_options(&args.script.sets, &args.script.libs)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
             let mut host = host::RenderHost::new(&args);
             if args.verbose {
-                eprintln!("parse+check: {:.3} s", t0.elapsed().as_secs_f64());
+                note(format_args!(
+                    "parse+check: {:.3} s",
+                    t0.elapsed().as_secs_f64()
+                ));
             }
             let t1 = std::time::Instant::now();
             let summary = program.run(&opts, &mut host)?;
             if args.verbose {
                 let script = t1.elapsed().as_secs_f64() - host.image_seconds;
-                eprintln!("script: {script:.3} s (without its images)");
+                note(format_args!("script: {script:.3} s (without its images)"));
             }
             if summary.frames == 0 {
-                return Err(no_image(&program));
+                return Err(no_image(&program).into());
             }
             Ok(())
         }
@@ -98,14 +121,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
             match host.result {
-                None => Err(no_image(&program)),
-                Some(line) => {
-                    println!("{line}");
-                    Ok(())
-                }
+                None => Err(no_image(&program).into()),
+                Some(line) => print(line),
             }
         }
-        Command::Batch(args) => host::batch(&args),
+        Command::Batch(args) => host::batch(&args).map_err(Stop::from),
     }
 }
 

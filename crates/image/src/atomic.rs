@@ -64,12 +64,14 @@ pub fn parent_dir(path: &Path) -> PathBuf {
     }
 }
 
-/// Fails with [`ImageError::MissingDirectory`] naming the directory when `path`'s directory
-/// does not exist or is not a directory.
+/// Fails with [`ImageError::MissingDirectory`] or [`ImageError::NotADirectory`] naming the
+/// directory when `path`'s directory does not exist or is not a directory.
 pub fn check_directory(path: &Path) -> Result<(), ImageError> {
     let dir = parent_dir(path);
     if dir.is_dir() {
         Ok(())
+    } else if dir.exists() {
+        Err(ImageError::NotADirectory { dir })
     } else {
         Err(ImageError::MissingDirectory { dir })
     }
@@ -314,6 +316,7 @@ enum Strategy {
     /// An anonymous file (`O_TMPFILE`) where the system has it, else [`Strategy::Named`].
     Best,
     /// A named temporary created exclusively (the fallback; forced by tests).
+    #[cfg_attr(not(test), allow(dead_code))]
     Named,
 }
 
@@ -757,6 +760,11 @@ mod tests {
         assert!(matches!(err, ImageError::MissingDirectory { .. }));
         assert!(err.to_string().contains("nope"), "{err}");
         assert!(dir.entries().is_empty());
+        fs::write(dir.0.join("file"), b"").unwrap();
+        let err = write_frame(&dir.0.join("file/out.png"), &frame(), &OutputOptions::default())
+            .unwrap_err();
+        assert!(matches!(err, ImageError::NotADirectory { .. }), "{err:?}");
+        assert!(err.to_string().contains("file`: not a directory"), "{err}");
     }
 
     #[test]

@@ -8,8 +8,10 @@ use std::path::PathBuf;
 pub enum ImageError {
     /// The output path's extension is neither `.png` nor `.exr`.
     UnsupportedExtension { path: PathBuf },
-    /// The directory the output should go to does not exist (or is not a directory).
+    /// The directory the output should go to does not exist.
     MissingDirectory { dir: PathBuf },
+    /// What should be the output's directory exists and is not one (a file, a device).
+    NotADirectory { dir: PathBuf },
     /// Something other than a regular file exists at the output path (a directory, a FIFO, a
     /// device, a socket, a symbolic link to anything): soltex neither writes into it nor
     /// replaces it. `what` describes it ("a named pipe (FIFO)", "a symbolic link to `x`").
@@ -49,6 +51,9 @@ impl fmt::Display for ImageError {
                     "cannot write into `{}`: no such directory",
                     dir.display()
                 )
+            }
+            ImageError::NotADirectory { dir } => {
+                write!(f, "cannot write into `{}`: not a directory", dir.display())
             }
             ImageError::NotRegular { path, what } => {
                 let rule = if what.starts_with("a symbolic link") {

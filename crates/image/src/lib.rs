@@ -153,6 +153,41 @@ pub fn check_output(path: &Path) -> Result<Format, ImageError> {
     Ok(format)
 }
 
+/// [`check_output`] for every frame name of a render whose `-o` is `base` that can be known
+/// before it runs: `base` itself, and every entry of its folder named like one of its later
+/// frames (`out-0002.png`, …), so that an output that would be refused is refused before
+/// anything renders, not after the frames before it were written.
+pub fn check_frame_outputs(base: &Path) -> Result<Format, ImageError> {
+    let format = check_output(base)?;
+    let dir = atomic::parent_dir(base);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(format);
+    };
+    let mut later: Vec<(u32, PathBuf)> = entries
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name();
+            let n = frame_number(base, name.to_str()?)?;
+            Some((n, frame_path(base, n)))
+        })
+        .collect();
+    later.sort();
+    for (_, path) in later {
+        atomic::check_target(&path)?;
+    }
+    Ok(format)
+}
+
+/// `Some(n)` when `name` is the file name [`frame_path`] gives frame n ≥ 2 of `base`.
+fn frame_number(base: &Path, name: &str) -> Option<u32> {
+    let stem = base.file_stem()?.to_str()?;
+    let rest = name.strip_prefix(stem)?.strip_prefix('-')?;
+    let digits = rest.split('.').next()?;
+    let n: u32 = digits.parse().ok()?;
+    let same = frame_path(base, n).file_name()? == name;
+    (n >= 2 && same).then_some(n)
+}
+
 /// Writes `frame` to `path` in the format of its extension (`.png` or `.exr`,
 /// case-insensitive), atomically: either the complete file appears at `path` or nothing
 /// changes there. An unknown extension, a missing directory or a target that is not a regular
@@ -239,6 +274,47 @@ mod tests {
             frame_path(Path::new("noext"), 2),
             PathBuf::from("noext-0002")
         );
+    }
+
+    #[test]
+    fn frame_names_are_recognised() {
+        let base = Path::new("d/out.png");
+        assert_eq!(frame_number(base, "out-0002.png"), Some(2));
+        assert_eq!(frame_number(base, "out-12345.png"), Some(12345));
+        for not in [
+            "out.png",
+            "out-0001.png",
+            "out-0002.PNG",
+            "out-002.png",
+            "out-+002.png",
+            "out-0002.png.tmp",
+            "outx-0002.png",
+        ] {
+            assert_eq!(frame_number(base, not), None, "{not}");
+        }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn later_frames_that_exist_are_checked_before_rendering() {
+        let dir = std::env::temp_dir().join(format!("soltex-frames-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let base = dir.join("out.png");
+        std::fs::write(dir.join("out-0002.png"), b"old frame").unwrap();
+        assert!(check_frame_outputs(&base).is_ok());
+        std::fs::create_dir(dir.join("out-0003.png")).unwrap();
+        std::os::unix::fs::symlink("/etc/passwd", dir.join("out-0004.png")).unwrap();
+        let err = check_frame_outputs(&base).unwrap_err().to_string();
+        assert!(err.contains("out-0003.png") && err.contains("a directory"), "{err}");
+        std::fs::remove_dir(dir.join("out-0003.png")).unwrap();
+        let err = check_frame_outputs(&base).unwrap_err().to_string();
+        assert!(err.contains("out-0004.png") && err.contains("/etc/passwd"), "{err}");
+        // Other names are none of its business.
+        std::fs::remove_file(dir.join("out-0004.png")).unwrap();
+        std::fs::create_dir(dir.join("other-0002.png")).unwrap();
+        assert!(check_frame_outputs(&base).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
