@@ -137,7 +137,9 @@ fn sigint_and_sigterm_mid_render_exit_130_and_143_leaving_nothing() {
         d.write("slow.stx", SLOW);
         let mut child = spawn(
             &d,
-            &["render", "slow.stx", "-o", "out.png", "--size", "320x240", "-q"],
+            &[
+                "render", "slow.stx", "-o", "out.png", "--size", "320x240", "-q",
+            ],
         );
         // Long enough for the handler to be installed; the render itself takes minutes.
         std::thread::sleep(Duration::from_millis(1500));
@@ -150,7 +152,10 @@ fn sigint_and_sigterm_mid_render_exit_130_and_143_leaving_nothing() {
         let (status, took) = wait_within(&mut child, Duration::from_secs(10), sig);
         let stderr = stderr_of(&mut child);
         assert_eq!(status.code(), Some(code), "SIG{sig}: {status:?}\n{stderr}");
-        assert!(took < Duration::from_secs(5), "SIG{sig} took {took:?} to stop");
+        assert!(
+            took < Duration::from_secs(5),
+            "SIG{sig} took {took:?} to stop"
+        );
         assert!(!stderr.contains("panicked"), "{stderr}");
         assert_eq!(names(&d.path), vec!["slow.stx"], "SIG{sig} left files");
     }
@@ -290,7 +295,10 @@ fn closed_pipe_ends_quietly_and_a_full_device_is_an_io_error() {
     let stderr = stderr_of(&mut child);
     assert!(first.starts_with("p0 : real := 0"), "{first}");
     assert_eq!(status.code(), Some(0), "{stderr}");
-    assert!(stderr.is_empty(), "a closed pipe should end quietly: {stderr}");
+    assert!(
+        stderr.is_empty(),
+        "a closed pipe should end quietly: {stderr}"
+    );
 
     // `> /dev/full`: every command that prints on stdout fails with exit 1, never a panic.
     let full = Path::new("/dev/full");
@@ -373,6 +381,11 @@ fn the_next_run_removes_stale_temporaries_of_a_killed_one() {
         .ok();
     assert_eq!(
         names(&d.path),
-        vec![".out.png.1-0123456789abcdef.soltex-tmp", ".out.png.tmp-12-0", "out.png", "s.stx"]
+        vec![
+            ".out.png.1-0123456789abcdef.soltex-tmp",
+            ".out.png.tmp-12-0",
+            "out.png",
+            "s.stx"
+        ]
     );
 }

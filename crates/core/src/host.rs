@@ -409,6 +409,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                 .join("\n")
         )));
     }
+    let created = !args.output.exists();
     std::fs::create_dir_all(&args.output).map_err(|e| {
         io(format!(
             "error: cannot create folder {}: {e}",
@@ -442,7 +443,8 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     };
     let jobs = args.jobs.max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, Result<Option<image::RgbaImage>, String>)>> = Default::default();
+    let results: std::sync::Mutex<Vec<(usize, Result<Option<image::RgbaImage>, String>)>> =
+        Default::default();
     std::thread::scope(|s| {
         for _ in 0..jobs.min(total) {
             s.spawn(|| {
@@ -498,6 +500,11 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         note(format_args!("{total} scenes rendered"));
         Ok(())
     } else {
+        if created && tiles.is_empty() {
+            // Nothing was written: the folder made for it goes too (`remove_dir` removes
+            // only an empty one).
+            let _ = std::fs::remove_dir(&args.output);
+        }
         let mut text = format!("{} of {total} scenes failed:\n", failures.len());
         for (path, message) in &failures {
             text.push_str(&format!("--- {}\n{}\n", path.display(), message.trim_end()));

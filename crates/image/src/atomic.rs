@@ -389,7 +389,10 @@ mod imp {
 
     /// Whether process `pid` exists (`kill(pid, 0)`; "not permitted" means it does).
     pub(super) fn process_exists(pid: u32) -> bool {
-        let Some(pid) = i32::try_from(pid).ok().and_then(rustix::process::Pid::from_raw) else {
+        let Some(pid) = i32::try_from(pid)
+            .ok()
+            .and_then(rustix::process::Pid::from_raw)
+        else {
             return false;
         };
         !matches!(rustix::process::test_kill_process(pid), Err(Errno::SRCH))
@@ -400,7 +403,9 @@ mod imp {
         let flags = OFlags::DIRECTORY | OFlags::CLOEXEC;
         match rfs::openat(rfs::CWD, job.dir, flags | OFlags::RDONLY, Mode::empty()) {
             #[cfg(any(target_os = "linux", target_os = "android"))]
-            Err(Errno::ACCESS) => rfs::openat(rfs::CWD, job.dir, flags | OFlags::PATH, Mode::empty()),
+            Err(Errno::ACCESS) => {
+                rfs::openat(rfs::CWD, job.dir, flags | OFlags::PATH, Mode::empty())
+            }
             r => r,
         }
         .map_err(|e| io_err("open the directory", job.dir)(e.into()))
@@ -493,7 +498,10 @@ mod imp {
     /// Errors of [`link_anonymous`] that say "not possible on this system".
     #[cfg(any(target_os = "linux", target_os = "android"))]
     fn cannot_link(e: Errno) -> bool {
-        matches!(e, Errno::NOENT | Errno::PERM | Errno::OPNOTSUPP | Errno::INVAL)
+        matches!(
+            e,
+            Errno::NOENT | Errno::PERM | Errno::OPNOTSUPP | Errno::INVAL
+        )
     }
 
     /// Gives the anonymous `file` the name `name` in `dirfd`: `linkat` through
@@ -502,7 +510,13 @@ mod imp {
     fn link_anonymous(file: &File, dirfd: &OwnedFd, name: &std::ffi::OsStr) -> Result<(), Errno> {
         use std::os::fd::AsRawFd;
         let proc = format!("/proc/self/fd/{}", file.as_raw_fd());
-        match rfs::linkat(rfs::CWD, proc.as_str(), dirfd, name, AtFlags::SYMLINK_FOLLOW) {
+        match rfs::linkat(
+            rfs::CWD,
+            proc.as_str(),
+            dirfd,
+            name,
+            AtFlags::SYMLINK_FOLLOW,
+        ) {
             Err(Errno::NOENT) if !std::path::Path::new("/proc/self/fd").is_dir() => {
                 rfs::linkat(file.as_fd(), "", dirfd, name, AtFlags::EMPTY_PATH)
             }
@@ -718,7 +732,10 @@ mod tests {
             write(s, &p, b"second").unwrap();
             assert_eq!(fs::read(&p).unwrap(), b"second");
         }
-        assert_eq!(dir.entries(), vec!["Best.bin", "Named.bin", "out.EXR", "out.png"]);
+        assert_eq!(
+            dir.entries(),
+            vec!["Best.bin", "Named.bin", "out.EXR", "out.png"]
+        );
     }
 
     #[test]
@@ -761,8 +778,12 @@ mod tests {
         assert!(err.to_string().contains("nope"), "{err}");
         assert!(dir.entries().is_empty());
         fs::write(dir.0.join("file"), b"").unwrap();
-        let err = write_frame(&dir.0.join("file/out.png"), &frame(), &OutputOptions::default())
-            .unwrap_err();
+        let err = write_frame(
+            &dir.0.join("file/out.png"),
+            &frame(),
+            &OutputOptions::default(),
+        )
+        .unwrap_err();
         assert!(matches!(err, ImageError::NotADirectory { .. }), "{err:?}");
         assert!(err.to_string().contains("file`: not a directory"), "{err}");
     }
@@ -872,7 +893,12 @@ mod tests {
         let mean = f64::from(flipped) / 63.0;
         assert!((20.0..44.0).contains(&mean), "mean bits flipped {mean}");
         // Long names: the temporary stays within NAME_MAX, cut at a character boundary.
-        for long in ["a".repeat(244), "a".repeat(255), "é".repeat(122), "€".repeat(85)] {
+        for long in [
+            "a".repeat(244),
+            "a".repeat(255),
+            "é".repeat(122),
+            "€".repeat(85),
+        ] {
             let n = temp_name(OsStr::new(&long));
             assert!(n.len() <= NAME_MAX, "{} bytes", n.len());
             let s = n.to_str().expect("cut at a character boundary");
@@ -936,16 +962,24 @@ mod tests {
             let mut drawn = 0;
             write_with(&registry, &target, b"new bytes", s, &mut || {
                 drawn += 1;
-                queue.pop().unwrap_or_else(|| temp_name(OsStr::new("out.png")))
+                queue
+                    .pop()
+                    .unwrap_or_else(|| temp_name(OsStr::new("out.png")))
             })
             .unwrap();
-            assert_eq!(drawn, 4, "{s:?}: every planted name was tried, then a fresh one");
+            assert_eq!(
+                drawn, 4,
+                "{s:?}: every planted name was tried, then a fresh one"
+            );
             assert_eq!(fs::read(&target).unwrap(), b"new bytes");
             assert_eq!(fs::read(&victim).unwrap(), b"precious", "{s:?}");
             assert!(!outside.0.join("new").exists(), "{s:?}");
             for p in &planted {
                 let meta = fs::symlink_metadata(dir.0.join(p)).unwrap();
-                assert!(meta.file_type().is_symlink(), "{s:?}: a planted link was replaced");
+                assert!(
+                    meta.file_type().is_symlink(),
+                    "{s:?}: a planted link was replaced"
+                );
             }
             assert_eq!(dir.entries().len(), 4, "{:?}", dir.entries());
             assert!(registry.lock().names.is_empty());
@@ -990,7 +1024,10 @@ mod tests {
             );
         }
         for w in 0..8 {
-            assert_eq!(fs::read(dir.0.join(format!("own-{w}.png"))).unwrap(), payload(w));
+            assert_eq!(
+                fs::read(dir.0.join(format!("own-{w}.png"))).unwrap(),
+                payload(w)
+            );
         }
     }
 
@@ -1070,8 +1107,10 @@ mod tests {
         assert!(!live.exists());
         for s in BOTH {
             let p = dir.0.join("a.png");
-            let err = write_with(&registry, &p, b"x", s, &mut || temp_name(OsStr::new("a.png")))
-                .unwrap_err();
+            let err = write_with(&registry, &p, b"x", s, &mut || {
+                temp_name(OsStr::new("a.png"))
+            })
+            .unwrap_err();
             assert!(matches!(err, ImageError::Interrupted { .. }), "{err:?}");
             assert!(err.to_string().contains("a.png"), "{err}");
         }

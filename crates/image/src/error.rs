@@ -16,6 +16,13 @@ pub enum ImageError {
     /// device, a socket, a symbolic link to anything): soltex neither writes into it nor
     /// replaces it. `what` describes it ("a named pipe (FIFO)", "a symbolic link to `x`").
     NotRegular { path: PathBuf, what: String },
+    /// `error` concerns the name of a later frame of the render whose first frame is `base`,
+    /// found before rendering.
+    LaterFrame {
+        frame: u32,
+        base: PathBuf,
+        error: Box<ImageError>,
+    },
     /// The write was abandoned because the process is stopping on a signal.
     Interrupted { path: PathBuf },
     /// A file-system operation failed; `action` says which (`create`, `write`, `rename`, …).
@@ -67,6 +74,12 @@ impl fmt::Display for ImageError {
                     path.display()
                 )
             }
+            ImageError::LaterFrame { frame, base, error } => write!(
+                f,
+                "{error}\n  = note: that is the name frame {frame} of `{}` would be written to, \
+                 so it is refused before anything renders",
+                base.display()
+            ),
             ImageError::Interrupted { path } => write!(
                 f,
                 "the write of `{}` was abandoned: soltex is stopping on a signal",

@@ -172,8 +172,12 @@ pub fn check_frame_outputs(base: &Path) -> Result<Format, ImageError> {
         })
         .collect();
     later.sort();
-    for (_, path) in later {
-        atomic::check_target(&path)?;
+    for (frame, path) in later {
+        atomic::check_target(&path).map_err(|e| ImageError::LaterFrame {
+            frame,
+            base: base.to_path_buf(),
+            error: Box::new(e),
+        })?;
     }
     Ok(format)
 }
@@ -306,10 +310,17 @@ mod tests {
         std::fs::create_dir(dir.join("out-0003.png")).unwrap();
         std::os::unix::fs::symlink("/etc/passwd", dir.join("out-0004.png")).unwrap();
         let err = check_frame_outputs(&base).unwrap_err().to_string();
-        assert!(err.contains("out-0003.png") && err.contains("a directory"), "{err}");
+        assert!(
+            err.contains("out-0003.png") && err.contains("a directory"),
+            "{err}"
+        );
+        assert!(err.contains("frame 3 of `"), "{err}");
         std::fs::remove_dir(dir.join("out-0003.png")).unwrap();
         let err = check_frame_outputs(&base).unwrap_err().to_string();
-        assert!(err.contains("out-0004.png") && err.contains("/etc/passwd"), "{err}");
+        assert!(
+            err.contains("out-0004.png") && err.contains("/etc/passwd"),
+            "{err}"
+        );
         // Other names are none of its business.
         std::fs::remove_file(dir.join("out-0004.png")).unwrap();
         std::fs::create_dir(dir.join("other-0002.png")).unwrap();
