@@ -443,8 +443,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     };
     let jobs = args.jobs.max(1);
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, Result<Option<image::RgbaImage>, String>)>> =
-        Default::default();
+    let results: std::sync::Mutex<Vec<(usize, SceneOutcome)>> = Default::default();
     std::thread::scope(|s| {
         for _ in 0..jobs.min(total) {
             s.spawn(|| {
@@ -516,6 +515,9 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     }
 }
 
+/// What one scene of a batch gave: its first frame's contact-sheet tile, or its message.
+type SceneOutcome = Result<Option<image::RgbaImage>, String>;
+
 /// `OUTDIR/<stem>.png`, the first frame of a batched scene.
 fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
     let stem = scene
@@ -528,11 +530,7 @@ fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
 /// options and its messages are those of `render` for the same scene. Gives the first
 /// frame's contact-sheet tile.
-fn render_one(
-    scene: &Path,
-    args: &BatchArgs,
-    threads: Option<usize>,
-) -> Result<Option<image::RgbaImage>, String> {
+fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOutcome {
     let opts = crate::script_options(&[], &args.libs).map_err(|f| f.rendered)?;
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
     let render_args = RenderArgs {
