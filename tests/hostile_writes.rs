@@ -389,3 +389,52 @@ fn the_next_run_removes_stale_temporaries_of_a_killed_one() {
         ]
     );
 }
+
+/// A scene that fails in a batch fails with exactly the message `render` gives for it:
+/// located `file:line:col`, its source line and caret, the same notes.
+#[test]
+fn a_batched_scene_fails_with_the_message_render_gives() {
+    let d = Dir::new("batch-located");
+    d.write("in/syntax.stx", "{ Broken }\nbegin\n  x := ;\nend.\n");
+    d.write(
+        "in/fault.stx",
+        "function bump(x, y, z: real): real;
+var i: integer;
+begin
+  while true do
+    i := i + 1;
+  bump := i;
+end;
+
+var f: fig;
+begin
+  f := sphere(40, 12, 8);
+  init_text(f, -40, 40, -40, 40, -40, 40);
+  settexture(true);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  draw f;
+  image;
+end.
+",
+    );
+    d.write("in/noimage.stx", "var f: fig;\nbegin\n  f := sphere(40, 12, 8);\nend.\n");
+    let batch = d
+        .soltex(&["batch", "in", "-o", "out", "--size", "32x24", "-q"])
+        .fails_with(3);
+    for name in ["fault", "noimage", "syntax"] {
+        let scene = format!("in/{name}.stx");
+        let render = d
+            .soltex(&["render", &scene, "-o", "x.png", "--size", "32x24"])
+            .run();
+        assert!(render.code == 2 || render.code == 3, "{}", render.stderr);
+        assert!(render.stderr.contains(&format!("{scene}:")), "{}", render.stderr);
+        let section = format!("--- {scene}\n{}", render.stderr);
+        assert!(
+            batch.stderr.contains(&section),
+            "batch's message for {scene} is not render's:\n{}\n--- render said\n{}",
+            batch.stderr,
+            render.stderr
+        );
+    }
+    assert!(!d.join("out").exists(), "a batch that wrote nothing left its folder");
+}

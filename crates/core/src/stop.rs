@@ -73,7 +73,8 @@ pub fn install_signal_handlers() {
         let Ok(mut signals) = signal_hook::iterator::Signals::new(SIGNALS) else {
             return;
         };
-        let _ = std::thread::Builder::new()
+        let flag = Arc::clone(&stopping);
+        let spawned = std::thread::Builder::new()
             .name("soltex-signals".into())
             .spawn(move || {
                 if let Some(sig) = signals.forever().next() {
@@ -82,5 +83,9 @@ pub fn install_signal_handlers() {
                     std::process::exit(signal_exit_code(sig));
                 }
             });
+        if spawned.is_err() {
+            // Nobody would act on a caught signal: let the first one have its default action.
+            flag.store(true, Ordering::SeqCst);
+        }
     }
 }
