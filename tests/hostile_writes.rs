@@ -117,6 +117,33 @@ fn signal(child: &Child, name: &str) {
     assert!(ok.success(), "kill -{name} failed");
 }
 
+/// Waits until `child` catches SIGHUP, SIGINT and SIGTERM (the `SigCgt` mask of
+/// `/proc/PID/status`), at most 30 s; where there is no `/proc`, waits 1.5 s.
+fn wait_for_handlers(child: &Child) {
+    let status = format!("/proc/{}/status", child.id());
+    if !Path::new("/proc/self/status").exists() {
+        std::thread::sleep(Duration::from_millis(1500));
+        return;
+    }
+    // Bit n − 1 for signal n: HUP 1, INT 2, TERM 15.
+    let wanted: u64 = (1 << 0) | (1 << 1) | (1 << 14);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(30) {
+        let caught = std::fs::read_to_string(&status)
+            .ok()
+            .and_then(|text| {
+                let line = text.lines().find(|l| l.starts_with("SigCgt:"))?;
+                u64::from_str_radix(line["SigCgt:".len()..].trim(), 16).ok()
+            })
+            .unwrap_or(0);
+        if caught & wanted == wanted {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    panic!("soltex did not install its signal handlers within 30 s");
+}
+
 /// Every name in `dir`, dot files included.
 fn names(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
@@ -141,8 +168,9 @@ fn sigint_and_sigterm_mid_render_exit_130_and_143_leaving_nothing() {
                 "render", "slow.stx", "-o", "out.png", "--size", "320x240", "-q",
             ],
         );
-        // Long enough for the handler to be installed; the render itself takes minutes.
-        std::thread::sleep(Duration::from_millis(1500));
+        // Once soltex catches the signals, let the render get going (it takes minutes).
+        wait_for_handlers(&child);
+        std::thread::sleep(Duration::from_millis(1000));
         assert!(
             child.try_wait().expect("wait").is_none(),
             "the render ended before SIG{sig}: {}",
@@ -417,7 +445,10 @@ begin
 end.
 ",
     );
-    d.write("in/noimage.stx", "var f: fig;\nbegin\n  f := sphere(40, 12, 8);\nend.\n");
+    d.write(
+        "in/noimage.stx",
+        "var f: fig;\nbegin\n  f := sphere(40, 12, 8);\nend.\n",
+    );
     let batch = d
         .soltex(&["batch", "in", "-o", "out", "--size", "32x24", "-q"])
         .fails_with(3);
@@ -427,7 +458,11 @@ end.
             .soltex(&["render", &scene, "-o", "x.png", "--size", "32x24"])
             .run();
         assert!(render.code == 2 || render.code == 3, "{}", render.stderr);
-        assert!(render.stderr.contains(&format!("{scene}:")), "{}", render.stderr);
+        assert!(
+            render.stderr.contains(&format!("{scene}:")),
+            "{}",
+            render.stderr
+        );
         let section = format!("--- {scene}\n{}", render.stderr);
         assert!(
             batch.stderr.contains(&section),
@@ -436,5 +471,8 @@ end.
             render.stderr
         );
     }
-    assert!(!d.join("out").exists(), "a batch that wrote nothing left its folder");
+    assert!(
+        !d.join("out").exists(),
+        "a batch that wrote nothing left its folder"
+    );
 }

@@ -35,7 +35,9 @@
 //! published after `abandon` has run. A temporary a killed process left behind (possible only
 //! in the fallback, or between `linkat` and `rename`) is removed by the next write into its
 //! folder: [`remove_stale_temporaries`] deletes regular files of this naming, owned by this
-//! user, whose process no longer exists.
+//! user, whose process no longer exists. (A writer in another PID namespace sharing the folder
+//! would look dead: its temporary would be removed and its rename would fail with an error,
+//! never a partial file.)
 
 use crate::ImageError;
 use std::ffi::{OsStr, OsString};
@@ -380,7 +382,7 @@ mod imp {
     use std::ffi::OsString;
     use std::fs::File;
     use std::io::{self, Write};
-    use std::os::fd::{AsFd, OwnedFd};
+    use std::os::fd::OwnedFd;
 
     pub(super) fn owned_by_me(meta: &std::fs::Metadata) -> bool {
         use std::os::unix::fs::MetadataExt;
@@ -508,7 +510,7 @@ mod imp {
     /// `/proc/self/fd/N`, or with `AT_EMPTY_PATH` where `/proc` is not mounted.
     #[cfg(any(target_os = "linux", target_os = "android"))]
     fn link_anonymous(file: &File, dirfd: &OwnedFd, name: &std::ffi::OsStr) -> Result<(), Errno> {
-        use std::os::fd::AsRawFd;
+        use std::os::fd::{AsFd, AsRawFd};
         let proc = format!("/proc/self/fd/{}", file.as_raw_fd());
         match rfs::linkat(
             rfs::CWD,
