@@ -280,9 +280,9 @@ impl Host for PickHost {
     }
 }
 
-/// The caption of a scene: its first comment's first line (`{ Photo 20: "Orange" }`).
-fn caption(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
+/// The caption of a scene: its first comment's first line (`{ Photo 20: "Orange" }`), else
+/// its file stem. `text` is the source the scene was loaded from (never read a second time).
+fn caption(path: &Path, text: &str) -> String {
     let text = text.trim_start_matches('\u{feff}').trim_start();
     let body = if let Some(rest) = text.strip_prefix('{') {
         rest.split('}').next().unwrap_or("")
@@ -484,7 +484,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     let mut failures = Vec::new();
     for (i, outcome) in results {
         match outcome {
-            Ok(Some(tile)) => tiles.push((caption(&scenes[i]), tile)),
+            Ok(Some(tile)) => tiles.push(tile),
             Ok(None) => {}
             Err(message) => failures.push((scenes[i].clone(), message)),
         }
@@ -515,8 +515,9 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
     }
 }
 
-/// What one scene of a batch gave: its first frame's contact-sheet tile, or its message.
-type SceneOutcome = Result<Option<image::RgbaImage>, String>;
+/// What one scene of a batch gave: its caption and first frame's contact-sheet tile, or its
+/// message.
+type SceneOutcome = Result<Option<(String, image::RgbaImage)>, String>;
 
 /// `OUTDIR/<stem>.png`, the first frame of a batched scene.
 fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
@@ -528,8 +529,8 @@ fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
 }
 
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
-/// options and its messages are those of `render` for the same scene. Gives the first
-/// frame's contact-sheet tile.
+/// options and its messages are those of `render` for the same scene. Gives its caption and
+/// first frame's contact-sheet tile.
 fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOutcome {
     let opts = crate::script_options(&[], &args.libs).map_err(|f| f.rendered)?;
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
@@ -559,7 +560,8 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
     if summary.frames == 0 {
         return Err(crate::no_image(&program).rendered);
     }
-    Ok(host.thumbnail)
+    let text = &program.sources().get(soltex_syntax::FileId(0)).text;
+    Ok(host.thumbnail.map(|tile| (caption(scene, text), tile)))
 }
 
 #[cfg(test)]
