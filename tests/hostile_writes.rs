@@ -2,7 +2,10 @@
 //! render, SIGKILL at any moment, concurrent batches into one folder, a closed pipe or a full
 //! device on standard output, a FIFO at the output, stale temporaries of a killed run, a link
 //! planted at the contact sheet's old fixed temporary name. Every run is bounded (a deadline
-//! here, `prlimit --as` on the process). Knows nothing about the crates' internals.
+//! here, `prlimit --as` on the process). Knows nothing about the crates' internals. Unix
+//! only: it uses `prlimit`, `kill`, `mkfifo`, symlinks and `/dev/full`.
+
+#![cfg(unix)]
 
 mod util;
 
