@@ -24,11 +24,11 @@ daemons=()         # pid files of the daemons started here
 say() { echo "farm: $*"; }
 ok() { passed=$((passed + 1)); say "ok - $1"; }
 bad() { failed=$((failed + 1)); say "FAILED - $1"; }
-# check NAME COMMAND…: runs a check function, counting it.
+# check NAME COMMAND…: runs a check function, counting it; returns its status.
 check() {
     local name=$1
     shift
-    if "$@"; then ok "$name"; else bad "$name"; fi
+    if "$@"; then ok "$name"; else bad "$name"; return 1; fi
 }
 finish() {
     say "$passed passed, $failed failed"
@@ -93,7 +93,7 @@ if ! "$ojd" --version 2>/dev/null | grep -q '0\.8\.0'; then
         fatal "pip install openjd-cli==0.8.0"
 fi
 py=$venv/bin/python
-say "soltex $("$soltex" --version), $("$ojd" --version 2>&1), $(sinfo --version), $(parallel --version | head -1)"
+say "soltex $("$soltex" --version), $("$ojd" --version 2>&1), $(slurmctld -V), $(parallel --version | head -1)"
 
 # ---- helpers --------------------------------------------------------------------------------
 nframes=6
@@ -263,7 +263,7 @@ slurm_render() {
     local out=$work/slurm
     (cd "$work" && SOLTEX=$soltex timeout -k 10 240 "$root/farm/slurm/submit.sh" --wait 4 \
         "$scene" "$out/frame-####.png" --frames "$frames" --tiles 3x2 --size "$size") ||
-        { show_log "$work/soltex-stitch-"*.log; return 1; }
+        { tail -n 5 "$work"/soltex-*.log >&2; return 1; }
     same_frames "$out"
 }
 slurm_bad() {
@@ -273,13 +273,15 @@ slurm_bad() {
     cat "$work/slurm-bad.log" >&2
     [ "$code" -eq 2 ] || { echo "submit.sh exited $code, not 2" >&2; return 1; }
     grep -q 'CANCELLED' "$work/slurm-bad.log" || { echo "the stitch job was not cancelled" >&2; return 1; }
+    grep -q 'broken.stx:3:9: error' "$work"/soltex-render-*.log ||
+        { echo "no task log shows the located scene error" >&2; return 1; }
     [ ! -e "$out" ] || [ -z "$(ls -A "$out")" ] || { echo "files left in $out" >&2; return 1; }
 }
 
 # A scene with a syntax error: soltex exits 2, and no runner may report success.
 bad_scene=$work/bad/broken.stx
 mkdir -p "$work/bad"
-printf 'begin\n  image\nend\n' >"$bad_scene"
+printf 'begin\n  image;\n  draw (;\nend.\n' >"$bad_scene"
 soltex_bad_code() { "$soltex" check "$bad_scene" 2>/dev/null; [ $? -eq 2 ]; }
 check "the failing scene is a scene error (soltex check exits 2)" soltex_bad_code
 
@@ -347,7 +349,7 @@ parallel_bad() {
     [ "$code" -ne 0 ] || { echo "parallel exited 0" >&2; return 1; }
     awk 'NR > 1 && $7 != 2 { bad++ } END { exit bad ? 1 : 0 }' "$work/par-bad.log" ||
         { cat "$work/par-bad.log" >&2; return 1; }
-    grep -q 'broken.stx:[0-9]*:[0-9]*' "$work/par-bad.err" || { cat "$work/par-bad.err" >&2; return 1; }
+    grep -q 'broken.stx:3:9: error' "$work/par-bad.err" || { cat "$work/par-bad.err" >&2; return 1; }
 }
 check "GNU parallel: 5 shards with --joblog, every job exit 0, 36 tiles" parallel_render &&
     check "resume: a deleted tile is the only unit rendered again" parallel_resume_tile &&
@@ -360,7 +362,8 @@ openjd_bad() {
     openjd_run "$render_template" "$work/openjd-bad.log" -p "Scene=$bad_scene" \
         -p "OutputDir=$work/openjd-bad" -p Frames=1-2 -p "Soltex=$soltex" || code=$?
     [ "$code" -ne 0 ] || { echo "openjd run exited 0" >&2; return 1; }
-    grep -q 'exited with code: 2 ' "$work/openjd-bad.log" || { show_log "$work/openjd-bad.log" 30; return 1; }
+    grep -q 'exited with code: 2 ' "$work/openjd-bad.log" &&
+        grep -q 'broken.stx:3:9: error' "$work/openjd-bad.log" || { show_log "$work/openjd-bad.log" 30; return 1; }
 }
 check "openjd run: failing scene: non-zero exit, the task's soltex exit 2" openjd_bad
 
