@@ -126,6 +126,7 @@ render_params=(-p "Scene=$scene" -p "Frames=$frames" -p "Size=$size" -p "Soltex=
 
 # ---- the reference: one process renders the whole job -----------------------------------------
 ref=$work/ref
+mkdir -p "$ref"
 timeout 300 "$soltex" render "$scene" -o "$ref/frame-####.png" --frames "$frames" --size "$size" -q ||
     fatal "reference render of $scene"
 [ "$(ls "$ref" | wc -l)" -eq "$nframes" ] || fatal "the reference render wrote $(ls "$ref" | wc -l) files, not $nframes"
@@ -185,7 +186,8 @@ openjd_killed() {
     local done_at_kill
     done_at_kill=$(ls "$out" 2>/dev/null | grep -c '^frame-[0-9]*\.png$')
     [ "$done_at_kill" -lt "$nframes" ] || { echo "all frames were done before the kill" >&2; return 1; }
-    say "killed openjd run with $(ls "$out" | grep -c '\.tile-') tiles and $done_at_kill frames on disk"
+    say "killed openjd run with $(ls "$out" | grep -c '\.tile-') tiles and $done_at_kill frames on disk," \
+        "$(ls -A "$out" | grep -c '^\..*\.tmp-') temporary files left by the killed task"
     openjd_run "$render_template" "$log.2" "${render_params[@]}" -p "OutputDir=$out" \
         -p FramesPerTask=1 -p Tiles=3 || { show_log "$log.2"; return 1; }
     same_frames "$out"
@@ -296,6 +298,7 @@ stop_daemons
 
 # ---- GNU parallel, resume -----------------------------------------------------------------------
 par=$work/parallel
+mkdir -p "$par" "$work/par-bad"
 # par_render JOBLOG: the render of the job as 5 shards, 2 at a time.
 par_render() {
     seq 5 | timeout -k 10 240 parallel --will-cite --joblog "$1" -j 2 "$soltex" render "$scene" \
