@@ -171,7 +171,7 @@ openjd_killed() {
     pid=$!
     for i in $(seq 600); do
         n=$(ls "$out" 2>/dev/null | grep -c '\.tile-')
-        [ "$n" -ge 4 ] && break
+        [ "$n" -ge 9 ] && break   # half of the 18 render tasks
         kill -0 "$pid" 2>/dev/null || break
         sleep 0.1
     done
@@ -183,13 +183,18 @@ openjd_killed() {
         return 1
     fi
     wait "$pid" && { echo "the killed openjd run exited 0: it was not killed halfway" >&2; return 1; }
-    local done_at_kill
+    local done_at_kill tiles_at_kill skipped
     done_at_kill=$(ls "$out" 2>/dev/null | grep -c '^frame-[0-9]*\.png$')
+    tiles_at_kill=$(ls "$out" 2>/dev/null | grep -c '\.tile-')
     [ "$done_at_kill" -lt "$nframes" ] || { echo "all frames were done before the kill" >&2; return 1; }
-    say "killed openjd run with $(ls "$out" | grep -c '\.tile-') tiles and $done_at_kill frames on disk," \
+    say "killed openjd run with $tiles_at_kill tiles and $done_at_kill frames on disk," \
         "$(ls -A "$out" | grep -c '^\..*\.tmp-') temporary files left by the killed task"
     openjd_run "$render_template" "$log.2" "${render_params[@]}" -p "OutputDir=$out" \
         -p FramesPerTask=1 -p Tiles=3 || { show_log "$log.2"; return 1; }
+    # soltex's own word (--progress openjd) that the units on disk were not rendered again.
+    skipped=$(grep -c 'openjd_status: .* is up to date' "$log.2")
+    [ "$skipped" -ge "$tiles_at_kill" ] ||
+        { echo "the rerun skipped $skipped units, fewer than the $tiles_at_kill tiles on disk" >&2; return 1; }
     same_frames "$out"
 }
 check "openjd run killed halfway, rerun: same frames as the reference" openjd_killed
