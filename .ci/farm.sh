@@ -52,8 +52,7 @@ cleanup() {
     if [ -n "${FARM_KEEP:-}" ]; then say "work folder kept: $work"; else rm -rf "$work"; fi
 }
 trap cleanup EXIT
-trap 'exit 143' TERM
-trap 'exit 130' INT
+trap 'bad "terminated by a signal"; finish' TERM INT
 # fatal MESSAGE: a failure that stops every later check.
 fatal() {
     bad "$1"
