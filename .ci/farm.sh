@@ -99,20 +99,21 @@ say "soltex $("$soltex" --version), $("$ojd" --version 2>&1), $(slurmctld -V), $
 # ---- helpers --------------------------------------------------------------------------------
 nframes=6
 frame() { printf '%s/frame-%04d.png' "$1" "$2"; }
-# same_frames DIR: DIR holds exactly the reference's frames (no tile left), byte for byte.
+# same_frames DIR [any]: DIR holds the reference's frames, byte for byte, and no tile (unless
+# `any`).
 same_frames() {
     local dir=$1 i
     for i in $(seq "$nframes"); do
         cmp "$(frame "$ref" "$i")" "$(frame "$dir" "$i")" || return 1
     done
-    if ls "$dir" | grep -q '\.tile-'; then
+    if [ "${2:-}" != any ] && ls "$dir" | grep -q '\.tile-'; then
         echo "tiles left in $dir: $(ls "$dir" | grep '\.tile-' | head -3)…" >&2
         return 1
     fi
 }
-# stamp DIR: one line per file: name, inode and modification time (a rewrite changes both:
-# soltex writes a new file and renames it).
-stamp() { (cd "$1" && stat -c '%n %i %y' -- *) | sort; }
+# stamp DIR [REGEX]: one line per file (matching REGEX): name, inode and modification time (a
+# rewrite changes both: soltex writes a new file and renames it).
+stamp() { (cd "$1" && stat -c '%n %i %y' -- *) | grep -E "^${2:-}" | sort; }
 # openjd_run TEMPLATE LOG PARAM…: openjd run, bounded, its log kept in LOG.
 openjd_run() {
     local template=$1 log=$2
@@ -336,18 +337,24 @@ parallel_resume_tile() {
     [ "$before" = "$after" ] || { echo "other files were rewritten:" >&2; diff <(echo "$before") <(echo "$after") >&2; return 1; }
 }
 parallel_stitch() { par_stitch && same_frames "$par"; }
-# Two frames deleted after the stitch: only their tiles render, only they are stitched.
+# Two frames deleted after the stitch: only their tiles render, only they are stitched, the
+# other frames stay as they were.
+retiled=
 parallel_resume_frames() {
     local before after
     rm "$(frame "$par" 3)" "$(frame "$par" 5)"
-    before=$(stamp "$par")
+    before=$(stamp "$par" 'frame-[0-9]+\.png ')
     par_render "$work/par3.log" && joblog_ok "$work/par3.log" 5 || return 1
-    local tiles
-    tiles=$(ls "$par" | grep '\.tile-' | sed 's/\.tile-.*//' | sort -u | tr '\n' ' ')
-    [ "$tiles" = "frame-0003 frame-0005 " ] || { echo "tiles rendered again for: $tiles" >&2; return 1; }
+    retiled=$(ls "$par" | grep '\.tile-' | sed 's/\.tile-.*//' | sort -u | tr '\n' ' ')
     par_stitch || return 1
-    after=$(stamp "$par" | grep -v -e '^frame-0003\.png ' -e '^frame-0005\.png ')
+    after=$(stamp "$par" 'frame-[0-9]+\.png ' | grep -v -e '^frame-0003\.png ' -e '^frame-0005\.png ')
     [ "$before" = "$after" ] || { echo "other frames were rewritten:" >&2; diff <(echo "$before") <(echo "$after") >&2; return 1; }
+    same_frames "$par" any
+}
+# render --skip-existing skips a tile whose frame is already stitched (on disk, same
+# fingerprint): the rerun above rendered tiles of the two deleted frames only.
+parallel_resume_tiles_of_frames() {
+    [ "$retiled" = "frame-0003 frame-0005 " ] || { echo "tiles rendered again for: $retiled" >&2; return 1; }
     same_frames "$par"
 }
 parallel_bad() {
@@ -363,7 +370,9 @@ parallel_bad() {
 check "GNU parallel: 5 shards with --joblog, every job exit 0, 36 tiles" parallel_render &&
     check "resume: a deleted tile is the only unit rendered again" parallel_resume_tile &&
     check "soltex stitch of the parallel shards = reference" parallel_stitch &&
-    check "resume: two deleted frames are the only frames rendered again" parallel_resume_frames
+    check "resume: two deleted frames rendered again = reference, the others left as they were" \
+        parallel_resume_frames &&
+    check "resume: no tile rendered again for a frame already on disk" parallel_resume_tiles_of_frames
 check "GNU parallel: failing scene: non-zero exit, every job exit 2 in the joblog, located error" parallel_bad
 
 openjd_bad() {
