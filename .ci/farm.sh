@@ -213,7 +213,7 @@ print(*(s.getsockname()[1] for s in socks))
 EOF
 }
 start_slurm() {
-    local s=$work/slurm host ports
+    local s=$work/slurm-daemons host ports
     mkdir -p "$s/state" "$s/spool" "$s/munge"
     chmod 700 "$s/munge"
     host=$(hostname -s)
@@ -269,7 +269,7 @@ EOF
     return 1
 }
 slurm_render() {
-    local out=$work/slurm
+    local out=$work/slurm-out
     (cd "$work" && SOLTEX=$soltex timeout -k 10 240 "$root/farm/slurm/submit.sh" --wait 4 \
         "$scene" "$out/frame-####.png" --frames "$frames" --tiles 3x2 --size "$size") ||
         { tail -n 5 "$work"/soltex-*.log >&2; return 1; }
