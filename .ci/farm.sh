@@ -22,6 +22,7 @@ failed=0
 daemons=()         # pid files of the daemons started here
 
 say() { echo "farm: $*"; }
+show_log() { echo "--- $1 (last lines)" >&2; tail -n "${2:-15}" "$1" >&2; }
 ok() { passed=$((passed + 1)); say "ok - $1"; }
 bad() { failed=$((failed + 1)); say "FAILED - $1"; }
 # check NAME COMMAND…: runs a check function, counting it; returns its status.
@@ -68,8 +69,8 @@ fatal() {
 
 apt_install() {
     export DEBIAN_FRONTEND=noninteractive
-    timeout 300 apt-get update -qq &&
-        timeout 600 apt-get install -y -qq "$@" >/dev/null
+    { timeout 300 apt-get update -qq && timeout 600 apt-get install -y -qq "$@"; } \
+        >"$work/apt.log" 2>&1 || { show_log "$work/apt.log" 30; return 1; }
 }
 missing=()
 for c in sbatch slurmctld slurmd munged mungekey parallel; do
@@ -120,7 +121,6 @@ openjd_run() {
     shift 2
     timeout -k 10 240 "$ojd" run "$template" "$@" >"$log" 2>&1
 }
-show_log() { echo "--- $1 (last lines)" >&2; tail -n "${2:-15}" "$1" >&2; }
 
 render_template=$root/farm/openjd/render/template.yaml
 batch_template=$root/farm/openjd/batch/template.yaml
