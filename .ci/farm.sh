@@ -343,6 +343,10 @@ retiled=
 parallel_resume_frames() {
     local before after
     rm "$(frame "$par" 3)" "$(frame "$par" 5)"
+    local missing
+    missing=$("$soltex" frames "$scene" --missing -o "$par/frame-####.png" --frames "$frames" \
+        --size "$size") || return 1
+    [ "$missing" = "3,5" ] || { echo "soltex frames --missing printed '$missing', not '3,5'" >&2; return 1; }
     before=$(stamp "$par" 'frame-[0-9]+\.png ')
     par_render "$work/par3.log" && joblog_ok "$work/par3.log" 5 || return 1
     retiled=$(ls "$par" | grep '\.tile-' | sed 's/\.tile-.*//' | sort -u | tr '\n' ' ')
@@ -370,7 +374,7 @@ parallel_bad() {
 check "GNU parallel: 5 shards with --joblog, every job exit 0, 36 tiles" parallel_render &&
     check "resume: a deleted tile is the only unit rendered again" parallel_resume_tile &&
     check "soltex stitch of the parallel shards = reference" parallel_stitch &&
-    check "resume: two deleted frames rendered again = reference, the others left as they were" \
+    check "resume: frames --missing names two deleted frames; rendered again = reference, the others untouched" \
         parallel_resume_frames &&
     check "resume: no tile rendered again for a frame already on disk" parallel_resume_tiles_of_frames
 check "GNU parallel: failing scene: non-zero exit, every job exit 2 in the joblog, located error" parallel_bad
