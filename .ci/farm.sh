@@ -10,7 +10,7 @@
 # every daemon started here is stopped by its PID on exit. Prints `farm: N passed, M failed`
 # last and exits non-zero if anything failed. FARM_KEEP=1 keeps the work folder.
 set -uo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/.." || exit 1
 root=$PWD
 soltex=${SOLTEX:-$root/target/release/soltex}
 scene=$root/scenes/anim/orange-turn.stx
@@ -100,6 +100,9 @@ say "soltex $("$soltex" --version), $("$ojd" --version 2>&1), $(slurmctld -V), $
 # ---- helpers --------------------------------------------------------------------------------
 nframes=6
 frame() { printf '%s/frame-%04d.png' "$1" "$2"; }
+# count DIR REGEX: how many names in DIR (dot files too) match REGEX; every name here is ours.
+# shellcheck disable=SC2010
+count() { ls -A "$1" 2>/dev/null | grep -c -E "$2"; }
 # same_frames DIR [any]: DIR holds the reference's frames, byte for byte, and no tile (unless
 # `any`).
 same_frames() {
@@ -107,8 +110,8 @@ same_frames() {
     for i in $(seq "$nframes"); do
         cmp "$(frame "$ref" "$i")" "$(frame "$dir" "$i")" || return 1
     done
-    if [ "${2:-}" != any ] && ls "$dir" | grep -q '\.tile-'; then
-        echo "tiles left in $dir: $(ls "$dir" | grep '\.tile-' | head -3)…" >&2
+    if [ "${2:-}" != any ] && [ "$(count "$dir" '^frame-.*\.tile-')" -gt 0 ]; then
+        echo "$(count "$dir" '^frame-.*\.tile-') tiles left in $dir" >&2
         return 1
     fi
 }
@@ -172,7 +175,7 @@ openjd_killed() {
         -p Tiles=3 >"$log" 2>&1 &
     pid=$!
     for i in $(seq 600); do
-        n=$(ls "$out" 2>/dev/null | grep -c '\.tile-')
+        n=$(count "$out" '^frame-.*\.tile-')
         [ "$n" -ge 9 ] && break   # half of the 18 render tasks
         kill -0 "$pid" 2>/dev/null || break
         sleep 0.1
@@ -186,11 +189,11 @@ openjd_killed() {
     fi
     wait "$pid" && { echo "the killed openjd run exited 0: it was not killed halfway" >&2; return 1; }
     local done_at_kill tiles_at_kill skipped
-    done_at_kill=$(ls "$out" 2>/dev/null | grep -c '^frame-[0-9]*\.png$')
-    tiles_at_kill=$(ls "$out" 2>/dev/null | grep -c '\.tile-')
+    done_at_kill=$(count "$out" '^frame-[0-9]+\.png$')
+    tiles_at_kill=$(count "$out" '^frame-.*\.tile-')
     [ "$done_at_kill" -lt "$nframes" ] || { echo "all frames were done before the kill" >&2; return 1; }
     say "killed openjd run with $tiles_at_kill tiles and $done_at_kill frames on disk," \
-        "$(ls -A "$out" | grep -c '^\..*\.tmp-') temporary files left by the killed task"
+        "$(count "$out" '^\..*\.tmp-') temporary files left by the killed task"
     openjd_run "$render_template" "$log.2" "${render_params[@]}" -p "OutputDir=$out" \
         -p FramesPerTask=1 -p Tiles=3 || { show_log "$log.2"; return 1; }
     # soltex's own word (--progress openjd) that the units on disk were not rendered again.
@@ -323,8 +326,9 @@ joblog_ok() {
 }
 parallel_render() {
     par_render "$work/par1.log" && joblog_ok "$work/par1.log" 5 || return 1
-    [ "$(ls "$par" | grep -c '\.tile-')" -eq $((nframes * 6)) ] ||
-        { echo "expected $((nframes * 6)) tiles, found $(ls "$par" | grep -c '\.tile-')" >&2; return 1; }
+    local tiles
+    tiles=$(count "$par" '^frame-.*\.tile-')
+    [ "$tiles" -eq $((nframes * 6)) ] || { echo "expected $((nframes * 6)) tiles, found $tiles" >&2; return 1; }
 }
 # A tile deleted before the stitch: only it renders again.
 parallel_resume_tile() {
@@ -349,7 +353,8 @@ parallel_resume_frames() {
     [ "$missing" = "3,5" ] || { echo "soltex frames --missing printed '$missing', not '3,5'" >&2; return 1; }
     before=$(stamp "$par" 'frame-[0-9]+\.png ')
     par_render "$work/par3.log" && joblog_ok "$work/par3.log" 5 || return 1
-    retiled=$(ls "$par" | grep '\.tile-' | sed 's/\.tile-.*//' | sort -u | tr '\n' ' ')
+    # shellcheck disable=SC2010
+    retiled=$(ls "$par" | grep '^frame-.*\.tile-' | sed 's/\.tile-.*//' | sort -u | tr '\n' ' ')
     par_stitch || return 1
     after=$(stamp "$par" 'frame-[0-9]+\.png ' | grep -v -e '^frame-0003\.png ' -e '^frame-0005\.png ')
     [ "$before" = "$after" ] || { echo "other frames were rewritten:" >&2; diff <(echo "$before") <(echo "$after") >&2; return 1; }
