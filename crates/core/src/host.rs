@@ -99,7 +99,7 @@ impl RenderHost {
 impl Host for RenderHost {
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
         apply_view(&mut scene, &self.view);
-        let needed = soltex_raster::estimate_memory(&scene);
+        let needed = soltex_raster::estimate_memory(&scene, None);
         if needed > self.max_memory {
             return Err(render_error(format!(
                 "error: rendering {}×{} at antialias {} needs about {} MiB, more than --max-memory {} MiB",
@@ -143,6 +143,7 @@ impl Host for RenderHost {
             aovs: self.aovs.clone(),
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
+            ..RenderOptions::default()
         };
         let result = soltex_raster::render(&scene, &opts);
         if let Some(bar) = &bar {

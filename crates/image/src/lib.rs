@@ -28,7 +28,9 @@
 //! concern a file name it.
 //!
 //! **Determinism.** The bytes depend only on the frame and the options: dithering uses the
-//! pixel position, PNG and EXR compression are deterministic (EXR blocks are written in
+//! pixel's absolute position in the full frame (`Frame::origin` plus its place in the
+//! frame), so a region of a frame written alone has the same pixels as that region of the
+//! whole frame written; PNG and EXR compression are deterministic (EXR blocks are written in
 //! increasing line order even when compressed in parallel).
 
 pub mod atomic;

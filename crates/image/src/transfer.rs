@@ -176,8 +176,14 @@ fn convert<T>(frame: &Frame, opts: &OutputOptions, max: u32, cast: impl Fn(u32) 
     let w = frame.width as usize;
     let n = w * frame.height as usize;
     let mut out = Vec::with_capacity(n * 4);
+    // The dither matrix is indexed by the pixel's absolute position in the full frame, so a
+    // region written alone gives the same bytes as the same pixels of the whole frame.
+    let (ox, oy) = frame.origin;
     for i in 0..n {
-        let (x, y) = ((i % w) as u32, (i / w) as u32);
+        let (x, y) = (
+            ox.wrapping_add((i % w) as u32),
+            oy.wrapping_add((i / w) as u32),
+        );
         let p = pixel(frame, i);
         for &c in &p[..3] {
             out.push(cast(quantise(

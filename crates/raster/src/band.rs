@@ -18,8 +18,16 @@
 //! intersecting the ray through that raster point with the triangle's plane — exact
 //! perspective-correct interpolation — and interpolating the vertex normals barycentrically.
 //! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection.
+//!
+//! **A pixel is a function of its absolute coordinates only.** A band is a rectangle of the
+//! full frame (rows of the rendered region, its columns only); every sample position, span
+//! end, ownership decision and attribute is computed from absolute raster coordinates and
+//! the triangle's own equations — nothing is stepped from the band's, the region's or a
+//! span's start, and no state survives from one band to the next — so the fragments of a
+//! pixel do not depend on the band height, the region or which worker ran the band.
 
-use crate::setup::{BAND_ROWS, Setup, inside};
+use crate::region::Region;
+use crate::setup::{Setup, inside};
 use crate::view::View;
 use glam::Vec3;
 
@@ -58,11 +66,11 @@ pub struct Frag {
 }
 
 #[derive(Default)]
-/// A band's fragments: pixel `k` (row-major within the band) owns
+/// A band's fragments: pixel `k` (row-major within the band's rectangle) owns
 /// `frags[start[k] .. start[k + 1]]`, sorted by (depth, surface).
 pub struct BandFrags {
-    pub y0: u32,
-    pub rows: u32,
+    /// The band's pixels, absolute in the full frame.
+    pub rect: Region,
     pub start: Vec<u32>,
     pub frags: Vec<Frag>,
 }
@@ -77,26 +85,29 @@ pub struct Scratch {
     pix: Vec<(u32, u32, u64)>,
 }
 
-/// Calls `f(pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band and
-/// the viewport.
+/// Calls `f(pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
+/// rectangle `rect` and the viewport. The span of a sample row is found from the edge
+/// equations at the row's absolute y and then clipped to the rectangle's columns, so which
+/// samples are inside never depends on the rectangle.
 #[inline]
 fn for_samples(
     st: &crate::setup::ScreenTri,
     view: &View,
-    width: u32,
-    y0: u32,
-    y1: u32,
+    rect: Region,
     n: u32,
     mut f: impl FnMut(u32, u32, f64, f64),
 ) {
     let nf = n as f64;
     let inv_n = 1.0 / nf;
-    let ys = (st.ymin.floor().max(0.0) as u32).max(y0).max(view.vp_y0);
+    let ys = (st.ymin.floor().max(0.0) as u32)
+        .max(rect.y0)
+        .max(view.vp_y0);
     let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
-        .min(y1)
+        .min(rect.y1)
         .min(view.vp_y1);
-    let kx0 = view.vp_x0 as i64 * n as i64;
-    let kx1 = view.vp_x1.min(width) as i64 * n as i64;
+    let kx0 = view.vp_x0.max(rect.x0) as i64 * n as i64;
+    let kx1 = view.vp_x1.min(rect.x1) as i64 * n as i64;
+    let width = rect.width();
     for py in ys..ye {
         for j in 0..n {
             let sy = py as f64 + (j as f64 + 0.5) * inv_n;
@@ -130,9 +141,10 @@ fn for_samples(
             if k0 > k1 {
                 continue;
             }
-            let row = (py - y0) * width;
-            // Pixel and sub-column of sample column k, stepped without divisions.
-            let (mut pix, mut i) = (row + k0 as u32 / n, k0 as u32 % n);
+            let row = (py - rect.y0) * width;
+            // Pixel (in the band) and sub-column of sample column k, stepped without
+            // divisions (integers: exact; sx below is computed from k, never stepped).
+            let (mut pix, mut i) = (row + (k0 as u32 / n - rect.x0), k0 as u32 % n);
             for k in k0..=k1 {
                 let sx = (k as f64 + 0.5) * inv_n;
                 let exact = on_edge || k <= c0 || k >= c1;
@@ -190,23 +202,20 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
     Some(if persp { -v as f32 } else { v as f32 })
 }
 
-/// Rasterises band `band` into `out`'s fragments (attributes filled, colours not yet).
-#[allow(clippy::too_many_arguments)]
+/// Rasterises band `band` (its rectangle is `setup.band_rect(band)`) into `out`'s fragments
+/// (attributes filled, colours not yet).
 pub fn rasterise(
     setup: &Setup,
     view: &View,
     layer_fig: &[bool],
-    width: u32,
-    height: u32,
     n: u32,
     band: usize,
     scratch: &mut Scratch,
     out: &mut BandFrags,
 ) {
-    let y0 = band as u32 * BAND_ROWS;
-    let y1 = (y0 + BAND_ROWS).min(height);
-    let rows = y1 - y0;
-    let npix = (rows * width) as usize;
+    let rect = setup.band_rect(band);
+    let (x0, y0, width) = (rect.x0, rect.y0, rect.width());
+    let npix = rect.pixels() as usize;
     let nn = (n * n) as usize;
     let bin = &setup.bins[band];
 
@@ -224,7 +233,7 @@ pub fn rasterise(
         }
         let plane = &setup.depth_planes[st.surf as usize];
         let zbuf = &mut scratch.zbuf;
-        for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
+        for_samples(st, view, rect, n, |pix, smp, sx, sy| {
             let Some(d) = depth_key(persp, plane, sx, sy) else {
                 return;
             };
@@ -274,7 +283,7 @@ pub fn rasterise(
             let plane = &setup.depth_planes[st.surf as usize];
             let (zbuf, acc, touched) = (&scratch.zbuf, &mut scratch.acc, &mut scratch.touched);
             touched.clear();
-            for_samples(st, view, width, y0, y1, n, |pix, smp, sx, sy| {
+            for_samples(st, view, rect, n, |pix, smp, sx, sy| {
                 let Some(d) = depth_key(persp, plane, sx, sy) else {
                     return;
                 };
@@ -318,7 +327,7 @@ pub fn rasterise(
     let diffs = view.ray_differentials();
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
-        let px = pix % width;
+        let px = x0 + pix % width;
         let py = y0 + pix / width;
         frags.push(fragment(setup, view, diffs, n, px, py, surf, mask));
     }
@@ -332,8 +341,7 @@ pub fn rasterise(
             frags[a..b].sort_by(|x, y| x.depth.total_cmp(&y.depth).then(x.surf.cmp(&y.surf)));
         }
     }
-    out.y0 = y0;
-    out.rows = rows;
+    out.rect = rect;
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.

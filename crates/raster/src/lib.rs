@@ -26,9 +26,23 @@
 //! 3. **Output**: each band writes only its own rows of the [`Frame`] (the frame buffer is
 //!    split into disjoint band chunks up front; no `unsafe`).
 //!
-//! **Determinism:** no result depends on which thread rendered a band; the output is
-//! bit-identical for any thread count. Draw order matters only for exact depth ties between
-//! figures (coplanar faces), which the lower figure index wins.
+//! # Regions
+//! [`RenderOptions::region`] renders one [`Region`] (a half-open pixel rectangle) of the
+//! full frame: the camera and every projection still use the full frame, the region only
+//! clips the raster loop (bands span the region's rows and only its columns are sampled),
+//! and the [`Frame`]'s buffers hold the region alone ([`Frame::origin`], [`Frame::full`]).
+//! Memory is bounded by the region's size plus the scene's geometry ([`estimate_memory`]).
+//!
+//! **Determinism:** a pixel is a pure function of (scene, absolute x, y, settings). Nothing
+//! is stepped from a band's, a span's or the region's start (attributes are evaluated at
+//! absolute raster points, bump footprints come from the analytic derivatives dP/dx, dP/dy,
+//! texture functions work lane by lane so a fragment's result does not depend on the batch
+//! it is in, `init_text2` tables are built over the whole texture box), and no state passes
+//! from band to band. So the output is bit-identical, sample for sample and AOV for AOV,
+//! whatever the thread count, the band height ([`RenderOptions::band_rows`]) or the region:
+//! a region rendered alone equals the same region cropped from the whole frame (tested over
+//! the project's photos). Draw order matters only for exact depth ties between figures
+//! (coplanar faces), which the lower figure index wins.
 //!
 //! Errors never panic: a degenerate camera, an image too large, a texture-function fault or
 //! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
@@ -39,6 +53,8 @@
 
 pub mod frame;
 pub use frame::{Frame, Layer};
+pub mod region;
+pub use region::{Region, RegionError};
 
 mod band;
 mod bump;
@@ -95,6 +111,13 @@ pub struct RenderOptions<'a> {
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
     /// When given, the time of each stage is added to it (`soltex render -v`).
     pub stage_times: Option<&'a StageTimes>,
+    /// Render only this rectangle of the full frame (`None` = the whole frame). It must be
+    /// non-empty and inside the image ([`Region::check`]), else [`RenderError::Region`].
+    /// The result's pixels are bit-identical to the same pixels of the whole frame.
+    pub region: Option<Region>,
+    /// Rows per band (`None` = 16). The result does not depend on it (tested with 1, 2, 7,
+    /// 16); it only trades per-band overhead against per-worker memory and load balance.
+    pub band_rows: Option<u32>,
 }
 
 /// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
@@ -157,6 +180,8 @@ pub enum RenderError {
     NaN(String),
     /// A setting outside its range (e.g. `antialias` outside 1..=8).
     BadSetting(String),
+    /// [`RenderOptions::region`] is empty or not inside the image.
+    Region(RegionError),
     /// `pick` was asked for a pixel outside the image.
     PixelOutside {
         x: u32,
@@ -182,6 +207,7 @@ impl fmt::Display for RenderError {
             RenderError::Degenerate(m) => write!(f, "degenerate view: {m}"),
             RenderError::NaN(m) => write!(f, "{m}"),
             RenderError::BadSetting(m) => write!(f, "{m}"),
+            RenderError::Region(e) => write!(f, "{e}"),
             RenderError::PixelOutside {
                 x,
                 y,
@@ -204,18 +230,28 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Approximate bytes a render of `scene` will need: the frame with every AOV, the setup
-/// tables, per-worker band buffers (one per core, at the scene's antialiasing) and the bump
-/// tables. Grows with the image size, the antialiasing and the scene.
-pub fn estimate_memory(scene: &Scene) -> u64 {
+/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need:
+/// the frame (or region) with every AOV, the setup tables, per-worker band buffers (one per
+/// core, at the scene's antialiasing, as wide as the region) and the bump tables. Grows with
+/// the region's size, the antialiasing and the scene; a region that is not inside the image
+/// counts as its part inside it.
+pub fn estimate_memory(scene: &Scene, region: Option<Region>) -> u64 {
+    estimate(scene, region, setup::BAND_ROWS)
+}
+
+fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let s = &scene.settings;
-    let (w, h) = (s.width as u64, s.height as u64);
+    let r = region.unwrap_or(Region::full(s.width, s.height));
+    let (w, h) = (
+        r.x1.min(s.width).saturating_sub(r.x0) as u64,
+        r.y1.min(s.height).saturating_sub(r.y0) as u64,
+    );
     let aa = s.antialias.clamp(1, 8) as u64;
     let pixels = w.saturating_mul(h);
     let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
-    let band_pixels = w.saturating_mul(setup::BAND_ROWS as u64);
+    let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
     // Depth buffer per sample, and fragments (~2 per pixel) per band.
     let per_worker =
         band_pixels.saturating_mul(aa * aa * 8 + 2 * std::mem::size_of::<band::Frag>() as u64 + 24);
@@ -232,6 +268,7 @@ pub fn estimate_memory(scene: &Scene) -> u64 {
 }
 
 /// Renders `scene` into a [`Frame`].
+/// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
 pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError> {
     let st = &scene.settings;
     let (width, height) = (st.width, st.height);
@@ -241,16 +278,22 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             st.antialias
         )));
     }
-    let needed = estimate_memory(scene);
+    let band_rows = opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1);
+    let needed = estimate(scene, opts.region, band_rows);
     if needed > HARD_MEMORY_LIMIT {
         return Err(RenderError::TooLarge {
             needed_bytes: needed,
             limit: HARD_MEMORY_LIMIT,
         });
     }
+    // The view of the full frame, always: a region only clips the raster loop.
     let view = view::View::new(&scene.camera, width, height)?;
+    let region = match opts.region {
+        Some(r) => r.check(width, height).map_err(RenderError::Region)?,
+        None => Region::full(width, height),
+    };
     let n = st.antialias;
-    let pixels = width as usize * height as usize;
+    let pixels = region.pixels() as usize;
 
     let mut t_setup = std::time::Instant::now();
     let prep = texture::prepare(scene, &view, opts.threads)?;
@@ -259,7 +302,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     } else {
         opts.threads
     };
-    let setup = setup::build(scene, &view, height, threads);
+    let setup = setup::build(scene, &view, region, band_rows, threads);
     lap(opts.stage_times, |s| &s.setup, &mut t_setup);
     let transparency_on = scene.flags.transparency;
     let modcoul_on =
@@ -272,14 +315,16 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
 
     // Zeroed (lazily mapped) memory: `resolve` writes every pixel, the background included.
     let mut frame = Frame {
-        width,
-        height,
+        width: region.width(),
+        height: region.height(),
         rgba: vec![[0.0; 4]; pixels],
         layers: Vec::new(),
+        origin: (region.x0, region.y0),
+        full: (width, height),
     };
     frame.layers = opts.aovs.iter().map(|a| a.layer(pixels)).collect();
     let nbands = setup.bins.len();
-    let band_px = setup::BAND_ROWS as usize * width as usize;
+    let band_px = band_rows as usize * region.width() as usize;
 
     // Split the frame into disjoint band chunks: each band writes only its own rows.
     let mut outs: Vec<Mutex<Option<passes::BandOut>>> = Vec::with_capacity(nbands);
@@ -316,8 +361,6 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         layer_fig: &layer_fig,
         prep: &prep,
         n,
-        width,
-        height,
         times: opts.stage_times,
     };
     let worker = || {
@@ -373,8 +416,6 @@ struct Ctx<'a> {
     layer_fig: &'a [bool],
     prep: &'a texture::Prep,
     n: u32,
-    width: u32,
-    height: u32,
     times: Option<&'a StageTimes>,
 }
 
@@ -396,8 +437,6 @@ impl Ctx<'_> {
             self.setup,
             self.view,
             self.layer_fig,
-            self.width,
-            self.height,
             self.n,
             b,
             &mut w.raster,
@@ -435,7 +474,6 @@ impl Ctx<'_> {
             self.setup,
             frags,
             self.layer_fig,
-            self.width,
             self.n,
             out,
         );

@@ -112,7 +112,7 @@ pub fn transmittance(f: &Frag, view: &View) -> f32 {
     }
 }
 
-/// Where a band writes: its rows of the frame and of each AOV layer.
+/// Where a band writes: its rows of the frame (or region) and of each AOV layer.
 pub struct BandOut<'a> {
     pub rgba: &'a mut [[f32; 4]],
     pub layers: Vec<(Aov, &'a mut [f32])>,
@@ -131,10 +131,11 @@ pub fn resolve(
     setup: &Setup,
     band: &BandFrags,
     layer_fig: &[bool],
-    width: u32,
     n: u32,
     out: &mut BandOut,
 ) -> Result<(), RenderError> {
+    let rect = band.rect;
+    let width = rect.width();
     let nn = (n * n) as usize;
     let bg = scene.background;
     let trans_t: Vec<f32> = band
@@ -143,11 +144,12 @@ pub fn resolve(
         .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
         .collect();
     let mut order: Vec<(f32, u32, usize)> = Vec::new();
-    for k in 0..(band.rows * width) as usize {
+    for k in 0..rect.pixels() as usize {
         let (a, b) = (band.start[k] as usize, band.start[k + 1] as usize);
         let fr = &band.frags[a..b];
-        let px = k as u32 % width;
-        let py = band.y0 + k as u32 / width;
+        // Absolute pixel coordinates: sample positions and messages never depend on the band.
+        let px = rect.x0 + k as u32 % width;
+        let py = rect.y0 + k as u32 / width;
         let (rgb, alpha) = if fr.is_empty() {
             (bg, 0.0)
         } else if fr.iter().all(|f| !layer_fig[f.fig as usize]) {

@@ -1,8 +1,13 @@
 //! Triangle setup, done once per frame: the world-space surface table (one entry per
 //! triangle of every figure, in (figure, triangle) order), near-plane clipping in camera
 //! space, projection to raster space, edge equations and the binning of the projected pieces
-//! into bands of rows. Knows nothing about samples, fragments or shading.
+//! into bands of rows of the rendered region. Knows nothing about samples, fragments or
+//! shading.
+//!
+//! Projection always uses the full frame's view; a region only decides which bands exist
+//! and which pieces each band lists, never where a piece lies.
 
+use crate::region::Region;
 use crate::view::View;
 use glam::{DVec2, Vec3};
 use soltex_scene::Scene;
@@ -119,11 +124,27 @@ pub struct Setup {
     /// Per surface: the depth plane (see [`ScreenTri`]).
     pub depth_planes: Vec<[f64; 3]>,
     pub tris: Vec<ScreenTri>,
-    /// Per band: indices into `tris`, in increasing order.
+    /// Per band: indices into `tris` of the pieces that may cover a sample of the band, in
+    /// increasing order.
     pub bins: Vec<Vec<u32>>,
+    /// The rendered region (absolute pixels of the full frame).
+    pub region: Region,
+    /// Rows per band (the last band of the region may have fewer).
+    pub band_rows: u32,
 }
 
-/// Rows per band.
+impl Setup {
+    /// The pixels of band `b`: all the region's columns, rows
+    /// `[y0 + b·band_rows, min(y0 + (b+1)·band_rows, y1))`.
+    pub fn band_rect(&self, b: usize) -> Region {
+        let r = self.region;
+        let y0 = (r.y0 as u64 + b as u64 * self.band_rows as u64).min(r.y1 as u64) as u32;
+        let y1 = (y0 as u64 + self.band_rows as u64).min(r.y1 as u64) as u32;
+        Region::new(r.x0, y0, r.x1, y1)
+    }
+}
+
+/// Rows per band by default.
 pub const BAND_ROWS: u32 = 16;
 
 /// Depth at raster point (x, y) on a surface's plane.
@@ -181,10 +202,17 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
 
 /// Builds the surface table, projects and clips every triangle (in parallel over contiguous
 /// chunks of the table, merged in order so the result does not depend on `threads`), and
-/// bins the pieces.
-pub fn build(scene: &Scene, view: &View, height: u32, threads: usize) -> Setup {
+/// bins the pieces that reach `region` into its bands of `band_rows` rows (at least 1).
+pub fn build(
+    scene: &Scene,
+    view: &View,
+    region: Region,
+    band_rows: u32,
+    threads: usize,
+) -> Setup {
     let surfs = surfaces(scene);
-    let nbands = height.div_ceil(BAND_ROWS) as usize;
+    let band_rows = band_rows.max(1);
+    let nbands = region.height().div_ceil(band_rows) as usize;
     let chunk = surfs.len().div_ceil(threads.max(1)).max(1024);
     let parts: Vec<(Vec<[f64; 3]>, Vec<ScreenTri>)> = if surfs.len() <= chunk {
         vec![project(view, &surfs, 0)]
@@ -213,11 +241,24 @@ pub fn build(scene: &Scene, view: &View, height: u32, threads: usize) -> Setup {
         tris.clear();
     }
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
-    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    // A sample (sx, sy) of row py is covered only if xmin ≤ sx ≤ xmax and ymin ≤ sy ≤ ymax,
+    // with py ≤ sy < py + 1: a piece reaches band b iff its y-range meets the band's rows
+    // [top, bottom] (as reals) and its x-range the region's columns.
+    let (ry0, ry1) = (region.y0 as f64, region.y1 as f64);
+    let (rx0, rx1) = (region.x0 as f64, region.x1 as f64);
+    let top = ry0.max(view.vp_y0 as f64);
+    let bottom = ry1.min(view.vp_y1 as f64);
+    let rows = band_rows as f64;
     for (idx, st) in tris.iter().enumerate() {
-        let b0 = (st.ymin.max(vy0) / BAND_ROWS as f64).floor().max(0.0) as usize;
-        let b1 = ((st.ymax.min(vy1) / BAND_ROWS as f64).floor().max(0.0) as usize)
-            .min(nbands.saturating_sub(1));
+        if st.xmax < rx0 || st.xmin > rx1 {
+            continue;
+        }
+        let (lo, hi) = (st.ymin.max(top), st.ymax.min(bottom));
+        if !(lo <= hi) {
+            continue;
+        }
+        let b0 = ((lo - ry0) / rows).floor().max(0.0) as usize;
+        let b1 = (((hi - ry0) / rows).floor().max(0.0) as usize).min(nbands.saturating_sub(1));
         for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
             bin.push(idx as u32);
         }
@@ -227,6 +268,8 @@ pub fn build(scene: &Scene, view: &View, height: u32, threads: usize) -> Setup {
         depth_planes,
         tris,
         bins,
+        region,
+        band_rows,
     }
 }
 

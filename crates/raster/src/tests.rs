@@ -194,6 +194,7 @@ fn determinism_across_thread_counts() {
             aovs: vec![Aov::Depth, Aov::Normal],
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -205,6 +206,7 @@ fn determinism_across_thread_counts() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                ..RenderOptions::default()
             },
         )
         .unwrap();
@@ -239,6 +241,7 @@ fn progress_reports_every_band() {
             aovs: vec![],
             progress: Some(&cb),
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -388,11 +391,33 @@ fn shared_edges_are_neither_doubled_nor_dropped() {
 
 #[test]
 fn memory_estimate_grows() {
-    let a = estimate_memory(&sphere_scene(100, 100, 1));
-    let b = estimate_memory(&sphere_scene(200, 100, 1));
-    let c = estimate_memory(&sphere_scene(200, 100, 4));
+    let a = estimate_memory(&sphere_scene(100, 100, 1), None);
+    let b = estimate_memory(&sphere_scene(200, 100, 1), None);
+    let c = estimate_memory(&sphere_scene(200, 100, 4), None);
     assert!(a < b && b < c, "{a} {b} {c}");
     assert!(a > 100 * 100 * 16);
+}
+
+#[test]
+fn memory_estimate_of_a_region_is_bounded_by_the_region() {
+    // A 60000×60000 frame (3.6·10⁹ pixels): its estimate is hundreds of GiB, a 100×50 tile's
+    // is the tile's pixels plus the scene's geometry, whatever the full size.
+    let big = sphere_scene(60_000, 60_000, 4);
+    let small = sphere_scene(200, 100, 4);
+    let tile = Region::new(1000, 2000, 1100, 2050);
+    let whole = estimate_memory(&big, None);
+    let part = estimate_memory(&big, Some(tile));
+    assert!(whole > 100 << 30, "{whole}");
+    assert_eq!(part, estimate_memory(&small, Some(Region::new(0, 0, 100, 50))));
+    assert!(part < estimate_memory(&small, None), "{part}");
+    // Twice the tile's area: about twice its pixel-proportional part, never more.
+    let part2 = estimate_memory(&big, Some(Region::new(1000, 2000, 1100, 2100)));
+    assert!(part < part2 && part2 < 2 * part, "{part} {part2}");
+    // The part of a region outside the image counts for nothing.
+    assert_eq!(
+        estimate_memory(&small, Some(Region::new(150, 50, 400, 300))),
+        estimate_memory(&small, Some(Region::new(150, 50, 200, 100)))
+    );
 }
 
 #[test]
@@ -457,19 +482,19 @@ fn scanline_agrees_with_bvh_pick() {
         .transform(&Affine3A::from_rotation_y(0.3));
     let (w, h) = (scene.settings.width, scene.settings.height);
     let view = view::View::new(&scene.camera, w, h).unwrap();
-    let setup = setup::build(&scene, &view, h, 2);
+    let setup = setup::build(&scene, &view, Region::full(w, h), setup::BAND_ROWS, 2);
     let layer = vec![false; scene.figures.len()];
     let bvh = pick::SceneBvh::new(&scene);
     let mut scratch = band::Scratch::default();
     let (mut checked, mut disagree) = (0, 0);
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch, &mut bf);
-        for k in 0..(bf.rows * w) as usize {
+        band::rasterise(&setup, &view, &layer, 1, b, &mut scratch, &mut bf);
+        for k in 0..bf.rect.pixels() as usize {
             if k % 7 != 0 {
                 continue;
             }
-            let (x, y) = (k as u32 % w, bf.y0 + k as u32 / w);
+            let (x, y) = (k as u32 % w, bf.rect.y0 + k as u32 / w);
             let scan = bf.frags[bf.start[k] as usize..bf.start[k + 1] as usize]
                 .first()
                 .map(|f| f.surf as usize);
@@ -534,7 +559,7 @@ fn time_sphere() {
     );
     let view = view::View::new(&s.camera, 767, 575).unwrap();
     let t0 = std::time::Instant::now();
-    let setup = setup::build(&s, &view, 575, 1);
+    let setup = setup::build(&s, &view, Region::full(767, 575), setup::BAND_ROWS, 1);
     eprintln!("setup {:?}", t0.elapsed());
     let mut sc = band::Scratch::default();
     let layer = vec![false];
@@ -542,7 +567,7 @@ fn time_sphere() {
     let mut nf = 0;
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc, &mut bf);
+        band::rasterise(&setup, &view, &layer, 4, b, &mut sc, &mut bf);
         nf += bf.frags.len();
     }
     eprintln!("rasterise {:?} ({nf} fragments)", t0.elapsed());
@@ -587,6 +612,7 @@ fn aov_layers() {
             aovs: all,
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -632,6 +658,7 @@ fn aov_layers() {
             aovs: vec![Aov::Depth, Aov::TexCoord],
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -746,6 +773,7 @@ fn wild_inputs_never_panic() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                ..RenderOptions::default()
             },
         );
         let _ = pick(&s, 0, 0);
