@@ -197,10 +197,11 @@ pub(crate) fn validate_frame(frame: &Frame) -> Result<(), ImageError> {
         }
     }
     if let Some(i) = frame.rgba.iter().position(|p| p.iter().any(|c| c.is_nan())) {
+        // Absolute coordinates in the full frame (a region's origin added).
         let w = frame.width as usize;
         return Err(ImageError::NanPixel {
-            x: (i % w) as u32,
-            y: (i / w) as u32,
+            x: frame.origin.0.saturating_add((i % w) as u32),
+            y: frame.origin.1.saturating_add((i / w) as u32),
         });
     }
     Ok(())

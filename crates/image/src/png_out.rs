@@ -180,6 +180,79 @@ mod tests {
         }
     }
 
+    /// A 37×23 frame of smooth ramps: every pixel between two dither levels.
+    fn ramps() -> Frame {
+        let (w, h) = (37u32, 23u32);
+        let mut f = Frame::filled(w, h, glam::Vec3::ZERO);
+        for y in 0..h {
+            for x in 0..w {
+                let (u, v) = (x as f32 / w as f32, y as f32 / h as f32);
+                f.rgba[(y * w + x) as usize] = [u, v, 0.3 + 0.4 * u * v, 1.0];
+            }
+        }
+        f
+    }
+
+    fn decode(bytes: &[u8]) -> image::DynamicImage {
+        image::load_from_memory(bytes).unwrap()
+    }
+
+    /// The PNG of a region (its origin not a multiple of the 8×8 dither matrix) has, pixel
+    /// for pixel, the values of the same pixels of the whole frame's PNG: the dither matrix
+    /// is indexed by absolute coordinates.
+    #[test]
+    fn a_region_written_alone_has_the_pixels_of_the_whole_frame() {
+        use soltex_raster::Region;
+        let whole = ramps();
+        for (dither, depth) in [(4, 8), (2, 8), (7, 16), (0, 8), (0, 16)] {
+            let opts = OutputOptions {
+                dither,
+                depth,
+                ..OutputOptions::default()
+            };
+            let full = decode(&encode_png(&whole, &opts).unwrap());
+            let mut regions = Region::tiles(37, 23, 3, 2).unwrap();
+            regions.extend(Region::tiles(37, 23, 5, 7).unwrap());
+            regions.push(Region::new(3, 5, 4, 6));
+            regions.push(Region::new(9, 1, 30, 22));
+            for r in regions {
+                let part = whole.crop(r).unwrap();
+                let img = decode(&encode_png(&part, &opts).unwrap());
+                let want = full.crop_imm(r.x0, r.y0, r.width(), r.height());
+                if depth == 8 {
+                    assert_eq!(img.to_rgba8(), want.to_rgba8(), "{r} dither {dither}");
+                } else {
+                    assert_eq!(img.to_rgba16(), want.to_rgba16(), "{r} dither {dither}");
+                }
+            }
+        }
+        // The origin matters: the same pixels with origin (0, 0) dither differently.
+        let r = Region::new(9, 1, 30, 22);
+        let mut moved = whole.crop(r).unwrap();
+        let opts = OutputOptions {
+            dither: 4,
+            ..OutputOptions::default()
+        };
+        let at_origin = encode_png(&moved, &opts).unwrap();
+        moved.origin = (0, 0);
+        assert_ne!(
+            decode(&at_origin),
+            decode(&encode_png(&moved, &opts).unwrap())
+        );
+    }
+
+    #[test]
+    fn a_nan_in_a_region_is_named_by_its_absolute_pixel() {
+        let mut part = ramps()
+            .crop(soltex_raster::Region::new(9, 1, 30, 22))
+            .unwrap();
+        part.rgba[part.width as usize + 2][1] = f32::NAN;
+        assert!(matches!(
+            encode_png(&part, &OutputOptions::default()),
+            Err(ImageError::NanPixel { x: 11, y: 2 })
+        ));
+    }
+
     #[test]
     fn bad_depth_and_nan_are_errors() {
         let f = gradient();

@@ -54,10 +54,9 @@ pub enum RegionError {
 impl fmt::Display for RegionError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            RegionError::Empty(r) => write!(
-                f,
-                "the region {r} is empty (it needs X0 < X1 and Y0 < Y1)"
-            ),
+            RegionError::Empty(r) => {
+                write!(f, "the region {r} is empty (it needs X0 < X1 and Y0 < Y1)")
+            }
             RegionError::Outside {
                 region,
                 width,
@@ -76,7 +75,10 @@ impl fmt::Display for RegionError {
                 "a {cols}×{rows} tile grid does not fit the {width}×{height} image (it needs 1 ≤ columns ≤ {width} and 1 ≤ rows ≤ {height})"
             ),
             RegionError::TileNumber { k, count } => {
-                write!(f, "tile {k} does not exist: tiles are numbered 1 to {count}")
+                write!(
+                    f,
+                    "tile {k} does not exist: tiles are numbered 1 to {count}"
+                )
             }
             RegionError::Syntax(s) => write!(
                 f,
@@ -269,11 +271,23 @@ mod tests {
     fn tile_formula_and_order() {
         // 97 columns in 3: [0, 32), [32, 64), [64, 97); 61 rows in 2: [0, 30), [30, 61).
         assert_eq!(Region::tile(97, 61, 3, 2, 1), Ok(Region::new(0, 0, 32, 30)));
-        assert_eq!(Region::tile(97, 61, 3, 2, 2), Ok(Region::new(32, 0, 64, 30)));
-        assert_eq!(Region::tile(97, 61, 3, 2, 4), Ok(Region::new(0, 30, 32, 61)));
-        assert_eq!(Region::tile(97, 61, 3, 2, 6), Ok(Region::new(64, 30, 97, 61)));
+        assert_eq!(
+            Region::tile(97, 61, 3, 2, 2),
+            Ok(Region::new(32, 0, 64, 30))
+        );
+        assert_eq!(
+            Region::tile(97, 61, 3, 2, 4),
+            Ok(Region::new(0, 30, 32, 61))
+        );
+        assert_eq!(
+            Region::tile(97, 61, 3, 2, 6),
+            Ok(Region::new(64, 30, 97, 61))
+        );
         // Band k of n: rows [⌊(k−1)H/n⌋, ⌊kH/n⌋).
-        assert_eq!(Region::tile(97, 61, 1, 7, 3), Ok(Region::new(0, 17, 97, 26)));
+        assert_eq!(
+            Region::tile(97, 61, 1, 7, 3),
+            Ok(Region::new(0, 17, 97, 26))
+        );
         // No overflow at the largest sizes.
         let t = Region::tile(u32::MAX, u32::MAX, 3, 3, 9).unwrap();
         assert_eq!((t.x1, t.y1), (u32::MAX, u32::MAX));

@@ -203,13 +203,7 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
 /// Builds the surface table, projects and clips every triangle (in parallel over contiguous
 /// chunks of the table, merged in order so the result does not depend on `threads`), and
 /// bins the pieces that reach `region` into its bands of `band_rows` rows (at least 1).
-pub fn build(
-    scene: &Scene,
-    view: &View,
-    region: Region,
-    band_rows: u32,
-    threads: usize,
-) -> Setup {
+pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads: usize) -> Setup {
     let surfs = surfaces(scene);
     let band_rows = band_rows.max(1);
     let nbands = region.height().div_ceil(band_rows) as usize;

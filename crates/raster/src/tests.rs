@@ -408,7 +408,10 @@ fn memory_estimate_of_a_region_is_bounded_by_the_region() {
     let whole = estimate_memory(&big, None);
     let part = estimate_memory(&big, Some(tile));
     assert!(whole > 100 << 30, "{whole}");
-    assert_eq!(part, estimate_memory(&small, Some(Region::new(0, 0, 100, 50))));
+    assert_eq!(
+        part,
+        estimate_memory(&small, Some(Region::new(0, 0, 100, 50)))
+    );
     assert!(part < estimate_memory(&small, None), "{part}");
     // Twice the tile's area: about twice its pixel-proportional part, never more.
     let part2 = estimate_memory(&big, Some(Region::new(1000, 2000, 1100, 2100)));
