@@ -245,8 +245,11 @@ fn modifcoul_scenes() {
 
 #[test]
 fn interpreted_textures_too() {
-    let s = photo("photo21", 41, 29, 2, true);
-    check_scene("photo21 interpreted", &s);
+    // photo09 (MODIFCOUL, bump evaluated per fragment): the interpreter's batches too give
+    // each fragment a result of its own, whatever batch it falls in.
+    let s = photo("photo09", 41, 29, 2, true);
+    assert!(features(&s).4);
+    check_scene("photo09 interpreted", &s);
 }
 
 #[test]
