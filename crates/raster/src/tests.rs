@@ -782,3 +782,143 @@ fn wild_inputs_never_panic() {
         let _ = pick(&s, 0, 0);
     }
 }
+
+/// Renders `regions` one by one and pastes them into a NaN-filled frame.
+fn assemble(scene: &Scene, regions: &[Region], aovs: &[Aov], band_rows: Option<u32>) -> Frame {
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    let mut whole = Frame::filled(w, h, Vec3::splat(f32::NAN));
+    whole.layers = aovs.iter().map(|a| a.layer((w * h) as usize)).collect();
+    for l in &mut whole.layers {
+        l.data.fill(f32::NAN);
+    }
+    for &r in regions {
+        let o = RenderOptions {
+            threads: 2,
+            aovs: aovs.to_vec(),
+            region: Some(r),
+            band_rows,
+            ..RenderOptions::default()
+        };
+        let part = render(scene, &o).unwrap();
+        assert!(whole.paste(&part), "{r}");
+    }
+    whole
+}
+
+fn bits(f: &Frame) -> Vec<u32> {
+    let mut v: Vec<u32> = f.rgba.iter().flatten().map(|c| c.to_bits()).collect();
+    for l in &f.layers {
+        v.extend(l.data.iter().map(|c| c.to_bits()));
+    }
+    v
+}
+
+#[test]
+fn regions_of_synthetic_scenes_are_bit_identical() {
+    let aovs = [Aov::Depth, Aov::Normal, Aov::Position, Aov::TexCoord];
+    let mut scenes = Vec::new();
+    // Perspective sphere over a floor, a viewport not on pixel edges, antialias 3.
+    let mut s = sphere_scene(61, 47, 3);
+    s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
+    s.camera.viewport = Some((Vec2::new(0.13, 0.07), Vec2::new(0.91, 0.83)));
+    scenes.push(s);
+    // A floor through the near plane (clipped pieces in every band), antialias 2.
+    let floor = figure(
+        r#gen::grid(
+            Vec3::new(-1000.0, -50.0, -2000.0),
+            Vec3::new(2000.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 4000.0),
+            3,
+            5,
+        )
+        .unwrap(),
+        Vec3::ONE,
+    );
+    scenes.push(scene_with(vec![floor], 53, 37, 2));
+    // Parallel projection with exact shared edges and coplanar transparent squares.
+    let (w, h) = (45, 31);
+    let mut a = figure(square(Vec2::splat(-10.0), Vec2::splat(10.0), 0.0), Vec3::X);
+    a.transp = Some(soltex_scene::Transp {
+        tmin: 0.3,
+        tmax: 0.8,
+        m: 1.0,
+    });
+    let b = figure(
+        square(Vec2::new(-3.0, -12.0), Vec2::new(17.0, 4.0), 0.0),
+        Vec3::Y,
+    );
+    let c = figure(square(Vec2::splat(-30.0), Vec2::splat(30.0), 5.0), Vec3::Z);
+    let mut s = scene_with(vec![a, b, c], w, h, 4);
+    s.camera = pixel_camera(w, h);
+    s.flags.transparency = true;
+    scenes.push(s);
+    for (i, s) in scenes.iter().enumerate() {
+        let (w, h) = (s.settings.width, s.settings.height);
+        let whole = render(
+            s,
+            &RenderOptions {
+                threads: 1,
+                aovs: aovs.to_vec(),
+                ..RenderOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(whole.rgba.iter().any(|p| p[3] > 0.0), "scene {i} is empty");
+        for (cols, rows, band_rows) in [
+            (3, 2, None),
+            (5, 7, Some(1)),
+            (1, 7, Some(2)),
+            (w, 1, Some(7)),
+        ] {
+            let tiles = Region::tiles(w, h, cols, rows).unwrap();
+            let f = assemble(s, &tiles, &aovs, band_rows);
+            assert!(
+                bits(&f) == bits(&whole),
+                "scene {i}: {cols}×{rows} tiles differ"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_region_renders_only_its_bands_and_says_so() {
+    let scene = sphere_scene(40, 70, 1);
+    let count = AtomicUsize::new(0);
+    let cb = |_d: usize, total: usize| {
+        // Rows 10..45 in bands of 16: 3 bands.
+        assert_eq!(total, 3);
+        count.fetch_add(1, Ordering::Relaxed);
+    };
+    let f = render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            progress: Some(&cb),
+            region: Some(Region::new(5, 10, 25, 45)),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(count.load(Ordering::Relaxed), 3);
+    assert_eq!(
+        (f.width, f.height, f.origin, f.full),
+        (20, 35, (5, 10), (40, 70))
+    );
+    assert_eq!(f.rgba.len(), 20 * 35);
+    // Band rows of 0 count as 1; a region outside the image is an error naming it.
+    let o = RenderOptions {
+        band_rows: Some(0),
+        region: Some(Region::new(5, 10, 25, 45)),
+        ..RenderOptions::default()
+    };
+    assert_eq!(render(&scene, &o).unwrap(), f);
+    let o = RenderOptions {
+        region: Some(Region::new(30, 60, 41, 70)),
+        ..RenderOptions::default()
+    };
+    let e = render(&scene, &o).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "the region 30,60,41,70 is outside the 40×70 image (it needs X1 ≤ 40 and Y1 ≤ 70)"
+    );
+}
