@@ -7,7 +7,8 @@
 //!    (world-space plane, barycentric solve, vertex normals) listed in (figure, triangle)
 //!    order, so a surface's index *is* its tie-break key. Each is clipped in camera space
 //!    against a near plane (10⁻³ of the eye–interest distance), projected, turned into three
-//!    edge equations (two-sided: nothing is culled) and binned into bands of 16 rows.
+//!    edge equations (two-sided: nothing is culled) and binned into bands of 16 rows (of the
+//!    region rendered; [`RenderOptions::band_rows`] changes the height).
 //!    Triangles with NaN/infinite vertices or no area are skipped.
 //! 2. **Bands, in parallel**: a pool of `threads` workers claims bands from an atomic counter.
 //!    Each band is sampled (`band`): n×n stratified samples per pixel decide which surfaces
@@ -115,8 +116,9 @@ pub struct RenderOptions<'a> {
     /// non-empty and inside the image ([`Region::check`]), else [`RenderError::Region`].
     /// The result's pixels are bit-identical to the same pixels of the whole frame.
     pub region: Option<Region>,
-    /// Rows per band (`None` = 16). The result does not depend on it (tested with 1, 2, 7,
-    /// 16); it only trades per-band overhead against per-worker memory and load balance.
+    /// Rows per band (`None` = 16; 0 counts as 1). The result does not depend on it (tested
+    /// with 1, 2, 7, 16); it only trades per-band overhead against per-worker memory and load
+    /// balance. Bands start at the region's first row.
     pub band_rows: Option<u32>,
 }
 

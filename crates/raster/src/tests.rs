@@ -922,3 +922,31 @@ fn a_region_renders_only_its_bands_and_says_so() {
         "the region 30,60,41,70 is outside the 40×70 image (it needs X1 ≤ 40 and Y1 ≤ 70)"
     );
 }
+
+#[test]
+fn a_small_region_of_a_huge_frame_needs_only_its_own_memory() {
+    // 10⁶ × 10⁶ pixels: the whole frame is refused (tens of TiB), a 64×48 tile of it renders,
+    // its estimate the same as that of the same tile of a small frame.
+    let side = 1_000_000;
+    let scene = sphere_scene(side, side, 2);
+    assert!(matches!(
+        render(&scene, &opts(1)),
+        Err(RenderError::TooLarge { .. })
+    ));
+    let r = Region::new(side / 2 - 32, side / 2 - 24, side / 2 + 32, side / 2 + 24);
+    assert_eq!(
+        estimate_memory(&scene, Some(r)),
+        estimate_memory(&sphere_scene(64, 48, 2), None)
+    );
+    let f = render(
+        &scene,
+        &RenderOptions {
+            region: Some(r),
+            ..opts(2)
+        },
+    )
+    .unwrap();
+    assert_eq!((f.width, f.height, f.origin), (64, 48, (r.x0, r.y0)));
+    // The frame's centre is inside the sphere.
+    assert!(f.rgba.iter().all(|p| p[3] == 1.0));
+}
