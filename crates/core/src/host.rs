@@ -116,7 +116,7 @@ impl Host for RenderHost {
             message: format!("error: {e}"),
         })?;
         apply_view(&mut scene, &self.view);
-        let needed = soltex_raster::estimate_memory(&scene);
+        let needed = soltex_raster::estimate_memory(&scene, None);
         if needed > self.max_memory {
             return Err(render_error(format!(
                 "error: rendering {}×{} at antialias {} needs about {} MiB, more than --max-memory {} MiB",
@@ -159,6 +159,7 @@ impl Host for RenderHost {
             aovs: self.aovs.clone(),
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
+            ..RenderOptions::default()
         };
         let result = soltex_raster::render(&scene, &opts);
         if let Some(bar) = &bar {

@@ -31,7 +31,9 @@
 //! concern a file name it.
 //!
 //! **Determinism.** The bytes depend only on the frame and the options: dithering uses the
-//! pixel position, PNG and EXR compression are deterministic (EXR blocks are written in
+//! pixel's absolute position in the full frame (`Frame::origin` plus its place in the
+//! frame), so a region of a frame written alone has the same pixels as that region of the
+//! whole frame written; PNG and EXR compression are deterministic (EXR blocks are written in
 //! increasing line order even when compressed in parallel).
 
 pub mod atomic;
@@ -246,10 +248,11 @@ pub(crate) fn validate_frame(frame: &Frame) -> Result<(), ImageError> {
         }
     }
     if let Some(i) = frame.rgba.iter().position(|p| p.iter().any(|c| c.is_nan())) {
+        // Absolute coordinates in the full frame (a region's origin added).
         let w = frame.width as usize;
         return Err(ImageError::NanPixel {
-            x: (i % w) as u32,
-            y: (i / w) as u32,
+            x: frame.origin.0.saturating_add((i % w) as u32),
+            y: frame.origin.1.saturating_add((i / w) as u32),
         });
     }
     Ok(())

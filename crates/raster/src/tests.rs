@@ -194,6 +194,7 @@ fn determinism_across_thread_counts() {
             aovs: vec![Aov::Depth, Aov::Normal],
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -205,6 +206,7 @@ fn determinism_across_thread_counts() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                ..RenderOptions::default()
             },
         )
         .unwrap();
@@ -239,6 +241,7 @@ fn progress_reports_every_band() {
             aovs: vec![],
             progress: Some(&cb),
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -388,11 +391,36 @@ fn shared_edges_are_neither_doubled_nor_dropped() {
 
 #[test]
 fn memory_estimate_grows() {
-    let a = estimate_memory(&sphere_scene(100, 100, 1));
-    let b = estimate_memory(&sphere_scene(200, 100, 1));
-    let c = estimate_memory(&sphere_scene(200, 100, 4));
+    let a = estimate_memory(&sphere_scene(100, 100, 1), None);
+    let b = estimate_memory(&sphere_scene(200, 100, 1), None);
+    let c = estimate_memory(&sphere_scene(200, 100, 4), None);
     assert!(a < b && b < c, "{a} {b} {c}");
     assert!(a > 100 * 100 * 16);
+}
+
+#[test]
+fn memory_estimate_of_a_region_is_bounded_by_the_region() {
+    // A 60000×60000 frame (3.6·10⁹ pixels): its estimate is hundreds of GiB, a 100×50 tile's
+    // is the tile's pixels plus the scene's geometry, whatever the full size.
+    let big = sphere_scene(60_000, 60_000, 4);
+    let small = sphere_scene(200, 100, 4);
+    let tile = Region::new(1000, 2000, 1100, 2050);
+    let whole = estimate_memory(&big, None);
+    let part = estimate_memory(&big, Some(tile));
+    assert!(whole > 100 << 30, "{whole}");
+    assert_eq!(
+        part,
+        estimate_memory(&small, Some(Region::new(0, 0, 100, 50)))
+    );
+    assert!(part < estimate_memory(&small, None), "{part}");
+    // Twice the tile's area: about twice its pixel-proportional part, never more.
+    let part2 = estimate_memory(&big, Some(Region::new(1000, 2000, 1100, 2100)));
+    assert!(part < part2 && part2 < 2 * part, "{part} {part2}");
+    // The part of a region outside the image counts for nothing.
+    assert_eq!(
+        estimate_memory(&small, Some(Region::new(150, 50, 400, 300))),
+        estimate_memory(&small, Some(Region::new(150, 50, 200, 100)))
+    );
 }
 
 #[test]
@@ -457,19 +485,19 @@ fn scanline_agrees_with_bvh_pick() {
         .transform(&Affine3A::from_rotation_y(0.3));
     let (w, h) = (scene.settings.width, scene.settings.height);
     let view = view::View::new(&scene.camera, w, h).unwrap();
-    let setup = setup::build(&scene, &view, h, 2);
+    let setup = setup::build(&scene, &view, Region::full(w, h), setup::BAND_ROWS, 2);
     let layer = vec![false; scene.figures.len()];
     let bvh = pick::SceneBvh::new(&scene);
     let mut scratch = band::Scratch::default();
     let (mut checked, mut disagree) = (0, 0);
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch, &mut bf);
-        for k in 0..(bf.rows * w) as usize {
+        band::rasterise(&setup, &view, &layer, 1, b, &mut scratch, &mut bf);
+        for k in 0..bf.rect.pixels() as usize {
             if k % 7 != 0 {
                 continue;
             }
-            let (x, y) = (k as u32 % w, bf.y0 + k as u32 / w);
+            let (x, y) = (k as u32 % w, bf.rect.y0 + k as u32 / w);
             let scan = bf.frags[bf.start[k] as usize..bf.start[k + 1] as usize]
                 .first()
                 .map(|f| f.surf as usize);
@@ -534,7 +562,7 @@ fn time_sphere() {
     );
     let view = view::View::new(&s.camera, 767, 575).unwrap();
     let t0 = std::time::Instant::now();
-    let setup = setup::build(&s, &view, 575, 1);
+    let setup = setup::build(&s, &view, Region::full(767, 575), setup::BAND_ROWS, 1);
     eprintln!("setup {:?}", t0.elapsed());
     let mut sc = band::Scratch::default();
     let layer = vec![false];
@@ -542,7 +570,7 @@ fn time_sphere() {
     let mut nf = 0;
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc, &mut bf);
+        band::rasterise(&setup, &view, &layer, 4, b, &mut sc, &mut bf);
         nf += bf.frags.len();
     }
     eprintln!("rasterise {:?} ({nf} fragments)", t0.elapsed());
@@ -587,6 +615,7 @@ fn aov_layers() {
             aovs: all,
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -632,6 +661,7 @@ fn aov_layers() {
             aovs: vec![Aov::Depth, Aov::TexCoord],
             progress: None,
             stage_times: None,
+            ..RenderOptions::default()
         },
     )
     .unwrap();
@@ -746,8 +776,177 @@ fn wild_inputs_never_panic() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                ..RenderOptions::default()
             },
         );
         let _ = pick(&s, 0, 0);
     }
+}
+
+/// Renders `regions` one by one and pastes them into a NaN-filled frame.
+fn assemble(scene: &Scene, regions: &[Region], aovs: &[Aov], band_rows: Option<u32>) -> Frame {
+    let (w, h) = (scene.settings.width, scene.settings.height);
+    let mut whole = Frame::filled(w, h, Vec3::splat(f32::NAN));
+    whole.layers = aovs.iter().map(|a| a.layer((w * h) as usize)).collect();
+    for l in &mut whole.layers {
+        l.data.fill(f32::NAN);
+    }
+    for &r in regions {
+        let o = RenderOptions {
+            threads: 2,
+            aovs: aovs.to_vec(),
+            region: Some(r),
+            band_rows,
+            ..RenderOptions::default()
+        };
+        let part = render(scene, &o).unwrap();
+        assert!(whole.paste(&part), "{r}");
+    }
+    whole
+}
+
+fn bits(f: &Frame) -> Vec<u32> {
+    let mut v: Vec<u32> = f.rgba.iter().flatten().map(|c| c.to_bits()).collect();
+    for l in &f.layers {
+        v.extend(l.data.iter().map(|c| c.to_bits()));
+    }
+    v
+}
+
+#[test]
+fn regions_of_synthetic_scenes_are_bit_identical() {
+    let aovs = [Aov::Depth, Aov::Normal, Aov::Position, Aov::TexCoord];
+    let mut scenes = Vec::new();
+    // Perspective sphere over a floor, a viewport not on pixel edges, antialias 3.
+    let mut s = sphere_scene(61, 47, 3);
+    s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
+    s.camera.viewport = Some((Vec2::new(0.13, 0.07), Vec2::new(0.91, 0.83)));
+    scenes.push(s);
+    // A floor through the near plane (clipped pieces in every band), antialias 2.
+    let floor = figure(
+        r#gen::grid(
+            Vec3::new(-1000.0, -50.0, -2000.0),
+            Vec3::new(2000.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 4000.0),
+            3,
+            5,
+        )
+        .unwrap(),
+        Vec3::ONE,
+    );
+    scenes.push(scene_with(vec![floor], 53, 37, 2));
+    // Parallel projection with exact shared edges and coplanar transparent squares.
+    let (w, h) = (45, 31);
+    let mut a = figure(square(Vec2::splat(-10.0), Vec2::splat(10.0), 0.0), Vec3::X);
+    a.transp = Some(soltex_scene::Transp {
+        tmin: 0.3,
+        tmax: 0.8,
+        m: 1.0,
+    });
+    let b = figure(
+        square(Vec2::new(-3.0, -12.0), Vec2::new(17.0, 4.0), 0.0),
+        Vec3::Y,
+    );
+    let c = figure(square(Vec2::splat(-30.0), Vec2::splat(30.0), 5.0), Vec3::Z);
+    let mut s = scene_with(vec![a, b, c], w, h, 4);
+    s.camera = pixel_camera(w, h);
+    s.flags.transparency = true;
+    scenes.push(s);
+    for (i, s) in scenes.iter().enumerate() {
+        let (w, h) = (s.settings.width, s.settings.height);
+        let whole = render(
+            s,
+            &RenderOptions {
+                threads: 1,
+                aovs: aovs.to_vec(),
+                ..RenderOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(whole.rgba.iter().any(|p| p[3] > 0.0), "scene {i} is empty");
+        for (cols, rows, band_rows) in [
+            (3, 2, None),
+            (5, 7, Some(1)),
+            (1, 7, Some(2)),
+            (w, 1, Some(7)),
+        ] {
+            let tiles = Region::tiles(w, h, cols, rows).unwrap();
+            let f = assemble(s, &tiles, &aovs, band_rows);
+            assert!(
+                bits(&f) == bits(&whole),
+                "scene {i}: {cols}×{rows} tiles differ"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_region_renders_only_its_bands_and_says_so() {
+    let scene = sphere_scene(40, 70, 1);
+    let count = AtomicUsize::new(0);
+    let cb = |_d: usize, total: usize| {
+        // Rows 10..45 in bands of 16: 3 bands.
+        assert_eq!(total, 3);
+        count.fetch_add(1, Ordering::Relaxed);
+    };
+    let f = render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            progress: Some(&cb),
+            region: Some(Region::new(5, 10, 25, 45)),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(count.load(Ordering::Relaxed), 3);
+    assert_eq!(
+        (f.width, f.height, f.origin, f.full),
+        (20, 35, (5, 10), (40, 70))
+    );
+    assert_eq!(f.rgba.len(), 20 * 35);
+    // Band rows of 0 count as 1; a region outside the image is an error naming it.
+    let o = RenderOptions {
+        band_rows: Some(0),
+        region: Some(Region::new(5, 10, 25, 45)),
+        ..RenderOptions::default()
+    };
+    assert_eq!(render(&scene, &o).unwrap(), f);
+    let o = RenderOptions {
+        region: Some(Region::new(30, 60, 41, 70)),
+        ..RenderOptions::default()
+    };
+    let e = render(&scene, &o).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "the region 30,60,41,70 is outside the 40×70 image (it needs X1 ≤ 40 and Y1 ≤ 70)"
+    );
+}
+
+#[test]
+fn a_small_region_of_a_huge_frame_needs_only_its_own_memory() {
+    // 10⁶ × 10⁶ pixels: the whole frame is refused (tens of TiB), a 64×48 tile of it renders,
+    // its estimate the same as that of the same tile of a small frame.
+    let side = 1_000_000;
+    let scene = sphere_scene(side, side, 2);
+    assert!(matches!(
+        render(&scene, &opts(1)),
+        Err(RenderError::TooLarge { .. })
+    ));
+    let r = Region::new(side / 2 - 32, side / 2 - 24, side / 2 + 32, side / 2 + 24);
+    assert_eq!(
+        estimate_memory(&scene, Some(r)),
+        estimate_memory(&sphere_scene(64, 48, 2), None)
+    );
+    let f = render(
+        &scene,
+        &RenderOptions {
+            region: Some(r),
+            ..opts(2)
+        },
+    )
+    .unwrap();
+    assert_eq!((f.width, f.height, f.origin), (64, 48, (r.x0, r.y0)));
+    // The frame's centre is inside the sphere.
+    assert!(f.rgba.iter().all(|p| p[3] == 1.0));
 }
