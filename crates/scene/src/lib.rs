@@ -11,8 +11,10 @@ use glam::{Affine3A, Vec2, Vec3};
 pub use soltex_mesh::Mesh;
 use std::sync::Arc;
 
+pub mod budget;
 pub mod color;
 mod textures;
+pub use budget::{Budget, Charge, OverBudget, TimedOut};
 pub use textures::{ModCoulIo, TexFault, TextureFns};
 
 /// Highlight parameters of one face (`setrefl`): the specular weight W and exponent n.
