@@ -26,6 +26,7 @@ pub struct Budget {
 }
 
 /// A charge refused: `requested` more bytes were asked for while `in_use` of `limit` were held.
+/// Displayed as a predicate ("needs 2.0 GiB more, but …"): the caller says what needed it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct OverBudget {
     pub requested: u64,
@@ -37,7 +38,7 @@ impl fmt::Display for OverBudget {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "this needs {} more, but {} of the memory limit of {} (--max-memory) are in use",
+            "needs {} more, but {} of the {} allowed (--max-memory) are in use",
             show_bytes(self.requested),
             show_bytes(self.in_use),
             show_bytes(self.limit)
@@ -85,7 +86,7 @@ pub fn show_bytes(b: u64) -> String {
 
 impl Budget {
     /// A budget of `limit` bytes and no deadline.
-    pub fn new(limit: u64) -> Budget {
+    pub const fn new(limit: u64) -> Budget {
         Budget {
             limit,
             used: AtomicU64::new(0),

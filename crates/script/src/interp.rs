@@ -1,7 +1,14 @@
 //! The reference interpreter of the checked program ([`Hir`]): statements, expressions, calls
 //! with value / `var` / routine parameters, the pure built-ins (math, vectors, random, noise),
-//! and every runtime limit (iterations, recursion depth, division by zero, integer overflow,
-//! non-finite reals, array bounds, unassigned figures), each a located [`RtError`].
+//! and every runtime limit (iterations and calls, recursion depth, memory, time, division by
+//! zero, integer overflow, non-finite reals, array bounds, unassigned figures), each a located
+//! [`RtError`].
+//!
+//! Limits: one tick per loop iteration *and* per call counts against `Limits::iterations`
+//! (so an exponential recursion without loops ends too); every tick 1024th looks at the
+//! [`Budget`]'s deadline. Memory is charged to the [`Budget`] before it is taken: a call's
+//! frame when its locals hold [`FRAME_CHARGE_MIN`] bytes or more (local arrays), released when
+//! the call returns; the text of `write` calls waiting for their `writeln`.
 //!
 //! Locals live on one value stack: a frame is the slots `base..base + frame.len()`; a `var`
 //! parameter or a `with` record is a [`Value::Ref`] to a [`Place`] in an older frame or in the
@@ -11,9 +18,43 @@
 use crate::ErrorKind;
 use crate::builtins::{self, B, Kind};
 use crate::hir::*;
+use crate::types::{Mode, Type};
 use crate::value::{Place, Root, RoutineVal, Value, str_cmp, str_eq};
 use glam::DVec3;
+use soltex_scene::{Budget, OverBudget};
 use soltex_syntax::{Diagnostic, Span};
+
+/// Frames smaller than this are not charged (their total is bounded by the recursion limit).
+pub const FRAME_CHARGE_MIN: u64 = 1024;
+
+/// Bytes a value of type `ty` holds: the value itself and the elements it owns.
+pub fn type_bytes(ty: &Type) -> u64 {
+    let v = std::mem::size_of::<Value>() as u64;
+    match ty {
+        Type::Array(a) => (a.len() as u64)
+            .saturating_mul(type_bytes(&a.elem))
+            .saturating_add(v),
+        _ => v,
+    }
+}
+
+/// Bytes of a frame: its locals, `var` parameters (references) counted as one value.
+pub fn frame_bytes(frame: &[Local]) -> u64 {
+    frame
+        .iter()
+        .map(|l| match l.kind {
+            LocalKind::VarParam | LocalKind::RoutineParam | LocalKind::Hidden => {
+                std::mem::size_of::<Value>() as u64
+            }
+            _ => type_bytes(&l.ty),
+        })
+        .fold(0u64, u64::saturating_add)
+}
+
+/// "out of memory: WHAT needs …" located at `span` (a scene error).
+pub fn over_budget(what: &str, e: OverBudget, span: Span) -> Box<RtError> {
+    RtError::new(format!("out of memory: {what} {e}"), span)
+}
 
 /// A located runtime error.
 #[derive(Debug, Clone)]
@@ -145,6 +186,7 @@ pub struct FigBump {
 }
 
 pub struct Limits {
+    /// Loop iterations and calls, together.
     pub iterations: u64,
     pub depth: u32,
 }
@@ -158,6 +200,14 @@ pub struct Interp<'a> {
     pub limits: Limits,
     pub iterations: u64,
     depth: u32,
+    /// Memory and time: shared with the rest of the run.
+    pub budget: &'a Budget,
+    /// Ticks since the deadline was last looked at.
+    since_clock: u32,
+    /// Bytes charged for `pending`.
+    pending_charged: u64,
+    /// Per routine: its frame's bytes (see [`frame_bytes`]), computed on first call.
+    frame_sizes: Vec<u64>,
     rng: u64,
     /// Text of `write` calls not yet ended by a `writeln`.
     pending: String,
@@ -175,6 +225,7 @@ fn splitmix(mut x: u64) -> u64 {
 pub fn eval_const(e: &Expr) -> Rt<Value> {
     let mut globals = Vec::new();
     let mut world = NoWorld;
+    let budget = Budget::unlimited();
     let mut it = Interp::new(
         &[],
         Globals::Owned(&mut globals),
@@ -184,6 +235,7 @@ pub fn eval_const(e: &Expr) -> Rt<Value> {
             iterations: 1_000_000,
             depth: 64,
         },
+        &budget,
     );
     it.eval(e, 0)
 }
@@ -276,6 +328,7 @@ impl<'a> Interp<'a> {
         world: &'a mut dyn World,
         fig_bumps: &'a [Option<FigBump>],
         limits: Limits,
+        budget: &'a Budget,
     ) -> Interp<'a> {
         Interp {
             routines,
@@ -286,6 +339,10 @@ impl<'a> Interp<'a> {
             limits,
             iterations: 0,
             depth: 0,
+            budget,
+            since_clock: 0,
+            pending_charged: 0,
+            frame_sizes: vec![u64::MAX; routines.len()],
             rng: splitmix(0),
             pending: String::new(),
         }
@@ -293,6 +350,12 @@ impl<'a> Interp<'a> {
 
     /// Runs a body as the outermost frame (the script's main body).
     pub fn run_main(&mut self, body: &Body) -> Rt<()> {
+        let bytes = frame_bytes(&body.frame);
+        let span = body.stmts.first().map(|s| s.span).unwrap_or_default();
+        let budget = self.budget;
+        let _frame = budget
+            .charge(bytes)
+            .map_err(|e| over_budget("the script's variables", e, span))?;
         let base = self.stack.len();
         for l in &body.frame {
             self.stack.push(Value::default_of(&l.ty));
@@ -302,25 +365,50 @@ impl<'a> Interp<'a> {
         if !self.pending.is_empty() {
             let p = std::mem::take(&mut self.pending);
             self.world.output(&p);
+            self.release_pending();
         }
         r
     }
 
-    fn tick(&mut self, span: Span) -> Rt<()> {
+    fn release_pending(&mut self) {
+        self.budget.release(std::mem::take(&mut self.pending_charged));
+    }
+
+    /// One loop iteration (`call` false) or one call: counts against the iteration limit and,
+    /// now and then, looks at the deadline.
+    fn tick(&mut self, span: Span, call: bool) -> Rt<()> {
         self.iterations += 1;
         if self.iterations > self.limits.iterations {
-            return Err(RtError::new(
-                format!(
-                    "the loop limit of {} iterations was passed",
-                    self.limits.iterations
-                ),
-                span,
-            )
-            .note(
-                "a loop that never ends? (SPEC §5: 10^8 iterations in all in the script, 10^4 per texture call)",
+            let n = self.limits.iterations;
+            let e = if call {
+                RtError::new(
+                    format!("the limit of {n} loop iterations and calls was passed at this call"),
+                    span,
+                )
+                .note("a recursion that calls itself more than once per level? (each call counts like a loop iteration)")
+            } else {
+                RtError::new(format!("the loop limit of {n} iterations was passed"), span)
+            };
+            return Err(e.note(
+                "SPEC §5: 10^8 iterations and calls in all in the script, 10^4 per texture call",
             ));
         }
+        self.since_clock += 1;
+        if self.since_clock >= 1024 {
+            self.since_clock = 0;
+            self.check_time(span)?;
+        }
         Ok(())
+    }
+
+    /// The deadline, as a render error located at `span`.
+    pub fn check_time(&self, span: Span) -> Rt<()> {
+        self.budget.check_time().map_err(|t| {
+            let mut e = RtError::new(t.to_string(), span)
+                .note("this statement was running when the time ran out");
+            e.kind = ErrorKind::Render;
+            e
+        })
     }
 
     // ------------------------------------------------------------------ places
@@ -437,13 +525,13 @@ impl<'a> Interp<'a> {
             }
             StmtKind::While { cond, body } => {
                 while self.eval(cond, base)?.as_bool() {
-                    self.tick(s.span)?;
+                    self.tick(s.span, false)?;
                     self.block(body, base)?;
                 }
                 Ok(())
             }
             StmtKind::Repeat { body, cond } => loop {
-                self.tick(s.span)?;
+                self.tick(s.span, false)?;
                 self.block(body, base)?;
                 if self.eval(cond, base)?.as_bool() {
                     return Ok(());
@@ -465,7 +553,7 @@ impl<'a> Interp<'a> {
                 let pl = self.place(var, base)?;
                 self.write(&pl, Value::Int(from), s.span)?;
                 loop {
-                    self.tick(s.span)?;
+                    self.tick(s.span, false)?;
                     self.block(body, base)?;
                     let i = self.read(&pl, s.span)?.as_int();
                     if (!downto && i >= to) || (*downto && i <= to) {
@@ -758,11 +846,44 @@ impl<'a> Interp<'a> {
         Ok(())
     }
 
+    /// Charges routine `id`'s frame when it is large; the bytes to release after the call.
+    fn charge_frame(&mut self, id: RoutineId, r: &Routine, span: Span) -> Rt<u64> {
+        let bytes = match self.frame_sizes.get(id as usize) {
+            Some(&b) if b != u64::MAX => b,
+            _ => {
+                let b = frame_bytes(&r.body.frame);
+                if let Some(slot) = self.frame_sizes.get_mut(id as usize) {
+                    *slot = b;
+                }
+                b
+            }
+        };
+        if bytes < FRAME_CHARGE_MIN {
+            return Ok(0);
+        }
+        self.budget.try_charge(bytes).map_err(|e| {
+            over_budget(
+                &format!("this call of `{}` (its local variables)", r.name),
+                e,
+                span,
+            )
+        })?;
+        Ok(bytes)
+    }
+
     fn call_user(&mut self, id: RoutineId, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
         let Some(r) = self.routines.get(id as usize) else {
             return Err(RtError::new("internal error: unknown routine", span));
         };
+        self.tick(span, true)?;
         self.enter(span)?;
+        let charged = match self.charge_frame(id, r, span) {
+            Ok(c) => c,
+            Err(e) => {
+                self.depth -= 1;
+                return Err(e);
+            }
+        };
         let new_base = self.stack.len();
         for a in args {
             let v = match a {
@@ -774,6 +895,7 @@ impl<'a> Interp<'a> {
                 Err(e) => {
                     self.stack.truncate(new_base);
                     self.depth -= 1;
+                    self.budget.release(charged);
                     return Err(e);
                 }
             }
@@ -793,6 +915,7 @@ impl<'a> Interp<'a> {
         });
         self.stack.truncate(new_base);
         self.depth -= 1;
+        self.budget.release(charged);
         out
     }
 
@@ -819,7 +942,15 @@ impl<'a> Interp<'a> {
         let Some(r) = self.routines.get(id as usize) else {
             return Err(RtError::new("internal error: unknown routine", span));
         };
+        self.tick(span, true)?;
         self.enter(span)?;
+        let charged = match self.charge_frame(id, r, span) {
+            Ok(c) => c,
+            Err(e) => {
+                self.depth -= 1;
+                return Err(e);
+            }
+        };
         let scratch = self.stack.len();
         let n = vals.len();
         self.stack.extend(vals);
@@ -829,7 +960,7 @@ impl<'a> Interp<'a> {
                 .sig
                 .params
                 .get(i)
-                .is_some_and(|p| p.mode == crate::types::Mode::Var);
+                .is_some_and(|p| p.mode == Mode::Var);
             let v = if var {
                 Value::Ref(Place::new(Root::Stack((scratch + i) as u32)))
             } else {
@@ -841,6 +972,7 @@ impl<'a> Interp<'a> {
         self.stack.truncate(new_base);
         let back: Vec<Value> = self.stack.drain(scratch..).collect();
         self.depth -= 1;
+        self.budget.release(charged);
         out.map(|v| (v, back))
     }
 
@@ -871,7 +1003,7 @@ impl<'a> Interp<'a> {
             let mut vals: [Value; 5] = std::array::from_fn(|_| Value::Int(0));
             for (slot, a) in vals.iter_mut().zip(args) {
                 if let Arg::Value(e) = a {
-                    *slot = if e.ty == crate::types::Type::Real {
+                    *slot = if e.ty == Type::Real {
                         Value::Real(self.eval_real(e, base)?)
                     } else {
                         self.eval(e, base)?
@@ -915,10 +1047,21 @@ impl<'a> Interp<'a> {
             Kind::Output => {
                 let mut text = std::mem::take(&mut self.pending);
                 for v in &vals {
-                    text.push_str(&v.to_string());
+                    let piece = v.to_string();
+                    // The line waiting for its `writeln` is held in memory: charge its growth.
+                    let grown = (text.len() + piece.len()) as u64;
+                    if grown > self.pending_charged {
+                        let more = grown - self.pending_charged;
+                        self.budget.try_charge(more).map_err(|e| {
+                            over_budget("the text written so far (`write` without `writeln`)", e, span)
+                        })?;
+                        self.pending_charged = grown;
+                    }
+                    text.push_str(&piece);
                 }
                 if id == B::Writeln {
                     self.world.output(&text);
+                    self.release_pending();
                 } else {
                     self.pending = text;
                 }
@@ -940,6 +1083,12 @@ impl<'a> Interp<'a> {
                 Ok(out)
             }
         }
+    }
+}
+
+impl Drop for Interp<'_> {
+    fn drop(&mut self) {
+        self.release_pending();
     }
 }
 

@@ -31,6 +31,10 @@
 //!   only (their parameter types may name the report's deleted TYPE declarations).
 //! - Recursion: [`SCRIPT_DEPTH_LIMIT`] nested calls in the script,
 //!   [`textures::TEXTURE_DEPTH_LIMIT`] inside one texture evaluation.
+//! - Resources: one [`Budget`] per run ([`Options::budget`]) holds the memory limit and the
+//!   deadline for the script, its figures, its images and the renderer; calls count as loop
+//!   iterations; a run makes at most [`Options::max_frames`] images
+//!   ([`DEFAULT_MAX_FRAMES`]).
 //!
 //! This crate knows nothing about rasterising or image files.
 
@@ -52,11 +56,15 @@ use crate::hir::Hir;
 use crate::interp::{FigBump, Globals, Interp, Limits, RtError};
 use crate::types::Type;
 use crate::value::Value;
+pub use soltex_scene::Budget;
 use soltex_scene::{Scene, TextureFns};
 use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc;
+
+/// Images a run may make unless `--max-frames` says otherwise.
+pub const DEFAULT_MAX_FRAMES: u32 = 100_000;
 
 /// Nested calls allowed in the scene script.
 pub const SCRIPT_DEPTH_LIMIT: u32 = 10_000;
@@ -80,10 +88,15 @@ pub struct Options {
     pub shaders_dir: Option<PathBuf>,
     /// ANSI colour in diagnostics.
     pub color: bool,
-    /// Loop iterations allowed in the whole script.
+    /// Loop iterations and calls allowed in the whole script.
     pub script_iteration_limit: u64,
-    /// Loop iterations allowed per texture-function call.
+    /// Loop iterations and calls allowed per texture-function call.
     pub texture_iteration_limit: u64,
+    /// Images the run may make (`--max-frames`).
+    pub max_frames: u32,
+    /// The run's memory and time (`--max-memory`, `--timeout`), shared with the host that
+    /// renders its images. Clones of these options share it.
+    pub budget: Arc<Budget>,
 }
 
 impl Default for Options {
@@ -95,6 +108,8 @@ impl Default for Options {
             color: false,
             script_iteration_limit: 100_000_000,
             texture_iteration_limit: 10_000,
+            max_frames: DEFAULT_MAX_FRAMES,
+            budget: Arc::new(Budget::unlimited()),
         }
     }
 }
@@ -314,8 +329,29 @@ impl Program {
             .collect()
     }
 
+    /// The bytes of the globals (the frozen copy each image's texture functions hold is as
+    /// large), or a located failure when they cannot fit in the budget at all.
+    fn globals_bytes(&self, opts: &Options) -> Result<u64, Failure> {
+        let mut total = 0u64;
+        for g in &self.hir.globals {
+            let b = interp::type_bytes(&g.ty);
+            if let Err(e) = opts.budget.check(total.saturating_add(b)) {
+                let e = interp::over_budget(&format!("the variable `{}`", g.name), e, g.span);
+                return Err(fail(
+                    ErrorKind::Scene,
+                    &self.sources,
+                    &[e.into_diagnostic()],
+                    opts.color,
+                ));
+            }
+            total = total.saturating_add(b);
+        }
+        Ok(total)
+    }
+
     /// The globals' initial values with `--set` applied.
     fn initial_globals(&self, opts: &Options) -> Result<Vec<Value>, Failure> {
+        self.globals_bytes(opts)?;
         let mut globals: Vec<Value> = self
             .hir
             .globals
@@ -424,6 +460,11 @@ impl Program {
         depth: u32,
         tx: mpsc::Sender<Msg>,
     ) -> Result<RunSummary, Failure> {
+        let globals_bytes = self.globals_bytes(opts)?;
+        let _globals_charge = opts.budget.charge(globals_bytes).map_err(|e| Failure {
+            kind: ErrorKind::Scene,
+            rendered: format!("error: out of memory: the script's variables {e}"),
+        })?;
         let mut globals = self.initial_globals(opts)?;
         let globals = &mut globals;
         let line_tx = tx.clone();
@@ -434,6 +475,18 @@ impl Program {
         let mut on_image =
             |snap: world::Snapshot, g: &[Value], span: Span| -> Result<(), Box<RtError>> {
                 frames += 1;
+                // The texture functions hold a frozen copy of the globals for the image.
+                let _frozen = if self.has_textures(&snap) {
+                    Some(opts.budget.charge(globals_bytes).map_err(|e| {
+                        interp::over_budget(
+                            "this image (its copy of the variables for the texture functions)",
+                            e,
+                            span,
+                        )
+                    })?)
+                } else {
+                    None
+                };
                 let scene = self.finish_scene(snap, g, opts);
                 let (rtx, rrx) = mpsc::channel();
                 if tx.send(Msg::Image(Box::new(scene), frames, rtx)).is_err() {
@@ -468,6 +521,8 @@ impl Program {
                 }
             };
         let mut world = world::SceneWorld::new(self.base_dir.clone(), &mut out, &mut on_image);
+        world.budget = &opts.budget;
+        world.max_frames = opts.max_frames;
         let bumps: Vec<Option<FigBump>> = Vec::new();
         let mut it = Interp::new(
             &self.hir.routines,
@@ -478,6 +533,7 @@ impl Program {
                 iterations: opts.script_iteration_limit,
                 depth,
             },
+            &opts.budget,
         );
         let r = it.run_main(&self.hir.main);
         drop(it);
@@ -499,8 +555,18 @@ impl Program {
         }
     }
 
+    /// Whether an image of `snap` gets texture functions.
+    fn has_textures(&self, snap: &world::Snapshot) -> bool {
+        let hir = &self.hir;
+        hir.bump.is_some()
+            || hir.modifcoul.is_some()
+            || hir.fog.is_some()
+            || snap.table_fns.iter().any(Option::is_some)
+    }
+
     /// Names the figures' bump functions and attaches the texture functions.
     fn finish_scene(&self, snap: world::Snapshot, globals: &[Value], opts: &Options) -> Scene {
+        let any = self.has_textures(&snap);
         let mut scene = snap.scene;
         let hir = &self.hir;
         for (f, t) in scene.figures.iter_mut().zip(&snap.table_fns) {
@@ -508,10 +574,6 @@ impl Program {
                 ts.bump = hir.routines.get(*rid as usize).map(|r| r.name.clone());
             }
         }
-        let any = hir.bump.is_some()
-            || hir.modifcoul.is_some()
-            || hir.fog.is_some()
-            || snap.table_fns.iter().any(Option::is_some);
         if any {
             let figures = scene
                 .figures
@@ -548,6 +610,7 @@ impl Program {
                 self.sources.clone(),
                 opts.color,
                 opts.texture_iteration_limit,
+                opts.budget.clone(),
             );
             scene.textures = Some(Arc::new(t) as Arc<dyn TextureFns>);
         }
@@ -641,6 +704,7 @@ pub fn eval_expr(text: &str, opts: &Options) -> Result<String, Failure> {
             iterations: opts.script_iteration_limit,
             depth: 64,
         },
+        &opts.budget,
     );
     match it.eval(&x, 0) {
         Ok(v) => Ok(v.to_string()),

@@ -5,14 +5,16 @@
 //!
 //! Thread-safe without locks: the program and the frozen globals are shared read-only
 //! (`Arc`), and every batch call builds its own interpreter with its own value stack. Each
-//! fragment gets a fresh iteration budget (`texture_iteration_limit`). Faults become
+//! fragment gets a fresh iteration budget (`texture_iteration_limit`, loop iterations and
+//! calls together); the run's [`Budget`] is shared (its deadline is looked at before each
+//! fragment, a timeout is located at the function). Faults become
 //! [`TexFault`]s holding the rendered, located diagnostic. Knows nothing about rasterising.
 
 use crate::hir::{Hir, RoutineId};
 use crate::interp::{FigBump, Globals, Interp, Limits, NoWorld, RtError};
 use crate::value::{RoutineVal, Value};
 use glam::{DVec3, Vec3};
-use soltex_scene::{ModCoulIo, TexFault, TextureFns};
+use soltex_scene::{Budget, ModCoulIo, TexFault, TextureFns};
 use soltex_syntax::SourceMap;
 use std::sync::Arc;
 
@@ -39,6 +41,7 @@ pub struct InterpretedTextures {
     pub(crate) sources: Arc<SourceMap>,
     pub(crate) color: bool,
     pub(crate) iteration_limit: u64,
+    pub(crate) budget: Arc<Budget>,
 }
 
 impl InterpretedTextures {
@@ -49,6 +52,7 @@ impl InterpretedTextures {
         sources: Arc<SourceMap>,
         color: bool,
         iteration_limit: u64,
+        budget: Arc<Budget>,
     ) -> InterpretedTextures {
         let bumps = figures.iter().map(|f| f.bump.clone()).collect();
         InterpretedTextures {
@@ -59,6 +63,7 @@ impl InterpretedTextures {
             sources,
             color,
             iteration_limit,
+            budget,
         }
     }
 
@@ -79,6 +84,11 @@ impl InterpretedTextures {
 
     pub fn sources(&self) -> &SourceMap {
         &self.sources
+    }
+
+    /// The run's budget (memory and deadline), for a compiled replacement to share.
+    pub fn budget(&self) -> &Arc<Budget> {
+        &self.budget
     }
 
     fn fault(&self, e: RtError) -> TexFault {
@@ -103,6 +113,7 @@ impl InterpretedTextures {
                 iterations: self.iteration_limit,
                 depth: TEXTURE_DEPTH_LIMIT,
             },
+            &self.budget,
         );
         f(&mut it).map_err(|e| self.fault(*e))
     }
@@ -145,6 +156,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for (p, o) in t.iter().zip(out.iter_mut()) {
                 it.iterations = 0;
+                it.check_time(span)?;
                 let v =
                     it.figure_bump(figure as u32, [p.x as f64, p.y as f64, p.z as f64], span)?;
                 *o = v.as_real() as f32;
@@ -166,6 +178,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for x in io.iter_mut() {
                 it.iterations = 0;
+                it.check_time(span)?;
                 let vals = vec![
                     dv(x.old_coord),
                     dv(x.coord),
@@ -205,6 +218,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for (p, c) in points.iter().zip(colors.iter_mut()) {
                 it.iterations = 0;
+                it.check_time(span)?;
                 let vals = vec![dv(*p), dv(eye), Value::Color(c.as_dvec3())];
                 let (_, back) = it.call_values(id, vals, span)?;
                 let cc = back.get(2).map_or(DVec3::ZERO, |v| v.as_vec());

@@ -17,12 +17,21 @@
 //! - `translate`, `rotate`, `scale` move the mesh and compose the inverse into the figure's
 //!   `init_from_world`, so an initialised texture space moves with the figure.
 //! - A figure's colour defaults to white; `putcolor` takes Tektronix HLS.
+//! - Memory: every figure's mesh is charged to the run's [`Budget`] before it is made (a
+//!   generator's size is checked from its counts first), copied or merged, and held until the
+//!   run ends; an `image`'s snapshot of the drawn figures is charged while it renders. `merge`
+//!   enforces the generators' triangle limit. A run makes at most `max_frames` images.
+//! - Numbers: the scene's reals are f64, the figures' coordinates f32. Directions (rotation
+//!   axes, the up vector, light directions) are normalised in f64 before they are narrowed, so
+//!   `<<1e30, 0, 0>>` is simply +x; a coordinate, factor or distance that does not fit f32 (or
+//!   whose square does not, for the eye's distance) is a located error naming it.
 
 use crate::ErrorKind;
 use crate::builtins::B;
 use crate::interp::{Rt, RtError, World};
 use crate::value::{FigId, Value};
 use glam::{Affine3A, DVec3, Vec2, Vec3};
+use soltex_scene::Budget;
 use soltex_mesh::{Mesh, MeshError};
 use soltex_scene::{
     Camera, Figure, Footprint, Light, Projection, Refl, Scene, Settings, TextureFlags,
@@ -86,6 +95,57 @@ pub struct SceneWorld<'h> {
     /// Called at `image` with the snapshot; returns the host's verdict.
     pub on_image: OnImage<'h>,
     pub frames: u32,
+    /// Images allowed in the run.
+    pub max_frames: u32,
+    /// The run's budget; the figures' meshes are charged to it.
+    pub budget: &'h Budget,
+    /// Bytes charged for the figures (released when the run ends).
+    charged: u64,
+}
+
+/// The budget of a world given none.
+static UNLIMITED: Budget = Budget::new(1 << 40);
+
+/// Bytes a mesh holds, with its figure's per-face highlights.
+pub fn mesh_bytes(m: &Mesh) -> u64 {
+    let v = std::mem::size_of::<Vec3>() as u64;
+    (m.positions.len() as u64 + m.normals.len() as u64) * v
+        + m.tris.len() as u64 * std::mem::size_of::<soltex_mesh::Tri>() as u64
+        + u64::from(m.face_count) * std::mem::size_of::<Refl>() as u64
+}
+
+/// What a generated mesh of `tris` triangles will hold, about (vertices ≤ triangles + 2 for
+/// the generators' closed shapes, normals beside them, a face per triangle at most).
+fn generated_bytes(tris: u64) -> u64 {
+    tris.saturating_mul(2 * 2 * 12 + 16 + 8)
+}
+
+/// Largest f32 coordinate.
+const F32_MAX: f64 = f32::MAX as f64;
+
+/// Unit vector along `v` computed in f64 (scaled by its largest component first, so neither
+/// the square of `<<1e200, 0, 0>>` nor of `<<1e-200, 0, 0>>` leaves f64), or `None` for zero.
+pub fn unit_f64(v: DVec3) -> Option<Vec3> {
+    let m = v.abs().max_element();
+    if !(m > 0.0) || !m.is_finite() {
+        return None;
+    }
+    let u = (v / m).normalize();
+    u.is_finite().then(|| u.as_vec3())
+}
+
+/// A point or offset that must fit f32 coordinates.
+fn point(v: &Value, what: &str, span: Span) -> Rt<Vec3> {
+    let d = v.as_vec();
+    if let Some(c) = d.to_array().into_iter().find(|c| c.abs() > F32_MAX) {
+        return Err(RtError::new(
+            format!(
+                "{what} has a coordinate {c:e}, beyond the range of coordinates (about 3.4e38)"
+            ),
+            span,
+        ));
+    }
+    Ok(d.as_vec3())
 }
 
 /// The most figures a run may create (a runaway loop of `sphere(...)` otherwise eats memory).
@@ -140,16 +200,41 @@ impl<'h> SceneWorld<'h> {
             out,
             on_image,
             frames: 0,
+            max_frames: crate::DEFAULT_MAX_FRAMES,
+            budget: &UNLIMITED,
+            charged: 0,
         }
     }
 
-    fn new_fig(&mut self, mesh: Mesh, span: Span) -> Rt<Value> {
+    /// Charges `bytes` for a figure (held until the run ends).
+    fn charge(&mut self, bytes: u64, what: &str, span: Span) -> Rt<()> {
+        self.budget
+            .try_charge(bytes)
+            .map_err(|e| crate::interp::over_budget(what, e, span))?;
+        self.charged += bytes;
+        Ok(())
+    }
+
+    /// Refuses a generator whose mesh of about `tris` triangles could not fit.
+    fn precheck(&self, tris: u64, what: &str, span: Span) -> Rt<()> {
+        self.budget
+            .check(generated_bytes(tris.min(soltex_mesh::MAX_TRIANGLES)))
+            .map_err(|e| crate::interp::over_budget(what, e, span))
+    }
+
+    fn room_for_figure(&self, span: Span) -> Rt<()> {
         if self.figs.len() >= MAX_FIGURES {
             return Err(RtError::new(
                 format!("too many figures (at most {MAX_FIGURES})"),
                 span,
             ));
         }
+        Ok(())
+    }
+
+    fn new_fig(&mut self, mesh: Mesh, span: Span) -> Rt<Value> {
+        self.room_for_figure(span)?;
+        self.charge(mesh_bytes(&mesh), "this figure", span)?;
         self.figs.push(FigData::new(mesh));
         Ok(Value::Fig(Some(self.figs.len() as FigId - 1)))
     }
@@ -208,6 +293,16 @@ impl<'h> SceneWorld<'h> {
         Ok(())
     }
 
+    /// Bytes of the snapshot `image` makes (the drawn figures, once each).
+    fn snapshot_bytes(&self) -> u64 {
+        let mut seen = std::collections::HashSet::new();
+        self.drawn
+            .iter()
+            .filter(|id| seen.insert(**id))
+            .map(|&id| mesh_bytes(&self.figs[id as usize].mesh))
+            .fold(0, u64::saturating_add)
+    }
+
     fn snapshot(&self) -> Snapshot {
         let mut figures = Vec::new();
         let mut table_fns = Vec::new();
@@ -247,6 +342,12 @@ impl<'h> SceneWorld<'h> {
     }
 }
 
+impl Drop for SceneWorld<'_> {
+    fn drop(&mut self) {
+        self.budget.release(self.charged);
+    }
+}
+
 impl World for SceneWorld<'_> {
     fn output(&mut self, text: &str) {
         (self.out)(text);
@@ -271,11 +372,9 @@ impl World for SceneWorld<'_> {
         let arg = |i: usize| a.get(i).cloned().unwrap_or(Value::Real(0.0));
         match id {
             B::Sphere => {
-                let m = soltex_mesh::r#gen::sphere(
-                    f(&arg(0)),
-                    count(&arg(1), "slices", span)?,
-                    count(&arg(2), "stacks", span)?,
-                )
+                let (ns, nt) = (count(&arg(1), "slices", span)?, count(&arg(2), "stacks", span)?);
+                self.precheck(2 * u64::from(ns) * u64::from(nt), "this sphere", span)?;
+                let m = soltex_mesh::r#gen::sphere(f(&arg(0)), ns, nt)
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
@@ -290,6 +389,7 @@ impl World for SceneWorld<'_> {
             }
             B::Cylinder | B::Cone => {
                 let s = count(&arg(2), "slices", span)?;
+                self.precheck(4 * u64::from(s), "this figure", span)?;
                 let m = if id == B::Cylinder {
                     soltex_mesh::r#gen::cylinder(f(&arg(0)), f(&arg(1)), s)
                 } else {
@@ -299,12 +399,9 @@ impl World for SceneWorld<'_> {
                 self.new_fig(m, span)
             }
             B::Torus => {
-                let m = soltex_mesh::r#gen::torus(
-                    f(&arg(0)),
-                    f(&arg(1)),
-                    count(&arg(2), "n", span)?,
-                    count(&arg(3), "m", span)?,
-                )
+                let (n, m) = (count(&arg(2), "n", span)?, count(&arg(3), "m", span)?);
+                self.precheck(2 * u64::from(n) * u64::from(m), "this torus", span)?;
+                let m = soltex_mesh::r#gen::torus(f(&arg(0)), f(&arg(1)), n, m)
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
@@ -319,17 +416,25 @@ impl World for SceneWorld<'_> {
                         Vec2::new(p.x, p.y)
                     })
                     .collect();
-                let m = soltex_mesh::r#gen::lathe(&profile, count(&arg(1), "slices", span)?)
+                let s = count(&arg(1), "slices", span)?;
+                self.precheck(
+                    2 * u64::from(s) * profile.len() as u64,
+                    "this lathe figure",
+                    span,
+                )?;
+                let m = soltex_mesh::r#gen::lathe(&profile, s)
                     .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Grid => {
+                let (nu, nv) = (count(&arg(3), "nu", span)?, count(&arg(4), "nv", span)?);
+                self.precheck(2 * u64::from(nu) * u64::from(nv), "this grid", span)?;
                 let m = soltex_mesh::r#gen::grid(
-                    vec3(&arg(0)),
-                    vec3(&arg(1)),
-                    vec3(&arg(2)),
-                    count(&arg(3), "nu", span)?,
-                    count(&arg(4), "nv", span)?,
+                    point(&arg(0), "the grid's origin", span)?,
+                    point(&arg(1), "the grid's u edge", span)?,
+                    point(&arg(2), "the grid's v edge", span)?,
+                    nu,
+                    nv,
                 )
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
@@ -345,8 +450,25 @@ impl World for SceneWorld<'_> {
                 for v in a.iter() {
                     ids.push(self.fig_id(v, span)?);
                 }
+                let tris: u64 = ids.iter().map(|&i| self.figs[i].mesh.tris.len() as u64).sum();
+                if tris > soltex_mesh::MAX_TRIANGLES {
+                    return Err(RtError::new(
+                        format!(
+                            "merge would have {tris} triangles, more than the limit of {}",
+                            soltex_mesh::MAX_TRIANGLES
+                        ),
+                        span,
+                    ));
+                }
+                self.room_for_figure(span)?;
+                let bytes: u64 = ids.iter().map(|&i| mesh_bytes(&self.figs[i].mesh)).sum();
+                // Charged before the merged mesh is made; `new_fig` charges it again, so
+                // this advance is given back once it has.
+                self.charge(bytes, "this merge", span)?;
                 let parts: Vec<&Mesh> = ids.iter().map(|&i| &self.figs[i].mesh).collect();
                 let m = Mesh::merge(&parts);
+                self.charged -= bytes;
+                self.budget.release(bytes);
                 let first_color = self.figs[ids[0]].color;
                 let first_name = self.figs[ids[0]].name.clone();
                 let first_transp = self.figs[ids[0]].transp;
@@ -366,10 +488,9 @@ impl World for SceneWorld<'_> {
             }
             B::Copy => {
                 let id = self.fig_id(&arg(0), span)?;
+                self.room_for_figure(span)?;
+                self.charge(mesh_bytes(&self.figs[id].mesh), "this copy", span)?;
                 let copy = self.figs[id].clone();
-                if self.figs.len() >= MAX_FIGURES {
-                    return Err(RtError::new("too many figures", span));
-                }
                 self.figs.push(copy);
                 Ok(Value::Fig(Some(self.figs.len() as FigId - 1)))
             }
@@ -667,6 +788,21 @@ impl World for SceneWorld<'_> {
                 none
             }
             B::Image => {
+                if self.frames >= self.max_frames {
+                    return Err(RtError::new(
+                        format!(
+                            "this would be image number {}, but a run may make at most {} (--max-frames)",
+                            u64::from(self.frames) + 1,
+                            self.max_frames
+                        ),
+                        span,
+                    )
+                    .note("an `image` inside a loop that runs too long?"));
+                }
+                let budget = self.budget;
+                let _snap = budget
+                    .charge(self.snapshot_bytes())
+                    .map_err(|e| crate::interp::over_budget("this image (its copy of the drawn figures)", e, span))?;
                 self.frames += 1;
                 let snap = self.snapshot();
                 (self.on_image)(snap, globals, span)?;
