@@ -120,6 +120,9 @@ fn generated_bytes(tris: u64) -> u64 {
     tris.saturating_mul(2 * 2 * 12 + 16 + 8)
 }
 
+/// The farthest the eye may be from the interest point (its square stays well inside f32).
+const MAX_EYE_DISTANCE: f64 = 1e18;
+
 /// Largest f32 coordinate.
 const F32_MAX: f64 = f32::MAX as f64;
 
@@ -132,6 +135,18 @@ pub fn unit_f64(v: DVec3) -> Option<Vec3> {
     }
     let u = (v / m).normalize();
     u.is_finite().then(|| u.as_vec3())
+}
+
+/// A direction as f32: the vector itself when its square is an ordinary f32 (so ordinary
+/// scenes keep their exact bits), else its unit vector from [`unit_f64`]; `None` for zero.
+pub fn direction(v: DVec3) -> Option<Vec3> {
+    let v32 = v.as_vec3();
+    let l2 = v32.length_squared();
+    if v32.is_finite() && l2.is_finite() && l2 >= f32::MIN_POSITIVE {
+        Some(v32)
+    } else {
+        unit_f64(v)
+    }
 }
 
 /// A point or offset that must fit f32 coordinates.
@@ -495,16 +510,24 @@ impl World for SceneWorld<'_> {
                 Ok(Value::Fig(Some(self.figs.len() as FigId - 1)))
             }
             B::Translate => {
-                self.transform(&arg(0), Affine3A::from_translation(vec3(&arg(1))), span)?;
+                let by = point(&arg(1), "the translation", span)?;
+                self.transform(&arg(0), Affine3A::from_translation(by), span)?;
                 none
             }
             B::Rotate => {
-                let origin = vec3(&arg(1));
-                let axis = vec3(&arg(3));
-                if axis.length_squared() == 0.0 {
+                let origin = point(&arg(1), "the rotation's origin", span)?;
+                let Some(axis) = direction(arg(3).as_vec()) else {
                     return Err(RtError::new("rotate needs a non-zero axis", span));
-                }
-                let angle = (arg(2).as_real()).to_radians() as f32;
+                };
+                // A huge angle is reduced in f64 first: 1e40 degrees is a (well-defined)
+                // turn, not an f32 infinity; ordinary angles keep their exact bits.
+                let degrees = arg(2).as_real();
+                let degrees = if degrees.abs() > 1e6 {
+                    degrees.rem_euclid(360.0)
+                } else {
+                    degrees
+                };
+                let angle = degrees.to_radians() as f32;
                 let t = Affine3A::from_translation(origin)
                     * Affine3A::from_axis_angle(axis.normalize(), angle)
                     * Affine3A::from_translation(-origin);
@@ -512,11 +535,25 @@ impl World for SceneWorld<'_> {
                 none
             }
             B::Scale => {
-                let s = match arg(1) {
-                    Value::Vector(v) => v.as_vec3(),
-                    v => Vec3::splat(f(&v)),
+                let factors = match arg(1) {
+                    Value::Vector(v) => v,
+                    v => DVec3::splat(v.as_real()),
                 };
-                self.transform(&arg(0), Affine3A::from_scale(s), span)?;
+                for c in factors.to_array() {
+                    if c.abs() > F32_MAX {
+                        return Err(RtError::new(
+                            format!("the scale factor {c:e} is beyond the range of coordinates (about 3.4e38)"),
+                            span,
+                        ));
+                    }
+                    if c != 0.0 && (c as f32) == 0.0 {
+                        return Err(RtError::new(
+                            format!("the scale factor {c:e} is too small for single-precision coordinates (it would become 0)"),
+                            span,
+                        ));
+                    }
+                }
+                self.transform(&arg(0), Affine3A::from_scale(factors.as_vec3()), span)?;
                 none
             }
             B::PutColor => {
@@ -584,21 +621,40 @@ impl World for SceneWorld<'_> {
                 Ok(Value::Int(self.figs[id].mesh.face_count as i64))
             }
             B::PersCam | B::ParCam => {
-                let eye = vec3(&arg(0));
-                let interest = vec3(&arg(1));
-                let up = vec3(&arg(2));
+                let eye = point(&arg(0), "the eye", span)?;
+                let interest = point(&arg(1), "the interest point", span)?;
+                let sight = arg(1).as_vec() - arg(0).as_vec();
+                let dist = sight.length();
+                // The renderer works with squared distances in f32.
+                if dist > MAX_EYE_DISTANCE {
+                    return Err(RtError::new(
+                        format!(
+                            "the eye is {dist:e} from the interest point, too far: the renderer's single-precision arithmetic overflows on the square of a distance beyond about {MAX_EYE_DISTANCE:e}"
+                        ),
+                        span,
+                    ));
+                }
                 if (eye - interest).length_squared() == 0.0 {
+                    return Err(RtError::new(
+                        "the eye and the interest point are the same point (in single precision)",
+                        span,
+                    ));
+                }
+                let Some(forward) = unit_f64(sight) else {
                     return Err(RtError::new(
                         "the eye and the interest point are the same point",
                         span,
                     ));
-                }
-                if up.length_squared() == 0.0 || up.cross(interest - eye).length_squared() == 0.0 {
-                    return Err(RtError::new(
-                        "the up vector is zero or along the line of sight",
-                        span,
-                    ));
-                }
+                };
+                let up = match direction(arg(2).as_vec()) {
+                    Some(u) if u.normalize().cross(forward).length() > 1e-6 => u,
+                    _ => {
+                        return Err(RtError::new(
+                            "the up vector is zero or along the line of sight",
+                            span,
+                        ));
+                    }
+                };
                 let projection = if id == B::PersCam {
                     let a = arg(3).as_real();
                     if !(a > 0.0 && a < 180.0) {
@@ -652,10 +708,9 @@ impl World for SceneWorld<'_> {
                 let number = arg(0).as_int();
                 let number = i32::try_from(number)
                     .map_err(|_| RtError::new("light number out of range", span))?;
-                let dir = vec3(&arg(2));
-                if dir.length_squared() == 0.0 {
+                let Some(dir) = direction(arg(2).as_vec()) else {
                     return Err(RtError::new("a light's direction must not be zero", span));
-                }
+                };
                 let l = Light {
                     number,
                     color: vec3(&arg(1)),
