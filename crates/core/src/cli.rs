@@ -54,6 +54,34 @@ pub struct ScriptArgs {
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,
+    #[command(flatten)]
+    pub limits: LimitArgs,
+}
+
+/// The run's resource limits (SECURITY.md, "Limits").
+#[derive(Args, Debug, Clone)]
+pub struct LimitArgs {
+    /// Memory the run may hold at once, in MiB: the script's variables, figures and images
+    /// and the renderer's buffers. Default: half the physical memory, and at most half the
+    /// address-space limit (ulimit -v) when one is set.
+    #[arg(long, value_name = "MIB", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_memory: Option<u64>,
+    /// Seconds the run may take (script and renders); passing it is a render error (exit 3).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds)]
+    pub timeout: Option<f64>,
+    /// Images the scene may make.
+    #[arg(long, value_name = "N", default_value_t = soltex_script::DEFAULT_MAX_FRAMES)]
+    pub max_frames: u32,
+}
+
+impl Default for LimitArgs {
+    fn default() -> LimitArgs {
+        LimitArgs {
+            max_memory: None,
+            timeout: None,
+            max_frames: soltex_script::DEFAULT_MAX_FRAMES,
+        }
+    }
 }
 
 /// Overrides of the scene's own image settings.
@@ -107,9 +135,6 @@ pub struct OutputArgs {
     /// Extra EXR layers, comma separated: depth,normal,position,texcoord.
     #[arg(long, value_delimiter = ',', value_enum)]
     pub aov: Vec<AovArg>,
-    /// Refuse renders estimated to need more than this many MiB.
-    #[arg(long, value_name = "MIB", default_value_t = 8192)]
-    pub max_memory: u64,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -130,6 +155,12 @@ pub struct BatchArgs {
     /// Suppress the progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+    /// Memory each scene may hold at once, in MiB (default as for `render`).
+    #[arg(long, value_name = "MIB", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_memory: Option<u64>,
+    /// Seconds each scene may take; a scene that passes it is reported and the batch goes on.
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0, value_parser = parse_seconds)]
+    pub timeout: f64,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,6 +210,15 @@ fn parse_output(s: &str) -> Result<PathBuf, String> {
     match soltex_image::Format::from_path(&p) {
         Ok(_) => Ok(p),
         Err(_) => Err(format!("`{s}` must end in .png or .exr")),
+    }
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(t) if t > 0.0 && t <= 1e9 => Ok(t),
+        _ => Err(format!(
+            "expected a number of seconds above 0 (at most 1e9), got `{s}`"
+        )),
     }
 }
 

@@ -6,8 +6,9 @@ use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
-use soltex_scene::Scene;
+use soltex_scene::{Budget, Scene};
 use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
+use std::sync::Arc;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -47,7 +48,8 @@ pub struct RenderHost {
     output: OutputOptions,
     aovs: Vec<Aov>,
     threads: usize,
-    max_memory: u64,
+    /// The run's budget, shared with its script.
+    budget: Arc<Budget>,
     progress: bool,
     verbose: bool,
     interpret: bool,
@@ -58,7 +60,7 @@ pub struct RenderHost {
 }
 
 impl RenderHost {
-    pub fn new(args: &RenderArgs) -> RenderHost {
+    pub fn new(args: &RenderArgs, budget: Arc<Budget>) -> RenderHost {
         let o = &args.output_opts;
         RenderHost {
             out: args.output.clone(),
@@ -86,7 +88,7 @@ impl RenderHost {
                 })
                 .collect(),
             threads: args.threads,
-            max_memory: o.max_memory.saturating_mul(1 << 20),
+            budget,
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
             interpret: args.interpret,
@@ -99,15 +101,12 @@ impl RenderHost {
 impl Host for RenderHost {
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
         apply_view(&mut scene, &self.view);
+        // Refused before compiling (the render checks again, charging it).
         let needed = soltex_raster::estimate_memory(&scene);
-        if needed > self.max_memory {
+        if let Err(e) = self.budget.check(needed) {
             return Err(render_error(format!(
-                "error: rendering {}×{} at antialias {} needs about {} MiB, more than --max-memory {} MiB",
-                scene.settings.width,
-                scene.settings.height,
-                scene.settings.antialias,
-                needed >> 20,
-                self.max_memory >> 20
+                "rendering {}×{} at antialias {} {e}",
+                scene.settings.width, scene.settings.height, scene.settings.antialias,
             )));
         }
         let t_compile = Instant::now();
@@ -143,6 +142,7 @@ impl Host for RenderHost {
             aovs: self.aovs.clone(),
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
+            budget: Some(&self.budget),
         };
         let result = soltex_raster::render(&scene, &opts);
         if let Some(bar) = &bar {
@@ -417,9 +417,11 @@ fn render_one(
     args: &BatchArgs,
     threads: Option<usize>,
 ) -> Result<Vec<PathBuf>, String> {
+    let budget = crate::budget(args.max_memory, Some(args.timeout));
     let opts = Options {
         lib_dirs: args.libs.clone(),
         shaders_dir: crate::shaders_dir(),
+        budget: budget.clone(),
         ..Options::default()
     };
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
@@ -432,6 +434,7 @@ fn render_one(
             scene: scene.to_path_buf(),
             sets: Vec::new(),
             libs: args.libs.clone(),
+            limits: crate::cli::LimitArgs::default(),
         },
         output: args.output.join(format!("{stem}.png")),
         view: args.view.clone(),
@@ -440,14 +443,13 @@ fn render_one(
             depth: 8,
             png_compression: Compression::Fast,
             aov: Vec::new(),
-            max_memory: 8192,
         },
         threads: threads.unwrap_or(0),
         quiet: true,
         verbose: false,
         interpret: false,
     };
-    let mut host = RenderHost::new(&render_args);
+    let mut host = RenderHost::new(&render_args, budget);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {
         return Err(format!(

@@ -5,17 +5,61 @@
 //! Exit codes: 0 success, 1 I/O (a file that cannot be read or written), 2 scene error
 //! (syntax, types, a runtime fault in the script; also clap's usage errors, before the scene
 //! runs), 3 render error (a fault in a texture function, a render too large for
-//! `--max-memory`, a NaN reaching a pixel). A degenerate camera is a scene error, reported at
-//! its `perscam`/`parcam` line.
+//! `--max-memory`, a NaN reaching a pixel, `--timeout` passed). A degenerate camera is a scene
+//! error, reported at its `perscam`/`parcam` line. Memory the script itself cannot get is a
+//! scene error at the statement that asked for it.
+//!
+//! Limits: each run (each scene of a batch) gets one `Budget` — `--max-memory` (default
+//! [`default_max_memory`]) and `--timeout` — shared by its script and its renders.
 
 mod cli;
 mod host;
 
 use clap::Parser;
-use cli::{Cli, Command};
-use soltex_script::{ErrorKind, Failure, Options, Program};
+use cli::{Cli, Command, LimitArgs};
+use soltex_script::{Budget, ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The default `--max-memory`: half the physical memory, and never more than half the
+/// address-space limit (`RLIMIT_AS`) when one is set — a run under `ulimit -v` or
+/// `prlimit --as` then fails with a located message instead of an allocator abort (the other
+/// half covers the program, the interpreter's stack and what is not charged). 4 GiB when
+/// neither can be read.
+pub fn default_max_memory() -> u64 {
+    // SAFETY: sysconf and getrlimit only read process/system values into locals.
+    let (pages, page) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    let physical = if pages > 0 && page > 0 {
+        (pages as u64).saturating_mul(page as u64)
+    } else {
+        8 << 30
+    };
+    let mut limit = physical / 2;
+    let mut rl = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: `rl` is a valid, writable rlimit.
+    if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut rl) } == 0
+        && rl.rlim_cur != libc::RLIM_INFINITY
+    {
+        limit = limit.min(rl.rlim_cur as u64 / 2);
+    }
+    limit
+}
+
+/// The run's budget from `--max-memory` (MiB) and `--timeout` (seconds).
+pub fn budget(max_memory_mib: Option<u64>, timeout: Option<f64>) -> Arc<Budget> {
+    let bytes = max_memory_mib.map_or_else(default_max_memory, |m| m.saturating_mul(1 << 20));
+    Arc::new(Budget::new(bytes).with_timeout(timeout.map(Duration::from_secs_f64)))
+}
 
 /// Entry point of the `soltex` binary.
 pub fn main() -> ExitCode {
@@ -43,7 +87,7 @@ fn exit_code(kind: ErrorKind) -> u8 {
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Check(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
@@ -56,7 +100,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Params(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
             let program = Program::load(&args.scene, &opts)?;
             let params = program.params();
             if params.is_empty() {
@@ -68,16 +112,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Eval { expr } => {
-            let opts = script_options(&[], &[])?;
+            let opts = script_options(&[], &[], &LimitArgs::default())?;
             let value = soltex_script::eval_expr(&expr, &opts)?;
             println!("{value}");
             Ok(())
         }
         Command::Render(args) => {
-            let opts = script_options(&args.script.sets, &args.script.libs)?;
+            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
-            let mut host = host::RenderHost::new(&args);
+            let mut host = host::RenderHost::new(&args, opts.budget.clone());
             if args.verbose {
                 eprintln!("parse+check: {:.3} s", t0.elapsed().as_secs_f64());
             }
@@ -93,7 +137,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
-            let opts = script_options(&script.sets, &script.libs)?;
+            let opts = script_options(&script.sets, &script.libs, &script.limits)?;
             let program = Program::load(&script.scene, &opts)?;
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
@@ -132,8 +176,12 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// Options for the script stage from `--set` and `--lib`.
-fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure> {
+/// Options for the script stage from `--set`, `--lib` and the limits.
+fn script_options(
+    sets: &[String],
+    libs: &[PathBuf],
+    limits: &LimitArgs,
+) -> Result<Options, Failure> {
     let mut pairs = Vec::new();
     for s in sets {
         let Some((name, value)) = s.split_once('=') else {
@@ -149,6 +197,8 @@ fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure>
         lib_dirs: libs.to_vec(),
         shaders_dir: shaders_dir(),
         color: false,
+        max_frames: limits.max_frames,
+        budget: budget(limits.max_memory, limits.timeout),
         ..Options::default()
     })
 }

@@ -18,10 +18,56 @@
 //! intersecting the ray through that raster point with the triangle's plane — exact
 //! perspective-correct interpolation — and interpolating the vertex normals barycentrically.
 //! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection.
+//!
+//! Memory: a band's lists grow with the scene's depth complexity (transparent layers keep
+//! every surface in front of the opaque one), which no estimate bounds. Their growth beyond
+//! the worker's share of the render's estimate is charged to the run's budget ([`Growth`]) as
+//! they grow — after each layer triangle, and before the fragments are made — so a scene too
+//! deep for `--max-memory` fails instead of allocating.
 
 use crate::setup::{BAND_ROWS, Setup, inside};
 use crate::view::View;
 use glam::Vec3;
+use soltex_scene::{Charge, OverBudget};
+
+/// Bytes per fragment, with what the later passes keep per fragment beside it.
+pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
+
+/// A worker's charge for its band buffers beyond `allowance` (its share of the estimate).
+pub struct Growth<'b> {
+    pub charge: Option<Charge<'b>>,
+    pub allowance: u64,
+}
+
+impl Growth<'_> {
+    /// No budget: the lists grow freely (tests).
+    #[cfg(test)]
+    pub fn unbounded() -> Growth<'static> {
+        Growth {
+            charge: None,
+            allowance: 0,
+        }
+    }
+
+    fn ensure(&mut self, bytes: u64) -> Result<(), OverBudget> {
+        match &mut self.charge {
+            Some(c) => c.grow_to(bytes.saturating_sub(self.allowance)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Bytes the band buffers hold, with room for `frags` fragments.
+fn held(scratch: &Scratch, out: &BandFrags, frags: usize) -> u64 {
+    let b = |cap: usize, size: usize| (cap * size) as u64;
+    b(scratch.zbuf.capacity(), 8)
+        + b(scratch.acc.capacity(), 8)
+        + b(scratch.touched.capacity(), 4)
+        + b(scratch.layer.capacity(), 16)
+        + b(scratch.pix.capacity(), 16)
+        + b(out.start.capacity(), 4)
+        + frags.max(out.frags.capacity()) as u64 * FRAG_BYTES
+}
 
 /// One visible surface in one pixel.
 #[derive(Clone, Copy, Debug, Default)]
@@ -202,7 +248,8 @@ pub fn rasterise(
     band: usize,
     scratch: &mut Scratch,
     out: &mut BandFrags,
-) {
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
     let y0 = band as u32 * BAND_ROWS;
     let y1 = (y0 + BAND_ROWS).min(height);
     let rows = y1 - y0;
@@ -295,6 +342,9 @@ pub fn rasterise(
                     _ => scratch.layer.push((pix, st.surf, mask)),
                 }
             }
+            // Each layer entry becomes a fragment: charge them as the list grows.
+            let entries = scratch.pix.len() + scratch.layer.len();
+            growth.ensure(held(scratch, out, entries))?;
         }
         scratch.pix.extend_from_slice(&scratch.layer);
         // Pieces of the same surface may have been split across non-adjacent entries.
@@ -311,8 +361,10 @@ pub fn rasterise(
 
     // Attribute setup per fragment.
     // The band's buffers are reused from band to band (no allocation per band).
+    growth.ensure(held(scratch, out, scratch.pix.len()))?;
     let BandFrags { start, frags, .. } = out;
     frags.clear();
+    frags.reserve_exact(scratch.pix.len());
     start.clear();
     start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
@@ -334,6 +386,7 @@ pub fn rasterise(
     }
     out.y0 = y0;
     out.rows = rows;
+    Ok(())
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.

@@ -33,6 +33,13 @@
 //! Errors never panic: a degenerate camera, an image too large, a texture-function fault or
 //! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
 //! error of the topmost band is reported.
+//!
+//! **Budget:** the run's [`Budget`] ([`RenderOptions::budget`]) is the one place the memory
+//! limit lives. A render charges its [`estimate_memory`] (frame, AOVs, setup tables, per-worker
+//! band buffers, texture tables) before allocating any of it, and each worker charges its
+//! fragment lists' growth beyond its share of that estimate as they grow (`band::Growth`);
+//! everything is given back when the render returns. The budget's deadline is looked at
+//! before each band (and by the texture functions per fragment).
 
 // `!(a <= b)` is deliberate throughout: it is true for NaN, which must take the safe branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -50,7 +57,7 @@ pub mod view;
 
 pub use pick::{Pick, pick};
 
-use soltex_scene::{Scene, TexFault};
+use soltex_scene::{Budget, OverBudget, Scene, TexFault, TimedOut};
 use std::fmt;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -95,6 +102,8 @@ pub struct RenderOptions<'a> {
     pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
     /// When given, the time of each stage is added to it (`soltex render -v`).
     pub stage_times: Option<&'a StageTimes>,
+    /// The run's memory and time; `None`: [`HARD_MEMORY_LIMIT`] and no deadline.
+    pub budget: Option<&'a Budget>,
 }
 
 /// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
@@ -144,8 +153,18 @@ fn lap(
 /// Why a render failed.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RenderError {
-    /// The render would need more memory than the renderer's hard limit.
-    TooLarge { needed_bytes: u64, limit: u64 },
+    /// The render's estimate does not fit in the budget.
+    TooLarge {
+        /// "rendering 767×575 at antialias 1".
+        what: String,
+        needed_bytes: u64,
+        in_use: u64,
+        limit: u64,
+    },
+    /// A band's fragment lists grew past the budget (says which band).
+    OutOfMemory(String),
+    /// The budget's deadline passed during the render.
+    Timeout(TimedOut),
     /// A texture function failed; the message is already located in the scene file.
     Texture(TexFault),
     /// A camera or image setting that defines no picture (eye = interest, up parallel to the
@@ -170,14 +189,21 @@ impl fmt::Display for RenderError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             RenderError::TooLarge {
+                what,
                 needed_bytes,
+                in_use,
                 limit,
             } => write!(
                 f,
-                "the render needs about {} MiB, more than the limit of {} MiB",
-                needed_bytes.div_ceil(1 << 20),
-                limit / (1 << 20)
+                "{what} {}",
+                OverBudget {
+                    requested: *needed_bytes,
+                    in_use: *in_use,
+                    limit: *limit
+                }
             ),
+            RenderError::OutOfMemory(m) => write!(f, "{m}"),
+            RenderError::Timeout(t) => write!(f, "{t}"),
             RenderError::Texture(t) => write!(f, "{t}"),
             RenderError::Degenerate(m) => write!(f, "degenerate view: {m}"),
             RenderError::NaN(m) => write!(f, "{m}"),
@@ -196,8 +222,8 @@ impl fmt::Display for RenderError {
 
 impl std::error::Error for RenderError {}
 
-/// The renderer refuses frames needing more than this (a sanity bound; the CLI applies the
-/// user's `--max-memory` through [`estimate_memory`]).
+/// The budget of a render given none (a sanity bound; the CLI passes the run's budget, sized
+/// by `--max-memory`).
 pub const HARD_MEMORY_LIMIT: u64 = 1 << 40;
 
 fn cores() -> usize {
@@ -210,15 +236,11 @@ fn cores() -> usize {
 pub fn estimate_memory(scene: &Scene) -> u64 {
     let s = &scene.settings;
     let (w, h) = (s.width as u64, s.height as u64);
-    let aa = s.antialias.clamp(1, 8) as u64;
     let pixels = w.saturating_mul(h);
     let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
-    let band_pixels = w.saturating_mul(setup::BAND_ROWS as u64);
-    // Depth buffer per sample, and fragments (~2 per pixel) per band.
-    let per_worker =
-        band_pixels.saturating_mul(aa * aa * 8 + 2 * std::mem::size_of::<band::Frag>() as u64 + 24);
+    let per_worker = per_worker_bytes(scene);
     let tables: u64 = scene
         .figures
         .iter()
@@ -231,6 +253,15 @@ pub fn estimate_memory(scene: &Scene) -> u64 {
         .saturating_add(tables)
 }
 
+/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
+/// and about two fragments per pixel.
+fn per_worker_bytes(scene: &Scene) -> u64 {
+    let s = &scene.settings;
+    let aa = s.antialias.clamp(1, 8) as u64;
+    let band_pixels = (s.width as u64).saturating_mul(setup::BAND_ROWS as u64);
+    band_pixels.saturating_mul(aa * aa * 8 + 2 * band::FRAG_BYTES + 24)
+}
+
 /// Renders `scene` into a [`Frame`].
 pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError> {
     let st = &scene.settings;
@@ -241,13 +272,25 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             st.antialias
         )));
     }
+    let own_budget;
+    let budget = match opts.budget {
+        Some(b) => b,
+        None => {
+            own_budget = Budget::new(HARD_MEMORY_LIMIT);
+            &own_budget
+        }
+    };
     let needed = estimate_memory(scene);
-    if needed > HARD_MEMORY_LIMIT {
-        return Err(RenderError::TooLarge {
-            needed_bytes: needed,
-            limit: HARD_MEMORY_LIMIT,
-        });
-    }
+    let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
+        what: format!(
+            "rendering {}×{} at antialias {}",
+            width, height, st.antialias
+        ),
+        needed_bytes: needed,
+        in_use: e.in_use,
+        limit: e.limit,
+    })?;
+    budget.check_time().map_err(RenderError::Timeout)?;
     let view = view::View::new(&scene.camera, width, height)?;
     let n = st.antialias;
     let pixels = width as usize * height as usize;
@@ -320,8 +363,13 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         height,
         times: opts.stage_times,
     };
+    let allowance = per_worker_bytes(scene);
     let worker = || {
         let mut scratch = Work::default();
+        let mut growth = band::Growth {
+            charge: budget.charge(0).ok(),
+            allowance,
+        };
         loop {
             // Check for failure before claiming: a claimed band is always rendered, so the
             // topmost failing band is always found.
@@ -334,7 +382,11 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             }
             let out = outs[b].lock().ok().and_then(|mut g| g.take());
             let Some(mut out) = out else { continue };
-            if let Err(e) = ctx.band(b, &mut scratch, &mut out) {
+            let r = budget
+                .check_time()
+                .map_err(RenderError::Timeout)
+                .and_then(|()| ctx.band(b, &mut scratch, &mut out, &mut growth));
+            if let Err(e) = r {
                 failed.store(true, Ordering::Relaxed);
                 if let Ok(mut v) = errors.lock() {
                     v.push((b, e));
@@ -389,10 +441,16 @@ struct Work {
 }
 
 impl Ctx<'_> {
-    fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+    fn band(
+        &self,
+        b: usize,
+        w: &mut Work,
+        out: &mut passes::BandOut,
+        growth: &mut band::Growth<'_>,
+    ) -> Result<(), RenderError> {
         let mut t = std::time::Instant::now();
         let mut frags = std::mem::take(&mut w.frags);
-        band::rasterise(
+        let r = band::rasterise(
             self.setup,
             self.view,
             self.layer_fig,
@@ -402,7 +460,16 @@ impl Ctx<'_> {
             b,
             &mut w.raster,
             &mut frags,
+            growth,
         );
+        if let Err(e) = r {
+            let y0 = b as u32 * setup::BAND_ROWS;
+            let y1 = (y0 + setup::BAND_ROWS).min(self.height);
+            return Err(RenderError::OutOfMemory(format!(
+                "out of memory: the fragment lists of rows {y0}–{} (a fragment per surface seen in each pixel) {e}",
+                y1 - 1
+            )));
+        }
         lap(self.times, |s| &s.rasterise, &mut t);
         let r = self.shade(&mut frags, w, out, &mut t);
         w.frags = frags;

@@ -464,7 +464,19 @@ fn scanline_agrees_with_bvh_pick() {
     let (mut checked, mut disagree) = (0, 0);
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, w, h, 1, b, &mut scratch, &mut bf);
+        band::rasterise(
+            &setup,
+            &view,
+            &layer,
+            w,
+            h,
+            1,
+            b,
+            &mut scratch,
+            &mut bf,
+            &mut band::Growth::unbounded(),
+        )
+        .unwrap();
         for k in 0..(bf.rows * w) as usize {
             if k % 7 != 0 {
                 continue;
@@ -542,7 +554,19 @@ fn time_sphere() {
     let mut nf = 0;
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
-        band::rasterise(&setup, &view, &layer, 767, 575, 4, b, &mut sc, &mut bf);
+        band::rasterise(
+            &setup,
+            &view,
+            &layer,
+            767,
+            575,
+            4,
+            b,
+            &mut sc,
+            &mut bf,
+            &mut band::Growth::unbounded(),
+        )
+        .unwrap();
         nf += bf.frags.len();
     }
     eprintln!("rasterise {:?} ({nf} fragments)", t0.elapsed());
