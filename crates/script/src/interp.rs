@@ -204,6 +204,9 @@ pub struct Interp<'a> {
     pub budget: &'a Budget,
     /// Ticks since the deadline was last looked at.
     since_clock: u32,
+    /// Whether ticks look at the deadline (the texture functions look once per fragment
+    /// instead, at the function, so a timeout there is reported at one place).
+    pub clock_in_tick: bool,
     /// Bytes charged for `pending`.
     pending_charged: u64,
     /// Per routine: its frame's bytes (see [`frame_bytes`]), computed on first call.
@@ -341,6 +344,7 @@ impl<'a> Interp<'a> {
             depth: 0,
             budget,
             since_clock: 0,
+            clock_in_tick: true,
             pending_charged: 0,
             frame_sizes: vec![u64::MAX; routines.len()],
             rng: splitmix(0),
@@ -394,7 +398,7 @@ impl<'a> Interp<'a> {
             ));
         }
         self.since_clock += 1;
-        if self.since_clock >= 1024 {
+        if self.since_clock >= 1024 && self.clock_in_tick {
             self.since_clock = 0;
             self.check_time(span)?;
         }

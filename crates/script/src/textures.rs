@@ -115,6 +115,7 @@ impl InterpretedTextures {
             },
             &self.budget,
         );
+        it.clock_in_tick = false;
         f(&mut it).map_err(|e| self.fault(*e))
     }
 

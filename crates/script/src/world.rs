@@ -634,9 +634,15 @@ impl World for SceneWorld<'_> {
                         span,
                     ));
                 }
+                if dist == 0.0 {
+                    return Err(RtError::new(
+                        "the eye and the interest point are the same point",
+                        span,
+                    ));
+                }
                 if (eye - interest).length_squared() == 0.0 {
                     return Err(RtError::new(
-                        "the eye and the interest point are the same point (in single precision)",
+                        "the eye and the interest point are the same point in single precision (the renderer's)",
                         span,
                     ));
                 }
