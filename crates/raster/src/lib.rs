@@ -466,7 +466,7 @@ impl Ctx<'_> {
             let y0 = b as u32 * setup::BAND_ROWS;
             let y1 = (y0 + setup::BAND_ROWS).min(self.height);
             return Err(RenderError::OutOfMemory(format!(
-                "out of memory: the fragment lists of rows {y0}–{} (a fragment per surface seen in each pixel) {e}",
+                "out of memory in the fragment lists of rows {y0}–{} (a fragment per surface seen in each pixel): this band {e}",
                 y1 - 1
             )));
         }

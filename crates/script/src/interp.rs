@@ -405,11 +405,15 @@ impl<'a> Interp<'a> {
         Ok(())
     }
 
-    /// The deadline, as a render error located at `span`.
+    /// The deadline, as a render error located at the statement `span` running.
     pub fn check_time(&self, span: Span) -> Rt<()> {
+        self.check_time_in(span, "this statement was running when the time ran out")
+    }
+
+    /// The deadline, as a render error located at `span` with `note`.
+    pub fn check_time_in(&self, span: Span, note: &str) -> Rt<()> {
         self.budget.check_time().map_err(|t| {
-            let mut e = RtError::new(t.to_string(), span)
-                .note("this statement was running when the time ran out");
+            let mut e = RtError::new(t.to_string(), span).note(note);
             e.kind = ErrorKind::Render;
             e
         })

@@ -23,6 +23,9 @@ use std::sync::Arc;
 /// costs a few kilobytes of native stack.
 pub const TEXTURE_DEPTH_LIMIT: u32 = 64;
 
+/// The note of a timeout in a texture function (looked at once per fragment).
+const RUNNING: &str = "this texture function was running when the time ran out";
+
 /// One drawn figure as the texture functions see it.
 #[derive(Clone, Debug)]
 pub struct FigureTex {
@@ -157,7 +160,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for (p, o) in t.iter().zip(out.iter_mut()) {
                 it.iterations = 0;
-                it.check_time(span)?;
+                it.check_time_in(span, RUNNING)?;
                 let v =
                     it.figure_bump(figure as u32, [p.x as f64, p.y as f64, p.z as f64], span)?;
                 *o = v.as_real() as f32;
@@ -179,7 +182,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for x in io.iter_mut() {
                 it.iterations = 0;
-                it.check_time(span)?;
+                it.check_time_in(span, RUNNING)?;
                 let vals = vec![
                     dv(x.old_coord),
                     dv(x.coord),
@@ -219,7 +222,7 @@ impl TextureFns for InterpretedTextures {
         self.with_interp(|it| {
             for (p, c) in points.iter().zip(colors.iter_mut()) {
                 it.iterations = 0;
-                it.check_time(span)?;
+                it.check_time_in(span, RUNNING)?;
                 let vals = vec![dv(*p), dv(eye), Value::Color(c.as_dvec3())];
                 let (_, back) = it.call_values(id, vals, span)?;
                 let cc = back.get(2).map_or(DVec3::ZERO, |v| v.as_vec());
