@@ -775,3 +775,93 @@ fn wild_inputs_never_panic() {
         let _ = pick(&s, 0, 0);
     }
 }
+
+/// `layers` transparent squares covering the whole picture, one behind the other.
+fn layered_scene(w: u32, h: u32, layers: usize) -> Scene {
+    let figs = (0..layers)
+        .map(|i| {
+            let mut f = figure(
+                square(Vec2::splat(-200.0), Vec2::splat(200.0), i as f32),
+                Vec3::splat(0.5),
+            );
+            f.transp = Some(soltex_scene::Transp {
+                tmin: 0.5,
+                tmax: 0.9,
+                m: 1.0,
+            });
+            f
+        })
+        .collect();
+    let mut scene = scene_with(figs, w, h, 1);
+    scene.flags.transparency = true;
+    scene
+}
+
+#[test]
+fn fragment_lists_past_the_budget_fail_instead_of_growing() {
+    let scene = layered_scene(64, 48, 200);
+    let estimate = estimate_memory(&scene);
+    // Enough for the estimate, far from 200 fragments per pixel.
+    let tight = soltex_scene::Budget::new(estimate + (256 << 10));
+    let e = render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            budget: Some(&tight),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, RenderError::OutOfMemory(_)), "{e}");
+    assert!(e.to_string().contains("fragment lists of rows 0–15"), "{e}");
+    assert!(tight.peak() <= tight.limit());
+    assert_eq!(tight.used(), 0, "everything is given back");
+
+    // With room, the same scene renders, and its lists were charged beyond the estimate.
+    let ample = soltex_scene::Budget::new(1 << 30);
+    render(
+        &scene,
+        &RenderOptions {
+            threads: 2,
+            budget: Some(&ample),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(ample.peak() > estimate + (1 << 20), "{} vs {estimate}", ample.peak());
+    assert_eq!(ample.used(), 0);
+}
+
+#[test]
+fn the_estimate_is_charged_before_anything_is_allocated() {
+    let scene = sphere_scene(4096, 4096, 8);
+    let b = soltex_scene::Budget::new(64 << 20);
+    let e = render(
+        &scene,
+        &RenderOptions {
+            threads: 1,
+            budget: Some(&b),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, RenderError::TooLarge { .. }), "{e}");
+    assert!(e.to_string().starts_with("rendering 4096×4096 at antialias 8 needs"), "{e}");
+    assert_eq!(b.peak(), 0);
+}
+
+#[test]
+fn a_passed_deadline_stops_the_render() {
+    let scene = sphere_scene(64, 48, 1);
+    let b = soltex_scene::Budget::unlimited().with_timeout(Some(std::time::Duration::ZERO));
+    let e = render(
+        &scene,
+        &RenderOptions {
+            threads: 1,
+            budget: Some(&b),
+            ..RenderOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, RenderError::Timeout(_)), "{e}");
+}

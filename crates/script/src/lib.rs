@@ -49,6 +49,8 @@ pub mod value;
 pub mod world;
 
 #[cfg(test)]
+mod budget_tests;
+#[cfg(test)]
 mod tests;
 
 use crate::check::ParamDef;
