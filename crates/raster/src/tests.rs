@@ -194,6 +194,7 @@ fn determinism_across_thread_counts() {
             aovs: vec![Aov::Depth, Aov::Normal],
             progress: None,
             stage_times: None,
+            budget: None,
         },
     )
     .unwrap();
@@ -205,6 +206,7 @@ fn determinism_across_thread_counts() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                budget: None,
             },
         )
         .unwrap();
@@ -239,6 +241,7 @@ fn progress_reports_every_band() {
             aovs: vec![],
             progress: Some(&cb),
             stage_times: None,
+            budget: None,
         },
     )
     .unwrap();
@@ -611,6 +614,7 @@ fn aov_layers() {
             aovs: all,
             progress: None,
             stage_times: None,
+            budget: None,
         },
     )
     .unwrap();
@@ -656,6 +660,7 @@ fn aov_layers() {
             aovs: vec![Aov::Depth, Aov::TexCoord],
             progress: None,
             stage_times: None,
+            budget: None,
         },
     )
     .unwrap();
@@ -770,6 +775,7 @@ fn wild_inputs_never_panic() {
                 aovs: vec![Aov::Depth, Aov::Normal],
                 progress: None,
                 stage_times: None,
+                budget: None,
             },
         );
         let _ = pick(&s, 0, 0);

@@ -87,6 +87,7 @@ fn opts(threads: usize, aovs: Vec<Aov>) -> RenderOptions<'static> {
         aovs,
         progress: None,
         stage_times: None,
+        budget: None,
     }
 }
 

@@ -384,18 +384,20 @@ impl<'a> Interp<'a> {
         self.iterations += 1;
         if self.iterations > self.limits.iterations {
             let n = self.limits.iterations;
-            let e = if call {
+            return Err(if call {
                 RtError::new(
                     format!("the limit of {n} loop iterations and calls was passed at this call"),
                     span,
                 )
                 .note("a recursion that calls itself more than once per level? (each call counts like a loop iteration)")
+                .note("SPEC §5: 10^8 iterations and calls in all in the script, 10^4 per texture call")
             } else {
-                RtError::new(format!("the loop limit of {n} iterations was passed"), span)
-            };
-            return Err(e.note(
-                "SPEC §5: 10^8 iterations and calls in all in the script, 10^4 per texture call",
-            ));
+                // Worded as before calls were counted (the compiled texture code's faults
+                // match it).
+                RtError::new(format!("the loop limit of {n} iterations was passed"), span).note(
+                    "a loop that never ends? (SPEC §5: 10^8 iterations in all in the script, 10^4 per texture call)",
+                )
+            });
         }
         self.since_clock += 1;
         if self.since_clock >= 1024 && self.clock_in_tick {
