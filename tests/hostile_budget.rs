@@ -7,7 +7,8 @@ mod util;
 
 use util::Dir;
 
-const ENDLESS: &str = "var x: integer;\nbegin\n  while true do\n    x := (x + 1) mod 7;\n  image;\nend.\n";
+const ENDLESS: &str =
+    "var x: integer;\nbegin\n  while true do\n    x := (x + 1) mod 7;\n  image;\nend.\n";
 const GOOD: &str = "var f: fig;\nbegin\n  f := sphere(10, 12, 8);\n  draw f;\n  image;\nend.\n";
 
 #[test]
@@ -17,14 +18,18 @@ fn batch_reports_a_scene_past_its_timeout_and_goes_on() {
     d.write("scenes/b-good.stx", GOOD);
     let r = d
         .soltex(&[
-            "batch", "scenes", "-o", "out", "--size", "32x24", "--timeout", "2", "-q",
+            "batch",
+            "scenes",
+            "-o",
+            "out",
+            "--size",
+            "32x24",
+            "--timeout",
+            "2",
+            "-q",
         ])
         .fails_with(3);
-    assert!(
-        r.stderr.contains("1 of 2 scenes failed"),
-        "{}",
-        r.stderr
-    );
+    assert!(r.stderr.contains("1 of 2 scenes failed"), "{}", r.stderr);
     assert!(
         r.stderr
             .contains("a-endless.stx:3:3: error: the time limit of 2 s (--timeout) was passed"),
@@ -44,7 +49,11 @@ fn render_exits_3_past_its_timeout_and_writes_nothing() {
         .soltex(&["render", "s.stx", "-o", "s.png", "--timeout", "1"])
         .fails_with(3);
     assert!(t0.elapsed().as_secs() < 30, "took {:?}", t0.elapsed());
-    assert!(r.stderr.contains("s.stx:3:3: error: the time limit of 1 s"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("s.stx:3:3: error: the time limit of 1 s"),
+        "{}",
+        r.stderr
+    );
     assert!(!d.join("s.png").exists());
 }
 

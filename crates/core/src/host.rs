@@ -8,9 +8,9 @@ use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
 use soltex_scene::{Budget, Scene};
 use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
-use std::sync::Arc;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// `check`: runs the script; `image` only validates and counts.

@@ -231,8 +231,9 @@ fn cores() -> usize {
 }
 
 /// Approximate bytes a render of `scene` will need: the frame with every AOV, the setup
-/// tables, per-worker band buffers (one per core, at the scene's antialiasing) and the bump
-/// tables. Grows with the image size, the antialiasing and the scene.
+/// tables, per-worker band buffers (one per core, at the scene's antialiasing) with the
+/// texture functions' working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the
+/// bump tables. Grows with the image size, the antialiasing and the scene.
 pub fn estimate_memory(scene: &Scene) -> u64 {
     let s = &scene.settings;
     let (w, h) = (s.width as u64, s.height as u64);
@@ -240,7 +241,9 @@ pub fn estimate_memory(scene: &Scene) -> u64 {
     let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
-    let per_worker = per_worker_bytes(scene);
+    // The texture functions' working set, per worker (the compiled code's registers).
+    let texture_ws = scene.textures.as_ref().map_or(0, |t| t.working_set_bytes());
+    let per_worker = per_worker_bytes(scene).saturating_add(texture_ws);
     let tables: u64 = scene
         .figures
         .iter()

@@ -834,7 +834,11 @@ fn fragment_lists_past_the_budget_fail_instead_of_growing() {
         },
     )
     .unwrap();
-    assert!(ample.peak() > estimate + (1 << 20), "{} vs {estimate}", ample.peak());
+    assert!(
+        ample.peak() > estimate + (1 << 20),
+        "{} vs {estimate}",
+        ample.peak()
+    );
     assert_eq!(ample.used(), 0);
 }
 
@@ -852,7 +856,11 @@ fn the_estimate_is_charged_before_anything_is_allocated() {
     )
     .unwrap_err();
     assert!(matches!(e, RenderError::TooLarge { .. }), "{e}");
-    assert!(e.to_string().starts_with("rendering 4096×4096 at antialias 8 needs"), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("rendering 4096×4096 at antialias 8 needs"),
+        "{e}"
+    );
     assert_eq!(b.peak(), 0);
 }
 

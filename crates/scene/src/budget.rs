@@ -288,7 +288,10 @@ mod tests {
     fn the_deadline_passes() {
         let b = Budget::unlimited().with_timeout(Some(Duration::ZERO));
         let e = b.check_time().unwrap_err();
-        assert_eq!(e.to_string(), "the time limit of 0 s (--timeout) was passed");
+        assert_eq!(
+            e.to_string(),
+            "the time limit of 0 s (--timeout) was passed"
+        );
         assert!(Budget::unlimited().check_time().is_ok());
     }
 

@@ -77,6 +77,13 @@ pub trait TextureFns: Send + Sync {
     /// The implementation itself, so that a later stage can find what it was built from (the
     /// compiler in `shade` reads the script's frozen texture program this way).
     fn as_any(&self) -> &dyn std::any::Any;
+    /// Bytes one rendering thread's evaluation holds while it runs (register files, local
+    /// arrays, batch buffers): the renderer charges this per worker to the run's budget with
+    /// its estimate. HOOK for the compiled code (soltex-shade) to report its working set; the
+    /// interpreter's frames are charged by the interpreter itself, hence 0 by default.
+    fn working_set_bytes(&self) -> u64 {
+        0
+    }
 }
 
 impl fmt::Debug for dyn TextureFns {

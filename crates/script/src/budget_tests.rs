@@ -41,9 +41,9 @@ fn calls_count_as_iterations() {
     let f = failure(&EXPONENTIAL.replace("f(60)", "f(6)"), &opts);
     assert_eq!(f.kind, ErrorKind::Scene);
     assert!(
-        f.rendered
-            .starts_with("test.stx:3:")
-            && f.rendered.contains("limit of 100 loop iterations and calls"),
+        f.rendered.starts_with("test.stx:3:")
+            && f.rendered
+                .contains("limit of 100 loop iterations and calls"),
         "{}",
         f.rendered
     );
@@ -60,7 +60,8 @@ fn exponential_recursion_stops_within_seconds() {
     let t0 = std::time::Instant::now();
     let f = failure(EXPONENTIAL, &opts);
     assert!(
-        f.rendered.contains("limit of 1000000 loop iterations and calls"),
+        f.rendered
+            .contains("limit of 1000000 loop iterations and calls"),
         "{}",
         f.rendered
     );
@@ -75,7 +76,11 @@ fn exponential_recursion_in_a_bump_stops_per_fragment() {
     let mut out = [0.0f32; 2];
     let t0 = std::time::Instant::now();
     let e = t.bump(0, &[Vec3::ZERO, Vec3::ONE], &mut out).unwrap_err();
-    assert!(e.0.contains("limit of 10000 loop iterations and calls"), "{}", e.0);
+    assert!(
+        e.0.contains("limit of 10000 loop iterations and calls"),
+        "{}",
+        e.0
+    );
     assert!(t0.elapsed() < Duration::from_secs(10));
 }
 
@@ -88,7 +93,8 @@ fn arrays_are_charged_before_they_exist() {
         &opts,
     );
     assert!(
-        f.rendered.starts_with("test.stx:1:5: error: out of memory: the variable `a` needs"),
+        f.rendered
+            .starts_with("test.stx:1:5: error: out of memory: the variable `a` needs"),
         "{}",
         f.rendered
     );
@@ -98,19 +104,22 @@ fn arrays_are_charged_before_they_exist() {
     let src = "procedure p(n: integer);\nvar a: array[1..100000] of real;\nbegin\n  a[1] := n;\n  if n > 0 then p(n - 1)\nend;\nbegin p(1000) end.";
     let f = failure(src, &opts);
     assert!(
-        f.rendered.contains("this call of `p` (its local variables) needs"),
+        f.rendered
+            .contains("this call of `p` (its local variables) needs"),
         "{}",
         f.rendered
     );
     assert_eq!(opts.budget.used(), 0);
-    let frame = interp::type_bytes(&types::Type::Array(std::sync::Arc::new(
-        types::ArrayType {
-            lo: 1,
-            hi: 100_000,
-            elem: types::Type::Real,
-        },
-    )));
-    assert!(opts.budget.peak() > (64 << 20) - frame, "{}", opts.budget.peak());
+    let frame = interp::type_bytes(&types::Type::Array(std::sync::Arc::new(types::ArrayType {
+        lo: 1,
+        hi: 100_000,
+        elem: types::Type::Real,
+    })));
+    assert!(
+        opts.budget.peak() > (64 << 20) - frame,
+        "{}",
+        opts.budget.peak()
+    );
 }
 
 #[test]
@@ -118,7 +127,12 @@ fn text_waiting_for_writeln_is_charged() {
     let opts = opts_with(Budget::new(1 << 20));
     let src = "var a: array[1..1000] of real; i: integer;\nbegin\n  for i := 1 to 100000 do\n    write(a)\nend.";
     let f = failure(src, &opts);
-    assert!(f.rendered.contains("test.stx:4:5: error: out of memory: the text written so far"), "{}", f.rendered);
+    assert!(
+        f.rendered
+            .contains("test.stx:4:5: error: out of memory: the text written so far"),
+        "{}",
+        f.rendered
+    );
     assert_eq!(opts.budget.used(), 0);
     // A `writeln` gives the line's bytes back: the same volume in lines runs.
     let lines = src.replace("write(a)", "writeln(a)");
@@ -133,23 +147,45 @@ fn figures_copies_and_merges_are_charged() {
         "var f, g: fig; i: integer;\nbegin\n  f := sphere(10, 200, 100);\n  for i := 1 to 1000 do\n    g := copy(f)\nend.",
         &opts,
     );
-    assert!(f.rendered.contains("test.stx:5:10: error: out of memory: this copy needs"), "{}", f.rendered);
+    assert!(
+        f.rendered
+            .contains("test.stx:5:10: error: out of memory: this copy needs"),
+        "{}",
+        f.rendered
+    );
     assert!(opts.budget.peak() + one > 32 << 20);
-    assert_eq!(opts.budget.used(), 0, "figures are given back when the run ends");
+    assert_eq!(
+        opts.budget.used(),
+        0,
+        "figures are given back when the run ends"
+    );
     let f = failure(
         "var f, g: fig; i: integer;\nbegin\n  f := sphere(10, 200, 100);\n  for i := 1 to 1000 do\n    g := merge(f, f)\nend.",
         &opts,
     );
-    assert!(f.rendered.contains("out of memory: this merge needs"), "{}", f.rendered);
+    assert!(
+        f.rendered.contains("out of memory: this merge needs"),
+        "{}",
+        f.rendered
+    );
     // merge keeps the generators' triangle limit.
     let f = failure(
         "var f, g: fig;\nbegin\n  f := sphere(10, 1000, 1000);\n  g := merge(f, f, f)\nend.",
         &Options::default(),
     );
-    assert!(f.rendered.contains("merge would have 5994000 triangles, more than the limit"), "{}", f.rendered);
+    assert!(
+        f.rendered
+            .contains("merge would have 5994000 triangles, more than the limit"),
+        "{}",
+        f.rendered
+    );
     // A generator is refused from its counts, before its mesh is made.
     let f = failure("var f: fig;\nbegin f := sphere(10, 1400, 1400) end.", &opts);
-    assert!(f.rendered.contains("out of memory: this sphere needs"), "{}", f.rendered);
+    assert!(
+        f.rendered.contains("out of memory: this sphere needs"),
+        "{}",
+        f.rendered
+    );
 }
 
 #[test]
@@ -172,9 +208,17 @@ fn frames_are_bounded() {
 fn the_deadline_ends_an_endless_loop_as_a_render_error() {
     let opts = opts_with(Budget::unlimited().with_timeout(Some(Duration::from_millis(200))));
     let t0 = std::time::Instant::now();
-    let f = failure("var x: integer;\nbegin\n  while true do x := (x + 1) mod 7\nend.", &opts);
+    let f = failure(
+        "var x: integer;\nbegin\n  while true do x := (x + 1) mod 7\nend.",
+        &opts,
+    );
     assert_eq!(f.kind, ErrorKind::Render);
-    assert!(f.rendered.starts_with("test.stx:3:3: error: the time limit of 0.2 s (--timeout) was passed"), "{}", f.rendered);
+    assert!(
+        f.rendered
+            .starts_with("test.stx:3:3: error: the time limit of 0.2 s (--timeout) was passed"),
+        "{}",
+        f.rendered
+    );
     assert!(t0.elapsed() < Duration::from_secs(20));
 }
 
@@ -200,8 +244,24 @@ fn directions_are_normalised_in_f64() {
     assert!((s.lights[0].direction - Vec3::new(1.0, -1.0, 0.0).normalize()).length() < 1e-6);
     assert_eq!(s.camera.up, Vec3::Y);
     // Distances that overflow say so.
-    let f = failure("begin perscam(<<0,0,1e38>>, <<0,0,0>>, <<0,1,0>>, 28) end.", &Options::default());
-    assert!(f.rendered.contains("the eye is 1e38 from the interest point, too far"), "{}", f.rendered);
-    let f = failure("var f: fig;\nbegin f := sphere(1, 8, 4); scale(f, 1e40) end.", &Options::default());
-    assert!(f.rendered.contains("the scale factor 1e40 is beyond the range"), "{}", f.rendered);
+    let f = failure(
+        "begin perscam(<<0,0,1e38>>, <<0,0,0>>, <<0,1,0>>, 28) end.",
+        &Options::default(),
+    );
+    assert!(
+        f.rendered
+            .contains("the eye is 1e38 from the interest point, too far"),
+        "{}",
+        f.rendered
+    );
+    let f = failure(
+        "var f: fig;\nbegin f := sphere(1, 8, 4); scale(f, 1e40) end.",
+        &Options::default(),
+    );
+    assert!(
+        f.rendered
+            .contains("the scale factor 1e40 is beyond the range"),
+        "{}",
+        f.rendered
+    );
 }

@@ -375,7 +375,8 @@ impl<'a> Interp<'a> {
     }
 
     fn release_pending(&mut self) {
-        self.budget.release(std::mem::take(&mut self.pending_charged));
+        self.budget
+            .release(std::mem::take(&mut self.pending_charged));
     }
 
     /// One loop iteration (`call` false) or one call: counts against the iteration limit and,
@@ -966,11 +967,7 @@ impl<'a> Interp<'a> {
         self.stack.extend(vals);
         let new_base = self.stack.len();
         for i in 0..n {
-            let var = r
-                .sig
-                .params
-                .get(i)
-                .is_some_and(|p| p.mode == Mode::Var);
+            let var = r.sig.params.get(i).is_some_and(|p| p.mode == Mode::Var);
             let v = if var {
                 Value::Ref(Place::new(Root::Stack((scratch + i) as u32)))
             } else {
@@ -1063,7 +1060,11 @@ impl<'a> Interp<'a> {
                     if grown > self.pending_charged {
                         let more = grown - self.pending_charged;
                         self.budget.try_charge(more).map_err(|e| {
-                            over_budget("the text written so far (`write` without `writeln`)", e, span)
+                            over_budget(
+                                "the text written so far (`write` without `writeln`)",
+                                e,
+                                span,
+                            )
                         })?;
                         self.pending_charged = grown;
                     }

@@ -31,8 +31,8 @@ use crate::builtins::B;
 use crate::interp::{Rt, RtError, World};
 use crate::value::{FigId, Value};
 use glam::{Affine3A, DVec3, Vec2, Vec3};
-use soltex_scene::Budget;
 use soltex_mesh::{Mesh, MeshError};
+use soltex_scene::Budget;
 use soltex_scene::{
     Camera, Figure, Footprint, Light, Projection, Refl, Scene, Settings, TextureFlags,
     TextureSpace, Transp,
@@ -387,10 +387,13 @@ impl World for SceneWorld<'_> {
         let arg = |i: usize| a.get(i).cloned().unwrap_or(Value::Real(0.0));
         match id {
             B::Sphere => {
-                let (ns, nt) = (count(&arg(1), "slices", span)?, count(&arg(2), "stacks", span)?);
+                let (ns, nt) = (
+                    count(&arg(1), "slices", span)?,
+                    count(&arg(2), "stacks", span)?,
+                );
                 self.precheck(2 * u64::from(ns) * u64::from(nt), "this sphere", span)?;
                 let m = soltex_mesh::r#gen::sphere(f(&arg(0)), ns, nt)
-                .map_err(|e| mesh_err(e, span))?;
+                    .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Cube => {
@@ -417,7 +420,7 @@ impl World for SceneWorld<'_> {
                 let (n, m) = (count(&arg(2), "n", span)?, count(&arg(3), "m", span)?);
                 self.precheck(2 * u64::from(n) * u64::from(m), "this torus", span)?;
                 let m = soltex_mesh::r#gen::torus(f(&arg(0)), f(&arg(1)), n, m)
-                .map_err(|e| mesh_err(e, span))?;
+                    .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Lathe => {
@@ -437,8 +440,7 @@ impl World for SceneWorld<'_> {
                     "this lathe figure",
                     span,
                 )?;
-                let m = soltex_mesh::r#gen::lathe(&profile, s)
-                    .map_err(|e| mesh_err(e, span))?;
+                let m = soltex_mesh::r#gen::lathe(&profile, s).map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Grid => {
@@ -465,7 +467,10 @@ impl World for SceneWorld<'_> {
                 for v in a.iter() {
                     ids.push(self.fig_id(v, span)?);
                 }
-                let tris: u64 = ids.iter().map(|&i| self.figs[i].mesh.tris.len() as u64).sum();
+                let tris: u64 = ids
+                    .iter()
+                    .map(|&i| self.figs[i].mesh.tris.len() as u64)
+                    .sum();
                 if tris > soltex_mesh::MAX_TRIANGLES {
                     return Err(RtError::new(
                         format!(
@@ -542,13 +547,17 @@ impl World for SceneWorld<'_> {
                 for c in factors.to_array() {
                     if c.abs() > F32_MAX {
                         return Err(RtError::new(
-                            format!("the scale factor {c:e} is beyond the range of coordinates (about 3.4e38)"),
+                            format!(
+                                "the scale factor {c:e} is beyond the range of coordinates (about 3.4e38)"
+                            ),
                             span,
                         ));
                     }
                     if c != 0.0 && (c as f32) == 0.0 {
                         return Err(RtError::new(
-                            format!("the scale factor {c:e} is too small for single-precision coordinates (it would become 0)"),
+                            format!(
+                                "the scale factor {c:e} is too small for single-precision coordinates (it would become 0)"
+                            ),
                             span,
                         ));
                     }
@@ -861,9 +870,13 @@ impl World for SceneWorld<'_> {
                     .note("an `image` inside a loop that runs too long?"));
                 }
                 let budget = self.budget;
-                let _snap = budget
-                    .charge(self.snapshot_bytes())
-                    .map_err(|e| crate::interp::over_budget("this image (its copy of the drawn figures)", e, span))?;
+                let _snap = budget.charge(self.snapshot_bytes()).map_err(|e| {
+                    crate::interp::over_budget(
+                        "this image (its copy of the drawn figures)",
+                        e,
+                        span,
+                    )
+                })?;
                 self.frames += 1;
                 let snap = self.snapshot();
                 (self.on_image)(snap, globals, span)?;
