@@ -50,7 +50,7 @@ pub fn default_max_memory() -> u64 {
     if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut rl) } == 0
         && rl.rlim_cur != libc::RLIM_INFINITY
     {
-        limit = limit.min(rl.rlim_cur as u64 / 2);
+        limit = limit.min(rl.rlim_cur / 2);
     }
     limit
 }

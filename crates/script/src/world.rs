@@ -130,7 +130,7 @@ const F32_MAX: f64 = f32::MAX as f64;
 /// the square of `<<1e200, 0, 0>>` nor of `<<1e-200, 0, 0>>` leaves f64), or `None` for zero.
 pub fn unit_f64(v: DVec3) -> Option<Vec3> {
     let m = v.abs().max_element();
-    if !(m > 0.0) || !m.is_finite() {
+    if m.is_nan() || m <= 0.0 || m.is_infinite() {
         return None;
     }
     let u = (v / m).normalize();
