@@ -149,6 +149,28 @@ pub fn direction(v: DVec3) -> Option<Vec3> {
     }
 }
 
+/// A generator's size (radius, height, side) as f32, or a located error naming it when it
+/// does not fit (beyond f32, or a non-zero value that f32 would round to 0); the generator
+/// judges the rest (zero, negative).
+fn size(v: &Value, what: &str, span: Span) -> Rt<f32> {
+    let x = v.as_real();
+    if x.abs() > F32_MAX {
+        return Err(RtError::new(
+            format!("{what} {x:e} is beyond the range of coordinates (about 3.4e38)"),
+            span,
+        ));
+    }
+    if x != 0.0 && (x as f32) == 0.0 {
+        return Err(RtError::new(
+            format!(
+                "{what} {x:e} is too small for single-precision coordinates (it would become 0)"
+            ),
+            span,
+        ));
+    }
+    Ok(x as f32)
+}
+
 /// A point or offset that must fit f32 coordinates.
 fn point(v: &Value, what: &str, span: Span) -> Rt<Vec3> {
     let d = v.as_vec();
@@ -392,26 +414,32 @@ impl World for SceneWorld<'_> {
                     count(&arg(2), "stacks", span)?,
                 );
                 self.precheck(2 * u64::from(ns) * u64::from(nt), "this sphere", span)?;
-                let m = soltex_mesh::r#gen::sphere(f(&arg(0)), ns, nt)
+                let m = soltex_mesh::r#gen::sphere(size(&arg(0), "the radius", span)?, ns, nt)
                     .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Cube => {
-                let m = soltex_mesh::r#gen::cube(f(&arg(0))).map_err(|e| mesh_err(e, span))?;
+                let m = soltex_mesh::r#gen::cube(size(&arg(0), "the side", span)?)
+                    .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Box => {
-                let m = soltex_mesh::r#gen::cuboid(vec3(&arg(0)), vec3(&arg(1)))
-                    .map_err(|e| mesh_err(e, span))?;
+                let m = soltex_mesh::r#gen::cuboid(
+                    point(&arg(0), "the box's first corner", span)?,
+                    point(&arg(1), "the box's second corner", span)?,
+                )
+                .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Cylinder | B::Cone => {
                 let s = count(&arg(2), "slices", span)?;
                 self.precheck(4 * u64::from(s), "this figure", span)?;
+                let r = size(&arg(0), "the radius", span)?;
+                let h = size(&arg(1), "the height", span)?;
                 let m = if id == B::Cylinder {
-                    soltex_mesh::r#gen::cylinder(f(&arg(0)), f(&arg(1)), s)
+                    soltex_mesh::r#gen::cylinder(r, h, s)
                 } else {
-                    soltex_mesh::r#gen::cone(f(&arg(0)), f(&arg(1)), s)
+                    soltex_mesh::r#gen::cone(r, h, s)
                 }
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
@@ -419,8 +447,13 @@ impl World for SceneWorld<'_> {
             B::Torus => {
                 let (n, m) = (count(&arg(2), "n", span)?, count(&arg(3), "m", span)?);
                 self.precheck(2 * u64::from(n) * u64::from(m), "this torus", span)?;
-                let m = soltex_mesh::r#gen::torus(f(&arg(0)), f(&arg(1)), n, m)
-                    .map_err(|e| mesh_err(e, span))?;
+                let m = soltex_mesh::r#gen::torus(
+                    size(&arg(0), "the major radius", span)?,
+                    size(&arg(1), "the minor radius", span)?,
+                    n,
+                    m,
+                )
+                .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Lathe => {
