@@ -6,10 +6,11 @@ use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
-use soltex_scene::Scene;
+use soltex_scene::{Budget, Scene};
 use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::stop::note;
@@ -52,7 +53,8 @@ pub struct RenderHost {
     output: OutputOptions,
     aovs: Vec<Aov>,
     threads: usize,
-    max_memory: u64,
+    /// The run's budget, shared with its script.
+    budget: Arc<Budget>,
     progress: bool,
     verbose: bool,
     interpret: bool,
@@ -67,7 +69,7 @@ pub struct RenderHost {
 }
 
 impl RenderHost {
-    pub fn new(args: &RenderArgs) -> RenderHost {
+    pub fn new(args: &RenderArgs, budget: Arc<Budget>) -> RenderHost {
         let o = &args.output_opts;
         RenderHost {
             out: args.output.clone(),
@@ -95,7 +97,7 @@ impl RenderHost {
                 })
                 .collect(),
             threads: args.threads,
-            max_memory: o.max_memory.saturating_mul(1 << 20),
+            budget,
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
             interpret: args.interpret,
@@ -116,15 +118,12 @@ impl Host for RenderHost {
             message: format!("error: {e}"),
         })?;
         apply_view(&mut scene, &self.view);
+        // Refused before compiling (the render checks again, charging it).
         let needed = soltex_raster::estimate_memory(&scene, None);
-        if needed > self.max_memory {
+        if let Err(e) = self.budget.check(needed) {
             return Err(render_error(format!(
-                "error: rendering {}×{} at antialias {} needs about {} MiB, more than --max-memory {} MiB",
-                scene.settings.width,
-                scene.settings.height,
-                scene.settings.antialias,
-                needed >> 20,
-                self.max_memory >> 20
+                "rendering {}×{} at antialias {} {e}",
+                scene.settings.width, scene.settings.height, scene.settings.antialias,
             )));
         }
         let t_compile = Instant::now();
@@ -159,6 +158,7 @@ impl Host for RenderHost {
             aovs: self.aovs.clone(),
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
+            budget: Some(&self.budget),
             ..RenderOptions::default()
         };
         let result = soltex_raster::render(&scene, &opts);
@@ -533,13 +533,19 @@ fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
 /// options and its messages are those of `render` for the same scene. Gives its caption and
 /// first frame's contact-sheet tile.
 fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOutcome {
-    let opts = crate::script_options(&[], &args.libs).map_err(|f| f.rendered)?;
+    let limits = crate::cli::LimitArgs {
+        max_memory: args.max_memory,
+        timeout: Some(args.timeout),
+        ..crate::cli::LimitArgs::default()
+    };
+    let opts = crate::script_options(&[], &args.libs, &limits).map_err(|f| f.rendered)?;
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
     let render_args = RenderArgs {
         script: crate::cli::ScriptArgs {
             scene: scene.to_path_buf(),
             sets: Vec::new(),
             libs: args.libs.clone(),
+            limits: crate::cli::LimitArgs::default(),
         },
         output: output_of(scene, args),
         view: args.view.clone(),
@@ -548,14 +554,13 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
             depth: 8,
             png_compression: Compression::Fast,
             aov: Vec::new(),
-            max_memory: 8192,
         },
         threads: threads.unwrap_or(0),
         quiet: true,
         verbose: false,
         interpret: false,
     };
-    let mut host = RenderHost::new(&render_args);
+    let mut host = RenderHost::new(&render_args, opts.budget.clone());
     host.thumbnail_width = Some(TILE_WIDTH);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {

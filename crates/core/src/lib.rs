@@ -6,20 +6,64 @@
 //! that cannot be read or written, an output that exists and is not a regular file, a full
 //! standard output), 2 scene error (syntax, types, a runtime fault in the script; also clap's
 //! usage errors, before the scene runs), 3 render error (a fault in a texture function, a
-//! render too large for `--max-memory`, a NaN reaching a pixel), 128 + n on signal n (130
-//! SIGINT, 143 SIGTERM, 129 SIGHUP; see [`stop`]). A degenerate camera is a scene error,
-//! reported at its `perscam`/`parcam` line.
+//! render too large for `--max-memory`, a NaN reaching a pixel, `--timeout` passed), 128 + n
+//! on signal n (130 SIGINT, 143 SIGTERM, 129 SIGHUP; see [`stop`]). A degenerate camera is a
+//! scene error, reported at its `perscam`/`parcam` line. Memory the script itself cannot get
+//! is a scene error at the statement that asked for it.
+//!
+//! Limits: each run (each scene of a batch) gets one `Budget` — `--max-memory` (default
+//! [`default_max_memory`]) and `--timeout` — shared by its script and its renders.
 
 mod cli;
 mod host;
 mod stop;
 
 use clap::Parser;
-use cli::{Cli, Command};
-use soltex_script::{ErrorKind, Failure, Options, Program};
+use cli::{Cli, Command, LimitArgs};
+use soltex_script::{Budget, ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
 use stop::{Stop, note, print};
+
+/// The default `--max-memory`: half the physical memory, and never more than half the
+/// address-space limit (`RLIMIT_AS`) when one is set — a run under `ulimit -v` or
+/// `prlimit --as` then fails with a located message instead of an allocator abort (the other
+/// half covers the program, the interpreter's stack and what is not charged). 4 GiB when
+/// neither can be read.
+pub fn default_max_memory() -> u64 {
+    // SAFETY: sysconf and getrlimit only read process/system values into locals.
+    let (pages, page) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    let physical = if pages > 0 && page > 0 {
+        (pages as u64).saturating_mul(page as u64)
+    } else {
+        8 << 30
+    };
+    let mut limit = physical / 2;
+    let mut rl = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: `rl` is a valid, writable rlimit.
+    if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut rl) } == 0
+        && rl.rlim_cur != libc::RLIM_INFINITY
+    {
+        limit = limit.min(rl.rlim_cur / 2);
+    }
+    limit
+}
+
+/// The run's budget from `--max-memory` (MiB) and `--timeout` (seconds).
+pub fn budget(max_memory_mib: Option<u64>, timeout: Option<f64>) -> Arc<Budget> {
+    let bytes = max_memory_mib.map_or_else(default_max_memory, |m| m.saturating_mul(1 << 20));
+    Arc::new(Budget::new(bytes).with_timeout(timeout.map(Duration::from_secs_f64)))
+}
 
 /// Entry point of the `soltex` binary.
 pub fn main() -> ExitCode {
@@ -56,7 +100,7 @@ fn exit_code(kind: ErrorKind) -> u8 {
 fn run(cli: Cli) -> Result<(), Stop> {
     match cli.command {
         Command::Check(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
@@ -69,7 +113,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Params(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
             let program = Program::load(&args.scene, &opts)?;
             let params = program.params();
             if params.is_empty() {
@@ -84,7 +128,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Eval { expr } => {
-            let opts = script_options(&[], &[])?;
+            let opts = script_options(&[], &[], &LimitArgs::default())?;
             let value = soltex_script::eval_expr(&expr, &opts)?;
             print(value)?;
             Ok(())
@@ -94,10 +138,10 @@ fn run(cli: Cli) -> Result<(), Stop> {
             // first frame's name and every later frame's that exists (each is checked again
             // before it is rendered, and by the writer).
             soltex_image::check_frame_outputs(&args.output).map_err(output_failure)?;
-            let opts = script_options(&args.script.sets, &args.script.libs)?;
+            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
-            let mut host = host::RenderHost::new(&args);
+            let mut host = host::RenderHost::new(&args, opts.budget.clone());
             if args.verbose {
                 note(format_args!(
                     "parse+check: {:.3} s",
@@ -116,7 +160,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
-            let opts = script_options(&script.sets, &script.libs)?;
+            let opts = script_options(&script.sets, &script.libs, &script.limits)?;
             let program = Program::load(&script.scene, &opts)?;
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
@@ -152,8 +196,12 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// Options for the script stage from `--set` and `--lib`.
-fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure> {
+/// Options for the script stage from `--set`, `--lib` and the limits.
+fn script_options(
+    sets: &[String],
+    libs: &[PathBuf],
+    limits: &LimitArgs,
+) -> Result<Options, Failure> {
     let mut pairs = Vec::new();
     for s in sets {
         let Some((name, value)) = s.split_once('=') else {
@@ -169,6 +217,8 @@ fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure>
         lib_dirs: libs.to_vec(),
         shaders_dir: shaders_dir(),
         color: false,
+        max_frames: limits.max_frames,
+        budget: budget(limits.max_memory, limits.timeout),
         ..Options::default()
     })
 }

@@ -25,11 +25,57 @@
 //! the triangle's own equations — nothing is stepped from the band's, the region's or a
 //! span's start, and no state survives from one band to the next — so the fragments of a
 //! pixel do not depend on the band height, the region or which worker ran the band.
+//!
+//! Memory: a band's lists grow with the scene's depth complexity (transparent layers keep
+//! every surface in front of the opaque one), which no estimate bounds. Their growth beyond
+//! the worker's share of the render's estimate is charged to the run's budget ([`Growth`]) as
+//! they grow — after each layer triangle, and before the fragments are made — so a scene too
+//! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
 use crate::setup::{Setup, inside};
 use crate::view::View;
 use glam::Vec3;
+use soltex_scene::{Charge, OverBudget};
+
+/// Bytes per fragment, with what the later passes keep per fragment beside it.
+pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
+
+/// A worker's charge for its band buffers beyond `allowance` (its share of the estimate).
+pub struct Growth<'b> {
+    pub charge: Option<Charge<'b>>,
+    pub allowance: u64,
+}
+
+impl Growth<'_> {
+    /// No budget: the lists grow freely (tests).
+    #[cfg(test)]
+    pub fn unbounded() -> Growth<'static> {
+        Growth {
+            charge: None,
+            allowance: 0,
+        }
+    }
+
+    fn ensure(&mut self, bytes: u64) -> Result<(), OverBudget> {
+        match &mut self.charge {
+            Some(c) => c.grow_to(bytes.saturating_sub(self.allowance)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Bytes the band buffers hold, with room for `frags` fragments.
+fn held(scratch: &Scratch, out: &BandFrags, frags: usize) -> u64 {
+    let b = |cap: usize, size: usize| (cap * size) as u64;
+    b(scratch.zbuf.capacity(), 8)
+        + b(scratch.acc.capacity(), 8)
+        + b(scratch.touched.capacity(), 4)
+        + b(scratch.layer.capacity(), 16)
+        + b(scratch.pix.capacity(), 16)
+        + b(out.start.capacity(), 4)
+        + frags.max(out.frags.capacity()) as u64 * FRAG_BYTES
+}
 
 /// One visible surface in one pixel.
 #[derive(Clone, Copy, Debug, Default)]
@@ -212,7 +258,8 @@ pub fn rasterise(
     band: usize,
     scratch: &mut Scratch,
     out: &mut BandFrags,
-) {
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
     let rect = setup.band_rect(band);
     let (x0, y0, width) = (rect.x0, rect.y0, rect.width());
     let npix = rect.pixels() as usize;
@@ -304,6 +351,9 @@ pub fn rasterise(
                     _ => scratch.layer.push((pix, st.surf, mask)),
                 }
             }
+            // Each layer entry becomes a fragment: charge them as the list grows.
+            let entries = scratch.pix.len() + scratch.layer.len();
+            growth.ensure(held(scratch, out, entries))?;
         }
         scratch.pix.extend_from_slice(&scratch.layer);
         // Pieces of the same surface may have been split across non-adjacent entries.
@@ -320,8 +370,10 @@ pub fn rasterise(
 
     // Attribute setup per fragment.
     // The band's buffers are reused from band to band (no allocation per band).
+    growth.ensure(held(scratch, out, scratch.pix.len()))?;
     let BandFrags { start, frags, .. } = out;
     frags.clear();
+    frags.reserve_exact(scratch.pix.len());
     start.clear();
     start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
@@ -342,6 +394,7 @@ pub fn rasterise(
         }
     }
     out.rect = rect;
+    Ok(())
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.

@@ -48,6 +48,13 @@
 //! Errors never panic: a degenerate camera, an image too large, a texture-function fault or
 //! a NaN reaching a pixel each come back as a [`RenderError`]. When several bands fail, the
 //! error of the topmost band is reported.
+//!
+//! **Budget:** the run's [`Budget`] ([`RenderOptions::budget`]) is the one place the memory
+//! limit lives. A render charges its [`estimate_memory`] (frame, AOVs, setup tables, per-worker
+//! band buffers, texture tables) before allocating any of it, and each worker charges its
+//! fragment lists' growth beyond its share of that estimate as they grow (`band::Growth`);
+//! everything is given back when the render returns. The budget's deadline is looked at
+//! before each band (and by the texture functions per fragment).
 
 // `!(a <= b)` is deliberate throughout: it is true for NaN, which must take the safe branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -67,7 +74,7 @@ pub mod view;
 
 pub use pick::{Pick, pick};
 
-use soltex_scene::{Scene, TexFault};
+use soltex_scene::{Budget, OverBudget, Scene, TexFault, TimedOut};
 use std::fmt;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -120,6 +127,8 @@ pub struct RenderOptions<'a> {
     /// with 1, 2, 7, 16); it only trades per-band overhead against per-worker memory and load
     /// balance. Bands start at the region's first row.
     pub band_rows: Option<u32>,
+    /// The run's memory and time; `None`: [`HARD_MEMORY_LIMIT`] and no deadline.
+    pub budget: Option<&'a Budget>,
 }
 
 /// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
@@ -169,8 +178,18 @@ fn lap(
 /// Why a render failed.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RenderError {
-    /// The render would need more memory than the renderer's hard limit.
-    TooLarge { needed_bytes: u64, limit: u64 },
+    /// The render's estimate does not fit in the budget.
+    TooLarge {
+        /// "rendering 767×575 at antialias 1".
+        what: String,
+        needed_bytes: u64,
+        in_use: u64,
+        limit: u64,
+    },
+    /// A band's fragment lists grew past the budget (says which band).
+    OutOfMemory(String),
+    /// The budget's deadline passed during the render.
+    Timeout(TimedOut),
     /// A texture function failed; the message is already located in the scene file.
     Texture(TexFault),
     /// A camera or image setting that defines no picture (eye = interest, up parallel to the
@@ -197,14 +216,21 @@ impl fmt::Display for RenderError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             RenderError::TooLarge {
+                what,
                 needed_bytes,
+                in_use,
                 limit,
             } => write!(
                 f,
-                "the render needs about {} MiB, more than the limit of {} MiB",
-                needed_bytes.div_ceil(1 << 20),
-                limit / (1 << 20)
+                "{what} {}",
+                OverBudget {
+                    requested: *needed_bytes,
+                    in_use: *in_use,
+                    limit: *limit
+                }
             ),
+            RenderError::OutOfMemory(m) => write!(f, "{m}"),
+            RenderError::Timeout(t) => write!(f, "{t}"),
             RenderError::Texture(t) => write!(f, "{t}"),
             RenderError::Degenerate(m) => write!(f, "degenerate view: {m}"),
             RenderError::NaN(m) => write!(f, "{m}"),
@@ -224,8 +250,8 @@ impl fmt::Display for RenderError {
 
 impl std::error::Error for RenderError {}
 
-/// The renderer refuses frames needing more than this (a sanity bound; the CLI applies the
-/// user's `--max-memory` through [`estimate_memory`]).
+/// The budget of a render given none (a sanity bound; the CLI passes the run's budget, sized
+/// by `--max-memory`).
 pub const HARD_MEMORY_LIMIT: u64 = 1 << 40;
 
 fn cores() -> usize {
@@ -234,29 +260,33 @@ fn cores() -> usize {
 
 /// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need:
 /// the frame (or region) with every AOV, the setup tables, per-worker band buffers (one per
-/// core, at the scene's antialiasing, as wide as the region) and the bump tables. Grows with
-/// the region's size, the antialiasing and the scene; a region that is not inside the image
-/// counts as its part inside it.
+/// core, at the scene's antialiasing, as wide as the region) with the texture functions'
+/// working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the bump tables. Grows
+/// with the region's size, the antialiasing and the scene; a region that is not inside the
+/// image counts as its part inside it.
 pub fn estimate_memory(scene: &Scene, region: Option<Region>) -> u64 {
     estimate(scene, region, setup::BAND_ROWS)
 }
 
-fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+/// The region's size as [`estimate`] counts it (its part inside the image).
+fn region_size(scene: &Scene, region: Option<Region>) -> (u64, u64) {
     let s = &scene.settings;
     let r = region.unwrap_or(Region::full(s.width, s.height));
-    let (w, h) = (
+    (
         r.x1.min(s.width).saturating_sub(r.x0) as u64,
         r.y1.min(s.height).saturating_sub(r.y0) as u64,
-    );
-    let aa = s.antialias.clamp(1, 8) as u64;
+    )
+}
+
+fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+    let (w, h) = region_size(scene, region);
     let pixels = w.saturating_mul(h);
     let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
-    let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
-    // Depth buffer per sample, and fragments (~2 per pixel) per band.
-    let per_worker =
-        band_pixels.saturating_mul(aa * aa * 8 + 2 * std::mem::size_of::<band::Frag>() as u64 + 24);
+    // The texture functions' working set, per worker (the compiled code's registers).
+    let texture_ws = scene.textures.as_ref().map_or(0, |t| t.working_set_bytes());
+    let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
     let tables: u64 = scene
         .figures
         .iter()
@@ -269,7 +299,15 @@ fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
         .saturating_add(tables)
 }
 
-/// Renders `scene` into a [`Frame`].
+/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
+/// and about two fragments per pixel.
+fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+    let (w, h) = region_size(scene, region);
+    let aa = scene.settings.antialias.clamp(1, 8) as u64;
+    let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
+    band_pixels.saturating_mul(aa * aa * 8 + 2 * band::FRAG_BYTES + 24)
+}
+
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
 pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError> {
     let st = &scene.settings;
@@ -281,13 +319,31 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         )));
     }
     let band_rows = opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1);
+    let own_budget;
+    let budget = match opts.budget {
+        Some(b) => b,
+        None => {
+            own_budget = Budget::new(HARD_MEMORY_LIMIT);
+            &own_budget
+        }
+    };
     let needed = estimate(scene, opts.region, band_rows);
-    if needed > HARD_MEMORY_LIMIT {
-        return Err(RenderError::TooLarge {
-            needed_bytes: needed,
-            limit: HARD_MEMORY_LIMIT,
-        });
-    }
+    let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
+        what: match opts.region {
+            Some(r) => format!(
+                "rendering the region {r} of {width}×{height} at antialias {}",
+                st.antialias
+            ),
+            None => format!(
+                "rendering {}×{} at antialias {}",
+                width, height, st.antialias
+            ),
+        },
+        needed_bytes: needed,
+        in_use: e.in_use,
+        limit: e.limit,
+    })?;
+    budget.check_time().map_err(RenderError::Timeout)?;
     // The view of the full frame, always: a region only clips the raster loop.
     let view = view::View::new(&scene.camera, width, height)?;
     let region = match opts.region {
@@ -365,8 +421,13 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         n,
         times: opts.stage_times,
     };
+    let allowance = per_worker_bytes(scene, opts.region, band_rows);
     let worker = || {
         let mut scratch = Work::default();
+        let mut growth = band::Growth {
+            charge: budget.charge(0).ok(),
+            allowance,
+        };
         loop {
             // Check for failure before claiming: a claimed band is always rendered, so the
             // topmost failing band is always found.
@@ -379,7 +440,11 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             }
             let out = outs[b].lock().ok().and_then(|mut g| g.take());
             let Some(mut out) = out else { continue };
-            if let Err(e) = ctx.band(b, &mut scratch, &mut out) {
+            let r = budget
+                .check_time()
+                .map_err(RenderError::Timeout)
+                .and_then(|()| ctx.band(b, &mut scratch, &mut out, &mut growth));
+            if let Err(e) = r {
                 failed.store(true, Ordering::Relaxed);
                 if let Ok(mut v) = errors.lock() {
                     v.push((b, e));
@@ -432,10 +497,16 @@ struct Work {
 }
 
 impl Ctx<'_> {
-    fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+    fn band(
+        &self,
+        b: usize,
+        w: &mut Work,
+        out: &mut passes::BandOut,
+        growth: &mut band::Growth<'_>,
+    ) -> Result<(), RenderError> {
         let mut t = std::time::Instant::now();
         let mut frags = std::mem::take(&mut w.frags);
-        band::rasterise(
+        let r = band::rasterise(
             self.setup,
             self.view,
             self.layer_fig,
@@ -443,7 +514,16 @@ impl Ctx<'_> {
             b,
             &mut w.raster,
             &mut frags,
+            growth,
         );
+        if let Err(e) = r {
+            let rect = self.setup.band_rect(b);
+            return Err(RenderError::OutOfMemory(format!(
+                "out of memory in the fragment lists of rows {}–{} (a fragment per surface seen in each pixel): this band {e}",
+                rect.y0,
+                rect.y1 - 1
+            )));
+        }
         lap(self.times, |s| &s.rasterise, &mut t);
         let r = self.shade(&mut frags, w, out, &mut t);
         w.frags = frags;

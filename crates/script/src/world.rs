@@ -17,6 +17,14 @@
 //! - `translate`, `rotate`, `scale` move the mesh and compose the inverse into the figure's
 //!   `init_from_world`, so an initialised texture space moves with the figure.
 //! - A figure's colour defaults to white; `putcolor` takes Tektronix HLS.
+//! - Memory: every figure's mesh is charged to the run's [`Budget`] before it is made (a
+//!   generator's size is checked from its counts first), copied or merged, and held until the
+//!   run ends; an `image`'s snapshot of the drawn figures is charged while it renders. `merge`
+//!   enforces the generators' triangle limit. A run makes at most `max_frames` images.
+//! - Numbers: the scene's reals are f64, the figures' coordinates f32. Directions (rotation
+//!   axes, the up vector, light directions) are normalised in f64 before they are narrowed, so
+//!   `<<1e30, 0, 0>>` is simply +x; a coordinate, factor or distance that does not fit f32 (or
+//!   whose square does not, for the eye's distance) is a located error naming it.
 
 use crate::ErrorKind;
 use crate::builtins::B;
@@ -24,6 +32,7 @@ use crate::interp::{Rt, RtError, World};
 use crate::value::{FigId, Value};
 use glam::{Affine3A, DVec3, Vec2, Vec3};
 use soltex_mesh::{Mesh, MeshError};
+use soltex_scene::Budget;
 use soltex_scene::{
     Camera, Figure, Footprint, Light, Projection, Refl, Scene, Settings, TextureFlags,
     TextureSpace, Transp,
@@ -86,6 +95,94 @@ pub struct SceneWorld<'h> {
     /// Called at `image` with the snapshot; returns the host's verdict.
     pub on_image: OnImage<'h>,
     pub frames: u32,
+    /// Images allowed in the run.
+    pub max_frames: u32,
+    /// The run's budget; the figures' meshes are charged to it.
+    pub budget: &'h Budget,
+    /// Bytes charged for the figures (released when the run ends).
+    charged: u64,
+}
+
+/// The budget of a world given none.
+static UNLIMITED: Budget = Budget::new(1 << 40);
+
+/// Bytes a mesh holds, with its figure's per-face highlights.
+pub fn mesh_bytes(m: &Mesh) -> u64 {
+    let v = std::mem::size_of::<Vec3>() as u64;
+    (m.positions.len() as u64 + m.normals.len() as u64) * v
+        + m.tris.len() as u64 * std::mem::size_of::<soltex_mesh::Tri>() as u64
+        + u64::from(m.face_count) * std::mem::size_of::<Refl>() as u64
+}
+
+/// What a generated mesh of `tris` triangles will hold, about (vertices ≤ triangles + 2 for
+/// the generators' closed shapes, normals beside them, a face per triangle at most).
+fn generated_bytes(tris: u64) -> u64 {
+    tris.saturating_mul(2 * 2 * 12 + 16 + 8)
+}
+
+/// The farthest the eye may be from the interest point (its square stays well inside f32).
+const MAX_EYE_DISTANCE: f64 = 1e18;
+
+/// Largest f32 coordinate.
+const F32_MAX: f64 = f32::MAX as f64;
+
+/// Unit vector along `v` computed in f64 (scaled by its largest component first, so neither
+/// the square of `<<1e200, 0, 0>>` nor of `<<1e-200, 0, 0>>` leaves f64), or `None` for zero.
+pub fn unit_f64(v: DVec3) -> Option<Vec3> {
+    let m = v.abs().max_element();
+    if m.is_nan() || m <= 0.0 || m.is_infinite() {
+        return None;
+    }
+    let u = (v / m).normalize();
+    u.is_finite().then(|| u.as_vec3())
+}
+
+/// A direction as f32: the vector itself when its square is an ordinary f32 (so ordinary
+/// scenes keep their exact bits), else its unit vector from [`unit_f64`]; `None` for zero.
+pub fn direction(v: DVec3) -> Option<Vec3> {
+    let v32 = v.as_vec3();
+    let l2 = v32.length_squared();
+    if v32.is_finite() && l2.is_finite() && l2 >= f32::MIN_POSITIVE {
+        Some(v32)
+    } else {
+        unit_f64(v)
+    }
+}
+
+/// A generator's size (radius, height, side) as f32, or a located error naming it when it
+/// does not fit (beyond f32, or a non-zero value that f32 would round to 0); the generator
+/// judges the rest (zero, negative).
+fn size(v: &Value, what: &str, span: Span) -> Rt<f32> {
+    let x = v.as_real();
+    if x.abs() > F32_MAX {
+        return Err(RtError::new(
+            format!("{what} {x:e} is beyond the range of coordinates (about 3.4e38)"),
+            span,
+        ));
+    }
+    if x != 0.0 && (x as f32) == 0.0 {
+        return Err(RtError::new(
+            format!(
+                "{what} {x:e} is too small for single-precision coordinates (it would become 0)"
+            ),
+            span,
+        ));
+    }
+    Ok(x as f32)
+}
+
+/// A point or offset that must fit f32 coordinates.
+fn point(v: &Value, what: &str, span: Span) -> Rt<Vec3> {
+    let d = v.as_vec();
+    if let Some(c) = d.to_array().into_iter().find(|c| c.abs() > F32_MAX) {
+        return Err(RtError::new(
+            format!(
+                "{what} has a coordinate {c:e}, beyond the range of coordinates (about 3.4e38)"
+            ),
+            span,
+        ));
+    }
+    Ok(d.as_vec3())
 }
 
 /// The most figures a run may create (a runaway loop of `sphere(...)` otherwise eats memory).
@@ -140,16 +237,41 @@ impl<'h> SceneWorld<'h> {
             out,
             on_image,
             frames: 0,
+            max_frames: crate::DEFAULT_MAX_FRAMES,
+            budget: &UNLIMITED,
+            charged: 0,
         }
     }
 
-    fn new_fig(&mut self, mesh: Mesh, span: Span) -> Rt<Value> {
+    /// Charges `bytes` for a figure (held until the run ends).
+    fn charge(&mut self, bytes: u64, what: &str, span: Span) -> Rt<()> {
+        self.budget
+            .try_charge(bytes)
+            .map_err(|e| crate::interp::over_budget(what, e, span))?;
+        self.charged += bytes;
+        Ok(())
+    }
+
+    /// Refuses a generator whose mesh of about `tris` triangles could not fit.
+    fn precheck(&self, tris: u64, what: &str, span: Span) -> Rt<()> {
+        self.budget
+            .check(generated_bytes(tris.min(soltex_mesh::MAX_TRIANGLES)))
+            .map_err(|e| crate::interp::over_budget(what, e, span))
+    }
+
+    fn room_for_figure(&self, span: Span) -> Rt<()> {
         if self.figs.len() >= MAX_FIGURES {
             return Err(RtError::new(
                 format!("too many figures (at most {MAX_FIGURES})"),
                 span,
             ));
         }
+        Ok(())
+    }
+
+    fn new_fig(&mut self, mesh: Mesh, span: Span) -> Rt<Value> {
+        self.room_for_figure(span)?;
+        self.charge(mesh_bytes(&mesh), "this figure", span)?;
         self.figs.push(FigData::new(mesh));
         Ok(Value::Fig(Some(self.figs.len() as FigId - 1)))
     }
@@ -208,6 +330,16 @@ impl<'h> SceneWorld<'h> {
         Ok(())
     }
 
+    /// Bytes of the snapshot `image` makes (the drawn figures, once each).
+    fn snapshot_bytes(&self) -> u64 {
+        let mut seen = std::collections::HashSet::new();
+        self.drawn
+            .iter()
+            .filter(|id| seen.insert(**id))
+            .map(|&id| mesh_bytes(&self.figs[id as usize].mesh))
+            .fold(0, u64::saturating_add)
+    }
+
     fn snapshot(&self) -> Snapshot {
         let mut figures = Vec::new();
         let mut table_fns = Vec::new();
@@ -247,6 +379,12 @@ impl<'h> SceneWorld<'h> {
     }
 }
 
+impl Drop for SceneWorld<'_> {
+    fn drop(&mut self) {
+        self.budget.release(self.charged);
+    }
+}
+
 impl World for SceneWorld<'_> {
     fn output(&mut self, text: &str) {
         (self.out)(text);
@@ -271,39 +409,49 @@ impl World for SceneWorld<'_> {
         let arg = |i: usize| a.get(i).cloned().unwrap_or(Value::Real(0.0));
         match id {
             B::Sphere => {
-                let m = soltex_mesh::r#gen::sphere(
-                    f(&arg(0)),
+                let (ns, nt) = (
                     count(&arg(1), "slices", span)?,
                     count(&arg(2), "stacks", span)?,
+                );
+                self.precheck(2 * u64::from(ns) * u64::from(nt), "this sphere", span)?;
+                let m = soltex_mesh::r#gen::sphere(size(&arg(0), "the radius", span)?, ns, nt)
+                    .map_err(|e| mesh_err(e, span))?;
+                self.new_fig(m, span)
+            }
+            B::Cube => {
+                let m = soltex_mesh::r#gen::cube(size(&arg(0), "the side", span)?)
+                    .map_err(|e| mesh_err(e, span))?;
+                self.new_fig(m, span)
+            }
+            B::Box => {
+                let m = soltex_mesh::r#gen::cuboid(
+                    point(&arg(0), "the box's first corner", span)?,
+                    point(&arg(1), "the box's second corner", span)?,
                 )
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
-            B::Cube => {
-                let m = soltex_mesh::r#gen::cube(f(&arg(0))).map_err(|e| mesh_err(e, span))?;
-                self.new_fig(m, span)
-            }
-            B::Box => {
-                let m = soltex_mesh::r#gen::cuboid(vec3(&arg(0)), vec3(&arg(1)))
-                    .map_err(|e| mesh_err(e, span))?;
-                self.new_fig(m, span)
-            }
             B::Cylinder | B::Cone => {
                 let s = count(&arg(2), "slices", span)?;
+                self.precheck(4 * u64::from(s), "this figure", span)?;
+                let r = size(&arg(0), "the radius", span)?;
+                let h = size(&arg(1), "the height", span)?;
                 let m = if id == B::Cylinder {
-                    soltex_mesh::r#gen::cylinder(f(&arg(0)), f(&arg(1)), s)
+                    soltex_mesh::r#gen::cylinder(r, h, s)
                 } else {
-                    soltex_mesh::r#gen::cone(f(&arg(0)), f(&arg(1)), s)
+                    soltex_mesh::r#gen::cone(r, h, s)
                 }
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Torus => {
+                let (n, m) = (count(&arg(2), "n", span)?, count(&arg(3), "m", span)?);
+                self.precheck(2 * u64::from(n) * u64::from(m), "this torus", span)?;
                 let m = soltex_mesh::r#gen::torus(
-                    f(&arg(0)),
-                    f(&arg(1)),
-                    count(&arg(2), "n", span)?,
-                    count(&arg(3), "m", span)?,
+                    size(&arg(0), "the major radius", span)?,
+                    size(&arg(1), "the minor radius", span)?,
+                    n,
+                    m,
                 )
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
@@ -319,17 +467,24 @@ impl World for SceneWorld<'_> {
                         Vec2::new(p.x, p.y)
                     })
                     .collect();
-                let m = soltex_mesh::r#gen::lathe(&profile, count(&arg(1), "slices", span)?)
-                    .map_err(|e| mesh_err(e, span))?;
+                let s = count(&arg(1), "slices", span)?;
+                self.precheck(
+                    2 * u64::from(s) * profile.len() as u64,
+                    "this lathe figure",
+                    span,
+                )?;
+                let m = soltex_mesh::r#gen::lathe(&profile, s).map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
             }
             B::Grid => {
+                let (nu, nv) = (count(&arg(3), "nu", span)?, count(&arg(4), "nv", span)?);
+                self.precheck(2 * u64::from(nu) * u64::from(nv), "this grid", span)?;
                 let m = soltex_mesh::r#gen::grid(
-                    vec3(&arg(0)),
-                    vec3(&arg(1)),
-                    vec3(&arg(2)),
-                    count(&arg(3), "nu", span)?,
-                    count(&arg(4), "nv", span)?,
+                    point(&arg(0), "the grid's origin", span)?,
+                    point(&arg(1), "the grid's u edge", span)?,
+                    point(&arg(2), "the grid's v edge", span)?,
+                    nu,
+                    nv,
                 )
                 .map_err(|e| mesh_err(e, span))?;
                 self.new_fig(m, span)
@@ -345,8 +500,28 @@ impl World for SceneWorld<'_> {
                 for v in a.iter() {
                     ids.push(self.fig_id(v, span)?);
                 }
+                let tris: u64 = ids
+                    .iter()
+                    .map(|&i| self.figs[i].mesh.tris.len() as u64)
+                    .sum();
+                if tris > soltex_mesh::MAX_TRIANGLES {
+                    return Err(RtError::new(
+                        format!(
+                            "merge would have {tris} triangles, more than the limit of {}",
+                            soltex_mesh::MAX_TRIANGLES
+                        ),
+                        span,
+                    ));
+                }
+                self.room_for_figure(span)?;
+                let bytes: u64 = ids.iter().map(|&i| mesh_bytes(&self.figs[i].mesh)).sum();
+                // Charged before the merged mesh is made; `new_fig` charges it again, so
+                // this advance is given back once it has.
+                self.charge(bytes, "this merge", span)?;
                 let parts: Vec<&Mesh> = ids.iter().map(|&i| &self.figs[i].mesh).collect();
                 let m = Mesh::merge(&parts);
+                self.charged -= bytes;
+                self.budget.release(bytes);
                 let first_color = self.figs[ids[0]].color;
                 let first_name = self.figs[ids[0]].name.clone();
                 let first_transp = self.figs[ids[0]].transp;
@@ -366,24 +541,31 @@ impl World for SceneWorld<'_> {
             }
             B::Copy => {
                 let id = self.fig_id(&arg(0), span)?;
+                self.room_for_figure(span)?;
+                self.charge(mesh_bytes(&self.figs[id].mesh), "this copy", span)?;
                 let copy = self.figs[id].clone();
-                if self.figs.len() >= MAX_FIGURES {
-                    return Err(RtError::new("too many figures", span));
-                }
                 self.figs.push(copy);
                 Ok(Value::Fig(Some(self.figs.len() as FigId - 1)))
             }
             B::Translate => {
-                self.transform(&arg(0), Affine3A::from_translation(vec3(&arg(1))), span)?;
+                let by = point(&arg(1), "the translation", span)?;
+                self.transform(&arg(0), Affine3A::from_translation(by), span)?;
                 none
             }
             B::Rotate => {
-                let origin = vec3(&arg(1));
-                let axis = vec3(&arg(3));
-                if axis.length_squared() == 0.0 {
+                let origin = point(&arg(1), "the rotation's origin", span)?;
+                let Some(axis) = direction(arg(3).as_vec()) else {
                     return Err(RtError::new("rotate needs a non-zero axis", span));
-                }
-                let angle = (arg(2).as_real()).to_radians() as f32;
+                };
+                // A huge angle is reduced in f64 first: 1e40 degrees is a (well-defined)
+                // turn, not an f32 infinity; ordinary angles keep their exact bits.
+                let degrees = arg(2).as_real();
+                let degrees = if degrees.abs() > 1e6 {
+                    degrees.rem_euclid(360.0)
+                } else {
+                    degrees
+                };
+                let angle = degrees.to_radians() as f32;
                 let t = Affine3A::from_translation(origin)
                     * Affine3A::from_axis_angle(axis.normalize(), angle)
                     * Affine3A::from_translation(-origin);
@@ -391,11 +573,29 @@ impl World for SceneWorld<'_> {
                 none
             }
             B::Scale => {
-                let s = match arg(1) {
-                    Value::Vector(v) => v.as_vec3(),
-                    v => Vec3::splat(f(&v)),
+                let factors = match arg(1) {
+                    Value::Vector(v) => v,
+                    v => DVec3::splat(v.as_real()),
                 };
-                self.transform(&arg(0), Affine3A::from_scale(s), span)?;
+                for c in factors.to_array() {
+                    if c.abs() > F32_MAX {
+                        return Err(RtError::new(
+                            format!(
+                                "the scale factor {c:e} is beyond the range of coordinates (about 3.4e38)"
+                            ),
+                            span,
+                        ));
+                    }
+                    if c != 0.0 && (c as f32) == 0.0 {
+                        return Err(RtError::new(
+                            format!(
+                                "the scale factor {c:e} is too small for single-precision coordinates (it would become 0)"
+                            ),
+                            span,
+                        ));
+                    }
+                }
+                self.transform(&arg(0), Affine3A::from_scale(factors.as_vec3()), span)?;
                 none
             }
             B::PutColor => {
@@ -463,21 +663,46 @@ impl World for SceneWorld<'_> {
                 Ok(Value::Int(self.figs[id].mesh.face_count as i64))
             }
             B::PersCam | B::ParCam => {
-                let eye = vec3(&arg(0));
-                let interest = vec3(&arg(1));
-                let up = vec3(&arg(2));
-                if (eye - interest).length_squared() == 0.0 {
+                let eye = point(&arg(0), "the eye", span)?;
+                let interest = point(&arg(1), "the interest point", span)?;
+                let sight = arg(1).as_vec() - arg(0).as_vec();
+                let dist = sight.length();
+                // The renderer works with squared distances in f32.
+                if dist > MAX_EYE_DISTANCE {
+                    return Err(RtError::new(
+                        format!(
+                            "the eye is {dist:e} from the interest point, too far: the renderer's single-precision arithmetic overflows on the square of a distance beyond about {MAX_EYE_DISTANCE:e}"
+                        ),
+                        span,
+                    ));
+                }
+                if dist == 0.0 {
                     return Err(RtError::new(
                         "the eye and the interest point are the same point",
                         span,
                     ));
                 }
-                if up.length_squared() == 0.0 || up.cross(interest - eye).length_squared() == 0.0 {
+                if (eye - interest).length_squared() == 0.0 {
                     return Err(RtError::new(
-                        "the up vector is zero or along the line of sight",
+                        "the eye and the interest point are the same point in single precision (the renderer's)",
                         span,
                     ));
                 }
+                let Some(forward) = unit_f64(sight) else {
+                    return Err(RtError::new(
+                        "the eye and the interest point are the same point",
+                        span,
+                    ));
+                };
+                let up = match direction(arg(2).as_vec()) {
+                    Some(u) if u.normalize().cross(forward).length() > 1e-6 => u,
+                    _ => {
+                        return Err(RtError::new(
+                            "the up vector is zero or along the line of sight",
+                            span,
+                        ));
+                    }
+                };
                 let projection = if id == B::PersCam {
                     let a = arg(3).as_real();
                     if !(a > 0.0 && a < 180.0) {
@@ -531,10 +756,9 @@ impl World for SceneWorld<'_> {
                 let number = arg(0).as_int();
                 let number = i32::try_from(number)
                     .map_err(|_| RtError::new("light number out of range", span))?;
-                let dir = vec3(&arg(2));
-                if dir.length_squared() == 0.0 {
+                let Some(dir) = direction(arg(2).as_vec()) else {
                     return Err(RtError::new("a light's direction must not be zero", span));
-                }
+                };
                 let l = Light {
                     number,
                     color: vec3(&arg(1)),
@@ -667,6 +891,25 @@ impl World for SceneWorld<'_> {
                 none
             }
             B::Image => {
+                if self.frames >= self.max_frames {
+                    return Err(RtError::new(
+                        format!(
+                            "this would be image number {}, but a run may make at most {} (--max-frames)",
+                            u64::from(self.frames) + 1,
+                            self.max_frames
+                        ),
+                        span,
+                    )
+                    .note("an `image` inside a loop that runs too long?"));
+                }
+                let budget = self.budget;
+                let _snap = budget.charge(self.snapshot_bytes()).map_err(|e| {
+                    crate::interp::over_budget(
+                        "this image (its copy of the drawn figures)",
+                        e,
+                        span,
+                    )
+                })?;
                 self.frames += 1;
                 let snap = self.snapshot();
                 (self.on_image)(snap, globals, span)?;
