@@ -41,6 +41,10 @@ pub enum Command {
     },
     /// Render every scene of a folder and a labelled contact sheet.
     Batch(BatchArgs),
+    /// Assemble the tiles written by `render --tiles` into whole frames.
+    Stitch(StitchArgs),
+    /// Print the scene's frames: the range, the count, chunks, or those missing on disk.
+    Frames(FramesArgs),
 }
 
 /// What every command that runs a scene takes.
@@ -90,6 +94,100 @@ pub struct RenderArgs {
     /// Run texture functions in the reference interpreter instead of compiled batched code.
     #[arg(long)]
     pub interpret: bool,
+    #[command(flatten)]
+    pub farm: FarmArgs,
+}
+
+/// Render-farm work selection (issue #13; see `work.rs`).
+#[derive(Args, Debug, Clone, Default)]
+pub struct FarmArgs {
+    /// Frames to rasterise, by index of the `image;` executed: 7, 1-100, 1-100:5, 1,5,10-20.
+    /// The script still runs through the frames it skips.
+    #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
+    pub frames: Option<crate::work::FrameSpec>,
+    /// Split each frame into N horizontal bands or a CxR grid of tiles, each its own file
+    /// STEM.tile-K-of-N.EXT (all tiles, or only --tile K).
+    #[arg(long, value_name = "N|CxR", value_parser = crate::work::Tiles::parse)]
+    pub tiles: Option<crate::work::Tiles>,
+    /// Render only tile K (1-based, row-major) of --tiles.
+    #[arg(long, value_name = "K", requires = "tiles", value_parser = clap::value_parser!(u32).range(1..))]
+    pub tile: Option<u32>,
+    /// Render only this half-open pixel rectangle of the full frame, to STEM.region-X0-Y0-X1-Y1.EXT.
+    #[arg(long, value_name = "X0,Y0,X1,Y1", conflicts_with = "tiles", value_parser = crate::work::parse_region)]
+    pub region: Option<soltex_image::tile::Rect>,
+    /// Do part K of N of the selected work units (frames × tiles, frame-major).
+    #[arg(long, value_name = "K/N", value_parser = crate::work::Shard::parse)]
+    pub shard: Option<crate::work::Shard>,
+    /// Skip a unit whose file exists and carries this job's fingerprint.
+    #[arg(long)]
+    pub skip_existing: bool,
+    /// Machine-readable progress on stdout: `openjd` prints openjd_progress/openjd_status lines.
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub progress: Option<ProgressFormat>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProgressFormat {
+    Openjd,
+}
+
+/// `soltex stitch`.
+#[derive(Args, Debug, Clone)]
+pub struct StitchArgs {
+    #[command(flatten)]
+    pub script: ScriptArgs,
+    /// The frames' output name, as given to `render -o` (the tiles lie beside it).
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    #[command(flatten)]
+    pub output_opts: OutputArgs,
+    /// As given to render (part of the fingerprint).
+    #[arg(long)]
+    pub interpret: bool,
+    /// Frames to stitch (default: every frame of the scene).
+    #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
+    pub frames: Option<crate::work::FrameSpec>,
+    /// The tile grid the tiles were rendered with.
+    #[arg(long, value_name = "N|CxR", value_parser = crate::work::Tiles::parse)]
+    pub tiles: crate::work::Tiles,
+    /// Leave a frame alone whose file exists with this job's fingerprint.
+    #[arg(long)]
+    pub skip_existing: bool,
+    /// Delete each frame's tiles once the frame is written.
+    #[arg(long)]
+    pub remove_tiles: bool,
+}
+
+/// `soltex frames`.
+#[derive(Args, Debug, Clone)]
+#[command(group = clap::ArgGroup::new("what").args(["count", "chunk", "missing"]))]
+pub struct FramesArgs {
+    #[command(flatten)]
+    pub script: ScriptArgs,
+    /// Print the number of frames.
+    #[arg(long)]
+    pub count: bool,
+    /// Print the frames in chunks of C, one range per line.
+    #[arg(long, value_name = "C", value_parser = clap::value_parser!(u32).range(1..))]
+    pub chunk: Option<u32>,
+    /// Print the frames whose file (named by -o) is missing or has another fingerprint.
+    #[arg(long, requires = "output")]
+    pub missing: bool,
+    /// The frames' output name, as given to `render -o`.
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
+    pub output: Option<PathBuf>,
+    /// Only these frames.
+    #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
+    pub frames: Option<crate::work::FrameSpec>,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    #[command(flatten)]
+    pub output_opts: OutputArgs,
+    /// As given to render (part of the fingerprint).
+    #[arg(long)]
+    pub interpret: bool,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -130,6 +228,18 @@ pub struct BatchArgs {
     /// Suppress the progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+    /// Render only part K of N of the scenes (sorted by name).
+    #[arg(long, value_name = "K/N", value_parser = crate::work::Shard::parse)]
+    pub shard: Option<crate::work::Shard>,
+    /// Skip a scene whose first output exists with this job's fingerprint.
+    #[arg(long)]
+    pub skip_existing: bool,
+    /// Do not write the contact sheet.
+    #[arg(long, conflicts_with = "contact_sheet_only")]
+    pub no_contact_sheet: bool,
+    /// Render nothing: make the contact sheet from the outputs already in OUTDIR.
+    #[arg(long)]
+    pub contact_sheet_only: bool,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

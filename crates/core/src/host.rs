@@ -42,7 +42,6 @@ fn render_error(e: impl std::fmt::Display) -> HostError {
 
 /// `render`: each `image` renders the scene and writes the next frame.
 pub struct RenderHost {
-    out: PathBuf,
     view: ViewArgs,
     output: OutputOptions,
     aovs: Vec<Aov>,
@@ -55,13 +54,14 @@ pub struct RenderHost {
     pub image_seconds: f64,
     /// Files written, in order (for batch's contact sheet).
     pub written: Vec<PathBuf>,
+    /// Which frames and tiles to render, and where (farm.rs).
+    pub plan: crate::farm::Plan,
 }
 
 impl RenderHost {
-    pub fn new(args: &RenderArgs) -> RenderHost {
+    pub fn new(args: &RenderArgs, plan: crate::farm::Plan) -> RenderHost {
         let o = &args.output_opts;
         RenderHost {
-            out: args.output.clone(),
             view: args.view.clone(),
             output: OutputOptions {
                 display: match o.display {
@@ -92,6 +92,7 @@ impl RenderHost {
             interpret: args.interpret,
             image_seconds: 0.0,
             written: Vec::new(),
+            plan,
         }
     }
 }
@@ -99,6 +100,12 @@ impl RenderHost {
 impl Host for RenderHost {
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
         apply_view(&mut scene, &self.view);
+        let units = self
+            .plan
+            .units(frame, scene.settings.width, scene.settings.height)?;
+        if units.is_empty() {
+            return Ok(());
+        }
         let needed = soltex_raster::estimate_memory(&scene);
         if needed > self.max_memory {
             return Err(render_error(format!(
@@ -120,7 +127,9 @@ impl Host for RenderHost {
                 t_compile.elapsed().as_secs_f64()
             );
         }
-        let path = soltex_image::frame_path(&self.out, frame);
+        let path = units[0].path.clone();
+        self.plan
+            .status(&format!("frame {frame}: rendering {}", path.display()));
         let bar = self.progress.then(|| {
             let bar = ProgressBar::new(1);
             bar.set_style(
@@ -144,20 +153,28 @@ impl Host for RenderHost {
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
         };
-        let result = soltex_raster::render(&scene, &opts);
+        let rects: Vec<_> = units.iter().map(|u| u.rect).collect();
+        let result = crate::farm::render_regions(&scene, &opts, &rects);
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let picture = result.map_err(render_error)?;
+        let pictures = result.map_err(render_error)?;
         let t1 = Instant::now();
         let output = OutputOptions {
             dither: scene.settings.dither,
             ..self.output
         };
-        soltex_image::write_frame(&path, &picture, &output).map_err(|e| HostError {
-            kind: ErrorKind::Io,
-            message: format!("error: {e}"),
-        })?;
+        let (w, h) = (scene.settings.width, scene.settings.height);
+        for (unit, picture) in units.iter().zip(&pictures) {
+            let meta = self.plan.meta(frame, w, h, unit.rect);
+            crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(|e| {
+                HostError {
+                    kind: ErrorKind::Io,
+                    message: format!("error: {e}"),
+                }
+            })?;
+            self.plan.unit_done();
+        }
         if self.verbose {
             let stages: Vec<String> = times
                 .seconds()
@@ -176,7 +193,7 @@ impl Host for RenderHost {
             );
         }
         self.image_seconds += t_compile.elapsed().as_secs_f64();
-        self.written.push(path);
+        self.written.extend(units.into_iter().map(|u| u.path));
         Ok(())
     }
 }
@@ -313,6 +330,16 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         ))
     })?;
 
+    // --shard K/N: this process renders its part of the sorted scenes (farm.rs's rule).
+    if let Some(shard) = args.shard
+        && !args.contact_sheet_only
+    {
+        scenes = scenes[shard.range(scenes.len())].to_vec();
+        if scenes.is_empty() {
+            eprintln!("shard {}/{}: no scenes to render", shard.k, shard.n);
+            return Ok(());
+        }
+    }
     let total = scenes.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = ProgressBar::new(total as u64);
@@ -339,7 +366,11 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                     }
                     let scene = &scenes[i];
                     let t0 = Instant::now();
-                    let outcome = render_one(scene, args, (args.jobs > 1).then_some(1));
+                    let outcome = if args.contact_sheet_only {
+                        existing_output(scene, args)
+                    } else {
+                        render_one(scene, args, (args.jobs > 1).then_some(1))
+                    };
                     let line = match &outcome {
                         Ok(_) => format!(
                             "ok    {} ({:.1} s)",
@@ -383,7 +414,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
             Err(message) => failures.push((scenes[*i].clone(), message.clone())),
         }
     }
-    if !tiles.is_empty() {
+    if !tiles.is_empty() && !args.no_contact_sheet {
         let sheet = soltex_image::contact_sheet(&tiles, 5, 256);
         let path = args.output.join("contact-sheet.png");
         let tmp = args.output.join(".contact-sheet.png.tmp");
@@ -446,8 +477,22 @@ fn render_one(
         quiet: true,
         verbose: false,
         interpret: false,
+        farm: crate::cli::FarmArgs::default(),
     };
-    let mut host = RenderHost::new(&render_args);
+    let fingerprint = crate::farm::job_fingerprint(
+        &program,
+        &[],
+        &render_args.view,
+        &render_args.output_opts,
+        false,
+    );
+    let farm = crate::cli::FarmArgs {
+        skip_existing: args.skip_existing,
+        ..Default::default()
+    };
+    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)
+        .map_err(|f| f.rendered)?;
+    let mut host = RenderHost::new(&render_args, plan);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {
         return Err(format!(
@@ -455,5 +500,27 @@ fn render_one(
             scene.display()
         ));
     }
+    if host.written.is_empty() {
+        // Every frame was up to date (--skip-existing): the sheet shows the first one.
+        return Ok(vec![render_args.output]);
+    }
     Ok(host.written)
+}
+
+/// `batch --contact-sheet-only`: the first output of `scene` already in OUTDIR.
+fn existing_output(scene: &Path, args: &BatchArgs) -> Result<Vec<PathBuf>, String> {
+    let stem = scene
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    let path = args.output.join(format!("{stem}.png"));
+    if path.is_file() {
+        Ok(vec![path])
+    } else {
+        Err(format!(
+            "error: {} is not rendered yet: no {}",
+            scene.display(),
+            path.display()
+        ))
+    }
 }

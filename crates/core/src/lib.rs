@@ -9,7 +9,10 @@
 //! its `perscam`/`parcam` line.
 
 mod cli;
+mod farm;
 mod host;
+mod stitch;
+mod work;
 
 use clap::Parser;
 use cli::{Cli, Command};
@@ -77,7 +80,19 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let opts = script_options(&args.script.sets, &args.script.libs)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
-            let mut host = host::RenderHost::new(&args);
+            let fingerprint = farm::job_fingerprint(
+                &program,
+                &args.script.sets,
+                &args.view,
+                &args.output_opts,
+                args.interpret,
+            );
+            let plan = farm::Plan::new(&program, &opts, &args.output, &args.farm, fingerprint)?;
+            if plan.is_empty() {
+                plan.status("nothing to do: this shard holds no work");
+                return Ok(());
+            }
+            let mut host = host::RenderHost::new(&args, plan);
             if args.verbose {
                 eprintln!("parse+check: {:.3} s", t0.elapsed().as_secs_f64());
             }
@@ -90,6 +105,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             if summary.frames == 0 {
                 return Err(no_image(&program));
             }
+            host.plan.status("done");
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
@@ -106,6 +122,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             }
         }
         Command::Batch(args) => host::batch(&args),
+        Command::Stitch(args) => {
+            let opts = script_options(&args.script.sets, &args.script.libs)?;
+            stitch::stitch(&args, &opts)
+        }
+        Command::Frames(args) => {
+            let opts = script_options(&args.script.sets, &args.script.libs)?;
+            farm::frames_command(&args, &opts)
+        }
     }
 }
 

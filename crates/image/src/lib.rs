@@ -37,6 +37,7 @@ mod exr_out;
 mod font;
 mod png_out;
 mod sheet;
+pub mod tile;
 pub mod transfer;
 
 pub use error::ImageError;

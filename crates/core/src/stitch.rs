@@ -1,0 +1,319 @@
+//! `soltex stitch SCENE -o OUT --tiles N|CxR [--frames SPEC] [--skip-existing]
+//! [--remove-tiles]`: assembles each frame's tiles (written by `render --tiles`) into the
+//! frame file, with exactly the bytes `render` writes for the whole frame.
+//!
+//! The job fingerprint comes from the scene's sources and the pixel flags without running the
+//! script; the script runs (without rendering) only to count the frames when `--frames` is
+//! not given. Every frame's tiles are checked first, from their metadata alone: a missing or
+//! unreadable tile, a foreign fingerprint, another frame number, disagreeing full sizes, or a
+//! pixel covered zero or two times fail the whole command (exit 1) with the list of what is
+//! wrong, before anything is written. PNG frames are then assembled row by row (one open
+//! reader per tile crossing the current row); EXR tiles are read whole and the frame is
+//! assembled in memory.
+
+use crate::cli::StitchArgs;
+use crate::farm::{self, aov_layer};
+use crate::work;
+use soltex_image::tile::{Meta, PngRowReader, PngRowWriter, Rect};
+use soltex_image::{Format, PngCompression};
+use soltex_raster::{Frame, Layer};
+use soltex_script::{ErrorKind, Failure, Options, Program};
+use std::path::PathBuf;
+
+fn io(message: String) -> Failure {
+    Failure {
+        kind: ErrorKind::Io,
+        rendered: message,
+    }
+}
+
+/// One frame's tiles, checked.
+struct FramePlan {
+    frame: u32,
+    out: PathBuf,
+    full: (u32, u32),
+    tiles: Vec<(PathBuf, Rect)>,
+}
+
+pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
+    let program = Program::load(&args.script.scene, opts)?;
+    let fingerprint = farm::job_fingerprint(
+        &program,
+        &args.script.sets,
+        &args.view,
+        &args.output_opts,
+        args.interpret,
+    );
+    let frames = match &args.frames {
+        // The spec names the frames: no need to run the script.
+        Some(spec) => {
+            let last = spec.last();
+            spec.frames(last)
+        }
+        None => (1..=farm::count_frames(&program, opts)?).collect(),
+    };
+    let n = args.tiles.count();
+    let mut problems = Vec::new();
+    let mut plans = Vec::new();
+    for &frame in &frames {
+        let out = work::frame_file(&args.output, frame);
+        if args.skip_existing && farm::frame_is_current(&out, frame, &fingerprint) {
+            continue;
+        }
+        let mut tiles = Vec::new();
+        let mut full: Option<(u32, u32)> = None;
+        for k in 1..=n {
+            let path = work::tile_file(&out, k, n);
+            if !path.exists() {
+                problems.push(format!("{}: missing", path.display()));
+                continue;
+            }
+            let Some(meta) = soltex_image::tile::read_meta(&path) else {
+                problems.push(format!(
+                    "{}: not a soltex tile (no readable soltex metadata)",
+                    path.display()
+                ));
+                continue;
+            };
+            if meta.fingerprint != fingerprint {
+                problems.push(format!(
+                    "{}: rendered for another job (fingerprint {} instead of {}): another \
+                     scene text, --set or pixel flag",
+                    path.display(),
+                    short(&meta.fingerprint),
+                    short(&fingerprint)
+                ));
+                continue;
+            }
+            if meta.frame != frame {
+                problems.push(format!(
+                    "{}: holds frame {} instead of {frame}",
+                    path.display(),
+                    meta.frame
+                ));
+                continue;
+            }
+            match full {
+                None => full = Some(meta.full),
+                Some(f) if f != meta.full => {
+                    problems.push(format!(
+                        "{}: full size {}x{} disagrees with {}x{} of the other tiles",
+                        path.display(),
+                        meta.full.0,
+                        meta.full.1,
+                        f.0,
+                        f.1
+                    ));
+                    continue;
+                }
+                Some(_) => {}
+            }
+            tiles.push((path, meta));
+        }
+        let Some(full) = full else { continue };
+        problems.extend(coverage_problems(frame, full, &tiles));
+        plans.push(FramePlan {
+            frame,
+            out,
+            full,
+            tiles: tiles.into_iter().map(|(p, m)| (p, m.region)).collect(),
+        });
+    }
+    if !problems.is_empty() {
+        let mut text = format!(
+            "error: cannot stitch {}: {} problem{} (nothing was written)\n",
+            args.output.display(),
+            problems.len(),
+            if problems.len() == 1 { "" } else { "s" }
+        );
+        for p in &problems {
+            text.push_str(&format!("  {p}\n"));
+        }
+        return Err(io(text));
+    }
+    let format = Format::from_path(&args.output).map_err(|e| io(format!("error: {e}")))?;
+    for plan in &plans {
+        let meta = Meta {
+            full: plan.full,
+            region: Rect::full(plan.full.0, plan.full.1),
+            frame: plan.frame,
+            fingerprint: fingerprint.clone(),
+        };
+        let bytes = match format {
+            Format::Png => stitch_png(plan, &meta, args)?,
+            Format::Exr => stitch_exr(plan, &meta, args)?,
+        };
+        soltex_image::atomic::write_atomic(&plan.out, &bytes)
+            .map_err(|e| io(format!("error: {e}")))?;
+        if args.remove_tiles {
+            for (path, _) in &plan.tiles {
+                std::fs::remove_file(path)
+                    .map_err(|e| io(format!("error: cannot remove {}: {e}", path.display())))?;
+            }
+        }
+        eprintln!("{}", plan.out.display());
+    }
+    Ok(())
+}
+
+fn short(fp: &str) -> &str {
+    &fp[..fp.len().min(12)]
+}
+
+/// Pixels of `full` covered zero or two times by the tiles' regions (and regions outside it).
+fn coverage_problems(frame: u32, full: (u32, u32), tiles: &[(PathBuf, Meta)]) -> Vec<String> {
+    let mut out = Vec::new();
+    let inside: Vec<&(PathBuf, Meta)> = tiles
+        .iter()
+        .filter(|(p, m)| {
+            let r = m.region;
+            let ok = r.x0 < r.x1 && r.y0 < r.y1 && r.x1 <= full.0 && r.y1 <= full.1;
+            if !ok {
+                out.push(format!(
+                    "{}: region {r} is not inside the {}x{} frame",
+                    p.display(),
+                    full.0,
+                    full.1
+                ));
+            }
+            ok
+        })
+        .collect();
+    let mut area: u64 = 0;
+    let mut overlap = false;
+    for (i, (pa, a)) in inside.iter().enumerate() {
+        let ra = a.region;
+        area += u64::from(ra.width()) * u64::from(ra.height());
+        for (pb, b) in &inside[i + 1..] {
+            let rb = b.region;
+            if ra.x0 < rb.x1 && rb.x0 < ra.x1 && ra.y0 < rb.y1 && rb.y0 < ra.y1 {
+                overlap = true;
+                out.push(format!(
+                    "{} (region {ra}) and {} (region {rb}) overlap: their common pixels are \
+                     covered twice",
+                    pa.display(),
+                    pb.display()
+                ));
+            }
+        }
+    }
+    let want = u64::from(full.0) * u64::from(full.1);
+    if !overlap && out.is_empty() && area != want {
+        out.push(format!(
+            "frame {frame}: {} of its {want} pixels are covered by no tile",
+            want.saturating_sub(area)
+        ));
+    }
+    out
+}
+
+fn compression(args: &StitchArgs) -> PngCompression {
+    match args.output_opts.png_compression {
+        crate::cli::Compression::Fast => PngCompression::Fast,
+        crate::cli::Compression::Best => PngCompression::Best,
+    }
+}
+
+/// Row-streamed PNG assembly: at each row only the tiles crossing it are open.
+fn stitch_png(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8>, Failure> {
+    let (w, h) = plan.full;
+    let depth = args.output_opts.depth;
+    let bpp = 4 * usize::from(depth / 8);
+    let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
+    let mut writer = PngRowWriter::new(w, h, depth, compression(args), meta).map_err(fail)?;
+    let mut tiles: Vec<&(PathBuf, Rect)> = plan.tiles.iter().collect();
+    tiles.sort_by_key(|(_, r)| (r.y0, r.x0));
+    let mut open: Vec<(
+        Rect,
+        PngRowReader<std::io::BufReader<std::fs::File>>,
+        PathBuf,
+    )> = Vec::new();
+    let mut next = 0;
+    let mut row = vec![0u8; w as usize * bpp];
+    for y in 0..h {
+        open.retain(|(r, _, _)| r.y1 > y);
+        while next < tiles.len() && tiles[next].1.y0 == y {
+            let (path, r) = tiles[next];
+            let file = std::fs::File::open(path)
+                .map_err(|e| io(format!("error: cannot read {}: {e}", path.display())))?;
+            let reader = PngRowReader::new(std::io::BufReader::new(file), path).map_err(fail)?;
+            if reader.depth != depth || reader.width != r.width() || reader.height != r.height() {
+                return Err(io(format!(
+                    "error: {} is {}x{} at {} bits, but its region {r} at --depth {depth} \
+                     needs {}x{}",
+                    path.display(),
+                    reader.width,
+                    reader.height,
+                    reader.depth,
+                    r.width(),
+                    r.height()
+                )));
+            }
+            open.push((*r, reader, path.clone()));
+            next += 1;
+        }
+        for (r, reader, path) in &mut open {
+            let data = reader
+                .next_row()
+                .map_err(fail)?
+                .ok_or_else(|| io(format!("error: {} ends early", path.display())))?;
+            row[r.x0 as usize * bpp..r.x1 as usize * bpp].copy_from_slice(data);
+        }
+        writer.write_row_bytes(&row).map_err(fail)?;
+    }
+    writer.finish().map_err(fail)
+}
+
+/// EXR assembly: tiles are read whole, the frame is assembled in memory.
+fn stitch_exr(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8>, Failure> {
+    let (w, h) = plan.full;
+    let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
+    let mut frame = Frame::filled(w, h, glam::Vec3::ZERO);
+    for &a in &args.output_opts.aov {
+        let (name, channels) = aov_layer(a);
+        frame.layers.push(Layer {
+            name,
+            channels,
+            data: vec![0.0; w as usize * h as usize * channels.len()],
+        });
+    }
+    for (path, r) in &plan.tiles {
+        let tile = soltex_image::tile::read_exr(path).map_err(fail)?;
+        if tile.width != r.width() || tile.height != r.height() {
+            return Err(io(format!(
+                "error: {} is {}x{} but its region {r} is {}x{}",
+                path.display(),
+                tile.width,
+                tile.height,
+                r.width(),
+                r.height()
+            )));
+        }
+        let get = |name: &str| -> Result<&Vec<f32>, Failure> {
+            tile.channels
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, d)| d)
+                .ok_or_else(|| io(format!("error: {} has no channel {name}", path.display())))
+        };
+        let tw = r.width() as usize;
+        for (c, name) in ["R", "G", "B", "A"].into_iter().enumerate() {
+            let data = get(name)?;
+            for (i, v) in data.iter().enumerate() {
+                let (x, y) = (r.x0 as usize + i % tw, r.y0 as usize + i / tw);
+                frame.rgba[y * w as usize + x][c] = *v;
+            }
+        }
+        for layer in &mut frame.layers {
+            let stride = layer.channels.len();
+            for (c, ch) in layer.channels.iter().enumerate() {
+                let data = get(&format!("{}.{ch}", layer.name))?;
+                for (i, v) in data.iter().enumerate() {
+                    let (x, y) = (r.x0 as usize + i % tw, r.y0 as usize + i / tw);
+                    layer.data[(y * w as usize + x) * stride + c] = *v;
+                }
+            }
+        }
+    }
+    soltex_image::tile::encode_exr_meta(&frame, meta).map_err(fail)
+}
