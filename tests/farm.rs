@@ -1,0 +1,534 @@
+//! The render-farm command line (issue #13) through the real binary: `#` naming, `--frames`,
+//! `--tiles`/`--tile`/`--region`, `--shard`, `--skip-existing`, `--progress openjd`,
+//! `stitch`, `frames` and `batch --shard`; every split of a job must give the bytes of one
+//! process rendering it whole.
+
+mod util;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use util::{Dir, repo};
+
+#[test]
+fn the_orange_turn_animation_has_48_frames() {
+    let d = Dir::new("farm-orange");
+    let scene = repo("scenes/anim/orange-turn.stx");
+    let r = d.soltex(&["frames"]).arg(&scene).arg("--count").ok();
+    assert_eq!(r.stdout, "48\n");
+}
+
+/// Six frames of a turning, striped sphere with a param (`hue`) and dithering optional.
+const ANIM: &str = "
+param hue: real := 150 'hue';
+param dither: integer := 0 'afftype';
+var f: fig; i: integer;
+begin
+  f := sphere(40, 24, 16);
+  putcolor(f, hue, 0.5, 0.8);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.7, 0.7, 0.7>>, <<160, -320, 90>>);
+  diffuse(<<0.2, 0.2, 0.2>>);
+  bckcolor(0, 0.75, 1);
+  afftype(dither);
+  for i := 1 to 6 do begin
+    clearmonitor;
+    draw f;
+    image;
+    rotate(f, <<0, 0, 0>>, 25, <<0.3, 1, 0>>);
+    translate(f, <<4, 0, 0>>);
+  end;
+end.
+";
+
+const SIZE: &str = "37x23";
+
+fn anim(d: &Dir) {
+    d.write("anim.stx", ANIM);
+}
+
+/// Every file under `dir` (recursively, relative names) with its bytes.
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    fn walk(base: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    if dir.is_dir() {
+        walk(dir, dir, &mut out);
+    }
+    out
+}
+
+fn render(d: &Dir, out: &str, extra: &[&str]) -> util::Run {
+    let mut args = vec!["render", "anim.stx", "-o", out, "--size", SIZE, "-q"];
+    args.extend_from_slice(extra);
+    d.soltex(&args).run()
+}
+
+#[test]
+fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
+    let d = Dir::new("farm-hash");
+    anim(&d);
+    std::fs::create_dir_all(d.join("out")).unwrap();
+    let r = render(&d, "out/f-###.png", &[]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let names: Vec<String> = tree(&d.join("out")).into_keys().collect();
+    assert_eq!(
+        names,
+        [
+            "f-001.png",
+            "f-002.png",
+            "f-003.png",
+            "f-004.png",
+            "f-005.png",
+            "f-006.png"
+        ]
+    );
+    // Without `#`, today's naming.
+    render(&d, "plain.png", &["--frames", "1-2"]);
+    assert!(d.join("plain.png").is_file() && d.join("plain-0002.png").is_file());
+    // Past the end: exit 2, nothing written.
+    let r = d
+        .soltex(&[
+            "render",
+            "anim.stx",
+            "-o",
+            "past/f-####.png",
+            "--frames",
+            "5-7",
+        ])
+        .fails_with(2);
+    assert!(
+        r.stderr.contains("frame 7") && r.stderr.contains("6 frames"),
+        "{}",
+        r.stderr
+    );
+    assert!(tree(&d.join("past")).is_empty());
+    std::fs::create_dir_all(d.join("past")).unwrap();
+    d.soltex(&[
+        "render",
+        "anim.stx",
+        "-o",
+        "past/f-####.png",
+        "--frames",
+        "7",
+    ])
+    .fails_with(2);
+    assert!(tree(&d.join("past")).is_empty());
+    // A bad spec is a usage error before anything runs.
+    for bad in ["0", "3-1", "1,,2", "x"] {
+        d.soltex(&["render", "anim.stx", "-o", "past/f.png", "--frames", bad])
+            .fails_with(2);
+    }
+    assert!(tree(&d.join("past")).is_empty());
+}
+
+#[test]
+fn frames_rendered_alone_equal_frames_rendered_in_sequence() {
+    let d = Dir::new("farm-alone");
+    anim(&d);
+    for dir in ["seq", "alone", "step"] {
+        std::fs::create_dir_all(d.join(dir)).unwrap();
+    }
+    assert_eq!(render(&d, "seq/f-####.png", &["--set", "dither=4"]).code, 0);
+    for f in 1..=6 {
+        let r = render(
+            &d,
+            "alone/f-####.png",
+            &["--set", "dither=4", "--frames", &f.to_string()],
+        );
+        assert_eq!(r.code, 0, "{}", r.stderr);
+    }
+    let seq = tree(&d.join("seq"));
+    assert_eq!(seq.len(), 6);
+    assert_eq!(seq, tree(&d.join("alone")), "byte for byte");
+    render(
+        &d,
+        "step/f-####.png",
+        &["--set", "dither=4", "--frames", "2-6:2"],
+    );
+    let step = tree(&d.join("step"));
+    assert_eq!(
+        step.keys().collect::<Vec<_>>(),
+        ["f-0002.png", "f-0004.png", "f-0006.png"]
+    );
+    for (k, v) in &step {
+        assert_eq!(v, &seq[k], "{k}");
+    }
+    // The frames differ from each other (the test would be empty otherwise).
+    assert_ne!(seq["f-0001.png"], seq["f-0002.png"]);
+}
+
+#[test]
+fn shards_cover_every_unit_exactly_once() {
+    let d = Dir::new("farm-shards");
+    anim(&d);
+    std::fs::create_dir_all(d.join("all")).unwrap();
+    // 6 frames × 2 tiles = 12 units.
+    assert_eq!(render(&d, "all/f-##.png", &["--tiles", "2"]).code, 0);
+    let all = tree(&d.join("all"));
+    assert_eq!(all.len(), 12);
+    for n in 1..=7usize {
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        let mut sizes = Vec::new();
+        for k in 1..=n {
+            let sub = format!("n{n}-k{k}");
+            std::fs::create_dir_all(d.join(&sub)).unwrap();
+            let shard = format!("{k}/{n}");
+            let r = render(
+                &d,
+                &format!("{sub}/f-##.png"),
+                &["--tiles", "2", "--shard", &shard],
+            );
+            assert_eq!(r.code, 0, "{shard}: {}", r.stderr);
+            let got = tree(&d.join(&sub));
+            sizes.push(got.len());
+            for (name, bytes) in got {
+                assert_eq!(bytes, all[&name], "shard {shard}: {name}");
+                *seen.entry(name).or_default() += 1;
+            }
+        }
+        assert_eq!(seen.len(), 12, "N = {n}: {seen:?}");
+        assert!(seen.values().all(|&c| c == 1), "N = {n}: {seen:?}");
+        let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+        assert!(hi - lo <= 1, "N = {n} unbalanced: {sizes:?}");
+    }
+    // More shards than units: the empty ones exit 0 and write nothing.
+    std::fs::create_dir_all(d.join("empty")).unwrap();
+    let r = render(
+        &d,
+        "empty/f-##.png",
+        &["--tiles", "2", "--shard", "1/13", "--progress", "openjd"],
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(tree(&d.join("empty")).is_empty());
+    assert!(
+        r.stdout.contains("openjd_status: nothing to do"),
+        "{}",
+        r.stdout
+    );
+    for bad in ["0/3", "4/3", "1", "a/b"] {
+        d.soltex(&["render", "anim.stx", "-o", "empty/f.png", "--shard", bad])
+            .fails_with(2);
+    }
+}
+
+fn rendered_frames(stdout: &str) -> Vec<String> {
+    stdout
+        .lines()
+        .filter(|l| l.starts_with("openjd_status: frame") && l.contains(": rendering"))
+        .map(|l| l.split(':').nth(1).unwrap().trim().to_string())
+        .collect()
+}
+
+#[test]
+fn skip_existing_rerenders_exactly_what_is_missing_or_stale() {
+    let d = Dir::new("farm-skip");
+    anim(&d);
+    std::fs::create_dir_all(d.join("o")).unwrap();
+    let run = |extra: &[&str]| {
+        let mut a = vec!["--skip-existing", "--progress", "openjd"];
+        a.extend_from_slice(extra);
+        let r = render(&d, "o/f-####.png", &a);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+        r
+    };
+    let r = run(&[]);
+    assert_eq!(rendered_frames(&r.stdout).len(), 6, "{}", r.stdout);
+    assert!(r.stdout.contains("openjd_progress: 100.0"), "{}", r.stdout);
+    let first = tree(&d.join("o"));
+    // All there: nothing renders, exit 0.
+    let r = run(&[]);
+    assert!(rendered_frames(&r.stdout).is_empty(), "{}", r.stdout);
+    assert_eq!(r.stdout.matches("is up to date").count(), 6);
+    // One missing, one foreign file (no metadata): exactly those two.
+    std::fs::remove_file(d.join("o/f-0003.png")).unwrap();
+    std::fs::write(d.join("o/f-0005.png"), b"not a png").unwrap();
+    let r = run(&[]);
+    assert_eq!(rendered_frames(&r.stdout), ["frame 3", "frame 5"]);
+    assert_eq!(tree(&d.join("o")), first);
+    // A param changed with --set: every frame is stale.
+    let r = run(&["--set", "hue=30"]);
+    assert_eq!(rendered_frames(&r.stdout).len(), 6);
+    // ... and back (the files now carry the other fingerprint).
+    let r = run(&[]);
+    assert_eq!(rendered_frames(&r.stdout).len(), 6);
+    assert_eq!(tree(&d.join("o")), first);
+    // The scene's own param default edited: stale again.
+    d.write("anim.stx", &ANIM.replace(":= 150", ":= 151"));
+    let r = run(&["--frames", "2"]);
+    assert_eq!(rendered_frames(&r.stdout), ["frame 2"]);
+    // A pixel flag (here --depth) is part of the fingerprint too.
+    let r = run(&["--frames", "2", "--depth", "16"]);
+    assert_eq!(rendered_frames(&r.stdout), ["frame 2"]);
+}
+
+/// Renders `anim.stx` whole and tiled into `whole/` and `tiles/`, stitches, compares bytes.
+fn stitch_equals_whole(name: &str, out: &str, extra: &[&str], grids: &[&str]) {
+    let d = Dir::new(name);
+    anim(&d);
+    std::fs::create_dir_all(d.join("whole")).unwrap();
+    let whole_out = format!("whole/{out}");
+    assert_eq!(render(&d, &whole_out, extra).code, 0);
+    let whole = tree(&d.join("whole"));
+    assert_eq!(whole.len(), 6);
+    for grid in grids {
+        let dir = format!("tiles-{grid}");
+        std::fs::create_dir_all(d.join(&dir)).unwrap();
+        let tiled_out = format!("{dir}/{out}");
+        let mut a = vec!["--tiles", grid];
+        a.extend_from_slice(extra);
+        let r = render(&d, &tiled_out, &a);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+        let mut args = vec![
+            "stitch",
+            "anim.stx",
+            "-o",
+            &tiled_out,
+            "--size",
+            SIZE,
+            "--tiles",
+            grid,
+            "--remove-tiles",
+        ];
+        args.extend_from_slice(extra);
+        let r = d.soltex(&args).run();
+        assert_eq!(r.code, 0, "{grid}: {}", r.stderr);
+        assert_eq!(tree(&d.join(&dir)), whole, "grid {grid} {extra:?}");
+    }
+}
+
+#[test]
+fn stitched_png8_equals_the_whole_frame() {
+    stitch_equals_whole(
+        "farm-st8",
+        "f-####.png",
+        &["--set", "dither=3"],
+        &["1", "4", "3x2"],
+    );
+}
+
+#[test]
+fn stitched_png16_equals_the_whole_frame() {
+    stitch_equals_whole(
+        "farm-st16",
+        "f-####.png",
+        &["--depth", "16", "--png-compression", "best"],
+        &["2x3", "5"],
+    );
+}
+
+#[test]
+fn stitched_exr_with_aovs_equals_the_whole_frame() {
+    stitch_equals_whole(
+        "farm-exr",
+        "f-####.exr",
+        &["--aov", "depth,normal,texcoord"],
+        &["3x2"],
+    );
+}
+
+#[test]
+fn stitch_refuses_missing_foreign_and_overlapping_tiles() {
+    let d = Dir::new("farm-refuse");
+    anim(&d);
+    std::fs::create_dir_all(d.join("t")).unwrap();
+    assert_eq!(
+        render(&d, "t/f-#.png", &["--tiles", "2x2", "--frames", "1"]).code,
+        0
+    );
+    let stitch = |extra: &[&str]| {
+        let mut a = vec![
+            "stitch",
+            "anim.stx",
+            "-o",
+            "t/f-#.png",
+            "--size",
+            SIZE,
+            "--tiles",
+            "2x2",
+            "--frames",
+            "1",
+        ];
+        a.extend_from_slice(extra);
+        d.soltex(&a)
+    };
+    let before = tree(&d.join("t"));
+    assert_eq!(before.len(), 4);
+    // Missing.
+    let t3 = d.join("t/f-1.tile-3-of-4.png");
+    std::fs::rename(&t3, d.join("t3.png")).unwrap();
+    let r = stitch(&[]).fails_with(1);
+    assert!(
+        r.stderr.contains("f-1.tile-3-of-4.png: missing"),
+        "{}",
+        r.stderr
+    );
+    assert!(!d.join("t/f-1.png").exists());
+    std::fs::rename(d.join("t3.png"), &t3).unwrap();
+    // Foreign: a tile of another job (another --set) in its place.
+    std::fs::create_dir_all(d.join("other")).unwrap();
+    render(
+        &d,
+        "other/f-#.png",
+        &["--tiles", "2x2", "--frames", "1", "--set", "hue=10"],
+    );
+    std::fs::copy(
+        d.join("other/f-1.tile-2-of-4.png"),
+        d.join("t/f-1.tile-2-of-4.png"),
+    )
+    .unwrap();
+    let r = stitch(&[]).fails_with(1);
+    assert!(
+        r.stderr
+            .contains("f-1.tile-2-of-4.png: rendered for another job"),
+        "{}",
+        r.stderr
+    );
+    assert!(!d.join("t/f-1.png").exists());
+    // The same tiles stitch under that job's flags... but not with the others mixed in.
+    let r = stitch(&["--set", "hue=10"]).fails_with(1);
+    assert!(r.stderr.matches("another job").count() == 3, "{}", r.stderr);
+    std::fs::write(
+        d.join("t/f-1.tile-2-of-4.png"),
+        &before["f-1.tile-2-of-4.png"],
+    )
+    .unwrap();
+    // Overlapping: a region render that covers tile 1 and part of tile 2, as tile 1.
+    std::fs::create_dir_all(d.join("reg")).unwrap();
+    let r = render(
+        &d,
+        "reg/f-#.png",
+        &["--region", "0,0,25,11", "--frames", "1"],
+    );
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    std::fs::copy(
+        d.join("reg/f-1.region-0-0-25-11.png"),
+        d.join("t/f-1.tile-1-of-4.png"),
+    )
+    .unwrap();
+    let r = stitch(&[]).fails_with(1);
+    assert!(r.stderr.contains("overlap"), "{}", r.stderr);
+    assert!(!d.join("t/f-1.png").exists());
+    // A region that leaves pixels uncovered.
+    render(
+        &d,
+        "reg/f-#.png",
+        &["--region", "0,0,10,11", "--frames", "1"],
+    );
+    std::fs::copy(
+        d.join("reg/f-1.region-0-0-10-11.png"),
+        d.join("t/f-1.tile-1-of-4.png"),
+    )
+    .unwrap();
+    let r = stitch(&[]).fails_with(1);
+    assert!(r.stderr.contains("covered by no tile"), "{}", r.stderr);
+    assert!(!d.join("t/f-1.png").exists());
+    // Restored, it stitches (and keeps the tiles without --remove-tiles).
+    std::fs::write(
+        d.join("t/f-1.tile-1-of-4.png"),
+        &before["f-1.tile-1-of-4.png"],
+    )
+    .unwrap();
+    stitch(&[]).ok();
+    assert!(d.join("t/f-1.png").is_file());
+    assert_eq!(tree(&d.join("t")).len(), 5);
+    // --tile past the grid, a region outside the frame: usage errors.
+    d.soltex(&[
+        "render", "anim.stx", "-o", "t/x.png", "--tiles", "2", "--tile", "3",
+    ])
+    .fails_with(2);
+    d.soltex(&[
+        "render", "anim.stx", "-o", "t/x.png", "--size", SIZE, "--region", "0,0,38,5",
+    ])
+    .fails_with(2);
+    d.soltex(&[
+        "render", "anim.stx", "-o", "t/x.png", "--size", SIZE, "--tiles", "1x24",
+    ])
+    .fails_with(2);
+    assert!(!d.join("t/x.png").exists());
+}
+
+#[test]
+fn frames_command_counts_chunks_and_finds_missing() {
+    let d = Dir::new("farm-frames");
+    anim(&d);
+    let out = |args: &[&str]| {
+        let mut a = vec!["frames", "anim.stx"];
+        a.extend_from_slice(args);
+        d.soltex(&a).ok().stdout
+    };
+    assert_eq!(out(&[]), "1-6\n");
+    assert_eq!(out(&["--count"]), "6\n");
+    assert_eq!(out(&["--chunk", "4"]), "1-4\n5-6\n");
+    assert_eq!(out(&["--chunk", "2", "--frames", "1-6:2"]), "1,3\n5\n");
+    std::fs::create_dir_all(d.join("o")).unwrap();
+    assert_eq!(
+        out(&["--missing", "-o", "o/f-##.png", "--size", SIZE]),
+        "1-6\n"
+    );
+    render(&d, "o/f-##.png", &["--frames", "2-3,6"]);
+    assert_eq!(
+        out(&["--missing", "-o", "o/f-##.png", "--size", SIZE]),
+        "1,4-5\n"
+    );
+    // Another size is another job.
+    assert_eq!(
+        out(&["--missing", "-o", "o/f-##.png", "--size", "20x20"]),
+        "1-6\n"
+    );
+    render(&d, "o/f-##.png", &["--frames", "1,4-5"]);
+    assert_eq!(out(&["--missing", "-o", "o/f-##.png", "--size", SIZE]), "");
+    d.soltex(&["frames", "anim.stx", "--missing"]).fails_with(2);
+    d.soltex(&["frames", "anim.stx", "--count", "--chunk", "2"])
+        .fails_with(2);
+    d.soltex(&["frames", "anim.stx", "--frames", "9"])
+        .fails_with(2);
+}
+
+#[test]
+fn batch_shards_and_contact_sheet_only() {
+    let d = Dir::new("farm-batch");
+    let scenes = d.join("scenes");
+    std::fs::create_dir_all(&scenes).unwrap();
+    for (i, hue) in [10, 60, 120, 200, 300].iter().enumerate() {
+        let text = ANIM
+            .replace(":= 150", &format!(":= {hue}"))
+            .replace("for i := 1 to 6", "for i := 1 to 1");
+        d.write(&format!("scenes/s{i}.stx"), &text);
+    }
+    let batch = |extra: &[&str]| {
+        let mut a = vec!["batch", "scenes", "-o", "out", "--size", SIZE, "-q"];
+        a.extend_from_slice(extra);
+        d.soltex(&a).run()
+    };
+    for k in 1..=3 {
+        let r = batch(&["--shard", &format!("{k}/3"), "--no-contact-sheet"]);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+    }
+    let out = tree(&d.join("out"));
+    assert_eq!(
+        out.keys().collect::<Vec<_>>(),
+        ["s0.png", "s1.png", "s2.png", "s3.png", "s4.png"]
+    );
+    let r = batch(&["--contact-sheet-only"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    assert!(d.join("out/contact-sheet.png").is_file());
+    // The shards' frames are those of one batch.
+    std::fs::create_dir_all(d.join("one")).unwrap();
+    d.soltex(&["batch", "scenes", "-o", "one", "--size", SIZE, "-q"])
+        .ok();
+    let one = tree(&d.join("one"));
+    for (k, v) in &out {
+        if k != "contact-sheet.png" {
+            assert_eq!(v, &one[k], "{k}");
+        }
+    }
+}
