@@ -77,6 +77,9 @@ impl FrameSpec {
                     if !range.contains('-') {
                         return Err(format!("`{part}` has a step but no range (write A-B:STEP)"));
                     }
+                    if st.trim() == "0" {
+                        return Err(format!("`{part}` has a step of 0; the step must be ≥ 1"));
+                    }
                     num(st)?
                 }
             };
@@ -363,7 +366,7 @@ mod tests {
             ("1-", "not a frame range"),
             ("-3", "not a frame range"),
             ("a-b", "not a frame range"),
-            ("1-10:0", "start at 1"),
+            ("1-10:0", "step of 0"),
             ("5:2", "step but no range"),
             ("1.5", "not a frame range"),
             ("99999999999", "not a frame range"),
