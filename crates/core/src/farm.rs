@@ -260,7 +260,9 @@ impl Plan {
 ///
 /// The raster core does not render a region yet (H6, `RenderOptions::region`): until it
 /// does, this renders the whole frame once and crops it, which gives the same pixels.
-/// Replace the body by one `soltex_raster::render` per region when that lands.
+/// When it lands, render each region on its own unless it is the full frame:
+/// `render(scene, &RenderOptions { region: Some(Region::new(r.x0, r.y0, r.x1, r.y1)), ..opts })`
+/// (the encoders key dithering by `Meta::region`, not by `Frame::origin`).
 pub fn render_regions(
     scene: &Scene,
     opts: &RenderOptions,
@@ -282,12 +284,9 @@ pub fn render_regions(
 /// The pixels `r` of `f` (colour and every layer).
 pub fn crop(f: &Frame, r: Rect) -> Frame {
     let w = f.width as usize;
-    let mut out = Frame {
-        width: r.width(),
-        height: r.height(),
-        rgba: Vec::with_capacity(r.width() as usize * r.height() as usize),
-        layers: Vec::new(),
-    };
+    // Built from `filled` rather than a literal so that it survives `Frame` gaining fields.
+    let mut out = Frame::filled(r.width(), r.height(), glam::Vec3::ZERO);
+    out.rgba.clear();
     for y in r.y0..r.y1 {
         let row = y as usize * w;
         out.rgba

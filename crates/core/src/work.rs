@@ -92,7 +92,7 @@ impl FrameSpec {
     pub fn contains(&self, f: u32) -> bool {
         self.items
             .iter()
-            .any(|&(a, b, st)| f >= a && f <= b && (f - a) % st == 0)
+            .any(|&(a, b, st)| f >= a && f <= b && (f - a).is_multiple_of(st))
     }
 
     /// The largest selected frame.
