@@ -272,8 +272,17 @@ fn skip_existing_rerenders_exactly_what_is_missing_or_stale() {
 
 /// Renders `anim.stx` whole and tiled into `whole/` and `tiles/`, stitches, compares bytes.
 fn stitch_equals_whole(name: &str, out: &str, extra: &[&str], grids: &[&str]) {
+    stitch_equals_whole_at(name, SIZE, out, extra, grids)
+}
+
+fn stitch_equals_whole_at(name: &str, size: &str, out: &str, extra: &[&str], grids: &[&str]) {
     let d = Dir::new(name);
     anim(&d);
+    let render = |d: &Dir, out: &str, extra: &[&str]| {
+        let mut args = vec!["render", "anim.stx", "-o", out, "--size", size, "-q"];
+        args.extend_from_slice(extra);
+        d.soltex(&args).run()
+    };
     std::fs::create_dir_all(d.join("whole")).unwrap();
     let whole_out = format!("whole/{out}");
     assert_eq!(render(&d, &whole_out, extra).code, 0);
@@ -293,7 +302,7 @@ fn stitch_equals_whole(name: &str, out: &str, extra: &[&str], grids: &[&str]) {
             "-o",
             &tiled_out,
             "--size",
-            SIZE,
+            size,
             "--tiles",
             grid,
             "--remove-tiles",
@@ -332,6 +341,18 @@ fn stitched_exr_with_aovs_equals_the_whole_frame() {
         "f-####.exr",
         &["--aov", "depth,normal,texcoord"],
         &["3x2"],
+    );
+}
+
+#[test]
+fn stitched_tall_exr_equals_the_whole_frame_across_blocks() {
+    // 70 rows: tiles of 23-24 rows span EXR's 16-row blocks unevenly.
+    stitch_equals_whole_at(
+        "farm-exr-tall",
+        "29x70",
+        "f-####.exr",
+        &["--aov", "position"],
+        &["2x3", "7"],
     );
 }
 

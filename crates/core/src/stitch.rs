@@ -7,14 +7,15 @@
 //! not given. Every frame's tiles are checked first, from their metadata alone: a missing or
 //! unreadable tile, a foreign fingerprint, another frame number, disagreeing full sizes, or a
 //! pixel covered zero or two times fail the whole command (exit 1) with the list of what is
-//! wrong, before anything is written. PNG frames are then assembled row by row (one open
-//! reader per tile crossing the current row); EXR tiles are read whole and the frame is
-//! assembled in memory.
+//! wrong, before anything is written. Frames are then assembled row by row, PNG and EXR alike:
+//! only the tiles crossing the current row are open, each holding one decoded row (PNG) or
+//! one decompressed block of 16 rows (EXR). The encoded output is held in memory until it is
+//! written atomically (compressed, it is much smaller than the frame).
 
 use crate::cli::StitchArgs;
 use crate::farm::{self, aov_layer};
 use crate::work;
-use soltex_image::tile::{Meta, PngRowReader, PngRowWriter, Rect};
+use soltex_image::tile::{ExrRowReader, Meta, PngRowReader, PngRowWriter, Rect};
 use soltex_image::{Format, PngCompression};
 use soltex_raster::{Frame, Layer};
 use soltex_script::{ErrorKind, Failure, Options, Program};
@@ -264,56 +265,66 @@ fn stitch_png(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8
     writer.finish().map_err(fail)
 }
 
-/// EXR assembly: tiles are read whole, the frame is assembled in memory.
+/// Row-streamed EXR assembly: at each row only the tiles crossing it are open, each holding
+/// one decompressed block.
 fn stitch_exr(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8>, Failure> {
-    let (w, h) = plan.full;
     let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
-    let mut frame = Frame::filled(w, h, glam::Vec3::ZERO);
+    // The channels the render wrote: colour and the --aov layers, in EXR (sorted) order.
+    let mut probe = Frame::filled(1, 1, glam::Vec3::ZERO);
     for &a in &args.output_opts.aov {
         let (name, channels) = aov_layer(a);
-        frame.layers.push(Layer {
+        probe.layers.push(Layer {
             name,
             channels,
-            data: vec![0.0; w as usize * h as usize * channels.len()],
+            data: vec![0.0; channels.len()],
         });
     }
-    for (path, r) in &plan.tiles {
-        let tile = soltex_image::tile::read_exr(path).map_err(fail)?;
-        if tile.width != r.width() || tile.height != r.height() {
-            return Err(io(format!(
-                "error: {} is {}x{} but its region {r} is {}x{}",
-                path.display(),
-                tile.width,
-                tile.height,
-                r.width(),
-                r.height()
-            )));
-        }
-        let get = |name: &str| -> Result<&Vec<f32>, Failure> {
-            tile.channels
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, d)| d)
-                .ok_or_else(|| io(format!("error: {} has no channel {name}", path.display())))
-        };
-        let tw = r.width() as usize;
-        for (c, name) in ["R", "G", "B", "A"].into_iter().enumerate() {
-            let data = get(name)?;
-            for (i, v) in data.iter().enumerate() {
-                let (x, y) = (r.x0 as usize + i % tw, r.y0 as usize + i / tw);
-                frame.rgba[y * w as usize + x][c] = *v;
+    let names = soltex_image::tile::exr_channel_names(&probe);
+    let mut tiles: Vec<&(PathBuf, Rect)> = plan.tiles.iter().collect();
+    tiles.sort_by_key(|(_, r)| (r.y0, r.x0));
+    let mut open: Vec<(Rect, ExrRowReader, Vec<Vec<f32>>)> = Vec::new();
+    let mut next = 0;
+    let mut failure: Option<Failure> = None;
+    let bytes = soltex_image::tile::encode_exr_rows(meta, &names, |y, rows| {
+        let mut step = || -> Result<(), Failure> {
+            open.retain(|(r, _, _)| r.y1 > y);
+            while next < tiles.len() && tiles[next].1.y0 == y {
+                let (path, r) = tiles[next];
+                let reader = ExrRowReader::open(path).map_err(fail)?;
+                if reader.names != names || reader.width != r.width() || reader.height != r.height()
+                {
+                    return Err(io(format!(
+                        "error: {} is {}x{} with channels {}, but its region {r} with these \
+                         --aov flags needs {}x{} with {}",
+                        path.display(),
+                        reader.width,
+                        reader.height,
+                        reader.names.join(","),
+                        r.width(),
+                        r.height(),
+                        names.join(",")
+                    )));
+                }
+                let bufs = vec![Vec::new(); names.len()];
+                open.push((*r, reader, bufs));
+                next += 1;
             }
-        }
-        for layer in &mut frame.layers {
-            let stride = layer.channels.len();
-            for (c, ch) in layer.channels.iter().enumerate() {
-                let data = get(&format!("{}.{ch}", layer.name))?;
-                for (i, v) in data.iter().enumerate() {
-                    let (x, y) = (r.x0 as usize + i % tw, r.y0 as usize + i / tw);
-                    layer.data[(y * w as usize + x) * stride + c] = *v;
+            for (r, reader, bufs) in &mut open {
+                reader.next_row(bufs).map_err(fail)?;
+                for (out, src) in rows.iter_mut().zip(bufs.iter()) {
+                    out[r.x0 as usize..r.x1 as usize].copy_from_slice(src);
                 }
             }
-        }
+            Ok(())
+        };
+        step().map_err(|f| {
+            let message = f.rendered.clone();
+            failure = Some(f);
+            soltex_image::ImageError::BadFrame(message)
+        })
+    });
+    if let Some(f) = failure {
+        return Err(f);
     }
-    soltex_image::tile::encode_exr_meta(&frame, meta).map_err(fail)
+    bytes.map_err(fail)
 }

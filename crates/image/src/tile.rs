@@ -400,110 +400,250 @@ fn exr_meta(h: &exr::meta::header::Header) -> Option<Meta> {
     Meta::from_fields(value.split(';').filter_map(|kv| kv.split_once('=')))
 }
 
-/// Encodes `frame` (region `meta.region` of the full frame) as OpenEXR like
-/// [`crate::encode_exr`], with `dataWindow` = region, `displayWindow` = full frame and the
-/// `soltex` attribute.
+/// The EXR channel names of `frame`, in the file's (sorted) order: `R`, `G`, `B`, `A` and
+/// `layer.channel` for each layer.
+pub fn exr_channel_names(frame: &Frame) -> Vec<String> {
+    let mut names: Vec<String> = ["R", "G", "B", "A"].iter().map(|s| s.to_string()).collect();
+    for layer in &frame.layers {
+        for ch in layer.channels {
+            names.push(format!("{}.{ch}", layer.name));
+        }
+    }
+    names.sort();
+    names
+}
+
+/// Encodes `frame` (region `meta.region` of the full frame) as OpenEXR — 32-bit float
+/// channels as [`exr_channel_names`] names them, ZIP16 scanline blocks in increasing line
+/// order — with `dataWindow` = region, `displayWindow` = full frame and the `soltex`
+/// attribute. Built on [`encode_exr_rows`], so a frame stitched row by row has these bytes.
 pub fn encode_exr_meta(frame: &Frame, meta: &Meta) -> Result<Vec<u8>, ImageError> {
-    use exr::prelude::*;
     validate_frame(frame)?;
     check_meta(frame, meta)?;
-    let size = (frame.width as usize, frame.height as usize);
-    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
-    for (c, name) in ["R", "G", "B", "A"].into_iter().enumerate() {
-        let samples = frame.rgba.iter().map(|p| p[c]).collect();
-        channels.push(AnyChannel::new(name, FlatSamples::F32(samples)));
+    let names = exr_channel_names(frame);
+    let mut seen = std::collections::HashSet::new();
+    if let Some(dup) = names.iter().find(|n| !seen.insert(n.as_str())) {
+        return Err(ImageError::BadFrame(format!(
+            "channel `{dup}` appears twice"
+        )));
     }
-    for layer in &frame.layers {
-        let stride = layer.channels.len();
-        for (c, channel) in layer.channels.iter().enumerate() {
-            let name = format!("{}.{}", layer.name, channel);
-            let text = Text::new_or_none(name.as_str()).ok_or_else(|| {
-                ImageError::BadFrame(format!("`{name}` is not a valid EXR channel name"))
-            })?;
-            let samples = layer.data.iter().skip(c).step_by(stride).copied().collect();
-            channels.push(AnyChannel::new(text, FlatSamples::F32(samples)));
+    // Where each channel's samples live: (source, stride, offset); source None = rgba.
+    let sources: Vec<(Option<usize>, usize, usize)> = names
+        .iter()
+        .map(|n| {
+            if let Some(c) = ["R", "G", "B", "A"].iter().position(|x| x == n) {
+                return (None, 4, c);
+            }
+            let (layer, ch) = n.split_once('.').unwrap_or((n, ""));
+            let li = frame
+                .layers
+                .iter()
+                .position(|l| l.name == layer)
+                .unwrap_or(0);
+            let l = &frame.layers[li];
+            let ci = l.channels.iter().position(|c| *c == ch).unwrap_or(0);
+            (Some(li), l.channels.len(), ci)
+        })
+        .collect();
+    let w = frame.width as usize;
+    encode_exr_rows(meta, &names, |y, rows| {
+        let y = (y - meta.region.y0) as usize;
+        for (row, &(src, stride, off)) in rows.iter_mut().zip(&sources) {
+            match src {
+                None => {
+                    for (v, p) in row.iter_mut().zip(&frame.rgba[y * w..(y + 1) * w]) {
+                        *v = p[off];
+                    }
+                }
+                Some(li) => {
+                    let data = &frame.layers[li].data[y * w * stride..(y + 1) * w * stride];
+                    for (v, px) in row.iter_mut().zip(data.chunks(stride)) {
+                        *v = px[off];
+                    }
+                }
+            }
         }
+        Ok(())
+    })
+}
+
+/// Writes an OpenEXR of region `meta.region` of a `meta.full` frame block by block: `row(y,
+/// rows)` fills `rows[c]` (one `f32` per column of the region) with channel `names[c]` of
+/// absolute row y, for y increasing. `names` must be sorted and unique. Only one block of
+/// rows (16) is held at a time.
+pub fn encode_exr_rows(
+    meta: &Meta,
+    names: &[String],
+    mut row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
+) -> Result<Vec<u8>, ImageError> {
+    use exr::block::UncompressedBlock;
+    use exr::block::writer::ChunksWriter;
+    use exr::prelude::*;
+    let e = encode_err("EXR");
+    let text = |s: &str| {
+        Text::new_or_none(s)
+            .ok_or_else(|| ImageError::BadFrame(format!("`{s}` is not valid EXR text")))
+    };
+    let r = meta.region;
+    let (w, h) = (r.width() as usize, r.height() as usize);
+    let mut channels: SmallVec<[ChannelDescription; 5]> = SmallVec::new();
+    for n in names {
+        channels.push(ChannelDescription::named(text(n)?, SampleType::F32));
     }
     let mut attributes = LayerAttributes {
         software_name: Text::new_or_none("soltex"),
-        layer_position: Vec2(meta.region.x0 as i32, meta.region.y0 as i32),
+        layer_position: Vec2(r.x0 as i32, r.y0 as i32),
         ..LayerAttributes::default()
     };
-    let text = Text::new_or_none(meta.exr_text().as_str())
-        .ok_or_else(|| ImageError::BadFrame("metadata is not EXR text".into()))?;
     attributes.other.insert(
-        Text::new_or_none("soltex").expect("ASCII"),
-        exr::meta::attribute::AttributeValue::Text(text),
+        text("soltex")?,
+        exr::meta::attribute::AttributeValue::Text(text(&meta.exr_text())?),
     );
-    let layer = Layer::new(
-        size,
-        attributes,
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(channels),
-    );
-    let image = Image {
-        attributes: ImageAttributes::new(IntegerBounds::new(
+    let header = exr::meta::header::Header::new(text("soltex")?, (w, h), channels)
+        .with_encoding(
+            Compression::ZIP16,
+            exr::meta::BlockDescription::ScanLines,
+            LineOrder::Increasing,
+        )
+        .with_attributes(attributes)
+        .with_display_window(IntegerBounds::new(
             (0, 0),
             (meta.full.0 as usize, meta.full.1 as usize),
-        )),
-        layer_data: layer,
-    };
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image
-        .write()
-        .to_buffered(&mut bytes)
-        .map_err(|e| encode_err("EXR")(e.to_string()))?;
-    Ok(bytes.into_inner())
+        ));
+    let mut out = std::io::Cursor::new(Vec::new());
+    let mut failure: Option<ImageError> = None;
+    let mut headers: exr::meta::Headers = SmallVec::new();
+    headers.push(header);
+    let written = exr::block::write(&mut out, headers, true, |meta_data, writer| {
+        let headers = &meta_data.headers;
+        let mut rows = vec![vec![0.0f32; w]; names.len()];
+        let mut block_rows: Vec<Vec<Vec<f32>>> = Vec::new();
+        for (index, block) in exr::block::enumerate_ordered_header_block_indices(headers) {
+            let by = block.pixel_position.y();
+            block_rows.clear();
+            for dy in 0..block.pixel_size.height() {
+                if let Err(err) = row(r.y0 + (by + dy) as u32, &mut rows) {
+                    failure = Some(err);
+                    return Err(exr::error::Error::Aborted);
+                }
+                block_rows.push(rows.clone());
+            }
+            let data = UncompressedBlock::collect_block_data_from_lines(
+                &headers[0].channels,
+                block,
+                |line| {
+                    let dy = line.location.position.y() - by;
+                    let c = line.location.channel;
+                    let _ = line.write_samples_from_slice(&block_rows[dy][c]);
+                },
+            );
+            let chunk = UncompressedBlock { index: block, data }.compress_to_chunk(headers)?;
+            writer.write_chunk(index, chunk)?;
+        }
+        Ok(())
+    });
+    if let Some(f) = failure {
+        return Err(f);
+    }
+    written.map_err(|x| e(x.to_string()))?;
+    Ok(out.into_inner())
 }
 
-/// An EXR tile read whole: its metadata and its channels by name (f32 samples, row-major
-/// over the region).
-pub struct ExrTile {
+/// A soltex EXR read one row at a time (bounded memory: one decompressed block).
+pub struct ExrRowReader {
+    blocks: exr::block::reader::SequentialBlockDecompressor<
+        exr::block::reader::AllChunksReader<std::io::BufReader<std::fs::File>>,
+    >,
+    block: Option<exr::block::UncompressedBlock>,
+    channels: exr::meta::attribute::ChannelList,
     pub meta: Option<Meta>,
+    /// Channel names in file order.
+    pub names: Vec<String>,
     pub width: u32,
     pub height: u32,
-    /// `(name, samples)`, in the file's (sorted) channel order.
-    pub channels: Vec<(String, Vec<f32>)>,
+    next: usize,
 }
 
-/// Reads a soltex EXR (one layer, f32 channels).
-pub fn read_exr(path: &Path) -> Result<ExrTile, ImageError> {
-    use exr::prelude::*;
-    let bad = |m: String| ImageError::BadFrame(format!("{}: {m}", path.display()));
-    let img = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(path)
-        .map_err(|e| bad(e.to_string()))?;
-    let layer = &img.layer_data;
-    let meta = {
-        let key = Text::new_or_none("soltex").expect("ASCII");
-        match layer.attributes.other.get(&key) {
-            Some(exr::meta::attribute::AttributeValue::Text(t)) => {
-                let v = t.to_string();
-                Meta::from_fields(v.split(';').filter_map(|kv| kv.split_once('=')))
-            }
-            _ => None,
+impl ExrRowReader {
+    pub fn open(path: &Path) -> Result<ExrRowReader, ImageError> {
+        use exr::block::reader::ChunksReader;
+        let bad = |m: String| ImageError::BadFrame(format!("{}: {m}", path.display()));
+        let file = std::fs::File::open(path).map_err(|source| ImageError::Io {
+            action: "read",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let reader = exr::block::read(std::io::BufReader::new(file), false)
+            .map_err(|x| bad(x.to_string()))?;
+        let header = reader
+            .headers()
+            .first()
+            .ok_or_else(|| bad("no image in the file".into()))?
+            .clone();
+        if reader.headers().len() != 1
+            || header.deep
+            || !matches!(header.blocks, exr::meta::BlockDescription::ScanLines)
+            || header.channels.list.iter().any(|c| {
+                c.sample_type != exr::meta::attribute::SampleType::F32
+                    || c.sampling != exr::math::Vec2(1, 1)
+            })
+        {
+            return Err(bad(
+                "not a single-part f32 scanline EXR written by soltex".into()
+            ));
         }
-    };
-    let mut channels = Vec::new();
-    for ch in &layer.channel_data.list {
-        let data = match &ch.sample_data {
-            FlatSamples::F32(v) => v.clone(),
-            FlatSamples::F16(v) => v.iter().map(|h| h.to_f32()).collect(),
-            FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
-        };
-        channels.push((ch.name.to_string(), data));
+        let blocks = reader
+            .all_chunks(false)
+            .map_err(|x| bad(x.to_string()))?
+            .sequential_decompressor(false);
+        Ok(ExrRowReader {
+            blocks,
+            block: None,
+            meta: exr_meta(&header),
+            names: header
+                .channels
+                .list
+                .iter()
+                .map(|c| c.name.to_string())
+                .collect(),
+            width: header.layer_size.0 as u32,
+            height: header.layer_size.1 as u32,
+            channels: header.channels.clone(),
+            next: 0,
+        })
     }
-    Ok(ExrTile {
-        meta,
-        width: layer.size.0 as u32,
-        height: layer.size.1 as u32,
-        channels,
-    })
+
+    /// Fills `rows[c]` (`width` samples each, channels in [`ExrRowReader::names`] order) with
+    /// the next row of the file.
+    pub fn next_row(&mut self, rows: &mut [Vec<f32>]) -> Result<(), ImageError> {
+        let y = self.next;
+        let bad = |m: String| ImageError::BadFrame(m);
+        let inside = |b: &exr::block::UncompressedBlock| {
+            let by = b.index.pixel_position.y();
+            y >= by && y < by + b.index.pixel_size.height()
+        };
+        while !self.block.as_ref().is_some_and(inside) {
+            match self.blocks.next() {
+                Some(Ok(b)) => self.block = Some(b),
+                Some(Err(x)) => return Err(bad(x.to_string())),
+                None => return Err(bad(format!("the EXR ends before row {y}"))),
+            }
+        }
+        let block = self.block.as_ref().expect("checked above");
+        for line in block.lines(&self.channels) {
+            if line.location.position.y() == y {
+                let c = line.location.channel;
+                let slot = rows
+                    .get_mut(c)
+                    .ok_or_else(|| bad("more channels than expected".into()))?;
+                slot.resize(line.location.sample_count, 0.0);
+                line.read_samples_into_slice(slot)
+                    .map_err(|x| bad(x.to_string()))?;
+            }
+        }
+        self.next += 1;
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -660,11 +800,39 @@ mod tests {
         let path = dir.join("t.exr");
         std::fs::write(&path, &bytes).unwrap();
         assert_eq!(read_meta(&path), Some(m.clone()));
-        let t = read_exr(&path).unwrap();
+        let mut t = ExrRowReader::open(&path).unwrap();
         assert_eq!((t.width, t.height), (6, 4));
         assert_eq!(t.meta, Some(m));
-        let red = &t.channels.iter().find(|(n, _)| n == "R").unwrap().1;
-        assert_eq!(red, &f.rgba.iter().map(|p| p[0]).collect::<Vec<_>>());
+        assert_eq!(t.names, ["A", "B", "G", "R"]);
+        let mut rows = vec![Vec::new(); 4];
+        for y in 0..4 {
+            t.next_row(&mut rows).unwrap();
+            let want: Vec<f32> = f.rgba[y * 6..(y + 1) * 6].iter().map(|p| p[0]).collect();
+            assert_eq!(rows[3], want, "row {y}");
+        }
+        assert!(t.next_row(&mut rows).is_err());
+        // exr's own reader agrees on windows and samples.
+        use exr::prelude::*;
+        let img = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_file(&path)
+            .unwrap();
+        assert_eq!(img.layer_data.attributes.layer_position, Vec2(2, 3));
+        let g = img
+            .layer_data
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == "G")
+            .unwrap();
+        match &g.sample_data {
+            FlatSamples::F32(v) => assert_eq!(v, &f.rgba.iter().map(|p| p[1]).collect::<Vec<_>>()),
+            other => panic!("{other:?}"),
+        }
         let header = exr::meta::MetaData::read_from_file(&path, false).unwrap();
         let h = &header.headers[0];
         assert_eq!(
