@@ -268,6 +268,43 @@ fn skip_existing_rerenders_exactly_what_is_missing_or_stale() {
     // A pixel flag (here --depth) is part of the fingerprint too.
     let r = run(&["--frames", "2", "--depth", "16"]);
     assert_eq!(rendered_frames(&r.stdout), ["frame 2"]);
+    // Tiles: a tile is done when it exists, or when its frame is already stitched.
+    std::fs::create_dir_all(d.join("t")).unwrap();
+    let tiles = |extra: &[&str]| {
+        let mut a = vec!["--skip-existing", "--progress", "openjd", "--tiles", "2"];
+        a.extend_from_slice(extra);
+        let r = render(&d, "t/f-#.png", &a);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+        rendered_frames(&r.stdout).len()
+    };
+    assert_eq!(
+        tiles(&["--frames", "1-2"]),
+        2,
+        "one render per frame, both tiles"
+    );
+    assert_eq!(tiles(&["--frames", "1-2"]), 0);
+    std::fs::remove_file(d.join("t/f-2.tile-2-of-2.png")).unwrap();
+    assert_eq!(tiles(&["--frames", "1-2", "--tile", "2"]), 1);
+    d.soltex(&[
+        "stitch",
+        "anim.stx",
+        "-o",
+        "t/f-#.png",
+        "--size",
+        SIZE,
+        "--tiles",
+        "2",
+        "--frames",
+        "1",
+        "--remove-tiles",
+    ])
+    .ok();
+    assert!(!d.join("t/f-1.tile-1-of-2.png").exists());
+    assert_eq!(
+        tiles(&["--frames", "1"]),
+        0,
+        "frame 1 is stitched: its tiles are done"
+    );
 }
 
 /// Renders `anim.stx` whole and tiled into `whole/` and `tiles/`, stitches, compares bytes.
@@ -539,6 +576,25 @@ fn batch_shards_and_contact_sheet_only() {
         out.keys().collect::<Vec<_>>(),
         ["s0.png", "s1.png", "s2.png", "s3.png", "s4.png"]
     );
+    // --skip-existing leaves up-to-date outputs alone and re-renders an edited scene.
+    let mtime = |n: &str| {
+        std::fs::metadata(d.join("out").join(n))
+            .unwrap()
+            .modified()
+            .unwrap()
+    };
+    let before: Vec<_> = (0..5).map(|i| mtime(&format!("s{i}.png"))).collect();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let text = std::fs::read_to_string(d.join("scenes/s2.stx")).unwrap();
+    d.write("scenes/s2.stx", &text.replace("0.5, 0.8", "0.4, 0.8"));
+    let r = batch(&["--skip-existing", "--no-contact-sheet"]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    for (i, b) in before.iter().enumerate() {
+        let same = mtime(&format!("s{i}.png")) == *b;
+        assert_eq!(same, i != 2, "s{i}.png");
+    }
+    d.write("scenes/s2.stx", &text);
+    assert_eq!(batch(&["--shard", "2/3", "--no-contact-sheet"]).code, 0);
     let r = batch(&["--contact-sheet-only"]);
     assert_eq!(r.code, 0, "{}", r.stderr);
     assert!(d.join("out/contact-sheet.png").is_file());

@@ -236,7 +236,11 @@ impl Plan {
                 }
             };
             let meta = self.meta(frame, width, height, rect);
-            if self.skip_existing && soltex_image::tile::read_meta(&path).as_ref() == Some(&meta) {
+            // A tile is also done when its frame was already stitched (tiles maybe removed).
+            let stitched = part != Part::Full && frame_is_current(&file, frame, &self.fingerprint);
+            if self.skip_existing
+                && (stitched || soltex_image::tile::read_meta(&path).as_ref() == Some(&meta))
+            {
                 self.status(&format!("frame {frame}: {} is up to date", path.display()));
                 self.unit_done();
                 continue;
