@@ -75,7 +75,8 @@ pub struct ViewArgs {
 pub struct RenderArgs {
     #[command(flatten)]
     pub script: ScriptArgs,
-    /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …
+    /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …; a run of `#` in
+    /// the file name becomes the zero-padded frame number instead (frame-####.png).
     #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
     pub output: PathBuf,
     #[command(flatten)]

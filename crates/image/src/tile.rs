@@ -467,10 +467,13 @@ pub fn encode_exr_meta(frame: &Frame, meta: &Meta) -> Result<Vec<u8>, ImageError
     })
 }
 
+/// Blocks (of 16 rows) compressed at once by [`encode_exr_rows`].
+const EXR_BATCH_BLOCKS: usize = 32;
+
 /// Writes an OpenEXR of region `meta.region` of a `meta.full` frame block by block: `row(y,
 /// rows)` fills `rows[c]` (one `f32` per column of the region) with channel `names[c]` of
-/// absolute row y, for y increasing. `names` must be sorted and unique. Only one block of
-/// rows (16) is held at a time.
+/// absolute row y, for y increasing. `names` must be sorted and unique. At most
+/// [`EXR_BATCH_BLOCKS`] blocks of 16 rows are held at a time, compressed in parallel.
 pub fn encode_exr_rows(
     meta: &Meta,
     names: &[String],
@@ -518,6 +521,23 @@ pub fn encode_exr_rows(
         let headers = &meta_data.headers;
         let mut rows = vec![vec![0.0f32; w]; names.len()];
         let mut block_rows: Vec<Vec<Vec<f32>>> = Vec::new();
+        // Blocks are gathered in batches and compressed in parallel (deterministic: each
+        // block's compression depends on its own bytes only), then written in order.
+        let mut batch: Vec<(usize, UncompressedBlock)> = Vec::new();
+        let flush = |batch: &mut Vec<(usize, UncompressedBlock)>,
+                     writer: &mut exr::block::writer::ChunkWriter<_>|
+         -> exr::error::UnitResult {
+            use rayon::prelude::*;
+            let chunks: Vec<_> = std::mem::take(batch)
+                .into_par_iter()
+                .map(|(index, block)| block.compress_to_chunk(headers).map(|c| (index, c)))
+                .collect();
+            for chunk in chunks {
+                let (index, chunk) = chunk?;
+                writer.write_chunk(index, chunk)?;
+            }
+            Ok(())
+        };
         for (index, block) in exr::block::enumerate_ordered_header_block_indices(headers) {
             let by = block.pixel_position.y();
             block_rows.clear();
@@ -537,9 +557,12 @@ pub fn encode_exr_rows(
                     let _ = line.write_samples_from_slice(&block_rows[dy][c]);
                 },
             );
-            let chunk = UncompressedBlock { index: block, data }.compress_to_chunk(headers)?;
-            writer.write_chunk(index, chunk)?;
+            batch.push((index, UncompressedBlock { index: block, data }));
+            if batch.len() >= EXR_BATCH_BLOCKS {
+                flush(&mut batch, writer)?;
+            }
         }
+        flush(&mut batch, writer)?;
         Ok(())
     });
     if let Some(f) = failure {
