@@ -498,6 +498,17 @@ fn stitch_refuses_missing_foreign_and_overlapping_tiles() {
     stitch(&[]).ok();
     assert!(d.join("t/f-1.png").is_file());
     assert_eq!(tree(&d.join("t")).len(), 5);
+    // Without --tiles, stitch checks the frames of an untiled job.
+    std::fs::create_dir_all(d.join("u")).unwrap();
+    render(&d, "u/f-#.png", &["--frames", "1-5"]);
+    let r = d
+        .soltex(&["stitch", "anim.stx", "-o", "u/f-#.png", "--size", SIZE])
+        .fails_with(1);
+    assert!(r.stderr.contains("u/f-6.png: missing"), "{}", r.stderr);
+    assert!(!r.stderr.contains("f-5.png"), "{}", r.stderr);
+    render(&d, "u/f-#.png", &["--frames", "6"]);
+    d.soltex(&["stitch", "anim.stx", "-o", "u/f-#.png", "--size", SIZE])
+        .ok();
     // --tile past the grid, a region outside the frame: usage errors.
     d.soltex(&[
         "render", "anim.stx", "-o", "t/x.png", "--tiles", "2", "--tile", "3",

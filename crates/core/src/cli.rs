@@ -150,9 +150,10 @@ pub struct StitchArgs {
     /// Frames to stitch (default: every frame of the scene).
     #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
     pub frames: Option<crate::work::FrameSpec>,
-    /// The tile grid the tiles were rendered with.
+    /// The tile grid the tiles were rendered with. Without it there is nothing to assemble:
+    /// stitch only checks that every frame is on disk with this job's fingerprint.
     #[arg(long, value_name = "N|CxR", value_parser = crate::work::Tiles::parse)]
-    pub tiles: crate::work::Tiles,
+    pub tiles: Option<crate::work::Tiles>,
     /// Leave a frame alone whose file exists with this job's fingerprint.
     #[arg(long)]
     pub skip_existing: bool,

@@ -1,6 +1,8 @@
 //! `soltex stitch SCENE -o OUT --tiles N|CxR [--frames SPEC] [--skip-existing]
 //! [--remove-tiles]`: assembles each frame's tiles (written by `render --tiles`) into the
-//! frame file, with exactly the bytes `render` writes for the whole frame.
+//! frame file, with exactly the bytes `render` writes for the whole frame. Without `--tiles`
+//! (a job rendered whole) it only checks that every frame is there with the job's
+//! fingerprint, so a farm's stitch step can always run.
 //!
 //! The job fingerprint comes from the scene's sources and the pixel flags without running the
 //! script; the script runs (without rendering) only to count the frames when `--frames` is
@@ -53,11 +55,21 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         }
         None => (1..=farm::count_frames(&program, opts)?).collect(),
     };
-    let n = args.tiles.count();
     let mut problems = Vec::new();
     let mut plans = Vec::new();
     for &frame in &frames {
         let out = work::frame_file(&args.output, frame);
+        let Some(grid) = args.tiles else {
+            // Untiled job: the frames themselves must be there.
+            if !farm::frame_is_current(&out, frame, &fingerprint) {
+                problems.push(format!(
+                    "{}: missing, or rendered for another job",
+                    out.display()
+                ));
+            }
+            continue;
+        };
+        let n = grid.count();
         if args.skip_existing && farm::frame_is_current(&out, frame, &fingerprint) {
             continue;
         }
