@@ -122,6 +122,17 @@ fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
     ])
     .fails_with(2);
     assert!(tree(&d.join("past")).is_empty());
+    // A scene without `image` is a scene error, also when only sharded or counted.
+    d.write("none.stx", "begin end.");
+    for extra in [
+        ["--shard", "1/2"],
+        ["--progress", "openjd"],
+        ["--frames", "1"],
+    ] {
+        let mut a = vec!["render", "none.stx", "-o", "past/n.png"];
+        a.extend_from_slice(&extra);
+        d.soltex(&a).fails_with(2);
+    }
     // A bad spec is a usage error before anything runs.
     for bad in ["0", "3-1", "1,,2", "x"] {
         d.soltex(&["render", "anim.stx", "-o", "past/f.png", "--frames", bad])

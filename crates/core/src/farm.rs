@@ -45,6 +45,8 @@ pub struct Plan {
     openjd: bool,
     /// Units this process is to handle (known when the frames were counted first).
     total: Option<usize>,
+    /// The scene's frame count, when it was counted first.
+    pub frame_count: Option<u32>,
     done: usize,
 }
 
@@ -141,10 +143,12 @@ impl Plan {
             skip_existing: farm.skip_existing,
             openjd,
             total: None,
+            frame_count: None,
             done: 0,
         };
         if farm.frames.is_some() || farm.shard.is_some() || openjd {
             let count = count_frames(program, opts)?;
+            plan.frame_count = Some(count);
             let frames: Vec<u32> = match &farm.frames {
                 Some(spec) => {
                     check_spec(spec, count)?;

@@ -88,6 +88,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
                 args.interpret,
             );
             let plan = farm::Plan::new(&program, &opts, &args.output, &args.farm, fingerprint)?;
+            if plan.frame_count == Some(0) {
+                return Err(no_image(&program));
+            }
             if plan.is_empty() {
                 plan.status("nothing to do: this shard holds no work");
                 return Ok(());
