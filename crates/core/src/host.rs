@@ -48,7 +48,6 @@ fn render_error(e: impl std::fmt::Display) -> HostError {
 
 /// `render`: each `image` renders the scene and writes the next frame.
 pub struct RenderHost {
-    out: PathBuf,
     view: ViewArgs,
     output: OutputOptions,
     aovs: Vec<Aov>,
@@ -66,13 +65,14 @@ pub struct RenderHost {
     pub thumbnail_width: Option<u32>,
     /// The first frame's tile (see `thumbnail_width`).
     pub thumbnail: Option<image::RgbaImage>,
+    /// Which frames and tiles to render, and where (farm.rs).
+    pub plan: crate::farm::Plan,
 }
 
 impl RenderHost {
-    pub fn new(args: &RenderArgs, budget: Arc<Budget>) -> RenderHost {
+    pub fn new(args: &RenderArgs, budget: Arc<Budget>, plan: crate::farm::Plan) -> RenderHost {
         let o = &args.output_opts;
         RenderHost {
-            out: args.output.clone(),
             view: args.view.clone(),
             output: OutputOptions {
                 display: match o.display {
@@ -105,21 +105,34 @@ impl RenderHost {
             written: Vec::new(),
             thumbnail_width: None,
             thumbnail: None,
+            plan,
         }
     }
 }
 
 impl Host for RenderHost {
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
-        let path = soltex_image::frame_path(&self.out, frame);
-        // Refused before rendering: an output that exists and is not a regular file.
-        soltex_image::check_output(&path).map_err(|e| HostError {
-            kind: ErrorKind::Io,
-            message: format!("error: {e}"),
-        })?;
         apply_view(&mut scene, &self.view);
-        // Refused before compiling (the render checks again, charging it).
-        let needed = soltex_raster::estimate_memory(&scene, None);
+        let units = self
+            .plan
+            .units(frame, scene.settings.width, scene.settings.height)?;
+        if units.is_empty() {
+            return Ok(());
+        }
+        // Refused before rendering: an output that exists and is not a regular file.
+        for unit in &units {
+            soltex_image::check_output(&unit.path).map_err(|e| HostError {
+                kind: ErrorKind::Io,
+                message: format!("error: {e}"),
+            })?;
+        }
+        // Refused before compiling (the render checks again, charging it): each unit is
+        // rendered on its own, so the largest one is what must fit.
+        let needed = units
+            .iter()
+            .map(|u| soltex_raster::estimate_memory(&scene, Some(crate::farm::region(u.rect))))
+            .max()
+            .unwrap_or(0);
         if let Err(e) = self.budget.check(needed) {
             return Err(render_error(format!(
                 "rendering {}×{} at antialias {} {e}",
@@ -136,6 +149,9 @@ impl Host for RenderHost {
                 t_compile.elapsed().as_secs_f64()
             ));
         }
+        let path = units[0].path.clone();
+        self.plan
+            .status(&format!("frame {frame}: rendering {}", path.display()));
         let bar = self.progress.then(|| {
             let bar = ProgressBar::new(1);
             bar.set_style(
@@ -161,22 +177,32 @@ impl Host for RenderHost {
             budget: Some(&self.budget),
             ..RenderOptions::default()
         };
-        let result = soltex_raster::render(&scene, &opts);
+        let rects: Vec<_> = units.iter().map(|u| u.rect).collect();
+        let result = crate::farm::render_regions(&scene, &opts, &rects);
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let picture = result.map_err(render_error)?;
+        let pictures = result.map_err(render_error)?;
         let t1 = Instant::now();
         let output = OutputOptions {
             dither: scene.settings.dither,
             ..self.output
         };
-        soltex_image::write_frame(&path, &picture, &output).map_err(|e| HostError {
-            kind: ErrorKind::Io,
-            message: format!("error: {e}"),
-        })?;
-        if let (Some(width), None) = (self.thumbnail_width, &self.thumbnail) {
-            self.thumbnail = Some(soltex_image::thumbnail(&picture, &output, width));
+        let (w, h) = (scene.settings.width, scene.settings.height);
+        for (unit, picture) in units.iter().zip(&pictures) {
+            let meta = self.plan.meta(frame, w, h, unit.rect);
+            crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(|e| {
+                HostError {
+                    kind: ErrorKind::Io,
+                    message: format!("error: {e}"),
+                }
+            })?;
+            self.plan.unit_done();
+        }
+        if let (Some(width), None, [picture]) =
+            (self.thumbnail_width, &self.thumbnail, pictures.as_slice())
+        {
+            self.thumbnail = Some(soltex_image::thumbnail(picture, &output, width));
         }
         if self.verbose {
             let stages: Vec<String> = times
@@ -196,7 +222,7 @@ impl Host for RenderHost {
             ));
         }
         self.image_seconds += t_compile.elapsed().as_secs_f64();
-        self.written.push(path);
+        self.written.extend(units.into_iter().map(|u| u.path));
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
@@ -429,6 +455,16 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         return Err(io(refused.join("\n")));
     }
 
+    // --shard K/N: this process renders its part of the sorted scenes (farm.rs's rule).
+    if let Some(shard) = args.shard
+        && !args.contact_sheet_only
+    {
+        scenes = scenes[shard.range(scenes.len())].to_vec();
+        if scenes.is_empty() {
+            eprintln!("shard {}/{}: no scenes to render", shard.k, shard.n);
+            return Ok(());
+        }
+    }
     let total = scenes.len();
     let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
         let bar = ProgressBar::new(total as u64);
@@ -455,7 +491,11 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                     }
                     let scene = &scenes[i];
                     let t0 = Instant::now();
-                    let outcome = render_one(scene, args, (args.jobs > 1).then_some(1));
+                    let outcome = if args.contact_sheet_only {
+                        existing_output(scene, args)
+                    } else {
+                        render_one(scene, args, (args.jobs > 1).then_some(1))
+                    };
                     let line = match &outcome {
                         Ok(_) => format!(
                             "ok    {} ({:.1} s)",
@@ -490,7 +530,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
             Err(message) => failures.push((scenes[i].clone(), message)),
         }
     }
-    if !tiles.is_empty() {
+    if !tiles.is_empty() && !args.no_contact_sheet {
         let sheet = soltex_image::contact_sheet(&tiles, 5, TILE_WIDTH);
         let path = args.output.join(CONTACT_SHEET);
         soltex_image::write_png_image(&path, &sheet).map_err(|e| io(format!("error: {e}")))?;
@@ -559,15 +599,41 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
         quiet: true,
         verbose: false,
         interpret: false,
+        farm: crate::cli::FarmArgs::default(),
     };
-    let mut host = RenderHost::new(&render_args, opts.budget.clone());
+    let fingerprint = crate::farm::job_fingerprint(
+        &program,
+        &[],
+        &render_args.view,
+        &render_args.output_opts,
+        false,
+    );
+    let farm = crate::cli::FarmArgs {
+        skip_existing: args.skip_existing,
+        ..Default::default()
+    };
+    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)
+        .map_err(|f| f.rendered)?;
+    let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
     if summary.frames == 0 {
         return Err(crate::no_image(&program).rendered);
     }
     let text = &program.sources().get(soltex_syntax::FileId(0)).text;
-    Ok(host.thumbnail.map(|tile| (caption(scene, text), tile)))
+    let tile = match host.thumbnail {
+        Some(tile) => tile,
+        // Every frame was up to date (--skip-existing): the sheet shows the file on disk.
+        None => read_tile(&render_args.output)?,
+    };
+    Ok(Some((caption(scene, text), tile)))
+}
+
+/// The contact-sheet tile of a frame already on disk.
+fn read_tile(path: &Path) -> Result<image::RgbaImage, String> {
+    image::open(path)
+        .map(|img| img.to_rgba8())
+        .map_err(|e| format!("error: cannot read {}: {e}", path.display()))
 }
 
 #[cfg(test)]
@@ -597,4 +663,18 @@ mod tests {
         assert_eq!(later_frame_of("a-+002", "a"), None);
         assert_eq!(later_frame_of("ab-0002", "a"), None);
     }
+}
+
+/// `batch --contact-sheet-only`: the tile of `scene`'s first output already in OUTDIR.
+fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
+    let path = output_of(scene, args);
+    if !path.is_file() {
+        return Err(format!(
+            "error: {} is not rendered yet: no {}",
+            scene.display(),
+            path.display()
+        ));
+    }
+    let text = std::fs::read_to_string(scene).unwrap_or_default();
+    Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }

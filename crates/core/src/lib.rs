@@ -15,8 +15,11 @@
 //! [`default_max_memory`]) and `--timeout` — shared by its script and its renders.
 
 mod cli;
+mod farm;
 mod host;
+mod stitch;
 mod stop;
+mod work;
 
 use clap::Parser;
 use cli::{Cli, Command, LimitArgs};
@@ -141,7 +144,22 @@ fn run(cli: Cli) -> Result<(), Stop> {
             let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
-            let mut host = host::RenderHost::new(&args, opts.budget.clone());
+            let fingerprint = farm::job_fingerprint(
+                &program,
+                &args.script.sets,
+                &args.view,
+                &args.output_opts,
+                args.interpret,
+            );
+            let plan = farm::Plan::new(&program, &opts, &args.output, &args.farm, fingerprint)?;
+            if plan.frame_count == Some(0) {
+                return Err(no_image(&program).into());
+            }
+            if plan.is_empty() {
+                plan.status("nothing to do: this shard holds no work");
+                return Ok(());
+            }
+            let mut host = host::RenderHost::new(&args, opts.budget.clone(), plan);
             if args.verbose {
                 note(format_args!(
                     "parse+check: {:.3} s",
@@ -157,6 +175,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             if summary.frames == 0 {
                 return Err(no_image(&program).into());
             }
+            host.plan.status("done");
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
@@ -170,6 +189,14 @@ fn run(cli: Cli) -> Result<(), Stop> {
             }
         }
         Command::Batch(args) => host::batch(&args).map_err(Stop::from),
+        Command::Stitch(args) => {
+            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
+            stitch::stitch(&args, &opts).map_err(Stop::from)
+        }
+        Command::Frames(args) => {
+            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
+            farm::frames_command(&args, &opts).map_err(Stop::from)
+        }
     }
 }
 
