@@ -63,7 +63,13 @@ impl Diagnostic {
     }
 }
 
-pub use crate::render::render;
+pub use crate::render::{
+    MAX_MESSAGE, MAX_SHOWN, MAX_WORD, clip, escape, needs_escape, render, render_all,
+};
+
+/// The note a stage puts on its last diagnostic when it stopped collecting them (the parser
+/// after 100): [`render_all`] then says "at least N more".
+pub const TRUNCATED_NOTE: &str = "further errors were not reported";
 
 /// Whether a rendered message contains a located header, `something:LINE:COL` (what
 /// [`render`] writes for every diagnostic with a span). The tests and the fuzz harness use it

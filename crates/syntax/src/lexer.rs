@@ -14,7 +14,7 @@
 //! - `<<` and `>>` are always the vector brackets, so `a >> b` is not a comparison.
 //! - A string cannot span lines; `''` inside it is one quote.
 
-use crate::diag::Diagnostic;
+use crate::diag::{Diagnostic, clip, escape, needs_escape};
 use crate::span::{FileId, Span};
 
 #[derive(Clone, Debug, PartialEq)]
@@ -216,6 +216,9 @@ struct Lexer<'a> {
     last_stray: Option<usize>,
 }
 
+/// Characters of a token's text a message quotes (a 10 MB number is named by its start).
+pub const SHOWN_TOKEN: usize = 40;
+
 /// Lexical diagnostics kept at most (more than the parser reports, so it can say some were cut).
 const MAX_DIAGNOSTICS: usize = 200;
 
@@ -334,7 +337,7 @@ impl Lexer<'_> {
                 Ok(v) if v.is_finite() => TokenKind::Real(v),
                 _ => {
                     self.push_diag(Diagnostic::error(
-                        format!("number `{s}` is out of range"),
+                        format!("number `{}` is out of range", clip(s, SHOWN_TOKEN)),
                         self.span(start),
                     ));
                     TokenKind::Real(0.0)
@@ -346,10 +349,12 @@ impl Lexer<'_> {
                 Err(_) => {
                     self.push_diag(
                         Diagnostic::error(
-                            format!("integer `{s}` is too large"),
+                            format!("integer `{}` is too large", clip(s, SHOWN_TOKEN)),
                             self.span(start),
                         )
-                        .with_note("integers are 64-bit; write a real such as `1e20` for larger values"),
+                        .with_note(
+                            "integers are 64-bit; write a real such as `1e20` for larger values",
+                        ),
                     );
                     TokenKind::Int(0)
                 }
@@ -429,21 +434,12 @@ impl Lexer<'_> {
         {
             let span = Span::new(self.file, label.span.start as usize, self.pos);
             let run = &self.text[span.range()];
-            let shown: String = run
-                .chars()
-                .take(16)
-                .map(|c| if c.is_control() { '\u{fffd}' } else { c })
-                .collect();
-            let more = if run.chars().nth(16).is_some() {
-                "…"
-            } else {
-                ""
-            };
+            let shown = escape(&clip(run, 16)).into_owned();
             label.span = span;
-            prev.message = format!("unexpected characters `{shown}{more}`");
+            prev.message = format!("unexpected characters `{shown}`");
             return;
         }
-        let shown = if c.is_control() {
+        let shown = if needs_escape(c) {
             format!("U+{:04X}", c as u32)
         } else {
             format!("`{c}`")

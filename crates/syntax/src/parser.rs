@@ -142,7 +142,7 @@ impl<'a> Parser<'a> {
         if self.diags.len() > MAX_DIAGNOSTICS {
             self.diags.truncate(MAX_DIAGNOSTICS);
             if let Some(last) = self.diags.last_mut() {
-                last.notes.push("further errors were not reported".into());
+                last.notes.push(crate::diag::TRUNCATED_NOTE.into());
             }
         }
         self.diags
@@ -210,7 +210,8 @@ impl<'a> Parser<'a> {
         let t = self.tok();
         match &t.kind {
             T::Ident | T::Int(_) | T::Real(_) => {
-                format!("{} `{}`", t.kind.describe(), self.text_of(t))
+                let text = crate::diag::clip(self.text_of(t), crate::lexer::SHOWN_TOKEN);
+                format!("{} `{text}`", t.kind.describe())
             }
             k => k.describe(),
         }
@@ -786,7 +787,7 @@ impl<'a> Parser<'a> {
         } else {
             self.error_here(&format!(
                 "expected `begin` (the body of `{}`) or `extern`",
-                name.name
+                crate::diag::clip(&name.name, crate::lexer::SHOWN_TOKEN)
             ));
             self.recover();
             let s = self.start();
@@ -801,7 +802,7 @@ impl<'a> Parser<'a> {
             let d = Diagnostic::error(
                 format!(
                     "expected `;` after the body of `{}`, found {}",
-                    name.name,
+                    crate::diag::clip(&name.name, crate::lexer::SHOWN_TOKEN),
                     self.found()
                 ),
                 Span::new(self.file, e, e),

@@ -72,33 +72,150 @@ fn place<'a>(map: &'a SourceMap, label: &Label) -> Option<Place<'a>> {
     })
 }
 
-/// The source line as shown: control characters other than tab become U+FFFD so that input
-/// cannot drive the terminal (one character for one, so columns still line up).
-fn shown_line(text: &str) -> String {
-    text.chars()
-        .map(|c| {
-            if c.is_control() && c != '\t' {
-                '\u{fffd}'
-            } else {
-                c
-            }
-        })
-        .collect()
+/// Whether a character is shown escaped (`\u{202e}`) rather than raw, in quoted source lines
+/// and in messages: C0 and C1 controls and DEL (they drive terminals), the bidirectional
+/// embeddings, overrides and isolates U+202A–U+202E and U+2066–U+2069 and the marks U+200E,
+/// U+200F, U+061C (they reorder what is shown, "Trojan Source"), and the line and paragraph
+/// separators U+2028, U+2029 (they break lines). A tab is kept in source lines only.
+pub fn needs_escape(c: char) -> bool {
+    c.is_control()
+        || matches!(
+            c,
+            '\u{202a}'..='\u{202e}'
+                | '\u{2066}'..='\u{2069}'
+                | '\u{200e}'
+                | '\u{200f}'
+                | '\u{061c}'
+                | '\u{2028}'
+                | '\u{2029}'
+        )
 }
 
-/// Longest source line shown whole; a longer one is cut to a window around the caret.
+/// How many characters `c` takes once shown in a source line (a tab is kept, as one).
+fn shown_width(c: char) -> usize {
+    if c == '\t' || !needs_escape(c) {
+        1
+    } else {
+        // `\u{` + hex digits + `}`
+        let digits = (32 - (c as u32 | 1).leading_zeros()).div_ceil(4) as usize;
+        4 + digits
+    }
+}
+
+fn push_shown(out: &mut String, c: char, keep_tab: bool) {
+    if (keep_tab && c == '\t') || !needs_escape(c) {
+        out.push(c);
+    } else {
+        let _ = write!(out, "\\u{{{:x}}}", c as u32);
+    }
+}
+
+/// `text` with every character of [`needs_escape`] written `\u{…}` (tabs too).
+pub fn escape(text: &str) -> std::borrow::Cow<'_, str> {
+    if !text.chars().any(needs_escape) {
+        return text.into();
+    }
+    let mut out = String::with_capacity(text.len() + 8);
+    for c in text.chars() {
+        push_shown(&mut out, c, false);
+    }
+    out.into()
+}
+
+/// At most `max` characters of `text`, with `…` in place of the rest (not escaped: pair it
+/// with [`escape`] or leave that to [`render`]). For messages that name user text:
+/// `format!("unknown name `{}`", clip(name, 40))`.
+pub fn clip(text: &str, max: usize) -> std::borrow::Cow<'_, str> {
+    match text.char_indices().nth(max) {
+        None => text.into(),
+        Some((i, _)) => format!("{}…", &text[..i]).into(),
+    }
+}
+
+/// Longest run of non-blank characters a rendered message keeps (an identifier, a path, a
+/// number), and the longest message line; past them the text is cut with `…`.
+pub const MAX_WORD: usize = 100;
+pub const MAX_MESSAGE: usize = 600;
+
+/// A message, label or note as shown: escaped ([`needs_escape`]), each run of non-blank
+/// characters longer than [`MAX_WORD`] cut with `…` (keeping its closing punctuation, so
+/// `` `aaa…` `` still closes), the whole cut at [`MAX_MESSAGE`] characters.
+fn shown_message(text: &str) -> String {
+    let mut out = String::new();
+    let mut count = 0;
+    let mut rest = text;
+    while !rest.is_empty() && count < MAX_MESSAGE {
+        let blank = rest
+            .find(|c: char| !c.is_whitespace())
+            .unwrap_or(rest.len());
+        let word_len = rest[blank..]
+            .find(char::is_whitespace)
+            .unwrap_or(rest.len() - blank);
+        let (gap, word) = (&rest[..blank], &rest[blank..blank + word_len]);
+        rest = &rest[blank + word_len..];
+        for c in gap.chars() {
+            // Blanks other than a space are escaped too (a tab, a form feed, U+2028).
+            push_shown(&mut out, c, false);
+            count += 1;
+        }
+        if word.chars().nth(MAX_WORD).is_some() {
+            // Keep the word's closing punctuation (at most 3 characters): `…`, '…', (…).
+            let tail_start = word
+                .char_indices()
+                .rev()
+                .take(3)
+                .take_while(|(_, c)| c.is_ascii_punctuation())
+                .last()
+                .map_or(word.len(), |(i, _)| i);
+            for c in word.chars().take(MAX_WORD) {
+                push_shown(&mut out, c, false);
+            }
+            out.push('…');
+            for c in word[tail_start..].chars() {
+                push_shown(&mut out, c, false);
+            }
+            count += MAX_WORD + 1;
+        } else {
+            for c in word.chars() {
+                push_shown(&mut out, c, false);
+            }
+            count += word.chars().count();
+        }
+    }
+    if !rest.is_empty() {
+        out.push('…');
+    }
+    out
+}
+
+/// Longest source line shown whole, in shown characters; a longer one is cut to a window of
+/// [`WINDOW`] around the caret, [`WINDOW_BEFORE`] of them before it.
 const MAX_LINE: usize = 160;
 const WINDOW_BEFORE: usize = 60;
 const WINDOW: usize = 120;
 
-/// The line as shown (see [`shown_line`]; cut to a window with `…` when very long), the blank
-/// lead up to the caret (tabs kept so the caret lines up), and the caret width.
+/// The line as shown (escaped, see [`needs_escape`]; cut to a window with `…` when very
+/// long), the blank lead up to the caret (tabs kept so the caret lines up), and the caret
+/// width, all in shown characters, so the caret stays under its text however the line was
+/// escaped or cut. Linear in the line's length.
 fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
-    let chars: Vec<char> = shown_line(line).chars().collect();
+    let chars: Vec<char> = line.chars().collect();
     let at = (col - 1).min(chars.len());
-    let (lo, hi) = if chars.len() > MAX_LINE {
-        let lo = at.saturating_sub(WINDOW_BEFORE);
-        (lo, (lo + WINDOW).min(chars.len()))
+    let total: usize = chars.iter().map(|&c| shown_width(c)).sum();
+    let (lo, hi) = if total > MAX_LINE {
+        let mut lo = at;
+        let mut before = 0;
+        while lo > 0 && before + shown_width(chars[lo - 1]) <= WINDOW_BEFORE {
+            lo -= 1;
+            before += shown_width(chars[lo]);
+        }
+        let mut hi = lo;
+        let mut shown = 0;
+        while hi < chars.len() && (hi <= at || shown + shown_width(chars[hi]) <= WINDOW) {
+            shown += shown_width(chars[hi]);
+            hi += 1;
+        }
+        (lo, hi)
     } else {
         (0, chars.len())
     };
@@ -108,21 +225,71 @@ fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
         text.push('…');
         lead.push(' ');
     }
-    text.extend(&chars[lo..hi]);
+    for &c in &chars[lo..hi] {
+        push_shown(&mut text, c, true);
+    }
     if hi < chars.len() {
         text.push('…');
     }
-    lead.extend(
-        chars[lo..at]
-            .iter()
-            .map(|&c| if c == '\t' { '\t' } else { ' ' }),
-    );
-    let width = if hi < chars.len() {
-        width.min(hi - at).max(1)
+    for &c in &chars[lo..at] {
+        if c == '\t' {
+            lead.push('\t');
+        } else {
+            lead.extend(std::iter::repeat_n(' ', shown_width(c)));
+        }
+    }
+    // The caret covers the span's characters inside the window; past the end of the line
+    // (a missing `;`) it is as wide as the span reaches beyond it.
+    let end = at + width;
+    let under: usize = chars[at.min(hi)..end.min(hi)]
+        .iter()
+        .map(|&c| shown_width(c))
+        .sum();
+    let beyond = if hi == chars.len() {
+        end.saturating_sub(chars.len().max(at))
     } else {
-        width
+        0
     };
+    let width = (under + beyond).max(1);
     (text, lead, width)
+}
+
+/// Diagnostics [`render_all`] shows before summing up the rest.
+pub const MAX_SHOWN: usize = 20;
+
+/// Renders a list of diagnostics, blank-line separated: the first [`MAX_SHOWN`], then one
+/// line `… and N more errors` (or warnings) for the rest, so no input can make the report
+/// grow without bound. A list cut short by its stage (its last diagnostic carries
+/// [`crate::diag::TRUNCATED_NOTE`]) says "at least".
+pub fn render_all(map: &SourceMap, diags: &[Diagnostic], color: bool) -> String {
+    let mut out: Vec<String> = diags
+        .iter()
+        .take(MAX_SHOWN)
+        .map(|d| render(map, d, color))
+        .collect();
+    let hidden = &diags[diags.len().min(MAX_SHOWN)..];
+    if !hidden.is_empty() {
+        let n = hidden.len();
+        let errors = hidden.iter().any(|d| d.severity == Severity::Error);
+        let what = match (errors, n) {
+            (true, 1) => "error",
+            (true, _) => "errors",
+            (false, 1) => "warning",
+            (false, _) => "warnings",
+        };
+        let cut = diags
+            .last()
+            .is_some_and(|d| d.notes.iter().any(|n| n == crate::diag::TRUNCATED_NOTE));
+        let at_least = if cut { "at least " } else { "" };
+        out.push(format!("… and {at_least}{n} more {what}\n"));
+    }
+    out.join("\n")
+}
+
+/// A file's name as shown in a header: escaped, and cut when absurdly long (a module path
+/// comes from the scene's text).
+fn shown_name(file: &SourceFile) -> String {
+    escape(&clip(&file.name, 4 * MAX_WORD)).into_owned()
 }
 
 /// Renders one diagnostic. `color` adds ANSI colours (never in tests or when piped).
@@ -143,10 +310,14 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
     let bar = st.paint("1;34", "|");
 
     let mut out = String::new();
-    let head = format!("{}: {}", st.paint(sev_code, sev), st.paint("1", &d.message));
+    let head = format!(
+        "{}: {}",
+        st.paint(sev_code, sev),
+        st.paint("1", &shown_message(&d.message))
+    );
     match places.first() {
         Some(Some(p)) => {
-            let _ = writeln!(out, "{}:{}:{}: {head}", p.file.name, p.line, p.col);
+            let _ = writeln!(out, "{}:{}:{}: {head}", shown_name(p.file), p.line, p.col);
         }
         _ => {
             let _ = writeln!(out, "{head}");
@@ -159,7 +330,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
                 out,
                 "{pad} {} {}:{}:{}",
                 st.paint("1;34", "="),
-                p.file.name,
+                shown_name(p.file),
                 p.line,
                 p.col
             );
@@ -179,12 +350,17 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
         let mut caret = format!("{pad} {bar} {lead}{}", st.paint(code, &mark.repeat(width)));
         if !label.message.is_empty() {
             caret.push(' ');
-            caret.push_str(&st.paint(code, &label.message));
+            caret.push_str(&st.paint(code, &shown_message(&label.message)));
         }
         let _ = writeln!(out, "{caret}");
     }
     for n in &d.notes {
-        let _ = writeln!(out, "{pad} {} {n}", st.paint("1;34", "= note:"));
+        let _ = writeln!(
+            out,
+            "{pad} {} {}",
+            st.paint("1;34", "= note:"),
+            shown_message(n)
+        );
     }
     out
 }
@@ -295,5 +471,209 @@ mod tests {
         let c = render(&map, &d, true);
         assert!(c.contains("\x1b[1;31merror\x1b[0m"));
         assert!(c.starts_with("scene.stx:1:1: "));
+    }
+
+    /// The shown source line and the caret line's marks, without their gutters.
+    fn snippet(r: &str) -> (String, String) {
+        let lines: Vec<&str> = r.lines().collect();
+        let strip = |l: &str| {
+            l.split_once(" | ")
+                .map_or(String::new(), |(_, t)| t.to_string())
+        };
+        (strip(lines[2]), strip(lines[3]))
+    }
+
+    /// Checks that the caret starts under the first character of `want` in the shown line.
+    fn caret_under(r: &str, want: &str) {
+        let (line, caret) = snippet(r);
+        let lead = caret.chars().take_while(|&c| c == ' ' || c == '\t').count();
+        let shown: String = line.chars().skip(lead).collect();
+        assert!(shown.starts_with(want), "caret not under {want:?}:\n{r}");
+    }
+
+    /// Every code point the issue lists (C0 and C1 controls, DEL, the bidi embeddings,
+    /// overrides and isolates) and the marks and separators we add.
+    fn listed() -> Vec<char> {
+        (0..0x20u32)
+            .chain([0x7f])
+            .chain(0x80..0xa0)
+            .chain(0x202a..=0x202e)
+            .chain(0x2066..=0x2069)
+            .chain([0x200e, 0x200f, 0x061c, 0x2028, 0x2029])
+            .filter_map(char::from_u32)
+            .collect()
+    }
+
+    #[test]
+    fn every_listed_character_is_escaped_in_source_lines_and_messages() {
+        for c in listed() {
+            assert!(needs_escape(c), "{:x}", c as u32);
+            let esc = format!("\\u{{{:x}}}", c as u32);
+            if c != '\n' {
+                // In a source line (a tab is kept there, so that carets line up).
+                let text = format!("ab{c}cd := x{c};");
+                let at = text.find(":=").unwrap();
+                let name = format!("unknown `b{c}c`");
+                let (map, d) = one(&text, at, at + 2, &name);
+                let d = d
+                    .with_primary_text(format!("label {c}"))
+                    .with_note(format!("n{c}"));
+                let r = render(&map, &d, false);
+                if c == '\t' {
+                    assert!(r.contains("1 | ab\tcd := x\t;"), "{r}");
+                } else {
+                    assert!(!r.contains(c), "raw {:x} in\n{r}", c as u32);
+                    assert!(r.contains(&format!("1 | ab{esc}cd := x{esc};")), "{r}");
+                }
+                assert!(r.contains(&format!("unknown `b{esc}c`")), "{r}");
+                assert!(r.contains(&format!("label {esc}")), "{r}");
+                assert!(r.contains(&format!("note: n{esc}")), "{r}");
+                caret_under(&r, ":=");
+            }
+            assert_eq!(escape(&format!("x{c}y")), format!("x{esc}y"));
+        }
+        // Printable text, including other non-ASCII letters, is left alone.
+        assert_eq!(escape("Lumière π → ok"), "Lumière π → ok");
+        assert!(!needs_escape('é') && !needs_escape(' ') && !needs_escape('\u{fffd}'));
+    }
+
+    #[test]
+    fn the_file_name_is_escaped() {
+        let mut map = SourceMap::new();
+        let f = map.add("a\u{202e}b.stx", "x");
+        let r = render(&map, &Diagnostic::error("m", Span::new(f, 0, 1)), false);
+        assert!(r.starts_with("a\\u{202e}b.stx:1:1: error: m\n"), "{r}");
+    }
+
+    #[test]
+    fn escapes_before_the_caret_keep_it_in_place() {
+        // Short line: the caret moves right by what the escapes added.
+        let text = "\u{202e}\u{1b}x := y";
+        let at = text.find('y').unwrap();
+        let (map, d) = one(text, at, at + 1, "m");
+        let r = render(&map, &d, false);
+        assert!(
+            r.starts_with("scene.stx:1:8: error: m\n"),
+            "columns count source characters: {r}"
+        );
+        caret_under(&r, "y");
+        // A span that contains an escape is underlined over all of it.
+        let (map, d) = one("a\u{202e}b", 0, 5, "m");
+        let (_, caret) = snippet(&render(&map, &d, false));
+        assert_eq!(caret, "^".repeat(10));
+    }
+
+    #[test]
+    fn long_lines_with_escapes_are_cut_to_a_bounded_width_with_the_caret_right() {
+        for (before, after) in [("\u{202e}", "x"), ("x", "\u{2066}"), ("\u{0}", "\u{9f}")] {
+            for n in [0, 5, 59, 60, 61, 200, 5000] {
+                let text = format!("{}@{}", before.repeat(n), after.repeat(3000));
+                let at = text.find('@').unwrap();
+                let (map, d) = one(&text, at, at + 1, "m");
+                let r = render(&map, &d, false);
+                caret_under(&r, "@");
+                let (line, caret) = snippet(&r);
+                assert!(line.chars().count() <= WINDOW + 2 + 10, "{n}: {line}");
+                assert_eq!(caret.trim_start(), "^");
+                assert!(line.ends_with('…'), "{line}");
+                let prefix = n * shown_width(before.chars().next().unwrap());
+                assert_eq!(line.starts_with('…'), prefix > WINDOW_BEFORE, "{n}: {line}");
+                for l in r.lines() {
+                    assert!(l.chars().count() < MAX_LINE, "{l}");
+                }
+            }
+        }
+        // A wide span on a cut line is underlined up to the window's end.
+        let text = "a".repeat(5000);
+        let (map, d) = one(&text, 10, 5000, "m");
+        let (line, caret) = snippet(&render(&map, &d, false));
+        assert_eq!(line, format!("{}…", "a".repeat(WINDOW)));
+        assert_eq!(
+            caret,
+            format!("{}{}", " ".repeat(10), "^".repeat(WINDOW - 10))
+        );
+    }
+
+    #[test]
+    fn messages_cut_long_words_and_keep_their_closing_quote() {
+        let name = "n".repeat(10_000);
+        let (map, d) = one(
+            "x",
+            0,
+            1,
+            &format!("unknown name `{name}`; did you mean `x`?"),
+        );
+        let d = d.with_note(format!("looked in: {name}, {name}"));
+        let r = render(&map, &d, false);
+        let cut = format!("`{}…`;", "n".repeat(MAX_WORD - 1));
+        assert!(
+            r.starts_with(&format!(
+                "scene.stx:1:1: error: unknown name {cut} did you mean `x`?\n"
+            )),
+            "{r}"
+        );
+        assert!(
+            r.contains(&format!(
+                "looked in: {}…, {}…\n",
+                "n".repeat(MAX_WORD),
+                "n".repeat(MAX_WORD)
+            )),
+            "{r}"
+        );
+        // Many short words: the whole message is cut.
+        let (map, d) = one("x", 0, 1, &"word ".repeat(100_000));
+        let r = render(&map, &d, false);
+        assert!(
+            r.lines().next().unwrap().chars().count() < MAX_MESSAGE + 40,
+            "{r}"
+        );
+        assert!(r.lines().next().unwrap().ends_with('…'));
+        assert_eq!(clip("abcdef", 3), "abc…");
+        assert_eq!(clip("abc", 3), "abc");
+        assert_eq!(clip("été", 1), "é…");
+    }
+
+    #[test]
+    fn a_huge_line_renders_in_bounded_output() {
+        // 1 MB on one line, the error in the middle: the rendering is a few hundred bytes.
+        let text = "x := ".to_string() + &"a".repeat(1 << 20) + " @ " + &"b".repeat(1 << 20);
+        let at = text.find('@').unwrap();
+        let (map, d) = one(&text, at, at + 1, "m");
+        let r = render(&map, &d, false);
+        assert!(r.len() < 600, "{}", r.len());
+        caret_under(&r, "@");
+    }
+
+    #[test]
+    fn render_all_stops_after_max_shown() {
+        let mut map = SourceMap::new();
+        let f = map.add("s.stx", "x\n".repeat(100));
+        let diag = |i: usize| Diagnostic::error(format!("e{i}"), Span::new(f, 2 * i, 2 * i + 1));
+        let few: Vec<Diagnostic> = (0..MAX_SHOWN).map(diag).collect();
+        let r = render_all(&map, &few, false);
+        assert_eq!(r.matches(": error: ").count(), MAX_SHOWN);
+        assert!(!r.contains("more"), "{r}");
+        let many: Vec<Diagnostic> = (0..10_000).map(|i| diag(i % 100)).collect();
+        let r = render_all(&map, &many, false);
+        assert_eq!(r.matches(": error: ").count(), MAX_SHOWN);
+        assert!(
+            r.ends_with(&format!("\n… and {} more errors\n", 10_000 - MAX_SHOWN)),
+            "{r}"
+        );
+        let mut one_more: Vec<Diagnostic> = (0..=MAX_SHOWN).map(diag).collect();
+        assert!(render_all(&map, &one_more, false).ends_with("\n… and 1 more error\n"));
+        one_more
+            .last_mut()
+            .unwrap()
+            .notes
+            .push(crate::diag::TRUNCATED_NOTE.into());
+        assert!(render_all(&map, &one_more, false).ends_with("\n… and at least 1 more error\n"));
+        let warns: Vec<Diagnostic> = (0..MAX_SHOWN + 2)
+            .map(|i| Diagnostic {
+                severity: Severity::Warning,
+                ..diag(i)
+            })
+            .collect();
+        assert!(render_all(&map, &warns, false).ends_with("\n… and 2 more warnings\n"));
     }
 }
