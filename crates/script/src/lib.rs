@@ -191,18 +191,10 @@ pub struct Program {
     warnings: Vec<String>,
 }
 
-fn render_all(sources: &SourceMap, diags: &[Diagnostic], color: bool) -> String {
-    diags
-        .iter()
-        .map(|d| soltex_syntax::diag::render(sources, d, color))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
 fn fail(kind: ErrorKind, sources: &SourceMap, diags: &[Diagnostic], color: bool) -> Failure {
     Failure {
         kind,
-        rendered: render_all(sources, diags, color),
+        rendered: soltex_syntax::diag::render_all(sources, diags, color),
     }
 }
 
@@ -274,10 +266,8 @@ impl Program {
             let errors: Vec<Diagnostic> = diags.into_iter().filter(is_error).collect();
             return Err(fail(ErrorKind::Scene, &loaded.sources, &errors, opts.color));
         }
-        let warnings = diags
-            .iter()
-            .map(|d| soltex_syntax::diag::render(&loaded.sources, d, opts.color))
-            .collect();
+        // Bounded like errors: the first few, then one "… and N more warnings".
+        let warnings = soltex_syntax::diag::render_each(&loaded.sources, &diags, opts.color);
         Ok(Program {
             sources: Arc::new(loaded.sources),
             hir: Arc::new(checked.hir),

@@ -3,6 +3,8 @@
 //! `shaders-cpu/`; a module is loaded once however often it is named; a cycle is a located
 //! error naming the chain. Every file goes into one [`SourceMap`] so all diagnostics render
 //! alike. The result lists files modules-first (a module before any file that uses it).
+//! A module whose first non-blank line does not lex or parse is not scene text (a binary, a
+//! README): it is one error at the `uses` naming the file, quoting none of its content.
 //! Knows nothing about names or types.
 
 use crate::{ErrorKind, Options};
@@ -54,13 +56,25 @@ pub fn load_tree(
     let canon = path
         .and_then(|p| p.canonicalize().ok())
         .unwrap_or_else(|| PathBuf::from(format!("<{name}>")));
-    l.file(name, text, dir, canon);
+    l.file(name, text, dir, canon, None);
     Loaded {
         sources: l.sources,
         files: l.files,
         diags: l.diags,
         kind: l.kind,
     }
+}
+
+/// Whether a file's diagnostics include an error on its first line that is not blank: the
+/// sign of a file that is not scene text at all, whose lines are then never quoted.
+fn fails_on_its_first_line(text: &str, diags: &[Diagnostic]) -> bool {
+    let start = text.len() - text.trim_start().len();
+    let end = text[start..].find('\n').map_or(text.len(), |i| start + i);
+    diags.iter().any(|d| {
+        d.severity == soltex_syntax::Severity::Error
+            && d.primary_span()
+                .is_some_and(|s| (s.start as usize) < end.max(1))
+    })
 }
 
 /// `p` without its `.` components (`./files/a.stx` → `files/a.stx`), for messages.
@@ -77,9 +91,28 @@ fn tidy(p: &Path) -> PathBuf {
 }
 
 impl Loader<'_> {
-    fn file(&mut self, name: &str, text: &str, dir: &Path, canon: PathBuf) {
+    /// Parses one file and follows its `uses`. `via` is the `uses` that pulled a module in
+    /// (`None` for the scene).
+    fn file(&mut self, name: &str, text: &str, dir: &Path, canon: PathBuf, via: Option<Span>) {
         let id: FileId = self.sources.add(name, text);
-        let (tree, diags) = soltex_syntax::parse(id, self.sources.get(id).text.as_str());
+        let source = self.sources.get(id).text.as_str();
+        let (tree, diags) = soltex_syntax::parse(id, source);
+        if let Some(at) = via
+            && fails_on_its_first_line(source, &diags)
+        {
+            // Not scene text (a binary, a README, a model): one error at the `uses`, and
+            // nothing of the file's content quoted.
+            self.diags.push(
+                Diagnostic::error(format!("{name} is not a soltex module"), at)
+                    .with_primary_text("used here")
+                    .with_note(
+                        "its first line does not read as scene-language text; \
+                         a module starts like `module NAME;`",
+                    ),
+            );
+            self.done.push(canon);
+            return;
+        }
         self.diags.extend(diags);
         self.done.push(canon.clone());
         self.stack.push((canon, name.to_string()));
@@ -142,6 +175,12 @@ impl Loader<'_> {
             .parent()
             .map(Path::to_path_buf)
             .unwrap_or_else(|| PathBuf::from("."));
-        self.file(&found.display().to_string(), &text, &sub_dir, canon);
+        self.file(
+            &found.display().to_string(),
+            &text,
+            &sub_dir,
+            canon,
+            Some(span),
+        );
     }
 }

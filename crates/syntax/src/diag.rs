@@ -64,7 +64,7 @@ impl Diagnostic {
 }
 
 pub use crate::render::{
-    MAX_MESSAGE, MAX_SHOWN, MAX_WORD, clip, escape, needs_escape, render, render_all,
+    MAX_MESSAGE, MAX_SHOWN, MAX_WORD, clip, escape, needs_escape, render, render_all, render_each,
 };
 
 /// The note a stage puts on its last diagnostic when it stopped collecting them (the parser

@@ -262,6 +262,11 @@ pub const MAX_SHOWN: usize = 20;
 /// grow without bound. A list cut short by its stage (its last diagnostic carries
 /// [`crate::diag::TRUNCATED_NOTE`]) says "at least".
 pub fn render_all(map: &SourceMap, diags: &[Diagnostic], color: bool) -> String {
+    render_each(map, diags, color).join("\n")
+}
+
+/// [`render_all`] as a list: one text per diagnostic shown, then the summary line if any.
+pub fn render_each(map: &SourceMap, diags: &[Diagnostic], color: bool) -> Vec<String> {
     let mut out: Vec<String> = diags
         .iter()
         .take(MAX_SHOWN)
@@ -283,7 +288,7 @@ pub fn render_all(map: &SourceMap, diags: &[Diagnostic], color: bool) -> String 
         let at_least = if cut { "at least " } else { "" };
         out.push(format!("… and {at_least}{n} more {what}\n"));
     }
-    out.join("\n")
+    out
 }
 
 /// A file's name as shown in a header: escaped, and cut when absurdly long (a module path
