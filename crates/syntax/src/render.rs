@@ -145,16 +145,20 @@ fn shown_message(text: &str) -> String {
     let mut count = 0;
     let mut rest = text;
     while !rest.is_empty() && count < MAX_MESSAGE {
-        let blank = rest
-            .find(|c: char| !c.is_whitespace())
+        // Words are split at ASCII blanks (a byte search; other blanks are escaped anyway).
+        let bytes = rest.as_bytes();
+        let blank = bytes
+            .iter()
+            .position(|b| !b.is_ascii_whitespace())
             .unwrap_or(rest.len());
-        let word_len = rest[blank..]
-            .find(char::is_whitespace)
+        let word_len = bytes[blank..]
+            .iter()
+            .position(u8::is_ascii_whitespace)
             .unwrap_or(rest.len() - blank);
         let (gap, word) = (&rest[..blank], &rest[blank..blank + word_len]);
         rest = &rest[blank + word_len..];
         for c in gap.chars() {
-            // Blanks other than a space are escaped too (a tab, a form feed, U+2028).
+            // Blanks other than a space are escaped too (a tab, a line feed).
             push_shown(&mut out, c, false);
             count += 1;
         }
@@ -199,25 +203,36 @@ const WINDOW: usize = 120;
 /// width, all in shown characters, so the caret stays under its text however the line was
 /// escaped or cut. Linear in the line's length.
 fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
-    let chars: Vec<char> = line.chars().collect();
-    let at = (col - 1).min(chars.len());
-    let total: usize = chars.iter().map(|&c| shown_width(c)).sum();
-    let (lo, hi) = if total > MAX_LINE {
+    // Whether the line is too long to show whole: looks at most at MAX_LINE + 1 characters.
+    let mut total = 0;
+    let long = line.chars().any(|c| {
+        total += shown_width(c);
+        total > MAX_LINE
+    });
+    // Byte offsets from here on: the caret's, and the window's `lo..hi`.
+    let at = line.char_indices().nth(col - 1).map_or(line.len(), |(i, _)| i);
+    let (lo, hi) = if long {
         let mut lo = at;
         let mut before = 0;
-        while lo > 0 && before + shown_width(chars[lo - 1]) <= WINDOW_BEFORE {
-            lo -= 1;
-            before += shown_width(chars[lo]);
+        for (i, c) in line[..at].char_indices().rev() {
+            before += shown_width(c);
+            if before > WINDOW_BEFORE {
+                break;
+            }
+            lo = i;
         }
         let mut hi = lo;
         let mut shown = 0;
-        while hi < chars.len() && (hi <= at || shown + shown_width(chars[hi]) <= WINDOW) {
-            shown += shown_width(chars[hi]);
-            hi += 1;
+        for (i, c) in line[lo..].char_indices() {
+            shown += shown_width(c);
+            if lo + i > at && shown > WINDOW {
+                break;
+            }
+            hi = lo + i + c.len_utf8();
         }
         (lo, hi)
     } else {
-        (0, chars.len())
+        (0, line.len())
     };
     let mut text = String::new();
     let mut lead = String::new();
@@ -225,13 +240,13 @@ fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
         text.push('…');
         lead.push(' ');
     }
-    for &c in &chars[lo..hi] {
+    for c in line[lo..hi].chars() {
         push_shown(&mut text, c, true);
     }
-    if hi < chars.len() {
+    if hi < line.len() {
         text.push('…');
     }
-    for &c in &chars[lo..at] {
+    for c in line[lo..at.max(lo)].chars() {
         if c == '\t' {
             lead.push('\t');
         } else {
@@ -240,16 +255,13 @@ fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
     }
     // The caret covers the span's characters inside the window; past the end of the line
     // (a missing `;`) it is as wide as the span reaches beyond it.
-    let end = at + width;
-    let under: usize = chars[at.min(hi)..end.min(hi)]
-        .iter()
-        .map(|&c| shown_width(c))
-        .sum();
-    let beyond = if hi == chars.len() {
-        end.saturating_sub(chars.len().max(at))
-    } else {
-        0
-    };
+    let mut under = 0;
+    let mut taken = 0;
+    for c in line[at.min(hi)..hi].chars().take(width) {
+        under += shown_width(c);
+        taken += 1;
+    }
+    let beyond = if hi == line.len() { width - taken } else { 0 };
     let width = (under + beyond).max(1);
     (text, lead, width)
 }
