@@ -195,6 +195,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Diagnostic>) {
         toks: Vec::new(),
         diags: Vec::new(),
         last_stray: None,
+        stray_run: 0,
     };
     lx.run();
     let end = text.len();
@@ -214,6 +215,8 @@ struct Lexer<'a> {
     diags: Vec<Diagnostic>,
     /// Index in `diags` of the last stray-character diagnostic, to merge runs.
     last_stray: Option<usize>,
+    /// Characters in that diagnostic's run.
+    stray_run: usize,
 }
 
 /// Characters of a token's text a message quotes (a 10 MB number is named by its start).
@@ -433,10 +436,15 @@ impl Lexer<'_> {
             && label.span.end as usize == start
         {
             let span = Span::new(self.file, label.span.start as usize, self.pos);
-            let run = &self.text[span.range()];
-            let shown = escape(&clip(run, 16)).into_owned();
             label.span = span;
-            prev.message = format!("unexpected characters `{shown}`");
+            self.stray_run += 1;
+            // Past 17 characters the message (16 and `…`) no longer changes: the run is
+            // linear, not one message per character.
+            if self.stray_run <= 17 {
+                let run = &self.text[span.range()];
+                let shown = escape(&clip(run, 16)).into_owned();
+                prev.message = format!("unexpected characters `{shown}`");
+            }
             return;
         }
         let shown = if needs_escape(c) {
@@ -451,6 +459,7 @@ impl Lexer<'_> {
             d = d.with_note("a `}` with no `{` before it");
         }
         self.last_stray = Some(self.diags.len());
+        self.stray_run = 1;
         self.push_diag(d);
     }
 
@@ -630,6 +639,40 @@ mod tests {
         );
         let (_, d) = lex(FileId(0), &"@ ".repeat(100_000));
         assert_eq!(d.len(), MAX_DIAGNOSTICS);
+    }
+
+    #[test]
+    fn huge_tokens_are_one_token_and_messages_quote_a_prefix() {
+        let n = 10_000_000;
+        let ident = "a".repeat(n);
+        let (toks, d) = lex(FileId(0), &ident);
+        assert!(d.is_empty());
+        assert_eq!((toks.len(), toks[0].span.range()), (2, 0..n));
+        let (toks, d) = lex(FileId(0), &format!("'{ident}'"));
+        assert!(d.is_empty());
+        assert!(matches!(&toks[0].kind, T::Str(s) if s.len() == n));
+        for (text, want) in [
+            (
+                "7".repeat(n),
+                format!("integer `{}…` is too large", "7".repeat(SHOWN_TOKEN)),
+            ),
+            (
+                format!("1e{}", "9".repeat(n)),
+                format!(
+                    "number `1e{}…` is out of range",
+                    "9".repeat(SHOWN_TOKEN - 2)
+                ),
+            ),
+            (
+                "\u{202e}".repeat(n / 3),
+                format!("unexpected characters `{}…`", "\\u{202e}".repeat(16)),
+            ),
+        ] {
+            let (toks, d) = lex(FileId(0), &text);
+            assert_eq!(toks.len(), if text.starts_with('\u{202e}') { 1 } else { 2 });
+            assert_eq!(d.len(), 1);
+            assert_eq!(d[0].message, want);
+        }
     }
 
     #[test]

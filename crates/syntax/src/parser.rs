@@ -325,6 +325,26 @@ impl<'a> Parser<'a> {
         self.too_deep = false;
     }
 
+    /// Skips a statement too deep to parse, with everything nested in it: up to the `;`,
+    /// `end` or `until` that closes it (not consumed), counting `begin … end` and
+    /// `repeat … until` pairs, so that 100 000 nested `begin`s are one diagnostic, not one
+    /// per `begin`. Linear in the tokens skipped.
+    fn skip_nested_stmt(&mut self) {
+        let mut depth = 0usize;
+        loop {
+            match self.kind() {
+                T::Eof => return,
+                T::Begin | T::Repeat => depth += 1,
+                T::End | T::Until if depth == 0 => return,
+                T::End | T::Until => depth -= 1,
+                T::Semi if depth == 0 => return,
+                k if depth == 0 && is_decl_start(k) => return,
+                _ => {}
+            }
+            self.bump();
+        }
+    }
+
     /// Enters one nesting level; false (and one diagnostic) when too deep.
     fn enter(&mut self) -> bool {
         if self.depth >= MAX_DEPTH {
@@ -1042,7 +1062,7 @@ impl<'a> Parser<'a> {
             return self.empty_stmt();
         }
         if !self.enter() {
-            self.recover();
+            self.skip_nested_stmt();
             return self.empty_stmt();
         }
         let s = self.stmt_inner();

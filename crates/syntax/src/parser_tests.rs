@@ -403,6 +403,29 @@ fn deep_nesting_is_a_diagnostic() {
 }
 
 #[test]
+fn deep_nesting_is_one_diagnostic_not_a_cascade() {
+    let h = std::thread::Builder::new()
+        .stack_size(1 << 20)
+        .spawn(|| {
+            let mut counts = Vec::new();
+            for src in [
+                "begin ".repeat(100_000) + "end.",
+                "begin ".repeat(100_000) + "x := 1" + &" end".repeat(100_000) + ".",
+                "repeat ".repeat(100_000),
+                "while a do begin ".repeat(100_000),
+                "x := ".to_string() + &"(".repeat(100_000) + "1;",
+            ] {
+                let (_, d) = parse(FileId(0), &src);
+                counts.push(d.len());
+            }
+            counts
+        })
+        .expect("spawn");
+    let counts = h.join().expect("no stack overflow");
+    assert!(counts.iter().all(|&n| n == 1), "{counts:?}");
+}
+
+#[test]
 fn nesting_below_the_cap_is_fine() {
     let src = "x := ".to_string() + &"(".repeat(100) + "1" + &")".repeat(100) + ";";
     ok(&src);

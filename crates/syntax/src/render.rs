@@ -210,7 +210,10 @@ fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
         total > MAX_LINE
     });
     // Byte offsets from here on: the caret's, and the window's `lo..hi`.
-    let at = line.char_indices().nth(col - 1).map_or(line.len(), |(i, _)| i);
+    let at = line
+        .char_indices()
+        .nth(col - 1)
+        .map_or(line.len(), |(i, _)| i);
     let (lo, hi) = if long {
         let mut lo = at;
         let mut before = 0;
