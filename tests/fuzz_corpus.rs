@@ -59,3 +59,8 @@ fn parse_check_run_corpus() {
 fn texture_compiler_corpus() {
     replay("texture_compiler", harness::texture_compiler);
 }
+
+#[test]
+fn diagnostics_corpus() {
+    replay("diagnostics", harness::diagnostics);
+}

@@ -222,3 +222,142 @@ mod replay_with_shade {
         replay("parse_check_run", super::parse_check_run);
     }
 }
+
+// ----- target `diagnostics` ---------------------------------------------------------------
+
+use soltex_syntax::diag::{MAX_MESSAGE, MAX_SHOWN, MAX_WORD, needs_escape};
+
+/// Longest line a rendered report may have, in characters: a header with its location and
+/// message, or a caret line with its label (the source-line window is far shorter).
+pub const DIAG_LINE_LIMIT: usize = MAX_MESSAGE + 2 * MAX_WORD + 300;
+/// Most lines one rendered diagnostic may have (header, four per label, notes).
+pub const DIAG_LINES_EACH: usize = 24;
+
+/// The invariants of a rendered report: no raw control or bidi character (a newline ends a
+/// line, a tab is kept only in quoted source lines), every line at most [`DIAG_LINE_LIMIT`]
+/// characters, at most [`MAX_SHOWN`] headers and a size bounded by that count.
+pub fn check_bounded(what: &str, text: &str) -> Result<(), String> {
+    let shown = || {
+        text.chars()
+            .take(2000)
+            .collect::<String>()
+            .escape_debug()
+            .to_string()
+    };
+    if let Some(c) = text
+        .chars()
+        .find(|&c| needs_escape(c) && c != '\n' && c != '\t')
+    {
+        return Err(format!(
+            "{what}: raw U+{:04X} in the report:\n{}",
+            c as u32,
+            shown()
+        ));
+    }
+    if let Some(l) = text.lines().find(|l| l.chars().count() > DIAG_LINE_LIMIT) {
+        return Err(format!(
+            "{what}: a line of {} characters (limit {DIAG_LINE_LIMIT}):\n{}",
+            l.chars().count(),
+            shown()
+        ));
+    }
+    let headers = text.matches(": error: ").count() + text.matches(": warning: ").count();
+    if headers > MAX_SHOWN + 1 {
+        return Err(format!(
+            "{what}: {headers} diagnostics shown (cap {MAX_SHOWN})"
+        ));
+    }
+    let lines = text.lines().count();
+    if lines > (MAX_SHOWN + 1) * DIAG_LINES_EACH {
+        return Err(format!("{what}: {lines} lines"));
+    }
+    Ok(())
+}
+
+/// Target 3: the bytes as a scene, loaded and checked (no run); every rendered report must be
+/// bounded and escaped ([`check_bounded`]). Then the renderer itself on the same text, with a
+/// diagnostic whose span, message, label and note are cut from the input (user text as a
+/// message may hold anything).
+pub fn diagnostics(data: &[u8]) -> Result<(), String> {
+    let text = String::from_utf8_lossy(data);
+    let opts = options();
+    match Program::load_source(NAME, &text, &opts) {
+        Ok(p) => {
+            for w in p.warnings() {
+                check_bounded("warning", w)?;
+            }
+            check_bounded("warnings", &p.warnings().concat())?;
+        }
+        Err(f) => {
+            check_failure(&f)?;
+            check_bounded("load", &f.rendered)?;
+        }
+    }
+    let mut map = soltex_syntax::SourceMap::new();
+    let id = map.add(NAME, text.as_ref());
+    let src = map.get(id).text.clone();
+    let (_, diags) = soltex_syntax::parse(id, &src);
+    check_bounded(
+        "parse",
+        &soltex_syntax::diag::render_all(&map, &diags, false),
+    )?;
+    // A diagnostic made of the input: span from the first bytes, texts from the rest.
+    let b = |i: usize| data.get(i).copied().unwrap_or(0) as usize;
+    let len = src.len().max(1);
+    let start = (b(0) << 8 | b(1)) * len / 65536;
+    let end = start + (b(2) << 8 | b(3)) * len / 65536;
+    let piece = |from: usize| {
+        let from = (from % len).min(src.len());
+        let from = (0..=from)
+            .rev()
+            .find(|&i| src.is_char_boundary(i))
+            .unwrap_or(0);
+        let to = (from + 5000).min(src.len());
+        let to = (to..=src.len())
+            .find(|&i| src.is_char_boundary(i))
+            .unwrap_or(src.len());
+        &src[from..to]
+    };
+    let d = soltex_syntax::Diagnostic::error(
+        piece(b(4) * 31),
+        soltex_syntax::Span::new(id, start, end),
+    )
+    .with_primary_text(piece(b(5) * 57))
+    .with_label(
+        soltex_syntax::Span::new(id, end, end + b(6)),
+        piece(b(7) * 13),
+    )
+    .with_note(piece(b(8) * 7));
+    check_bounded("render", &soltex_syntax::diag::render(&map, &d, false))?;
+    check_bounded(
+        "render_all",
+        &soltex_syntax::diag::render_all(&map, &vec![d; b(9) % 64], false),
+    )
+}
+
+#[cfg(test)]
+mod diagnostics_tests {
+    use super::*;
+
+    #[test]
+    fn hostile_seeds_are_bounded() {
+        for seed in [
+            "begin \u{202e}x := 1\u{1b}[2J; end.".to_string(),
+            format!("begin {} := 1 end.", "a".repeat(100_000)),
+            "x := := 1;\n".repeat(5000),
+            "(".repeat(10_000),
+            format!("uses '{}';", "\u{2066}".repeat(10_000)),
+        ] {
+            assert_eq!(diagnostics(seed.as_bytes()), Ok(()));
+        }
+    }
+
+    #[test]
+    fn the_checks_can_fail() {
+        assert!(check_bounded("t", "a\u{202e}b").is_err());
+        assert!(check_bounded("t", "a\u{1b}b").is_err());
+        assert!(check_bounded("t", &"x".repeat(DIAG_LINE_LIMIT + 1)).is_err());
+        assert!(check_bounded("t", &"f:1:1: error: m\n".repeat(MAX_SHOWN + 2)).is_err());
+        assert!(check_bounded("t", "f:1:1: error: m\n  |\n1 | \tx\n  | \t^\n").is_ok());
+    }
+}

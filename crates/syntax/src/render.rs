@@ -93,12 +93,17 @@ pub fn needs_escape(c: char) -> bool {
 
 /// How many characters `c` takes once shown in a source line (a tab is kept, as one).
 fn shown_width(c: char) -> usize {
-    if c == '\t' || !needs_escape(c) {
-        1
-    } else {
+    if c == '\t' { 1 } else { escaped_width(c) }
+}
+
+/// How many characters `c` takes once shown in a message (everything escaped).
+fn escaped_width(c: char) -> usize {
+    if needs_escape(c) {
         // `\u{` + hex digits + `}`
         let digits = (32 - (c as u32 | 1).leading_zeros()).div_ceil(4) as usize;
         4 + digits
+    } else {
+        1
     }
 }
 
@@ -142,9 +147,10 @@ pub const MAX_MESSAGE: usize = 600;
 /// `` `aaa…` `` still closes), the whole cut at [`MAX_MESSAGE`] characters.
 fn shown_message(text: &str) -> String {
     let mut out = String::new();
+    // Shown characters so far (an escape counts for all of its characters).
     let mut count = 0;
     let mut rest = text;
-    while !rest.is_empty() && count < MAX_MESSAGE {
+    while !rest.is_empty() {
         // Words are split at ASCII blanks (a byte search; other blanks are escaped anyway).
         let bytes = rest.as_bytes();
         let blank = bytes
@@ -158,36 +164,44 @@ fn shown_message(text: &str) -> String {
         let (gap, word) = (&rest[..blank], &rest[blank..blank + word_len]);
         rest = &rest[blank + word_len..];
         for c in gap.chars() {
+            if count >= MAX_MESSAGE {
+                out.push('…');
+                return out;
+            }
             // Blanks other than a space are escaped too (a tab, a line feed).
             push_shown(&mut out, c, false);
-            count += 1;
+            count += escaped_width(c);
         }
-        if word.chars().nth(MAX_WORD).is_some() {
+        let mut width = 0;
+        let mut kept = word.len();
+        for (i, c) in word.char_indices() {
+            if width + escaped_width(c) > MAX_WORD {
+                kept = i;
+                break;
+            }
+            width += escaped_width(c);
+        }
+        for c in word[..kept].chars() {
+            push_shown(&mut out, c, false);
+        }
+        count += width;
+        if kept < word.len() {
             // Keep the word's closing punctuation (at most 3 characters): `…`, '…', (…).
-            let tail_start = word
+            let tail = word
                 .char_indices()
                 .rev()
                 .take(3)
                 .take_while(|(_, c)| c.is_ascii_punctuation())
                 .last()
-                .map_or(word.len(), |(i, _)| i);
-            for c in word.chars().take(MAX_WORD) {
-                push_shown(&mut out, c, false);
-            }
+                .map_or(word.len(), |(i, _)| i.max(kept));
             out.push('…');
-            for c in word[tail_start..].chars() {
-                push_shown(&mut out, c, false);
-            }
-            count += MAX_WORD + 1;
-        } else {
-            for c in word.chars() {
-                push_shown(&mut out, c, false);
-            }
-            count += word.chars().count();
+            out.push_str(&word[tail..]);
+            count += 1 + word.len() - tail;
         }
-    }
-    if !rest.is_empty() {
-        out.push('…');
+        if count >= MAX_MESSAGE && !rest.is_empty() {
+            out.push('…');
+            return out;
+        }
     }
     out
 }
@@ -309,7 +323,17 @@ pub fn render_each(map: &SourceMap, diags: &[Diagnostic], color: bool) -> Vec<St
 /// A file's name as shown in a header: escaped, and cut when absurdly long (a module path
 /// comes from the scene's text).
 fn shown_name(file: &SourceFile) -> String {
-    escape(&clip(&file.name, 4 * MAX_WORD)).into_owned()
+    let mut out = String::new();
+    let mut width = 0;
+    for c in file.name.chars() {
+        width += escaped_width(c);
+        if width > 2 * MAX_WORD {
+            out.push('…');
+            break;
+        }
+        push_shown(&mut out, c, false);
+    }
+    out
 }
 
 /// Renders one diagnostic. `color` adds ANSI colours (never in tests or when piped).
@@ -648,6 +672,14 @@ mod tests {
             "{r}"
         );
         assert!(r.lines().next().unwrap().ends_with('…'));
+        // Widths are counted as shown: escapes count for all their characters.
+        let (map, d) = one("x", 0, 1, &format!("m '{}'", "\u{2066}".repeat(10_000)));
+        let head = render(&map, &d, false).lines().next().unwrap().to_string();
+        let want = format!("'{}…'", "\\u{2066}".repeat(MAX_WORD / 8));
+        assert!(head.ends_with(&want), "{head}");
+        let (map, d) = one("x", 0, 1, &"\t".repeat(10_000));
+        let head = render(&map, &d, false).lines().next().unwrap().to_string();
+        assert!(head.chars().count() < MAX_MESSAGE + 40, "{head}");
         assert_eq!(clip("abcdef", 3), "abc…");
         assert_eq!(clip("abc", 3), "abc");
         assert_eq!(clip("été", 1), "é…");
