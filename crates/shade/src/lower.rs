@@ -33,7 +33,9 @@ use soltex_syntax::{Diagnostic, SourceMap, Span};
 use std::sync::Arc;
 
 /// Stands for the fault's message in a pre-rendered location (see `render_fault` in lib.rs).
-pub const MSG_SLOT: &str = "\u{1}";
+/// U+FFFC OBJECT REPLACEMENT CHARACTER: a placeholder the renderer shows as is (it escapes
+/// control characters such as U+0001, which would no longer be found).
+pub const MSG_SLOT: &str = "\u{fffc}";
 
 /// Nested inlined calls allowed (deeper is treated like recursion).
 const MAX_INLINE_DEPTH: usize = 32;
