@@ -8,6 +8,7 @@
 //!   reported as "internal error": that counts as a panic here);
 //! - every scene error (`ErrorKind::Scene`) names a `file:line:col`;
 //! - every texture fault, interpreted or compiled, names a `file:line:col`.
+//! - (target `diagnostics`) every rendered report is escaped and bounded ([`check_bounded`]).
 //!
 //! Limits are small (iterations per script and per texture call) so that the fuzzer is not
 //! stuck in endless loops the language already bounds. Knows nothing about rasterising.
@@ -261,8 +262,17 @@ pub fn check_bounded(what: &str, text: &str) -> Result<(), String> {
             shown()
         ));
     }
-    let headers = text.matches(": error: ").count() + text.matches(": warning: ").count();
-    if headers > MAX_SHOWN + 1 {
+    // A diagnostic's first line starts with the scene's name (or "error:" when unlocated);
+    // every other line of a report starts with a blank, a gutter or the `…` summary.
+    let headers = text
+        .lines()
+        .filter(|l| {
+            l.starts_with(&format!("{NAME}:"))
+                || l.starts_with("error:")
+                || l.starts_with("warning:")
+        })
+        .count();
+    if headers > MAX_SHOWN {
         return Err(format!(
             "{what}: {headers} diagnostics shown (cap {MAX_SHOWN})"
         ));
@@ -357,7 +367,9 @@ mod diagnostics_tests {
         assert!(check_bounded("t", "a\u{202e}b").is_err());
         assert!(check_bounded("t", "a\u{1b}b").is_err());
         assert!(check_bounded("t", &"x".repeat(DIAG_LINE_LIMIT + 1)).is_err());
-        assert!(check_bounded("t", &"f:1:1: error: m\n".repeat(MAX_SHOWN + 2)).is_err());
+        let many = format!("{NAME}:1:1: error: m\n").repeat(MAX_SHOWN + 1);
+        assert!(check_bounded("t", &many).is_err());
+        assert!(check_bounded("t", &"  | x: error: y\n".repeat(MAX_SHOWN + 1)).is_ok());
         assert!(check_bounded("t", "f:1:1: error: m\n  |\n1 | \tx\n  | \t^\n").is_ok());
     }
 }

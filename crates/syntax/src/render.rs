@@ -17,6 +17,14 @@
 //!
 //! Lines and columns are 1-based, columns in characters. Output is deterministic; colour (ANSI)
 //! only when asked for.
+//!
+//! Everything shown is bounded and inert, whatever the scene (SECURITY.md, "Diagnostics"):
+//! control and bidi characters are escaped ([`needs_escape`], `\u{202e}`) in source lines,
+//! messages and file names; a long source line is cut to a window around the caret, a long
+//! word of a message (an identifier, a number, a path) or a long message with `…`, widths
+//! counted in shown characters so the caret stays under its text; [`render_all`] shows the
+//! first [`MAX_SHOWN`] diagnostics and sums up the rest. Rendering is linear in the lines it
+//! quotes and looks at nothing else.
 
 use crate::diag::{Diagnostic, Label, Severity};
 use crate::span::{SourceFile, SourceMap};
