@@ -184,3 +184,29 @@ impl Loader<'_> {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::fails_on_its_first_line;
+
+    fn first_line_fails(text: &str) -> bool {
+        let (_, diags) = soltex_syntax::parse(soltex_syntax::FileId(0), text);
+        fails_on_its_first_line(text, &diags)
+    }
+
+    #[test]
+    fn files_that_are_not_scene_text_fail_on_their_first_line() {
+        assert!(first_line_fails("\x7fELF\x02\x01\x01\0\0\0"));
+        assert!(first_line_fails("# soltex\n\nA renderer.\n"));
+        assert!(first_line_fails("\n\n  soltex reads a scene file.\nmore\n"));
+        assert!(first_line_fails(
+            "-----BEGIN OPENSSH PRIVATE KEY-----\nb3BlbnNzaC1rZXk=\n"
+        ));
+        // A module with a mistake further down is a module: its errors are quoted as usual.
+        assert!(!first_line_fails(
+            "module m;\nprocedure p;\nbegin x := := 1 end;\nend.\n"
+        ));
+        assert!(!first_line_fails("{ a comment }\n@\n"));
+        assert!(!first_line_fails(""));
+    }
+}
