@@ -54,8 +54,16 @@ struct Place<'a> {
 
 fn place<'a>(map: &'a SourceMap, label: &Label) -> Option<Place<'a>> {
     let file = map.files().get(label.span.file.0 as usize)?;
-    let start = (label.span.start as usize).min(file.text.len());
-    let end = (label.span.end as usize).clamp(start, file.text.len());
+    // Offsets inside a character (a span not made by the lexer) move back to its start.
+    let floor = |i: usize| {
+        let i = i.min(file.text.len());
+        (0..=i)
+            .rev()
+            .find(|&j| file.text.is_char_boundary(j))
+            .unwrap_or(0)
+    };
+    let start = floor(label.span.start as usize);
+    let end = floor(label.span.end as usize).max(start);
     let (mut line, mut col) = file.line_col(start);
     // An error at the very end of a file that ends with a newline is shown at the end of
     // the last non-empty line, where the missing text belongs.
@@ -286,7 +294,12 @@ fn window(line: &str, col: usize, width: usize) -> (String, String, usize) {
         under += shown_width(c);
         taken += 1;
     }
-    let beyond = if hi == line.len() { width - taken } else { 0 };
+    // At most one column past the end of the line (where a missing `;` goes).
+    let beyond = if hi == line.len() {
+        (width - taken).min(1)
+    } else {
+        0
+    };
     let width = (under + beyond).max(1);
     (text, lead, width)
 }
@@ -507,6 +520,21 @@ mod tests {
     fn control_characters_are_not_echoed() {
         let (map, d) = one("a\x1b[31m b", 0, 1, "m");
         assert!(!render(&map, &d, false).contains('\x1b'));
+    }
+
+    #[test]
+    fn spans_inside_a_character_or_past_the_line_are_bounded() {
+        // Byte 2 is inside `é`; byte 40 is past everything.
+        let text = "xé".to_string() + &"\u{fffd}".repeat(500) + "\nnext";
+        for (start, end) in [(2, 3), (2, 1000), (1, 1502), (1400, 1600), (40, 10_000)] {
+            let (map, d) = one(&text, start, end, "m");
+            let r = render(&map, &d, false);
+            for l in r.lines() {
+                assert!(l.chars().count() < MAX_LINE, "{start}..{end}: {r}");
+            }
+        }
+        let (map, d) = one(&text, 2, 3, "m");
+        assert!(render(&map, &d, false).starts_with("scene.stx:1:2: "));
     }
 
     #[test]
