@@ -142,7 +142,7 @@ impl<'a> Parser<'a> {
         if self.diags.len() > MAX_DIAGNOSTICS {
             self.diags.truncate(MAX_DIAGNOSTICS);
             if let Some(last) = self.diags.last_mut() {
-                last.notes.push("further errors were not reported".into());
+                last.notes.push(crate::diag::TRUNCATED_NOTE.into());
             }
         }
         self.diags
@@ -210,7 +210,8 @@ impl<'a> Parser<'a> {
         let t = self.tok();
         match &t.kind {
             T::Ident | T::Int(_) | T::Real(_) => {
-                format!("{} `{}`", t.kind.describe(), self.text_of(t))
+                let text = crate::diag::clip(self.text_of(t), crate::lexer::SHOWN_TOKEN);
+                format!("{} `{text}`", t.kind.describe())
             }
             k => k.describe(),
         }
@@ -322,6 +323,26 @@ impl<'a> Parser<'a> {
             self.bump();
         }
         self.too_deep = false;
+    }
+
+    /// Skips a statement too deep to parse, with everything nested in it: up to the `;`,
+    /// `end` or `until` that closes it (not consumed), counting `begin … end` and
+    /// `repeat … until` pairs, so that 100 000 nested `begin`s are one diagnostic, not one
+    /// per `begin`. Linear in the tokens skipped.
+    fn skip_nested_stmt(&mut self) {
+        let mut depth = 0usize;
+        loop {
+            match self.kind() {
+                T::Eof => return,
+                T::Begin | T::Repeat => depth += 1,
+                T::End | T::Until if depth == 0 => return,
+                T::End | T::Until => depth -= 1,
+                T::Semi if depth == 0 => return,
+                k if depth == 0 && is_decl_start(k) => return,
+                _ => {}
+            }
+            self.bump();
+        }
     }
 
     /// Enters one nesting level; false (and one diagnostic) when too deep.
@@ -786,7 +807,7 @@ impl<'a> Parser<'a> {
         } else {
             self.error_here(&format!(
                 "expected `begin` (the body of `{}`) or `extern`",
-                name.name
+                crate::diag::clip(&name.name, crate::lexer::SHOWN_TOKEN)
             ));
             self.recover();
             let s = self.start();
@@ -801,7 +822,7 @@ impl<'a> Parser<'a> {
             let d = Diagnostic::error(
                 format!(
                     "expected `;` after the body of `{}`, found {}",
-                    name.name,
+                    crate::diag::clip(&name.name, crate::lexer::SHOWN_TOKEN),
                     self.found()
                 ),
                 Span::new(self.file, e, e),
@@ -1041,7 +1062,7 @@ impl<'a> Parser<'a> {
             return self.empty_stmt();
         }
         if !self.enter() {
-            self.recover();
+            self.skip_nested_stmt();
             return self.empty_stmt();
         }
         let s = self.stmt_inner();
