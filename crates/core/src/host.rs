@@ -187,7 +187,7 @@ fn compile_textures(scene: &mut Scene, verbose: bool) {
     let Some(textures) = &scene.textures else {
         return;
     };
-    match soltex_shade::compile(textures.as_ref()) {
+    match soltex_shade::compile_shared(textures.clone()) {
         Ok(compiled) => scene.textures = Some(std::sync::Arc::new(compiled)),
         Err(e) => {
             if verbose {

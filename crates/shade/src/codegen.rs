@@ -60,11 +60,27 @@ struct Gen<'a> {
     uses: HashMap<u32, usize>,
     /// Index of the last jump target (see `here`).
     label: usize,
+    /// Temporaries checked for NaN and infinity where they are made (see [`finite_checks`]).
+    finite: HashSet<u32>,
+    /// Whether ticks are emitted at all (see [`generate_with`]).
+    ticks: bool,
 }
 
 fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
     Ok(match i {
+        Imm::Real(r) if !(*r as f32).is_finite() => {
+            return Err(CodegenError(format!(
+                "the real {r} does not fit in the compiled code's f32 lanes"
+            )));
+        }
         Imm::Real(r) => *r as f32,
+        // Integers are exact f32 lanes below 2²⁴ (module docs of lib.rs): a larger constant
+        // would compute something other than the interpreter's i64.
+        Imm::Int(n) if n.unsigned_abs() >= 1 << 24 => {
+            return Err(CodegenError(format!(
+                "the integer {n} is beyond what the compiled code holds exactly (|n| < 2^24)"
+            )));
+        }
         Imm::Int(n) => *n as f32,
         Imm::Bool(true) => f32::from_bits(u32::MAX),
         Imm::Bool(false) => 0.0,
@@ -121,11 +137,18 @@ impl Gen<'_> {
         }
     }
 
-    fn imm_u32(&self, o: &Operand, what: &str) -> Result<u32, CodegenError> {
+    /// A noise call's period (`max` 2²⁰) or octave count (`max` 32): a constant in the range
+    /// the interpreter accepts, else the function is not compiled (the interpreter raises the
+    /// fault, or not, if the call runs).
+    fn imm_u32(&self, o: &Operand, what: &str, max: f64) -> Result<u32, CodegenError> {
         match o {
-            Operand::Imm(i) if i.as_f64() >= 0.0 && i.as_f64() <= f64::from(u32::MAX) => {
+            Operand::Imm(i) if i.as_f64() >= 0.0 && i.as_f64() <= max && i.as_f64().fract() == 0.0 => {
                 Ok(i.as_f64() as u32)
             }
+            Operand::Imm(i) => Err(CodegenError(format!(
+                "a noise {what} of {} is outside what the interpreter accepts",
+                i.as_f64()
+            ))),
             _ => Err(CodegenError(format!(
                 "the {what} of a noise call must be a constant once globals are frozen"
             ))),
@@ -172,6 +195,26 @@ impl Gen<'_> {
         }
     }
 
+    /// The checks on the value `t` just computed for `i.dst` (before it is selected into a
+    /// variable): NaN or infinity where [`finite_checks`] asks, and for an integer result
+    /// whether the lanes still hold it exactly.
+    fn check_result(&mut self, i: &ir::Inst, t: u32, mask: Option<u32>) {
+        if self.finite.contains(&i.dst) {
+            self.insts.push(Inst::CheckFinite {
+                src: t,
+                mask,
+                loc: i.loc,
+            });
+        }
+        if self.f.ty(i.dst) == Ty::Int && int_may_leave_range(&i.op) {
+            self.insts.push(Inst::CheckIntRange {
+                src: t,
+                mask,
+                loc: i.loc,
+            });
+        }
+    }
+
     fn inst(&mut self, i: &ir::Inst, mask: Option<u32>) -> Result<(), CodegenError> {
         if self.f.ty(i.dst) == Ty::Str {
             return Err(CodegenError(format!(
@@ -186,6 +229,18 @@ impl Gen<'_> {
             }
             Op::FigureName => {
                 return Err(CodegenError("the figure name was not specialised".into()));
+            }
+            Op::Tick(n) => {
+                if self.ticks && *n > 0 {
+                    if self.iter_reg.is_none() {
+                        self.iter_reg = Some(self.new_reg());
+                    }
+                    self.insts.push(Inst::Tick {
+                        n: *n,
+                        mask,
+                        loc: i.loc,
+                    });
+                }
             }
             Op::Pick(elems, idx, lo) => {
                 let mut table = Vec::with_capacity(elems.len());
@@ -208,19 +263,14 @@ impl Gen<'_> {
                     table: table.into(),
                     loc: i.loc,
                 });
+                self.check_result(i, t, mask);
                 self.write(i.dst, t, mask);
             }
             Op::Un(op, a) => {
                 let a = self.operand(a)?;
                 let t = self.target(i.dst, mask);
                 self.insts.push(Inst::Un { op: *op, d: t, a });
-                if matches!(op, UnOp::Sqrt | UnOp::Ln | UnOp::Log10) {
-                    self.insts.push(Inst::CheckNan {
-                        src: t,
-                        mask,
-                        loc: i.loc,
-                    });
-                }
+                self.check_result(i, t, mask);
                 self.write(i.dst, t, mask);
             }
             Op::Bin(op, a, b) => {
@@ -245,17 +295,22 @@ impl Gen<'_> {
                         b,
                     });
                 }
-                if matches!(op, BinOp::Pow | BinOp::Div) {
-                    self.insts.push(Inst::CheckNan {
-                        src: t,
+                self.check_result(i, t, mask);
+                self.write(i.dst, t, mask);
+            }
+            Op::Tern(op, a, b, c) => {
+                // `clamp` needs lo ≤ hi (checked first, as the interpreter does).
+                let clamp_ok = *op == ir::TernOp::Clamp
+                    && matches!((b.imm(), c.imm()), (Some(lo), Some(hi)) if lo.as_f64() <= hi.as_f64());
+                let (a, b, c) = (self.operand(a)?, self.operand(b)?, self.operand(c)?);
+                if *op == ir::TernOp::Clamp && !clamp_ok {
+                    self.insts.push(Inst::CheckLe {
+                        a: b,
+                        b: c,
                         mask,
                         loc: i.loc,
                     });
                 }
-                self.write(i.dst, t, mask);
-            }
-            Op::Tern(op, a, b, c) => {
-                let (a, b, c) = (self.operand(a)?, self.operand(b)?, self.operand(c)?);
                 let t = self.target(i.dst, mask);
                 self.insts.push(Inst::Tern {
                     op: *op,
@@ -264,6 +319,7 @@ impl Gen<'_> {
                     b,
                     c,
                 });
+                self.check_result(i, t, mask);
                 self.write(i.dst, t, mask);
             }
             Op::Noise(n, args) => {
@@ -279,7 +335,7 @@ impl Gen<'_> {
                         Inst::Hasard { d: t, x, y, z, rep }
                     }
                     NoiseFn::Noise => {
-                        let period = self.imm_u32(&args[3], "period")?;
+                        let period = self.imm_u32(&args[3], "period", f64::from(1u32 << 20))?;
                         Inst::Noise {
                             d: t,
                             x,
@@ -289,8 +345,8 @@ impl Gen<'_> {
                         }
                     }
                     NoiseFn::Fbm | NoiseFn::Turbulence => {
-                        let octaves = self.imm_u32(&args[3], "octave count")?;
-                        let period = self.imm_u32(&args[4], "period")?;
+                        let octaves = self.imm_u32(&args[3], "octave count", 32.0)?;
+                        let period = self.imm_u32(&args[4], "period", f64::from(1u32 << 20))?;
                         if *n == NoiseFn::Fbm {
                             Inst::Fbm {
                                 d: t,
@@ -313,6 +369,7 @@ impl Gen<'_> {
                     }
                 };
                 self.insts.push(inst);
+                self.check_result(i, t, mask);
                 self.write(i.dst, t, mask);
             }
         }
@@ -374,8 +431,10 @@ impl Gen<'_> {
                     let single = self.uses.get(&t) == Some(&1) && !self.is_ir_var(t);
                     let clobbered = self.insts[k + 1..].iter().any(|i| {
                         // `other` may change in between: the fused op reads it where the
-                        // addition was.
+                        // addition was. A check in between that reads `t` needs it made.
                         Inst::dest(i).is_some_and(|w| w == x || w == y || w == t)
+                            || matches!(*i, Inst::CheckFinite { src, .. }
+                                | Inst::CheckIntRange { src, .. } if src == t)
                     });
                     if single && other != t && !clobbered {
                         self.insts.remove(k);
@@ -390,7 +449,10 @@ impl Gen<'_> {
                     }
                     break;
                 }
-                Inst::SkipIfNone { .. } | Inst::Jump { .. } | Inst::LoopTest { .. } => break,
+                Inst::SkipIfNone { .. }
+                | Inst::Jump { .. }
+                | Inst::LoopTest { .. }
+                | Inst::Tick { .. } => break,
                 _ => {}
             }
         }
@@ -502,8 +564,29 @@ impl Gen<'_> {
             after[i] = live.clone();
             live = opt::live_in(std::slice::from_ref(node), &live);
         }
+        // The block's ticks (its inlined calls) are counted together, at the first: a budget
+        // passed is reported no later than the interpreter would.
+        let ticks: u32 = b
+            .iter()
+            .map(|n| match n {
+                Node::Inst(ir::Inst { op: Op::Tick(k), .. }) => *k,
+                _ => 0,
+            })
+            .fold(0, u32::saturating_add);
+        let mut ticked = false;
         for (node, out) in b.iter().zip(&after) {
             match node {
+                Node::Inst(i) if matches!(i.op, Op::Tick(_)) => {
+                    if !ticked {
+                        ticked = true;
+                        let all = ir::Inst {
+                            dst: i.dst,
+                            op: Op::Tick(ticks),
+                            loc: i.loc,
+                        };
+                        self.inst(&all, mask)?;
+                    }
+                }
                 Node::Inst(i) => self.inst(i, mask)?,
                 Node::If {
                     cond, then_, else_, ..
@@ -598,6 +681,154 @@ impl Gen<'_> {
     }
 }
 
+/// Whether an integer operation's exact result may lie outside what f32 lanes hold exactly
+/// although its operands are inside (sums, products, conversions of reals); `div`, `mod`,
+/// `min`, `max`, `abs`, negation and `clamp` stay inside.
+fn int_may_leave_range(op: &Op) -> bool {
+    matches!(
+        op,
+        Op::Bin(BinOp::Add | BinOp::Sub | BinOp::Mul, ..)
+            | Op::Un(
+                UnOp::Sqr | UnOp::Floor | UnOp::Ceil | UnOp::Trunc | UnOp::Round,
+                _
+            )
+    )
+}
+
+/// Whether `op` can make a NaN or an infinity of finite operands (an overflow, a domain
+/// error): every operation the interpreter checks whose result is not finite by
+/// construction (`sin`, `atan`, `min`, `clamp`, `frac`… of finite operands are finite).
+fn creates_non_finite(op: &Op) -> bool {
+    match op {
+        Op::Bin(b, ..) => matches!(
+            b,
+            BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div | BinOp::Pow
+        ),
+        Op::Un(u, _) => matches!(
+            u,
+            UnOp::Sqr | UnOp::Sqrt | UnOp::Exp | UnOp::Ln | UnOp::Log10 | UnOp::Tan
+        ),
+        Op::Tern(t, ..) => !matches!(t, ir::TernOp::Select | ir::TernOp::Clamp),
+        Op::Noise(..) => true,
+        _ => false,
+    }
+}
+
+/// Whether operand `k` of `op` carries a NaN or infinity into the result on the same lane
+/// (IEEE arithmetic: sums, products, `sqrt`, a dividend, `mix`), so that checking the
+/// result checks the operand too.
+fn propagates(op: &Op, k: usize) -> bool {
+    match op {
+        Op::Copy(_) => true,
+        Op::Un(u, _) => matches!(u, UnOp::Neg | UnOp::Abs | UnOp::Sqr | UnOp::Sqrt),
+        Op::Bin(BinOp::Add | BinOp::Sub | BinOp::Mul, ..) => true,
+        Op::Bin(BinOp::Div, ..) => k == 0,
+        Op::Tern(ir::TernOp::Mix | ir::TernOp::MulAdd, ..) => true,
+        _ => false,
+    }
+}
+
+/// The real registers checked for NaN and infinity where they are made, so that every value
+/// the interpreter would find not finite is caught (the interpreter checks each operation):
+/// a value that may be non-finite (made by an operation that can create one, or by one that
+/// carries one from an operand) is checked unless every read of it is by a carrying
+/// operation into a temporary of the same block (same mask), whose own check then covers
+/// it. Variables are checked on every write, inputs on entry, so reading them needs none.
+fn finite_checks(f: &Function) -> HashSet<u32> {
+    #[derive(Default)]
+    struct W {
+        next_block: usize,
+        def_block: HashMap<u32, usize>,
+        /// Per register: whether every read so far is carried into a same-block temporary.
+        absorbed: HashMap<u32, bool>,
+        maybe: HashSet<u32>,
+        order: Vec<u32>,
+    }
+    fn use_of(w: &mut W, r: u32, absorbs: bool) {
+        let e = w.absorbed.entry(r).or_insert(true);
+        *e = *e && absorbs;
+    }
+    fn walk(f: &Function, b: &Block, w: &mut W) {
+        let id = w.next_block;
+        w.next_block += 1;
+        for n in b {
+            match n {
+                Node::Inst(i) => {
+                    let dst_temp = f.regs[i.dst as usize].kind == RegKind::Temp;
+                    let mut carried = false;
+                    for (k, o) in i.op.operands().into_iter().enumerate() {
+                        if let Operand::Reg(r) = o {
+                            let p = propagates(&i.op, k);
+                            carried |= p && w.maybe.contains(r);
+                            let same = w.def_block.get(r) == Some(&id);
+                            use_of(w, *r, p && dst_temp && same);
+                        }
+                    }
+                    if f.ty(i.dst) == Ty::Real && (creates_non_finite(&i.op) || carried) {
+                        w.maybe.insert(i.dst);
+                        w.order.push(i.dst);
+                        w.def_block.insert(i.dst, id);
+                    }
+                }
+                Node::If {
+                    cond, then_, else_, ..
+                } => {
+                    if let Operand::Reg(r) = cond {
+                        use_of(w, *r, false);
+                    }
+                    walk(f, then_, w);
+                    walk(f, else_, w);
+                }
+                Node::Loop {
+                    head, cond, body, ..
+                } => {
+                    walk(f, head, w);
+                    if let Operand::Reg(r) = cond {
+                        use_of(w, *r, false);
+                    }
+                    walk(f, body, w);
+                }
+                Node::For { from, to, body, .. } => {
+                    for o in [from, to] {
+                        if let Operand::Reg(r) = o {
+                            use_of(w, *r, false);
+                        }
+                    }
+                    walk(f, body, w);
+                }
+            }
+        }
+    }
+    let mut w = W::default();
+    walk(f, &f.body, &mut w);
+    w.order
+        .into_iter()
+        .filter(|r| {
+            f.regs[*r as usize].kind == RegKind::Var || !w.absorbed.get(r).copied().unwrap_or(false)
+        })
+        .collect()
+}
+
+/// Whether `b` has a loop, and the most ticks any run through it can count.
+fn tick_bound(b: &Block) -> (bool, u64) {
+    let mut loops = false;
+    let mut total = 0u64;
+    for n in b {
+        match n {
+            Node::Inst(ir::Inst { op: Op::Tick(k), .. }) => total += u64::from(*k),
+            Node::Inst(_) => {}
+            Node::If { then_, else_, .. } => {
+                let (l1, t1) = tick_bound(then_);
+                let (l2, t2) = tick_bound(else_);
+                loops |= l1 || l2;
+                total += t1 + t2;
+            }
+            Node::Loop { .. } | Node::For { .. } => loops = true,
+        }
+    }
+    (loops, total)
+}
+
 /// How many times each register is read (operands, conditions, bounds, outputs).
 fn count_uses(f: &Function) -> HashMap<u32, usize> {
     fn walk(b: &Block, u: &mut HashMap<u32, usize>) {
@@ -665,6 +896,9 @@ pub(crate) fn generate_with(
     compact: bool,
 ) -> Result<Code, CodegenError> {
     f.validate().map_err(|e| CodegenError(e.0))?;
+    // Code without loops whose calls cannot pass the budget needs no tick counted.
+    let (loops, most) = tick_bound(&f.body);
+    let ticks = loops || most > u64::from(loop_limit);
     let mut g = Gen {
         f,
         insts: Vec::new(),
@@ -676,26 +910,12 @@ pub(crate) fn generate_with(
         exit: HashSet::new(),
         uses: count_uses(f),
         label: 0,
+        finite: finite_checks(f),
+        ticks,
     };
     // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
     let outputs: HashSet<u32> = f.outputs.iter().copied().collect();
     let inputs: HashSet<u32> = f.inputs.iter().copied().collect();
-    let mut entry: Vec<u32> = opt::live_in(&f.body, &outputs)
-        .into_iter()
-        .filter(|r| !inputs.contains(r))
-        .collect();
-    entry.sort_unstable();
-    for r in entry {
-        if f.ty(r) == Ty::Str {
-            return Err(CodegenError(format!(
-                "string variable {} read at run time",
-                f.regs[r as usize].name
-            )));
-        }
-        let z = g.konst(0.0);
-        g.insts.push(Inst::Copy { d: r, a: z });
-    }
-    g.block(&f.body, None, &outputs)?;
     // Outputs the body never writes that are inputs come back unchanged: the caller need not
     // store them, nor load inputs that only feed them.
     let mut written = HashSet::new();
@@ -714,10 +934,38 @@ pub(crate) fn generate_with(
         .collect();
     let live_at_entry = opt::live_in(&f.body, &live_outs);
     let inputs_needed: Vec<bool> = f.inputs.iter().map(|r| live_at_entry.contains(r)).collect();
-    // A NaN reaching a result is an error, reported at the function (SPEC §5).
+    // The inputs read are finite (the interpreter would fault on the first operation on a
+    // NaN; see `finite_checks`), reported at the function.
+    for (&r, &needed) in f.inputs.iter().zip(&inputs_needed) {
+        if needed && f.ty(r) == Ty::Real {
+            g.insts.push(Inst::CheckFinite {
+                src: r,
+                mask: None,
+                loc: f.loc,
+            });
+        }
+    }
+    let mut entry: Vec<u32> = opt::live_in(&f.body, &outputs)
+        .into_iter()
+        .filter(|r| !inputs.contains(r))
+        .collect();
+    entry.sort_unstable();
+    for r in entry {
+        if f.ty(r) == Ty::Str {
+            return Err(CodegenError(format!(
+                "string variable {} read at run time",
+                f.regs[r as usize].name
+            )));
+        }
+        let z = g.konst(0.0);
+        g.insts.push(Inst::Copy { d: r, a: z });
+    }
+    g.label = g.insts.len();
+    g.block(&f.body, None, &outputs)?;
+    // A NaN or infinity reaching a result is an error, reported at the function (SPEC §5).
     for (&r, &w) in f.outputs.iter().zip(&outputs_written) {
         if w && f.ty(r) == Ty::Real {
-            g.insts.push(Inst::CheckNan {
+            g.insts.push(Inst::CheckFinite {
                 src: r,
                 mask: None,
                 loc: f.loc,

@@ -226,6 +226,11 @@ pub enum Op {
     /// The name of the figure being shaded (`Str`): replaced by a constant in specialisation
     /// (opt.rs), so that `Nom = 'VASE'` folds per figure.
     FigureName,
+    /// Counts `n` against the call's iteration budget (which the interpreter charges for
+    /// every call as well as every loop iteration): an inlined call, or the iterations of a
+    /// `For` that was unrolled. Its destination is a dummy register that is never read; it is
+    /// never folded or removed.
+    Tick(u32),
 }
 
 impl Op {
@@ -237,7 +242,7 @@ impl Op {
             Op::Tern(_, a, b, c) => vec![a, b, c],
             Op::Noise(_, args) => args.iter().collect(),
             Op::Pick(e, i, _) => e.iter().chain(std::iter::once(i)).collect(),
-            Op::FigureName => vec![],
+            Op::FigureName | Op::Tick(_) => vec![],
         }
     }
 
@@ -248,7 +253,7 @@ impl Op {
             Op::Tern(_, a, b, c) => vec![a, b, c],
             Op::Noise(_, args) => args.iter_mut().collect(),
             Op::Pick(e, i, _) => e.iter_mut().chain(std::iter::once(i)).collect(),
-            Op::FigureName => vec![],
+            Op::FigureName | Op::Tick(_) => vec![],
         }
     }
 }
@@ -583,6 +588,7 @@ impl Builder {
             Op::Tern(..) | Op::Noise(..) => Ty::Real,
             Op::Pick(e, ..) => e.first().map_or(Ty::Real, |o| self.operand_ty(o)),
             Op::FigureName => Ty::Str,
+            Op::Tick(_) => Ty::Int,
         }
     }
 
@@ -741,7 +747,7 @@ pub fn fold_op(op: &Op, vals: &[Imm], dst_ty: Ty) -> Option<Imm> {
     let b = |i: usize| matches!(vals.get(i), Some(Imm::Bool(true)));
     let v = match op {
         Op::Copy(_) => return vals.first().cloned().map(|v| retype(v, dst_ty)),
-        Op::FigureName => return None,
+        Op::FigureName | Op::Tick(_) => return None,
         Op::Pick(e, _, lo) => {
             let k = vals.get(e.len())?.as_f64() as i64 - lo;
             if k < 0 || k as usize >= e.len() {
@@ -921,6 +927,12 @@ fn eval_block(
                     && vals[1].as_f64() == 0.0
                 {
                     return Err(EvalFault::DivZero(i.loc));
+                }
+                if let Op::Tick(n) = i.op {
+                    for _ in 0..n {
+                        limit.tick(i.loc)?;
+                    }
+                    continue;
                 }
                 let v = if i.op == Op::FigureName {
                     name.clone()

@@ -207,11 +207,15 @@ fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
     let what = match f.kind {
         vm::FaultKind::DivZero => "division by zero".to_string(),
         vm::FaultKind::IndexRange => "array index out of range".to_string(),
-        vm::FaultKind::Nan => "this expression gave NaN".to_string(),
+        vm::FaultKind::NonFinite => "this expression gave NaN or an infinite value".to_string(),
         vm::FaultKind::LoopLimit => format!(
             "the loop limit of {} iterations was passed",
             code.loop_limit
         ),
+        vm::FaultKind::IntRange => {
+            "an integer beyond what compiled code holds exactly (|n| ≥ 2^24)".to_string()
+        }
+        vm::FaultKind::ClampRange => "`clamp` needs lo <= hi".to_string(),
     };
     if loc.contains(lower::MSG_SLOT) {
         return TexFault(loc.replacen(lower::MSG_SLOT, &what, 1));
@@ -258,8 +262,21 @@ impl Kernel {
     pub fn run(
         &self,
         n: usize,
+        load: impl FnMut(usize, usize, &mut Lanes),
+        store: impl FnMut(usize, usize, &Lanes),
+    ) -> Result<(), TexFault> {
+        self.run_or(n, load, store, |_, _, f| Err(f))
+    }
+
+    /// [`Kernel::run`], with `redo(base, len, fault)` called for a batch on which the code
+    /// faulted (its outputs are then not stored): it may compute the batch otherwise (the
+    /// reference interpreter, see [`CompiledTextures`]) and return `Ok`, or return the fault.
+    pub fn run_or(
+        &self,
+        n: usize,
         mut load: impl FnMut(usize, usize, &mut Lanes),
         mut store: impl FnMut(usize, usize, &Lanes),
+        mut redo: impl FnMut(usize, usize, TexFault) -> Result<(), TexFault>,
     ) -> Result<(), TexFault> {
         let mut go = |file: &mut Vec<f32x8>| -> Result<(), TexFault> {
             let code = &self.code;
@@ -291,10 +308,12 @@ impl Kernel {
                         }
                     }
                 }
-                vm::run_batch(code, file, nchunks, self.isa).map_err(|mut f| {
+                if let Err(mut f) = vm::run_batch(code, file, nchunks, self.isa) {
                     f.lane = base + f.lane.min(len - 1);
-                    render_fault(code, f)
-                })?;
+                    redo(base, len, render_fault(code, f))?;
+                    base += len;
+                    continue;
+                }
                 let flat: &mut [f32] = bytemuck::cast_slice_mut(file.as_mut_slice());
                 let lanes = Lanes {
                     file: flat,
@@ -373,11 +392,25 @@ pub struct TextureProgram {
 }
 
 /// The compiled texture functions of a scene.
-#[derive(Debug)]
 pub struct CompiledTextures {
     bump: Vec<Option<Arc<Kernel>>>,
     modifcoul: Option<Vec<Arc<Kernel>>>,
     fog: Option<Kernel>,
+    /// The reference the code was compiled from ([`compile_shared`]): a batch on which the
+    /// compiled code faults is run again by it, which raises the language's fault with its
+    /// exact message, or none (see the module docs, "Faults").
+    reference: Option<Arc<dyn TextureFns>>,
+}
+
+impl fmt::Debug for CompiledTextures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("CompiledTextures")
+            .field("bump", &self.bump)
+            .field("modifcoul", &self.modifcoul)
+            .field("fog", &self.fog)
+            .field("reference", &self.reference.is_some())
+            .finish()
+    }
 }
 
 /// Number of inputs/outputs of each interface.
@@ -455,7 +488,61 @@ impl CompiledTextures {
             bump,
             modifcoul,
             fog,
+            reference: None,
         })
+    }
+
+    /// Every distinct kernel, once.
+    fn kernels(&self) -> Vec<&Kernel> {
+        let mut v: Vec<&Kernel> = Vec::new();
+        let all = self
+            .bump
+            .iter()
+            .flatten()
+            .map(|k| &**k)
+            .chain(self.modifcoul.iter().flatten().map(|k| &**k))
+            .chain(self.fog.as_ref());
+        for k in all {
+            if !v.iter().any(|w| std::ptr::eq(*w, k)) {
+                v.push(k);
+            }
+        }
+        v
+    }
+
+    /// Bytes the compiled code needs while rendering on `threads` worker threads: each worker
+    /// keeps one register file, sized for the largest kernel (`nregs × BATCH` f32 lanes; the
+    /// scene's local arrays and records are flattened into registers, so they are in it), and
+    /// the kernels' code, constants and lookup tables (frozen global arrays read at a run-time
+    /// index) are shared by all. What the memory budget charges for the texture stage; a batch
+    /// handed back to the reference interpreter uses that interpreter's own stack on top.
+    pub fn working_set_bytes(&self, threads: usize) -> u64 {
+        let ks = self.kernels();
+        let file = ks
+            .iter()
+            .map(|k| k.code.file_len() as u64 * std::mem::size_of::<f32x8>() as u64)
+            .max()
+            .unwrap_or(0);
+        let shared: u64 = ks
+            .iter()
+            .map(|k| {
+                let c = &k.code;
+                let tables: usize = c
+                    .insts
+                    .iter()
+                    .map(|i| match i {
+                        vm::Inst::Table { table, .. } => table.len() * 4,
+                        _ => 0,
+                    })
+                    .sum();
+                (c.insts.len() * std::mem::size_of::<vm::Inst>()
+                    + c.consts.len() * 8
+                    + tables
+                    + c.locs.iter().map(String::len).sum::<usize>()) as u64
+            })
+            .sum();
+        file.saturating_mul(threads.max(1) as u64)
+            .saturating_add(shared)
     }
 
     /// The heights of `n` points of `figure` into `out[..n]`, their inputs put into the lanes
@@ -467,14 +554,24 @@ impl CompiledTextures {
         n: usize,
         out: &mut [f32],
         load: impl FnMut(usize, usize, &mut Lanes),
+        redo: impl Fn(usize, usize, &mut [f32], &Arc<dyn TextureFns>) -> Result<(), TexFault>,
     ) -> Result<(), TexFault> {
         let Some(k) = self.bump_kernel(figure) else {
             out.fill(0.0);
             return Ok(());
         };
-        k.run(n, load, |base, len, l| {
-            out[base..base + len].copy_from_slice(&l.column(0)[..len]);
-        })
+        let out = RefCell::new(out);
+        k.run_or(
+            n,
+            load,
+            |base, len, l| {
+                out.borrow_mut()[base..base + len].copy_from_slice(&l.column(0)[..len]);
+            },
+            |base, len, fault| match &self.reference {
+                Some(r) => redo(base, len, &mut out.borrow_mut()[base..base + len], r),
+                None => Err(fault),
+            },
+        )
     }
 
     /// The compiled bump of `figure` (for tests and benchmarks).
@@ -516,14 +613,20 @@ impl TextureFns for CompiledTextures {
 
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
         let n = t.len().min(out.len());
-        self.heights(figure, n, out, |base, len, l| {
-            let span = &t[base..base + len];
-            for j in 0..3 {
-                for (d, p) in l.column_mut(j).iter_mut().zip(span) {
-                    *d = p[j];
+        self.heights(
+            figure,
+            n,
+            out,
+            |base, len, l| {
+                let span = &t[base..base + len];
+                for j in 0..3 {
+                    for (d, p) in l.column_mut(j).iter_mut().zip(span) {
+                        *d = p[j];
+                    }
                 }
-            }
-        })
+            },
+            |base, len, out, r| r.bump(figure, &t[base..base + len], out),
+        )
     }
 
     fn bump_soa(
@@ -536,13 +639,22 @@ impl TextureFns for CompiledTextures {
     ) -> Result<(), TexFault> {
         let n = out.len();
         let cols = [&x[..n], &y[..n], &z[..n]];
-        self.heights(figure, n, out, |base, len, l| {
-            for (j, c) in cols.iter().enumerate() {
-                if l.used(j) {
-                    l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
+        self.heights(
+            figure,
+            n,
+            out,
+            |base, len, l| {
+                for (j, c) in cols.iter().enumerate() {
+                    if l.used(j) {
+                        l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
+                    }
                 }
-            }
-        })
+            },
+            |base, len, out, r| {
+                let [x, y, z] = cols.map(|c| &c[base..base + len]);
+                r.bump_soa(figure, x, y, z, out)
+            },
+        )
     }
 
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
@@ -553,7 +665,7 @@ impl TextureFns for CompiledTextures {
         let n = io.len();
         // Two closures need the slice (one reads, one writes, never at once).
         let io_cell = RefCell::new(io);
-        k.run(
+        k.run_or(
             n,
             |base, len, l| {
                 let io = io_cell.borrow();
@@ -618,6 +730,11 @@ impl TextureFns for CompiledTextures {
                     }
                 }
             },
+            // The batch is as it was loaded (a faulting batch is not stored).
+            |base, len, fault| match &self.reference {
+                Some(r) => r.modifcoul(figure, &mut io_cell.borrow_mut()[base..base + len]),
+                None => Err(fault),
+            },
         )
     }
 
@@ -627,7 +744,7 @@ impl TextureFns for CompiledTextures {
         };
         let n = points.len().min(colors.len());
         let cell = RefCell::new(colors);
-        k.run(
+        k.run_or(
             n,
             |base, len, l| {
                 let colors = cell.borrow();
@@ -657,6 +774,14 @@ impl TextureFns for CompiledTextures {
                     }
                 }
             },
+            |base, len, fault| match &self.reference {
+                Some(r) => r.fog(
+                    eye,
+                    &points[base..base + len],
+                    &mut cell.borrow_mut()[base..base + len],
+                ),
+                None => Err(fault),
+            },
         )
     }
 
@@ -671,6 +796,16 @@ impl TextureFns for CompiledTextures {
 /// is not the script's.
 pub fn compile(textures: &dyn TextureFns) -> Result<CompiledTextures, CompileError> {
     compile_with(textures, &Options::default())
+}
+
+/// [`compile`], keeping `textures` as the reference: a batch on which the compiled code
+/// faults is run again by it, so that every fault is the interpreter's, with its exact
+/// message, and a fault the compiled code only suspects (an f32 overflow f64 does not have,
+/// an integer past 2²⁴) is not one. What the renderer uses.
+pub fn compile_shared(textures: Arc<dyn TextureFns>) -> Result<CompiledTextures, CompileError> {
+    let mut c = compile_with(textures.as_ref(), &Options::default())?;
+    c.reference = Some(textures);
+    Ok(c)
 }
 
 /// [`compile`] with explicit options.

@@ -164,6 +164,8 @@ struct Lowerer<'a> {
     fig_bump: Option<&'a FigBump>,
     /// This figure's name, to recognise it in `FigBump::name`.
     fig_name: &'a str,
+    /// The dummy destination of [`Op::Tick`]s.
+    ticks: Option<Reg>,
 }
 
 impl<'a> Lowerer<'a> {
@@ -764,6 +766,9 @@ impl<'a> Lowerer<'a> {
             return err("calls nested too deep to inline");
         }
         let loc = self.loc(span);
+        // The interpreter charges every call to the call's iteration budget.
+        let ticks = *self.ticks.get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
+        self.b.emit(ticks, Op::Tick(1), loc);
         let tys: Vec<Type> = routine.body.frame.iter().map(|l| l.ty.clone()).collect();
         for l in routine.body.frame.iter().skip(slots.len()) {
             // Locals, the result and hidden temporaries start at 0 (SPEC §5) on every call.
@@ -974,6 +979,7 @@ pub fn lower(
         stack: Vec::new(),
         fig_bump,
         fig_name,
+        ticks: None,
     };
     let loc = l.b.fn_loc();
     let params = &r.sig.params;

@@ -132,7 +132,7 @@ fn key_of(op: &Op) -> Option<Key> {
                 opkey(&a[4]),
             ],
         ),
-        Op::Copy(_) | Op::FigureName | Op::Pick(..) => return None,
+        Op::Copy(_) | Op::FigureName | Op::Pick(..) | Op::Tick(_) => return None,
     })
 }
 
@@ -214,6 +214,43 @@ fn is_nonzero_imm(o: &Operand) -> bool {
         .is_some_and(|i| !matches!(i, Imm::Str(_)) && i.as_f64() != 0.0)
 }
 
+/// Integers folded (and held by compiled code) only below this magnitude: f32 lanes hold
+/// them exactly, and f64 folding of their sums and products is exact.
+const INT_EXACT: u64 = 1 << 24;
+
+/// Whether folding `op` over the immediates `vals` gives what the interpreter computes
+/// without a fault: integer operands in the exact range, `clamp` with lo ≤ hi, valid noise
+/// periods and octave counts. Otherwise the operation is left for the run time, which
+/// raises the interpreter's fault (or hands the point to the interpreter, lib.rs).
+fn folds_cleanly(op: &Op, vals: &[Imm], dst_ty: Ty) -> bool {
+    let ints_exact = vals
+        .iter()
+        .all(|v| !matches!(v, Imm::Int(n) if n.unsigned_abs() >= INT_EXACT));
+    let _ = dst_ty;
+    match op {
+        Op::Tern(TernOp::Clamp, ..) => {
+            ints_exact && vals.len() == 3 && vals[1].as_f64() <= vals[2].as_f64()
+        }
+        Op::Noise(n, _) => {
+            let period_ok = |v: Option<&Imm>| {
+                v.is_none_or(|v| {
+                    let p = v.as_f64();
+                    p == 0.0 || (p >= 1.0 && p <= f64::from(1u32 << 20) && p.fract() == 0.0)
+                })
+            };
+            match n {
+                NoiseFn::Hasard => true,
+                NoiseFn::Noise => period_ok(vals.get(3)),
+                NoiseFn::Fbm | NoiseFn::Turbulence => {
+                    let o = vals.get(3).map_or(0.0, Imm::as_f64);
+                    (0.0..=32.0).contains(&o) && period_ok(vals.get(4))
+                }
+            }
+        }
+        _ => ints_exact,
+    }
+}
+
 /// Algebraic identities that need no constant on both sides.
 fn simplify(op: &Op) -> Option<Op> {
     let is = |o: &Operand, v: f64| {
@@ -268,10 +305,15 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
                 .iter()
                 .filter_map(|o| o.imm().cloned())
                 .collect();
-        if !divides_by_zero && let Some(v) = fold_op(&i.op, &vals, dst_ty) {
+        if !divides_by_zero
+            && folds_cleanly(&i.op, &vals, dst_ty)
+            && let Some(v) = fold_op(&i.op, &vals, dst_ty)
+        {
             // A NaN or infinity is left to the run time, which reports it where it arises.
             let finite = !matches!(v, Imm::Real(r) if !r.is_finite());
-            if finite {
+            // So is an integer the lanes cannot hold exactly (f64 folding is exact below 2²⁴).
+            let exact = !matches!(v, Imm::Int(n) if n.unsigned_abs() >= INT_EXACT);
+            if finite && exact && !matches!(i.op, Op::Tick(_)) {
                 i.op = Op::Copy(Operand::Imm(v));
             }
         }
@@ -410,6 +452,20 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                     if trips <= UNROLL_MAX_TRIPS
                         && (trips as usize) * (size + 1) <= UNROLL_MAX_INSTS
                     {
+                        // The iterations still count against the call's budget, as in the
+                        // interpreter (all at once, before the first: a fault comes no later).
+                        if trips > 0 {
+                            f.regs.push(RegInfo {
+                                ty: Ty::Int,
+                                kind: RegKind::Var,
+                                name: "ticks".into(),
+                            });
+                            out.push(Node::Inst(Inst {
+                                dst: (f.regs.len() - 1) as Reg,
+                                op: Op::Tick(trips as u32),
+                                loc,
+                            }));
+                        }
                         // Full unrolling: the counter becomes a constant in each copy.
                         for k in 0..trips {
                             let iv = if down { a - k } else { a + k };
@@ -653,11 +709,40 @@ pub(crate) fn for_live(
     (before, lb)
 }
 
-/// Whether an instruction may be deleted when its result is dead.
-fn removable(i: &Inst) -> bool {
-    match &i.op {
-        Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, b) => is_nonzero_imm(b),
-        _ => true,
+/// Whether an instruction may be deleted when its result is dead: only when it cannot fault
+/// in the interpreter (which evaluates it whether or not the value is used). Arithmetic can
+/// overflow (real: to an infinity; integer: past i64), the built-ins have domain errors and
+/// non-finite results, a table lookup can be out of bounds, a tick can pass the budget; what
+/// is left — copies, comparisons, boolean operators, selects, and operations whose result is
+/// finite whenever their operands are — goes when unused.
+pub(crate) fn removable(i: &Inst) -> bool {
+    !may_fault(&i.op)
+}
+
+/// Whether `op` can raise a fault in the interpreter (see [`removable`]).
+pub(crate) fn may_fault(op: &Op) -> bool {
+    match op {
+        Op::Copy(_) | Op::FigureName => false,
+        Op::Un(u, _) => !matches!(
+            u,
+            UnOp::Not | UnOp::Neg | UnOp::Abs | UnOp::Sin | UnOp::Cos | UnOp::Atan | UnOp::Frac
+        ),
+        Op::Bin(b, ..) => !matches!(
+            b,
+            BinOp::And
+                | BinOp::Or
+                | BinOp::Lt
+                | BinOp::Le
+                | BinOp::Gt
+                | BinOp::Ge
+                | BinOp::Eq
+                | BinOp::Ne
+                | BinOp::Min
+                | BinOp::Max
+                | BinOp::Atan2
+        ),
+        Op::Tern(TernOp::Select, ..) => false,
+        Op::Tern(..) | Op::Noise(..) | Op::Pick(..) | Op::Tick(_) => true,
     }
 }
 

@@ -128,13 +128,39 @@ pub enum Inst {
         mask: Option<R>,
         loc: Loc,
     },
-    /// Faults if `src` is NaN on a lane where `mask` is set.
-    CheckNan {
+    /// Faults if `src` is NaN or infinite on a lane where `mask` is set.
+    CheckFinite {
         src: R,
         mask: Option<R>,
         loc: Loc,
     },
+    /// Faults if `src` is not an integer f32 holds exactly (|n| < 2²⁴ = [`INT_EXACT`], so NaN
+    /// and infinities fault too) on a lane where `mask` is set: an integer result the lanes
+    /// cannot represent (the interpreter's i64 decides what it is; see lib.rs).
+    CheckIntRange {
+        src: R,
+        mask: Option<R>,
+        loc: Loc,
+    },
+    /// Faults unless `a <= b` (`clamp`'s lo and hi; NaN faults) on a lane where `mask` is set.
+    CheckLe {
+        a: R,
+        b: R,
+        mask: Option<R>,
+        loc: Loc,
+    },
+    /// Counts `n` calls (or the iterations of an unrolled loop) on every lane of `mask` in
+    /// [`Code::iter_reg`], the per-call budget the loops share, and faults when a lane passes
+    /// the limit.
+    Tick {
+        n: u32,
+        mask: Option<R>,
+        loc: Loc,
+    },
 }
+
+/// Integers of compiled code are f32 lanes, exact while |n| < 2²⁴.
+pub const INT_EXACT: f32 = 16_777_216.0;
 
 /// `Some(f(d))` for the instructions that write a register `d`, else `None` (one list of
 /// them for [`Inst::dest`] and [`Inst::dest_mut`]).
@@ -154,7 +180,10 @@ macro_rules! with_dest {
             | Inst::Jump { .. }
             | Inst::LoopTest { .. }
             | Inst::CheckNonZero { .. }
-            | Inst::CheckNan { .. } => None,
+            | Inst::CheckFinite { .. }
+            | Inst::CheckIntRange { .. }
+            | Inst::CheckLe { .. }
+            | Inst::Tick { .. } => None,
         }
     };
 }
@@ -210,8 +239,22 @@ impl Inst {
             Inst::SkipIfNone { mask, .. } => f(mask),
             Inst::Jump { .. } => {}
             Inst::LoopTest { active, .. } => f(active),
-            Inst::CheckNonZero { src, mask, .. } | Inst::CheckNan { src, mask, .. } => {
+            Inst::CheckNonZero { src, mask, .. }
+            | Inst::CheckFinite { src, mask, .. }
+            | Inst::CheckIntRange { src, mask, .. } => {
                 f(src);
+                if let Some(m) = mask {
+                    f(m);
+                }
+            }
+            Inst::CheckLe { a, b, mask, .. } => {
+                f(a);
+                f(b);
+                if let Some(m) = mask {
+                    f(m);
+                }
+            }
+            Inst::Tick { mask, .. } => {
                 if let Some(m) = mask {
                     f(m);
                 }
@@ -258,8 +301,14 @@ pub struct Code {
 pub enum FaultKind {
     DivZero,
     IndexRange,
-    Nan,
+    /// A NaN or an infinity (an input, a result, an operand that would hide one).
+    NonFinite,
     LoopLimit,
+    /// An integer result outside what f32 lanes hold exactly (|n| ≥ 2²⁴): not a fault of the
+    /// language unless the interpreter's i64 overflows too (see lib.rs).
+    IntRange,
+    /// `clamp` with lo > hi.
+    ClampRange,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -311,8 +360,10 @@ impl Code {
             match i {
                 Inst::Table { loc: l, .. }
                 | Inst::CheckNonZero { loc: l, .. }
-                | Inst::CheckNan { loc: l, .. } => loc(l)?,
-                Inst::LoopTest { loc: l, .. } => {
+                | Inst::CheckFinite { loc: l, .. }
+                | Inst::CheckIntRange { loc: l, .. }
+                | Inst::CheckLe { loc: l, .. } => loc(l)?,
+                Inst::LoopTest { loc: l, .. } | Inst::Tick { loc: l, .. } => {
                     loc(l)?;
                     if self.iter_reg.is_none() {
                         return Err("a loop without an iteration register".into());
@@ -377,7 +428,7 @@ pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> R
     // The unchecked indexing below relies on these (Code::validate checked the registers).
     if regs.len() < code.file_len() || nchunks > CHUNKS {
         return Err(Fault {
-            kind: FaultKind::Nan,
+            kind: FaultKind::NonFinite,
             loc: 0,
             lane: 0,
         });
@@ -485,6 +536,20 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
         0
     };
     let bool_of = |m: f32x8| m;
+    // One mask reduction per batch; the faulting lane is looked for only on a fault.
+    macro_rules! check {
+        ($bad:ident, $kind:expr, $loc:expr) => {{
+            let mut acc = f32x8::ZERO;
+            lanes!(p, n, |k| acc |= $bad(k));
+            if acc.any() {
+                return Err(Fault {
+                    kind: $kind,
+                    loc: $loc,
+                    lane: first_lane(&$bad),
+                });
+            }
+        }};
+    }
     let t = simd::mask_true();
     let mut pc = 0usize;
     let insts = &code.insts[..];
@@ -666,23 +731,65 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
                     });
                 }
             }
-            Inst::CheckNan { src, mask, loc } => {
-                // Safety: as `at`.
+            Inst::CheckFinite { src, mask, loc } => {
+                // Safety: as `at`. `v − v` is 0 for a finite v, NaN otherwise.
                 let bad = |k: usize| unsafe {
                     let v = *at(src, k);
-                    let z = v.simd_ne(v);
+                    let d = v - v;
+                    let z = d.simd_ne(d);
                     match mask {
                         Some(m) => z & *at(m, k),
                         None => z,
                     }
                 };
-                let mut acc = f32x8::ZERO;
-                lanes!(p, n, |k| acc |= bad(k));
-                if acc.any() {
+                check!(bad, FaultKind::NonFinite, loc);
+            }
+            Inst::CheckIntRange { src, mask, loc } => {
+                // Safety: as `at`.
+                let bad = |k: usize| unsafe {
+                    let z = !(*at(src, k)).abs().simd_lt(f32x8::splat(INT_EXACT));
+                    match mask {
+                        Some(m) => z & *at(m, k),
+                        None => z,
+                    }
+                };
+                check!(bad, FaultKind::IntRange, loc);
+            }
+            Inst::CheckLe { a, b, mask, loc } => {
+                // Safety: as `at`.
+                let bad = |k: usize| unsafe {
+                    let z = !(*at(a, k)).simd_le(*at(b, k));
+                    match mask {
+                        Some(m) => z & *at(m, k),
+                        None => z,
+                    }
+                };
+                check!(bad, FaultKind::ClampRange, loc);
+            }
+            Inst::Tick { n: step, mask, loc } => {
+                let it = code.iter_reg.unwrap_or(0);
+                let limit = f32x8::splat(code.loop_limit as f32);
+                let step = f32x8::splat(step as f32);
+                let mut over = f32x8::ZERO;
+                for k in 0..n {
+                    // Safety: as `at`.
+                    unsafe {
+                        let add = match mask {
+                            Some(m) => *at(m, k) & step,
+                            None => step,
+                        };
+                        let c = *at(it, k) + add;
+                        *at(it, k) = c;
+                        over |= c.simd_gt(limit);
+                    }
+                }
+                if over.any() {
+                    // Safety: as `at`.
+                    let lane = first_lane(&|k| unsafe { (*at(it, k)).simd_gt(limit) });
                     return Err(Fault {
-                        kind: FaultKind::Nan,
+                        kind: FaultKind::LoopLimit,
                         loc,
-                        lane: first_lane(&bad),
+                        lane,
                     });
                 }
             }
