@@ -415,3 +415,334 @@ fn unsupported_constructs_are_compile_errors() {
     }
     assert!(compile(&NotScript).is_err());
 }
+
+// ---------------------------------------------------------------------------------------------
+// Faults: every kind the interpreter raises inside a texture function, both ways.
+
+/// A scene with one figure whose BUMP is `bump`, after `decls`.
+fn bump_scene(decls: &str, bump: &str) -> String {
+    format!(
+        "{decls}
+function bump(x, y, z: real): real;
+var i, j: integer; t: real;
+begin
+  {bump}
+end;
+var f: fig;
+begin f := sphere(1, 8, 4); init_text(f, -1, 1, -1, 1, -1, 1); settexture(true);
+  draw f; image end."
+    )
+}
+
+/// The `file:line:col` line of a rendered diagnostic.
+fn head(s: &str) -> Option<String> {
+    s.lines()
+        .find(|l| l.contains("test.stx:"))
+        .map(|l| l.trim().split(": error").next().unwrap_or("").to_string())
+}
+
+/// For each point: the interpreter and the compiled code (with the interpreter as its
+/// reference, as the renderer runs it) give the same result or the same rendered fault; the
+/// compiled code alone (no reference) faults exactly where the interpreter does, at the same
+/// `file:line:col` when `same_loc`. Returns how many points faulted.
+fn fault_parity(label: &str, src: &str, points: &[Vec3], same_loc: bool) -> usize {
+    let t = run_source(src);
+    let tex = t[0].0.clone();
+    let alone = compile(&*tex).unwrap_or_else(|e| panic!("{label}: {e}"));
+    let shared = compile_shared(tex.clone()).unwrap();
+    let mut faults = 0;
+    for p in points {
+        let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
+        let ri = tex.bump(0, &[*p], &mut a);
+        let rs = shared.bump(0, &[*p], &mut b);
+        let rc = alone.bump(0, &[*p], &mut c);
+        match (&ri, &rs) {
+            (Ok(()), Ok(())) => {
+                let e = (f64::from(a[0]) - f64::from(b[0])).abs() / f64::from(a[0]).abs().max(1.0);
+                assert!(e < 1e-4, "{label} at {p}: {} vs {}", a[0], b[0]);
+            }
+            (Err(x), Err(y)) => assert_eq!(x.0, y.0, "{label} at {p}"),
+            _ => panic!("{label} at {p}: interpreter {ri:?}, compiled {rs:?}"),
+        }
+        if let Err(ei) = &ri {
+            faults += 1;
+            let ec = rc
+                .as_ref()
+                .expect_err(&format!("{label} at {p}: the compiled code alone missed\n{}", ei.0));
+            if same_loc {
+                assert_eq!(head(&ei.0), head(&ec.0), "{label} at {p}:\n{}\n{}", ei.0, ec.0);
+            }
+        }
+        // One span of every point: the first fault, as the interpreter reports it.
+        let (mut a, mut b) = (vec![0.0; points.len()], vec![0.0; points.len()]);
+        let (ri, rs) = (tex.bump(0, points, &mut a), shared.bump(0, points, &mut b));
+        assert_eq!(ri, rs.map(|_| ()), "{label}: the whole span");
+    }
+    faults
+}
+
+fn pt(x: f32) -> Vec3 {
+    Vec3::new(x, 0.3, 0.7)
+}
+
+#[test]
+fn every_fault_kind_is_raised_alike() {
+    let ok_and_bad = |xs: &[f32]| xs.iter().map(|x| pt(*x)).collect::<Vec<_>>();
+    // (label, declarations, body, points, expected faults, same location alone)
+    let cases: &[(&str, &str, &str, &[f32], usize, bool)] = &[
+        // 50⁷ fits an i64 (the compiled lanes do not hold it: the interpreter answers);
+        // 900⁷ does not.
+        (
+            "integer overflow",
+            "",
+            "i := trunc(x * 1000); j := i * i * i * i * i * i * i; bump := j / 1e30",
+            &[0.001, 0.05, 0.9],
+            1,
+            false,
+        ),
+        (
+            "trunc out of range",
+            "",
+            "i := trunc(exp(x * 50)); bump := i / 1e20",
+            &[0.1, 0.5, 0.9],
+            1,
+            false,
+        ),
+        (
+            "round out of range",
+            "",
+            "bump := round(x * 1e19) / 1e19",
+            &[0.2, 0.95],
+            1,
+            false,
+        ),
+        (
+            "clamp lo > hi",
+            "",
+            "bump := clamp(y, x, 0.5)",
+            &[0.2, 0.7],
+            1,
+            true,
+        ),
+        (
+            "integer clamp lo > hi",
+            "",
+            "i := clamp(3, trunc(x * 10), 5); bump := i",
+            &[0.2, 0.7],
+            1,
+            true,
+        ),
+        (
+            "real division by zero",
+            "",
+            "bump := 1 / (x - 0.5)",
+            &[0.2, 0.5],
+            1,
+            true,
+        ),
+        (
+            "mod by zero",
+            "",
+            "i := 7 mod trunc(x * 4); bump := i",
+            &[0.6, 0.1],
+            1,
+            true,
+        ),
+        (
+            "div by zero",
+            "",
+            "i := 7 div trunc(x * 4); bump := i",
+            &[0.6, 0.1],
+            1,
+            true,
+        ),
+        (
+            "sqrt of a negative number",
+            "",
+            "bump := sqrt(x - 0.5) * 2",
+            &[0.7, 0.2],
+            1,
+            false,
+        ),
+        (
+            "ln of zero",
+            "",
+            "if x > 0.3 then bump := ln(x - 0.5) else bump := 1",
+            &[0.2, 0.7, 0.5],
+            1,
+            false,
+        ),
+        (
+            "pow of a negative base",
+            "",
+            "bump := pow(x - 0.5, 0.5)",
+            &[0.7, 0.2],
+            1,
+            false,
+        ),
+        (
+            "infinite result",
+            "",
+            "bump := exp(x * 1000)",
+            &[0.01, 0.9],
+            1,
+            false,
+        ),
+        (
+            "infinity in a value never used",
+            "",
+            "t := exp(x * 1000); bump := 1",
+            &[0.01, 0.9],
+            1,
+            false,
+        ),
+        (
+            "infinity hidden by a comparison",
+            "",
+            "if exp(x * 1000) > 2 then bump := 1 else bump := 0",
+            &[0.0001, 0.01, 0.9],
+            1,
+            false,
+        ),
+        (
+            "normalize of a zero vector",
+            "",
+            "bump := projx(normalize(vec(x - 0.5, 0, 0)))",
+            &[0.7, 0.5],
+            1,
+            false,
+        ),
+        (
+            "array index out of range",
+            "var a: array[1..4] of real;",
+            "bump := a[trunc(x * 10)]",
+            &[0.15, 0.35, 0.9],
+            1,
+            true,
+        ),
+        (
+            "loop limit",
+            "",
+            "while y > 0.2 do i := i + 1; bump := i",
+            &[0.1],
+            0,
+            false,
+        ),
+        (
+            "fault inside a called function",
+            "function inv(a: real): real; begin inv := 1 / a end;",
+            "bump := inv(x - 0.5)",
+            &[0.2, 0.5],
+            1,
+            false,
+        ),
+    ];
+    let mut report = String::new();
+    for (label, decls, body, xs, want, same_loc) in cases {
+        let n = fault_parity(label, &bump_scene(decls, body), &ok_and_bad(xs), *same_loc);
+        report += &format!("{label}: {n} of {} points fault\n", xs.len());
+        if *label != "loop limit" {
+            assert_eq!(n, *want, "{label}");
+        }
+    }
+    // The loop: every point with y > 0.2 loops for ever.
+    let n = fault_parity(
+        "loop limit",
+        &bump_scene("", "while y > 0.2 do i := i + 1; bump := i"),
+        &[Vec3::new(0.5, 0.1, 0.0), Vec3::new(0.5, 0.9, 0.0)],
+        true,
+    );
+    assert_eq!(n, 1);
+    eprintln!("{report}");
+}
+
+#[test]
+fn calls_count_in_the_budget_like_the_interpreter() {
+    // 6 000 iterations and as many calls: within the loop budget alone, past it once calls
+    // count. Whatever the interpreter decides, the compiled code (with its reference) agrees,
+    // and the compiled code alone counts the calls (it faults).
+    let src = bump_scene(
+        "function one(a: real): real; begin one := a end;",
+        "t := 0; for i := 1 to trunc(6000 + x) do t := t + one(x); bump := t / 6000",
+    );
+    let t = run_source(&src);
+    let tex = t[0].0.clone();
+    let shared = compile_shared(tex.clone()).unwrap();
+    let alone = compile(&*tex).unwrap();
+    let p = [pt(0.5)];
+    let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
+    let ri = tex.bump(0, &p, &mut a);
+    let rs = shared.bump(0, &p, &mut b);
+    assert_eq!(ri.is_err(), rs.is_err(), "{ri:?} {rs:?}");
+    if let (Err(x), Err(y)) = (&ri, &rs) {
+        assert_eq!(x.0, y.0);
+    }
+    let ec = alone.bump(0, &p, &mut c).unwrap_err();
+    assert!(ec.0.contains("loop limit"), "{}", ec.0);
+}
+
+#[test]
+fn recursive_bump_stays_interpreted() {
+    let src = "function bump(x, y, z: real): real;
+      begin if x > 0.1 then bump := bump(x / 2, y, z) + 1 else bump := x end;
+      var f: fig;
+      begin f := sphere(1, 8, 4); init_text(f, -1, 1, -1, 1, -1, 1); settexture(true);
+        draw f; image end.";
+    let t = run_source(src);
+    let e = compile_shared(t[0].0.clone()).unwrap_err();
+    assert!(e.0.contains("recursive"), "{e}");
+}
+
+#[test]
+fn faults_in_modifcoul_and_fog_are_raised_alike() {
+    let src = "procedure modifcoul(oldcoord, coord, normale: vector; function hauteur(x, y, z: real): real;
+        nom: string; var coul: reccoul; var tmin, tmax, m: real; var trans: boolean);
+      begin coul.w := clamp(coul.w, projx(oldcoord), 0.6) end;
+      procedure fog(point, oeil: vector; var cc: color);
+      begin cc.r := sqrt(projx(point) - 0.4) end;
+      var f: fig;
+      begin f := sphere(1, 8, 4); init_text(f, -1, 1, -1, 1, -1, 1); setmodcoul(true); setfog(true);
+        draw f; image end.";
+    let t = run_source(src);
+    let tex = t[0].0.clone();
+    let shared = compile_shared(tex.clone()).unwrap();
+    let alone = compile(&*tex).unwrap();
+    for x in [0.5f32, 0.7, 0.3] {
+        let io = ModCoulIo {
+            old_coord: Vec3::new(x, 0.0, 0.0),
+            w: 0.5,
+            ..Default::default()
+        };
+        let (mut a, mut b, mut c) = ([io], [io], [io]);
+        let ri = tex.modifcoul(0, &mut a);
+        assert_eq!(ri, shared.modifcoul(0, &mut b), "modifcoul at {x}");
+        assert_eq!(ri.is_err(), alone.modifcoul(0, &mut c).is_err(), "modifcoul at {x}");
+        assert_eq!(ri.is_err(), x > 0.6);
+        let pts = [Vec3::new(x, 0.0, 0.0)];
+        let (mut a, mut b, mut c) = ([Vec3::ONE], [Vec3::ONE], [Vec3::ONE]);
+        let ri = tex.fog(Vec3::ZERO, &pts, &mut a);
+        assert_eq!(ri, shared.fog(Vec3::ZERO, &pts, &mut b), "fog at {x}");
+        assert_eq!(ri.is_err(), alone.fog(Vec3::ZERO, &pts, &mut c).is_err(), "fog at {x}");
+        assert_eq!(ri.is_err(), x < 0.4);
+    }
+}
+
+#[test]
+fn working_set_counts_register_files_per_thread() {
+    let t = run_source(ORANGE);
+    let c = compile(&*t[0].0).unwrap();
+    let k = c.bump_kernel(0).unwrap();
+    let file = k.code().file_len() as u64 * 32;
+    let one = c.working_set_bytes(1);
+    let four = c.working_set_bytes(4);
+    assert!(one > file, "{one} {file}");
+    assert_eq!(four - one, 3 * file);
+    // A frozen global array read at a run-time index is a table, shared.
+    let src = bump_scene(
+        "var a: array[1..1000] of real;",
+        "bump := a[trunc(x * 999) + 1]",
+    );
+    let t = run_source(&src);
+    let c = compile(&*t[0].0).unwrap();
+    assert!(c.working_set_bytes(1) > 4000);
+}

@@ -999,16 +999,58 @@ mod tests {
     }
 
     #[test]
-    fn divisions_that_may_fault_survive_dce() {
+    fn operations_that_may_fault_survive_dce() {
+        // The interpreter evaluates a dead value too, so what can fault stays; what cannot
+        // (a comparison, a sine of a finite value) goes.
         let mut b = Builder::new("f", "t:1:1");
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let _dead = b.bin(BinOp::Div, Operand::real(1.0), x, l);
         let _dead2 = b.bin(BinOp::Div, x, Operand::real(4.0), l);
+        let _dead3 = b.un(UnOp::Sqrt, x, l);
+        let _dead4 = b.bin(BinOp::Lt, x, Operand::real(4.0), l);
+        let _dead5 = b.un(UnOp::Sin, x, l);
+        let _dead6 = b.val(Op::Tern(TernOp::Clamp, x.into(), Operand::real(2.0), Operand::real(1.0)), l);
         let out = b.var(Ty::Real, "out");
         b.output(out);
         let mut f = b.finish().unwrap();
         optimise(&mut f, "");
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 2);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))), 1);
+        assert_eq!(f.inst_count(), 4, "{:#?}", f.body);
+    }
+
+    #[test]
+    fn faulting_constants_are_not_folded() {
+        // clamp(3, 2, 1), 2^23 · 4 (past what f32 lanes hold exactly), sqrt(-1), a noise
+        // period of -1: left for the run time (or the interpreter) to fault on.
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let out = b.var(Ty::Real, "out");
+        let c = b.val(Op::Tern(TernOp::Clamp, Operand::real(3.0), Operand::real(2.0), Operand::real(1.0)), l);
+        let i = b.bin(BinOp::Mul, Operand::int(1 << 23), Operand::int(4), l);
+        let s = b.un(UnOp::Sqrt, Operand::real(-1.0), l);
+        let n = b.val(
+            Op::Noise(
+                NoiseFn::Noise,
+                Box::new([Operand::real(0.5), Operand::real(0.5), Operand::real(0.5), Operand::int(-1), Operand::int(0)]),
+            ),
+            l,
+        );
+        let ok = b.bin(BinOp::Mul, Operand::int(1 << 11), Operand::int(4), l);
+        let w = b.val(Op::Copy(ok), l);
+        for v in [c, s, n, w] {
+            let t = b.bin(BinOp::Add, out, v, l);
+            b.assign(out, t, l);
+        }
+        let _ = i;
+        b.output(out);
+        let mut f = b.finish().unwrap();
+        optimise(&mut f, "");
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))), 1, "{:#?}", f.body);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Noise(..))), 1);
     }
 }
