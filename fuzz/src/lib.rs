@@ -110,13 +110,18 @@ fn points() -> Vec<Vec3> {
 }
 
 /// Calls every texture function of `t` on the sample points; a fault must be located.
-fn exercise(t: &dyn TextureFns, figures: usize, what: &str) -> Result<(), String> {
+/// Returns each call's fault (to compare interpreter and compiled code).
+fn exercise(t: &dyn TextureFns, figures: usize, what: &str) -> Result<Vec<Option<String>>, String> {
     let pts = points();
-    let located = |r: Result<(), soltex_scene::TexFault>, which: &str| match r {
+    let mut faults = Vec::new();
+    let mut located = |r: Result<(), soltex_scene::TexFault>, which: &str| match r {
         Err(e) if !is_located(&e.0) => {
             Err(format!("{what} {which} fault without file:line:col:\n{e}"))
         }
-        _ => Ok(()),
+        r => {
+            faults.push(r.err().map(|e| e.0));
+            Ok(())
+        }
     };
     for fig in 0..figures {
         if t.has_bump(fig) {
@@ -150,7 +155,7 @@ fn exercise(t: &dyn TextureFns, figures: usize, what: &str) -> Result<(), String
             "fog",
         )?;
     }
-    Ok(())
+    Ok(faults)
 }
 
 /// Target 2: the bytes as the rest of a `BUMP` function (locals, body, more routines) inside a
@@ -170,10 +175,17 @@ pub fn texture_compiler(data: &[u8]) -> Result<(), String> {
     }
     for scene in &host.scenes {
         let Some(t) = &scene.textures else { continue };
-        exercise(t.as_ref(), scene.figures.len(), "interpreted")?;
+        let _interpreted = exercise(t.as_ref(), scene.figures.len(), "interpreted")?;
+        // The compiled code (run as the renderer runs it, with the interpreter as reference)
+        // faults exactly where the interpreter does, with the same message.
         #[cfg(feature = "shade")]
-        if let Ok(c) = soltex_shade::compile(t.as_ref()) {
-            exercise(&c, scene.figures.len(), "compiled")?;
+        if let Ok(c) = soltex_shade::compile_shared(t.clone()) {
+            let compiled = exercise(&c, scene.figures.len(), "compiled")?;
+            if compiled != _interpreted {
+                return Err(format!(
+                    "faults differ:\ninterpreted {_interpreted:#?}\ncompiled {compiled:#?}"
+                ));
+            }
         }
     }
     Ok(())

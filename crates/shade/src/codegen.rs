@@ -21,12 +21,15 @@
 //!                               active lane, fault when one passes the per-call limit)
 //!     t3 := v * c3;  v := a ? t3 : v
 //!     Jump L3
-//! L4: CheckNan out …           (outputs; and after sqrt/ln/log10/pow, under the current mask)
+//! L4: CheckFinite out …        (outputs; inputs on entry; values that may be NaN or infinite
+//!                               where they are made, under the current mask: finite_checks)
 //! ```
 //! Both sides of a branch run under their masks (skipped when no lane takes them); a variable
 //! assigned under a mask keeps its old value on inactive lanes, temporaries are written on all
 //! lanes (their inactive lanes are never read). Divisions are preceded by a zero check under
-//! the current mask, so a lane that took the other branch never faults.
+//! the current mask, so a lane that took the other branch never faults; integer results that
+//! may leave the f32-exact range, `clamp` bounds and ticks (calls, unrolled loops) get their
+//! checks too (lib.rs, "Faults").
 
 use crate::ir::{self, BinOp, Block, Function, Imm, Node, NoiseFn, Op, Operand, RegKind, Ty, UnOp};
 use crate::opt;

@@ -25,14 +25,62 @@
 //! fragments. Each call is cut into batches of [`vm::BATCH`] points; each batch's inputs are
 //! written lane by lane into the input registers of a per-thread register file (the tail of a
 //! partial chunk repeats the last point, so it neither faults nor loops on its own), the code
-//! runs, and the outputs are read back. A fault (division by zero, NaN, a loop past the
-//! per-call limit) stops the call with a [`TexFault`] naming the scene's line and column.
+//! runs, and the outputs are read back. A fault (see "Faults") stops the call with a
+//! [`TexFault`] naming the scene's line and column.
 //!
 //! # Numbers
-//! Reals are `f32` in compiled code (the interpreter uses `f64`); integers are exact `f32`
-//! (|n| < 2²⁴); booleans are lane masks. Each built-in's accuracy is stated in simd.rs; the
-//! differential tests state the end-to-end epsilon they hold to.
+//! Reals are `f32` in compiled code (the interpreter uses `f64`); booleans are lane masks;
+//! integers are `f32` lanes too, exact while |n| < 2²⁴. That choice (rather than i32 or
+//! paired-f32 lanes) keeps one lane type, one register file and every op loop as it is; its
+//! cost is that the lanes cannot hold the interpreter's i64 beyond 2²⁴. So: an integer
+//! constant at or past 2²⁴ is a compile error (the interpreter is kept); an integer sum,
+//! product, square or real-to-integer conversion (`trunc`, `round`, `floor`, `ceil`) whose
+//! result leaves the exact range is detected at run time ([`vm::Inst::CheckIntRange`], one
+//! mask reduction per batch) and the batch goes to the interpreter (below), whose i64 gives
+//! the exact result or raises its `integer overflow` / `does not fit in an integer` where it
+//! does. `div`, `mod`, `min`, `max`, `abs`, negation and `clamp` of exact integers stay exact.
+//! Compiled code never computes an integer other than the interpreter's.
 //!
+//! # Faults
+//! The interpreter checks, inside texture functions: division by zero (`/`, `div`, `mod`), a
+//! NaN or infinite result of every real operation and built-in (domain errors: `sqrt` of a
+//! negative number, `ln` of a non-positive one, `normalize` of a zero vector), integer
+//! overflow, `trunc`/`round`/`floor`/`ceil` out of range, `clamp` with lo > hi, array bounds,
+//! noise periods and octave counts, the per-call iteration budget (loop iterations and calls)
+//! and the recursion depth. The compiled code detects each of them, per batch:
+//! - zero divisors ([`vm::Inst::CheckNonZero`]) and table bounds ([`vm::Inst::Table`]) under
+//!   the current mask, as before;
+//! - NaN and infinity ([`vm::Inst::CheckFinite`]): inputs on entry, every variable write,
+//!   results, and every value made by an operation that can create one (sums, products,
+//!   quotients, `exp`, `pow`, `sqrt`, `ln`, `tan`, `mix`, noise…) unless all its reads are IEEE
+//!   operations of the same block that carry a NaN or infinity on (then their result's check
+//!   covers it; codegen.rs `finite_checks`): in straight arithmetic only the end of each
+//!   expression is checked;
+//! - integers leaving the exact range (above); `clamp` bounds ([`vm::Inst::CheckLe`]);
+//! - the budget: loops count per lane as before, every inlined call and every iteration of an
+//!   unrolled `for` counts too ([`ir::Op::Tick`]; code without loops whose calls cannot pass
+//!   the budget counts nothing); noise periods and octave counts are constants after
+//!   specialisation, checked at compile time (out of range: not compiled); recursion is not
+//!   compiled (calls are inlined), so a recursive texture function stays interpreted.
+//! Operations that may fault are never folded at compile time nor removed as dead code (the
+//! interpreter evaluates dead values too); only copies, comparisons, selects and operations
+//! that are finite on finite operands are.
+//!
+//! What a detected fault becomes: with [`compile_shared`] (what the renderer uses) the batch
+//! is run again by the reference interpreter the code was compiled from. The interpreter then
+//! raises the language's fault — the same `file:line:col`, message, values and call trace as
+//! `--interpret`, since it is the interpreter's — or finds none (an f32 overflow f64 does not
+//! have, an integer past 2²⁴ that fits an i64), and its results are the batch's. So the
+//! checks only need to be conservative, never exact, and `render` and `render --interpret`
+//! fail alike. Without a reference ([`compile`], [`CompiledTextures::from_program`]) the
+//! fault is reported from the compiled code: the same location as the interpreter for zero
+//! divisors, bounds, `clamp` and loops, the kind of fault in the compiled code's words.
+//!
+//! Hot-path cost: a `CheckFinite` is one pass over the batch (load, subtract, compare, or)
+//! and one branch; straight-line bump code gets one per expression assigned and one per
+//! output and input (the output check existed before as a NaN check). Ticks cost nothing in
+//! loop-free code; in a loop, one pass per iteration of the loop body that calls.
+
 //! # AVX2
 //! See vm.rs: the batch loop is compiled for the baseline target and again for machines with
 //! AVX2 (SSE4.1 code that calls AVX2 gathers), selected at run time; full-width AVX needs
@@ -41,23 +89,20 @@
 //! # Entry points
 //! [`compile`] takes the scene's `TextureFns` (the script's `InterpretedTextures`, reached
 //! through `as_any`) and returns [`CompiledTextures`] or a [`CompileError`] — the caller then
-//! keeps the interpreter. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
+//! keeps the interpreter; [`compile_shared`] also keeps it as the reference for faults.
+//! [`CompiledTextures::working_set_bytes`] is what the compiled code needs in memory. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
 //! benchmarks); [`texshade`] evaluates functions over grids without the rasteriser.
 //!
 //! # Where compiled code differs from the interpreter (by design, documented)
 //! - Arithmetic is `f32` (the interpreter's is `f64`); the differential tests hold every
-//!   project scene to 2e-4 (relative above 1), and measure ≤ 2e-4 worst, ≤ 1e-5 typical.
-//! - The interpreter checks every real operation for NaN and infinity; compiled code checks
-//!   for NaN after `sqrt`, `ln`, `log10`, `pow` and `/`, and on every result, and does not
-//!   report infinities that do not become NaN. Domain errors (`sqrt` of a negative number)
-//!   are reported as NaN at the same place, with the NaN wording.
-//! - Integer overflow is not detected (integers are exact `f32` below 2²⁴); `clamp` with
-//!   lo > hi is not reported.
-//! - `for` loops with constant bounds are unrolled (≤ 64 trips) and no longer count towards
-//!   the per-call iteration budget; every other loop iteration counts per point, all loops of
-//!   a call sharing the budget, as in the interpreter.
-//! - Dead code is removed: a fault the interpreter would raise in a computation whose value
-//!   is never used is not raised, except for divisions, which are kept.
+//!   project scene to 2e-4 (relative above 1), and measure ≤ 2e-4 worst, ≤ 1e-5 typical. A
+//!   fault that depends on the last bits (a branch taken in f64 but not in f32, a value just
+//!   above or below a domain bound) can differ: the compiled code faults by its own values,
+//!   the interpreter decides by its own on that batch.
+//! - A batch handed to the interpreter gets the interpreter's (f64) results.
+//! - `for` loops with constant bounds are unrolled (≤ 64 trips); their iterations count
+//!   towards the budget all at once, before the first, so the compiled code may suspect a
+//!   budget passed earlier than the interpreter (it then decides).
 
 pub mod codegen;
 pub mod ir;

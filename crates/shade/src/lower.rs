@@ -9,7 +9,8 @@
 //!   into 5 (r, g, b, w, n), a fixed array into its elements. `var` parameters and `with`
 //!   records alias the caller's registers, which is exactly by-reference semantics.
 //! - Calls are inlined (user routines, routine parameters such as MODIFCOUL's `hauteur`, which
-//!   is the figure's own BUMP); recursion is a compile error.
+//!   is the figure's own BUMP); recursion is a compile error. Each inlined call (and the
+//!   entry itself) leaves an [`ir::Op::Tick`]: the interpreter charges calls to the budget.
 //! - The figure name (BUMP's `Nom`, MODIFCOUL's `nom`) is [`ir::Op::FigureName`], left for
 //!   specialisation to fold per figure.
 //! - `and` / `or` whose right side could fault or loop are lowered as conditionals, keeping

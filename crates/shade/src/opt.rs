@@ -14,7 +14,11 @@
 //!    facts both sides agree on survive; inside a loop only the facts about registers the loop
 //!    does not write.
 //! 3. [`dce`] removes instructions whose results are never read (backward liveness; loops to a
-//!    fixpoint), except divisions that could fault.
+//!    fixpoint), except those that could fault (the interpreter evaluates them anyway).
+//!
+//! Nothing that would fault is folded: a division by zero, a NaN or infinity, an integer
+//! outside what the lanes hold exactly (|n| ≥ 2²⁴), `clamp` with lo > hi, a bad noise period
+//! is left for the run time. An unrolled `For` leaves an [`Op::Tick`] of its trip count.
 //!
 //! [`optimise`] runs them in order until nothing changes (at most a few rounds).
 
