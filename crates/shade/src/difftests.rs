@@ -746,3 +746,43 @@ fn working_set_counts_register_files_per_thread() {
     let c = compile(&*t[0].0).unwrap();
     assert!(c.working_set_bytes(1) > 4000);
 }
+
+/// Prints, per project scene, how many instructions of each compiled kernel are fault checks
+/// (the hot-path cost of raising the interpreter's faults): `cargo test -p soltex-shade
+/// check_counts -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn check_counts() {
+    let opts = script_opts();
+    let (mut all, mut checks) = (0usize, 0usize);
+    for path in scene_files() {
+        let Ok(p) = soltex_script::Program::load(&path, &opts) else {
+            continue;
+        };
+        let mut g = soltex_script::Collect::new(usize::MAX);
+        if p.run(&opts, &mut g).is_err() {
+            continue;
+        }
+        for (tex, _) in textures_of(g.scenes) {
+            let Ok(c) = compile(&*tex) else { continue };
+            for k in c.kernels() {
+                let ins = &k.code().insts;
+                let n = |p: &dyn Fn(&vm::Inst) -> bool| ins.iter().filter(|i| p(i)).count();
+                let fin = n(&|i| matches!(i, vm::Inst::CheckFinite { .. }));
+                let int = n(&|i| matches!(i, vm::Inst::CheckIntRange { .. }));
+                let le = n(&|i| matches!(i, vm::Inst::CheckLe { .. }));
+                let tick = n(&|i| matches!(i, vm::Inst::Tick { .. }));
+                let outs = k.code().outputs_written.iter().filter(|w| **w).count();
+                eprintln!(
+                    "{} {}: {} insts, finite {fin} (outputs {outs}), int {int}, clamp {le}, tick {tick}",
+                    path.file_name().unwrap_or_default().to_string_lossy(),
+                    k.code().name,
+                    ins.len()
+                );
+                all += ins.len();
+                checks += fin + int + le + tick;
+            }
+        }
+    }
+    eprintln!("all kernels: {all} instructions, {checks} checks");
+}
