@@ -100,7 +100,13 @@ fn arguments(case: &Path, name: &str) -> Vec<String> {
     match words.first().map(String::as_str) {
         Some("soltex") => words[1..]
             .iter()
-            .map(|w| if w == "@" { name.to_string() } else { w.clone() })
+            .map(|w| {
+                if w == "@" {
+                    name.to_string()
+                } else {
+                    w.clone()
+                }
+            })
             .collect(),
         Some(cmd @ ("render" | "check")) => {
             let mut args = vec![cmd.to_string(), name.to_string()];

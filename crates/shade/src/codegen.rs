@@ -145,7 +145,9 @@ impl Gen<'_> {
     /// fault, or not, if the call runs).
     fn imm_u32(&self, o: &Operand, what: &str, max: f64) -> Result<u32, CodegenError> {
         match o {
-            Operand::Imm(i) if i.as_f64() >= 0.0 && i.as_f64() <= max && i.as_f64().fract() == 0.0 => {
+            Operand::Imm(i)
+                if i.as_f64() >= 0.0 && i.as_f64() <= max && i.as_f64().fract() == 0.0 =>
+            {
                 Ok(i.as_f64() as u32)
             }
             Operand::Imm(i) => Err(CodegenError(format!(
@@ -572,7 +574,9 @@ impl Gen<'_> {
         let ticks: u32 = b
             .iter()
             .map(|n| match n {
-                Node::Inst(ir::Inst { op: Op::Tick(k), .. }) => *k,
+                Node::Inst(ir::Inst {
+                    op: Op::Tick(k), ..
+                }) => *k,
                 _ => 0,
             })
             .fold(0, u32::saturating_add);
@@ -718,12 +722,16 @@ fn creates_non_finite(op: &Op) -> bool {
 }
 
 /// Whether operand `k` of `op` carries a NaN or infinity into the result on the same lane
-/// (IEEE arithmetic: sums, products, `sqrt`, a dividend, `mix`), so that checking the
-/// result checks the operand too.
+/// (IEEE arithmetic: sums, products, `sqrt`, a dividend, `mix`; simd.rs's `sin` and `cos`,
+/// which give NaN), so that checking the result checks the operand too (tested:
+/// `carrying_ops_carry_nan_and_infinity`).
 fn propagates(op: &Op, k: usize) -> bool {
     match op {
         Op::Copy(_) => true,
-        Op::Un(u, _) => matches!(u, UnOp::Neg | UnOp::Abs | UnOp::Sqr | UnOp::Sqrt),
+        Op::Un(u, _) => matches!(
+            u,
+            UnOp::Neg | UnOp::Abs | UnOp::Sqr | UnOp::Sqrt | UnOp::Sin | UnOp::Cos
+        ),
         Op::Bin(BinOp::Add | BinOp::Sub | BinOp::Mul, ..) => true,
         Op::Bin(BinOp::Div, ..) => k == 0,
         Op::Tern(ir::TernOp::Mix | ir::TernOp::MulAdd, ..) => true,
@@ -732,12 +740,17 @@ fn propagates(op: &Op, k: usize) -> bool {
 }
 
 /// The real registers checked for NaN and infinity where they are made, so that every value
-/// the interpreter would find not finite is caught (the interpreter checks each operation):
-/// a value that may be non-finite (made by an operation that can create one, or by one that
+/// the interpreter would find not finite is caught (the interpreter checks each operation),
+/// and the inputs checked on entry.
+///
+/// A value that may be non-finite (made by an operation that can create one, or by one that
 /// carries one from an operand) is checked unless every read of it is by a carrying
 /// operation into a temporary of the same block (same mask), whose own check then covers
-/// it. Variables are checked on every write, inputs on entry, so reading them needs none.
-fn finite_checks(f: &Function) -> HashSet<u32> {
+/// it; a value never read is checked too (the interpreter faults on it all the same).
+/// Variables are checked on every write (so reading one needs no check, and a result needs
+/// none at the end). An input is checked on entry unless every read of it is carried into a
+/// temporary (in any block: the interpreter faults only where an operation reads it).
+fn finite_checks(f: &Function) -> (HashSet<u32>, HashSet<u32>) {
     #[derive(Default)]
     struct W {
         next_block: usize,
@@ -745,6 +758,7 @@ fn finite_checks(f: &Function) -> HashSet<u32> {
         /// Per register: whether every read so far is carried into a same-block temporary.
         absorbed: HashMap<u32, bool>,
         maybe: HashSet<u32>,
+        inputs: HashSet<u32>,
         order: Vec<u32>,
     }
     fn use_of(w: &mut W, r: u32, absorbs: bool) {
@@ -763,14 +777,16 @@ fn finite_checks(f: &Function) -> HashSet<u32> {
                         if let Operand::Reg(r) = o {
                             let p = propagates(&i.op, k);
                             carried |= p && w.maybe.contains(r);
-                            let same = w.def_block.get(r) == Some(&id);
+                            let same = w.inputs.contains(r) || w.def_block.get(r) == Some(&id);
                             use_of(w, *r, p && dst_temp && same);
                         }
                     }
                     if f.ty(i.dst) == Ty::Real && (creates_non_finite(&i.op) || carried) {
-                        w.maybe.insert(i.dst);
+                        if dst_temp {
+                            w.maybe.insert(i.dst);
+                            w.def_block.insert(i.dst, id);
+                        }
                         w.order.push(i.dst);
-                        w.def_block.insert(i.dst, id);
                     }
                 }
                 Node::If {
@@ -803,13 +819,28 @@ fn finite_checks(f: &Function) -> HashSet<u32> {
         }
     }
     let mut w = W::default();
+    for &r in &f.inputs {
+        if f.ty(r) == Ty::Real {
+            w.inputs.insert(r);
+            w.maybe.insert(r);
+        }
+    }
     walk(f, &f.body, &mut w);
-    w.order
-        .into_iter()
+    let made = w
+        .order
+        .iter()
+        .copied()
         .filter(|r| {
             f.regs[*r as usize].kind == RegKind::Var || !w.absorbed.get(r).copied().unwrap_or(false)
         })
-        .collect()
+        .collect();
+    let inputs = w
+        .inputs
+        .iter()
+        .copied()
+        .filter(|r| w.absorbed.get(r) == Some(&false))
+        .collect();
+    (made, inputs)
 }
 
 /// Whether `b` has a loop, and the most ticks any run through it can count.
@@ -818,7 +849,9 @@ fn tick_bound(b: &Block) -> (bool, u64) {
     let mut total = 0u64;
     for n in b {
         match n {
-            Node::Inst(ir::Inst { op: Op::Tick(k), .. }) => total += u64::from(*k),
+            Node::Inst(ir::Inst {
+                op: Op::Tick(k), ..
+            }) => total += u64::from(*k),
             Node::Inst(_) => {}
             Node::If { then_, else_, .. } => {
                 let (l1, t1) = tick_bound(then_);
@@ -913,9 +946,11 @@ pub(crate) fn generate_with(
         exit: HashSet::new(),
         uses: count_uses(f),
         label: 0,
-        finite: finite_checks(f),
+        finite: HashSet::new(),
         ticks,
     };
+    let (finite, checked_inputs) = finite_checks(f);
+    g.finite = finite;
     // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
     let outputs: HashSet<u32> = f.outputs.iter().copied().collect();
     let inputs: HashSet<u32> = f.inputs.iter().copied().collect();
@@ -940,7 +975,7 @@ pub(crate) fn generate_with(
     // The inputs read are finite (the interpreter would fault on the first operation on a
     // NaN; see `finite_checks`), reported at the function.
     for (&r, &needed) in f.inputs.iter().zip(&inputs_needed) {
-        if needed && f.ty(r) == Ty::Real {
+        if needed && checked_inputs.contains(&r) {
             g.insts.push(Inst::CheckFinite {
                 src: r,
                 mask: None,
@@ -965,16 +1000,8 @@ pub(crate) fn generate_with(
     }
     g.label = g.insts.len();
     g.block(&f.body, None, &outputs)?;
-    // A NaN or infinity reaching a result is an error, reported at the function (SPEC §5).
-    for (&r, &w) in f.outputs.iter().zip(&outputs_written) {
-        if w && f.ty(r) == Ty::Real {
-            g.insts.push(Inst::CheckFinite {
-                src: r,
-                mask: None,
-                loc: f.loc,
-            });
-        }
-    }
+    // A NaN or infinity cannot reach a result unchecked: every write of a variable is
+    // checked, and so is a temporary result (never read) — see `finite_checks`.
     let mut is_const = vec![false; g.nregs as usize];
     for &(r, _) in &g.const_list {
         if let Some(c) = is_const.get_mut(r as usize) {

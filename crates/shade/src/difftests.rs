@@ -466,11 +466,18 @@ fn fault_parity(label: &str, src: &str, points: &[Vec3], same_loc: bool) -> usiz
         }
         if let Err(ei) = &ri {
             faults += 1;
-            let ec = rc
-                .as_ref()
-                .expect_err(&format!("{label} at {p}: the compiled code alone missed\n{}", ei.0));
+            let ec = rc.as_ref().expect_err(&format!(
+                "{label} at {p}: the compiled code alone missed\n{}",
+                ei.0
+            ));
             if same_loc {
-                assert_eq!(head(&ei.0), head(&ec.0), "{label} at {p}:\n{}\n{}", ei.0, ec.0);
+                assert_eq!(
+                    head(&ei.0),
+                    head(&ec.0),
+                    "{label} at {p}:\n{}\n{}",
+                    ei.0,
+                    ec.0
+                );
             }
         }
         // One span of every point: the first fault, as the interpreter reports it.
@@ -489,7 +496,8 @@ fn pt(x: f32) -> Vec3 {
 fn every_fault_kind_is_raised_alike() {
     let ok_and_bad = |xs: &[f32]| xs.iter().map(|x| pt(*x)).collect::<Vec<_>>();
     // (label, declarations, body, points, expected faults, same location alone)
-    let cases: &[(&str, &str, &str, &[f32], usize, bool)] = &[
+    type Case<'a> = (&'a str, &'a str, &'a str, &'a [f32], usize, bool);
+    let cases: &[Case] = &[
         // 50⁷ fits an i64 (the compiled lanes do not hold it: the interpreter answers);
         // 900⁷ does not.
         (
@@ -716,13 +724,21 @@ fn faults_in_modifcoul_and_fog_are_raised_alike() {
         let (mut a, mut b, mut c) = ([io], [io], [io]);
         let ri = tex.modifcoul(0, &mut a);
         assert_eq!(ri, shared.modifcoul(0, &mut b), "modifcoul at {x}");
-        assert_eq!(ri.is_err(), alone.modifcoul(0, &mut c).is_err(), "modifcoul at {x}");
+        assert_eq!(
+            ri.is_err(),
+            alone.modifcoul(0, &mut c).is_err(),
+            "modifcoul at {x}"
+        );
         assert_eq!(ri.is_err(), x > 0.6);
         let pts = [Vec3::new(x, 0.0, 0.0)];
         let (mut a, mut b, mut c) = ([Vec3::ONE], [Vec3::ONE], [Vec3::ONE]);
         let ri = tex.fog(Vec3::ZERO, &pts, &mut a);
         assert_eq!(ri, shared.fog(Vec3::ZERO, &pts, &mut b), "fog at {x}");
-        assert_eq!(ri.is_err(), alone.fog(Vec3::ZERO, &pts, &mut c).is_err(), "fog at {x}");
+        assert_eq!(
+            ri.is_err(),
+            alone.fog(Vec3::ZERO, &pts, &mut c).is_err(),
+            "fog at {x}"
+        );
         assert_eq!(ri.is_err(), x < 0.4);
     }
 }
@@ -781,6 +797,18 @@ fn check_counts() {
                 );
                 all += ins.len();
                 checks += fin + int + le + tick;
+                if ins.len() > 600 {
+                    // What the checks follow, for the big kernels.
+                    let mut h: std::collections::BTreeMap<String, usize> = Default::default();
+                    for w in ins.windows(2) {
+                        if let vm::Inst::CheckFinite { .. } = w[1] {
+                            let op = format!("{:?}", w[0]);
+                            let op = op.split([',', '{']).take(2).collect::<String>();
+                            *h.entry(op).or_default() += 1;
+                        }
+                    }
+                    eprintln!("  checks after: {h:?}");
+                }
             }
         }
     }

@@ -62,6 +62,7 @@
 //!   the budget counts nothing); noise periods and octave counts are constants after
 //!   specialisation, checked at compile time (out of range: not compiled); recursion is not
 //!   compiled (calls are inlined), so a recursive texture function stays interpreted.
+//!
 //! Operations that may fault are never folded at compile time nor removed as dead code (the
 //! interpreter evaluates dead values too); only copies, comparisons, selects and operations
 //! that are finite on finite operands are.

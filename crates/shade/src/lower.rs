@@ -768,7 +768,9 @@ impl<'a> Lowerer<'a> {
         }
         let loc = self.loc(span);
         // The interpreter charges every call to the call's iteration budget.
-        let ticks = *self.ticks.get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
+        let ticks = *self
+            .ticks
+            .get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
         self.b.emit(ticks, Op::Tick(1), loc);
         let tys: Vec<Type> = routine.body.frame.iter().map(|l| l.ty.clone()).collect();
         for l in routine.body.frame.iter().skip(slots.len()) {

@@ -1014,14 +1014,25 @@ mod tests {
         let _dead3 = b.un(UnOp::Sqrt, x, l);
         let _dead4 = b.bin(BinOp::Lt, x, Operand::real(4.0), l);
         let _dead5 = b.un(UnOp::Sin, x, l);
-        let _dead6 = b.val(Op::Tern(TernOp::Clamp, x.into(), Operand::real(2.0), Operand::real(1.0)), l);
+        let _dead6 = b.val(
+            Op::Tern(
+                TernOp::Clamp,
+                x.into(),
+                Operand::real(2.0),
+                Operand::real(1.0),
+            ),
+            l,
+        );
         let out = b.var(Ty::Real, "out");
         b.output(out);
         let mut f = b.finish().unwrap();
         optimise(&mut f, "");
         assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 2);
         assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))), 1);
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
+            1
+        );
         assert_eq!(f.inst_count(), 4, "{:#?}", f.body);
     }
 
@@ -1032,13 +1043,27 @@ mod tests {
         let mut b = Builder::new("f", "t:1:1");
         let l = b.fn_loc();
         let out = b.var(Ty::Real, "out");
-        let c = b.val(Op::Tern(TernOp::Clamp, Operand::real(3.0), Operand::real(2.0), Operand::real(1.0)), l);
+        let c = b.val(
+            Op::Tern(
+                TernOp::Clamp,
+                Operand::real(3.0),
+                Operand::real(2.0),
+                Operand::real(1.0),
+            ),
+            l,
+        );
         let i = b.bin(BinOp::Mul, Operand::int(1 << 23), Operand::int(4), l);
         let s = b.un(UnOp::Sqrt, Operand::real(-1.0), l);
         let n = b.val(
             Op::Noise(
                 NoiseFn::Noise,
-                Box::new([Operand::real(0.5), Operand::real(0.5), Operand::real(0.5), Operand::int(-1), Operand::int(0)]),
+                Box::new([
+                    Operand::real(0.5),
+                    Operand::real(0.5),
+                    Operand::real(0.5),
+                    Operand::int(-1),
+                    Operand::int(0),
+                ]),
             ),
             l,
         );
@@ -1052,8 +1077,16 @@ mod tests {
         b.output(out);
         let mut f = b.finish().unwrap();
         optimise(&mut f, "");
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))), 1);
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))), 1, "{:#?}", f.body);
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
+            1
+        );
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))),
+            1,
+            "{:#?}",
+            f.body
+        );
         assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
         assert_eq!(f.count_ops(&|o| matches!(o, Op::Noise(..))), 1);
     }

@@ -962,3 +962,39 @@ fn register_allocation_changes_no_bit_of_random_programs() {
     }
     assert_eq!(tried, 150);
 }
+
+/// The operations `codegen::propagates` trusts to carry a NaN or an infinity from an operand
+/// into their result (so that only the result is checked) do so, on every lane, for every
+/// non-finite operand.
+#[test]
+fn carrying_ops_carry_nan_and_infinity() {
+    use wide::f32x8;
+    let bad = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+    let fine = [0.0f32, -0.0, 1.0, -2.5, 1e30, -1e-30, 3.0e38, 7.0];
+    let all_bad = |v: f32x8, what: &str| {
+        for x in v.to_array() {
+            assert!(!x.is_finite(), "{what}: {x}");
+        }
+    };
+    for b in bad {
+        let nb = f32x8::splat(b);
+        let f = f32x8::new(fine);
+        all_bad(-nb, "neg");
+        all_bad(simd::abs(nb), "abs");
+        all_bad(nb * nb, "sqr");
+        all_bad(simd::sqrt(nb), "sqrt");
+        all_bad(simd::sin(nb), "sin");
+        all_bad(simd::cos(nb), "cos");
+        all_bad(nb + f, "add");
+        all_bad(f + nb, "add");
+        all_bad(nb - f, "sub");
+        all_bad(f - nb, "sub");
+        all_bad(nb * f, "mul");
+        all_bad(f * nb, "mul");
+        all_bad(nb / f, "div");
+        for (x, y, z) in [(nb, f, f), (f, nb, f), (f, f, nb)] {
+            all_bad(simd::mix(x, y, z), "mix");
+            all_bad(x * y + z, "muladd");
+        }
+    }
+}

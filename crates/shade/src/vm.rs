@@ -732,11 +732,10 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
                 }
             }
             Inst::CheckFinite { src, mask, loc } => {
-                // Safety: as `at`. `v − v` is 0 for a finite v, NaN otherwise.
+                // Safety: as `at`. |v| < ∞ is false for NaN and for infinities.
+                let inf = f32x8::splat(f32::INFINITY);
                 let bad = |k: usize| unsafe {
-                    let v = *at(src, k);
-                    let d = v - v;
-                    let z = d.simd_ne(d);
+                    let z = !(*at(src, k)).abs().simd_lt(inf);
                     match mask {
                         Some(m) => z & *at(m, k),
                         None => z,
