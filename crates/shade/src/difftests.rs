@@ -814,3 +814,41 @@ fn check_counts() {
     }
     eprintln!("all kernels: {all} instructions, {checks} checks");
 }
+
+#[test]
+fn loop_budget_edges_are_never_missed() {
+    // Around the limit, for each kind of loop: where the interpreter passes the budget the
+    // compiled code alone does too (it may count a little more, never less), and with its
+    // reference it gives the interpreter's answer.
+    for n in [9_998, 9_999, 10_000, 10_001] {
+        for (kind, body) in [
+            (
+                "while",
+                format!("i := 0; while i < trunc({n} + x) do i := i + 1; bump := i"),
+            ),
+            (
+                "repeat",
+                format!("i := 0; repeat i := i + 1 until i >= trunc({n} + x); bump := i"),
+            ),
+            (
+                "for",
+                format!("t := 0; for i := 1 to trunc({n} + x) do t := t + 1; bump := t"),
+            ),
+        ] {
+            let src = bump_scene("", &body);
+            let t = run_source(&src);
+            let tex = t[0].0.clone();
+            let shared = compile_shared(tex.clone()).unwrap();
+            let alone = compile(&*tex).unwrap();
+            let p = [pt(0.5)];
+            let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
+            let ri = tex.bump(0, &p, &mut a);
+            assert_eq!(ri, shared.bump(0, &p, &mut b), "{kind} {n}");
+            if ri.is_err() {
+                assert!(alone.bump(0, &p, &mut c).is_err(), "{kind} {n}: missed");
+            } else {
+                assert_eq!(a, b, "{kind} {n}");
+            }
+        }
+    }
+}

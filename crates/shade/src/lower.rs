@@ -421,6 +421,12 @@ impl<'a> Lowerer<'a> {
                 });
             }
             StmtKind::Repeat { body, cond } => {
+                // The interpreter counts every run of the body; the loop's test counts the
+                // runs after the first.
+                let ticks = *self
+                    .ticks
+                    .get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
+                self.b.emit(ticks, Op::Tick(1), loc);
                 self.b.begin_block();
                 self.block(body, fr)?;
                 let c = self.scalar(cond, fr)?;
