@@ -63,8 +63,8 @@ struct Gen<'a> {
     uses: HashMap<u32, usize>,
     /// Index of the last jump target (see `here`).
     label: usize,
-    /// Temporaries checked for NaN and infinity where they are made (see [`finite_checks`]).
-    finite: HashSet<u32>,
+    /// The NaN and infinity checks (see [`finite_checks`]).
+    finite: FiniteChecks,
     /// Whether ticks are emitted at all (see [`generate_with`]).
     ticks: bool,
 }
@@ -204,7 +204,13 @@ impl Gen<'_> {
     /// variable): NaN or infinity where [`finite_checks`] asks, and for an integer result
     /// whether the lanes still hold it exactly.
     fn check_result(&mut self, i: &ir::Inst, t: u32, mask: Option<u32>) {
-        if self.finite.contains(&i.dst) {
+        let checked = match self.f.regs[i.dst as usize].kind {
+            RegKind::Temp => self.finite.made.contains(&i.dst),
+            RegKind::Var => self
+                .finite
+                .var_write_checked(i, self.f.ty(i.dst) == Ty::Real),
+        };
+        if checked {
             self.insts.push(Inst::CheckFinite {
                 src: t,
                 mask,
@@ -220,6 +226,19 @@ impl Gen<'_> {
         }
     }
 
+    /// Writes the value `t` computed for `i.dst` and checks it: before a masked select into a
+    /// variable, or after a plain write (so that `t := op; dst := t` stays adjacent, for the
+    /// register allocator to coalesce into `dst := op`).
+    fn finish(&mut self, i: &ir::Inst, t: u32, mask: Option<u32>) {
+        if mask.is_some() && self.is_var(i.dst) {
+            self.check_result(i, t, mask);
+            self.write(i.dst, t, mask);
+        } else {
+            self.write(i.dst, t, mask);
+            self.check_result(i, i.dst, mask);
+        }
+    }
+
     fn inst(&mut self, i: &ir::Inst, mask: Option<u32>) -> Result<(), CodegenError> {
         if self.f.ty(i.dst) == Ty::Str {
             return Err(CodegenError(format!(
@@ -230,7 +249,7 @@ impl Gen<'_> {
         match &i.op {
             Op::Copy(a) => {
                 let a = self.operand(a)?;
-                self.write(i.dst, a, mask);
+                self.finish(i, a, mask);
             }
             Op::FigureName => {
                 return Err(CodegenError("the figure name was not specialised".into()));
@@ -268,15 +287,13 @@ impl Gen<'_> {
                     table: table.into(),
                     loc: i.loc,
                 });
-                self.check_result(i, t, mask);
-                self.write(i.dst, t, mask);
+                self.finish(i, t, mask);
             }
             Op::Un(op, a) => {
                 let a = self.operand(a)?;
                 let t = self.target(i.dst, mask);
                 self.insts.push(Inst::Un { op: *op, d: t, a });
-                self.check_result(i, t, mask);
-                self.write(i.dst, t, mask);
+                self.finish(i, t, mask);
             }
             Op::Bin(op, a, b) => {
                 let divisor_checked = matches!(op, BinOp::Div | BinOp::IDiv | BinOp::Mod)
@@ -300,8 +317,7 @@ impl Gen<'_> {
                         b,
                     });
                 }
-                self.check_result(i, t, mask);
-                self.write(i.dst, t, mask);
+                self.finish(i, t, mask);
             }
             Op::Tern(op, a, b, c) => {
                 // `clamp` needs lo ≤ hi (checked first, as the interpreter does).
@@ -324,8 +340,7 @@ impl Gen<'_> {
                     b,
                     c,
                 });
-                self.check_result(i, t, mask);
-                self.write(i.dst, t, mask);
+                self.finish(i, t, mask);
             }
             Op::Noise(n, args) => {
                 let (x, y, z) = (
@@ -374,8 +389,7 @@ impl Gen<'_> {
                     }
                 };
                 self.insts.push(inst);
-                self.check_result(i, t, mask);
-                self.write(i.dst, t, mask);
+                self.finish(i, t, mask);
             }
         }
         Ok(())
@@ -745,12 +759,12 @@ fn propagates(op: &Op, k: usize) -> bool {
 ///
 /// A value that may be non-finite (made by an operation that can create one, or by one that
 /// carries one from an operand) is checked unless every read of it is by a carrying
-/// operation into a temporary of the same block (same mask), whose own check then covers
-/// it; a value never read is checked too (the interpreter faults on it all the same).
-/// Variables are checked on every write (so reading one needs no check, and a result needs
-/// none at the end). An input is checked on entry unless every read of it is carried into a
-/// temporary (in any block: the interpreter faults only where an operation reads it).
-fn finite_checks(f: &Function) -> (HashSet<u32>, HashSet<u32>) {
+/// operation of the same block (same mask), whose own check then covers it; a value never
+/// read is checked too (the interpreter faults on it all the same). Variables are checked on
+/// every write of such a value (so reading one needs no check, and a result needs none at the
+/// end; `v := a − b` is checked once, on `v`). An input is checked on entry unless every read
+/// of it is carried (in any block: the interpreter faults only where an operation reads it).
+fn finite_checks(f: &Function) -> FiniteChecks {
     #[derive(Default)]
     struct W {
         next_block: usize,
@@ -775,17 +789,19 @@ fn finite_checks(f: &Function) -> (HashSet<u32>, HashSet<u32>) {
                     let mut carried = false;
                     for (k, o) in i.op.operands().into_iter().enumerate() {
                         if let Operand::Reg(r) = o {
+                            // Carried into a temporary (checked or carried on in turn) or a
+                            // variable (checked on every write that may carry one).
                             let p = propagates(&i.op, k);
                             carried |= p && w.maybe.contains(r);
                             let same = w.inputs.contains(r) || w.def_block.get(r) == Some(&id);
-                            use_of(w, *r, p && dst_temp && same);
+                            use_of(w, *r, p && same);
                         }
                     }
-                    if f.ty(i.dst) == Ty::Real && (creates_non_finite(&i.op) || carried) {
-                        if dst_temp {
-                            w.maybe.insert(i.dst);
-                            w.def_block.insert(i.dst, id);
-                        }
+                    // A variable's writes are checked one by one (`var_write_checked`).
+                    if dst_temp && f.ty(i.dst) == Ty::Real && (creates_non_finite(&i.op) || carried)
+                    {
+                        w.maybe.insert(i.dst);
+                        w.def_block.insert(i.dst, id);
                         w.order.push(i.dst);
                     }
                 }
@@ -830,9 +846,7 @@ fn finite_checks(f: &Function) -> (HashSet<u32>, HashSet<u32>) {
         .order
         .iter()
         .copied()
-        .filter(|r| {
-            f.regs[*r as usize].kind == RegKind::Var || !w.absorbed.get(r).copied().unwrap_or(false)
-        })
+        .filter(|r| !w.absorbed.get(r).copied().unwrap_or(false))
         .collect();
     let inputs = w
         .inputs
@@ -840,7 +854,37 @@ fn finite_checks(f: &Function) -> (HashSet<u32>, HashSet<u32>) {
         .copied()
         .filter(|r| w.absorbed.get(r) == Some(&false))
         .collect();
-    (made, inputs)
+    FiniteChecks {
+        made,
+        inputs,
+        maybe: w.maybe,
+    }
+}
+
+/// What [`finite_checks`] found.
+#[derive(Default)]
+struct FiniteChecks {
+    /// Temporaries checked where they are made.
+    made: HashSet<u32>,
+    /// Inputs checked on entry.
+    inputs: HashSet<u32>,
+    /// Temporaries and inputs that may hold a NaN or an infinity unchecked.
+    maybe: HashSet<u32>,
+}
+
+impl FiniteChecks {
+    /// Whether the write `i` of a variable is checked: when its value may be non-finite and
+    /// was not checked already (a copy of a checked temporary or input is not checked again).
+    fn var_write_checked(&self, i: &ir::Inst, real: bool) -> bool {
+        let unchecked =
+            |r: &u32| self.maybe.contains(r) && !self.made.contains(r) && !self.inputs.contains(r);
+        real && (creates_non_finite(&i.op)
+            || i.op
+                .operands()
+                .into_iter()
+                .enumerate()
+                .any(|(k, o)| propagates(&i.op, k) && matches!(o, Operand::Reg(r) if unchecked(r))))
+    }
 }
 
 /// Whether `b` has a loop, and the most ticks any run through it can count.
@@ -946,11 +990,9 @@ pub(crate) fn generate_with(
         exit: HashSet::new(),
         uses: count_uses(f),
         label: 0,
-        finite: HashSet::new(),
+        finite: finite_checks(f),
         ticks,
     };
-    let (finite, checked_inputs) = finite_checks(f);
-    g.finite = finite;
     // Variables read before they are written start at 0 (SPEC §5); inputs are filled.
     let outputs: HashSet<u32> = f.outputs.iter().copied().collect();
     let inputs: HashSet<u32> = f.inputs.iter().copied().collect();
@@ -975,7 +1017,7 @@ pub(crate) fn generate_with(
     // The inputs read are finite (the interpreter would fault on the first operation on a
     // NaN; see `finite_checks`), reported at the function.
     for (&r, &needed) in f.inputs.iter().zip(&inputs_needed) {
-        if needed && checked_inputs.contains(&r) {
+        if needed && g.finite.inputs.contains(&r) {
             g.insts.push(Inst::CheckFinite {
                 src: r,
                 mask: None,

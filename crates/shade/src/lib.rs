@@ -77,10 +77,14 @@
 //! fault is reported from the compiled code: the same location as the interpreter for zero
 //! divisors, bounds, `clamp` and loops, the kind of fault in the compiled code's words.
 //!
-//! Hot-path cost: a `CheckFinite` is one pass over the batch (load, subtract, compare, or)
-//! and one branch; straight-line bump code gets one per expression assigned and one per
-//! output and input (the output check existed before as a NaN check). Ticks cost nothing in
-//! loop-free code; in a loop, one pass per iteration of the loop body that calls.
+//! Hot-path cost: a check is one pass over the batch (load, compare, or) and one branch;
+//! nothing per lane. Straight arithmetic is checked once per variable written or value read
+//! by a non-carrying operation (a comparison, `exp`, a noise…), inputs once if so read; the
+//! old NaN check of every result is gone (variables are checked when written). Over the
+//! project's scenes (`check_counts`): 1 432 checks in 8 620 instructions (orange: 4 of 14;
+//! the holes vase: 401 of 2 243, mostly its `dx := dx − 1` branches), all cheap next to the
+//! sines, noises and exponentials around them. Ticks cost nothing in loop-free code; in a
+//! loop, one pass per run of a block that calls.
 
 //! # AVX2
 //! See vm.rs: the batch loop is compiled for the baseline target and again for machines with
