@@ -50,12 +50,13 @@
 //! and the recursion depth. The compiled code detects each of them, per batch:
 //! - zero divisors ([`vm::Inst::CheckNonZero`]) and table bounds ([`vm::Inst::Table`]) under
 //!   the current mask, as before;
-//! - NaN and infinity ([`vm::Inst::CheckFinite`]): inputs on entry, every variable write,
-//!   results, and every value made by an operation that can create one (sums, products,
-//!   quotients, `exp`, `pow`, `sqrt`, `ln`, `tan`, `mix`, noise…) unless all its reads are IEEE
-//!   operations of the same block that carry a NaN or infinity on (then their result's check
-//!   covers it; codegen.rs `finite_checks`): in straight arithmetic only the end of each
-//!   expression is checked;
+//! - NaN and infinity ([`vm::Inst::CheckFinite`]): every value made by an operation that can
+//!   create one (sums, products, quotients, `exp`, `pow`, `sqrt`, `ln`, `tan`, `mix`,
+//!   noise…), unless all its reads are operations of the same block that carry a NaN or
+//!   infinity on (`+ − · /`, `sqrt`, `sin`, `cos`, `mix`, a copy), whose own check then covers
+//!   it; every variable write of such a value; an input on entry when something other than
+//!   a carrying operation reads it (codegen.rs `finite_checks`). So variables always hold
+//!   finite values, and in straight arithmetic only the end of each expression is checked;
 //! - integers leaving the exact range (above); `clamp` bounds ([`vm::Inst::CheckLe`]);
 //! - the budget: loops count per lane as before, every inlined call and every iteration of an
 //!   unrolled `for` counts too ([`ir::Op::Tick`]; code without loops whose calls cannot pass
