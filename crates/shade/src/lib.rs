@@ -25,14 +25,68 @@
 //! fragments. Each call is cut into batches of [`vm::BATCH`] points; each batch's inputs are
 //! written lane by lane into the input registers of a per-thread register file (the tail of a
 //! partial chunk repeats the last point, so it neither faults nor loops on its own), the code
-//! runs, and the outputs are read back. A fault (division by zero, NaN, a loop past the
-//! per-call limit) stops the call with a [`TexFault`] naming the scene's line and column.
+//! runs, and the outputs are read back. A fault (see "Faults") stops the call with a
+//! [`TexFault`] naming the scene's line and column.
 //!
 //! # Numbers
-//! Reals are `f32` in compiled code (the interpreter uses `f64`); integers are exact `f32`
-//! (|n| < 2²⁴); booleans are lane masks. Each built-in's accuracy is stated in simd.rs; the
-//! differential tests state the end-to-end epsilon they hold to.
+//! Reals are `f32` in compiled code (the interpreter uses `f64`); booleans are lane masks;
+//! integers are `f32` lanes too, exact while |n| < 2²⁴. That choice (rather than i32 or
+//! paired-f32 lanes) keeps one lane type, one register file and every op loop as it is; its
+//! cost is that the lanes cannot hold the interpreter's i64 beyond 2²⁴. So: an integer
+//! constant at or past 2²⁴ is a compile error (the interpreter is kept); an integer sum,
+//! product, square or real-to-integer conversion (`trunc`, `round`, `floor`, `ceil`) whose
+//! result leaves the exact range is detected at run time ([`vm::Inst::CheckIntRange`], one
+//! mask reduction per batch) and the batch goes to the interpreter (below), whose i64 gives
+//! the exact result or raises its `integer overflow` / `does not fit in an integer` where it
+//! does. `div`, `mod`, `min`, `max`, `abs`, negation and `clamp` of exact integers stay exact.
+//! Compiled code never computes an integer other than the interpreter's.
 //!
+//! # Faults
+//! The interpreter checks, inside texture functions: division by zero (`/`, `div`, `mod`), a
+//! NaN or infinite result of every real operation and built-in (domain errors: `sqrt` of a
+//! negative number, `ln` of a non-positive one, `normalize` of a zero vector), integer
+//! overflow, `trunc`/`round`/`floor`/`ceil` out of range, `clamp` with lo > hi, array bounds,
+//! noise periods and octave counts, the per-call iteration budget (loop iterations and calls)
+//! and the recursion depth. The compiled code detects each of them, per batch:
+//! - zero divisors ([`vm::Inst::CheckNonZero`]) and table bounds ([`vm::Inst::Table`]) under
+//!   the current mask, as before;
+//! - NaN and infinity ([`vm::Inst::CheckFinite`]): every value made by an operation that can
+//!   create one (sums, products, quotients, `exp`, `pow`, `sqrt`, `ln`, `tan`, `mix`,
+//!   noise…), unless all its reads are operations of the same block that carry a NaN or
+//!   infinity on (`+ − · /`, `sqrt`, `sin`, `cos`, `mix`, a copy), whose own check then covers
+//!   it; every variable write of such a value; an input on entry when something other than
+//!   a carrying operation reads it (codegen.rs `finite_checks`). So variables always hold
+//!   finite values, and in straight arithmetic only the end of each expression is checked;
+//! - integers leaving the exact range (above); `clamp` bounds ([`vm::Inst::CheckLe`]);
+//! - the budget: loops count per lane as before, every inlined call and every iteration of an
+//!   unrolled `for` counts too ([`ir::Op::Tick`]; code without loops whose calls cannot pass
+//!   the budget counts nothing); noise periods and octave counts are constants after
+//!   specialisation, checked at compile time (out of range: not compiled); recursion is not
+//!   compiled (calls are inlined), so a recursive texture function stays interpreted.
+//!
+//! Operations that may fault are never folded at compile time nor removed as dead code (the
+//! interpreter evaluates dead values too); only copies, comparisons, selects and operations
+//! that are finite on finite operands are.
+//!
+//! What a detected fault becomes: with [`compile_shared`] (what the renderer uses) the batch
+//! is run again by the reference interpreter the code was compiled from. The interpreter then
+//! raises the language's fault — the same `file:line:col`, message, values and call trace as
+//! `--interpret`, since it is the interpreter's — or finds none (an f32 overflow f64 does not
+//! have, an integer past 2²⁴ that fits an i64), and its results are the batch's. So the
+//! checks only need to be conservative, never exact, and `render` and `render --interpret`
+//! fail alike. Without a reference ([`compile`], [`CompiledTextures::from_program`]) the
+//! fault is reported from the compiled code: the same location as the interpreter for zero
+//! divisors, bounds, `clamp` and loops, the kind of fault in the compiled code's words.
+//!
+//! Hot-path cost: a check is one pass over the batch (load, compare, or) and one branch;
+//! nothing per lane. Straight arithmetic is checked once per variable written or value read
+//! by a non-carrying operation (a comparison, `exp`, a noise…), inputs once if so read; the
+//! old NaN check of every result is gone (variables are checked when written). Over the
+//! project's scenes (`check_counts`): 1 432 checks in 8 620 instructions (orange: 4 of 14;
+//! the holes vase: 401 of 2 243, mostly its `dx := dx − 1` branches), all cheap next to the
+//! sines, noises and exponentials around them. Ticks cost nothing in loop-free code; in a
+//! loop, one pass per run of a block that calls.
+
 //! # AVX2
 //! See vm.rs: the batch loop is compiled for the baseline target and again for machines with
 //! AVX2 (SSE4.1 code that calls AVX2 gathers), selected at run time; full-width AVX needs
@@ -41,23 +95,20 @@
 //! # Entry points
 //! [`compile`] takes the scene's `TextureFns` (the script's `InterpretedTextures`, reached
 //! through `as_any`) and returns [`CompiledTextures`] or a [`CompileError`] — the caller then
-//! keeps the interpreter. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
+//! keeps the interpreter; [`compile_shared`] also keeps it as the reference for faults.
+//! [`CompiledTextures::working_set_bytes`] is what the compiled code needs in memory. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
 //! benchmarks); [`texshade`] evaluates functions over grids without the rasteriser.
 //!
 //! # Where compiled code differs from the interpreter (by design, documented)
 //! - Arithmetic is `f32` (the interpreter's is `f64`); the differential tests hold every
-//!   project scene to 2e-4 (relative above 1), and measure ≤ 2e-4 worst, ≤ 1e-5 typical.
-//! - The interpreter checks every real operation for NaN and infinity; compiled code checks
-//!   for NaN after `sqrt`, `ln`, `log10`, `pow` and `/`, and on every result, and does not
-//!   report infinities that do not become NaN. Domain errors (`sqrt` of a negative number)
-//!   are reported as NaN at the same place, with the NaN wording.
-//! - Integer overflow is not detected (integers are exact `f32` below 2²⁴); `clamp` with
-//!   lo > hi is not reported.
-//! - `for` loops with constant bounds are unrolled (≤ 64 trips) and no longer count towards
-//!   the per-call iteration budget; every other loop iteration counts per point, all loops of
-//!   a call sharing the budget, as in the interpreter.
-//! - Dead code is removed: a fault the interpreter would raise in a computation whose value
-//!   is never used is not raised, except for divisions, which are kept.
+//!   project scene to 2e-4 (relative above 1), and measure ≤ 2e-4 worst, ≤ 1e-5 typical. A
+//!   fault that depends on the last bits (a branch taken in f64 but not in f32, a value just
+//!   above or below a domain bound) can differ: the compiled code faults by its own values,
+//!   the interpreter decides by its own on that batch.
+//! - A batch handed to the interpreter gets the interpreter's (f64) results.
+//! - `for` loops with constant bounds are unrolled (≤ 64 trips); their iterations count
+//!   towards the budget all at once, before the first, so the compiled code may suspect a
+//!   budget passed earlier than the interpreter (it then decides).
 
 pub mod codegen;
 pub mod ir;
@@ -207,11 +258,15 @@ fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
     let what = match f.kind {
         vm::FaultKind::DivZero => "division by zero".to_string(),
         vm::FaultKind::IndexRange => "array index out of range".to_string(),
-        vm::FaultKind::Nan => "this expression gave NaN".to_string(),
+        vm::FaultKind::NonFinite => "this expression gave NaN or an infinite value".to_string(),
         vm::FaultKind::LoopLimit => format!(
             "the loop limit of {} iterations was passed",
             code.loop_limit
         ),
+        vm::FaultKind::IntRange => {
+            "an integer beyond what compiled code holds exactly (|n| ≥ 2^24)".to_string()
+        }
+        vm::FaultKind::ClampRange => "`clamp` needs lo <= hi".to_string(),
     };
     if loc.contains(lower::MSG_SLOT) {
         return TexFault(loc.replacen(lower::MSG_SLOT, &what, 1));
@@ -258,8 +313,21 @@ impl Kernel {
     pub fn run(
         &self,
         n: usize,
+        load: impl FnMut(usize, usize, &mut Lanes),
+        store: impl FnMut(usize, usize, &Lanes),
+    ) -> Result<(), TexFault> {
+        self.run_or(n, load, store, |_, _, f| Err(f))
+    }
+
+    /// [`Kernel::run`], with `redo(base, len, fault)` called for a batch on which the code
+    /// faulted (its outputs are then not stored): it may compute the batch otherwise (the
+    /// reference interpreter, see [`CompiledTextures`]) and return `Ok`, or return the fault.
+    pub fn run_or(
+        &self,
+        n: usize,
         mut load: impl FnMut(usize, usize, &mut Lanes),
         mut store: impl FnMut(usize, usize, &Lanes),
+        mut redo: impl FnMut(usize, usize, TexFault) -> Result<(), TexFault>,
     ) -> Result<(), TexFault> {
         let mut go = |file: &mut Vec<f32x8>| -> Result<(), TexFault> {
             let code = &self.code;
@@ -291,10 +359,12 @@ impl Kernel {
                         }
                     }
                 }
-                vm::run_batch(code, file, nchunks, self.isa).map_err(|mut f| {
+                if let Err(mut f) = vm::run_batch(code, file, nchunks, self.isa) {
                     f.lane = base + f.lane.min(len - 1);
-                    render_fault(code, f)
-                })?;
+                    redo(base, len, render_fault(code, f))?;
+                    base += len;
+                    continue;
+                }
                 let flat: &mut [f32] = bytemuck::cast_slice_mut(file.as_mut_slice());
                 let lanes = Lanes {
                     file: flat,
@@ -373,11 +443,25 @@ pub struct TextureProgram {
 }
 
 /// The compiled texture functions of a scene.
-#[derive(Debug)]
 pub struct CompiledTextures {
     bump: Vec<Option<Arc<Kernel>>>,
     modifcoul: Option<Vec<Arc<Kernel>>>,
     fog: Option<Kernel>,
+    /// The reference the code was compiled from ([`compile_shared`]): a batch on which the
+    /// compiled code faults is run again by it, which raises the language's fault with its
+    /// exact message, or none (see the module docs, "Faults").
+    reference: Option<Arc<dyn TextureFns>>,
+}
+
+impl fmt::Debug for CompiledTextures {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("CompiledTextures")
+            .field("bump", &self.bump)
+            .field("modifcoul", &self.modifcoul)
+            .field("fog", &self.fog)
+            .field("reference", &self.reference.is_some())
+            .finish()
+    }
 }
 
 /// Number of inputs/outputs of each interface.
@@ -455,7 +539,61 @@ impl CompiledTextures {
             bump,
             modifcoul,
             fog,
+            reference: None,
         })
+    }
+
+    /// Every distinct kernel, once.
+    fn kernels(&self) -> Vec<&Kernel> {
+        let mut v: Vec<&Kernel> = Vec::new();
+        let all = self
+            .bump
+            .iter()
+            .flatten()
+            .map(|k| &**k)
+            .chain(self.modifcoul.iter().flatten().map(|k| &**k))
+            .chain(self.fog.as_ref());
+        for k in all {
+            if !v.iter().any(|w| std::ptr::eq(*w, k)) {
+                v.push(k);
+            }
+        }
+        v
+    }
+
+    /// Bytes the compiled code needs while rendering on `threads` worker threads: each worker
+    /// keeps one register file, sized for the largest kernel (`nregs × BATCH` f32 lanes; the
+    /// scene's local arrays and records are flattened into registers, so they are in it), and
+    /// the kernels' code, constants and lookup tables (frozen global arrays read at a run-time
+    /// index) are shared by all. What the memory budget charges for the texture stage; a batch
+    /// handed back to the reference interpreter uses that interpreter's own stack on top.
+    pub fn working_set_bytes(&self, threads: usize) -> u64 {
+        let ks = self.kernels();
+        let file = ks
+            .iter()
+            .map(|k| k.code.file_len() as u64 * std::mem::size_of::<f32x8>() as u64)
+            .max()
+            .unwrap_or(0);
+        let shared: u64 = ks
+            .iter()
+            .map(|k| {
+                let c = &k.code;
+                let tables: usize = c
+                    .insts
+                    .iter()
+                    .map(|i| match i {
+                        vm::Inst::Table { table, .. } => table.len() * 4,
+                        _ => 0,
+                    })
+                    .sum();
+                (c.insts.len() * std::mem::size_of::<vm::Inst>()
+                    + c.consts.len() * 8
+                    + tables
+                    + c.locs.iter().map(String::len).sum::<usize>()) as u64
+            })
+            .sum();
+        file.saturating_mul(threads.max(1) as u64)
+            .saturating_add(shared)
     }
 
     /// The heights of `n` points of `figure` into `out[..n]`, their inputs put into the lanes
@@ -467,14 +605,24 @@ impl CompiledTextures {
         n: usize,
         out: &mut [f32],
         load: impl FnMut(usize, usize, &mut Lanes),
+        redo: impl Fn(usize, usize, &mut [f32], &Arc<dyn TextureFns>) -> Result<(), TexFault>,
     ) -> Result<(), TexFault> {
         let Some(k) = self.bump_kernel(figure) else {
             out.fill(0.0);
             return Ok(());
         };
-        k.run(n, load, |base, len, l| {
-            out[base..base + len].copy_from_slice(&l.column(0)[..len]);
-        })
+        let out = RefCell::new(out);
+        k.run_or(
+            n,
+            load,
+            |base, len, l| {
+                out.borrow_mut()[base..base + len].copy_from_slice(&l.column(0)[..len]);
+            },
+            |base, len, fault| match &self.reference {
+                Some(r) => redo(base, len, &mut out.borrow_mut()[base..base + len], r),
+                None => Err(fault),
+            },
+        )
     }
 
     /// The compiled bump of `figure` (for tests and benchmarks).
@@ -516,14 +664,20 @@ impl TextureFns for CompiledTextures {
 
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
         let n = t.len().min(out.len());
-        self.heights(figure, n, out, |base, len, l| {
-            let span = &t[base..base + len];
-            for j in 0..3 {
-                for (d, p) in l.column_mut(j).iter_mut().zip(span) {
-                    *d = p[j];
+        self.heights(
+            figure,
+            n,
+            out,
+            |base, len, l| {
+                let span = &t[base..base + len];
+                for j in 0..3 {
+                    for (d, p) in l.column_mut(j).iter_mut().zip(span) {
+                        *d = p[j];
+                    }
                 }
-            }
-        })
+            },
+            |base, len, out, r| r.bump(figure, &t[base..base + len], out),
+        )
     }
 
     fn bump_soa(
@@ -536,13 +690,22 @@ impl TextureFns for CompiledTextures {
     ) -> Result<(), TexFault> {
         let n = out.len();
         let cols = [&x[..n], &y[..n], &z[..n]];
-        self.heights(figure, n, out, |base, len, l| {
-            for (j, c) in cols.iter().enumerate() {
-                if l.used(j) {
-                    l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
+        self.heights(
+            figure,
+            n,
+            out,
+            |base, len, l| {
+                for (j, c) in cols.iter().enumerate() {
+                    if l.used(j) {
+                        l.column_mut(j)[..len].copy_from_slice(&c[base..base + len]);
+                    }
                 }
-            }
-        })
+            },
+            |base, len, out, r| {
+                let [x, y, z] = cols.map(|c| &c[base..base + len]);
+                r.bump_soa(figure, x, y, z, out)
+            },
+        )
     }
 
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
@@ -553,7 +716,7 @@ impl TextureFns for CompiledTextures {
         let n = io.len();
         // Two closures need the slice (one reads, one writes, never at once).
         let io_cell = RefCell::new(io);
-        k.run(
+        k.run_or(
             n,
             |base, len, l| {
                 let io = io_cell.borrow();
@@ -618,6 +781,11 @@ impl TextureFns for CompiledTextures {
                     }
                 }
             },
+            // The batch is as it was loaded (a faulting batch is not stored).
+            |base, len, fault| match &self.reference {
+                Some(r) => r.modifcoul(figure, &mut io_cell.borrow_mut()[base..base + len]),
+                None => Err(fault),
+            },
         )
     }
 
@@ -627,7 +795,7 @@ impl TextureFns for CompiledTextures {
         };
         let n = points.len().min(colors.len());
         let cell = RefCell::new(colors);
-        k.run(
+        k.run_or(
             n,
             |base, len, l| {
                 let colors = cell.borrow();
@@ -657,6 +825,14 @@ impl TextureFns for CompiledTextures {
                     }
                 }
             },
+            |base, len, fault| match &self.reference {
+                Some(r) => r.fog(
+                    eye,
+                    &points[base..base + len],
+                    &mut cell.borrow_mut()[base..base + len],
+                ),
+                None => Err(fault),
+            },
         )
     }
 
@@ -671,6 +847,16 @@ impl TextureFns for CompiledTextures {
 /// is not the script's.
 pub fn compile(textures: &dyn TextureFns) -> Result<CompiledTextures, CompileError> {
     compile_with(textures, &Options::default())
+}
+
+/// [`compile`], keeping `textures` as the reference: a batch on which the compiled code
+/// faults is run again by it, so that every fault is the interpreter's, with its exact
+/// message, and a fault the compiled code only suspects (an f32 overflow f64 does not have,
+/// an integer past 2²⁴) is not one. What the renderer uses.
+pub fn compile_shared(textures: Arc<dyn TextureFns>) -> Result<CompiledTextures, CompileError> {
+    let mut c = compile_with(textures.as_ref(), &Options::default())?;
+    c.reference = Some(textures);
+    Ok(c)
 }
 
 /// [`compile`] with explicit options.

@@ -9,7 +9,8 @@
 //!   into 5 (r, g, b, w, n), a fixed array into its elements. `var` parameters and `with`
 //!   records alias the caller's registers, which is exactly by-reference semantics.
 //! - Calls are inlined (user routines, routine parameters such as MODIFCOUL's `hauteur`, which
-//!   is the figure's own BUMP); recursion is a compile error.
+//!   is the figure's own BUMP); recursion is a compile error. Each inlined call (and the
+//!   entry itself) leaves an [`ir::Op::Tick`]: the interpreter charges calls to the budget.
 //! - The figure name (BUMP's `Nom`, MODIFCOUL's `nom`) is [`ir::Op::FigureName`], left for
 //!   specialisation to fold per figure.
 //! - `and` / `or` whose right side could fault or loop are lowered as conditionals, keeping
@@ -166,6 +167,8 @@ struct Lowerer<'a> {
     fig_bump: Option<&'a FigBump>,
     /// This figure's name, to recognise it in `FigBump::name`.
     fig_name: &'a str,
+    /// The dummy destination of [`Op::Tick`]s.
+    ticks: Option<Reg>,
 }
 
 impl<'a> Lowerer<'a> {
@@ -420,6 +423,12 @@ impl<'a> Lowerer<'a> {
                 });
             }
             StmtKind::Repeat { body, cond } => {
+                // The interpreter counts every run of the body; the loop's test counts the
+                // runs after the first.
+                let ticks = *self
+                    .ticks
+                    .get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
+                self.b.emit(ticks, Op::Tick(1), loc);
                 self.b.begin_block();
                 self.block(body, fr)?;
                 let c = self.scalar(cond, fr)?;
@@ -766,6 +775,11 @@ impl<'a> Lowerer<'a> {
             return err("calls nested too deep to inline");
         }
         let loc = self.loc(span);
+        // The interpreter charges every call to the call's iteration budget.
+        let ticks = *self
+            .ticks
+            .get_or_insert_with(|| self.b.var(Ty::Int, "ticks"));
+        self.b.emit(ticks, Op::Tick(1), loc);
         let tys: Vec<Type> = routine.body.frame.iter().map(|l| l.ty.clone()).collect();
         for l in routine.body.frame.iter().skip(slots.len()) {
             // Locals, the result and hidden temporaries start at 0 (SPEC §5) on every call.
@@ -976,6 +990,7 @@ pub fn lower(
         stack: Vec::new(),
         fig_bump,
         fig_name,
+        ticks: None,
     };
     let loc = l.b.fn_loc();
     let params = &r.sig.params;

@@ -14,7 +14,11 @@
 //!    facts both sides agree on survive; inside a loop only the facts about registers the loop
 //!    does not write.
 //! 3. [`dce`] removes instructions whose results are never read (backward liveness; loops to a
-//!    fixpoint), except divisions that could fault.
+//!    fixpoint), except those that could fault (the interpreter evaluates them anyway).
+//!
+//! Nothing that would fault is folded: a division by zero, a NaN or infinity, an integer
+//! outside what the lanes hold exactly (|n| ≥ 2²⁴), `clamp` with lo > hi, a bad noise period
+//! is left for the run time. An unrolled `For` leaves an [`Op::Tick`] of its trip count.
 //!
 //! [`optimise`] runs them in order until nothing changes (at most a few rounds).
 
@@ -132,7 +136,7 @@ fn key_of(op: &Op) -> Option<Key> {
                 opkey(&a[4]),
             ],
         ),
-        Op::Copy(_) | Op::FigureName | Op::Pick(..) => return None,
+        Op::Copy(_) | Op::FigureName | Op::Pick(..) | Op::Tick(_) => return None,
     })
 }
 
@@ -214,6 +218,43 @@ fn is_nonzero_imm(o: &Operand) -> bool {
         .is_some_and(|i| !matches!(i, Imm::Str(_)) && i.as_f64() != 0.0)
 }
 
+/// Integers folded (and held by compiled code) only below this magnitude: f32 lanes hold
+/// them exactly, and f64 folding of their sums and products is exact.
+const INT_EXACT: u64 = 1 << 24;
+
+/// Whether folding `op` over the immediates `vals` gives what the interpreter computes
+/// without a fault: integer operands in the exact range, `clamp` with lo ≤ hi, valid noise
+/// periods and octave counts. Otherwise the operation is left for the run time, which
+/// raises the interpreter's fault (or hands the point to the interpreter, lib.rs).
+fn folds_cleanly(op: &Op, vals: &[Imm], dst_ty: Ty) -> bool {
+    let ints_exact = vals
+        .iter()
+        .all(|v| !matches!(v, Imm::Int(n) if n.unsigned_abs() >= INT_EXACT));
+    let _ = dst_ty;
+    match op {
+        Op::Tern(TernOp::Clamp, ..) => {
+            ints_exact && vals.len() == 3 && vals[1].as_f64() <= vals[2].as_f64()
+        }
+        Op::Noise(n, _) => {
+            let period_ok = |v: Option<&Imm>| {
+                v.is_none_or(|v| {
+                    let p = v.as_f64();
+                    p == 0.0 || (p >= 1.0 && p <= f64::from(1u32 << 20) && p.fract() == 0.0)
+                })
+            };
+            match n {
+                NoiseFn::Hasard => true,
+                NoiseFn::Noise => period_ok(vals.get(3)),
+                NoiseFn::Fbm | NoiseFn::Turbulence => {
+                    let o = vals.get(3).map_or(0.0, Imm::as_f64);
+                    (0.0..=32.0).contains(&o) && period_ok(vals.get(4))
+                }
+            }
+        }
+        _ => ints_exact,
+    }
+}
+
 /// Algebraic identities that need no constant on both sides.
 fn simplify(op: &Op) -> Option<Op> {
     let is = |o: &Operand, v: f64| {
@@ -268,10 +309,15 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
                 .iter()
                 .filter_map(|o| o.imm().cloned())
                 .collect();
-        if !divides_by_zero && let Some(v) = fold_op(&i.op, &vals, dst_ty) {
+        if !divides_by_zero
+            && folds_cleanly(&i.op, &vals, dst_ty)
+            && let Some(v) = fold_op(&i.op, &vals, dst_ty)
+        {
             // A NaN or infinity is left to the run time, which reports it where it arises.
             let finite = !matches!(v, Imm::Real(r) if !r.is_finite());
-            if finite {
+            // So is an integer the lanes cannot hold exactly (f64 folding is exact below 2²⁴).
+            let exact = !matches!(v, Imm::Int(n) if n.unsigned_abs() >= INT_EXACT);
+            if finite && exact && !matches!(i.op, Op::Tick(_)) {
                 i.op = Op::Copy(Operand::Imm(v));
             }
         }
@@ -410,6 +456,20 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                     if trips <= UNROLL_MAX_TRIPS
                         && (trips as usize) * (size + 1) <= UNROLL_MAX_INSTS
                     {
+                        // The iterations still count against the call's budget, as in the
+                        // interpreter (all at once, before the first: a fault comes no later).
+                        if trips > 0 {
+                            f.regs.push(RegInfo {
+                                ty: Ty::Int,
+                                kind: RegKind::Var,
+                                name: "ticks".into(),
+                            });
+                            out.push(Node::Inst(Inst {
+                                dst: (f.regs.len() - 1) as Reg,
+                                op: Op::Tick(trips as u32),
+                                loc,
+                            }));
+                        }
                         // Full unrolling: the counter becomes a constant in each copy.
                         for k in 0..trips {
                             let iv = if down { a - k } else { a + k };
@@ -653,11 +713,40 @@ pub(crate) fn for_live(
     (before, lb)
 }
 
-/// Whether an instruction may be deleted when its result is dead.
-fn removable(i: &Inst) -> bool {
-    match &i.op {
-        Op::Bin(BinOp::Div | BinOp::IDiv | BinOp::Mod, _, b) => is_nonzero_imm(b),
-        _ => true,
+/// Whether an instruction may be deleted when its result is dead: only when it cannot fault
+/// in the interpreter (which evaluates it whether or not the value is used). Arithmetic can
+/// overflow (real: to an infinity; integer: past i64), the built-ins have domain errors and
+/// non-finite results, a table lookup can be out of bounds, a tick can pass the budget; what
+/// is left — copies, comparisons, boolean operators, selects, and operations whose result is
+/// finite whenever their operands are — goes when unused.
+pub(crate) fn removable(i: &Inst) -> bool {
+    !may_fault(&i.op)
+}
+
+/// Whether `op` can raise a fault in the interpreter (see [`removable`]).
+pub(crate) fn may_fault(op: &Op) -> bool {
+    match op {
+        Op::Copy(_) | Op::FigureName => false,
+        Op::Un(u, _) => !matches!(
+            u,
+            UnOp::Not | UnOp::Neg | UnOp::Abs | UnOp::Sin | UnOp::Cos | UnOp::Atan | UnOp::Frac
+        ),
+        Op::Bin(b, ..) => !matches!(
+            b,
+            BinOp::And
+                | BinOp::Or
+                | BinOp::Lt
+                | BinOp::Le
+                | BinOp::Gt
+                | BinOp::Ge
+                | BinOp::Eq
+                | BinOp::Ne
+                | BinOp::Min
+                | BinOp::Max
+                | BinOp::Atan2
+        ),
+        Op::Tern(TernOp::Select, ..) => false,
+        Op::Tern(..) | Op::Noise(..) | Op::Pick(..) | Op::Tick(_) => true,
     }
 }
 
@@ -914,16 +1003,91 @@ mod tests {
     }
 
     #[test]
-    fn divisions_that_may_fault_survive_dce() {
+    fn operations_that_may_fault_survive_dce() {
+        // The interpreter evaluates a dead value too, so what can fault stays; what cannot
+        // (a comparison, a sine of a finite value) goes.
         let mut b = Builder::new("f", "t:1:1");
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let _dead = b.bin(BinOp::Div, Operand::real(1.0), x, l);
         let _dead2 = b.bin(BinOp::Div, x, Operand::real(4.0), l);
+        let _dead3 = b.un(UnOp::Sqrt, x, l);
+        let _dead4 = b.bin(BinOp::Lt, x, Operand::real(4.0), l);
+        let _dead5 = b.un(UnOp::Sin, x, l);
+        let _dead6 = b.val(
+            Op::Tern(
+                TernOp::Clamp,
+                x.into(),
+                Operand::real(2.0),
+                Operand::real(1.0),
+            ),
+            l,
+        );
         let out = b.var(Ty::Real, "out");
         b.output(out);
         let mut f = b.finish().unwrap();
         optimise(&mut f, "");
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 2);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
+            1
+        );
+        assert_eq!(f.inst_count(), 4, "{:#?}", f.body);
+    }
+
+    #[test]
+    fn faulting_constants_are_not_folded() {
+        // clamp(3, 2, 1), 2^23 · 4 (past what f32 lanes hold exactly), sqrt(-1), a noise
+        // period of -1: left for the run time (or the interpreter) to fault on.
+        let mut b = Builder::new("f", "t:1:1");
+        let l = b.fn_loc();
+        let out = b.var(Ty::Real, "out");
+        let c = b.val(
+            Op::Tern(
+                TernOp::Clamp,
+                Operand::real(3.0),
+                Operand::real(2.0),
+                Operand::real(1.0),
+            ),
+            l,
+        );
+        let i = b.bin(BinOp::Mul, Operand::int(1 << 23), Operand::int(4), l);
+        let s = b.un(UnOp::Sqrt, Operand::real(-1.0), l);
+        let n = b.val(
+            Op::Noise(
+                NoiseFn::Noise,
+                Box::new([
+                    Operand::real(0.5),
+                    Operand::real(0.5),
+                    Operand::real(0.5),
+                    Operand::int(-1),
+                    Operand::int(0),
+                ]),
+            ),
+            l,
+        );
+        let ok = b.bin(BinOp::Mul, Operand::int(1 << 11), Operand::int(4), l);
+        let w = b.val(Op::Copy(ok), l);
+        for v in [c, s, n, w] {
+            let t = b.bin(BinOp::Add, out, v, l);
+            b.assign(out, t, l);
+        }
+        let _ = i;
+        b.output(out);
+        let mut f = b.finish().unwrap();
+        optimise(&mut f, "");
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
+            1
+        );
+        assert_eq!(
+            f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))),
+            1,
+            "{:#?}",
+            f.body
+        );
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
+        assert_eq!(f.count_ops(&|o| matches!(o, Op::Noise(..))), 1);
     }
 }
