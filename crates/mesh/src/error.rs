@@ -16,6 +16,14 @@ pub enum MeshError {
     TooLarge { what: String, triangles: u64 },
     /// The file could not be opened or read.
     Io { path: PathBuf, message: String },
+    /// The sandbox refused the model file or a file it references (a scene error). `file`
+    /// says what the model was reading (`its buffer 0 '../secret.bin'`); `None` is the model
+    /// file itself.
+    Refused {
+        model: PathBuf,
+        file: Option<String>,
+        why: soltex_sandbox::Refusal,
+    },
     /// The file name's extension is not one of `.obj`, `.gltf`, `.glb`.
     UnknownFormat { path: PathBuf },
     /// The file was read but is not a valid model of its format.
@@ -65,6 +73,20 @@ impl fmt::Display for MeshError {
             MeshError::Io { path, message } => {
                 write!(f, "cannot read model '{}': {message}", path.display())
             }
+            MeshError::Refused {
+                model,
+                file: None,
+                why,
+            } => write!(f, "cannot read model '{}': {why}", model.display()),
+            MeshError::Refused {
+                model,
+                file: Some(file),
+                why,
+            } => write!(
+                f,
+                "model '{}': {file} is refused: {why}",
+                model.display()
+            ),
             MeshError::UnknownFormat { path } => write!(
                 f,
                 "cannot load '{}': unknown model format (expected .obj, .gltf or .glb)",

@@ -1,51 +1,116 @@
 //! Model files: [`load_model`] reads a `.obj` (through `tobj`) or a `.gltf`/`.glb` (through
-//! `gltf`) into a [`Mesh`]. Owns format dispatch, the conversion to the crate's conventions
-//! (faces, normals, node transforms) and the checks that turn broken files into errors naming
-//! the path. Knows nothing about scenes or search paths: the caller resolves the path.
+//! `gltf`) into a [`Mesh`], every byte through the scene's [`Sandbox`]. Owns format dispatch,
+//! the resolution of what a model references (glTF buffer URIs), the conversion to the crate's
+//! conventions (faces, normals, node transforms) and the checks that turn broken files into
+//! errors naming the path. Knows nothing about scenes or search paths: the caller resolves the
+//! path and decides the sandbox's roots.
 //!
-//! - OBJ: every polygon is one face, fanned into triangles from its first vertex; all objects
-//!   and groups of the file are merged; vertex normals given by the file are normalised, and
-//!   missing ones computed smooth (area-weighted average of the incident triangles). Materials
-//!   are ignored (a missing `.mtl` is not an error).
+//! - OBJ: the file's bytes are parsed in memory (`tobj::load_obj_buf`) with a material loader
+//!   that opens nothing: materials are ignored, so an `mtllib` line never opens a file (not
+//!   even one that is a FIFO). Every polygon is one face, fanned into triangles from its first
+//!   vertex; all objects and groups of the file are merged; vertex normals given by the file
+//!   are normalised, and missing ones computed smooth (area-weighted average of the incident
+//!   triangles).
 //! - glTF 2.0: every triangle primitive of every mesh reachable from the default scene (or the
 //!   first scene; or, if the file has no scene, every mesh untransformed) with the node
 //!   transforms applied, normals by the inverse transpose. Every triangle is one face.
 //!   Primitives of another mode (points, lines, strips, fans) are an error, as are
 //!   `extensionsRequired` the `gltf` crate does not know. Images are never read.
+//! - glTF buffers are resolved here, not by the `gltf` crate: a relative URI is
+//!   percent-decoded and taken relative to the model's folder, a `file:` URI (`file:///abs`,
+//!   `file://localhost/abs`, `file:rel`; no other host) names a path, and both are read
+//!   through the sandbox; a `data:` URI is decoded (base64 or percent-encoded) within the size
+//!   limit; any other scheme is unsupported. The model file and all its buffers together may
+//!   be at most [`MAX_MODEL_BYTES`] bytes.
+//! - The node graph is walked once with a visited set: a node reached twice (a child of two
+//!   parents, a cycle, a root listed twice) is an error — glTF requires the hierarchy to be a
+//!   forest, and a DAG of shared children would otherwise multiply the work exponentially.
+//!   At most [`MAX_NODE_VISITS`] nodes and [`MAX_NODE_DEPTH`] levels are followed.
 
 use crate::{MAX_TRIANGLES, Mesh, MeshError, Tri};
 use glam::{Affine3A, Mat4, Vec3};
-use std::path::Path;
+pub use soltex_sandbox::MAX_MODEL_BYTES;
+use soltex_sandbox::{ReadError, Refusal, Sandbox};
+use std::path::{Path, PathBuf};
 
-/// Load a model by its extension (case-insensitive): `.obj`, `.gltf` or `.glb`.
+/// The formats [`load_model`] reads, by file extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Obj,
+    Gltf,
+}
+
+impl Format {
+    /// The format of `path` by its extension (case-insensitive): `.obj`, `.gltf` or `.glb`.
+    pub fn of(path: &Path) -> Result<Format, MeshError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("obj") => Ok(Format::Obj),
+            Some("gltf") | Some("glb") => Ok(Format::Gltf),
+            _ => Err(MeshError::UnknownFormat {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+}
+
+/// Load a model by its extension (case-insensitive): `.obj`, `.gltf` or `.glb`, reading it and
+/// every buffer it names through `sandbox` (whose refusals come back as
+/// [`MeshError::Refused`]; an allowed file that cannot be read is [`MeshError::Io`]).
 ///
 /// The result is validated: finite coordinates, indices in range, at least one triangle.
-pub fn load_model(path: &Path) -> Result<Mesh, MeshError> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let load = match ext.as_deref() {
-        Some("obj") => load_obj,
-        Some("gltf") | Some("glb") => load_gltf,
-        _ => {
-            return Err(MeshError::UnknownFormat {
-                path: path.to_path_buf(),
-            });
+pub fn load_model(path: &Path, sandbox: &Sandbox) -> Result<Mesh, MeshError> {
+    // The sandbox's rules first (nothing is opened), so a refused path is reported as such
+    // whatever its name.
+    let checked = sandbox
+        .check(path)
+        .map_err(|e| read_error(path, None, e))?;
+    let format = Format::of(path)?;
+    let bytes = soltex_sandbox::read_checked(&checked, MAX_MODEL_BYTES)
+        .map_err(|e| read_error(path, None, e))?;
+    parse_model(path, format, &bytes, sandbox)
+}
+
+/// Parse a model already in memory. `path` names it in messages and is the folder its glTF
+/// buffers are relative to; they are read through `sandbox` (an empty sandbox refuses them
+/// all, as the fuzz harness wants).
+pub fn parse_model(
+    path: &Path,
+    format: Format,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+) -> Result<Mesh, MeshError> {
+    let mesh = match format {
+        Format::Obj => load_obj(path, bytes)?,
+        Format::Gltf => {
+            let budget = MAX_MODEL_BYTES.saturating_sub(bytes.len() as u64);
+            load_gltf(path, bytes, sandbox, budget)?
         }
     };
-    // Open errors get the operating system's words, which neither parser keeps.
-    match std::fs::metadata(path) {
-        Ok(m) if m.is_file() => {}
-        Ok(_) => return Err(io_error(path, "it is not a regular file")),
-        Err(e) => return Err(io_error(path, e.to_string())),
-    }
-    let mesh = load(path)?;
     if mesh.tris.is_empty() {
         return Err(invalid(path, "it contains no triangles"));
     }
     mesh.validate().map_err(|e| e.with_path(path))?;
     Ok(mesh)
+}
+
+/// A sandbox failure as a mesh error: `file` says what of the model was being read (`None`:
+/// the model file itself).
+fn read_error(model: &Path, file: Option<&str>, e: ReadError) -> MeshError {
+    match (e, file) {
+        (ReadError::Refused { why, .. }, _) => MeshError::Refused {
+            model: model.to_path_buf(),
+            file: file.map(str::to_string),
+            why,
+        },
+        (ReadError::Io { message, .. }, None) => io_error(model, message),
+        (ReadError::Io { message, .. }, Some(f)) => {
+            io_error(model, format!("{f} cannot be read: {message}"))
+        }
+    }
 }
 
 fn io_error(path: &Path, message: impl Into<String>) -> MeshError {
@@ -57,6 +122,13 @@ fn io_error(path: &Path, message: impl Into<String>) -> MeshError {
 
 fn parse_error(path: &Path, message: impl Into<String>) -> MeshError {
     MeshError::Parse {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn unsupported(path: &Path, message: impl Into<String>) -> MeshError {
+    MeshError::Unsupported {
         path: path.to_path_buf(),
         message: message.into(),
     }
@@ -121,7 +193,7 @@ fn vec3s(flat: &[f32]) -> Vec<Vec3> {
         .collect()
 }
 
-fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
+fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
     // No triangulation by tobj: we fan each polygon ourselves so that it stays one face.
     let opts = tobj::LoadOptions {
         triangulate: false,
@@ -129,12 +201,16 @@ fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| match e {
-        tobj::LoadError::OpenFileFailed | tobj::LoadError::ReadError => {
-            io_error(path, e.to_string())
-        }
-        _ => parse_error(path, e.to_string()),
-    })?;
+    // Materials are ignored: the loader opens nothing and says so (tobj keeps the error in
+    // the materials result, which is dropped).
+    let no_materials = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
+    let mut reader = std::io::Cursor::new(bytes);
+    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, no_materials)
+        .map_err(|e| match e {
+            // The bytes are in memory: a read error is a line that is not UTF-8.
+            tobj::LoadError::ReadError => parse_error(path, "it is not UTF-8 text"),
+            _ => parse_error(path, e.to_string()),
+        })?;
     let mut parts = Vec::with_capacity(models.len());
     let mut total: u64 = 0;
     for model in &models {
@@ -198,20 +274,33 @@ fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
     Ok(Mesh::merge(&refs))
 }
 
-/// Deepest node hierarchy followed; deeper means a cycle or an absurd file.
-const MAX_NODE_DEPTH: usize = 256;
+/// Deepest node hierarchy followed.
+pub const MAX_NODE_DEPTH: usize = 256;
+/// Most nodes visited in one file's scene.
+pub const MAX_NODE_VISITS: usize = 1 << 16;
 
-fn load_gltf(path: &Path) -> Result<Mesh, MeshError> {
+fn load_gltf(
+    path: &Path,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+    budget: u64,
+) -> Result<Mesh, MeshError> {
     // Last line of defence: the `gltf` crates index their own arrays while validating and
     // reading; a panic there must not take the program down (SPEC §8).
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| load_gltf_inner(path)))
-        .unwrap_or_else(|_| Err(parse_error(path, "the glTF reader failed on this file")))
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        load_gltf_inner(path, bytes, sandbox, budget)
+    }))
+    .unwrap_or_else(|_| Err(parse_error(path, "the glTF reader failed on this file")))
 }
 
-fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
-    let bytes = std::fs::read(path).map_err(|e| io_error(path, e.to_string()))?;
+fn load_gltf_inner(
+    path: &Path,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+    budget: u64,
+) -> Result<Mesh, MeshError> {
     let gltf =
-        gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| gltf_error(path, e))?;
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| gltf_error(path, e))?;
     // gltf-json 1.4's validation indexes `accessors` by a primitive's POSITION before checking
     // it (a panic on a bad index): check attribute indices first, then validate.
     let root = gltf.document.into_json();
@@ -234,19 +323,42 @@ fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
         }
     }
     let doc = gltf::Document::from_json(root).map_err(|e| gltf_error(path, e))?;
-    let buffers = gltf_buffers(path, &doc, gltf.blob)?;
+    let buffers = gltf_buffers(path, &doc, gltf.blob, sandbox, budget)?;
     let mut parts = Vec::new();
     let mut total: u64 = 0;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     match scene {
         Some(scene) => {
+            let mut visited = vec![false; doc.nodes().len()];
+            let mut visits = 0usize;
             let mut stack: Vec<(gltf::Node, Mat4, usize)> =
                 scene.nodes().map(|n| (n, Mat4::IDENTITY, 0)).collect();
             while let Some((node, parent, depth)) = stack.pop() {
+                let seen = visited.get_mut(node.index()).ok_or_else(|| {
+                    parse_error(path, format!("node {} does not exist", node.index()))
+                })?;
+                if std::mem::replace(seen, true) {
+                    return Err(parse_error(
+                        path,
+                        format!(
+                            "node {} is reached more than once (a child of two nodes, its own \
+                             descendant, or a root listed twice): a glTF node hierarchy must \
+                             be a tree",
+                            node.index()
+                        ),
+                    ));
+                }
+                visits += 1;
+                if visits > MAX_NODE_VISITS {
+                    return Err(parse_error(
+                        path,
+                        format!("its scene has more than {MAX_NODE_VISITS} nodes"),
+                    ));
+                }
                 if depth > MAX_NODE_DEPTH {
                     return Err(parse_error(
                         path,
-                        format!("the node hierarchy is deeper than {MAX_NODE_DEPTH} (a cycle?)"),
+                        format!("the node hierarchy is deeper than {MAX_NODE_DEPTH}"),
                     ));
                 }
                 let world_from_node = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
@@ -282,24 +394,33 @@ fn load_gltf_inner(path: &Path) -> Result<Mesh, MeshError> {
     Ok(Mesh::merge(&refs))
 }
 
-/// The document's buffers (`gltf::import_buffers`, one by one so that an unreadable external
-/// buffer is named in the message instead of being reported as the .gltf file itself).
+/// The document's buffers, each named in messages (`its buffer 1 'parts.bin'`), together at
+/// most `budget` bytes.
 fn gltf_buffers(
     path: &Path,
     doc: &gltf::Document,
     mut blob: Option<Vec<u8>>,
-) -> Result<Vec<gltf::buffer::Data>, MeshError> {
+    sandbox: &Sandbox,
+    mut budget: u64,
+) -> Result<Vec<Vec<u8>>, MeshError> {
     let mut buffers = Vec::new();
     for buffer in doc.buffers() {
-        let data =
-            gltf::buffer::Data::from_source_and_blob(buffer.source(), path.parent(), &mut blob)
-                .map_err(|e| match (e, buffer.source()) {
-                    (gltf::Error::Io(e), gltf::buffer::Source::Uri(uri)) => io_error(
-                        path,
-                        format!("its buffer {} '{uri}' cannot be read: {e}", buffer.index()),
+        let mut data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                parse_error(
+                    path,
+                    format!(
+                        "its buffer {} is the binary chunk, but there is none (left)",
+                        buffer.index()
                     ),
-                    (e, _) => gltf_error(path, e),
-                })?;
+                )
+            })?,
+            gltf::buffer::Source::Uri(uri) => {
+                let what = format!("its buffer {} {}", buffer.index(), show_uri(uri));
+                read_uri(path, &what, uri, sandbox, budget)?
+            }
+        };
+        budget = budget.saturating_sub(data.len() as u64);
         if data.len() < buffer.length() {
             return Err(gltf_error(
                 path,
@@ -310,9 +431,156 @@ fn gltf_buffers(
                 },
             ));
         }
+        while !data.len().is_multiple_of(4) {
+            data.push(0);
+        }
         buffers.push(data);
     }
     Ok(buffers)
+}
+
+/// A URI for a message: quoted, a `data:` URI by its header only, a long one cut.
+fn show_uri(uri: &str) -> String {
+    if let Some(comma) = uri.find(',').filter(|_| has_scheme(uri, "data")) {
+        return format!("'{},…' (a data: URI)", &uri[..comma]);
+    }
+    let mut end = uri.len().min(200);
+    while !uri.is_char_boundary(end) {
+        end -= 1;
+    }
+    if end < uri.len() {
+        format!("'{}…'", &uri[..end])
+    } else {
+        format!("'{uri}'")
+    }
+}
+
+/// Whether `uri` starts with the scheme `scheme:` (case-insensitive).
+fn has_scheme(uri: &str, scheme: &str) -> bool {
+    uri.len() > scheme.len()
+        && uri.as_bytes()[scheme.len()] == b':'
+        && uri[..scheme.len()].eq_ignore_ascii_case(scheme)
+}
+
+/// The URI's scheme, if it has one (RFC 3986: a letter, then letters, digits, `+-.`, then `:`,
+/// before any `/`, `?` or `#`).
+fn scheme_of(uri: &str) -> Option<&str> {
+    let colon = uri.find(':')?;
+    let s = &uri[..colon];
+    let mut chars = s.chars();
+    let first = chars.next()?;
+    (first.is_ascii_alphabetic()
+        && chars.all(|c| c.is_ascii_alphanumeric() || matches!(c, '+' | '-' | '.')))
+    .then_some(s)
+}
+
+/// Percent-decodes a URI path into a file path (any bytes but NUL).
+fn uri_path(path: &Path, what: &str, encoded: &str) -> Result<PathBuf, MeshError> {
+    use std::os::unix::ffi::OsStrExt;
+    let bytes = urlencoding::decode_binary(encoded.as_bytes());
+    if bytes.is_empty() || bytes.contains(&0) {
+        return Err(parse_error(
+            path,
+            format!("{what} is not a usable path (it is empty or contains a NUL byte)"),
+        ));
+    }
+    Ok(PathBuf::from(std::ffi::OsStr::from_bytes(&bytes)))
+}
+
+/// A buffer's bytes from its URI, at most `budget` of them.
+fn read_uri(
+    path: &Path,
+    what: &str,
+    uri: &str,
+    sandbox: &Sandbox,
+    budget: u64,
+) -> Result<Vec<u8>, MeshError> {
+    let too_large = |size: u64| MeshError::Refused {
+        model: path.to_path_buf(),
+        file: Some(what.to_string()),
+        why: Refusal::TooLarge {
+            size: size.saturating_add(MAX_MODEL_BYTES - budget),
+            limit: MAX_MODEL_BYTES,
+        },
+    };
+    let file = match scheme_of(uri) {
+        Some(s) if s.eq_ignore_ascii_case("data") => {
+            let rest = &uri[5..];
+            let Some((header, payload)) = rest.split_once(',') else {
+                return Err(parse_error(
+                    path,
+                    format!("{what} is a malformed data: URI (no ',' before the data)"),
+                ));
+            };
+            let is_base64 = header.len() >= 7
+                && header.is_char_boundary(header.len() - 7)
+                && header[header.len() - 7..].eq_ignore_ascii_case(";base64");
+            let decoded_bound = if is_base64 {
+                payload.len() as u64 / 4 * 3 + 3
+            } else {
+                payload.len() as u64
+            };
+            if decoded_bound > budget.saturating_add(3) {
+                return Err(too_large(decoded_bound));
+            }
+            return if is_base64 {
+                base64::decode(payload.trim_end()).map_err(|e| {
+                    parse_error(path, format!("{what} is a malformed data: URI: {e}"))
+                })
+            } else {
+                Ok(urlencoding::decode_binary(payload.as_bytes()).into_owned())
+            };
+        }
+        Some(s) if s.eq_ignore_ascii_case("file") => {
+            let rest = &uri[5..];
+            let local = match rest.strip_prefix("//") {
+                None => rest,
+                Some(after) => {
+                    let slash = after.find('/').unwrap_or(after.len());
+                    let host = &after[..slash];
+                    if !(host.is_empty() || host.eq_ignore_ascii_case("localhost")) {
+                        return Err(unsupported(
+                            path,
+                            format!(
+                                "{what} names the host '{host}'; a file: URI may name only \
+                                 this machine (file:///path)"
+                            ),
+                        ));
+                    }
+                    &after[slash..]
+                }
+            };
+            uri_path(path, what, local)?
+        }
+        Some(s) => {
+            return Err(unsupported(
+                path,
+                format!(
+                    "{what} uses the URI scheme '{s}:'; only relative paths, file: and data: \
+                     URIs are read"
+                ),
+            ));
+        }
+        None => uri_path(path, what, uri)?,
+    };
+    let full = if file.is_absolute() {
+        file
+    } else {
+        path.parent().unwrap_or(Path::new(".")).join(file)
+    };
+    let checked = sandbox
+        .check(&full)
+        .map_err(|e| read_error(path, Some(what), e))?;
+    if checked.len() > budget {
+        return Err(too_large(checked.len()));
+    }
+    match soltex_sandbox::read_checked(&checked, budget) {
+        Err(ReadError::Refused {
+            why: Refusal::TooLarge { size, .. },
+            ..
+        }) => Err(too_large(size)),
+        r => r.map_err(|e| read_error(path, Some(what), e)),
+    }
 }
 
 fn gltf_error(path: &Path, e: gltf::Error) -> MeshError {
@@ -325,7 +593,7 @@ fn gltf_error(path: &Path, e: gltf::Error) -> MeshError {
 fn gltf_mesh(
     path: &Path,
     mesh: &gltf::Mesh,
-    buffers: &[gltf::buffer::Data],
+    buffers: &[Vec<u8>],
     world_from_mesh: Mat4,
     parts: &mut Vec<Mesh>,
     total: &mut u64,
@@ -394,7 +662,7 @@ fn gltf_mesh(
             let types = [DataType::U8, DataType::U16, DataType::U32];
             check(acc, "the index accessor", Dimensions::Scalar, &types)?;
         }
-        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d[..]));
         let positions: Vec<Vec3> = reader
             .read_positions()
             .ok_or_else(|| parse_error(path, format!("{part} has no readable POSITION")))?
@@ -455,6 +723,15 @@ mod tests {
     use super::*;
     use std::path::PathBuf;
 
+    /// Loads through a sandbox over the fixtures and the scratch folders.
+    fn load(path: &Path) -> Result<Mesh, MeshError> {
+        let roots = [
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data"),
+            std::env::temp_dir(),
+        ];
+        load_model(path, &Sandbox::new(roots))
+    }
+
     fn data(name: &str) -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("tests/data")
@@ -488,7 +765,7 @@ mod tests {
 
     #[test]
     fn obj_tetrahedron_without_normals() {
-        let m = load_model(&data("tetra.obj")).expect("loads");
+        let m = load(&data("tetra.obj")).expect("loads");
         assert_eq!(m.positions.len(), 4);
         assert_eq!(m.tris.len(), 4);
         assert_eq!(m.face_count, 4);
@@ -503,7 +780,7 @@ mod tests {
 
     #[test]
     fn obj_quad_with_normals_is_one_face() {
-        let m = load_model(&data("quad_normals.obj")).expect("loads");
+        let m = load(&data("quad_normals.obj")).expect("loads");
         assert_eq!(m.tris.len(), 2);
         assert_eq!(m.face_count, 1);
         assert!(m.tris.iter().all(|t| t.face == 1));
@@ -512,7 +789,7 @@ mod tests {
 
     #[test]
     fn obj_objects_merge_and_polygons_fan() {
-        let m = load_model(&data("mixed.obj")).expect("loads");
+        let m = load(&data("mixed.obj")).expect("loads");
         assert_eq!(m.face_count, 2);
         assert_eq!(m.tris.len(), 4);
         let faces: Vec<u32> = m.tris.iter().map(|t| t.face).collect();
@@ -525,12 +802,12 @@ mod tests {
             "TETRA.OBJ",
             &std::fs::read(data("tetra.obj")).unwrap(),
         );
-        assert_eq!(load_model(&p).expect("loads").tris.len(), 4);
+        assert_eq!(load(&p).expect("loads").tris.len(), 4);
     }
 
     #[test]
     fn gltf_node_transforms_apply() {
-        let m = load_model(&data("quad.gltf")).expect("loads");
+        let m = load(&data("quad.gltf")).expect("loads");
         // Node 2 is not in the scene: only one quad.
         assert_eq!(m.tris.len(), 2);
         assert_eq!(m.face_count, 2);
@@ -551,7 +828,7 @@ mod tests {
 
     #[test]
     fn glb_matrix_and_computed_normals() {
-        let m = load_model(&data("tetra.glb")).expect("loads");
+        let m = load(&data("tetra.glb")).expect("loads");
         assert_eq!(m.tris.len(), 4);
         assert_eq!(m.face_count, 4);
         let (lo, hi) = m.bounds().unwrap();
@@ -569,54 +846,57 @@ mod tests {
         let dir = scratch("errors");
         // Missing file.
         let missing = dir.join("nope.obj");
-        let e = load_model(&missing).unwrap_err();
+        let e = load(&missing).unwrap_err();
         assert!(matches!(e, MeshError::Io { .. }), "{e:?}");
         assert!(e.to_string().contains("nope.obj"), "{e}");
         // Unknown extension.
-        let e = load_model(&write(&dir, "model.stl", b"solid")).unwrap_err();
+        let e = load(&write(&dir, "model.stl", b"solid")).unwrap_err();
         assert!(matches!(e, MeshError::UnknownFormat { .. }));
         assert!(e.to_string().contains("model.stl"));
-        let e = load_model(&dir.join("noext")).unwrap_err();
+        let e = load(&write(&dir, "noext", b"v 0 0 0")).unwrap_err();
         assert!(matches!(e, MeshError::UnknownFormat { .. }));
         // NaN coordinate.
         let p = write(&dir, "nan.obj", b"v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n");
-        let e = load_model(&p).unwrap_err();
+        let e = load(&p).unwrap_err();
         assert!(e.to_string().contains("nan.obj"), "{e}");
         let p = write(&dir, "inf.obj", b"v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n");
-        assert!(load_model(&p).is_err());
+        assert!(load(&p).is_err());
         // Bad index.
         let p = write(
             &dir,
             "badindex.obj",
             b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
         );
-        let e = load_model(&p).unwrap_err();
+        let e = load(&p).unwrap_err();
         assert!(e.to_string().contains("badindex.obj"), "{e}");
         // Empty.
         let p = write(&dir, "empty.obj", b"# nothing\nv 0 0 0\n");
-        let e = load_model(&p).unwrap_err();
+        let e = load(&p).unwrap_err();
         assert!(e.to_string().contains("no triangles"), "{e}");
         // Garbage.
         let p = write(&dir, "garbage.obj", b"v 0 zero 0\nf 1 2 3\n");
-        assert!(load_model(&p).is_err());
+        assert!(load(&p).is_err());
         // Truncated GLB.
         let glb = std::fs::read(data("tetra.glb")).unwrap();
         for cut in [0, 5, 12, 30, glb.len() / 2, glb.len() - 4] {
             let p = write(&dir, "cut.glb", &glb[..cut]);
-            let e = load_model(&p).unwrap_err();
+            let e = load(&p).unwrap_err();
             assert!(e.to_string().contains("cut.glb"), "{cut}: {e}");
         }
         // Not JSON at all.
         let p = write(&dir, "junk.gltf", b"{ not json");
         assert!(matches!(
-            load_model(&p).unwrap_err(),
+            load(&p).unwrap_err(),
             MeshError::Parse { .. }
         ));
-        // A directory with a model's name.
+        // A directory with a model's name: refused by the sandbox.
         std::fs::create_dir_all(dir.join("dir.obj")).unwrap();
         assert!(matches!(
-            load_model(&dir.join("dir.obj")).unwrap_err(),
-            MeshError::Io { .. }
+            load(&dir.join("dir.obj")).unwrap_err(),
+            MeshError::Refused {
+                why: Refusal::NotRegular(soltex_sandbox::FileKind::Directory),
+                ..
+            }
         ));
     }
 
@@ -627,7 +907,7 @@ mod tests {
         // Lines are not drawn.
         let lines = src.replace("\"mode\": 4", "\"mode\": 1");
         assert_ne!(lines, src);
-        let e = load_model(&write(&dir, "lines.gltf", lines.as_bytes())).unwrap_err();
+        let e = load(&write(&dir, "lines.gltf", lines.as_bytes())).unwrap_err();
         assert!(matches!(e, MeshError::Unsupported { .. }), "{e:?}");
         assert!(
             e.to_string().contains("lines.gltf") && e.to_string().contains("Lines"),
@@ -637,12 +917,12 @@ mod tests {
         // (1.0f32 = 0x3F80_0000 gives the u16 index 16256).
         let bad = src.replace("\"bufferView\": 2,", "\"bufferView\": 1,");
         assert_ne!(bad, src);
-        let e = load_model(&write(&dir, "badindex.gltf", bad.as_bytes())).unwrap_err();
+        let e = load(&write(&dir, "badindex.gltf", bad.as_bytes())).unwrap_err();
         assert!(matches!(e, MeshError::Invalid { .. }), "{e:?}");
         assert!(e.to_string().contains("badindex.gltf"), "{e}");
         // Missing external buffer.
         let ext = src.replacen("\"uri\": \"data:", "\"uri\": \"missing.bin\", \"x\": \"", 1);
-        let e = load_model(&write(&dir, "ext.gltf", ext.as_bytes())).unwrap_err();
+        let e = load(&write(&dir, "ext.gltf", ext.as_bytes())).unwrap_err();
         assert!(e.to_string().contains("ext.gltf"), "{e}");
         // NaN node transform.
         let nan = src.replace(
@@ -650,7 +930,7 @@ mod tests {
             "\"translation\": [\n    1e39,",
         );
         assert_ne!(nan, src);
-        let e = load_model(&write(&dir, "nan.gltf", nan.as_bytes()));
+        let e = load(&write(&dir, "nan.gltf", nan.as_bytes()));
         assert!(e.is_err(), "{e:?}");
     }
 
@@ -689,7 +969,7 @@ mod tests {
             ] {
                 let mutated = format!("{}{v}{}", &src[..a], &src[b..]);
                 std::fs::write(&path, &mutated).unwrap();
-                let r = std::panic::catch_unwind(|| load_model(&path));
+                let r = std::panic::catch_unwind(|| load(&path));
                 assert!(
                     r.is_ok(),
                     "panic with {v} at {a}: {}",
@@ -707,7 +987,7 @@ mod tests {
             for v in ["0", "-9", "99999999999", "nan", "1e39", "x"] {
                 let mutated = format!("{}{v}{}", &src[..k], &src[k + 1..]);
                 std::fs::write(&path, &mutated).unwrap();
-                let r = std::panic::catch_unwind(|| load_model(&path));
+                let r = std::panic::catch_unwind(|| load(&path));
                 assert!(r.is_ok(), "OBJ panic with {v} at {k}");
             }
         }
@@ -718,7 +998,7 @@ mod tests {
             let mut g = glb.clone();
             g[k] ^= 0xA5;
             std::fs::write(&path, &g).unwrap();
-            let r = std::panic::catch_unwind(|| load_model(&path));
+            let r = std::panic::catch_unwind(|| load(&path));
             assert!(r.is_ok(), "panic with byte {k} flipped");
         }
     }
@@ -731,12 +1011,249 @@ mod tests {
         let end = start + text[start..].find('"').expect("end of uri");
         let broken = format!("{}no-such-buffer.bin{}", &text[..start], &text[end..]);
         let p = write(&dir, "nobuf.gltf", broken.as_bytes());
-        let e = load_model(&p).unwrap_err();
+        let e = load(&p).unwrap_err();
         assert!(matches!(e, MeshError::Io { .. }), "{e:?}");
         let msg = e.to_string();
         assert!(
             msg.contains("nobuf.gltf") && msg.contains("'no-such-buffer.bin'"),
             "{msg}"
         );
+    }
+
+    /// The fixture quad's embedded buffer (a base64 `data:` URI, 108 bytes) and its raw bytes.
+    fn quad_buffer() -> (String, Vec<u8>) {
+        let text = std::fs::read_to_string(data("quad.gltf")).expect("fixture");
+        let start = text.find("data:application").expect("embedded buffer");
+        let end = start + text[start..].find('"').expect("end of uri");
+        let uri = text[start..end].to_string();
+        let b64 = &uri[uri.find(',').unwrap() + 1..];
+        (uri.clone(), base64::decode(b64).unwrap())
+    }
+
+    /// A glTF document drawing the fixture's quad: `nodes` and the scene's root list given, the
+    /// one buffer at `uri`.
+    fn quad_doc(nodes: &str, roots: &str, uri: &str) -> String {
+        format!(
+            r#"{{"asset": {{"version": "2.0"}}, "scene": 0, "scenes": [{{"nodes": {roots}}}],
+  "nodes": {nodes},
+  "meshes": [{{"primitives": [{{"attributes": {{"POSITION": 0, "NORMAL": 1}}, "indices": 2, "mode": 4}}]}}],
+  "buffers": [{{"byteLength": 108, "uri": "{uri}"}}],
+  "bufferViews": [{{"buffer": 0, "byteOffset": 0, "byteLength": 48}},
+    {{"buffer": 0, "byteOffset": 48, "byteLength": 48}},
+    {{"buffer": 0, "byteOffset": 96, "byteLength": 12}}],
+  "accessors": [{{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]}},
+    {{"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"}},
+    {{"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}}]}}"#
+        )
+    }
+
+    fn one_quad(uri: &str) -> String {
+        quad_doc(r#"[{"mesh": 0}]"#, "[0]", uri)
+    }
+
+    fn mkfifo(p: &Path) {
+        use std::os::unix::ffi::OsStrExt;
+        let c = std::ffi::CString::new(p.as_os_str().as_bytes()).unwrap();
+        let _ = std::fs::remove_file(p);
+        // SAFETY: a valid NUL-terminated path; mkfifo only creates the node.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    }
+
+    /// Runs `f` on another thread; fails instead of hanging when it takes more than 10 s.
+    fn within_10s<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(10))
+            .expect("the load blocked or took more than 10 s")
+    }
+
+    fn refusal(e: MeshError) -> Refusal {
+        match e {
+            MeshError::Refused { why, .. } => why,
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn an_mtllib_is_never_opened() {
+        let dir = scratch("mtllib");
+        // A FIFO: opening it would block for ever (no writer).
+        mkfifo(&dir.join("pipe.mtl"));
+        let text = b"mtllib pipe.mtl\nmtllib /etc/passwd\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+        let p = write(&dir, "mat.obj", text);
+        let m = within_10s(move || load(&p)).expect("loads, materials ignored");
+        assert_eq!(m.tris.len(), 1);
+    }
+
+    #[test]
+    fn gltf_buffers_go_through_the_sandbox() {
+        let dir = scratch("bufsandbox");
+        let root = dir.join("root");
+        std::fs::create_dir_all(root.join("sub dir")).unwrap();
+        let (data_uri, raw) = quad_buffer();
+        std::fs::write(dir.join("secret.bin"), &raw).unwrap();
+        std::fs::write(root.join("sub dir/q.bin"), &raw).unwrap();
+        mkfifo(&root.join("pipe.bin"));
+        let sb = Sandbox::new([&root]);
+        let model = |name: &str, uri: &str| {
+            let p = root.join(name);
+            std::fs::write(&p, one_quad(uri)).unwrap();
+            p
+        };
+        // Allowed: the embedded buffer, a percent-encoded relative path, file: URIs in the root.
+        assert!(load_model(&model("a.gltf", &data_uri), &sb).is_ok());
+        assert!(load_model(&model("b.gltf", "sub%20dir/q.bin"), &sb).is_ok());
+        let abs = root.canonicalize().unwrap().join("sub dir/q.bin");
+        let file_uri = format!("file://{}", abs.display()).replace(' ', "%20");
+        assert!(load_model(&model("c.gltf", &file_uri), &sb).is_ok(), "{file_uri}");
+        let file_uri = format!("file://localhost{}", abs.display()).replace(' ', "%20");
+        assert!(load_model(&model("c2.gltf", &file_uri), &sb).is_ok());
+        // `..` out of the root, also percent-encoded.
+        for uri in ["../secret.bin", "%2e%2e/secret.bin", "sub%20dir/../../secret.bin"] {
+            let e = load_model(&model("d.gltf", uri), &sb).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                matches!(refusal(e), Refusal::Outside { resolved: Some(_) }),
+                "{uri}"
+            );
+            assert!(
+                msg.contains("d.gltf") && msg.contains(&format!("its buffer 0 '{uri}'")),
+                "{msg}"
+            );
+        }
+        // Absolute paths and file:///etc/passwd.
+        for uri in ["/etc/passwd", "file:///etc/passwd", "file:/etc/passwd"] {
+            let e = load_model(&model("e.gltf", uri), &sb).unwrap_err();
+            assert!(matches!(refusal(e), Refusal::Outside { .. }), "{uri}");
+        }
+        // A FIFO buffer is refused without blocking; /dev/zero and /proc never read.
+        let (p, sb2) = (model("f.gltf", "pipe.bin"), sb.clone());
+        let e = within_10s(move || load_model(&p, &sb2)).unwrap_err();
+        assert_eq!(
+            refusal(e),
+            Refusal::NotRegular(soltex_sandbox::FileKind::Fifo)
+        );
+        let e = load_model(&model("g.gltf", "/dev/zero"), &sb).unwrap_err();
+        assert_eq!(
+            refusal(e),
+            Refusal::NotRegular(soltex_sandbox::FileKind::CharDevice)
+        );
+        let e = load_model(&model("h.gltf", "/proc/self/environ"), &sb).unwrap_err();
+        assert!(matches!(refusal(e), Refusal::Pseudo { .. }));
+        // A directory.
+        let e = load_model(&model("i.gltf", "sub%20dir"), &sb).unwrap_err();
+        assert_eq!(
+            refusal(e),
+            Refusal::NotRegular(soltex_sandbox::FileKind::Directory)
+        );
+    }
+
+    #[test]
+    fn gltf_uris_that_are_malformed_or_unsupported() {
+        let dir = scratch("uris");
+        let sb = Sandbox::new([&dir]);
+        let model = |name: &str, uri: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, one_quad(uri)).unwrap();
+            load_model(&p, &sb)
+        };
+        let e = model("a.gltf", "data:application/octet-stream;base64").unwrap_err();
+        assert!(matches!(e, MeshError::Parse { .. }), "{e:?}");
+        assert!(e.to_string().contains("malformed data: URI"), "{e}");
+        let e = model("b.gltf", "data:application/octet-stream;base64,@@@@").unwrap_err();
+        assert!(
+            matches!(e, MeshError::Parse { .. }) && e.to_string().contains("malformed"),
+            "{e}"
+        );
+        // Not base64: percent-decoded bytes (too short for the buffer here).
+        let e = model("c.gltf", "data:,abc").unwrap_err();
+        assert!(matches!(e, MeshError::Parse { .. }), "{e:?}");
+        let e = model("d.gltf", "file://example.com/etc/passwd").unwrap_err();
+        assert!(
+            matches!(e, MeshError::Unsupported { .. }) && e.to_string().contains("example.com"),
+            "{e}"
+        );
+        let e = model("e.gltf", "https://example.com/q.bin").unwrap_err();
+        assert!(
+            matches!(e, MeshError::Unsupported { .. }) && e.to_string().contains("'https:'"),
+            "{e}"
+        );
+        let e = model("f.gltf", "a%00b.bin").unwrap_err();
+        assert!(e.to_string().contains("NUL"), "{e}");
+        // Percent-decoding to bytes that are not UTF-8 is a path like any other (missing).
+        let e = model("g.gltf", "%ff%fe.bin").unwrap_err();
+        assert!(matches!(e, MeshError::Io { .. }), "{e:?}");
+    }
+
+    #[test]
+    fn a_dag_of_shared_nodes_is_refused_quickly() {
+        let dir = scratch("dag");
+        let (uri, _) = quad_buffer();
+        // 30 levels; each node names the next one twice (2^30 paths if walked naively).
+        let mut nodes: Vec<String> = (0..30)
+            .map(|i| format!(r#"{{"children": [{}, {}]}}"#, i + 1, i + 1))
+            .collect();
+        nodes.push(r#"{"mesh": 0}"#.to_string());
+        let twice = dir.join("twice.gltf");
+        std::fs::write(&twice, quad_doc(&format!("[{}]", nodes.join(",")), "[0]", &uri)).unwrap();
+        // 30 levels of two nodes, each naming both nodes of the next level.
+        let mut nodes: Vec<String> = Vec::new();
+        for level in 0..30 {
+            let next = 2 * (level + 1);
+            for _ in 0..2 {
+                nodes.push(format!(r#"{{"children": [{next}, {}]}}"#, next + 1));
+            }
+        }
+        nodes.push(r#"{"mesh": 0}"#.to_string());
+        nodes.push(r#"{"mesh": 0}"#.to_string());
+        let dag = dir.join("dag.gltf");
+        std::fs::write(&dag, quad_doc(&format!("[{}]", nodes.join(",")), "[0, 1]", &uri)).unwrap();
+        for p in [twice, dag] {
+            let t0 = std::time::Instant::now();
+            let q = p.clone();
+            let e = within_10s(move || load(&q)).unwrap_err();
+            assert!(t0.elapsed().as_secs_f64() < 2.0, "{:?}", t0.elapsed());
+            assert!(
+                matches!(e, MeshError::Parse { .. })
+                    && e.to_string().contains("more than once")
+                    && e.to_string().contains(&p.display().to_string()),
+                "{e}"
+            );
+        }
+        // A cycle, and a root listed twice, likewise.
+        let cycle = dir.join("cycle.gltf");
+        let nodes = r#"[{"children": [1]}, {"children": [0], "mesh": 0}]"#;
+        std::fs::write(&cycle, quad_doc(nodes, "[0]", &uri)).unwrap();
+        assert!(load(&cycle).is_err());
+        let roots = dir.join("roots.gltf");
+        std::fs::write(&roots, quad_doc(r#"[{"mesh": 0}]"#, "[0, 0]", &uri)).unwrap();
+        assert!(load(&roots).is_err());
+        // The same tree without sharing loads (one quad per leaf).
+        let tree = dir.join("tree.gltf");
+        let nodes = r#"[{"children": [1, 2]}, {"mesh": 0}, {"mesh": 0, "translation": [5, 0, 0]}]"#;
+        std::fs::write(&tree, quad_doc(nodes, "[0]", &uri)).unwrap();
+        assert_eq!(load(&tree).expect("a tree loads").tris.len(), 4);
+    }
+
+    #[test]
+    fn a_model_outside_the_sandbox_is_refused_before_its_format() {
+        let dir = scratch("outside");
+        let root = dir.join("root");
+        std::fs::create_dir_all(&root).unwrap();
+        let sb = Sandbox::new([&root]);
+        for p in ["/etc/passwd", "/dev/zero", "/proc/self/environ"] {
+            let e = load_model(Path::new(p), &sb).unwrap_err();
+            assert!(matches!(e, MeshError::Refused { .. }), "{p}: {e:?}");
+            assert!(e.to_string().contains(p), "{e}");
+        }
+        let p = write(&dir, "x.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+        std::os::unix::fs::symlink(&p, root.join("link.obj")).unwrap();
+        let e = load_model(&root.join("link.obj"), &sb).unwrap_err();
+        assert!(e.to_string().contains("leads to"), "{e}");
+        // Widened, it loads.
+        let wide = Sandbox::new([root.clone(), dir.clone()]);
+        assert!(load_model(&root.join("link.obj"), &wide).is_ok());
     }
 }
