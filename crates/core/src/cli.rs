@@ -54,6 +54,10 @@ pub struct ScriptArgs {
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,
+    /// Let the scene read files below DIR too (repeatable). By default it may read only
+    /// regular files below its own folder, the --lib folders and the built-in modules.
+    #[arg(long = "allow-read", value_name = "DIR", value_parser = parse_dir)]
+    pub allow_read: Vec<PathBuf>,
 }
 
 /// Overrides of the scene's own image settings.
@@ -127,6 +131,9 @@ pub struct BatchArgs {
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,
+    /// Let the scenes read files below DIR too (repeatable); see `render --help`.
+    #[arg(long = "allow-read", value_name = "DIR", value_parser = parse_dir)]
+    pub allow_read: Vec<PathBuf>,
     /// Suppress the progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -179,6 +186,16 @@ fn parse_output(s: &str) -> Result<PathBuf, String> {
     match soltex_image::Format::from_path(&p) {
         Ok(_) => Ok(p),
         Err(_) => Err(format!("`{s}` must end in .png or .exr")),
+    }
+}
+
+/// `--allow-read DIR`: an existing folder (refused before the scene runs otherwise).
+fn parse_dir(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    match std::fs::metadata(&p) {
+        Ok(m) if m.is_dir() => Ok(p),
+        Ok(_) => Err(format!("`{s}` is not a folder")),
+        Err(e) => Err(format!("`{s}`: {e}")),
     }
 }
 

@@ -420,6 +420,7 @@ fn render_one(
     let opts = Options {
         lib_dirs: args.libs.clone(),
         shaders_dir: crate::shaders_dir(),
+        allow_read: args.allow_read.clone(),
         ..Options::default()
     };
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
@@ -432,6 +433,7 @@ fn render_one(
             scene: scene.to_path_buf(),
             sets: Vec::new(),
             libs: args.libs.clone(),
+            allow_read: args.allow_read.clone(),
         },
         output: args.output.join(format!("{stem}.png")),
         view: args.view.clone(),

@@ -43,7 +43,7 @@ fn exit_code(kind: ErrorKind) -> u8 {
 fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Check(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args)?;
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
@@ -56,7 +56,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Params(args) => {
-            let opts = script_options(&args.sets, &args.libs)?;
+            let opts = script_options(&args)?;
             let program = Program::load(&args.scene, &opts)?;
             let params = program.params();
             if params.is_empty() {
@@ -68,13 +68,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Eval { expr } => {
-            let opts = script_options(&[], &[])?;
+            let opts = Options::default();
             let value = soltex_script::eval_expr(&expr, &opts)?;
             println!("{value}");
             Ok(())
         }
         Command::Render(args) => {
-            let opts = script_options(&args.script.sets, &args.script.libs)?;
+            let opts = script_options(&args.script)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
             let mut host = host::RenderHost::new(&args);
@@ -93,7 +93,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
-            let opts = script_options(&script.sets, &script.libs)?;
+            let opts = script_options(&script)?;
             let program = Program::load(&script.scene, &opts)?;
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
@@ -132,10 +132,10 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// Options for the script stage from `--set` and `--lib`.
-fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure> {
+/// Options for the script stage from `--set`, `--lib` and `--allow-read`.
+fn script_options(args: &cli::ScriptArgs) -> Result<Options, Failure> {
     let mut pairs = Vec::new();
-    for s in sets {
+    for s in &args.sets {
         let Some((name, value)) = s.split_once('=') else {
             return Err(Failure {
                 kind: ErrorKind::Scene,
@@ -146,8 +146,9 @@ fn script_options(sets: &[String], libs: &[PathBuf]) -> Result<Options, Failure>
     }
     Ok(Options {
         sets: pairs,
-        lib_dirs: libs.to_vec(),
+        lib_dirs: args.libs.clone(),
         shaders_dir: shaders_dir(),
+        allow_read: args.allow_read.clone(),
         color: false,
         ..Options::default()
     })

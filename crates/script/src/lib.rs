@@ -52,6 +52,7 @@ use crate::hir::Hir;
 use crate::interp::{FigBump, Globals, Interp, Limits, RtError};
 use crate::types::Type;
 use crate::value::Value;
+use soltex_sandbox::{MAX_SOURCE_BYTES, ReadError, Sandbox};
 use soltex_scene::{Scene, TextureFns};
 use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
 use std::path::{Path, PathBuf};
@@ -78,6 +79,9 @@ pub struct Options {
     pub lib_dirs: Vec<PathBuf>,
     /// The project's `shaders-cpu/`, searched last.
     pub shaders_dir: Option<PathBuf>,
+    /// `--allow-read DIR`: more folders the scene may read below (beside its own folder, the
+    /// `--lib` folders and `shaders_dir`), see [`soltex_sandbox`].
+    pub allow_read: Vec<PathBuf>,
     /// ANSI colour in diagnostics.
     pub color: bool,
     /// Loop iterations allowed in the whole script.
@@ -92,6 +96,7 @@ impl Default for Options {
             sets: Vec::new(),
             lib_dirs: Vec::new(),
             shaders_dir: None,
+            allow_read: Vec::new(),
             color: false,
             script_iteration_limit: 100_000_000,
             texture_iteration_limit: 10_000,
@@ -188,6 +193,7 @@ pub struct Program {
     hir: Arc<Hir>,
     params: Vec<ParamDef>,
     base_dir: PathBuf,
+    sandbox: Sandbox,
     warnings: Vec<String>,
 }
 
@@ -199,6 +205,19 @@ fn render_all(sources: &SourceMap, diags: &[Diagnostic], color: bool) -> String 
         .join("\n")
 }
 
+/// "This file is not UTF-8", located at its first bad byte in the lossy text (added to
+/// `sources` under `name`).
+fn not_utf8(sources: &mut SourceMap, name: &str, e: std::string::FromUtf8Error) -> Diagnostic {
+    let at = e.utf8_error().valid_up_to();
+    let lossy = String::from_utf8_lossy(e.as_bytes()).into_owned();
+    let id = sources.add(name, lossy);
+    // In the lossy text the bad byte became U+FFFD, three bytes long.
+    let span = Span::new(id, at, at + '\u{fffd}'.len_utf8());
+    Diagnostic::error("this file is not UTF-8 text", span)
+        .with_primary_text("the first byte that is not UTF-8")
+        .with_note("scene files are UTF-8 (a BOM and CRLF line ends are accepted)")
+}
+
 fn fail(kind: ErrorKind, sources: &SourceMap, diags: &[Diagnostic], color: bool) -> Failure {
     Failure {
         kind,
@@ -208,24 +227,29 @@ fn fail(kind: ErrorKind, sources: &SourceMap, diags: &[Diagnostic], color: bool)
 
 impl Program {
     /// Reads, parses, resolves `uses` and checks a scene file.
+    ///
+    /// The scene may be anywhere, but it must be a regular file of at most
+    /// [`MAX_SOURCE_BYTES`] (checked before it is opened: a FIFO or a device is refused, not
+    /// read); every other file it reads goes through the sandbox of [`Program::sandbox`].
     pub fn load(path: &Path, opts: &Options) -> Result<Program, Failure> {
-        let bytes = std::fs::read(path).map_err(|e| Failure {
-            kind: ErrorKind::Io,
-            rendered: format!("error: cannot read {}: {e}", path.display()),
+        let bytes = soltex_sandbox::read_regular(path, MAX_SOURCE_BYTES).map_err(|e| {
+            let mut rendered = format!("error: cannot read {}: {}", path.display(), e.reason());
+            if let ReadError::Refused { .. } = e {
+                rendered.push_str(&format!(
+                    "\n  = note: a scene file must be a regular file of at most {} MiB",
+                    MAX_SOURCE_BYTES >> 20
+                ));
+            }
+            Failure {
+                kind: ErrorKind::Io,
+                rendered,
+            }
         })?;
         let text = match String::from_utf8(bytes) {
             Ok(text) => text,
             Err(e) => {
-                // Locate the first byte that is not UTF-8 in the text as far as it is readable.
-                let at = e.utf8_error().valid_up_to();
-                let lossy = String::from_utf8_lossy(e.as_bytes()).into_owned();
                 let mut sources = SourceMap::new();
-                let id = sources.add(path.display().to_string(), lossy);
-                // In the lossy text the bad byte became U+FFFD, three bytes long.
-                let span = Span::new(id, at, at + '\u{fffd}'.len_utf8());
-                let d = Diagnostic::error("this file is not UTF-8 text", span)
-                    .with_primary_text("the first byte that is not UTF-8")
-                    .with_note("scene files are UTF-8 (a BOM and CRLF line ends are accepted)");
+                let d = not_utf8(&mut sources, &path.display().to_string(), e);
                 return Err(fail(ErrorKind::Scene, &sources, &[d], opts.color));
             }
         };
@@ -258,7 +282,12 @@ impl Program {
                 .with_note("a scene declares figures and calls `image` to render them");
             return Err(fail(ErrorKind::Scene, &sources, &[d], opts.color));
         }
-        let loaded = modules::load_tree(name, text, dir, path, opts);
+        let mut roots = vec![dir.to_path_buf()];
+        roots.extend(opts.lib_dirs.iter().cloned());
+        roots.extend(opts.shaders_dir.iter().cloned());
+        roots.extend(opts.allow_read.iter().cloned());
+        let sandbox = Sandbox::new(roots);
+        let loaded = modules::load_tree(name, text, dir, path, opts, &sandbox);
         let mut diags = loaded.diags;
         if diags
             .iter()
@@ -283,8 +312,15 @@ impl Program {
             hir: Arc::new(checked.hir),
             params: checked.params,
             base_dir: dir.to_path_buf(),
+            sandbox,
             warnings,
         })
+    }
+
+    /// What the scene may read (`uses` and `load`): below its folder, the `--lib` folders, the
+    /// built-in module folder and each `--allow-read` folder.
+    pub fn sandbox(&self) -> &Sandbox {
+        &self.sandbox
     }
 
     /// Rendered warnings of loading and checking (`run` also prints them through the host).
@@ -467,7 +503,12 @@ impl Program {
                     Err(_) => Err(RtError::new("internal error: the host went away", span)),
                 }
             };
-        let mut world = world::SceneWorld::new(self.base_dir.clone(), &mut out, &mut on_image);
+        let mut world = world::SceneWorld::new(
+            self.base_dir.clone(),
+            self.sandbox.clone(),
+            &mut out,
+            &mut on_image,
+        );
         let bumps: Vec<Option<FigBump>> = Vec::new();
         let mut it = Interp::new(
             &self.hir.routines,

@@ -3,9 +3,14 @@
 //! `shaders-cpu/`; a module is loaded once however often it is named; a cycle is a located
 //! error naming the chain. Every file goes into one [`SourceMap`] so all diagnostics render
 //! alike. The result lists files modules-first (a module before any file that uses it).
-//! Knows nothing about names or types.
+//! Every module is read through the scene's [`Sandbox`] (regular files below the scene's
+//! folder, the `--lib` folders, the built-in module folder and `--allow-read` folders, at most
+//! [`MAX_SOURCE_BYTES`]): the first candidate of the search that exists is the module, and if
+//! the sandbox refuses it that is a located error at the `uses` (naming the path and the
+//! rule), never a fall-through to the next folder. Knows nothing about names or types.
 
 use crate::{ErrorKind, Options};
+use soltex_sandbox::{MAX_SOURCE_BYTES, ReadError, Sandbox};
 use soltex_syntax::ast;
 use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
 use std::path::{Path, PathBuf};
@@ -22,6 +27,7 @@ pub struct Loaded {
 
 struct Loader<'a> {
     opts: &'a Options,
+    sandbox: &'a Sandbox,
     sources: SourceMap,
     files: Vec<ast::File>,
     diags: Vec<Diagnostic>,
@@ -41,9 +47,11 @@ pub fn load_tree(
     dir: &Path,
     path: Option<&Path>,
     opts: &Options,
+    sandbox: &Sandbox,
 ) -> Loaded {
     let mut l = Loader {
         opts,
+        sandbox,
         sources: SourceMap::new(),
         files: Vec::new(),
         diags: Vec::new(),
@@ -98,7 +106,12 @@ impl Loader<'_> {
         if let Some(s) = &self.opts.shaders_dir {
             tried.push(s.join(rel));
         }
-        let Some(found) = tried.iter().find(|p| p.is_file()).map(|p| tidy(p)) else {
+        // The first candidate that exists (`metadata` follows symlinks but opens nothing).
+        let Some(found) = tried
+            .iter()
+            .find(|p| std::fs::metadata(p).is_ok())
+            .map(|p| tidy(p))
+        else {
             let list: Vec<String> = tried.iter().map(|p| p.display().to_string()).collect();
             self.diags.push(
                 Diagnostic::error(format!("module '{rel}' not found"), span)
@@ -107,7 +120,11 @@ impl Loader<'_> {
             );
             return;
         };
-        let canon = found.canonicalize().unwrap_or_else(|_| found.clone());
+        let checked = match self.sandbox.check(&found) {
+            Ok(c) => c,
+            Err(e) => return self.read_failure(&found, e, span),
+        };
+        let canon = checked.canonical.clone();
         if let Some(pos) = self.stack.iter().position(|(p, _)| *p == canon) {
             let mut chain: Vec<String> = self.stack[pos..].iter().map(|(_, n)| n.clone()).collect();
             chain.push(found.display().to_string());
@@ -127,14 +144,17 @@ impl Loader<'_> {
             ));
             return;
         }
-        let text = match std::fs::read_to_string(&found) {
+        let bytes = match soltex_sandbox::read_checked(&checked, MAX_SOURCE_BYTES) {
+            Ok(b) => b,
+            Err(e) => return self.read_failure(&found, e, span),
+        };
+        let name = found.display().to_string();
+        let text = match String::from_utf8(bytes) {
             Ok(t) => t,
             Err(e) => {
-                self.kind = ErrorKind::Io;
-                self.diags.push(Diagnostic::error(
-                    format!("cannot read module {}: {e}", found.display()),
-                    span,
-                ));
+                let d = crate::not_utf8(&mut self.sources, &name, e)
+                    .with_note(format!("used at {}", self.sources.locate(span)));
+                self.diags.push(d);
                 return;
             }
         };
@@ -142,6 +162,25 @@ impl Loader<'_> {
             .parent()
             .map(Path::to_path_buf)
             .unwrap_or_else(|| PathBuf::from("."));
-        self.file(&found.display().to_string(), &text, &sub_dir, canon);
+        self.file(&name, &text, &sub_dir, canon);
+    }
+
+    /// A module the sandbox refused (a scene error naming the rule) or could not read (I/O).
+    fn read_failure(&mut self, found: &Path, e: ReadError, span: Span) {
+        let d = match &e {
+            ReadError::Refused { why, .. } => {
+                Diagnostic::error(format!("cannot read module '{}': {why}", found.display()), span)
+                    .with_primary_text("refused by the read sandbox")
+                    .with_note(self.sandbox.rule(why))
+            }
+            ReadError::Io { message, .. } => {
+                self.kind = ErrorKind::Io;
+                Diagnostic::error(
+                    format!("cannot read module {}: {message}", found.display()),
+                    span,
+                )
+            }
+        };
+        self.diags.push(d);
     }
 }

@@ -28,6 +28,7 @@ use soltex_scene::{
     Camera, Figure, Footprint, Light, Projection, Refl, Scene, Settings, TextureFlags,
     TextureSpace, Transp,
 };
+use soltex_sandbox::Sandbox;
 use soltex_syntax::Span;
 use std::path::PathBuf;
 
@@ -81,6 +82,8 @@ pub struct SceneWorld<'h> {
     pub flags: TextureFlags,
     /// Where `load('x.obj')` looks (the scene file's directory).
     pub base_dir: PathBuf,
+    /// What `load` may read (the model and every file it references).
+    pub sandbox: Sandbox,
     /// Called for `writeln` lines.
     pub out: &'h mut dyn FnMut(&str),
     /// Called at `image` with the snapshot; returns the host's verdict.
@@ -123,6 +126,7 @@ fn count(v: &Value, what: &str, span: Span) -> Rt<u32> {
 impl<'h> SceneWorld<'h> {
     pub fn new(
         base_dir: PathBuf,
+        sandbox: Sandbox,
         out: &'h mut dyn FnMut(&str),
         on_image: OnImage<'h>,
     ) -> SceneWorld<'h> {
@@ -137,6 +141,7 @@ impl<'h> SceneWorld<'h> {
             settings: d.settings,
             flags: d.flags,
             base_dir,
+            sandbox,
             out,
             on_image,
             frames: 0,
@@ -337,7 +342,17 @@ impl World for SceneWorld<'_> {
             B::Load => {
                 let name = arg(0).as_str().trim_end().to_string();
                 let path = self.base_dir.join(&name);
-                let m = soltex_mesh::load::load_model(&path).map_err(|e| mesh_err(e, span))?;
+                let m = soltex_mesh::load::load_model(&path, &self.sandbox).map_err(|e| {
+                    let rule = match &e {
+                        MeshError::Refused { why, .. } => Some(self.sandbox.rule(why)),
+                        _ => None,
+                    };
+                    let err = mesh_err(e, span);
+                    match rule {
+                        Some(r) => err.note(r),
+                        None => err,
+                    }
+                })?;
                 self.new_fig(m, span)
             }
             B::Merge => {
