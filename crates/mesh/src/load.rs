@@ -439,10 +439,10 @@ fn gltf_buffers(
     Ok(buffers)
 }
 
-/// A URI for a message: quoted, a `data:` URI by its header only, a long one cut.
+/// A URI for a message: quoted, a long one cut; a `data:` URI not shown.
 fn show_uri(uri: &str) -> String {
-    if let Some(comma) = uri.find(',').filter(|_| has_scheme(uri, "data")) {
-        return format!("'{},…' (a data: URI)", &uri[..comma]);
+    if has_scheme(uri, "data") {
+        return "(a data: URI)".to_string();
     }
     let mut end = uri.len().min(200);
     while !uri.is_char_boundary(end) {
@@ -509,7 +509,7 @@ fn read_uri(
             let Some((header, payload)) = rest.split_once(',') else {
                 return Err(parse_error(
                     path,
-                    format!("{what} is a malformed data: URI (no ',' before the data)"),
+                    format!("{what} has no ',' before the data"),
                 ));
             };
             let is_base64 = header.len() >= 7
@@ -525,7 +525,7 @@ fn read_uri(
             }
             return if is_base64 {
                 base64::decode(payload.trim_end()).map_err(|e| {
-                    parse_error(path, format!("{what} is a malformed data: URI: {e}"))
+                    parse_error(path, format!("{what} has invalid base64 ({e})"))
                 })
             } else {
                 Ok(urlencoding::decode_binary(payload.as_bytes()).into_owned())
@@ -1161,10 +1161,10 @@ mod tests {
         };
         let e = model("a.gltf", "data:application/octet-stream;base64").unwrap_err();
         assert!(matches!(e, MeshError::Parse { .. }), "{e:?}");
-        assert!(e.to_string().contains("malformed data: URI"), "{e}");
+        assert!(e.to_string().contains("(a data: URI) has no ','"), "{e}");
         let e = model("b.gltf", "data:application/octet-stream;base64,@@@@").unwrap_err();
         assert!(
-            matches!(e, MeshError::Parse { .. }) && e.to_string().contains("malformed"),
+            matches!(e, MeshError::Parse { .. }) && e.to_string().contains("invalid base64"),
             "{e}"
         );
         // Not base64: percent-decoded bytes (too short for the buffer here).

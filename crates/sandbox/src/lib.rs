@@ -122,12 +122,15 @@ impl fmt::Display for Refusal {
                 r.display()
             ),
             Refusal::NotRegular(kind) => write!(f, "it is {kind}, not a regular file"),
-            Refusal::Pseudo { resolved } => write!(
-                f,
-                "it is '{}', in a pseudo file system ({}) that no scene may read",
-                resolved.display(),
-                PSEUDO.join(", ")
-            ),
+            Refusal::Pseudo { resolved } => {
+                // Named by its top folder only: the rest (`/proc/1234/…`) varies run to run.
+                let top = PSEUDO
+                    .iter()
+                    .find(|p| resolved.starts_with(p))
+                    .copied()
+                    .unwrap_or("a pseudo file system");
+                write!(f, "it is in {top}, a pseudo file system no scene may read")
+            }
             Refusal::TooLarge { size, limit } => write!(
                 f,
                 "it is {size} bytes, more than the limit of {} ({limit} bytes)",
@@ -207,6 +210,8 @@ impl std::error::Error for ReadError {}
 struct Root {
     given: PathBuf,
     canonical: PathBuf,
+    /// `given` made absolute and without `..`, without following symlinks.
+    lexical: PathBuf,
 }
 
 /// A path that passed the rules (1–4): its canonical form and what `metadata` said of it.
@@ -255,6 +260,7 @@ impl Sandbox {
             }
             out.push(Root {
                 given: given.to_path_buf(),
+                lexical: lexical(given),
                 canonical,
             });
         }
@@ -294,16 +300,33 @@ impl Sandbox {
                 "a scene never reads {}, not even with `--allow-read`",
                 PSEUDO.join(", ")
             ),
-            Refusal::TooLarge { limit, .. } => {
-                format!("the limit for this kind of file is {}", human(*limit))
-            }
+            Refusal::TooLarge { .. } => format!(
+                "a scene or module source may be at most {}, a model with its buffers at most {}",
+                human(MAX_SOURCE_BYTES),
+                human(MAX_MODEL_BYTES)
+            ),
         }
     }
 
     /// Rules 1–4 for `path` (relative paths are relative to the current directory, so
     /// callers join them to the including file's folder first). Opens nothing.
+    ///
+    /// A path that does not resolve but is outside every root even lexically (`..` folded,
+    /// no symlinks followed) is refused as outside rather than reported missing, so that a
+    /// scene cannot probe which files exist outside its sandbox.
     pub fn check(&self, path: &Path) -> Result<Checked, ReadError> {
-        let canonical = path.canonicalize().map_err(|e| ReadError::io(path, &e))?;
+        let canonical = path.canonicalize().map_err(|e| {
+            let lex = lexical(path);
+            if self
+                .roots
+                .iter()
+                .any(|r| lex.starts_with(&r.lexical) || lex.starts_with(&r.canonical))
+            {
+                ReadError::io(path, &e)
+            } else {
+                ReadError::refused(path, Refusal::Outside { resolved: None })
+            }
+        })?;
         let meta = std::fs::metadata(&canonical).map_err(|e| ReadError::io(path, &e))?;
         if let Some(kind) = FileKind::of(&meta) {
             return Err(ReadError::refused(path, Refusal::NotRegular(kind)));
@@ -349,6 +372,24 @@ pub fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>, ReadError> {
         return Err(ReadError::refused(path, Refusal::NotRegular(kind)));
     }
     read_opened(path, path, &meta, limit, false)
+}
+
+/// `path` made absolute (against the current directory) with `.` and `..` folded, without
+/// touching the file system.
+fn lexical(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            Component::ParentDir => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
 }
 
 fn is_pseudo_path(canonical: &Path) -> bool {

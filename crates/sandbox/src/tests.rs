@@ -218,6 +218,19 @@ fn missing_files_are_io_errors_and_missing_roots_are_dropped() {
         Err(ReadError::Io { not_found, .. }) => assert!(not_found),
         other => panic!("{other:?}"),
     }
+    // A missing file outside the roots is refused, not reported missing (no existence probe).
+    for p in [base.join("outside/nope.txt"), root.join("../../../../../../../../no/such/file")] {
+        assert_eq!(
+            refusal(sb.read(&p, 100)),
+            Refusal::Outside { resolved: None },
+            "{}",
+            p.display()
+        );
+    }
+    match sb.read(&root.join("sub/../nope.txt"), 100) {
+        Err(ReadError::Io { not_found, .. }) => assert!(not_found),
+        other => panic!("{other:?}"),
+    }
     // No roots: nothing at all.
     let none = Sandbox::new(Vec::<PathBuf>::new());
     assert!(matches!(
