@@ -59,3 +59,8 @@ fn parse_check_run_corpus() {
 fn texture_compiler_corpus() {
     replay("texture_compiler", harness::texture_compiler);
 }
+
+#[test]
+fn model_loaders_corpus() {
+    replay("model_loaders", harness::model_loaders);
+}

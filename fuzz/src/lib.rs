@@ -12,6 +12,11 @@
 //! Limits are small (iterations per script and per texture call) so that the fuzzer is not
 //! stuck in endless loops the language already bounds. Knows nothing about rasterising.
 //!
+//! Target 3 (`model_loaders`) feeds the bytes to the model parsers as an `.obj` and as a
+//! glTF (`.glb`/`.gltf` are told apart by content, so one name covers both), through an empty
+//! sandbox: a model that names an external buffer must be refused, never read. Invariants:
+//! no panic, every error names the model.
+//!
 //! Feature `shade` (the fuzz crate's default) also compiles the texture functions with crate
 //! shade and runs the compiled kernels; the root replay test has no such feature, so there
 //! the texture path stops at the interpreter.
@@ -221,4 +226,30 @@ mod replay_with_shade {
     fn parse_check_run_corpus() {
         replay("parse_check_run", super::parse_check_run);
     }
+}
+
+/// Target 3: the bytes as a model file, parsed as OBJ and as glTF with nothing readable.
+pub fn model_loaders(data: &[u8]) -> Result<(), String> {
+    use soltex_mesh::load::{Format, parse_model};
+    let nothing = soltex_sandbox::Sandbox::new(Vec::<PathBuf>::new());
+    for (name, format) in [("fuzz.obj", Format::Obj), ("fuzz.glb", Format::Gltf)] {
+        let path = std::path::Path::new(name);
+        match parse_model(path, format, data, &nothing) {
+            Ok(mesh) => {
+                if let Err(e) = mesh.validate() {
+                    return Err(format!("{name}: a loaded mesh fails validation: {e}"));
+                }
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                if !msg.contains(name) {
+                    return Err(format!("{name}: an error that does not name the model: {msg}"));
+                }
+                if msg.contains("failed on this file") {
+                    return Err(format!("{name}: the glTF reader panicked: {msg}"));
+                }
+            }
+        }
+    }
+    Ok(())
 }
