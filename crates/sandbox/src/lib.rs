@@ -398,6 +398,9 @@ fn is_pseudo_path(canonical: &Path) -> bool {
 
 /// Whether the open file is on a pseudo file system (procfs, sysfs, debugfs, …).
 #[cfg(target_os = "linux")]
+// The magic numbers' and `f_type`'s types differ between Linux targets: the casts are needed
+// on some of them.
+#[allow(clippy::unnecessary_cast)]
 fn on_pseudo_fs(file: &File) -> bool {
     use std::os::fd::AsRawFd;
     // SAFETY: `statfs` is plain old data for which all-zero is a valid value; `fstatfs` only

@@ -112,6 +112,20 @@ impl Loader<'_> {
             .find(|p| std::fs::metadata(p).is_ok())
             .map(|p| tidy(p))
         else {
+            // Outside the sandbox wherever it was looked for: refused, not "not found", so
+            // that a scene cannot probe which files exist outside it.
+            let refusals: Vec<ReadError> = tried
+                .iter()
+                .filter_map(|p| match self.sandbox.check(p) {
+                    Err(e @ ReadError::Refused { .. }) => Some(e),
+                    _ => None,
+                })
+                .collect();
+            if refusals.len() == tried.len()
+                && let Some(e) = refusals.into_iter().next()
+            {
+                return self.read_failure(&tidy(e.path()), e, span);
+            }
             let list: Vec<String> = tried.iter().map(|p| p.display().to_string()).collect();
             self.diags.push(
                 Diagnostic::error(format!("module '{rel}' not found"), span)
