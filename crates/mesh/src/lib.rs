@@ -13,8 +13,8 @@
 //! indices of every triangle to preserve it). Loaded files keep the winding they have.
 //!
 //! This crate knows nothing about colours, cameras or texture spaces. Only [`load`] touches
-//! the file system (reading the one model file it is given, plus the buffers a `.gltf` names
-//! next to it).
+//! the file system (reading the one model file it is given, plus the buffers a `.gltf` names),
+//! and only through the caller's `soltex_sandbox::Sandbox`.
 
 mod error;
 pub mod r#gen; // `gen` is reserved in edition 2024: callers write `soltex_mesh::r#gen::sphere`.
