@@ -129,7 +129,9 @@ fn batch_params_and_pick_take_allow_read() {
     .ok();
     assert!(d.join("out/a.png").is_file());
     // pick and params accept it too (pick must load the model to see it).
-    let r = d.soltex(&["pick", "scenes/a.stx", "16", "12", "--size", "32x24"]).run();
+    let r = d
+        .soltex(&["pick", "scenes/a.stx", "16", "12", "--size", "32x24"])
+        .run();
     assert_eq!(r.code, 2, "{}", r.stderr);
     let r = d
         .soltex(&[

@@ -243,7 +243,9 @@ pub fn model_loaders(data: &[u8]) -> Result<(), String> {
             Err(e) => {
                 let msg = e.to_string();
                 if !msg.contains(name) {
-                    return Err(format!("{name}: an error that does not name the model: {msg}"));
+                    return Err(format!(
+                        "{name}: an error that does not name the model: {msg}"
+                    ));
                 }
                 if msg.contains("failed on this file") {
                     return Err(format!("{name}: the glTF reader panicked: {msg}"));

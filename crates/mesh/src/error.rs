@@ -82,11 +82,7 @@ impl fmt::Display for MeshError {
                 model,
                 file: Some(file),
                 why,
-            } => write!(
-                f,
-                "model '{}': {file} is refused: {why}",
-                model.display()
-            ),
+            } => write!(f, "model '{}': {file} is refused: {why}", model.display()),
             MeshError::UnknownFormat { path } => write!(
                 f,
                 "cannot load '{}': unknown model format (expected .obj, .gltf or .glb)",

@@ -65,9 +65,7 @@ impl Format {
 pub fn load_model(path: &Path, sandbox: &Sandbox) -> Result<Mesh, MeshError> {
     // The sandbox's rules first (nothing is opened), so a refused path is reported as such
     // whatever its name.
-    let checked = sandbox
-        .check(path)
-        .map_err(|e| read_error(path, None, e))?;
+    let checked = sandbox.check(path).map_err(|e| read_error(path, None, e))?;
     let format = Format::of(path)?;
     let bytes = soltex_sandbox::read_checked(&checked, MAX_MODEL_BYTES)
         .map_err(|e| read_error(path, None, e))?;
@@ -205,8 +203,8 @@ fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
     // the materials result, which is dropped).
     let no_materials = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
     let mut reader = std::io::Cursor::new(bytes);
-    let (models, _materials) = tobj::load_obj_buf(&mut reader, &opts, no_materials)
-        .map_err(|e| match e {
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut reader, &opts, no_materials).map_err(|e| match e {
             // The bytes are in memory: a read error is a line that is not UTF-8.
             tobj::LoadError::ReadError => parse_error(path, "it is not UTF-8 text"),
             _ => parse_error(path, e.to_string()),
@@ -279,12 +277,7 @@ pub const MAX_NODE_DEPTH: usize = 256;
 /// Most nodes visited in one file's scene.
 pub const MAX_NODE_VISITS: usize = 1 << 16;
 
-fn load_gltf(
-    path: &Path,
-    bytes: &[u8],
-    sandbox: &Sandbox,
-    budget: u64,
-) -> Result<Mesh, MeshError> {
+fn load_gltf(path: &Path, bytes: &[u8], sandbox: &Sandbox, budget: u64) -> Result<Mesh, MeshError> {
     // Last line of defence: the `gltf` crates index their own arrays while validating and
     // reading; a panic there must not take the program down (SPEC §8).
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -299,8 +292,7 @@ fn load_gltf_inner(
     sandbox: &Sandbox,
     budget: u64,
 ) -> Result<Mesh, MeshError> {
-    let gltf =
-        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| gltf_error(path, e))?;
+    let gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| gltf_error(path, e))?;
     // gltf-json 1.4's validation indexes `accessors` by a primitive's POSITION before checking
     // it (a panic on a bad index): check attribute indices first, then validate.
     let root = gltf.document.into_json();
@@ -524,9 +516,8 @@ fn read_uri(
                 return Err(too_large(decoded_bound));
             }
             return if is_base64 {
-                base64::decode(payload.trim_end()).map_err(|e| {
-                    parse_error(path, format!("{what} has invalid base64 ({e})"))
-                })
+                base64::decode(payload.trim_end())
+                    .map_err(|e| parse_error(path, format!("{what} has invalid base64 ({e})")))
             } else {
                 Ok(urlencoding::decode_binary(payload.as_bytes()).into_owned())
             };
@@ -885,10 +876,7 @@ mod tests {
         }
         // Not JSON at all.
         let p = write(&dir, "junk.gltf", b"{ not json");
-        assert!(matches!(
-            load(&p).unwrap_err(),
-            MeshError::Parse { .. }
-        ));
+        assert!(matches!(load(&p).unwrap_err(), MeshError::Parse { .. }));
         // A directory with a model's name: refused by the sandbox.
         std::fs::create_dir_all(dir.join("dir.obj")).unwrap();
         assert!(matches!(
@@ -1081,7 +1069,8 @@ mod tests {
         let dir = scratch("mtllib");
         // A FIFO: opening it would block for ever (no writer).
         mkfifo(&dir.join("pipe.mtl"));
-        let text = b"mtllib pipe.mtl\nmtllib /etc/passwd\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+        let text =
+            b"mtllib pipe.mtl\nmtllib /etc/passwd\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
         let p = write(&dir, "mat.obj", text);
         let m = within_10s(move || load(&p)).expect("loads, materials ignored");
         assert_eq!(m.tris.len(), 1);
@@ -1107,11 +1096,18 @@ mod tests {
         assert!(load_model(&model("b.gltf", "sub%20dir/q.bin"), &sb).is_ok());
         let abs = root.canonicalize().unwrap().join("sub dir/q.bin");
         let file_uri = format!("file://{}", abs.display()).replace(' ', "%20");
-        assert!(load_model(&model("c.gltf", &file_uri), &sb).is_ok(), "{file_uri}");
+        assert!(
+            load_model(&model("c.gltf", &file_uri), &sb).is_ok(),
+            "{file_uri}"
+        );
         let file_uri = format!("file://localhost{}", abs.display()).replace(' ', "%20");
         assert!(load_model(&model("c2.gltf", &file_uri), &sb).is_ok());
         // `..` out of the root, also percent-encoded.
-        for uri in ["../secret.bin", "%2e%2e/secret.bin", "sub%20dir/../../secret.bin"] {
+        for uri in [
+            "../secret.bin",
+            "%2e%2e/secret.bin",
+            "sub%20dir/../../secret.bin",
+        ] {
             let e = load_model(&model("d.gltf", uri), &sb).unwrap_err();
             let msg = e.to_string();
             assert!(
@@ -1197,7 +1193,11 @@ mod tests {
             .collect();
         nodes.push(r#"{"mesh": 0}"#.to_string());
         let twice = dir.join("twice.gltf");
-        std::fs::write(&twice, quad_doc(&format!("[{}]", nodes.join(",")), "[0]", &uri)).unwrap();
+        std::fs::write(
+            &twice,
+            quad_doc(&format!("[{}]", nodes.join(",")), "[0]", &uri),
+        )
+        .unwrap();
         // 30 levels of two nodes, each naming both nodes of the next level.
         let mut nodes: Vec<String> = Vec::new();
         for level in 0..30 {
@@ -1209,7 +1209,11 @@ mod tests {
         nodes.push(r#"{"mesh": 0}"#.to_string());
         nodes.push(r#"{"mesh": 0}"#.to_string());
         let dag = dir.join("dag.gltf");
-        std::fs::write(&dag, quad_doc(&format!("[{}]", nodes.join(",")), "[0, 1]", &uri)).unwrap();
+        std::fs::write(
+            &dag,
+            quad_doc(&format!("[{}]", nodes.join(",")), "[0, 1]", &uri),
+        )
+        .unwrap();
         for p in [twice, dag] {
             let t0 = std::time::Instant::now();
             let q = p.clone();

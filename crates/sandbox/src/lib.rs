@@ -114,9 +114,7 @@ impl fmt::Display for Refusal {
             Refusal::Outside { resolved: None } => {
                 write!(f, "it is outside the folders this scene may read")
             }
-            Refusal::Outside {
-                resolved: Some(r),
-            } => write!(
+            Refusal::Outside { resolved: Some(r) } => write!(
                 f,
                 "it leads to '{}', outside the folders this scene may read",
                 r.display()
@@ -198,7 +196,12 @@ impl ReadError {
 
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "cannot read '{}': {}", self.path().display(), self.reason())
+        write!(
+            f,
+            "cannot read '{}': {}",
+            self.path().display(),
+            self.reason()
+        )
     }
 }
 
@@ -339,7 +342,11 @@ impl Sandbox {
                 },
             ));
         }
-        if !self.roots.iter().any(|r| canonical.starts_with(&r.canonical)) {
+        if !self
+            .roots
+            .iter()
+            .any(|r| canonical.starts_with(&r.canonical))
+        {
             let asked = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
             let resolved = (asked != canonical).then(|| canonical.clone());
             return Err(ReadError::refused(path, Refusal::Outside { resolved }));

@@ -50,10 +50,7 @@ fn a_file_below_the_root_is_read() {
     let sb = Sandbox::new([&root]);
     assert_eq!(sb.read(&root.join("ok.txt"), 100).unwrap(), b"fine");
     // `..` that stays inside is fine.
-    assert_eq!(
-        sb.read(&root.join("sub/../ok.txt"), 100).unwrap(),
-        b"fine"
-    );
+    assert_eq!(sb.read(&root.join("sub/../ok.txt"), 100).unwrap(), b"fine");
     // A symlink inside the root to a file inside it is fine.
     std::os::unix::fs::symlink(root.join("ok.txt"), root.join("sub/link.txt")).unwrap();
     assert_eq!(sb.read(&root.join("sub/link.txt"), 100).unwrap(), b"fine");
@@ -96,7 +93,13 @@ fn a_symlink_out_is_refused() {
     for p in ["link.txt", "dirlink/secret.txt"] {
         let e = sb.read(&root.join(p), 100).unwrap_err();
         assert!(
-            matches!(&e, ReadError::Refused { why: Refusal::Outside { resolved: Some(_) }, .. }),
+            matches!(
+                &e,
+                ReadError::Refused {
+                    why: Refusal::Outside { resolved: Some(_) },
+                    ..
+                }
+            ),
             "{p}: {e:?}"
         );
         assert!(e.to_string().contains("leads to"), "{e}");
@@ -219,7 +222,10 @@ fn missing_files_are_io_errors_and_missing_roots_are_dropped() {
         other => panic!("{other:?}"),
     }
     // A missing file outside the roots is refused, not reported missing (no existence probe).
-    for p in [base.join("outside/nope.txt"), root.join("../../../../../../../../no/such/file")] {
+    for p in [
+        base.join("outside/nope.txt"),
+        root.join("../../../../../../../../no/such/file"),
+    ] {
         assert_eq!(
             refusal(sb.read(&p, 100)),
             Refusal::Outside { resolved: None },
@@ -237,7 +243,10 @@ fn missing_files_are_io_errors_and_missing_roots_are_dropped() {
         refusal(none.read(&root.join("ok.txt"), 100)),
         Refusal::Outside { .. }
     ));
-    assert!(none.rule(&Refusal::Outside { resolved: None }).contains("--allow-read"));
+    assert!(
+        none.rule(&Refusal::Outside { resolved: None })
+            .contains("--allow-read")
+    );
 }
 
 #[test]

@@ -182,11 +182,12 @@ impl Loader<'_> {
     /// A module the sandbox refused (a scene error naming the rule) or could not read (I/O).
     fn read_failure(&mut self, found: &Path, e: ReadError, span: Span) {
         let d = match &e {
-            ReadError::Refused { why, .. } => {
-                Diagnostic::error(format!("cannot read module '{}': {why}", found.display()), span)
-                    .with_primary_text("refused by the read sandbox")
-                    .with_note(self.sandbox.rule(why))
-            }
+            ReadError::Refused { why, .. } => Diagnostic::error(
+                format!("cannot read module '{}': {why}", found.display()),
+                span,
+            )
+            .with_primary_text("refused by the read sandbox")
+            .with_note(self.sandbox.rule(why)),
             ReadError::Io { message, .. } => {
                 self.kind = ErrorKind::Io;
                 Diagnostic::error(

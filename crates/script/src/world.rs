@@ -24,11 +24,11 @@ use crate::interp::{Rt, RtError, World};
 use crate::value::{FigId, Value};
 use glam::{Affine3A, DVec3, Vec2, Vec3};
 use soltex_mesh::{Mesh, MeshError};
+use soltex_sandbox::Sandbox;
 use soltex_scene::{
     Camera, Figure, Footprint, Light, Projection, Refl, Scene, Settings, TextureFlags,
     TextureSpace, Transp,
 };
-use soltex_sandbox::Sandbox;
 use soltex_syntax::Span;
 use std::path::PathBuf;
 
