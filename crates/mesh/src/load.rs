@@ -1111,7 +1111,7 @@ mod tests {
             let e = load_model(&model("d.gltf", uri), &sb).unwrap_err();
             let msg = e.to_string();
             assert!(
-                matches!(refusal(e), Refusal::Outside { resolved: Some(_) }),
+                matches!(refusal(e), Refusal::Outside { .. }),
                 "{uri}"
             );
             assert!(

@@ -96,7 +96,7 @@ impl fmt::Display for FileKind {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Refusal {
     /// It resolves to a place below none of the roots. `resolved` is the canonical path when
-    /// it differs from the path asked for (a `..` climb or a symlink), else `None`.
+    /// a symlink led there (it differs from the path with `..` folded), else `None`.
     Outside { resolved: Option<PathBuf> },
     /// It is not a regular file.
     NotRegular(FileKind),
@@ -347,8 +347,9 @@ impl Sandbox {
             .iter()
             .any(|r| canonical.starts_with(&r.canonical))
         {
-            let asked = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
-            let resolved = (asked != canonical).then(|| canonical.clone());
+            // Where it leads is said only when a symlink took it there: a `..` climb to a
+            // file that exists must read like one to a file that does not.
+            let resolved = (lexical(path) != canonical).then(|| canonical.clone());
             return Err(ReadError::refused(path, Refusal::Outside { resolved }));
         }
         Ok(Checked {

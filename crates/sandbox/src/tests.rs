@@ -60,14 +60,11 @@ fn a_file_below_the_root_is_read() {
 fn a_dotdot_climb_out_is_refused() {
     let (base, root) = scratch("climb");
     let sb = Sandbox::new([&root]);
+    // Said the same way whether the file exists or not (no existence probe).
     let why = refusal(sb.read(&root.join("../outside/secret.txt"), 100));
-    let want = base.join("outside/secret.txt").canonicalize().unwrap();
-    assert_eq!(
-        why,
-        Refusal::Outside {
-            resolved: Some(want)
-        }
-    );
+    assert_eq!(why, Refusal::Outside { resolved: None });
+    let why = refusal(sb.read(&root.join("../outside/no-such.txt"), 100));
+    assert_eq!(why, Refusal::Outside { resolved: None });
     // An absolute path outside: no "leads to".
     let abs = base.join("outside/secret.txt").canonicalize().unwrap();
     assert_eq!(
