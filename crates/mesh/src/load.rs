@@ -292,6 +292,21 @@ fn load_gltf_inner(
     sandbox: &Sandbox,
     budget: u64,
 ) -> Result<Mesh, MeshError> {
+    // gltf 1.4 subtracts the header's size from the GLB's declared length unchecked (an
+    // overflow panic in a debug build; found by the model_loaders fuzz target).
+    if bytes.starts_with(b"glTF")
+        && let Some(len) = bytes.get(8..12)
+    {
+        let declared = u32::from_le_bytes([len[0], len[1], len[2], len[3]]);
+        if declared < 12 {
+            return Err(parse_error(
+                path,
+                format!(
+                    "its GLB header declares a length of {declared} bytes, less than the header"
+                ),
+            ));
+        }
+    }
     let gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| gltf_error(path, e))?;
     // gltf-json 1.4's validation indexes `accessors` by a primitive's POSITION before checking
     // it (a panic on a bad index): check attribute indices first, then validate.
@@ -1239,6 +1254,23 @@ mod tests {
         let nodes = r#"[{"children": [1, 2]}, {"mesh": 0}, {"mesh": 0, "translation": [5, 0, 0]}]"#;
         std::fs::write(&tree, quad_doc(nodes, "[0]", &uri)).unwrap();
         assert_eq!(load(&tree).expect("a tree loads").tris.len(), 4);
+    }
+
+    /// Found by the fuzz target: a GLB header whose length is less than the header's 12 bytes
+    /// made gltf 1.4 subtract with overflow.
+    #[test]
+    fn a_glb_length_below_its_header_is_an_error() {
+        let glb = std::fs::read(data("tetra.glb")).unwrap();
+        let sb = Sandbox::new(Vec::<PathBuf>::new());
+        for declared in [0u32, 1, 11] {
+            let mut g = glb.clone();
+            g[8..12].copy_from_slice(&declared.to_le_bytes());
+            let e = parse_model(Path::new("h.glb"), Format::Gltf, &g, &sb).unwrap_err();
+            assert!(
+                matches!(e, MeshError::Parse { .. }) && e.to_string().contains("GLB header"),
+                "{e}"
+            );
+        }
     }
 
     #[test]
