@@ -429,13 +429,14 @@ fn gltf_buffers(
         };
         budget = budget.saturating_sub(data.len() as u64);
         if data.len() < buffer.length() {
-            return Err(gltf_error(
+            return Err(parse_error(
                 path,
-                gltf::Error::BufferLength {
-                    buffer: buffer.index(),
-                    expected: buffer.length(),
-                    actual: data.len(),
-                },
+                format!(
+                    "its buffer {} declares {} bytes but has only {}",
+                    buffer.index(),
+                    buffer.length(),
+                    data.len()
+                ),
             ));
         }
         while !data.len().is_multiple_of(4) {
