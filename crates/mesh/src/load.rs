@@ -1126,10 +1126,7 @@ mod tests {
         ] {
             let e = load_model(&model("d.gltf", uri), &sb).unwrap_err();
             let msg = e.to_string();
-            assert!(
-                matches!(refusal(e), Refusal::Outside { .. }),
-                "{uri}"
-            );
+            assert!(matches!(refusal(e), Refusal::Outside { .. }), "{uri}");
             assert!(
                 msg.contains("d.gltf") && msg.contains(&format!("its buffer 0 '{uri}'")),
                 "{msg}"
