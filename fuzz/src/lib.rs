@@ -184,6 +184,34 @@ pub fn texture_compiler(data: &[u8]) -> Result<(), String> {
     Ok(())
 }
 
+/// Target 3: the bytes as a model file, parsed as OBJ and as glTF with nothing readable.
+pub fn model_loaders(data: &[u8]) -> Result<(), String> {
+    use soltex_mesh::load::{Format, parse_model};
+    let nothing = soltex_sandbox::Sandbox::new(Vec::<PathBuf>::new());
+    for (name, format) in [("fuzz.obj", Format::Obj), ("fuzz.glb", Format::Gltf)] {
+        let path = std::path::Path::new(name);
+        match parse_model(path, format, data, &nothing) {
+            Ok(mesh) => {
+                if let Err(e) = mesh.validate() {
+                    return Err(format!("{name}: a loaded mesh fails validation: {e}"));
+                }
+            }
+            Err(e) => {
+                let msg = e.to_string();
+                if !msg.contains(name) {
+                    return Err(format!(
+                        "{name}: an error that does not name the model: {msg}"
+                    ));
+                }
+                if msg.contains("failed on this file") {
+                    return Err(format!("{name}: the glTF reader panicked: {msg}"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,32 +254,4 @@ mod replay_with_shade {
     fn parse_check_run_corpus() {
         replay("parse_check_run", super::parse_check_run);
     }
-}
-
-/// Target 3: the bytes as a model file, parsed as OBJ and as glTF with nothing readable.
-pub fn model_loaders(data: &[u8]) -> Result<(), String> {
-    use soltex_mesh::load::{Format, parse_model};
-    let nothing = soltex_sandbox::Sandbox::new(Vec::<PathBuf>::new());
-    for (name, format) in [("fuzz.obj", Format::Obj), ("fuzz.glb", Format::Gltf)] {
-        let path = std::path::Path::new(name);
-        match parse_model(path, format, data, &nothing) {
-            Ok(mesh) => {
-                if let Err(e) = mesh.validate() {
-                    return Err(format!("{name}: a loaded mesh fails validation: {e}"));
-                }
-            }
-            Err(e) => {
-                let msg = e.to_string();
-                if !msg.contains(name) {
-                    return Err(format!(
-                        "{name}: an error that does not name the model: {msg}"
-                    ));
-                }
-                if msg.contains("failed on this file") {
-                    return Err(format!("{name}: the glTF reader panicked: {msg}"));
-                }
-            }
-        }
-    }
-    Ok(())
 }
