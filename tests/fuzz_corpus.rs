@@ -64,3 +64,8 @@ fn texture_compiler_corpus() {
 fn diagnostics_corpus() {
     replay("diagnostics", harness::diagnostics);
 }
+
+#[test]
+fn model_loaders_corpus() {
+    replay("model_loaders", harness::model_loaders);
+}

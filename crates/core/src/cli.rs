@@ -58,6 +58,10 @@ pub struct ScriptArgs {
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,
+    /// Let the scene read files below DIR too (repeatable). By default it may read only
+    /// regular files below its own folder, the --lib folders and the built-in modules.
+    #[arg(long = "allow-read", value_name = "DIR", value_parser = parse_dir)]
+    pub allow_read: Vec<PathBuf>,
     #[command(flatten)]
     pub limits: LimitArgs,
 }
@@ -252,6 +256,9 @@ pub struct BatchArgs {
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,
+    /// Let the scenes read files below DIR too (repeatable); see `render --help`.
+    #[arg(long = "allow-read", value_name = "DIR", value_parser = parse_dir)]
+    pub allow_read: Vec<PathBuf>,
     /// Suppress the progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -331,6 +338,16 @@ fn parse_seconds(s: &str) -> Result<f64, String> {
         _ => Err(format!(
             "expected a number of seconds above 0 (at most 1e9), got `{s}`"
         )),
+    }
+}
+
+/// `--allow-read DIR`: an existing folder (refused before the scene runs otherwise).
+fn parse_dir(s: &str) -> Result<PathBuf, String> {
+    let p = PathBuf::from(s);
+    match std::fs::metadata(&p) {
+        Ok(m) if m.is_dir() => Ok(p),
+        Ok(_) => Err(format!("`{s}` is not a folder")),
+        Err(e) => Err(format!("`{s}`: {e}")),
     }
 }
 

@@ -578,15 +578,17 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
         timeout: Some(args.timeout),
         ..crate::cli::LimitArgs::default()
     };
-    let opts = crate::script_options(&[], &args.libs, &limits).map_err(|f| f.rendered)?;
+    let script = crate::cli::ScriptArgs {
+        scene: scene.to_path_buf(),
+        sets: Vec::new(),
+        libs: args.libs.clone(),
+        allow_read: args.allow_read.clone(),
+        limits,
+    };
+    let opts = crate::script_options(&script).map_err(|f| f.rendered)?;
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
     let render_args = RenderArgs {
-        script: crate::cli::ScriptArgs {
-            scene: scene.to_path_buf(),
-            sets: Vec::new(),
-            libs: args.libs.clone(),
-            limits: crate::cli::LimitArgs::default(),
-        },
+        script: script.clone(),
         output: output_of(scene, args),
         view: args.view.clone(),
         output_opts: crate::cli::OutputArgs {

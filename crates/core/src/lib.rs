@@ -22,7 +22,7 @@ mod stop;
 mod work;
 
 use clap::Parser;
-use cli::{Cli, Command, LimitArgs};
+use cli::{Cli, Command};
 use soltex_script::{Budget, ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -103,7 +103,7 @@ fn exit_code(kind: ErrorKind) -> u8 {
 fn run(cli: Cli) -> Result<(), Stop> {
     match cli.command {
         Command::Check(args) => {
-            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
+            let opts = script_options(&args)?;
             let program = Program::load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
@@ -116,7 +116,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Params(args) => {
-            let opts = script_options(&args.sets, &args.libs, &args.limits)?;
+            let opts = script_options(&args)?;
             let program = Program::load(&args.scene, &opts)?;
             let params = program.params();
             if params.is_empty() {
@@ -131,7 +131,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Eval { expr } => {
-            let opts = script_options(&[], &[], &LimitArgs::default())?;
+            let opts = Options::default();
             let value = soltex_script::eval_expr(&expr, &opts)?;
             print(value)?;
             Ok(())
@@ -141,7 +141,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             // first frame's name and every later frame's that exists (each is checked again
             // before it is rendered, and by the writer).
             soltex_image::check_frame_outputs(&args.output).map_err(output_failure)?;
-            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
+            let opts = script_options(&args.script)?;
             let t0 = std::time::Instant::now();
             let program = Program::load(&args.script.scene, &opts)?;
             let fingerprint = farm::job_fingerprint(
@@ -179,7 +179,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Pick { script, x, y, view } => {
-            let opts = script_options(&script.sets, &script.libs, &script.limits)?;
+            let opts = script_options(&script)?;
             let program = Program::load(&script.scene, &opts)?;
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
@@ -190,11 +190,11 @@ fn run(cli: Cli) -> Result<(), Stop> {
         }
         Command::Batch(args) => host::batch(&args).map_err(Stop::from),
         Command::Stitch(args) => {
-            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
+            let opts = script_options(&args.script)?;
             stitch::stitch(&args, &opts).map_err(Stop::from)
         }
         Command::Frames(args) => {
-            let opts = script_options(&args.script.sets, &args.script.libs, &args.script.limits)?;
+            let opts = script_options(&args.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }
     }
@@ -223,14 +223,11 @@ fn plural(n: u32) -> &'static str {
     if n == 1 { "" } else { "s" }
 }
 
-/// Options for the script stage from `--set`, `--lib` and the limits.
-fn script_options(
-    sets: &[String],
-    libs: &[PathBuf],
-    limits: &LimitArgs,
-) -> Result<Options, Failure> {
+/// Options for the script stage from `--set`, `--lib`, `--allow-read` and the limits.
+fn script_options(args: &cli::ScriptArgs) -> Result<Options, Failure> {
+    let limits = &args.limits;
     let mut pairs = Vec::new();
-    for s in sets {
+    for s in &args.sets {
         let Some((name, value)) = s.split_once('=') else {
             return Err(Failure {
                 kind: ErrorKind::Scene,
@@ -241,8 +238,9 @@ fn script_options(
     }
     Ok(Options {
         sets: pairs,
-        lib_dirs: libs.to_vec(),
+        lib_dirs: args.libs.clone(),
         shaders_dir: shaders_dir(),
+        allow_read: args.allow_read.clone(),
         color: false,
         max_frames: limits.max_frames,
         budget: budget(limits.max_memory, limits.timeout),
