@@ -19,5 +19,5 @@ const LIMITS: Limits = Limits {
 
 #[test]
 fn adversarial_inputs() {
-    util::corpus::run("adversarial", 1, Some(LIMITS));
+    util::corpus::run("adversarial", 60, Some(LIMITS));
 }

@@ -13,7 +13,8 @@
 //!
 //! An optional `NAME.setup` is a `sh` script run in the work folder just before the case (to
 //! make what git cannot hold: FIFOs, symlinks, huge files). Every case runs in one copy of the
-//! corpus folder, with the scene given by relative name, so snapshots hold no machine paths
+//! corpus folder, with the scene given by relative name and the built-in modules copied into
+//! it as `shaders-cpu/` (`SOLTEX_SHADERS=shaders-cpu`), so snapshots hold no machine paths
 //! (the work folder is shown as `.`, the repository as `<repo>`).
 //!
 //! Asserted for every case: the exit code and the snapshot; no "panicked"; a failed run
@@ -140,6 +141,9 @@ pub fn run(folder: &str, min_cases: usize, limits: Option<Limits>) {
 
     let d = Dir::new(folder);
     copy_tree(&src, &d.path);
+    // The built-in modules, copied beside the cases and named relatively, so that no message
+    // depends on where the repository is (a path cut to a bounded width keeps its prefix).
+    copy_tree(&root().join("shaders-cpu"), &d.path.join("shaders-cpu"));
     let repo_text = root().display().to_string();
     let work_text = d.path.display().to_string();
 
@@ -190,7 +194,7 @@ pub fn run(folder: &str, min_cases: usize, limits: Option<Limits>) {
         };
         cmd.current_dir(&d.path)
             .env("NO_COLOR", "1")
-            .env("SOLTEX_SHADERS", root().join("shaders-cpu"))
+            .env("SOLTEX_SHADERS", "shaders-cpu")
             .stdin(std::process::Stdio::null());
         let out = cmd.output().expect("run soltex");
         let code = out.status.code().unwrap_or(-1);

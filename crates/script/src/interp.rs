@@ -189,7 +189,15 @@ pub struct Limits {
     /// Loop iterations and calls, together.
     pub iterations: u64,
     pub depth: u32,
+    /// What one call costs against `iterations` (a loop iteration costs 1): the script's calls
+    /// cost [`SCRIPT_CALL_COST`], so that an exponential recursion ends within seconds (a call
+    /// takes several times an iteration's time); inside texture functions a call costs 1, as
+    /// in the compiled code.
+    pub call_cost: u64,
 }
+
+/// What a call costs in the script's iteration budget: 10⁸ allows 1.25·10⁷ calls.
+pub const SCRIPT_CALL_COST: u64 = 8;
 
 pub struct Interp<'a> {
     pub routines: &'a [Routine],
@@ -237,6 +245,7 @@ pub fn eval_const(e: &Expr) -> Rt<Value> {
         Limits {
             iterations: 1_000_000,
             depth: 64,
+            call_cost: 1,
         },
         &budget,
     );
@@ -382,7 +391,7 @@ impl<'a> Interp<'a> {
     /// One loop iteration (`call` false) or one call: counts against the iteration limit and,
     /// now and then, looks at the deadline.
     fn tick(&mut self, span: Span, call: bool) -> Rt<()> {
-        self.iterations += 1;
+        self.iterations += if call { self.limits.call_cost } else { 1 };
         if self.iterations > self.limits.iterations {
             let n = self.limits.iterations;
             return Err(if call {
@@ -390,7 +399,11 @@ impl<'a> Interp<'a> {
                     format!("the limit of {n} loop iterations and calls was passed at this call"),
                     span,
                 )
-                .note("a recursion that calls itself more than once per level? (each call counts like a loop iteration)")
+                .note(if self.limits.call_cost > 1 {
+                    format!("a recursion that calls itself more than once per level? (each call counts like {} loop iterations)", self.limits.call_cost)
+                } else {
+                    "a recursion that calls itself more than once per level? (each call counts like a loop iteration)".to_string()
+                })
                 .note("SPEC §5: 10^8 iterations and calls in all in the script, 10^4 per texture call")
             } else {
                 // Worded as before calls were counted (the compiled texture code's faults

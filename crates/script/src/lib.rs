@@ -565,6 +565,7 @@ impl Program {
             Limits {
                 iterations: opts.script_iteration_limit,
                 depth,
+                call_cost: interp::SCRIPT_CALL_COST,
             },
             &opts.budget,
         );
@@ -736,6 +737,7 @@ pub fn eval_expr(text: &str, opts: &Options) -> Result<String, Failure> {
         Limits {
             iterations: opts.script_iteration_limit,
             depth: 64,
+            call_cost: interp::SCRIPT_CALL_COST,
         },
         &opts.budget,
     );

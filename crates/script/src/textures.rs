@@ -115,6 +115,7 @@ impl InterpretedTextures {
             Limits {
                 iterations: self.iteration_limit,
                 depth: TEXTURE_DEPTH_LIMIT,
+                call_cost: 1,
             },
             &self.budget,
         );
