@@ -94,7 +94,8 @@ fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
     // Without `#`, today's naming.
     render(&d, "plain.png", &["--frames", "1-2"]);
     assert!(d.join("plain.png").is_file() && d.join("plain-0002.png").is_file());
-    // Past the end: exit 2, nothing written.
+    // Past the end: exit 2, nothing written (the folder exists: a missing one is exit 1).
+    std::fs::create_dir_all(d.join("past")).unwrap();
     let r = d
         .soltex(&[
             "render",

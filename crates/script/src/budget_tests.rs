@@ -32,10 +32,12 @@ const EXPONENTIAL: &str = "function f(n: integer): integer;\nbegin\n  if n = 0 t
 #[test]
 fn calls_count_as_iterations() {
     let opts = Options {
-        script_iteration_limit: 100,
+        script_iteration_limit: 1000,
         ..Options::default()
     };
-    // 1 + 2 + … + 64 = 127 calls for f(6): past 100; f(5) makes 63.
+    // A call costs SCRIPT_CALL_COST = 8: 1 + 2 + … + 64 = 127 calls for f(6), 1016, past
+    // 1000; f(5) makes 63 calls, 504.
+    assert_eq!(crate::interp::SCRIPT_CALL_COST, 8);
     let ok = EXPONENTIAL.replace("f(60)", "f(5)");
     assert!(run_opts(&ok, &opts).is_ok());
     let f = failure(&EXPONENTIAL.replace("f(60)", "f(6)"), &opts);
@@ -43,7 +45,7 @@ fn calls_count_as_iterations() {
     assert!(
         f.rendered.starts_with("test.stx:3:")
             && f.rendered
-                .contains("limit of 100 loop iterations and calls"),
+                .contains("limit of 1000 loop iterations and calls"),
         "{}",
         f.rendered
     );
