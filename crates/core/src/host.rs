@@ -15,6 +15,16 @@ use std::time::Instant;
 
 use crate::stop::note;
 
+/// A line the script prints (`writeln`, or a rendered warning), each of its lines with its
+/// control and bidi characters escaped: a scene cannot send the terminal escape sequences.
+fn scene_line(text: &str) {
+    for line in text.split('\n') {
+        // Tabs stay (a rendered warning quotes source lines with their tabs).
+        let shown: Vec<_> = line.split('\t').map(soltex_syntax::diag::escape).collect();
+        note(shown.join("\t"));
+    }
+}
+
 /// `check`: runs the script; `image` only validates and counts.
 #[derive(Default)]
 pub struct CheckHost;
@@ -24,7 +34,7 @@ impl Host for CheckHost {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
-        note(line);
+        scene_line(line);
     }
 }
 
@@ -226,7 +236,7 @@ impl Host for RenderHost {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
-        note(line);
+        scene_line(line);
     }
 }
 
@@ -303,7 +313,7 @@ impl Host for PickHost {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
-        note(line);
+        scene_line(line);
     }
 }
 

@@ -79,8 +79,8 @@ pub trait TextureFns: Send + Sync {
     fn as_any(&self) -> &dyn std::any::Any;
     /// Bytes one rendering thread's evaluation holds while it runs (register files, local
     /// arrays, batch buffers): the renderer charges this per worker to the run's budget with
-    /// its estimate. HOOK for the compiled code (soltex-shade) to report its working set; the
-    /// interpreter's frames are charged by the interpreter itself, hence 0 by default.
+    /// its estimate. The compiled code (soltex-shade) reports its register file, code and tables;
+    /// the interpreter's frames are charged by the interpreter itself, hence 0 by default.
     fn working_set_bytes(&self) -> u64 {
         0
     }

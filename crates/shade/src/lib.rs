@@ -643,6 +643,12 @@ impl CompiledTextures {
 }
 
 impl TextureFns for CompiledTextures {
+    /// One worker's share: its register file and (counted per worker, so a little over) the
+    /// shared code and tables; the renderer multiplies it by its workers.
+    fn working_set_bytes(&self) -> u64 {
+        CompiledTextures::working_set_bytes(self, 1)
+    }
+
     fn has_bump(&self, figure: usize) -> bool {
         self.bump.get(figure).is_some_and(|k| k.is_some())
     }
