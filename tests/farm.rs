@@ -632,3 +632,55 @@ fn batch_shards_and_contact_sheet_only() {
         }
     }
 }
+
+/// A tile whose metadata reads but whose pixels do not decode fails the stitch after the
+/// output has been started (the frame's first rows are already streamed into it): exit 1
+/// naming the tile, no output file, no temporary, and a frame already there is left as it
+/// was. PNG and EXR alike.
+#[test]
+fn a_tile_failing_mid_stitch_leaves_nothing_behind() {
+    for ext in ["png", "exr"] {
+        let d = Dir::new(&format!("farm-midway-{ext}"));
+        anim(&d);
+        std::fs::create_dir_all(d.join("t")).unwrap();
+        let out = format!("t/f-#.{ext}");
+        let tiles = ["--tiles", "2x2", "--frames", "1"];
+        let r = render(&d, &out, &tiles);
+        assert_eq!(r.code, 0, "{}", r.stderr);
+        let stitch = || {
+            let mut a = vec!["stitch", "anim.stx", "-o", &out, "--size", SIZE];
+            a.extend_from_slice(&tiles);
+            d.soltex(&a)
+        };
+        // Tile 3 (bottom left) starts half-way down: rows above it are written first.
+        let t3 = d.join(format!("t/f-1.tile-3-of-4.{ext}"));
+        let good = std::fs::read(&t3).unwrap();
+        let cut = if ext == "png" {
+            // Keep the metadata and the first bytes of the pixel data.
+            let idat = good.windows(4).position(|w| w == b"IDAT").unwrap();
+            idat + 4 + 6
+        } else {
+            // Keep the header and offset table; lose the end of the pixel block.
+            good.len() - 24
+        };
+        std::fs::write(&t3, &good[..cut]).unwrap();
+        let before = tree(&d.join("t"));
+        let r = stitch().fails_with(1);
+        assert!(r.stderr.contains("f-1.tile-3-of-4"), "{ext}: {}", r.stderr);
+        assert_eq!(
+            tree(&d.join("t")),
+            before,
+            "{ext}: a stitch that failed half-way left a file"
+        );
+        // With a frame already there: it is kept as it was.
+        std::fs::write(&t3, &good).unwrap();
+        stitch().ok();
+        let frame = d.join(format!("t/f-1.{ext}"));
+        let stitched = std::fs::read(&frame).unwrap();
+        std::fs::write(&t3, &good[..cut]).unwrap();
+        let before = tree(&d.join("t"));
+        stitch().fails_with(1);
+        assert_eq!(tree(&d.join("t")), before, "{ext}");
+        assert_eq!(std::fs::read(&frame).unwrap(), stitched, "{ext}");
+    }
+}

@@ -11,17 +11,26 @@
 //! pixel covered zero or two times fail the whole command (exit 1) with the list of what is
 //! wrong, before anything is written. Frames are then assembled row by row, PNG and EXR alike:
 //! only the tiles crossing the current row are open, each holding one decoded row (PNG) or
-//! one decompressed block of 16 rows (EXR). The encoded output is held in memory until it is
-//! written atomically (compressed, it is much smaller than the frame).
+//! one decompressed block of 16 rows (EXR). The encoded output streams into the file through
+//! [`soltex_image::atomic::write_atomic_with`] (PNG: drained after every row; EXR: one batch
+//! of compressed blocks at a time, the offset table written last), so neither the frame nor
+//! its file is ever held whole; a failure half-way (a tile that does not decode) leaves no
+//! output and no temporary, like every other write.
 
 use crate::cli::StitchArgs;
 use crate::farm::{self, aov_layer};
 use crate::work;
+use soltex_image::atomic::WriteSeek;
 use soltex_image::tile::{ExrRowReader, Meta, PngRowReader, PngRowWriter, Rect};
 use soltex_image::{Format, PngCompression};
 use soltex_raster::{Frame, Layer};
 use soltex_script::{ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
+
+/// The output file `path` could not be written.
+fn write_fail(path: &std::path::Path) -> impl Fn(std::io::Error) -> Failure + '_ {
+    move |e| io(format!("error: cannot write {}: {e}", path.display()))
+}
 
 fn io(message: String) -> Failure {
     Failure {
@@ -152,12 +161,23 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
             frame: plan.frame,
             fingerprint: fingerprint.clone(),
         };
-        let bytes = match format {
-            Format::Png => stitch_png(plan, &meta, args)?,
-            Format::Exr => stitch_exr(plan, &meta, args)?,
-        };
-        soltex_image::atomic::write_atomic(&plan.out, &bytes)
-            .map_err(|e| io(format!("error: {e}")))?;
+        // A failure of the assembly itself (not of the writer) is kept as it is.
+        let mut failure: Option<Failure> = None;
+        let written = soltex_image::atomic::write_atomic_with(&plan.out, |w| {
+            let done = match format {
+                Format::Png => stitch_png(plan, &meta, args, w),
+                Format::Exr => stitch_exr(plan, &meta, args, w),
+            };
+            done.map_err(|f| {
+                let message = f.rendered.clone();
+                failure = Some(f);
+                soltex_image::ImageError::BadFrame(message)
+            })
+        });
+        if let Some(f) = failure {
+            return Err(f);
+        }
+        written.map_err(|e| io(format!("error: {e}")))?;
         if args.remove_tiles {
             for (path, _) in &plan.tiles {
                 std::fs::remove_file(path)
@@ -227,8 +247,14 @@ fn compression(args: &StitchArgs) -> PngCompression {
     }
 }
 
-/// Row-streamed PNG assembly: at each row only the tiles crossing it are open.
-fn stitch_png(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8>, Failure> {
+/// Row-streamed PNG assembly into `out`: at each row only the tiles crossing it are open, and
+/// the bytes encoded so far are drained into `out`.
+fn stitch_png(
+    plan: &FramePlan,
+    meta: &Meta,
+    args: &StitchArgs,
+    out: &mut dyn WriteSeek,
+) -> Result<(), Failure> {
     let (w, h) = plan.full;
     let depth = args.output_opts.depth;
     let bpp = 4 * usize::from(depth / 8);
@@ -273,13 +299,20 @@ fn stitch_png(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8
             row[r.x0 as usize * bpp..r.x1 as usize * bpp].copy_from_slice(data);
         }
         writer.write_row_bytes(&row).map_err(fail)?;
+        writer.drain_into(out).map_err(write_fail(&plan.out))?;
     }
-    writer.finish().map_err(fail)
+    let tail = writer.finish().map_err(fail)?;
+    out.write_all(&tail).map_err(write_fail(&plan.out))
 }
 
-/// Row-streamed EXR assembly: at each row only the tiles crossing it are open, each holding
-/// one decompressed block.
-fn stitch_exr(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8>, Failure> {
+/// Row-streamed EXR assembly into `out`: at each row only the tiles crossing it are open, each
+/// holding one decompressed block.
+fn stitch_exr(
+    plan: &FramePlan,
+    meta: &Meta,
+    args: &StitchArgs,
+    out: &mut dyn WriteSeek,
+) -> Result<(), Failure> {
     let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
     // The channels the render wrote: colour and the --aov layers, in EXR (sorted) order.
     let mut probe = Frame::filled(1, 1, glam::Vec3::ZERO);
@@ -297,7 +330,7 @@ fn stitch_exr(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8
     let mut open: Vec<(Rect, ExrRowReader, Vec<Vec<f32>>)> = Vec::new();
     let mut next = 0;
     let mut failure: Option<Failure> = None;
-    let bytes = soltex_image::tile::encode_exr_rows(meta, &names, |y, rows| {
+    let written = soltex_image::tile::encode_exr_rows_to(out, meta, &names, |y, rows| {
         let mut step = || -> Result<(), Failure> {
             open.retain(|(r, _, _)| r.y1 > y);
             while next < tiles.len() && tiles[next].1.y0 == y {
@@ -338,5 +371,5 @@ fn stitch_exr(plan: &FramePlan, meta: &Meta, args: &StitchArgs) -> Result<Vec<u8
     if let Some(f) = failure {
         return Err(f);
     }
-    bytes.map_err(fail)
+    written.map_err(fail)
 }

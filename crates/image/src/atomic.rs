@@ -1,6 +1,7 @@
-//! The one writer of every file soltex outputs (frames, EXR, the contact sheet): bytes that
-//! are already in memory become a complete file at the target, or nothing changes there.
-//! Knows nothing about image formats.
+//! The one writer of every file soltex outputs (frames, EXR, the contact sheet, stitched
+//! frames): bytes in memory ([`write_atomic`]) or streamed by the caller
+//! ([`write_atomic_with`], through a buffered writer that can also seek) become a complete
+//! file at the target, or nothing changes there. Knows nothing about image formats.
 //!
 //! # How a file is written
 //!
@@ -11,13 +12,16 @@
 //!    just before the rename.
 //! 2. On Linux the bytes go to an **anonymous** file in the target's directory
 //!    (`O_TMPFILE`), are written and `fsync`ed. The file has no name while it is written: a
-//!    crash or `SIGKILL` at any moment leaves nothing behind. Then it is given a name with
+//!    crash or `SIGKILL` at any moment, or a streaming caller's error half-way, leaves
+//!    nothing behind. Then it is given a name with
 //!    `linkat` from `/proc/self/fd/N` (`AT_SYMLINK_FOLLOW`): straight at the target when no
 //!    file is there (`linkat` never replaces nor follows anything), else at a random
 //!    temporary name which is then `rename`d over the target.
 //! 3. Where `O_TMPFILE` is not available (other systems, some file systems), the temporary is
 //!    created with `O_CREAT | O_EXCL | O_NOFOLLOW` under a random name, written, `fsync`ed
-//!    and renamed over the target; any failure removes it.
+//!    and renamed over the target; any failure (the caller's included) removes it. (Should
+//!    an anonymous file be written but impossible to name, its bytes are copied into such a
+//!    temporary: the caller's closure runs exactly once.)
 //!
 //! Temporary names are `.<target name>.<pid>-<16 hex digits>.soltex-tmp` beside the target,
 //! the digits from the operating system's random source ([`getrandom`]), so they cannot be
@@ -42,7 +46,7 @@
 use crate::ImageError;
 use std::ffi::{OsStr, OsString};
 use std::fs;
-use std::io;
+use std::io::{self, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
@@ -133,9 +137,48 @@ fn describe(path: &Path, ft: fs::FileType) -> String {
 /// at `path` or `path` is left as it was, and no temporary remains. The error names the file
 /// or directory at fault.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ImageError> {
-    write_with(&REGISTRY, path, bytes, Strategy::Best, &mut || {
-        temp_name(path.file_name().unwrap_or_default())
-    })
+    write_atomic_with(path, |w| w.write_all(bytes).map_err(io_err("write", path)))
+}
+
+/// What [`write_atomic_with`] hands its caller: a buffered writer of the file being made, which
+/// can seek too (an EXR's offset table is written last, at its start).
+pub trait WriteSeek: Write + Seek {}
+impl<T: Write + Seek + ?Sized> WriteSeek for T {}
+
+/// Writes the file at `path` atomically from what `fill` writes (see the module doc), with
+/// the guarantees of [`write_atomic`]: only the complete file ever appears at `path`; when
+/// `fill` fails (its error is returned as it is), when the write fails or the process is
+/// interrupted, `path` is left as it was and no temporary remains. `fill` runs once, writing
+/// through a [`std::io::BufWriter`], so the file is never held in memory.
+pub fn write_atomic_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn WriteSeek) -> Result<(), ImageError>,
+) -> Result<(), ImageError> {
+    let mut fill = Some(fill);
+    write_with_fill(
+        &REGISTRY,
+        path,
+        &mut |w| match fill.take() {
+            Some(f) => f(w),
+            None => Err(io_err("write", path)(io::Error::other(
+                "the file's contents were asked for twice",
+            ))),
+        },
+        Strategy::Best,
+        &mut || temp_name(path.file_name().unwrap_or_default()),
+    )
+}
+
+/// The caller's writing of a file's contents, called once per write.
+type Fill<'a> = &'a mut dyn FnMut(&mut dyn WriteSeek) -> Result<(), ImageError>;
+
+/// Writes the contents `fill` gives into `file` through a buffer, then syncs it.
+fn fill_file(file: &mut fs::File, fill: Fill, path: &Path) -> Result<(), ImageError> {
+    let mut w = io::BufWriter::with_capacity(1 << 16, &mut *file);
+    fill(&mut w)?;
+    w.flush().map_err(io_err("write", path))?;
+    drop(w);
+    file.sync_all().map_err(io_err("write", path))
 }
 
 /// Called when the process is about to exit on a signal: removes every temporary this
@@ -331,10 +374,22 @@ fn io_err(action: &'static str, path: &Path) -> impl FnOnce(io::Error) -> ImageE
     }
 }
 
+#[cfg(test)]
 fn write_with(
     registry: &Registry,
     path: &Path,
     bytes: &[u8],
+    strategy: Strategy,
+    names: &mut dyn FnMut() -> OsString,
+) -> Result<(), ImageError> {
+    let fill = &mut |w: &mut dyn WriteSeek| w.write_all(bytes).map_err(io_err("write", path));
+    write_with_fill(registry, path, fill, strategy, names)
+}
+
+fn write_with_fill(
+    registry: &Registry,
+    path: &Path,
+    fill: Fill,
     strategy: Strategy,
     names: &mut dyn FnMut() -> OsString,
 ) -> Result<(), ImageError> {
@@ -361,7 +416,7 @@ fn write_with(
         name,
         interrupted: &interrupted,
     };
-    imp::write(&job, bytes, strategy, names)
+    imp::write(&job, fill, strategy, names)
 }
 
 /// One write in progress: where it goes and whom to tell.
@@ -375,13 +430,13 @@ struct Job<'a> {
 
 #[cfg(unix)]
 mod imp {
-    use super::{Job, NAME_TRIES, Strategy, check_target, io_err};
+    use super::{Fill, Job, NAME_TRIES, Strategy, check_target, fill_file, io_err};
     use crate::ImageError;
     use rustix::fs::{self as rfs, AtFlags, Mode, OFlags};
     use rustix::io::Errno;
     use std::ffi::OsString;
     use std::fs::File;
-    use std::io::{self, Write};
+    use std::io;
     use std::os::fd::OwnedFd;
 
     pub(super) fn owned_by_me(meta: &std::fs::Metadata) -> bool {
@@ -418,19 +473,30 @@ mod imp {
 
     pub(super) fn write(
         job: &Job,
-        bytes: &[u8],
+        fill: Fill,
         strategy: Strategy,
         names: &mut dyn FnMut() -> OsString,
     ) -> Result<(), ImageError> {
         let dirfd = open_dir(job)?;
         #[cfg(any(target_os = "linux", target_os = "android"))]
         if strategy == Strategy::Best {
-            let flags = OFlags::TMPFILE | OFlags::WRONLY | OFlags::CLOEXEC;
+            // Read-write: should the file prove impossible to name, it is read back.
+            let flags = OFlags::TMPFILE | OFlags::RDWR | OFlags::CLOEXEC;
             match rfs::openat(&dirfd, ".", flags, NEW_FILE) {
                 Ok(fd) => {
-                    if let Some(done) = anonymous(job, &dirfd, File::from(fd), bytes, names) {
+                    let mut file = File::from(fd);
+                    if let Some(done) = anonymous(job, &dirfd, &mut file, fill, names) {
                         return done;
                     }
+                    // Written but unnamable: its bytes go to a named temporary.
+                    let copy = &mut |w: &mut dyn super::WriteSeek| {
+                        use std::io::Seek;
+                        file.rewind()
+                            .and_then(|()| io::copy(&mut file, w))
+                            .map(|_| ())
+                            .map_err(io_err("write", job.path))
+                    };
+                    return named(job, &dirfd, copy, names);
                 }
                 // The "not supported here" answers of O_TMPFILE: use a named temporary.
                 Err(Errno::OPNOTSUPP | Errno::ISDIR | Errno::NOENT | Errno::INVAL) => {}
@@ -439,23 +505,24 @@ mod imp {
         }
         #[cfg(not(any(target_os = "linux", target_os = "android")))]
         let _ = strategy;
-        named(job, &dirfd, bytes, names)
+        named(job, &dirfd, fill, names)
     }
 
     /// Writes through an anonymous file, then names it. `None` when this system cannot give
-    /// an anonymous file a name (no `/proc`, no `AT_EMPTY_PATH` permission): the caller falls
-    /// back to a named temporary.
+    /// an anonymous file a name (no `/proc`, no `AT_EMPTY_PATH` permission): `file` holds the
+    /// complete contents and the caller falls back to a named temporary.
     #[cfg(any(target_os = "linux", target_os = "android"))]
     fn anonymous(
         job: &Job,
         dirfd: &OwnedFd,
-        mut file: File,
-        bytes: &[u8],
+        file: &mut File,
+        fill: Fill,
         names: &mut dyn FnMut() -> OsString,
     ) -> Option<Result<(), ImageError>> {
-        if let Err(e) = file.write_all(bytes).and_then(|()| file.sync_all()) {
-            return Some(Err(io_err("write", job.path)(e)));
+        if let Err(e) = fill_file(file, fill, job.path) {
+            return Some(Err(e));
         }
+        let file = &*file;
         // Straight at the target when nothing is there: nothing but the finished file ever
         // bears a name. `linkat` fails if the name exists, whatever it is.
         if matches!(
@@ -466,7 +533,7 @@ mod imp {
             if live.abandoned {
                 return Some(Err((job.interrupted)()));
             }
-            match link_anonymous(&file, dirfd, job.name) {
+            match link_anonymous(file, dirfd, job.name) {
                 Ok(()) => {
                     drop(live);
                     let _ = rfs::fsync(dirfd);
@@ -483,7 +550,7 @@ mod imp {
             if live.abandoned {
                 return Some(Err((job.interrupted)()));
             }
-            match link_anonymous(&file, dirfd, &tmp) {
+            match link_anonymous(file, dirfd, &tmp) {
                 Ok(()) => {
                     live.names.push(job.dir.join(&tmp));
                     drop(live);
@@ -531,7 +598,7 @@ mod imp {
     fn named(
         job: &Job,
         dirfd: &OwnedFd,
-        bytes: &[u8],
+        fill: Fill,
         names: &mut dyn FnMut() -> OsString,
     ) -> Result<(), ImageError> {
         let flags =
@@ -551,10 +618,10 @@ mod imp {
             live.names.push(tmp_path.clone());
             drop(live);
             let mut file = File::from(fd);
-            if let Err(e) = file.write_all(bytes).and_then(|()| file.sync_all()) {
+            if let Err(e) = fill_file(&mut file, fill, job.path) {
                 drop(file);
                 remove_temporary(job, dirfd, &tmp);
-                return Err(io_err("write", job.path)(e));
+                return Err(e);
             }
             drop(file);
             return rename_into_place(job, dirfd, &tmp);
@@ -605,11 +672,11 @@ mod imp {
 
 #[cfg(not(unix))]
 mod imp {
-    use super::{Job, NAME_TRIES, Strategy, check_target, io_err};
+    use super::{Fill, Job, NAME_TRIES, Strategy, check_target, fill_file, io_err};
     use crate::ImageError;
     use std::ffi::OsString;
     use std::fs::{self, OpenOptions};
-    use std::io::{self, Write};
+    use std::io;
 
     pub(super) fn owned_by_me(_: &fs::Metadata) -> bool {
         false
@@ -621,7 +688,7 @@ mod imp {
 
     pub(super) fn write(
         job: &Job,
-        bytes: &[u8],
+        fill: Fill,
         _: Strategy,
         names: &mut dyn FnMut() -> OsString,
     ) -> Result<(), ImageError> {
@@ -638,11 +705,9 @@ mod imp {
             };
             live.names.push(tmp.clone());
             drop(live);
-            let written = file.write_all(bytes).and_then(|()| file.sync_all());
+            let written = fill_file(&mut file, fill, job.path);
             drop(file);
-            let result = written
-                .map_err(io_err("write", job.path))
-                .and_then(|()| check_target(job.path));
+            let result = written.and_then(|()| check_target(job.path));
             let mut live = job.registry.lock();
             let result = result.and_then(|()| {
                 if live.abandoned {
@@ -710,6 +775,80 @@ mod tests {
         write_with(&registry, path, bytes, strategy, &mut || {
             temp_name(path.file_name().unwrap())
         })
+    }
+
+    /// Streams `fill`'s output with a private registry and random names.
+    fn write_streamed(
+        registry: &Registry,
+        strategy: Strategy,
+        path: &Path,
+        fill: &mut dyn FnMut(&mut dyn WriteSeek) -> Result<(), ImageError>,
+    ) -> Result<(), ImageError> {
+        write_with_fill(registry, path, fill, strategy, &mut || {
+            temp_name(path.file_name().unwrap())
+        })
+    }
+
+    /// A streamed write of many pieces (past the buffer, with a seek back as EXR does) gives
+    /// exactly those bytes; one failing half-way (the caller's error, or an interruption)
+    /// leaves the old file and nothing else, and its error comes back as it was.
+    #[test]
+    fn streamed_writes_are_whole_or_nothing() {
+        use std::io::SeekFrom;
+        for s in BOTH {
+            let dir = TempDir::new("stream");
+            let p = dir.0.join("big.exr");
+            let piece: Vec<u8> = (0..=255u8).cycle().take(10_007).collect();
+            let registry = Registry::new();
+            write_streamed(&registry, s, &p, &mut |w| {
+                w.write_all(b"HEAD").unwrap();
+                for _ in 0..300 {
+                    w.write_all(&piece).unwrap();
+                }
+                w.seek(SeekFrom::Start(0)).unwrap();
+                w.write_all(b"head").unwrap();
+                Ok(())
+            })
+            .unwrap();
+            let got = fs::read(&p).unwrap();
+            assert_eq!(got.len(), 4 + 300 * piece.len(), "{s:?}");
+            assert_eq!(&got[..4], b"head", "{s:?}");
+            assert!(got[4..].chunks(piece.len()).all(|c| c == piece), "{s:?}");
+            assert_eq!(dir.entries(), vec!["big.exr"], "{s:?}");
+            // The caller fails after 3 MB: the old file stays, no temporary remains.
+            let mut calls = 0;
+            let err = write_streamed(&registry, s, &p, &mut |w| {
+                calls += 1;
+                for _ in 0..300 {
+                    w.write_all(&[b'x'; 10_000]).unwrap();
+                }
+                Err(ImageError::BadFrame("tile 3 does not decode".into()))
+            })
+            .unwrap_err();
+            assert!(
+                matches!(&err, ImageError::BadFrame(m) if m == "tile 3 does not decode"),
+                "{s:?}: {err:?}"
+            );
+            assert_eq!(calls, 1);
+            assert_eq!(fs::read(&p).unwrap(), got, "{s:?}");
+            assert_eq!(dir.entries(), vec!["big.exr"], "{s:?}");
+            // Interrupted (SIGINT's `abandon`) while the caller writes: nothing is published,
+            // and the named temporary, if any, is gone.
+            let err = write_streamed(&registry, s, &p, &mut |w| {
+                w.write_all(&[b'y'; 100_000]).unwrap();
+                registry.abandon();
+                w.write_all(&[b'y'; 100_000]).unwrap();
+                Ok(())
+            })
+            .unwrap_err();
+            assert!(
+                matches!(err, ImageError::Interrupted { .. }),
+                "{s:?}: {err:?}"
+            );
+            assert_eq!(fs::read(&p).unwrap(), got, "{s:?}");
+            assert_eq!(dir.entries(), vec!["big.exr"], "{s:?}");
+            assert!(registry.lock().names.is_empty());
+        }
     }
 
     #[test]

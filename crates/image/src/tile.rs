@@ -20,7 +20,10 @@
 //! [`PngRowWriter`] is that same writer for callers that produce rows one at a time (stitch),
 //! so a frame assembled from tiles has exactly the bytes of the frame rendered whole. PNG
 //! dithering is keyed by absolute pixel position (`region.x0 + x`, `region.y0 + y`), so a
-//! tile's pixels are the whole frame's pixels.
+//! tile's pixels are the whole frame's pixels. Both row writers can stream:
+//! [`PngRowWriter::drain_into`] hands over what is encoded so far, and
+//! [`encode_exr_rows_to`] writes into any `Write + Seek` (`exr` seeks back to fill in the
+//! offset table), so a stitched frame never needs its whole file in memory.
 
 use crate::transfer::{display_value, quantise, to_rgba8, to_rgba16};
 use crate::{ImageError, OutputOptions, PngCompression, validate_frame};
@@ -247,7 +250,17 @@ impl PngRowWriter {
         self.depth
     }
 
-    /// Ends the image (IEND) and returns the file's bytes.
+    /// Moves the bytes encoded so far (and not yet taken) into `out`: a caller draining after
+    /// each row streams the file while holding only the encoder's buffers (about 1 MiB).
+    pub fn drain_into(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+        let mut bytes = self.out.0.borrow_mut();
+        out.write_all(&bytes)?;
+        bytes.clear();
+        Ok(())
+    }
+
+    /// Ends the image (IEND) and returns the file's bytes (those not taken by
+    /// [`PngRowWriter::drain_into`]).
     pub fn finish(self) -> Result<Vec<u8>, ImageError> {
         self.stream
             .finish()
@@ -477,8 +490,21 @@ const EXR_BATCH_BLOCKS: usize = 32;
 pub fn encode_exr_rows(
     meta: &Meta,
     names: &[String],
-    mut row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
+    row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
 ) -> Result<Vec<u8>, ImageError> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    encode_exr_rows_to(&mut out, meta, names, row)?;
+    Ok(out.into_inner())
+}
+
+/// [`encode_exr_rows`] into `out` (a file being written: the EXR's offset table is written
+/// last, after a seek back to its start), holding only the current batch of blocks.
+pub fn encode_exr_rows_to<W: Write + Seek>(
+    out: W,
+    meta: &Meta,
+    names: &[String],
+    mut row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
+) -> Result<(), ImageError> {
     use exr::block::UncompressedBlock;
     use exr::block::writer::ChunksWriter;
     use exr::prelude::*;
@@ -513,11 +539,10 @@ pub fn encode_exr_rows(
             (0, 0),
             (meta.full.0 as usize, meta.full.1 as usize),
         ));
-    let mut out = std::io::Cursor::new(Vec::new());
     let mut failure: Option<ImageError> = None;
     let mut headers: exr::meta::Headers = SmallVec::new();
     headers.push(header);
-    let written = exr::block::write(&mut out, headers, true, |meta_data, writer| {
+    let written = exr::block::write(out, headers, true, |meta_data, writer| {
         let headers = &meta_data.headers;
         let mut rows = vec![vec![0.0f32; w]; names.len()];
         let mut block_rows: Vec<Vec<Vec<f32>>> = Vec::new();
@@ -568,8 +593,7 @@ pub fn encode_exr_rows(
     if let Some(f) = failure {
         return Err(f);
     }
-    written.map_err(|x| e(x.to_string()))?;
-    Ok(out.into_inner())
+    written.map_err(|x| e(x.to_string()))
 }
 
 /// A soltex EXR read one row at a time (bounded memory: one decompressed block).
