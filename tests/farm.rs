@@ -653,7 +653,7 @@ fn a_tile_failing_mid_stitch_leaves_nothing_behind() {
             d.soltex(&a)
         };
         // Tile 3 (bottom left) starts half-way down: rows above it are written first.
-        let t3 = d.join(format!("t/f-1.tile-3-of-4.{ext}"));
+        let t3 = d.join(&format!("t/f-1.tile-3-of-4.{ext}"));
         let good = std::fs::read(&t3).unwrap();
         let cut = if ext == "png" {
             // Keep the metadata and the first bytes of the pixel data.
@@ -675,7 +675,7 @@ fn a_tile_failing_mid_stitch_leaves_nothing_behind() {
         // With a frame already there: it is kept as it was.
         std::fs::write(&t3, &good).unwrap();
         stitch().ok();
-        let frame = d.join(format!("t/f-1.{ext}"));
+        let frame = d.join(&format!("t/f-1.{ext}"));
         let stitched = std::fs::read(&frame).unwrap();
         std::fs::write(&t3, &good[..cut]).unwrap();
         let before = tree(&d.join("t"));

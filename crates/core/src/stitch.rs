@@ -27,6 +27,20 @@ use soltex_raster::{Frame, Layer};
 use soltex_script::{ErrorKind, Failure, Options, Program};
 use std::path::PathBuf;
 
+/// The pixels of tile `path` do not decode (a truncated or damaged file whose metadata read).
+fn tile_fail(path: &std::path::Path) -> impl Fn(soltex_image::ImageError) -> Failure + '_ {
+    move |e| {
+        let why = match e {
+            soltex_image::ImageError::BadFrame(m) => m,
+            e => e.to_string(),
+        };
+        io(format!(
+            "error: cannot read the pixels of {}: {why}",
+            path.display()
+        ))
+    }
+}
+
 /// The output file `path` could not be written.
 fn write_fail(path: &std::path::Path) -> impl Fn(std::io::Error) -> Failure + '_ {
     move |e| io(format!("error: cannot write {}: {e}", path.display()))
@@ -294,7 +308,7 @@ fn stitch_png(
         for (r, reader, path) in &mut open {
             let data = reader
                 .next_row()
-                .map_err(fail)?
+                .map_err(tile_fail(path))?
                 .ok_or_else(|| io(format!("error: {} ends early", path.display())))?;
             row[r.x0 as usize * bpp..r.x1 as usize * bpp].copy_from_slice(data);
         }
@@ -327,12 +341,12 @@ fn stitch_exr(
     let names = soltex_image::tile::exr_channel_names(&probe);
     let mut tiles: Vec<&(PathBuf, Rect)> = plan.tiles.iter().collect();
     tiles.sort_by_key(|(_, r)| (r.y0, r.x0));
-    let mut open: Vec<(Rect, ExrRowReader, Vec<Vec<f32>>)> = Vec::new();
+    let mut open: Vec<(Rect, ExrRowReader, Vec<Vec<f32>>, &PathBuf)> = Vec::new();
     let mut next = 0;
     let mut failure: Option<Failure> = None;
     let written = soltex_image::tile::encode_exr_rows_to(out, meta, &names, |y, rows| {
         let mut step = || -> Result<(), Failure> {
-            open.retain(|(r, _, _)| r.y1 > y);
+            open.retain(|(r, _, _, _)| r.y1 > y);
             while next < tiles.len() && tiles[next].1.y0 == y {
                 let (path, r) = tiles[next];
                 let reader = ExrRowReader::open(path).map_err(fail)?;
@@ -351,11 +365,11 @@ fn stitch_exr(
                     )));
                 }
                 let bufs = vec![Vec::new(); names.len()];
-                open.push((*r, reader, bufs));
+                open.push((*r, reader, bufs, path));
                 next += 1;
             }
-            for (r, reader, bufs) in &mut open {
-                reader.next_row(bufs).map_err(fail)?;
+            for (r, reader, bufs, path) in &mut open {
+                reader.next_row(bufs).map_err(tile_fail(path))?;
                 for (out, src) in rows.iter_mut().zip(bufs.iter()) {
                     out[r.x0 as usize..r.x1 as usize].copy_from_slice(src);
                 }
