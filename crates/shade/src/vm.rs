@@ -7,7 +7,7 @@
 //! The register file is `nregs × CHUNKS` vectors: register `r` is `CHUNKS = BATCH/8`
 //! consecutive `f32x8`. Executing an instruction is one `match` on its op code and then a tight
 //! loop over the batch's chunks with the op's lane function inlined: no per-lane dispatch and
-//! no function pointers (../shared/STACK.md: a `fn` pointer per op loses 30–40 %; a `match`
+//! no function pointers (the project's measurements: a `fn` pointer per op loses 30–40 %; a `match`
 //! per op per batch measured equal to hand-written SIMD). Register indices are checked once,
 //! when the code is built ([`Code::validate`]), so the loops index without bounds checks.
 //!
