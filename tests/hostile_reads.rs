@@ -149,3 +149,34 @@ fn batch_params_and_pick_take_allow_read() {
     d.soltex(&["params", "scenes/a.stx", "--allow-read", "outside"])
         .ok();
 }
+
+/// `batch --contact-sheet-only` reads each scene's caption: a FIFO planted among the scenes is
+/// refused at once (named in the batch's failures), it never blocks the sheet.
+#[test]
+fn a_fifo_scene_does_not_block_the_contact_sheet() {
+    let d = Dir::new("hostile-reads-sheet-fifo");
+    d.write(
+        "in/a.stx",
+        "{ A }\nbegin\n  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);\n  image;\nend.\n",
+    );
+    d.soltex(&["batch", "in", "-o", "out", "--size", "16x12", "-q"])
+        .ok();
+    // b's output is on disk, so its caption (the scene's first comment) is what gets read.
+    std::fs::copy(d.join("out/a.png"), d.join("out/b.png")).expect("copy");
+    let fifo = d.join("in/b.stx");
+    let status = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(status.success());
+    let child = Command::new(env!("CARGO_BIN_EXE_soltex"))
+        .args(["batch", "in", "-o", "out", "--contact-sheet-only", "-q"])
+        .current_dir(&d.path)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn soltex");
+    let out = wait_bounded(child, 20);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("b.stx"), "{stderr}");
+}

@@ -687,6 +687,10 @@ fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
             path.display()
         ));
     }
-    let text = std::fs::read_to_string(scene).unwrap_or_default();
+    // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
+    // folder must not block the sheet).
+    let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
+        .map_err(|e| format!("error: {e}"))?;
+    let text = String::from_utf8_lossy(&bytes);
     Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }
