@@ -684,3 +684,57 @@ fn a_tile_failing_mid_stitch_leaves_nothing_behind() {
         assert_eq!(std::fs::read(&frame).unwrap(), stitched, "{ext}");
     }
 }
+
+/// A FIFO planted at a tile's name in a shared output folder: `stitch` and a resumed
+/// `render --skip-existing` refuse it at once (exit 1) instead of waiting on it.
+#[test]
+fn a_fifo_at_a_tile_name_is_refused_not_waited_on() {
+    let d = Dir::new("farm-fifo-tile");
+    anim(&d);
+    std::fs::create_dir_all(d.join("t")).unwrap();
+    assert_eq!(
+        render(&d, "t/f-#.png", &["--tiles", "2", "--frames", "1"]).code,
+        0
+    );
+    let t2 = d.join("t/f-1.tile-2-of-2.png");
+    std::fs::remove_file(&t2).unwrap();
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&t2)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let bounded = |args: &[&str]| {
+        std::process::Command::new("timeout")
+            .arg("20")
+            .arg(env!("CARGO_BIN_EXE_soltex"))
+            .args(args)
+            .current_dir(&d.path)
+            .env("NO_COLOR", "1")
+            .env("SOLTEX_SHADERS", util::repo("shaders-cpu"))
+            .stdin(std::process::Stdio::null())
+            .output()
+            .unwrap()
+    };
+    let common = [
+        "anim.stx",
+        "-o",
+        "t/f-#.png",
+        "--size",
+        SIZE,
+        "--tiles",
+        "2",
+        "--frames",
+        "1",
+    ];
+    let out = bounded(&[&["stitch"][..], &common].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("f-1.tile-2-of-2.png"), "{stderr}");
+    assert!(!d.join("t/f-1.png").exists());
+    let out = bounded(&[&["render"][..], &common, &["--skip-existing"]].concat());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("f-1.tile-2-of-2.png"), "{stderr}");
+}

@@ -287,7 +287,7 @@ fn stitch_png(
         open.retain(|(r, _, _)| r.y1 > y);
         while next < tiles.len() && tiles[next].1.y0 == y {
             let (path, r) = tiles[next];
-            let file = std::fs::File::open(path)
+            let file = soltex_image::tile::open_regular(path)
                 .map_err(|e| io(format!("error: cannot read {}: {e}", path.display())))?;
             let reader = PngRowReader::new(std::io::BufReader::new(file), path).map_err(fail)?;
             if reader.depth != depth || reader.width != r.width() || reader.height != r.height() {

@@ -387,18 +387,41 @@ impl<R: BufRead + Seek> PngRowReader<R> {
     }
 }
 
+/// Opens a tile or frame file soltex wrote, for reading: only a regular file (a FIFO, device or
+/// directory planted at its name in a shared folder is refused, never read or waited on), and
+/// opened non-blocking so one swapped in after the check cannot block either.
+pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(std::io::Error::other("it is not a regular file"));
+    }
+    let mut opts = std::fs::OpenOptions::new();
+    opts.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        opts.custom_flags(rustix::fs::OFlags::NONBLOCK.bits() as i32);
+    }
+    let file = opts.open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(std::io::Error::other("it is not a regular file"));
+    }
+    Ok(file)
+}
+
 /// The soltex metadata of a PNG or EXR file, without decoding its pixels; `None` when the
 /// file cannot be read or carries none.
 pub fn read_meta(path: &Path) -> Option<Meta> {
     match crate::Format::from_path(path).ok()? {
         crate::Format::Png => {
-            let file = std::fs::File::open(path).ok()?;
+            let file = open_regular(path).ok()?;
             PngRowReader::new(std::io::BufReader::new(file), path)
                 .ok()?
                 .meta
         }
         crate::Format::Exr => {
-            let meta = exr::meta::MetaData::read_from_file(path, false).ok()?;
+            let file = open_regular(path).ok()?;
+            let meta = exr::meta::MetaData::read_from_unbuffered(file, false).ok()?;
             exr_meta(meta.headers.first()?)
         }
     }
@@ -615,7 +638,7 @@ impl ExrRowReader {
     pub fn open(path: &Path) -> Result<ExrRowReader, ImageError> {
         use exr::block::reader::ChunksReader;
         let bad = |m: String| ImageError::BadFrame(format!("{}: {m}", path.display()));
-        let file = std::fs::File::open(path).map_err(|source| ImageError::Io {
+        let file = open_regular(path).map_err(|source| ImageError::Io {
             action: "read",
             path: path.to_path_buf(),
             source,
