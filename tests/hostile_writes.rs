@@ -13,7 +13,7 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
-use util::Dir;
+use util::{Dir, names};
 
 /// A sphere: renders in a moment.
 const SPHERE: &str = "{ A sphere }
@@ -145,19 +145,6 @@ fn wait_for_handlers(child: &Child) {
         std::thread::sleep(Duration::from_millis(10));
     }
     panic!("soltex did not install its signal handlers within 30 s");
-}
-
-/// Every name in `dir`, dot files included.
-fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
 }
 
 #[test]
