@@ -1,0 +1,87 @@
+//! Tests of the whole script stage on real scene text: checking, interpreting, building
+//! scenes, `--set`, modules and the interpreted texture functions.
+//!
+//! The shared helpers (a recording [`Host`], `run`, `err`, files in a temporary folder) live
+//! here; the tests, by subject: [`lang`] (statements, expressions, limits, messages), [`scene`]
+//! (building scenes, modules, params), [`texfns`] (texture functions checked and
+//! interpreted), [`ports`] (the report's programs) and [`no_panic`] (generated programs).
+
+mod lang;
+mod no_panic;
+mod ports;
+mod scene;
+mod texfns;
+
+use crate::*;
+use soltex_scene::ModCoulIo;
+
+#[derive(Default)]
+struct Mock {
+    scenes: Vec<Scene>,
+    frames: Vec<u32>,
+    lines: Vec<String>,
+}
+
+impl Host for Mock {
+    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError> {
+        self.scenes.push(scene);
+        self.frames.push(frame);
+        Ok(())
+    }
+    fn writeln(&mut self, line: &str) {
+        self.lines.push(line.to_string());
+    }
+}
+
+fn run_with(src: &str, opts: &Options) -> Result<Mock, Failure> {
+    let p = Program::load_source("test.stx", src, opts)?;
+    let mut m = Mock::default();
+    p.run(opts, &mut m)?;
+    Ok(m)
+}
+
+fn run(src: &str) -> Mock {
+    match run_with(src, &Options::default()) {
+        Ok(m) => m,
+        Err(f) => panic!("unexpected failure:\n{}", f.rendered),
+    }
+}
+
+fn out(src: &str) -> Vec<String> {
+    run(src).lines
+}
+
+fn fails(src: &str) -> Failure {
+    match run_with(src, &Options::default()) {
+        Ok(m) => panic!("expected a failure, got output {:?}", m.lines),
+        Err(f) => f,
+    }
+}
+
+fn err(src: &str) -> String {
+    fails(src).rendered
+}
+
+/// A fresh directory under the target dir for file-based tests.
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("soltex-script-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    if let Some(parent) = p.parent() {
+        std::fs::create_dir_all(parent).unwrap();
+    }
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run_file(path: &Path, opts: &Options) -> Result<Mock, Failure> {
+    let p = Program::load(path, opts)?;
+    let mut m = Mock::default();
+    p.run(opts, &mut m)?;
+    Ok(m)
+}
