@@ -1,0 +1,85 @@
+//! OBJ files: `tobj` parses the bytes in memory (materials never opened); each polygon is
+//! fanned into one face, objects and groups merged, normals normalised or computed.
+
+use super::*;
+
+pub(super) fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    // No triangulation by tobj: we fan each polygon ourselves so that it stays one face.
+    let opts = tobj::LoadOptions {
+        triangulate: false,
+        single_index: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    // Materials are ignored: the loader opens nothing and says so (tobj keeps the error in
+    // the materials result, which is dropped).
+    let no_materials = |_: &Path| -> tobj::MTLLoadResult { Err(tobj::LoadError::OpenFileFailed) };
+    let mut reader = std::io::Cursor::new(bytes);
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut reader, &opts, no_materials).map_err(|e| match e {
+            // The bytes are in memory: a read error is a line that is not UTF-8.
+            tobj::LoadError::ReadError => parse_error(path, "it is not UTF-8 text"),
+            _ => parse_error(path, e.to_string()),
+        })?;
+    let mut parts = Vec::with_capacity(models.len());
+    let mut total: u64 = 0;
+    for model in &models {
+        let m = &model.mesh;
+        let positions = vec3s(&m.positions);
+        let arities: Vec<u32> = if m.face_arities.is_empty() {
+            vec![3; m.indices.len() / 3]
+        } else {
+            m.face_arities.clone()
+        };
+        total += arities
+            .iter()
+            .map(|&a| u64::from(a.saturating_sub(2)))
+            .sum::<u64>();
+        if total > MAX_TRIANGLES {
+            return Err(too_large(path, total));
+        }
+        let mut tris = Vec::new();
+        let mut face_count = 0;
+        let mut at = 0usize;
+        for &arity in &arities {
+            let arity = arity as usize;
+            let Some(poly) = m.indices.get(at..at + arity) else {
+                return Err(parse_error(
+                    path,
+                    format!(
+                        "object '{}': face list is shorter than its arities",
+                        model.name
+                    ),
+                ));
+            };
+            at += arity;
+            if arity < 3 {
+                continue;
+            }
+            face_count += 1;
+            for k in 1..arity - 1 {
+                tris.push(Tri {
+                    v: [poly[0], poly[k], poly[k + 1]],
+                    face: face_count,
+                });
+            }
+        }
+        check_indices(
+            path,
+            &tris,
+            positions.len(),
+            &format!("object '{}'", model.name),
+        )?;
+        let given = (!m.normals.is_empty()).then(|| vec3s(&m.normals));
+        let mut mesh = Mesh {
+            positions,
+            normals: Vec::new(),
+            tris,
+            face_count,
+        };
+        fill_normals(&mut mesh, given);
+        parts.push(mesh);
+    }
+    let refs: Vec<&Mesh> = parts.iter().collect();
+    Ok(Mesh::merge(&refs))
+}
