@@ -1,5 +1,6 @@
 //! Tidy checks over the source tree (rust-analyzer's habit): every `.rs` file opens with a
-//! `//!` module doc saying what it owns. Knows nothing about what the code does.
+//! `//!` module doc saying what it owns, and no library source file (`crates/*/src`) is longer
+//! than [`MAX_LINES`]. Knows nothing about what the code does.
 
 use std::path::{Path, PathBuf};
 
@@ -45,5 +46,46 @@ fn every_rust_file_starts_with_a_module_doc() {
         missing.is_empty(),
         "these files do not open with a `//!` doc:\n{}",
         missing.join("\n")
+    );
+}
+
+/// The most lines a file under `crates/*/src` may have: past it, split it along its seams.
+const MAX_LINES: usize = 1200;
+
+/// Files still over [`MAX_LINES`] whose split belongs to another change in flight; each entry
+/// goes when that change lands (an entry that is no longer over the limit fails the test).
+const OVER_LIMIT_FOR_NOW: &[&str] = &["crates/script/src/interp.rs"];
+
+#[test]
+fn no_library_source_file_is_longer_than_the_limit() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    let crates = std::fs::read_dir(root.join("crates")).expect("crates/");
+    for entry in crates.flatten() {
+        rust_files(&entry.path().join("src"), &mut files);
+    }
+    assert!(files.len() > 10, "found only {} .rs files", files.len());
+    let mut long = Vec::new();
+    for p in &files {
+        let rel = p.strip_prefix(root).unwrap_or(p);
+        let rel = rel.to_string_lossy().replace('\\', "/");
+        let lines = std::fs::read_to_string(p)
+            .unwrap_or_default()
+            .lines()
+            .count();
+        let allowed = OVER_LIMIT_FOR_NOW.contains(&rel.as_str());
+        if lines > MAX_LINES && !allowed {
+            long.push(format!("{rel}: {lines} lines"));
+        }
+        if allowed && lines <= MAX_LINES {
+            long.push(format!(
+                "{rel}: {lines} lines, now within the limit: drop it from OVER_LIMIT_FOR_NOW"
+            ));
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "files in crates/*/src over {MAX_LINES} lines:\n{}",
+        long.join("\n")
     );
 }
