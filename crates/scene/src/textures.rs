@@ -47,8 +47,7 @@ pub trait TextureFns: Send + Sync {
     /// Whether `MODIFCOUL` may change (or fault on) the fragments of `figure`; `false` lets the
     /// renderer skip the call. A back end that specialises per figure knows when the code
     /// left for a figure is empty.
-    fn modcoul_acts_on(&self, figure: usize) -> bool {
-        let _ = figure;
+    fn modcoul_acts_on(&self, _figure: usize) -> bool {
         self.has_modcoul()
     }
     fn has_fog(&self) -> bool;

@@ -61,7 +61,7 @@ use crate::value::Value;
 use soltex_sandbox::{MAX_SOURCE_BYTES, ReadError, Sandbox};
 pub use soltex_scene::Budget;
 use soltex_scene::{Scene, TextureFns};
-use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
+use soltex_syntax::{Diagnostic, SourceMap, Span};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc;
@@ -746,6 +746,3 @@ pub fn eval_expr(text: &str, opts: &Options) -> Result<String, Failure> {
         Err(e) => Err(fail(e.kind, &sources, &[e.into_diagnostic()], opts.color)),
     }
 }
-
-#[allow(unused)]
-fn _file_id_used(_: FileId) {}

@@ -1,7 +1,7 @@
 //! Diagnostics as data — message, labelled spans (primary first), notes — and the one place
 //! they are rendered to text. Knows nothing about parsing or checking.
 
-use crate::span::{SourceMap, Span};
+use crate::span::Span;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Severity {
@@ -89,9 +89,6 @@ pub fn is_located(text: &str) -> bool {
             && digits(i + 1).is_some_and(|j| j < b.len() && b[j] == b':' && digits(j + 1).is_some())
     })
 }
-
-#[allow(unused)]
-fn _assert_send(_: &SourceMap) {}
 
 #[cfg(test)]
 mod located_tests {

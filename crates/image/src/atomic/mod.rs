@@ -358,10 +358,10 @@ impl Live {
 /// How the bytes reach the file system.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Strategy {
-    /// An anonymous file (`O_TMPFILE`) where the system has it, else [`Strategy::Named`].
+    /// An anonymous file (`O_TMPFILE`) where the system has it, else a named temporary.
     Best,
     /// A named temporary created exclusively (the fallback; forced by tests).
-    #[cfg_attr(not(test), allow(dead_code))]
+    #[cfg(test)]
     Named,
 }
 
