@@ -250,6 +250,7 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
 
 /// Rasterises band `band` (its rectangle is `setup.band_rect(band)`) into `out`'s fragments
 /// (attributes filled, colours not yet).
+#[allow(clippy::too_many_arguments)]
 pub fn rasterise(
     setup: &Setup,
     view: &View,
