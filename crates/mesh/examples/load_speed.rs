@@ -183,7 +183,11 @@ fn main() {
             times[i].push(cpu_seconds() - t);
         }
     }
-    let glb_s = if times[0].is_empty() { f64::NAN } else { median(&mut times[0].clone()) };
+    let glb_s = if times[0].is_empty() {
+        f64::NAN
+    } else {
+        median(&mut times[0].clone())
+    };
     for (i, (name, _)) in cases.iter().enumerate() {
         if times[i].is_empty() {
             continue;
