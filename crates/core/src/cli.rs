@@ -1,5 +1,6 @@
-//! The command-line surface: clap definitions of every subcommand and flag (SPEC §8). Knows
-//! nothing about what the commands do.
+//! The command-line surface: clap definitions of every subcommand and flag (README, "Usage";
+//! `soltex man` and `soltex completions` are generated from them). Knows nothing about what
+//! the commands do.
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -11,8 +12,26 @@ use std::path::PathBuf;
     about = "Solid-texturing scanline renderer (Brossard, Camarero & Thalmann, 1985)"
 )]
 pub struct Cli {
+    /// Colour in messages: auto (on a terminal, unless NO_COLOR is set), always or never.
+    #[arg(long, global = true, value_enum, value_name = "WHEN", default_value_t = ColorWhen::Auto)]
+    pub color: ColorWhen,
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// `--color WHEN`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColorWhen {
+    Auto,
+    Always,
+    Never,
+}
+
+/// `--format` of an output: what `-o -` streams, and what `batch` writes.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatArg {
+    Png,
+    Exr,
 }
 
 #[derive(Subcommand, Debug)]
@@ -21,8 +40,14 @@ pub enum Command {
     Render(RenderArgs),
     /// Parse, type-check and run the scene script without rendering.
     Check(ScriptArgs),
-    /// List the scene's params with their types, defaults and prompts.
-    Params(ScriptArgs),
+    /// List the scene's params with their types, values (after --set) and prompts.
+    Params {
+        #[command(flatten)]
+        script: ScriptArgs,
+        /// Print a JSON array of {name, type, default, value, prompt} instead.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the value of an expression over the built-ins, e.g. 'hasard(0.1, 0.2, 0.3)'.
     Eval {
         /// The expression.
@@ -38,6 +63,9 @@ pub enum Command {
         y: u32,
         #[command(flatten)]
         view: ViewArgs,
+        /// Print a JSON object {x, y, hit} (hit: null, or {figure, name, face, point}).
+        #[arg(long)]
+        json: bool,
     },
     /// Render every scene of a folder and a labelled contact sheet.
     Batch(BatchArgs),
@@ -45,12 +73,25 @@ pub enum Command {
     Stitch(StitchArgs),
     /// Print the scene's frames: the range, the count, chunks, or those missing on disk.
     Frames(FramesArgs),
+    /// Print a completion script for SHELL (e.g. `soltex completions bash > ~/.local/share/bash-completion/completions/soltex`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the manual page (roff), e.g. `soltex man | man -l -`; `soltex man render` for a
+    /// command's own page.
+    Man {
+        /// A command whose page to print instead.
+        command: Option<String>,
+    },
 }
 
 /// What every command that runs a scene takes.
 #[derive(Args, Debug, Clone)]
 pub struct ScriptArgs {
-    /// The scene file (.stx).
+    /// The scene file (.stx), or `-` to read it from standard input (its `uses` and `load`
+    /// then look in the current folder).
     pub scene: PathBuf,
     /// Override a param: NAME=VALUE (repeatable).
     #[arg(long = "set", value_name = "NAME=VALUE")]
@@ -108,9 +149,13 @@ pub struct RenderArgs {
     #[command(flatten)]
     pub script: ScriptArgs,
     /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …; a run of `#` in
-    /// the file name becomes the zero-padded frame number instead (frame-####.png).
-    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
+    /// the file name becomes the zero-padded frame number instead (frame-####.png). `-`
+    /// writes the one image to standard output, in the --format given.
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output_or_stdout)]
     pub output: PathBuf,
+    /// The output's format: required with `-o -`; otherwise it must agree with the extension.
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
     #[command(flatten)]
     pub view: ViewArgs,
     #[command(flatten)]
@@ -250,6 +295,22 @@ pub struct BatchArgs {
     pub output: PathBuf,
     #[command(flatten)]
     pub view: ViewArgs,
+    /// Override a param: NAME=VALUE (repeatable), in each scene that declares it. A name no
+    /// scene declares is an error.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub sets: Vec<String>,
+    /// Worker threads per scene (0 = one per core; default: 0, or 1 with --jobs above 1).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print the time of each stage of each scene.
+    #[arg(short, long)]
+    pub verbose: bool,
+    /// The scenes' output format: png (default) or exr (which can carry --aov layers).
+    #[arg(long, value_enum, default_value_t = FormatArg::Png)]
+    pub format: FormatArg,
+    /// Extra EXR layers, comma separated: depth,normal,position,texcoord (needs --format exr).
+    #[arg(long, value_delimiter = ',', value_enum)]
+    pub aov: Vec<AovArg>,
     /// Scenes rendered at once.
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
@@ -321,6 +382,15 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         }
     };
     Ok((parse(w)?, parse(h)?))
+}
+
+/// [`parse_output`], or `-` (standard output).
+fn parse_output_or_stdout(s: &str) -> Result<PathBuf, String> {
+    if s == "-" {
+        Ok(PathBuf::from(s))
+    } else {
+        parse_output(s)
+    }
 }
 
 /// The output's format comes from its extension: refused before the scene runs.

@@ -2,7 +2,7 @@
 //! or pick), and the `batch` command that runs many scenes. Glue between the script, raster
 //! and image stages; owns no rendering logic.
 
-use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
+use crate::cli::{AovArg, BatchArgs, Compression, Display, FormatArg, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
@@ -77,6 +77,12 @@ pub struct RenderHost {
     pub thumbnail: Option<image::RgbaImage>,
     /// Which frames and tiles to render, and where (farm.rs).
     pub plan: crate::farm::Plan,
+    /// `-o -`: the format of the one image written to standard output.
+    stdout: Option<soltex_image::Format>,
+    /// `-o -`: the encoded image, written by the command once the whole run succeeded.
+    pub streamed: Option<Vec<u8>>,
+    /// Whether an image was encoded for standard output.
+    pub streamed_any: bool,
 }
 
 impl RenderHost {
@@ -116,7 +122,16 @@ impl RenderHost {
             thumbnail_width: None,
             thumbnail: None,
             plan,
+            stdout: None,
+            streamed: None,
+            streamed_any: false,
         }
+    }
+
+    /// `-o -`: the image goes to standard output (as [`RenderHost::streamed`]) in `format`,
+    /// and a second one is a usage error, found before it renders.
+    pub fn to_stdout(&mut self, format: soltex_image::Format) {
+        self.stdout = Some(format);
     }
 }
 
@@ -129,8 +144,17 @@ impl Host for RenderHost {
         if units.is_empty() {
             return Ok(());
         }
+        if self.stdout.is_some() && (self.streamed_any || units.len() > 1) {
+            return Err(HostError {
+                kind: ErrorKind::Scene,
+                message: format!(
+                    "error: `-o -` writes one image to standard output, and the scene makes \
+                     more (frame {frame} is its second): choose one with --frames N"
+                ),
+            });
+        }
         // Refused before rendering: an output that exists and is not a regular file.
-        for unit in &units {
+        for unit in units.iter().filter(|_| self.stdout.is_none()) {
             soltex_image::check_output(&unit.path).map_err(|e| HostError {
                 kind: ErrorKind::Io,
                 message: format!("error: {e}"),
@@ -199,14 +223,28 @@ impl Host for RenderHost {
             ..self.output
         };
         let (w, h) = (scene.settings.width, scene.settings.height);
+        let io = |e: soltex_image::ImageError| HostError {
+            kind: ErrorKind::Io,
+            message: format!("error: {e}"),
+        };
         for (unit, picture) in units.iter().zip(&pictures) {
             let meta = self.plan.meta(frame, w, h, unit.rect);
-            crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(|e| {
-                HostError {
-                    kind: ErrorKind::Io,
-                    message: format!("error: {e}"),
+            match self.stdout {
+                Some(format) => {
+                    // Encoded in memory (no temporary file), written once the run is over.
+                    let bytes = match format {
+                        soltex_image::Format::Png => {
+                            soltex_image::tile::encode_png_meta(picture, &output, &meta)
+                        }
+                        soltex_image::Format::Exr => {
+                            soltex_image::tile::encode_exr_meta(picture, &meta)
+                        }
+                    };
+                    self.streamed = Some(bytes.map_err(io)?);
+                    self.streamed_any = true;
                 }
-            })?;
+                None => crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(io)?,
+            }
             self.plan.unit_done();
         }
         if let (Some(width), None, [picture]) =
@@ -232,7 +270,9 @@ impl Host for RenderHost {
             ));
         }
         self.image_seconds += t_compile.elapsed().as_secs_f64();
-        self.written.extend(units.into_iter().map(|u| u.path));
+        if self.stdout.is_none() {
+            self.written.extend(units.into_iter().map(|u| u.path));
+        }
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
@@ -261,7 +301,69 @@ pub struct PickHost {
     view: ViewArgs,
     x: u32,
     y: u32,
-    pub result: Option<String>,
+    pub result: Option<Picked>,
+}
+
+/// What `pick` found under a pixel.
+pub struct Picked {
+    pub x: u32,
+    pub y: u32,
+    /// `None`: the background.
+    pub hit: Option<PickedFigure>,
+}
+
+/// The figure under a picked pixel.
+pub struct PickedFigure {
+    /// 1-based, in the order the figures were drawn.
+    pub figure: usize,
+    /// Empty when the figure has no name.
+    pub name: String,
+    pub face: usize,
+    pub point: [f32; 3],
+}
+
+impl std::fmt::Display for Picked {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "pixel ({}, {}): ", self.x, self.y)?;
+        let Some(h) = &self.hit else {
+            return write!(f, "background");
+        };
+        let name = if h.name.is_empty() {
+            "(unnamed)".to_string()
+        } else {
+            format!("'{}'", h.name)
+        };
+        let [px, py, pz] = h.point;
+        write!(
+            f,
+            "figure {} {name}, face {}, point <<{px}, {py}, {pz}>>",
+            h.figure, h.face
+        )
+    }
+}
+
+impl Picked {
+    /// `{"x", "y", "hit"}`: `hit` is null (background) or `{"figure", "name", "face",
+    /// "point"}`, the point's coordinates with the digits the text form shows.
+    pub fn json(&self) -> serde_json::Value {
+        // The shortest decimal that reads back as the f32, not the f32 widened to f64.
+        let num = |v: f32| {
+            format!("{v}")
+                .parse::<f64>()
+                .ok()
+                .and_then(serde_json::Number::from_f64)
+                .map_or(serde_json::Value::Null, serde_json::Value::Number)
+        };
+        let hit = self.hit.as_ref().map(|h| {
+            serde_json::json!({
+                "figure": h.figure,
+                "name": (!h.name.is_empty()).then_some(&h.name),
+                "face": h.face,
+                "point": h.point.map(num),
+            })
+        });
+        serde_json::json!({ "x": self.x, "y": self.y, "hit": hit })
+    }
 }
 
 impl PickHost {
@@ -283,32 +385,25 @@ impl Host for PickHost {
         apply_view(&mut scene, &self.view);
         let (w, h) = (scene.settings.width, scene.settings.height);
         if self.x >= w || self.y >= h {
-            return Err(render_error(format!(
-                "error: pixel ({}, {}) is outside the {w}×{h} image",
-                self.x, self.y
-            )));
+            // A usage error (exit 2): the pixel asked for is not in the image.
+            return Err(HostError {
+                kind: ErrorKind::Scene,
+                message: format!(
+                    "error: pixel ({}, {}) is outside the {w}×{h} image (x and y count from 0)",
+                    self.x, self.y
+                ),
+            });
         }
         let hit = soltex_raster::pick(&scene, self.x, self.y).map_err(render_error)?;
-        self.result = Some(match hit {
-            None => format!("pixel ({}, {}): background", self.x, self.y),
-            Some(p) => {
-                let fig = &scene.figures[p.figure];
-                let name = if fig.name.is_empty() {
-                    "(unnamed)".to_string()
-                } else {
-                    format!("'{}'", fig.name)
-                };
-                format!(
-                    "pixel ({}, {}): figure {} {name}, face {}, point <<{}, {}, {}>>",
-                    self.x,
-                    self.y,
-                    p.figure + 1,
-                    p.face,
-                    p.point.x,
-                    p.point.y,
-                    p.point.z
-                )
-            }
+        self.result = Some(Picked {
+            x: self.x,
+            y: self.y,
+            hit: hit.map(|p| PickedFigure {
+                figure: p.figure + 1,
+                name: scene.figures[p.figure].name.clone(),
+                face: p.face as usize,
+                point: p.point.to_array(),
+            }),
         });
         Ok(())
     }
@@ -417,6 +512,12 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         kind: ErrorKind::Io,
         rendered: message,
     };
+    if !args.aov.is_empty() && args.format != FormatArg::Exr {
+        return Err(crate::preflight::usage(
+            "error: --aov needs EXR outputs: PNG has no room for extra layers\n  \
+             = note: add --format exr",
+        ));
+    }
     let entries = std::fs::read_dir(&args.dir).map_err(|e| {
         io(format!(
             "error: cannot read folder {}: {e}",
@@ -446,6 +547,8 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                 .join("\n")
         )));
     }
+    // Every --set name must be some scene's param (checked before anything renders).
+    check_batch_sets(&scenes, args)?;
     let created = !args.output.exists();
     std::fs::create_dir_all(&args.output).map_err(|e| {
         io(format!(
@@ -453,6 +556,12 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
             args.output.display()
         ))
     })?;
+    if let Err(e) = crate::preflight::check_writable_dir(&args.output, "-o") {
+        if created {
+            let _ = std::fs::remove_dir(&args.output);
+        }
+        return Err(e);
+    }
     let outputs = scenes
         .iter()
         .map(|s| output_of(s, args))
@@ -504,7 +613,8 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
                     let outcome = if args.contact_sheet_only {
                         existing_output(scene, args)
                     } else {
-                        render_one(scene, args, (args.jobs > 1).then_some(1))
+                        let threads = args.threads.unwrap_or(if args.jobs > 1 { 1 } else { 0 });
+                        render_one(scene, args, threads)
                     };
                     let line = match &outcome {
                         Ok(_) => format!(
@@ -550,72 +660,148 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         note(format_args!("{total} scenes rendered"));
         Ok(())
     } else {
+        // The exit code is the first failed scene's (by name): 2 for a scene error, 3 for a
+        // render error, 1 for I/O.
+        let kind = failures[0].1.kind;
         if created && tiles.is_empty() {
             // Nothing was written: the folder made for it goes too (`remove_dir` removes
             // only an empty one).
             let _ = std::fs::remove_dir(&args.output);
         }
         let mut text = format!("{} of {total} scenes failed:\n", failures.len());
-        for (path, message) in &failures {
-            text.push_str(&format!("--- {}\n{}\n", path.display(), message.trim_end()));
+        for (path, failure) in &failures {
+            text.push_str(&format!(
+                "--- {}\n{}\n",
+                path.display(),
+                failure.rendered.trim_end()
+            ));
         }
         Err(Failure {
-            kind: ErrorKind::Render,
+            kind,
             rendered: text,
         })
     }
 }
 
 /// What one scene of a batch gave: its caption and first frame's contact-sheet tile, or its
-/// message.
-type SceneOutcome = Result<Option<(String, image::RgbaImage)>, String>;
+/// failure (message and exit-code class).
+type SceneOutcome = Result<Option<(String, image::RgbaImage)>, Failure>;
 
-/// `OUTDIR/<stem>.png`, the first frame of a batched scene.
+/// A failure of a batched scene that is only a message: I/O class.
+fn io_failure(rendered: String) -> Failure {
+    Failure {
+        kind: ErrorKind::Io,
+        rendered,
+    }
+}
+
+/// `OUTDIR/<stem>.png` (or `.exr`), the first frame of a batched scene.
 fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
     let stem = scene
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "scene".into());
-    args.output.join(format!("{stem}.png"))
+    let ext = match args.format {
+        FormatArg::Png => "png",
+        FormatArg::Exr => "exr",
+    };
+    args.output.join(format!("{stem}.{ext}"))
+}
+
+/// The script options of one batched scene, with no `--set`.
+fn batch_script_args(scene: &Path, args: &BatchArgs) -> crate::cli::ScriptArgs {
+    crate::cli::ScriptArgs {
+        scene: scene.to_path_buf(),
+        sets: Vec::new(),
+        libs: args.libs.clone(),
+        allow_read: args.allow_read.clone(),
+        limits: crate::cli::LimitArgs {
+            max_memory: args.max_memory,
+            timeout: Some(args.timeout),
+            ..crate::cli::LimitArgs::default()
+        },
+    }
+}
+
+/// `batch --set NAME=VALUE` applies to the scenes that declare NAME (as `render` matches it,
+/// ignoring case); a NAME that no scene which loads declares is a usage error, with the
+/// nearest param any of them declares. Loads (parses and checks) each scene once for it.
+fn check_batch_sets(scenes: &[PathBuf], args: &BatchArgs) -> Result<(), Failure> {
+    if args.sets.is_empty() || args.contact_sheet_only {
+        return Ok(());
+    }
+    let mut declared: Vec<String> = Vec::new();
+    for scene in scenes {
+        let script = batch_script_args(scene, args);
+        let Ok(opts) = crate::script_options(&script) else {
+            continue;
+        };
+        if let Ok(program) = Program::load(scene, &opts) {
+            declared.extend(program.params().into_iter().map(|p| p.name));
+        }
+    }
+    declared.sort();
+    declared.dedup();
+    for set in &args.sets {
+        let Some((name, _)) = set.split_once('=') else {
+            return Err(crate::preflight::usage(format!(
+                "error: --set expects NAME=VALUE, got `{set}`"
+            )));
+        };
+        let name = name.trim();
+        if declared.iter().any(|d| d.eq_ignore_ascii_case(name)) {
+            continue;
+        }
+        let hint = soltex_script::nearest_name(name, declared.iter().map(String::as_str))
+            .map(|n| format!("; did you mean `{n}`?"))
+            .unwrap_or_default();
+        return Err(crate::preflight::usage(format!(
+            "error: --set {name}: no scene in `{}` has a param `{name}`{hint}",
+            args.dir.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
 /// options and its messages are those of `render` for the same scene. Gives its caption and
 /// first frame's contact-sheet tile.
-fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOutcome {
-    let limits = crate::cli::LimitArgs {
-        max_memory: args.max_memory,
-        timeout: Some(args.timeout),
-        ..crate::cli::LimitArgs::default()
-    };
-    let script = crate::cli::ScriptArgs {
-        scene: scene.to_path_buf(),
-        sets: Vec::new(),
-        libs: args.libs.clone(),
-        allow_read: args.allow_read.clone(),
-        limits,
-    };
-    let opts = crate::script_options(&script).map_err(|f| f.rendered)?;
-    let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
+fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
+    let mut script = batch_script_args(scene, args);
+    let program = Program::load(scene, &crate::script_options(&script)?)?;
+    // The --set values this scene has a param for (check_batch_sets saw to the rest).
+    let params = program.params();
+    script.sets = args
+        .sets
+        .iter()
+        .filter(|s| {
+            s.split_once('=').is_some_and(|(n, _)| {
+                params.iter().any(|p| p.name.eq_ignore_ascii_case(n.trim()))
+            })
+        })
+        .cloned()
+        .collect();
+    let opts = crate::script_options(&script)?;
     let render_args = RenderArgs {
         script: script.clone(),
         output: output_of(scene, args),
+        format: Some(args.format),
         view: args.view.clone(),
         output_opts: crate::cli::OutputArgs {
             display: Display::Srgb,
             depth: 8,
             png_compression: Compression::Fast,
-            aov: Vec::new(),
+            aov: args.aov.clone(),
         },
-        threads: threads.unwrap_or(0),
+        threads,
         quiet: true,
-        verbose: false,
+        verbose: args.verbose,
         interpret: false,
         farm: crate::cli::FarmArgs::default(),
     };
     let fingerprint = crate::farm::job_fingerprint(
         &program,
-        &[],
+        &script.sets,
         &render_args.view,
         &render_args.output_opts,
         false,
@@ -624,13 +810,12 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
         skip_existing: args.skip_existing,
         ..Default::default()
     };
-    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)
-        .map_err(|f| f.rendered)?;
+    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)?;
     let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);
-    let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;
+    let summary = program.run(&opts, &mut host)?;
     if summary.frames == 0 {
-        return Err(crate::no_image(&program).rendered);
+        return Err(crate::no_image(&program));
     }
     let text = &program.sources().get(soltex_syntax::FileId(0)).text;
     let tile = match host.thumbnail {
@@ -641,11 +826,35 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
     Ok(Some((caption(scene, text), tile)))
 }
 
-/// The contact-sheet tile of a frame already on disk.
-fn read_tile(path: &Path) -> Result<image::RgbaImage, String> {
+/// The contact-sheet tile of a frame already on disk (a PNG, or an EXR shown as sRGB).
+fn read_tile(path: &Path) -> Result<image::RgbaImage, Failure> {
+    let cannot = |e: &dyn std::fmt::Display| {
+        io_failure(format!("error: cannot read {}: {e}", path.display()))
+    };
+    if soltex_image::Format::from_path(path).ok() == Some(soltex_image::Format::Exr) {
+        let mut reader = soltex_image::tile::ExrRowReader::open(path).map_err(|e| cannot(&e))?;
+        let (w, h) = (reader.width, reader.height);
+        let at = |name: &str| reader.names.iter().position(|n| n == name);
+        let (Some(r), Some(g), Some(b), Some(a)) = (at("R"), at("G"), at("B"), at("A")) else {
+            return Err(cannot(&"no R, G, B and A channels"));
+        };
+        let mut rows = vec![vec![0f32; w as usize]; reader.names.len()];
+        let mut frame = soltex_raster::Frame::filled(w, h, glam::Vec3::ZERO);
+        for y in 0..h as usize {
+            reader.next_row(&mut rows).map_err(|e| cannot(&e))?;
+            for x in 0..w as usize {
+                frame.rgba[y * w as usize + x] = [rows[r][x], rows[g][x], rows[b][x], rows[a][x]];
+            }
+        }
+        return Ok(soltex_image::thumbnail(
+            &frame,
+            &OutputOptions::default(),
+            TILE_WIDTH,
+        ));
+    }
     image::open(path)
         .map(|img| img.to_rgba8())
-        .map_err(|e| format!("error: cannot read {}: {e}", path.display()))
+        .map_err(|e| cannot(&e))
 }
 
 #[cfg(test)]
@@ -681,16 +890,16 @@ mod tests {
 fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
     let path = output_of(scene, args);
     if !path.is_file() {
-        return Err(format!(
+        return Err(io_failure(format!(
             "error: {} is not rendered yet: no {}",
             scene.display(),
             path.display()
-        ));
+        )));
     }
     // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
     // folder must not block the sheet).
     let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
-        .map_err(|e| format!("error: {e}"))?;
+        .map_err(|e| io_failure(format!("error: {e}")))?;
     let text = String::from_utf8_lossy(&bytes);
     Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }

@@ -4,12 +4,22 @@
 //!
 //! Exit codes: 0 success (also when standard output is closed by its reader), 1 I/O (a file
 //! that cannot be read or written, an output that exists and is not a regular file, a full
-//! standard output), 2 scene error (syntax, types, a runtime fault in the script; also clap's
-//! usage errors, before the scene runs), 3 render error (a fault in a texture function, a
+//! standard output), 2 scene error (syntax, types, a runtime fault in the script; also usage
+//! errors, before the scene runs: clap's, an output folder that is missing or not writable,
+//! a flag that does not fit the output format, `pick` outside the image; see
+//! [`preflight`]), 3 render error (a fault in a texture function, a
 //! render too large for `--max-memory`, a NaN reaching a pixel, `--timeout` passed), 128 + n
 //! on signal n (130 SIGINT, 143 SIGTERM, 129 SIGHUP; see [`stop`]). A degenerate camera is a
 //! scene error, reported at its `perscam`/`parcam` line. Memory the script itself cannot get
 //! is a scene error at the statement that asked for it.
+//!
+//! Colour: `--color auto|always|never` (auto: when standard error is a terminal and
+//! `NO_COLOR` is unset, as `anstream` decides) is set once, process-wide, for clap's messages
+//! and for every diagnostic ([`soltex_syntax::diag::set_color`]).
+//!
+//! Standard input and output: a scene named `-` is read from standard input (check, params,
+//! render, pick; `uses` and `load` then resolve from the current folder); `render -o -
+//! --format png|exr` writes the one image to standard output once the run succeeded.
 //!
 //! Limits: each run (each scene of a batch) gets one `Budget` — `--max-memory` (default
 //! [`default_max_memory`]) and `--timeout` — shared by its script and its renders.
@@ -17,13 +27,15 @@
 mod cli;
 mod farm;
 mod host;
+mod preflight;
 mod stitch;
 mod stop;
 mod work;
 
-use clap::Parser;
-use cli::{Cli, Command};
+use clap::{CommandFactory, FromArgMatches, ValueEnum};
+use cli::{Cli, ColorWhen, Command};
 use soltex_script::{Budget, ErrorKind, Failure, Options, Program};
+use std::io::{IsTerminal, Read};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -71,25 +83,71 @@ pub fn budget(max_memory_mib: Option<u64>, timeout: Option<f64>) -> Arc<Budget> 
 /// Entry point of the `soltex` binary.
 pub fn main() -> ExitCode {
     stop::install_signal_handlers();
-    let cli = Cli::parse();
-    match run(cli) {
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    // Clap's own messages (a usage error, --help) come before the parsed flag: they follow
+    // the `--color` found on the command line.
+    set_color(color_flag(&args));
+    let parsed = Cli::command()
+        .try_get_matches_from(&args)
+        .and_then(|m| Cli::from_arg_matches(&m).map(|cli| (cli, m)));
+    let (cli, matches) = match parsed {
+        Ok(p) => p,
+        Err(e) => {
+            // Help and version exit 0, usage errors 2; printed as clap prints them.
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+    };
+    set_color(cli.color);
+    match run(cli, &matches) {
         Ok(()) | Err(Stop::BrokenPipe) => ExitCode::SUCCESS,
         Err(Stop::Failed(f)) => {
             let text = f.rendered.trim_end();
             if !text.is_empty() {
-                note(text);
+                note(soltex_syntax::diag::paint_unlocated(text));
             }
             ExitCode::from(exit_code(f.kind))
         }
     }
 }
 
-/// An output-file problem found before any work, as a failure of class I/O (exit 1).
-fn output_failure(e: soltex_image::ImageError) -> Failure {
-    Failure {
-        kind: ErrorKind::Io,
-        rendered: format!("error: {e}"),
+/// The process-wide colour choice: `anstream`'s global choice (which clap's messages follow)
+/// and the diagnostics renderer's, from `--color` and, for `auto`, `NO_COLOR`,
+/// `CLICOLOR_FORCE` and whether standard error is a terminal.
+fn set_color(when: ColorWhen) {
+    let choice = match when {
+        ColorWhen::Auto => anstream::ColorChoice::Auto,
+        ColorWhen::Always => anstream::ColorChoice::Always,
+        ColorWhen::Never => anstream::ColorChoice::Never,
+    };
+    choice.write_global();
+    let on = anstream::AutoStream::choice(&std::io::stderr()) != anstream::ColorChoice::Never;
+    soltex_syntax::diag::set_color(on);
+}
+
+/// The last `--color WHEN` / `--color=WHEN` before `--` (auto when none, or when its value
+/// is not one clap would accept: clap then reports it).
+fn color_flag(args: &[std::ffi::OsString]) -> ColorWhen {
+    let mut when = ColorWhen::Auto;
+    let mut it = args.iter().skip(1).map(|a| a.to_str());
+    while let Some(arg) = it.next() {
+        let value = match arg {
+            Some("--") => break,
+            Some("--color") => it.next().flatten(),
+            Some(a) => a.strip_prefix("--color="),
+            None => None,
+        };
+        if let Some(w) = value.and_then(|v| ColorWhen::from_str(v, false).ok()) {
+            when = w;
+        }
     }
+    when
+}
+
+/// Whether the flag `id` (a field name) of the subcommand was given on the command line.
+fn given(matches: &clap::ArgMatches, id: &str) -> bool {
+    matches.subcommand().and_then(|(_, m)| m.value_source(id))
+        == Some(clap::parser::ValueSource::CommandLine)
 }
 
 fn exit_code(kind: ErrorKind) -> u8 {
@@ -100,13 +158,17 @@ fn exit_code(kind: ErrorKind) -> u8 {
     }
 }
 
-fn run(cli: Cli) -> Result<(), Stop> {
+fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
     match cli.command {
         Command::Check(args) => {
             let opts = script_options(&args)?;
-            let program = Program::load(&args.scene, &opts)?;
+            let program = load(&args.scene, &opts)?;
             let mut host = host::CheckHost::default();
             let summary = program.run(&opts, &mut host)?;
+            // What `render` refuses, `check` refuses.
+            if summary.frames == 0 {
+                return Err(no_image(&program).into());
+            }
             note(format_args!(
                 "{}: ok ({} image{})",
                 args.scene.display(),
@@ -115,18 +177,33 @@ fn run(cli: Cli) -> Result<(), Stop> {
             ));
             Ok(())
         }
-        Command::Params(args) => {
-            let opts = script_options(&args)?;
-            let program = Program::load(&args.scene, &opts)?;
+        Command::Params { script, json } => {
+            let opts = script_options(&script)?;
+            let program = load(&script.scene, &opts)?;
             let params = program.params();
-            if params.is_empty() {
-                print(format_args!("{} has no params", args.scene.display()))?;
+            // --set applied (and checked) as `render` applies it.
+            let values = program.param_values(&opts)?;
+            if json {
+                let list: Vec<serde_json::Value> = params
+                    .iter()
+                    .zip(&values)
+                    .map(|(p, v)| {
+                        serde_json::json!({
+                            "name": p.name,
+                            "type": p.ty,
+                            "default": p.default,
+                            "value": v,
+                            "prompt": p.prompt,
+                        })
+                    })
+                    .collect();
+                return print(serde_json::Value::Array(list));
             }
-            for p in params {
-                print(format_args!(
-                    "{} : {} := {}    {}",
-                    p.name, p.ty, p.default, p.prompt
-                ))?;
+            if params.is_empty() {
+                print(format_args!("{} has no params", script.scene.display()))?;
+            }
+            for (p, v) in params.iter().zip(&values) {
+                print(format_args!("{} : {} := {}    {}", p.name, p.ty, v, p.prompt))?;
             }
             Ok(())
         }
@@ -137,13 +214,11 @@ fn run(cli: Cli) -> Result<(), Stop> {
             Ok(())
         }
         Command::Render(args) => {
-            // An output that exists and is not a regular file is refused before any work: the
-            // first frame's name and every later frame's that exists (each is checked again
-            // before it is rendered, and by the writer).
-            soltex_image::check_frame_outputs(&args.output).map_err(output_failure)?;
+            // The output is checked before any work (preflight.rs).
+            let target = preflight::check_render(&args, &|id| given(matches, id))?;
             let opts = script_options(&args.script)?;
             let t0 = std::time::Instant::now();
-            let program = Program::load(&args.script.scene, &opts)?;
+            let program = load(&args.script.scene, &opts)?;
             let fingerprint = farm::job_fingerprint(
                 &program,
                 &args.script.sets,
@@ -160,6 +235,9 @@ fn run(cli: Cli) -> Result<(), Stop> {
                 return Ok(());
             }
             let mut host = host::RenderHost::new(&args, opts.budget.clone(), plan);
+            if let preflight::Target::Stdout(format) = target {
+                host.to_stdout(format);
+            }
             if args.verbose {
                 note(format_args!(
                     "parse+check: {:.3} s",
@@ -175,17 +253,31 @@ fn run(cli: Cli) -> Result<(), Stop> {
             if summary.frames == 0 {
                 return Err(no_image(&program).into());
             }
+            if let Some(bytes) = host.streamed.take() {
+                stop::write_stdout(&bytes)?;
+            }
             host.plan.status("done");
+            // One line on a terminal; nothing when piped or --quiet.
+            if !args.quiet && std::io::stderr().is_terminal() {
+                note(summary_line(&host, t0.elapsed()));
+            }
             Ok(())
         }
-        Command::Pick { script, x, y, view } => {
+        Command::Pick {
+            script,
+            x,
+            y,
+            view,
+            json,
+        } => {
             let opts = script_options(&script)?;
-            let program = Program::load(&script.scene, &opts)?;
+            let program = load(&script.scene, &opts)?;
             let mut host = host::PickHost::new(view, x, y);
             program.run(&opts, &mut host)?;
             match host.result {
                 None => Err(no_image(&program).into()),
-                Some(line) => print(line),
+                Some(picked) if json => print(picked.json()),
+                Some(picked) => print(picked),
             }
         }
         Command::Batch(args) => host::batch(&args).map_err(Stop::from),
@@ -197,7 +289,80 @@ fn run(cli: Cli) -> Result<(), Stop> {
             let opts = script_options(&args.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }
+        Command::Completions { shell } => {
+            let mut bytes = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "soltex", &mut bytes);
+            stop::write_stdout(&bytes)
+        }
+        Command::Man { command } => {
+            let mut cmd = Cli::command();
+            cmd.build();
+            let page = match &command {
+                None => cmd,
+                Some(name) => match cmd.find_subcommand(name) {
+                    // `build` named it `soltex-render`, as git's pages are named.
+                    Some(sub) => sub.clone(),
+                    None => {
+                        return Err(preflight::usage(format!(
+                            "error: no command `{name}`; the commands are: {}",
+                            cmd.get_subcommands()
+                                .map(|c| c.get_name().to_string())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ))
+                        .into());
+                    }
+                },
+            };
+            let mut bytes = Vec::new();
+            clap_mangen::Man::new(page)
+                .render(&mut bytes)
+                .map_err(|e| Failure {
+                    kind: ErrorKind::Io,
+                    rendered: format!("error: cannot render the manual page: {e}"),
+                })?;
+            stop::write_stdout(&bytes)
+        }
     }
+}
+
+/// The line a successful render prints on a terminal: what it wrote and how long it took.
+fn summary_line(host: &host::RenderHost, took: Duration) -> String {
+    let n = host.written.len();
+    let what = match host.written.as_slice() {
+        [] if host.streamed_any => "1 image to standard output".to_string(),
+        [] => "nothing (every unit was up to date)".to_string(),
+        [one] => format!("1 file, {}", one.display()),
+        [first, .., last] => format!("{n} files, {} … {}", first.display(), last.display()),
+    };
+    format!("wrote {what} in {:.1} s", took.as_secs_f64())
+}
+
+/// Reads and checks the scene `path`, or the scene on standard input when `path` is `-`
+/// (named `<stdin>` in messages; its `uses` and `load` resolve from the current folder).
+fn load(path: &std::path::Path, opts: &Options) -> Result<Program, Failure> {
+    if path.as_os_str() != "-" {
+        return Program::load(path, opts);
+    }
+    let limit = soltex_sandbox::MAX_SOURCE_BYTES;
+    let mut bytes = Vec::new();
+    let read = std::io::Read::take(std::io::stdin().lock(), limit + 1).read_to_end(&mut bytes);
+    let io = |why: String| Failure {
+        kind: ErrorKind::Io,
+        rendered: format!("error: cannot read the scene from standard input: {why}"),
+    };
+    read.map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > limit {
+        return Err(io(format!("it is larger than {} MiB", limit >> 20)));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| Failure {
+        kind: ErrorKind::Scene,
+        rendered: format!(
+            "error: the scene on standard input is not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ),
+    })?;
+    Program::load_source("<stdin>", &text, opts)
 }
 
 /// "Nothing to render", located at the end of the scene's text (where an `image;` is missing).
@@ -241,7 +406,7 @@ fn script_options(args: &cli::ScriptArgs) -> Result<Options, Failure> {
         lib_dirs: args.libs.clone(),
         shaders_dir: shaders_dir(),
         allow_read: args.allow_read.clone(),
-        color: false,
+        color: soltex_syntax::diag::color(),
         max_frames: limits.max_frames,
         budget: budget(limits.max_memory, limits.timeout),
         ..Options::default()

@@ -7,7 +7,8 @@
 //!   with 128 + the signal's number: 130, 143, 129, at once, even mid-render (the render is
 //!   abandoned). A second signal while that runs ends the process by the default action.
 //! - **Standard output.** Everything soltex prints for a user to read on stdout (`params`,
-//!   `eval`, `pick`) goes through [`print`], which checks every write: a closed pipe
+//!   `eval`, `pick`) goes through [`print`], images and generated text (`render -o -`,
+//!   `completions`, `man`) through [`write_stdout`]; both check every write: a closed pipe
 //!   (`soltex params s.stx | head -1`) stops the command quietly with exit 0, as ripgrep
 //!   does; any other failure (`> /dev/full`) is an I/O error, exit 1. Never a panic.
 //! - **Standard error.** Messages go through [`note`], which ignores write failures: there is
@@ -36,6 +37,20 @@ impl From<Failure> for Stop {
 pub fn print(line: impl Display) -> Result<(), Stop> {
     let mut out = std::io::stdout().lock();
     match writeln!(out, "{line}").and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(Stop::BrokenPipe),
+        Err(e) => Err(Stop::Failed(Failure {
+            kind: ErrorKind::Io,
+            rendered: format!("error: cannot write to standard output: {e}"),
+        })),
+    }
+}
+
+/// Writes `bytes` (an image, a completion script) to standard output and flushes it, with
+/// [`print`]'s handling of a closed pipe and of other failures.
+pub fn write_stdout(bytes: &[u8]) -> Result<(), Stop> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|()| out.flush()) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(Stop::BrokenPipe),
         Err(e) => Err(Stop::Failed(Failure {

@@ -357,6 +357,17 @@ impl Program {
             .collect()
     }
 
+    /// The value of each param (as [`Program::params`] lists them) once `opts.sets` is
+    /// applied, shown as `params` shows a default; the `--set` errors `run` would give.
+    pub fn param_values(&self, opts: &Options) -> Result<Vec<String>, Failure> {
+        let globals = self.initial_globals(opts)?;
+        Ok(self
+            .params
+            .iter()
+            .map(|p| show_value(&globals[p.global as usize]))
+            .collect())
+    }
+
     /// The bytes of the globals (the frozen copy each image's texture functions hold is as
     /// large), or a located failure when they cannot fit in the budget at all.
     fn globals_bytes(&self, opts: &Options) -> Result<u64, Failure> {
@@ -405,8 +416,11 @@ impl Program {
                             .join(", ")
                     )
                 };
+                let hint = nearest_name(name.trim(), self.params.iter().map(|p| p.name.as_str()))
+                    .map(|n| format!("did you mean `{n}`? "))
+                    .unwrap_or_default();
                 errors.push(format!(
-                    "error: --set {name}: the scene has no param `{name}`; {list}"
+                    "error: --set {name}: the scene has no param `{name}`; {hint}{list}"
                 ));
                 continue;
             };
@@ -709,6 +723,28 @@ fn parse_param(ty: &Type, text: &str) -> Result<Value, String> {
         }
         _ => Err("this param's type cannot be set from the command line".into()),
     }
+}
+
+/// The one of `names` nearest to `key` ignoring case (optimal string alignment distance, at
+/// most a third of `key`'s length and at least 1; ties: the alphabetically first), for "did
+/// you mean" in `--set` messages. Bounded: names longer than 64 characters are skipped.
+pub fn nearest_name<'n>(key: &str, names: impl IntoIterator<Item = &'n str>) -> Option<&'n str> {
+    const MAX: usize = 64;
+    let key = key.to_lowercase();
+    let len = key.chars().count();
+    if len > MAX {
+        return None;
+    }
+    let limit = (len / 3).max(1);
+    names
+        .into_iter()
+        .filter(|n| n.len() <= 4 * MAX && n.chars().count() <= MAX)
+        .filter_map(|n| {
+            let d = strsim::osa_distance(&key, &n.to_lowercase());
+            (d <= limit).then_some((d, n))
+        })
+        .min_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(b.1)))
+        .map(|(_, n)| n)
 }
 
 /// Evaluates an expression over the built-ins (`soltex eval`): `0.4375`, `<<1, 2, 3>>`.

@@ -63,6 +63,45 @@ impl Diagnostic {
     }
 }
 
+/// Whether this process renders diagnostics in colour: set once by the binary (`--color`,
+/// `NO_COLOR`, whether standard error is a terminal), read by [`render`] so that every
+/// caller — the parser, the checker, the script, texture faults — gets the same choice.
+/// Off unless set: libraries and tests render plain text.
+static COLOR: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Sets the process-wide colour choice (see [`color`]).
+pub fn set_color(on: bool) {
+    COLOR.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The process-wide colour choice: whether [`render`] adds ANSI colours.
+pub fn color() -> bool {
+    COLOR.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// `text` (a message not rendered from a [`Diagnostic`], such as `error: cannot read x`) with
+/// the `error:`/`warning:` that starts a line in the colour [`render`] gives it, when the
+/// process renders in colour; unchanged otherwise.
+pub fn paint_unlocated(text: &str) -> std::borrow::Cow<'_, str> {
+    if !color() {
+        return text.into();
+    }
+    let lines: Vec<String> = text
+        .split('\n')
+        .map(|line| {
+            for (word, style) in [("error", crate::render::RED), ("warning", crate::render::YELLOW)] {
+                if let Some(rest) = line.strip_prefix(word)
+                    && rest.starts_with(':')
+                {
+                    return format!("{style}{word}{style:#}{rest}");
+                }
+            }
+            line.to_string()
+        })
+        .collect();
+    lines.join("\n").into()
+}
+
 pub use crate::render::{
     MAX_MESSAGE, MAX_SHOWN, MAX_WORD, clip, escape, needs_escape, render, render_all, render_each,
 };

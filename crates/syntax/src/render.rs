@@ -15,8 +15,9 @@
 //!   = note: …
 //! ```
 //!
-//! Lines and columns are 1-based, columns in characters. Output is deterministic; colour (ANSI)
-//! only when asked for.
+//! Lines and columns are 1-based, columns in characters. Output is deterministic; colour (ANSI
+//! sequences from `anstyle`) only when asked for, by the caller or process-wide
+//! ([`crate::diag::set_color`]).
 //!
 //! Everything shown is bounded and inert, whatever the scene (SECURITY.md, "Diagnostics"):
 //! control and bidi characters are escaped ([`needs_escape`], `\u{202e}`) in source lines,
@@ -30,14 +31,22 @@ use crate::diag::{Diagnostic, Label, Severity};
 use crate::span::{SourceFile, SourceMap};
 use std::fmt::Write;
 
+use anstyle::{AnsiColor, Style as Ansi};
+
+/// The styles of a rendered diagnostic (`anstyle`'s ANSI sequences; none when colour is off).
+const BOLD: Ansi = Ansi::new().bold();
+pub(crate) const RED: Ansi = BOLD.fg_color(Some(anstyle::Color::Ansi(AnsiColor::Red)));
+pub(crate) const YELLOW: Ansi = BOLD.fg_color(Some(anstyle::Color::Ansi(AnsiColor::Yellow)));
+const BLUE: Ansi = BOLD.fg_color(Some(anstyle::Color::Ansi(AnsiColor::Blue)));
+
 struct Style {
     on: bool,
 }
 
 impl Style {
-    fn paint(&self, code: &str, s: &str) -> String {
+    fn paint(&self, style: Ansi, s: &str) -> String {
         if self.on {
-            format!("\x1b[{code}m{s}\x1b[0m")
+            format!("{style}{s}{style:#}")
         } else {
             s.to_string()
         }
@@ -357,12 +366,16 @@ fn shown_name(file: &SourceFile) -> String {
     out
 }
 
-/// Renders one diagnostic. `color` adds ANSI colours (never in tests or when piped).
+/// Renders one diagnostic. `color` adds ANSI colours; so does the process-wide choice
+/// ([`crate::diag::set_color`], made once by the binary from `--color`, `NO_COLOR` and
+/// whether standard error is a terminal), so every caller gets it. Tests and pipes: plain.
 pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
-    let st = Style { on: color };
+    let st = Style {
+        on: color || crate::diag::color(),
+    };
     let (sev, sev_code) = match d.severity {
-        Severity::Error => ("error", "1;31"),
-        Severity::Warning => ("warning", "1;33"),
+        Severity::Error => ("error", RED),
+        Severity::Warning => ("warning", YELLOW),
     };
     let places: Vec<Option<Place>> = d.labels.iter().map(|l| place(map, l)).collect();
     let gutter_w = places
@@ -372,13 +385,13 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
         .max()
         .unwrap_or(1);
     let pad = " ".repeat(gutter_w);
-    let bar = st.paint("1;34", "|");
+    let bar = st.paint(BLUE, "|");
 
     let mut out = String::new();
     let head = format!(
         "{}: {}",
         st.paint(sev_code, sev),
-        st.paint("1", &shown_message(&d.message))
+        st.paint(BOLD, &shown_message(&d.message))
     );
     match places.first() {
         Some(Some(p)) => {
@@ -394,7 +407,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
             let _ = writeln!(
                 out,
                 "{pad} {} {}:{}:{}",
-                st.paint("1;34", "="),
+                st.paint(BLUE, "="),
                 shown_name(p.file),
                 p.line,
                 p.col
@@ -404,13 +417,13 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
         let (mark, code) = if i == 0 {
             ("^", sev_code)
         } else {
-            ("-", "1;34")
+            ("-", BLUE)
         };
         let _ = writeln!(out, "{pad} {bar}");
         let _ = writeln!(
             out,
             "{} {bar} {text}",
-            st.paint("1;34", &format!("{:>gutter_w$}", p.line))
+            st.paint(BLUE, &format!("{:>gutter_w$}", p.line))
         );
         let mut caret = format!("{pad} {bar} {lead}{}", st.paint(code, &mark.repeat(width)));
         if !label.message.is_empty() {
@@ -423,7 +436,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
         let _ = writeln!(
             out,
             "{pad} {} {}",
-            st.paint("1;34", "= note:"),
+            st.paint(BLUE, "= note:"),
             shown_message(n)
         );
     }
@@ -549,7 +562,8 @@ mod tests {
         let (map, d) = one("x", 0, 1, "m");
         assert!(!render(&map, &d, false).contains('\x1b'));
         let c = render(&map, &d, true);
-        assert!(c.contains("\x1b[1;31merror\x1b[0m"));
+        assert!(c.contains(&format!("{RED}error{RED:#}")), "{c:?}");
+        assert!(c.contains("\x1b[31merror\x1b[0m"), "{c:?}");
         assert!(c.starts_with("scene.stx:1:1: "));
     }
 
