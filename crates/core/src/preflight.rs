@@ -20,11 +20,11 @@ pub enum Target {
     Stdout(Format),
 }
 
-/// A usage error: exit 2, before anything runs.
+/// A usage error: exit 2, before anything runs; it ends as clap's usage errors end.
 pub fn usage(message: impl Into<String>) -> Failure {
     Failure {
         kind: ErrorKind::Scene,
-        rendered: message.into(),
+        rendered: format!("{}\n\nFor more information, try '--help'.", message.into()),
     }
 }
 
@@ -97,8 +97,9 @@ pub fn check_format_flags(
             if png_only.is_empty() {
                 Ok(())
             } else {
+                let verb = if png_only.len() == 1 { "applies" } else { "apply" };
                 Err(usage(format!(
-                    "error: {} only apply to PNG output, and this output is EXR\n  \
+                    "error: {} only {verb} to PNG output, and this output is EXR\n  \
                      = note: EXR keeps the linear 32-bit float values as rendered",
                     png_only.join(", ")
                 )))
