@@ -97,7 +97,7 @@ fn set_overrides_and_rejects_unknown_params() {
     let d = Dir::new("set");
     d.write(
         "p.stx",
-        "param n: integer := 3 'how many';\nbegin writeln(n * 2); end.\n",
+        "param n: integer := 3 'how many';\nbegin writeln(n * 2); image; end.\n",
     );
     let r = d.soltex(&["check", "p.stx", "--set", "n=5"]).ok();
     assert!(r.stderr.contains("10"), "{}", r.stderr);
@@ -262,7 +262,7 @@ fn each_image_writes_the_next_frame() {
 fn failed_renders_leave_no_file() {
     let d = Dir::new("nofile");
     d.write("s.stx", SPHERE);
-    // Unwritable or missing output directory: I/O error.
+    // Missing output directory: a usage error, before the scene runs.
     let r = d
         .soltex(&[
             "render",
@@ -272,7 +272,7 @@ fn failed_renders_leave_no_file() {
             "--size",
             "32x24",
         ])
-        .fails_with(1);
+        .fails_with(2);
     assert!(r.stderr.contains("missing"), "{}", r.stderr);
     // A runtime error in the script after `image` started nothing.
     d.write(
