@@ -169,9 +169,13 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
             if summary.frames == 0 {
                 return Err(no_image(&program).into());
             }
+            let name = if args.scene.as_os_str() == "-" {
+                "<stdin>".into()
+            } else {
+                args.scene.display().to_string()
+            };
             note(format_args!(
-                "{}: ok ({} image{})",
-                args.scene.display(),
+                "{name}: ok ({} image{})",
                 summary.frames,
                 plural(summary.frames)
             ));

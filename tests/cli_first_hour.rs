@@ -1,0 +1,508 @@
+//! Command-line tests of issue #16's first-hour items, through the real binary: colour by
+//! flag, `NO_COLOR` and terminal; output checks before the scene runs and their exit codes;
+//! `check`/`params`/`batch` consistency; JSON outputs parsed; `-o -` and a scene on stdin;
+//! completions and the man page generated. Terminal cases run under `script(1)` (a pty).
+
+mod util;
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use util::{Dir, Run, TestCommand};
+
+/// A small scene with a param, a line of script output (to tell whether it ran) and one image.
+const SCENE: &str = "
+param radius: real := 40 'sphere radius';
+var f: fig;
+begin
+  writeln('the script ran');
+  f := sphere(radius, 24, 16);
+  putnamefig(f, 'ball');
+  putcolor(f, 150, 0.5, 0.8);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.7, 0.7, 0.7>>, <<160, -320, 90>>);
+  bckcolor(0, 0.75, 1);
+  draw f;
+  image;
+end.
+";
+
+const BROKEN: &str = "begin\n  x := ;\nend.\n";
+
+fn with_env(mut c: TestCommand, vars: &[(&str, Option<&str>)]) -> TestCommand {
+    for (k, v) in vars {
+        match v {
+            Some(v) => c.cmd.env(k, v),
+            None => c.cmd.env_remove(k),
+        };
+    }
+    c
+}
+
+fn ansi(text: &str) -> bool {
+    text.contains("\x1b[")
+}
+
+#[test]
+fn colour_follows_the_flag_no_color_and_clicolor_force() {
+    let d = Dir::new("colour");
+    d.write("bad.stx", BROKEN);
+    // (extra args, environment, colour expected) for a scene error and a clap usage error.
+    let cases: &[(&[&str], &[(&str, Option<&str>)], bool)] = &[
+        // Piped, auto: plain.
+        (&[], &[("NO_COLOR", None)], false),
+        (&["--color", "auto"], &[("NO_COLOR", None)], false),
+        (&["--color", "always"], &[("NO_COLOR", None)], true),
+        // The flag beats the environment.
+        (&["--color=always"], &[("NO_COLOR", Some("1"))], true),
+        (&["--color", "never"], &[("CLICOLOR_FORCE", Some("1"))], false),
+        // auto: CLICOLOR_FORCE forces it, NO_COLOR wins over that.
+        (
+            &[],
+            &[("NO_COLOR", None), ("CLICOLOR_FORCE", Some("1"))],
+            true,
+        ),
+        (
+            &[],
+            &[("NO_COLOR", Some("1")), ("CLICOLOR_FORCE", Some("1"))],
+            false,
+        ),
+    ];
+    for (extra, env, want) in cases {
+        let mut args = vec!["check", "bad.stx"];
+        args.extend_from_slice(extra);
+        let r = with_env(d.soltex(&args), env).fails_with(2);
+        assert_eq!(ansi(&r.stderr), *want, "{args:?} {env:?}:\n{}", r.stderr);
+        assert!(r.stderr.contains("bad.stx:2:8"), "{}", r.stderr);
+        // Clap's own usage error (an unknown command) follows the same choice.
+        let mut args = vec!["rendr"];
+        args.extend_from_slice(extra);
+        let r = with_env(d.soltex(&args), env).fails_with(2);
+        assert_eq!(ansi(&r.stderr), *want, "{args:?} {env:?}:\n{}", r.stderr);
+        assert!(r.stderr.contains("rendr"), "{}", r.stderr);
+    }
+    // An unlocated error's `error:` is coloured too.
+    let r = with_env(
+        d.soltex(&["check", "nope.stx", "--color", "always"]),
+        &[("NO_COLOR", None)],
+    )
+    .fails_with(1);
+    assert!(r.stderr.starts_with("\x1b["), "{:?}", r.stderr);
+}
+
+/// Runs `soltex ARGS` in `d` with a pseudo-terminal as its standard streams (`script -qec`),
+/// returning what the terminal showed; `None` where `script(1)` is not installed.
+fn on_terminal(d: &Dir, args: &[&str], env: &[(&str, &str)]) -> Option<String> {
+    let bin = env!("CARGO_BIN_EXE_soltex");
+    let line = std::iter::once(bin)
+        .chain(args.iter().copied())
+        .map(|a| format!("'{a}'"))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let mut cmd = Command::new("script");
+    cmd.current_dir(&d.path)
+        .args(["-qec", &line, "/dev/null"])
+        .env_remove("NO_COLOR")
+        .env_remove("CLICOLOR_FORCE")
+        .env("TERM", "xterm")
+        .stdin(Stdio::null());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    match cmd.output() {
+        Ok(out) => Some(String::from_utf8_lossy(&out.stdout).into_owned()),
+        Err(_) => {
+            eprintln!("skipped: script(1) is not installed");
+            None
+        }
+    }
+}
+
+#[test]
+fn on_a_terminal_colour_is_on_unless_no_color_and_a_render_says_what_it_wrote() {
+    let d = Dir::new("tty");
+    d.write("bad.stx", BROKEN);
+    d.write("s.stx", SCENE);
+    let Some(shown) = on_terminal(&d, &["check", "bad.stx"], &[]) else {
+        return;
+    };
+    assert!(ansi(&shown) && shown.contains("bad.stx:2:8"), "{shown:?}");
+    let shown = on_terminal(&d, &["check", "bad.stx"], &[("NO_COLOR", "1")]).unwrap();
+    assert!(!ansi(&shown) && shown.contains("bad.stx:2:8"), "{shown:?}");
+    // One summary line on a terminal (files written, time)…
+    let shown = on_terminal(
+        &d,
+        &["render", "s.stx", "-o", "t.png", "--size", "32x24", "-q"],
+        &[],
+    )
+    .unwrap();
+    assert!(!shown.contains("wrote"), "-q: {shown:?}");
+    let shown = on_terminal(&d, &["render", "s.stx", "-o", "t.png", "--size", "32x24"], &[]).unwrap();
+    let line = shown
+        .lines()
+        .find(|l| l.contains("wrote 1 file, t.png in "))
+        .unwrap_or_else(|| panic!("no summary line in {shown:?}"));
+    assert!(line.trim_end().ends_with(" s"), "{line:?}");
+    // … and nothing but the scene's own line when piped.
+    let r = d
+        .soltex(&["render", "s.stx", "-o", "p.png", "--size", "32x24"])
+        .ok();
+    assert_eq!(r.stderr, "the script ran\n");
+}
+
+#[test]
+fn outputs_are_checked_before_the_scene_runs() {
+    let d = Dir::new("preflight");
+    d.write("s.stx", SCENE);
+    std::fs::create_dir(d.join("sub")).unwrap();
+    let usage = |args: &[&str], says: &str| {
+        let mut all = vec!["render", "s.stx", "--size", "32x24"];
+        all.extend_from_slice(args);
+        let r = d.soltex(&all).fails_with(2);
+        assert!(r.stderr.contains(says), "{all:?}:\n{}", r.stderr);
+        assert!(
+            !r.stderr.contains("the script ran"),
+            "{all:?}: the scene ran:\n{}",
+            r.stderr
+        );
+        assert!(
+            r.stderr.contains("For more information, try '--help'."),
+            "{}",
+            r.stderr
+        );
+    };
+    usage(&["-o", "nowhere/x.png"], "`nowhere` (-o): no such folder");
+    d.write("file", "");
+    usage(&["-o", "file/x.png"], "it is not a folder");
+    usage(&["-o", "sub/x.png", "--aov", "depth"], "--aov needs an EXR output");
+    usage(&["-o", "x.exr", "--depth", "16"], "--depth only applies to PNG");
+    usage(
+        &["-o", "x.exr", "--display", "raw", "--png-compression", "best"],
+        "--display, --png-compression only apply to PNG",
+    );
+    usage(&["-o", "x.png", "--format", "exr"], "--format exr disagrees");
+    usage(&["-o", "-"], "add --format png or --format exr");
+    usage(&["-o", "-", "--format", "png", "--tiles", "2"], "--tiles need output files");
+    // Defaults are not "given": an EXR with the default depth is fine, AOVs too.
+    d.soltex(&["render", "s.stx", "--size", "32x24", "-o", "sub/a.exr", "--aov", "depth"])
+        .ok();
+    assert_eq!(d.files().iter().filter(|f| f.ends_with(".png")).count(), 0);
+}
+
+#[test]
+fn an_unwritable_output_folder_is_a_usage_error() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = Dir::new("unwritable");
+    d.write("s.stx", SCENE);
+    let ro = d.join("ro");
+    std::fs::create_dir(&ro).unwrap();
+    std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let args = ["render", "s.stx", "-o", "ro/x.png", "--size", "32x24"];
+    // Root may write anywhere: run as `nobody` then (the folder is root's).
+    let root = std::fs::metadata("/proc/self").map(|m| {
+        use std::os::unix::fs::MetadataExt;
+        m.uid() == 0
+    });
+    let r = if root.unwrap_or(false) {
+        let mut c = d.soltex(&[]);
+        c.cmd = Command::new("setpriv");
+        c.cmd
+            .current_dir(&d.path)
+            .env("NO_COLOR", "1")
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(env!("CARGO_BIN_EXE_soltex"))
+            .args(args);
+        match c.cmd.output() {
+            Ok(out) => Run {
+                code: out.status.code().unwrap_or(-1),
+                stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+                stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+            },
+            Err(_) => {
+                eprintln!("skipped: running as root without setpriv(1)");
+                return;
+            }
+        }
+    } else {
+        d.soltex(&args).run()
+    };
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("cannot write into `ro` (-o): Permission denied"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+}
+
+#[test]
+fn pick_outside_the_image_and_batched_scene_errors_exit_2() {
+    let d = Dir::new("codes");
+    d.write("s.stx", SCENE);
+    let r = d
+        .soltex(&["pick", "s.stx", "32", "5", "--size", "32x24"])
+        .fails_with(2);
+    assert!(r.stderr.contains("outside the 32×24 image"), "{}", r.stderr);
+    d.write("in/a.stx", SCENE);
+    d.write("in/b.stx", BROKEN);
+    let r = d
+        .soltex(&["batch", "in", "-o", "out", "--size", "32x24"])
+        .fails_with(2);
+    assert!(r.stderr.contains("b.stx:2:8"), "{}", r.stderr);
+    assert!(d.join("out/a.png").is_file());
+}
+
+#[test]
+fn check_refuses_a_scene_that_never_calls_image() {
+    let d = Dir::new("noimage");
+    d.write("n.stx", "begin\n  writeln(1);\nend.\n");
+    for cmd in ["check", "render"] {
+        let r = d.soltex(&[cmd, "n.stx", "-o", "n.png"][..if cmd == "check" { 2 } else { 4 }])
+            .fails_with(2);
+        assert!(
+            r.stderr.contains("n.stx:3:4: error: the scene never calls `image`"),
+            "{cmd}: {}",
+            r.stderr
+        );
+    }
+}
+
+#[test]
+fn params_applies_set_rejects_unknown_names_and_suggests_the_nearest() {
+    let d = Dir::new("params");
+    d.write("s.stx", SCENE);
+    let r = d.soltex(&["params", "s.stx", "--set", "RADIUS=12.5"]).ok();
+    assert_eq!(r.stdout, "radius : real := 12.5    sphere radius\n");
+    let r = d
+        .soltex(&["params", "s.stx", "--set", "raduis=3"])
+        .fails_with(2);
+    assert!(
+        r.stderr.contains("no param `raduis`; did you mean `radius`?"),
+        "{}",
+        r.stderr
+    );
+    // Far from every name: no guess.
+    let r = d.soltex(&["render", "s.stx", "-o", "x.png", "--set", "zzz=3"]).fails_with(2);
+    assert!(!r.stderr.contains("did you mean"), "{}", r.stderr);
+    let r = d
+        .soltex(&["params", "s.stx", "--set", "radius=big"])
+        .fails_with(2);
+    assert!(r.stderr.contains("big"), "{}", r.stderr);
+}
+
+#[test]
+fn params_and_pick_print_json() {
+    let d = Dir::new("json");
+    d.write("s.stx", SCENE);
+    let r = d
+        .soltex(&["params", "s.stx", "--json", "--set", "radius=30"])
+        .ok();
+    let v: serde_json::Value = serde_json::from_str(&r.stdout).expect(&r.stdout);
+    assert_eq!(
+        v,
+        serde_json::json!([{
+            "name": "radius", "type": "real", "default": "40", "value": "30",
+            "prompt": "sphere radius"
+        }])
+    );
+    let r = d
+        .soltex(&["pick", "s.stx", "16", "12", "--size", "32x24", "--json"])
+        .ok();
+    let v: serde_json::Value = serde_json::from_str(&r.stdout).expect(&r.stdout);
+    assert_eq!((v["x"].as_u64(), v["y"].as_u64()), (Some(16), Some(12)));
+    assert_eq!(v["hit"]["figure"], 1);
+    assert_eq!(v["hit"]["name"], "ball");
+    let p: Vec<f64> = v["hit"]["point"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap())
+        .collect();
+    // On the sphere of radius 40, facing the eye.
+    let r2 = p.iter().map(|c| c * c).sum::<f64>().sqrt();
+    assert!((r2 - 40.0).abs() < 0.5 && p[2] < -30.0, "{p:?}");
+    // The text form names the same hit.
+    let t = d
+        .soltex(&["pick", "s.stx", "16", "12", "--size", "32x24"])
+        .ok();
+    assert!(t.stdout.contains("figure 1 'ball'"), "{}", t.stdout);
+    let r = d
+        .soltex(&["pick", "s.stx", "0", "0", "--size", "32x24", "--json"])
+        .ok();
+    let v: serde_json::Value = serde_json::from_str(&r.stdout).expect(&r.stdout);
+    assert!(v["hit"].is_null(), "{v}");
+}
+
+#[test]
+fn render_streams_one_image_to_stdout() {
+    let d = Dir::new("stdout");
+    d.write("s.stx", SCENE);
+    let bin = env!("CARGO_BIN_EXE_soltex");
+    let run = |args: &[&str]| {
+        Command::new(bin)
+            .current_dir(&d.path)
+            .env("NO_COLOR", "1")
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let base = ["render", "s.stx", "--size", "32x24", "-o"];
+    let png = run(&[&base[..], &["-", "--format", "png"]].concat());
+    assert!(png.status.success(), "{}", String::from_utf8_lossy(&png.stderr));
+    // The same bytes as the file render (metadata included), and no file left behind.
+    d.soltex(&[&base[..], &["f.png"]].concat()).ok();
+    assert_eq!(png.stdout, std::fs::read(d.join("f.png")).unwrap());
+    let img = image::load_from_memory(&png.stdout).unwrap();
+    assert_eq!((img.width(), img.height()), (32, 24));
+    let exr = run(&[&base[..], &["-", "--format", "exr"]].concat());
+    assert!(exr.status.success());
+    assert_eq!(&exr.stdout[..4], &[0x76, 0x2f, 0x31, 0x01], "EXR magic");
+    assert_eq!(d.files(), ["f.png", "s.stx"]);
+    // Two images: refused before the second renders, nothing on stdout.
+    d.write("two.stx", &SCENE.replace("image;", "image;\n  image;"));
+    let two = run(&["render", "two.stx", "--size", "32x24", "-o", "-", "--format", "png"]);
+    assert_eq!(two.status.code(), Some(2));
+    assert!(two.stdout.is_empty());
+    assert!(String::from_utf8_lossy(&two.stderr).contains("--frames"));
+    let one = run(&[
+        "render", "two.stx", "--size", "32x24", "-o", "-", "--format", "png", "--frames", "2",
+    ]);
+    assert!(one.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+    // A reader that closes the pipe at once: a quiet exit 0.
+    let mut child = Command::new(bin)
+        .current_dir(&d.path)
+        .args([
+            "render", "s.stx", "--size", "256x192", "-o", "-", "--format", "exr",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err, "the script ran\n");
+}
+
+#[test]
+fn a_scene_is_read_from_stdin() {
+    let d = Dir::new("stdin");
+    d.write(
+        "lib/m.stx",
+        "module m;\nfunction twice(x: real): real;\nbegin\n  twice := 2 * x\nend;\nend.\n",
+    );
+    let scene = SCENE.replace("sphere(radius,", "sphere(twice(radius) / 2,");
+    let scene = format!("uses 'lib/m.stx';\n{scene}");
+    let feed = |args: &[&str], text: &str| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_soltex"))
+            .current_dir(&d.path)
+            .env("NO_COLOR", "1")
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(text.as_bytes())
+            .unwrap();
+        child.wait_with_output().unwrap()
+    };
+    let out = feed(&["check", "-"], &scene);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("<stdin>: ok (1 image)"), "{err}");
+    let out = feed(&["render", "-", "-o", "in.png", "--size", "32x24"], &scene);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(d.join("in.png").is_file());
+    let out = feed(&["params", "-", "--json"], &scene);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v[0]["name"], "radius");
+    let out = feed(&["check", "-"], BROKEN);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("<stdin>:2:8: error:"));
+}
+
+#[test]
+fn batch_takes_set_threads_verbose_and_exr_with_aovs() {
+    let d = Dir::new("batchflags");
+    d.write("in/a.stx", SCENE);
+    d.write(
+        "in/b.stx",
+        &SCENE.replace("param radius: real := 40 'sphere radius';", "const radius = 40;"),
+    );
+    let r = d
+        .soltex(&[
+            "batch", "in", "-o", "out", "--size", "32x24", "--set", "radius=20", "--threads", "2",
+            "-v", "--format", "exr", "--aov", "depth,normal",
+        ])
+        .ok();
+    assert!(r.stderr.contains("frame 1: render"), "-v: {}", r.stderr);
+    for f in ["a.exr", "b.exr", "contact-sheet.png"] {
+        assert!(d.join("out").join(f).is_file(), "{f}: {:?}", util::names(&d.join("out")));
+    }
+    let exr = std::fs::read(d.join("out/a.exr")).unwrap();
+    let has = |s: &str| exr.windows(s.len()).any(|w| w == s.as_bytes());
+    assert!(has("depth") && has("normal.X"), "AOV channels missing");
+    // --set took effect in a.stx only: the smaller sphere covers fewer pixels.
+    d.soltex(&[
+        "batch", "in", "-o", "big", "--size", "32x24", "--format", "exr", "--aov", "depth,normal",
+    ])
+    .ok();
+    assert_ne!(exr, std::fs::read(d.join("big/a.exr")).unwrap());
+    // b.stx has no such param: the same file (fingerprint included) with or without it.
+    assert_eq!(
+        std::fs::read(d.join("out/b.exr")).unwrap(),
+        std::fs::read(d.join("big/b.exr")).unwrap()
+    );
+    // A name no scene declares: refused before anything renders, with the nearest name.
+    let r = d
+        .soltex(&["batch", "in", "-o", "none", "--set", "radious=1"])
+        .fails_with(2);
+    assert!(r.stderr.contains("did you mean `radius`?"), "{}", r.stderr);
+    assert!(!d.join("none").exists());
+    let r = d
+        .soltex(&["batch", "in", "-o", "none", "--aov", "depth"])
+        .fails_with(2);
+    assert!(r.stderr.contains("--format exr"), "{}", r.stderr);
+}
+
+#[test]
+fn completions_and_the_man_page_are_generated_from_the_flags() {
+    let d = Dir::new("completions");
+    for shell in ["bash", "zsh", "fish"] {
+        let r = d.soltex(&["completions", shell]).ok();
+        for word in ["render", "batch", "color", "frames", "completions"] {
+            assert!(r.stdout.contains(word), "{shell} lacks {word}");
+        }
+    }
+    // The bash script is valid bash.
+    let bash = d.soltex(&["completions", "bash"]).ok().stdout;
+    let path = d.write("soltex.bash", &bash);
+    if let Ok(out) = Command::new("bash").arg("-n").arg(&path).output() {
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let man = d.soltex(&["man"]).ok().stdout;
+    assert!(man.starts_with(".ie") || man.contains(".TH soltex"), "{}", &man[..200]);
+    for word in ["render", "batch", "completions"] {
+        assert!(man.contains(word), "man lacks {word}");
+    }
+    let page = d.soltex(&["man", "render"]).ok().stdout;
+    assert!(page.contains("soltex\\-render"), "{}", &page[..300.min(page.len())]);
+    assert!(page.contains("\\-\\-aov"), "render's page lacks --aov");
+    d.soltex(&["man", "rendr"]).fails_with(2);
+    // Formatted by groff where it is installed: no warnings.
+    if let Ok(mut child) = Command::new("groff")
+        .args(["-man", "-Tutf8", "-ww", "-z"])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+    {
+        child.stdin.take().unwrap().write_all(page.as_bytes()).unwrap();
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+}
