@@ -54,7 +54,11 @@ fn colour_follows_the_flag_no_color_and_clicolor_force() {
         (&["--color", "always"], &[("NO_COLOR", None)], true),
         // The flag beats the environment.
         (&["--color=always"], &[("NO_COLOR", Some("1"))], true),
-        (&["--color", "never"], &[("CLICOLOR_FORCE", Some("1"))], false),
+        (
+            &["--color", "never"],
+            &[("CLICOLOR_FORCE", Some("1"))],
+            false,
+        ),
         // auto: CLICOLOR_FORCE forces it, NO_COLOR wins over that.
         (
             &[],
@@ -136,7 +140,12 @@ fn on_a_terminal_colour_is_on_unless_no_color_and_a_render_says_what_it_wrote() 
     )
     .unwrap();
     assert!(!shown.contains("wrote"), "-q: {shown:?}");
-    let shown = on_terminal(&d, &["render", "s.stx", "-o", "t.png", "--size", "32x24"], &[]).unwrap();
+    let shown = on_terminal(
+        &d,
+        &["render", "s.stx", "-o", "t.png", "--size", "32x24"],
+        &[],
+    )
+    .unwrap();
     let line = shown
         .lines()
         .find(|l| l.contains("wrote 1 file, t.png in "))
@@ -173,18 +182,46 @@ fn outputs_are_checked_before_the_scene_runs() {
     usage(&["-o", "nowhere/x.png"], "`nowhere` (-o): no such folder");
     d.write("file", "");
     usage(&["-o", "file/x.png"], "it is not a folder");
-    usage(&["-o", "sub/x.png", "--aov", "depth"], "--aov needs an EXR output");
-    usage(&["-o", "x.exr", "--depth", "16"], "--depth only applies to PNG");
     usage(
-        &["-o", "x.exr", "--display", "raw", "--png-compression", "best"],
+        &["-o", "sub/x.png", "--aov", "depth"],
+        "--aov needs an EXR output",
+    );
+    usage(
+        &["-o", "x.exr", "--depth", "16"],
+        "--depth only applies to PNG",
+    );
+    usage(
+        &[
+            "-o",
+            "x.exr",
+            "--display",
+            "raw",
+            "--png-compression",
+            "best",
+        ],
         "--display, --png-compression only apply to PNG",
     );
-    usage(&["-o", "x.png", "--format", "exr"], "--format exr disagrees");
+    usage(
+        &["-o", "x.png", "--format", "exr"],
+        "--format exr disagrees",
+    );
     usage(&["-o", "-"], "add --format png or --format exr");
-    usage(&["-o", "-", "--format", "png", "--tiles", "2"], "--tiles need output files");
+    usage(
+        &["-o", "-", "--format", "png", "--tiles", "2"],
+        "--tiles need output files",
+    );
     // Defaults are not "given": an EXR with the default depth is fine, AOVs too.
-    d.soltex(&["render", "s.stx", "--size", "32x24", "-o", "sub/a.exr", "--aov", "depth"])
-        .ok();
+    d.soltex(&[
+        "render",
+        "s.stx",
+        "--size",
+        "32x24",
+        "-o",
+        "sub/a.exr",
+        "--aov",
+        "depth",
+    ])
+    .ok();
     assert_eq!(d.files().iter().filter(|f| f.ends_with(".png")).count(), 0);
 }
 
@@ -227,7 +264,8 @@ fn an_unwritable_output_folder_is_a_usage_error() {
     };
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(
-        r.stderr.contains("cannot write into `ro` (-o): Permission denied"),
+        r.stderr
+            .contains("cannot write into `ro` (-o): Permission denied"),
         "{}",
         r.stderr
     );
@@ -256,10 +294,12 @@ fn check_refuses_a_scene_that_never_calls_image() {
     let d = Dir::new("noimage");
     d.write("n.stx", "begin\n  writeln(1);\nend.\n");
     for cmd in ["check", "render"] {
-        let r = d.soltex(&[cmd, "n.stx", "-o", "n.png"][..if cmd == "check" { 2 } else { 4 }])
+        let r = d
+            .soltex(&[cmd, "n.stx", "-o", "n.png"][..if cmd == "check" { 2 } else { 4 }])
             .fails_with(2);
         assert!(
-            r.stderr.contains("n.stx:3:4: error: the scene never calls `image`"),
+            r.stderr
+                .contains("n.stx:3:4: error: the scene never calls `image`"),
             "{cmd}: {}",
             r.stderr
         );
@@ -276,12 +316,15 @@ fn params_applies_set_rejects_unknown_names_and_suggests_the_nearest() {
         .soltex(&["params", "s.stx", "--set", "raduis=3"])
         .fails_with(2);
     assert!(
-        r.stderr.contains("no param `raduis`; did you mean `radius`?"),
+        r.stderr
+            .contains("no param `raduis`; did you mean `radius`?"),
         "{}",
         r.stderr
     );
     // Far from every name: no guess.
-    let r = d.soltex(&["render", "s.stx", "-o", "x.png", "--set", "zzz=3"]).fails_with(2);
+    let r = d
+        .soltex(&["render", "s.stx", "-o", "x.png", "--set", "zzz=3"])
+        .fails_with(2);
     assert!(!r.stderr.contains("did you mean"), "{}", r.stderr);
     let r = d
         .soltex(&["params", "s.stx", "--set", "radius=big"])
@@ -347,7 +390,11 @@ fn render_streams_one_image_to_stdout() {
     };
     let base = ["render", "s.stx", "--size", "32x24", "-o"];
     let png = run(&[&base[..], &["-", "--format", "png"]].concat());
-    assert!(png.status.success(), "{}", String::from_utf8_lossy(&png.stderr));
+    assert!(
+        png.status.success(),
+        "{}",
+        String::from_utf8_lossy(&png.stderr)
+    );
     // The same bytes as the file render (metadata included), and no file left behind.
     d.soltex(&[&base[..], &["f.png"]].concat()).ok();
     assert_eq!(png.stdout, std::fs::read(d.join("f.png")).unwrap());
@@ -359,14 +406,20 @@ fn render_streams_one_image_to_stdout() {
     assert_eq!(d.files(), ["f.png", "s.stx"]);
     // Two images: refused before the second renders, nothing on stdout.
     d.write("two.stx", &SCENE.replace("image;", "image;\n  image;"));
-    let two = run(&["render", "two.stx", "--size", "32x24", "-o", "-", "--format", "png"]);
+    let two = run(&[
+        "render", "two.stx", "--size", "32x24", "-o", "-", "--format", "png",
+    ]);
     assert_eq!(two.status.code(), Some(2));
     assert!(two.stdout.is_empty());
     assert!(String::from_utf8_lossy(&two.stderr).contains("--frames"));
     let one = run(&[
         "render", "two.stx", "--size", "32x24", "-o", "-", "--format", "png", "--frames", "2",
     ]);
-    assert!(one.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+    assert!(
+        one.status.success(),
+        "{}",
+        String::from_utf8_lossy(&one.stderr)
+    );
     // A reader that closes the pipe at once: a quiet exit 0.
     let mut child = Command::new(bin)
         .current_dir(&d.path)
@@ -416,7 +469,11 @@ fn a_scene_is_read_from_stdin() {
     assert!(out.status.success(), "{err}");
     assert!(err.contains("<stdin>: ok (1 image)"), "{err}");
     let out = feed(&["render", "-", "-o", "in.png", "--size", "32x24"], &scene);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(d.join("in.png").is_file());
     let out = feed(&["params", "-", "--json"], &scene);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -432,24 +489,53 @@ fn batch_takes_set_threads_verbose_and_exr_with_aovs() {
     d.write("in/a.stx", SCENE);
     d.write(
         "in/b.stx",
-        &SCENE.replace("param radius: real := 40 'sphere radius';", "const radius = 40;"),
+        &SCENE.replace(
+            "param radius: real := 40 'sphere radius';",
+            "const radius = 40;",
+        ),
     );
     let r = d
         .soltex(&[
-            "batch", "in", "-o", "out", "--size", "32x24", "--set", "radius=20", "--threads", "2",
-            "-v", "--format", "exr", "--aov", "depth,normal",
+            "batch",
+            "in",
+            "-o",
+            "out",
+            "--size",
+            "32x24",
+            "--set",
+            "radius=20",
+            "--threads",
+            "2",
+            "-v",
+            "--format",
+            "exr",
+            "--aov",
+            "depth,normal",
         ])
         .ok();
     assert!(r.stderr.contains("frame 1: render"), "-v: {}", r.stderr);
     for f in ["a.exr", "b.exr", "contact-sheet.png"] {
-        assert!(d.join("out").join(f).is_file(), "{f}: {:?}", util::names(&d.join("out")));
+        assert!(
+            d.join("out").join(f).is_file(),
+            "{f}: {:?}",
+            util::names(&d.join("out"))
+        );
     }
     let exr = std::fs::read(d.join("out/a.exr")).unwrap();
     let has = |s: &str| exr.windows(s.len()).any(|w| w == s.as_bytes());
     assert!(has("depth") && has("normal.X"), "AOV channels missing");
     // --set took effect in a.stx only: the smaller sphere covers fewer pixels.
     d.soltex(&[
-        "batch", "in", "-o", "big", "--size", "32x24", "--format", "exr", "--aov", "depth,normal",
+        "batch",
+        "in",
+        "-o",
+        "big",
+        "--size",
+        "32x24",
+        "--format",
+        "exr",
+        "--aov",
+        "depth,normal",
     ])
     .ok();
     assert_ne!(exr, std::fs::read(d.join("big/a.exr")).unwrap());
@@ -483,15 +569,27 @@ fn completions_and_the_man_page_are_generated_from_the_flags() {
     let bash = d.soltex(&["completions", "bash"]).ok().stdout;
     let path = d.write("soltex.bash", &bash);
     if let Ok(out) = Command::new("bash").arg("-n").arg(&path).output() {
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let man = d.soltex(&["man"]).ok().stdout;
-    assert!(man.starts_with(".ie") || man.contains(".TH soltex"), "{}", &man[..200]);
+    assert!(
+        man.starts_with(".ie") || man.contains(".TH soltex"),
+        "{}",
+        &man[..200]
+    );
     for word in ["render", "batch", "completions"] {
         assert!(man.contains(word), "man lacks {word}");
     }
     let page = d.soltex(&["man", "render"]).ok().stdout;
-    assert!(page.contains("soltex\\-render"), "{}", &page[..300.min(page.len())]);
+    assert!(
+        page.contains("soltex\\-render"),
+        "{}",
+        &page[..300.min(page.len())]
+    );
     assert!(page.contains("\\-\\-aov"), "render's page lacks --aov");
     d.soltex(&["man", "rendr"]).fails_with(2);
     // Formatted by groff where it is installed: no warnings.
@@ -501,8 +599,17 @@ fn completions_and_the_man_page_are_generated_from_the_flags() {
         .stderr(Stdio::piped())
         .spawn()
     {
-        child.stdin.take().unwrap().write_all(page.as_bytes()).unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(page.as_bytes())
+            .unwrap();
         let out = child.wait_with_output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
 }

@@ -130,7 +130,7 @@ impl RenderHost {
 
     /// `-o -`: the image goes to standard output (as [`RenderHost::streamed`]) in `format`,
     /// and a second one is a usage error, found before it renders.
-    pub fn to_stdout(&mut self, format: soltex_image::Format) {
+    pub fn stream_to_stdout(&mut self, format: soltex_image::Format) {
         self.stdout = Some(format);
     }
 }
@@ -775,9 +775,8 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
         .sets
         .iter()
         .filter(|s| {
-            s.split_once('=').is_some_and(|(n, _)| {
-                params.iter().any(|p| p.name.eq_ignore_ascii_case(n.trim()))
-            })
+            s.split_once('=')
+                .is_some_and(|(n, _)| params.iter().any(|p| p.name.eq_ignore_ascii_case(n.trim())))
         })
         .cloned()
         .collect();
@@ -840,10 +839,10 @@ fn read_tile(path: &Path) -> Result<image::RgbaImage, Failure> {
         };
         let mut rows = vec![vec![0f32; w as usize]; reader.names.len()];
         let mut frame = soltex_raster::Frame::filled(w, h, glam::Vec3::ZERO);
-        for y in 0..h as usize {
+        for line in frame.rgba.chunks_mut(w as usize) {
             reader.next_row(&mut rows).map_err(|e| cannot(&e))?;
-            for x in 0..w as usize {
-                frame.rgba[y * w as usize + x] = [rows[r][x], rows[g][x], rows[b][x], rows[a][x]];
+            for (x, px) in line.iter_mut().enumerate() {
+                *px = [rows[r][x], rows[g][x], rows[b][x], rows[a][x]];
             }
         }
         return Ok(soltex_image::thumbnail(
@@ -855,6 +854,24 @@ fn read_tile(path: &Path) -> Result<image::RgbaImage, Failure> {
     image::open(path)
         .map(|img| img.to_rgba8())
         .map_err(|e| cannot(&e))
+}
+
+/// `batch --contact-sheet-only`: the tile of `scene`'s first output already in OUTDIR.
+fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
+    let path = output_of(scene, args);
+    if !path.is_file() {
+        return Err(io_failure(format!(
+            "error: {} is not rendered yet: no {}",
+            scene.display(),
+            path.display()
+        )));
+    }
+    // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
+    // folder must not block the sheet).
+    let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
+        .map_err(|e| io_failure(format!("error: {e}")))?;
+    let text = String::from_utf8_lossy(&bytes);
+    Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }
 
 #[cfg(test)]
@@ -884,22 +901,4 @@ mod tests {
         assert_eq!(later_frame_of("a-+002", "a"), None);
         assert_eq!(later_frame_of("ab-0002", "a"), None);
     }
-}
-
-/// `batch --contact-sheet-only`: the tile of `scene`'s first output already in OUTDIR.
-fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
-    let path = output_of(scene, args);
-    if !path.is_file() {
-        return Err(io_failure(format!(
-            "error: {} is not rendered yet: no {}",
-            scene.display(),
-            path.display()
-        )));
-    }
-    // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
-    // folder must not block the sheet).
-    let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
-        .map_err(|e| io_failure(format!("error: {e}")))?;
-    let text = String::from_utf8_lossy(&bytes);
-    Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }

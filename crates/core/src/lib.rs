@@ -163,7 +163,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
         Command::Check(args) => {
             let opts = script_options(&args)?;
             let program = load(&args.scene, &opts)?;
-            let mut host = host::CheckHost::default();
+            let mut host = host::CheckHost;
             let summary = program.run(&opts, &mut host)?;
             // What `render` refuses, `check` refuses.
             if summary.frames == 0 {
@@ -207,7 +207,10 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
                 print(format_args!("{} has no params", script.scene.display()))?;
             }
             for (p, v) in params.iter().zip(&values) {
-                print(format_args!("{} : {} := {}    {}", p.name, p.ty, v, p.prompt))?;
+                print(format_args!(
+                    "{} : {} := {}    {}",
+                    p.name, p.ty, v, p.prompt
+                ))?;
             }
             Ok(())
         }
@@ -240,7 +243,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
             }
             let mut host = host::RenderHost::new(&args, opts.budget.clone(), plan);
             if let preflight::Target::Stdout(format) = target {
-                host.to_stdout(format);
+                host.stream_to_stdout(format);
             }
             if args.verbose {
                 note(format_args!(

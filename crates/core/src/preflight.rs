@@ -97,7 +97,11 @@ pub fn check_format_flags(
             if png_only.is_empty() {
                 Ok(())
             } else {
-                let verb = if png_only.len() == 1 { "applies" } else { "apply" };
+                let verb = if png_only.len() == 1 {
+                    "applies"
+                } else {
+                    "apply"
+                };
                 Err(usage(format!(
                     "error: {} only {verb} to PNG output, and this output is EXR\n  \
                      = note: EXR keeps the linear 32-bit float values as rendered",

@@ -751,7 +751,7 @@ impl<'a> Checker<'a> {
                         self.diags.push(
                             Diagnostic::error(msg, span)
                                 .with_note(format!("reached from {what}: {}", chain.join(" → ")))
-                                .with_note("texture functions run during rendering, where globals are frozen (SPEC §5)"),
+                                .with_note("texture functions run during rendering, where globals are frozen (read-only)"),
                         );
                     }
                 }
@@ -1910,8 +1910,16 @@ impl<'a> Checker<'a> {
         match b.kind {
             Kind::ExternOnly => {
                 self.diags.push(
-                    Diagnostic::error(format!("`{}` is accepted in extern lines only; it does nothing here", callee.name), span)
-                        .with_note("figures come from load('file.obj') or a generator such as sphere(...) (SPEC §9)"),
+                    Diagnostic::error(
+                        format!(
+                            "`{}` is accepted in extern lines only; it does nothing here",
+                            callee.name
+                        ),
+                        span,
+                    )
+                    .with_note(
+                        "figures come from load('file.obj') or a generator such as sphere(...)",
+                    ),
                 );
                 return None;
             }

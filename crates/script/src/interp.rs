@@ -404,12 +404,12 @@ impl<'a> Interp<'a> {
                 } else {
                     "a recursion that calls itself more than once per level? (each call counts like a loop iteration)".to_string()
                 })
-                .note("SPEC §5: 10^8 iterations and calls in all in the script, 10^4 per texture call")
+                .note("the limits are 10^8 iterations and calls in all in the script, 10^4 per texture call")
             } else {
                 // Worded as before calls were counted (the compiled texture code's faults
                 // match it).
                 RtError::new(format!("the loop limit of {n} iterations was passed"), span).note(
-                    "a loop that never ends? (SPEC §5: 10^8 iterations in all in the script, 10^4 per texture call)",
+                    "a loop that never ends? (the limits are 10^8 iterations in all in the script, 10^4 per texture call)",
                 )
             });
         }

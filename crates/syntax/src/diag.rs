@@ -89,7 +89,10 @@ pub fn paint_unlocated(text: &str) -> std::borrow::Cow<'_, str> {
     let lines: Vec<String> = text
         .split('\n')
         .map(|line| {
-            for (word, style) in [("error", crate::render::RED), ("warning", crate::render::YELLOW)] {
+            for (word, style) in [
+                ("error", crate::render::RED),
+                ("warning", crate::render::YELLOW),
+            ] {
                 if let Some(rest) = line.strip_prefix(word)
                     && rest.starts_with(':')
                 {

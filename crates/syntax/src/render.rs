@@ -414,11 +414,7 @@ pub fn render(map: &SourceMap, d: &Diagnostic, color: bool) -> String {
             );
         }
         let (text, lead, width) = window(p.file.line_text(p.line), p.col, p.width);
-        let (mark, code) = if i == 0 {
-            ("^", sev_code)
-        } else {
-            ("-", BLUE)
-        };
+        let (mark, code) = if i == 0 { ("^", sev_code) } else { ("-", BLUE) };
         let _ = writeln!(out, "{pad} {bar}");
         let _ = writeln!(
             out,
