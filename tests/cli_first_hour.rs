@@ -28,7 +28,10 @@ end.
 
 const BROKEN: &str = "begin\n  x := ;\nend.\n";
 
-fn with_env(mut c: TestCommand, vars: &[(&str, Option<&str>)]) -> TestCommand {
+/// Variables to set (`Some`) or remove (`None`) for one run.
+type Env<'a> = &'a [(&'a str, Option<&'a str>)];
+
+fn with_env(mut c: TestCommand, vars: Env) -> TestCommand {
     for (k, v) in vars {
         match v {
             Some(v) => c.cmd.env(k, v),
@@ -47,7 +50,7 @@ fn colour_follows_the_flag_no_color_and_clicolor_force() {
     let d = Dir::new("colour");
     d.write("bad.stx", BROKEN);
     // (extra args, environment, colour expected) for a scene error and a clap usage error.
-    let cases: &[(&[&str], &[(&str, Option<&str>)], bool)] = &[
+    let cases: &[(&[&str], Env, bool)] = &[
         // Piped, auto: plain.
         (&[], &[("NO_COLOR", None)], false),
         (&["--color", "auto"], &[("NO_COLOR", None)], false),
