@@ -616,3 +616,69 @@ fn completions_and_the_man_page_are_generated_from_the_flags() {
         );
     }
 }
+
+#[test]
+fn the_built_in_modules_are_found_after_the_binary_is_copied_elsewhere() {
+    // Outside the repository: no `shaders-cpu/` above the copy, nor beside the scene.
+    let base = std::env::temp_dir().join(format!("soltex-copied-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    if base.ancestors().any(|a| a.join("shaders-cpu").exists()) {
+        eprintln!(
+            "skipped: a shaders-cpu folder lies above {}",
+            base.display()
+        );
+        return;
+    }
+    std::fs::create_dir_all(base.join("bin")).unwrap();
+    std::fs::create_dir_all(base.join("work")).unwrap();
+    let bin = base.join("bin/soltex");
+    std::fs::copy(env!("CARGO_BIN_EXE_soltex"), &bin).unwrap();
+    let scene = util::repo("scenes/report/die_mcube.stx");
+    std::fs::copy(&scene, base.join("work/die_mcube.stx")).unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(&bin)
+            .current_dir(base.join("work"))
+            .env("NO_COLOR", "1")
+            .env_remove("SOLTEX_SHADERS")
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, err) = run(&["check", "die_mcube.stx"]);
+    assert_eq!(code, Some(0), "{err}");
+    let (code, err) = run(&["render", "die_mcube.stx", "-o", "d.png", "--size", "48x36"]);
+    assert_eq!(code, Some(0), "{err}");
+    // The same pixels as the build in the repository, which reads shaders-cpu/ from disk.
+    let d = Dir::new("copied");
+    d.soltex(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        "d.png",
+        "--size",
+        "48x36",
+    ])
+    .ok();
+    let a = image::open(base.join("work/d.png")).unwrap().to_rgba8();
+    let b = image::open(d.join("d.png")).unwrap().to_rgba8();
+    assert_eq!(a, b);
+    // A file on disk takes precedence over the built-in copy; a module neither is, is not
+    // found.
+    std::fs::write(base.join("work/die.stx"), "module die;\nbogus\n").unwrap();
+    let (code, err) = run(&["check", "die_mcube.stx"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("die.stx:2:"), "{err}");
+    std::fs::write(
+        base.join("work/u.stx"),
+        "uses 'nope.stx';\nbegin image end.\n",
+    )
+    .unwrap();
+    let (code, err) = run(&["check", "u.stx"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("module 'nope.stx' not found"), "{err}");
+    let _ = std::fs::remove_dir_all(&base);
+}

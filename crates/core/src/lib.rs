@@ -25,6 +25,7 @@
 //! [`default_max_memory`]) and `--timeout` — shared by its script and its renders.
 
 mod cli;
+mod embedded;
 mod farm;
 mod host;
 mod preflight;
@@ -412,6 +413,7 @@ fn script_options(args: &cli::ScriptArgs) -> Result<Options, Failure> {
         sets: pairs,
         lib_dirs: args.libs.clone(),
         shaders_dir: shaders_dir(),
+        embedded: embedded::MODULES,
         allow_read: args.allow_read.clone(),
         color: soltex_syntax::diag::color(),
         max_frames: limits.max_frames,
@@ -420,8 +422,9 @@ fn script_options(args: &cli::ScriptArgs) -> Result<Options, Failure> {
     })
 }
 
-/// The project's `shaders-cpu/`: `$SOLTEX_SHADERS`, else the nearest `shaders-cpu` above the
-/// executable (a cargo build), else the one beside the sources this binary was built from.
+/// The project's `shaders-cpu/` on disk: `$SOLTEX_SHADERS`, else the nearest `shaders-cpu`
+/// above the executable (a cargo build). Without one, `uses` finds the copies built into the
+/// binary ([`embedded::MODULES`]).
 pub fn shaders_dir() -> Option<PathBuf> {
     if let Some(dir) = std::env::var_os("SOLTEX_SHADERS") {
         return Some(PathBuf::from(dir));
@@ -434,6 +437,5 @@ pub fn shaders_dir() -> Option<PathBuf> {
             }
         }
     }
-    let built = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shaders-cpu");
-    built.is_dir().then_some(built)
+    None
 }

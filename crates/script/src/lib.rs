@@ -89,6 +89,9 @@ pub struct Options {
     pub lib_dirs: Vec<PathBuf>,
     /// The project's `shaders-cpu/`, searched last.
     pub shaders_dir: Option<PathBuf>,
+    /// Modules built into the binary, by the name a `uses` gives (`chapter5.stx`) and their
+    /// text: found when no file of that name is (see [`modules`]).
+    pub embedded: &'static [(&'static str, &'static str)],
     /// `--allow-read DIR`: more folders the scene may read below (beside its own folder, the
     /// `--lib` folders and `shaders_dir`), see [`soltex_sandbox`].
     pub allow_read: Vec<PathBuf>,
@@ -111,6 +114,7 @@ impl Default for Options {
             sets: Vec::new(),
             lib_dirs: Vec::new(),
             shaders_dir: None,
+            embedded: &[],
             allow_read: Vec::new(),
             color: false,
             script_iteration_limit: 100_000_000,

@@ -1,7 +1,8 @@
 //! Loading a scene and the modules it `uses` (SPEC §3): each `uses 'file.stx'` is looked up
 //! relative to the including file, then in each `--lib` directory, then in the project's
-//! `shaders-cpu/`; a module is loaded once however often it is named; a cycle is a located
-//! error naming the chain. Every file goes into one [`SourceMap`] so all diagnostics render
+//! `shaders-cpu/`, then among the modules built into the binary ([`Options::embedded`],
+//! shown as `<built-in>/NAME`: files on disk take precedence); a module is loaded once
+//! however often it is named; a cycle is a located error naming the chain. Every file goes into one [`SourceMap`] so all diagnostics render
 //! alike. The result lists files modules-first (a module before any file that uses it).
 //! Every module is read through the scene's [`Sandbox`] (regular files below the scene's
 //! folder, the `--lib` folders, the built-in module folder and `--allow-read` folders, at most
@@ -39,6 +40,9 @@ struct Loader<'a> {
     /// The chain of files being loaded (canonical path, display name).
     stack: Vec<(PathBuf, String)>,
 }
+
+/// The folder name modules built into the binary are shown under (`<built-in>/chapter5.stx`).
+pub const BUILT_IN: &str = "<built-in>";
 
 /// Most modules one scene may pull in (a guard against pathological trees).
 const MAX_MODULES: usize = 1000;
@@ -145,6 +149,15 @@ impl Loader<'_> {
             .find(|p| std::fs::metadata(p).is_ok())
             .map(|p| tidy(p))
         else {
+            // Not on disk: a module built into the binary ([`Options::embedded`]), if any.
+            if let Some((n, text)) = self.opts.embedded.iter().find(|(n, _)| *n == rel) {
+                let name = format!("{BUILT_IN}/{n}");
+                let canon = PathBuf::from(&name);
+                if self.enter(&canon, &name, span) {
+                    self.file(&name, text, Path::new(BUILT_IN), canon, Some(span));
+                }
+                return;
+            }
             // Outside the sandbox wherever it was looked for: refused, not "not found", so
             // that a scene cannot probe which files exist outside it.
             let refusals: Vec<ReadError> = tried
@@ -172,23 +185,7 @@ impl Loader<'_> {
             Err(e) => return self.read_failure(&found, e, span),
         };
         let canon = checked.canonical.clone();
-        if let Some(pos) = self.stack.iter().position(|(p, _)| *p == canon) {
-            let mut chain: Vec<String> = self.stack[pos..].iter().map(|(_, n)| n.clone()).collect();
-            chain.push(found.display().to_string());
-            self.diags.push(
-                Diagnostic::error(format!("`uses` cycle: {}", chain.join(" → ")), span)
-                    .with_primary_text("this closes the cycle"),
-            );
-            return;
-        }
-        if self.done.contains(&canon) {
-            return;
-        }
-        if self.done.len() >= MAX_MODULES {
-            self.diags.push(Diagnostic::error(
-                format!("more than {MAX_MODULES} modules"),
-                span,
-            ));
+        if !self.enter(&canon, &found.display().to_string(), span) {
             return;
         }
         let bytes = match soltex_sandbox::read_checked(&checked, MAX_SOURCE_BYTES) {
@@ -214,6 +211,31 @@ impl Loader<'_> {
             .map(Path::to_path_buf)
             .unwrap_or_else(|| PathBuf::from("."));
         self.file(&name, &text, &sub_dir, canon, Some(span));
+    }
+
+    /// Whether the module `canon` (shown as `name`) is to be loaded now: not when it closes a
+    /// cycle (an error), is loaded already, or is one too many (an error).
+    fn enter(&mut self, canon: &Path, name: &str, span: Span) -> bool {
+        if let Some(pos) = self.stack.iter().position(|(p, _)| p == canon) {
+            let mut chain: Vec<String> = self.stack[pos..].iter().map(|(_, n)| n.clone()).collect();
+            chain.push(name.to_string());
+            self.diags.push(
+                Diagnostic::error(format!("`uses` cycle: {}", chain.join(" → ")), span)
+                    .with_primary_text("this closes the cycle"),
+            );
+            return false;
+        }
+        if self.done.iter().any(|d| d == canon) {
+            return false;
+        }
+        if self.done.len() >= MAX_MODULES {
+            self.diags.push(Diagnostic::error(
+                format!("more than {MAX_MODULES} modules"),
+                span,
+            ));
+            return false;
+        }
+        true
     }
 
     /// A module the sandbox refused (a scene error naming the rule) or could not read (I/O).
