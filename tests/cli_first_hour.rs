@@ -87,6 +87,21 @@ fn colour_follows_the_flag_no_color_and_clicolor_force() {
         assert_eq!(ansi(&r.stderr), *want, "{args:?} {env:?}:\n{}", r.stderr);
         assert!(r.stderr.contains("rendr"), "{}", r.stderr);
     }
+    // Warnings keep their colours; a scene's own output stays escaped whatever the choice.
+    d.write(
+        "warn.stx",
+        "var c: color;\nprocedure p(var k: color);\nvar h: real;\nbegin\n  h := 1;\n  \
+         with k do r := h;\nend;\nbegin\n  writeln('\u{1b}[2J');\n  p(c);\n  image\nend.\n",
+    );
+    let r = with_env(
+        d.soltex(&["check", "warn.stx", "--color", "always"]),
+        &[("NO_COLOR", None)],
+    )
+    .ok();
+    let (warning, rest) = r.stderr.split_once('\n').unwrap();
+    assert!(warning.starts_with("warn.stx:6:"), "{}", r.stderr);
+    assert!(warning.contains("\x1b[") && !warning.contains("\\u{1b}"), "{warning:?}");
+    assert!(rest.contains("\\u{1b}[2J") && !rest.contains("\x1b[2J"), "{rest:?}");
     // An unlocated error's `error:` is coloured too.
     let r = with_env(
         d.soltex(&["check", "nope.stx", "--color", "always"]),

@@ -15,8 +15,9 @@ use std::time::Instant;
 
 use crate::stop::note;
 
-/// A line the script prints (`writeln`, or a rendered warning), each of its lines with its
-/// control and bidi characters escaped: a scene cannot send the terminal escape sequences.
+/// A line the script prints (`writeln`), each of its lines with its control and bidi
+/// characters escaped: a scene cannot send the terminal escape sequences. (A rendered
+/// warning is printed as it is: the renderer escaped its user text, and its colours stay.)
 fn scene_line(text: &str) {
     for line in text.split('\n') {
         // Tabs stay (a rendered warning quotes source lines with their tabs).
@@ -35,6 +36,9 @@ impl Host for CheckHost {
     }
     fn writeln(&mut self, line: &str) {
         scene_line(line);
+    }
+    fn warning(&mut self, text: &str) {
+        note(text);
     }
 }
 
@@ -278,6 +282,9 @@ impl Host for RenderHost {
     fn writeln(&mut self, line: &str) {
         scene_line(line);
     }
+    fn warning(&mut self, text: &str) {
+        note(text);
+    }
 }
 
 /// Replaces the script's interpreted texture functions by `shade`'s compiled, batched ones.
@@ -409,6 +416,9 @@ impl Host for PickHost {
     }
     fn writeln(&mut self, line: &str) {
         scene_line(line);
+    }
+    fn warning(&mut self, text: &str) {
+        note(text);
     }
 }
 

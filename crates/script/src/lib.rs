@@ -165,6 +165,11 @@ pub trait Host {
     fn writeln(&mut self, line: &str) {
         eprintln!("{line}")
     }
+    /// A rendered warning: soltex's own text (user text in it is escaped already), which may
+    /// carry the renderer's colours. By default printed as a line.
+    fn warning(&mut self, text: &str) {
+        self.writeln(text)
+    }
 }
 
 /// A host that keeps the first `limit` scenes a script images and prints nothing: for the
@@ -453,7 +458,7 @@ impl Program {
         // Reports --set errors before anything runs (the worker recomputes them).
         self.initial_globals(opts)?;
         for w in &self.warnings {
-            host.writeln(w.trim_end());
+            host.warning(w.trim_end());
         }
         let (tx, rx) = mpsc::channel::<Msg>();
         let result = std::thread::scope(|s| {
