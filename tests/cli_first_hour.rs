@@ -100,8 +100,14 @@ fn colour_follows_the_flag_no_color_and_clicolor_force() {
     .ok();
     let (warning, rest) = r.stderr.split_once('\n').unwrap();
     assert!(warning.starts_with("warn.stx:6:"), "{}", r.stderr);
-    assert!(warning.contains("\x1b[") && !warning.contains("\\u{1b}"), "{warning:?}");
-    assert!(rest.contains("\\u{1b}[2J") && !rest.contains("\x1b[2J"), "{rest:?}");
+    assert!(
+        warning.contains("\x1b[") && !warning.contains("\\u{1b}"),
+        "{warning:?}"
+    );
+    assert!(
+        rest.contains("\\u{1b}[2J") && !rest.contains("\x1b[2J"),
+        "{rest:?}"
+    );
     // An unlocated error's `error:` is coloured too.
     let r = with_env(
         d.soltex(&["check", "nope.stx", "--color", "always"]),
