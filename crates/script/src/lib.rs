@@ -89,6 +89,9 @@ pub struct Options {
     pub lib_dirs: Vec<PathBuf>,
     /// The project's `shaders-cpu/`, searched last.
     pub shaders_dir: Option<PathBuf>,
+    /// Modules built into the binary, by the name a `uses` gives (`chapter5.stx`) and their
+    /// text: found when no file of that name is (see [`modules`]).
+    pub embedded: &'static [(&'static str, &'static str)],
     /// `--allow-read DIR`: more folders the scene may read below (beside its own folder, the
     /// `--lib` folders and `shaders_dir`), see [`soltex_sandbox`].
     pub allow_read: Vec<PathBuf>,
@@ -111,6 +114,7 @@ impl Default for Options {
             sets: Vec::new(),
             lib_dirs: Vec::new(),
             shaders_dir: None,
+            embedded: &[],
             allow_read: Vec::new(),
             color: false,
             script_iteration_limit: 100_000_000,
@@ -160,6 +164,11 @@ pub trait Host {
     fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError>;
     fn writeln(&mut self, line: &str) {
         eprintln!("{line}")
+    }
+    /// A rendered warning: soltex's own text (user text in it is escaped already), which may
+    /// carry the renderer's colours. By default printed as a line.
+    fn warning(&mut self, text: &str) {
+        self.writeln(text)
     }
 }
 
@@ -357,6 +366,17 @@ impl Program {
             .collect()
     }
 
+    /// The value of each param (as [`Program::params`] lists them) once `opts.sets` is
+    /// applied, shown as `params` shows a default; the `--set` errors `run` would give.
+    pub fn param_values(&self, opts: &Options) -> Result<Vec<String>, Failure> {
+        let globals = self.initial_globals(opts)?;
+        Ok(self
+            .params
+            .iter()
+            .map(|p| show_value(&globals[p.global as usize]))
+            .collect())
+    }
+
     /// The bytes of the globals (the frozen copy each image's texture functions hold is as
     /// large), or a located failure when they cannot fit in the budget at all.
     fn globals_bytes(&self, opts: &Options) -> Result<u64, Failure> {
@@ -405,8 +425,11 @@ impl Program {
                             .join(", ")
                     )
                 };
+                let hint = nearest_name(name.trim(), self.params.iter().map(|p| p.name.as_str()))
+                    .map(|n| format!("did you mean `{n}`? "))
+                    .unwrap_or_default();
                 errors.push(format!(
-                    "error: --set {name}: the scene has no param `{name}`; {list}"
+                    "error: --set {name}: the scene has no param `{name}`; {hint}{list}"
                 ));
                 continue;
             };
@@ -435,7 +458,7 @@ impl Program {
         // Reports --set errors before anything runs (the worker recomputes them).
         self.initial_globals(opts)?;
         for w in &self.warnings {
-            host.writeln(w.trim_end());
+            host.warning(w.trim_end());
         }
         let (tx, rx) = mpsc::channel::<Msg>();
         let result = std::thread::scope(|s| {
@@ -709,6 +732,28 @@ fn parse_param(ty: &Type, text: &str) -> Result<Value, String> {
         }
         _ => Err("this param's type cannot be set from the command line".into()),
     }
+}
+
+/// The one of `names` nearest to `key` ignoring case (optimal string alignment distance, at
+/// most a third of `key`'s length and at least 1; ties: the alphabetically first), for "did
+/// you mean" in `--set` messages. Bounded: names longer than 64 characters are skipped.
+pub fn nearest_name<'n>(key: &str, names: impl IntoIterator<Item = &'n str>) -> Option<&'n str> {
+    const MAX: usize = 64;
+    let key = key.to_lowercase();
+    let len = key.chars().count();
+    if len > MAX {
+        return None;
+    }
+    let limit = (len / 3).max(1);
+    names
+        .into_iter()
+        .filter(|n| n.len() <= 4 * MAX && n.chars().count() <= MAX)
+        .filter_map(|n| {
+            let d = strsim::osa_distance(&key, &n.to_lowercase());
+            (d <= limit).then_some((d, n))
+        })
+        .min_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(b.1)))
+        .map(|(_, n)| n)
 }
 
 /// Evaluates an expression over the built-ins (`soltex eval`): `0.4375`, `<<1, 2, 3>>`.

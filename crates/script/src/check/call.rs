@@ -255,7 +255,7 @@ impl<'a> Checker<'a> {
             Kind::ExternOnly => {
                 self.diags.push(
                     Diagnostic::error(format!("`{}` is accepted in extern lines only; it does nothing here", callee.name), span)
-                        .with_note("figures come from load('file.obj') or a generator such as sphere(...) (SPEC §9)"),
+                        .with_note("figures come from load('file.obj') or a generator such as sphere(...)"),
                 );
                 return None;
             }

@@ -3,7 +3,7 @@
 //! Owns name resolution (case-insensitive; `with` fields shadow locals shadow globals shadow
 //! built-ins), typing with integer → real widening, `extern` lines, constant folding of
 //! `const` declarations and array bounds, the signatures the renderer expects of BUMP,
-//! MODIFCOUL and FOG, and the purity rule of texture functions (SPEC §5). It reports every
+//! MODIFCOUL and FOG, and the purity rule of texture functions (docs/language.md). It reports every
 //! error it can in one pass. Knows nothing about files or the scene being built.
 //!
 //! This file holds the checker's state and its passes over the items; the rest, one `impl

@@ -1,4 +1,4 @@
-//! The purity rule (SPEC §5): texture functions, and everything they call, may not assign
+//! The purity rule (docs/language.md): texture functions, and everything they call, may not assign
 //! globals nor build the scene. Bodies record their effects and calls here; the rule is checked
 //! once every body is, from the texture entry points.
 
@@ -13,7 +13,7 @@ pub(super) enum Effect {
 
 impl<'a> Checker<'a> {
     /// Texture functions and everything they call may not assign globals nor build the scene
-    /// (SPEC §5).
+    /// (docs/language.md).
     /// Returns every routine reachable from a root.
     pub(super) fn check_purity(&mut self, roots: &[(RoutineId, String)]) -> Vec<RoutineId> {
         let n = self.routines.len();
@@ -57,7 +57,7 @@ impl<'a> Checker<'a> {
                         self.diags.push(
                             Diagnostic::error(msg, span)
                                 .with_note(format!("reached from {what}: {}", chain.join(" → ")))
-                                .with_note("texture functions run during rendering, where globals are frozen (SPEC §5)"),
+                                .with_note("texture functions run during rendering, where globals are frozen (read-only)"),
                         );
                     }
                 }
