@@ -13,31 +13,43 @@ use util::{Dir, Exr, repo};
 const W: usize = 160;
 const H: usize = 120;
 
-/// Renders `scenes/photos/<stem>.stx` (or `scene`, when given: a scene file) at 160×120 to an
-/// EXR with the `normal` and `texcoord` layers.
+/// Renders `scene` at 160×120 to an EXR with the `normal` and `texcoord` layers.
 fn render(d: &Dir, scene: &std::path::Path, out: &str, sets: &[&str]) -> Exr {
-    let out = d.join(out);
     let size = format!("{W}x{H}");
+    run_render(d, scene, out, sets, &["--size", &size]);
+    Exr::read(&d.join(out))
+}
+
+/// Renders the 160×120 middle of `scene`'s own 767×575 frame (`--region`): the full
+/// resolution, where a texture finer than the small renders' pixels is resolved.
+fn render_middle(d: &Dir, scene: &std::path::Path, out: &str) -> Exr {
+    let (x0, y0) = ((767 - W) / 2, (575 - H) / 2);
+    let region = format!("{x0},{y0},{},{}", x0 + W, y0 + H);
+    run_render(d, scene, out, &[], &["--region", &region]);
+    let stem = out.trim_end_matches(".exr");
+    Exr::read(&d.join(&format!("{stem}.region-{x0}-{y0}-{}-{}.exr", x0 + W, y0 + H)))
+}
+
+fn run_render(d: &Dir, scene: &std::path::Path, out: &str, sets: &[&str], extra: &[&str]) {
+    let out = d.join(out);
     let lib = repo("shaders-cpu");
     let mut args = vec![
         "render",
         scene.to_str().unwrap(),
         "-o",
         out.to_str().unwrap(),
-        "--size",
-        &size,
         "--aov",
         "normal,texcoord",
         "--lib",
         lib.to_str().unwrap(),
         "-q",
     ];
+    args.extend_from_slice(extra);
     for s in sets {
         args.push("--set");
         args.push(s);
     }
     d.soltex(&args).ok();
-    Exr::read(&out)
 }
 
 fn photo(stem: &str) -> std::path::PathBuf {
@@ -115,7 +127,32 @@ fn photo01_has_twice_the_relief_of_photo02() {
     let (t1, t2) = (tilts(&one, &smooth), tilts(&two, &smooth));
     assert!(t1.len() > 3000, "the vase covers {} pixels", t1.len());
     let (m1, m2) = (quantile(&t1, 0.5), quantile(&t2, 0.5));
-    eprintln!("median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}", m1 / m2);
+    let (h1, h2) = (quantile(&t1, 0.9), quantile(&t2, 0.9));
+    eprintln!(
+        "median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}; 90th percentile {h1:.2}° and {h2:.2}°, ratio {:.3}",
+        m1 / m2,
+        h1 / h2
+    );
+    let spread = |e: &Exr| {
+        let v: Vec<f32> = (0..H)
+            .flat_map(|y| (0..W).map(move |x| (x, y)))
+            .filter(|&(x, y)| normal(e, x, y).is_some())
+            .map(|(x, y)| lum(e, x, y))
+            .collect();
+        quantile(&v, 0.9) - quantile(&v, 0.1)
+    };
+    let (s0, s1, s2) = (spread(&smooth), spread(&one), spread(&two));
+    eprintln!("luminance 10-90 % spread: smooth {s0:.4}, photo 01 {s1:.4}, photo 02 {s2:.4}");
+    let shade = |e: &Exr| {
+        let v: Vec<f32> = (0..H)
+            .flat_map(|y| (0..W).map(move |x| (x, y)))
+            .filter(|&(x, y)| normal(e, x, y).is_some() && normal(&smooth, x, y).is_some())
+            .map(|(x, y)| (lum(e, x, y) - lum(&smooth, x, y)).abs())
+            .collect();
+        quantile(&v, 0.5)
+    };
+    let (d1, d2) = (shade(&one), shade(&two));
+    eprintln!("median luminance change by the relief: photo 01 {d1:.4}, photo 02 {d2:.4}, ratio {:.3}", d1 / d2);
     assert!(
         m2 > 3.0,
         "photo 02's relief should be visible: median tilt {m2}°"
@@ -124,4 +161,190 @@ fn photo01_has_twice_the_relief_of_photo02() {
         m1 >= 1.5 * m2,
         "photo 01 should show clearly more relief than photo 02: median tilt {m1}° vs {m2}°"
     );
+}
+
+/// Photo 35: the fog is a function of height only (DEBUT_TEX's FOG), so each pixel's fog
+/// amount is `(L − L₀) / (1 − L₀)`, L its luminance and L₀ that of the same pixel with fog
+/// off (the scene with `SetFog( FALSE )`). The floor in the lower half of the picture must
+/// be neither pure white (amount 1) nor clear (amount 0) and its fog must thicken with
+/// height in the picture (a vertical gradient); the table top must be in the fog.
+#[test]
+fn photo35_floor_fog_is_a_gradient_and_reaches_the_table_top() {
+    let d = Dir::new("photo35");
+    let scene = photo("photo35");
+    let text = std::fs::read_to_string(&scene).unwrap();
+    assert!(text.contains("SetFog( TRUE );"));
+    let clear = d.write("clear.stx", &text.replace("SetFog( TRUE );", "SetFog( FALSE );"));
+    let fog = render(&d, &scene, "fog.exr", &[]);
+    let nofog = render(&d, &clear, "clear.exr", &[]);
+    let amount = |x: usize, y: usize| {
+        let (l, l0) = (lum(&fog, x, y), lum(&nofog, x, y));
+        (l - l0) / (1.0 - l0).max(1e-6)
+    };
+    // The floor: a column left of the table, from the bottom row up to the middle row.
+    let x = 20;
+    for y in [H / 2 + 2, (3 * H) / 4, H - 1] {
+        assert_eq!(pick(&d, &scene, x, y), "PLANCHER", "pixel ({x}, {y})");
+    }
+    let rows: Vec<f32> = (H / 2 + 2..H).map(|y| amount(x, y)).collect();
+    eprintln!("floor fog by row (top to bottom): {rows:.3?}");
+    for (i, a) in rows.iter().enumerate() {
+        assert!(
+            (0.03..=0.97).contains(a),
+            "floor row {}: fog amount {a} (0 = clear, 1 = pure white)",
+            H / 2 + 2 + i
+        );
+    }
+    let (top, bottom) = (rows[0], rows[rows.len() - 1]);
+    assert!(
+        top - bottom > 0.3,
+        "the floor's fog should thicken towards the back (up the picture): {top} at the top, {bottom} at the bottom"
+    );
+    for w in rows.windows(4).step_by(4) {
+        assert!(w[0] >= w[3] - 0.01, "the gradient should be monotonic: {rows:?}");
+    }
+    // The table top: the pixel straight above the picture's centre line, just in front of the vase.
+    let table: Vec<(usize, usize)> = (0..W)
+        .flat_map(|x| (0..H).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            (W / 2 - 30..W / 2 + 30).contains(&x)
+                && normal(&fog, x, y).is_some_and(|n| n[1] > 0.99)
+                && amount(x, y) < 0.5
+                && y < H / 2 + 10
+        })
+        .collect();
+    assert!(table.len() > 40, "table top pixels found: {}", table.len());
+    let (tx, ty) = table[table.len() / 2];
+    assert_eq!(pick(&d, &scene, tx, ty), "TABLE", "pixel ({tx}, {ty})");
+    let fogged: Vec<f32> = table.iter().map(|&(x, y)| amount(x, y)).collect();
+    let m = quantile(&fogged, 0.5);
+    eprintln!("table top: {} pixels, median fog amount {m:.3}", table.len());
+    assert!(m > 0.05, "the table top should be in the fog: median amount {m}");
+}
+
+/// Photo 18: the stripes read as relief when the tilts of the normals spread over a range
+/// instead of piling up at grazing (two tones of full light and full shade).
+#[test]
+fn photo18_relief_is_spread_not_two_valued() {
+    let d = Dir::new("photo18");
+    let smooth = render(&d, &photo("photo18"), "flat.exr", &["fact=0"]);
+    let bumped = render(&d, &photo("photo18"), "p18.exr", &[]);
+    let t = tilts(&bumped, &smooth);
+    assert!(t.len() > 10000, "the column covers {} pixels", t.len());
+    let mut bins = [0usize; 9];
+    for a in &t {
+        bins[((a / 10.0) as usize).min(8)] += 1;
+    }
+    let share: Vec<f32> = bins.iter().map(|&b| b as f32 / t.len() as f32).collect();
+    eprintln!(
+        "photo 18 tilt quartiles {:.1}° {:.1}° {:.1}°, share per 10° bin {share:.3?}",
+        quantile(&t, 0.25),
+        quantile(&t, 0.5),
+        quantile(&t, 0.75)
+    );
+    let largest = share.iter().cloned().fold(0.0f32, f32::max);
+    assert!(largest < 0.5, "one 10° bin holds {largest} of the tilts: {share:?}");
+    let populated = share.iter().filter(|&&s| s >= 0.1).count();
+    assert!(
+        populated >= 3,
+        "the tilts should spread over at least three 10° bins holding 10 % each: {share:?}"
+    );
+    assert!(
+        share[8] < 0.1,
+        "{} of the normals are tilted past 80° (saturated relief)",
+        share[8]
+    );
+}
+
+/// Steps of the perturbed normal between adjacent covered pixels that straddle an edge
+/// (`across(t_a, t_b)` on the two pixels' texture coordinates), each compared with the steps
+/// of the pairs just before and after it on the same row or column that straddle none (so a
+/// perspective, whose far pixels both cross more edges and step more, does not bias it):
+/// (mean step across edges, mean step of their neighbours, pairs across).
+fn steps(e: &Exr, across: impl Fn([f32; 3], [f32; 3]) -> bool) -> (f32, f32, usize) {
+    let t = |x, y| {
+        [
+            e.at("texcoord.X", x, y),
+            e.at("texcoord.Y", x, y),
+            e.at("texcoord.Z", x, y),
+        ]
+    };
+    // The step from pixel p to pixel q, with whether it crosses an edge; None off the figure.
+    let step = |p: (usize, usize), q: (usize, usize)| -> Option<(f32, bool)> {
+        let (a, b) = (normal(e, p.0, p.1)?, normal(e, q.0, q.1)?);
+        Some((angle(a, b), across(t(p.0, p.1), t(q.0, q.1))))
+    };
+    let (mut sa, mut sn, mut n) = (0.0f64, 0.0f64, 0usize);
+    for y in 1..H - 2 {
+        for x in 1..W - 2 {
+            for (dx, dy) in [(1, 0), (0, 1)] {
+                let at = |k: usize| (x + k * dx - dx, y + k * dy - dy);
+                // Pairs (k, k + 1) for k = 0, 1, 2: the middle one across, its neighbours not.
+                let (Some(before), Some(mid), Some(after)) =
+                    (step(at(0), at(1)), step(at(1), at(2)), step(at(2), at(3)))
+                else {
+                    continue;
+                };
+                if mid.1 && !before.1 && !after.1 {
+                    sa += mid.0 as f64;
+                    sn += (before.0 + after.0) as f64 / 2.0;
+                    n += 1;
+                }
+            }
+        }
+    }
+    assert!(n > 50, "pairs across edges with clean neighbours: {n}");
+    ((sa / n as f64) as f32, (sn / n as f64) as f32, n)
+}
+
+/// Whether two texture coordinates lie in different cells of a lattice of `n` cells per
+/// unit along the axes `axes` (the texture box's own faces are the lattice with n = 1).
+fn different_cells(a: [f32; 3], b: [f32; 3], n: f32, axes: &[usize]) -> bool {
+    axes.iter()
+        .any(|&i| (a[i] * n).floor() != (b[i] * n).floor() || (a[i] - b[i]).abs() > 0.5)
+}
+
+/// Photo 25: the rings repeat with the texture space; where the copies meet (t wraps from 1
+/// to 0, and at the thirds where the former 3 × 3 layout had its cells) the normal must not
+/// step more than it does anywhere else.
+#[test]
+fn photo25_rings_have_no_seams() {
+    let d = Dir::new("photo25");
+    let e = render(&d, &photo("photo25"), "p25.exr", &[]);
+    let (wrap, within, n) = steps(&e, |a, b| different_cells(a, b, 1.0, &[0, 2]));
+    eprintln!("photo 25: mean normal step {wrap:.3}° across the copies' edges ({n} pairs), {within:.3}° beside them");
+    assert!(within > 0.05, "the rings should tilt the normals ({within}°)");
+    assert!(
+        wrap < 1.5 * within,
+        "a seam where the copies meet: {wrap}° vs {within}°"
+    );
+    let (thirds, within3, _) = steps(&e, |a, b| different_cells(a, b, 3.0, &[0, 2]));
+    assert!(
+        thirds < 1.5 * within3,
+        "a seam at the thirds of the space: {thirds}° vs {within3}°"
+    );
+}
+
+/// Photos 28 and 29: Hasard's cells (32 per unit of texture space, SPEC §7.3) must not show
+/// as seams: the normal must not step more across a cell edge than inside a cell.
+fn no_hasard_seams(stem: &str, axes: &[usize]) {
+    let d = Dir::new(stem);
+    let e = render_middle(&d, &photo(stem), &format!("{stem}.exr"));
+    let (edge, within, n) = steps(&e, |a, b| different_cells(a, b, 32.0, axes));
+    eprintln!("{stem}: mean normal step {edge:.3}° across Hasard's cell edges ({n} pairs), {within:.3}° beside them");
+    assert!(within > 0.05, "the relief should tilt the normals ({within}°)");
+    assert!(
+        edge < 1.3 * within,
+        "{stem}: Hasard's cell edges show as seams: {edge}° vs {within}°"
+    );
+}
+
+#[test]
+fn photo29_plaster_has_no_hasard_seams() {
+    no_hasard_seams("photo29", &[0, 1]);
+}
+
+#[test]
+fn photo28_landscape_has_no_hasard_seams() {
+    no_hasard_seams("photo28", &[0, 1, 2]);
 }
