@@ -27,7 +27,11 @@ fn render_middle(d: &Dir, scene: &std::path::Path, out: &str) -> Exr {
     let region = format!("{x0},{y0},{},{}", x0 + W, y0 + H);
     run_render(d, scene, out, &[], &["--region", &region]);
     let stem = out.trim_end_matches(".exr");
-    Exr::read(&d.join(&format!("{stem}.region-{x0}-{y0}-{}-{}.exr", x0 + W, y0 + H)))
+    Exr::read(&d.join(&format!(
+        "{stem}.region-{x0}-{y0}-{}-{}.exr",
+        x0 + W,
+        y0 + H
+    )))
 }
 
 fn run_render(d: &Dir, scene: &std::path::Path, out: &str, sets: &[&str], extra: &[&str]) {
@@ -127,22 +131,19 @@ fn photo01_has_twice_the_relief_of_photo02() {
     let (t1, t2) = (tilts(&one, &smooth), tilts(&two, &smooth));
     assert!(t1.len() > 3000, "the vase covers {} pixels", t1.len());
     let (m1, m2) = (quantile(&t1, 0.5), quantile(&t2, 0.5));
-    let (h1, h2) = (quantile(&t1, 0.9), quantile(&t2, 0.9));
     eprintln!(
-        "median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}; 90th percentile {h1:.2}° and {h2:.2}°, ratio {:.3}",
-        m1 / m2,
-        h1 / h2
+        "median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}",
+        m1 / m2
     );
-    let spread = |e: &Exr| {
-        let v: Vec<f32> = (0..H)
-            .flat_map(|y| (0..W).map(move |x| (x, y)))
-            .filter(|&(x, y)| normal(e, x, y).is_some())
-            .map(|(x, y)| lum(e, x, y))
-            .collect();
-        quantile(&v, 0.9) - quantile(&v, 0.1)
-    };
-    let (s0, s1, s2) = (spread(&smooth), spread(&one), spread(&two));
-    eprintln!("luminance 10-90 % spread: smooth {s0:.4}, photo 01 {s1:.4}, photo 02 {s2:.4}");
+    assert!(
+        m2 > 3.0,
+        "photo 02's relief should be visible: median tilt {m2}°"
+    );
+    assert!(
+        m1 >= 1.5 * m2,
+        "photo 01 should show clearly more relief than photo 02: median tilt {m1}° vs {m2}°"
+    );
+    // What one sees: the change of luminance the relief makes against the smooth vase.
     let shade = |e: &Exr| {
         let v: Vec<f32> = (0..H)
             .flat_map(|y| (0..W).map(move |x| (x, y)))
@@ -151,15 +152,14 @@ fn photo01_has_twice_the_relief_of_photo02() {
             .collect();
         quantile(&v, 0.5)
     };
-    let (d1, d2) = (shade(&one), shade(&two));
-    eprintln!("median luminance change by the relief: photo 01 {d1:.4}, photo 02 {d2:.4}, ratio {:.3}", d1 / d2);
-    assert!(
-        m2 > 3.0,
-        "photo 02's relief should be visible: median tilt {m2}°"
+    let (s1, s2) = (shade(&one), shade(&two));
+    eprintln!(
+        "median luminance change: photo 01 {s1:.4}, photo 02 {s2:.4}, ratio {:.3}",
+        s1 / s2
     );
     assert!(
-        m1 >= 1.5 * m2,
-        "photo 01 should show clearly more relief than photo 02: median tilt {m1}° vs {m2}°"
+        s1 >= 1.5 * s2,
+        "photo 01's relief should shade clearly more than photo 02's: {s1} vs {s2}"
     );
 }
 
@@ -174,7 +174,10 @@ fn photo35_floor_fog_is_a_gradient_and_reaches_the_table_top() {
     let scene = photo("photo35");
     let text = std::fs::read_to_string(&scene).unwrap();
     assert!(text.contains("SetFog( TRUE );"));
-    let clear = d.write("clear.stx", &text.replace("SetFog( TRUE );", "SetFog( FALSE );"));
+    let clear = d.write(
+        "clear.stx",
+        &text.replace("SetFog( TRUE );", "SetFog( FALSE );"),
+    );
     let fog = render(&d, &scene, "fog.exr", &[]);
     let nofog = render(&d, &clear, "clear.exr", &[]);
     let amount = |x: usize, y: usize| {
@@ -201,7 +204,10 @@ fn photo35_floor_fog_is_a_gradient_and_reaches_the_table_top() {
         "the floor's fog should thicken towards the back (up the picture): {top} at the top, {bottom} at the bottom"
     );
     for w in rows.windows(4).step_by(4) {
-        assert!(w[0] >= w[3] - 0.01, "the gradient should be monotonic: {rows:?}");
+        assert!(
+            w[0] >= w[3] - 0.01,
+            "the gradient should be monotonic: {rows:?}"
+        );
     }
     // The table top: the pixel straight above the picture's centre line, just in front of the vase.
     let table: Vec<(usize, usize)> = (0..W)
@@ -218,8 +224,14 @@ fn photo35_floor_fog_is_a_gradient_and_reaches_the_table_top() {
     assert_eq!(pick(&d, &scene, tx, ty), "TABLE", "pixel ({tx}, {ty})");
     let fogged: Vec<f32> = table.iter().map(|&(x, y)| amount(x, y)).collect();
     let m = quantile(&fogged, 0.5);
-    eprintln!("table top: {} pixels, median fog amount {m:.3}", table.len());
-    assert!(m > 0.05, "the table top should be in the fog: median amount {m}");
+    eprintln!(
+        "table top: {} pixels, median fog amount {m:.3}",
+        table.len()
+    );
+    assert!(
+        m > 0.05,
+        "the table top should be in the fog: median amount {m}"
+    );
 }
 
 /// Photo 18: the stripes read as relief when the tilts of the normals spread over a range
@@ -243,7 +255,10 @@ fn photo18_relief_is_spread_not_two_valued() {
         quantile(&t, 0.75)
     );
     let largest = share.iter().cloned().fold(0.0f32, f32::max);
-    assert!(largest < 0.5, "one 10° bin holds {largest} of the tilts: {share:?}");
+    assert!(
+        largest < 0.5,
+        "one 10° bin holds {largest} of the tilts: {share:?}"
+    );
     let populated = share.iter().filter(|&&s| s >= 0.1).count();
     assert!(
         populated >= 3,
@@ -312,8 +327,13 @@ fn photo25_rings_have_no_seams() {
     let d = Dir::new("photo25");
     let e = render(&d, &photo("photo25"), "p25.exr", &[]);
     let (wrap, within, n) = steps(&e, |a, b| different_cells(a, b, 1.0, &[0, 2]));
-    eprintln!("photo 25: mean normal step {wrap:.3}° across the copies' edges ({n} pairs), {within:.3}° beside them");
-    assert!(within > 0.05, "the rings should tilt the normals ({within}°)");
+    eprintln!(
+        "photo 25: mean normal step {wrap:.3}° across the copies' edges ({n} pairs), {within:.3}° beside them"
+    );
+    assert!(
+        within > 0.05,
+        "the rings should tilt the normals ({within}°)"
+    );
     assert!(
         wrap < 1.5 * within,
         "a seam where the copies meet: {wrap}° vs {within}°"
@@ -331,8 +351,13 @@ fn no_hasard_seams(stem: &str, axes: &[usize]) {
     let d = Dir::new(stem);
     let e = render_middle(&d, &photo(stem), &format!("{stem}.exr"));
     let (edge, within, n) = steps(&e, |a, b| different_cells(a, b, 32.0, axes));
-    eprintln!("{stem}: mean normal step {edge:.3}° across Hasard's cell edges ({n} pairs), {within:.3}° beside them");
-    assert!(within > 0.05, "the relief should tilt the normals ({within}°)");
+    eprintln!(
+        "{stem}: mean normal step {edge:.3}° across Hasard's cell edges ({n} pairs), {within:.3}° beside them"
+    );
+    assert!(
+        within > 0.05,
+        "the relief should tilt the normals ({within}°)"
+    );
     assert!(
         edge < 1.3 * within,
         "{stem}: Hasard's cell edges show as seams: {edge}° vs {within}°"
