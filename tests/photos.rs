@@ -1,10 +1,13 @@
 //! Caption checks for the reworked photos (issue 17): each test renders a photo scene of
-//! `scenes/photos/` with the real binary at 160×120 and measures, in its EXR layers (`normal`,
-//! `texcoord`, the colour) or through `soltex pick`, what the photo's caption claims: photo 01
-//! has twice the relief of photo 02, photo 35's floor fog is a gradient that reaches the table
-//! top, photo 18's relief is a spread of slopes rather than two tones, and photos 25, 28, 29
-//! show no seam at the edges of their texture layout or of Hasard's cells. The golden images
-//! (`tests/golden.rs`) pin the pixels; these tests pin the meaning.
+//! `scenes/photos/` with the real binary at 160×120 (or, for the fine textures of photos 28
+//! and 29, a 160×120 region of the full 767×575 frame) and measures, in its EXR layers
+//! (`normal`, `texcoord`, the colour) or through `soltex pick`, what the photo's caption
+//! claims: photo 01 has twice the relief of photo 02, photo 35's floor fog is a gradient that
+//! reaches the table top, photo 18's relief is a spread of slopes rather than two tones, and
+//! photos 25, 28, 29 show no seam at the edges of their texture layout or of Hasard's cells.
+//! Each check fails on the scene it replaced except photo 01's (whose tilt ratio was already
+//! 1.9; see scenes/README.md). The golden images (`tests/golden.rs`) pin the pixels; these
+//! tests pin the meaning.
 
 mod util;
 
@@ -209,12 +212,13 @@ fn photo35_floor_fog_is_a_gradient_and_reaches_the_table_top() {
             "the gradient should be monotonic: {rows:?}"
         );
     }
-    // The table top: the pixel straight above the picture's centre line, just in front of the vase.
+    // The table top: the surfaces facing straight up near the middle of the picture that the
+    // fog lightens by less than half (the floor is tilted 2°, its n.y < 0.9995); `pick` names one.
     let table: Vec<(usize, usize)> = (0..W)
         .flat_map(|x| (0..H).map(move |y| (x, y)))
         .filter(|&(x, y)| {
             (W / 2 - 30..W / 2 + 30).contains(&x)
-                && normal(&fog, x, y).is_some_and(|n| n[1] > 0.99)
+                && normal(&fog, x, y).is_some_and(|n| n[1] > 0.9999)
                 && amount(x, y) < 0.5
                 && y < H / 2 + 10
         })
