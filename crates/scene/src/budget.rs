@@ -9,10 +9,12 @@
 //! (the statement, or the `image`). Charging is one atomic compare-and-swap loop: the budget
 //! is shared by every render thread without a lock. The deadline is checked cooperatively
 //! ([`Budget::check_time`]) by the script's tick, the raster's band loop and the texture
-//! passes. Knows nothing about what is charged.
+//! passes. The same checks honour [`Budget::cancel`]: a caller that no longer wants the result
+//! (`soltex serve`, when a newer request arrives) stops the run at its next check. Knows nothing
+//! about what is charged.
 
 use std::fmt;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// The bytes a run may hold and the time it may take.
@@ -23,6 +25,8 @@ pub struct Budget {
     /// The largest `used` ever reached (for tests and `-v`).
     peak: AtomicU64,
     deadline: Option<(Instant, Duration)>,
+    /// Set by [`Budget::cancel`]: every later [`Budget::check_time`] fails.
+    cancelled: AtomicBool,
 }
 
 /// A charge refused: `requested` more bytes were asked for while `in_use` of `limit` were held.
@@ -92,6 +96,7 @@ impl Budget {
             used: AtomicU64::new(0),
             peak: AtomicU64::new(0),
             deadline: None,
+            cancelled: AtomicBool::new(false),
         }
     }
 
@@ -176,8 +181,14 @@ impl Budget {
         })
     }
 
-    /// Whether the deadline has passed.
+    /// Whether the deadline has passed (or the run was cancelled: then `seconds` is the time
+    /// given, 0 without a deadline, and the caller that cancelled knows to ignore the error).
     pub fn check_time(&self) -> Result<(), TimedOut> {
+        if self.is_cancelled() {
+            return Err(TimedOut {
+                seconds: self.deadline.map_or(0.0, |(_, given)| given.as_secs_f64()),
+            });
+        }
         match self.deadline {
             Some((at, given)) if Instant::now() >= at => Err(TimedOut {
                 seconds: given.as_secs_f64(),
@@ -188,6 +199,17 @@ impl Budget {
 
     pub fn has_deadline(&self) -> bool {
         self.deadline.is_some()
+    }
+
+    /// Stops the run that holds this budget at its next time check (the script's tick, each
+    /// band of a render, the texture passes), as a passed deadline would.
+    pub fn cancel(&self) {
+        self.cancelled.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether [`Budget::cancel`] was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::Relaxed)
     }
 }
 
@@ -263,6 +285,15 @@ mod tests {
             assert_eq!(b.used(), 50);
         }
         assert_eq!(b.used(), 0);
+    }
+
+    #[test]
+    fn a_cancelled_budget_fails_its_time_checks() {
+        let b = Budget::unlimited();
+        assert!(b.check_time().is_ok());
+        b.cancel();
+        assert!(b.is_cancelled());
+        assert!(b.check_time().is_err());
     }
 
     #[test]

@@ -23,6 +23,8 @@ pub struct ParamDef {
     pub ty: Type,
     pub default: Value,
     pub prompt: String,
+    /// `range LO..HI` of a real or integer param (LO < HI, both constants).
+    pub range: Option<(f64, f64)>,
     pub span: Span,
 }
 
@@ -366,6 +368,7 @@ impl<'a> Checker<'a> {
         let default = self
             .const_value(&e)
             .unwrap_or_else(|| Value::default_of(&ty));
+        let range = p.range.as_ref().and_then(|(lo, hi)| self.param_range(&ty, lo, hi));
         if let Some(global) = self.add_global(&p.name, ty.clone(), GlobalKind::Param) {
             self.params.push(ParamDef {
                 global,
@@ -373,9 +376,39 @@ impl<'a> Checker<'a> {
                 ty,
                 default,
                 prompt: p.prompt.clone().unwrap_or_default(),
+                range,
                 span: p.span,
             });
         }
+    }
+
+    /// A param's `range LO..HI`: two numeric constants, LO below HI, on a real or integer param.
+    fn param_range(&mut self, ty: &Type, lo: &'a ast::Expr, hi: &'a ast::Expr) -> Option<(f64, f64)> {
+        let span = lo.span.to(hi.span);
+        if !matches!(ty, Type::Int | Type::Real | Type::Error) {
+            self.err(format!("only a real or integer param has a range, not a {ty} one"), span);
+            return None;
+        }
+        let mut bound = |e: &'a ast::Expr| {
+            let mut cx = Ctx::new(None);
+            let x = self.expr(&mut cx, e);
+            let x = self.coerce(x, &Type::Real, "a range bound");
+            match self.const_value(&x) {
+                Some(Value::Real(v)) if v.is_finite() => Some(v),
+                Some(Value::Int(v)) => Some(v as f64),
+                _ if x.ty.is_error() => None,
+                _ => {
+                    self.err("a range bound must be a finite constant", e.span);
+                    None
+                }
+            }
+        };
+        let (lo, hi) = (bound(lo)?, bound(hi)?);
+        if lo >= hi {
+            self.err(format!("this range is empty: {lo} is not below {hi}"), span);
+            return None;
+        }
+        Some((lo, hi))
     }
 
     fn global_var_init(&mut self, main: &mut Ctx, v: &'a ast::VarDecl, stmts: &mut Vec<Stmt>) {

@@ -197,6 +197,8 @@ pub struct ParamInfo {
     pub ty: String,
     pub default: String,
     pub prompt: String,
+    /// The declaration's `range LO..HI`, if any.
+    pub range: Option<(f64, f64)>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -353,6 +355,7 @@ impl Program {
                 ty: p.ty.to_string(),
                 default: show_value(&p.default),
                 prompt: p.prompt.clone(),
+                range: p.range,
             })
             .collect()
     }

@@ -89,6 +89,8 @@ pub struct ParamDecl {
     pub ty: TypeExpr,
     pub default: Expr,
     pub prompt: Option<String>,
+    /// `range LO..HI` after the prompt: the span a control of `soltex serve` offers.
+    pub range: Option<(Expr, Expr)>,
     pub span: Span,
 }
 

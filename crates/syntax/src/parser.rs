@@ -698,11 +698,24 @@ impl<'a> Parser<'a> {
             }
             _ => None,
         };
+        // `range LO..HI`: `range` is not a keyword, only a name in this place.
+        let range = if self.at(&T::Ident) && self.text_of(self.tok()).eq_ignore_ascii_case("range")
+        {
+            self.bump();
+            let lo = self.expr();
+            if !self.expect(&T::DotDot) {
+                return None;
+            }
+            Some((lo, self.expr()))
+        } else {
+            None
+        };
         Some(ParamDecl {
             name,
             ty,
             default,
             prompt,
+            range,
             span: self.span_from(start),
         })
     }
