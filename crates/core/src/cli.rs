@@ -45,6 +45,25 @@ pub enum Command {
     Stitch(StitchArgs),
     /// Print the scene's frames: the range, the count, chunks, or those missing on disk.
     Frames(FramesArgs),
+    /// Serve a live page: the frame, a control per param, re-rendered on every change and save.
+    Serve(ServeArgs),
+}
+
+/// `soltex serve` (see `serve/mod.rs`).
+#[derive(Args, Debug, Clone)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    pub script: ScriptArgs,
+    /// Port to listen on (0: any free port; the URL printed says which).
+    #[arg(long, default_value_t = 8767)]
+    pub port: u16,
+    /// Address to listen on. Anything but a loopback address lets other machines in (a
+    /// warning says so); the token in the URL is still required.
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Open the page in the desktop's browser (xdg-open).
+    #[arg(long)]
+    pub open: bool,
 }
 
 /// What every command that runs a scene takes.

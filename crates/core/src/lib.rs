@@ -17,6 +17,7 @@
 mod cli;
 mod farm;
 mod host;
+mod serve;
 mod stitch;
 mod stop;
 mod work;
@@ -197,6 +198,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             let opts = script_options(&args.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }
+        Command::Serve(args) => serve::serve(&args),
     }
 }
 
