@@ -396,9 +396,10 @@ impl<'a> Checker<'a> {
             match self.const_value(&x) {
                 Some(Value::Real(v)) if v.is_finite() => Some(v),
                 Some(Value::Int(v)) => Some(v as f64),
-                _ if x.ty.is_error() => None,
-                _ => {
-                    self.err("a range bound must be a finite constant", e.span);
+                // Not a constant: `const_value` said so.
+                None => None,
+                Some(_) => {
+                    self.err("a range bound must be a finite number", e.span);
                     None
                 }
             }
