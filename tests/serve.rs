@@ -176,14 +176,29 @@ fn every_request_without_the_token_is_refused() {
     let d = Dir::new("serve-token");
     d.write("s.stx", SCENE);
     let s = Serve::start(&d, &["s.stx"]);
-    for path in ["/", "/api/state", "/api/render", "/api/events", "/api/save", "/nope"] {
+    for path in [
+        "/",
+        "/api/state",
+        "/api/render",
+        "/api/events",
+        "/api/save",
+        "/nope",
+    ] {
         assert_eq!(s.get(path, false).status, 403, "{path}");
         let wrong = format!("{path}?token={}", "0".repeat(32));
-        assert_eq!(s.get(&wrong, false).status, 403, "{path} with a wrong token");
+        assert_eq!(
+            s.get(&wrong, false).status,
+            403,
+            "{path} with a wrong token"
+        );
     }
     let page = s.get("/", true);
     assert_eq!(page.status, 200);
-    assert!(page.text().contains("<canvas id=\"frame\""), "{}", page.text());
+    assert!(
+        page.text().contains("<canvas id=\"frame\""),
+        "{}",
+        page.text()
+    );
     assert_eq!(s.get("/nope", true).status, 404);
 }
 
@@ -214,7 +229,10 @@ fn renders_follow_the_sets_and_errors_read_as_check_prints_them() {
     let mut s = Serve::start(&d, &["s.stx"]);
     let a = render_scene(&s, "");
     assert_eq!(a.status, 200, "{}", a.text());
-    assert_eq!((a.header("X-Width"), a.header("X-Height")), (Some("64"), Some("48")));
+    assert_eq!(
+        (a.header("X-Width"), a.header("X-Height")),
+        (Some("64"), Some("48"))
+    );
     assert_eq!(a.body.len(), 64 * 48 * 4);
     let b = render_scene(&s, "set=hue%3D20");
     assert_eq!(b.status, 200);
@@ -244,7 +262,11 @@ fn renders_follow_the_sets_and_errors_read_as_check_prints_them() {
     std::fs::write(&scene, SCENE).unwrap();
     assert_eq!(render_scene(&s, "").body, a.body);
     let pick = s.get("/api/pick?x=32&y=24", true);
-    assert!(pick.text().starts_with("pixel (32, 24): figure 1"), "{}", pick.text());
+    assert!(
+        pick.text().starts_with("pixel (32, 24): figure 1"),
+        "{}",
+        pick.text()
+    );
     assert!(s.alive());
 }
 
@@ -253,12 +275,13 @@ fn a_newer_render_abandons_the_one_in_flight() {
     let d = Dir::new("serve-latest");
     d.write(
         "s.stx",
-        &SCENE.replace(
-            "param big",
-            "param slow: boolean := false 'loop for ever';\nparam big",
-        )
-        .replace("var f: fig;", "var f: fig; i: integer;")
-        .replace("begin\n", "begin\n  while slow do i := 0;\n"),
+        &SCENE
+            .replace(
+                "param big",
+                "param slow: boolean := false 'loop for ever';\nparam big",
+            )
+            .replace("var f: fig;", "var f: fig; i: integer;")
+            .replace("begin\n", "begin\n  while slow do i := 0;\n"),
     );
     let s = Serve::start(&d, &["s.stx"]);
     let (addr, token) = (s.addr.clone(), s.token.clone());
@@ -278,7 +301,10 @@ fn a_newer_render_abandons_the_one_in_flight() {
 fn an_edit_of_a_used_module_is_announced_to_the_page() {
     let d = Dir::new("serve-watch");
     d.write("colour.stx", "const BALLHUE = 150;\n");
-    let scene = SCENE.replace("param hue: real := 150", "uses 'colour.stx';\nparam hue: real := BALLHUE");
+    let scene = SCENE.replace(
+        "param hue: real := 150",
+        "uses 'colour.stx';\nparam hue: real := BALLHUE",
+    );
     d.write("s.stx", &scene);
     let s = Serve::start(&d, &["s.stx"]);
     let mut events = TcpStream::connect(&s.addr).unwrap();
@@ -307,7 +333,10 @@ fn an_edit_of_a_used_module_is_announced_to_the_page() {
     let mut got = String::new();
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
     loop {
-        assert!(std::time::Instant::now() < deadline, "no change event in 60 s: {got}");
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no change event in 60 s: {got}"
+        );
         line.clear();
         let n = reader.read_line(&mut line).expect("an event within 60 s");
         assert!(n > 0, "the stream ended: {got}");
@@ -326,9 +355,14 @@ fn listening_beyond_loopback_warns() {
     d.write("s.stx", SCENE);
     let s = Serve::start(&d, &["s.stx", "--bind", "0.0.0.0"]);
     let err = s.stderr_text();
-    assert!(err.contains("warning: --bind 0.0.0.0 lets other machines"), "{err}");
+    assert!(
+        err.contains("warning: --bind 0.0.0.0 lets other machines"),
+        "{err}"
+    );
     let d2 = Dir::new("serve-missing");
-    let r = d2.soltex(&["serve", "nope.stx", "--port", "0"]).fails_with(1);
+    let r = d2
+        .soltex(&["serve", "nope.stx", "--port", "0"])
+        .fails_with(1);
     assert!(r.stderr.contains("cannot read nope.stx"), "{}", r.stderr);
 }
 
@@ -342,12 +376,24 @@ fn a_param_range_is_checked() {
     );
     let r = d.soltex(&["check", "r.stx"]).fails_with(2);
     assert!(
-        r.stderr.contains("r.stx:2:39: error: only a real or integer param has a range, not a boolean one"),
+        r.stderr.contains(
+            "r.stx:2:39: error: only a real or integer param has a range, not a boolean one"
+        ),
         "{}",
         r.stderr
     );
-    assert!(r.stderr.contains("r.stx:3:29: error: this range is empty: 2 is not below 1"), "{}", r.stderr);
-    assert!(r.stderr.contains("r.stx:4:29: error: this must be a constant expression"), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("r.stx:3:29: error: this range is empty: 2 is not below 1"),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr
+            .contains("r.stx:4:29: error: this must be a constant expression"),
+        "{}",
+        r.stderr
+    );
     assert!(!r.stderr.contains("r.stx:1:"), "{}", r.stderr);
 }
 
@@ -405,7 +451,10 @@ fn the_page_in_a_browser() {
     eprintln!("browser report: {text}");
     let field = |name: &str| -> String {
         let key = format!("\"{name}\": ");
-        let at = text.find(&key).unwrap_or_else(|| panic!("{name} in {text}")) + key.len();
+        let at = text
+            .find(&key)
+            .unwrap_or_else(|| panic!("{name} in {text}"))
+            + key.len();
         let rest = &text[at..];
         if let Some(body) = rest.strip_prefix('"') {
             let mut out = String::new();
@@ -418,7 +467,9 @@ fn the_page_in_a_browser() {
                         Some('t') => out.push('\t'),
                         Some('u') => {
                             let hex: String = chars.by_ref().take(4).collect();
-                            out.push(char::from_u32(u32::from_str_radix(&hex, 16).unwrap()).unwrap());
+                            out.push(
+                                char::from_u32(u32::from_str_radix(&hex, 16).unwrap()).unwrap(),
+                            );
                         }
                         Some(c) => out.push(c),
                         None => break,

@@ -368,7 +368,10 @@ impl<'a> Checker<'a> {
         let default = self
             .const_value(&e)
             .unwrap_or_else(|| Value::default_of(&ty));
-        let range = p.range.as_ref().and_then(|(lo, hi)| self.param_range(&ty, lo, hi));
+        let range = p
+            .range
+            .as_ref()
+            .and_then(|(lo, hi)| self.param_range(&ty, lo, hi));
         if let Some(global) = self.add_global(&p.name, ty.clone(), GlobalKind::Param) {
             self.params.push(ParamDef {
                 global,
@@ -383,10 +386,18 @@ impl<'a> Checker<'a> {
     }
 
     /// A param's `range LO..HI`: two numeric constants, LO below HI, on a real or integer param.
-    fn param_range(&mut self, ty: &Type, lo: &'a ast::Expr, hi: &'a ast::Expr) -> Option<(f64, f64)> {
+    fn param_range(
+        &mut self,
+        ty: &Type,
+        lo: &'a ast::Expr,
+        hi: &'a ast::Expr,
+    ) -> Option<(f64, f64)> {
         let span = lo.span.to(hi.span);
         if !matches!(ty, Type::Int | Type::Real | Type::Error) {
-            self.err(format!("only a real or integer param has a range, not a {ty} one"), span);
+            self.err(
+                format!("only a real or integer param has a range, not a {ty} one"),
+                span,
+            );
             return None;
         }
         let mut bound = |e: &'a ast::Expr| {

@@ -792,7 +792,8 @@ begin writeln(fact, ' ', n, ' ', on, ' ', who, ' ', dir) end.";
             name: "fact".into(),
             ty: "real".into(),
             default: "1.5".into(),
-            prompt: "relief amplitude".into()
+            prompt: "relief amplitude".into(),
+            range: None,
         }
     );
     assert_eq!(params[3].default, "'VASE'");

@@ -103,7 +103,11 @@ impl Host for Take<'_> {
 
 /// The command line's script options with the page's `--set` values after its own (a later
 /// `--set` of a name wins).
-fn options(args: &ScriptArgs, sets: &[String], budget: &Arc<Budget>) -> Result<soltex_script::Options, Failure> {
+fn options(
+    args: &ScriptArgs,
+    sets: &[String],
+    budget: &Arc<Budget>,
+) -> Result<soltex_script::Options, Failure> {
     let mut args = args.clone();
     args.sets.extend(sets.iter().cloned());
     let mut opts = crate::script_options(&args)?;
@@ -207,7 +211,11 @@ fn output_options(scene: &Scene) -> OutputOptions {
 }
 
 /// The picture for the page.
-pub fn picture(args: &ScriptArgs, req: &Request, budget: &Arc<Budget>) -> Result<Picture, JobError> {
+pub fn picture(
+    args: &ScriptArgs,
+    req: &Request,
+    budget: &Arc<Budget>,
+) -> Result<Picture, JobError> {
     let (scene, frames, log) = scene_of(args, req, budget)?;
     let frame = raster(&scene, req.aov.into_iter().collect(), budget)?;
     let rgba = match req.aov {
@@ -266,13 +274,22 @@ fn aov_colours(frame: &Frame) -> Vec<u8> {
 
 /// The frame as a file to save: PNG (sRGB, 8 bits, as `render` writes it by default) or
 /// OpenEXR (linear, with the AOV shown, if any). Never a preview.
-pub fn file(args: &ScriptArgs, req: &Request, exr: bool, budget: &Arc<Budget>) -> Result<Vec<u8>, JobError> {
+pub fn file(
+    args: &ScriptArgs,
+    req: &Request,
+    exr: bool,
+    budget: &Arc<Budget>,
+) -> Result<Vec<u8>, JobError> {
     let req = Request {
         preview: false,
         ..req.clone()
     };
     let (scene, _, _) = scene_of(args, &req, budget)?;
-    let aovs = if exr { req.aov.into_iter().collect() } else { Vec::new() };
+    let aovs = if exr {
+        req.aov.into_iter().collect()
+    } else {
+        Vec::new()
+    };
     let frame = raster(&scene, aovs, budget)?;
     let bytes = if exr {
         soltex_image::encode_exr(&frame)
@@ -283,7 +300,13 @@ pub fn file(args: &ScriptArgs, req: &Request, exr: bool, budget: &Arc<Budget>) -
 }
 
 /// `pick`'s answer for pixel (x, y) of the full frame asked for.
-pub fn pick(args: &ScriptArgs, req: &Request, x: u32, y: u32, budget: &Arc<Budget>) -> Result<String, JobError> {
+pub fn pick(
+    args: &ScriptArgs,
+    req: &Request,
+    x: u32,
+    y: u32,
+    budget: &Arc<Budget>,
+) -> Result<String, JobError> {
     let opts = options(args, &req.sets, budget)?;
     let program = Program::load(&args.scene, &opts)?;
     let mut host = OneFrame {

@@ -180,9 +180,7 @@ fn query(url: &str) -> (String, Vec<(String, String)>) {
     let (path, q) = url.split_once('?').unwrap_or((url, ""));
     let decode = |s: &str| {
         let s = s.replace('+', " ");
-        urlencoding::decode(&s)
-            .map(|c| c.into_owned())
-            .unwrap_or(s)
+        urlencoding::decode(&s).map(|c| c.into_owned()).unwrap_or(s)
     };
     let pairs = q
         .split('&')
@@ -254,7 +252,10 @@ impl Server {
             .find(|(k, _)| k == "token")
             .map(|(_, v)| v.as_str());
         if !token.is_some_and(|t| same_token(t, &self.token)) {
-            let _ = request.respond(text(403, "403 forbidden: this URL needs the server's token\n"));
+            let _ = request.respond(text(
+                403,
+                "403 forbidden: this URL needs the server's token\n",
+            ));
             return;
         }
         if *request.method() != tiny_http::Method::Get {
@@ -391,7 +392,12 @@ impl Server {
         let t0 = Instant::now();
         let req = Server::request(pairs);
         let mine = self.generation.fetch_add(1, Ordering::SeqCst) + 1;
-        if let Some(b) = self.current.lock().unwrap_or_else(|e| e.into_inner()).take() {
+        if let Some(b) = self
+            .current
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        {
             b.cancel();
         }
         let _slot = self.slot.lock().unwrap_or_else(|e| e.into_inner());
@@ -459,7 +465,13 @@ impl Server {
                     .unwrap_or_else(|| "frame".into());
                 let stem: String = stem
                     .chars()
-                    .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                    .map(|c| {
+                        if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                            c
+                        } else {
+                            '_'
+                        }
+                    })
                     .collect();
                 let ext = if exr { "exr" } else { "png" };
                 let mime = if exr { "image/x-exr" } else { "image/png" };
@@ -478,7 +490,11 @@ impl Server {
     fn events(&self, request: tiny_http::Request) {
         let mut out = request.into_writer();
         let head = "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n: soltex serve\n\n";
-        if out.write_all(head.as_bytes()).and_then(|()| out.flush()).is_err() {
+        if out
+            .write_all(head.as_bytes())
+            .and_then(|()| out.flush())
+            .is_err()
+        {
             return;
         }
         let mut seen = self.events.version();
@@ -492,7 +508,11 @@ impl Server {
                 seen = now;
                 format!("event: change\ndata: {now}\n\n")
             };
-            if out.write_all(msg.as_bytes()).and_then(|()| out.flush()).is_err() {
+            if out
+                .write_all(msg.as_bytes())
+                .and_then(|()| out.flush())
+                .is_err()
+            {
                 return;
             }
         }

@@ -72,7 +72,10 @@ pub fn start(events: Arc<Events>) -> Watcher {
         }
         let hit = {
             let files = seen.lock().unwrap_or_else(|e| e.into_inner());
-            event.paths.iter().any(|p| files.contains(&canonical(p)) || files.contains(p))
+            event
+                .paths
+                .iter()
+                .any(|p| files.contains(&canonical(p)) || files.contains(p))
         };
         if hit {
             std::thread::sleep(Duration::from_millis(30));
