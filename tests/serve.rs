@@ -270,6 +270,71 @@ fn renders_follow_the_sets_and_errors_read_as_check_prints_them() {
     assert!(s.alive());
 }
 
+/// A bump-textured ball in two frames (the second one turned), for passes, frames and saving.
+const TEXTURED: &str = "
+uses 'chapter5.stx';
+function bump(x, y, z: real): real;
+begin
+  bump := stripes(x, y, z, 4, 20, 0, 2, 1);
+end;
+var f: fig; xmin, xmax, ymin, ymax, zmin, zmax: vector;
+begin
+  resolution(64, 48);
+  f := sphere(40, 24, 16);
+  putcolor(f, 150, 0.5, 0.8);
+  extrema(f, xmin, xmax, ymin, ymax, zmin, zmax);
+  init_text(f, projx(xmin), projx(xmax), projy(ymin), projy(ymax), projz(zmin), projz(zmax));
+  settexture(TEXTURE);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.7, 0.7, 0.7>>, <<160, -320, 90>>);
+  diffuse(<<0.2, 0.2, 0.2>>);
+  draw f;
+  image;
+  rotate(f, <<0, 0, 0>>, 30, <<0, 1, 0>>);
+  draw f;
+  image;
+end.
+";
+
+#[test]
+fn passes_frames_and_saved_files() {
+    let d = Dir::new("serve-passes");
+    d.write("t.stx", &TEXTURED.replace("TEXTURE", "true"));
+    d.write("plain.stx", &TEXTURED.replace("TEXTURE", "false"));
+    let s = Serve::start(&d, &["t.stx"]);
+    let textured = render_scene(&s, "");
+    assert_eq!(textured.status, 200, "{}", textured.text());
+    assert_eq!(textured.header("X-Frames"), Some("2"));
+    let off = render_scene(&s, "off=texture");
+    assert_ne!(
+        off.body, textured.body,
+        "switching the texture off changed nothing"
+    );
+    let plain = Serve::start(&d, &["plain.stx"]);
+    assert_eq!(render_scene(&plain, "").body, off.body);
+    // Switching off a pass the scene does not use changes nothing.
+    assert_eq!(
+        render_scene(&s, "off=fog,transparency,modcoul").body,
+        textured.body
+    );
+    let second = render_scene(&s, "frame=2");
+    assert_eq!(second.status, 200);
+    assert_ne!(second.body, textured.body);
+    let third = render_scene(&s, "frame=3");
+    assert_eq!(third.status, 422);
+    assert_eq!(
+        third.text(),
+        "error: frame 3 does not exist: the scene makes 2 frames"
+    );
+    let exr = s.get("/api/save?format=exr&aov=depth&frame=2", true);
+    assert_eq!(exr.status, 200, "{}", exr.text());
+    assert_eq!(&exr.body[..4], &[0x76, 0x2f, 0x31, 0x01], "not OpenEXR");
+    assert_eq!(
+        exr.header("Content-Disposition"),
+        Some("attachment; filename=\"t.exr\"")
+    );
+}
+
 #[test]
 fn a_newer_render_abandons_the_one_in_flight() {
     let d = Dir::new("serve-latest");
@@ -395,6 +460,15 @@ fn a_param_range_is_checked() {
         r.stderr
     );
     assert!(!r.stderr.contains("r.stx:1:"), "{}", r.stderr);
+    // `range` is a name everywhere else.
+    d.write(
+        "n.stx",
+        "var range: integer;\nbegin range := 2; writeln(range) end.\n",
+    );
+    assert_eq!(
+        d.soltex(&["check", "n.stx"]).ok().stderr,
+        "2\nn.stx: ok (0 images)\n"
+    );
 }
 
 /// The Python that has selenium (the venv `.ci/run` makes), if any.
