@@ -401,11 +401,16 @@ impl Server {
             b.cancel();
         }
         let _slot = self.slot.lock().unwrap_or_else(|e| e.into_inner());
-        if self.generation.load(Ordering::SeqCst) != mine {
-            return Server::failed(JobError::Cancelled);
-        }
         let budget = job::new_budget(&self.args.script);
-        *self.current.lock().unwrap_or_else(|e| e.into_inner()) = Some(budget.clone());
+        {
+            // Checked and published under one lock: a newer request either is seen here or
+            // finds this budget to cancel.
+            let mut current = self.current.lock().unwrap_or_else(|e| e.into_inner());
+            if self.generation.load(Ordering::SeqCst) != mine {
+                return Server::failed(JobError::Cancelled);
+            }
+            *current = Some(budget.clone());
+        }
         let waited = t0.elapsed();
         let result = job::picture(&self.args.script, &req, &budget);
         let _ = self
