@@ -29,6 +29,7 @@ mod embedded;
 mod farm;
 mod host;
 mod preflight;
+mod serve;
 mod stitch;
 mod stop;
 mod work;
@@ -331,6 +332,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
                 })?;
             stop::write_stdout(&bytes)
         }
+        Command::Serve(args) => serve::serve(&args),
     }
 }
 
