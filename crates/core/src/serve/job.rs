@@ -315,7 +315,7 @@ pub fn pick(
     };
     program.run(&opts, &mut host)?;
     match host.inner.result {
-        Some(line) => Ok(line),
+        Some(line) => Ok(line.to_string()),
         None => Err(JobError::Failed(crate::no_image(&program))),
     }
 }
