@@ -9,8 +9,8 @@ use crate::work::{self, FrameSpec, PixelSettings, Tiles};
 use soltex_image::tile::{Meta, Rect};
 use soltex_image::{Format, OutputOptions};
 use soltex_raster::{Frame, Region, RenderError, RenderOptions};
-use soltex_scene::Scene;
-use soltex_script::{ErrorKind, Failure, Host, HostError, Options, Program};
+use soltex_scene::{Scene, TextureFns};
+use soltex_script::{ErrorKind, Failure, Host, HostError, Image, Options, Program};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -84,7 +84,7 @@ fn usage(message: String) -> Failure {
 struct Count;
 
 impl Host for Count {
-    fn image(&mut self, _scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, _image: Image, _frame: u32) -> Result<(), HostError> {
         Ok(())
     }
     fn writeln(&mut self, _line: &str) {}
@@ -218,10 +218,8 @@ impl Plan {
                 Part::Full => (file.clone(), Rect::full(width, height)),
                 Part::Tile(k) => {
                     let t = self.tiles.unwrap_or(Tiles { cols: 1, rows: 1 });
-                    t.check_fits(width, height).map_err(|message| HostError {
-                        kind: ErrorKind::Scene,
-                        message,
-                    })?;
+                    t.check_fits(width, height)
+                        .map_err(|message| HostError::new(ErrorKind::Scene, message))?;
                     (
                         work::tile_file(&file, k, t.count()),
                         t.region(width, height, k),
@@ -229,12 +227,12 @@ impl Plan {
                 }
                 Part::Region(r) => {
                     if r.x1 > width || r.y1 > height {
-                        return Err(HostError {
-                            kind: ErrorKind::Scene,
-                            message: format!(
+                        return Err(HostError::new(
+                            ErrorKind::Scene,
+                            format!(
                                 "error: --region {r} is outside the {width}×{height} frame {frame}"
                             ),
-                        });
+                        ));
                     }
                     (work::region_file(&file, r), r)
                 }
@@ -275,6 +273,7 @@ pub fn region(r: Rect) -> Region {
 /// own pixels only, and its pixels are bit-identical to the same pixels of the whole frame.
 pub fn render_regions(
     scene: &Scene,
+    textures: Option<&dyn TextureFns>,
     opts: &RenderOptions,
     rects: &[Rect],
 ) -> Result<Vec<Frame>, RenderError> {
@@ -285,6 +284,7 @@ pub fn render_regions(
             let region = (r != Rect::full(w, h)).then(|| region(r));
             soltex_raster::render(
                 scene,
+                textures,
                 &RenderOptions {
                     region,
                     ..opts.clone()

@@ -5,9 +5,11 @@
 use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
-use soltex_raster::{Aov, RenderOptions};
-use soltex_scene::{Budget, Scene};
-use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
+use soltex_raster::{Aov, RenderError, RenderOptions};
+use soltex_scene::{Budget, Scene, TextureFns};
+use soltex_script::{
+    ErrorKind, Failure, Host, HostError, Image, InterpretedTextures, Program, TextureProgram,
+};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -30,7 +32,7 @@ fn scene_line(text: &str) {
 pub struct CheckHost;
 
 impl Host for CheckHost {
-    fn image(&mut self, _scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, _image: Image, _frame: u32) -> Result<(), HostError> {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
@@ -50,9 +52,18 @@ fn apply_view(scene: &mut Scene, view: &ViewArgs) {
 }
 
 fn render_error(e: impl std::fmt::Display) -> HostError {
-    HostError {
-        kind: ErrorKind::Render,
-        message: e.to_string(),
+    HostError::new(ErrorKind::Render, e.to_string())
+}
+
+/// A render failure as the script reports it: a texture function's fault keeps its own
+/// location in the scene (data, rendered once by the script), anything else is located at
+/// the `image` call.
+fn render_failure(e: RenderError) -> HostError {
+    match e {
+        RenderError::Texture(fault) => {
+            HostError::located(ErrorKind::Render, fault.into_diagnostic())
+        }
+        e => render_error(e),
     }
 }
 
@@ -121,7 +132,11 @@ impl RenderHost {
 }
 
 impl Host for RenderHost {
-    fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
+        let Image {
+            mut scene,
+            textures: program,
+        } = image;
         apply_view(&mut scene, &self.view);
         let units = self
             .plan
@@ -131,16 +146,17 @@ impl Host for RenderHost {
         }
         // Refused before rendering: an output that exists and is not a regular file.
         for unit in &units {
-            soltex_image::check_output(&unit.path).map_err(|e| HostError {
-                kind: ErrorKind::Io,
-                message: format!("error: {e}"),
-            })?;
+            soltex_image::check_output(&unit.path)
+                .map_err(|e| HostError::new(ErrorKind::Io, format!("error: {e}")))?;
         }
-        // Refused before compiling (the render checks again, charging it): each unit is
-        // rendered on its own, so the largest one is what must fit.
+        // Refused before compiling (the render checks again, with the texture functions'
+        // working set, charging it): each unit is rendered on its own, so the largest one is
+        // what must fit.
         let needed = units
             .iter()
-            .map(|u| soltex_raster::estimate_memory(&scene, Some(crate::farm::region(u.rect))))
+            .map(|u| {
+                soltex_raster::estimate_memory(&scene, None, Some(crate::farm::region(u.rect)))
+            })
             .max()
             .unwrap_or(0);
         if let Err(e) = self.budget.check(needed) {
@@ -150,9 +166,7 @@ impl Host for RenderHost {
             )));
         }
         let t_compile = Instant::now();
-        if !self.interpret {
-            compile_textures(&mut scene, self.verbose);
-        }
+        let textures = program.map(|p| self.textures(p));
         if self.verbose {
             note(format_args!(
                 "frame {frame}: compile {:.3} s",
@@ -188,11 +202,11 @@ impl Host for RenderHost {
             ..RenderOptions::default()
         };
         let rects: Vec<_> = units.iter().map(|u| u.rect).collect();
-        let result = crate::farm::render_regions(&scene, &opts, &rects);
+        let result = crate::farm::render_regions(&scene, textures.as_deref(), &opts, &rects);
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let pictures = result.map_err(render_error)?;
+        let pictures = result.map_err(render_failure)?;
         let t1 = Instant::now();
         let output = OutputOptions {
             dither: scene.settings.dither,
@@ -201,12 +215,8 @@ impl Host for RenderHost {
         let (w, h) = (scene.settings.width, scene.settings.height);
         for (unit, picture) in units.iter().zip(&pictures) {
             let meta = self.plan.meta(frame, w, h, unit.rect);
-            crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(|e| {
-                HostError {
-                    kind: ErrorKind::Io,
-                    message: format!("error: {e}"),
-                }
-            })?;
+            crate::farm::write_unit(&unit.path, picture, &output, &meta)
+                .map_err(|e| HostError::new(ErrorKind::Io, format!("error: {e}")))?;
             self.plan.unit_done();
         }
         if let (Some(width), None, [picture]) =
@@ -240,17 +250,22 @@ impl Host for RenderHost {
     }
 }
 
-/// Replaces the script's interpreted texture functions by `shade`'s compiled, batched ones.
-/// A function the compiler does not support keeps the interpreter (same results, slower).
-fn compile_textures(scene: &mut Scene, verbose: bool) {
-    let Some(textures) = &scene.textures else {
-        return;
-    };
-    match soltex_shade::compile_shared(textures.clone()) {
-        Ok(compiled) => scene.textures = Some(std::sync::Arc::new(compiled)),
-        Err(e) => {
-            if verbose {
-                note(format_args!("texture functions stay interpreted: {e}"));
+impl RenderHost {
+    /// The evaluator of an image's texture functions: `shade`'s compiled, batched code, with
+    /// the interpreter as its reference for faults; the interpreter alone under
+    /// `--interpret`, or when the compiler refuses a function (same results, slower).
+    fn textures(&self, program: std::sync::Arc<TextureProgram>) -> Box<dyn TextureFns> {
+        let interpreted = InterpretedTextures::new(program, self.budget.clone());
+        if self.interpret {
+            return Box::new(interpreted);
+        }
+        match soltex_shade::compile_with_reference(&interpreted) {
+            Ok(compiled) => Box::new(compiled),
+            Err(e) => {
+                if self.verbose {
+                    note(format_args!("texture functions stay interpreted: {e}"));
+                }
+                Box::new(interpreted)
             }
         }
     }
@@ -276,7 +291,8 @@ impl PickHost {
 }
 
 impl Host for PickHost {
-    fn image(&mut self, mut scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, _frame: u32) -> Result<(), HostError> {
+        let mut scene = image.scene;
         if self.result.is_some() {
             return Ok(());
         }

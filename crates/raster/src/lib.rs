@@ -74,7 +74,7 @@ pub mod view;
 
 pub use pick::{Pick, pick};
 
-use soltex_scene::{Budget, OverBudget, Scene, TexFault, TimedOut};
+use soltex_scene::{Budget, OverBudget, Scene, TexFault, TextureFns, TimedOut};
 use std::fmt;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -258,14 +258,19 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need:
+/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) with the
+/// texture functions `textures` will need:
 /// the frame (or region) with every AOV, the setup tables, per-worker band buffers (one per
 /// core, at the scene's antialiasing, as wide as the region) with the texture functions'
 /// working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the bump tables. Grows
 /// with the region's size, the antialiasing and the scene; a region that is not inside the
 /// image counts as its part inside it.
-pub fn estimate_memory(scene: &Scene, region: Option<Region>) -> u64 {
-    estimate(scene, region, setup::BAND_ROWS)
+pub fn estimate_memory(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    region: Option<Region>,
+) -> u64 {
+    estimate(scene, textures, region, setup::BAND_ROWS)
 }
 
 /// The region's size as [`estimate`] counts it (its part inside the image).
@@ -278,14 +283,19 @@ fn region_size(scene: &Scene, region: Option<Region>) -> (u64, u64) {
     )
 }
 
-fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+fn estimate(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    region: Option<Region>,
+    band_rows: u32,
+) -> u64 {
     let (w, h) = region_size(scene, region);
     let pixels = w.saturating_mul(h);
     let frame = pixels.saturating_mul(16 + 40);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
     // The texture functions' working set, per worker (the compiled code's registers).
-    let texture_ws = scene.textures.as_ref().map_or(0, |t| t.working_set_bytes());
+    let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
     let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
     let tables: u64 = scene
         .figures
@@ -309,7 +319,13 @@ fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u6
 }
 
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
-pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError> {
+/// `textures` evaluates the scene's texture functions (`None`: it has none); the caller picks
+/// the evaluator (the compiled code or the interpreter).
+pub fn render(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    opts: &RenderOptions,
+) -> Result<Frame, RenderError> {
     let st = &scene.settings;
     let (width, height) = (st.width, st.height);
     if !(1..=8).contains(&st.antialias) {
@@ -327,7 +343,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             &own_budget
         }
     };
-    let needed = estimate(scene, opts.region, band_rows);
+    let needed = estimate(scene, textures, opts.region, band_rows);
     let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
         what: match opts.region {
             Some(r) => format!(
@@ -354,7 +370,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let pixels = region.pixels() as usize;
 
     let mut t_setup = std::time::Instant::now();
-    let prep = texture::prepare(scene, &view, opts.threads)?;
+    let prep = texture::prepare(scene, textures, &view, opts.threads)?;
     let threads = if opts.threads == 0 {
         cores()
     } else {
@@ -363,8 +379,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let setup = setup::build(scene, &view, region, band_rows, threads);
     lap(opts.stage_times, |s| &s.setup, &mut t_setup);
     let transparency_on = scene.flags.transparency;
-    let modcoul_on =
-        scene.flags.modcoul && scene.textures.as_ref().is_some_and(|t| t.has_modcoul());
+    let modcoul_on = scene.flags.modcoul && textures.is_some_and(|t| t.has_modcoul());
     let layer_fig: Vec<bool> = scene
         .figures
         .iter()
@@ -414,6 +429,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let errors: Mutex<Vec<(usize, RenderError)>> = Mutex::new(Vec::new());
     let ctx = Ctx {
         scene,
+        textures,
         view: &view,
         setup: &setup,
         layer_fig: &layer_fig,
@@ -478,6 +494,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
 /// What every band reads.
 struct Ctx<'a> {
     scene: &'a Scene,
+    textures: Option<&'a dyn TextureFns>,
     view: &'a view::View,
     setup: &'a setup::Setup,
     layer_fig: &'a [bool],
@@ -540,6 +557,7 @@ impl Ctx<'_> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
             self.scene,
+            self.textures,
             &self.setup.surfs,
             self.prep,
             &mut frags.frags,
@@ -548,7 +566,13 @@ impl Ctx<'_> {
         lap(self.times, |s| &s.texture, t);
         passes::lighting(self.scene, self.view, &mut frags.frags);
         lap(self.times, |s| &s.lighting, t);
-        passes::fog(self.scene, &mut frags.frags, &mut w.pts, &mut w.cols)?;
+        passes::fog(
+            self.scene,
+            self.textures,
+            &mut frags.frags,
+            &mut w.pts,
+            &mut w.cols,
+        )?;
         lap(self.times, |s| &s.fog, t);
         let r = passes::resolve(
             self.scene,

@@ -7,7 +7,7 @@ use crate::setup::{Setup, depth_at};
 use crate::view::View;
 use crate::{Aov, RenderError};
 use glam::Vec3;
-use soltex_scene::{Refl, Scene};
+use soltex_scene::{Refl, Scene, TextureFns};
 
 /// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
 /// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
@@ -77,11 +77,12 @@ pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
 /// `FOG(point, eye, colour)` over every fragment of the band, one batch (SPEC §7.5).
 pub fn fog(
     scene: &Scene,
+    textures: Option<&dyn TextureFns>,
     frags: &mut [Frag],
     pts: &mut Vec<Vec3>,
     cols: &mut Vec<Vec3>,
 ) -> Result<(), RenderError> {
-    let Some(tex) = scene.textures.as_ref() else {
+    let Some(tex) = textures else {
         return Ok(());
     };
     if !(scene.flags.fog && tex.has_fog()) || frags.is_empty() {

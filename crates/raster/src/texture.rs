@@ -132,18 +132,27 @@ pub(crate) fn check_finite(
 }
 
 /// Whether the bump step runs for figure `fig`.
-fn bumps(scene: &Scene, fig: usize) -> Option<(&TextureSpace, &dyn TextureFns)> {
-    let tex = scene.textures.as_deref()?;
+fn bumps<'a>(
+    scene: &'a Scene,
+    textures: Option<&'a dyn TextureFns>,
+    fig: usize,
+) -> Option<(&'a TextureSpace, &'a dyn TextureFns)> {
+    let tex = textures?;
     let ts = scene.figures.get(fig)?.texture.as_ref()?;
     (scene.flags.texture && tex.has_bump(fig)).then_some((ts, tex))
 }
 
 /// Builds the bump tables (in parallel, bands of z-slices claimed from a counter, one
 /// `bump` batch per slice) and the per-figure footprints.
-pub fn prepare(scene: &Scene, view: &View, threads: usize) -> Result<Prep, RenderError> {
+pub fn prepare(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    view: &View,
+    threads: usize,
+) -> Result<Prep, RenderError> {
     let mut prep = Prep::default();
     for fig in 0..scene.figures.len() {
-        let table = match bumps(scene, fig) {
+        let table = match bumps(scene, textures, fig) {
             Some((ts, tex)) if ts.table_size.is_some() => {
                 let n = ts.table_size.unwrap_or(DEFAULT_TABLE);
                 if !(2..=MAX_TABLE).contains(&n) {
@@ -157,7 +166,7 @@ pub fn prepare(scene: &Scene, view: &View, threads: usize) -> Result<Prep, Rende
             _ => None,
         };
         prep.tables.push(table);
-        let fp = match (scene.settings.footprint, bumps(scene, fig)) {
+        let fp = match (scene.settings.footprint, bumps(scene, textures, fig)) {
             (Footprint::Figure, Some((ts, _))) => figure_footprint(scene, view, fig, ts),
             _ => None,
         };
@@ -309,12 +318,13 @@ pub struct Scratch {
 /// band, with every fragment of that figure in the band.
 pub fn texture_pass(
     scene: &Scene,
+    textures: Option<&dyn TextureFns>,
     surfs: &[Surf],
     prep: &Prep,
     frags: &mut [Frag],
     sc: &mut Scratch,
 ) -> Result<(), RenderError> {
-    let Some(tex) = scene.textures.as_deref() else {
+    let Some(tex) = textures else {
         return Ok(());
     };
     let modcoul = scene.flags.modcoul && tex.has_modcoul();
@@ -347,7 +357,7 @@ pub fn texture_pass(
         if run.is_empty() {
             continue;
         }
-        if let Some((ts, tex)) = bumps(scene, fig) {
+        if let Some((ts, tex)) = bumps(scene, textures, fig) {
             bump::bump_run(scene, surfs, prep, fig, ts, tex, run, frags, &mut sc.bump)?;
         }
         if modcoul && tex.modcoul_acts_on(fig) {

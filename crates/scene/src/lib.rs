@@ -9,7 +9,6 @@
 
 use glam::{Affine3A, Vec2, Vec3};
 pub use soltex_mesh::Mesh;
-use std::sync::Arc;
 
 pub mod budget;
 pub mod color;
@@ -50,8 +49,6 @@ pub struct TextureSpace {
     /// Maps a point of the figure as it is now back to where it was at `init_text`
     /// (the report's inverse transformations, §I).
     pub init_from_world: Affine3A,
-    /// The figure's bump function: `None` means the global `BUMP`.
-    pub bump: Option<String>,
     /// `init_text2`'s table size (`Some(n)`: an n³ table), else direct evaluation.
     pub table_size: Option<u32>,
 }
@@ -153,8 +150,10 @@ impl Default for Settings {
     }
 }
 
-/// Everything drawn, as it stood at `image`.
-#[derive(Clone, Debug)]
+/// Everything drawn, as it stood at `image`: plain data, no behaviour. The texture functions
+/// are not part of it: the script hands them over beside it, as their own frozen program, and
+/// the renderer is given an evaluator of them (`soltex_raster::render`'s `textures`).
+#[derive(Clone, Debug, PartialEq, Default)]
 pub struct Scene {
     pub figures: Vec<Figure>,
     pub camera: Camera,
@@ -165,22 +164,4 @@ pub struct Scene {
     pub background: Vec3,
     pub settings: Settings,
     pub flags: TextureFlags,
-    /// The texture functions (`BUMP`, `MODIFCOUL`, `FOG`, bump tables' functions), frozen at
-    /// `image`; `None` when the scene defines none.
-    pub textures: Option<Arc<dyn TextureFns>>,
-}
-
-impl Default for Scene {
-    fn default() -> Scene {
-        Scene {
-            figures: Vec::new(),
-            camera: Camera::default(),
-            lights: Vec::new(),
-            ambient: Vec3::ZERO,
-            background: Vec3::ZERO,
-            settings: Settings::default(),
-            flags: TextureFlags::default(),
-            textures: None,
-        }
-    }
 }

@@ -1,19 +1,43 @@
-//! The interface through which the renderer calls the scene's texture functions. Implemented by
-//! the script stage (reference interpreter) and by `shade` (compiled, batched); the renderer
-//! sees only this trait. Knows nothing about how the functions are evaluated.
+//! The interface through which the renderer calls the scene's texture functions, and what a
+//! fault in them is. Implemented by the script stage (`soltex_script::InterpretedTextures`, the
+//! reference interpreter) and by `shade` (`soltex_shade::CompiledTextures`, batched); the
+//! caller picks one and hands it to the renderer, which sees only this trait. Knows nothing
+//! about how the functions are evaluated.
 
 use glam::Vec3;
+use soltex_syntax::Diagnostic;
 use std::fmt;
 
 /// A runtime fault inside a texture function (division by zero, NaN, a loop past the per-call
-/// limit), already rendered as a located diagnostic (`file:line:col: error: …` and the source
-/// line).
+/// limit, the deadline): the located diagnostic as data — its message, the span in the scene's
+/// sources (file id and bytes), labels for the calls that led there and notes. It is rendered
+/// once, where it is reported (the script stage, with the run's sources), by
+/// `soltex_syntax::diag`'s renderer; nothing carries it as text.
 #[derive(Clone, Debug, PartialEq)]
-pub struct TexFault(pub String);
+pub struct TexFault(Box<Diagnostic>);
 
+impl TexFault {
+    pub fn new(diagnostic: Diagnostic) -> TexFault {
+        TexFault(Box::new(diagnostic))
+    }
+
+    pub fn diagnostic(&self) -> &Diagnostic {
+        &self.0
+    }
+
+    pub fn into_diagnostic(self) -> Diagnostic {
+        *self.0
+    }
+
+    pub fn message(&self) -> &str {
+        &self.0.message
+    }
+}
+
+/// The message alone (no location: that needs the sources, see [`TexFault`]).
 impl fmt::Display for TexFault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        f.write_str(&self.0.message)
     }
 }
 
@@ -74,9 +98,6 @@ pub trait TextureFns: Send + Sync {
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault>;
     /// `FOG(point, eye, colour)` on each lit fragment; `colors` is changed in place.
     fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault>;
-    /// The implementation itself, so that a later stage can find what it was built from (the
-    /// compiler in `shade` reads the script's frozen texture program this way).
-    fn as_any(&self) -> &dyn std::any::Any;
     /// Bytes one rendering thread's evaluation holds while it runs (register files, local
     /// arrays, batch buffers): the renderer charges this per worker to the run's budget with
     /// its estimate. The compiled code (soltex-shade) reports its register file, code and tables;

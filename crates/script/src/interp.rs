@@ -68,9 +68,10 @@ pub struct RtError {
     /// At most [`TRACE_SHOWN`] entries are kept; `trace_total` counts every call.
     pub trace: Vec<(Span, String, usize)>,
     pub trace_total: usize,
-    /// A diagnostic the host already rendered (a located fault in a texture function during
-    /// `image`): reported as it is, with where the script called `image` as a note.
-    pub rendered: Option<String>,
+    /// A diagnostic located elsewhere (a fault in a texture function during `image`, handed
+    /// back by the host): reported as it is, with where the script called `image` as a note,
+    /// instead of `message` at `span`.
+    pub located: Option<Box<Diagnostic>>,
 }
 
 /// How many calls of the trace a diagnostic shows.
@@ -87,7 +88,7 @@ impl RtError {
             notes: Vec::new(),
             trace: Vec::new(),
             trace_total: 0,
-            rendered: None,
+            located: None,
         })
     }
 
@@ -97,6 +98,10 @@ impl RtError {
     }
 
     pub fn into_diagnostic(self) -> Diagnostic {
+        if let Some(mut d) = self.located {
+            d.notes.extend(self.notes);
+            return *d;
+        }
         let mut d = Diagnostic::error(self.message, self.span);
         let shown: usize = self.trace.iter().map(|t| t.2).sum();
         let hidden = self.trace_total.saturating_sub(shown);
@@ -179,7 +184,7 @@ impl Globals<'_> {
 
 /// The height function behind `RoutineVal::FigureBump(n)`: the routine to call and, for a
 /// global BUMP declaring a 4th parameter, the figure's name to pass.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FigBump {
     pub routine: RoutineId,
     pub name: Option<std::sync::Arc<str>>,

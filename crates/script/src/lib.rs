@@ -4,9 +4,11 @@
 //! The central type is [`Program`]: the checked program ([`hir::Hir`] — every name resolved to
 //! a frame slot, a global or a built-in id, every expression typed and spanned) plus the
 //! [`SourceMap`] of every file it came from. [`Program::run`] interprets the script once, top to
-//! bottom (SPEC §5); each `image` snapshots the scene built so far into a plain-data `Scene`,
-//! attaches the texture functions frozen over the globals of that moment
-//! ([`textures::InterpretedTextures`]) and hands it to the caller's [`Host`].
+//! bottom (SPEC §5); each `image` snapshots the scene built so far into a plain-data `Scene`
+//! and freezes the texture functions over the globals of that moment into a plain-data
+//! [`TextureProgram`], and hands both to the caller's [`Host`] as an [`Image`]. The caller
+//! picks how the texture functions run: [`InterpretedTextures`] (the reference) or
+//! `soltex_shade::compile`.
 //!
 //! Stages inside: [`modules`] (file loading, `uses` search order and cycles) → [`check`]
 //! (names, types, `extern` lines, texture-function rules) → [`interp`] (statements, limits)
@@ -56,12 +58,13 @@ mod tests;
 use crate::check::ParamDef;
 use crate::hir::Hir;
 use crate::interp::{FigBump, Globals, Interp, Limits, RtError};
+pub use crate::textures::{FigureBinding, InterpretedTextures, TextureProgram};
 use crate::types::Type;
 use crate::value::Value;
 use soltex_sandbox::{MAX_SOURCE_BYTES, ReadError, Sandbox};
 pub use soltex_scene::Budget;
-use soltex_scene::{Scene, TextureFns};
-use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
+use soltex_scene::Scene;
+use soltex_syntax::{Diagnostic, SourceMap, Span};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc;
@@ -151,23 +154,57 @@ impl std::error::Error for Failure {}
 #[derive(Clone, Debug)]
 pub struct HostError {
     pub kind: ErrorKind,
+    /// The message (an `error: ` in front is dropped), located by the run at the `image`
+    /// call; unused when `located` is set.
     pub message: String,
+    /// A fault that has its own location in the scene (a texture function's, from the
+    /// renderer): reported as it is, with the `image` call as a note.
+    pub located: Option<Box<Diagnostic>>,
+}
+
+impl HostError {
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> HostError {
+        HostError {
+            kind,
+            message: message.into(),
+            located: None,
+        }
+    }
+
+    /// A fault located in the scene's sources (a texture function's).
+    pub fn located(kind: ErrorKind, diagnostic: Diagnostic) -> HostError {
+        HostError {
+            kind,
+            message: diagnostic.message.clone(),
+            located: Some(Box::new(diagnostic)),
+        }
+    }
+}
+
+/// What one `image` hands over: the scene as drawn and, when the scene has texture functions,
+/// their frozen program (which the host turns into an evaluator for the renderer).
+#[derive(Clone, Debug)]
+pub struct Image {
+    pub scene: Scene,
+    pub textures: Option<Arc<TextureProgram>>,
 }
 
 /// The caller's side of a run: takes each image and each printed line.
 pub trait Host {
     /// Frame numbers start at 1.
-    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError>;
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError>;
     fn writeln(&mut self, line: &str) {
         eprintln!("{line}")
     }
 }
 
-/// A host that keeps the first `limit` scenes a script images and prints nothing: for the
+/// A host that keeps the first `limit` images a script makes and prints nothing: for the
 /// tests, benchmarks and fuzz harness that look at the scenes themselves.
 #[derive(Debug)]
 pub struct Collect {
     pub scenes: Vec<Scene>,
+    /// Beside each of `scenes`: its texture functions.
+    pub programs: Vec<Option<Arc<TextureProgram>>>,
     pub limit: usize,
 }
 
@@ -175,15 +212,23 @@ impl Collect {
     pub fn new(limit: usize) -> Collect {
         Collect {
             scenes: Vec::new(),
+            programs: Vec::new(),
             limit,
         }
+    }
+
+    /// The texture functions of image `i`, interpreted over `budget`.
+    pub fn interpreted(&self, i: usize, budget: &Arc<Budget>) -> Option<InterpretedTextures> {
+        let p = self.programs.get(i)?.clone()?;
+        Some(InterpretedTextures::new(p, budget.clone()))
     }
 }
 
 impl Host for Collect {
-    fn image(&mut self, scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, _frame: u32) -> Result<(), HostError> {
         if self.scenes.len() < self.limit {
-            self.scenes.push(scene);
+            self.scenes.push(image.scene);
+            self.programs.push(image.textures);
         }
         Ok(())
     }
@@ -466,8 +511,8 @@ impl Program {
             for msg in rx {
                 match msg {
                     Msg::Line(l) => host.writeln(&l),
-                    Msg::Image(scene, frame, reply) => {
-                        let _ = reply.send(host.image(*scene, frame));
+                    Msg::Image(image, frame, reply) => {
+                        let _ = reply.send(host.image(*image, frame));
                     }
                 }
             }
@@ -515,9 +560,9 @@ impl Program {
                 } else {
                     None
                 };
-                let scene = self.finish_scene(snap, g, opts);
+                let image = self.finish_image(snap, g, opts);
                 let (rtx, rrx) = mpsc::channel();
-                if tx.send(Msg::Image(Box::new(scene), frames, rtx)).is_err() {
+                if tx.send(Msg::Image(Box::new(image), frames, rtx)).is_err() {
                     return Err(RtError::new("internal error: the host went away", span));
                 }
                 match rrx.recv() {
@@ -530,16 +575,12 @@ impl Program {
                             .to_string();
                         let mut e = RtError::new(msg, span);
                         e.kind = he.kind;
-                        // A texture fault is already a located diagnostic: keep it whole.
-                        if he
-                            .message
-                            .lines()
-                            .next()
-                            .is_some_and(|l| l.contains(": error: "))
-                        {
-                            e.rendered = Some(format!(
-                                "{}\n  = note: while rendering the `image` at {}",
-                                he.message.trim_end(),
+                        // A texture fault has its own location: kept whole, and the `image`
+                        // call becomes a note.
+                        if let Some(d) = he.located {
+                            e.located = Some(d);
+                            e = e.note(format!(
+                                "while rendering the `image` at {}",
                                 self.sources.locate(span)
                             ));
                         }
@@ -576,9 +617,6 @@ impl Program {
             Ok(()) => Ok(RunSummary { frames }),
             Err(e) => {
                 let kind = e.kind;
-                if let Some(rendered) = e.rendered {
-                    return Err(Failure { kind, rendered });
-                }
                 Err(fail(
                     kind,
                     &self.sources,
@@ -598,17 +636,13 @@ impl Program {
             || snap.table_fns.iter().any(Option::is_some)
     }
 
-    /// Names the figures' bump functions and attaches the texture functions.
-    fn finish_scene(&self, snap: world::Snapshot, globals: &[Value], opts: &Options) -> Scene {
+    /// The image of `snap`: its scene and, when it has texture functions, their program
+    /// frozen over `globals`, each figure bound to its height function.
+    fn finish_image(&self, snap: world::Snapshot, globals: &[Value], opts: &Options) -> Image {
         let any = self.has_textures(&snap);
-        let mut scene = snap.scene;
+        let scene = snap.scene;
         let hir = &self.hir;
-        for (f, t) in scene.figures.iter_mut().zip(&snap.table_fns) {
-            if let (Some(ts), Some(rid)) = (&mut f.texture, t) {
-                ts.bump = hir.routines.get(*rid as usize).map(|r| r.name.clone());
-            }
-        }
-        if any {
+        let textures = any.then(|| {
             let figures = scene
                 .figures
                 .iter()
@@ -631,30 +665,27 @@ impl Program {
                         }
                         (None, None) => None,
                     };
-                    textures::FigureTex {
+                    FigureBinding {
                         name: f.name.clone(),
                         bump,
                     }
                 })
                 .collect();
-            let t = textures::InterpretedTextures::new(
-                self.hir.clone(),
-                globals.to_vec(),
+            Arc::new(TextureProgram {
+                hir: self.hir.clone(),
+                globals: globals.into(),
                 figures,
-                self.sources.clone(),
-                opts.color,
-                opts.texture_iteration_limit,
-                opts.budget.clone(),
-            );
-            scene.textures = Some(Arc::new(t) as Arc<dyn TextureFns>);
-        }
-        scene
+                sources: self.sources.clone(),
+                iteration_limit: opts.texture_iteration_limit,
+            })
+        });
+        Image { scene, textures }
     }
 }
 
 enum Msg {
     Line(String),
-    Image(Box<Scene>, u32, mpsc::Sender<Result<(), HostError>>),
+    Image(Box<Image>, u32, mpsc::Sender<Result<(), HostError>>),
 }
 
 /// A value as `params` and `eval` print it (strings quoted in `params`).
@@ -746,6 +777,3 @@ pub fn eval_expr(text: &str, opts: &Options) -> Result<String, Failure> {
         Err(e) => Err(fail(e.kind, &sources, &[e.into_diagnostic()], opts.color)),
     }
 }
-
-#[allow(unused)]
-fn _file_id_used(_: FileId) {}

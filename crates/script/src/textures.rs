@@ -1,14 +1,19 @@
-//! [`InterpretedTextures`]: the scene's texture functions (BUMP, MODIFCOUL, FOG and the
-//! `init_text2` height functions) evaluated by the reference interpreter over the globals
-//! frozen at `image` (SPEC §5). It is the [`TextureFns`] the renderer gets from the script
-//! stage, and what crate shade finds (through `as_any`) to compile from.
+//! The texture functions of one `image` as the script stage hands them over, and their
+//! reference evaluator.
 //!
-//! Thread-safe without locks: the program and the frozen globals are shared read-only
+//! [`TextureProgram`] is plain data: the checked program ([`Hir`]), the globals frozen at
+//! `image` (SPEC §5), one [`FigureBinding`] per figure of the scene (its name and its height
+//! function — the `init_text2` function or the global BUMP) and the sources the spans point
+//! into. It is the one place the figure → height-function binding lives. Whoever renders
+//! picks an evaluator for it: [`InterpretedTextures`] here (the reference, `--interpret`, and
+//! whatever the compiler refuses) or `soltex_shade::compile` (batched SIMD code).
+//!
+//! [`InterpretedTextures`] is thread-safe without locks: the program is shared read-only
 //! (`Arc`), and every batch call builds its own interpreter with its own value stack. Each
-//! fragment gets a fresh iteration budget (`texture_iteration_limit`, loop iterations and
-//! calls together); the run's [`Budget`] is shared (its deadline is looked at before each
-//! fragment, a timeout is located at the function). Faults become
-//! [`TexFault`]s holding the rendered, located diagnostic. Knows nothing about rasterising.
+//! fragment gets a fresh iteration budget ([`TextureProgram::iteration_limit`], loop
+//! iterations and calls together); the run's [`Budget`] is shared (its deadline is looked at
+//! before each fragment, a timeout is located at the function). A fault is a [`TexFault`]
+//! holding the located diagnostic as data. Knows nothing about rasterising.
 
 use crate::hir::{Hir, RoutineId};
 use crate::interp::{FigBump, Globals, Interp, Limits, NoWorld, RtError};
@@ -27,79 +32,72 @@ pub const TEXTURE_DEPTH_LIMIT: u32 = 64;
 const RUNNING: &str = "this texture function was running when the time ran out";
 
 /// One drawn figure as the texture functions see it.
-#[derive(Clone, Debug)]
-pub struct FigureTex {
-    /// `putnamefig`'s name (as given, trailing blanks kept).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FigureBinding {
+    /// `putnamefig`'s name, as the scene has it (MODIFCOUL's `nom`).
     pub name: String,
-    /// Its height function: the `init_text2` function, or the global BUMP.
+    /// Its height function: the `init_text2` function, or the global BUMP (with the figure's
+    /// name when BUMP takes one); `None` when it has neither.
     pub bump: Option<FigBump>,
 }
 
-/// The texture functions of one `image`, interpreted.
+/// The texture functions (`BUMP`, `MODIFCOUL`, `FOG`, the `init_text2` functions) of one
+/// `image`, frozen: what every evaluator is built from. Plain data.
+#[derive(Clone, Debug)]
+pub struct TextureProgram {
+    /// The checked program the functions are routines of (`hir.bump`, `hir.modifcoul`,
+    /// `hir.fog`).
+    pub hir: Arc<Hir>,
+    /// The globals as they stood at `image`, indexed like [`Hir::globals`].
+    pub globals: Arc<[Value]>,
+    /// Per figure of the scene (same index as `Scene::figures`).
+    pub figures: Vec<FigureBinding>,
+    /// The files every span of `hir` points into.
+    pub sources: Arc<SourceMap>,
+    /// Loop iterations and calls allowed per texture-function call (`Options::texture_iteration_limit`).
+    pub iteration_limit: u64,
+}
+
+impl TextureProgram {
+    /// Routine `id`'s declaration span (where a fault with no better place is located).
+    pub fn span_of(&self, id: RoutineId) -> soltex_syntax::Span {
+        self.hir
+            .routines
+            .get(id as usize)
+            .map(|r| r.span)
+            .unwrap_or_default()
+    }
+}
+
+/// The texture functions of one `image`, interpreted: the reference evaluator of a
+/// [`TextureProgram`].
+#[derive(Clone, Debug)]
 pub struct InterpretedTextures {
-    pub(crate) hir: Arc<Hir>,
-    pub(crate) globals: Arc<Vec<Value>>,
-    pub(crate) figures: Vec<FigureTex>,
-    pub(crate) bumps: Vec<Option<FigBump>>,
-    pub(crate) sources: Arc<SourceMap>,
-    pub(crate) color: bool,
-    pub(crate) iteration_limit: u64,
-    pub(crate) budget: Arc<Budget>,
+    program: Arc<TextureProgram>,
+    /// `program.figures[i].bump`, as the interpreter indexes them (`RoutineVal::FigureBump`).
+    bumps: Vec<Option<FigBump>>,
+    budget: Arc<Budget>,
 }
 
 impl InterpretedTextures {
-    pub(crate) fn new(
-        hir: Arc<Hir>,
-        globals: Vec<Value>,
-        figures: Vec<FigureTex>,
-        sources: Arc<SourceMap>,
-        color: bool,
-        iteration_limit: u64,
-        budget: Arc<Budget>,
-    ) -> InterpretedTextures {
-        let bumps = figures.iter().map(|f| f.bump.clone()).collect();
+    /// The evaluator of `program`, charging time to the run's `budget` (its deadline).
+    pub fn new(program: Arc<TextureProgram>, budget: Arc<Budget>) -> InterpretedTextures {
+        let bumps = program.figures.iter().map(|f| f.bump.clone()).collect();
         InterpretedTextures {
-            hir,
-            globals: Arc::new(globals),
-            figures,
+            program,
             bumps,
-            sources,
-            color,
-            iteration_limit,
             budget,
         }
     }
 
-    /// The checked program the functions come from.
-    pub fn program(&self) -> &Hir {
-        &self.hir
+    /// The program it evaluates.
+    pub fn program(&self) -> &Arc<TextureProgram> {
+        &self.program
     }
 
-    /// The globals as they stood at `image`, indexed like [`Hir::globals`].
-    pub fn globals(&self) -> &[Value] {
-        &self.globals
-    }
-
-    /// Per figure of the scene: its name and height function.
-    pub fn figures(&self) -> &[FigureTex] {
-        &self.figures
-    }
-
-    pub fn sources(&self) -> &SourceMap {
-        &self.sources
-    }
-
-    /// The run's budget (memory and deadline), for a compiled replacement to share.
+    /// The run's budget (memory and deadline).
     pub fn budget(&self) -> &Arc<Budget> {
         &self.budget
-    }
-
-    fn fault(&self, e: RtError) -> TexFault {
-        TexFault(soltex_syntax::diag::render(
-            &self.sources,
-            &e.into_diagnostic(),
-            self.color,
-        ))
     }
 
     fn with_interp<T>(
@@ -108,27 +106,23 @@ impl InterpretedTextures {
     ) -> Result<T, TexFault> {
         let mut world = NoWorld;
         let mut it = Interp::new(
-            &self.hir.routines,
-            Globals::Frozen(&self.globals),
+            &self.program.hir.routines,
+            Globals::Frozen(&self.program.globals),
             &mut world,
             &self.bumps,
             Limits {
-                iterations: self.iteration_limit,
+                iterations: self.program.iteration_limit,
                 depth: TEXTURE_DEPTH_LIMIT,
                 call_cost: 1,
             },
             &self.budget,
         );
         it.clock_in_tick = false;
-        f(&mut it).map_err(|e| self.fault(*e))
+        f(&mut it).map_err(|e| TexFault::new(e.into_diagnostic()))
     }
 
     fn span_of(&self, id: RoutineId) -> soltex_syntax::Span {
-        self.hir
-            .routines
-            .get(id as usize)
-            .map(|r| r.span)
-            .unwrap_or_default()
+        self.program.span_of(id)
     }
 }
 
@@ -142,11 +136,11 @@ impl TextureFns for InterpretedTextures {
     }
 
     fn has_modcoul(&self) -> bool {
-        self.hir.modifcoul.is_some()
+        self.program.hir.modifcoul.is_some()
     }
 
     fn has_fog(&self) -> bool {
-        self.hir.fog.is_some()
+        self.program.hir.fog.is_some()
     }
 
     fn bump(&self, figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
@@ -171,10 +165,11 @@ impl TextureFns for InterpretedTextures {
     }
 
     fn modifcoul(&self, figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
-        let Some(id) = self.hir.modifcoul else {
+        let Some(id) = self.program.hir.modifcoul else {
             return Ok(());
         };
         let name: std::sync::Arc<str> = self
+            .program
             .figures
             .get(figure)
             .map_or("", |f| f.name.as_str())
@@ -216,7 +211,7 @@ impl TextureFns for InterpretedTextures {
     }
 
     fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault> {
-        let Some(id) = self.hir.fog else {
+        let Some(id) = self.program.hir.fog else {
             return Ok(());
         };
         let span = self.span_of(id);
@@ -231,9 +226,5 @@ impl TextureFns for InterpretedTextures {
             }
             Ok(())
         })
-    }
-
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
 }

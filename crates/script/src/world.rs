@@ -373,7 +373,6 @@ impl<'h> SceneWorld<'h> {
                 background: self.background,
                 settings: self.settings,
                 flags: self.flags,
-                textures: None,
             },
             table_fns,
         }
@@ -864,7 +863,7 @@ impl World for SceneWorld<'_> {
                         span,
                     ));
                 }
-                let (bump, table_size, table_fn) = if id == B::InitText2 {
+                let (table_size, table_fn) = if id == B::InitText2 {
                     let rid = match arg(7) {
                         Value::Routine(crate::value::RoutineVal::User(r)) => r,
                         _ => return Err(RtError::new("init_text2 needs a height function", span)),
@@ -876,16 +875,15 @@ impl World for SceneWorld<'_> {
                             span,
                         ));
                     }
-                    (Some(String::new()), Some(size as u32), Some(rid))
+                    (Some(size as u32), Some(rid))
                 } else {
-                    (None, None, None)
+                    (None, None)
                 };
                 let fd = self.fig(&arg(0), span)?;
                 fd.texture = Some(TextureSpace {
                     min,
                     extent,
                     init_from_world: Affine3A::IDENTITY,
-                    bump,
                     table_size,
                 });
                 fd.table_fn = table_fn;

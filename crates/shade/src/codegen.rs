@@ -33,21 +33,10 @@
 
 use crate::ir::{self, BinOp, Block, Function, Imm, Node, NoiseFn, Op, Operand, RegKind, Ty, UnOp};
 use crate::opt;
-use crate::vm::{Code, Inst};
+use crate::ShadeError;
+use crate::vm::{Code, CodeParts, Inst};
 use std::collections::{HashMap, HashSet};
-use std::fmt;
 
-/// Why a function cannot be compiled (the caller keeps the interpreter).
-#[derive(Clone, Debug, PartialEq)]
-pub struct CodegenError(pub String);
-
-impl fmt::Display for CodegenError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for CodegenError {}
 
 struct Gen<'a> {
     f: &'a Function,
@@ -69,10 +58,10 @@ struct Gen<'a> {
     ticks: bool,
 }
 
-fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
+fn imm_bits(i: &Imm) -> Result<f32, ShadeError> {
     Ok(match i {
         Imm::Real(r) if !(*r as f32).is_finite() => {
-            return Err(CodegenError(format!(
+            return Err(ShadeError(format!(
                 "the real {r} does not fit in the compiled code's f32 lanes"
             )));
         }
@@ -80,7 +69,7 @@ fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
         // Integers are exact f32 lanes below 2²⁴ (module docs of lib.rs): a larger constant
         // would compute something other than the interpreter's i64.
         Imm::Int(n) if n.unsigned_abs() >= 1 << 24 => {
-            return Err(CodegenError(format!(
+            return Err(ShadeError(format!(
                 "the integer {n} is beyond what the compiled code holds exactly (|n| < 2^24)"
             )));
         }
@@ -88,7 +77,7 @@ fn imm_bits(i: &Imm) -> Result<f32, CodegenError> {
         Imm::Bool(true) => f32::from_bits(u32::MAX),
         Imm::Bool(false) => 0.0,
         Imm::Str(s) => {
-            return Err(CodegenError(format!(
+            return Err(ShadeError(format!(
                 "the string '{s}' is used at run time (only figure-name comparisons that fold per figure are compiled)"
             )));
         }
@@ -122,11 +111,11 @@ impl Gen<'_> {
         r
     }
 
-    fn operand(&mut self, o: &Operand) -> Result<u32, CodegenError> {
+    fn operand(&mut self, o: &Operand) -> Result<u32, ShadeError> {
         match o {
             Operand::Reg(r) => {
                 if self.f.ty(*r) == Ty::Str {
-                    return Err(CodegenError(format!(
+                    return Err(ShadeError(format!(
                         "a string value ({}) is used at run time in {}",
                         self.f.regs[*r as usize].name, self.f.name
                     )));
@@ -143,18 +132,18 @@ impl Gen<'_> {
     /// A noise call's period (`max` 2²⁰) or octave count (`max` 32): a constant in the range
     /// the interpreter accepts, else the function is not compiled (the interpreter raises the
     /// fault, or not, if the call runs).
-    fn imm_u32(&self, o: &Operand, what: &str, max: f64) -> Result<u32, CodegenError> {
+    fn imm_u32(&self, o: &Operand, what: &str, max: f64) -> Result<u32, ShadeError> {
         match o {
             Operand::Imm(i)
                 if i.as_f64() >= 0.0 && i.as_f64() <= max && i.as_f64().fract() == 0.0 =>
             {
                 Ok(i.as_f64() as u32)
             }
-            Operand::Imm(i) => Err(CodegenError(format!(
+            Operand::Imm(i) => Err(ShadeError(format!(
                 "a noise {what} of {} is outside what the interpreter accepts",
                 i.as_f64()
             ))),
-            _ => Err(CodegenError(format!(
+            _ => Err(ShadeError(format!(
                 "the {what} of a noise call must be a constant once globals are frozen"
             ))),
         }
@@ -239,9 +228,9 @@ impl Gen<'_> {
         }
     }
 
-    fn inst(&mut self, i: &ir::Inst, mask: Option<u32>) -> Result<(), CodegenError> {
+    fn inst(&mut self, i: &ir::Inst, mask: Option<u32>) -> Result<(), ShadeError> {
         if self.f.ty(i.dst) == Ty::Str {
-            return Err(CodegenError(format!(
+            return Err(ShadeError(format!(
                 "a string variable ({}) is assigned at run time in {}",
                 self.f.regs[i.dst as usize].name, self.f.name
             )));
@@ -252,7 +241,7 @@ impl Gen<'_> {
                 self.finish(i, a, mask);
             }
             Op::FigureName => {
-                return Err(CodegenError("the figure name was not specialised".into()));
+                return Err(ShadeError("the figure name was not specialised".into()));
             }
             Op::Tick(n) => {
                 if self.ticks && *n > 0 {
@@ -272,7 +261,7 @@ impl Gen<'_> {
                     match e {
                         Operand::Imm(v) => table.push(imm_bits(v)?),
                         Operand::Reg(_) => {
-                            return Err(CodegenError(
+                            return Err(ShadeError(
                                 "a local array indexed by a value known only at run time".into(),
                             ));
                         }
@@ -501,8 +490,8 @@ impl Gen<'_> {
     fn region<T>(
         &mut self,
         exit: &HashSet<u32>,
-        body: impl FnOnce(&mut Self) -> Result<T, CodegenError>,
-    ) -> Result<T, CodegenError> {
+        body: impl FnOnce(&mut Self) -> Result<T, ShadeError>,
+    ) -> Result<T, ShadeError> {
         let saved = self.exit.clone();
         self.exit.extend(exit.iter().copied());
         let r = body(self);
@@ -516,7 +505,7 @@ impl Gen<'_> {
         b: &Block,
         out: &HashSet<u32>,
         exit: &HashSet<u32>,
-    ) -> Result<(), CodegenError> {
+    ) -> Result<(), ShadeError> {
         let at = self.insts.len();
         self.insts.push(Inst::SkipIfNone { mask: m, to: 0 });
         self.region(exit, |g| g.block(b, Some(m), out))?;
@@ -530,10 +519,10 @@ impl Gen<'_> {
         &mut self,
         mask: Option<u32>,
         exit: &HashSet<u32>,
-        head: &dyn Fn(&mut Self, u32) -> Result<u32, CodegenError>,
-        body: &dyn Fn(&mut Self, u32) -> Result<(), CodegenError>,
+        head: &dyn Fn(&mut Self, u32) -> Result<u32, ShadeError>,
+        body: &dyn Fn(&mut Self, u32) -> Result<(), ShadeError>,
         loc: ir::Loc,
-    ) -> Result<(), CodegenError> {
+    ) -> Result<(), ShadeError> {
         let active = self.new_reg();
         let start = match mask {
             Some(m) => m,
@@ -575,7 +564,7 @@ impl Gen<'_> {
         b: &Block,
         mask: Option<u32>,
         out: &HashSet<u32>,
-    ) -> Result<(), CodegenError> {
+    ) -> Result<(), ShadeError> {
         // What is live after each node.
         let mut after = vec![HashSet::new(); b.len()];
         let mut live = out.clone();
@@ -964,7 +953,7 @@ fn count_uses(f: &Function) -> HashMap<u32, usize> {
 
 /// Generates VM code for `f` (already specialised and optimised). Fails on what the VM cannot
 /// run: a string left at run time, a noise period or octave count that is not a constant.
-pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, CodegenError> {
+pub fn generate(f: &Function, loop_limit: u32) -> Result<Code, ShadeError> {
     generate_with(f, loop_limit, true)
 }
 
@@ -974,8 +963,8 @@ pub(crate) fn generate_with(
     f: &Function,
     loop_limit: u32,
     compact: bool,
-) -> Result<Code, CodegenError> {
-    f.validate().map_err(|e| CodegenError(e.0))?;
+) -> Result<Code, ShadeError> {
+    f.validate()?;
     // Code without loops whose calls cannot pass the budget needs no tick counted.
     let (loops, most) = tick_bound(&f.body);
     let ticks = loops || most > u64::from(loop_limit);
@@ -1032,7 +1021,7 @@ pub(crate) fn generate_with(
     entry.sort_unstable();
     for r in entry {
         if f.ty(r) == Ty::Str {
-            return Err(CodegenError(format!(
+            return Err(ShadeError(format!(
                 "string variable {} read at run time",
                 f.regs[r as usize].name
             )));
@@ -1050,7 +1039,7 @@ pub(crate) fn generate_with(
             *c = true;
         }
     }
-    let mut code = Code {
+    let code = CodeParts {
         is_const,
         name: f.name.clone(),
         insts: g.insts,
@@ -1064,10 +1053,12 @@ pub(crate) fn generate_with(
         locs: f.locs.clone(),
         loop_limit,
     };
-    code.validate().map_err(CodegenError)?;
-    if compact {
-        crate::regalloc::compact(&mut code);
-        code.validate().map_err(CodegenError)?;
+    // Checked before and after register allocation (which relies on valid code).
+    let checked = Code::new(code)?;
+    if !compact {
+        return Ok(checked);
     }
-    Ok(code)
+    let mut code = checked.into_parts();
+    crate::regalloc::compact(&mut code);
+    Code::new(code)
 }

@@ -22,10 +22,11 @@
 //! language's variables (assigned under masks); `Temp` registers are single-assignment
 //! expression temporaries used only in the region that defines them.
 //!
-//! Every instruction carries a [`Loc`]: an index into [`Function::locs`], the pre-rendered
-//! source location (`file:line:col` and the source line) used by run-time faults.
+//! Every instruction carries a [`Loc`]: an index into [`Function::locs`], the span in the
+//! scene's sources a run-time fault there is located at (data; rendered only when reported).
 
-use std::fmt;
+use crate::ShadeError;
+use soltex_syntax::Span;
 use std::sync::Arc;
 
 pub type Reg = u32;
@@ -306,23 +307,11 @@ pub struct Function {
     /// Registers read back after the body, in the caller's order.
     pub outputs: Vec<Reg>,
     pub body: Block,
-    /// Pre-rendered source locations (`file:line:col` + source line).
-    pub locs: Vec<String>,
+    /// Source spans, interned (what a [`Loc`] indexes).
+    pub locs: Vec<Span>,
     /// The function's own location (a NaN reaching an output is reported there).
     pub loc: Loc,
 }
-
-/// A malformed IR (a bug of the lowering, or an unsupported construct it let through).
-#[derive(Clone, Debug, PartialEq)]
-pub struct IrError(pub String);
-
-impl fmt::Display for IrError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for IrError {}
 
 impl Function {
     pub fn ty(&self, r: Reg) -> Ty {
@@ -340,14 +329,14 @@ impl Function {
     }
 
     /// Checks that every register exists and every location exists.
-    pub fn validate(&self) -> Result<(), IrError> {
+    pub fn validate(&self) -> Result<(), ShadeError> {
         let n = self.regs.len() as u32;
         let nl = self.locs.len() as u32;
-        let bad_reg = |r: Reg| -> Result<(), IrError> {
+        let bad_reg = |r: Reg| -> Result<(), ShadeError> {
             if r < n {
                 Ok(())
             } else {
-                Err(IrError(format!("register r{r} out of range")))
+                Err(ShadeError(format!("register r{r} out of range")))
             }
         };
         let bad_op = |o: &Operand| match o {
@@ -358,15 +347,15 @@ impl Function {
             if l < nl {
                 Ok(())
             } else {
-                Err(IrError(format!("location {l} out of range")))
+                Err(ShadeError(format!("location {l} out of range")))
             }
         };
         fn walk(
             b: &Block,
-            r: &dyn Fn(Reg) -> Result<(), IrError>,
-            o: &dyn Fn(&Operand) -> Result<(), IrError>,
-            l: &dyn Fn(Loc) -> Result<(), IrError>,
-        ) -> Result<(), IrError> {
+            r: &dyn Fn(Reg) -> Result<(), ShadeError>,
+            o: &dyn Fn(&Operand) -> Result<(), ShadeError>,
+            l: &dyn Fn(Loc) -> Result<(), ShadeError>,
+        ) -> Result<(), ShadeError> {
             for node in b {
                 match node {
                     Node::Inst(i) => {
@@ -465,15 +454,15 @@ pub struct Builder {
 }
 
 impl Builder {
-    /// A new function; `loc` is its own rendered location.
-    pub fn new(name: &str, loc: &str) -> Builder {
+    /// A new function; `loc` is its own span (its declaration).
+    pub fn new(name: &str, loc: Span) -> Builder {
         let f = Function {
             name: name.to_string(),
             regs: Vec::new(),
             inputs: Vec::new(),
             outputs: Vec::new(),
             body: Vec::new(),
-            locs: vec![loc.to_string()],
+            locs: vec![loc],
             loc: 0,
         };
         Builder {
@@ -482,12 +471,12 @@ impl Builder {
         }
     }
 
-    /// Interns a rendered location.
-    pub fn loc(&mut self, text: &str) -> Loc {
-        if let Some(i) = self.f.locs.iter().position(|l| l == text) {
+    /// Interns a source span.
+    pub fn loc(&mut self, span: Span) -> Loc {
+        if let Some(i) = self.f.locs.iter().position(|l| *l == span) {
             return i as Loc;
         }
-        self.f.locs.push(text.to_string());
+        self.f.locs.push(span);
         (self.f.locs.len() - 1) as Loc
     }
 
@@ -726,9 +715,9 @@ impl Builder {
         self.blocks.pop().unwrap_or_default()
     }
 
-    pub fn finish(mut self) -> Result<Function, IrError> {
+    pub fn finish(mut self) -> Result<Function, ShadeError> {
         if self.blocks.len() != 1 {
-            return Err(IrError("unbalanced blocks in the IR builder".into()));
+            return Err(ShadeError("unbalanced blocks in the IR builder".into()));
         }
         self.f.body = self.blocks.pop().unwrap_or_default();
         self.f.validate()?;

@@ -68,15 +68,17 @@
 //! interpreter evaluates dead values too); only copies, comparisons, selects and operations
 //! that are finite on finite operands are.
 //!
-//! What a detected fault becomes: with [`compile_shared`] (what the renderer uses) the batch
-//! is run again by the reference interpreter the code was compiled from. The interpreter then
+//! What a detected fault becomes: with [`compile_with_reference`] (what the renderer uses) the
+//! batch is run again by the reference interpreter the code was compiled from. The interpreter then
 //! raises the language's fault — the same `file:line:col`, message, values and call trace as
 //! `--interpret`, since it is the interpreter's — or finds none (an f32 overflow f64 does not
 //! have, an integer past 2²⁴ that fits an i64), and its results are the batch's. So the
 //! checks only need to be conservative, never exact, and `render` and `render --interpret`
 //! fail alike. Without a reference ([`compile`], [`CompiledTextures::from_program`]) the
-//! fault is reported from the compiled code: the same location as the interpreter for zero
-//! divisors, bounds, `clamp` and loops, the kind of fault in the compiled code's words.
+//! fault is reported from the compiled code: the same span as the interpreter for zero
+//! divisors, bounds, `clamp` and loops, the kind of fault in the compiled code's words. A
+//! fault is data either way ([`TexFault`]: a diagnostic holding the span every instruction
+//! keeps from the lowering, [`ir::Function::locs`]), rendered only where it is reported.
 //!
 //! Hot-path cost: a check is one pass over the batch (load, compare, or) and one branch;
 //! nothing per lane. Straight arithmetic is checked once per variable written or value read
@@ -93,11 +95,15 @@
 //! `-C target-cpu=x86-64-v3`.
 //!
 //! # Entry points
-//! [`compile`] takes the scene's `TextureFns` (the script's `InterpretedTextures`, reached
-//! through `as_any`) and returns [`CompiledTextures`] or a [`CompileError`] — the caller then
-//! keeps the interpreter; [`compile_shared`] also keeps it as the reference for faults.
-//! [`CompiledTextures::working_set_bytes`] is what the compiled code needs in memory. [`CompiledTextures::from_program`] compiles hand-built IR (tests,
-//! benchmarks); [`texshade`] evaluates functions over grids without the rasteriser.
+//! [`compile`] takes the script's frozen [`TextureProgram`] (plain data: the checked program,
+//! the globals at `image`, each figure's height function, the sources) and returns
+//! [`CompiledTextures`] or a [`ShadeError`] — the caller then runs the script's
+//! `InterpretedTextures` instead; [`compile_with_reference`] compiles the program of an
+//! `InterpretedTextures` and keeps it as the reference for faults. One error type,
+//! [`ShadeError`], for everything refused on the way (lowering, IR checks, code generation,
+//! [`vm::Code::new`]'s validation). [`CompiledTextures::working_set_bytes`] is what the
+//! compiled code needs in memory. [`CompiledTextures::from_program`] compiles hand-built IR
+//! ([`IrProgram`]: tests, benchmarks).
 //!
 //! # Where compiled code differs from the interpreter (by design, documented)
 //! - Arithmetic is `f32` (the interpreter's is `f64`); the differential tests hold every
@@ -116,16 +122,19 @@ pub mod lower;
 pub mod opt;
 pub mod regalloc;
 pub mod simd;
-pub mod texshade;
 pub mod vm;
 
 #[cfg(test)]
 mod difftests;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod texshade;
 
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TexFault, TextureFns};
+use soltex_script::{InterpretedTextures, TextureProgram};
+use soltex_syntax::Diagnostic;
 use std::cell::RefCell;
 use std::fmt;
 use std::sync::Arc;
@@ -134,29 +143,19 @@ use wide::f32x8;
 /// Default iterations allowed per loop per texture call (SPEC §5).
 pub const LOOP_LIMIT: u32 = 10_000;
 
-/// Why the texture functions could not be compiled; the caller keeps the interpreter.
+/// Why the texture functions could not be compiled (a construct the compiler does not take,
+/// recursion, malformed IR or code): the caller runs the interpreter instead. The one error
+/// type of this crate.
 #[derive(Clone, Debug, PartialEq)]
-pub struct CompileError(pub String);
+pub struct ShadeError(pub String);
 
-impl fmt::Display for CompileError {
+impl fmt::Display for ShadeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.0)
     }
 }
 
-impl std::error::Error for CompileError {}
-
-impl From<codegen::CodegenError> for CompileError {
-    fn from(e: codegen::CodegenError) -> CompileError {
-        CompileError(e.0)
-    }
-}
-
-impl From<ir::IrError> for CompileError {
-    fn from(e: ir::IrError) -> CompileError {
-        CompileError(e.0)
-    }
-}
+impl std::error::Error for ShadeError {}
 
 /// Compilation options.
 #[derive(Clone, Copy, Debug)]
@@ -244,16 +243,10 @@ impl Lanes<'_> {
     }
 }
 
-/// Renders a fault at its pre-rendered location. Locations from the lowering are whole
-/// diagnostics rendered by soltex-syntax with [`lower::MSG_SLOT`] standing for the message (so
-/// a compiled fault looks like the interpreter's); hand-written ones are `file:line:col` and an
-/// optional snippet after a newline.
-fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
-    let loc = code
-        .locs
-        .get(f.loc as usize)
-        .map(String::as_str)
-        .unwrap_or("<texture>");
+/// The fault `f` of `code` as data: the interpreter's wording, located at the span the
+/// faulting instruction kept from the lowering.
+fn fault(code: &vm::Code, f: vm::Fault) -> TexFault {
+    let span = code.locs.get(f.loc as usize).copied().unwrap_or_default();
     // The interpreter's wording (soltex-script interp.rs).
     let what = match f.kind {
         vm::FaultKind::DivZero => "division by zero".to_string(),
@@ -268,19 +261,7 @@ fn render_fault(code: &vm::Code, f: vm::Fault) -> TexFault {
         }
         vm::FaultKind::ClampRange => "`clamp` needs lo <= hi".to_string(),
     };
-    if loc.contains(lower::MSG_SLOT) {
-        return TexFault(loc.replacen(lower::MSG_SLOT, &what, 1));
-    }
-    let (head, rest) = match loc.split_once('\n') {
-        Some((h, r)) => (h, Some(r)),
-        None => (loc, None),
-    };
-    let mut s = format!("{head}: error: {what} (in {})", code.name);
-    if let Some(r) = rest {
-        s.push('\n');
-        s.push_str(r);
-    }
-    TexFault(s)
+    TexFault::new(Diagnostic::error(what, span))
 }
 
 impl Kernel {
@@ -289,7 +270,7 @@ impl Kernel {
         f: &ir::Function,
         figure_name: &str,
         opts: &Options,
-    ) -> Result<Kernel, CompileError> {
+    ) -> Result<Kernel, ShadeError> {
         let mut g = f.clone();
         opt::optimise(&mut g, figure_name);
         let code = codegen::generate(&g, opts.loop_limit)?;
@@ -361,7 +342,7 @@ impl Kernel {
                 }
                 if let Err(mut f) = vm::run_batch(code, file, nchunks, self.isa) {
                     f.lane = base + f.lane.min(len - 1);
-                    redo(base, len, render_fault(code, f))?;
+                    redo(base, len, fault(code, f))?;
                     base += len;
                     continue;
                 }
@@ -387,13 +368,17 @@ impl Kernel {
         let n = inputs.iter().map(|s| s.len()).min().unwrap_or(0);
         let n = outputs.iter().map(|s| s.len()).fold(n, usize::min);
         if inputs.len() != self.code.inputs.len() || outputs.len() != self.code.outputs.len() {
-            return Err(TexFault(format!(
-                "internal error: {} called with {} inputs and {} outputs (expects {} and {})",
-                self.code.name,
-                inputs.len(),
-                outputs.len(),
-                self.code.inputs.len(),
-                self.code.outputs.len()
+            let span = self.code.locs.first().copied().unwrap_or_default();
+            return Err(TexFault::new(Diagnostic::error(
+                format!(
+                    "internal error: {} called with {} inputs and {} outputs (expects {} and {})",
+                    self.code.name,
+                    inputs.len(),
+                    outputs.len(),
+                    self.code.inputs.len(),
+                    self.code.outputs.len()
+                ),
+                span,
             )));
         }
         self.run(
@@ -416,12 +401,12 @@ impl Kernel {
     }
 }
 
-/// One figure as the texture stage sees it.
+/// One figure as the compiled texture stage sees it.
 #[derive(Clone, Debug)]
-pub struct FigureTex {
+pub struct IrFigure {
     /// The name given by `putnamefig` ('' when none).
     pub name: String,
-    /// Index into [`TextureProgram::bumps`] of its height function, if it has one.
+    /// Index into [`IrProgram::bumps`] of its height function, if it has one.
     pub bump: Option<usize>,
 }
 
@@ -433,8 +418,8 @@ pub struct FigureTex {
 ///   `color.rgb, w, n, tmin, tmax, m, trans` (`trans` Bool, the rest Real);
 /// - `fog`: `point.xyz, eye.xyz, cc.rgb` → `cc.rgb`.
 #[derive(Clone, Debug, Default)]
-pub struct TextureProgram {
-    pub figures: Vec<FigureTex>,
+pub struct IrProgram {
+    pub figures: Vec<IrFigure>,
     pub bumps: Vec<ir::Function>,
     /// `modifcoul` for each figure, before specialisation (its `hauteur` is that figure's bump,
     /// already inlined by the lowering): indexed like `figures`.
@@ -447,10 +432,10 @@ pub struct CompiledTextures {
     bump: Vec<Option<Arc<Kernel>>>,
     modifcoul: Option<Vec<Arc<Kernel>>>,
     fog: Option<Kernel>,
-    /// The reference the code was compiled from ([`compile_shared`]): a batch on which the
-    /// compiled code faults is run again by it, which raises the language's fault with its
-    /// exact message, or none (see the module docs, "Faults").
-    reference: Option<Arc<dyn TextureFns>>,
+    /// The reference the code was compiled from ([`compile_with_reference`]): a batch on
+    /// which the compiled code faults is run again by it, which raises the language's fault
+    /// with its exact message, or none (see the module docs, "Faults").
+    reference: Option<InterpretedTextures>,
 }
 
 impl fmt::Debug for CompiledTextures {
@@ -469,9 +454,9 @@ const BUMP_IO: (usize, usize) = (3, 1);
 const MODCOUL_IO: (usize, usize) = (18, 9);
 const FOG_IO: (usize, usize) = (9, 3);
 
-fn check_io(f: &ir::Function, io: (usize, usize), what: &str) -> Result<(), CompileError> {
+fn check_io(f: &ir::Function, io: (usize, usize), what: &str) -> Result<(), ShadeError> {
     if f.inputs.len() != io.0 || f.outputs.len() != io.1 {
-        return Err(CompileError(format!(
+        return Err(ShadeError(format!(
             "{what} {} has {} inputs and {} outputs; the interface wants {} and {}",
             f.name,
             f.inputs.len(),
@@ -486,10 +471,7 @@ fn check_io(f: &ir::Function, io: (usize, usize), what: &str) -> Result<(), Comp
 impl CompiledTextures {
     /// Specialises and compiles every function of `p` (one kernel per distinct figure name and
     /// function).
-    pub fn from_program(
-        p: &TextureProgram,
-        opts: &Options,
-    ) -> Result<CompiledTextures, CompileError> {
+    pub fn from_program(p: &IrProgram, opts: &Options) -> Result<CompiledTextures, ShadeError> {
         let mut cache: std::collections::HashMap<(usize, String), Arc<Kernel>> = Default::default();
         let mut bump = Vec::with_capacity(p.figures.len());
         for fig in &p.figures {
@@ -499,7 +481,7 @@ impl CompiledTextures {
                     let f = p
                         .bumps
                         .get(i)
-                        .ok_or_else(|| CompileError(format!("bump {i} missing")))?;
+                        .ok_or_else(|| ShadeError(format!("bump {i} missing")))?;
                     check_io(f, BUMP_IO, "bump")?;
                     let key = (i, fig.name.trim_end().to_string());
                     Some(match cache.get(&key) {
@@ -518,7 +500,7 @@ impl CompiledTextures {
             None => None,
             Some(fs) => {
                 if fs.len() != p.figures.len() {
-                    return Err(CompileError("one modifcoul per figure expected".into()));
+                    return Err(ShadeError("one modifcoul per figure expected".into()));
                 }
                 let mut v = Vec::with_capacity(fs.len());
                 for (f, fig) in fs.iter().zip(&p.figures) {
@@ -589,7 +571,7 @@ impl CompiledTextures {
                 (c.insts.len() * std::mem::size_of::<vm::Inst>()
                     + c.consts.len() * 8
                     + tables
-                    + c.locs.iter().map(String::len).sum::<usize>()) as u64
+                    + c.locs.len() * std::mem::size_of::<soltex_syntax::Span>()) as u64
             })
             .sum();
         file.saturating_mul(threads.max(1) as u64)
@@ -605,7 +587,7 @@ impl CompiledTextures {
         n: usize,
         out: &mut [f32],
         load: impl FnMut(usize, usize, &mut Lanes),
-        redo: impl Fn(usize, usize, &mut [f32], &Arc<dyn TextureFns>) -> Result<(), TexFault>,
+        redo: impl Fn(usize, usize, &mut [f32], &InterpretedTextures) -> Result<(), TexFault>,
     ) -> Result<(), TexFault> {
         let Some(k) = self.bump_kernel(figure) else {
             out.fill(0.0);
@@ -841,49 +823,46 @@ impl TextureFns for CompiledTextures {
             },
         )
     }
-
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
 }
 
-/// Compiles the texture functions of a scene from the script's reference implementation
-/// (`soltex_script::textures::InterpretedTextures`, reached through `as_any`). Returns `Err`
-/// for anything not compiled (the caller keeps `textures` then), including a `textures` that
-/// is not the script's.
-pub fn compile(textures: &dyn TextureFns) -> Result<CompiledTextures, CompileError> {
-    compile_with(textures, &Options::default())
+/// Compiles the texture functions of `program` (one kernel per figure and function,
+/// specialised for the figure's name). Returns `Err` for anything not compiled (the caller
+/// runs the script's `InterpretedTextures` then). Faults are reported from the compiled code;
+/// [`compile_with_reference`] is what a renderer wants.
+pub fn compile(program: &TextureProgram) -> Result<CompiledTextures, ShadeError> {
+    let opts = Options {
+        loop_limit: u32::try_from(program.iteration_limit).unwrap_or(u32::MAX),
+        ..Options::default()
+    };
+    compile_with(program, &opts)
 }
 
-/// [`compile`], keeping `textures` as the reference: a batch on which the compiled code
-/// faults is run again by it, so that every fault is the interpreter's, with its exact
+/// [`compile`] of `reference`'s program, keeping `reference`: a batch on which the compiled
+/// code faults is run again by it, so that every fault is the interpreter's, with its exact
 /// message, and a fault the compiled code only suspects (an f32 overflow f64 does not have,
 /// an integer past 2²⁴) is not one. What the renderer uses.
-pub fn compile_shared(textures: Arc<dyn TextureFns>) -> Result<CompiledTextures, CompileError> {
-    let mut c = compile_with(textures.as_ref(), &Options::default())?;
-    c.reference = Some(textures);
+pub fn compile_with_reference(
+    reference: &InterpretedTextures,
+) -> Result<CompiledTextures, ShadeError> {
+    let mut c = compile(reference.program())?;
+    c.reference = Some(reference.clone());
     Ok(c)
 }
 
 /// [`compile`] with explicit options.
 pub fn compile_with(
-    textures: &dyn TextureFns,
+    program: &TextureProgram,
     opts: &Options,
-) -> Result<CompiledTextures, CompileError> {
-    let it = textures
-        .as_any()
-        .downcast_ref::<soltex_script::textures::InterpretedTextures>()
-        .ok_or_else(|| CompileError("the texture functions are not the script's".into()))?;
-    let hir = it.program();
-    let (globals, sources) = (it.globals(), it.sources());
-    let mut p = TextureProgram::default();
-    for (i, fig) in it.figures().iter().enumerate() {
+) -> Result<CompiledTextures, ShadeError> {
+    let hir = &*program.hir;
+    let globals = &program.globals[..];
+    let mut p = IrProgram::default();
+    for fig in &program.figures {
         let bump = match &fig.bump {
             Some(fb) => {
                 let f = lower::lower(
                     hir,
                     globals,
-                    sources,
                     lower::Entry::Bump,
                     fb.routine,
                     Some(fb),
@@ -894,19 +873,17 @@ pub fn compile_with(
             }
             None => None,
         };
-        let _ = i;
-        p.figures.push(FigureTex {
+        p.figures.push(IrFigure {
             name: fig.name.clone(),
             bump,
         });
     }
     if let Some(m) = hir.modifcoul {
         let mut v = Vec::with_capacity(p.figures.len());
-        for fig in it.figures() {
+        for fig in &program.figures {
             v.push(lower::lower(
                 hir,
                 globals,
-                sources,
                 lower::Entry::Modifcoul,
                 m,
                 fig.bump.as_ref(),
@@ -919,7 +896,6 @@ pub fn compile_with(
         p.fog = Some(lower::lower(
             hir,
             globals,
-            sources,
             lower::Entry::Fog,
             fg,
             None,

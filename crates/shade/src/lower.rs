@@ -17,10 +17,10 @@
 //!   the interpreter's short-circuit evaluation.
 //!
 //! Anything else (figures, `random`, output, arrays indexed by a run-time value, strings at
-//! run time, noise periods that are not constant) is a [`CompileError`]: the caller keeps the
+//! run time, noise periods that are not constant) is a [`ShadeError`]: the caller keeps the
 //! interpreter for the scene.
 
-use crate::CompileError;
+use crate::ShadeError;
 use crate::ir::{self, BinOp, Builder, Imm, NoiseFn, Op, Operand, Reg, Ty, UnOp};
 use soltex_script::builtins::B;
 use soltex_script::hir::{
@@ -30,24 +30,19 @@ use soltex_script::hir::{
 use soltex_script::interp::FigBump;
 use soltex_script::types::Type;
 use soltex_script::value::Value;
-use soltex_syntax::{Diagnostic, SourceMap, Span};
+use soltex_syntax::Span;
 use std::sync::Arc;
-
-/// Stands for the fault's message in a pre-rendered location (see `render_fault` in lib.rs).
-/// U+FFFC OBJECT REPLACEMENT CHARACTER: a placeholder the renderer shows as is (it escapes
-/// control characters such as U+0001, which would no longer be found).
-pub const MSG_SLOT: &str = "\u{fffc}";
 
 /// Nested inlined calls allowed (deeper is treated like recursion).
 const MAX_INLINE_DEPTH: usize = 32;
 
-type R<T> = Result<T, CompileError>;
+type R<T> = Result<T, ShadeError>;
 
 /// Routine `id` of the checked program.
 fn routine(hir: &Hir, id: RoutineId) -> R<&hir::Routine> {
     hir.routines
         .get(id as usize)
-        .ok_or_else(|| CompileError("unknown routine".into()))
+        .ok_or_else(|| ShadeError("unknown routine".into()))
 }
 
 /// Routine `id`, called with `nargs` arguments (as many as it has parameters).
@@ -60,7 +55,7 @@ fn called(hir: &Hir, id: RoutineId, nargs: usize) -> R<&hir::Routine> {
 }
 
 fn err<T>(msg: impl Into<String>) -> R<T> {
-    Err(CompileError(msg.into()))
+    Err(ShadeError(msg.into()))
 }
 
 /// Scalar types of a value of type `ty`, flattened.
@@ -159,7 +154,6 @@ fn index_span(e: &Expr) -> Span {
 struct Lowerer<'a> {
     hir: &'a Hir,
     globals: &'a [Value],
-    sources: &'a SourceMap,
     b: Builder,
     /// The routines being inlined (recursion check).
     stack: Vec<RoutineId>,
@@ -173,9 +167,7 @@ struct Lowerer<'a> {
 
 impl<'a> Lowerer<'a> {
     fn loc(&mut self, span: Span) -> ir::Loc {
-        let text =
-            soltex_syntax::diag::render(self.sources, &Diagnostic::error(MSG_SLOT, span), false);
-        self.b.loc(&text)
+        self.b.loc(span)
     }
 
     fn fresh(&mut self, ty: &Type, name: &str) -> R<Vec<Reg>> {
@@ -264,7 +256,7 @@ impl<'a> Lowerer<'a> {
                 imms(
                     self.globals
                         .get(*g as usize)
-                        .ok_or_else(|| CompileError("unknown global".into()))?,
+                        .ok_or_else(|| ShadeError("unknown global".into()))?,
                     &mut v,
                 )?;
                 Place::Const(v)
@@ -710,7 +702,7 @@ impl<'a> Lowerer<'a> {
             slots.push(Slot::Regs(regs));
         }
         self.enter(id, slots, span)?
-            .ok_or_else(|| CompileError("a procedure used as a height".into()))
+            .ok_or_else(|| ShadeError("a procedure used as a height".into()))
     }
 
     fn inline(
@@ -974,19 +966,16 @@ pub enum Entry {
 pub fn lower(
     hir: &Hir,
     globals: &[Value],
-    sources: &SourceMap,
     entry: Entry,
     routine: RoutineId,
     fig_bump: Option<&FigBump>,
     fig_name: &str,
-) -> Result<ir::Function, CompileError> {
+) -> Result<ir::Function, ShadeError> {
     let r = self::routine(hir, routine)?;
-    let head = soltex_syntax::diag::render(sources, &Diagnostic::error(MSG_SLOT, r.span), false);
     let mut l = Lowerer {
         hir,
         globals,
-        sources,
-        b: Builder::new(&r.name, &head),
+        b: Builder::new(&r.name, r.span),
         stack: Vec::new(),
         fig_bump,
         fig_name,

@@ -18,11 +18,11 @@
 //! whatever an earlier value left in a slot is never observed. The tests compare random
 //! programs with and without this pass, bit for bit.
 
-use crate::vm::{Code, Inst, R};
+use crate::vm::{CodeParts, Inst, R};
 
 /// The registers the caller or the VM sees, which keep slots of their own: inputs, outputs,
 /// the iteration counter and the constants, in that order.
-fn pinned(code: &Code) -> impl Iterator<Item = R> + '_ {
+fn pinned(code: &CodeParts) -> impl Iterator<Item = R> + '_ {
     code.inputs
         .iter()
         .chain(&code.outputs)
@@ -35,7 +35,7 @@ fn pinned(code: &Code) -> impl Iterator<Item = R> + '_ {
 /// becomes `v := op(…)` (every op reads its operands before it writes, chunk by chunk, so `v`
 /// may be among them). Only when no jump lands on the copy, so both instructions always run
 /// together. Jump targets are renumbered.
-fn coalesce_copies(code: &mut Code) {
+fn coalesce_copies(code: &mut CodeParts) {
     let n = code.nregs as usize;
     let mut is_pinned = vec![false; n];
     for r in pinned(code) {
@@ -97,8 +97,8 @@ fn coalesce_copies(code: &mut Code) {
 }
 
 /// Renumbers `code`'s registers (see the module documentation), after coalescing copies into
-/// the instruction that computed their value. `code` must be valid (`Code::validate`).
-pub fn compact(code: &mut Code) {
+/// the instruction that computed their value. `code` must be valid (it was a [`Code`]).
+pub fn compact(code: &mut CodeParts) {
     coalesce_copies(code);
     let n = code.nregs as usize;
     // Live spans (first, last mention); None = never mentioned.
@@ -210,9 +210,10 @@ pub fn compact(code: &mut Code) {
 mod tests {
     use super::*;
     use crate::ir::BinOp;
+    use crate::vm::Code;
 
-    fn code(insts: Vec<Inst>, nregs: u32) -> Code {
-        Code {
+    fn code(insts: Vec<Inst>, nregs: u32) -> CodeParts {
+        CodeParts {
             name: "t".into(),
             insts,
             nregs,
@@ -223,7 +224,7 @@ mod tests {
             inputs_needed: vec![true, true],
             outputs_written: vec![true],
             iter_reg: None,
-            locs: vec!["t:1:1".into()],
+            locs: vec![soltex_syntax::Span::default()],
             loop_limit: 10,
         }
     }
@@ -251,7 +252,7 @@ mod tests {
         );
         compact(&mut c);
         assert_eq!(c.insts, vec![add(2, 0, 1), add(2, 2, 0)]);
-        c.validate().unwrap();
+        Code::new(c).unwrap();
     }
 
     #[test]
@@ -288,6 +289,6 @@ mod tests {
         compact(&mut c);
         assert_eq!(c.insts.len(), 3);
         assert!(matches!(c.insts[1], Inst::SkipIfNone { to: 3, .. }));
-        c.validate().unwrap();
+        Code::new(c).unwrap();
     }
 }

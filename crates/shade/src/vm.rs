@@ -27,7 +27,9 @@
 //! (`RUSTFLAGS="-C target-cpu=native" cargo build --release`); the default build stays
 //! portable to every x86-64.
 
+use crate::ShadeError;
 use crate::ir::{BinOp, Loc, TernOp, UnOp};
+use soltex_syntax::Span;
 use crate::simd;
 use wide::f32x8;
 
@@ -273,9 +275,11 @@ impl Inst {
     }
 }
 
-/// Generated code for one specialised texture function.
+/// The parts of generated code for one specialised texture function, as plain data: what
+/// code generation and register allocation build and rewrite. Nothing runs it until
+/// [`Code::new`] has checked it.
 #[derive(Clone, Debug)]
-pub struct Code {
+pub struct CodeParts {
     pub name: String,
     pub insts: Vec<Inst>,
     pub nregs: u32,
@@ -291,9 +295,26 @@ pub struct Code {
     pub outputs_written: Vec<bool>,
     /// The per-lane iteration count register, when the code has loops.
     pub iter_reg: Option<R>,
-    pub locs: Vec<String>,
+    /// The source span of each [`Loc`] the instructions name.
+    pub locs: Vec<Span>,
     /// Iterations allowed per loop per call (SPEC §5: 10⁴ per texture call).
     pub loop_limit: u32,
+}
+
+/// Generated code that [`run_batch`] may run: [`CodeParts`] that [`Code::new`] validated
+/// (every register below `nregs`, every jump inside the code, every location, constant and
+/// per-input / per-output / per-register table of the right length, a loop register when
+/// there are loops, noise octave counts in range). The only way to make one, so a safe
+/// caller cannot hand the VM's unchecked loops an index out of bounds. Read its parts through
+/// `Deref`; [`Code::into_parts`] to rewrite them (and [`Code::new`] again).
+#[derive(Clone, Debug)]
+pub struct Code(CodeParts);
+
+impl std::ops::Deref for Code {
+    type Target = CodeParts;
+    fn deref(&self) -> &CodeParts {
+        &self.0
+    }
 }
 
 /// What went wrong, and where.
@@ -320,8 +341,39 @@ pub struct Fault {
 }
 
 impl Code {
-    /// Checks every register and jump target, so that [`run_batch`] may index unchecked.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks `parts` (see [`Code`]) and makes them runnable.
+    pub fn new(parts: CodeParts) -> Result<Code, ShadeError> {
+        parts
+            .validate()
+            .map_err(|e| ShadeError(format!("invalid code for {}: {e}", parts.name)))?;
+        Ok(Code(parts))
+    }
+
+    /// The parts, to rewrite (register allocation) and check again with [`Code::new`].
+    pub fn into_parts(self) -> CodeParts {
+        self.0
+    }
+
+    /// Length of the register file, in `f32x8`.
+    pub fn file_len(&self) -> usize {
+        self.nregs as usize * CHUNKS
+    }
+
+    /// Writes the constants into a register file of [`Code::file_len`] vectors.
+    pub fn load_consts(&self, regs: &mut [f32x8]) {
+        for &(r, v) in &self.consts {
+            let base = r as usize * CHUNKS;
+            if let Some(dst) = regs.get_mut(base..base + CHUNKS) {
+                dst.fill(f32x8::splat(v));
+            }
+        }
+    }
+}
+
+impl CodeParts {
+    /// Checks every register, jump target, location and table length, so that [`run_batch`]
+    /// may index unchecked.
+    fn validate(&self) -> Result<(), String> {
         let n = self.nregs;
         let len = self.insts.len() as u32;
         let ok = |r: R| {
@@ -383,22 +435,18 @@ impl Code {
         {
             ok(r)?;
         }
-        Ok(())
-    }
-
-    /// Length of the register file, in `f32x8`.
-    pub fn file_len(&self) -> usize {
-        self.nregs as usize * CHUNKS
-    }
-
-    /// Writes the constants into a register file of [`Code::file_len`] vectors.
-    pub fn load_consts(&self, regs: &mut [f32x8]) {
-        for &(r, v) in &self.consts {
-            let base = r as usize * CHUNKS;
-            if let Some(dst) = regs.get_mut(base..base + CHUNKS) {
-                dst.fill(f32x8::splat(v));
-            }
+        if self.is_const.len() != n as usize {
+            return Err(format!("{} constant flags for {n} registers", self.is_const.len()));
         }
+        if self.inputs_needed.len() != self.inputs.len()
+            || self.outputs_written.len() != self.outputs.len()
+        {
+            return Err("one flag per input and per output expected".into());
+        }
+        if self.loop_limit as f32 >= INT_EXACT {
+            return Err(format!("loop limit {} not exact in a lane", self.loop_limit));
+        }
+        Ok(())
     }
 }
 
