@@ -533,7 +533,6 @@ mod tests {
                 Quat::from_euler(glam::EulerRot::XYZ, 0.3, -0.7, 1.1),
                 Vec3::new(3.0, -4.0, 7.0),
             ),
-            bump: None,
             table_size: None,
         }
     }

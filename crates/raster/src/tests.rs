@@ -102,7 +102,7 @@ fn flat_face_lit_head_on_is_exact_phong() {
         direction: Vec3::Z,
     }];
     scene.ambient = Vec3::splat(0.25);
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     let c = Vec3::new(0.8, 0.4, 0.2);
     let l = Vec3::new(0.6, 0.7, 0.8);
     let want = 0.25 * c + l * c + 0.5 * l;
@@ -135,7 +135,7 @@ fn perspective_highlight_matches_formula() {
         direction: Vec3::new(0.3, -0.2, 1.0),
     }];
     scene.ambient = Vec3::ZERO;
-    let f = render(&scene, &opts(2)).unwrap();
+    let f = render(&scene, None, &opts(2)).unwrap();
     for (x, y) in [(5, 5), (32, 24), (60, 40)] {
         let hit = pick(&scene, x, y).unwrap().unwrap();
         let n = -Vec3::Z;
@@ -152,12 +152,12 @@ fn perspective_highlight_matches_formula() {
 fn background_pixels_are_the_background() {
     let fig = figure(square(Vec2::splat(-5.0), Vec2::splat(5.0), 0.0), Vec3::ONE);
     let scene = scene_with(vec![fig], 50, 40, 3);
-    let f = render(&scene, &opts(0)).unwrap();
+    let f = render(&scene, None, &opts(0)).unwrap();
     assert_eq!(px(&f, 0, 0), [0.5, 0.5, 1.0, 0.0]);
     assert_eq!(px(&f, 49, 39), [0.5, 0.5, 1.0, 0.0]);
     assert_eq!(px(&f, 25, 20)[3], 1.0);
     // An empty scene is all background.
-    let f = render(&scene_with(vec![], 8, 8, 1), &opts(1)).unwrap();
+    let f = render(&scene_with(vec![], 8, 8, 1), None, &opts(1)).unwrap();
     assert!(f.rgba.iter().all(|p| *p == [0.5, 0.5, 1.0, 0.0]));
 }
 
@@ -189,6 +189,7 @@ fn determinism_across_thread_counts() {
     let mut scene = sphere_scene(97, 61, 3);
     let a = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 1,
             aovs: vec![Aov::Depth, Aov::Normal],
@@ -201,6 +202,7 @@ fn determinism_across_thread_counts() {
     for t in [2, 3, 0] {
         let b = render(
             &scene,
+            None,
             &RenderOptions {
                 threads: t,
                 aovs: vec![Aov::Depth, Aov::Normal],
@@ -216,13 +218,13 @@ fn determinism_across_thread_counts() {
     let mut big = sphere_scene(64, 48, 2);
     big.figures[0].mesh = r#gen::sphere(60.0, 128, 64).unwrap();
     big.figures[0].refl = vec![Refl { w: 0.5, n: 9.0 }; big.figures[0].mesh.face_count as usize];
-    let b1 = render(&big, &opts(1)).unwrap();
-    assert_eq!(b1, render(&big, &opts(2)).unwrap());
-    assert_eq!(b1, render(&big, &opts(3)).unwrap());
+    let b1 = render(&big, None, &opts(1)).unwrap();
+    assert_eq!(b1, render(&big, None, &opts(2)).unwrap());
+    assert_eq!(b1, render(&big, None, &opts(3)).unwrap());
     // Draw order does not matter either.
-    let f1 = render(&scene, &opts(2)).unwrap();
+    let f1 = render(&scene, None, &opts(2)).unwrap();
     scene.figures.reverse();
-    let f2 = render(&scene, &opts(2)).unwrap();
+    let f2 = render(&scene, None, &opts(2)).unwrap();
     assert_eq!(f1.rgba, f2.rgba);
 }
 
@@ -236,6 +238,7 @@ fn progress_reports_every_band() {
     };
     render(
         &scene,
+        None,
         &RenderOptions {
             threads: 2,
             aovs: vec![],
@@ -263,7 +266,7 @@ fn near_plane_straddling_figure() {
         Vec3::ONE,
     );
     let scene = scene_with(vec![floor], 60, 40, 2);
-    let f = render(&scene, &opts(2)).unwrap();
+    let f = render(&scene, None, &opts(2)).unwrap();
     let cov: f32 = f.rgba.iter().map(|p| p[3]).sum::<f32>() / (60.0 * 40.0);
     assert!((0.40..0.52).contains(&cov), "coverage {cov}");
     // Bottom row fully covered, top row empty.
@@ -285,7 +288,7 @@ fn near_plane_straddling_figure() {
         face_count: 1,
     };
     let scene = scene_with(vec![figure(m, Vec3::ONE)], 30, 20, 2);
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
 }
 
@@ -300,7 +303,7 @@ fn off_screen_and_nan_geometry() {
         Vec3::ONE,
     );
     let scene = scene_with(vec![far_right, behind], 30, 20, 2);
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     assert!(f.rgba.iter().all(|p| p[3] == 0.0));
     // Partly off screen: a square covering the right half and beyond.
     let half = figure(
@@ -309,7 +312,7 @@ fn off_screen_and_nan_geometry() {
     );
     let mut scene = scene_with(vec![half], 30, 20, 1);
     scene.camera = pixel_camera(30, 20);
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     assert_eq!(px(&f, 14, 10)[3], 0.0);
     assert_eq!(px(&f, 15, 10)[3], 1.0);
     assert_eq!(px(&f, 29, 0)[3], 1.0);
@@ -317,7 +320,7 @@ fn off_screen_and_nan_geometry() {
     let mut m = square(Vec2::splat(-5.0), Vec2::splat(5.0), 0.0);
     m.positions[0] = Vec3::NAN;
     let scene = scene_with(vec![figure(m, Vec3::ONE)], 30, 20, 1);
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     assert!(f.rgba.iter().all(|p| p.iter().all(|v| v.is_finite())));
 }
 
@@ -339,7 +342,7 @@ fn aa_edge_coverage_is_the_covered_fraction() {
         scene.lights.clear();
         scene.ambient = Vec3::ONE;
         scene.background = Vec3::ZERO;
-        let f = render(&scene, &opts(1)).unwrap();
+        let f = render(&scene, None, &opts(1)).unwrap();
         let p = px(&f, 0, 5);
         let want = ((edge * n as f32 - 0.5).floor() + 1.0) / n as f32;
         assert!(
@@ -379,7 +382,7 @@ fn shared_edges_are_neither_doubled_nor_dropped() {
     scene.lights.clear();
     scene.ambient = Vec3::ONE;
     scene.background = Vec3::ZERO;
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     // Interior pixels: half transmitted over black: 0.5 exactly.
     for y in 3..12 {
         for x in 4..16 {
@@ -391,9 +394,9 @@ fn shared_edges_are_neither_doubled_nor_dropped() {
 
 #[test]
 fn memory_estimate_grows() {
-    let a = estimate_memory(&sphere_scene(100, 100, 1), None);
-    let b = estimate_memory(&sphere_scene(200, 100, 1), None);
-    let c = estimate_memory(&sphere_scene(200, 100, 4), None);
+    let a = estimate_memory(&sphere_scene(100, 100, 1), None, None);
+    let b = estimate_memory(&sphere_scene(200, 100, 1), None, None);
+    let c = estimate_memory(&sphere_scene(200, 100, 4), None, None);
     assert!(a < b && b < c, "{a} {b} {c}");
     assert!(a > 100 * 100 * 16);
 }
@@ -405,21 +408,21 @@ fn memory_estimate_of_a_region_is_bounded_by_the_region() {
     let big = sphere_scene(60_000, 60_000, 4);
     let small = sphere_scene(200, 100, 4);
     let tile = Region::new(1000, 2000, 1100, 2050);
-    let whole = estimate_memory(&big, None);
-    let part = estimate_memory(&big, Some(tile));
+    let whole = estimate_memory(&big, None, None);
+    let part = estimate_memory(&big, None, Some(tile));
     assert!(whole > 100 << 30, "{whole}");
     assert_eq!(
         part,
-        estimate_memory(&small, Some(Region::new(0, 0, 100, 50)))
+        estimate_memory(&small, None, Some(Region::new(0, 0, 100, 50)))
     );
-    assert!(part < estimate_memory(&small, None), "{part}");
+    assert!(part < estimate_memory(&small, None, None), "{part}");
     // Twice the tile's area: about twice its pixel-proportional part, never more.
-    let part2 = estimate_memory(&big, Some(Region::new(1000, 2000, 1100, 2100)));
+    let part2 = estimate_memory(&big, None, Some(Region::new(1000, 2000, 1100, 2100)));
     assert!(part < part2 && part2 < 2 * part, "{part} {part2}");
     // The part of a region outside the image counts for nothing.
     assert_eq!(
-        estimate_memory(&small, Some(Region::new(150, 50, 400, 300))),
-        estimate_memory(&small, Some(Region::new(150, 50, 200, 100)))
+        estimate_memory(&small, None, Some(Region::new(150, 50, 400, 300))),
+        estimate_memory(&small, None, Some(Region::new(150, 50, 200, 100)))
     );
 }
 
@@ -427,31 +430,30 @@ fn memory_estimate_of_a_region_is_bounded_by_the_region() {
 fn bad_settings_are_errors() {
     let mut scene = sphere_scene(10, 10, 9);
     assert!(matches!(
-        render(&scene, &opts(1)),
+        render(&scene, None, &opts(1)),
         Err(RenderError::BadSetting(_))
     ));
     scene.settings.antialias = 1;
     scene.camera.up = Vec3::new(0.0, 0.0, 5.0);
     scene.camera.eye = Vec3::new(0.0, 0.0, -300.0);
-    let e = render(&scene, &opts(1)).unwrap_err();
+    let e = render(&scene, None, &opts(1)).unwrap_err();
     assert!(matches!(e, RenderError::Degenerate(_)), "{e}");
     scene.settings.width = 0;
-    assert!(render(&scene, &opts(1)).is_err());
+    assert!(render(&scene, None, &opts(1)).is_err());
     let mut huge = sphere_scene(u32::MAX, u32::MAX, 8);
     huge.figures[0].texture = Some(soltex_scene::TextureSpace {
         min: Vec3::ZERO,
         extent: Vec3::ONE,
         init_from_world: Affine3A::IDENTITY,
-        bump: None,
         table_size: Some(u32::MAX),
     });
     assert!(matches!(
-        render(&huge, &opts(1)),
+        render(&huge, None, &opts(1)),
         Err(RenderError::TooLarge { .. })
     ));
     let wide = sphere_scene(1 << 21, 1, 1);
     assert!(matches!(
-        render(&wide, &opts(1)),
+        render(&wide, None, &opts(1)),
         Err(RenderError::BadSetting(_))
     ));
     assert!(pick(&wide, 0, 0).is_err());
@@ -469,7 +471,7 @@ fn viewport_outside_is_background() {
     );
     let mut scene = scene_with(vec![fig], 40, 20, 1);
     scene.camera.viewport = Some((Vec2::new(0.5, 0.0), Vec2::new(1.0, 0.5)));
-    let f = render(&scene, &opts(1)).unwrap();
+    let f = render(&scene, None, &opts(1)).unwrap();
     // Viewport: columns 20..40, rows 10..20 (y up from the bottom).
     assert_eq!(px(&f, 10, 15)[3], 0.0);
     assert_eq!(px(&f, 30, 5)[3], 0.0);
@@ -545,7 +547,7 @@ pub(crate) fn dump_ppm(f: &Frame, path: &str) {
 fn dump_images() {
     let mut s = sphere_scene(320, 240, 4);
     s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
-    dump_ppm(&render(&s, &opts(0)).unwrap(), "/tmp/raster-sphere.ppm");
+    dump_ppm(&render(&s, None, &opts(0)).unwrap(), "/tmp/raster-sphere.ppm");
 }
 
 #[test]
@@ -560,7 +562,7 @@ fn time_sphere() {
     for _ in 0..15 {
         for (i, t) in [1, 2].into_iter().enumerate() {
             let t0 = std::time::Instant::now();
-            render(&s, &opts(t)).unwrap();
+            render(&s, None, &opts(t)).unwrap();
             best[i] = best[i].min(t0.elapsed());
         }
     }
@@ -623,13 +625,13 @@ fn aov_layers() {
         min: Vec3::ZERO,
         extent: Vec3::new(100.0, 100.0, 1.0),
         init_from_world: Affine3A::IDENTITY,
-        bump: None,
         table_size: None,
     });
     let scene = scene_with(vec![fig], 32, 24, 2);
     let all = vec![Aov::Depth, Aov::Normal, Aov::Position, Aov::TexCoord];
     let f = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 2,
             aovs: all,
@@ -676,6 +678,7 @@ fn aov_layers() {
     );
     let f = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 1,
             aovs: vec![Aov::Depth, Aov::TexCoord],
@@ -711,7 +714,7 @@ fn time_room() {
     for t in [1, 2] {
         let t0 = std::time::Instant::now();
         for _ in 0..5 {
-            render(&s, &opts(t)).unwrap();
+            render(&s, None, &opts(t)).unwrap();
         }
         eprintln!("room threads {t}: {:?} per frame", t0.elapsed() / 5);
     }
@@ -791,6 +794,7 @@ fn wild_inputs_never_panic() {
         }
         let _ = render(
             &s,
+            None,
             &RenderOptions {
                 threads: 1 + case % 3,
                 aovs: vec![Aov::Depth, Aov::Normal],
@@ -827,11 +831,12 @@ fn layered_scene(w: u32, h: u32, layers: usize) -> Scene {
 #[test]
 fn fragment_lists_past_the_budget_fail_instead_of_growing() {
     let scene = layered_scene(64, 48, 200);
-    let estimate = estimate_memory(&scene, None);
+    let estimate = estimate_memory(&scene, None, None);
     // Enough for the estimate, far from 200 fragments per pixel.
     let tight = soltex_scene::Budget::new(estimate + (256 << 10));
     let e = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 2,
             budget: Some(&tight),
@@ -848,6 +853,7 @@ fn fragment_lists_past_the_budget_fail_instead_of_growing() {
     let ample = soltex_scene::Budget::new(1 << 30);
     render(
         &scene,
+        None,
         &RenderOptions {
             threads: 2,
             budget: Some(&ample),
@@ -869,6 +875,7 @@ fn the_estimate_is_charged_before_anything_is_allocated() {
     let b = soltex_scene::Budget::new(64 << 20);
     let e = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 1,
             budget: Some(&b),
@@ -891,6 +898,7 @@ fn a_passed_deadline_stops_the_render() {
     let b = soltex_scene::Budget::unlimited().with_timeout(Some(std::time::Duration::ZERO));
     let e = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 1,
             budget: Some(&b),
@@ -917,7 +925,7 @@ fn assemble(scene: &Scene, regions: &[Region], aovs: &[Aov], band_rows: Option<u
             band_rows,
             ..RenderOptions::default()
         };
-        let part = render(scene, &o).unwrap();
+        let part = render(scene, None, &o).unwrap();
         assert!(whole.paste(&part), "{r}");
     }
     whole
@@ -974,6 +982,7 @@ fn regions_of_synthetic_scenes_are_bit_identical() {
         let (w, h) = (s.settings.width, s.settings.height);
         let whole = render(
             s,
+            None,
             &RenderOptions {
                 threads: 1,
                 aovs: aovs.to_vec(),
@@ -1009,6 +1018,7 @@ fn a_region_renders_only_its_bands_and_says_so() {
     };
     let f = render(
         &scene,
+        None,
         &RenderOptions {
             threads: 2,
             progress: Some(&cb),
@@ -1029,12 +1039,12 @@ fn a_region_renders_only_its_bands_and_says_so() {
         region: Some(Region::new(5, 10, 25, 45)),
         ..RenderOptions::default()
     };
-    assert_eq!(render(&scene, &o).unwrap(), f);
+    assert_eq!(render(&scene, None, &o).unwrap(), f);
     let o = RenderOptions {
         region: Some(Region::new(30, 60, 41, 70)),
         ..RenderOptions::default()
     };
-    let e = render(&scene, &o).unwrap_err();
+    let e = render(&scene, None, &o).unwrap_err();
     assert_eq!(
         e.to_string(),
         "the region 30,60,41,70 is outside the 40×70 image (it needs X1 ≤ 40 and Y1 ≤ 70)"
@@ -1048,16 +1058,17 @@ fn a_small_region_of_a_huge_frame_needs_only_its_own_memory() {
     let side = 1_000_000;
     let scene = sphere_scene(side, side, 2);
     assert!(matches!(
-        render(&scene, &opts(1)),
+        render(&scene, None, &opts(1)),
         Err(RenderError::TooLarge { .. })
     ));
     let r = Region::new(side / 2 - 32, side / 2 - 24, side / 2 + 32, side / 2 + 24);
     assert_eq!(
-        estimate_memory(&scene, Some(r)),
-        estimate_memory(&sphere_scene(64, 48, 2), None)
+        estimate_memory(&scene, None, Some(r)),
+        estimate_memory(&sphere_scene(64, 48, 2), None, None)
     );
     let f = render(
         &scene,
+        None,
         &RenderOptions {
             region: Some(r),
             ..opts(2)

@@ -6,7 +6,45 @@ use super::*;
 use glam::{Affine3A, Vec2, Vec3};
 use soltex_mesh::r#gen;
 use soltex_scene::{Footprint, ModCoulIo, TexFault, TextureFns, TextureSpace, Transp};
+use soltex_syntax::{Diagnostic, Span};
 use std::sync::Arc;
+
+/// A scene and the texture functions it is rendered with (the renderer takes them apart).
+#[derive(Clone, Default)]
+struct Textured {
+    scene: Scene,
+    textures: Option<Arc<dyn TextureFns>>,
+}
+
+impl std::ops::Deref for Textured {
+    type Target = Scene;
+    fn deref(&self) -> &Scene {
+        &self.scene
+    }
+}
+
+impl std::ops::DerefMut for Textured {
+    fn deref_mut(&mut self) -> &mut Scene {
+        &mut self.scene
+    }
+}
+
+impl From<Scene> for Textured {
+    fn from(scene: Scene) -> Textured {
+        Textured {
+            scene,
+            textures: None,
+        }
+    }
+}
+
+fn render(t: &Textured, o: &RenderOptions) -> Result<Frame, RenderError> {
+    crate::render(&t.scene, t.textures.as_deref(), o)
+}
+
+fn fault(message: &str) -> TexFault {
+    TexFault::new(Diagnostic::error(message, Span::default()))
+}
 
 type BumpFn = dyn Fn(Vec3) -> f32 + Send + Sync;
 type ModFn = dyn Fn(&mut ModCoulIo) + Send + Sync;
@@ -35,14 +73,14 @@ impl TextureFns for Mock {
     }
     fn bump(&self, _figure: usize, t: &[Vec3], out: &mut [f32]) -> Result<(), TexFault> {
         if self.fail {
-            return Err(TexFault("scene.stx:3:7: error: division by zero".into()));
+            return Err(fault("scene.stx:3:7: error: division by zero"));
         }
         self.bump_calls.fetch_add(1, Ordering::Relaxed);
         self.bump_points.fetch_add(t.len(), Ordering::Relaxed);
         let f = self
             .bump
             .as_ref()
-            .ok_or_else(|| TexFault("no bump".into()))?;
+            .ok_or_else(|| fault("no bump"))?;
         for (o, p) in out.iter_mut().zip(t) {
             *o = f(*p);
         }
@@ -52,18 +90,15 @@ impl TextureFns for Mock {
         let f = self
             .modcoul
             .as_ref()
-            .ok_or_else(|| TexFault("no modcoul".into()))?;
+            .ok_or_else(|| fault("no modcoul"))?;
         io.iter_mut().for_each(f);
         Ok(())
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
     }
     fn fog(&self, eye: Vec3, points: &[Vec3], colors: &mut [Vec3]) -> Result<(), TexFault> {
         if let Ok(mut e) = self.fog_eye.lock() {
             *e = Some(eye);
         }
-        let f = self.fog.as_ref().ok_or_else(|| TexFault("no fog".into()))?;
+        let f = self.fog.as_ref().ok_or_else(|| fault("no fog"))?;
         for (p, c) in points.iter().zip(colors.iter_mut()) {
             f(*p, eye, c);
         }
@@ -76,7 +111,6 @@ fn space(min: Vec3, extent: Vec3) -> TextureSpace {
         min,
         extent,
         init_from_world: Affine3A::IDENTITY,
-        bump: None,
         table_size: None,
     }
 }
@@ -104,12 +138,12 @@ fn rgb(f: &Frame, x: u32, y: u32) -> Vec3 {
 
 /// A flat 80×80 grid at z = 0 over x, y ∈ [10, 90], seen by a one-unit-per-pixel parallel
 /// camera centred on it; texture box min 0, extent (100, 100, 1).
-fn flat_bump_scene(mock: Mock, table: Option<u32>) -> Scene {
+fn flat_bump_scene(mock: Mock, table: Option<u32>) -> Textured {
     let mut fig = figure(square(Vec2::splat(10.0), Vec2::splat(90.0), 0.0), Vec3::ONE);
     let mut ts = space(Vec3::ZERO, Vec3::new(100.0, 100.0, 1.0));
     ts.table_size = table;
     fig.texture = Some(ts);
-    let mut s = scene_with(vec![fig], 40, 40, 2);
+    let mut s: Textured = scene_with(vec![fig], 40, 40, 2).into();
     s.camera = pixel_camera(40, 40);
     s.camera.eye = Vec3::new(50.0, 50.0, -100.0);
     s.camera.interest = Vec3::new(50.0, 50.0, 0.0);
@@ -209,7 +243,7 @@ fn steep_reliefs_never_nan() {
         Box::new(|t: Vec3| 1e6 * (t.x * 40.0).floor()),
     ];
     for b in steep {
-        let mut s = sphere_scene(60, 40, 2);
+        let mut s: Textured = sphere_scene(60, 40, 2).into();
         s.figures[0].texture = Some(space(Vec3::ZERO, Vec3::splat(60.0)));
         s.flags.texture = true;
         s.textures = Some(Arc::new(Mock {
@@ -241,7 +275,7 @@ fn bump_nan_and_faults_are_errors() {
     let e = render(&s, &opts(2, vec![])).unwrap_err();
     assert_eq!(
         e,
-        RenderError::Texture(TexFault("scene.stx:3:7: error: division by zero".into()))
+        RenderError::Texture(fault("scene.stx:3:7: error: division by zero"))
     );
     // The same fault in the table build.
     s.figures[0].texture.as_mut().unwrap().table_size = Some(16);
@@ -270,7 +304,7 @@ fn table_method_is_close_to_direct() {
             + 0.2 * (5.0 * t.z).cos()
     };
     let run = |table: Option<u32>| {
-        let mut s = sphere_scene(120, 90, 2);
+        let mut s: Textured = sphere_scene(120, 90, 2).into();
         let mut ts = space(Vec3::ZERO, Vec3::splat(60.0));
         ts.table_size = table;
         s.figures[0].texture = Some(ts);
@@ -283,7 +317,7 @@ fn table_method_is_close_to_direct() {
     };
     let (direct, table) = (run(None), run(Some(64)));
     let plain = {
-        let mut s = sphere_scene(120, 90, 2);
+        let mut s: Textured = sphere_scene(120, 90, 2).into();
         s.flags.texture = false;
         render(&s, &opts(2, vec![])).unwrap()
     };
@@ -319,7 +353,7 @@ fn figure_footprint_of_a_flat_grid() {
     let view = view::View::new(&s.camera, 40, 40).unwrap();
     let mut s2 = s.clone();
     s2.settings.footprint = Footprint::Figure;
-    let prep = texture::prepare(&s2, &view, 1).unwrap();
+    let prep = texture::prepare(&s2, s2.textures.as_deref(), &view, 1).unwrap();
     let (dx, dy) = prep.footprint_of(0).unwrap();
     // One world unit per pixel: DX = (1, 0, 0), DY = (0, 1, 0) in magnitude.
     assert!((dx - Vec3::X).length() < 1e-4, "{dx}");
@@ -328,7 +362,7 @@ fn figure_footprint_of_a_flat_grid() {
 
 /// Two full-screen parallel layers at z = 0 (front) and z = 10 facing a parallel eye, unlit
 /// (ambient 1): each fragment's colour is its figure colour and |Nz| = 1.
-fn layers_scene(front: Transp, back: Transp, aa: u32) -> Scene {
+fn layers_scene(front: Transp, back: Transp, aa: u32) -> Textured {
     let mut a = figure(
         square(Vec2::splat(-100.0), Vec2::splat(100.0), 0.0),
         Vec3::new(1.0, 0.0, 0.0),
@@ -346,7 +380,7 @@ fn layers_scene(front: Transp, back: Transp, aa: u32) -> Scene {
     s.ambient = Vec3::ONE;
     s.background = Vec3::new(0.0, 0.0, 1.0);
     s.flags.transparency = true;
-    s
+    s.into()
 }
 
 #[test]
@@ -523,7 +557,7 @@ fn modifcoul_changes_colour_and_transparency_per_fragment() {
 
 #[test]
 fn fog_applies_to_figures_only() {
-    let mut s = sphere_scene(60, 40, 2);
+    let mut s: Textured = sphere_scene(60, 40, 2).into();
     s.figures.truncate(1);
     s.flags.fog = true;
     s.textures = Some(Arc::new(Mock {
@@ -557,7 +591,7 @@ fn fog_applies_to_figures_only() {
     assert_eq!(eye, Some(s.camera.eye));
 }
 
-fn fogged_eye(s: &Scene) -> Option<Vec3> {
+fn fogged_eye(s: &Textured) -> Option<Vec3> {
     let mock = Arc::new(Mock {
         fog: Some(Box::new(|_, _, _| {})),
         ..Mock::default()
@@ -570,7 +604,7 @@ fn fogged_eye(s: &Scene) -> Option<Vec3> {
 
 #[test]
 fn textured_render_is_deterministic_across_threads() {
-    let mut s = sphere_scene(80, 50, 3);
+    let mut s: Textured = sphere_scene(80, 50, 3).into();
     s.figures[0].texture = Some(space(Vec3::ZERO, Vec3::splat(30.0)));
     s.figures[0].transp = Some(Transp {
         tmin: 0.2,
@@ -617,7 +651,7 @@ fn dump_bump_images() {
         ("photo6", 2.0, Box::new(photo(1.0, 50.0, 1.0, 0.5))),
     ];
     for (name, rep, b) in cases {
-        let mut s = sphere_scene(320, 240, 3);
+        let mut s: Textured = sphere_scene(320, 240, 3).into();
         s.figures.truncate(1);
         s.figures[0].mesh = r#gen::sphere(60.0, 64, 32).unwrap();
         s.camera.eye = Vec3::new(0.0, 120.0, -300.0);

@@ -9,10 +9,33 @@
 //! (Dithering is the image writer's: `tests/regions_png.rs` at the root checks it on a
 //! dithered photo.)
 
-use soltex_raster::{Aov, Frame, Region, RenderOptions, render};
-use soltex_scene::Scene;
+use soltex_raster::{Aov, Frame, Region, RenderError, RenderOptions};
+use soltex_scene::{Scene, TextureFns};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+
+/// A photo's scene and the evaluator of its texture functions, as `soltex render` hands them
+/// to the renderer.
+struct Photo {
+    scene: Scene,
+    textures: Option<Box<dyn TextureFns>>,
+}
+
+impl std::ops::Deref for Photo {
+    type Target = Scene;
+    fn deref(&self) -> &Scene {
+        &self.scene
+    }
+}
+
+impl std::ops::DerefMut for Photo {
+    fn deref_mut(&mut self) -> &mut Scene {
+        &mut self.scene
+    }
+}
+
+fn render(p: &Photo, o: &RenderOptions) -> Result<Frame, RenderError> {
+    soltex_raster::render(&p.scene, p.textures.as_deref(), o)
+}
 
 const ALL_AOVS: [Aov; 4] = [Aov::Depth, Aov::Normal, Aov::Position, Aov::TexCoord];
 
@@ -22,7 +45,7 @@ fn repo() -> PathBuf {
 
 /// The first image of a photo scene at `w × h`, antialiasing `aa`, its texture functions
 /// compiled (as `soltex render` does) unless `interpret`.
-fn photo(stem: &str, w: u32, h: u32, aa: u32, interpret: bool) -> Scene {
+fn photo(stem: &str, w: u32, h: u32, aa: u32, interpret: bool) -> Photo {
     let root = repo();
     let opts = soltex_script::Options {
         shaders_dir: Some(root.join("shaders-cpu")),
@@ -35,16 +58,18 @@ fn photo(stem: &str, w: u32, h: u32, aa: u32, interpret: bool) -> Scene {
     program
         .run(&opts, &mut host)
         .unwrap_or_else(|e| panic!("{stem} runs: {e}"));
+    let textures = host.interpreted(0, &opts.budget).map(|t| -> Box<dyn TextureFns> {
+        if interpret {
+            Box::new(t)
+        } else {
+            Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
+        }
+    });
     let mut scene = host.scenes.pop().expect("the scene calls image");
-    if !interpret && let Some(t) = &scene.textures {
-        scene.textures = Some(Arc::new(
-            soltex_shade::compile(t.as_ref()).expect("textures compile"),
-        ));
-    }
     scene.settings.width = w;
     scene.settings.height = h;
     scene.settings.antialias = aa;
-    scene
+    Photo { scene, textures }
 }
 
 fn opts(threads: usize, region: Option<Region>, band_rows: Option<u32>) -> RenderOptions<'static> {
@@ -95,7 +120,7 @@ fn assert_same_bits(what: &str, a: &Frame, b: &Frame) {
 /// The frame assembled from `regions` rendered one by one in the order given, each with
 /// its own thread count and band height from the lists (cycled).
 fn assembled(
-    scene: &Scene,
+    scene: &Photo,
     regions: &[Region],
     threads: &[usize],
     band_rows: &[Option<u32>],
@@ -136,7 +161,7 @@ fn assembled(
 
 /// Every check of the module doc on one scene, against the whole frame rendered with one
 /// thread and the default bands.
-fn check_scene(name: &str, scene: &Scene) {
+fn check_scene(name: &str, scene: &Photo) {
     let (w, h) = (scene.settings.width, scene.settings.height);
     let reference = render(scene, &opts(1, None, None)).expect("the whole frame renders");
     // Not a blank picture: the comparisons below are about figures, not the background.
@@ -187,8 +212,8 @@ fn check_scene(name: &str, scene: &Scene) {
     }
 }
 
-fn features(scene: &Scene) -> (bool, bool, bool, bool, bool) {
-    let tex = scene.textures.as_ref();
+fn features(scene: &Photo) -> (bool, bool, bool, bool, bool) {
+    let tex = scene.textures.as_deref();
     let bump = scene.flags.texture
         && (0..scene.figures.len())
             .any(|f| scene.figures[f].texture.is_some() && tex.is_some_and(|t| t.has_bump(f)));

@@ -4,6 +4,7 @@
 
 use crate::*;
 use glam::Vec3;
+use soltex_scene::TextureFns;
 use std::time::Duration;
 
 fn opts_with(budget: Budget) -> Options {
@@ -74,14 +75,14 @@ fn exponential_recursion_stops_within_seconds() {
 fn exponential_recursion_in_a_bump_stops_per_fragment() {
     let src = "function g(n: integer): real;\nbegin\n  if n = 0 then g := 0 else g := g(n - 1) + g(n - 1)\nend;\nfunction bump(x, y, z: real): real;\nbegin\n  bump := g(60)\nend;\nvar f: fig;\nbegin\n  f := sphere(10, 8, 4); draw f; image\nend.";
     let host = run_opts(src, &Options::default()).unwrap();
-    let t = host.scenes[0].textures.clone().unwrap();
+    let t = host.interpreted(0, &Options::default().budget).unwrap();
     let mut out = [0.0f32; 2];
     let t0 = std::time::Instant::now();
     let e = t.bump(0, &[Vec3::ZERO, Vec3::ONE], &mut out).unwrap_err();
     assert!(
-        e.0.contains("limit of 10000 loop iterations and calls"),
-        "{}",
-        e.0
+        e.message()
+            .contains("limit of 10000 loop iterations and calls"),
+        "{e}"
     );
     assert!(t0.elapsed() < Duration::from_secs(10));
 }

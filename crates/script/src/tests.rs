@@ -2,18 +2,41 @@
 //! scenes, `--set`, modules and the interpreted texture functions.
 
 use crate::*;
-use soltex_scene::ModCoulIo;
+use soltex_scene::{ModCoulIo, TexFault, TextureFns};
 
 #[derive(Default)]
 struct Mock {
     scenes: Vec<Scene>,
+    programs: Vec<Option<Arc<TextureProgram>>>,
     frames: Vec<u32>,
     lines: Vec<String>,
 }
 
+impl Mock {
+    /// Image `i`'s texture functions, interpreted.
+    fn tex(&self, i: usize) -> Option<InterpretedTextures> {
+        let p = self.programs.get(i)?.clone()?;
+        Some(InterpretedTextures::new(p, Arc::new(Budget::unlimited())))
+    }
+
+    /// The name of the routine bound as figure `fig`'s height function in image `i`.
+    fn bump_name(&self, i: usize, fig: usize) -> Option<String> {
+        let p = self.programs.get(i)?.as_ref()?;
+        let b = p.figures.get(fig)?.bump.as_ref()?;
+        Some(p.hir.routines[b.routine as usize].name.clone())
+    }
+
+    /// A fault of image 0's texture functions as it is shown.
+    fn shown(&self, e: &TexFault) -> String {
+        let p = self.programs[0].as_ref().unwrap();
+        soltex_syntax::diag::render(&p.sources, e.diagnostic(), false)
+    }
+}
+
 impl Host for Mock {
-    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError> {
-        self.scenes.push(scene);
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
+        self.scenes.push(image.scene);
+        self.programs.push(image.textures);
         self.frames.push(frame);
         Ok(())
     }
@@ -526,7 +549,7 @@ end.";
     );
     assert_eq!(sc.settings.footprint, soltex_scene::Footprint::Figure);
     assert!(sc.flags.texture && !sc.flags.fog);
-    assert!(sc.textures.is_none());
+    assert!(m.programs[0].is_none());
     assert!(m.scenes[1].figures.is_empty());
 }
 
@@ -983,7 +1006,7 @@ end.";
 #[test]
 fn interpreted_modifcoul_mcube() {
     let m = run(MCUBE);
-    let tex = m.scenes[0].textures.clone().expect("texture functions");
+    let tex = m.tex(0).expect("texture functions");
     assert!(tex.has_modcoul() && tex.has_bump(0) && !tex.has_fog());
     let base = ModCoulIo {
         color: glam::Vec3::splat(0.2),
@@ -1023,7 +1046,7 @@ fn interpreted_modifcoul_mcube() {
     )
     .unwrap();
     assert_eq!(h, [-0.5, 0.5]);
-    let tex2 = m.scenes[1].textures.clone().unwrap();
+    let tex2 = m.tex(1).unwrap();
     tex2.bump(0, &[glam::Vec3::new(0.9, 0.0, 0.0)], &mut h[..1])
         .unwrap();
     assert_eq!(h[0], 1.0);
@@ -1047,9 +1070,9 @@ end.";
     let m = run(src);
     let sc = &m.scenes[0];
     let ts = sc.figures[2].texture.as_ref().unwrap();
-    assert_eq!(ts.bump.as_deref(), Some("orange"));
+    assert_eq!(m.bump_name(0, 2).as_deref(), Some("orange"));
     assert_eq!(ts.table_size, Some(16));
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let t = [glam::Vec3::new(0.25, 0.5, 0.125)];
     let mut h = [9.0f32];
     tex.bump(0, &t, &mut h).unwrap();
@@ -1085,7 +1108,7 @@ end;
 var f: fig;
 begin f := cube(1); draw f; image end.";
     let m = run(src);
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     assert!(tex.has_fog());
     let mut c = [
         glam::Vec3::new(0.0, 0.5, 1.0),
@@ -1113,19 +1136,19 @@ begin f := cube(1); draw f; image end.";
     let e = tex
         .bump(0, &[glam::Vec3::new(0.9, 0.0, 0.0)], &mut h)
         .unwrap_err();
+    let shown = m.shown(&e);
     assert!(
-        e.0.contains("test.stx:17:") && e.0.contains("division by zero"),
-        "{}",
-        e.0
+        shown.contains("test.stx:17:") && shown.contains("division by zero"),
+        "{shown}"
     );
     let e = tex
         .bump(0, &[glam::Vec3::new(0.1, 0.9, 0.0)], &mut h)
         .unwrap_err();
-    assert!(e.0.contains("loop limit of 10000"), "{}", e.0);
+    assert!(e.message().contains("loop limit of 10000"), "{e}");
     let e = tex
         .bump(0, &[glam::Vec3::new(0.1, 0.1, 0.0)], &mut h)
         .unwrap_err();
-    assert!(e.0.contains("sqrt"), "{}", e.0);
+    assert!(e.message().contains("sqrt"), "{e}");
 }
 
 #[test]
@@ -1133,7 +1156,7 @@ fn textures_are_send_sync_and_agree_across_threads() {
     fn assert_send_sync<T: Send + Sync>() {}
     assert_send_sync::<textures::InterpretedTextures>();
     let m = run(MCUBE);
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let pts: Vec<glam::Vec3> = (0..1000)
         .map(|i| glam::Vec3::new(i as f32 / 1000.0, 0.3, 0.7))
         .collect();
@@ -1217,8 +1240,8 @@ function bump(x, y, z: real): real; begin bump := r(depth) end;
 var f: fig;
 begin f := cube(1); depth := 60; draw f; image; depth := 1000; image end.";
     let m = run(src);
-    let ok = m.scenes[0].textures.clone().unwrap();
-    let deep = m.scenes[1].textures.clone().unwrap();
+    let ok = m.tex(0).unwrap();
+    let deep = m.tex(1).unwrap();
     // 60 nested interpreted calls on a 256 KiB native stack (rayon's threads have 2 MiB).
     let h = std::thread::Builder::new()
         .stack_size(256 * 1024)
@@ -1232,7 +1255,7 @@ begin f := cube(1); depth := 60; draw f; image; depth := 1000; image end.";
     assert_eq!(h, Ok(60.0));
     let mut h = [0.0f32];
     let e = deep.bump(0, &[glam::Vec3::ZERO], &mut h).unwrap_err();
-    assert!(e.0.contains("recursion limit of 64"), "{}", e.0);
+    assert!(e.message().contains("recursion limit of 64"), "{e}");
 }
 
 /// The report's program SCENE (Appendix B) ported with only the edits of SPEC §9, driving the
@@ -1380,7 +1403,7 @@ fn the_report_scene_runs_with_debut_tex() {
     );
     assert!(sc.flags.texture && sc.flags.modcoul && sc.flags.fog);
     assert!(sc.figures[0].refl.iter().all(|r| r.w == 0.5 && r.n == 30.0));
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     assert!(tex.has_bump(0) && tex.has_modcoul() && tex.has_fog());
     // The vase's bump is the report's sine grooves: bounded by Fact.
     let pts: Vec<glam::Vec3> = (0..50)
@@ -1483,7 +1506,7 @@ fn the_report_orange_runs() {
     let sc = &m.scenes[0];
     let f = &sc.figures[0];
     let ts = f.texture.as_ref().unwrap();
-    assert_eq!(ts.bump.as_deref(), Some("Bump"));
+    assert_eq!(m.bump_name(0, 0).as_deref(), Some("Bump"));
     assert_eq!(ts.table_size, Some(64));
     assert!((ts.extent.x - 20.0).abs() < 0.1, "{}", ts.extent);
     assert_eq!(sc.settings.antialias, 2);
@@ -1492,7 +1515,7 @@ fn the_report_orange_runs() {
         Some((glam::Vec2::ZERO, glam::Vec2::ONE))
     );
     assert_eq!(m.lines, vec![" Fini "]);
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let mut h = [0.0f32];
     tex.bump(0, &[glam::Vec3::new(0.0, 0.0, 0.0)], &mut h)
         .unwrap();
@@ -1671,8 +1694,8 @@ procedure inc(var z: real); begin z := z + 1 end;";
             if let Ok(p) = Program::load_source("soup.stx", &text, &opts) {
                 let mut m = Mock::default();
                 let _ = p.run(&opts, &mut m);
-                for sc in &m.scenes {
-                    if let Some(t) = &sc.textures {
+                for i in 0..m.scenes.len() {
+                    if let Some(t) = m.tex(i) {
                         let mut h = [0.0f32];
                         let _ = t.bump(0, &[glam::Vec3::splat(0.5)], &mut h);
                         let mut io = [ModCoulIo::default()];
@@ -1696,8 +1719,8 @@ procedure inc(var z: real); begin z := z + 1 end;";
             if let Err(f) = p.run(&opts, &mut m) {
                 prop_assert!(!f.rendered.contains("internal error"), "{}\n{}", text, f.rendered);
             }
-            for sc in &m.scenes {
-                if let Some(t) = &sc.textures {
+            for (i, sc) in m.scenes.iter().enumerate() {
+                if let Some(t) = m.tex(i) {
                     for fi in 0..sc.figures.len().max(1) {
                         let mut h = [0.0f32; 2];
                         let _ = t.bump(fi, &[glam::Vec3::splat(0.5), glam::Vec3::ZERO], &mut h);
@@ -1726,7 +1749,7 @@ fn soup_header_checks() {
         no_panic::HEADER
     );
     let m = run(&text);
-    let t = m.scenes[0].textures.clone().unwrap();
+    let t = m.tex(0).unwrap();
     let mut h = [0.0f32];
     assert!(t.bump(0, &[glam::Vec3::splat(0.5)], &mut h).is_ok());
 }
@@ -1760,7 +1783,7 @@ fn bench_interpreted_bump() {
     let p = Program::load_source("scene.stx", SCENE_PORT, &opts).unwrap();
     let mut m = Mock::default();
     p.run(&opts, &mut m).unwrap();
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let pts: Vec<glam::Vec3> = (0..100_000)
         .map(|i| glam::Vec3::new((i % 317) as f32 / 317.0, (i % 101) as f32 / 101.0, 0.3))
         .collect();

@@ -9,6 +9,7 @@ use crate::*;
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TextureFns};
 use std::path::{Path, PathBuf};
+use soltex_scene::Budget;
 use std::sync::Arc;
 
 /// Agreement required between interpreter (f64) and compiled code (f32), on
@@ -30,22 +31,23 @@ fn script_opts() -> soltex_script::Options {
     }
 }
 
-fn run_source(src: &str) -> Vec<(Arc<dyn TextureFns>, Vec<String>)> {
+fn run_source(src: &str) -> Vec<(InterpretedTextures, Vec<String>)> {
     let opts = script_opts();
     let p = soltex_script::Program::load_source("test.stx", src, &opts)
         .unwrap_or_else(|e| panic!("{e}"));
     let mut g = soltex_script::Collect::new(usize::MAX);
     p.run(&opts, &mut g).unwrap_or_else(|e| panic!("{e}"));
-    textures_of(g.scenes)
+    textures_of(g)
 }
 
-/// The texture functions of the scenes that have any, with their figures' names.
-fn textures_of(scenes: Vec<soltex_scene::Scene>) -> Vec<(Arc<dyn TextureFns>, Vec<String>)> {
-    scenes
+/// The texture functions (interpreted) of the images that have any, with their figures' names.
+fn textures_of(g: soltex_script::Collect) -> Vec<(InterpretedTextures, Vec<String>)> {
+    g.scenes
         .into_iter()
-        .filter_map(|s| {
+        .zip(g.programs)
+        .filter_map(|(s, p)| {
             let names = s.figures.iter().map(|f| f.name.clone()).collect();
-            s.textures.map(|t| (t, names))
+            p.map(|p| (InterpretedTextures::new(p, Arc::new(Budget::unlimited())), names))
         })
         .collect()
 }
@@ -235,15 +237,15 @@ fn every_project_scene_compiles_and_agrees_with_the_interpreter() {
             report += &format!("{name}: does not run: {e}\n");
             continue;
         }
-        for (k, (tex, figs)) in textures_of(g.scenes).iter().enumerate() {
+        for (k, (tex, figs)) in textures_of(g).iter().enumerate() {
             if !(0..figs.len()).any(|f| tex.has_bump(f)) && !tex.has_modcoul() && !tex.has_fog() {
                 continue;
             }
-            match compile(&**tex) {
+            match compile(tex.program()) {
                 Err(e) => not_compiled.push(format!("{name} image {}: {e}", k + 1)),
                 Ok(c) => {
                     checked += 1;
-                    match differential(&format!("{name}#{}", k + 1), &**tex, &c, figs.len()) {
+                    match differential(&format!("{name}#{}", k + 1), tex, &c, figs.len()) {
                         Ok(r) => report += &r,
                         Err(e) => failures.push(e),
                     }
@@ -269,8 +271,8 @@ const ORANGE: &str = "const PI = 3.1415926;
 fn orange_and_table_wood_agree_with_the_interpreter() {
     let t = run_source(ORANGE);
     let (tex, figs) = &t[0];
-    let c = compile(&**tex).unwrap();
-    let r = differential("orange", &**tex, &c, figs.len()).unwrap();
+    let c = compile(tex.program()).unwrap();
+    let r = differential("orange", tex, &c, figs.len()).unwrap();
     assert!(r.contains("outliers 0.00%"), "{r}");
     // Against the f64 Rust reference as well (the interpreter is f64 too).
     let pts = grid(16, Vec3::ZERO, Vec3::ONE);
@@ -291,8 +293,8 @@ fn orange_and_table_wood_agree_with_the_interpreter() {
         draw t, v, m; image end.";
     let t = run_source(src);
     let (tex, figs) = &t[0];
-    let c = compile(&**tex).unwrap();
-    let r = differential("debut_tex", &**tex, &c, figs.len()).unwrap();
+    let c = compile(tex.program()).unwrap();
+    let r = differential("debut_tex", tex, &c, figs.len()).unwrap();
     eprintln!("{r}");
     // The table's MODIFCOUL: one straight function with 8 sines; the vase's: nothing.
     let table = figs.iter().position(|n| n.trim() == "TABLE").unwrap();
@@ -346,36 +348,30 @@ fn compiled_faults_are_located_like_the_interpreter() {
         draw f; image end.";
     let t = run_source(src);
     let (tex, _) = &t[0];
-    let c = compile(&**tex).unwrap();
+    let c = compile(tex.program()).unwrap();
     let pts = [Vec3::new(0.2, 0.1, 0.0), Vec3::new(0.5, 0.1, 0.0)];
     let mut a = [0.0; 2];
     let ei = tex.bump(0, &pts, &mut a).unwrap_err();
     let ec = c.bump(0, &pts, &mut a).unwrap_err();
-    assert!(ec.0.contains("division by zero"), "{}", ec.0);
-    // Same file, line and column, and the same source line shown.
-    let head = |s: &str| {
-        s.lines()
-            .find(|l| l.contains("test.stx:"))
-            .map(str::trim)
-            .map(String::from)
-    };
+    assert!(ec.message().contains("division by zero"), "{}", ec);
+    // Same file, line and column (hence the same source line shown).
     assert_eq!(
-        head(&ei.0),
-        head(&ec.0),
+        head(&ei),
+        head(&ec),
         "interpreter:\n{}\ncompiled:\n{}",
-        ei.0,
-        ec.0
+        ei,
+        ec
     );
     let pts = [Vec3::new(0.2, 0.95, 0.0)];
     let ei = tex.bump(0, &pts, &mut a[..1]).unwrap_err();
     let ec = c.bump(0, &pts, &mut a[..1]).unwrap_err();
-    assert!(ec.0.contains("loop limit"), "{}", ec.0);
+    assert!(ec.message().contains("loop limit"), "{}", ec);
     assert_eq!(
-        head(&ei.0),
-        head(&ec.0),
+        head(&ei),
+        head(&ec),
         "interpreter:\n{}\ncompiled:\n{}",
-        ei.0,
-        ec.0
+        ei,
+        ec
     );
 }
 
@@ -387,33 +383,8 @@ fn unsupported_constructs_are_compile_errors() {
       begin g := sphere(1, 8, 4); init_text(g, -1, 1, -1, 1, -1, 1); settexture(true);
         draw g; image end.";
     let t = run_source(src);
-    let e = compile(&*t[0].0).unwrap_err();
+    let e = compile(t[0].0.program()).unwrap_err();
     assert!(e.0.contains("recursive"), "{e}");
-    struct NotScript;
-    impl TextureFns for NotScript {
-        fn has_bump(&self, _: usize) -> bool {
-            false
-        }
-        fn has_modcoul(&self) -> bool {
-            false
-        }
-        fn has_fog(&self) -> bool {
-            false
-        }
-        fn bump(&self, _: usize, _: &[Vec3], _: &mut [f32]) -> Result<(), soltex_scene::TexFault> {
-            Ok(())
-        }
-        fn modifcoul(&self, _: usize, _: &mut [ModCoulIo]) -> Result<(), soltex_scene::TexFault> {
-            Ok(())
-        }
-        fn fog(&self, _: Vec3, _: &[Vec3], _: &mut [Vec3]) -> Result<(), soltex_scene::TexFault> {
-            Ok(())
-        }
-        fn as_any(&self) -> &dyn std::any::Any {
-            self
-        }
-    }
-    assert!(compile(&NotScript).is_err());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -434,11 +405,9 @@ begin f := sphere(1, 8, 4); init_text(f, -1, 1, -1, 1, -1, 1); settexture(true);
     )
 }
 
-/// The `file:line:col` line of a rendered diagnostic.
-fn head(s: &str) -> Option<String> {
-    s.lines()
-        .find(|l| l.contains("test.stx:"))
-        .map(|l| l.trim().split(": error").next().unwrap_or("").to_string())
+/// Where a fault is located: its file and first byte (what `file:line:col` shows).
+fn head(f: &soltex_scene::TexFault) -> Option<(soltex_syntax::FileId, u32)> {
+    f.diagnostic().primary_span().map(|s| (s.file, s.start))
 }
 
 /// For each point: the interpreter and the compiled code (with the interpreter as its
@@ -448,8 +417,8 @@ fn head(s: &str) -> Option<String> {
 fn fault_parity(label: &str, src: &str, points: &[Vec3], same_loc: bool) -> usize {
     let t = run_source(src);
     let tex = t[0].0.clone();
-    let alone = compile(&*tex).unwrap_or_else(|e| panic!("{label}: {e}"));
-    let shared = compile_shared(tex.clone()).unwrap();
+    let alone = compile(tex.program()).unwrap_or_else(|e| panic!("{label}: {e}"));
+    let shared = compile_with_reference(&tex).unwrap();
     let mut faults = 0;
     for p in points {
         let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
@@ -461,22 +430,22 @@ fn fault_parity(label: &str, src: &str, points: &[Vec3], same_loc: bool) -> usiz
                 let e = (f64::from(a[0]) - f64::from(b[0])).abs() / f64::from(a[0]).abs().max(1.0);
                 assert!(e < 1e-4, "{label} at {p}: {} vs {}", a[0], b[0]);
             }
-            (Err(x), Err(y)) => assert_eq!(x.0, y.0, "{label} at {p}"),
+            (Err(x), Err(y)) => assert_eq!(x, y, "{label} at {p}"),
             _ => panic!("{label} at {p}: interpreter {ri:?}, compiled {rs:?}"),
         }
         if let Err(ei) = &ri {
             faults += 1;
             let ec = rc.as_ref().expect_err(&format!(
                 "{label} at {p}: the compiled code alone missed\n{}",
-                ei.0
+                ei
             ));
             if same_loc {
                 assert_eq!(
-                    head(&ei.0),
-                    head(&ec.0),
+                    head(&ei),
+                    head(&ec),
                     "{label} at {p}:\n{}\n{}",
-                    ei.0,
-                    ec.0
+                    ei,
+                    ec
                 );
             }
         }
@@ -675,18 +644,18 @@ fn calls_count_in_the_budget_like_the_interpreter() {
     );
     let t = run_source(&src);
     let tex = t[0].0.clone();
-    let shared = compile_shared(tex.clone()).unwrap();
-    let alone = compile(&*tex).unwrap();
+    let shared = compile_with_reference(&tex).unwrap();
+    let alone = compile(tex.program()).unwrap();
     let p = [pt(0.5)];
     let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
     let ri = tex.bump(0, &p, &mut a);
     let rs = shared.bump(0, &p, &mut b);
     assert_eq!(ri.is_err(), rs.is_err(), "{ri:?} {rs:?}");
     if let (Err(x), Err(y)) = (&ri, &rs) {
-        assert_eq!(x.0, y.0);
+        assert_eq!(x, y);
     }
     let ec = alone.bump(0, &p, &mut c).unwrap_err();
-    assert!(ec.0.contains("loop limit"), "{}", ec.0);
+    assert!(ec.message().contains("loop limit"), "{}", ec);
 }
 
 #[test]
@@ -697,7 +666,7 @@ fn recursive_bump_stays_interpreted() {
       begin f := sphere(1, 8, 4); init_text(f, -1, 1, -1, 1, -1, 1); settexture(true);
         draw f; image end.";
     let t = run_source(src);
-    let e = compile_shared(t[0].0.clone()).unwrap_err();
+    let e = compile_with_reference(&t[0].0).unwrap_err();
     assert!(e.0.contains("recursive"), "{e}");
 }
 
@@ -713,8 +682,8 @@ fn faults_in_modifcoul_and_fog_are_raised_alike() {
         draw f; image end.";
     let t = run_source(src);
     let tex = t[0].0.clone();
-    let shared = compile_shared(tex.clone()).unwrap();
-    let alone = compile(&*tex).unwrap();
+    let shared = compile_with_reference(&tex).unwrap();
+    let alone = compile(tex.program()).unwrap();
     for x in [0.5f32, 0.7, 0.3] {
         let io = ModCoulIo {
             old_coord: Vec3::new(x, 0.0, 0.0),
@@ -746,7 +715,7 @@ fn faults_in_modifcoul_and_fog_are_raised_alike() {
 #[test]
 fn working_set_counts_register_files_per_thread() {
     let t = run_source(ORANGE);
-    let c = compile(&*t[0].0).unwrap();
+    let c = compile(t[0].0.program()).unwrap();
     let k = c.bump_kernel(0).unwrap();
     let file = k.code().file_len() as u64 * 32;
     let one = c.working_set_bytes(1);
@@ -759,7 +728,7 @@ fn working_set_counts_register_files_per_thread() {
         "bump := a[trunc(x * 999) + 1]",
     );
     let t = run_source(&src);
-    let c = compile(&*t[0].0).unwrap();
+    let c = compile(t[0].0.program()).unwrap();
     assert!(c.working_set_bytes(1) > 4000);
 }
 
@@ -779,8 +748,8 @@ fn check_counts() {
         if p.run(&opts, &mut g).is_err() {
             continue;
         }
-        for (tex, _) in textures_of(g.scenes) {
-            let Ok(c) = compile(&*tex) else { continue };
+        for (tex, _) in textures_of(g) {
+            let Ok(c) = compile(tex.program()) else { continue };
             for k in c.kernels() {
                 let ins = &k.code().insts;
                 let n = |p: &dyn Fn(&vm::Inst) -> bool| ins.iter().filter(|i| p(i)).count();
@@ -838,8 +807,8 @@ fn loop_budget_edges_are_never_missed() {
             let src = bump_scene("", &body);
             let t = run_source(&src);
             let tex = t[0].0.clone();
-            let shared = compile_shared(tex.clone()).unwrap();
-            let alone = compile(&*tex).unwrap();
+            let shared = compile_with_reference(&tex).unwrap();
+            let alone = compile(tex.program()).unwrap();
             let p = [pt(0.5)];
             let (mut a, mut b, mut c) = ([0.0f32], [0.0f32], [0.0f32]);
             let ri = tex.bump(0, &p, &mut a);

@@ -839,6 +839,7 @@ pub fn dce(f: &mut Function) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use soltex_syntax::Span;
 
     fn eval1(f: &Function, inputs: &[f64], name: &str) -> Vec<f64> {
         let ins: Vec<Imm> = inputs.iter().map(|v| Imm::Real(*v)).collect();
@@ -850,8 +851,8 @@ mod tests {
 
     /// BUMP dispatching on the figure name, as DEBUT_TEX does.
     fn dispatching_bump() -> Function {
-        let mut b = Builder::new("BUMP", "t.stx:1:1");
-        let l = b.loc("t.stx:2:3");
+        let mut b = Builder::new("BUMP", Span::default());
+        let l = b.loc(Span::default());
         let x = b.input(Ty::Real, "x");
         let res = b.var(Ty::Real, "bump");
         let name = b.val(Op::FigureName, l);
@@ -913,7 +914,7 @@ mod tests {
 
     #[test]
     fn cse_and_copy_propagation() {
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let v = b.var(Ty::Real, "v");
@@ -943,7 +944,7 @@ mod tests {
     #[test]
     fn reassigned_variables_are_not_propagated_past_loops() {
         // v := 1; while v < x do v := v * 2; out := v  — v is not a constant after the loop.
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let v = b.var(Ty::Real, "v");
@@ -968,7 +969,7 @@ mod tests {
 
     #[test]
     fn if_meet_keeps_agreed_constants_only() {
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let (u, w) = (b.var(Ty::Real, "u"), b.var(Ty::Real, "w"));
@@ -1006,7 +1007,7 @@ mod tests {
     fn operations_that_may_fault_survive_dce() {
         // The interpreter evaluates a dead value too, so what can fault stays; what cannot
         // (a comparison, a sine of a finite value) goes.
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let x = b.input(Ty::Real, "x");
         let _dead = b.bin(BinOp::Div, Operand::real(1.0), x, l);
@@ -1040,7 +1041,7 @@ mod tests {
     fn faulting_constants_are_not_folded() {
         // clamp(3, 2, 1), 2^23 · 4 (past what f32 lanes hold exactly), sqrt(-1), a noise
         // period of -1: left for the run time (or the interpreter) to fault on.
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let out = b.var(Ty::Real, "out");
         let c = b.val(

@@ -7,6 +7,7 @@ use crate::ir::*;
 use crate::texshade::*;
 use crate::*;
 use glam::Vec3;
+use soltex_syntax::{SourceMap, Span};
 
 struct Lcg(u64);
 impl Lcg {
@@ -75,7 +76,7 @@ fn compare_with_eval(f: &Function, name: &str, pts: &[Vec<f32>]) -> f64 {
 
 /// A function `out := op(inputs…)` with `n` real inputs.
 fn one_op(op: impl FnOnce(&[Reg]) -> Op, n: usize, out_ty: Ty) -> Function {
-    let mut b = Builder::new("f", "t.stx:1:1");
+    let mut b = Builder::new("f", Span::default());
     let l = b.fn_loc();
     let ins: Vec<Reg> = (0..n)
         .map(|i| b.input(Ty::Real, &format!("a{i}")))
@@ -185,7 +186,7 @@ fn every_binary_and_ternary_op_matches_f64() {
         assert_eq!(compare_with_eval(&f, "", &pts), 0.0, "{o:?}");
     }
     // And / Or / Not over comparison masks; Select.
-    let mut b = Builder::new("f", "t:1:1");
+    let mut b = Builder::new("f", Span::default());
     let l = b.fn_loc();
     let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
     let p = b.bin(BinOp::Gt, x, Operand::real(0.0), l);
@@ -282,8 +283,8 @@ fn noise_ops_match_f64() {
 /// repeat v := v - 0.25 until v < x;
 /// for i := 1 to round(y) do v := v + i   (bounds not constant: a real loop)
 fn divergent() -> Function {
-    let mut b = Builder::new("div", "t.stx:1:1");
-    let l = b.loc("t.stx:2:1");
+    let mut b = Builder::new("div", Span::default());
+    let l = b.loc(Span::default());
     let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
     let v = b.var(Ty::Real, "v");
     let i = b.var(Ty::Int, "i");
@@ -345,7 +346,7 @@ fn divergent_if_while_repeat_for_under_masks() {
 fn then_side_does_not_clobber_what_the_else_side_reads() {
     // v := x; if x > 0.5 then begin v := 2; out := v end else out := v + 1
     // (v is dead after the if, but the else-side, generated after the then-side, reads it.)
-    let mut b = Builder::new("f", "t:1:1");
+    let mut b = Builder::new("f", Span::default());
     let l = b.fn_loc();
     let x = b.input(Ty::Real, "x");
     let (v, out) = (b.var(Ty::Real, "v"), b.var(Ty::Real, "out"));
@@ -376,7 +377,7 @@ fn loop_inside_a_branch_with_region_local_variables() {
     //   out := s end else out := -1
     // (s and i are dead after the if: their writes need no select, except s inside the loop,
     // which lanes that already left must keep).
-    let mut b = Builder::new("f", "t:1:1");
+    let mut b = Builder::new("f", Span::default());
     let l = b.fn_loc();
     let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
     let (s, i, out) = (
@@ -417,8 +418,15 @@ fn loop_inside_a_branch_with_region_local_variables() {
 #[test]
 fn loop_limit_fault_is_located() {
     // while x < 10 do x := x * 1  — never ends on lanes with x < 10.
-    let mut b = Builder::new("BUMP", "scene.stx:3:10");
-    let l = b.loc("scene.stx:5:3\n  | while x < 10 do x := x * 1;\n  | ^");
+    let mut sources = SourceMap::new();
+    let text = "\n\nfunction bump(x, y, z: real): real;\nbegin\n  while x < 10 do x := x * 1;\nend;\n";
+    let file = sources.add("scene.stx", text);
+    let at = |s: &str| {
+        let i = text.find(s).unwrap();
+        Span::new(file, i, i + s.len())
+    };
+    let mut b = Builder::new("BUMP", at("function"));
+    let l = b.loc(at("while x < 10"));
     let x = b.input(Ty::Real, "x");
     let _y = b.input(Ty::Real, "y");
     let _z = b.input(Ty::Real, "z");
@@ -442,13 +450,14 @@ fn loop_limit_fault_is_located() {
     let err = k
         .run_soa(&[&xs, &zero, &zero], &mut [&mut out])
         .unwrap_err();
+    // A fault is data: the span it happened at; rendered only when shown.
+    assert_eq!(err.diagnostic().primary_span(), Some(at("while x < 10")));
+    let shown = soltex_syntax::diag::render(&sources, err.diagnostic(), false);
     assert!(
-        err.0
-            .starts_with("scene.stx:5:3: error: the loop limit of 10000 iterations was passed"),
-        "{}",
-        err.0
+        shown.starts_with("scene.stx:5:3: error: the loop limit of 10000 iterations was passed"),
+        "{shown}"
     );
-    assert!(err.0.contains("while x < 10"), "{}", err.0);
+    assert!(shown.contains("while x < 10"), "{shown}");
     // Lanes that all leave the loop run fine.
     let xs = [20.0f32, 30.0, 11.0, 40.0];
     k.run_soa(&[&xs, &zero, &zero], &mut [&mut out]).unwrap();
@@ -458,9 +467,12 @@ fn loop_limit_fault_is_located() {
 #[test]
 fn division_by_zero_is_located_and_masked() {
     // v := 1 / x;   and, guarded:   if x <> 0 then w := 1 / x
+    let mut sources = SourceMap::new();
+    let text = "function bump(x, y, z: real): real;\nbegin\n\n  bump := 1 / x;\nend;\n";
+    let file = sources.add("scene.stx", text);
     let build = |guarded: bool| {
-        let mut b = Builder::new("BUMP", "scene.stx:1:10");
-        let l = b.loc("scene.stx:4:12\n  | bump := 1 / x;");
+        let mut b = Builder::new("BUMP", Span::new(file, 0, 8));
+        let l = b.loc(Span::new(file, text.find("1 / x").unwrap(), text.find(";\nend").unwrap()));
         let x = b.input(Ty::Real, "x");
         let v = b.var(Ty::Real, "v");
         if guarded {
@@ -487,10 +499,10 @@ fn division_by_zero_is_located_and_masked() {
         .unwrap()
         .run_soa(&[&xs], &mut [&mut out])
         .unwrap_err();
+    let shown = soltex_syntax::diag::render(&sources, e.diagnostic(), false);
     assert!(
-        e.0.starts_with("scene.stx:4:12: error: division by zero"),
-        "{}",
-        e.0
+        shown.starts_with("scene.stx:4:11: error: division by zero"),
+        "{shown}"
     );
     Kernel::compile(&build(true), "", &opts())
         .unwrap()
@@ -507,14 +519,14 @@ fn nan_reaching_an_output_is_an_error() {
     let e = k
         .run_soa(&[&[1.0, -1.0, 4.0]], &mut [&mut out])
         .unwrap_err();
-    assert!(e.0.contains("gave NaN"), "{}", e.0);
+    assert!(e.message().contains("gave NaN"), "{e}");
 }
 
-fn program(bump: Function, names: &[&str]) -> TextureProgram {
-    TextureProgram {
+fn program(bump: Function, names: &[&str]) -> IrProgram {
+    IrProgram {
         figures: names
             .iter()
-            .map(|n| FigureTex {
+            .map(|n| IrFigure {
                 name: n.to_string(),
                 bump: Some(0),
             })
@@ -544,6 +556,10 @@ fn differential_orange_bump() {
     assert!(max_err(&w, &want).0 <= 2e-5);
     orange_scalar(&pts, &mut w);
     assert!(max_err(&w, &want).0 <= 2e-5);
+    let mut a = vec![0.0; pts.len()];
+    orange_wide_avx2(&pts, &mut a);
+    orange_wide(&pts, &mut w);
+    assert_eq!(a, w, "the AVX2 copy of the hand-written orange");
     // 2π is folded once; one sin, one cos, one hasard remain.
     let k = tex.bump_kernel(0).unwrap().code();
     let count = |p: &dyn Fn(&vm::Inst) -> bool| k.insts.iter().filter(|i| p(i)).count();
@@ -589,10 +605,10 @@ fn bump_soa_is_bump() {
 fn differential_table_wood() {
     let wood = wood_ir(&PHOTO35);
     let names = ["VASE", "TABLE"];
-    let p = TextureProgram {
+    let p = IrProgram {
         figures: names
             .iter()
-            .map(|n| FigureTex {
+            .map(|n| IrFigure {
                 name: n.to_string(),
                 bump: None,
             })
@@ -651,6 +667,9 @@ fn differential_table_wood() {
         assert!((a.color - c.color).abs().max_element() <= 2e-5);
         assert!((b.color - c.color).abs().max_element() <= 2e-5);
     }
+    let mut a = orig.clone();
+    wood_wide_avx2(&mut a, &PHOTO35);
+    assert_eq!(a, w, "the AVX2 copy of the hand-written wood");
 }
 
 #[test]
@@ -692,8 +711,8 @@ fn baseline_and_avx2_copies_give_the_same_bits() {
     );
     let wood = |isa| {
         let o = Options { isa, ..opts() };
-        let p = TextureProgram {
-            figures: vec![FigureTex {
+        let p = IrProgram {
+            figures: vec![IrFigure {
                 name: "TABLE".into(),
                 bump: None,
             }],
@@ -714,7 +733,7 @@ fn baseline_and_avx2_copies_give_the_same_bits() {
 #[test]
 fn unsupported_string_use_is_a_compile_error() {
     // out := (name = other_input_string): a string compared at run time cannot be compiled.
-    let mut b = Builder::new("f", "t:1:1");
+    let mut b = Builder::new("f", Span::default());
     let l = b.fn_loc();
     let s = b.input(Ty::Str, "s");
     let _x = b.input(Ty::Real, "x");
@@ -771,13 +790,13 @@ fn dump_wood_code() {
 /// (`modcoul_acts_on`); the table keeps its code.
 #[test]
 fn modifcoul_folded_away_for_other_figures_is_skipped() {
-    let p = TextureProgram {
+    let p = IrProgram {
         figures: vec![
-            FigureTex {
+            IrFigure {
                 name: "TABLE".into(),
                 bump: None,
             },
-            FigureTex {
+            IrFigure {
                 name: "WALL".into(),
                 bump: None,
             },
@@ -811,7 +830,6 @@ fn registers_are_shared_between_disjoint_live_ranges() {
         "{} registers for {pinned} pinned ones",
         c.nregs
     );
-    c.validate().unwrap();
     // Inputs, outputs and constants keep slots of their own.
     let mut seen = std::collections::HashSet::new();
     for &r in c.inputs.iter().chain(c.consts.iter().map(|(r, _)| r)) {
@@ -927,7 +945,7 @@ fn register_allocation_changes_no_bit_of_random_programs() {
     let mut tried = 0;
     for seed in 0..150u64 {
         let r = Rng(Cell::new(seed * 7919 + 1));
-        let mut b = Builder::new("f", "t:1:1");
+        let mut b = Builder::new("f", Span::default());
         let l = b.fn_loc();
         let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
         let vars: Vec<Reg> = (0..3).map(|i| b.var(Ty::Real, &format!("v{i}"))).collect();
@@ -950,7 +968,7 @@ fn register_allocation_changes_no_bit_of_random_programs() {
             let mut o = vec![0.0f32; pts.len()];
             let res = k.run_soa(&[&cols[0], &cols[1]], &mut [&mut o]);
             (
-                res.map_err(|e| e.0),
+                res.map_err(|e| e.message().to_string()),
                 o.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             )
         };
@@ -996,5 +1014,74 @@ fn carrying_ops_carry_nan_and_infinity() {
             all_bad(simd::mix(x, y, z), "mix");
             all_bad(x * y + z, "muladd");
         }
+    }
+}
+
+/// `vm::Code` is only made by `Code::new`, which refuses parts the VM's unchecked loops could
+/// index out of bounds with; a safe caller cannot reach them otherwise.
+#[test]
+fn hand_built_invalid_code_is_refused() {
+    let valid = || vm::CodeParts {
+        name: "t".into(),
+        insts: vec![vm::Inst::Bin {
+            op: BinOp::Add,
+            d: 2,
+            a: 0,
+            b: 1,
+        }],
+        nregs: 3,
+        consts: vec![],
+        inputs: vec![0, 1],
+        outputs: vec![2],
+        is_const: vec![false; 3],
+        inputs_needed: vec![true, true],
+        outputs_written: vec![true],
+        iter_reg: None,
+        locs: vec![Span::default()],
+        loop_limit: 10,
+    };
+    let code = vm::Code::new(valid()).unwrap();
+    let mut regs = vec![wide::f32x8::splat(2.0); code.file_len()];
+    vm::run_batch(&code, &mut regs, vm::CHUNKS, vm::Isa::Baseline).unwrap();
+    assert_eq!(regs[2 * vm::CHUNKS].to_array(), [4.0; 8]);
+    type Break = fn(&mut vm::CodeParts);
+    let broken: &[(&str, Break)] = &[
+        ("a register past nregs", |c| {
+            c.insts[0] = vm::Inst::Bin {
+                op: BinOp::Add,
+                d: 2,
+                a: 0,
+                b: 3,
+            }
+        }),
+        ("an input past nregs", |c| c.inputs[1] = 9),
+        ("an output past nregs", |c| c.outputs[0] = 3),
+        ("a constant past nregs", |c| c.consts.push((7, 1.0))),
+        ("a jump past the end", |c| c.insts.push(vm::Inst::Jump { to: 5 })),
+        ("a location past locs", |c| {
+            c.insts.push(vm::Inst::CheckFinite {
+                src: 0,
+                mask: None,
+                loc: 4,
+            })
+        }),
+        ("a loop without its counter", |c| {
+            c.insts.push(vm::Inst::LoopTest {
+                active: 0,
+                exit: 1,
+                loc: 0,
+            })
+        }),
+        ("a mask past nregs", |c| {
+            c.insts.push(vm::Inst::SkipIfNone { mask: 100, to: 0 })
+        }),
+        ("too few constant flags", |c| c.is_const.pop().map(drop).unwrap_or(())),
+        ("too few input flags", |c| c.inputs_needed.clear()),
+        ("a loop limit lanes do not hold", |c| c.loop_limit = u32::MAX),
+    ];
+    for (what, f) in broken {
+        let mut c = valid();
+        f(&mut c);
+        assert!(vm::Code::new(c).is_err(), "{what} was accepted");
     }
 }

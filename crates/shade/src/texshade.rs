@@ -1,8 +1,9 @@
-//! "texshade": evaluate texture functions over a grid of points without the rasteriser (OSL's
-//! `testshade`), plus the two reference textures of the issue written three ways — hand-lowered
-//! IR (what the lowering produces for the report's source), plain `f64` Rust, and hand-written
-//! `wide::f32x8` Rust — used by the differential tests and by `benches/texfn.rs`. Owns no
-//! compiler logic.
+//! "texshade" (test and benchmark support, not part of the library: a `#[cfg(test)]` module of
+//! soltex-shade, and included by `benches/texfn.rs`): evaluate texture functions over a grid
+//! of points without the rasteriser (OSL's `testshade`), plus the two reference textures of
+//! the issue written three ways — hand-lowered IR (what the lowering produces for the
+//! report's source), plain `f64` Rust, and hand-written `wide::f32x8` Rust — used by the
+//! differential tests and by `benches/texfn.rs`. Owns no compiler logic.
 //!
 //! The textures:
 //! - the orange bump `0.8·sin(2π(2x + 4(0.6·hasard(x,y,z,0) + 1 + cos 2πy)))`;
@@ -20,8 +21,11 @@
 //!   with photo 35's parameters: N = 3, Omega = 4 (w₁ = 8π), PX = PY = 8 (K₁ = K₂ = 8),
 //!   FactT = 0.125.
 
-use crate::ir::{BinOp, Builder, Function, NoiseFn, Op, Operand, Ty, UnOp};
-use crate::simd;
+// Through `super`, not `crate`: benches/texfn.rs includes this file in a module beside
+// `soltex_shade::{ir, simd}`.
+use super::ir::{BinOp, Builder, Function, NoiseFn, Op, Operand, Ty, UnOp};
+use super::simd;
+use soltex_syntax::Span;
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TexFault, TextureFns};
 use wide::f32x8;
@@ -150,11 +154,8 @@ fn orange_wide_body(t: &[Vec3], out: &mut [f32]) {
 /// The orange bump as the lowering writes it (`FUNCTION BUMP(X, Y, Z: REAL): REAL`, expression
 /// tree in source order, `PI` a frozen constant).
 pub fn orange_ir() -> Function {
-    let mut b = Builder::new(
-        "BUMP",
-        "orange.stx:3:10\n  | function bump(x, y, z: real): real;",
-    );
-    let l = b.loc("orange.stx:5:3\n  | bump := 0.8*sin(2*pi*(2*x + 4*(0.6*hasard(x,y,z,0) + 1 + cos(2*pi*y))));");
+    let mut b = Builder::new("BUMP", Span::default());
+    let l = b.loc(Span::default());
     let x = b.input(Ty::Real, "x");
     let y = b.input(Ty::Real, "y");
     let z = b.input(Ty::Real, "z");
@@ -298,12 +299,9 @@ fn wood_wide_body(io: &mut [ModCoulIo], p: &WoodParams) {
 /// DEBUT_TEX's `MODIFCOUL` as the lowering writes it: name dispatch, `PROJX`… copies, the `FOR`
 /// loop over a frozen `N`, the `WITH Couleur.Coul` assignments. Globals are immediates.
 pub fn wood_ir(p: &WoodParams) -> Function {
-    let mut b = Builder::new(
-        "MODIFCOUL",
-        "debut_tex.stx:120:11\n  | PROCEDURE ModifCoul(...)",
-    );
+    let mut b = Builder::new("MODIFCOUL", Span::default());
     let l =
-        b.loc("debut_tex.stx:131:7\n  | Temp := C * (SIN( W * X + PX * sin(2*pi*Z)) + 1) + Temp;");
+        b.loc(Span::default());
     let names = [
         "old.x", "old.y", "old.z", "coord.x", "coord.y", "coord.z", "n.x", "n.y", "n.z",
     ];

@@ -9,7 +9,8 @@
 //! loop over the batch's chunks with the op's lane function inlined: no per-lane dispatch and
 //! no function pointers (the project's measurements: a `fn` pointer per op loses 30–40 %; a `match`
 //! per op per batch measured equal to hand-written SIMD). Register indices are checked once,
-//! when the code is built ([`Code::validate`]), so the loops index without bounds checks.
+//! when the code is built ([`Code::new`], the only way to make a `Code`), so the loops index
+//! without bounds checks and no safe caller can make them read out of bounds.
 //!
 //! # AVX2
 //! `wide` chooses its implementation of `f32x8` at compile time: with the default x86-64 target
@@ -473,7 +474,7 @@ impl Isa {
 /// Runs `code` over one batch whose inputs are already in `regs` (constants loaded), using
 /// `nchunks` ≤ [`CHUNKS`] chunks. Faults name the first faulting lane.
 pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> Result<(), Fault> {
-    // The unchecked indexing below relies on these (Code::validate checked the registers).
+    // The unchecked indexing below relies on these (Code::new checked the registers).
     if regs.len() < code.file_len() || nchunks > CHUNKS {
         return Err(Fault {
             kind: FaultKind::NonFinite,
