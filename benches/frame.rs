@@ -145,31 +145,29 @@ impl TextureFns for OrangeBump {
     fn modifcoul(&self, _figure: usize, _io: &mut [ModCoulIo]) -> Result<(), TexFault> {
         Ok(())
     }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
     fn fog(&self, _eye: Vec3, _p: &[Vec3], _c: &mut [Vec3]) -> Result<(), TexFault> {
         Ok(())
     }
 }
 
-fn orange(textured: bool) -> Scene {
+/// A scene and the evaluator of its texture functions, as a renderer is handed them.
+type Staged = (Scene, Option<Arc<dyn TextureFns>>);
+
+fn orange(textured: bool) -> Staged {
     let mut s = sphere(767, 575, 4);
     let r = 60.0 / 2.0;
     s.figures[0].texture = Some(TextureSpace {
         min: Vec3::ZERO,
         extent: Vec3::splat(r),
         init_from_world: glam::Affine3A::IDENTITY,
-        bump: None,
         table_size: None,
     });
     s.flags.texture = textured;
-    s.textures = Some(Arc::new(OrangeBump));
-    s
+    (s, Some(Arc::new(OrangeBump)))
 }
 
 /// A scene as the CLI builds it: the script run, its texture functions compiled by shade.
-fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
+fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Staged {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let opts = soltex_script::Options {
         shaders_dir: Some(root.join("shaders-cpu")),
@@ -179,16 +177,14 @@ fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
         soltex_script::Program::load_source(name, text, &opts).expect("bench scene loads");
     let mut host = soltex_script::Collect::new(1);
     program.run(&opts, &mut host).expect("bench scene runs");
+    let textures = host.programs[0].as_ref().map(|p| -> Arc<dyn TextureFns> {
+        Arc::new(soltex_shade::compile(p).expect("textures compile"))
+    });
     let mut scene = host.scenes.pop().expect("bench scene calls image");
-    if let Some(t) = &scene.textures {
-        scene.textures = Some(Arc::new(
-            soltex_shade::compile(t.as_ref()).expect("textures compile"),
-        ));
-    }
     scene.settings.width = width;
     scene.settings.height = height;
     scene.settings.antialias = aa;
-    scene
+    (scene, textures)
 }
 
 /// The report's orange (photo 20's function and parameters) evaluated directly per fragment
@@ -218,20 +214,20 @@ end.
 ";
 
 fn frame(c: &mut Criterion) {
-    let mut run = |name: String, scene: Scene, threads: usize| {
+    let mut run = |name: String, (scene, textures): Staged, threads: usize| {
         let opts = RenderOptions {
             threads,
             ..RenderOptions::default()
         };
         c.bench_function(&name, |b| {
-            b.iter(|| black_box(render(&scene, &opts).unwrap()))
+            b.iter(|| black_box(render(&scene, textures.as_deref(), &opts).unwrap()))
         });
     };
     for aa in [1, 4] {
         for t in [1, 2] {
             run(
                 format!("sphere128x64/767x575/aa{aa}/t{t}"),
-                sphere(767, 575, aa),
+                (sphere(767, 575, aa), None),
                 t,
             );
         }
@@ -239,7 +235,7 @@ fn frame(c: &mut Criterion) {
     for (w, h) in [(767, 575), (1280, 1024)] {
         for aa in [1, 4] {
             for t in [1, 2] {
-                run(format!("room/{w}x{h}/aa{aa}/t{t}"), room(w, h, aa), t);
+                run(format!("room/{w}x{h}/aa{aa}/t{t}"), (room(w, h, aa), None), t);
             }
         }
     }
@@ -250,7 +246,7 @@ fn frame(c: &mut Criterion) {
     // Through the script and the compiled texture functions, as `soltex render` does.
     let textured = scripted("orange.stx", ORANGE_DIRECT, 767, 575, 4);
     let mut plain = textured.clone();
-    plain.flags.texture = false;
+    plain.0.flags.texture = false;
     for t in [1, 2] {
         run(
             format!("orange-script/767x575/aa4/plain/t{t}"),
@@ -272,7 +268,7 @@ fn frame(c: &mut Criterion) {
     .unwrap();
     let textured = scripted("photo20.stx", &orange20, 767, 575, 4);
     let mut plain = textured.clone();
-    plain.flags.texture = false;
+    plain.0.flags.texture = false;
     for t in [1, 2] {
         run(
             format!("report-orange/767x575/aa4/plain/t{t}"),
@@ -323,15 +319,15 @@ fn ratios() {
     ];
     for (name, textured) in pairs {
         let mut plain = textured.clone();
-        plain.flags.texture = false;
+        plain.0.flags.texture = false;
         for threads in [1, 2] {
             let opts = RenderOptions {
                 threads,
                 ..RenderOptions::default()
             };
-            let time = |s: &Scene| {
+            let time = |(s, tex): &Staged| {
                 let t = std::time::Instant::now();
-                black_box(render(s, &opts).unwrap());
+                black_box(render(s, tex.as_deref(), &opts).unwrap());
                 t.elapsed().as_secs_f64() * 1e3
             };
             let (mut p, mut x) = (f64::MAX, f64::MAX);

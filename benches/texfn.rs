@@ -8,11 +8,19 @@
 use criterion::{Criterion, Throughput, criterion_group};
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TextureFns};
-use soltex_shade::texshade::{self, PHOTO35};
-use soltex_shade::{CompiledTextures, FigureTex, Options, TextureProgram, vm::Isa};
+use soltex_shade::{CompiledTextures, IrFigure, IrProgram, Options, vm::Isa};
+use texshade::PHOTO35;
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
+
+/// The hand-written reference textures: test and benchmark support, not part of soltex-shade's
+/// library (a `#[cfg(test)]` module there), included here beside the `ir` and `simd` modules
+/// it is written against.
+#[allow(dead_code)]
+#[path = "../crates/shade/src/texshade.rs"]
+mod texshade;
+use soltex_shade::{ir, simd};
 
 /// Points per call: one renderer span (the bump's five offsets of ~100 fragments).
 const SPAN: usize = 512;
@@ -37,8 +45,8 @@ fn compiled(isa: Isa) -> (CompiledTextures, CompiledTextures) {
         isa,
         ..Options::default()
     };
-    let orange = TextureProgram {
-        figures: vec![FigureTex {
+    let orange = IrProgram {
+        figures: vec![IrFigure {
             name: "ORANGE".into(),
             bump: Some(0),
         }],
@@ -46,8 +54,8 @@ fn compiled(isa: Isa) -> (CompiledTextures, CompiledTextures) {
         modifcoul: None,
         fog: None,
     };
-    let wood = TextureProgram {
-        figures: vec![FigureTex {
+    let wood = IrProgram {
+        figures: vec![IrFigure {
             name: "TABLE".into(),
             bump: None,
         }],
@@ -76,7 +84,7 @@ fn interpreted() -> Option<(Arc<dyn TextureFns>, Arc<dyn TextureFns>)> {
             eprintln!("texfn bench: interpreter scene failed: {e}");
             return None;
         }
-        host.scenes.pop()?.textures
+        Some(Arc::new(host.interpreted(0, &opts.budget)?))
     };
     let orange = run("const PI = 3.1415926;
          function bump(x, y, z: real): real;

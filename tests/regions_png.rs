@@ -6,12 +6,13 @@
 //! `crates/raster/tests/regions.rs`.)
 
 use soltex_image::{OutputOptions, encode_png};
-use soltex_raster::{Frame, Region, RenderOptions, render};
+use soltex_raster::{Frame, Region, RenderError, RenderOptions};
 use soltex_scene::Scene;
+use soltex_shade::CompiledTextures;
 use std::path::Path;
-use std::sync::Arc;
 
-fn dithered_room(w: u32, h: u32, aa: u32) -> Scene {
+/// Photo 35's scene and its compiled texture functions.
+fn dithered_room(w: u32, h: u32, aa: u32) -> (Scene, Option<CompiledTextures>) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let opts = soltex_script::Options {
         shaders_dir: Some(root.join("shaders-cpu")),
@@ -22,14 +23,21 @@ fn dithered_room(w: u32, h: u32, aa: u32) -> Scene {
         soltex_script::Program::load(&root.join("scenes/photos/photo35.stx"), &opts).unwrap();
     let mut host = soltex_script::Collect::new(1);
     program.run(&opts, &mut host).unwrap();
+    let textures = host.programs[0]
+        .as_ref()
+        .map(|p| soltex_shade::compile(p).unwrap());
     let mut scene = host.scenes.pop().expect("photo35 calls image");
-    if let Some(t) = &scene.textures {
-        scene.textures = Some(Arc::new(soltex_shade::compile(t.as_ref()).unwrap()));
-    }
     scene.settings.width = w;
     scene.settings.height = h;
     scene.settings.antialias = aa;
-    scene
+    (scene, textures)
+}
+
+fn render(
+    (scene, textures): &(Scene, Option<CompiledTextures>),
+    o: &RenderOptions,
+) -> Result<Frame, RenderError> {
+    soltex_raster::render(scene, textures.as_ref().map(|t| t as _), o)
 }
 
 fn output(scene: &Scene, depth: u8) -> OutputOptions {
@@ -42,19 +50,20 @@ fn output(scene: &Scene, depth: u8) -> OutputOptions {
 
 #[test]
 fn dithered_regions_write_the_pixels_of_the_whole_frame() {
-    let scene = dithered_room(97, 61, 2);
+    let staged = dithered_room(97, 61, 2);
+    let scene = &staged.0;
     assert_eq!(scene.settings.dither, 4, "Diviseur sets afftype");
-    let whole = render(&scene, &RenderOptions::default()).unwrap();
+    let whole = render(&staged, &RenderOptions::default()).unwrap();
     let mut pasted = Frame::filled(97, 61, glam::Vec3::splat(f32::NAN));
     for depth in [8, 16] {
-        let opts = output(&scene, depth);
+        let opts = output(scene, depth);
         let full = image::load_from_memory(&encode_png(&whole, &opts).unwrap()).unwrap();
         let mut regions = Region::tiles(97, 61, 3, 2).unwrap();
         regions.extend(Region::tiles(97, 61, 5, 7).unwrap());
         regions.push(Region::new(11, 3, 60, 50));
         for r in regions {
             let part = render(
-                &scene,
+                &staged,
                 &RenderOptions {
                     region: Some(r),
                     threads: 2,
@@ -72,7 +81,7 @@ fn dithered_regions_write_the_pixels_of_the_whole_frame() {
     }
     // The 5×7 tiles alone cover the frame: their paste is the whole frame, so its PNG is the
     // whole frame's, byte for byte.
-    let opts = output(&scene, 8);
+    let opts = output(scene, 8);
     assert_eq!(
         encode_png(&pasted, &opts).unwrap(),
         encode_png(&whole, &opts).unwrap()

@@ -115,17 +115,28 @@ fn points() -> Vec<Vec3> {
     v
 }
 
-/// Calls every texture function of `t` on the sample points; a fault must be located.
-/// Returns each call's fault (to compare interpreter and compiled code).
-fn exercise(t: &dyn TextureFns, figures: usize, what: &str) -> Result<Vec<Option<String>>, String> {
+/// Calls every texture function of `t` on the sample points; a fault must be located (in
+/// `sources`, the program's). Returns each call's fault (to compare interpreter and compiled
+/// code).
+fn exercise(
+    t: &dyn TextureFns,
+    figures: usize,
+    sources: &soltex_syntax::SourceMap,
+    what: &str,
+) -> Result<Vec<Option<soltex_scene::TexFault>>, String> {
     let pts = points();
     let mut faults = Vec::new();
     let mut located = |r: Result<(), soltex_scene::TexFault>, which: &str| match r {
-        Err(e) if !is_located(&e.0) => {
-            Err(format!("{what} {which} fault without file:line:col:\n{e}"))
+        Err(e) => {
+            let shown = soltex_syntax::diag::render(sources, e.diagnostic(), false);
+            if !is_located(&shown) {
+                return Err(format!("{what} {which} fault without file:line:col:\n{shown}"));
+            }
+            faults.push(Some(e));
+            Ok(())
         }
-        r => {
-            faults.push(r.err().map(|e| e.0));
+        Ok(()) => {
+            faults.push(None);
             Ok(())
         }
     };
@@ -179,14 +190,17 @@ pub fn texture_compiler(data: &[u8]) -> Result<(), String> {
     if let Err(f) = program.run(&opts, &mut host) {
         check_failure(&f)?;
     }
-    for scene in &host.scenes {
-        let Some(t) = &scene.textures else { continue };
-        let _interpreted = exercise(t.as_ref(), scene.figures.len(), "interpreted")?;
+    for (i, scene) in host.scenes.iter().enumerate() {
+        let Some(t) = host.interpreted(i, &opts.budget) else {
+            continue;
+        };
+        let sources = &t.program().sources;
+        let _interpreted = exercise(&t, scene.figures.len(), sources, "interpreted")?;
         // The compiled code (run as the renderer runs it, with the interpreter as reference)
         // faults exactly where the interpreter does, with the same message.
         #[cfg(feature = "shade")]
-        if let Ok(c) = soltex_shade::compile_shared(t.clone()) {
-            let compiled = exercise(&c, scene.figures.len(), "compiled")?;
+        if let Ok(c) = soltex_shade::compile_with_reference(&t) {
+            let compiled = exercise(&c, scene.figures.len(), sources, "compiled")?;
             if compiled != _interpreted {
                 return Err(format!(
                     "faults differ:\ninterpreted {_interpreted:#?}\ncompiled {compiled:#?}"

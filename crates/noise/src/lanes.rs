@@ -60,20 +60,46 @@ pub fn ceil_in<const ROUND: bool>(v: f32x8) -> f32x8 {
     }
 }
 
-/// Whether this CPU runs AVX2 and FMA code (checked once): where the renderer's
-/// `#[target_feature(enable = "avx2,fma")]` copies may be called.
-pub fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::sync::OnceLock;
-        static HAS: OnceLock<bool> = OnceLock::new();
-        *HAS.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-        })
+/// Which compiled copy of a lane loop runs: the one AVX2 policy of soltex, asked by the
+/// compiled texture code (`soltex_shade::vm`, its `simd` gathers) and by the renderer's bump
+/// step (`soltex_raster`'s bump.rs) alike.
+///
+/// Hot loops are compiled twice: for the build's target, and inside a `#[target_feature]`
+/// function for machines with AVX2 and FMA. [`Isa::detect`] says which one this machine
+/// runs (checked once, cached); nothing else decides. Each copy enables the features its own
+/// measurements favour (vm.rs: SSE4.1 code calling AVX2 gathers; bump.rs: `avx2,fma`), and
+/// neither fuses a multiply and an add, so both copies give the same bits (tested).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// Whatever the build's target allows (SSE2 on a default x86-64 build).
+    Baseline,
+    /// The copy for machines with AVX2 and FMA (x86-64 only).
+    Avx2,
+}
+
+impl Isa {
+    /// The best copy this machine can run: [`Isa::Avx2`] when the CPU has AVX2 and FMA.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::sync::OnceLock;
+            static HAS: OnceLock<bool> = OnceLock::new();
+            let has = *HAS.get_or_init(|| {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            });
+            if has {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+
+    /// Whether this machine may call the AVX2 copies (`#[target_feature(enable = "avx2,fma")]`
+    /// or weaker): `detect() == Avx2`.
+    pub fn avx2() -> bool {
+        Isa::detect() == Isa::Avx2
+    }
 }
 
 #[cfg(test)]

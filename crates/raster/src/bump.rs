@@ -298,7 +298,7 @@ enum Stage<'t> {
 /// multiply-add is introduced, every operation rounds as in the baseline copy).
 fn dispatch(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
     #[cfg(target_arch = "x86_64")]
-    if lanes::has_avx2() {
+    if lanes::Isa::avx2() {
         // Safety: the CPU supports avx2 and fma (checked just above).
         return unsafe { stage_avx2(r, frags, sc, stage) };
     }
@@ -558,7 +558,7 @@ mod tests {
         let stage = |frags: &mut [Frag], sc: &mut Scratch, st: Stage| {
             #[cfg(target_arch = "x86_64")]
             if avx2 {
-                // Safety: the caller checked lanes::has_avx2().
+                // Safety: the caller checked lanes::Isa::avx2().
                 return unsafe { stage_avx2(&r, frags, sc, st) };
             }
             stage_body::<false>(&r, frags, sc, st)
@@ -601,7 +601,7 @@ mod tests {
         sc.heights = vec![0.0; pts.len()];
         for round in [false, true] {
             if round {
-                if !lanes::has_avx2() {
+                if !lanes::Isa::avx2() {
                     continue;
                 }
                 #[cfg(target_arch = "x86_64")]
@@ -624,7 +624,7 @@ mod tests {
 
     #[test]
     fn avx2_copy_gives_the_same_bits_as_the_baseline() {
-        if !lanes::has_avx2() {
+        if !lanes::Isa::avx2() {
             return; // Nothing to compare on this CPU.
         }
         let ts = space();

@@ -247,7 +247,7 @@ pub fn hasard(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
 #[inline(always)]
 pub fn hasard_r<const R: bool>(x: f32x8, y: f32x8, z: f32x8, rep: f32x8) -> f32x8 {
     #[cfg(target_arch = "x86_64")]
-    if R && lanes::has_avx2() {
+    if R && lanes::Isa::avx2() {
         // Safety: the CPU has AVX2 (just checked; a cached flag).
         return unsafe { hasard_avx2(x, y, z, rep) };
     }

@@ -114,7 +114,7 @@ pub fn orange_wide(t: &[Vec3], out: &mut [f32]) {
 /// the baseline on machines without them.
 pub fn orange_wide_avx2(t: &[Vec3], out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
-    if crate::vm::Isa::detect() == crate::vm::Isa::Avx2 {
+    if soltex_noise::lanes::Isa::avx2() {
         #[target_feature(enable = "avx2,fma")]
         unsafe fn go(t: &[Vec3], out: &mut [f32]) {
             orange_wide_body(t, out)
@@ -242,7 +242,7 @@ pub fn wood_wide(io: &mut [ModCoulIo], p: &WoodParams) {
 /// [`wood_wide`] compiled with `avx2,fma` enabled; falls back to the baseline elsewhere.
 pub fn wood_wide_avx2(io: &mut [ModCoulIo], p: &WoodParams) {
     #[cfg(target_arch = "x86_64")]
-    if crate::vm::Isa::detect() == crate::vm::Isa::Avx2 {
+    if soltex_noise::lanes::Isa::avx2() {
         #[target_feature(enable = "avx2,fma")]
         unsafe fn go(io: &mut [ModCoulIo], p: &WoodParams) {
             wood_wide_body(io, p)

@@ -451,25 +451,10 @@ impl CodeParts {
     }
 }
 
-/// Which compiled copy of the batch loop runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Isa {
-    /// Whatever the build's target allows (SSE2 on a default x86-64 build).
-    Baseline,
-    /// The copy for machines with AVX2 and FMA (x86-64 only): SSE4.1 code plus AVX2 gathers.
-    Avx2,
-}
-
-impl Isa {
-    /// The best copy this machine can run.
-    pub fn detect() -> Isa {
-        if soltex_noise::lanes::has_avx2() {
-            Isa::Avx2
-        } else {
-            Isa::Baseline
-        }
-    }
-}
+/// Which compiled copy of the batch loop runs: soltex's one AVX2 policy
+/// ([`soltex_noise::lanes::Isa`], shared with the renderer's bump step). `Avx2` here is
+/// SSE4.1 code calling AVX2 gathers.
+pub use soltex_noise::lanes::Isa;
 
 /// Runs `code` over one batch whose inputs are already in `regs` (constants loaded), using
 /// `nchunks` ≤ [`CHUNKS`] chunks. Faults name the first faulting lane.
