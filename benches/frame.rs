@@ -235,7 +235,11 @@ fn frame(c: &mut Criterion) {
     for (w, h) in [(767, 575), (1280, 1024)] {
         for aa in [1, 4] {
             for t in [1, 2] {
-                run(format!("room/{w}x{h}/aa{aa}/t{t}"), (room(w, h, aa), None), t);
+                run(
+                    format!("room/{w}x{h}/aa{aa}/t{t}"),
+                    (room(w, h, aa), None),
+                    t,
+                );
             }
         }
     }

@@ -9,10 +9,10 @@ use criterion::{Criterion, Throughput, criterion_group};
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TextureFns};
 use soltex_shade::{CompiledTextures, IrFigure, IrProgram, Options, vm::Isa};
-use texshade::PHOTO35;
 use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
+use texshade::PHOTO35;
 
 /// The hand-written reference textures: test and benchmark support, not part of soltex-shade's
 /// library (a `#[cfg(test)]` module there), included here beside the `ir` and `simd` modules

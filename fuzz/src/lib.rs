@@ -130,7 +130,9 @@ fn exercise(
         Err(e) => {
             let shown = soltex_syntax::diag::render(sources, e.diagnostic(), false);
             if !is_located(&shown) {
-                return Err(format!("{what} {which} fault without file:line:col:\n{shown}"));
+                return Err(format!(
+                    "{what} {which} fault without file:line:col:\n{shown}"
+                ));
             }
             faults.push(Some(e));
             Ok(())

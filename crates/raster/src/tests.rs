@@ -547,7 +547,10 @@ pub(crate) fn dump_ppm(f: &Frame, path: &str) {
 fn dump_images() {
     let mut s = sphere_scene(320, 240, 4);
     s.camera.projection = Projection::Perspective { fov_y_deg: 40.0 };
-    dump_ppm(&render(&s, None, &opts(0)).unwrap(), "/tmp/raster-sphere.ppm");
+    dump_ppm(
+        &render(&s, None, &opts(0)).unwrap(),
+        "/tmp/raster-sphere.ppm",
+    );
 }
 
 #[test]

@@ -77,20 +77,14 @@ impl TextureFns for Mock {
         }
         self.bump_calls.fetch_add(1, Ordering::Relaxed);
         self.bump_points.fetch_add(t.len(), Ordering::Relaxed);
-        let f = self
-            .bump
-            .as_ref()
-            .ok_or_else(|| fault("no bump"))?;
+        let f = self.bump.as_ref().ok_or_else(|| fault("no bump"))?;
         for (o, p) in out.iter_mut().zip(t) {
             *o = f(*p);
         }
         Ok(())
     }
     fn modifcoul(&self, _figure: usize, io: &mut [ModCoulIo]) -> Result<(), TexFault> {
-        let f = self
-            .modcoul
-            .as_ref()
-            .ok_or_else(|| fault("no modcoul"))?;
+        let f = self.modcoul.as_ref().ok_or_else(|| fault("no modcoul"))?;
         io.iter_mut().for_each(f);
         Ok(())
     }

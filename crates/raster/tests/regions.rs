@@ -58,13 +58,15 @@ fn photo(stem: &str, w: u32, h: u32, aa: u32, interpret: bool) -> Photo {
     program
         .run(&opts, &mut host)
         .unwrap_or_else(|e| panic!("{stem} runs: {e}"));
-    let textures = host.interpreted(0, &opts.budget).map(|t| -> Box<dyn TextureFns> {
-        if interpret {
-            Box::new(t)
-        } else {
-            Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
-        }
-    });
+    let textures = host
+        .interpreted(0, &opts.budget)
+        .map(|t| -> Box<dyn TextureFns> {
+            if interpret {
+                Box::new(t)
+            } else {
+                Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
+            }
+        });
     let mut scene = host.scenes.pop().expect("the scene calls image");
     scene.settings.width = w;
     scene.settings.height = h;

@@ -31,12 +31,11 @@
 //! may leave the f32-exact range, `clamp` bounds and ticks (calls, unrolled loops) get their
 //! checks too (lib.rs, "Faults").
 
+use crate::ShadeError;
 use crate::ir::{self, BinOp, Block, Function, Imm, Node, NoiseFn, Op, Operand, RegKind, Ty, UnOp};
 use crate::opt;
-use crate::ShadeError;
 use crate::vm::{Code, CodeParts, Inst};
 use std::collections::{HashMap, HashSet};
-
 
 struct Gen<'a> {
     f: &'a Function,

@@ -7,9 +7,9 @@
 use crate::texshade::grid;
 use crate::*;
 use glam::Vec3;
+use soltex_scene::Budget;
 use soltex_scene::{ModCoulIo, TextureFns};
 use std::path::{Path, PathBuf};
-use soltex_scene::Budget;
 use std::sync::Arc;
 
 /// Agreement required between interpreter (f64) and compiled code (f32), on
@@ -47,7 +47,12 @@ fn textures_of(g: soltex_script::Collect) -> Vec<(InterpretedTextures, Vec<Strin
         .zip(g.programs)
         .filter_map(|(s, p)| {
             let names = s.figures.iter().map(|f| f.name.clone()).collect();
-            p.map(|p| (InterpretedTextures::new(p, Arc::new(Budget::unlimited())), names))
+            p.map(|p| {
+                (
+                    InterpretedTextures::new(p, Arc::new(Budget::unlimited())),
+                    names,
+                )
+            })
         })
         .collect()
 }
@@ -440,13 +445,7 @@ fn fault_parity(label: &str, src: &str, points: &[Vec3], same_loc: bool) -> usiz
                 ei
             ));
             if same_loc {
-                assert_eq!(
-                    head(&ei),
-                    head(&ec),
-                    "{label} at {p}:\n{}\n{}",
-                    ei,
-                    ec
-                );
+                assert_eq!(head(ei), head(ec), "{label} at {p}:\n{}\n{}", ei, ec);
             }
         }
         // One span of every point: the first fault, as the interpreter reports it.
@@ -749,7 +748,9 @@ fn check_counts() {
             continue;
         }
         for (tex, _) in textures_of(g) {
-            let Ok(c) = compile(tex.program()) else { continue };
+            let Ok(c) = compile(tex.program()) else {
+                continue;
+            };
             for k in c.kernels() {
                 let ins = &k.code().insts;
                 let n = |p: &dyn Fn(&vm::Inst) -> bool| ins.iter().filter(|i| p(i)).count();

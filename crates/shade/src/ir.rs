@@ -1,7 +1,7 @@
 //! The texture IR: one texture function (a `BUMP` for one figure, a `MODIFCOUL`, a `FOG`) as a
 //! structured program over typed scalar registers. Owns the data structure, its builder, a
 //! validator and a scalar `f64` evaluator (the IR's meaning, used by tests); it knows nothing
-//! about source text (locations arrive pre-rendered), batches or SIMD.
+//! about source text (locations are spans, kept as data), batches or SIMD.
 //!
 //! # Model
 //! Each register holds one scalar *per point*; the code generator (codegen.rs) turns every

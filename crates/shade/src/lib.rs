@@ -26,7 +26,7 @@
 //! written lane by lane into the input registers of a per-thread register file (the tail of a
 //! partial chunk repeats the last point, so it neither faults nor loops on its own), the code
 //! runs, and the outputs are read back. A fault (see "Faults") stops the call with a
-//! [`TexFault`] naming the scene's line and column.
+//! [`TexFault`] holding the span in the scene (data, rendered where it is reported).
 //!
 //! # Numbers
 //! Reals are `f32` in compiled code (the interpreter uses `f64`); booleans are lane masks;
@@ -571,7 +571,8 @@ impl CompiledTextures {
                 (c.insts.len() * std::mem::size_of::<vm::Inst>()
                     + c.consts.len() * 8
                     + tables
-                    + c.locs.len() * std::mem::size_of::<soltex_syntax::Span>()) as u64
+                    + c.locs.len() * std::mem::size_of::<soltex_syntax::Span>())
+                    as u64
             })
             .sum();
         file.saturating_mul(threads.max(1) as u64)
@@ -893,14 +894,7 @@ pub fn compile_with(
         p.modifcoul = Some(v);
     }
     if let Some(fg) = hir.fog {
-        p.fog = Some(lower::lower(
-            hir,
-            globals,
-            lower::Entry::Fog,
-            fg,
-            None,
-            "",
-        )?);
+        p.fog = Some(lower::lower(hir, globals, lower::Entry::Fog, fg, None, "")?);
     }
     CompiledTextures::from_program(&p, opts)
 }

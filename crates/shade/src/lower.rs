@@ -1081,5 +1081,5 @@ pub fn lower(
     for o in outs {
         l.b.output(o);
     }
-    Ok(l.b.finish()?)
+    l.b.finish()
 }

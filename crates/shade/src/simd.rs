@@ -580,7 +580,16 @@ mod tests {
 
     #[test]
     fn accuracy_unary() {
-        let cases: [(&str, f64, f64, fn(f32x8) -> f32x8, fn(f64) -> f64, f64); 10] = [
+        // (name, range lo, range hi, lanes, reference, allowed error)
+        type Case = (
+            &'static str,
+            f64,
+            f64,
+            fn(f32x8) -> f32x8,
+            fn(f64) -> f64,
+            f64,
+        );
+        let cases: [Case; 10] = [
             ("sin", -100.0, 100.0, sin, f64::sin, 2e-7 + 100.0 * 6e-8),
             ("cos", -100.0, 100.0, cos, f64::cos, 2e-7 + 100.0 * 6e-8),
             ("tan", -1.5, 1.5, tan, f64::tan, 1e-6),

@@ -419,7 +419,8 @@ fn loop_inside_a_branch_with_region_local_variables() {
 fn loop_limit_fault_is_located() {
     // while x < 10 do x := x * 1  — never ends on lanes with x < 10.
     let mut sources = SourceMap::new();
-    let text = "\n\nfunction bump(x, y, z: real): real;\nbegin\n  while x < 10 do x := x * 1;\nend;\n";
+    let text =
+        "\n\nfunction bump(x, y, z: real): real;\nbegin\n  while x < 10 do x := x * 1;\nend;\n";
     let file = sources.add("scene.stx", text);
     let at = |s: &str| {
         let i = text.find(s).unwrap();
@@ -472,7 +473,11 @@ fn division_by_zero_is_located_and_masked() {
     let file = sources.add("scene.stx", text);
     let build = |guarded: bool| {
         let mut b = Builder::new("BUMP", Span::new(file, 0, 8));
-        let l = b.loc(Span::new(file, text.find("1 / x").unwrap(), text.find(";\nend").unwrap()));
+        let l = b.loc(Span::new(
+            file,
+            text.find("1 / x").unwrap(),
+            text.find(";\nend").unwrap(),
+        ));
         let x = b.input(Ty::Real, "x");
         let v = b.var(Ty::Real, "v");
         if guarded {
@@ -1057,7 +1062,9 @@ fn hand_built_invalid_code_is_refused() {
         ("an input past nregs", |c| c.inputs[1] = 9),
         ("an output past nregs", |c| c.outputs[0] = 3),
         ("a constant past nregs", |c| c.consts.push((7, 1.0))),
-        ("a jump past the end", |c| c.insts.push(vm::Inst::Jump { to: 5 })),
+        ("a jump past the end", |c| {
+            c.insts.push(vm::Inst::Jump { to: 5 })
+        }),
         ("a location past locs", |c| {
             c.insts.push(vm::Inst::CheckFinite {
                 src: 0,
@@ -1075,9 +1082,13 @@ fn hand_built_invalid_code_is_refused() {
         ("a mask past nregs", |c| {
             c.insts.push(vm::Inst::SkipIfNone { mask: 100, to: 0 })
         }),
-        ("too few constant flags", |c| c.is_const.pop().map(drop).unwrap_or(())),
+        ("too few constant flags", |c| {
+            c.is_const.pop().map(drop).unwrap_or(())
+        }),
         ("too few input flags", |c| c.inputs_needed.clear()),
-        ("a loop limit lanes do not hold", |c| c.loop_limit = u32::MAX),
+        ("a loop limit lanes do not hold", |c| {
+            c.loop_limit = u32::MAX
+        }),
     ];
     for (what, f) in broken {
         let mut c = valid();

@@ -25,9 +25,9 @@
 // `soltex_shade::{ir, simd}`.
 use super::ir::{BinOp, Builder, Function, NoiseFn, Op, Operand, Ty, UnOp};
 use super::simd;
-use soltex_syntax::Span;
 use glam::Vec3;
 use soltex_scene::{ModCoulIo, TexFault, TextureFns};
+use soltex_syntax::Span;
 use wide::f32x8;
 
 /// The report's `PI` constant in DEBUT_TEX and ORANGE (its own, 7-digit value, on purpose).
@@ -300,8 +300,7 @@ fn wood_wide_body(io: &mut [ModCoulIo], p: &WoodParams) {
 /// loop over a frozen `N`, the `WITH Couleur.Coul` assignments. Globals are immediates.
 pub fn wood_ir(p: &WoodParams) -> Function {
     let mut b = Builder::new("MODIFCOUL", Span::default());
-    let l =
-        b.loc(Span::default());
+    let l = b.loc(Span::default());
     let names = [
         "old.x", "old.y", "old.z", "coord.x", "coord.y", "coord.z", "n.x", "n.y", "n.z",
     ];

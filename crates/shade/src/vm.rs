@@ -30,8 +30,8 @@
 
 use crate::ShadeError;
 use crate::ir::{BinOp, Loc, TernOp, UnOp};
-use soltex_syntax::Span;
 use crate::simd;
+use soltex_syntax::Span;
 use wide::f32x8;
 
 /// Points per batch: 64 lanes, 8 chunks of 8. Measured (benches/texfn.rs, min-of-400
@@ -437,7 +437,10 @@ impl CodeParts {
             ok(r)?;
         }
         if self.is_const.len() != n as usize {
-            return Err(format!("{} constant flags for {n} registers", self.is_const.len()));
+            return Err(format!(
+                "{} constant flags for {n} registers",
+                self.is_const.len()
+            ));
         }
         if self.inputs_needed.len() != self.inputs.len()
             || self.outputs_written.len() != self.outputs.len()
@@ -445,7 +448,10 @@ impl CodeParts {
             return Err("one flag per input and per output expected".into());
         }
         if self.loop_limit as f32 >= INT_EXACT {
-            return Err(format!("loop limit {} not exact in a lane", self.loop_limit));
+            return Err(format!(
+                "loop limit {} not exact in a lane",
+                self.loop_limit
+            ));
         }
         Ok(())
     }

@@ -30,11 +30,10 @@ use soltex_syntax::Span;
 
 mod error;
 mod pure;
+use error::TRACE_SHOWN;
 pub use error::{FRAME_CHARGE_MIN, Rt, RtError, frame_bytes, over_budget, type_bytes};
 pub use pure::pure;
-use error::TRACE_SHOWN;
 use pure::{real_op, unreachable_bool};
-
 
 /// What the interpreter cannot do by itself: build the scene and print.
 pub trait World {
@@ -932,7 +931,6 @@ impl<'a> Interp<'a> {
         let (v, _) = self.call_values(routine, vals, span)?;
         Ok(v)
     }
-
 }
 
 impl Drop for Interp<'_> {
@@ -940,4 +938,3 @@ impl Drop for Interp<'_> {
         self.release_pending();
     }
 }
-
