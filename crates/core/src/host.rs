@@ -5,9 +5,11 @@
 use crate::cli::{AovArg, BatchArgs, Compression, Display, FormatArg, RenderArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
-use soltex_raster::{Aov, RenderOptions};
-use soltex_scene::{Budget, Scene};
-use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
+use soltex_raster::{Aov, RenderError, RenderOptions};
+use soltex_scene::{Budget, Scene, TextureFns};
+use soltex_script::{
+    ErrorKind, Failure, Host, HostError, Image, InterpretedTextures, Program, TextureProgram,
+};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -31,7 +33,7 @@ fn scene_line(text: &str) {
 pub struct CheckHost;
 
 impl Host for CheckHost {
-    fn image(&mut self, _scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, _image: Image, _frame: u32) -> Result<(), HostError> {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
@@ -54,9 +56,18 @@ fn apply_view(scene: &mut Scene, view: &ViewArgs) {
 }
 
 fn render_error(e: impl std::fmt::Display) -> HostError {
-    HostError {
-        kind: ErrorKind::Render,
-        message: e.to_string(),
+    HostError::new(ErrorKind::Render, e.to_string())
+}
+
+/// A render failure as the script reports it: a texture function's fault keeps its own
+/// location in the scene (data, rendered once by the script), anything else is located at
+/// the `image` call.
+fn render_failure(e: RenderError) -> HostError {
+    match e {
+        RenderError::Texture(fault) => {
+            HostError::located(ErrorKind::Render, fault.into_diagnostic())
+        }
+        e => render_error(e),
     }
 }
 
@@ -140,7 +151,11 @@ impl RenderHost {
 }
 
 impl Host for RenderHost {
-    fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
+        let Image {
+            mut scene,
+            textures: program,
+        } = image;
         apply_view(&mut scene, &self.view);
         let units = self
             .plan
@@ -149,26 +164,27 @@ impl Host for RenderHost {
             return Ok(());
         }
         if self.stdout.is_some() && (self.streamed_any || units.len() > 1) {
-            return Err(HostError {
-                kind: ErrorKind::Scene,
-                message: format!(
+            return Err(HostError::new(
+                ErrorKind::Scene,
+                format!(
                     "error: `-o -` writes one image to standard output, and the scene makes \
                      more (frame {frame} is its second): choose one with --frames N"
                 ),
-            });
+            ));
         }
         // Refused before rendering: an output that exists and is not a regular file.
         for unit in units.iter().filter(|_| self.stdout.is_none()) {
-            soltex_image::check_output(&unit.path).map_err(|e| HostError {
-                kind: ErrorKind::Io,
-                message: format!("error: {e}"),
-            })?;
+            soltex_image::check_output(&unit.path)
+                .map_err(|e| HostError::new(ErrorKind::Io, format!("error: {e}")))?;
         }
-        // Refused before compiling (the render checks again, charging it): each unit is
-        // rendered on its own, so the largest one is what must fit.
+        // Refused before compiling (the render checks again, with the texture functions'
+        // working set, charging it): each unit is rendered on its own, so the largest one is
+        // what must fit.
         let needed = units
             .iter()
-            .map(|u| soltex_raster::estimate_memory(&scene, Some(crate::farm::region(u.rect))))
+            .map(|u| {
+                soltex_raster::estimate_memory(&scene, None, Some(crate::farm::region(u.rect)))
+            })
             .max()
             .unwrap_or(0);
         if let Err(e) = self.budget.check(needed) {
@@ -178,9 +194,7 @@ impl Host for RenderHost {
             )));
         }
         let t_compile = Instant::now();
-        if !self.interpret {
-            compile_textures(&mut scene, self.verbose);
-        }
+        let textures = program.map(|p| self.textures(p));
         if self.verbose {
             note(format_args!(
                 "frame {frame}: compile {:.3} s",
@@ -216,21 +230,19 @@ impl Host for RenderHost {
             ..RenderOptions::default()
         };
         let rects: Vec<_> = units.iter().map(|u| u.rect).collect();
-        let result = crate::farm::render_regions(&scene, &opts, &rects);
+        let result = crate::farm::render_regions(&scene, textures.as_deref(), &opts, &rects);
         if let Some(bar) = &bar {
             bar.finish_and_clear();
         }
-        let pictures = result.map_err(render_error)?;
+        let pictures = result.map_err(render_failure)?;
         let t1 = Instant::now();
         let output = OutputOptions {
             dither: scene.settings.dither,
             ..self.output
         };
         let (w, h) = (scene.settings.width, scene.settings.height);
-        let io = |e: soltex_image::ImageError| HostError {
-            kind: ErrorKind::Io,
-            message: format!("error: {e}"),
-        };
+        let io =
+            |e: soltex_image::ImageError| HostError::new(ErrorKind::Io, format!("error: {e}"));
         for (unit, picture) in units.iter().zip(&pictures) {
             let meta = self.plan.meta(frame, w, h, unit.rect);
             match self.stdout {
@@ -287,18 +299,32 @@ impl Host for RenderHost {
     }
 }
 
-/// Replaces the script's interpreted texture functions by `shade`'s compiled, batched ones.
-/// A function the compiler does not support keeps the interpreter (same results, slower).
-fn compile_textures(scene: &mut Scene, verbose: bool) {
-    let Some(textures) = &scene.textures else {
-        return;
-    };
-    match soltex_shade::compile_shared(textures.clone()) {
-        Ok(compiled) => scene.textures = Some(std::sync::Arc::new(compiled)),
+impl RenderHost {
+    fn textures(&self, program: std::sync::Arc<TextureProgram>) -> Box<dyn TextureFns> {
+        evaluator(program, &self.budget, self.interpret, self.verbose)
+    }
+}
+
+/// The evaluator of an image's texture functions: `shade`'s compiled, batched code, with the
+/// interpreter as its reference for faults; the interpreter alone under `--interpret`, or when
+/// the compiler refuses a function (same results, slower; `verbose` says so).
+pub(crate) fn evaluator(
+    program: std::sync::Arc<TextureProgram>,
+    budget: &Arc<Budget>,
+    interpret: bool,
+    verbose: bool,
+) -> Box<dyn TextureFns> {
+    let interpreted = InterpretedTextures::new(program, budget.clone());
+    if interpret {
+        return Box::new(interpreted);
+    }
+    match soltex_shade::compile_with_reference(&interpreted) {
+        Ok(compiled) => Box::new(compiled),
         Err(e) => {
             if verbose {
                 note(format_args!("texture functions stay interpreted: {e}"));
             }
+            Box::new(interpreted)
         }
     }
 }
@@ -385,7 +411,8 @@ impl PickHost {
 }
 
 impl Host for PickHost {
-    fn image(&mut self, mut scene: Scene, _frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, _frame: u32) -> Result<(), HostError> {
+        let mut scene = image.scene;
         if self.result.is_some() {
             return Ok(());
         }
@@ -393,13 +420,13 @@ impl Host for PickHost {
         let (w, h) = (scene.settings.width, scene.settings.height);
         if self.x >= w || self.y >= h {
             // A usage error (exit 2): the pixel asked for is not in the image.
-            return Err(HostError {
-                kind: ErrorKind::Scene,
-                message: format!(
+            return Err(HostError::new(
+                ErrorKind::Scene,
+                format!(
                     "error: pixel ({}, {}) is outside the {w}×{h} image (x and y count from 0)",
                     self.x, self.y
                 ),
-            });
+            ));
         }
         let hit = soltex_raster::pick(&scene, self.x, self.y).map_err(render_error)?;
         self.result = Some(Picked {

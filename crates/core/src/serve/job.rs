@@ -10,7 +10,7 @@ use crate::cli::ScriptArgs;
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, Frame, RenderOptions};
 use soltex_scene::{Budget, Scene};
-use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
+use soltex_script::{ErrorKind, Failure, Host, HostError, Image, Program, TextureProgram};
 use std::sync::Arc;
 
 /// What the page asked for (the query of `/api/render`, `/api/save`, `/api/pick`).
@@ -69,15 +69,19 @@ fn scene_failure(message: String) -> JobError {
 struct Take<'a> {
     want: u32,
     req: &'a Request,
-    scene: Option<Scene>,
+    scene: Option<(Scene, Option<Arc<TextureProgram>>)>,
     frames: u32,
     log: Vec<String>,
 }
 
 impl Host for Take<'_> {
-    fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
         self.frames = frame;
         if frame == self.want {
+            let Image {
+                mut scene,
+                textures,
+            } = image;
             let r = self.req;
             let f = &mut scene.flags;
             f.texture &= !r.no_texture;
@@ -90,7 +94,7 @@ impl Host for Take<'_> {
                 s.height = s.height.div_ceil(2).max(1);
                 s.antialias = 1;
             }
-            self.scene = Some(scene);
+            self.scene = Some((scene, textures));
         }
         Ok(())
     }
@@ -125,7 +129,7 @@ fn scene_of(
     args: &ScriptArgs,
     req: &Request,
     budget: &Arc<Budget>,
-) -> Result<(Scene, u32, Vec<String>), JobError> {
+) -> Result<(Scene, Option<Arc<TextureProgram>>, u32, Vec<String>), JobError> {
     let opts = options(args, &req.sets, budget)?;
     let program = Program::load(&args.scene, &opts)?;
     let mut host = Take {
@@ -141,10 +145,7 @@ fn scene_of(
     }
     result?;
     match host.scene {
-        Some(mut scene) => {
-            compile(&mut scene);
-            Ok((scene, host.frames, host.log))
-        }
+        Some((scene, textures)) => Ok((scene, textures, host.frames, host.log)),
         None if host.frames == 0 => Err(JobError::Failed(crate::no_image(&program))),
         None => Err(scene_failure(format!(
             "error: frame {} does not exist: the scene makes {} frame{}",
@@ -152,15 +153,6 @@ fn scene_of(
             host.frames,
             crate::plural(host.frames)
         ))),
-    }
-}
-
-/// Replaces the interpreted texture functions by the compiled ones (as `render` does).
-fn compile(scene: &mut Scene) {
-    if let Some(textures) = &scene.textures
-        && let Ok(compiled) = soltex_shade::compile_shared(textures.clone())
-    {
-        scene.textures = Some(Arc::new(compiled));
     }
 }
 
@@ -173,8 +165,14 @@ fn render_failure(e: impl std::fmt::Display) -> JobError {
 
 /// Renders `scene` with `aovs` under `budget` (refused first when its estimate does not fit,
 /// as `render` refuses it).
-fn raster(scene: &Scene, aovs: Vec<Aov>, budget: &Budget) -> Result<Frame, JobError> {
-    let needed = soltex_raster::estimate_memory(scene, None);
+fn raster(
+    scene: &Scene,
+    program: Option<&Arc<TextureProgram>>,
+    aovs: Vec<Aov>,
+    budget: &Arc<Budget>,
+) -> Result<Frame, JobError> {
+    let textures = program.map(|p| crate::host::evaluator(p.clone(), budget, false, false));
+    let needed = soltex_raster::estimate_memory(scene, textures.as_deref(), None);
     if let Err(e) = budget.check(needed) {
         let s = &scene.settings;
         return Err(render_failure(format!(
@@ -187,7 +185,7 @@ fn raster(scene: &Scene, aovs: Vec<Aov>, budget: &Budget) -> Result<Frame, JobEr
         budget: Some(budget),
         ..RenderOptions::default()
     };
-    let frame = soltex_raster::render(scene, &opts);
+    let frame = soltex_raster::render(scene, textures.as_deref(), &opts);
     if budget.is_cancelled() {
         return Err(JobError::Cancelled);
     }
@@ -195,7 +193,10 @@ fn raster(scene: &Scene, aovs: Vec<Aov>, budget: &Budget) -> Result<Frame, JobEr
         // A texture fault's message is already located in the scene.
         soltex_raster::RenderError::Texture(t) => JobError::Failed(Failure {
             kind: ErrorKind::Render,
-            rendered: t.to_string(),
+            rendered: match program {
+                Some(p) => soltex_syntax::diag::render(&p.sources, t.diagnostic(), false),
+                None => t.to_string(),
+            },
         }),
         e => render_failure(e),
     })
@@ -216,8 +217,8 @@ pub fn picture(
     req: &Request,
     budget: &Arc<Budget>,
 ) -> Result<Picture, JobError> {
-    let (scene, frames, log) = scene_of(args, req, budget)?;
-    let frame = raster(&scene, req.aov.into_iter().collect(), budget)?;
+    let (scene, program, frames, log) = scene_of(args, req, budget)?;
+    let frame = raster(&scene, program.as_ref(), req.aov.into_iter().collect(), budget)?;
     let rgba = match req.aov {
         None => {
             let mut px = soltex_image::to_rgba8(&frame, &output_options(&scene));
@@ -284,13 +285,13 @@ pub fn file(
         preview: false,
         ..req.clone()
     };
-    let (scene, _, _) = scene_of(args, &req, budget)?;
+    let (scene, program, _, _) = scene_of(args, &req, budget)?;
     let aovs = if exr {
         req.aov.into_iter().collect()
     } else {
         Vec::new()
     };
-    let frame = raster(&scene, aovs, budget)?;
+    let frame = raster(&scene, program.as_ref(), aovs, budget)?;
     let bytes = if exr {
         soltex_image::encode_exr(&frame)
     } else {
@@ -327,7 +328,7 @@ struct OneFrame<H> {
 }
 
 impl<H: Host> Host for OneFrame<H> {
-    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError> {
+    fn image(&mut self, scene: Image, frame: u32) -> Result<(), HostError> {
         if frame == self.want {
             self.inner.image(scene, 1)
         } else {

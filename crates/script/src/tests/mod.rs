@@ -13,18 +13,41 @@ mod scene;
 mod texfns;
 
 use crate::*;
-use soltex_scene::ModCoulIo;
+use soltex_scene::{ModCoulIo, TexFault, TextureFns};
 
 #[derive(Default)]
 struct Mock {
     scenes: Vec<Scene>,
+    programs: Vec<Option<Arc<TextureProgram>>>,
     frames: Vec<u32>,
     lines: Vec<String>,
 }
 
+impl Mock {
+    /// Image `i`'s texture functions, interpreted.
+    fn tex(&self, i: usize) -> Option<InterpretedTextures> {
+        let p = self.programs.get(i)?.clone()?;
+        Some(InterpretedTextures::new(p, Arc::new(Budget::unlimited())))
+    }
+
+    /// The name of the routine bound as figure `fig`'s height function in image `i`.
+    fn bump_name(&self, i: usize, fig: usize) -> Option<String> {
+        let p = self.programs.get(i)?.as_ref()?;
+        let b = p.figures.get(fig)?.bump.as_ref()?;
+        Some(p.hir.routines[b.routine as usize].name.clone())
+    }
+
+    /// A fault of image 0's texture functions as it is shown.
+    fn shown(&self, e: &TexFault) -> String {
+        let p = self.programs[0].as_ref().unwrap();
+        soltex_syntax::diag::render(&p.sources, e.diagnostic(), false)
+    }
+}
+
 impl Host for Mock {
-    fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError> {
-        self.scenes.push(scene);
+    fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
+        self.scenes.push(image.scene);
+        self.programs.push(image.textures);
         self.frames.push(frame);
         Ok(())
     }

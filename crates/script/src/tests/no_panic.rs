@@ -172,8 +172,8 @@ proptest! {
         if let Ok(p) = Program::load_source("soup.stx", &text, &opts) {
             let mut m = Mock::default();
             let _ = p.run(&opts, &mut m);
-            for sc in &m.scenes {
-                if let Some(t) = &sc.textures {
+            for i in 0..m.scenes.len() {
+                if let Some(t) = m.tex(i) {
                     let mut h = [0.0f32];
                     let _ = t.bump(0, &[glam::Vec3::splat(0.5)], &mut h);
                     let mut io = [ModCoulIo::default()];
@@ -197,8 +197,8 @@ proptest! {
         if let Err(f) = p.run(&opts, &mut m) {
             prop_assert!(!f.rendered.contains("internal error"), "{}\n{}", text, f.rendered);
         }
-        for sc in &m.scenes {
-            if let Some(t) = &sc.textures {
+        for (i, sc) in m.scenes.iter().enumerate() {
+            if let Some(t) = m.tex(i) {
                 for fi in 0..sc.figures.len().max(1) {
                     let mut h = [0.0f32; 2];
                     let _ = t.bump(fi, &[glam::Vec3::splat(0.5), glam::Vec3::ZERO], &mut h);

@@ -148,7 +148,7 @@ fn the_report_scene_runs_with_debut_tex() {
     );
     assert!(sc.flags.texture && sc.flags.modcoul && sc.flags.fog);
     assert!(sc.figures[0].refl.iter().all(|r| r.w == 0.5 && r.n == 30.0));
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     assert!(tex.has_bump(0) && tex.has_modcoul() && tex.has_fog());
     // The vase's bump is the report's sine grooves: bounded by Fact.
     let pts: Vec<glam::Vec3> = (0..50)
@@ -251,7 +251,7 @@ fn the_report_orange_runs() {
     let sc = &m.scenes[0];
     let f = &sc.figures[0];
     let ts = f.texture.as_ref().unwrap();
-    assert_eq!(ts.bump.as_deref(), Some("Bump"));
+    assert_eq!(m.bump_name(0, 0).as_deref(), Some("Bump"));
     assert_eq!(ts.table_size, Some(64));
     assert!((ts.extent.x - 20.0).abs() < 0.1, "{}", ts.extent);
     assert_eq!(sc.settings.antialias, 2);
@@ -260,7 +260,7 @@ fn the_report_orange_runs() {
         Some((glam::Vec2::ZERO, glam::Vec2::ONE))
     );
     assert_eq!(m.lines, vec![" Fini "]);
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let mut h = [0.0f32];
     tex.bump(0, &[glam::Vec3::new(0.0, 0.0, 0.0)], &mut h)
         .unwrap();
@@ -278,7 +278,7 @@ fn bench_interpreted_bump() {
     let p = Program::load_source("scene.stx", SCENE_PORT, &opts).unwrap();
     let mut m = Mock::default();
     p.run(&opts, &mut m).unwrap();
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let pts: Vec<glam::Vec3> = (0..100_000)
         .map(|i| glam::Vec3::new((i % 317) as f32 / 317.0, (i % 101) as f32 / 101.0, 0.3))
         .collect();

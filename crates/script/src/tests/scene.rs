@@ -136,7 +136,7 @@ end.";
     );
     assert_eq!(sc.settings.footprint, soltex_scene::Footprint::Figure);
     assert!(sc.flags.texture && !sc.flags.fog);
-    assert!(sc.textures.is_none());
+    assert!(m.programs[0].is_none());
     assert!(m.scenes[1].figures.is_empty());
 }
 

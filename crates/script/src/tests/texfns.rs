@@ -141,7 +141,7 @@ end.";
 #[test]
 fn interpreted_modifcoul_mcube() {
     let m = run(MCUBE);
-    let tex = m.scenes[0].textures.clone().expect("texture functions");
+    let tex = m.tex(0).expect("texture functions");
     assert!(tex.has_modcoul() && tex.has_bump(0) && !tex.has_fog());
     let base = ModCoulIo {
         color: glam::Vec3::splat(0.2),
@@ -181,7 +181,7 @@ fn interpreted_modifcoul_mcube() {
     )
     .unwrap();
     assert_eq!(h, [-0.5, 0.5]);
-    let tex2 = m.scenes[1].textures.clone().unwrap();
+    let tex2 = m.tex(1).unwrap();
     tex2.bump(0, &[glam::Vec3::new(0.9, 0.0, 0.0)], &mut h[..1])
         .unwrap();
     assert_eq!(h[0], 1.0);
@@ -205,9 +205,9 @@ end.";
     let m = run(src);
     let sc = &m.scenes[0];
     let ts = sc.figures[2].texture.as_ref().unwrap();
-    assert_eq!(ts.bump.as_deref(), Some("orange"));
+    assert_eq!(m.bump_name(0, 2).as_deref(), Some("orange"));
     assert_eq!(ts.table_size, Some(16));
-    let tex = sc.textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let t = [glam::Vec3::new(0.25, 0.5, 0.125)];
     let mut h = [9.0f32];
     tex.bump(0, &t, &mut h).unwrap();
@@ -243,7 +243,7 @@ end;
 var f: fig;
 begin f := cube(1); draw f; image end.";
     let m = run(src);
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     assert!(tex.has_fog());
     let mut c = [
         glam::Vec3::new(0.0, 0.5, 1.0),
@@ -271,19 +271,19 @@ begin f := cube(1); draw f; image end.";
     let e = tex
         .bump(0, &[glam::Vec3::new(0.9, 0.0, 0.0)], &mut h)
         .unwrap_err();
+    let shown = m.shown(&e);
     assert!(
-        e.0.contains("test.stx:17:") && e.0.contains("division by zero"),
-        "{}",
-        e.0
+        shown.contains("test.stx:17:") && shown.contains("division by zero"),
+        "{shown}"
     );
     let e = tex
         .bump(0, &[glam::Vec3::new(0.1, 0.9, 0.0)], &mut h)
         .unwrap_err();
-    assert!(e.0.contains("loop limit of 10000"), "{}", e.0);
+    assert!(e.message().contains("loop limit of 10000"), "{e}");
     let e = tex
         .bump(0, &[glam::Vec3::new(0.1, 0.1, 0.0)], &mut h)
         .unwrap_err();
-    assert!(e.0.contains("sqrt"), "{}", e.0);
+    assert!(e.message().contains("sqrt"), "{e}");
 }
 
 #[test]
@@ -291,7 +291,7 @@ fn textures_are_send_sync_and_agree_across_threads() {
     fn assert_send_sync<T: Send + Sync>() {}
     assert_send_sync::<textures::InterpretedTextures>();
     let m = run(MCUBE);
-    let tex = m.scenes[0].textures.clone().unwrap();
+    let tex = m.tex(0).unwrap();
     let pts: Vec<glam::Vec3> = (0..1000)
         .map(|i| glam::Vec3::new(i as f32 / 1000.0, 0.3, 0.7))
         .collect();
@@ -322,8 +322,8 @@ function bump(x, y, z: real): real; begin bump := r(depth) end;
 var f: fig;
 begin f := cube(1); depth := 60; draw f; image; depth := 1000; image end.";
     let m = run(src);
-    let ok = m.scenes[0].textures.clone().unwrap();
-    let deep = m.scenes[1].textures.clone().unwrap();
+    let ok = m.tex(0).unwrap();
+    let deep = m.tex(1).unwrap();
     // 60 nested interpreted calls on a 256 KiB native stack (rayon's threads have 2 MiB).
     let h = std::thread::Builder::new()
         .stack_size(256 * 1024)
@@ -337,7 +337,7 @@ begin f := cube(1); depth := 60; draw f; image; depth := 1000; image end.";
     assert_eq!(h, Ok(60.0));
     let mut h = [0.0f32];
     let e = deep.bump(0, &[glam::Vec3::ZERO], &mut h).unwrap_err();
-    assert!(e.0.contains("recursion limit of 64"), "{}", e.0);
+    assert!(e.message().contains("recursion limit of 64"), "{e}");
 }
 
 #[test]
@@ -379,7 +379,7 @@ fn soup_header_checks() {
         super::no_panic::HEADER
     );
     let m = run(&text);
-    let t = m.scenes[0].textures.clone().unwrap();
+    let t = m.tex(0).unwrap();
     let mut h = [0.0f32];
     assert!(t.bump(0, &[glam::Vec3::splat(0.5)], &mut h).is_ok());
 }
