@@ -94,7 +94,9 @@ fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
     // Without `#`, today's naming.
     render(&d, "plain.png", &["--frames", "1-2"]);
     assert!(d.join("plain.png").is_file() && d.join("plain-0002.png").is_file());
-    // Past the end: exit 2, nothing written (the folder exists: a missing one is exit 1).
+    // Past the end: exit 2 (the folder exists: a missing one is exit 1). The script runs
+    // once, so the frame past the end is found when it ends: the frames before it are
+    // written, whole, with the bytes of the whole render.
     std::fs::create_dir_all(d.join("past")).unwrap();
     let r = d
         .soltex(&[
@@ -104,6 +106,8 @@ fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
             "past/f-####.png",
             "--frames",
             "5-7",
+            "--size",
+            SIZE,
         ])
         .fails_with(2);
     assert!(
@@ -111,7 +115,14 @@ fn hash_runs_name_frames_and_frames_past_the_end_are_usage_errors() {
         "{}",
         r.stderr
     );
-    assert!(tree(&d.join("past")).is_empty());
+    let past = tree(&d.join("past"));
+    assert_eq!(
+        past.keys().collect::<Vec<_>>(),
+        ["f-0005.png", "f-0006.png"]
+    );
+    let whole = tree(&d.join("out"));
+    assert_eq!(past["f-0005.png"], whole["f-005.png"]);
+    std::fs::remove_dir_all(d.join("past")).unwrap();
     std::fs::create_dir_all(d.join("past")).unwrap();
     d.soltex(&[
         "render",

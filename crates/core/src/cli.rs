@@ -103,18 +103,30 @@ pub struct ViewArgs {
     pub aa: Option<u32>,
 }
 
+/// What makes a job's pixels, shared by `render`, `stitch` and `frames` (whose fingerprints
+/// must agree): the scene with its params, the view and output flags, `--interpret`.
 #[derive(Args, Debug, Clone)]
-pub struct RenderArgs {
+pub struct JobArgs {
     #[command(flatten)]
     pub script: ScriptArgs,
-    /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …; a run of `#` in
-    /// the file name becomes the zero-padded frame number instead (frame-####.png).
-    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
-    pub output: PathBuf,
     #[command(flatten)]
     pub view: ViewArgs,
     #[command(flatten)]
     pub output_opts: OutputArgs,
+    /// Run texture functions in the reference interpreter instead of compiled batched code
+    /// (part of the fingerprint: give stitch and frames the render's).
+    #[arg(long)]
+    pub interpret: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub job: JobArgs,
+    /// Output file: .png or .exr. Later frames are numbered OUT-0002.png, …; a run of `#` in
+    /// the file name becomes the zero-padded frame number instead (frame-####.png).
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
+    pub output: PathBuf,
     /// Worker threads (0 = one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -124,9 +136,6 @@ pub struct RenderArgs {
     /// Print the time of each stage.
     #[arg(short, long)]
     pub verbose: bool,
-    /// Run texture functions in the reference interpreter instead of compiled batched code.
-    #[arg(long)]
-    pub interpret: bool,
     #[command(flatten)]
     pub farm: FarmArgs,
 }
@@ -168,17 +177,10 @@ pub enum ProgressFormat {
 #[derive(Args, Debug, Clone)]
 pub struct StitchArgs {
     #[command(flatten)]
-    pub script: ScriptArgs,
+    pub job: JobArgs,
     /// The frames' output name, as given to `render -o` (the tiles lie beside it).
     #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
     pub output: PathBuf,
-    #[command(flatten)]
-    pub view: ViewArgs,
-    #[command(flatten)]
-    pub output_opts: OutputArgs,
-    /// As given to render (part of the fingerprint).
-    #[arg(long)]
-    pub interpret: bool,
     /// Frames to stitch (default: every frame of the scene).
     #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
     pub frames: Option<crate::work::FrameSpec>,
@@ -199,7 +201,7 @@ pub struct StitchArgs {
 #[command(group = clap::ArgGroup::new("what").args(["count", "chunk", "missing"]))]
 pub struct FramesArgs {
     #[command(flatten)]
-    pub script: ScriptArgs,
+    pub job: JobArgs,
     /// Print the number of frames.
     #[arg(long)]
     pub count: bool,
@@ -215,13 +217,6 @@ pub struct FramesArgs {
     /// Only these frames.
     #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
     pub frames: Option<crate::work::FrameSpec>,
-    #[command(flatten)]
-    pub view: ViewArgs,
-    #[command(flatten)]
-    pub output_opts: OutputArgs,
-    /// As given to render (part of the fingerprint).
-    #[arg(long)]
-    pub interpret: bool,
 }
 
 #[derive(Args, Debug, Clone)]

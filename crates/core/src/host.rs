@@ -3,11 +3,12 @@
 //! and image stages; owns no rendering logic.
 
 use crate::cli::{AovArg, BatchArgs, Compression, Display, RenderArgs, ViewArgs};
+use crate::farm::Begin;
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderOptions};
 use soltex_scene::{Budget, Scene};
-use soltex_script::{ErrorKind, Failure, Host, HostError, Program};
+use soltex_script::{ErrorKind, Failure, FrameInfo, Host, HostError, Program, Take};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -77,13 +78,15 @@ pub struct RenderHost {
     pub thumbnail: Option<image::RgbaImage>,
     /// Which frames and tiles to render, and where (farm.rs).
     pub plan: crate::farm::Plan,
+    /// The units of the coming `image`, decided at its `frame` (or why they cannot be).
+    pending: Result<Vec<crate::farm::Unit>, HostError>,
 }
 
 impl RenderHost {
     pub fn new(args: &RenderArgs, budget: Arc<Budget>, plan: crate::farm::Plan) -> RenderHost {
-        let o = &args.output_opts;
+        let o = &args.job.output_opts;
         RenderHost {
-            view: args.view.clone(),
+            view: args.job.view.clone(),
             output: OutputOptions {
                 display: match o.display {
                     Display::Srgb => DisplayMode::Srgb,
@@ -110,22 +113,43 @@ impl RenderHost {
             budget,
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
-            interpret: args.interpret,
+            interpret: args.job.interpret,
             image_seconds: 0.0,
             written: Vec::new(),
             thumbnail_width: None,
             thumbnail: None,
             plan,
+            pending: Ok(Vec::new()),
         }
     }
 }
 
 impl Host for RenderHost {
+    /// Decides from the frame's size, before its scene is built, which of its units render:
+    /// a frame with none (not this process's, or up to date) is skipped without a snapshot.
+    fn frame(&mut self, info: &FrameInfo) -> Take {
+        let (w, h) = self
+            .view
+            .size
+            .unwrap_or((info.settings.width, info.settings.height));
+        match self.plan.begin_frame(info.frame, info.models, w, h) {
+            Ok(Begin::Render(units)) => {
+                self.pending = Ok(units);
+                Take::Scene
+            }
+            Ok(Begin::Skip) => Take::Skip,
+            Ok(Begin::Stop) => Take::Stop,
+            // Reported by `image`, located at the script's `image`.
+            Err(e) => {
+                self.pending = Err(e);
+                Take::Scene
+            }
+        }
+    }
+
     fn image(&mut self, mut scene: Scene, frame: u32) -> Result<(), HostError> {
         apply_view(&mut scene, &self.view);
-        let units = self
-            .plan
-            .units(frame, scene.settings.width, scene.settings.height)?;
+        let units = std::mem::replace(&mut self.pending, Ok(Vec::new()))?;
         if units.is_empty() {
             return Ok(());
         }
@@ -598,34 +622,29 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
     let opts = crate::script_options(&script).map_err(|f| f.rendered)?;
     let program = Program::load(scene, &opts).map_err(|f| f.rendered)?;
     let render_args = RenderArgs {
-        script: script.clone(),
-        output: output_of(scene, args),
-        view: args.view.clone(),
-        output_opts: crate::cli::OutputArgs {
-            display: Display::Srgb,
-            depth: 8,
-            png_compression: Compression::Fast,
-            aov: Vec::new(),
+        job: crate::cli::JobArgs {
+            script: script.clone(),
+            view: args.view.clone(),
+            output_opts: crate::cli::OutputArgs {
+                display: Display::Srgb,
+                depth: 8,
+                png_compression: Compression::Fast,
+                aov: Vec::new(),
+            },
+            interpret: false,
         },
+        output: output_of(scene, args),
         threads: threads.unwrap_or(0),
         quiet: true,
         verbose: false,
-        interpret: false,
-        farm: crate::cli::FarmArgs::default(),
+        farm: crate::cli::FarmArgs {
+            skip_existing: args.skip_existing,
+            ..Default::default()
+        },
     };
-    let fingerprint = crate::farm::job_fingerprint(
-        &program,
-        &[],
-        &render_args.view,
-        &render_args.output_opts,
-        false,
-    );
-    let farm = crate::cli::FarmArgs {
-        skip_existing: args.skip_existing,
-        ..Default::default()
-    };
-    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)
+    let mut plan = crate::farm::Plan::new(&render_args.output, &render_args.farm, opts.max_frames)
         .map_err(|f| f.rendered)?;
+    plan.fingerprint = crate::farm::job_fingerprint(&program, &render_args.job);
     let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);
     let summary = program.run(&opts, &mut host).map_err(|f| f.rendered)?;

@@ -138,20 +138,15 @@ fn run(cli: Cli) -> Result<(), Stop> {
         }
         Command::Render(args) => {
             // An output that exists and is not a regular file is refused before any work: the
-            // first frame's name and every later frame's that exists (each is checked again
-            // before it is rendered, and by the writer).
-            soltex_image::check_frame_outputs(&args.output).map_err(output_failure)?;
-            let opts = script_options(&args.script)?;
+            // first unit's name and every entry of the folder named like a later unit of this
+            // process (each is checked again before it is rendered, and by the writer).
+            let opts = script_options(&args.job.script)?;
+            let mut plan = farm::Plan::new(&args.output, &args.farm, opts.max_frames)?;
+            plan.check_outputs().map_err(output_failure)?;
             let t0 = std::time::Instant::now();
-            let program = Program::load(&args.script.scene, &opts)?;
-            let fingerprint = farm::job_fingerprint(
-                &program,
-                &args.script.sets,
-                &args.view,
-                &args.output_opts,
-                args.interpret,
-            );
-            let plan = farm::Plan::new(&program, &opts, &args.output, &args.farm, fingerprint)?;
+            let program = Program::load(&args.job.script.scene, &opts)?;
+            plan.fingerprint = farm::job_fingerprint(&program, &args.job);
+            plan.count_if_needed(&program, &opts)?;
             if plan.frame_count == Some(0) {
                 return Err(no_image(&program).into());
             }
@@ -175,6 +170,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
             if summary.frames == 0 {
                 return Err(no_image(&program).into());
             }
+            host.plan.check_end(summary.frames)?;
             host.plan.status("done");
             Ok(())
         }
@@ -190,11 +186,11 @@ fn run(cli: Cli) -> Result<(), Stop> {
         }
         Command::Batch(args) => host::batch(&args).map_err(Stop::from),
         Command::Stitch(args) => {
-            let opts = script_options(&args.script)?;
+            let opts = script_options(&args.job.script)?;
             stitch::stitch(&args, &opts).map_err(Stop::from)
         }
         Command::Frames(args) => {
-            let opts = script_options(&args.script)?;
+            let opts = script_options(&args.job.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }
     }

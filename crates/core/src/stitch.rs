@@ -4,9 +4,9 @@
 //! (a job rendered whole) it only checks that every frame is there with the job's
 //! fingerprint, so a farm's stitch step can always run.
 //!
-//! The job fingerprint comes from the scene's sources and the pixel flags without running the
-//! script; the script runs (without rendering) only to count the frames when `--frames` is
-//! not given. Every frame's tiles are checked first, from their metadata alone: a missing or
+//! Each frame's fingerprint is the job's (the scene's sources and the pixel flags) with the
+//! models loaded before it, so the script runs once, building no scene, up to the last frame
+//! asked for (all of them without `--frames`). Every frame's tiles are checked first, from their metadata alone: a missing or
 //! unreadable tile, a foreign fingerprint, another frame number, disagreeing full sizes, or a
 //! pixel covered zero or two times fail the whole command (exit 1) with the list of what is
 //! wrong, before anything is written. Frames are then assembled row by row, PNG and EXR alike:
@@ -56,35 +56,35 @@ fn io(message: String) -> Failure {
 /// One frame's tiles, checked.
 struct FramePlan {
     frame: u32,
+    fingerprint: String,
     out: PathBuf,
     full: (u32, u32),
     tiles: Vec<(PathBuf, Rect)>,
 }
 
 pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
-    let program = Program::load(&args.script.scene, opts)?;
-    let fingerprint = farm::job_fingerprint(
-        &program,
-        &args.script.sets,
-        &args.view,
-        &args.output_opts,
-        args.interpret,
-    );
+    let program = Program::load(&args.job.script.scene, opts)?;
+    let job = farm::job_fingerprint(&program, &args.job);
+    // Each frame's fingerprint (the models loaded before it): the script runs, building no
+    // scene, up to the last frame asked for.
+    let prints =
+        farm::frame_fingerprints(&program, opts, &job, args.frames.as_ref().map(|s| s.last()))?;
+    let count = prints.len() as u32;
     let frames = match &args.frames {
-        // The spec names the frames: no need to run the script.
         Some(spec) => {
-            let last = spec.last();
-            spec.frames(last)
+            farm::check_spec(spec, count)?;
+            spec.frames(count)
         }
-        None => (1..=farm::count_frames(&program, opts)?).collect(),
+        None => (1..=count).collect(),
     };
     let mut problems = Vec::new();
     let mut plans = Vec::new();
     for &frame in &frames {
+        let fingerprint = &prints[frame as usize - 1];
         let out = work::frame_file(&args.output, frame);
         let Some(grid) = args.tiles else {
             // Untiled job: the frames themselves must be there.
-            if !farm::frame_is_current(&out, frame, &fingerprint) {
+            if !farm::frame_is_current(&out, frame, fingerprint) {
                 problems.push(format!(
                     "{}: missing, or rendered for another job",
                     out.display()
@@ -93,7 +93,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
             continue;
         };
         let n = grid.count();
-        if args.skip_existing && farm::frame_is_current(&out, frame, &fingerprint) {
+        if args.skip_existing && farm::frame_is_current(&out, frame, fingerprint) {
             continue;
         }
         let mut tiles = Vec::new();
@@ -111,13 +111,13 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
                 ));
                 continue;
             };
-            if meta.fingerprint != fingerprint {
+            if meta.fingerprint != *fingerprint {
                 problems.push(format!(
                     "{}: rendered for another job (fingerprint {} instead of {}): another \
                      scene text, --set or pixel flag",
                     path.display(),
                     short(&meta.fingerprint),
-                    short(&fingerprint)
+                    short(fingerprint)
                 ));
                 continue;
             }
@@ -150,6 +150,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         problems.extend(coverage_problems(frame, full, &tiles));
         plans.push(FramePlan {
             frame,
+            fingerprint: fingerprint.clone(),
             out,
             full,
             tiles: tiles.into_iter().map(|(p, m)| (p, m.region)).collect(),
@@ -173,7 +174,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
             full: plan.full,
             region: Rect::full(plan.full.0, plan.full.1),
             frame: plan.frame,
-            fingerprint: fingerprint.clone(),
+            fingerprint: plan.fingerprint.clone(),
         };
         // A failure of the assembly itself (not of the writer) is kept as it is.
         let mut failure: Option<Failure> = None;
@@ -255,7 +256,7 @@ fn coverage_problems(frame: u32, full: (u32, u32), tiles: &[(PathBuf, Meta)]) ->
 }
 
 fn compression(args: &StitchArgs) -> PngCompression {
-    match args.output_opts.png_compression {
+    match args.job.output_opts.png_compression {
         crate::cli::Compression::Fast => PngCompression::Fast,
         crate::cli::Compression::Best => PngCompression::Best,
     }
@@ -270,7 +271,7 @@ fn stitch_png(
     out: &mut dyn WriteSeek,
 ) -> Result<(), Failure> {
     let (w, h) = plan.full;
-    let depth = args.output_opts.depth;
+    let depth = args.job.output_opts.depth;
     let bpp = 4 * usize::from(depth / 8);
     let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
     let mut writer = PngRowWriter::new(w, h, depth, compression(args), meta).map_err(fail)?;
@@ -330,7 +331,7 @@ fn stitch_exr(
     let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
     // The channels the render wrote: colour and the --aov layers, in EXR (sorted) order.
     let mut probe = Frame::filled(1, 1, glam::Vec3::ZERO);
-    for &a in &args.output_opts.aov {
+    for &a in &args.job.output_opts.aov {
         let (name, channels) = aov_layer(a);
         probe.layers.push(Layer {
             name,

@@ -19,6 +19,10 @@
 //!   scene loaded (in load order, not their paths, so a job can move between machines), the
 //!   `--set` values and every flag that changes pixels (size, aa, display, depth, aov,
 //!   interpret). Compression, threads and memory limits do not change pixels and are left out.
+//!   A **frame's** fingerprint adds the SHA-256 of every file the script's `load` read before
+//!   that frame's `image` (models and glTF buffers, in order); a frame before any `load` has
+//!   the job's. Those files are only known by running the script, so `stitch` and
+//!   `frames --missing` run it (without building any scene) to learn each frame's.
 
 use soltex_image::tile::Rect;
 use std::fmt;
@@ -333,6 +337,22 @@ pub fn fingerprint(
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// The fingerprint of a frame: the job's, and the digests of the files `load` read before the
+/// frame's `image`, in order (none: the job's own).
+pub fn frame_fingerprint(job: &str, models: &[soltex_script::FileDigest]) -> String {
+    use sha2::{Digest, Sha256};
+    if models.is_empty() {
+        return job.to_string();
+    }
+    let mut h = Sha256::new();
+    h.update(b"soltex-frame-fingerprint\0");
+    h.update(job.as_bytes());
+    for m in models {
+        h.update(m);
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -528,5 +548,22 @@ mod tests {
             ..px
         };
         assert_ne!(fa, fingerprint(&a, &[], &px3));
+        // A frame before any `load` has the job's; each file read changes it, order too.
+        assert_eq!(frame_fingerprint(&fa, &[]), fa);
+        let (m1, m2) = ([1u8; 32], [2u8; 32]);
+        let f1 = frame_fingerprint(&fa, &[m1]);
+        assert_eq!(f1.len(), 64);
+        assert_ne!(f1, fa);
+        assert_ne!(f1, frame_fingerprint(&fa, &[m2]));
+        assert_ne!(
+            frame_fingerprint(&fa, &[m1, m2]),
+            frame_fingerprint(&fa, &[m2, m1])
+        );
+        assert_ne!(f1, frame_fingerprint(&fb_of(&fa), &[m1]));
+    }
+
+    /// Another job's fingerprint.
+    fn fb_of(fa: &str) -> String {
+        fa.chars().rev().collect()
     }
 }

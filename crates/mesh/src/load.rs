@@ -63,13 +63,25 @@ impl Format {
 ///
 /// The result is validated: finite coordinates, indices in range, at least one triangle.
 pub fn load_model(path: &Path, sandbox: &Sandbox) -> Result<Mesh, MeshError> {
+    load_model_traced(path, sandbox, &mut |_| {})
+}
+
+/// [`load_model`], handing `read` the bytes of every file it reads, in order: the model, then
+/// each glTF buffer read from a file (`data:` URIs are part of the model's bytes). A render
+/// farm's fingerprint hashes them, so an edited model makes its frames stale.
+pub fn load_model_traced(
+    path: &Path,
+    sandbox: &Sandbox,
+    read: &mut dyn FnMut(&[u8]),
+) -> Result<Mesh, MeshError> {
     // The sandbox's rules first (nothing is opened), so a refused path is reported as such
     // whatever its name.
     let checked = sandbox.check(path).map_err(|e| read_error(path, None, e))?;
     let format = Format::of(path)?;
     let bytes = soltex_sandbox::read_checked(&checked, MAX_MODEL_BYTES)
         .map_err(|e| read_error(path, None, e))?;
-    parse_model(path, format, &bytes, sandbox)
+    read(&bytes);
+    parse_traced(path, format, &bytes, sandbox, read)
 }
 
 /// Parse a model already in memory. `path` names it in messages and is the folder its glTF
@@ -81,11 +93,21 @@ pub fn parse_model(
     bytes: &[u8],
     sandbox: &Sandbox,
 ) -> Result<Mesh, MeshError> {
+    parse_traced(path, format, bytes, sandbox, &mut |_| {})
+}
+
+fn parse_traced(
+    path: &Path,
+    format: Format,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+    read: &mut dyn FnMut(&[u8]),
+) -> Result<Mesh, MeshError> {
     let mesh = match format {
         Format::Obj => load_obj(path, bytes)?,
         Format::Gltf => {
             let budget = MAX_MODEL_BYTES.saturating_sub(bytes.len() as u64);
-            load_gltf(path, bytes, sandbox, budget)?
+            load_gltf(path, bytes, sandbox, budget, read)?
         }
     };
     if mesh.tris.is_empty() {
@@ -277,11 +299,17 @@ pub const MAX_NODE_DEPTH: usize = 256;
 /// Most nodes visited in one file's scene.
 pub const MAX_NODE_VISITS: usize = 1 << 16;
 
-fn load_gltf(path: &Path, bytes: &[u8], sandbox: &Sandbox, budget: u64) -> Result<Mesh, MeshError> {
+fn load_gltf(
+    path: &Path,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+    budget: u64,
+    read: &mut dyn FnMut(&[u8]),
+) -> Result<Mesh, MeshError> {
     // Last line of defence: the `gltf` crates index their own arrays while validating and
     // reading; a panic there must not take the program down (SPEC §8).
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        load_gltf_inner(path, bytes, sandbox, budget)
+        load_gltf_inner(path, bytes, sandbox, budget, read)
     }))
     .unwrap_or_else(|_| Err(parse_error(path, "the glTF reader failed on this file")))
 }
@@ -291,6 +319,7 @@ fn load_gltf_inner(
     bytes: &[u8],
     sandbox: &Sandbox,
     budget: u64,
+    read: &mut dyn FnMut(&[u8]),
 ) -> Result<Mesh, MeshError> {
     // gltf 1.4 subtracts the header's size from the GLB's declared length unchecked (an
     // overflow panic in a debug build; found by the model_loaders fuzz target).
@@ -330,7 +359,7 @@ fn load_gltf_inner(
         }
     }
     let doc = gltf::Document::from_json(root).map_err(|e| gltf_error(path, e))?;
-    let buffers = gltf_buffers(path, &doc, gltf.blob, sandbox, budget)?;
+    let buffers = gltf_buffers(path, &doc, gltf.blob, sandbox, budget, read)?;
     let mut parts = Vec::new();
     let mut total: u64 = 0;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
@@ -409,6 +438,7 @@ fn gltf_buffers(
     mut blob: Option<Vec<u8>>,
     sandbox: &Sandbox,
     mut budget: u64,
+    read: &mut dyn FnMut(&[u8]),
 ) -> Result<Vec<Vec<u8>>, MeshError> {
     let mut buffers = Vec::new();
     for buffer in doc.buffers() {
@@ -424,7 +454,11 @@ fn gltf_buffers(
             })?,
             gltf::buffer::Source::Uri(uri) => {
                 let what = format!("its buffer {} {}", buffer.index(), show_uri(uri));
-                read_uri(path, &what, uri, sandbox, budget)?
+                let data = read_uri(path, &what, uri, sandbox, budget)?;
+                if !has_scheme(uri, "data") {
+                    read(&data);
+                }
+                data
             }
         };
         budget = budget.saturating_sub(data.len() as u64);

@@ -60,7 +60,7 @@ use crate::types::Type;
 use crate::value::Value;
 use soltex_sandbox::{MAX_SOURCE_BYTES, ReadError, Sandbox};
 pub use soltex_scene::Budget;
-use soltex_scene::{Scene, TextureFns};
+use soltex_scene::{Scene, Settings, TextureFns};
 use soltex_syntax::{Diagnostic, FileId, SourceMap, Span};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -154,8 +154,46 @@ pub struct HostError {
     pub message: String,
 }
 
+/// The SHA-256 of a file the run's `load` calls read (a model or a glTF buffer).
+pub type FileDigest = [u8; 32];
+
+/// The SHA-256 of `bytes`.
+pub fn file_digest(bytes: &[u8]) -> FileDigest {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).into()
+}
+
+/// What a host learns at an `image` before its scene is built (see [`Host::frame`]).
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInfo<'a> {
+    /// The frame number (1, 2, … by the `image`s executed).
+    pub frame: u32,
+    /// The image settings of that moment (size, antialiasing, dithering).
+    pub settings: Settings,
+    /// The digests of every file `load` read so far in this run, in the order read: with
+    /// the sources' texts, what the frame's pixels depend on.
+    pub models: &'a [FileDigest],
+}
+
+/// A host's answer at an `image` (see [`Host::frame`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Take {
+    /// Build the scene and hand it to [`Host::image`].
+    Scene,
+    /// Go on without building it: the script runs through the frame (so later frames are
+    /// the same), but nothing is snapshotted and `image` is not called.
+    Skip,
+    /// End the run here, successfully: the host needs no later frame.
+    Stop,
+}
+
 /// The caller's side of a run: takes each image and each printed line.
 pub trait Host {
+    /// Called at every `image` before its scene is built; the default takes every frame.
+    fn frame(&mut self, info: &FrameInfo) -> Take {
+        let _ = info;
+        Take::Scene
+    }
     /// Frame numbers start at 1.
     fn image(&mut self, scene: Scene, frame: u32) -> Result<(), HostError>;
     fn writeln(&mut self, line: &str) {
@@ -463,9 +501,19 @@ impl Program {
                     rendered: format!("error: cannot start the interpreter: {why}"),
                 });
             };
+            let mut models = Vec::new();
             for msg in rx {
                 match msg {
                     Msg::Line(l) => host.writeln(&l),
+                    Msg::Frame(frame, settings, read, reply) => {
+                        models.extend(read);
+                        let info = FrameInfo {
+                            frame,
+                            settings,
+                            models: &models,
+                        };
+                        let _ = reply.send(host.frame(&info));
+                    }
                     Msg::Image(scene, frame, reply) => {
                         let _ = reply.send(host.image(*scene, frame));
                     }
@@ -499,10 +547,34 @@ impl Program {
         let mut out = move |l: &str| {
             let _ = line_tx.send(Msg::Line(l.to_string()));
         };
-        let mut frames = 0u32;
+        // The host's Take::Stop ends the run through an error that is not one.
+        let stopped = std::cell::Cell::new(false);
+        let frame_tx = tx.clone();
+        let mut sent = 0usize;
+        let mut on_frame = |frame: u32,
+                            settings: &Settings,
+                            models: &[FileDigest],
+                            span: Span|
+         -> Result<bool, Box<RtError>> {
+            let read = models[sent..].to_vec();
+            sent = models.len();
+            let (rtx, rrx) = mpsc::channel();
+            let gone = || RtError::new("internal error: the host went away", span);
+            frame_tx
+                .send(Msg::Frame(frame, *settings, read, rtx))
+                .map_err(|_| gone())?;
+            match rrx.recv().map_err(|_| gone())? {
+                Take::Scene => Ok(true),
+                Take::Skip => Ok(false),
+                Take::Stop => {
+                    stopped.set(true);
+                    Err(RtError::new("stopped by the host", span))
+                }
+            }
+        };
         let mut on_image =
             |snap: world::Snapshot, g: &[Value], span: Span| -> Result<(), Box<RtError>> {
-                frames += 1;
+                let frames = snap.frame;
                 // The texture functions hold a frozen copy of the globals for the image.
                 let _frozen = if self.has_textures(&snap) {
                     Some(opts.budget.charge(globals_bytes).map_err(|e| {
@@ -556,6 +628,7 @@ impl Program {
         );
         world.budget = &opts.budget;
         world.max_frames = opts.max_frames;
+        world.on_frame = Some(&mut on_frame);
         let bumps: Vec<Option<FigBump>> = Vec::new();
         let mut it = Interp::new(
             &self.hir.routines,
@@ -572,6 +645,9 @@ impl Program {
         let r = it.run_main(&self.hir.main);
         drop(it);
         let frames = world.frames;
+        if stopped.get() {
+            return Ok(RunSummary { frames });
+        }
         match r {
             Ok(()) => Ok(RunSummary { frames }),
             Err(e) => {
@@ -655,6 +731,9 @@ impl Program {
 enum Msg {
     Line(String),
     Image(Box<Scene>, u32, mpsc::Sender<Result<(), HostError>>),
+    /// Before an image's scene is built: frame, settings, the digests `load` added since the
+    /// last one.
+    Frame(u32, Settings, Vec<FileDigest>, mpsc::Sender<Take>),
 }
 
 /// A value as `params` and `eval` print it (strings quoted in `params`).

@@ -72,12 +72,19 @@ impl FigData {
 /// A figure as it is passed to the renderer, with what texture evaluation needs to know.
 pub struct Snapshot {
     pub scene: Scene,
+    /// The image's frame number (1, 2, … by the `image`s executed, skipped ones included).
+    pub frame: u32,
     /// Per figure of `scene.figures`: its `init_text2` function, if any.
     pub table_fns: Vec<Option<u32>>,
 }
 
 /// What `image` calls: the snapshot, the globals at that moment, the `image` call's span.
 pub type OnImage<'h> = &'h mut dyn FnMut(Snapshot, &[Value], Span) -> Rt<()>;
+
+/// What `image` calls first, before any snapshot: the frame number, the image settings and
+/// the digests of the files `load` has read so far. `Ok(false)` skips the frame (the script
+/// goes on; nothing is copied), an error ends the run (also a host's request to stop).
+pub type OnFrame<'h> = &'h mut dyn FnMut(u32, &Settings, &[crate::FileDigest], Span) -> Rt<bool>;
 
 /// The state the scene-building built-ins change.
 pub struct SceneWorld<'h> {
@@ -97,6 +104,10 @@ pub struct SceneWorld<'h> {
     pub out: &'h mut dyn FnMut(&str),
     /// Called at `image` with the snapshot; returns the host's verdict.
     pub on_image: OnImage<'h>,
+    /// Called at `image` before the snapshot, when set: whether the host wants the frame.
+    pub on_frame: Option<OnFrame<'h>>,
+    /// SHA-256 of every file `load` read (models and glTF buffers), in order.
+    pub models: Vec<crate::FileDigest>,
     pub frames: u32,
     /// Images allowed in the run.
     pub max_frames: u32,
@@ -241,6 +252,8 @@ impl<'h> SceneWorld<'h> {
             sandbox,
             out,
             on_image,
+            on_frame: None,
+            models: Vec::new(),
             frames: 0,
             max_frames: crate::DEFAULT_MAX_FRAMES,
             budget: &UNLIMITED,
@@ -365,6 +378,7 @@ impl<'h> SceneWorld<'h> {
             table_fns.push(fd.table_fn);
         }
         Snapshot {
+            frame: self.frames,
             scene: Scene {
                 figures,
                 camera: self.camera,
@@ -497,7 +511,12 @@ impl World for SceneWorld<'_> {
             B::Load => {
                 let name = arg(0).as_str().trim_end().to_string();
                 let path = self.base_dir.join(&name);
-                let m = soltex_mesh::load::load_model(&path, &self.sandbox).map_err(|e| {
+                let mut read = Vec::new();
+                let m = soltex_mesh::load::load_model_traced(&path, &self.sandbox, &mut |b| {
+                    read.push(crate::file_digest(b))
+                });
+                self.models.extend(read);
+                let m = m.map_err(|e| {
                     let rule = match &e {
                         MeshError::Refused { why, .. } => Some(self.sandbox.rule(why)),
                         _ => None,
@@ -917,6 +936,12 @@ impl World for SceneWorld<'_> {
                     )
                     .note("an `image` inside a loop that runs too long?"));
                 }
+                self.frames += 1;
+                if let Some(on_frame) = &mut self.on_frame
+                    && !on_frame(self.frames, &self.settings, &self.models, span)?
+                {
+                    return none;
+                }
                 let budget = self.budget;
                 let _snap = budget.charge(self.snapshot_bytes()).map_err(|e| {
                     crate::interp::over_budget(
@@ -925,7 +950,6 @@ impl World for SceneWorld<'_> {
                         span,
                     )
                 })?;
-                self.frames += 1;
                 let snap = self.snapshot();
                 (self.on_image)(snap, globals, span)?;
                 none
