@@ -144,14 +144,20 @@ check "openjd check farm/openjd/batch/template.yaml" "$ojd" check "$batch_templa
 openjd_render() {
     local out=$work/openjd
     openjd_run "$render_template" "$work/openjd.log" "${render_params[@]}" -p "OutputDir=$out" \
-        -p FramesPerTask=4 -p Tiles=3 || { show_log "$work/openjd.log"; return 1; }
-    # 6 frames in chunks of 4 (openjd balances them: 1-3, 4-6) × 3 tiles, then 2 stitch chunks.
-    local chunks
+        -p FramesPerTask=4 -p TileColumns=2 -p TileRows=2 || { show_log "$work/openjd.log"; return 1; }
+    # 6 frames in chunks of 4 (openjd balances them: 1-3, 4-6) × a 2x2 grid, then 2 stitch
+    # chunks; soltex says (--progress openjd) it rendered each of the 4 tiles of every frame.
+    local chunks k n
     chunks=$(grep -c 'Frame(CHUNK\[INT\]) = ' "$work/openjd.log")
-    [ "$chunks" -eq 8 ] || { echo "expected 6 render + 2 stitch tasks, saw $chunks" >&2; return 1; }
+    [ "$chunks" -eq 10 ] || { echo "expected 8 render + 2 stitch tasks, saw $chunks" >&2; return 1; }
+    for k in 1 2 3 4; do
+        n=$(grep -c -E "openjd_status: frame [0-9]+: rendering .*\.tile-$k-of-4\.png" "$work/openjd.log")
+        [ "$n" -eq "$nframes" ] ||
+            { echo "tile $k of the 2x2 grid was rendered for $n frames, not $nframes" >&2; return 1; }
+    done
     same_frames "$out"
 }
-check "openjd run: render template, chunked frames × tiles, stitched = reference" openjd_render
+check "openjd run: render template, chunked frames × 2x2 tiles, stitched = reference" openjd_render
 
 openjd_batch() {
     local dir=$work/batch-scenes out=$work/openjd-batch one=$work/batch-ref
@@ -172,7 +178,7 @@ check "openjd run: batch template, 3 shards + contact sheet = one soltex batch" 
 openjd_killed() {
     local out=$work/openjd-killed log=$work/openjd-killed.log pid i n
     "$ojd" run "$render_template" "${render_params[@]}" -p "OutputDir=$out" -p FramesPerTask=1 \
-        -p Tiles=3 >"$log" 2>&1 &
+        -p TileRows=3 >"$log" 2>&1 &
     pid=$!
     for i in $(seq 600); do
         n=$(count "$out" '^frame-.*\.tile-')
@@ -195,7 +201,7 @@ openjd_killed() {
     say "killed openjd run with $tiles_at_kill tiles and $done_at_kill frames on disk," \
         "$(count "$out" '^\..*\.tmp-') temporary files left by the killed task"
     openjd_run "$render_template" "$log.2" "${render_params[@]}" -p "OutputDir=$out" \
-        -p FramesPerTask=1 -p Tiles=3 || { show_log "$log.2"; return 1; }
+        -p FramesPerTask=1 -p TileRows=3 || { show_log "$log.2"; return 1; }
     # soltex's own word (--progress openjd) that the units on disk were not rendered again.
     skipped=$(grep -c 'openjd_status: .* is up to date' "$log.2")
     [ "$skipped" -ge "$tiles_at_kill" ] ||

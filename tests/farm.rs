@@ -749,3 +749,190 @@ fn a_fifo_at_a_tile_name_is_refused_not_waited_on() {
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("f-1.tile-2-of-2.png"), "{stderr}");
 }
+
+/// Six frames; an OBJ is loaded before frame 3's `image`, a glTF with an external buffer
+/// before frame 5's.
+const MODELS: &str = "
+var f, tri, quad: fig; i: integer;
+begin
+  f := sphere(30, 16, 12);
+  perscam(<<0, 0, -300>>, <<0, 0, 0>>, <<0, 1, 0>>, 28);
+  point(1, <<0.7, 0.7, 0.7>>, <<160, -320, 90>>);
+  diffuse(<<0.2, 0.2, 0.2>>);
+  for i := 1 to 6 do begin
+    clearmonitor;
+    draw f;
+    if i = 3 then begin
+      tri := load('tri.obj');
+      scale(tri, <<40, 40, 40>>)
+    end;
+    if i = 5 then begin
+      quad := load('quad.gltf');
+      scale(quad, <<30, 30, 30>>)
+    end;
+    if i >= 3 then draw tri;
+    if i >= 5 then draw quad;
+    image;
+    rotate(f, <<0, 0, 0>>, 25, <<0.3, 1, 0>>);
+  end;
+end.
+";
+
+const TRI: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+
+/// The glTF quad's external buffer: positions (the last vertex at `top`), normals, indices.
+fn quad_bin(top: f32) -> Vec<u8> {
+    let mut b = Vec::new();
+    for p in [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, top, 0.0], [-1.0, 1.0, 0.0f32]] {
+        p.iter().for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
+    }
+    for _ in 0..4 {
+        [0.0, 0.0, -1.0f32]
+            .iter()
+            .for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
+    }
+    for i in [0u16, 1, 2, 0, 2, 3] {
+        b.extend_from_slice(&i.to_le_bytes());
+    }
+    b
+}
+
+const QUAD: &str = r#"{"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+  "nodes": [{"mesh": 0}],
+  "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "mode": 4}]}],
+  "buffers": [{"byteLength": 108, "uri": "quad.bin"}],
+  "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
+    {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+    {"buffer": 0, "byteOffset": 96, "byteLength": 12}],
+  "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1, -1, 0], "max": [1, 2, 0]},
+    {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+    {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}]}"#;
+
+#[test]
+fn an_edited_model_makes_exactly_the_frames_that_loaded_it_stale() {
+    let d = Dir::new("farm-models");
+    d.write("models.stx", MODELS);
+    d.write("tri.obj", TRI);
+    d.write("quad.gltf", QUAD);
+    d.write_bytes("quad.bin", &quad_bin(1.0));
+    std::fs::create_dir_all(d.join("o")).unwrap();
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "render",
+            "models.stx",
+            "-o",
+            "o/f-#.png",
+            "--size",
+            SIZE,
+            "-q",
+            "--skip-existing",
+            "--progress",
+            "openjd",
+        ];
+        a.extend_from_slice(extra);
+        let r = d.soltex(&a).ok();
+        rendered_frames(&r.stdout)
+    };
+    let missing = || {
+        d.soltex(&["frames", "models.stx", "--missing", "-o", "o/f-#.png", "--size", SIZE])
+            .ok()
+            .stdout
+    };
+    assert_eq!(run(&[]).len(), 6);
+    let first = tree(&d.join("o"));
+    assert_eq!(run(&[]), Vec::<String>::new());
+    assert_eq!(missing(), "");
+    // The same bytes written again: nothing is stale (contents, not times, count).
+    d.write("tri.obj", TRI);
+    assert_eq!(run(&[]), Vec::<String>::new());
+    // The OBJ edited: the frames from the one that loaded it on.
+    d.write("tri.obj", &TRI.replace("v 0 1 0", "v 0 1.5 0"));
+    assert_eq!(missing(), "3-6\n");
+    assert_eq!(
+        run(&[]),
+        ["frame 3", "frame 4", "frame 5", "frame 6"],
+        "frames 1-2 never loaded it"
+    );
+    let edited = tree(&d.join("o"));
+    assert_eq!(edited["f-1.png"], first["f-1.png"]);
+    assert_ne!(edited["f-3.png"], first["f-3.png"], "the edit shows");
+    // A glTF's external buffer is a file the model read too.
+    d.write_bytes("quad.bin", &quad_bin(2.0));
+    assert_eq!(missing(), "5-6\n");
+    assert_eq!(run(&["--frames", "4-6"]), ["frame 5", "frame 6"]);
+    // Back to the first files: the first fingerprints, the first bytes.
+    d.write("tri.obj", TRI);
+    d.write_bytes("quad.bin", &quad_bin(1.0));
+    assert_eq!(run(&[]).len(), 4);
+    assert_eq!(tree(&d.join("o")), first);
+
+    // Tiles rendered before an edit are foreign to stitch after it, from the loading frame on.
+    std::fs::create_dir_all(d.join("t")).unwrap();
+    let tiled = |extra: &[&str]| {
+        let mut a = vec!["render", "models.stx", "-o", "t/f-#.png", "--size", SIZE];
+        a.extend_from_slice(&["-q", "--tiles", "2x2"]);
+        a.extend_from_slice(extra);
+        d.soltex(&a).ok();
+    };
+    tiled(&[]);
+    d.write("tri.obj", &TRI.replace("v 0 1 0", "v 0 1.5 0"));
+    let stitch = |frames: &str| {
+        d.soltex(&[
+            "stitch",
+            "models.stx",
+            "-o",
+            "t/f-#.png",
+            "--size",
+            SIZE,
+            "--tiles",
+            "2x2",
+            "--frames",
+            frames,
+        ])
+    };
+    let r = stitch("2-3").fails_with(1);
+    assert!(
+        r.stderr.contains("f-3.tile-1-of-4.png: rendered for another job"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("f-2.tile"), "{}", r.stderr);
+    assert!(!d.join("t/f-2.png").exists(), "nothing written");
+    stitch("1-2").ok();
+    assert_eq!(std::fs::read(d.join("t/f-2.png")).unwrap(), first["f-2.png"]);
+    // Re-rendering the stale tiles (--skip-existing keeps frames 1-2's) mends it.
+    tiled(&["--skip-existing"]);
+    stitch("1-6").ok();
+    assert_eq!(std::fs::read(d.join("t/f-4.png")).unwrap(), edited["f-4.png"]);
+}
+
+#[test]
+fn the_script_runs_once_and_stops_after_the_last_frame_it_needs() {
+    let d = Dir::new("farm-once");
+    // Frame 4's `image` is never reached: the script fails after frame 3.
+    d.write(
+        "fails.stx",
+        &ANIM
+            .replace("image;", "image; writeln('after ', i); if i = 3 then i := 1 div 0;")
+            .replace("var f: fig; i: integer;", "var f: fig; i: integer;"),
+    );
+    std::fs::create_dir_all(d.join("o")).unwrap();
+    let render = |extra: &[&str]| {
+        let mut a = vec!["render", "fails.stx", "-o", "o/f-#.png", "--size", SIZE, "-q"];
+        a.extend_from_slice(extra);
+        d.soltex(&a)
+    };
+    // With --frames the process needs frames 1-2 only: it stops at frame 3's `image`, never
+    // reaching the fault, and without a counting run over the whole script.
+    let r = render(&["--frames", "2"]).ok();
+    assert!(r.stderr.contains("after 1") && r.stderr.contains("after 2"), "{}", r.stderr);
+    assert!(!r.stderr.contains("after 3"), "{}", r.stderr);
+    assert_eq!(tree(&d.join("o")).into_keys().collect::<Vec<_>>(), ["f-2.png"]);
+    // A shard of frames 1-4 with --frames: part 1/2 is frames 1-2 (and stops).
+    render(&["--frames", "1-4", "--shard", "1/2"]).ok();
+    // Part 2/2 reaches the fault: a scene error.
+    render(&["--frames", "1-4", "--shard", "2/2"]).fails_with(2);
+    // Without --frames a shard must count the frames first: the count meets the fault.
+    let r = render(&["--shard", "1/2"]).fails_with(2);
+    assert!(!r.stderr.contains("after 1"), "the counting run prints nothing: {}", r.stderr);
+}

@@ -6,7 +6,10 @@
 //! [`SourceMap`] of every file it came from. [`Program::run`] interprets the script once, top to
 //! bottom (SPEC §5); each `image` snapshots the scene built so far into a plain-data `Scene`,
 //! attaches the texture functions frozen over the globals of that moment
-//! ([`textures::InterpretedTextures`]) and hands it to the caller's [`Host`].
+//! ([`textures::InterpretedTextures`]) and hands it to the caller's [`Host`]. Before that it
+//! asks [`Host::frame`] — told the frame's settings and the SHA-256 of every file `load` has
+//! read so far ([`FileDigest`]) — whether to build the scene, skip it (the script goes on,
+//! nothing is copied) or stop the run: a render farm's worker builds only its own frames.
 //!
 //! Stages inside: [`modules`] (file loading, `uses` search order and cycles) → [`check`]
 //! (names, types, `extern` lines, texture-function rules) → [`interp`] (statements, limits)

@@ -3,7 +3,8 @@
 #
 #   openjd check farm/openjd/render/template.yaml
 #   openjd run farm/openjd/render/template.yaml \
-#     -p Scene=$PWD/scenes/anim/orange-turn.stx -p OutputDir=$PWD/out -p Frames=1-48 -p Tiles=2
+#     -p Scene=$PWD/scenes/anim/orange-turn.stx -p OutputDir=$PWD/out -p Frames=1-48 \
+#     -p TileColumns=2 -p TileRows=2
 #
 # Every task runs with --skip-existing, so rerunning the job after a crash, a kill or a failed
 # task re-renders only the tiles and frames that are not on disk with the right fingerprint.
@@ -12,9 +13,10 @@ extensions:
 - TASK_CHUNKING
 name: "soltex render {{RawParam.Scene}}"
 description: >
-  Renders the frames Frames of Scene into OutputDir/OutputName. Each frame is cut into Tiles
-  horizontal bands; a Render task renders one band of FramesPerTask consecutive frames, and the
-  Stitch step assembles each frame from its bands once every band is done.
+  Renders the frames Frames of Scene into OutputDir/OutputName. Each frame is cut into a grid
+  of TileColumns × TileRows tiles (soltex's --tiles CxR); a Render task renders one tile of
+  FramesPerTask consecutive frames, and the Stitch step assembles each frame from its tiles
+  once every tile is done.
 parameterDefinitions:
 - name: Scene
   type: PATH
@@ -55,14 +57,20 @@ parameterDefinitions:
   default: 4
   minValue: 1
   description: How many consecutive frames one Render task renders (its chunk).
-- name: Tiles
+- name: TileColumns
   type: INT
   default: 1
   minValue: 1
-  maxValue: 1024
+  maxValue: 64
   description: >
-    The number of horizontal bands each frame is cut into; each band of each chunk is a task.
-    1 renders whole frames.
+    Columns of the tile grid (the C of soltex's --tiles CxR). Each tile of each chunk is a
+    task; 1 column × 1 row renders whole frames, 1 column × R rows cuts R horizontal bands.
+- name: TileRows
+  type: INT
+  default: 1
+  minValue: 1
+  maxValue: 64
+  description: Rows of the tile grid (the R of soltex's --tiles CxR).
 - name: Size
   type: STRING
   default: ""
@@ -98,10 +106,13 @@ steps:
       chunks:
         defaultTaskCount: "{{Param.FramesPerTask}}"
         rangeConstraint: CONTIGUOUS
-    - name: Tile
+    - name: TileRow
       type: INT
-      range: "1-{{Param.Tiles}}"
-    combination: "Frame * Tile"
+      range: "1-{{Param.TileRows}}"
+    - name: TileColumn
+      type: INT
+      range: "1-{{Param.TileColumns}}"
+    combination: "Frame * TileRow * TileColumn"
   script:
     actions:
       onRun:
@@ -115,12 +126,11 @@ steps:
         - "{{Param.Size}}"
         - "{{Param.Antialias}}"
         - "{{Param.Set}}"
+        - "{{Param.TileColumns}}x{{Param.TileRows}}"
+        - "{{Task.Param.TileColumn}}"
+        - "{{Task.Param.TileRow}}"
         - --frames
         - "{{Task.Param.Frame}}"
-        - --tiles
-        - "{{Param.Tiles}}"
-        - --tile
-        - "{{Task.Param.Tile}}"
         - --threads
         - "{{Param.Threads}}"
         - --skip-existing
@@ -130,17 +140,24 @@ steps:
     - name: Soltex
       type: TEXT
       data: &soltex |
-        # Runs: SOLTEX COMMAND SCENE OUT SIZE AA SETS [FLAG…] as
-        #   SOLTEX COMMAND SCENE -o OUT [--size SIZE] [--aa AA] [--set NAME=VALUE…] FLAG…
-        # leaving out the pixel flags the job did not set (empty SIZE and SETS, AA 0). soltex's
-        # exit code is the task's: 1 is worth a retry, 2 (a scene or usage error) never is.
+        # Runs: SOLTEX COMMAND SCENE OUT SIZE AA SETS CxR COL ROW [FLAG…] as
+        #   SOLTEX COMMAND SCENE -o OUT [--size SIZE] [--aa AA] [--set NAME=VALUE…]
+        #     [--tiles CxR [--tile K]] FLAG…
+        # leaving out the pixel flags the job did not set (empty SIZE and SETS, AA 0) and the
+        # tiles of a 1x1 grid; K = (ROW - 1) × C + COL is soltex's row-major tile number (COL 0:
+        # no --tile, for stitch). soltex's exit code is the task's: 1 is worth a retry, 2 (a
+        # scene or usage error) never is.
         set -euo pipefail
-        soltex=$1 command=$2 scene=$3 out=$4 size=$5 aa=$6 sets=$7
-        shift 7
+        soltex=$1 command=$2 scene=$3 out=$4 size=$5 aa=$6 sets=$7 grid=$8 col=$9 row=${10}
+        shift 10
         args=("$command" "$scene" -o "$out")
         if [ -n "$size" ]; then args+=(--size "$size"); fi
         if [ "$aa" != 0 ]; then args+=(--aa "$aa"); fi
         for s in $sets; do args+=(--set "$s"); done
+        if [ "$grid" != 1x1 ]; then
+            args+=(--tiles "$grid")
+            if [ "$col" != 0 ]; then args+=(--tile "$(( (row - 1) * ${grid%x*} + col ))"); fi
+        fi
         mkdir -p -- "$(dirname -- "$out")"
         exec "$soltex" "${args[@]}" "$@"
 - name: Stitch
@@ -167,10 +184,11 @@ steps:
         - "{{Param.Size}}"
         - "{{Param.Antialias}}"
         - "{{Param.Set}}"
+        - "{{Param.TileColumns}}x{{Param.TileRows}}"
+        - "0"
+        - "0"
         - --frames
         - "{{Task.Param.Frame}}"
-        - --tiles
-        - "{{Param.Tiles}}"
         - --skip-existing
         - --remove-tiles
     embeddedFiles:
