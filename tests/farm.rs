@@ -783,7 +783,12 @@ const TRI: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
 /// The glTF quad's external buffer: positions (the last vertex at `top`), normals, indices.
 fn quad_bin(top: f32) -> Vec<u8> {
     let mut b = Vec::new();
-    for p in [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, top, 0.0], [-1.0, 1.0, 0.0f32]] {
+    for p in [
+        [-1.0, -1.0, 0.0],
+        [1.0, -1.0, 0.0],
+        [1.0, top, 0.0],
+        [-1.0, 1.0, 0.0f32],
+    ] {
         p.iter().for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
     }
     for _ in 0..4 {
@@ -834,9 +839,17 @@ fn an_edited_model_makes_exactly_the_frames_that_loaded_it_stale() {
         rendered_frames(&r.stdout)
     };
     let missing = || {
-        d.soltex(&["frames", "models.stx", "--missing", "-o", "o/f-#.png", "--size", SIZE])
-            .ok()
-            .stdout
+        d.soltex(&[
+            "frames",
+            "models.stx",
+            "--missing",
+            "-o",
+            "o/f-#.png",
+            "--size",
+            SIZE,
+        ])
+        .ok()
+        .stdout
     };
     assert_eq!(run(&[]).len(), 6);
     let first = tree(&d.join("o"));
@@ -892,18 +905,25 @@ fn an_edited_model_makes_exactly_the_frames_that_loaded_it_stale() {
     };
     let r = stitch("2-3").fails_with(1);
     assert!(
-        r.stderr.contains("f-3.tile-1-of-4.png: rendered for another job"),
+        r.stderr
+            .contains("f-3.tile-1-of-4.png: rendered for another job"),
         "{}",
         r.stderr
     );
     assert!(!r.stderr.contains("f-2.tile"), "{}", r.stderr);
     assert!(!d.join("t/f-2.png").exists(), "nothing written");
     stitch("1-2").ok();
-    assert_eq!(std::fs::read(d.join("t/f-2.png")).unwrap(), first["f-2.png"]);
+    assert_eq!(
+        std::fs::read(d.join("t/f-2.png")).unwrap(),
+        first["f-2.png"]
+    );
     // Re-rendering the stale tiles (--skip-existing keeps frames 1-2's) mends it.
     tiled(&["--skip-existing"]);
     stitch("1-6").ok();
-    assert_eq!(std::fs::read(d.join("t/f-4.png")).unwrap(), edited["f-4.png"]);
+    assert_eq!(
+        std::fs::read(d.join("t/f-4.png")).unwrap(),
+        edited["f-4.png"]
+    );
 }
 
 #[test]
@@ -912,27 +932,47 @@ fn the_script_runs_once_and_stops_after_the_last_frame_it_needs() {
     // Frame 4's `image` is never reached: the script fails after frame 3.
     d.write(
         "fails.stx",
-        &ANIM
-            .replace("image;", "image; writeln('after ', i); if i = 3 then i := 1 div 0;")
-            .replace("var f: fig; i: integer;", "var f: fig; i: integer;"),
+        &ANIM.replace(
+            "image;",
+            "image; writeln('after ', i); if i = 3 then i := 1 div 0;",
+        ),
     );
     std::fs::create_dir_all(d.join("o")).unwrap();
     let render = |extra: &[&str]| {
-        let mut a = vec!["render", "fails.stx", "-o", "o/f-#.png", "--size", SIZE, "-q"];
+        let mut a = vec![
+            "render",
+            "fails.stx",
+            "-o",
+            "o/f-#.png",
+            "--size",
+            SIZE,
+            "-q",
+        ];
         a.extend_from_slice(extra);
         d.soltex(&a)
     };
     // With --frames the process needs frames 1-2 only: it stops at frame 3's `image`, never
     // reaching the fault, and without a counting run over the whole script.
     let r = render(&["--frames", "2"]).ok();
-    assert!(r.stderr.contains("after 1") && r.stderr.contains("after 2"), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("after 1") && r.stderr.contains("after 2"),
+        "{}",
+        r.stderr
+    );
     assert!(!r.stderr.contains("after 3"), "{}", r.stderr);
-    assert_eq!(tree(&d.join("o")).into_keys().collect::<Vec<_>>(), ["f-2.png"]);
+    assert_eq!(
+        tree(&d.join("o")).into_keys().collect::<Vec<_>>(),
+        ["f-2.png"]
+    );
     // A shard of frames 1-4 with --frames: part 1/2 is frames 1-2 (and stops).
     render(&["--frames", "1-4", "--shard", "1/2"]).ok();
     // Part 2/2 reaches the fault: a scene error.
     render(&["--frames", "1-4", "--shard", "2/2"]).fails_with(2);
     // Without --frames a shard must count the frames first: the count meets the fault.
     let r = render(&["--shard", "1/2"]).fails_with(2);
-    assert!(!r.stderr.contains("after 1"), "the counting run prints nothing: {}", r.stderr);
+    assert!(
+        !r.stderr.contains("after 1"),
+        "the counting run prints nothing: {}",
+        r.stderr
+    );
 }

@@ -667,6 +667,24 @@ fn read_tile(path: &Path) -> Result<image::RgbaImage, String> {
         .map_err(|e| format!("error: cannot read {}: {e}", path.display()))
 }
 
+/// `batch --contact-sheet-only`: the tile of `scene`'s first output already in OUTDIR.
+fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
+    let path = output_of(scene, args);
+    if !path.is_file() {
+        return Err(format!(
+            "error: {} is not rendered yet: no {}",
+            scene.display(),
+            path.display()
+        ));
+    }
+    // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
+    // folder must not block the sheet).
+    let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
+        .map_err(|e| format!("error: {e}"))?;
+    let text = String::from_utf8_lossy(&bytes);
+    Ok(Some((caption(scene, &text), read_tile(&path)?)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -694,22 +712,4 @@ mod tests {
         assert_eq!(later_frame_of("a-+002", "a"), None);
         assert_eq!(later_frame_of("ab-0002", "a"), None);
     }
-}
-
-/// `batch --contact-sheet-only`: the tile of `scene`'s first output already in OUTDIR.
-fn existing_output(scene: &Path, args: &BatchArgs) -> SceneOutcome {
-    let path = output_of(scene, args);
-    if !path.is_file() {
-        return Err(format!(
-            "error: {} is not rendered yet: no {}",
-            scene.display(),
-            path.display()
-        ));
-    }
-    // Read as `render` reads a scene: a regular file of bounded size (a FIFO planted in the
-    // folder must not block the sheet).
-    let bytes = soltex_sandbox::read_regular(scene, soltex_sandbox::MAX_SOURCE_BYTES)
-        .map_err(|e| format!("error: {e}"))?;
-    let text = String::from_utf8_lossy(&bytes);
-    Ok(Some((caption(scene, &text), read_tile(&path)?)))
 }

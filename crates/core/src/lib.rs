@@ -105,7 +105,7 @@ fn run(cli: Cli) -> Result<(), Stop> {
         Command::Check(args) => {
             let opts = script_options(&args)?;
             let program = Program::load(&args.scene, &opts)?;
-            let mut host = host::CheckHost::default();
+            let mut host = host::CheckHost;
             let summary = program.run(&opts, &mut host)?;
             note(format_args!(
                 "{}: ok ({} image{})",
