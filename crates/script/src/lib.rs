@@ -54,6 +54,8 @@ pub mod world;
 #[cfg(test)]
 mod budget_tests;
 #[cfg(test)]
+mod frame_tests;
+#[cfg(test)]
 mod tests;
 
 use crate::check::ParamDef;
