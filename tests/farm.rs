@@ -976,3 +976,40 @@ fn the_script_runs_once_and_stops_after_the_last_frame_it_needs() {
         r.stderr
     );
 }
+
+#[test]
+fn outputs_named_by_hash_runs_and_tiles_are_checked_before_anything_renders() {
+    let d = Dir::new("farm-early");
+    anim(&d);
+    std::fs::create_dir_all(d.join("o/f-0005.png")).unwrap();
+    // Frame 5's name (a `#` run) is a directory: refused before frame 1 is written.
+    let r = render(&d, "o/f-####.png", &[]);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("f-0005.png") && r.stderr.contains("frame 5 of"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(tree(&d.join("o")), BTreeMap::new(), "nothing written");
+    // Not this process's frame: no objection.
+    assert_eq!(render(&d, "o/f-####.png", &["--frames", "1-4"]).code, 0);
+    // A tile's name, for the tiles this process renders only.
+    std::fs::create_dir_all(d.join("t/f-2.tile-2-of-4.png")).unwrap();
+    let r = render(&d, "t/f-#.png", &["--tiles", "2x2"]);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(r.stderr.contains("f-2.tile-2-of-4.png"), "{}", r.stderr);
+    assert!(tree(&d.join("t")).is_empty());
+    assert_eq!(
+        render(&d, "t/f-#.png", &["--tiles", "2x2", "--tile", "1"]).code,
+        0
+    );
+    // The first unit's own name.
+    std::fs::create_dir_all(d.join("u/f-3.png")).unwrap();
+    let r = render(&d, "u/f-#.png", &["--frames", "3-4"]);
+    assert_eq!(r.code, 1, "{}", r.stderr);
+    assert!(
+        !r.stderr.contains("= note"),
+        "the first unit is not a later frame: {}",
+        r.stderr
+    );
+}
