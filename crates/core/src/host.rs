@@ -3,12 +3,14 @@
 //! and image stages; owns no rendering logic.
 
 use crate::cli::{AovArg, BatchArgs, Compression, Display, FormatArg, RenderArgs, ViewArgs};
+use crate::farm::Begin;
 use indicatif::{ProgressBar, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderError, RenderOptions};
 use soltex_scene::{Budget, Scene, TextureFns};
 use soltex_script::{
-    ErrorKind, Failure, Host, HostError, Image, InterpretedTextures, Program, TextureProgram,
+    ErrorKind, Failure, FrameInfo, Host, HostError, Image, InterpretedTextures, Program, Take,
+    TextureProgram,
 };
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -98,13 +100,15 @@ pub struct RenderHost {
     pub streamed: Option<Vec<u8>>,
     /// Whether an image was encoded for standard output.
     pub streamed_any: bool,
+    /// The units of the coming `image`, decided at its `frame` (or why they cannot be).
+    pending: Result<Vec<crate::farm::Unit>, HostError>,
 }
 
 impl RenderHost {
     pub fn new(args: &RenderArgs, budget: Arc<Budget>, plan: crate::farm::Plan) -> RenderHost {
-        let o = &args.output_opts;
+        let o = &args.job.output_opts;
         RenderHost {
-            view: args.view.clone(),
+            view: args.job.view.clone(),
             output: OutputOptions {
                 display: match o.display {
                     Display::Srgb => DisplayMode::Srgb,
@@ -131,7 +135,7 @@ impl RenderHost {
             budget,
             progress: !args.quiet && std::io::stderr().is_terminal(),
             verbose: args.verbose,
-            interpret: args.interpret,
+            interpret: args.job.interpret,
             image_seconds: 0.0,
             written: Vec::new(),
             thumbnail_width: None,
@@ -140,6 +144,7 @@ impl RenderHost {
             stdout: None,
             streamed: None,
             streamed_any: false,
+            pending: Ok(Vec::new()),
         }
     }
 
@@ -151,15 +156,35 @@ impl RenderHost {
 }
 
 impl Host for RenderHost {
+    /// Decides from the frame's size, before its scene is built, which of its units render:
+    /// a frame with none (not this process's, or up to date) is skipped without a snapshot.
+    fn frame(&mut self, info: &FrameInfo) -> Take {
+        let (w, h) = self
+            .view
+            .size
+            .unwrap_or((info.settings.width, info.settings.height));
+        match self.plan.begin_frame(info.frame, info.models, w, h) {
+            Ok(Begin::Render(units)) => {
+                self.pending = Ok(units);
+                Take::Scene
+            }
+            Ok(Begin::Skip) => Take::Skip,
+            Ok(Begin::Stop) => Take::Stop,
+            // Reported by `image`, located at the script's `image`.
+            Err(e) => {
+                self.pending = Err(e);
+                Take::Scene
+            }
+        }
+    }
+
     fn image(&mut self, image: Image, frame: u32) -> Result<(), HostError> {
         let Image {
             mut scene,
             textures: program,
         } = image;
         apply_view(&mut scene, &self.view);
-        let units = self
-            .plan
-            .units(frame, scene.settings.width, scene.settings.height)?;
+        let units = std::mem::replace(&mut self.pending, Ok(Vec::new()))?;
         if units.is_empty() {
             return Ok(());
         }
@@ -819,34 +844,30 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
         .collect();
     let opts = crate::script_options(&script)?;
     let render_args = RenderArgs {
-        script: script.clone(),
+        job: crate::cli::JobArgs {
+            script: script.clone(),
+            view: args.view.clone(),
+            output_opts: crate::cli::OutputArgs {
+                display: Display::Srgb,
+                depth: 8,
+                png_compression: Compression::Fast,
+                aov: args.aov.clone(),
+            },
+            interpret: false,
+        },
         output: output_of(scene, args),
         format: Some(args.format),
-        view: args.view.clone(),
-        output_opts: crate::cli::OutputArgs {
-            display: Display::Srgb,
-            depth: 8,
-            png_compression: Compression::Fast,
-            aov: args.aov.clone(),
-        },
         threads,
         quiet: true,
         verbose: args.verbose,
-        interpret: false,
-        farm: crate::cli::FarmArgs::default(),
+        farm: crate::cli::FarmArgs {
+            skip_existing: args.skip_existing,
+            ..Default::default()
+        },
     };
-    let fingerprint = crate::farm::job_fingerprint(
-        &program,
-        &script.sets,
-        &render_args.view,
-        &render_args.output_opts,
-        false,
-    );
-    let farm = crate::cli::FarmArgs {
-        skip_existing: args.skip_existing,
-        ..Default::default()
-    };
-    let plan = crate::farm::Plan::new(&program, &opts, &render_args.output, &farm, fingerprint)?;
+    let mut plan =
+        crate::farm::Plan::new(&render_args.output, &render_args.farm, opts.max_frames)?;
+    plan.fingerprint = crate::farm::job_fingerprint(&program, &render_args.job);
     let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);
     let summary = program.run(&opts, &mut host)?;

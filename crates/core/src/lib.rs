@@ -152,6 +152,13 @@ fn given(matches: &clap::ArgMatches, id: &str) -> bool {
         == Some(clap::parser::ValueSource::CommandLine)
 }
 
+fn output_failure(e: soltex_image::ImageError) -> Failure {
+    Failure {
+        kind: ErrorKind::Io,
+        rendered: format!("error: {e}"),
+    }
+}
+
 fn exit_code(kind: ErrorKind) -> u8 {
     match kind {
         ErrorKind::Io => 1,
@@ -223,19 +230,20 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
             Ok(())
         }
         Command::Render(args) => {
-            // The output is checked before any work (preflight.rs).
+            // The output is checked before any work (preflight.rs); an output that exists and
+            // is not a regular file is refused too: the first unit's name and every entry of
+            // the folder named like a later unit of this process (each is checked again before
+            // it is rendered, and by the writer).
             let target = preflight::check_render(&args, &|id| given(matches, id))?;
-            let opts = script_options(&args.script)?;
+            let opts = script_options(&args.job.script)?;
+            let mut plan = farm::Plan::new(&args.output, &args.farm, opts.max_frames)?;
+            if args.output.as_os_str() != "-" {
+                plan.check_outputs().map_err(output_failure)?;
+            }
             let t0 = std::time::Instant::now();
-            let program = load(&args.script.scene, &opts)?;
-            let fingerprint = farm::job_fingerprint(
-                &program,
-                &args.script.sets,
-                &args.view,
-                &args.output_opts,
-                args.interpret,
-            );
-            let plan = farm::Plan::new(&program, &opts, &args.output, &args.farm, fingerprint)?;
+            let program = load(&args.job.script.scene, &opts)?;
+            plan.fingerprint = farm::job_fingerprint(&program, &args.job);
+            plan.count_if_needed(&program, &opts)?;
             if plan.frame_count == Some(0) {
                 return Err(no_image(&program).into());
             }
@@ -262,6 +270,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
             if summary.frames == 0 {
                 return Err(no_image(&program).into());
             }
+            host.plan.check_end(summary.frames)?;
             if let Some(bytes) = host.streamed.take() {
                 stop::write_stdout(&bytes)?;
             }
@@ -291,11 +300,11 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
         }
         Command::Batch(args) => host::batch(&args).map_err(Stop::from),
         Command::Stitch(args) => {
-            let opts = script_options(&args.script)?;
+            let opts = script_options(&args.job.script)?;
             stitch::stitch(&args, &opts).map_err(Stop::from)
         }
         Command::Frames(args) => {
-            let opts = script_options(&args.script)?;
+            let opts = script_options(&args.job.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }
         Command::Completions { shell } => {

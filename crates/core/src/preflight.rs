@@ -149,7 +149,7 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
             )));
         }
         let format = format_of(format);
-        check_format_flags(format, &args.output_opts, given)?;
+        check_format_flags(format, &args.job.output_opts, given)?;
         return Ok(Target::Stdout(format));
     }
     let format = match Format::from_path(&args.output) {
@@ -167,7 +167,7 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
         )));
     }
     check_writable_dir(&soltex_image::atomic::parent_dir(&args.output), "-o")?;
-    check_format_flags(format, &args.output_opts, given)?;
+    check_format_flags(format, &args.job.output_opts, given)?;
     // An output that exists and is not a regular file is refused before any work (exit 1):
     // the first frame's name and every later frame's that exists (each is checked again
     // before it is rendered, and by the writer).

@@ -14,11 +14,12 @@ pub(super) fn load_gltf(
     bytes: &[u8],
     sandbox: &Sandbox,
     budget: u64,
+    read: &mut dyn FnMut(&[u8]),
 ) -> Result<Mesh, MeshError> {
     // Last line of defence: the `gltf` crates index their own arrays while validating and
-    // reading; a panic there must not take the program down (SPEC §8).
+    // reading; a panic there must not take the program down.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        load_gltf_inner(path, bytes, sandbox, budget)
+        load_gltf_inner(path, bytes, sandbox, budget, read)
     }))
     .unwrap_or_else(|_| Err(parse_error(path, "the glTF reader failed on this file")))
 }
@@ -28,6 +29,7 @@ fn load_gltf_inner(
     bytes: &[u8],
     sandbox: &Sandbox,
     budget: u64,
+    read: &mut dyn FnMut(&[u8]),
 ) -> Result<Mesh, MeshError> {
     // gltf 1.4 subtracts the header's size from the GLB's declared length unchecked (an
     // overflow panic in a debug build; found by the model_loaders fuzz target).
@@ -67,7 +69,7 @@ fn load_gltf_inner(
         }
     }
     let doc = gltf::Document::from_json(root).map_err(|e| gltf_error(path, e))?;
-    let buffers = gltf_buffers(path, &doc, gltf.blob, sandbox, budget)?;
+    let buffers = gltf_buffers(path, &doc, gltf.blob, sandbox, budget, read)?;
     let mut parts = Vec::new();
     let mut total: u64 = 0;
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
@@ -146,6 +148,7 @@ fn gltf_buffers(
     mut blob: Option<Vec<u8>>,
     sandbox: &Sandbox,
     mut budget: u64,
+    read: &mut dyn FnMut(&[u8]),
 ) -> Result<Vec<Vec<u8>>, MeshError> {
     let mut buffers = Vec::new();
     for buffer in doc.buffers() {
@@ -161,7 +164,11 @@ fn gltf_buffers(
             })?,
             gltf::buffer::Source::Uri(uri) => {
                 let what = format!("its buffer {} {}", buffer.index(), show_uri(uri));
-                read_uri(path, &what, uri, sandbox, budget)?
+                let data = read_uri(path, &what, uri, sandbox, budget)?;
+                if !has_scheme(uri, "data") {
+                    read(&data);
+                }
+                data
             }
         };
         budget = budget.saturating_sub(data.len() as u64);

@@ -73,13 +73,25 @@ impl Format {
 ///
 /// The result is validated: finite coordinates, indices in range, at least one triangle.
 pub fn load_model(path: &Path, sandbox: &Sandbox) -> Result<Mesh, MeshError> {
+    load_model_traced(path, sandbox, &mut |_| {})
+}
+
+/// [`load_model`], handing `read` the bytes of every file it reads, in order: the model, then
+/// each glTF buffer read from a file (`data:` URIs are part of the model's bytes). A render
+/// farm's fingerprint hashes them, so an edited model makes its frames stale.
+pub fn load_model_traced(
+    path: &Path,
+    sandbox: &Sandbox,
+    read: &mut dyn FnMut(&[u8]),
+) -> Result<Mesh, MeshError> {
     // The sandbox's rules first (nothing is opened), so a refused path is reported as such
     // whatever its name.
     let checked = sandbox.check(path).map_err(|e| read_error(path, None, e))?;
     let format = Format::of(path)?;
     let bytes = soltex_sandbox::read_checked(&checked, MAX_MODEL_BYTES)
         .map_err(|e| read_error(path, None, e))?;
-    parse_model(path, format, &bytes, sandbox)
+    read(&bytes);
+    parse_traced(path, format, &bytes, sandbox, read)
 }
 
 /// Parse a model already in memory. `path` names it in messages and is the folder its glTF
@@ -91,11 +103,21 @@ pub fn parse_model(
     bytes: &[u8],
     sandbox: &Sandbox,
 ) -> Result<Mesh, MeshError> {
+    parse_traced(path, format, bytes, sandbox, &mut |_| {})
+}
+
+fn parse_traced(
+    path: &Path,
+    format: Format,
+    bytes: &[u8],
+    sandbox: &Sandbox,
+    read: &mut dyn FnMut(&[u8]),
+) -> Result<Mesh, MeshError> {
     let mesh = match format {
         Format::Obj => load_obj(path, bytes)?,
         Format::Gltf => {
             let budget = MAX_MODEL_BYTES.saturating_sub(bytes.len() as u64);
-            load_gltf(path, bytes, sandbox, budget)?
+            load_gltf(path, bytes, sandbox, budget, read)?
         }
     };
     if mesh.tris.is_empty() {
