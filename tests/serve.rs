@@ -463,11 +463,11 @@ fn a_param_range_is_checked() {
     // `range` is a name everywhere else.
     d.write(
         "n.stx",
-        "var range: integer;\nbegin range := 2; writeln(range) end.\n",
+        "var range: integer;\nbegin range := 2; writeln(range); image end.\n",
     );
     assert_eq!(
         d.soltex(&["check", "n.stx"]).ok().stderr,
-        "2\nn.stx: ok (0 images)\n"
+        "2\nn.stx: ok (1 image)\n"
     );
 }
 
