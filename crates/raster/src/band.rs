@@ -41,6 +41,10 @@ use soltex_scene::{Charge, OverBudget};
 /// Bytes per fragment, with what the later passes keep per fragment beside it.
 pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
 
+/// Fragments per pixel the estimate reserves, in quarters (1.25: a pixel on a silhouette or
+/// a shared edge has two).
+pub const FRAGS_PER_PIXEL: u64 = 5;
+
 /// A worker's charge for its band buffers beyond `allowance` (its share of the estimate).
 pub struct Growth<'b> {
     pub charge: Option<Charge<'b>>,

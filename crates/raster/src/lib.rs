@@ -94,6 +94,14 @@ pub enum Aov {
 }
 
 impl Aov {
+    /// Channels of its layer.
+    fn channels(self) -> usize {
+        match self {
+            Aov::Depth => 1,
+            Aov::Normal | Aov::Position | Aov::TexCoord => 3,
+        }
+    }
+
     fn layer(self, pixels: usize) -> Layer {
         let (name, channels): (&'static str, &'static [&'static str]) = match self {
             Aov::Depth => ("depth", &["Z"]),
@@ -258,14 +266,29 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need:
-/// the frame (or region) with every AOV, the setup tables, per-worker band buffers (one per
-/// core, at the scene's antialiasing, as wide as the region) with the texture functions'
-/// working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the bump tables. Grows
-/// with the region's size, the antialiasing and the scene; a region that is not inside the
-/// image counts as its part inside it.
+/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need,
+/// without AOVs, one worker per core, bands of the default height: the frame's RGBA (16 bytes
+/// a pixel), the setup tables (per triangle), per-worker band buffers (the depth samples at
+/// the scene's antialiasing and 1.25 fragments per pixel, as wide as the region) with the
+/// texture functions' working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the
+/// bump tables. Within 1.25× of the measured peak (`tests/memory.rs`); for exactly the
+/// options of a render, [`estimate_render_memory`]. A region that is not inside the image
+/// counts as its part inside it.
 pub fn estimate_memory(scene: &Scene, region: Option<Region>) -> u64 {
-    estimate(scene, region, setup::BAND_ROWS)
+    estimate(scene, region, setup::BAND_ROWS, cores(), &[])
+}
+
+/// The bytes [`render`] charges to the budget for `scene` with `opts` (its region, band
+/// height, thread count and AOVs): what [`estimate_memory`] counts, for exactly these options.
+pub fn estimate_render_memory(scene: &Scene, opts: &RenderOptions) -> u64 {
+    let threads = if opts.threads == 0 { cores() } else { opts.threads };
+    estimate(
+        scene,
+        opts.region,
+        opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1),
+        threads,
+        &opts.aovs,
+    )
 }
 
 /// The region's size as [`estimate`] counts it (its part inside the image).
@@ -278,15 +301,33 @@ fn region_size(scene: &Scene, region: Option<Region>) -> (u64, u64) {
     )
 }
 
-fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+fn estimate(
+    scene: &Scene,
+    region: Option<Region>,
+    band_rows: u32,
+    threads: usize,
+    aovs: &[Aov],
+) -> u64 {
     let (w, h) = region_size(scene, region);
     let pixels = w.saturating_mul(h);
-    let frame = pixels.saturating_mul(16 + 40);
+    // The frame's RGBA (f32 × 4) and each AOV layer's channels (f32 each).
+    let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
+    let frame = pixels.saturating_mul(16 + 4 * channels);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
+    // Per triangle: its surface and depth plane, its projected piece twice over (the
+    // per-thread parts and the merged table exist together while they are merged), and
+    // about two band-bin entries.
+    let setup_bytes = tris.saturating_mul(
+        (std::mem::size_of::<setup::Surf>()
+            + std::mem::size_of::<[f64; 3]>()
+            + 2 * std::mem::size_of::<setup::ScreenTri>()
+            + 8) as u64,
+    );
     // The texture functions' working set, per worker (the compiled code's registers).
     let texture_ws = scene.textures.as_ref().map_or(0, |t| t.working_set_bytes());
     let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
+    let nbands = h.div_ceil(band_rows.max(1) as u64).max(1);
+    let workers = (threads.max(1) as u64).min(nbands);
     let tables: u64 = scene
         .figures
         .iter()
@@ -295,17 +336,18 @@ fn estimate(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
         .sum();
     frame
         .saturating_add(setup_bytes)
-        .saturating_add(per_worker.saturating_mul(cores() as u64))
+        .saturating_add(per_worker.saturating_mul(workers))
         .saturating_add(tables)
 }
 
 /// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
-/// and about two fragments per pixel.
+/// and [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their
+/// lists grow, `band::Growth`).
 fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
     let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
-    band_pixels.saturating_mul(aa * aa * 8 + 2 * band::FRAG_BYTES + 24)
+    band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
 }
 
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
@@ -327,7 +369,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
             &own_budget
         }
     };
-    let needed = estimate(scene, opts.region, band_rows);
+    let needed = estimate_render_memory(scene, opts);
     let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
         what: match opts.region {
             Some(r) => format!(
