@@ -221,7 +221,8 @@ impl Host for RenderHost {
                 .map(|(name, s)| format!("{name} {s:.3} s"))
                 .collect();
             note(format_args!(
-                "frame {frame}: passes (CPU time over the workers): {}",
+                "frame {frame}: passes ({}): {}",
+                soltex_raster::StageTimes::LABEL,
                 stages.join(", ")
             ));
             note(format_args!(

@@ -72,7 +72,8 @@ impl Growth<'_> {
 /// Bytes the band buffers hold, with room for `frags` fragments.
 fn held(scratch: &Scratch, out: &BandFrags, frags: usize) -> u64 {
     let b = |cap: usize, size: usize| (cap * size) as u64;
-    b(scratch.zbuf.capacity(), 8)
+    b(scratch.zd.capacity(), 4)
+        + b(scratch.zs.capacity(), 4)
         + b(scratch.acc.capacity(), 8)
         + b(scratch.touched.capacity(), 4)
         + b(scratch.layer.capacity(), 16)
@@ -128,24 +129,43 @@ pub struct BandFrags {
 /// Per-thread scratch buffers, reused from band to band.
 #[derive(Default)]
 pub struct Scratch {
-    zbuf: Vec<(f32, u32)>,
+    /// The band's opaque depth keys and owners, one per sample, laid out as the band's
+    /// sample grid: row `(py − y0)·n + j`, column `(px − x0)·n + i` (a sample row of a span
+    /// is contiguous).
+    zd: Vec<f32>,
+    zs: Vec<u32>,
     acc: Vec<u64>,
     touched: Vec<u32>,
     layer: Vec<(u32, u32, u64)>,
     pix: Vec<(u32, u32, u64)>,
 }
 
-/// Calls `f(pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
-/// rectangle `rect` and the viewport. The span of a sample row is found from the edge
-/// equations at the row's absolute y and then clipped to the rectangle's columns, so which
-/// samples are inside never depends on the rectangle.
+/// One row of samples of a triangle inside a band: sample row `j` of pixel row `py` at
+/// height `sy`, candidate sample columns `k0..=k1` (absolute, in sample units). Columns
+/// `k ≤ c0` and `k ≥ c1` (all of them when `on_edge`) must be tested against the edges; the
+/// others lie a whole sample step inside the span, where every edge function is positive.
+struct Span {
+    py: u32,
+    j: u32,
+    sy: f64,
+    k0: i64,
+    k1: i64,
+    c0: i64,
+    c1: i64,
+    on_edge: bool,
+}
+
+/// Calls `f` for every sample row of `tri` that meets the band's rectangle `rect` and the
+/// viewport. The span of a sample row is found from the edge equations at the row's absolute
+/// y and then clipped to the rectangle's columns, so which samples are inside never depends
+/// on the rectangle.
 #[inline]
-fn for_samples(
+fn for_spans(
     st: &crate::setup::ScreenTri,
     view: &View,
     rect: Region,
     n: u32,
-    mut f: impl FnMut(u32, u32, f64, f64),
+    mut f: impl FnMut(&Span),
 ) {
     let nf = n as f64;
     let inv_n = 1.0 / nf;
@@ -157,7 +177,6 @@ fn for_samples(
         .min(view.vp_y1);
     let kx0 = view.vp_x0.max(rect.x0) as i64 * n as i64;
     let kx1 = view.vp_x1.min(rect.x1) as i64 * n as i64;
-    let width = rect.width();
     for py in ys..ye {
         for j in 0..n {
             let sy = py as f64 + (j as f64 + 0.5) * inv_n;
@@ -182,8 +201,7 @@ fn for_samples(
                 continue;
             }
             // Candidate sample columns, widened by one on each side. Only the two outermost
-            // on each side are tested exactly: the others lie a whole sample step inside the
-            // span, where every edge function is positive.
+            // on each side are tested exactly.
             let c0 = ceil_i64(xl * nf - 0.5);
             let c1 = floor_i64(xr * nf - 0.5);
             let k0 = c0.saturating_sub(1).max(kx0);
@@ -191,23 +209,124 @@ fn for_samples(
             if k0 > k1 {
                 continue;
             }
-            let row = (py - rect.y0) * width;
-            // Pixel (in the band) and sub-column of sample column k, stepped without
-            // divisions (integers: exact; sx below is computed from k, never stepped).
-            let (mut pix, mut i) = (row + (k0 as u32 / n - rect.x0), k0 as u32 % n);
-            for k in k0..=k1 {
-                let sx = (k as f64 + 0.5) * inv_n;
-                let exact = on_edge || k <= c0 || k >= c1;
-                if !exact || st.edges.iter().all(|e| inside(e, sx, sy)) {
-                    f(pix, j * n + i, sx, sy);
-                }
-                i += 1;
-                if i == n {
-                    i = 0;
-                    pix += 1;
-                }
+            f(&Span {
+                py,
+                j,
+                sy,
+                k0,
+                k1,
+                c0,
+                c1,
+                on_edge,
+            });
+        }
+    }
+}
+
+/// Calls `f(grid, pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
+/// rectangle `rect` and the viewport; `grid` is the sample's index in the band's sample grid
+/// (see [`Scratch`]).
+#[inline]
+fn for_samples(
+    st: &crate::setup::ScreenTri,
+    view: &View,
+    rect: Region,
+    n: u32,
+    mut f: impl FnMut(usize, u32, u32, f64, f64),
+) {
+    let inv_n = 1.0 / n as f64;
+    let width = rect.width();
+    let wn = width as usize * n as usize;
+    for_spans(st, view, rect, n, |sp| {
+        let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
+        let row = (sp.py - rect.y0) * width;
+        let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
+        let kx = rect.x0 as i64 * n as i64;
+        // Pixel (in the band) and sub-column of sample column k, stepped without
+        // divisions (integers: exact; sx below is computed from k, never stepped).
+        let (mut pix, mut i) = (row + (k0 as u32 / n - rect.x0), k0 as u32 % n);
+        for k in k0..=k1 {
+            let sx = (k as f64 + 0.5) * inv_n;
+            let exact = sp.on_edge || k <= c0 || k >= c1;
+            if !exact || st.edges.iter().all(|e| inside(e, sx, sy)) {
+                f(grid_row + (k - kx) as usize, pix, j * n + i, sx, sy);
+            }
+            i += 1;
+            if i == n {
+                i = 0;
+                pix += 1;
             }
         }
+    });
+}
+
+/// Depth-tests the samples `k0..=k1` of one span against the opaque depth grid row
+/// (`zd`/`zs`, whose column 0 is sample column `kx`): the samples in `c0 < k < c1` without
+/// edge tests (unless `on_edge`), the outer ones exactly. Same arithmetic, sample for sample,
+/// as [`depth_key`] at `((k + ½)/n, sy)`: the product `plane[1]·sy` is the same whether or
+/// not it is hoisted, and `k + ½` is exact in f64.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn depth_span(
+    st: &crate::setup::ScreenTri,
+    persp: bool,
+    plane: &[f64; 3],
+    inv_n: f64,
+    sp: &Span,
+    kx: i64,
+    zd: &mut [f32],
+    zs: &mut [u32],
+) {
+    let surf = st.surf;
+    let sy = sp.sy;
+    let by = plane[1] * sy;
+    let (pa, pc) = (plane[0], plane[2]);
+    let test = |k: i64, zd: &mut [f32], zs: &mut [u32]| {
+        let sx = (k as f64 + 0.5) * inv_n;
+        if !st.edges.iter().all(|e| inside(e, sx, sy)) {
+            return;
+        }
+        let v = pa * sx + by + pc;
+        if !(v > 0.0) {
+            return;
+        }
+        let d = if persp { -v as f32 } else { v as f32 };
+        let g = (k - kx) as usize;
+        if d < zd[g] || (d == zd[g] && surf < zs[g]) {
+            zd[g] = d;
+            zs[g] = surf;
+        }
+    };
+    if sp.on_edge {
+        for k in sp.k0..=sp.k1 {
+            test(k, zd, zs);
+        }
+        return;
+    }
+    let lo = sp.c0.min(sp.k1);
+    for k in sp.k0..=lo {
+        test(k, zd, zs);
+    }
+    let (a, b) = ((sp.c0 + 1).max(sp.k0), (sp.c1 - 1).min(sp.k1));
+    if a <= b {
+        let (ga, gb) = ((a - kx) as usize, (b - kx) as usize);
+        let mut kh = a as f64 + 0.5;
+        for (d_slot, s_slot) in zd[ga..=gb].iter_mut().zip(&mut zs[ga..=gb]) {
+            let sx = kh * inv_n;
+            kh += 1.0;
+            let v = pa * sx + by + pc;
+            if !(v > 0.0) {
+                continue;
+            }
+            let d = if persp { -v as f32 } else { v as f32 };
+            if d < *d_slot || (d == *d_slot && surf < *s_slot) {
+                *d_slot = d;
+                *s_slot = surf;
+            }
+        }
+    }
+    for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
+        test(k, zd, zs);
     }
 }
 
@@ -271,9 +390,14 @@ pub fn rasterise(
     let bin = &setup.bins[band];
 
     let persp = view.perspective;
-    // Pass 1: the opaque depth buffer (of depth keys).
-    scratch.zbuf.clear();
-    scratch.zbuf.resize(npix * nn, (f32::INFINITY, u32::MAX));
+    // Pass 1: the opaque depth buffer (of depth keys), over the band's sample grid.
+    let wn = width as usize * n as usize;
+    scratch.zd.clear();
+    scratch.zd.resize(npix * nn, f32::INFINITY);
+    scratch.zs.clear();
+    scratch.zs.resize(npix * nn, u32::MAX);
+    let inv_n = 1.0 / n as f64;
+    let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
         let st = &setup.tris[ti as usize];
@@ -283,33 +407,35 @@ pub fn rasterise(
             continue;
         }
         let plane = &setup.depth_planes[st.surf as usize];
-        let zbuf = &mut scratch.zbuf;
-        for_samples(st, view, rect, n, |pix, smp, sx, sy| {
-            let Some(d) = depth_key(persp, plane, sx, sy) else {
-                return;
-            };
-            let slot = &mut zbuf[pix as usize * nn + smp as usize];
-            if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
-                *slot = (d, st.surf);
-            }
+        let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
+        for_spans(st, view, rect, n, |sp| {
+            let row = ((sp.py - y0) * n + sp.j) as usize * wn;
+            let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
+            depth_span(st, persp, plane, inv_n, sp, kx, zd, zs);
         });
     }
 
     // Opaque fragments: group each pixel's samples by owner.
     scratch.pix.clear();
     let full = full_mask(n);
+    let (nu, zs) = (n as usize, &scratch.zs);
     for pix in 0..npix {
-        let samples = &scratch.zbuf[pix * nn..(pix + 1) * nn];
+        let (lx, ly) = (pix % width as usize, pix / width as usize);
+        let at = |smp: usize| zs[(ly * nu + smp / nu) * wn + lx * nu + smp % nu];
         // Common case: one owner (or none) for the whole pixel.
-        let s0 = samples[0].1;
-        if samples.iter().all(|e| e.1 == s0) {
+        let s0 = zs[ly * nu * wn + lx * nu];
+        if (0..nu).all(|j| {
+            let r = (ly * nu + j) * wn + lx * nu;
+            zs[r..r + nu].iter().all(|&o| o == s0)
+        }) {
             if s0 != u32::MAX {
                 scratch.pix.push((pix as u32, s0, full));
             }
             continue;
         }
         let first = scratch.pix.len();
-        for (smp, &(_, surf)) in samples.iter().enumerate() {
+        for smp in 0..nn {
+            let surf = at(smp);
             if surf == u32::MAX {
                 continue;
             }
@@ -332,14 +458,14 @@ pub fn rasterise(
                 continue;
             }
             let plane = &setup.depth_planes[st.surf as usize];
-            let (zbuf, acc, touched) = (&scratch.zbuf, &mut scratch.acc, &mut scratch.touched);
+            let (zd, zs) = (&scratch.zd, &scratch.zs);
+            let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);
             touched.clear();
-            for_samples(st, view, rect, n, |pix, smp, sx, sy| {
+            for_samples(st, view, rect, n, |g, pix, smp, sx, sy| {
                 let Some(d) = depth_key(persp, plane, sx, sy) else {
                     return;
                 };
-                let slot = zbuf[pix as usize * nn + smp as usize];
-                if d < slot.0 || (d == slot.0 && st.surf < slot.1) {
+                if d < zd[g] || (d == zd[g] && st.surf < zs[g]) {
                     let a = &mut acc[pix as usize];
                     if *a == 0 {
                         touched.push(pix);

@@ -139,11 +139,14 @@ pub struct RenderOptions<'a> {
     pub budget: Option<&'a Budget>,
 }
 
-/// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
-/// parallel stages add up to more than the wall time).
+/// Time spent in each stage of a render, in nanoseconds. `setup` is wall time (it runs on
+/// the calling thread and, for the texture tables and projection, on short-lived helpers);
+/// every other stage is the CPU time of the worker threads that ran it
+/// (`CLOCK_THREAD_CPUTIME_ID`), summed over the workers — so waiting for a core on a loaded
+/// machine is not counted, and the sum may exceed the wall time only by real parallelism.
 #[derive(Debug, Default)]
 pub struct StageTimes {
-    /// Texture tables, triangle setup and binning (before the bands).
+    /// Texture tables, triangle setup and binning (before the bands); wall time.
     pub setup: std::sync::atomic::AtomicU64,
     /// Coverage samples and fragment lists.
     pub rasterise: std::sync::atomic::AtomicU64,
@@ -156,6 +159,9 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
+    /// What [`StageTimes::seconds`] measures, for a report's label.
+    pub const LABEL: &'static str = "thread CPU time summed over the workers; setup wall time";
+
     /// `(name, seconds)` per stage, in pipeline order.
     pub fn seconds(&self) -> [(&'static str, f64); 6] {
         let s = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed) as f64 * 1e-9;
@@ -170,15 +176,31 @@ impl StageTimes {
     }
 }
 
-/// Adds the time since `*t` to `slot` and restarts `*t` (when timing is on).
+/// The calling thread's CPU time in nanoseconds (0 where the clock is unavailable).
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+}
+
+/// Adds this thread's CPU time since `*t` to `slot` and restarts `*t` (when timing is on).
 fn lap(
     times: Option<&StageTimes>,
     slot: fn(&StageTimes) -> &std::sync::atomic::AtomicU64,
-    t: &mut std::time::Instant,
+    t: &mut u64,
 ) {
     if let Some(times) = times {
-        let now = std::time::Instant::now();
-        slot(times).fetch_add((now - *t).as_nanos() as u64, Ordering::Relaxed);
+        let now = thread_cpu_ns();
+        slot(times).fetch_add(now.saturating_sub(*t), Ordering::Relaxed);
         *t = now;
     }
 }
@@ -395,7 +417,7 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
     let n = st.antialias;
     let pixels = region.pixels() as usize;
 
-    let mut t_setup = std::time::Instant::now();
+    let t_setup = std::time::Instant::now();
     let prep = texture::prepare(scene, &view, opts.threads)?;
     let threads = if opts.threads == 0 {
         cores()
@@ -403,7 +425,10 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
         opts.threads
     };
     let setup = setup::build(scene, &view, region, band_rows, threads);
-    lap(opts.stage_times, |s| &s.setup, &mut t_setup);
+    if let Some(times) = opts.stage_times {
+        let ns = t_setup.elapsed().as_nanos().min(u64::MAX as u128) as u64;
+        times.setup.fetch_add(ns, Ordering::Relaxed);
+    }
     let transparency_on = scene.flags.transparency;
     let modcoul_on =
         scene.flags.modcoul && scene.textures.as_ref().is_some_and(|t| t.has_modcoul());
@@ -546,7 +571,11 @@ impl Ctx<'_> {
         out: &mut passes::BandOut,
         growth: &mut band::Growth<'_>,
     ) -> Result<(), RenderError> {
-        let mut t = std::time::Instant::now();
+        let mut t = if self.times.is_some() {
+            thread_cpu_ns()
+        } else {
+            0
+        };
         let mut frags = std::mem::take(&mut w.frags);
         let r = band::rasterise(
             self.setup,
@@ -577,7 +606,7 @@ impl Ctx<'_> {
         frags: &mut band::BandFrags,
         w: &mut Work,
         out: &mut passes::BandOut,
-        t: &mut std::time::Instant,
+        t: &mut u64,
     ) -> Result<(), RenderError> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(

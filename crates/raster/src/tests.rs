@@ -400,14 +400,15 @@ fn memory_estimate_grows() {
 
 #[test]
 fn memory_estimate_of_a_region_is_bounded_by_the_region() {
-    // A 60000×60000 frame (3.6·10⁹ pixels): its estimate is hundreds of GiB, a 100×50 tile's
+    // A 60000×60000 frame (3.6·10⁹ pixels): its estimate is tens of GiB (16 bytes of RGBA a
+    // pixel at least), a 100×50 tile's
     // is the tile's pixels plus the scene's geometry, whatever the full size.
     let big = sphere_scene(60_000, 60_000, 4);
     let small = sphere_scene(200, 100, 4);
     let tile = Region::new(1000, 2000, 1100, 2050);
     let whole = estimate_memory(&big, None);
     let part = estimate_memory(&big, Some(tile));
-    assert!(whole > 100 << 30, "{whole}");
+    assert!(whole > 3_600_000_000 * 16, "{whole}");
     assert_eq!(
         part,
         estimate_memory(&small, Some(Region::new(0, 0, 100, 50)))
