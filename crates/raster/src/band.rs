@@ -74,6 +74,7 @@ fn held(scratch: &Scratch, out: &BandFrags, frags: usize) -> u64 {
     let b = |cap: usize, size: usize| (cap * size) as u64;
     b(scratch.zd.capacity(), 4)
         + b(scratch.zs.capacity(), 4)
+        + b(scratch.bin.capacity(), 4)
         + b(scratch.acc.capacity(), 8)
         + b(scratch.touched.capacity(), 4)
         + b(scratch.layer.capacity(), 16)
@@ -134,6 +135,8 @@ pub struct Scratch {
     /// is contiguous).
     zd: Vec<f32>,
     zs: Vec<u32>,
+    /// The band's pieces that reach the current tile.
+    bin: Vec<u32>,
     acc: Vec<u64>,
     touched: Vec<u32>,
     layer: Vec<(u32, u32, u64)>,
@@ -371,23 +374,52 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
     Some(if persp { -v as f32 } else { v as f32 })
 }
 
-/// Rasterises band `band` (its rectangle is `setup.band_rect(band)`) into `out`'s fragments
-/// (attributes filled, colours not yet).
+/// Rasterises the tile `rect` of band `band` (all or part of `setup.band_rect(band)`) into
+/// `out`'s fragments (attributes filled, colours not yet).
 pub fn rasterise(
     setup: &Setup,
     view: &View,
     layer_fig: &[bool],
     n: u32,
     band: usize,
+    rect: Region,
     scratch: &mut Scratch,
     out: &mut BandFrags,
     growth: &mut Growth<'_>,
 ) -> Result<(), OverBudget> {
-    let rect = setup.band_rect(band);
+    // The band's pieces that may reach the tile. A piece whose x-range ends a pixel or more
+    // before the tile's first column (or starts a pixel or more after its last) has no
+    // candidate sample in it (`for_spans` widens a span by one sample only), so skipping it
+    // changes nothing.
+    let (tx0, tx1) = (rect.x0 as f64 - 1.0, rect.x1 as f64 + 1.0);
+    let whole = rect.x0 == setup.region.x0 && rect.x1 == setup.region.x1;
+    let mut tile_bin = std::mem::take(&mut scratch.bin);
+    tile_bin.clear();
+    tile_bin.extend(setup.bins[band].iter().copied().filter(|&ti| {
+        let st = &setup.tris[ti as usize];
+        whole || !(st.xmax < tx0 || st.xmin > tx1)
+    }));
+    let r = rasterise_tile(setup, view, layer_fig, n, &tile_bin, rect, scratch, out, growth);
+    scratch.bin = tile_bin;
+    r
+}
+
+/// [`rasterise`] over the pieces `bin` of the tile `rect`.
+#[allow(clippy::too_many_arguments)]
+fn rasterise_tile(
+    setup: &Setup,
+    view: &View,
+    layer_fig: &[bool],
+    n: u32,
+    bin: &[u32],
+    rect: Region,
+    scratch: &mut Scratch,
+    out: &mut BandFrags,
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
     let (x0, y0, width) = (rect.x0, rect.y0, rect.width());
     let npix = rect.pixels() as usize;
     let nn = (n * n) as usize;
-    let bin = &setup.bins[band];
 
     let persp = view.perspective;
     // Pass 1: the opaque depth buffer (of depth keys), over the band's sample grid.

@@ -368,7 +368,8 @@ fn estimate(
 fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
-    let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
+    let band_pixels =
+        w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
     band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
 }
 
@@ -465,7 +466,12 @@ pub fn render(scene: &Scene, opts: &RenderOptions) -> Result<Frame, RenderError>
                 .iter_mut()
                 .filter_map(|(a, it)| Some((*a, it.next()?)))
                 .collect();
-            outs.push(Mutex::new(Some(passes::BandOut { rgba, layers })));
+            outs.push(Mutex::new(Some(passes::BandOut {
+                x0: region.x0,
+                width: region.width(),
+                rgba,
+                layers,
+            })));
         }
     }
 
@@ -577,14 +583,39 @@ impl Ctx<'_> {
             0
         };
         let mut frags = std::mem::take(&mut w.frags);
+        let mut r = Ok(());
+        for tile in setup::tiles(self.setup.band_rect(b)) {
+            r = self.tile(b, tile, w, &mut frags, out, growth, &mut t);
+            if r.is_err() {
+                break;
+            }
+        }
+        w.frags = frags;
+        r
+    }
+
+    /// One tile of band `b` (its rows, at most [`setup::TILE_COLS`] of its columns):
+    /// fragments, then the shading passes, written into the band's rows.
+    #[allow(clippy::too_many_arguments)]
+    fn tile(
+        &self,
+        b: usize,
+        tile: Region,
+        w: &mut Work,
+        frags: &mut band::BandFrags,
+        out: &mut passes::BandOut,
+        growth: &mut band::Growth<'_>,
+        t: &mut u64,
+    ) -> Result<(), RenderError> {
         let r = band::rasterise(
             self.setup,
             self.view,
             self.layer_fig,
             self.n,
             b,
+            tile,
             &mut w.raster,
-            &mut frags,
+            frags,
             growth,
         );
         if let Err(e) = r {
@@ -595,10 +626,8 @@ impl Ctx<'_> {
                 rect.y1 - 1
             )));
         }
-        lap(self.times, |s| &s.rasterise, &mut t);
-        let r = self.shade(&mut frags, w, out, &mut t);
-        w.frags = frags;
-        r
+        lap(self.times, |s| &s.rasterise, t);
+        self.shade(frags, w, out, t)
     }
 
     fn shade(

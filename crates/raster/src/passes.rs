@@ -112,8 +112,12 @@ pub fn transmittance(f: &Frag, view: &View) -> f32 {
     }
 }
 
-/// Where a band writes: its rows of the frame (or region) and of each AOV layer.
+/// Where a band writes: its rows of the frame (or region) and of each AOV layer. A row is
+/// `width` pixels long and starts at absolute column `x0`; a tile of the band writes only
+/// its own columns of each row.
 pub struct BandOut<'a> {
+    pub x0: u32,
+    pub width: u32,
     pub rgba: &'a mut [[f32; 4]],
     pub layers: Vec<(Aov, &'a mut [f32])>,
 }
@@ -150,6 +154,8 @@ pub fn resolve(
         // Absolute pixel coordinates: sample positions and messages never depend on the band.
         let px = rect.x0 + k as u32 % width;
         let py = rect.y0 + k as u32 / width;
+        // This pixel's index in the band's rows.
+        let o = (k as u32 / width * out.width + (px - out.x0)) as usize;
         let (rgb, alpha) = if fr.is_empty() {
             (bg, 0.0)
         } else if fr.iter().all(|f| !layer_fig[f.fig as usize]) {
@@ -213,11 +219,11 @@ pub fn resolve(
                 "a NaN or infinite colour reached pixel ({px}, {py}) from {name}"
             )));
         }
-        out.rgba[k] = [rgb.x, rgb.y, rgb.z, alpha];
+        out.rgba[o] = [rgb.x, rgb.y, rgb.z, alpha];
         let front = fr.first();
         for (aov, data) in out.layers.iter_mut() {
             match aov {
-                Aov::Depth => data[k] = front.map_or(f32::INFINITY, |f| f.depth),
+                Aov::Depth => data[o] = front.map_or(f32::INFINITY, |f| f.depth),
                 Aov::Normal | Aov::Position | Aov::TexCoord => {
                     let v = front.map_or(Vec3::ZERO, |f| match aov {
                         Aov::Normal => f.ns,
@@ -226,7 +232,7 @@ pub fn resolve(
                         _ if scene.figures[f.fig as usize].texture.is_some() => f.t,
                         _ => Vec3::ZERO,
                     });
-                    data[3 * k..3 * k + 3].copy_from_slice(&v.to_array());
+                    data[3 * o..3 * o + 3].copy_from_slice(&v.to_array());
                 }
             }
         }

@@ -147,6 +147,20 @@ impl Setup {
 /// Rows per band by default.
 pub const BAND_ROWS: u32 = 16;
 
+/// Columns per tile: a band is rasterised and shaded in tiles of at most this many columns,
+/// so a worker's depth samples and fragment lists stay the same size (and in cache) however
+/// wide the image is. The result does not depend on it (a pixel is a function of its
+/// absolute coordinates).
+pub const TILE_COLS: u32 = 256;
+
+/// The tiles of a band's rectangle, left to right: all its rows, [`TILE_COLS`] columns each
+/// (the last one narrower).
+pub fn tiles(rect: Region) -> impl Iterator<Item = Region> {
+    (rect.x0..rect.x1)
+        .step_by(TILE_COLS as usize)
+        .map(move |x| Region::new(x, rect.y0, (x + TILE_COLS).min(rect.x1), rect.y1))
+}
+
 /// Depth at raster point (x, y) on a surface's plane.
 #[inline]
 pub fn depth_at(view: &View, plane: &[f64; 3], x: f64, y: f64) -> f64 {

@@ -268,3 +268,27 @@ fn bad_regions_are_errors() {
         }
     }
 }
+
+/// Frames wider than a tile (`TILE_COLS` = 256 columns): a band is rasterised and shaded in
+/// column tiles starting at the region's first column, so regions starting elsewhere cut the
+/// same pixels into other tiles — and still give the same bits.
+#[test]
+fn wide_frames_cut_into_column_tiles() {
+    for (stem, aa) in [("photo20", 3), ("photo35", 2)] {
+        let s = photo(stem, 601, 40, aa, false);
+        let (w, h) = (s.settings.width, s.settings.height);
+        let reference = render(&s, &opts(1, None, None)).expect("the whole frame renders");
+        let what = |r: &str| format!("{stem} {w}×{h} aa {aa}: {r}");
+        let tiles = Region::tiles(w, h, 3, 1).unwrap();
+        let f = assembled(&s, &tiles, &[2, 1], &[None, Some(5)]);
+        assert_same_bits(&what("3×1 regions"), &reference, &f);
+        for r in [
+            Region::new(37, 0, w, h),
+            Region::new(255, 3, 513, 29),
+            Region::new(1, 0, 600, 1),
+        ] {
+            let f = render(&s, &opts(2, Some(r), None)).unwrap();
+            assert_same_bits(&what(&format!("region {r}")), &reference.crop(r).unwrap(), &f);
+        }
+    }
+}
