@@ -1,8 +1,10 @@
 //! Frame-level criterion benchmarks of the scanline core (soltex-raster): a 128×64 sphere and
 //! a room-like scene (walls, a table, a lathe vase), at the report's 767×575 and at
 //! 1280×1024, antialiasing 1 and 4, 1 and 2 threads; and the orange with and without its
-//! bump texture (a Rust `TextureFns` standing in for the compiled shader). Scenes are built
-//! directly as `Scene` values (no script). Results: `benches/README.md`.
+//! bump texture (a Rust `TextureFns` standing in for the compiled shader); the llvmpipe
+//! anchor's orange, plain and textured, at antialiasing 1/2/4 and both sizes; a 4M-triangle
+//! sphere at 1280×1024. Scenes are built directly as `Scene` values or through the script.
+//! Results: `benches/README.md`, `benches/llvmpipe.md`.
 
 use criterion::{Criterion, criterion_group};
 use glam::{Vec2, Vec3};
@@ -263,6 +265,22 @@ fn frame(c: &mut Criterion) {
             t,
         );
     }
+    // The llvmpipe anchor's frames (benches/llvmpipe.md): plain and textured (direct) orange
+    // at antialiasing 1, 2 and 4 (1, 4, 16 samples), both sizes, 2 threads.
+    for (w, h) in [(767, 575), (1280, 1024)] {
+        for aa in [1, 2, 4] {
+            let textured = scripted("orange.stx", ORANGE_DIRECT, w, h, aa);
+            let mut plain = textured.clone();
+            plain.flags.texture = false;
+            run(format!("anchor-orange/{w}x{h}/aa{aa}/plain/t2"), plain, 2);
+            run(format!("anchor-orange/{w}x{h}/aa{aa}/direct/t2"), textured, 2);
+        }
+    }
+    // The 4M-triangle frame: a sphere of 2048 × 1024 quads at 1280×1024.
+    let mut big = sphere(1280, 1024, 4);
+    big.figures[0].mesh = r#gen::sphere(60.0, 2048, 1024).unwrap();
+    big.figures[0].refl = vec![Refl { w: 0.5, n: 20.0 }; big.figures[0].mesh.face_count as usize];
+    run("sphere4M/1280x1024/aa4/t2".to_string(), big, 2);
     // The report's ORANGE program itself (photo 20): its BUMP tabulated by INIT_TEXT2 (64³,
     // built by the compiled code in every frame) and read by trilinear interpolation.
     let orange20 = std::fs::read_to_string(concat!(

@@ -11,14 +11,16 @@
 //!    region rendered; [`RenderOptions::band_rows`] changes the height).
 //!    Triangles with NaN/infinite vertices or no area are skipped.
 //! 2. **Bands, in parallel**: a pool of `threads` workers claims bands from an atomic counter.
-//!    Each band is sampled (`band`): n×n stratified samples per pixel decide which surfaces
+//!    A band is worked in tiles of at most `setup::TILE_COLS` (256) columns, left to right,
+//!    so a worker's depth samples and fragment lists stay cache-sized however wide the image.
+//!    Each tile is sampled (`band`): n×n stratified samples per pixel decide which surfaces
 //!    own which samples (ties broken by (depth, figure, triangle)); each visible surface of a
 //!    pixel becomes one *fragment* with a coverage mask, and its attributes — world point,
 //!    normal, dP/dx, dP/dy — are computed once at the centroid of its samples. Shading then
-//!    runs once per fragment, in passes over the whole band (`passes`, `texture`):
+//!    runs once per fragment, in passes over the whole tile (`passes`, `texture`):
 //!    material → texture (bump, `MODIFCOUL`) → lighting → fog → composite and resolve.
-//!    `BUMP` and `MODIFCOUL` are called once per figure per band with all of that figure's
-//!    fragments (4 bump points each), `FOG` once per band; `init_text2` tables are filled
+//!    `BUMP` and `MODIFCOUL` are called once per figure per tile with all of that figure's
+//!    fragments (4 bump points each), `FOG` once per tile; `init_text2` tables are filled
 //!    before the bands, in parallel z-slices.
 //!    Surfaces that may be transparent (a `settransp` figure while `settransparency` is on,
 //!    or every figure when `MODIFCOUL` may switch transparency per fragment) keep all their

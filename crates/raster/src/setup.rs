@@ -238,7 +238,8 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
         })
     };
     let mut depth_planes = Vec::with_capacity(surfs.len());
-    let mut tris = Vec::new();
+    // Sized exactly: the parts and the merged table exist together once, never a doubling.
+    let mut tris = Vec::with_capacity(parts.iter().map(|p| p.1.len()).sum());
     for (dp, ts) in parts {
         depth_planes.extend(dp);
         tris.extend(ts);
