@@ -273,7 +273,11 @@ fn frame(c: &mut Criterion) {
             let mut plain = textured.clone();
             plain.flags.texture = false;
             run(format!("anchor-orange/{w}x{h}/aa{aa}/plain/t2"), plain, 2);
-            run(format!("anchor-orange/{w}x{h}/aa{aa}/direct/t2"), textured, 2);
+            run(
+                format!("anchor-orange/{w}x{h}/aa{aa}/direct/t2"),
+                textured,
+                2,
+            );
         }
     }
     // The 4M-triangle frame: a sphere of 2048 × 1024 quads at 1280×1024.

@@ -399,7 +399,9 @@ pub fn rasterise(
         let st = &setup.tris[ti as usize];
         whole || !(st.xmax < tx0 || st.xmin > tx1)
     }));
-    let r = rasterise_tile(setup, view, layer_fig, n, &tile_bin, rect, scratch, out, growth);
+    let r = rasterise_tile(
+        setup, view, layer_fig, n, &tile_bin, rect, scratch, out, growth,
+    );
     scratch.bin = tile_bin;
     r
 }

@@ -305,7 +305,11 @@ pub fn estimate_memory(scene: &Scene, region: Option<Region>) -> u64 {
 /// The bytes [`render`] charges to the budget for `scene` with `opts` (its region, band
 /// height, thread count and AOVs): what [`estimate_memory`] counts, for exactly these options.
 pub fn estimate_render_memory(scene: &Scene, opts: &RenderOptions) -> u64 {
-    let threads = if opts.threads == 0 { cores() } else { opts.threads };
+    let threads = if opts.threads == 0 {
+        cores()
+    } else {
+        opts.threads
+    };
     estimate(
         scene,
         opts.region,
@@ -370,8 +374,7 @@ fn estimate(
 fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
-    let band_pixels =
-        w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
+    let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
     band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
 }
 

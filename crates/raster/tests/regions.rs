@@ -288,7 +288,11 @@ fn wide_frames_cut_into_column_tiles() {
             Region::new(1, 0, 600, 1),
         ] {
             let f = render(&s, &opts(2, Some(r), None)).unwrap();
-            assert_same_bits(&what(&format!("region {r}")), &reference.crop(r).unwrap(), &f);
+            assert_same_bits(
+                &what(&format!("region {r}")),
+                &reference.crop(r).unwrap(),
+                &f,
+            );
         }
     }
 }
