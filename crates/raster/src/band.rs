@@ -376,6 +376,7 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
 
 /// Rasterises the tile `rect` of band `band` (all or part of `setup.band_rect(band)`) into
 /// `out`'s fragments (attributes filled, colours not yet).
+#[allow(clippy::too_many_arguments)]
 pub fn rasterise(
     setup: &Setup,
     view: &View,
