@@ -11,14 +11,16 @@
 //!    region rendered; [`RenderOptions::band_rows`] changes the height).
 //!    Triangles with NaN/infinite vertices or no area are skipped.
 //! 2. **Bands, in parallel**: a pool of `threads` workers claims bands from an atomic counter.
-//!    Each band is sampled (`band`): n×n stratified samples per pixel decide which surfaces
+//!    A band is worked in tiles of at most `setup::TILE_COLS` (256) columns, left to right,
+//!    so a worker's depth samples and fragment lists stay cache-sized however wide the image.
+//!    Each tile is sampled (`band`): n×n stratified samples per pixel decide which surfaces
 //!    own which samples (ties broken by (depth, figure, triangle)); each visible surface of a
 //!    pixel becomes one *fragment* with a coverage mask, and its attributes — world point,
 //!    normal, dP/dx, dP/dy — are computed once at the centroid of its samples. Shading then
-//!    runs once per fragment, in passes over the whole band (`passes`, `texture`):
+//!    runs once per fragment, in passes over the whole tile (`passes`, `texture`):
 //!    material → texture (bump, `MODIFCOUL`) → lighting → fog → composite and resolve.
-//!    `BUMP` and `MODIFCOUL` are called once per figure per band with all of that figure's
-//!    fragments (4 bump points each), `FOG` once per band; `init_text2` tables are filled
+//!    `BUMP` and `MODIFCOUL` are called once per figure per tile with all of that figure's
+//!    fragments (4 bump points each), `FOG` once per tile; `init_text2` tables are filled
 //!    before the bands, in parallel z-slices.
 //!    Surfaces that may be transparent (a `settransp` figure while `settransparency` is on,
 //!    or every figure when `MODIFCOUL` may switch transparency per fragment) keep all their
@@ -94,6 +96,14 @@ pub enum Aov {
 }
 
 impl Aov {
+    /// Channels of its layer.
+    fn channels(self) -> usize {
+        match self {
+            Aov::Depth => 1,
+            Aov::Normal | Aov::Position | Aov::TexCoord => 3,
+        }
+    }
+
     fn layer(self, pixels: usize) -> Layer {
         let (name, channels): (&'static str, &'static [&'static str]) = match self {
             Aov::Depth => ("depth", &["Z"]),
@@ -131,11 +141,14 @@ pub struct RenderOptions<'a> {
     pub budget: Option<&'a Budget>,
 }
 
-/// Time spent in each stage of a render, in nanoseconds, summed over the workers (so the
-/// parallel stages add up to more than the wall time).
+/// Time spent in each stage of a render, in nanoseconds. `setup` is wall time (it runs on
+/// the calling thread and, for the texture tables and projection, on short-lived helpers);
+/// every other stage is the CPU time of the worker threads that ran it
+/// (`CLOCK_THREAD_CPUTIME_ID`), summed over the workers — so waiting for a core on a loaded
+/// machine is not counted, and the sum may exceed the wall time only by real parallelism.
 #[derive(Debug, Default)]
 pub struct StageTimes {
-    /// Texture tables, triangle setup and binning (before the bands).
+    /// Texture tables, triangle setup and binning (before the bands); wall time.
     pub setup: std::sync::atomic::AtomicU64,
     /// Coverage samples and fragment lists.
     pub rasterise: std::sync::atomic::AtomicU64,
@@ -148,6 +161,9 @@ pub struct StageTimes {
 }
 
 impl StageTimes {
+    /// What [`StageTimes::seconds`] measures, for a report's label.
+    pub const LABEL: &'static str = "thread CPU time summed over the workers; setup wall time";
+
     /// `(name, seconds)` per stage, in pipeline order.
     pub fn seconds(&self) -> [(&'static str, f64); 6] {
         let s = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed) as f64 * 1e-9;
@@ -162,15 +178,31 @@ impl StageTimes {
     }
 }
 
-/// Adds the time since `*t` to `slot` and restarts `*t` (when timing is on).
+/// The calling thread's CPU time in nanoseconds (0 where the clock is unavailable).
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+}
+
+/// Adds this thread's CPU time since `*t` to `slot` and restarts `*t` (when timing is on).
 fn lap(
     times: Option<&StageTimes>,
     slot: fn(&StageTimes) -> &std::sync::atomic::AtomicU64,
-    t: &mut std::time::Instant,
+    t: &mut u64,
 ) {
     if let Some(times) = times {
-        let now = std::time::Instant::now();
-        slot(times).fetch_add((now - *t).as_nanos() as u64, Ordering::Relaxed);
+        let now = thread_cpu_ns();
+        slot(times).fetch_add(now.saturating_sub(*t), Ordering::Relaxed);
         *t = now;
     }
 }
@@ -258,19 +290,42 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) with the
-/// texture functions `textures` will need:
-/// the frame (or region) with every AOV, the setup tables, per-worker band buffers (one per
-/// core, at the scene's antialiasing, as wide as the region) with the texture functions'
-/// working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the bump tables. Grows
-/// with the region's size, the antialiasing and the scene; a region that is not inside the
-/// image counts as its part inside it.
+/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need,
+/// without AOVs, one worker per core, bands of the default height: the frame's RGBA (16 bytes
+/// a pixel), the setup tables (per triangle), per-worker band buffers (the depth samples at
+/// the scene's antialiasing and 1.25 fragments per pixel, as wide as the region) with the
+/// texture functions' working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the
+/// bump tables. Within 1.25× of the measured peak (`tests/memory.rs`); for exactly the
+/// options of a render, [`estimate_render_memory`]. A region that is not inside the image
+/// counts as its part inside it.
 pub fn estimate_memory(
     scene: &Scene,
     textures: Option<&dyn TextureFns>,
     region: Option<Region>,
 ) -> u64 {
-    estimate(scene, textures, region, setup::BAND_ROWS)
+    estimate(scene, textures, region, setup::BAND_ROWS, cores(), &[])
+}
+
+/// The bytes [`render`] charges to the budget for `scene` with `textures` and `opts` (its region, band
+/// height, thread count and AOVs): what [`estimate_memory`] counts, for exactly these options.
+pub fn estimate_render_memory(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    opts: &RenderOptions,
+) -> u64 {
+    let threads = if opts.threads == 0 {
+        cores()
+    } else {
+        opts.threads
+    };
+    estimate(
+        scene,
+        textures,
+        opts.region,
+        opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1),
+        threads,
+        &opts.aovs,
+    )
 }
 
 /// The region's size as [`estimate`] counts it (its part inside the image).
@@ -288,15 +343,29 @@ fn estimate(
     textures: Option<&dyn TextureFns>,
     region: Option<Region>,
     band_rows: u32,
+    threads: usize,
+    aovs: &[Aov],
 ) -> u64 {
     let (w, h) = region_size(scene, region);
     let pixels = w.saturating_mul(h);
-    let frame = pixels.saturating_mul(16 + 40);
+    // The frame's RGBA (f32 × 4) and each AOV layer's channels (f32 each).
+    let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
+    let frame = pixels.saturating_mul(16 + 4 * channels);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    let setup_bytes = tris.saturating_mul(std::mem::size_of::<setup::Surf>() as u64 + 24 + 2 * 120);
+    // Per triangle: its surface and depth plane, its projected piece twice over (the
+    // per-thread parts and the merged table exist together while they are merged), and
+    // about two band-bin entries.
+    let setup_bytes = tris.saturating_mul(
+        (std::mem::size_of::<setup::Surf>()
+            + std::mem::size_of::<[f64; 3]>()
+            + 2 * std::mem::size_of::<setup::ScreenTri>()
+            + 8) as u64,
+    );
     // The texture functions' working set, per worker (the compiled code's registers).
     let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
     let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
+    let nbands = h.div_ceil(band_rows.max(1) as u64).max(1);
+    let workers = (threads.max(1) as u64).min(nbands);
     let tables: u64 = scene
         .figures
         .iter()
@@ -305,17 +374,18 @@ fn estimate(
         .sum();
     frame
         .saturating_add(setup_bytes)
-        .saturating_add(per_worker.saturating_mul(cores() as u64))
+        .saturating_add(per_worker.saturating_mul(workers))
         .saturating_add(tables)
 }
 
 /// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
-/// and about two fragments per pixel.
+/// and [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their
+/// lists grow, `band::Growth`).
 fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
-    let band_pixels = w.saturating_mul(band_rows.clamp(1, h.max(1) as u32) as u64);
-    band_pixels.saturating_mul(aa * aa * 8 + 2 * band::FRAG_BYTES + 24)
+    let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
+    band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
 }
 
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
@@ -343,7 +413,7 @@ pub fn render(
             &own_budget
         }
     };
-    let needed = estimate(scene, textures, opts.region, band_rows);
+    let needed = estimate_render_memory(scene, textures, opts);
     let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
         what: match opts.region {
             Some(r) => format!(
@@ -369,7 +439,7 @@ pub fn render(
     let n = st.antialias;
     let pixels = region.pixels() as usize;
 
-    let mut t_setup = std::time::Instant::now();
+    let t_setup = std::time::Instant::now();
     let prep = texture::prepare(scene, textures, &view, opts.threads)?;
     let threads = if opts.threads == 0 {
         cores()
@@ -377,7 +447,10 @@ pub fn render(
         opts.threads
     };
     let setup = setup::build(scene, &view, region, band_rows, threads);
-    lap(opts.stage_times, |s| &s.setup, &mut t_setup);
+    if let Some(times) = opts.stage_times {
+        let ns = t_setup.elapsed().as_nanos().min(u64::MAX as u128) as u64;
+        times.setup.fetch_add(ns, Ordering::Relaxed);
+    }
     let transparency_on = scene.flags.transparency;
     let modcoul_on = scene.flags.modcoul && textures.is_some_and(|t| t.has_modcoul());
     let layer_fig: Vec<bool> = scene
@@ -413,7 +486,12 @@ pub fn render(
                 .iter_mut()
                 .filter_map(|(a, it)| Some((*a, it.next()?)))
                 .collect();
-            outs.push(Mutex::new(Some(passes::BandOut { rgba, layers })));
+            outs.push(Mutex::new(Some(passes::BandOut {
+                x0: region.x0,
+                width: region.width(),
+                rgba,
+                layers,
+            })));
         }
     }
 
@@ -521,16 +599,45 @@ impl Ctx<'_> {
         out: &mut passes::BandOut,
         growth: &mut band::Growth<'_>,
     ) -> Result<(), RenderError> {
-        let mut t = std::time::Instant::now();
+        let mut t = if self.times.is_some() {
+            thread_cpu_ns()
+        } else {
+            0
+        };
         let mut frags = std::mem::take(&mut w.frags);
+        let mut r = Ok(());
+        for tile in setup::tiles(self.setup.band_rect(b)) {
+            r = self.tile(b, tile, w, &mut frags, out, growth, &mut t);
+            if r.is_err() {
+                break;
+            }
+        }
+        w.frags = frags;
+        r
+    }
+
+    /// One tile of band `b` (its rows, at most [`setup::TILE_COLS`] of its columns):
+    /// fragments, then the shading passes, written into the band's rows.
+    #[allow(clippy::too_many_arguments)]
+    fn tile(
+        &self,
+        b: usize,
+        tile: Region,
+        w: &mut Work,
+        frags: &mut band::BandFrags,
+        out: &mut passes::BandOut,
+        growth: &mut band::Growth<'_>,
+        t: &mut u64,
+    ) -> Result<(), RenderError> {
         let r = band::rasterise(
             self.setup,
             self.view,
             self.layer_fig,
             self.n,
             b,
+            tile,
             &mut w.raster,
-            &mut frags,
+            frags,
             growth,
         );
         if let Err(e) = r {
@@ -541,10 +648,8 @@ impl Ctx<'_> {
                 rect.y1 - 1
             )));
         }
-        lap(self.times, |s| &s.rasterise, &mut t);
-        let r = self.shade(&mut frags, w, out, &mut t);
-        w.frags = frags;
-        r
+        lap(self.times, |s| &s.rasterise, t);
+        self.shade(frags, w, out, t)
     }
 
     fn shade(
@@ -552,7 +657,7 @@ impl Ctx<'_> {
         frags: &mut band::BandFrags,
         w: &mut Work,
         out: &mut passes::BandOut,
-        t: &mut std::time::Instant,
+        t: &mut u64,
     ) -> Result<(), RenderError> {
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
