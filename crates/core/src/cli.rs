@@ -236,9 +236,34 @@ pub struct OutputArgs {
     /// slower to write). The pixels are the same.
     #[arg(long, value_enum, default_value_t = Compression::Fast)]
     pub png_compression: Compression,
+    /// EXR colour and alpha as 16-bit floats (half the size; AOV layers stay 32-bit).
+    #[arg(long)]
+    pub half: bool,
+    /// EXR compression, lossless in every choice: zip (default), piz, rle or none.
+    #[arg(long, value_enum, default_value_t = ExrCompressionArg::Zip)]
+    pub exr_compression: ExrCompressionArg,
     /// Extra EXR layers, comma separated: depth,normal,position,texcoord.
     #[arg(long, value_delimiter = ',', value_enum)]
     pub aov: Vec<AovArg>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExrCompressionArg {
+    Zip,
+    Piz,
+    Rle,
+    None,
+}
+
+impl From<ExrCompressionArg> for soltex_image::ExrCompression {
+    fn from(c: ExrCompressionArg) -> Self {
+        match c {
+            ExrCompressionArg::Zip => soltex_image::ExrCompression::Zip,
+            ExrCompressionArg::Piz => soltex_image::ExrCompression::Piz,
+            ExrCompressionArg::Rle => soltex_image::ExrCompression::Rle,
+            ExrCompressionArg::None => soltex_image::ExrCompression::None,
+        }
+    }
 }
 
 #[derive(Args, Debug, Clone)]

@@ -305,7 +305,7 @@ pub fn write_unit(
     soltex_image::atomic::check_directory(path)?;
     let bytes = match format {
         Format::Png => soltex_image::tile::encode_png_meta(picture, opts, meta)?,
-        Format::Exr => soltex_image::tile::encode_exr_meta(picture, meta)?,
+        Format::Exr => soltex_image::tile::encode_exr_meta(picture, opts, meta)?,
     };
     soltex_image::atomic::write_atomic(path, &bytes)
 }

@@ -95,6 +95,8 @@ impl RenderHost {
                     Compression::Fast => PngCompression::Fast,
                     Compression::Best => PngCompression::Best,
                 },
+                half: o.half,
+                exr_compression: o.exr_compression.into(),
             },
             aovs: o
                 .aov
@@ -605,6 +607,8 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: Option<usize>) -> SceneOu
             display: Display::Srgb,
             depth: 8,
             png_compression: Compression::Fast,
+            half: false,
+            exr_compression: crate::cli::ExrCompressionArg::Zip,
             aov: Vec::new(),
         },
         threads: threads.unwrap_or(0),

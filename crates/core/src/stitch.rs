@@ -271,9 +271,18 @@ fn stitch_png(
 ) -> Result<(), Failure> {
     let (w, h) = plan.full;
     let depth = args.output_opts.depth;
-    let bpp = 4 * usize::from(depth / 8);
     let fail = |e: soltex_image::ImageError| io(format!("error: {e}"));
-    let mut writer = PngRowWriter::new(w, h, depth, compression(args), meta).map_err(fail)?;
+    let opts = soltex_image::OutputOptions {
+        display: match args.output_opts.display {
+            crate::cli::Display::Srgb => soltex_image::DisplayMode::Srgb,
+            crate::cli::Display::Raw => soltex_image::DisplayMode::Raw,
+        },
+        depth,
+        compression: compression(args),
+        ..soltex_image::OutputOptions::default()
+    };
+    let mut writer = PngRowWriter::new(w, h, &opts, Some(meta)).map_err(fail)?;
+    let bpp = writer.pixel_bytes();
     let mut tiles: Vec<&(PathBuf, Rect)> = plan.tiles.iter().collect();
     tiles.sort_by_key(|(_, r)| (r.y0, r.x0));
     let mut open: Vec<(
@@ -290,16 +299,23 @@ fn stitch_png(
             let file = soltex_image::tile::open_regular(path)
                 .map_err(|e| io(format!("error: cannot read {}: {e}", path.display())))?;
             let reader = PngRowReader::new(std::io::BufReader::new(file), path).map_err(fail)?;
-            if reader.depth != depth || reader.width != r.width() || reader.height != r.height() {
+            if reader.depth != depth
+                || reader.pixel_bytes != bpp
+                || reader.width != r.width()
+                || reader.height != r.height()
+            {
+                let kind = |bytes: usize, d: u8| if bytes * 8 == 3 * usize::from(d) { "RGB" } else { "RGBA" };
                 return Err(io(format!(
-                    "error: {} is {}x{} at {} bits, but its region {r} at --depth {depth} \
-                     needs {}x{}",
+                    "error: {} is {}x{} {} at {} bits, but its region {r} at --depth {depth} \
+                     needs {}x{} {}",
                     path.display(),
                     reader.width,
                     reader.height,
+                    kind(reader.pixel_bytes, reader.depth),
                     reader.depth,
                     r.width(),
-                    r.height()
+                    r.height(),
+                    kind(bpp, depth)
                 )));
             }
             open.push((*r, reader, path.clone()));
@@ -339,18 +355,30 @@ fn stitch_exr(
         });
     }
     let names = soltex_image::tile::exr_channel_names(&probe);
+    let opts = soltex_image::OutputOptions {
+        half: args.output_opts.half,
+        exr_compression: args.output_opts.exr_compression.into(),
+        ..soltex_image::OutputOptions::default()
+    };
+    let half: Vec<bool> = names
+        .iter()
+        .map(|n| soltex_image::tile::exr_channel_half(n, &opts))
+        .collect();
     let mut tiles: Vec<&(PathBuf, Rect)> = plan.tiles.iter().collect();
     tiles.sort_by_key(|(_, r)| (r.y0, r.x0));
     let mut open: Vec<(Rect, ExrRowReader, Vec<Vec<f32>>, &PathBuf)> = Vec::new();
     let mut next = 0;
     let mut failure: Option<Failure> = None;
-    let written = soltex_image::tile::encode_exr_rows_to(out, meta, &names, |y, rows| {
+    let written = soltex_image::tile::encode_exr_rows_to(out, meta, &names, &opts, |y, rows| {
         let mut step = || -> Result<(), Failure> {
             open.retain(|(r, _, _, _)| r.y1 > y);
             while next < tiles.len() && tiles[next].1.y0 == y {
                 let (path, r) = tiles[next];
                 let reader = ExrRowReader::open(path).map_err(fail)?;
-                if reader.names != names || reader.width != r.width() || reader.height != r.height()
+                if reader.names != names
+                    || reader.half != half
+                    || reader.width != r.width()
+                    || reader.height != r.height()
                 {
                     return Err(io(format!(
                         "error: {} is {}x{} with channels {}, but its region {r} with these \

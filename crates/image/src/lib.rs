@@ -1,5 +1,5 @@
 //! Output of finished frames: PNG (8- or 16-bit, sRGB or raw, optionally dithered) and OpenEXR
-//! (32-bit float linear RGBA plus AOV layers, ZIP-compressed), written atomically, and the
+//! (32- or 16-bit float linear RGBA plus AOV layers, losslessly compressed), written atomically, and the
 //! labelled contact sheet of `soltex batch`. This crate owns every byte soltex writes for a
 //! picture; it knows nothing about scenes, scripts or rasterisation.
 //!
@@ -12,8 +12,11 @@
 //!    (unless [`DisplayMode::Raw`], which writes the linear values as the report's display
 //!    did), then quantisation to 8 or 16 bits by rounding to nearest, or ordered (Bayer 8×8)
 //!    dithering to `d` levels per channel when `afftype(d)` asked for it.
-//! 2. An encoder — [`encode_png`] or the EXR encoder ([`encode_exr`]), both into memory, so a
-//!    failure while encoding never touches the file system.
+//! 2. An encoder — the one PNG encoder (`png_out`: [`encode_png`], [`tile::PngRowWriter`])
+//!    or the one EXR encoder (`exr_out`: [`encode_exr`], [`tile::encode_exr_rows`]), both
+//!    into memory or a stream, so a failure while encoding never touches the file system.
+//!    Render and stitch outputs add the job's metadata ([`tile`]); the plain entry points
+//!    ([`write_frame`], [`encode_png`], [`encode_exr`]) are the same encoders without it.
 //! 3. [`atomic`] — the one writer of every output file: the bytes go to an anonymous
 //!    (`O_TMPFILE`) or exclusively created, randomly named temporary in the target's
 //!    directory, are synced, and become the target by `linkat` or `rename`; on any error or
@@ -21,9 +24,11 @@
 //!    directory, FIFO, device, socket or symbolic link) is refused ([`check_output`], which the
 //!    CLI calls before rendering). A failed render leaves no partial file (SPEC §8).
 //!
-//! **PNG alpha.** PNGs are RGBA with alpha = 255 (16-bit: 65535) everywhere: the background
-//! colour (`bckcolor`) is part of the picture, as on the report's AED767 display, so a PNG
-//! never shows a checkerboard where no figure is. The coverage alpha is kept in EXR only.
+//! **PNG colour.** PNGs are RGB, 8 or 16 bits, without alpha: the background colour
+//! (`bckcolor`) is part of the picture, as on the report's AED767 display, so every frame is
+//! opaque and a PNG never shows a checkerboard where no figure is. The coverage alpha is kept
+//! in EXR only. Their colour chunks say how to show them: `sRGB` (with its `gAMA`/`cHRM`
+//! fallbacks) by default, `gAMA` 1.0 with `cHRM` for `--display raw`'s linear values.
 //!
 //! **Errors.** Every [`ImageError`] belongs to the command line's exit-code class *Io*
 //! (exit status 1): files that cannot be written, a missing directory, an extension that is
@@ -64,8 +69,8 @@ pub enum DisplayMode {
     Raw,
 }
 
-/// Options of one output file. EXR ignores `display`, `depth` and `dither`: it stores the
-/// linear values as they are.
+/// Options of one output file. PNG ignores `half` and `exr_compression`; EXR ignores
+/// `display`, `depth`, `dither` and `compression`: it stores the linear values as they are.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct OutputOptions {
     /// Display transform for PNG.
@@ -78,6 +83,21 @@ pub struct OutputOptions {
     pub dither: u32,
     /// How hard PNG output is deflated (`--png-compression`).
     pub compression: PngCompression,
+    /// EXR colour and alpha as 16-bit floats instead of 32-bit (`--half`).
+    pub half: bool,
+    /// How EXR blocks are compressed (`--exr-compression`); every choice is lossless.
+    pub exr_compression: ExrCompression,
+}
+
+/// EXR block compression, all lossless. Measured on photo 35 at 1280×1024 (benches/README.md):
+/// `Zip` (the default, ZIP in 16-row blocks) gives the smallest files of the fast choices.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ExrCompression {
+    #[default]
+    Zip,
+    Piz,
+    Rle,
+    None,
 }
 
 /// PNG deflate effort. `Fast` (the default) writes a 767×575 textured frame in about 10 ms
@@ -92,13 +112,15 @@ pub enum PngCompression {
 }
 
 impl Default for OutputOptions {
-    /// sRGB, 8-bit, no dithering, fast deflate.
+    /// sRGB, 8-bit, no dithering, fast deflate; EXR 32-bit float, ZIP.
     fn default() -> Self {
         OutputOptions {
             display: DisplayMode::Srgb,
             depth: 8,
             dither: 0,
             compression: PngCompression::Fast,
+            half: false,
+            exr_compression: ExrCompression::Zip,
         }
     }
 }
@@ -203,12 +225,12 @@ pub fn write_frame(path: &Path, frame: &Frame, opts: &OutputOptions) -> Result<(
     let format = check_output(path)?;
     let bytes = match format {
         Format::Png => encode_png(frame, opts)?,
-        Format::Exr => encode_exr(frame)?,
+        Format::Exr => encode_exr(frame, opts)?,
     };
     atomic::write_atomic(path, &bytes)
 }
 
-/// Writes an 8-bit RGBA picture (a contact sheet) to a `.png` path, atomically like
+/// Writes an 8-bit sRGB picture (a contact sheet) to a `.png` path, atomically like
 /// [`write_frame`]. Any other extension is an error.
 pub fn write_png_image(path: &Path, img: &image::RgbaImage) -> Result<(), ImageError> {
     if check_output(path)? != Format::Png {

@@ -1,14 +1,197 @@
-//! PNG encoding of a frame (8- or 16-bit RGBA, display-referred). Knows nothing about files.
+//! The one PNG encoder: every PNG soltex writes — a rendered frame or tile, a stitched frame,
+//! the contact sheet, and [`encode_png`] for the library's callers — is written here, one row
+//! at a time, through the `png` crate's [`png::StreamWriter`]. Knows nothing about files.
+//!
+//! # Chunks, in file order
+//!
+//! - `IHDR`: RGB, 8 or 16 bits. Frames are opaque (the background is part of the picture, see
+//!   the crate doc), so they carry no alpha channel; only a picture whose alpha is not
+//!   constant 255 (none soltex makes today) would be RGBA ([`encode_rgba8_png`]).
+//! - Colour space. `--display srgb` (the default): `sRGB` (perceptual intent) with the `gAMA`
+//!   (1/2.2, stored 45455) and `cHRM` (BT.709 primaries, D65 white) values PNG asks an sRGB
+//!   writer to add for older readers. `--display raw`: `gAMA` 1.0 (stored 100000) and the same
+//!   `cHRM`, no `sRGB`: the samples are linear light, and a colour-managed viewer shows them as
+//!   such.
+//! - `tEXt` with the job's metadata ([`crate::tile::Meta`]) when the caller gives it.
+//! - `IDAT` chunks of at most 1 MiB, then `IEND`.
+//!
+//! # Bytes
+//!
+//! The file depends only on the rows, the options and the metadata, never on who produced the
+//! rows, so a frame stitched from tiles row by row has the bytes of the frame rendered whole.
+//! Deflate is the `png` crate's `Fast` (fdeflate) or `High` (zlib level 9) with adaptive
+//! filtering per row; both are deterministic.
 
-use crate::transfer::{to_rgba8, to_rgba16};
-use crate::{ImageError, OutputOptions, PngCompression, validate_frame};
-use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-use image::{ImageBuffer, Rgba};
+use crate::tile::Meta;
+use crate::transfer::png_row;
+use crate::{DisplayMode, ImageError, OutputOptions, PngCompression, validate_frame};
 use soltex_raster::Frame;
+use std::io::Write;
 
-/// Encodes `frame` as PNG bytes: RGBA, 8 or 16 bits per channel (`opts.depth`), through the
-/// display transform of [`crate::transfer`]; alpha is opaque (see the crate doc).
-pub fn encode_png(frame: &Frame, opts: &OutputOptions) -> Result<Vec<u8>, ImageError> {
+fn encode_err(message: String) -> ImageError {
+    ImageError::Encode {
+        format: "PNG",
+        message,
+    }
+}
+
+/// The in-memory output of a [`PngRowWriter`] (the png stream writer owns its sink).
+#[derive(Clone, Default)]
+struct Shared(std::rc::Rc<std::cell::RefCell<Vec<u8>>>);
+
+impl Write for Shared {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// The size of each `IDAT` chunk (the png stream writer's buffer).
+const IDAT_BYTES: usize = 1 << 20;
+
+/// A PNG written one row at a time into memory, with its colour and metadata chunks first
+/// (see the module doc). The bytes depend only on the rows, the options and the metadata.
+pub struct PngRowWriter {
+    out: Shared,
+    stream: png::StreamWriter<'static, Shared>,
+    depth: u8,
+    pixel_bytes: usize,
+    row_bytes: usize,
+}
+
+impl PngRowWriter {
+    /// Starts a `width`×`height` RGB PNG of `opts.depth` (8 or 16) bits, tagged for
+    /// `opts.display`, deflated as `opts.compression` says, with `meta`'s chunks if given.
+    pub fn new(
+        width: u32,
+        height: u32,
+        opts: &OutputOptions,
+        meta: Option<&Meta>,
+    ) -> Result<PngRowWriter, ImageError> {
+        PngRowWriter::with_alpha(width, height, opts, meta, false)
+    }
+
+    /// [`PngRowWriter::new`], RGBA when `alpha`.
+    pub(crate) fn with_alpha(
+        width: u32,
+        height: u32,
+        opts: &OutputOptions,
+        meta: Option<&Meta>,
+        alpha: bool,
+    ) -> Result<PngRowWriter, ImageError> {
+        let out = Shared::default();
+        let mut enc = png::Encoder::new(out.clone(), width, height);
+        enc.set_color(if alpha {
+            png::ColorType::Rgba
+        } else {
+            png::ColorType::Rgb
+        });
+        enc.set_depth(match opts.depth {
+            8 => png::BitDepth::Eight,
+            16 => png::BitDepth::Sixteen,
+            d => {
+                return Err(ImageError::BadOptions(format!(
+                    "PNG depth must be 8 or 16, not {d}"
+                )));
+            }
+        });
+        enc.set_compression(match opts.compression {
+            PngCompression::Fast => png::Compression::Fast,
+            PngCompression::Best => png::Compression::High,
+        });
+        enc.set_filter(png::Filter::Adaptive);
+        let bt709 = png::SourceChromaticities {
+            white: (scaled(31270), scaled(32900)),
+            red: (scaled(64000), scaled(33000)),
+            green: (scaled(30000), scaled(60000)),
+            blue: (scaled(15000), scaled(6000)),
+        };
+        enc.set_source_chromaticities(bt709);
+        match opts.display {
+            DisplayMode::Srgb => {
+                enc.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+                enc.set_source_gamma(scaled(45455));
+            }
+            DisplayMode::Raw => enc.set_source_gamma(scaled(100_000)),
+        }
+        if let Some(meta) = meta {
+            for (k, v) in meta.fields() {
+                enc.add_text_chunk(k.to_string(), v)
+                    .map_err(|x| encode_err(x.to_string()))?;
+            }
+        }
+        let writer = enc.write_header().map_err(|x| encode_err(x.to_string()))?;
+        let stream = writer
+            .into_stream_writer_with_size(IDAT_BYTES)
+            .map_err(|x| encode_err(x.to_string()))?;
+        let pixel_bytes = (if alpha { 4 } else { 3 }) * usize::from(opts.depth / 8);
+        Ok(PngRowWriter {
+            out,
+            stream,
+            depth: opts.depth,
+            pixel_bytes,
+            row_bytes: width as usize * pixel_bytes,
+        })
+    }
+
+    /// Writes one row of samples already in PNG byte order (16-bit: big-endian).
+    pub fn write_row_bytes(&mut self, row: &[u8]) -> Result<(), ImageError> {
+        if row.len() != self.row_bytes {
+            return Err(ImageError::BadFrame(format!(
+                "a PNG row of {} bytes where {} are due",
+                row.len(),
+                self.row_bytes
+            )));
+        }
+        self.stream
+            .write_all(row)
+            .map_err(|x| encode_err(x.to_string()))
+    }
+
+    /// Bits per sample (8 or 16).
+    pub fn depth(&self) -> u8 {
+        self.depth
+    }
+
+    /// Bytes per pixel of a row: 3 or 6 (RGB), 4 or 8 (RGBA).
+    pub fn pixel_bytes(&self) -> usize {
+        self.pixel_bytes
+    }
+
+    /// Moves the bytes encoded so far (and not yet taken) into `out`: a caller draining after
+    /// each row streams the file while holding only the encoder's buffers (about 1 MiB).
+    pub fn drain_into(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+        let mut bytes = self.out.0.borrow_mut();
+        out.write_all(&bytes)?;
+        bytes.clear();
+        Ok(())
+    }
+
+    /// Ends the image (IEND) and returns the file's bytes (those not taken by
+    /// [`PngRowWriter::drain_into`]).
+    pub fn finish(self) -> Result<Vec<u8>, ImageError> {
+        self.stream
+            .finish()
+            .map_err(|x| encode_err(x.to_string()))?;
+        Ok(std::mem::take(&mut *self.out.0.borrow_mut()))
+    }
+}
+
+fn scaled(v: u32) -> png::ScaledFloat {
+    png::ScaledFloat::from_scaled(v)
+}
+
+/// Encodes `frame` — whose pixel (0, 0) is pixel `origin` of the full frame, for dithering —
+/// through one [`PngRowWriter`], converting one row at a time.
+fn encode(
+    frame: &Frame,
+    opts: &OutputOptions,
+    origin: (u32, u32),
+    meta: Option<&Meta>,
+) -> Result<Vec<u8>, ImageError> {
     if opts.depth != 8 && opts.depth != 16 {
         return Err(ImageError::BadOptions(format!(
             "PNG depth must be 8 or 16, not {}",
@@ -16,31 +199,35 @@ pub fn encode_png(frame: &Frame, opts: &OutputOptions) -> Result<Vec<u8>, ImageE
         )));
     }
     validate_frame(frame)?;
-    let mut bytes = Vec::new();
-    let level = match opts.compression {
-        PngCompression::Fast => CompressionType::Fast,
-        PngCompression::Best => CompressionType::Best,
-    };
-    let encoder = PngEncoder::new_with_quality(&mut bytes, level, FilterType::Adaptive);
-    let encoded = if opts.depth == 8 {
-        let buf: ImageBuffer<Rgba<u8>, _> =
-            ImageBuffer::from_raw(frame.width, frame.height, to_rgba8(frame, opts))
-                .ok_or_else(|| size_error(frame))?;
-        buf.write_with_encoder(encoder)
-    } else {
-        let buf: ImageBuffer<Rgba<u16>, _> =
-            ImageBuffer::from_raw(frame.width, frame.height, to_rgba16(frame, opts))
-                .ok_or_else(|| size_error(frame))?;
-        buf.write_with_encoder(encoder)
-    };
-    encoded.map_err(|e| ImageError::Encode {
-        format: "PNG",
-        message: e.to_string(),
-    })?;
-    Ok(bytes)
+    let mut w = PngRowWriter::new(frame.width, frame.height, opts, meta)?;
+    let mut row = vec![0u8; w.row_bytes];
+    for y in 0..frame.height {
+        png_row(frame, y, origin, opts, false, &mut row);
+        w.write_row_bytes(&row)?;
+    }
+    w.finish()
 }
 
-/// Encodes an 8-bit RGBA picture (e.g. a [`crate::contact_sheet`]) as PNG bytes, as is.
+/// Encodes `frame` as PNG bytes: RGB, 8 or 16 bits per channel (`opts.depth`), through the
+/// display transform of [`crate::transfer`], with the colour chunks of the module doc and no
+/// metadata. Dithering is keyed by `frame.origin`.
+pub fn encode_png(frame: &Frame, opts: &OutputOptions) -> Result<Vec<u8>, ImageError> {
+    encode(frame, opts, frame.origin, None)
+}
+
+/// Encodes `frame` — the pixels `meta.region` of a `meta.full` frame — as PNG bytes with the
+/// metadata chunks (see [`crate::tile`]); dithering is keyed by the region's position.
+pub fn encode_png_meta(
+    frame: &Frame,
+    opts: &OutputOptions,
+    meta: &Meta,
+) -> Result<Vec<u8>, ImageError> {
+    crate::tile::check_meta(frame, meta)?;
+    encode(frame, opts, (meta.region.x0, meta.region.y0), Some(meta))
+}
+
+/// Encodes an 8-bit sRGB picture (e.g. a [`crate::contact_sheet`]) as PNG bytes, `Fast`
+/// deflate as frames: RGB when every alpha is 255 (a sheet always is), RGBA otherwise.
 pub fn encode_rgba8_png(img: &image::RgbaImage) -> Result<Vec<u8>, ImageError> {
     if img.width() == 0 || img.height() == 0 {
         return Err(ImageError::BadFrame(format!(
@@ -49,29 +236,25 @@ pub fn encode_rgba8_png(img: &image::RgbaImage) -> Result<Vec<u8>, ImageError> {
             img.height()
         )));
     }
-    let mut bytes = Vec::new();
-    let encoder =
-        PngEncoder::new_with_quality(&mut bytes, CompressionType::Default, FilterType::Adaptive);
-    img.write_with_encoder(encoder)
-        .map_err(|e| ImageError::Encode {
-            format: "PNG",
-            message: e.to_string(),
-        })?;
-    Ok(bytes)
-}
-
-fn size_error(frame: &Frame) -> ImageError {
-    ImageError::BadFrame(format!(
-        "{}×{} is too large for one buffer",
-        frame.width, frame.height
-    ))
+    let alpha = img.pixels().any(|p| p[3] != 255);
+    let opts = OutputOptions::default();
+    let mut w = PngRowWriter::with_alpha(img.width(), img.height(), &opts, None, alpha)?;
+    let mut row = Vec::with_capacity(w.row_bytes);
+    for line in img.as_raw().chunks(img.width() as usize * 4) {
+        row.clear();
+        for p in line.chunks_exact(4) {
+            row.extend_from_slice(if alpha { p } else { &p[..3] });
+        }
+        w.write_row_bytes(&row)?;
+    }
+    w.finish()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::DisplayMode;
-    use crate::transfer::srgb_oetf;
+    use crate::transfer::{srgb_oetf, to_rgba8, to_rgba16};
 
     fn gradient() -> Frame {
         let (w, h) = (16u32, 4u32);
@@ -91,7 +274,7 @@ mod tests {
         let opts = OutputOptions::default();
         let bytes = encode_png(&f, &opts).unwrap();
         let img = image::load_from_memory(&bytes).unwrap();
-        assert_eq!(img.color(), image::ColorType::Rgba8);
+        assert_eq!(img.color(), image::ColorType::Rgb8, "opaque frames are RGB");
         let img = img.to_rgba8();
         assert_eq!(img.dimensions(), (16, 4));
         assert_eq!(img.as_raw(), &to_rgba8(&f, &opts));
@@ -113,7 +296,7 @@ mod tests {
         };
         let bytes = encode_png(&f, &opts).unwrap();
         let img = image::load_from_memory(&bytes).unwrap();
-        assert_eq!(img.color(), image::ColorType::Rgba16);
+        assert_eq!(img.color(), image::ColorType::Rgb16);
         let img = img.to_rgba16();
         assert_eq!(img.as_raw(), &to_rgba16(&f, &opts));
         let p = img.get_pixel(5, 2);

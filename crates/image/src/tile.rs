@@ -16,8 +16,8 @@
 //!
 //! # Bytes
 //!
-//! [`encode_png_meta`] writes rows one at a time through `png`'s [`png::StreamWriter`] and
-//! [`PngRowWriter`] is that same writer for callers that produce rows one at a time (stitch),
+//! [`encode_png_meta`] writes rows one at a time through [`PngRowWriter`] (the one PNG encoder,
+//! `crate::png_out`), which callers that produce rows one at a time (stitch) use directly,
 //! so a frame assembled from tiles has exactly the bytes of the frame rendered whole. PNG
 //! dithering is keyed by absolute pixel position (`region.x0 + x`, `region.y0 + y`), so a
 //! tile's pixels are the whole frame's pixels. Both row writers can stream:
@@ -25,10 +25,13 @@
 //! [`encode_exr_rows_to`] writes into any `Write + Seek` (`exr` seeks back to fill in the
 //! offset table), so a stitched frame never needs its whole file in memory.
 
-use crate::transfer::{display_value, quantise, to_rgba8, to_rgba16};
-use crate::{ImageError, OutputOptions, PngCompression, validate_frame};
+pub use crate::exr_out::{
+    encode_exr_meta, encode_exr_rows, encode_exr_rows_to, exr_channel_half, exr_channel_names,
+};
+pub use crate::png_out::{PngRowWriter, encode_png_meta};
+use crate::ImageError;
 use soltex_raster::Frame;
-use std::io::{BufRead, Seek, Write};
+use std::io::{BufRead, Seek};
 use std::path::Path;
 
 /// A half-open pixel rectangle of a full frame: columns `x0..x1`, rows `y0..y1`.
@@ -78,7 +81,7 @@ pub struct Meta {
 }
 
 impl Meta {
-    fn fields(&self) -> [(&'static str, String); 4] {
+    pub(crate) fn fields(&self) -> [(&'static str, String); 4] {
         [
             ("soltex:full", format!("{}x{}", self.full.0, self.full.1)),
             ("soltex:region", self.region.to_string()),
@@ -124,7 +127,7 @@ impl Meta {
         })
     }
 
-    fn exr_text(&self) -> String {
+    pub(crate) fn exr_text(&self) -> String {
         self.fields()
             .iter()
             .map(|(k, v)| format!("{}={v}", k.trim_start_matches("soltex:")))
@@ -133,11 +136,7 @@ impl Meta {
     }
 }
 
-fn encode_err(format: &'static str) -> impl Fn(String) -> ImageError {
-    move |message| ImageError::Encode { format, message }
-}
-
-fn check_meta(frame: &Frame, meta: &Meta) -> Result<(), ImageError> {
+pub(crate) fn check_meta(frame: &Frame, meta: &Meta) -> Result<(), ImageError> {
     let r = meta.region;
     if r.x1 <= r.x0
         || r.y1 <= r.y0
@@ -154,208 +153,35 @@ fn check_meta(frame: &Frame, meta: &Meta) -> Result<(), ImageError> {
     Ok(())
 }
 
-/// The in-memory output of a [`PngRowWriter`] (the png stream writer owns its sink).
-#[derive(Clone, Default)]
-struct Shared(std::rc::Rc<std::cell::RefCell<Vec<u8>>>);
-
-impl Write for Shared {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.borrow_mut().extend_from_slice(buf);
-        Ok(buf.len())
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-/// A PNG written one row at a time into memory, with the metadata chunks first. The bytes
-/// depend only on the rows, the options and the metadata, not on who produced the rows.
-pub struct PngRowWriter {
-    out: Shared,
-    stream: png::StreamWriter<'static, Shared>,
-    depth: u8,
-    row_bytes: usize,
-    buf: Vec<u8>,
-}
-
-impl PngRowWriter {
-    /// Starts a `width`×`height` RGBA PNG of `depth` 8 or 16 bits.
-    pub fn new(
-        width: u32,
-        height: u32,
-        depth: u8,
-        compression: PngCompression,
-        meta: &Meta,
-    ) -> Result<PngRowWriter, ImageError> {
-        let e = encode_err("PNG");
-        let out = Shared::default();
-        let mut enc = png::Encoder::new(out.clone(), width, height);
-        enc.set_color(png::ColorType::Rgba);
-        enc.set_depth(match depth {
-            8 => png::BitDepth::Eight,
-            16 => png::BitDepth::Sixteen,
-            d => {
-                return Err(ImageError::BadOptions(format!(
-                    "PNG depth must be 8 or 16, not {d}"
-                )));
-            }
-        });
-        enc.set_compression(match compression {
-            PngCompression::Fast => png::Compression::Fast,
-            PngCompression::Best => png::Compression::High,
-        });
-        enc.set_filter(png::Filter::Adaptive);
-        for (k, v) in meta.fields() {
-            enc.add_text_chunk(k.to_string(), v)
-                .map_err(|x| e(x.to_string()))?;
-        }
-        let writer = enc.write_header().map_err(|x| e(x.to_string()))?;
-        let stream = writer
-            .into_stream_writer_with_size(1 << 20)
-            .map_err(|x| e(x.to_string()))?;
-        Ok(PngRowWriter {
-            out,
-            stream,
-            depth,
-            row_bytes: width as usize * 4 * usize::from(depth / 8),
-            buf: Vec::new(),
-        })
-    }
-
-    /// Writes one row of RGBA samples already in PNG byte order (16-bit: big-endian).
-    pub fn write_row_bytes(&mut self, row: &[u8]) -> Result<(), ImageError> {
-        if row.len() != self.row_bytes {
-            return Err(ImageError::BadFrame(format!(
-                "a PNG row of {} bytes where {} are due",
-                row.len(),
-                self.row_bytes
-            )));
-        }
-        self.stream
-            .write_all(row)
-            .map_err(|x| encode_err("PNG")(x.to_string()))
-    }
-
-    /// Writes one row of 16-bit samples.
-    pub fn write_row16(&mut self, row: &[u16]) -> Result<(), ImageError> {
-        let mut buf = std::mem::take(&mut self.buf);
-        buf.clear();
-        buf.extend(row.iter().flat_map(|v| v.to_be_bytes()));
-        let r = self.write_row_bytes(&buf);
-        self.buf = buf;
-        r
-    }
-
-    pub fn depth(&self) -> u8 {
-        self.depth
-    }
-
-    /// Moves the bytes encoded so far (and not yet taken) into `out`: a caller draining after
-    /// each row streams the file while holding only the encoder's buffers (about 1 MiB).
-    pub fn drain_into(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
-        let mut bytes = self.out.0.borrow_mut();
-        out.write_all(&bytes)?;
-        bytes.clear();
-        Ok(())
-    }
-
-    /// Ends the image (IEND) and returns the file's bytes (those not taken by
-    /// [`PngRowWriter::drain_into`]).
-    pub fn finish(self) -> Result<Vec<u8>, ImageError> {
-        self.stream
-            .finish()
-            .map_err(|x| encode_err("PNG")(x.to_string()))?;
-        Ok(std::mem::take(&mut *self.out.0.borrow_mut()))
-    }
-}
-
-/// The display samples of one row of `frame` (which is `meta.region` of the full frame):
-/// dithering, if any, keyed by absolute pixel position.
-fn quantised_rows(frame: &Frame, opts: &OutputOptions, origin: (u32, u32), max: u32) -> Vec<u32> {
-    if opts.dither == 0 {
-        // Position-independent: the crate's (table-driven) conversion.
-        return if max == 255 {
-            to_rgba8(frame, opts).into_iter().map(u32::from).collect()
-        } else {
-            to_rgba16(frame, opts).into_iter().map(u32::from).collect()
-        };
-    }
-    let w = frame.width as usize;
-    let mut out = Vec::with_capacity(frame.rgba.len() * 4);
-    for (i, p) in frame.rgba.iter().enumerate() {
-        let (x, y) = (origin.0 + (i % w) as u32, origin.1 + (i / w) as u32);
-        for &c in &p[..3] {
-            out.push(quantise(
-                display_value(c, opts.display),
-                x,
-                y,
-                opts.dither,
-                max,
-            ));
-        }
-        out.push(max);
-    }
-    out
-}
-
-/// Encodes `frame` — the pixels `meta.region` of a `meta.full` frame — as PNG bytes with the
-/// metadata chunks (see the module doc).
-pub fn encode_png_meta(
-    frame: &Frame,
-    opts: &OutputOptions,
-    meta: &Meta,
-) -> Result<Vec<u8>, ImageError> {
-    validate_frame(frame)?;
-    check_meta(frame, meta)?;
-    let origin = (meta.region.x0, meta.region.y0);
-    let mut w = PngRowWriter::new(
-        frame.width,
-        frame.height,
-        opts.depth,
-        opts.compression,
-        meta,
-    )?;
-    let row = frame.width as usize * 4;
-    if opts.depth == 8 {
-        let px: Vec<u8> = quantised_rows(frame, opts, origin, 255)
-            .into_iter()
-            .map(|v| v as u8)
-            .collect();
-        for r in px.chunks(row) {
-            w.write_row_bytes(r)?;
-        }
-    } else {
-        let px: Vec<u16> = quantised_rows(frame, opts, origin, 65535)
-            .into_iter()
-            .map(|v| v as u16)
-            .collect();
-        for r in px.chunks(row) {
-            w.write_row16(r)?;
-        }
-    }
-    w.finish()
-}
-
 /// A PNG written by soltex, read one row at a time.
 pub struct PngRowReader<R: BufRead + Seek> {
     reader: png::Reader<R>,
     pub meta: Option<Meta>,
     pub width: u32,
     pub height: u32,
-    /// Bits per sample (8 or 16); rows are RGBA.
+    /// Bits per sample (8 or 16).
     pub depth: u8,
+    /// Bytes per pixel of a row: 3 or 6 for RGB (what soltex writes), 4 or 8 for RGBA.
+    pub pixel_bytes: usize,
 }
 
 impl<R: BufRead + Seek> PngRowReader<R> {
-    /// Reads the header and metadata. A PNG that is not 8- or 16-bit RGBA is an error.
+    /// Reads the header and metadata. A PNG that is not 8- or 16-bit RGB or RGBA is an error.
     pub fn new(input: R, name: &Path) -> Result<PngRowReader<R>, ImageError> {
         let bad = |m: String| ImageError::BadFrame(format!("{}: {m}", name.display()));
         let mut dec = png::Decoder::new_with_limits(input, png::Limits { bytes: 1 << 30 });
         dec.set_transformations(png::Transformations::IDENTITY);
         let reader = dec.read_info().map_err(|e| bad(e.to_string()))?;
         let info = reader.info();
-        if info.color_type != png::ColorType::Rgba || info.interlaced {
-            return Err(bad("not a non-interlaced RGBA PNG written by soltex".into()));
+        let channels = match info.color_type {
+            png::ColorType::Rgb => 3,
+            png::ColorType::Rgba => 4,
+            _ => 0,
+        };
+        if channels == 0 || info.interlaced {
+            return Err(bad(
+                "not a non-interlaced RGB or RGBA PNG written by soltex".into()
+            ));
         }
         let depth = match info.bit_depth {
             png::BitDepth::Eight => 8,
@@ -374,10 +200,11 @@ impl<R: BufRead + Seek> PngRowReader<R> {
             width,
             height,
             depth,
+            pixel_bytes: channels * usize::from(depth / 8),
         })
     }
 
-    /// The next row's bytes (RGBA, 16-bit big-endian), `None` after the last.
+    /// The next row's bytes (as stored: RGB or RGBA, 16-bit big-endian), `None` after the last.
     pub fn next_row(&mut self) -> Result<Option<&[u8]>, ImageError> {
         match self.reader.next_row() {
             Ok(Some(row)) => Ok(Some(row.data())),
@@ -436,189 +263,6 @@ fn exr_meta(h: &exr::meta::header::Header) -> Option<Meta> {
     Meta::from_fields(value.split(';').filter_map(|kv| kv.split_once('=')))
 }
 
-/// The EXR channel names of `frame`, in the file's (sorted) order: `R`, `G`, `B`, `A` and
-/// `layer.channel` for each layer.
-pub fn exr_channel_names(frame: &Frame) -> Vec<String> {
-    let mut names: Vec<String> = ["R", "G", "B", "A"].iter().map(|s| s.to_string()).collect();
-    for layer in &frame.layers {
-        for ch in layer.channels {
-            names.push(format!("{}.{ch}", layer.name));
-        }
-    }
-    names.sort();
-    names
-}
-
-/// Encodes `frame` (region `meta.region` of the full frame) as OpenEXR — 32-bit float
-/// channels as [`exr_channel_names`] names them, ZIP16 scanline blocks in increasing line
-/// order — with `dataWindow` = region, `displayWindow` = full frame and the `soltex`
-/// attribute. Built on [`encode_exr_rows`], so a frame stitched row by row has these bytes.
-pub fn encode_exr_meta(frame: &Frame, meta: &Meta) -> Result<Vec<u8>, ImageError> {
-    validate_frame(frame)?;
-    check_meta(frame, meta)?;
-    let names = exr_channel_names(frame);
-    let mut seen = std::collections::HashSet::new();
-    if let Some(dup) = names.iter().find(|n| !seen.insert(n.as_str())) {
-        return Err(ImageError::BadFrame(format!(
-            "channel `{dup}` appears twice"
-        )));
-    }
-    // Where each channel's samples live: (source, stride, offset); source None = rgba.
-    let sources: Vec<(Option<usize>, usize, usize)> = names
-        .iter()
-        .map(|n| {
-            if let Some(c) = ["R", "G", "B", "A"].iter().position(|x| x == n) {
-                return (None, 4, c);
-            }
-            let (layer, ch) = n.split_once('.').unwrap_or((n, ""));
-            let li = frame
-                .layers
-                .iter()
-                .position(|l| l.name == layer)
-                .unwrap_or(0);
-            let l = &frame.layers[li];
-            let ci = l.channels.iter().position(|c| *c == ch).unwrap_or(0);
-            (Some(li), l.channels.len(), ci)
-        })
-        .collect();
-    let w = frame.width as usize;
-    encode_exr_rows(meta, &names, |y, rows| {
-        let y = (y - meta.region.y0) as usize;
-        for (row, &(src, stride, off)) in rows.iter_mut().zip(&sources) {
-            match src {
-                None => {
-                    for (v, p) in row.iter_mut().zip(&frame.rgba[y * w..(y + 1) * w]) {
-                        *v = p[off];
-                    }
-                }
-                Some(li) => {
-                    let data = &frame.layers[li].data[y * w * stride..(y + 1) * w * stride];
-                    for (v, px) in row.iter_mut().zip(data.chunks(stride)) {
-                        *v = px[off];
-                    }
-                }
-            }
-        }
-        Ok(())
-    })
-}
-
-/// Blocks (of 16 rows) compressed at once by [`encode_exr_rows`].
-const EXR_BATCH_BLOCKS: usize = 32;
-
-/// Writes an OpenEXR of region `meta.region` of a `meta.full` frame block by block: `row(y,
-/// rows)` fills `rows[c]` (one `f32` per column of the region) with channel `names[c]` of
-/// absolute row y, for y increasing. `names` must be sorted and unique. At most
-/// [`EXR_BATCH_BLOCKS`] blocks of 16 rows are held at a time, compressed in parallel.
-pub fn encode_exr_rows(
-    meta: &Meta,
-    names: &[String],
-    row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
-) -> Result<Vec<u8>, ImageError> {
-    let mut out = std::io::Cursor::new(Vec::new());
-    encode_exr_rows_to(&mut out, meta, names, row)?;
-    Ok(out.into_inner())
-}
-
-/// [`encode_exr_rows`] into `out` (a file being written: the EXR's offset table is written
-/// last, after a seek back to its start), holding only the current batch of blocks.
-pub fn encode_exr_rows_to<W: Write + Seek>(
-    out: W,
-    meta: &Meta,
-    names: &[String],
-    mut row: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
-) -> Result<(), ImageError> {
-    use exr::block::UncompressedBlock;
-    use exr::block::writer::ChunksWriter;
-    use exr::prelude::*;
-    let e = encode_err("EXR");
-    let text = |s: &str| {
-        Text::new_or_none(s)
-            .ok_or_else(|| ImageError::BadFrame(format!("`{s}` is not valid EXR text")))
-    };
-    let r = meta.region;
-    let (w, h) = (r.width() as usize, r.height() as usize);
-    let mut channels: SmallVec<[ChannelDescription; 5]> = SmallVec::new();
-    for n in names {
-        channels.push(ChannelDescription::named(text(n)?, SampleType::F32));
-    }
-    let mut attributes = LayerAttributes {
-        software_name: Text::new_or_none("soltex"),
-        layer_position: Vec2(r.x0 as i32, r.y0 as i32),
-        ..LayerAttributes::default()
-    };
-    attributes.other.insert(
-        text("soltex")?,
-        exr::meta::attribute::AttributeValue::Text(text(&meta.exr_text())?),
-    );
-    let header = exr::meta::header::Header::new(text("soltex")?, (w, h), channels)
-        .with_encoding(
-            Compression::ZIP16,
-            exr::meta::BlockDescription::ScanLines,
-            LineOrder::Increasing,
-        )
-        .with_attributes(attributes)
-        .with_display_window(IntegerBounds::new(
-            (0, 0),
-            (meta.full.0 as usize, meta.full.1 as usize),
-        ));
-    let mut failure: Option<ImageError> = None;
-    let mut headers: exr::meta::Headers = SmallVec::new();
-    headers.push(header);
-    let written = exr::block::write(out, headers, true, |meta_data, writer| {
-        let headers = &meta_data.headers;
-        let mut rows = vec![vec![0.0f32; w]; names.len()];
-        let mut block_rows: Vec<Vec<Vec<f32>>> = Vec::new();
-        // Blocks are gathered in batches and compressed in parallel (deterministic: each
-        // block's compression depends on its own bytes only), then written in order.
-        let mut batch: Vec<(usize, UncompressedBlock)> = Vec::new();
-        let flush = |batch: &mut Vec<(usize, UncompressedBlock)>,
-                     writer: &mut exr::block::writer::ChunkWriter<_>|
-         -> exr::error::UnitResult {
-            use rayon::prelude::*;
-            let chunks: Vec<_> = std::mem::take(batch)
-                .into_par_iter()
-                .map(|(index, block)| block.compress_to_chunk(headers).map(|c| (index, c)))
-                .collect();
-            for chunk in chunks {
-                let (index, chunk) = chunk?;
-                writer.write_chunk(index, chunk)?;
-            }
-            Ok(())
-        };
-        for (index, block) in exr::block::enumerate_ordered_header_block_indices(headers) {
-            let by = block.pixel_position.y();
-            block_rows.clear();
-            for dy in 0..block.pixel_size.height() {
-                if let Err(err) = row(r.y0 + (by + dy) as u32, &mut rows) {
-                    failure = Some(err);
-                    return Err(exr::error::Error::Aborted);
-                }
-                block_rows.push(rows.clone());
-            }
-            let data = UncompressedBlock::collect_block_data_from_lines(
-                &headers[0].channels,
-                block,
-                |line| {
-                    let dy = line.location.position.y() - by;
-                    let c = line.location.channel;
-                    let _ = line.write_samples_from_slice(&block_rows[dy][c]);
-                },
-            );
-            batch.push((index, UncompressedBlock { index: block, data }));
-            if batch.len() >= EXR_BATCH_BLOCKS {
-                flush(&mut batch, writer)?;
-            }
-        }
-        flush(&mut batch, writer)?;
-        Ok(())
-    });
-    if let Some(f) = failure {
-        return Err(f);
-    }
-    written.map_err(|x| e(x.to_string()))
-}
-
 /// A soltex EXR read one row at a time (bounded memory: one decompressed block).
 pub struct ExrRowReader {
     blocks: exr::block::reader::SequentialBlockDecompressor<
@@ -629,9 +273,12 @@ pub struct ExrRowReader {
     pub meta: Option<Meta>,
     /// Channel names in file order.
     pub names: Vec<String>,
+    /// Whether each channel (file order) is 16-bit float (`--half`); the others are 32-bit.
+    pub half: Vec<bool>,
     pub width: u32,
     pub height: u32,
     next: usize,
+    half_row: Vec<exr::prelude::f16>,
 }
 
 impl ExrRowReader {
@@ -654,12 +301,12 @@ impl ExrRowReader {
             || header.deep
             || !matches!(header.blocks, exr::meta::BlockDescription::ScanLines)
             || header.channels.list.iter().any(|c| {
-                c.sample_type != exr::meta::attribute::SampleType::F32
+                c.sample_type == exr::meta::attribute::SampleType::U32
                     || c.sampling != exr::math::Vec2(1, 1)
             })
         {
             return Err(bad(
-                "not a single-part f32 scanline EXR written by soltex".into()
+                "not a single-part float scanline EXR written by soltex".into()
             ));
         }
         let blocks = reader
@@ -676,15 +323,22 @@ impl ExrRowReader {
                 .iter()
                 .map(|c| c.name.to_string())
                 .collect(),
+            half: header
+                .channels
+                .list
+                .iter()
+                .map(|c| c.sample_type == exr::meta::attribute::SampleType::F16)
+                .collect(),
             width: header.layer_size.0 as u32,
             height: header.layer_size.1 as u32,
             channels: header.channels.clone(),
             next: 0,
+            half_row: Vec::new(),
         })
     }
 
     /// Fills `rows[c]` (`width` samples each, channels in [`ExrRowReader::names`] order) with
-    /// the next row of the file.
+    /// the next row of the file; 16-bit channels are widened to `f32` (exactly).
     pub fn next_row(&mut self, rows: &mut [Vec<f32>]) -> Result<(), ImageError> {
         let y = self.next;
         let bad = |m: String| ImageError::BadFrame(m);
@@ -707,8 +361,17 @@ impl ExrRowReader {
                     .get_mut(c)
                     .ok_or_else(|| bad("more channels than expected".into()))?;
                 slot.resize(line.location.sample_count, 0.0);
-                line.read_samples_into_slice(slot)
-                    .map_err(|x| bad(x.to_string()))?;
+                if self.half[c] {
+                    self.half_row.resize(line.location.sample_count, exr::prelude::f16::ZERO);
+                    line.read_samples_into_slice(&mut self.half_row)
+                        .map_err(|x| bad(x.to_string()))?;
+                    for (v, h) in slot.iter_mut().zip(&self.half_row) {
+                        *v = h.to_f32();
+                    }
+                } else {
+                    line.read_samples_into_slice(slot)
+                        .map_err(|x| bad(x.to_string()))?;
+                }
             }
         }
         self.next += 1;
@@ -719,6 +382,7 @@ impl ExrRowReader {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::OutputOptions;
 
     fn gradient(w: u32, h: u32) -> Frame {
         let mut f = Frame::filled(w, h, glam::Vec3::ZERO);
@@ -788,7 +452,7 @@ mod tests {
                     y1: 17,
                 },
             );
-            let bpp = 4 * usize::from(depth / 8);
+            let bpp = 3 * usize::from(depth / 8);
             let (_, ra) =
                 decode(&encode_png_meta(&crop(&f, a), &opts, &meta((37, 23), a)).unwrap());
             let (mb, rb) =
@@ -805,7 +469,7 @@ mod tests {
             }
             // Rows fed one by one give the same file.
             let mut w =
-                PngRowWriter::new(37, 23, depth, opts.compression, &meta((37, 23), full)).unwrap();
+                PngRowWriter::new(37, 23, &opts, Some(&meta((37, 23), full))).unwrap();
             for r in &whole_rows {
                 w.write_row_bytes(r).unwrap();
             }
@@ -863,8 +527,8 @@ mod tests {
             y1: 7,
         };
         let m = meta((10, 9), r);
-        let bytes = encode_exr_meta(&f, &m).unwrap();
-        assert_eq!(bytes, encode_exr_meta(&f, &m).unwrap(), "deterministic");
+        let bytes = encode_exr_meta(&f, &OutputOptions::default(), &m).unwrap();
+        assert_eq!(bytes, encode_exr_meta(&f, &OutputOptions::default(), &m).unwrap(), "deterministic");
         let dir = std::env::temp_dir().join(format!("soltex-tile-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.exr");

@@ -91,12 +91,6 @@ fn pixel(frame: &Frame, i: usize) -> [f32; 4] {
     frame.rgba.get(i).copied().unwrap_or([0.0; 4])
 }
 
-/// Every pixel of the frame in order, as [`pixel`] reads them.
-fn frame_pixels(frame: &Frame) -> impl Iterator<Item = [f32; 4]> + '_ {
-    let n = frame.width as usize * frame.height as usize;
-    (0..n).map(|i| pixel(frame, i))
-}
-
 /// `quantise(display_value(c, Srgb), _, _, 0, 255)` — the 8-bit sRGB code of a linear value
 /// without dithering, the default PNG — by table instead of a `powf` per channel, with the
 /// same result for every f32 (tested).
@@ -106,13 +100,16 @@ fn frame_pixels(frame: &Frame) -> impl Iterator<Item = [f32; 4]> + '_ {
 /// exact function); `bucket[b]` is the code at the start of the bits-range `b << 16`, so a
 /// lookup is a table read and at most a few comparisons with the next `start` values.
 struct Srgb8 {
-    start: [f32; 256],
-    bucket: Vec<u8>,
+    /// `start[k]`, k = 1…255: the least f32 whose code is k; `start[256]` = +∞ (no code 256).
+    start: [f32; 257],
+    bucket: Box<[u8; BUCKETS]>,
 }
 
 /// Bits of 1.0: every c ≥ 1.0 is code 255, every c ≤ 0 (and NaN) code 0.
 const ONE_BITS: u32 = 0x3f80_0000;
 const BUCKET_SHIFT: u32 = 16;
+/// Buckets of the bit patterns of [+0, 1).
+const BUCKETS: usize = (ONE_BITS >> BUCKET_SHIFT) as usize;
 
 impl Srgb8 {
     fn exact(c: f32) -> u8 {
@@ -120,8 +117,9 @@ impl Srgb8 {
     }
 
     fn new() -> Srgb8 {
-        let mut start = [0.0f32; 256];
-        for (k, s) in start.iter_mut().enumerate().skip(1) {
+        let mut start = [f32::INFINITY; 257];
+        start[0] = 0.0;
+        for (k, s) in start.iter_mut().enumerate().take(256).skip(1) {
             // The least positive bit pattern whose code reaches k.
             let (mut lo, mut hi) = (0u32, ONE_BITS);
             while lo < hi {
@@ -134,27 +132,25 @@ impl Srgb8 {
             }
             *s = f32::from_bits(lo);
         }
-        let buckets = (ONE_BITS >> BUCKET_SHIFT) as usize + 1;
-        let bucket = (0..buckets)
-            .map(|b| Self::exact(f32::from_bits((b as u32) << BUCKET_SHIFT)))
-            .collect();
+        let mut bucket = Box::new([0u8; BUCKETS]);
+        for (b, k) in bucket.iter_mut().enumerate() {
+            *k = Self::exact(f32::from_bits((b as u32) << BUCKET_SHIFT));
+        }
         Srgb8 { start, bucket }
     }
 
+    /// A bucket spans 2^16 bit patterns, less than 0.9 of a code anywhere in [0, 1) (its width
+    /// is 2⁻⁷ of its value, and v·d(code)/dv ≤ 255·1.055/2.4 < 113), so it holds at most one
+    /// step: one comparison finds the code (tested for every bucket).
     #[inline]
     fn code(&self, c: f32) -> u8 {
-        if c.is_nan() || c <= 0.0 {
-            return 0;
-        }
         let bits = c.to_bits();
         if bits >= ONE_BITS {
-            return 255;
+            // 1.0 and above (255); the sign bit (negative values, −0) and NaN (0).
+            return if c >= 1.0 { 255 } else { 0 };
         }
-        let mut k = self.bucket[(bits >> BUCKET_SHIFT) as usize];
-        while k < 255 && c >= self.start[usize::from(k) + 1] {
-            k += 1;
-        }
-        k
+        let k = self.bucket[(bits >> BUCKET_SHIFT) as usize];
+        k + u8::from(c >= self.start[usize::from(k) + 1])
     }
 }
 
@@ -163,16 +159,23 @@ fn srgb8() -> &'static Srgb8 {
     T.get_or_init(Srgb8::new)
 }
 
-fn convert<T>(frame: &Frame, opts: &OutputOptions, max: u32, cast: impl Fn(u32) -> T) -> Vec<T> {
-    if max == 255 && opts.dither == 0 && opts.display == DisplayMode::Srgb {
-        let t = srgb8();
-        return frame_pixels(frame)
-            .flat_map(|p| {
-                let q = |c: f32| cast(u32::from(t.code(c)));
-                [q(p[0]), q(p[1]), q(p[2]), cast(max)]
-            })
-            .collect();
+/// The table for 8-bit sRGB codes without dithering, when `opts` and `max` ask for them.
+fn table(opts: &OutputOptions, max: u32) -> Option<&'static Srgb8> {
+    (max == 255 && opts.dither == 0 && opts.display == DisplayMode::Srgb).then(srgb8)
+}
+
+/// The display code (0…`max`) of one linear channel value of absolute pixel (x, y): the
+/// display transform and quantisation of the module doc (by table where that is exact).
+#[inline]
+fn code(t: Option<&Srgb8>, c: f32, x: u32, y: u32, opts: &OutputOptions, max: u32) -> u32 {
+    match t {
+        Some(t) => u32::from(t.code(c)),
+        None => quantise(display_value(c, opts.display), x, y, opts.dither, max),
     }
+}
+
+fn convert<T>(frame: &Frame, opts: &OutputOptions, max: u32, cast: impl Fn(u32) -> T) -> Vec<T> {
+    let t = table(opts, max);
     let w = frame.width as usize;
     let n = w * frame.height as usize;
     let mut out = Vec::with_capacity(n * 4);
@@ -186,18 +189,63 @@ fn convert<T>(frame: &Frame, opts: &OutputOptions, max: u32, cast: impl Fn(u32) 
         );
         let p = pixel(frame, i);
         for &c in &p[..3] {
-            out.push(cast(quantise(
-                display_value(c, opts.display),
-                x,
-                y,
-                opts.dither,
-                max,
-            )));
+            out.push(cast(code(t, c, x, y, opts, max)));
         }
         // The background is part of the picture: PNG alpha is opaque (see the crate doc).
         out.push(cast(max));
     }
     out
+}
+
+/// Row `row` of `frame` as PNG sample bytes into `out` (exactly `width` pixels long): RGB (or
+/// RGBA with opaque alpha when `alpha`), 8 bits or 16 bits big-endian per sample as
+/// `opts.depth` says, each value [`to_rgba8`]'s or [`to_rgba16`]'s for the same pixel.
+/// Dithering is keyed by the absolute position `origin + (x, row)`.
+pub fn png_row(
+    frame: &Frame,
+    row: u32,
+    origin: (u32, u32),
+    opts: &OutputOptions,
+    alpha: bool,
+    out: &mut [u8],
+) {
+    let w = frame.width as usize;
+    let start = row as usize * w;
+    let y = origin.1.wrapping_add(row);
+    let channels = if alpha { 4 } else { 3 };
+    let pixels = (start..start + w).map(|i| pixel(frame, i));
+    if opts.depth == 8 {
+        if let Some(t) = table(opts, 255) {
+            for (o, p) in out.chunks_exact_mut(channels).zip(pixels) {
+                o[0] = t.code(p[0]);
+                o[1] = t.code(p[1]);
+                o[2] = t.code(p[2]);
+                if alpha {
+                    o[3] = 255;
+                }
+            }
+            return;
+        }
+        for (x, (o, p)) in out.chunks_exact_mut(channels).zip(pixels).enumerate() {
+            let x = origin.0.wrapping_add(x as u32);
+            for (o, &c) in o.iter_mut().zip(&p[..3]) {
+                *o = code(None, c, x, y, opts, 255) as u8;
+            }
+            if alpha {
+                o[3] = 255;
+            }
+        }
+    } else {
+        for (x, (o, p)) in out.chunks_exact_mut(2 * channels).zip(pixels).enumerate() {
+            let x = origin.0.wrapping_add(x as u32);
+            for (o, &c) in o.chunks_exact_mut(2).zip(&p[..3]) {
+                o.copy_from_slice(&(code(None, c, x, y, opts, 65535) as u16).to_be_bytes());
+            }
+            if alpha {
+                o[6..8].copy_from_slice(&[255, 255]);
+            }
+        }
+    }
 }
 
 /// The display-referred 8-bit RGBA bytes of a frame (row-major from the top-left, alpha 255),
@@ -239,7 +287,8 @@ mod tests {
     }
 
     /// The table gives the exact function's code for every f32 tried: both sides of every
-    /// step, a sweep of bit patterns over (0, 1], and the special values.
+    /// step, a sweep of bit patterns over (0, 1], the first and last pattern of every bucket
+    /// (so no bucket holds two steps), and the special values.
     #[test]
     fn srgb8_table_is_the_exact_function() {
         let t = Srgb8::new();
@@ -260,6 +309,15 @@ mod tests {
             vals.extend([s, s.next_down(), s.next_up()]);
         }
         vals.extend((0..ONE_BITS).step_by(4099).map(f32::from_bits));
+        for b in 0..BUCKETS as u32 {
+            vals.push(f32::from_bits(b << BUCKET_SHIFT));
+            vals.push(f32::from_bits(((b + 1) << BUCKET_SHIFT) - 1));
+            let (first, last) = (
+                Srgb8::exact(f32::from_bits(b << BUCKET_SHIFT)),
+                Srgb8::exact(f32::from_bits(((b + 1) << BUCKET_SHIFT) - 1)),
+            );
+            assert!(last - first <= 1, "bucket {b} holds codes {first}..={last}");
+        }
         for c in vals {
             assert_eq!(
                 t.code(c),
@@ -270,6 +328,7 @@ mod tests {
         }
         // Every code is reached, in order.
         assert!(t.start.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(t.start[256], f32::INFINITY);
     }
 
     #[test]
