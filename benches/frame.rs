@@ -170,7 +170,7 @@ fn orange(textured: bool) -> Scene {
 
 /// A scene as the CLI builds it: the script run, its texture functions compiled by shade.
 fn scripted(name: &str, text: &str, width: u32, height: u32, aa: u32) -> Scene {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let opts = soltex_script::Options {
         shaders_dir: Some(root.join("shaders-cpu")),
         ..soltex_script::Options::default()
@@ -267,7 +267,7 @@ fn frame(c: &mut Criterion) {
     // built by the compiled code in every frame) and read by trilinear interpolation.
     let orange20 = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/scenes/photos/photo20.stx"
+        "/../scenes/photos/photo20.stx"
     ))
     .unwrap();
     let textured = scripted("photo20.stx", &orange20, 767, 575, 4);
@@ -287,7 +287,7 @@ fn frame(c: &mut Criterion) {
     }
     let room = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/scenes/photos/photo35.stx"
+        "/../scenes/photos/photo35.stx"
     ))
     .unwrap();
     for (w, h) in [(767, 575), (1280, 1024)] {
@@ -308,7 +308,7 @@ fn frame(c: &mut Criterion) {
 fn ratios() {
     let orange20 = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/scenes/photos/photo20.stx"
+        "/../scenes/photos/photo20.stx"
     ))
     .unwrap();
     let pairs = [
