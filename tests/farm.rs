@@ -394,6 +394,21 @@ fn stitched_exr_with_aovs_equals_the_whole_frame() {
 }
 
 #[test]
+fn stitched_half_exr_and_raw_png_equal_the_whole_frame() {
+    // --half tiles (colour in 16 bits, the depth layer in 32) stitch to the --half whole frame
+    // in every compression; --display raw tiles carry the linear gAMA/cHRM chunks as the whole.
+    for c in ["zip", "piz", "rle"] {
+        stitch_equals_whole(
+            &format!("farm-half-{c}"),
+            "f-####.exr",
+            &["--half", "--aov", "depth", "--exr-compression", c],
+            &["3x2"],
+        );
+    }
+    stitch_equals_whole("farm-raw", "f-####.png", &["--display", "raw"], &["2"]);
+}
+
+#[test]
 fn stitched_tall_exr_equals_the_whole_frame_across_blocks() {
     // 70 rows: tiles of 23-24 rows span EXR's 16-row blocks unevenly.
     stitch_equals_whole_at(

@@ -68,6 +68,7 @@ pub fn job_fingerprint(
         depth: o.depth,
         aovs: o.aov.iter().map(|a| format!("{a:?}")).collect(),
         interpret,
+        half: o.half,
     };
     work::fingerprint(program.sources(), sets, &px)
 }

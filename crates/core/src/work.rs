@@ -298,6 +298,8 @@ pub struct PixelSettings {
     pub depth: u8,
     pub aovs: Vec<String>,
     pub interpret: bool,
+    /// `--half` (EXR colour as 16-bit floats).
+    pub half: bool,
 }
 
 /// The job fingerprint: SHA-256 (hex) of the version, the sources' texts, the `--set` pairs
@@ -329,6 +331,10 @@ pub fn fingerprint(
     field("depth", &[px.depth]);
     field("aov", px.aovs.join(",").as_bytes());
     field("interpret", &[u8::from(px.interpret)]);
+    if px.half {
+        // Only when set, so fingerprints of jobs without it are unchanged.
+        field("half", &[1]);
+    }
     let digest = h.finalize();
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }

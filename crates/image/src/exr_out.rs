@@ -489,6 +489,101 @@ mod tests {
         assert_eq!(bytes, encode_exr(&f, &OutputOptions::default()).unwrap(), "deterministic bytes");
     }
 
+    fn sample_type(img: &exr::image::FlatImage, name: &str) -> SampleType {
+        let ch = img.layer_data[0]
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .unwrap();
+        match &ch.sample_data {
+            FlatSamples::F16(_) => SampleType::F16,
+            FlatSamples::F32(_) => SampleType::F32,
+            FlatSamples::U32(_) => SampleType::U32,
+        }
+    }
+
+    fn values(img: &exr::image::FlatImage, name: &str) -> Vec<f32> {
+        let ch = img.layer_data[0]
+            .channel_data
+            .list
+            .iter()
+            .find(|c| c.name.to_string() == name)
+            .unwrap();
+        (0..ch.sample_data.len())
+            .map(|i| ch.sample_data.value_by_flat_index(i).to_f32())
+            .collect()
+    }
+
+    /// A frame big enough for several 16-row blocks, with smooth and noisy channels.
+    fn big_frame() -> Frame {
+        let (w, h) = (53u32, 70u32);
+        let n = (w * h) as usize;
+        let mut f = Frame::filled(w, h, glam::Vec3::new(0.2, 0.3, 0.4));
+        for (i, p) in f.rgba.iter_mut().enumerate() {
+            let (x, y) = ((i % w as usize) as f32, (i / w as usize) as f32);
+            *p = [x / 53.0, (x * y).sin() * 3.0, 1e-3 * y, (i % 3) as f32 * 0.5];
+        }
+        f.layers.push(FrameLayer {
+            name: "depth",
+            channels: &["Z"],
+            data: (0..n).map(|i| 100.0 + (i as f32).sqrt()).collect(),
+        });
+        f
+    }
+
+    #[test]
+    fn every_compression_is_lossless_and_zip_is_readable() {
+        let f = big_frame();
+        let want = read_back(&encode_exr(&f, &OutputOptions::default()).unwrap());
+        for (c, name) in [
+            (ExrCompression::Zip, Compression::ZIP16),
+            (ExrCompression::Piz, Compression::PIZ),
+            (ExrCompression::Rle, Compression::RLE),
+            (ExrCompression::None, Compression::Uncompressed),
+        ] {
+            let opts = OutputOptions {
+                exr_compression: c,
+                ..OutputOptions::default()
+            };
+            let bytes = encode_exr(&f, &opts).unwrap();
+            let img = read_back(&bytes);
+            assert_eq!(img.layer_data[0].encoding.compression, name);
+            for ch in ["R", "G", "B", "A", "depth.Z"] {
+                assert_eq!(values(&img, ch), values(&want, ch), "{c:?} {ch}");
+                let bits: Vec<u32> = values(&img, ch).iter().map(|v| v.to_bits()).collect();
+                let orig: Vec<u32> = match ch {
+                    "depth.Z" => f.layers[0].data.iter().map(|v| v.to_bits()).collect(),
+                    _ => {
+                        let k = ["R", "G", "B", "A"].iter().position(|x| *x == ch).unwrap();
+                        f.rgba.iter().map(|p| p[k].to_bits()).collect()
+                    }
+                };
+                assert_eq!(bits, orig, "{c:?} {ch}: bit for bit");
+            }
+            assert_eq!(bytes, encode_exr(&f, &opts).unwrap(), "deterministic");
+        }
+    }
+
+    #[test]
+    fn half_stores_colour_in_16_bits_and_layers_in_32() {
+        let f = big_frame();
+        let opts = OutputOptions {
+            half: true,
+            ..OutputOptions::default()
+        };
+        let img = read_back(&encode_exr(&f, &opts).unwrap());
+        for (k, ch) in ["R", "G", "B", "A"].into_iter().enumerate() {
+            assert_eq!(sample_type(&img, ch), SampleType::F16, "{ch}");
+            let want: Vec<f32> = f.rgba.iter().map(|p| f16::from_f32(p[k]).to_f32()).collect();
+            assert_eq!(values(&img, ch), want, "{ch}: the nearest half");
+        }
+        assert_eq!(sample_type(&img, "depth.Z"), SampleType::F32);
+        assert_eq!(values(&img, "depth.Z"), f.layers[0].data);
+        let full = encode_exr(&f, &OutputOptions::default()).unwrap();
+        assert!(encode_exr(&f, &opts).unwrap().len() < full.len());
+    }
+
     #[test]
     fn exr_rejects_bad_layers() {
         let mut f = frame_with_layers();

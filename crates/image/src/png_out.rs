@@ -287,6 +287,84 @@ mod tests {
         assert_eq!(bytes, encode_png(&f, &opts).unwrap());
     }
 
+    /// The chunks of a file, as (type, data), read with a plain walk of the PNG structure
+    /// (length, type, data, CRC), independently of the `png` crate that wrote them.
+    fn chunks(bytes: &[u8]) -> Vec<(String, Vec<u8>)> {
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let mut out = Vec::new();
+        let mut at = 8;
+        while at < bytes.len() {
+            let len = u32::from_be_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+            let kind = String::from_utf8(bytes[at + 4..at + 8].to_vec()).unwrap();
+            out.push((kind, bytes[at + 8..at + 8 + len].to_vec()));
+            at += 12 + len;
+        }
+        assert_eq!(at, bytes.len());
+        out
+    }
+
+    fn be(data: &[u8]) -> Vec<u32> {
+        data.chunks(4)
+            .map(|c| u32::from_be_bytes(c.try_into().unwrap()))
+            .collect()
+    }
+
+    const BT709: [u32; 8] = [31270, 32900, 64000, 33000, 30000, 60000, 15000, 6000];
+
+    #[test]
+    fn colour_chunks_say_srgb_or_linear() {
+        let f = gradient();
+        for depth in [8u8, 16] {
+            let opts = OutputOptions {
+                depth,
+                ..OutputOptions::default()
+            };
+            let c = chunks(&encode_png(&f, &opts).unwrap());
+            let kinds: Vec<&str> = c.iter().map(|(k, _)| k.as_str()).collect();
+            assert_eq!(kinds.first(), Some(&"IHDR"));
+            assert_eq!(kinds.last(), Some(&"IEND"));
+            let idat = kinds.iter().position(|k| *k == "IDAT").unwrap();
+            for k in ["sRGB", "gAMA", "cHRM"] {
+                let at = kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("{k}"));
+                assert!(at < idat, "{k} after IDAT: {kinds:?}");
+            }
+            let get = |k: &str| &c.iter().find(|(x, _)| x == k).unwrap().1;
+            // IHDR: colour type 2 (RGB), the depth.
+            assert_eq!((get("IHDR")[8], get("IHDR")[9]), (depth, 2));
+            assert_eq!(get("sRGB"), &vec![0], "perceptual intent");
+            assert_eq!(be(get("gAMA")), [45455]);
+            assert_eq!(be(get("cHRM")), BT709);
+            assert!(!kinds.contains(&"tEXt"), "no metadata without a job");
+        }
+        let raw = OutputOptions {
+            display: DisplayMode::Raw,
+            ..OutputOptions::default()
+        };
+        let c = chunks(&encode_png(&f, &raw).unwrap());
+        let get = |k: &str| c.iter().find(|(x, _)| x == k).map(|(_, d)| d.clone());
+        assert_eq!(get("sRGB"), None, "linear data is not sRGB");
+        assert_eq!(be(&get("gAMA").unwrap()), [100_000], "gamma 1.0");
+        assert_eq!(be(&get("cHRM").unwrap()), BT709);
+        // The png crate's own reader agrees.
+        let dec = png::Decoder::new(std::io::Cursor::new(encode_png(&f, &raw).unwrap()));
+        let reader = dec.read_info().unwrap();
+        let info = reader.info();
+        assert_eq!(info.color_type, png::ColorType::Rgb);
+        assert_eq!(info.srgb, None);
+        assert_eq!(info.gama_chunk.map(|g| g.into_scaled()), Some(100_000));
+    }
+
+    #[test]
+    fn a_picture_with_alpha_stays_rgba_and_an_opaque_one_is_rgb() {
+        let mut img = image::RgbaImage::from_pixel(3, 2, image::Rgba([10, 20, 30, 255]));
+        let c = chunks(&encode_rgba8_png(&img).unwrap());
+        assert_eq!(c[0].1[9], 2, "RGB");
+        img.put_pixel(1, 1, image::Rgba([1, 2, 3, 4]));
+        let bytes = encode_rgba8_png(&img).unwrap();
+        assert_eq!(chunks(&bytes)[0].1[9], 6, "RGBA");
+        assert_eq!(image::load_from_memory(&bytes).unwrap().to_rgba8(), img);
+    }
+
     #[test]
     fn png16_round_trip() {
         let f = gradient();
