@@ -91,7 +91,12 @@ fn rendered_pngs_are_rgb_and_say_how_to_show_them() {
     let scene = util::repo("scenes/photos/photo20.stx");
     let info = |extra: &[&str], name: &str| {
         let out = d.join(name);
-        let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        let mut args = vec![
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
         args.extend_from_slice(&["--size", "48x36", "-q"]);
         args.extend_from_slice(extra);
         d.soltex(&args).ok();
@@ -110,7 +115,11 @@ fn rendered_pngs_are_rgb_and_say_how_to_show_them() {
         blue: (s(15000), s(6000)),
     };
     let (srgb, srgb_bytes) = info(&[], "srgb.png");
-    assert_eq!(srgb.color_type, png::ColorType::Rgb, "opaque frames carry no alpha");
+    assert_eq!(
+        srgb.color_type,
+        png::ColorType::Rgb,
+        "opaque frames carry no alpha"
+    );
     assert_eq!(srgb.bit_depth, png::BitDepth::Eight);
     assert_eq!(srgb.srgb, Some(png::SrgbRenderingIntent::Perceptual));
     assert_eq!(srgb.gama_chunk.map(|g| g.into_scaled()), Some(45455));
@@ -141,7 +150,10 @@ fn rendered_pngs_are_rgb_and_say_how_to_show_them() {
         for c in 0..3 {
             if pr[c] >= 64 {
                 checked += 1;
-                assert!((oetf(pr[c]) - f64::from(ps[c])).abs() <= 2.0, "{ps:?} {pr:?}");
+                assert!(
+                    (oetf(pr[c]) - f64::from(ps[c])).abs() <= 2.0,
+                    "{ps:?} {pr:?}"
+                );
             }
         }
     }
@@ -157,7 +169,12 @@ fn rendered_exrs_in_half_and_every_compression() {
     let scene = util::repo("scenes/photos/photo35.stx");
     let render = |extra: &[&str], name: &str| {
         let out = d.join(name);
-        let mut args = vec!["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        let mut args = vec![
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
         args.extend_from_slice(&["--size", "40x30", "-q", "--aov", "depth"]);
         args.extend_from_slice(extra);
         d.soltex(&args).ok();

@@ -304,7 +304,13 @@ fn stitch_png(
                 || reader.width != r.width()
                 || reader.height != r.height()
             {
-                let kind = |bytes: usize, d: u8| if bytes * 8 == 3 * usize::from(d) { "RGB" } else { "RGBA" };
+                let kind = |bytes: usize, d: u8| {
+                    if bytes * 8 == 3 * usize::from(d) {
+                        "RGB"
+                    } else {
+                        "RGBA"
+                    }
+                };
                 return Err(io(format!(
                     "error: {} is {}x{} {} at {} bits, but its region {r} at --depth {depth} \
                      needs {}x{} {}",

@@ -253,8 +253,7 @@ impl Spec {
         rows: &mut [Vec<f32>],
         mut fill: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
     ) -> Result<Vec<u8>, ImageError> {
-        let mut data =
-            Vec::with_capacity(height * rows.len() * self.region.width() as usize * 4);
+        let mut data = Vec::with_capacity(height * rows.len() * self.region.width() as usize * 4);
         for dy in 0..height {
             fill(self.region.y0 + (by + dy) as u32, rows)?;
             for (samples, &half) in rows.iter().zip(&self.half) {
@@ -399,8 +398,8 @@ fn exr_err(e: exr::error::Error) -> ImageError {
 mod tests {
     use super::*;
     use exr::prelude::*;
-    use std::io::Cursor;
     use soltex_raster::Layer as FrameLayer;
+    use std::io::Cursor;
 
     fn frame_with_layers() -> Frame {
         let (w, h) = (7u32, 5u32);
@@ -486,7 +485,11 @@ mod tests {
         // Background pixel stays the linear colour with coverage 0.
         assert_eq!(channel(&img, "B")[0], 1.0);
         assert_eq!(channel(&img, "A")[0], 0.0);
-        assert_eq!(bytes, encode_exr(&f, &OutputOptions::default()).unwrap(), "deterministic bytes");
+        assert_eq!(
+            bytes,
+            encode_exr(&f, &OutputOptions::default()).unwrap(),
+            "deterministic bytes"
+        );
     }
 
     fn sample_type(img: &exr::image::FlatImage, name: &str) -> SampleType {
@@ -522,7 +525,12 @@ mod tests {
         let mut f = Frame::filled(w, h, glam::Vec3::new(0.2, 0.3, 0.4));
         for (i, p) in f.rgba.iter_mut().enumerate() {
             let (x, y) = ((i % w as usize) as f32, (i / w as usize) as f32);
-            *p = [x / 53.0, (x * y).sin() * 3.0, 1e-3 * y, (i % 3) as f32 * 0.5];
+            *p = [
+                x / 53.0,
+                (x * y).sin() * 3.0,
+                1e-3 * y,
+                (i % 3) as f32 * 0.5,
+            ];
         }
         f.layers.push(FrameLayer {
             name: "depth",
@@ -575,7 +583,11 @@ mod tests {
         let img = read_back(&encode_exr(&f, &opts).unwrap());
         for (k, ch) in ["R", "G", "B", "A"].into_iter().enumerate() {
             assert_eq!(sample_type(&img, ch), SampleType::F16, "{ch}");
-            let want: Vec<f32> = f.rgba.iter().map(|p| f16::from_f32(p[k]).to_f32()).collect();
+            let want: Vec<f32> = f
+                .rgba
+                .iter()
+                .map(|p| f16::from_f32(p[k]).to_f32())
+                .collect();
             assert_eq!(values(&img, ch), want, "{ch}: the nearest half");
         }
         assert_eq!(sample_type(&img, "depth.Z"), SampleType::F32);
@@ -588,10 +600,16 @@ mod tests {
     fn exr_rejects_bad_layers() {
         let mut f = frame_with_layers();
         f.layers[1].data.pop();
-        assert!(matches!(encode_exr(&f, &OutputOptions::default()), Err(ImageError::BadFrame(_))));
+        assert!(matches!(
+            encode_exr(&f, &OutputOptions::default()),
+            Err(ImageError::BadFrame(_))
+        ));
         let mut f = frame_with_layers();
         let dup = f.layers[0].clone();
         f.layers.push(dup);
-        assert!(matches!(encode_exr(&f, &OutputOptions::default()), Err(ImageError::BadFrame(_))));
+        assert!(matches!(
+            encode_exr(&f, &OutputOptions::default()),
+            Err(ImageError::BadFrame(_))
+        ));
     }
 }

@@ -325,7 +325,10 @@ mod tests {
             assert_eq!(kinds.last(), Some(&"IEND"));
             let idat = kinds.iter().position(|k| *k == "IDAT").unwrap();
             for k in ["sRGB", "gAMA", "cHRM"] {
-                let at = kinds.iter().position(|x| *x == k).unwrap_or_else(|| panic!("{k}"));
+                let at = kinds
+                    .iter()
+                    .position(|x| *x == k)
+                    .unwrap_or_else(|| panic!("{k}"));
                 assert!(at < idat, "{k} after IDAT: {kinds:?}");
             }
             let get = |k: &str| &c.iter().find(|(x, _)| x == k).unwrap().1;

@@ -25,11 +25,11 @@
 //! [`encode_exr_rows_to`] writes into any `Write + Seek` (`exr` seeks back to fill in the
 //! offset table), so a stitched frame never needs its whole file in memory.
 
+use crate::ImageError;
 pub use crate::exr_out::{
     encode_exr_meta, encode_exr_rows, encode_exr_rows_to, exr_channel_half, exr_channel_names,
 };
 pub use crate::png_out::{PngRowWriter, encode_png_meta};
-use crate::ImageError;
 use soltex_raster::Frame;
 use std::io::{BufRead, Seek};
 use std::path::Path;
@@ -180,7 +180,7 @@ impl<R: BufRead + Seek> PngRowReader<R> {
         };
         if channels == 0 || info.interlaced {
             return Err(bad(
-                "not a non-interlaced RGB or RGBA PNG written by soltex".into()
+                "not a non-interlaced RGB or RGBA PNG written by soltex".into(),
             ));
         }
         let depth = match info.bit_depth {
@@ -306,7 +306,7 @@ impl ExrRowReader {
             })
         {
             return Err(bad(
-                "not a single-part float scanline EXR written by soltex".into()
+                "not a single-part float scanline EXR written by soltex".into(),
             ));
         }
         let blocks = reader
@@ -362,7 +362,8 @@ impl ExrRowReader {
                     .ok_or_else(|| bad("more channels than expected".into()))?;
                 slot.resize(line.location.sample_count, 0.0);
                 if self.half[c] {
-                    self.half_row.resize(line.location.sample_count, exr::prelude::f16::ZERO);
+                    self.half_row
+                        .resize(line.location.sample_count, exr::prelude::f16::ZERO);
                     line.read_samples_into_slice(&mut self.half_row)
                         .map_err(|x| bad(x.to_string()))?;
                     for (v, h) in slot.iter_mut().zip(&self.half_row) {
@@ -468,8 +469,7 @@ mod tests {
                 assert_eq!(ra[y - 5].len(), 13 * bpp);
             }
             // Rows fed one by one give the same file.
-            let mut w =
-                PngRowWriter::new(37, 23, &opts, Some(&meta((37, 23), full))).unwrap();
+            let mut w = PngRowWriter::new(37, 23, &opts, Some(&meta((37, 23), full))).unwrap();
             for r in &whole_rows {
                 w.write_row_bytes(r).unwrap();
             }
@@ -528,7 +528,11 @@ mod tests {
         };
         let m = meta((10, 9), r);
         let bytes = encode_exr_meta(&f, &OutputOptions::default(), &m).unwrap();
-        assert_eq!(bytes, encode_exr_meta(&f, &OutputOptions::default(), &m).unwrap(), "deterministic");
+        assert_eq!(
+            bytes,
+            encode_exr_meta(&f, &OutputOptions::default(), &m).unwrap(),
+            "deterministic"
+        );
         let dir = std::env::temp_dir().join(format!("soltex-tile-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("t.exr");
