@@ -181,10 +181,13 @@ pub fn encode_exr_rows_to<W: Write + Seek>(
     write_blocks(out, &spec, Rows::Sequential(&mut row))
 }
 
+/// Fills the rows of one absolute row y, channel by channel (stitch reads them from tiles).
+type RowFn<'a> = dyn FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError> + 'a;
+
 /// Where a block's rows come from: a caller producing them in order (stitch), or a frame in
 /// memory whose rows any thread may read (a render), so blocks are also gathered in parallel.
 enum Rows<'a> {
-    Sequential(&'a mut dyn FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>),
+    Sequential(&'a mut RowFn<'a>),
     Parallel(&'a (dyn Fn(u32, &mut [Vec<f32>]) + Sync)),
 }
 
