@@ -90,6 +90,7 @@ pub fn job_fingerprint(program: &Program, job: &JobArgs) -> String {
         depth: o.depth,
         aovs: o.aov.iter().map(|a| format!("{a:?}")).collect(),
         interpret: job.interpret,
+        half: o.half,
     };
     work::fingerprint(program.sources(), &job.script.sets, &px)
 }
@@ -475,7 +476,7 @@ pub fn write_unit(
     soltex_image::atomic::check_directory(path)?;
     let bytes = match format {
         Format::Png => soltex_image::tile::encode_png_meta(picture, opts, meta)?,
-        Format::Exr => soltex_image::tile::encode_exr_meta(picture, meta)?,
+        Format::Exr => soltex_image::tile::encode_exr_meta(picture, opts, meta)?,
     };
     soltex_image::atomic::write_atomic(path, &bytes)
 }

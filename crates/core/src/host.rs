@@ -120,6 +120,8 @@ impl RenderHost {
                     Compression::Fast => PngCompression::Fast,
                     Compression::Best => PngCompression::Best,
                 },
+                half: o.half,
+                exr_compression: o.exr_compression.into(),
             },
             aovs: o
                 .aov
@@ -278,7 +280,7 @@ impl Host for RenderHost {
                             soltex_image::tile::encode_png_meta(picture, &output, &meta)
                         }
                         soltex_image::Format::Exr => {
-                            soltex_image::tile::encode_exr_meta(picture, &meta)
+                            soltex_image::tile::encode_exr_meta(picture, &output, &meta)
                         }
                     };
                     self.streamed = Some(bytes.map_err(io)?);
@@ -852,6 +854,8 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
                 display: Display::Srgb,
                 depth: 8,
                 png_compression: Compression::Fast,
+                half: false,
+                exr_compression: crate::cli::ExrCompressionArg::Zip,
                 aov: args.aov.clone(),
             },
             interpret: false,

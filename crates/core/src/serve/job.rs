@@ -208,6 +208,7 @@ fn output_options(scene: &Scene) -> OutputOptions {
         depth: 8,
         dither: scene.settings.dither,
         compression: PngCompression::Fast,
+        ..OutputOptions::default()
     }
 }
 
@@ -293,7 +294,7 @@ pub fn file(
     };
     let frame = raster(&scene, program.as_ref(), aovs, budget)?;
     let bytes = if exr {
-        soltex_image::encode_exr(&frame)
+        soltex_image::encode_exr(&frame, &output_options(&scene))
     } else {
         soltex_image::encode_png(&frame, &output_options(&scene))
     };
