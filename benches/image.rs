@@ -29,11 +29,11 @@ fn photo35(
         soltex_script::Program::load_source("photo35.stx", &text, &opts).expect("scene loads");
     let mut host = soltex_script::Collect::new(1);
     program.run(&opts, &mut host).expect("scene runs");
-    let textures = host
-        .interpreted(0, &opts.budget)
-        .map(|t| -> Box<dyn soltex_scene::TextureFns> {
-            Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
-        });
+    let textures =
+        host.interpreted(0, &opts.budget)
+            .map(|t| -> Box<dyn soltex_scene::TextureFns> {
+                Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
+            });
     let mut scene = host.scenes.pop().expect("scene calls image");
     scene.settings.width = width;
     scene.settings.height = height;
@@ -57,7 +57,14 @@ fn writers(c: &mut Criterion) {
         ..RenderOptions::default()
     };
     c.bench_function("render/photo35 1280x1024 aa4", |b| {
-        b.iter(|| render(black_box(&big), big_tex.as_deref(), &RenderOptions::default()).unwrap())
+        b.iter(|| {
+            render(
+                black_box(&big),
+                big_tex.as_deref(),
+                &RenderOptions::default(),
+            )
+            .unwrap()
+        })
     });
     c.bench_function("render/photo35 1280x1024 aa4 4 aovs", |b| {
         b.iter(|| render(black_box(&big), big_tex.as_deref(), &with_aovs).unwrap())

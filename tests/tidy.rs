@@ -54,7 +54,7 @@ const MAX_LINES: usize = 1200;
 
 /// Files still over [`MAX_LINES`] whose split belongs to another change in flight; each entry
 /// goes when that change lands (an entry that is no longer over the limit fails the test).
-const OVER_LIMIT_FOR_NOW: &[&str] = &["crates/script/src/interp.rs"];
+const OVER_LIMIT_FOR_NOW: &[&str] = &[];
 
 #[test]
 fn no_library_source_file_is_longer_than_the_limit() {

@@ -268,8 +268,7 @@ impl Host for RenderHost {
             ..self.output
         };
         let (w, h) = (scene.settings.width, scene.settings.height);
-        let io =
-            |e: soltex_image::ImageError| HostError::new(ErrorKind::Io, format!("error: {e}"));
+        let io = |e: soltex_image::ImageError| HostError::new(ErrorKind::Io, format!("error: {e}"));
         for (unit, picture) in units.iter().zip(&pictures) {
             let meta = self.plan.meta(frame, w, h, unit.rect);
             match self.stdout {
@@ -870,8 +869,7 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
             ..Default::default()
         },
     };
-    let mut plan =
-        crate::farm::Plan::new(&render_args.output, &render_args.farm, opts.max_frames)?;
+    let mut plan = crate::farm::Plan::new(&render_args.output, &render_args.farm, opts.max_frames)?;
     plan.fingerprint = crate::farm::job_fingerprint(&program, &render_args.job);
     let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);

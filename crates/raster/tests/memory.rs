@@ -34,11 +34,11 @@ fn orange(
         .expect("photo20 loads");
     let mut host = soltex_script::Collect::new(1);
     program.run(&opts, &mut host).expect("photo20 runs");
-    let textures = host
-        .interpreted(0, &opts.budget)
-        .map(|t| -> Box<dyn soltex_scene::TextureFns> {
-            Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
-        });
+    let textures =
+        host.interpreted(0, &opts.budget)
+            .map(|t| -> Box<dyn soltex_scene::TextureFns> {
+                Box::new(soltex_shade::compile(t.program()).expect("textures compile"))
+            });
     let mut scene = host.scenes.pop().expect("photo20 calls image");
     scene.settings.width = w;
     scene.settings.height = h;

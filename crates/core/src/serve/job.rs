@@ -219,7 +219,12 @@ pub fn picture(
     budget: &Arc<Budget>,
 ) -> Result<Picture, JobError> {
     let (scene, program, frames, log) = scene_of(args, req, budget)?;
-    let frame = raster(&scene, program.as_ref(), req.aov.into_iter().collect(), budget)?;
+    let frame = raster(
+        &scene,
+        program.as_ref(),
+        req.aov.into_iter().collect(),
+        budget,
+    )?;
     let rgba = match req.aov {
         None => {
             let mut px = soltex_image::to_rgba8(&frame, &output_options(&scene));

@@ -254,8 +254,16 @@ impl<'a> Checker<'a> {
         match b.kind {
             Kind::ExternOnly => {
                 self.diags.push(
-                    Diagnostic::error(format!("`{}` is accepted in extern lines only; it does nothing here", callee.name), span)
-                        .with_note("figures come from load('file.obj') or a generator such as sphere(...)"),
+                    Diagnostic::error(
+                        format!(
+                            "`{}` is accepted in extern lines only; it does nothing here",
+                            callee.name
+                        ),
+                        span,
+                    )
+                    .with_note(
+                        "figures come from load('file.obj') or a generator such as sphere(...)",
+                    ),
                 );
                 return None;
             }
