@@ -124,12 +124,15 @@ pub fn new_budget(args: &ScriptArgs) -> Arc<Budget> {
     crate::budget(args.limits.max_memory, args.limits.timeout)
 }
 
+/// A frame ready to render: its scene, its texture program, the scene's frame count and its log.
+type Staged = (Scene, Option<Arc<TextureProgram>>, u32, Vec<String>);
+
 /// Runs the scene and returns the scene of the frame asked for, with the frame count and log.
 fn scene_of(
     args: &ScriptArgs,
     req: &Request,
     budget: &Arc<Budget>,
-) -> Result<(Scene, Option<Arc<TextureProgram>>, u32, Vec<String>), JobError> {
+) -> Result<Staged, JobError> {
     let opts = options(args, &req.sets, budget)?;
     let program = Program::load(&args.scene, &opts)?;
     let mut host = Take {
