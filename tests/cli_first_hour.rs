@@ -225,6 +225,11 @@ fn outputs_are_checked_before_the_scene_runs() {
         ],
         "--display, --png-compression only apply to PNG",
     );
+    usage(&["-o", "x.png", "--half"], "--half only applies to EXR");
+    usage(
+        &["-o", "x.png", "--half", "--exr-compression", "piz"],
+        "--half, --exr-compression only apply to EXR",
+    );
     usage(
         &["-o", "x.png", "--format", "exr"],
         "--format exr disagrees",

@@ -109,7 +109,28 @@ pub fn check_format_flags(
                 )))
             }
         }
-        Format::Png => Ok(()),
+        Format::Png => {
+            let exr_only: Vec<&str> =
+                [("half", "--half"), ("exr_compression", "--exr-compression")]
+                    .into_iter()
+                    .filter(|(id, _)| given(id))
+                    .map(|(_, flag)| flag)
+                    .collect();
+            if exr_only.is_empty() {
+                Ok(())
+            } else {
+                let verb = if exr_only.len() == 1 {
+                    "applies"
+                } else {
+                    "apply"
+                };
+                Err(usage(format!(
+                    "error: {} only {verb} to EXR output, and this output is PNG\n  \
+                     = note: write to a .exr file (or --format exr)",
+                    exr_only.join(", ")
+                )))
+            }
+        }
     }
 }
 

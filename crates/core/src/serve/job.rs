@@ -128,11 +128,7 @@ pub fn new_budget(args: &ScriptArgs) -> Arc<Budget> {
 type Staged = (Scene, Option<Arc<TextureProgram>>, u32, Vec<String>);
 
 /// Runs the scene and returns the scene of the frame asked for, with the frame count and log.
-fn scene_of(
-    args: &ScriptArgs,
-    req: &Request,
-    budget: &Arc<Budget>,
-) -> Result<Staged, JobError> {
+fn scene_of(args: &ScriptArgs, req: &Request, budget: &Arc<Budget>) -> Result<Staged, JobError> {
     let opts = options(args, &req.sets, budget)?;
     let program = Program::load(&args.scene, &opts)?;
     let mut host = Take {
