@@ -812,19 +812,26 @@ impl<'a> Interp<'a> {
         Ok(bytes)
     }
 
-    fn call_user(&mut self, id: RoutineId, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
+    /// What every call does first: finds routine `id`, counts the call in the iteration
+    /// budget, enters one level deeper and charges its frame. On success the caller owes
+    /// `self.depth -= 1` and `self.budget.release(charged)`; on failure nothing is owed.
+    fn begin_call(&mut self, id: RoutineId, span: Span) -> Rt<(&'a Routine, u64)> {
         let Some(r) = self.routines.get(id as usize) else {
             return Err(RtError::new("internal error: unknown routine", span));
         };
         self.tick(span, true)?;
         self.enter(span)?;
-        let charged = match self.charge_frame(id, r, span) {
-            Ok(c) => c,
+        match self.charge_frame(id, r, span) {
+            Ok(charged) => Ok((r, charged)),
             Err(e) => {
                 self.depth -= 1;
-                return Err(e);
+                Err(e)
             }
-        };
+        }
+    }
+
+    fn call_user(&mut self, id: RoutineId, args: &[Arg], base: usize, span: Span) -> Rt<Value> {
+        let (r, charged) = self.begin_call(id, span)?;
         let new_base = self.stack.len();
         for a in args {
             let v = match a {
@@ -880,18 +887,7 @@ impl<'a> Interp<'a> {
         vals: Vec<Value>,
         span: Span,
     ) -> Rt<(Value, Vec<Value>)> {
-        let Some(r) = self.routines.get(id as usize) else {
-            return Err(RtError::new("internal error: unknown routine", span));
-        };
-        self.tick(span, true)?;
-        self.enter(span)?;
-        let charged = match self.charge_frame(id, r, span) {
-            Ok(c) => c,
-            Err(e) => {
-                self.depth -= 1;
-                return Err(e);
-            }
-        };
+        let (r, charged) = self.begin_call(id, span)?;
         let scratch = self.stack.len();
         let n = vals.len();
         self.stack.extend(vals);
