@@ -89,3 +89,19 @@ fn no_library_source_file_is_longer_than_the_limit() {
         long.join("\n")
     );
 }
+
+#[test]
+fn the_licenses_the_manifest_names_are_in_the_repository() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
+    assert!(
+        manifest.contains(r#"license = "MIT OR Apache-2.0""#),
+        "Cargo.toml's workspace license changed: update LICENSE-* and this test"
+    );
+    let mit = std::fs::read_to_string(root.join("LICENSE-MIT")).expect("LICENSE-MIT");
+    assert!(mit.starts_with("Copyright (c)") && mit.contains("Permission is hereby granted"));
+    let apache = std::fs::read_to_string(root.join("LICENSE-APACHE")).expect("LICENSE-APACHE");
+    assert!(apache.contains("Apache License") && apache.contains("Version 2.0, January 2004"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    assert!(readme.contains("LICENSE-MIT") && readme.contains("LICENSE-APACHE"));
+}
