@@ -168,3 +168,15 @@ fn examples_are_read_with_their_lines_and_words() {
     let r = dir.soltex(&["check", "bad.stx"]).fails_with(2);
     assert!(r.stderr.contains("bad.stx:2:3"), "{}", r.stderr);
 }
+
+#[test]
+fn every_docs_page_is_linked_from_the_readme() {
+    let readme = std::fs::read_to_string(util::root().join("README.md")).expect("README.md");
+    for page in pages() {
+        let name = page.file_name().unwrap().to_string_lossy();
+        assert!(
+            readme.contains(&format!("(docs/{name})")),
+            "README.md does not link docs/{name}"
+        );
+    }
+}
