@@ -125,18 +125,45 @@ fn pick(d: &Dir, scene: &std::path::Path, x: usize, y: usize) -> String {
         .to_string()
 }
 
+/// The median tilt (degrees) of `bumped`'s normals away from `smooth`'s.
+fn median_tilt(bumped: &Exr, smooth: &Exr) -> f32 {
+    let t = tilts(bumped, smooth);
+    assert!(t.len() > 3000, "the vase covers {} pixels", t.len());
+    quantile(&t, 0.5)
+}
+
+/// Photos 01 and 02 (§II-3): "exactly the same texture, except that the amplitude of the
+/// height variation is twice as large in 1 as in 2". The two scenes must differ in Fact
+/// alone, and the median tilt of the normal (the `normal` AOV against the smooth vase) must
+/// be at least 1.5 times larger in 01: the doubling is visible, not lost to a saturated
+/// relief. The control renders 01 with Fact = 1 (what 02 has): the same check must fail there,
+/// so it measures Fact and nothing else.
 #[test]
 fn photo01_has_twice_the_relief_of_photo02() {
+    let (s1, s2) = (
+        std::fs::read_to_string(photo("photo01")).unwrap(),
+        std::fs::read_to_string(photo("photo02")).unwrap(),
+    );
+    let code = |s: &str| s[s.find('}').unwrap()..].to_string();
+    assert_eq!(
+        code(&s1).replace("param fact: real := 2 ", "param fact: real := 1 "),
+        code(&s2),
+        "photos 01 and 02 should differ in Fact alone"
+    );
     let d = Dir::new("photo01-02");
     let smooth = render(&d, &photo("photo02"), "flat.exr", &["fact=0"]);
     let one = render(&d, &photo("photo01"), "p01.exr", &[]);
     let two = render(&d, &photo("photo02"), "p02.exr", &[]);
-    let (t1, t2) = (tilts(&one, &smooth), tilts(&two, &smooth));
-    assert!(t1.len() > 3000, "the vase covers {} pixels", t1.len());
-    let (m1, m2) = (quantile(&t1, 0.5), quantile(&t2, 0.5));
+    let halved = render(&d, &photo("photo01"), "p01-fact1.exr", &["fact=1"]);
+    let (m1, m2, mh) = (
+        median_tilt(&one, &smooth),
+        median_tilt(&two, &smooth),
+        median_tilt(&halved, &smooth),
+    );
     eprintln!(
-        "median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}",
-        m1 / m2
+        "median tilt: photo 01 {m1:.2}°, photo 02 {m2:.2}°, ratio {:.3}; photo 01 at Fact = 1 {mh:.2}°, ratio {:.3}",
+        m1 / m2,
+        mh / m2
     );
     assert!(
         m2 > 3.0,
@@ -145,6 +172,10 @@ fn photo01_has_twice_the_relief_of_photo02() {
     assert!(
         m1 >= 1.5 * m2,
         "photo 01 should show clearly more relief than photo 02: median tilt {m1}° vs {m2}°"
+    );
+    assert!(
+        mh < 1.5 * m2 && (mh - m2).abs() < 0.05 * m2,
+        "the control (photo 01 at Fact = 1) should match photo 02: {mh}° vs {m2}°"
     );
     // What one sees: the change of luminance the relief makes against the smooth vase.
     let shade = |e: &Exr| {
