@@ -1,13 +1,14 @@
 //! Caption checks for the reworked photos (issue 17): each test renders a photo scene of
-//! `scenes/photos/` with the real binary at 160×120 (or, for the fine textures of photos 28
+//! `scenes/photos/` with the real binary at 160×120 (or, for the fine textures of photos 08
 //! and 29, a 160×120 region of the full 767×575 frame) and measures, in its EXR layers
 //! (`normal`, `texcoord`, the colour) or through `soltex pick`, what the photo's caption
-//! claims: photo 01 has twice the relief of photo 02, photo 35's floor fog is a gradient that
-//! reaches the table top, photo 18's relief is a spread of slopes rather than two tones, and
-//! photos 25, 28, 29 show no seam at the edges of their texture layout or of Hasard's cells.
-//! Each check fails on the scene it replaced except photo 01's (whose tilt ratio was already
-//! 1.9; see scenes/README.md). The golden images (`tests/golden.rs`) pin the pixels; these
-//! tests pin the meaning.
+//! claims: photo 01 has twice the relief of photo 02 (and the check fails when it has not),
+//! photo 35's floor fog is a gradient that reaches the table top, photo 18's relief is a
+//! spread of slopes rather than two tones, photo 25's centres show as even rings with no seam
+//! where the copies meet, photo 28's relief is steep and varied enough to read as ridges and
+//! valleys, photo 08's centre is mirrored four ways, and photo 29 shows no seam at the edges
+//! of Hasard's cells. The golden images (`tests/golden.rs`) pin the pixels; these tests pin
+//! the meaning.
 
 mod util;
 
@@ -380,8 +381,157 @@ fn photo25_rings_have_no_seams() {
     );
 }
 
-/// Photos 28 and 29: Hasard's cells (32 per unit of texture space, SPEC §7.3) must not show
-/// as seams: the normal must not step more across a cell edge than inside a cell.
+/// Photo 25: each centre shows as a ring. Per covered pixel, its distance r to the nearest
+/// centre of the texture space's copies (from the `texcoord` layer; the centre is the middle
+/// of each copy) and its luminance: the mean luminance by ring of width 0.02 must peak at a
+/// radius r₀ with 0.06 ≤ r₀ ≤ 0.42, a fifth above both the darkest of the disc inside it and
+/// of the ground outside it, and the ring must be lit the same all the way round (a mound lit from one side
+/// is bright on one side and dark on the other: the mean luminance by eighth of the ring then
+/// varies about as much as the ring stands out).
+#[test]
+fn photo25_centres_show_as_even_rings() {
+    let d = Dir::new("photo25-rings");
+    let e = render(&d, &photo("photo25"), "p25.exr", &[]);
+    const BINS: usize = 25;
+    let (mut sum, mut count) = ([0.0f64; BINS], [0usize; BINS]);
+    let mut pixels = Vec::new();
+    for y in 0..H {
+        for x in 0..W {
+            if normal(&e, x, y).is_none() {
+                continue;
+            }
+            let (u, v) = (
+                e.at("texcoord.X", x, y) - 0.5,
+                e.at("texcoord.Z", x, y) - 0.5,
+            );
+            let r = (u * u + v * v).sqrt();
+            let l = lum(&e, x, y);
+            let b = (r / 0.02) as usize;
+            if b < BINS {
+                sum[b] += l as f64;
+                count[b] += 1;
+            }
+            pixels.push((r, v.atan2(u), l));
+        }
+    }
+    let profile: Vec<f32> = (0..BINS)
+        .map(|b| (sum[b] / count[b].max(1) as f64) as f32)
+        .collect();
+    eprintln!("photo 25: mean luminance by radius (bins of 0.02): {profile:.3?}");
+    assert!(count.iter().take(BINS - 1).all(|&c| c > 10), "{count:?}");
+    let peak = (3..BINS - 3)
+        .max_by(|&a, &b| profile[a].total_cmp(&profile[b]))
+        .unwrap();
+    let r0 = (peak as f32 + 0.5) * 0.02;
+    let low = |r: std::ops::Range<usize>| profile[r].iter().cloned().fold(f32::MAX, f32::min);
+    let (inside, outside, ring) = (low(2..peak), low(peak..BINS), profile[peak]);
+    eprintln!(
+        "photo 25: ring at r = {r0:.2}: {ring:.3}, the disc inside {inside:.3}, the ground outside {outside:.3}"
+    );
+    assert!(
+        (0.06..=0.42).contains(&r0),
+        "the ring should lie around the centre, not at the copies' edges: r = {r0}"
+    );
+    assert!(
+        ring > 1.2 * inside && ring > 1.2 * outside,
+        "the ring should stand out: {ring} at r = {r0}, {inside} inside, {outside} outside"
+    );
+    // The ring's eighths: the pixels within 0.03 of r₀, by the angle about the centre.
+    let mut eighth = [(0.0f64, 0usize); 8];
+    for &(r, a, l) in &pixels {
+        if (r - r0).abs() < 0.03 {
+            let k = (((a + std::f32::consts::PI) / (std::f32::consts::PI / 4.0)) as usize).min(7);
+            eighth[k].0 += l as f64;
+            eighth[k].1 += 1;
+        }
+    }
+    let means: Vec<f32> = eighth
+        .iter()
+        .map(|&(s, n)| {
+            assert!(n > 10, "ring eighths: {eighth:?}");
+            (s / n as f64) as f32
+        })
+        .collect();
+    let (lo, hi) = means
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(lo, hi), &m| (lo.min(m), hi.max(m)));
+    eprintln!("photo 25: the ring's eighths {means:.3?}");
+    assert!(
+        hi - lo < 0.25 * (ring - inside.max(outside)),
+        "the ring should be even all round: eighths from {lo} to {hi}, the ring stands {} out",
+        ring - inside.max(outside)
+    );
+}
+
+/// Photo 08: blots with the four-way symmetry of the mirror planes at the centre. In the
+/// 160 × 120 middle of the full frame (the planes x = 0 and y = 0 cross at its centre), the
+/// luminance must correlate with its own mirror images left-right and top-bottom (what one
+/// sees is symmetric, not only the relief), and the blots must be there: the normals' tilt
+/// varies over the region.
+#[test]
+fn photo08_centre_blots_are_mirrored_four_ways() {
+    let d = Dir::new("photo08");
+    let e = render_middle(&d, &photo("photo08"), "p08.exr");
+    // The frame is 767 × 575: its centre is pixel (383, 287), the middle region starts at
+    // (303, 227), so pixel (x, y) of the region mirrors to (160 − x, y) and (x, 120 − y).
+    let corr = |pairs: &[(f32, f32)]| {
+        let n = pairs.len() as f64;
+        let (ma, mb) = pairs.iter().fold((0.0, 0.0), |(a, b), &(x, y)| {
+            (a + x as f64 / n, b + y as f64 / n)
+        });
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for &(a, b) in pairs {
+            let (a, b) = (a as f64 - ma, b as f64 - mb);
+            sab += a * b;
+            saa += a * a;
+            sbb += b * b;
+        }
+        (sab / (saa * sbb).sqrt()) as f32
+    };
+    let (mut lr, mut tb) = (Vec::new(), Vec::new());
+    for y in 1..H {
+        for x in 1..W {
+            lr.push((lum(&e, x, y), lum(&e, W - x, y)));
+            tb.push((lum(&e, x, y), lum(&e, x, H - y)));
+        }
+    }
+    // A control: the region against itself shifted by a quarter of its width.
+    let shifted: Vec<(f32, f32)> = (1..H)
+        .flat_map(|y| (1..W / 2).map(move |x| (x, y)))
+        .map(|(x, y)| (lum(&e, x, y), lum(&e, x + W / 4, y)))
+        .collect();
+    let (clr, ctb, cshift) = (corr(&lr), corr(&tb), corr(&shifted));
+    let mut tilt = Vec::new();
+    for y in 0..H {
+        for x in 0..W {
+            let n = normal(&e, x, y).expect("the panel fills the frame");
+            tilt.push(angle(n, [0.0, 0.0, -1.0]));
+        }
+    }
+    let (t10, t50, t90) = (
+        quantile(&tilt, 0.1),
+        quantile(&tilt, 0.5),
+        quantile(&tilt, 0.9),
+    );
+    eprintln!(
+        "photo 08: mirror correlation of the luminance left-right {clr:.3}, top-bottom {ctb:.3} (shifted: {cshift:.3}); tilt 10/50/90 % {t10:.1}° {t50:.1}° {t90:.1}°"
+    );
+    assert!(
+        clr > 0.9 && ctb > 0.9,
+        "the centre should be mirrored four ways: correlations {clr} (left-right), {ctb} (top-bottom)"
+    );
+    assert!(
+        cshift < 0.5,
+        "a shifted copy should not match (the pattern is not uniform): {cshift}"
+    );
+    assert!(
+        t90 - t10 > 10.0 && t90 < 80.0,
+        "the blots' slopes should vary without saturating: tilt 10 % {t10}°, 90 % {t90}°"
+    );
+}
+
+/// Photo 29: Hasard's cells (32 per unit of texture space, SPEC §7.3) must not show as
+/// seams: the normal must not step more across a cell edge than inside a cell.
 fn no_hasard_seams(stem: &str, axes: &[usize]) {
     let d = Dir::new(stem);
     let e = render_middle(&d, &photo(stem), &format!("{stem}.exr"));
@@ -404,7 +554,57 @@ fn photo29_plaster_has_no_hasard_seams() {
     no_hasard_seams("photo29", &[0, 1]);
 }
 
+/// Photo 28: relief that reads as a landscape of ridges and valleys, not as gently rolling
+/// ground: the tilts of the normals (against the same plain with no relief) spread over a
+/// range with a median of at least 15° and few saturated past 80°, and the low sun leaves a
+/// real share of the ground in shade (the luminance of the slopes turned away from it) as well
+/// as lit.
 #[test]
-fn photo28_landscape_has_no_hasard_seams() {
-    no_hasard_seams("photo28", &[0, 1, 2]);
+fn photo28_relief_reads_as_ridges_and_valleys() {
+    let d = Dir::new("photo28");
+    let smooth = render(&d, &photo("photo28"), "flat.exr", &["fact=0"]);
+    let bumped = render(&d, &photo("photo28"), "p28.exr", &[]);
+    let t = tilts(&bumped, &smooth);
+    assert!(t.len() > 10000, "the plain covers {} pixels", t.len());
+    let mut bins = [0usize; 9];
+    for a in &t {
+        bins[((a / 10.0) as usize).min(8)] += 1;
+    }
+    let share: Vec<f32> = bins.iter().map(|&b| b as f32 / t.len() as f32).collect();
+    let median = quantile(&t, 0.5);
+    eprintln!(
+        "photo 28 tilt quartiles {:.1}° {median:.1}° {:.1}°, share per 10° bin {share:.3?}",
+        quantile(&t, 0.25),
+        quantile(&t, 0.75)
+    );
+    assert!(median >= 15.0, "the relief is too gentle: median tilt {median}°");
+    assert!(
+        share[8] < 0.1,
+        "{} of the normals are tilted past 80° (saturated relief)",
+        share[8]
+    );
+    let populated = share.iter().filter(|&&s| s >= 0.1).count();
+    assert!(
+        populated >= 3,
+        "the tilts should spread over at least three 10° bins holding 10 % each: {share:?}"
+    );
+    // Lit and shaded: against the flat plain's luminance, the share of the ground darker by a
+    // quarter and the share lighter by a quarter.
+    let (mut dark, mut light, mut n) = (0usize, 0usize, 0usize);
+    for y in 0..H {
+        for x in 0..W {
+            if normal(&bumped, x, y).is_some() && normal(&smooth, x, y).is_some() {
+                let (l, l0) = (lum(&bumped, x, y), lum(&smooth, x, y));
+                n += 1;
+                dark += (l < 0.75 * l0) as usize;
+                light += (l > 1.25 * l0) as usize;
+            }
+        }
+    }
+    let (dark, light) = (dark as f32 / n as f32, light as f32 / n as f32);
+    eprintln!("photo 28: {dark:.3} of the ground in shade, {light:.3} lit");
+    assert!(
+        dark > 0.2 && light > 0.2,
+        "a low sun over ridges should leave both shaded and lit slopes: {dark} in shade, {light} lit"
+    );
 }
