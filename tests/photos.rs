@@ -577,7 +577,10 @@ fn photo28_relief_reads_as_ridges_and_valleys() {
         quantile(&t, 0.25),
         quantile(&t, 0.75)
     );
-    assert!(median >= 15.0, "the relief is too gentle: median tilt {median}°");
+    assert!(
+        median >= 15.0,
+        "the relief is too gentle: median tilt {median}°"
+    );
     assert!(
         share[8] < 0.1,
         "{} of the normals are tilted past 80° (saturated relief)",
