@@ -27,9 +27,14 @@ fn render(d: &Dir, scene: &std::path::Path, out: &str, sets: &[&str]) -> Exr {
 /// Renders the 160×120 middle of `scene`'s own 767×575 frame (`--region`): the full
 /// resolution, where a texture finer than the small renders' pixels is resolved.
 fn render_middle(d: &Dir, scene: &std::path::Path, out: &str) -> Exr {
+    render_middle_with(d, scene, out, &[])
+}
+
+/// As [`render_middle`], with `--set` overrides.
+fn render_middle_with(d: &Dir, scene: &std::path::Path, out: &str, sets: &[&str]) -> Exr {
     let (x0, y0) = ((767 - W) / 2, (575 - H) / 2);
     let region = format!("{x0},{y0},{},{}", x0 + W, y0 + H);
-    run_render(d, scene, out, &[], &["--region", &region]);
+    run_render(d, scene, out, sets, &["--region", &region]);
     let stem = out.trim_end_matches(".exr");
     Exr::read(&d.join(&format!(
         "{stem}.region-{x0}-{y0}-{}-{}.exr",
@@ -551,19 +556,96 @@ fn no_hasard_seams(stem: &str, axes: &[usize]) {
 
 #[test]
 fn photo29_plaster_has_no_hasard_seams() {
-    no_hasard_seams("photo29", &[0, 1]);
+    no_hasard_seams("photo29", &[0, 1, 2]);
+}
+
+/// The highest peak of the luminance autocorrelation along the rows of `e` (each row less its
+/// mean, summed over rows, over the lag-0 sum), at lags from the end of the central peak (the
+/// first lag where it stops falling) to 60 pixels: high when a pattern repeats along the rows
+/// (Hasard's zebra stripes repeat once per cell), near 0 for a grain with no period. Returns
+/// (peak, its lag).
+fn row_period_peak(e: &Exr) -> (f32, usize) {
+    let rows: Vec<Vec<f64>> = (0..H)
+        .map(|y| {
+            let l: Vec<f64> = (0..W).map(|x| lum(e, x, y) as f64).collect();
+            let m = l.iter().sum::<f64>() / W as f64;
+            l.iter().map(|v| v - m).collect()
+        })
+        .collect();
+    let r = |k: usize| -> f64 {
+        rows.iter()
+            .map(|l| (0..W - k).map(|x| l[x] * l[x + k]).sum::<f64>() / (W - k) as f64)
+            .sum()
+    };
+    let r0 = r(0);
+    assert!(r0 > 0.0, "the wall's luminance does not vary");
+    let ac: Vec<f32> = (0..=60).map(|k| (r(k) / r0) as f32).collect();
+    // Past the central peak: from the first lag where the correlation stops falling.
+    let first = (1..60).find(|&k| ac[k + 1] >= ac[k]).unwrap_or(60);
+    (first..=60)
+        .map(|k| (ac[k], k))
+        .fold((f32::MIN, 0), |a, b| if b.0 > a.0 { b } else { a })
+}
+
+/// Photo 29: plaster, not zebra stripes: in the middle of the full frame, the luminance along
+/// the rows has no dominant period. The scene it replaces (Hasard's stripes under a 64³ table
+/// on a wall parallel to two axes of the texture space) peaks at 0.19 at 23 pixels (0.17 at
+/// 11: its stripes repeat every 11 or 12 pixels); this one at 0.05.
+#[test]
+fn photo29_plaster_has_no_stripes() {
+    let d = Dir::new("photo29-stripes");
+    let e = render_middle(&d, &photo("photo29"), "p29.exr");
+    let (peak, lag) = row_period_peak(&e);
+    eprintln!("photo 29: row autocorrelation peaks at {peak:.3} (lag {lag} px)");
+    assert!(
+        peak < 0.1,
+        "photo 29 repeats along its rows (stripes): autocorrelation {peak} at {lag} px"
+    );
+}
+
+/// Photo 28 keeps the sandpaper's random part (§V-1: C > 0.3) and it shows: the scene's C
+/// is above 0.3, and the same view with C = 0 tilts the normals differently (the median
+/// angle between the two renders' normals is large), so the random phase is not lost in
+/// the table.
+#[test]
+fn photo28_keeps_the_random_part() {
+    let d = Dir::new("photo28-random");
+    let out = d
+        .soltex(&["params", photo("photo28").to_str().unwrap()])
+        .ok()
+        .stdout;
+    let c: f64 = out
+        .lines()
+        .find_map(|l| {
+            let mut w = l.split_whitespace();
+            (w.next() == Some("c")).then(|| w.find_map(|v| v.parse().ok()))?
+        })
+        .unwrap_or_else(|| panic!("no param c in {out:?}"));
+    assert!(c > 0.3, "photo 28's random part C = {c} is not above 0.3");
+    let with = render_middle(&d, &photo("photo28"), "c.exr");
+    let without = render_middle_with(&d, &photo("photo28"), "c0.exr", &["c=0"]);
+    let t = tilts(&with, &without);
+    assert!(t.len() > 10000, "the land covers {} pixels", t.len());
+    let median = quantile(&t, 0.5);
+    eprintln!("photo 28: median angle between the normals with C = {c} and C = 0: {median:.1}°");
+    assert!(
+        median > 10.0,
+        "photo 28's random part barely changes the relief: {median}°"
+    );
 }
 
 /// Photo 28: relief that reads as a landscape of ridges and valleys, not as gently rolling
-/// ground: the tilts of the normals (against the same plain with no relief) spread over a
-/// range with a median of at least 15° and few saturated past 80°, and the low sun leaves a
-/// real share of the ground in shade (the luminance of the slopes turned away from it) as well
-/// as lit.
+/// ground. In the middle of the full frame (the table's cells are a few pixels wide: a
+/// 160×120 render smooths them away), the tilts of the normals (against the same land with
+/// no relief) spread over a range with a median of at least 15° and few saturated past 80°,
+/// and the low sun leaves a real share of the ground in shade and lit: the diffuse term
+/// N·L of the perturbed normal against the flat land's, darker or lighter by a quarter (the
+/// colour comes from height, so the normals rather than the luminance are compared).
 #[test]
 fn photo28_relief_reads_as_ridges_and_valleys() {
     let d = Dir::new("photo28");
-    let smooth = render(&d, &photo("photo28"), "flat.exr", &["fact=0"]);
-    let bumped = render(&d, &photo("photo28"), "p28.exr", &[]);
+    let smooth = render_middle_with(&d, &photo("photo28"), "flat.exr", &["fact=0"]);
+    let bumped = render_middle(&d, &photo("photo28"), "p28.exr");
     let t = tilts(&bumped, &smooth);
     assert!(t.len() > 10000, "the plain covers {} pixels", t.len());
     let mut bins = [0usize; 9];
@@ -591,16 +673,22 @@ fn photo28_relief_reads_as_ridges_and_valleys() {
         populated >= 3,
         "the tilts should spread over at least three 10° bins holding 10 % each: {share:?}"
     );
-    // Lit and shaded: against the flat plain's luminance, the share of the ground darker by a
-    // quarter and the share lighter by a quarter.
+    // Lit and shaded: N·L against the flat land's, with L towards the scene's sun (it shines
+    // along (-1, -0.25, 0.2)).
+    let l = {
+        let v = [1.0f32, 0.25, -0.2];
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        [v[0] / n, v[1] / n, v[2] / n]
+    };
+    let ndotl = |n: [f32; 3]| (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]).max(0.0);
     let (mut dark, mut light, mut n) = (0usize, 0usize, 0usize);
     for y in 0..H {
         for x in 0..W {
-            if normal(&bumped, x, y).is_some() && normal(&smooth, x, y).is_some() {
-                let (l, l0) = (lum(&bumped, x, y), lum(&smooth, x, y));
+            if let (Some(a), Some(b)) = (normal(&bumped, x, y), normal(&smooth, x, y)) {
+                let (s, s0) = (ndotl(a), ndotl(b));
                 n += 1;
-                dark += (l < 0.75 * l0) as usize;
-                light += (l > 1.25 * l0) as usize;
+                dark += (s < 0.75 * s0) as usize;
+                light += (s > 1.25 * s0) as usize;
             }
         }
     }
