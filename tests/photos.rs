@@ -1,13 +1,13 @@
 //! Caption checks for the reworked photos (issue 17): each test renders a photo scene of
-//! `scenes/photos/` with the real binary at 160×120 (or, for the fine textures of photos 08
-//! and 29, a 160×120 region of the full 767×575 frame) and measures, in its EXR layers
+//! `scenes/photos/` with the real binary at 160×120 (or, for the fine textures of photos 08,
+//! 28 and 29, a 160×120 region of the full 767×575 frame) and measures, in its EXR layers
 //! (`normal`, `texcoord`, the colour) or through `soltex pick`, what the photo's caption
 //! claims: photo 01 has twice the relief of photo 02 (and the check fails when it has not),
 //! photo 35's floor fog is a gradient that reaches the table top, photo 18's relief is a
 //! spread of slopes rather than two tones, photo 25's centres show as even rings with no seam
-//! where the copies meet, photo 28's relief is steep and varied enough to read as ridges and
-//! valleys, photo 08's centre is mirrored four ways, and photo 29 shows no seam at the edges
-//! of Hasard's cells. The golden images (`tests/golden.rs`) pin the pixels; these tests pin
+//! where the copies meet, photo 28 keeps the sandpaper's random part and its relief is steep
+//! and varied enough to read as ridges and valleys, photo 08's centre is mirrored four ways,
+//! and photo 29 shows no seam at the edges of Hasard's cells and no stripes. The golden images (`tests/golden.rs`) pin the pixels; these tests pin
 //! the meaning.
 
 mod util;
