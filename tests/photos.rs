@@ -7,8 +7,8 @@
 //! spread of slopes rather than two tones, photo 25's centres show as even rings with no seam
 //! where the copies meet, photo 28 keeps the sandpaper's random part and its relief is steep
 //! and varied enough to read as ridges and valleys, photo 08's centre is mirrored four ways,
-//! and photo 29 shows no seam at the edges of Hasard's cells and no stripes. The golden images (`tests/golden.rs`) pin the pixels; these tests pin
-//! the meaning.
+//! and photo 29 shows no seam at the edges of Hasard's cells and no stripes. The golden
+//! images (`tests/golden.rs`) pin the pixels; these tests pin the meaning.
 
 mod util;
 
