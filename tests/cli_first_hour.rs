@@ -254,6 +254,38 @@ fn outputs_are_checked_before_the_scene_runs() {
     assert_eq!(d.files().iter().filter(|f| f.ends_with(".png")).count(), 0);
 }
 
+/// Runs soltex with `args` in `d` as a user to whom root's 0o555 folders are read-only: as
+/// itself, or as `nobody` when it is root (root may write anywhere). `None` (and a note) when
+/// root cannot drop its rights (no setpriv(1)).
+fn run_unprivileged(d: &Dir, args: &[&str]) -> Option<Run> {
+    let root = std::fs::metadata("/proc/self").map(|m| {
+        use std::os::unix::fs::MetadataExt;
+        m.uid() == 0
+    });
+    if !root.unwrap_or(false) {
+        return Some(d.soltex(args).run());
+    }
+    let mut c = d.soltex(&[]);
+    c.cmd = Command::new("setpriv");
+    c.cmd
+        .current_dir(&d.path)
+        .env("NO_COLOR", "1")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+        .arg(env!("CARGO_BIN_EXE_soltex"))
+        .args(args);
+    match c.cmd.output() {
+        Ok(out) => Some(Run {
+            code: out.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        }),
+        Err(_) => {
+            eprintln!("skipped: running as root without setpriv(1)");
+            None
+        }
+    }
+}
+
 #[test]
 fn an_unwritable_output_folder_is_a_usage_error() {
     use std::os::unix::fs::PermissionsExt;
@@ -263,33 +295,8 @@ fn an_unwritable_output_folder_is_a_usage_error() {
     std::fs::create_dir(&ro).unwrap();
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
     let args = ["render", "s.stx", "-o", "ro/x.png", "--size", "32x24"];
-    // Root may write anywhere: run as `nobody` then (the folder is root's).
-    let root = std::fs::metadata("/proc/self").map(|m| {
-        use std::os::unix::fs::MetadataExt;
-        m.uid() == 0
-    });
-    let r = if root.unwrap_or(false) {
-        let mut c = d.soltex(&[]);
-        c.cmd = Command::new("setpriv");
-        c.cmd
-            .current_dir(&d.path)
-            .env("NO_COLOR", "1")
-            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
-            .arg(env!("CARGO_BIN_EXE_soltex"))
-            .args(args);
-        match c.cmd.output() {
-            Ok(out) => Run {
-                code: out.status.code().unwrap_or(-1),
-                stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-                stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-            },
-            Err(_) => {
-                eprintln!("skipped: running as root without setpriv(1)");
-                return;
-            }
-        }
-    } else {
-        d.soltex(&args).run()
+    let Some(r) = run_unprivileged(&d, &args) else {
+        return;
     };
     assert_eq!(r.code, 2, "{}", r.stderr);
     assert!(
@@ -299,6 +306,34 @@ fn an_unwritable_output_folder_is_a_usage_error() {
         r.stderr
     );
     assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+    // stitch writes there too: refused alike. frames only reads: a read-only folder is fine.
+    let stitch = [
+        "stitch", "s.stx", "-o", "ro/x.png", "--size", "32x24", "--tiles", "2",
+    ];
+    let Some(r) = run_unprivileged(&d, &stitch) else {
+        return;
+    };
+    assert_eq!(r.code, 2, "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("cannot write into `ro` (-o): Permission denied"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+    let frames = [
+        "frames",
+        "s.stx",
+        "--missing",
+        "-o",
+        "ro/x.png",
+        "--size",
+        "32x24",
+    ];
+    let Some(r) = run_unprivileged(&d, &frames) else {
+        return;
+    };
+    assert_eq!((r.code, r.stdout.as_str()), (0, "1\n"), "{}", r.stderr);
 }
 
 #[test]
@@ -707,4 +742,301 @@ fn the_built_in_modules_are_found_after_the_binary_is_copied_elsewhere() {
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("module 'nope.stx' not found"), "{err}");
     let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn stitch_and_frames_check_outputs_before_the_scene_runs() {
+    let d = Dir::new("preflight-farm");
+    d.write("s.stx", SCENE);
+    d.write("file", "");
+    let usage = |args: &[&str], says: &str| {
+        let r = d.soltex(args).fails_with(2);
+        assert!(r.stderr.contains(says), "{args:?}:\n{}", r.stderr);
+        assert!(
+            !r.stderr.contains("the script ran"),
+            "{args:?}: the scene ran:\n{}",
+            r.stderr
+        );
+        assert!(
+            r.stderr.contains("For more information, try '--help'."),
+            "{}",
+            r.stderr
+        );
+    };
+    let stitch = |more: &[&str], says: &str| {
+        let mut all = vec!["stitch", "s.stx", "--size", "32x24"];
+        all.extend_from_slice(more);
+        usage(&all, says);
+    };
+    stitch(
+        &["-o", "nowhere/x.png", "--tiles", "2"],
+        "`nowhere` (-o): no such folder",
+    );
+    stitch(&["-o", "file/x.png", "--tiles", "2"], "it is not a folder");
+    stitch(
+        &["-o", "x.png", "--aov", "depth"],
+        "--aov needs an EXR output",
+    );
+    stitch(
+        &["-o", "x.exr", "--depth", "16", "--tiles", "2"],
+        "--depth only applies to PNG",
+    );
+    stitch(&["-o", "x.png", "--half"], "--half only applies to EXR");
+    stitch(
+        &["-o", "x.png", "--format", "exr"],
+        "--format exr disagrees",
+    );
+    stitch(
+        &["-o", "-", "--tiles", "2"],
+        "add --format png or --format exr",
+    );
+    stitch(
+        &["-o", "-", "--format", "png", "--tiles", "2"],
+        "add --from OUT",
+    );
+    stitch(
+        &["-o", "-", "--format", "png", "--from", "t.png"],
+        "needs --tiles",
+    );
+    stitch(
+        &[
+            "-o",
+            "-",
+            "--format",
+            "png",
+            "--from",
+            "t.png",
+            "--tiles",
+            "2",
+            "--remove-tiles",
+        ],
+        "--remove-tiles need output files",
+    );
+    stitch(
+        &[
+            "-o", "-", "--format", "exr", "--from", "t.png", "--tiles", "2",
+        ],
+        "the tiles of `t.png` are PNG and the output is EXR",
+    );
+    stitch(
+        &["-o", "x.png", "--from", "gone/t.png", "--tiles", "2"],
+        "`gone` (--from): no such folder",
+    );
+    let frames = |more: &[&str], says: &str| {
+        let mut all = vec!["frames", "s.stx", "--size", "32x24", "--missing"];
+        all.extend_from_slice(more);
+        usage(&all, says);
+    };
+    frames(&["-o", "nowhere/x.png"], "`nowhere` (-o): no such folder");
+    frames(&["-o", "file/x.png"], "it is not a folder");
+    frames(
+        &["-o", "x.exr", "--display", "raw"],
+        "--display only applies to PNG",
+    );
+    frames(
+        &["-o", "x.png", "--aov", "normal"],
+        "--aov needs an EXR output",
+    );
+    // Defaults are not "given": an EXR job with AOVs is a job like any other.
+    let r = d
+        .soltex(&[
+            "frames",
+            "s.stx",
+            "--size",
+            "32x24",
+            "--missing",
+            "-o",
+            "x.exr",
+            "--aov",
+            "depth",
+        ])
+        .ok();
+    assert_eq!(r.stdout, "1\n");
+    assert_eq!(d.files(), ["file", "s.stx"]);
+}
+
+#[test]
+fn stitch_streams_one_frame_to_stdout() {
+    let d = Dir::new("stitch-stdout");
+    d.write("s.stx", SCENE);
+    d.write("two.stx", &SCENE.replace("image;", "image;\n  image;"));
+    std::fs::create_dir(d.join("t")).unwrap();
+    let bin = env!("CARGO_BIN_EXE_soltex");
+    let run = |args: &[&str]| {
+        Command::new(bin)
+            .current_dir(&d.path)
+            .env("NO_COLOR", "1")
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let size = ["--size", "32x24"];
+    for (out, format, extra) in [
+        ("f.png", "png", &[][..]),
+        ("g.exr", "exr", &["--half", "--aov", "depth"][..]),
+    ] {
+        // The whole frame rendered in one go, and as three tiles in t/.
+        let whole = [&["render", "s.stx", "-q", "-o", out][..], &size, extra].concat();
+        d.soltex(&whole).ok();
+        let tiled_out = format!("t/{out}");
+        let tiled = [
+            &["render", "s.stx", "-q", "-o", &tiled_out, "--tiles", "3"][..],
+            &size,
+            extra,
+        ]
+        .concat();
+        d.soltex(&tiled).ok();
+        let stitch = [
+            &[
+                "stitch", "s.stx", "-o", "-", "--format", format, "--from", &tiled_out, "--tiles",
+                "3",
+            ][..],
+            &size,
+            extra,
+        ]
+        .concat();
+        let got = run(&stitch);
+        assert!(
+            got.status.success(),
+            "{format}: {}",
+            String::from_utf8_lossy(&got.stderr)
+        );
+        // The bytes of the whole render, metadata included; the tiles stay, nothing else.
+        assert_eq!(
+            got.stdout,
+            std::fs::read(d.join(out)).unwrap(),
+            "{format}: stitched to stdout differs from the whole render"
+        );
+        assert_eq!(
+            util::names(&d.join("t")).len(),
+            3 * (1 + usize::from(format == "exr"))
+        );
+    }
+    let img = image::load_from_memory(&std::fs::read(d.join("f.png")).unwrap()).unwrap();
+    assert_eq!((img.width(), img.height()), (32, 24));
+    assert!(!d.join("-").exists());
+    // Two frames: stdout holds one, chosen with --frames.
+    d.soltex(&[
+        "render",
+        "two.stx",
+        "-o",
+        "t/two.png",
+        "--tiles",
+        "2",
+        "--size",
+        "32x24",
+        "-q",
+    ])
+    .ok();
+    let two = [
+        "stitch",
+        "two.stx",
+        "-o",
+        "-",
+        "--format",
+        "png",
+        "--from",
+        "t/two.png",
+    ];
+    let r = run(&[&two[..], &["--tiles", "2", "--size", "32x24"]].concat());
+    assert_eq!(r.status.code(), Some(2));
+    assert!(r.stdout.is_empty());
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("choose one with --frames K"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let r = run(&[
+        &two[..],
+        &["--tiles", "2", "--size", "32x24", "--frames", "2"],
+    ]
+    .concat());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let png = image::load_from_memory(&r.stdout).unwrap();
+    assert_eq!((png.width(), png.height()), (32, 24));
+    // A missing tile: exit 1, nothing on stdout.
+    std::fs::remove_file(d.join("t/two-0002.tile-1-of-2.png")).unwrap();
+    let r = run(&[
+        &two[..],
+        &["--tiles", "2", "--size", "32x24", "--frames", "2"],
+    ]
+    .concat());
+    assert_eq!(r.status.code(), Some(1));
+    assert!(r.stdout.is_empty());
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("two-0002.tile-1-of-2.png: missing"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}
+
+#[test]
+fn batch_writes_half_float_exr() {
+    use exr::prelude::*;
+    let d = Dir::new("batchhalf");
+    d.write("in/a.stx", SCENE);
+    let batch = |out: &str, more: &[&str]| {
+        let mut args = vec![
+            "batch", "in", "-o", out, "--size", "32x24", "--format", "exr",
+        ];
+        args.extend_from_slice(more);
+        d.soltex(&args).ok();
+        read_all_flat_layers_from_file(d.join(out).join("a.exr")).expect("EXR reads back")
+    };
+    let half = batch("half", &["--half", "--aov", "depth"]);
+    let full = batch("full", &["--aov", "depth"]);
+    assert!(d.join("half/contact-sheet.png").is_file());
+    let kinds = |img: &FlatImage| -> Vec<(String, bool)> {
+        img.layer_data[0]
+            .channel_data
+            .list
+            .iter()
+            .map(|c| {
+                (
+                    c.name.to_string(),
+                    matches!(c.sample_data, FlatSamples::F16(_)),
+                )
+            })
+            .collect()
+    };
+    // Colour and alpha in 16-bit floats, the AOV layer in 32-bit; without --half all 32-bit.
+    assert_eq!(
+        kinds(&half),
+        [
+            ("A", true),
+            ("B", true),
+            ("G", true),
+            ("R", true),
+            ("depth.Z", false)
+        ]
+        .map(|(n, h)| (n.to_string(), h))
+    );
+    assert!(kinds(&full).iter().all(|(_, h)| !h), "{:?}", kinds(&full));
+    // The same picture within half precision.
+    let value = |img: &FlatImage, ch: usize, i: usize| {
+        img.layer_data[0].channel_data.list[ch]
+            .sample_data
+            .value_by_flat_index(i)
+            .to_f32()
+    };
+    for ch in 0..4 {
+        for i in 0..32 * 24 {
+            let (h, f) = (value(&half, ch, i), value(&full, ch, i));
+            assert!(
+                (h - f).abs() <= 1e-3 * f.abs().max(1.0),
+                "channel {ch} pixel {i}: {h} vs {f}"
+            );
+        }
+    }
+    // --half with PNG outputs: a usage error before anything runs.
+    let r = d
+        .soltex(&["batch", "in", "-o", "png", "--half"])
+        .fails_with(2);
+    assert!(
+        r.stderr.contains("--half needs EXR outputs") && r.stderr.contains("--format exr"),
+        "{}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+    assert!(!d.join("png").exists());
 }

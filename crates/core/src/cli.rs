@@ -242,9 +242,17 @@ pub enum ProgressFormat {
 pub struct StitchArgs {
     #[command(flatten)]
     pub job: JobArgs,
-    /// The frames' output name, as given to `render -o` (the tiles lie beside it).
-    #[arg(short, long, value_name = "OUT", value_parser = parse_output)]
+    /// The frames' output name, as given to `render -o` (the tiles lie beside it). `-`
+    /// writes the one frame to standard output, in the --format given (tiles named by --from).
+    #[arg(short, long, value_name = "OUT", value_parser = parse_output_or_stdout)]
     pub output: PathBuf,
+    /// The output's format: required with `-o -`; otherwise it must agree with the extension.
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
+    /// The name the tiles were rendered with (`render -o`), when it is not -o's: required
+    /// with `-o -`. The tiles and the output have one format.
+    #[arg(long, value_name = "OUT", value_parser = parse_output)]
+    pub from: Option<PathBuf>,
     /// Frames to stitch (default: every frame of the scene).
     #[arg(long, value_name = "SPEC", value_parser = crate::work::FrameSpec::parse)]
     pub frames: Option<crate::work::FrameSpec>,
@@ -350,6 +358,9 @@ pub struct BatchArgs {
     /// Extra EXR layers, comma separated: depth,normal,position,texcoord (needs --format exr).
     #[arg(long, value_delimiter = ',', value_enum)]
     pub aov: Vec<AovArg>,
+    /// EXR colour and alpha as 16-bit floats (needs --format exr; AOV layers stay 32-bit).
+    #[arg(long)]
+    pub half: bool,
     /// Scenes rendered at once.
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,

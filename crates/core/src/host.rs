@@ -853,7 +853,7 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
                 display: Display::Srgb,
                 depth: 8,
                 png_compression: Compression::Fast,
-                half: false,
+                half: args.half,
                 exr_compression: crate::cli::ExrCompressionArg::Zip,
                 aov: args.aov.clone(),
             },

@@ -298,12 +298,20 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<(), Stop> {
                 Some(picked) => print(picked),
             }
         }
-        Command::Batch(args) => host::batch(&args).map_err(Stop::from),
+        Command::Batch(args) => {
+            preflight::check_batch(&args)?;
+            host::batch(&args).map_err(Stop::from)
+        }
         Command::Stitch(args) => {
+            let target = preflight::check_stitch(&args, &|id| given(matches, id))?;
             let opts = script_options(&args.job.script)?;
-            stitch::stitch(&args, &opts).map_err(Stop::from)
+            match stitch::stitch(&args, target, &opts)? {
+                Some(bytes) => stop::write_stdout(&bytes),
+                None => Ok(()),
+            }
         }
         Command::Frames(args) => {
+            preflight::check_frames(&args, &|id| given(matches, id))?;
             let opts = script_options(&args.job.script)?;
             farm::frames_command(&args, &opts).map_err(Stop::from)
         }

@@ -1,11 +1,14 @@
-//! What `render` and `batch` check about their outputs before the scene runs (issue #16):
+//! What `render`, `stitch`, `frames` and `batch` check about their outputs before the scene
+//! runs (issue #16):
 //! the output folder exists and this process may write into it, the flags fit the format
 //! (`--aov` needs EXR; `--depth`, `--display`, `--png-compression` are PNG's), and `-o -`
 //! (standard output) comes with a `--format` and with nothing that needs file names. Each
 //! of these is a usage error, exit 2; an output that exists and is not a regular file stays
-//! an I/O error (exit 1, `soltex_image::check_frame_outputs`). Owns no writing.
+//! an I/O error (exit 1, `soltex_image::check_frame_outputs`). `frames` writes nothing: its
+//! `-o` must name an existing folder (a read-only one is fine) and its flags must fit the
+//! format, or the fingerprints it compares could match no render. Owns no writing.
 
-use crate::cli::{FormatArg, OutputArgs, RenderArgs};
+use crate::cli::{BatchArgs, FormatArg, FramesArgs, OutputArgs, RenderArgs, StitchArgs};
 use soltex_image::Format;
 use soltex_script::{ErrorKind, Failure};
 use std::io::IsTerminal;
@@ -161,15 +164,8 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
                 named.join(", ")
             )));
         }
-        if std::io::stdout().is_terminal() {
-            return Err(usage(format!(
-                "error: `-o -` would write {} bytes to a terminal: redirect standard output \
-                 (`> image.{}`) or pipe it",
-                format_name(format_of(format)),
-                format_name(format_of(format)).to_lowercase()
-            )));
-        }
         let format = format_of(format);
+        refuse_terminal(format)?;
         check_format_flags(format, &args.job.output_opts, given)?;
         return Ok(Target::Stdout(format));
     }
@@ -177,16 +173,7 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
         Ok(f) => f,
         Err(e) => return Err(usage(format!("error: {e}"))),
     };
-    if let Some(f) = args.format
-        && format_of(f) != format
-    {
-        return Err(usage(format!(
-            "error: --format {} disagrees with the output `{}`, a {} file",
-            format_name(format_of(f)).to_lowercase(),
-            args.output.display(),
-            format_name(format)
-        )));
-    }
+    check_agrees(args.format, &args.output, format)?;
     check_writable_dir(&soltex_image::atomic::parent_dir(&args.output), "-o")?;
     check_format_flags(format, &args.job.output_opts, given)?;
     // An output that exists and is not a regular file is refused before any work (exit 1):
@@ -197,4 +184,154 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
         rendered: format!("error: {e}"),
     })?;
     Ok(Target::Files(format))
+}
+
+/// `-o -` refused on a terminal: the bytes would garble it.
+fn refuse_terminal(format: Format) -> Result<(), Failure> {
+    if std::io::stdout().is_terminal() {
+        return Err(usage(format!(
+            "error: `-o -` would write {} bytes to a terminal: redirect standard output \
+             (`> image.{}`) or pipe it",
+            format_name(format),
+            format_name(format).to_lowercase()
+        )));
+    }
+    Ok(())
+}
+
+/// `--format` given with an output file must agree with its extension.
+fn check_agrees(
+    format: Option<FormatArg>,
+    output: &Path,
+    of_output: Format,
+) -> Result<(), Failure> {
+    match format {
+        Some(f) if format_of(f) != of_output => Err(usage(format!(
+            "error: --format {} disagrees with the output `{}`, a {} file",
+            format_name(format_of(f)).to_lowercase(),
+            output.display(),
+            format_name(of_output)
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Everything `stitch` checks about its output before the scene runs: as `render` (the
+/// folder, the flags against the format, `-o -` with a `--format`), and the tiles' name
+/// (`--from`, required with `-o -`) in the output's format.
+pub fn check_stitch(args: &StitchArgs, given: &dyn Fn(&str) -> bool) -> Result<Target, Failure> {
+    let target = if args.output.as_os_str() == "-" {
+        let Some(format) = args.format else {
+            return Err(usage(
+                "error: `-o -` writes the frame to standard output and needs its format: \
+                 add --format png or --format exr",
+            ));
+        };
+        if args.from.is_none() {
+            return Err(usage(
+                "error: `-o -` gives no name to find the tiles by: add --from OUT, the -o the \
+                 tiles were rendered with",
+            ));
+        }
+        if args.tiles.is_none() {
+            return Err(usage(
+                "error: `-o -` streams a frame assembled from tiles, and needs --tiles",
+            ));
+        }
+        let named: Vec<&str> = [
+            (args.skip_existing, "--skip-existing"),
+            (args.remove_tiles, "--remove-tiles"),
+        ]
+        .into_iter()
+        .filter_map(|(on, flag)| on.then_some(flag))
+        .collect();
+        if !named.is_empty() {
+            return Err(usage(format!(
+                "error: `-o -` streams one whole frame to standard output; {} need output \
+                 files",
+                named.join(", ")
+            )));
+        }
+        refuse_terminal(format_of(format))?;
+        Target::Stdout(format_of(format))
+    } else {
+        let format = Format::from_path(&args.output).map_err(|e| usage(format!("error: {e}")))?;
+        check_agrees(args.format, &args.output, format)?;
+        check_writable_dir(&soltex_image::atomic::parent_dir(&args.output), "-o")?;
+        Target::Files(format)
+    };
+    let format = match target {
+        Target::Files(f) | Target::Stdout(f) => f,
+    };
+    if let Some(from) = &args.from {
+        let tiles = Format::from_path(from).map_err(|e| usage(format!("error: {e}")))?;
+        if tiles != format {
+            return Err(usage(format!(
+                "error: the tiles of `{}` are {} and the output is {}: stitch writes the \
+                 tiles' format",
+                from.display(),
+                format_name(tiles),
+                format_name(format)
+            )));
+        }
+        let dir = soltex_image::atomic::parent_dir(from);
+        if !dir.is_dir() {
+            return Err(usage(format!(
+                "error: no tiles can be in `{}` (--from): no such folder",
+                dir.display()
+            )));
+        }
+    }
+    check_format_flags(format, &args.job.output_opts, given)?;
+    if let Target::Files(_) = target {
+        soltex_image::check_frame_outputs(&args.output).map_err(|e| Failure {
+            kind: ErrorKind::Io,
+            rendered: format!("error: {e}"),
+        })?;
+    }
+    Ok(target)
+}
+
+/// What `frames` checks about its `-o` before the scene runs (module doc).
+pub fn check_frames(args: &FramesArgs, given: &dyn Fn(&str) -> bool) -> Result<(), Failure> {
+    let Some(output) = &args.output else {
+        return Ok(());
+    };
+    let format = Format::from_path(output).map_err(|e| usage(format!("error: {e}")))?;
+    let dir = soltex_image::atomic::parent_dir(output);
+    match std::fs::metadata(&dir) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => {
+            return Err(usage(format!(
+                "error: no frames can be in `{}` (-o): it is not a folder",
+                dir.display()
+            )));
+        }
+        Err(_) => {
+            return Err(usage(format!(
+                "error: no frames can be in `{}` (-o): no such folder",
+                dir.display()
+            )));
+        }
+    }
+    check_format_flags(format, &args.job.output_opts, given)
+}
+
+/// What `batch` checks about its flags before any scene runs: `--aov` and `--half` are EXR's.
+pub fn check_batch(args: &BatchArgs) -> Result<(), Failure> {
+    if args.format == FormatArg::Png {
+        let exr_only: Vec<&str> = [(!args.aov.is_empty(), "--aov"), (args.half, "--half")]
+            .into_iter()
+            .filter_map(|(on, flag)| on.then_some(flag))
+            .collect();
+        if !exr_only.is_empty() {
+            return Err(usage(format!(
+                "error: {} need{} EXR outputs: PNG has neither extra layers nor 16-bit floats\n  \
+                 = note: add --format exr",
+                exr_only.join(", "),
+                if exr_only.len() == 1 { "s" } else { "" }
+            )));
+        }
+    }
+    Ok(())
 }

@@ -16,9 +16,14 @@
 //! of compressed blocks at a time, the offset table written last), so neither the frame nor
 //! its file is ever held whole; a failure half-way (a tile that does not decode) leaves no
 //! output and no temporary, like every other write.
+//!
+//! `-o - --format F --from OUT` assembles the tiles of `OUT`'s one frame (or the one
+//! `--frames` names) into memory and hands the encoded file back for standard output: the one
+//! case where the encoded frame is held whole (EXR's offset table needs a seekable output).
 
 use crate::cli::StitchArgs;
 use crate::farm::{self, aov_layer};
+use crate::preflight::Target;
 use crate::work;
 use soltex_image::atomic::WriteSeek;
 use soltex_image::tile::{ExrRowReader, Meta, PngRowReader, PngRowWriter, Rect};
@@ -62,7 +67,15 @@ struct FramePlan {
     tiles: Vec<(PathBuf, Rect)>,
 }
 
-pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
+/// Stitches the frames `args` selects into `target` (checked by `preflight::check_stitch`);
+/// gives the encoded frame for [`Target::Stdout`], `None` when the frames went to files.
+pub fn stitch(
+    args: &StitchArgs,
+    target: Target,
+    opts: &Options,
+) -> Result<Option<Vec<u8>>, Failure> {
+    // Where the tiles (or the untiled frames) are: the render's -o.
+    let from = args.from.as_ref().unwrap_or(&args.output);
     let program = Program::load(&args.job.script.scene, opts)?;
     let job = farm::job_fingerprint(&program, &args.job);
     // Each frame's fingerprint (the models loaded before it): the script runs, building no
@@ -77,11 +90,18 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         }
         None => (1..=count).collect(),
     };
+    if let (Target::Stdout(_), true) = (target, frames.len() != 1) {
+        return Err(crate::preflight::usage(format!(
+            "error: `-o -` streams one frame and this job has {}: choose one with --frames K",
+            frames.len()
+        )));
+    }
     let mut problems = Vec::new();
     let mut plans = Vec::new();
     for &frame in &frames {
         let fingerprint = &prints[frame as usize - 1];
         let out = work::frame_file(&args.output, frame);
+        let tiled = work::frame_file(from, frame);
         let Some(grid) = args.tiles else {
             // Untiled job: the frames themselves must be there.
             if !farm::frame_is_current(&out, frame, fingerprint) {
@@ -99,7 +119,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         let mut tiles = Vec::new();
         let mut full: Option<(u32, u32)> = None;
         for k in 1..=n {
-            let path = work::tile_file(&out, k, n);
+            let path = work::tile_file(&tiled, k, n);
             if !path.exists() {
                 problems.push(format!("{}: missing", path.display()));
                 continue;
@@ -159,7 +179,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
     if !problems.is_empty() {
         let mut text = format!(
             "error: cannot stitch {}: {} problem{} (nothing was written)\n",
-            args.output.display(),
+            from.display(),
             problems.len(),
             if problems.len() == 1 { "" } else { "s" }
         );
@@ -168,7 +188,9 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         }
         return Err(io(text));
     }
-    let format = Format::from_path(&args.output).map_err(|e| io(format!("error: {e}")))?;
+    let format = match target {
+        Target::Files(f) | Target::Stdout(f) => f,
+    };
     for plan in &plans {
         let meta = Meta {
             full: plan.full,
@@ -176,6 +198,14 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
             frame: plan.frame,
             fingerprint: plan.fingerprint.clone(),
         };
+        if let Target::Stdout(_) = target {
+            let mut file = std::io::Cursor::new(Vec::new());
+            match format {
+                Format::Png => stitch_png(plan, &meta, args, &mut file)?,
+                Format::Exr => stitch_exr(plan, &meta, args, &mut file)?,
+            }
+            return Ok(Some(file.into_inner()));
+        }
         // A failure of the assembly itself (not of the writer) is kept as it is.
         let mut failure: Option<Failure> = None;
         let written = soltex_image::atomic::write_atomic_with(&plan.out, |w| {
@@ -201,7 +231,7 @@ pub fn stitch(args: &StitchArgs, opts: &Options) -> Result<(), Failure> {
         }
         eprintln!("{}", plan.out.display());
     }
-    Ok(())
+    Ok(None)
 }
 
 fn short(fp: &str) -> &str {
