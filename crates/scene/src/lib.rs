@@ -12,6 +12,7 @@ pub use soltex_mesh::Mesh;
 
 pub mod budget;
 pub mod color;
+pub mod pool;
 mod textures;
 pub use budget::{Budget, Charge, OverBudget, TimedOut};
 pub use textures::{ModCoulIo, TexFault, TextureFns};
