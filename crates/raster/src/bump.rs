@@ -16,7 +16,8 @@
 use crate::RenderError;
 use crate::band::Frag;
 use crate::setup::Surf;
-use crate::texture::{FACE_TOLERANCE, K_RELIEF, Prep, Table, box_side_in_world, check_finite};
+use crate::tables::{Prep, Table};
+use crate::texspace::{FACE_TOLERANCE, K_RELIEF, box_side_in_world, check_finite};
 use glam::{Affine3A, Vec3};
 use soltex_noise::lanes;
 use soltex_scene::{Scene, TextureFns, TextureSpace};
@@ -235,19 +236,33 @@ struct Run<'a> {
     k: f32x8,
 }
 
-/// Normal perturbation of one figure's fragments `run` (indices into `frags`).
-#[allow(clippy::too_many_arguments)]
+/// What bumping one figure's fragments reads: the frame's tables, the figure and its height
+/// function.
+#[derive(Clone, Copy)]
+pub struct Ctx<'a> {
+    pub scene: &'a Scene,
+    pub surfs: &'a [Surf],
+    pub prep: &'a Prep,
+    pub fig: usize,
+    pub ts: &'a TextureSpace,
+    pub tex: &'a dyn TextureFns,
+}
+
+/// Normal perturbation of the figure's fragments `run` (indices into `frags`).
 pub fn bump_run(
-    scene: &Scene,
-    surfs: &[Surf],
-    prep: &Prep,
-    fig: usize,
-    ts: &TextureSpace,
-    tex: &dyn TextureFns,
+    cx: &Ctx,
     run: &[u32],
     frags: &mut [Frag],
     sc: &mut Scratch,
 ) -> Result<(), RenderError> {
+    let Ctx {
+        scene,
+        surfs,
+        prep,
+        fig,
+        ts,
+        tex,
+    } = *cx;
     if run.is_empty() {
         return Ok(());
     }
@@ -488,7 +503,7 @@ fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::texture::{tex_coord, wrap as wrap1};
+    use crate::texspace::{tex_coord, wrap as wrap1};
     use glam::Quat;
 
     /// Fragments with varied frames, among them the degenerate ones the scalar paths serve:

@@ -66,20 +66,26 @@ pub use frame::{Frame, Layer};
 pub mod region;
 pub use region::{Region, RegionError};
 
+mod error;
+pub use error::RenderError;
+mod memory;
+pub use memory::{HARD_MEMORY_LIMIT, admit, estimate_memory, estimate_render_memory};
+
 mod band;
 mod bump;
 mod passes;
 mod pick;
 mod setup;
+mod tables;
+mod texspace;
 mod texture;
 pub mod view;
 
 pub use pick::{Pick, pick};
 
-use soltex_scene::{Budget, OverBudget, Scene, TexFault, TextureFns, TimedOut};
-use std::fmt;
+use soltex_scene::{Budget, Scene, TextureFns, pool};
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// An extra per-pixel layer the caller wants in the [`Frame`] (see [`Layer`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -207,186 +213,6 @@ fn lap(
     }
 }
 
-/// Why a render failed.
-#[derive(Clone, Debug, PartialEq)]
-pub enum RenderError {
-    /// The render's estimate does not fit in the budget.
-    TooLarge {
-        /// "rendering 767×575 at antialias 1".
-        what: String,
-        needed_bytes: u64,
-        in_use: u64,
-        limit: u64,
-    },
-    /// A band's fragment lists grew past the budget (says which band).
-    OutOfMemory(String),
-    /// The budget's deadline passed during the render.
-    Timeout(TimedOut),
-    /// A texture function failed; the message is already located in the scene file.
-    Texture(TexFault),
-    /// A camera or image setting that defines no picture (eye = interest, up parallel to the
-    /// line of sight, empty window or viewport, empty image, …).
-    Degenerate(String),
-    /// A NaN or infinite colour reached a pixel (says which pixel and figure), or a height
-    /// function returned one (says which figure and t). Texture functions that detect their
-    /// own NaN report it as [`RenderError::Texture`] with the scene location instead.
-    NaN(String),
-    /// A setting outside its range (e.g. `antialias` outside 1..=8).
-    BadSetting(String),
-    /// [`RenderOptions::region`] is empty or not inside the image.
-    Region(RegionError),
-    /// `pick` was asked for a pixel outside the image.
-    PixelOutside {
-        x: u32,
-        y: u32,
-        width: u32,
-        height: u32,
-    },
-}
-
-impl fmt::Display for RenderError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            RenderError::TooLarge {
-                what,
-                needed_bytes,
-                in_use,
-                limit,
-            } => write!(
-                f,
-                "{what} {}",
-                OverBudget {
-                    requested: *needed_bytes,
-                    in_use: *in_use,
-                    limit: *limit
-                }
-            ),
-            RenderError::OutOfMemory(m) => write!(f, "{m}"),
-            RenderError::Timeout(t) => write!(f, "{t}"),
-            RenderError::Texture(t) => write!(f, "{t}"),
-            RenderError::Degenerate(m) => write!(f, "degenerate view: {m}"),
-            RenderError::NaN(m) => write!(f, "{m}"),
-            RenderError::BadSetting(m) => write!(f, "{m}"),
-            RenderError::Region(e) => write!(f, "{e}"),
-            RenderError::PixelOutside {
-                x,
-                y,
-                width,
-                height,
-            } => {
-                write!(f, "pixel ({x}, {y}) is outside the {width}×{height} image")
-            }
-        }
-    }
-}
-
-impl std::error::Error for RenderError {}
-
-/// The budget of a render given none (a sanity bound; the CLI passes the run's budget, sized
-/// by `--max-memory`).
-pub const HARD_MEMORY_LIMIT: u64 = 1 << 40;
-
-fn cores() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need,
-/// without AOVs, one worker per core, bands of the default height: the frame's RGBA (16 bytes
-/// a pixel), the setup tables (per triangle), per-worker band buffers (the depth samples at
-/// the scene's antialiasing and 1.25 fragments per pixel, as wide as the region) with the
-/// texture functions' working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the
-/// bump tables. Within 1.25× of the measured peak (`tests/memory.rs`); for exactly the
-/// options of a render, [`estimate_render_memory`]. A region that is not inside the image
-/// counts as its part inside it.
-pub fn estimate_memory(
-    scene: &Scene,
-    textures: Option<&dyn TextureFns>,
-    region: Option<Region>,
-) -> u64 {
-    estimate(scene, textures, region, setup::BAND_ROWS, cores(), &[])
-}
-
-/// The bytes [`render`] charges to the budget for `scene` with `textures` and `opts` (its region, band
-/// height, thread count and AOVs): what [`estimate_memory`] counts, for exactly these options.
-pub fn estimate_render_memory(
-    scene: &Scene,
-    textures: Option<&dyn TextureFns>,
-    opts: &RenderOptions,
-) -> u64 {
-    let threads = if opts.threads == 0 {
-        cores()
-    } else {
-        opts.threads
-    };
-    estimate(
-        scene,
-        textures,
-        opts.region,
-        opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1),
-        threads,
-        &opts.aovs,
-    )
-}
-
-/// The region's size as [`estimate`] counts it (its part inside the image).
-fn region_size(scene: &Scene, region: Option<Region>) -> (u64, u64) {
-    let s = &scene.settings;
-    let r = region.unwrap_or(Region::full(s.width, s.height));
-    (
-        r.x1.min(s.width).saturating_sub(r.x0) as u64,
-        r.y1.min(s.height).saturating_sub(r.y0) as u64,
-    )
-}
-
-fn estimate(
-    scene: &Scene,
-    textures: Option<&dyn TextureFns>,
-    region: Option<Region>,
-    band_rows: u32,
-    threads: usize,
-    aovs: &[Aov],
-) -> u64 {
-    let (w, h) = region_size(scene, region);
-    let pixels = w.saturating_mul(h);
-    // The frame's RGBA (f32 × 4) and each AOV layer's channels (f32 each).
-    let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
-    let frame = pixels.saturating_mul(16 + 4 * channels);
-    let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    // Per triangle: its surface and depth plane, its projected piece twice over (the
-    // per-thread parts and the merged table exist together while they are merged), and
-    // about two band-bin entries.
-    let setup_bytes = tris.saturating_mul(
-        (std::mem::size_of::<setup::Surf>()
-            + std::mem::size_of::<[f64; 3]>()
-            + 2 * std::mem::size_of::<setup::ScreenTri>()
-            + 8) as u64,
-    );
-    // The texture functions' working set, per worker (the compiled code's registers).
-    let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
-    let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
-    let nbands = h.div_ceil(band_rows.max(1) as u64).max(1);
-    let workers = (threads.max(1) as u64).min(nbands);
-    let tables: u64 = scene
-        .figures
-        .iter()
-        .filter_map(|f| f.texture.as_ref()?.table_size)
-        .map(|n| (n.min(texture::MAX_TABLE) as u64).pow(3) * 4)
-        .sum();
-    frame
-        .saturating_add(setup_bytes)
-        .saturating_add(per_worker.saturating_mul(workers))
-        .saturating_add(tables)
-}
-
-/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
-/// and [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their
-/// lists grow, `band::Growth`).
-fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
-    let (w, h) = region_size(scene, region);
-    let aa = scene.settings.antialias.clamp(1, 8) as u64;
-    let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
-    band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
-}
 
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
 /// `textures` evaluates the scene's texture functions (`None`: it has none); the caller picks
@@ -413,22 +239,7 @@ pub fn render(
             &own_budget
         }
     };
-    let needed = estimate_render_memory(scene, textures, opts);
-    let _estimate = budget.charge(needed).map_err(|e| RenderError::TooLarge {
-        what: match opts.region {
-            Some(r) => format!(
-                "rendering the region {r} of {width}×{height} at antialias {}",
-                st.antialias
-            ),
-            None => format!(
-                "rendering {}×{} at antialias {}",
-                width, height, st.antialias
-            ),
-        },
-        needed_bytes: needed,
-        in_use: e.in_use,
-        limit: e.limit,
-    })?;
+    let _estimate = memory::admit(scene, textures, opts, budget)?;
     budget.check_time().map_err(RenderError::Timeout)?;
     // The view of the full frame, always: a region only clips the raster loop.
     let view = view::View::new(&scene.camera, width, height)?;
@@ -440,12 +251,8 @@ pub fn render(
     let pixels = region.pixels() as usize;
 
     let t_setup = std::time::Instant::now();
-    let prep = texture::prepare(scene, textures, &view, opts.threads)?;
-    let threads = if opts.threads == 0 {
-        cores()
-    } else {
-        opts.threads
-    };
+    let prep = tables::prepare(scene, textures, &view, opts.threads)?;
+    let threads = pool::threads(opts.threads);
     let setup = setup::build(scene, &view, region, band_rows, threads);
     if let Some(times) = opts.stage_times {
         let ns = t_setup.elapsed().as_nanos().min(u64::MAX as u128) as u64;
@@ -495,16 +302,7 @@ pub fn render(
         }
     }
 
-    let threads = if opts.threads == 0 {
-        cores()
-    } else {
-        opts.threads
-    }
-    .clamp(1, nbands.max(1));
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
-    let errors: Mutex<Vec<(usize, RenderError)>> = Mutex::new(Vec::new());
     let ctx = Ctx {
         scene,
         textures,
@@ -515,57 +313,31 @@ pub fn render(
         n,
         times: opts.stage_times,
     };
-    let allowance = per_worker_bytes(scene, opts.region, band_rows);
-    let worker = || {
-        let mut scratch = Work::default();
-        let mut growth = band::Growth {
-            charge: budget.charge(0).ok(),
-            allowance,
-        };
-        loop {
-            // Check for failure before claiming: a claimed band is always rendered, so the
-            // topmost failing band is always found.
-            if failed.load(Ordering::Relaxed) {
-                break;
-            }
-            let b = next.fetch_add(1, Ordering::Relaxed);
-            if b >= nbands {
-                break;
-            }
-            let out = outs[b].lock().ok().and_then(|mut g| g.take());
-            let Some(mut out) = out else { continue };
-            let r = budget
-                .check_time()
-                .map_err(RenderError::Timeout)
-                .and_then(|()| ctx.band(b, &mut scratch, &mut out, &mut growth));
-            if let Err(e) = r {
-                failed.store(true, Ordering::Relaxed);
-                if let Ok(mut v) = errors.lock() {
-                    v.push((b, e));
-                }
-                break;
-            }
+    let allowance = memory::per_worker_bytes(scene, opts.region, band_rows);
+    // The pool reports the topmost failing band's error, whatever the thread count.
+    pool::try_for_each(
+        nbands,
+        threads,
+        || {
+            Work::new(band::Growth {
+                charge: budget.charge(0).ok(),
+                allowance,
+            })
+        },
+        |w, b| {
+            let Some(mut out) = outs[b].lock().ok().and_then(|mut g| g.take()) else {
+                return Ok(());
+            };
+            budget.check_time().map_err(RenderError::Timeout)?;
+            ctx.band(b, w, &mut out)?;
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = opts.progress {
                 p(d, nbands);
             }
-        }
-    };
-    if threads == 1 {
-        worker();
-    } else {
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(worker);
-            }
-        });
-    }
+            Ok(())
+        },
+    )?;
     drop(outs);
-    let mut errors = errors.into_inner().unwrap_or_default();
-    errors.sort_by_key(|e| e.0);
-    if let Some((_, e)) = errors.into_iter().next() {
-        return Err(e);
-    }
     Ok(frame)
 }
 
@@ -576,58 +348,57 @@ struct Ctx<'a> {
     view: &'a view::View,
     setup: &'a setup::Setup,
     layer_fig: &'a [bool],
-    prep: &'a texture::Prep,
+    prep: &'a tables::Prep,
     n: u32,
     times: Option<&'a StageTimes>,
 }
 
-/// Per-worker scratch.
-#[derive(Default)]
-struct Work {
+/// What a worker owns from band to band: its scratch, its fragment lists' budget charge and
+/// its CPU clock.
+struct Work<'b> {
     raster: band::Scratch,
     frags: band::BandFrags,
     tex: texture::Scratch,
     pts: Vec<glam::Vec3>,
     cols: Vec<glam::Vec3>,
+    growth: band::Growth<'b>,
+    /// This thread's CPU time at the last [`lap`] (when timing is on).
+    clock: u64,
+}
+
+impl<'b> Work<'b> {
+    fn new(growth: band::Growth<'b>) -> Work<'b> {
+        Work {
+            raster: band::Scratch::default(),
+            frags: band::BandFrags::default(),
+            tex: texture::Scratch::default(),
+            pts: Vec::new(),
+            cols: Vec::new(),
+            growth,
+            clock: 0,
+        }
+    }
 }
 
 impl Ctx<'_> {
-    fn band(
-        &self,
-        b: usize,
-        w: &mut Work,
-        out: &mut passes::BandOut,
-        growth: &mut band::Growth<'_>,
-    ) -> Result<(), RenderError> {
-        let mut t = if self.times.is_some() {
-            thread_cpu_ns()
-        } else {
-            0
-        };
-        let mut frags = std::mem::take(&mut w.frags);
-        let mut r = Ok(());
-        for tile in setup::tiles(self.setup.band_rect(b)) {
-            r = self.tile(b, tile, w, &mut frags, out, growth, &mut t);
-            if r.is_err() {
-                break;
-            }
+    fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+        if self.times.is_some() {
+            w.clock = thread_cpu_ns();
         }
-        w.frags = frags;
-        r
+        for tile in setup::tiles(self.setup.band_rect(b)) {
+            self.tile(b, tile, w, out)?;
+        }
+        Ok(())
     }
 
     /// One tile of band `b` (its rows, at most [`setup::TILE_COLS`] of its columns):
     /// fragments, then the shading passes, written into the band's rows.
-    #[allow(clippy::too_many_arguments)]
     fn tile(
         &self,
         b: usize,
         tile: Region,
         w: &mut Work,
-        frags: &mut band::BandFrags,
         out: &mut passes::BandOut,
-        growth: &mut band::Growth<'_>,
-        t: &mut u64,
     ) -> Result<(), RenderError> {
         let r = band::rasterise(
             self.setup,
@@ -637,8 +408,8 @@ impl Ctx<'_> {
             b,
             tile,
             &mut w.raster,
-            frags,
-            growth,
+            &mut w.frags,
+            &mut w.growth,
         );
         if let Err(e) = r {
             let rect = self.setup.band_rect(b);
@@ -648,17 +419,12 @@ impl Ctx<'_> {
                 rect.y1 - 1
             )));
         }
-        lap(self.times, |s| &s.rasterise, t);
-        self.shade(frags, w, out, t)
+        lap(self.times, |s| &s.rasterise, &mut w.clock);
+        self.shade(w, out)
     }
 
-    fn shade(
-        &self,
-        frags: &mut band::BandFrags,
-        w: &mut Work,
-        out: &mut passes::BandOut,
-        t: &mut u64,
-    ) -> Result<(), RenderError> {
+    fn shade(&self, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
+        let frags = &mut w.frags;
         passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
         texture::texture_pass(
             self.scene,
@@ -668,9 +434,9 @@ impl Ctx<'_> {
             &mut frags.frags,
             &mut w.tex,
         )?;
-        lap(self.times, |s| &s.texture, t);
+        lap(self.times, |s| &s.texture, &mut w.clock);
         passes::lighting(self.scene, self.view, &mut frags.frags);
-        lap(self.times, |s| &s.lighting, t);
+        lap(self.times, |s| &s.lighting, &mut w.clock);
         passes::fog(
             self.scene,
             self.textures,
@@ -678,7 +444,7 @@ impl Ctx<'_> {
             &mut w.pts,
             &mut w.cols,
         )?;
-        lap(self.times, |s| &s.fog, t);
+        lap(self.times, |s| &s.fog, &mut w.clock);
         let r = passes::resolve(
             self.scene,
             self.view,
@@ -688,7 +454,7 @@ impl Ctx<'_> {
             self.n,
             out,
         );
-        lap(self.times, |s| &s.resolve, t);
+        lap(self.times, |s| &s.resolve, &mut w.clock);
         r
     }
 }

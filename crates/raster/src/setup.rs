@@ -225,16 +225,10 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
     let parts: Vec<(Vec<[f64; 3]>, Vec<ScreenTri>)> = if surfs.len() <= chunk {
         vec![project(view, &surfs, 0)]
     } else {
-        std::thread::scope(|sc| {
-            let handles: Vec<_> = surfs
-                .chunks(chunk)
-                .enumerate()
-                .map(|(c, part)| sc.spawn(move || project(view, part, c * chunk)))
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|_| (Vec::new(), Vec::new())))
-                .collect()
+        let nchunks = surfs.len().div_ceil(chunk);
+        soltex_scene::pool::map(nchunks, nchunks, |c| {
+            let part = &surfs[c * chunk..((c + 1) * chunk).min(surfs.len())];
+            project(view, part, c * chunk)
         })
     };
     let mut depth_planes = Vec::with_capacity(surfs.len());

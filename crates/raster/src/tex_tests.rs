@@ -159,7 +159,7 @@ fn linear_bump_tilts_the_normal_exactly() {
             s.settings.footprint = footprint;
             let f = render(&s, &opts(2, vec![Aov::Normal])).unwrap();
             // F(world) = a·x/100, so ∇F = (a/100, 0, 0); k = K_RELIEF·100.
-            let k = texture::K_RELIEF * 100.0;
+            let k = texspace::K_RELIEF * 100.0;
             let want = (Vec3::new(0.0, 0.0, -1.0) - k * Vec3::new(a / 100.0, 0.0, 0.0)).normalize();
             for (x, y) in [(20, 20), (5, 30), (33, 8)] {
                 let n = normal_at(&f, x, y);
@@ -189,7 +189,7 @@ fn relief_follows_a_figure_scaled_after_init_text() {
     ts.init_from_world = Affine3A::from_scale(Vec3::splat(0.5));
     ts.extent = Vec3::new(50.0, 50.0, 0.5);
     let f = render(&s, &opts(1, vec![Aov::Normal])).unwrap();
-    let k = texture::K_RELIEF * 100.0;
+    let k = texspace::K_RELIEF * 100.0;
     let want = (Vec3::new(0.0, 0.0, -1.0) - k * Vec3::new(a / 100.0, 0.0, 0.0)).normalize();
     assert!(
         (normal_at(&f, 20, 20) - want).length() < 1e-4,
@@ -347,7 +347,7 @@ fn figure_footprint_of_a_flat_grid() {
     let view = view::View::new(&s.camera, 40, 40).unwrap();
     let mut s2 = s.clone();
     s2.settings.footprint = Footprint::Figure;
-    let prep = texture::prepare(&s2, s2.textures.as_deref(), &view, 1).unwrap();
+    let prep = tables::prepare(&s2, s2.textures.as_deref(), &view, 1).unwrap();
     let (dx, dy) = prep.footprint_of(0).unwrap();
     // One world unit per pixel: DX = (1, 0, 0), DY = (0, 1, 0) in magnitude.
     assert!((dx - Vec3::X).length() < 1e-4, "{dx}");

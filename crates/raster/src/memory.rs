@@ -1,0 +1,134 @@
+//! What a render needs in memory ([`estimate_memory`]) and [`admit`], the one place a render
+//! is checked against the run's memory limit. Knows nothing about how the bytes are used.
+
+use crate::{Aov, Region, RenderError, RenderOptions, band, setup, tables};
+use soltex_scene::{Budget, Charge, Scene, TextureFns, pool};
+
+/// The budget of a render given none (a sanity bound; the CLI passes the run's budget, sized
+/// by `--max-memory`).
+pub const HARD_MEMORY_LIMIT: u64 = 1 << 40;
+
+/// Approximate bytes a render of `region` of `scene` (`None` = the whole frame) will need,
+/// without AOVs, one worker per core, bands of the default height: the frame's RGBA (16 bytes
+/// a pixel), the setup tables (per triangle), per-worker band buffers (the depth samples at
+/// the scene's antialiasing and 1.25 fragments per pixel, as wide as the region) with the
+/// texture functions' working set ([`soltex_scene::TextureFns::working_set_bytes`]) and the
+/// bump tables. Within 1.25× of the measured peak (`tests/memory.rs`); for exactly the
+/// options of a render, [`estimate_render_memory`]. A region that is not inside the image
+/// counts as its part inside it.
+pub fn estimate_memory(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    region: Option<Region>,
+) -> u64 {
+    estimate(scene, textures, region, setup::BAND_ROWS, pool::threads(0), &[])
+}
+
+/// The bytes [`render`] charges to the budget for `scene` with `textures` and `opts` (its region, band
+/// height, thread count and AOVs): what [`estimate_memory`] counts, for exactly these options.
+pub fn estimate_render_memory(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    opts: &RenderOptions,
+) -> u64 {
+    estimate(
+        scene,
+        textures,
+        opts.region,
+        opts.band_rows.unwrap_or(setup::BAND_ROWS).max(1),
+        pool::threads(opts.threads),
+        &opts.aovs,
+    )
+}
+
+/// The region's size as [`estimate`] counts it (its part inside the image).
+fn region_size(scene: &Scene, region: Option<Region>) -> (u64, u64) {
+    let s = &scene.settings;
+    let r = region.unwrap_or(Region::full(s.width, s.height));
+    (
+        r.x1.min(s.width).saturating_sub(r.x0) as u64,
+        r.y1.min(s.height).saturating_sub(r.y0) as u64,
+    )
+}
+
+fn estimate(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    region: Option<Region>,
+    band_rows: u32,
+    threads: usize,
+    aovs: &[Aov],
+) -> u64 {
+    let (w, h) = region_size(scene, region);
+    let pixels = w.saturating_mul(h);
+    // The frame's RGBA (f32 × 4) and each AOV layer's channels (f32 each).
+    let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
+    let frame = pixels.saturating_mul(16 + 4 * channels);
+    let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
+    // Per triangle: its surface and depth plane, its projected piece twice over (the
+    // per-thread parts and the merged table exist together while they are merged), and
+    // about two band-bin entries.
+    let setup_bytes = tris.saturating_mul(
+        (std::mem::size_of::<setup::Surf>()
+            + std::mem::size_of::<[f64; 3]>()
+            + 2 * std::mem::size_of::<setup::ScreenTri>()
+            + 8) as u64,
+    );
+    // The texture functions' working set, per worker (the compiled code's registers).
+    let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
+    let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
+    let nbands = h.div_ceil(band_rows.max(1) as u64).max(1);
+    let workers = (threads.max(1) as u64).min(nbands);
+    let tables: u64 = scene
+        .figures
+        .iter()
+        .filter_map(|f| f.texture.as_ref()?.table_size)
+        .map(|n| (n.min(tables::MAX_TABLE) as u64).pow(3) * 4)
+        .sum();
+    frame
+        .saturating_add(setup_bytes)
+        .saturating_add(per_worker.saturating_mul(workers))
+        .saturating_add(tables)
+}
+
+/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
+/// and [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their
+/// lists grow, `band::Growth`).
+pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
+    let (w, h) = region_size(scene, region);
+    let aa = scene.settings.antialias.clamp(1, 8) as u64;
+    let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
+    band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
+}
+
+
+/// The one memory check of a render: charges [`estimate_render_memory`] of `scene` with
+/// `textures` and `opts` to `budget`, or refuses with [`RenderError::TooLarge`] ("rendering
+/// 767×575 at antialias 1 needs …"). [`render`](crate::render) holds the charge while it
+/// works. A caller that wants a refusal before building the texture functions asks the same
+/// question earlier with `textures = None` (their working set is the only part missing, so a
+/// refusal then is a refusal later) and drops the charge.
+pub fn admit<'b>(
+    scene: &Scene,
+    textures: Option<&dyn TextureFns>,
+    opts: &RenderOptions,
+    budget: &'b Budget,
+) -> Result<Charge<'b>, RenderError> {
+    let needed = estimate_render_memory(scene, textures, opts);
+    let st = &scene.settings;
+    budget.charge(needed).map_err(|e| RenderError::TooLarge {
+        what: match opts.region {
+            Some(r) => format!(
+                "rendering the region {r} of {}×{} at antialias {}",
+                st.width, st.height, st.antialias
+            ),
+            None => format!(
+                "rendering {}×{} at antialias {}",
+                st.width, st.height, st.antialias
+            ),
+        },
+        needed_bytes: needed,
+        in_use: e.in_use,
+        limit: e.limit,
+    })
+}
