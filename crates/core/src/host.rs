@@ -204,21 +204,19 @@ impl Host for RenderHost {
             soltex_image::check_output(&unit.path)
                 .map_err(|e| HostError::new(ErrorKind::Io, format!("error: {e}")))?;
         }
-        // Refused before compiling (the render checks again, with the texture functions'
-        // working set, charging it): each unit is rendered on its own, so the largest one is
-        // what must fit.
-        let needed = units
-            .iter()
-            .map(|u| {
-                soltex_raster::estimate_memory(&scene, None, Some(crate::farm::region(u.rect)))
-            })
-            .max()
-            .unwrap_or(0);
-        if let Err(e) = self.budget.check(needed) {
-            return Err(render_error(format!(
-                "rendering {}×{} at antialias {} {e}",
-                scene.settings.width, scene.settings.height, scene.settings.antialias,
-            )));
+        // Refused before compiling, by the render's own check (`admit`) asked early without
+        // the texture functions (their working set is all it lacks): each unit is rendered on
+        // its own, so each must fit.
+        let full = soltex_image::tile::Rect::full(scene.settings.width, scene.settings.height);
+        for unit in &units {
+            let region = (unit.rect != full).then(|| crate::farm::region(unit.rect));
+            let opts = RenderOptions {
+                threads: self.threads,
+                aovs: self.aovs.clone(),
+                region,
+                ..RenderOptions::default()
+            };
+            soltex_raster::admit(&scene, None, &opts, &self.budget).map_err(render_failure)?;
         }
         let t_compile = Instant::now();
         let textures = program.map(|p| self.textures(p));
@@ -661,53 +659,37 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         Some(bar) => bar.println(line),
         None => note(line),
     };
-    let jobs = args.jobs.max(1);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<(usize, SceneOutcome)>> = Default::default();
-    std::thread::scope(|s| {
-        for _ in 0..jobs.min(total) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if i >= total {
-                        break;
-                    }
-                    let scene = &scenes[i];
-                    let t0 = Instant::now();
-                    let outcome = if args.contact_sheet_only {
-                        existing_output(scene, args)
-                    } else {
-                        let threads = args.threads.unwrap_or(if args.jobs > 1 { 1 } else { 0 });
-                        render_one(scene, args, threads)
-                    };
-                    let line = match &outcome {
-                        Ok(_) => format!(
-                            "ok    {} ({:.1} s)",
-                            scene.display(),
-                            t0.elapsed().as_secs_f64()
-                        ),
-                        Err(_) => format!("FAIL  {}", scene.display()),
-                    };
-                    say(line);
-                    if let Some(bar) = &bar {
-                        bar.inc(1);
-                    }
-                    if let Ok(mut r) = results.lock() {
-                        r.push((i, outcome));
-                    }
-                }
-            });
+    // Scenes claimed by `--jobs` workers; the outcomes come back in scene order.
+    let results = soltex_scene::pool::map(total, args.jobs.max(1), |i| {
+        let scene = &scenes[i];
+        let t0 = Instant::now();
+        let outcome = if args.contact_sheet_only {
+            existing_output(scene, args)
+        } else {
+            let threads = args.threads.unwrap_or(if args.jobs > 1 { 1 } else { 0 });
+            render_one(scene, args, threads)
+        };
+        let line = match &outcome {
+            Ok(_) => format!(
+                "ok    {} ({:.1} s)",
+                scene.display(),
+                t0.elapsed().as_secs_f64()
+            ),
+            Err(_) => format!("FAIL  {}", scene.display()),
+        };
+        say(line);
+        if let Some(bar) = &bar {
+            bar.inc(1);
         }
+        outcome
     });
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    let mut results = results.into_inner().unwrap_or_default();
-    results.sort_by_key(|(i, _)| *i);
 
     let mut tiles = Vec::new();
     let mut failures = Vec::new();
-    for (i, outcome) in results {
+    for (i, outcome) in results.into_iter().enumerate() {
         match outcome {
             Ok(Some(tile)) => tiles.push(tile),
             Ok(None) => {}

@@ -162,8 +162,8 @@ fn render_failure(e: impl std::fmt::Display) -> JobError {
     })
 }
 
-/// Renders `scene` with `aovs` under `budget` (refused first when its estimate does not fit,
-/// as `render` refuses it).
+/// Renders `scene` with `aovs` under `budget` (`render` refuses it first when its estimate
+/// does not fit).
 fn raster(
     scene: &Scene,
     program: Option<&Arc<TextureProgram>>,
@@ -171,14 +171,6 @@ fn raster(
     budget: &Arc<Budget>,
 ) -> Result<Frame, JobError> {
     let textures = program.map(|p| crate::host::evaluator(p.clone(), budget, false, false));
-    let needed = soltex_raster::estimate_memory(scene, textures.as_deref(), None);
-    if let Err(e) = budget.check(needed) {
-        let s = &scene.settings;
-        return Err(render_failure(format!(
-            "rendering {}×{} at antialias {} {e}",
-            s.width, s.height, s.antialias
-        )));
-    }
     let opts = RenderOptions {
         aovs,
         budget: Some(budget),
