@@ -10,7 +10,8 @@
 //!    edge equations (two-sided: nothing is culled) and binned into bands of 16 rows (of the
 //!    region rendered; [`RenderOptions::band_rows`] changes the height).
 //!    Triangles with NaN/infinite vertices or no area are skipped.
-//! 2. **Bands, in parallel**: a pool of `threads` workers claims bands from an atomic counter.
+//! 2. **Bands, in parallel**: `threads` workers of the pool (`soltex_scene::pool`) claim bands
+//!    from an atomic counter.
 //!    A band is worked in tiles of at most `setup::TILE_COLS` (256) columns, left to right,
 //!    so a worker's depth samples and fragment lists stay cache-sized however wide the image.
 //!    Each tile is sampled (`band`): n×n stratified samples per pixel decide which surfaces
@@ -53,7 +54,9 @@
 //!
 //! **Budget:** the run's [`Budget`] ([`RenderOptions::budget`]) is the one place the memory
 //! limit lives. A render charges its [`estimate_memory`] (frame, AOVs, setup tables, per-worker
-//! band buffers, texture tables) before allocating any of it, and each worker charges its
+//! band buffers, texture tables) before allocating any of it, through [`admit`], the one
+//! function that checks a render against the limit (a caller asks it early, before building
+//! the texture functions, to refuse a frame before any work), and each worker charges its
 //! fragment lists' growth beyond its share of that estimate as they grow (`band::Growth`);
 //! everything is given back when the render returns. The budget's deadline is looked at
 //! before each band (and by the texture functions per fragment).
