@@ -216,7 +216,6 @@ fn lap(
     }
 }
 
-
 /// Renders `scene` into a [`Frame`]: the whole frame, or [`RenderOptions::region`] of it.
 /// `textures` evaluates the scene's texture functions (`None`: it has none); the caller picks
 /// the evaluator (the compiled code or the interpreter).

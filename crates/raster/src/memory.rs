@@ -21,7 +21,14 @@ pub fn estimate_memory(
     textures: Option<&dyn TextureFns>,
     region: Option<Region>,
 ) -> u64 {
-    estimate(scene, textures, region, setup::BAND_ROWS, pool::threads(0), &[])
+    estimate(
+        scene,
+        textures,
+        region,
+        setup::BAND_ROWS,
+        pool::threads(0),
+        &[],
+    )
 }
 
 /// The bytes [`render`] charges to the budget for `scene` with `textures` and `opts` (its region, band
@@ -100,7 +107,6 @@ pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows:
     let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
     band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
 }
-
 
 /// The one memory check of a render: charges [`estimate_render_memory`] of `scene` with
 /// `textures` and `opts` to `budget`, or refuses with [`RenderError::TooLarge`] ("rendering

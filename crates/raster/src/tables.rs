@@ -62,7 +62,6 @@ impl Table {
     }
 }
 
-
 /// Whether the bump step runs for figure `fig`.
 pub(crate) fn bumps<'a>(
     scene: &'a Scene,

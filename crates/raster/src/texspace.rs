@@ -7,7 +7,6 @@ use crate::RenderError;
 use glam::Vec3;
 use soltex_scene::{Scene, TextureSpace};
 
-
 /// Relief constant of the bump step: `k = K_RELIEF · max(E)`, E the texture box's extent
 /// (in world units: times the figure's scaling since `init_text`).
 ///
@@ -39,7 +38,6 @@ pub(crate) fn box_side_in_world(ts: &TextureSpace) -> f32 {
         1.0
     }
 }
-
 
 pub(crate) fn fig_name(scene: &Scene, fig: usize) -> String {
     match scene.figures.get(fig) {
@@ -74,7 +72,6 @@ pub(crate) fn check_finite(
         ))),
     }
 }
-
 
 /// Tolerance within which a coordinate just outside [0, 1] counts as the box's face.
 pub const FACE_TOLERANCE: f32 = 1e-4;

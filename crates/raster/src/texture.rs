@@ -13,7 +13,6 @@ use soltex_scene::{ModCoulIo, Scene, TextureFns};
 // `passes` reads texture coordinates from here.
 pub use crate::texspace::tex_coord;
 
-
 /// Per-worker scratch of the texture pass.
 #[derive(Default)]
 pub struct Scratch {
