@@ -204,20 +204,6 @@ impl Host for RenderHost {
             soltex_image::check_output(&unit.path)
                 .map_err(|e| HostError::new(ErrorKind::Io, format!("error: {e}")))?;
         }
-        // Refused before compiling, by the render's own check (`admit`) asked early without
-        // the texture functions (their working set is all it lacks): each unit is rendered on
-        // its own, so each must fit.
-        let full = soltex_image::tile::Rect::full(scene.settings.width, scene.settings.height);
-        for unit in &units {
-            let region = (unit.rect != full).then(|| crate::farm::region(unit.rect));
-            let opts = RenderOptions {
-                threads: self.threads,
-                aovs: self.aovs.clone(),
-                region,
-                ..RenderOptions::default()
-            };
-            soltex_raster::admit(&scene, None, &opts, &self.budget).map_err(render_failure)?;
-        }
         let t_compile = Instant::now();
         let textures = program.map(|p| self.textures(p));
         if self.verbose {

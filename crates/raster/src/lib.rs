@@ -54,9 +54,10 @@
 //!
 //! **Budget:** the run's [`Budget`] ([`RenderOptions::budget`]) is the one place the memory
 //! limit lives. A render charges its [`estimate_memory`] (frame, AOVs, setup tables, per-worker
-//! band buffers, texture tables) before allocating any of it, through [`admit`], the one
-//! function that checks a render against the limit (a caller asks it early, before building
-//! the texture functions, to refuse a frame before any work), and each worker charges its
+//! band buffers, texture tables) before allocating any of it, through `memory::admit`, the
+//! one function that checks a render against the limit, called by `render` alone (callers do
+//! not pre-check: a frame too large is refused by its render, before anything of it is
+//! allocated), and each worker charges its
 //! fragment lists' growth beyond its share of that estimate as they grow (`band::Growth`);
 //! everything is given back when the render returns. The budget's deadline is looked at
 //! before each band (and by the texture functions per fragment).
@@ -72,7 +73,7 @@ pub use region::{Region, RegionError};
 mod error;
 pub use error::RenderError;
 mod memory;
-pub use memory::{HARD_MEMORY_LIMIT, admit, estimate_memory, estimate_render_memory};
+pub use memory::{HARD_MEMORY_LIMIT, estimate_memory, estimate_render_memory};
 
 mod band;
 mod bump;

@@ -110,11 +110,9 @@ pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows:
 
 /// The one memory check of a render: charges [`estimate_render_memory`] of `scene` with
 /// `textures` and `opts` to `budget`, or refuses with [`RenderError::TooLarge`] ("rendering
-/// 767×575 at antialias 1 needs …"). [`render`](crate::render) holds the charge while it
-/// works. A caller that wants a refusal before building the texture functions asks the same
-/// question earlier with `textures = None` (their working set is the only part missing, so a
-/// refusal then is a refusal later) and drops the charge.
-pub fn admit<'b>(
+/// 767×575 at antialias 1 needs …"). [`render`](crate::render) is its one caller and holds
+/// the charge while it works: nothing of the frame is allocated before it.
+pub(crate) fn admit<'b>(
     scene: &Scene,
     textures: Option<&dyn TextureFns>,
     opts: &RenderOptions,
