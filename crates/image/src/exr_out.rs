@@ -296,9 +296,12 @@ impl Spec {
     }
 }
 
-/// Deflate effort of ZIP blocks: miniz level 1 is about 3.4 times as fast as the level 4 the
-/// `exr` crate uses, for files about 5 % larger (photo 35, benches/README.md).
-const ZIP_LEVEL: u8 = 1;
+/// Deflate effort of ZIP blocks: zlib-rs's level 1 (zlib-ng's "quick" strategy: one hash
+/// probe, static Huffman codes) costs 0.64× the instructions of miniz's level 1, which is itself
+/// 3.4× as fast as the level 4 the `exr` crate uses; files about 8 % larger than level 4's
+/// (photo 35 with four AOVs, benches/README.md). Its output depends on the bytes only: the CPU
+/// features zlib-rs dispatches on change how it compares and slides, not what it finds.
+const ZIP_LEVEL: i32 = 1;
 
 /// OpenEXR's ZIP compression of one block's little-endian bytes (as the `exr` crate and
 /// OpenEXR do it, at [`ZIP_LEVEL`]): the bytes split into even and odd halves, each byte
@@ -306,6 +309,9 @@ const ZIP_LEVEL: u8 = 1;
 /// shrink is stored as it is, as the format says.
 fn zip_le(raw: Vec<u8>) -> Vec<u8> {
     let n = raw.len();
+    if n == 0 {
+        return raw;
+    }
     let mut packed = vec![0u8; n];
     let (even, odd) = packed.split_at_mut(n.div_ceil(2));
     for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(raw.chunks_exact(2)) {
@@ -315,14 +321,28 @@ fn zip_le(raw: Vec<u8>) -> Vec<u8> {
     if n % 2 == 1 {
         even[even.len() - 1] = raw[n - 1];
     }
-    let mut previous = packed.first().copied().unwrap_or(0);
-    for b in packed.iter_mut().skip(1) {
-        let v = *b;
-        *b = v.wrapping_sub(previous).wrapping_add(128);
-        previous = v;
+    // The predictor from a second buffer (one pass the compiler vectorises, no carried value).
+    let mut predicted = vec![0u8; n];
+    predicted[0] = packed[0];
+    for (d, w) in predicted[1..].iter_mut().zip(packed.windows(2)) {
+        *d = w[1].wrapping_sub(w[0]).wrapping_add(128);
     }
-    let z = miniz_oxide::deflate::compress_to_vec_zlib(&packed, ZIP_LEVEL);
-    if z.len() < n { z } else { raw }
+    let mut z = vec![0u8; zlib_rs::compress_bound(n)];
+    let config = zlib_rs::DeflateConfig {
+        level: ZIP_LEVEL,
+        ..zlib_rs::DeflateConfig::default()
+    };
+    let (compressed, code) = zlib_rs::compress_slice(&mut z, &predicted, config);
+    let len = compressed.len();
+    // compress_bound leaves room for any input, so deflate cannot run short; were it to fail,
+    // the block is stored uncompressed, which is as valid.
+    debug_assert_eq!(code, zlib_rs::ReturnCode::Ok);
+    if code == zlib_rs::ReturnCode::Ok && len < n {
+        z.truncate(len);
+        z
+    } else {
+        raw
+    }
 }
 
 /// Blocks (of 16 rows) held at once: gathered (in parallel from a frame), compressed in
