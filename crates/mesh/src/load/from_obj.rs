@@ -1,9 +1,21 @@
-//! OBJ files: `tobj` parses the bytes in memory (materials never opened); each polygon is
-//! fanned into one face, objects and groups merged, normals normalised or computed.
+//! OBJ files: [`super::obj_fast`] or, for the files it leaves to it, `tobj` parses the bytes in
+//! memory (materials never opened); each polygon is fanned into one face, objects and groups
+//! merged, normals normalised or computed.
 
 use super::*;
 
 pub(super) fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    // The fast reader gives tobj's models for the files it takes; tobj reads the others (and
+    // reports every error), so both paths give the same meshes and messages.
+    let models = match super::obj_fast::parse(bytes) {
+        Some(models) => models,
+        None => tobj_models(path, bytes)?,
+    };
+    meshes_of(path, &models)
+}
+
+/// The file's models as `tobj::load_obj_buf` reads them, with the loader's options.
+pub(super) fn tobj_models(path: &Path, bytes: &[u8]) -> Result<Vec<tobj::Model>, MeshError> {
     // No triangulation by tobj: we fan each polygon ourselves so that it stays one face.
     let opts = tobj::LoadOptions {
         triangulate: false,
@@ -21,9 +33,14 @@ pub(super) fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
             tobj::LoadError::ReadError => parse_error(path, "it is not UTF-8 text"),
             _ => parse_error(path, e.to_string()),
         })?;
+    Ok(models)
+}
+
+/// Each polygon fanned into one face, objects and groups merged, normals filled.
+pub(super) fn meshes_of(path: &Path, models: &[tobj::Model]) -> Result<Mesh, MeshError> {
     let mut parts = Vec::with_capacity(models.len());
     let mut total: u64 = 0;
-    for model in &models {
+    for model in models {
         let m = &model.mesh;
         let positions = vec3s(&m.positions);
         let arities: Vec<u32> = if m.face_arities.is_empty() {

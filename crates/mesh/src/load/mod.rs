@@ -5,7 +5,8 @@
 //! errors naming the path. Knows nothing about scenes or search paths: the caller resolves the
 //! path and decides the sandbox's roots.
 //!
-//! - OBJ: the file's bytes are parsed in memory (`tobj::load_obj_buf`) with a material loader
+//! - OBJ: the file's bytes are parsed in memory (by `obj_fast`, which gives exactly what
+//!   `tobj` gives for the files it takes, else by `tobj::load_obj_buf`) with a material loader
 //!   that opens nothing: materials are ignored, so an `mtllib` line never opens a file (not
 //!   even one that is a FIFO). Every polygon is one face, fanned into triangles from its first
 //!   vertex; all objects and groups of the file are merged; vertex normals given by the file
@@ -38,6 +39,7 @@ use std::path::{Path, PathBuf};
 
 mod from_gltf;
 mod from_obj;
+mod obj_fast;
 
 use from_gltf::load_gltf;
 pub use from_gltf::{MAX_NODE_DEPTH, MAX_NODE_VISITS};

@@ -1,0 +1,363 @@
+//! Differential tests of the fast OBJ reader against `tobj`: generated files (clean ones,
+//! which it must take, and broken ones, which it must take identically or leave to `tobj`)
+//! and every `.obj` in the repository.
+
+use super::parse;
+use crate::load::from_obj::{meshes_of, tobj_models};
+use std::path::{Path, PathBuf};
+
+/// A small deterministic generator (xorshift64*), so a failure names a seed that repeats.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+    fn chance(&mut self, percent: u64) -> bool {
+        self.below(100) < percent
+    }
+    fn pick<'a>(&mut self, xs: &[&'a str]) -> &'a str {
+        xs[self.below(xs.len() as u64) as usize]
+    }
+}
+
+fn same_models(a: &[tobj::Model], b: &[tobj::Model]) -> Result<(), String> {
+    if a.len() != b.len() {
+        return Err(format!("{} models against {}", a.len(), b.len()));
+    }
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        let (m, n) = (&x.mesh, &y.mesh);
+        let fields = [
+            ("name", x.name == y.name),
+            ("positions", bits(&m.positions) == bits(&n.positions)),
+            ("normals", bits(&m.normals) == bits(&n.normals)),
+            ("texcoords", bits(&m.texcoords) == bits(&n.texcoords)),
+            (
+                "vertex_color",
+                bits(&m.vertex_color) == bits(&n.vertex_color),
+            ),
+            ("indices", m.indices == n.indices),
+            ("face_arities", m.face_arities == n.face_arities),
+            ("normal_indices", m.normal_indices == n.normal_indices),
+            ("texcoord_indices", m.texcoord_indices == n.texcoord_indices),
+            ("material_id", m.material_id == n.material_id),
+        ];
+        if let Some((what, _)) = fields.iter().find(|(_, same)| !same) {
+            return Err(format!("model {k} ('{}'): {what} differ", x.name));
+        }
+    }
+    Ok(())
+}
+
+/// Whether the fast reader agrees with `tobj` on `bytes`: `Some(true)` if it took the file.
+fn check(bytes: &[u8]) -> Result<bool, String> {
+    let path = Path::new("gen.obj");
+    // tobj's index arithmetic overflows on some indices before the start (a panic with
+    // overflow checks, an error without): those files must be left to it, as before.
+    let Ok(slow) = std::panic::catch_unwind(|| tobj_models(path, bytes)) else {
+        return match parse(bytes) {
+            None => Ok(false),
+            Some(_) => Err("taken, but tobj panics".into()),
+        };
+    };
+    match parse(bytes) {
+        None => Ok(false),
+        Some(fast) => {
+            let slow = slow.map_err(|e| format!("taken, but tobj fails: {e}"))?;
+            same_models(&fast, &slow)?;
+            // And what the loader builds from them (fans, checks, normals).
+            let (a, b) = (meshes_of(path, &fast), meshes_of(path, &slow));
+            match (a, b) {
+                // Debug text compares NaN coordinates too.
+                (Ok(a), Ok(b)) if format!("{a:?}") == format!("{b:?}") => Ok(true),
+                (Err(a), Err(b)) if a.to_string() == b.to_string() => Ok(true),
+                (a, b) => Err(format!("meshes differ: {a:?} / {b:?}")),
+            }
+        }
+    }
+}
+
+fn number(r: &mut Rng, clean: bool, bad: u64) -> String {
+    let forms = [
+        "1", "-0.5", "1e3", "+2", ".5", "3.", "-1.25E-2", "0", "-0", "7.000001",
+    ];
+    let bad_forms = ["nan", "inf", "x", "1,5", "--1", "", "0x1", "1e", "\\"];
+    if !clean && r.chance(bad) {
+        return r.pick(&bad_forms).to_string();
+    }
+    if r.chance(50) {
+        format!("{}", (r.below(2001) as f32 - 1000.0) / 64.0)
+    } else {
+        r.pick(&forms).to_string()
+    }
+}
+
+/// One face vertex; `counts` = positions, texcoords, normals so far.
+fn corner(r: &mut Rng, counts: [usize; 3], clean: bool, bad: u64) -> String {
+    let index = |r: &mut Rng, n: usize| -> String {
+        if !clean && r.chance(bad) {
+            return r
+                .pick(&["0", "-0", "99999", "-99999", "x", "+1", "1.0", ""])
+                .to_string();
+        }
+        if n == 0 {
+            return "1".into();
+        }
+        let i = r.below(n as u64) as i64;
+        if r.chance(25) {
+            format!("{}", i - n as i64)
+        } else {
+            format!("{}", i + 1)
+        }
+    };
+    let v = index(r, counts[0]);
+    let forms = if clean || !r.chance(bad) { 4 } else { 6 };
+    let form = r.below(forms);
+    match form {
+        0 => v,
+        1 if counts[1] > 0 || !clean => format!("{v}/{}", index(r, counts[1])),
+        2 if counts[2] > 0 || !clean => format!("{v}//{}", index(r, counts[2])),
+        3 if (counts[1] > 0 && counts[2] > 0) || !clean => {
+            format!("{v}/{}/{}", index(r, counts[1]), index(r, counts[2]))
+        }
+        4 => format!("{v}/1/1/"),
+        5 => format!("{v}/1/1/1"),
+        _ => v,
+    }
+}
+
+/// A generated file: `clean` ones hold only what the fast reader must take.
+fn file(r: &mut Rng, clean: bool) -> String {
+    // How often a broken part appears, in percent: files from nearly clean to very broken.
+    let bad = [1, 2, 5, 20][r.below(4) as usize];
+    let mut out = String::new();
+    let mut counts = [0usize; 3];
+    let lines = 1 + r.below(60);
+    for _ in 0..lines {
+        let sep = if !clean && r.chance(bad) {
+            r.pick(&["\r", "\x1C", "\u{A0}", "\x0B\r"])
+        } else {
+            r.pick(&[" ", "  ", "\t", " \t ", "\x0B", "\x0C"])
+        }
+        .to_string();
+        let mut words: Vec<String> = Vec::new();
+        let kind = if clean || !r.chance(bad) {
+            r.below(9)
+        } else {
+            9 + r.below(5)
+        };
+        match kind {
+            0..=2 => {
+                words.push("v".into());
+                let n = if clean || !r.chance(bad) {
+                    3
+                } else {
+                    r.pick(&["2", "4", "6", "5"]).parse().unwrap()
+                };
+                for _ in 0..n {
+                    words.push(number(r, clean, bad));
+                }
+                counts[0] += 1;
+            }
+            3 => {
+                words.push("vt".into());
+                for _ in 0..2 + r.below(2) {
+                    words.push(number(r, clean, bad));
+                }
+                counts[1] += 1;
+            }
+            4 => {
+                words.push("vn".into());
+                for _ in 0..3 + r.below(2) {
+                    words.push(number(r, clean, bad));
+                }
+                counts[2] += 1;
+            }
+            5 | 6 => {
+                words.push(if r.chance(80) { "f" } else { "l" }.into());
+                let n = if clean || !r.chance(bad) {
+                    1 + r.below(6)
+                } else {
+                    r.below(7)
+                };
+                for _ in 0..n {
+                    words.push(corner(r, counts, clean, bad));
+                }
+            }
+            7 => {
+                words.push(r.pick(&["o", "g"]).into());
+                if r.chance(70) {
+                    words.push(r.pick(&["a", "part two", "g", "x\\"]).into());
+                }
+            }
+            8 => words.push(
+                r.pick(&[
+                    "#",
+                    "# a comment",
+                    "#x",
+                    "s off",
+                    "vp 1 2",
+                    "mtllib a b.mtl",
+                    "usemtl wood",
+                    "",
+                    "V 1 2 3",
+                ])
+                .into(),
+            ),
+            9 => words.push(r.pick(&["usemtl", "usemtl ", "usemtl\tx"]).into()),
+            10 => words.push("f 1 2 \\".into()),
+            11 => words.push("\u{e9}t\u{e9} 1".into()),
+            12 => words.push("v".into()),
+            _ => words.push("vn 1 2".into()),
+        }
+        let lead = if r.chance(10) {
+            sep.clone()
+        } else {
+            String::new()
+        };
+        out.push_str(&lead);
+        out.push_str(&words.join(&sep));
+        if r.chance(10) {
+            out.push_str(&sep);
+        }
+        out.push_str(if r.chance(20) { "\r\n" } else { "\n" });
+    }
+    if r.chance(20) {
+        out.pop();
+    }
+    out
+}
+
+#[test]
+fn clean_generated_files_are_taken_and_agree_with_tobj() {
+    // Positions first, so the clean faces' indices are in range when their object ends.
+    for seed in 1..=1500u64 {
+        let mut r = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+        let mut text = String::new();
+        for i in 0..1 + r.below(12) {
+            text.push_str(&format!(
+                "v {i} {} 0.5\nvt 0.{i} 1\nvn 0 0 {}\n",
+                i * 2,
+                i + 1
+            ));
+        }
+        text.push_str(&file(&mut r, true));
+        match check(text.as_bytes()) {
+            Ok(true) => {}
+            Ok(false) => panic!("seed {seed}: a clean file was left to tobj:\n{text}"),
+            Err(e) => panic!("seed {seed}: {e}\n{text}"),
+        }
+    }
+}
+
+#[test]
+fn broken_generated_files_agree_with_tobj_or_are_left_to_it() {
+    let (mut taken, mut left) = (0, 0);
+    for seed in 1..=4000u64 {
+        let mut r = Rng(seed.wrapping_mul(0xD1B5_4A32_D192_ED03) | 1);
+        let text = file(&mut r, false);
+        match check(text.as_bytes()) {
+            Ok(true) => taken += 1,
+            Ok(false) => left += 1,
+            Err(e) => panic!("seed {seed}: {e}\n{text:?}"),
+        }
+    }
+    // Both paths are exercised, or this test would show nothing.
+    assert!(taken > 400 && left > 400, "taken {taken}, left {left}");
+}
+
+fn obj_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name();
+        if name == "target" || name == ".git" {
+            continue;
+        }
+        if p.is_dir() {
+            obj_files(&p, out);
+        } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("obj")) {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn every_obj_in_the_repository_reads_as_tobj_reads_it() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut files = Vec::new();
+    obj_files(&root, &mut files);
+    assert!(files.len() >= 5, "found {files:?}");
+    for p in &files {
+        let bytes = std::fs::read(p).unwrap();
+        let fast = crate::load::from_obj::load_obj(p, &bytes);
+        let slow = tobj_models(p, &bytes).and_then(|m| meshes_of(p, &m));
+        match (fast, slow) {
+            (Ok(a), Ok(b)) => assert_eq!(format!("{a:?}"), format!("{b:?}"), "{}", p.display()),
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{}", p.display()),
+            (a, b) => panic!("{}: {a:?} / {b:?}", p.display()),
+        }
+        check(&bytes).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    }
+}
+
+#[test]
+fn a_smooth_sphere_with_and_without_normals_is_taken() {
+    let mut text = String::new();
+    let (slices, stacks) = (24, 12);
+    for j in 0..=stacks {
+        for i in 0..slices {
+            let (t, p) = (
+                j as f32 / stacks as f32 * 3.1,
+                i as f32 / slices as f32 * 6.2,
+            );
+            text.push_str(&format!(
+                "v {} {} {}\n",
+                t.sin() * p.cos(),
+                t.cos(),
+                t.sin() * p.sin()
+            ));
+            text.push_str(&format!(
+                "vn {} {} {}\n",
+                t.sin() * p.cos(),
+                t.cos(),
+                t.sin() * p.sin()
+            ));
+        }
+    }
+    let mut faces = String::new();
+    for j in 0..stacks {
+        for i in 0..slices {
+            let a = j * slices + i + 1;
+            let b = j * slices + (i + 1) % slices + 1;
+            let (c, d) = (a + slices, b + slices);
+            faces.push_str(&format!("f {a}//{a} {b}//{b} {d}//{d} {c}//{c}\n"));
+        }
+    }
+    let with = format!("{text}{faces}");
+    assert_eq!(check(with.as_bytes()), Ok(true));
+    let without: String = with
+        .lines()
+        .filter(|l| !l.starts_with("vn"))
+        .map(|l| {
+            format!(
+                "{}\n",
+                l.replace("//", "/")
+                    .split(' ')
+                    .map(|w| w.split('/').next().unwrap())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        })
+        .collect();
+    assert_eq!(check(without.as_bytes()), Ok(true));
+}
