@@ -63,9 +63,37 @@ fn is_space(b: u8) -> bool {
     matches!(b, b' ' | b'\t' | b'\n' | b'\x0B' | b'\x0C' | b'\r')
 }
 
-fn words(line: &str) -> impl Iterator<Item = &str> {
-    line.split(|c: char| c.is_ascii() && is_space(c as u8))
-        .filter(|w| !w.is_empty())
+/// The words of an ASCII line, found byte by byte (no UTF-8 decoding: the file is ASCII).
+fn words(line: &str) -> Words<'_> {
+    Words { line, at: 0 }
+}
+
+struct Words<'a> {
+    line: &'a str,
+    at: usize,
+}
+
+impl<'a> Iterator for Words<'a> {
+    type Item = &'a str;
+
+    fn next(&mut self) -> Option<&'a str> {
+        let b = self.line.as_bytes();
+        let mut i = self.at;
+        while i < b.len() && is_space(b[i]) {
+            i += 1;
+        }
+        if i == b.len() {
+            self.at = i;
+            return None;
+        }
+        let start = i;
+        while i < b.len() && !is_space(b[i]) {
+            i += 1;
+        }
+        self.at = i;
+        // Both ends are at ASCII bytes (or the end), so they are character boundaries.
+        self.line.get(start..i)
+    }
 }
 
 impl State {
@@ -194,14 +222,14 @@ fn floats<'a>(w: &mut impl Iterator<Item = &'a str>, out: &mut Vec<f32>, n: usiz
 /// the object is checked then.
 fn corner(word: &str, counts: [usize; 3]) -> Option<Corner> {
     let mut c = [MISSING; 3];
-    for (k, part) in word.split('/').enumerate() {
+    for (k, part) in word.as_bytes().split(|&b| b == b'/').enumerate() {
         if k >= 3 {
             return None;
         }
         if part.is_empty() {
             continue;
         }
-        let x: i64 = part.parse().ok()?;
+        let x = integer(part)?;
         let i = if x < 0 { counts[k] as i64 + x } else { x - 1 };
         if !(0..i64::from(MISSING)).contains(&i) {
             return None;
@@ -209,6 +237,27 @@ fn corner(word: &str, counts: [usize; 3]) -> Option<Corner> {
         c[k] = i as u32;
     }
     Some(c)
+}
+
+/// `[+-]digits` as `i64::from_str` reads it; `None` for anything else or above 2^40 (no OBJ
+/// this reader takes has such an index: it is left to `tobj`).
+fn integer(s: &[u8]) -> Option<i64> {
+    let (negative, digits) = match s.split_first()? {
+        (b'-', rest) => (true, rest),
+        (b'+', rest) => (false, rest),
+        _ => (false, s),
+    };
+    if digits.is_empty() || digits.len() > 12 {
+        return None;
+    }
+    let mut x: i64 = 0;
+    for &d in digits {
+        if !d.is_ascii_digit() {
+            return None;
+        }
+        x = x * 10 + i64::from(d - b'0');
+    }
+    Some(if negative { -x } else { x })
 }
 
 /// The vertex numbering of one object: the distinct corners in order of first use. The first

@@ -361,3 +361,15 @@ fn a_smooth_sphere_with_and_without_normals_is_taken() {
         .collect();
     assert_eq!(check(without.as_bytes()), Ok(true));
 }
+
+#[test]
+fn the_model_fuzz_corpus_reads_as_tobj_reads_it() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fuzz-corpus/model_loaders");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap().flatten() {
+        let bytes = std::fs::read(e.path()).unwrap();
+        check(&bytes).unwrap_or_else(|err| panic!("{}: {err}", e.path().display()));
+        n += 1;
+    }
+    assert!(n > 0, "the corpus {} is empty", dir.display());
+}
