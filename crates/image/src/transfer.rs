@@ -251,7 +251,18 @@ pub fn png_row(
 /// The display-referred 8-bit RGBA bytes of a frame (row-major from the top-left, alpha 255),
 /// as written to an 8-bit PNG and shown on the contact sheet. `opts.depth` is ignored here.
 pub fn to_rgba8(frame: &Frame, opts: &OutputOptions) -> Vec<u8> {
-    convert(frame, opts, 255, |q| q as u8)
+    // Row by row through the PNG writer's conversion (the same codes, by table when that is
+    // exact: a third of `convert`'s instructions on a 767×575 frame), 8 bits whatever
+    // `opts.depth` says.
+    let opts = OutputOptions { depth: 8, ..*opts };
+    let w = frame.width as usize;
+    let mut out = vec![0u8; w * frame.height as usize * 4];
+    if w > 0 {
+        for (row, line) in out.chunks_exact_mut(w * 4).enumerate() {
+            png_row(frame, row as u32, frame.origin, &opts, true, line);
+        }
+    }
+    out
 }
 
 /// The display-referred 16-bit RGBA values of a frame (alpha 65535), as written to a 16-bit PNG.
@@ -410,5 +421,35 @@ mod tests {
         // A frame shorter than its size does not panic.
         f.rgba.truncate(2);
         assert_eq!(to_rgba8(&f, &o).len(), 24);
+    }
+
+    #[test]
+    fn rgba8_by_rows_gives_the_per_pixel_conversion() {
+        let mut f = Frame::filled(37, 11, glam::Vec3::new(0.2, 0.4, 0.6));
+        for (i, p) in f.rgba.iter_mut().enumerate() {
+            let v = i as f32 / 407.0;
+            *p = [v, 1.2 - v, (v * 9.0).fract(), 1.0];
+        }
+        for origin in [(0, 0), (5, 3)] {
+            f.origin = origin;
+            for display in [DisplayMode::Srgb, DisplayMode::Raw] {
+                for dither in [0, 1, 4] {
+                    for depth in [8, 16] {
+                        let o = OutputOptions {
+                            display,
+                            dither,
+                            depth,
+                            ..OutputOptions::default()
+                        };
+                        let want = convert(&f, &o, 255, |q| q as u8);
+                        assert_eq!(
+                            to_rgba8(&f, &o),
+                            want,
+                            "{origin:?} {display:?} {dither} {depth}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }
