@@ -294,33 +294,25 @@ fn an_unwritable_output_folder_is_a_usage_error() {
     let ro = d.join("ro");
     std::fs::create_dir(&ro).unwrap();
     std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
-    let args = ["render", "s.stx", "-o", "ro/x.png", "--size", "32x24"];
-    let Some(r) = run_unprivileged(&d, &args) else {
-        return;
-    };
-    assert_eq!(r.code, 2, "{}", r.stderr);
-    assert!(
-        r.stderr
-            .contains("cannot write into `ro` (-o): Permission denied"),
-        "{}",
-        r.stderr
-    );
-    assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
-    // stitch writes there too: refused alike. frames only reads: a read-only folder is fine.
-    let stitch = [
+    // render and stitch write there: both refused alike, before the scene runs. frames only
+    // reads: a read-only folder is fine.
+    let render: &[&str] = &["render", "s.stx", "-o", "ro/x.png", "--size", "32x24"];
+    let stitch: &[&str] = &[
         "stitch", "s.stx", "-o", "ro/x.png", "--size", "32x24", "--tiles", "2",
     ];
-    let Some(r) = run_unprivileged(&d, &stitch) else {
-        return;
-    };
-    assert_eq!(r.code, 2, "{}", r.stderr);
-    assert!(
-        r.stderr
-            .contains("cannot write into `ro` (-o): Permission denied"),
-        "{}",
-        r.stderr
-    );
-    assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+    for args in [render, stitch] {
+        let Some(r) = run_unprivileged(&d, args) else {
+            return;
+        };
+        assert_eq!(r.code, 2, "{args:?}: {}", r.stderr);
+        assert!(
+            r.stderr
+                .contains("cannot write into `ro` (-o): Permission denied"),
+            "{args:?}: {}",
+            r.stderr
+        );
+        assert!(!r.stderr.contains("the script ran"), "{}", r.stderr);
+    }
     let frames = [
         "frames",
         "s.stx",
