@@ -33,7 +33,7 @@
 //! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
-use crate::setup::{Setup, inside};
+use crate::setup::{Piece, Setup, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
@@ -163,13 +163,7 @@ struct Span {
 /// y and then clipped to the rectangle's columns, so which samples are inside never depends
 /// on the rectangle.
 #[inline]
-fn for_spans(
-    st: &crate::setup::ScreenTri,
-    view: &View,
-    rect: Region,
-    n: u32,
-    mut f: impl FnMut(&Span),
-) {
+fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&Span)) {
     let nf = n as f64;
     let inv_n = 1.0 / nf;
     let ys = (st.ymin.floor().max(0.0) as u32)
@@ -231,7 +225,7 @@ fn for_spans(
 /// (see [`Scratch`]).
 #[inline]
 fn for_samples(
-    st: &crate::setup::ScreenTri,
+    st: &Piece,
     view: &View,
     rect: Region,
     n: u32,
@@ -263,52 +257,88 @@ fn for_samples(
     });
 }
 
+/// One opaque piece being drawn into a tile's depth grid: the piece, whether the projection
+/// is perspective, its surface's depth plane, 1/n, and the grid's first sample column `kx`.
+#[derive(Clone, Copy)]
+struct DepthTri<'a> {
+    st: &'a Piece,
+    persp: bool,
+    plane: &'a [f64; 3],
+    inv_n: f64,
+    kx: i64,
+    /// The edges bounding the piece on the left (A > 0) and on the right (A < 0), as bits.
+    left: u8,
+    right: u8,
+    /// Whether every edge coefficient is finite.
+    finite: bool,
+}
+
+impl<'a> DepthTri<'a> {
+    /// Which edges an outer sample of a span is tested against: a sample left of the
+    /// interior (`k ≤ c0`) lies a whole sample step inside every right-bounding edge (A < 0)
+    /// unless it is also `≥ c1`, just as the interior samples do, and an edge with A = 0
+    /// passes every sample of a row `for_spans` kept (it dropped the row, or marked it
+    /// `on_edge`, otherwise); so only the left-bounding edges (A > 0) can reject it, and
+    /// mirrored on the right. The edges skipped are ones `inside` would pass: the same
+    /// samples are kept. Non-finite equations (huge raster coordinates) test every edge.
+    fn new(st: &'a Piece, persp: bool, plane: &'a [f64; 3], inv_n: f64, kx: i64) -> Self {
+        let (mut left, mut right) = (0u8, 0u8);
+        for (i, e) in st.edges.iter().enumerate() {
+            if e[0] > 0.0 {
+                left |= 1 << i;
+            } else if e[0] < 0.0 {
+                right |= 1 << i;
+            }
+        }
+        DepthTri {
+            st,
+            persp,
+            plane,
+            inv_n,
+            kx,
+            left,
+            right,
+            finite: st.edges.iter().flatten().all(|c| c.is_finite()),
+        }
+    }
+}
+
 /// Depth-tests the samples `k0..=k1` of one span against the opaque depth grid row
 /// (`zd`/`zs`, whose column 0 is sample column `kx`): the samples in `c0 < k < c1` without
 /// edge tests (unless `on_edge`), the outer ones exactly. Same arithmetic, sample for sample,
 /// as [`depth_key`] at `((k + ½)/n, sy)`: the product `plane[1]·sy` is the same whether or
 /// not it is hoisted, and `k + ½` is exact in f64.
-#[allow(clippy::too_many_arguments)]
 #[inline]
-fn depth_span(
-    st: &crate::setup::ScreenTri,
-    persp: bool,
-    plane: &[f64; 3],
-    inv_n: f64,
-    sp: &Span,
-    kx: i64,
-    zd: &mut [f32],
-    zs: &mut [u32],
-) {
+fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
+    let DepthTri {
+        st,
+        persp,
+        plane,
+        inv_n,
+        kx,
+        ..
+    } = *dt;
     let surf = st.surf;
     let sy = sp.sy;
     let by = plane[1] * sy;
     let (pa, pc) = (plane[0], plane[2]);
-    let test = |k: i64, zd: &mut [f32], zs: &mut [u32]| {
-        let sx = (k as f64 + 0.5) * inv_n;
-        if !st.edges.iter().all(|e| inside(e, sx, sy)) {
-            return;
-        }
-        let v = pa * sx + by + pc;
-        if !(v > 0.0) {
-            return;
-        }
-        let d = if persp { -v as f32 } else { v as f32 };
-        let g = (k - kx) as usize;
-        if d < zd[g] || (d == zd[g] && surf < zs[g]) {
-            zd[g] = d;
-            zs[g] = surf;
-        }
-    };
     if sp.on_edge {
         for k in sp.k0..=sp.k1 {
-            test(k, zd, zs);
+            outer_sample(dt, sp, k, 0b111, zd, zs);
         }
         return;
     }
+    let (left, right) = if dt.finite {
+        (dt.left, dt.right)
+    } else {
+        (0b111, 0b111)
+    };
+    // The left samples `k ≤ lo ≤ c0` need the right edges too only if one is `≥ c1`; the
+    // right ones are all `> c0` (testing more edges than needed keeps the same samples).
     let lo = sp.c0.min(sp.k1);
+    let m = if lo >= sp.c1 { left | right } else { left };
     for k in sp.k0..=lo {
-        test(k, zd, zs);
+        outer_sample(dt, sp, k, m, zd, zs);
     }
     let (a, b) = ((sp.c0 + 1).max(sp.k0), (sp.c1 - 1).min(sp.k1));
     if a <= b {
@@ -329,7 +359,32 @@ fn depth_span(
         }
     }
     for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
-        test(k, zd, zs);
+        outer_sample(dt, sp, k, right, zd, zs);
+    }
+}
+
+/// Depth-tests sample column `k` of the span `sp`, an outer one, against the edges whose
+/// bits are set in `edges` (see [`DepthTri::new`]).
+#[inline(always)]
+fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32], zs: &mut [u32]) {
+    let (e, plane, sy) = (&dt.st.edges, dt.plane, sp.sy);
+    let sx = (k as f64 + 0.5) * dt.inv_n;
+    if !((edges & 1 == 0 || inside(&e[0], sx, sy))
+        && (edges & 2 == 0 || inside(&e[1], sx, sy))
+        && (edges & 4 == 0 || inside(&e[2], sx, sy)))
+    {
+        return;
+    }
+    let v = plane[0] * sx + plane[1] * sy + plane[2];
+    if !(v > 0.0) {
+        return;
+    }
+    let d = if dt.persp { -v as f32 } else { v as f32 };
+    let g = (k - dt.kx) as usize;
+    let surf = dt.st.surf;
+    if d < zd[g] || (d == zd[g] && surf < zs[g]) {
+        zd[g] = d;
+        zs[g] = surf;
     }
 }
 
@@ -374,14 +429,20 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
     Some(if persp { -v as f32 } else { v as f32 })
 }
 
+/// What every tile of a frame is rasterised against.
+pub struct Raster<'a> {
+    pub setup: &'a Setup,
+    pub view: &'a View,
+    /// Per figure: whether its surfaces are layer surfaces (may be transparent).
+    pub layer_fig: &'a [bool],
+    /// Samples per pixel side.
+    pub n: u32,
+}
+
 /// Rasterises the tile `rect` of band `band` (all or part of `setup.band_rect(band)`) into
 /// `out`'s fragments (attributes filled, colours not yet).
-#[allow(clippy::too_many_arguments)]
 pub fn rasterise(
-    setup: &Setup,
-    view: &View,
-    layer_fig: &[bool],
-    n: u32,
+    cx: &Raster<'_>,
     band: usize,
     rect: Region,
     scratch: &mut Scratch,
@@ -392,34 +453,35 @@ pub fn rasterise(
     // before the tile's first column (or starts a pixel or more after its last) has no
     // candidate sample in it (`for_spans` widens a span by one sample only), so skipping it
     // changes nothing.
+    let setup = cx.setup;
     let (tx0, tx1) = (rect.x0 as f64 - 1.0, rect.x1 as f64 + 1.0);
     let whole = rect.x0 == setup.region.x0 && rect.x1 == setup.region.x1;
     let mut tile_bin = std::mem::take(&mut scratch.bin);
     tile_bin.clear();
     tile_bin.extend(setup.bins[band].iter().copied().filter(|&ti| {
-        let st = &setup.tris[ti as usize];
-        whole || !(st.xmax < tx0 || st.xmin > tx1)
+        let (xmin, xmax) = setup.tris[ti as usize].x_range();
+        whole || !(xmax < tx0 || xmin > tx1)
     }));
-    let r = rasterise_tile(
-        setup, view, layer_fig, n, &tile_bin, rect, scratch, out, growth,
-    );
+    let r = rasterise_tile(cx, &tile_bin, rect, scratch, out, growth);
     scratch.bin = tile_bin;
     r
 }
 
 /// [`rasterise`] over the pieces `bin` of the tile `rect`.
-#[allow(clippy::too_many_arguments)]
 fn rasterise_tile(
-    setup: &Setup,
-    view: &View,
-    layer_fig: &[bool],
-    n: u32,
+    cx: &Raster<'_>,
     bin: &[u32],
     rect: Region,
     scratch: &mut Scratch,
     out: &mut BandFrags,
     growth: &mut Growth<'_>,
 ) -> Result<(), OverBudget> {
+    let Raster {
+        setup,
+        view,
+        layer_fig,
+        n,
+    } = *cx;
     let (x0, y0, width) = (rect.x0, rect.y0, rect.width());
     let npix = rect.pixels() as usize;
     let nn = (n * n) as usize;
@@ -435,18 +497,19 @@ fn rasterise_tile(
     let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
-        let st = &setup.tris[ti as usize];
-        let s = &setup.surfs[st.surf as usize];
-        if layer_fig[s.fig as usize] {
+        let surf = setup.tris[ti as usize].surf;
+        if layer_fig[setup.surfs[surf as usize].fig as usize] {
             any_layer = true;
             continue;
         }
+        let st = &setup.tris[ti as usize].piece();
         let plane = &setup.depth_planes[st.surf as usize];
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
+        let dt = DepthTri::new(st, persp, plane, inv_n, kx);
         for_spans(st, view, rect, n, |sp| {
             let row = ((sp.py - y0) * n + sp.j) as usize * wn;
             let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
-            depth_span(st, persp, plane, inv_n, sp, kx, zd, zs);
+            depth_span(&dt, sp, zd, zs);
         });
     }
 
@@ -454,29 +517,36 @@ fn rasterise_tile(
     scratch.pix.clear();
     let full = full_mask(n);
     let (nu, zs) = (n as usize, &scratch.zs);
-    for pix in 0..npix {
-        let (lx, ly) = (pix % width as usize, pix / width as usize);
-        let at = |smp: usize| zs[(ly * nu + smp / nu) * wn + lx * nu + smp % nu];
-        // Common case: one owner (or none) for the whole pixel.
-        let s0 = zs[ly * nu * wn + lx * nu];
-        if (0..nu).all(|j| {
-            let r = (ly * nu + j) * wn + lx * nu;
-            zs[r..r + nu].iter().all(|&o| o == s0)
-        }) {
-            if s0 != u32::MAX {
-                scratch.pix.push((pix as u32, s0, full));
-            }
-            continue;
-        }
-        let first = scratch.pix.len();
-        for smp in 0..nn {
-            let surf = at(smp);
-            if surf == u32::MAX {
+    let wu = width as usize;
+    for ly in 0..rect.height() as usize {
+        for lx in 0..wu {
+            let pix = ly * wu + lx;
+            // The pixel's n sample rows in the grid start at `base + j·wn`.
+            let base = ly * nu * wn + lx * nu;
+            // Common case: one owner (or none) for the whole pixel.
+            let s0 = zs[base];
+            if (0..nu).all(|j| {
+                let r = base + j * wn;
+                zs[r..r + nu].iter().all(|&o| o == s0)
+            }) {
+                if s0 != u32::MAX {
+                    scratch.pix.push((pix as u32, s0, full));
+                }
                 continue;
             }
-            match scratch.pix[first..].iter_mut().find(|e| e.1 == surf) {
-                Some(e) => e.2 |= 1u64 << smp,
-                None => scratch.pix.push((pix as u32, surf, 1u64 << smp)),
+            let first = scratch.pix.len();
+            for j in 0..nu {
+                let r = base + j * wn;
+                for (i, &surf) in zs[r..r + nu].iter().enumerate() {
+                    if surf == u32::MAX {
+                        continue;
+                    }
+                    let bit = 1u64 << (j * nu + i);
+                    match scratch.pix[first..].iter_mut().find(|e| e.1 == surf) {
+                        Some(e) => e.2 |= bit,
+                        None => scratch.pix.push((pix as u32, surf, bit)),
+                    }
+                }
             }
         }
     }
@@ -487,11 +557,11 @@ fn rasterise_tile(
         scratch.acc.clear();
         scratch.acc.resize(npix, 0);
         for &ti in bin {
-            let st = &setup.tris[ti as usize];
-            let s = &setup.surfs[st.surf as usize];
-            if !layer_fig[s.fig as usize] {
+            let surf = setup.tris[ti as usize].surf;
+            if !layer_fig[setup.surfs[surf as usize].fig as usize] {
                 continue;
             }
+            let st = &setup.tris[ti as usize].piece();
             let plane = &setup.depth_planes[st.surf as usize];
             let (zd, zs) = (&scratch.zd, &scratch.zs);
             let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);
@@ -546,7 +616,7 @@ fn rasterise_tile(
         start[pix as usize + 1] += 1;
         let px = x0 + pix % width;
         let py = y0 + pix / width;
-        frags.push(fragment(setup, view, diffs, n, px, py, surf, mask));
+        frags.push(fragment(cx, diffs, px, py, surf, mask));
     }
     for k in 0..npix {
         start[k + 1] += start[k];
@@ -563,18 +633,16 @@ fn rasterise_tile(
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.
-#[allow(clippy::too_many_arguments)]
 fn fragment(
-    setup: &Setup,
-    view: &View,
+    cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
-    n: u32,
     px: u32,
     py: u32,
     surf: u32,
     mask: u64,
 ) -> Frag {
-    let s = &setup.surfs[surf as usize];
+    let (view, n) = (cx.view, cx.n);
+    let s = &cx.setup.surfs[surf as usize];
     let count = mask.count_ones();
     let (sx, sy) = if mask == full_mask(n) {
         (px as f64 + 0.5, py as f64 + 0.5)

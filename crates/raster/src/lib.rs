@@ -592,6 +592,15 @@ struct Work {
 }
 
 impl Ctx<'_> {
+    fn raster(&self) -> band::Raster<'_> {
+        band::Raster {
+            setup: self.setup,
+            view: self.view,
+            layer_fig: self.layer_fig,
+            n: self.n,
+        }
+    }
+
     fn band(
         &self,
         b: usize,
@@ -629,17 +638,7 @@ impl Ctx<'_> {
         growth: &mut band::Growth<'_>,
         t: &mut u64,
     ) -> Result<(), RenderError> {
-        let r = band::rasterise(
-            self.setup,
-            self.view,
-            self.layer_fig,
-            self.n,
-            b,
-            tile,
-            &mut w.raster,
-            frags,
-            growth,
-        );
+        let r = band::rasterise(&self.raster(), b, tile, &mut w.raster, frags, growth);
         if let Err(e) = r {
             let rect = self.setup.band_rect(b);
             return Err(RenderError::OutOfMemory(format!(
@@ -679,15 +678,7 @@ impl Ctx<'_> {
             &mut w.cols,
         )?;
         lap(self.times, |s| &s.fog, t);
-        let r = passes::resolve(
-            self.scene,
-            self.view,
-            self.setup,
-            frags,
-            self.layer_fig,
-            self.n,
-            out,
-        );
+        let r = passes::resolve(self.scene, &self.raster(), frags, out);
         lap(self.times, |s| &s.resolve, t);
         r
     }

@@ -2,8 +2,8 @@
 //! material → texture (bump, then `MODIFCOUL`, in `texture.rs`) → lighting → fog →
 //! transparency composite and resolve. Knows nothing about rasterisation (see `band`).
 
-use crate::band::{BandFrags, Frag};
-use crate::setup::{Setup, depth_at};
+use crate::band::{BandFrags, Frag, Raster};
+use crate::setup::depth_at;
 use crate::view::View;
 use crate::{Aov, RenderError};
 use glam::Vec3;
@@ -129,16 +129,18 @@ pub struct BandOut<'a> {
 /// is composited on its own: its fragments re-sorted by the exact depth at the sample (ties
 /// by surface), front to back, `C = T·C_behind + (1 − T)·C_layer`, down to the first opaque
 /// surface or the background.
-#[allow(clippy::too_many_arguments)]
 pub fn resolve(
     scene: &Scene,
-    view: &View,
-    setup: &Setup,
+    cx: &Raster<'_>,
     band: &BandFrags,
-    layer_fig: &[bool],
-    n: u32,
     out: &mut BandOut,
 ) -> Result<(), RenderError> {
+    let Raster {
+        setup,
+        view,
+        layer_fig,
+        n,
+    } = *cx;
     let rect = band.rect;
     let width = rect.width();
     let nn = (n * n) as usize;

@@ -105,17 +105,68 @@ impl Surf {
     }
 }
 
-/// One projected triangle (a whole surface or a piece of a near-clipped one): three edge
-/// equations `A·x + B·y + C ≥ 0` inside (oriented so), its raster bounding box and the depth
-/// plane. Perspective: `1/depth = qa·x + qb·y + qc`; parallel: `depth = qa·x + qb·y + qc`.
+/// One projected triangle (a whole surface or a piece of a near-clipped one) as the setup
+/// keeps it: its surface and its three raster vertices, 56 bytes. The edge equations and the
+/// bounding box are derived from the vertices where they are used ([`ScreenTri::piece`]),
+/// by the same arithmetic every time, so they are the same bits as if they were stored.
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
+    pub surf: u32,
+    v: [DVec2; 3],
+}
+
+/// A [`ScreenTri`] ready to sample: three edge equations `A·x + B·y + C ≥ 0` inside
+/// (oriented so) and its raster bounding box. The depth plane is per surface
+/// ([`Setup::depth_planes`]). Perspective: `1/depth = qa·x + qb·y + qc`; parallel:
+/// `depth = qa·x + qb·y + qc`.
+#[derive(Clone, Copy, Debug)]
+pub struct Piece {
     pub surf: u32,
     pub edges: [[f64; 3]; 3],
     pub xmin: f64,
     pub xmax: f64,
     pub ymin: f64,
     pub ymax: f64,
+}
+
+impl ScreenTri {
+    /// The piece's raster x-range (its bounding box's columns).
+    #[inline]
+    pub fn x_range(&self) -> (f64, f64) {
+        let v = &self.v;
+        (
+            v[0].x.min(v[1].x).min(v[2].x),
+            v[0].x.max(v[1].x).max(v[2].x),
+        )
+    }
+
+    /// Edge equations and bounding box (`screen_tri` checked the vertices finite and the
+    /// area non-zero when the piece was made).
+    #[inline]
+    pub fn piece(&self) -> Piece {
+        let v = &self.v;
+        let area = (v[1] - v[0]).perp_dot(v[2] - v[0]);
+        let sign = area.signum();
+        let mut edges = [[0.0; 3]; 3];
+        for (i, e) in edges.iter_mut().enumerate() {
+            let a = v[i];
+            let b = v[(i + 1) % 3];
+            // e(p) = (b − a) × (p − a), positive inside for a counter-clockwise (area > 0) order.
+            let ea = -(b.y - a.y);
+            let eb = b.x - a.x;
+            let ec = -(ea * a.x + eb * a.y);
+            *e = [ea * sign, eb * sign, ec * sign];
+        }
+        let (xmin, xmax) = self.x_range();
+        Piece {
+            surf: self.surf,
+            edges,
+            xmin,
+            xmax,
+            ymin: v[0].y.min(v[1].y).min(v[2].y),
+            ymax: v[0].y.max(v[1].y).max(v[2].y),
+        }
+    }
 }
 
 /// Everything the bands need, built once.
@@ -237,9 +288,15 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
                 .collect()
         })
     };
-    let mut depth_planes = Vec::with_capacity(surfs.len());
-    // Sized exactly: the parts and the merged table exist together once, never a doubling.
-    let mut tris = Vec::with_capacity(parts.iter().map(|p| p.1.len()).sum());
+    // The first part's tables become the merged ones and the others are appended, each
+    // dropped once copied: with one part (one thread or a small scene) nothing is copied,
+    // and a large table grows in place (`realloc` of a mapping), so the tables are never
+    // held twice over.
+    let total: usize = parts.iter().map(|p| p.1.len()).sum();
+    let mut parts = parts.into_iter();
+    let (mut depth_planes, mut tris) = parts.next().unwrap_or_default();
+    depth_planes.reserve_exact(surfs.len() - depth_planes.len().min(surfs.len()));
+    tris.reserve_exact(total - tris.len());
     for (dp, ts) in parts {
         depth_planes.extend(dp);
         tris.extend(ts);
@@ -259,6 +316,7 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
     let bottom = ry1.min(view.vp_y1 as f64);
     let rows = band_rows as f64;
     for (idx, st) in tris.iter().enumerate() {
+        let st = st.piece();
         if st.xmax < rx0 || st.xmin > rx1 {
             continue;
         }
@@ -284,7 +342,7 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
 
 /// Depth planes and projected pieces of `surfs`, whose first index is `base`.
 fn project(view: &View, surfs: &[Surf], base: usize) -> (Vec<[f64; 3]>, Vec<ScreenTri>) {
-    let mut tris = Vec::new();
+    let mut tris = Vec::with_capacity(surfs.len()); // Most surfaces make one piece.
     let mut depth_planes = Vec::with_capacity(surfs.len());
     let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
     let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
@@ -313,7 +371,8 @@ fn project(view: &View, surfs: &[Surf], base: usize) -> (Vec<[f64; 3]>, Vec<Scre
             let Some(st) = screen_tri((base + si) as u32, v) else {
                 continue;
             };
-            if st.xmax < vx0 || st.xmin > vx1 || st.ymax < vy0 || st.ymin > vy1 {
+            let b = st.piece();
+            if b.xmax < vx0 || b.xmin > vx1 || b.ymax < vy0 || b.ymin > vy1 {
                 continue; // Off the viewport.
             }
             tris.push(st);
@@ -359,25 +418,7 @@ fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
     if area == 0.0 || !area.is_finite() {
         return None;
     }
-    let sign = area.signum();
-    let mut edges = [[0.0; 3]; 3];
-    for (i, e) in edges.iter_mut().enumerate() {
-        let a = v[i];
-        let b = v[(i + 1) % 3];
-        // e(p) = (b − a) × (p − a), positive inside for a counter-clockwise (area > 0) order.
-        let ea = -(b.y - a.y);
-        let eb = b.x - a.x;
-        let ec = -(ea * a.x + eb * a.y);
-        *e = [ea * sign, eb * sign, ec * sign];
-    }
-    Some(ScreenTri {
-        surf,
-        edges,
-        xmin: v[0].x.min(v[1].x).min(v[2].x),
-        xmax: v[0].x.max(v[1].x).max(v[2].x),
-        ymin: v[0].y.min(v[1].y).min(v[2].y),
-        ymax: v[0].y.max(v[1].y).max(v[2].y),
-    })
+    Some(ScreenTri { surf, v })
 }
 
 /// Top-left style tie rule: a sample exactly on an edge belongs to the triangle on one side
