@@ -495,11 +495,14 @@ fn scanline_agrees_with_bvh_pick() {
     let (mut checked, mut disagree) = (0, 0);
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
+        let cx = band::Raster {
+            setup: &setup,
+            view: &view,
+            layer_fig: &layer,
+            n: 1,
+        };
         band::rasterise(
-            &setup,
-            &view,
-            &layer,
-            1,
+            &cx,
             b,
             setup.band_rect(b),
             &mut scratch,
@@ -587,11 +590,14 @@ fn time_sphere() {
     let mut nf = 0;
     for b in 0..setup.bins.len() {
         let mut bf = band::BandFrags::default();
+        let cx = band::Raster {
+            setup: &setup,
+            view: &view,
+            layer_fig: &layer,
+            n: 4,
+        };
         band::rasterise(
-            &setup,
-            &view,
-            &layer,
-            4,
+            &cx,
             b,
             setup.band_rect(b),
             &mut sc,
