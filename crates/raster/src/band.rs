@@ -33,7 +33,7 @@
 //! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
-use crate::setup::{Piece, Setup, inside};
+use crate::setup::{Piece, ScreenTri, Setup, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
@@ -75,6 +75,7 @@ fn held(scratch: &Scratch, out: &BandFrags, frags: usize) -> u64 {
     b(scratch.zd.capacity(), 4)
         + b(scratch.zs.capacity(), 4)
         + b(scratch.bin.capacity(), 4)
+        + b(scratch.pieces.capacity(), std::mem::size_of::<ScreenTri>())
         + b(scratch.acc.capacity(), 8)
         + b(scratch.touched.capacity(), 4)
         + b(scratch.layer.capacity(), 16)
@@ -135,7 +136,11 @@ pub struct Scratch {
     /// is contiguous).
     zd: Vec<f32>,
     zs: Vec<u32>,
-    /// The band's pieces that reach the current tile.
+    /// The projected pieces of band `pieces_of` (setup id, band): projected once per band,
+    /// for all its tiles.
+    pieces: Vec<ScreenTri>,
+    pieces_of: Option<(u64, usize)>,
+    /// The band's pieces that reach the current tile (indices into `pieces`).
     bin: Vec<u32>,
     acc: Vec<u64>,
     touched: Vec<u32>,
@@ -454,22 +459,29 @@ pub fn rasterise(
     // candidate sample in it (`for_spans` widens a span by one sample only), so skipping it
     // changes nothing.
     let setup = cx.setup;
+    let mut pieces = std::mem::take(&mut scratch.pieces);
+    if scratch.pieces_of != Some((setup.id, band)) {
+        setup.band_pieces(cx.view, band, &mut pieces);
+        scratch.pieces_of = Some((setup.id, band));
+    }
     let (tx0, tx1) = (rect.x0 as f64 - 1.0, rect.x1 as f64 + 1.0);
     let whole = rect.x0 == setup.region.x0 && rect.x1 == setup.region.x1;
     let mut tile_bin = std::mem::take(&mut scratch.bin);
     tile_bin.clear();
-    tile_bin.extend(setup.bins[band].iter().copied().filter(|&ti| {
-        let (xmin, xmax) = setup.tris[ti as usize].x_range();
+    tile_bin.extend((0..pieces.len() as u32).filter(|&ti| {
+        let (xmin, xmax) = pieces[ti as usize].x_range();
         whole || !(xmax < tx0 || xmin > tx1)
     }));
-    let r = rasterise_tile(cx, &tile_bin, rect, scratch, out, growth);
+    let r = rasterise_tile(cx, &pieces, &tile_bin, rect, scratch, out, growth);
     scratch.bin = tile_bin;
+    scratch.pieces = pieces;
     r
 }
 
 /// [`rasterise`] over the pieces `bin` of the tile `rect`.
 fn rasterise_tile(
     cx: &Raster<'_>,
+    pieces: &[ScreenTri],
     bin: &[u32],
     rect: Region,
     scratch: &mut Scratch,
@@ -497,12 +509,12 @@ fn rasterise_tile(
     let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
-        let surf = setup.tris[ti as usize].surf;
+        let surf = pieces[ti as usize].surf;
         if layer_fig[setup.surfs[surf as usize].fig as usize] {
             any_layer = true;
             continue;
         }
-        let st = &setup.tris[ti as usize].piece();
+        let st = &pieces[ti as usize].piece();
         let plane = &setup.depth_planes[st.surf as usize];
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
@@ -557,11 +569,11 @@ fn rasterise_tile(
         scratch.acc.clear();
         scratch.acc.resize(npix, 0);
         for &ti in bin {
-            let surf = setup.tris[ti as usize].surf;
+            let surf = pieces[ti as usize].surf;
             if !layer_fig[setup.surfs[surf as usize].fig as usize] {
                 continue;
             }
-            let st = &setup.tris[ti as usize].piece();
+            let st = &pieces[ti as usize].piece();
             let plane = &setup.depth_planes[st.surf as usize];
             let (zd, zs) = (&scratch.zd, &scratch.zs);
             let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);

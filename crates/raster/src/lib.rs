@@ -352,14 +352,11 @@ fn estimate(
     let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
     let frame = pixels.saturating_mul(16 + 4 * channels);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    // Per triangle: its surface and depth plane, its projected piece twice over (the
-    // per-thread parts and the merged table exist together while they are merged), and
-    // about two band-bin entries.
+    // Per triangle: its surface and depth plane, and about two band-bin entries (a surface
+    // index each), twice over while the per-thread bins are appended to the first part's.
+    // The projected pieces are not kept: each band projects its own again.
     let setup_bytes = tris.saturating_mul(
-        (std::mem::size_of::<setup::Surf>()
-            + std::mem::size_of::<[f64; 3]>()
-            + 2 * std::mem::size_of::<setup::ScreenTri>()
-            + 8) as u64,
+        (std::mem::size_of::<setup::Surf>() + std::mem::size_of::<[f64; 3]>() + 16) as u64,
     );
     // The texture functions' working set, per worker (the compiled code's registers).
     let texture_ws = textures.map_or(0, |t| t.working_set_bytes());

@@ -1,8 +1,9 @@
 //! Triangle setup, done once per frame: the world-space surface table (one entry per
 //! triangle of every figure, in (figure, triangle) order), near-plane clipping in camera
-//! space, projection to raster space, edge equations and the binning of the projected pieces
-//! into bands of rows of the rendered region. Knows nothing about samples, fragments or
-//! shading.
+//! space, projection to raster space, edge equations and the binning of the surfaces into
+//! bands of rows of the rendered region by the pieces they project to. The pieces are not
+//! kept: a band projects its surfaces again when it is drawn ([`Setup::band_pieces`]). Knows
+//! nothing about samples, fragments or shading.
 //!
 //! Projection always uses the full frame's view; a region only decides which bands exist
 //! and which pieces each band lists, never where a piece lies.
@@ -140,6 +141,20 @@ impl ScreenTri {
         )
     }
 
+    /// The piece's raster bounding box `(xmin, xmax, ymin, ymax)`, the same bits as
+    /// [`ScreenTri::piece`]'s.
+    #[inline]
+    pub fn bbox(&self) -> (f64, f64, f64, f64) {
+        let v = &self.v;
+        let (xmin, xmax) = self.x_range();
+        (
+            xmin,
+            xmax,
+            v[0].y.min(v[1].y).min(v[2].y),
+            v[0].y.max(v[1].y).max(v[2].y),
+        )
+    }
+
     /// Edge equations and bounding box (`screen_tri` checked the vertices finite and the
     /// area non-zero when the piece was made).
     #[inline]
@@ -157,14 +172,14 @@ impl ScreenTri {
             let ec = -(ea * a.x + eb * a.y);
             *e = [ea * sign, eb * sign, ec * sign];
         }
-        let (xmin, xmax) = self.x_range();
+        let (xmin, xmax, ymin, ymax) = self.bbox();
         Piece {
             surf: self.surf,
             edges,
             xmin,
             xmax,
-            ymin: v[0].y.min(v[1].y).min(v[2].y),
-            ymax: v[0].y.max(v[1].y).max(v[2].y),
+            ymin,
+            ymax,
         }
     }
 }
@@ -174,14 +189,19 @@ pub struct Setup {
     pub surfs: Vec<Surf>,
     /// Per surface: the depth plane (see [`ScreenTri`]).
     pub depth_planes: Vec<[f64; 3]>,
-    pub tris: Vec<ScreenTri>,
-    /// Per band: indices into `tris` of the pieces that may cover a sample of the band, in
-    /// increasing order.
+    /// Per band: indices into `surfs` of the surfaces with a projected piece that may cover a
+    /// sample of the band, in increasing order. The pieces themselves are not kept: the band
+    /// that draws them projects them again ([`Setup::band_pieces`]), by the same arithmetic.
     pub bins: Vec<Vec<u32>>,
     /// The rendered region (absolute pixels of the full frame).
     pub region: Region,
     /// Rows per band (the last band of the region may have fewer).
     pub band_rows: u32,
+    /// The test that binned the pieces (region, viewport rows, band height).
+    bounds: Bounds,
+    /// Distinguishes this setup from every other one of the process (a worker's cached
+    /// band pieces belong to one setup).
+    pub id: u64,
 }
 
 impl Setup {
@@ -192,6 +212,82 @@ impl Setup {
         let y0 = (r.y0 as u64 + b as u64 * self.band_rows as u64).min(r.y1 as u64) as u32;
         let y1 = (y0 as u64 + self.band_rows as u64).min(r.y1 as u64) as u32;
         Region::new(r.x0, y0, r.x1, y1)
+    }
+
+    /// The projected pieces of band `b`, in the order the setup used to list them (by
+    /// surface, then by the fan of a near-clipped one): each surface of the band's bin is
+    /// projected again, and its pieces that reach the band are kept, by the same test that
+    /// binned it.
+    pub fn band_pieces(&self, view: &View, b: usize, out: &mut Vec<ScreenTri>) {
+        out.clear();
+        let mut clipped = Vec::with_capacity(4);
+        let mut tmp = Vec::with_capacity(2);
+        let Some(bin) = self.bins.get(b) else {
+            return;
+        };
+        for &si in bin {
+            let Some(s) = self.surfs.get(si as usize) else {
+                continue;
+            };
+            tmp.clear();
+            pieces(view, s, si, &mut clipped, &mut tmp);
+            if tmp.len() == 1 {
+                // A single piece was binned by its own bands: it reaches this one.
+                out.push(tmp[0]);
+                continue;
+            }
+            out.extend(tmp.iter().filter(|st| {
+                self.bounds
+                    .bands(st.bbox())
+                    .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
+            }));
+        }
+    }
+}
+
+/// The band test of the binning: the region's rows and columns, the viewport's rows.
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    ry0: f64,
+    rx0: f64,
+    rx1: f64,
+    top: f64,
+    bottom: f64,
+    rows: f64,
+    nbands: usize,
+}
+
+impl Bounds {
+    fn new(view: &View, region: Region, band_rows: u32) -> Bounds {
+        let (ry0, ry1) = (region.y0 as f64, region.y1 as f64);
+        Bounds {
+            ry0,
+            rx0: region.x0 as f64,
+            rx1: region.x1 as f64,
+            top: ry0.max(view.vp_y0 as f64),
+            bottom: ry1.min(view.vp_y1 as f64),
+            rows: band_rows as f64,
+            nbands: region.height().div_ceil(band_rows) as usize,
+        }
+    }
+
+    /// The first and last band a piece reaches, if any.
+    ///
+    /// A sample (sx, sy) of row py is covered only if xmin ≤ sx ≤ xmax and ymin ≤ sy ≤ ymax,
+    /// with py ≤ sy < py + 1: a piece reaches band b iff its y-range meets the band's rows
+    /// [top, bottom] (as reals) and its x-range the region's columns.
+    #[inline]
+    fn bands(&self, (xmin, xmax, ymin, ymax): (f64, f64, f64, f64)) -> Option<(usize, usize)> {
+        if xmax < self.rx0 || xmin > self.rx1 || self.nbands == 0 {
+            return None;
+        }
+        let (lo, hi) = (ymin.max(self.top), ymax.min(self.bottom));
+        if !(lo <= hi) {
+            return None;
+        }
+        let b0 = ((lo - self.ry0) / self.rows).floor().max(0.0) as usize;
+        let b1 = (((hi - self.ry0) / self.rows).floor().max(0.0) as usize).min(self.nbands - 1);
+        Some((b0, b1))
     }
 }
 
@@ -267,20 +363,24 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
 
 /// Builds the surface table, projects and clips every triangle (in parallel over contiguous
 /// chunks of the table, merged in order so the result does not depend on `threads`), and
-/// bins the pieces that reach `region` into its bands of `band_rows` rows (at least 1).
+/// bins the surfaces whose pieces reach `region` into its bands of `band_rows` rows (at
+/// least 1).
 pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads: usize) -> Setup {
+    static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let surfs = surfaces(scene);
     let band_rows = band_rows.max(1);
-    let nbands = region.height().div_ceil(band_rows) as usize;
+    let bounds = Bounds::new(view, region, band_rows);
+    let nbands = bounds.nbands;
     let chunk = surfs.len().div_ceil(threads.max(1)).max(1024);
-    let parts: Vec<(Vec<[f64; 3]>, Vec<ScreenTri>)> = if surfs.len() <= chunk {
-        vec![project(view, &surfs, 0)]
+    type Part = (Vec<[f64; 3]>, Vec<Vec<u32>>);
+    let parts: Vec<Part> = if surfs.len() <= chunk {
+        vec![project(view, &bounds, &surfs, 0)]
     } else {
         std::thread::scope(|sc| {
             let handles: Vec<_> = surfs
                 .chunks(chunk)
                 .enumerate()
-                .map(|(c, part)| sc.spawn(move || project(view, part, c * chunk)))
+                .map(|(c, part)| sc.spawn(move || project(view, &bounds, part, c * chunk)))
                 .collect();
             handles
                 .into_iter()
@@ -289,96 +389,101 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
         })
     };
     // The first part's tables become the merged ones and the others are appended, each
-    // dropped once copied: with one part (one thread or a small scene) nothing is copied,
-    // and a large table grows in place (`realloc` of a mapping), so the tables are never
-    // held twice over.
-    let total: usize = parts.iter().map(|p| p.1.len()).sum();
+    // dropped once copied: with one part (one thread or a small scene) nothing is copied.
     let mut parts = parts.into_iter();
-    let (mut depth_planes, mut tris) = parts.next().unwrap_or_default();
+    let (mut depth_planes, mut bins) = parts.next().unwrap_or_default();
     depth_planes.reserve_exact(surfs.len() - depth_planes.len().min(surfs.len()));
-    tris.reserve_exact(total - tris.len());
-    for (dp, ts) in parts {
+    bins.resize(nbands, Vec::new());
+    for (dp, bs) in parts {
         depth_planes.extend(dp);
-        tris.extend(ts);
+        for (bin, more) in bins.iter_mut().zip(bs) {
+            bin.extend(more);
+        }
     }
     if depth_planes.len() != surfs.len() {
         // A projection worker panicked (it cannot, but never index out of bounds).
         depth_planes.resize(surfs.len(), [0.0, 0.0, -1.0]);
-        tris.clear();
-    }
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nbands];
-    // A sample (sx, sy) of row py is covered only if xmin ≤ sx ≤ xmax and ymin ≤ sy ≤ ymax,
-    // with py ≤ sy < py + 1: a piece reaches band b iff its y-range meets the band's rows
-    // [top, bottom] (as reals) and its x-range the region's columns.
-    let (ry0, ry1) = (region.y0 as f64, region.y1 as f64);
-    let (rx0, rx1) = (region.x0 as f64, region.x1 as f64);
-    let top = ry0.max(view.vp_y0 as f64);
-    let bottom = ry1.min(view.vp_y1 as f64);
-    let rows = band_rows as f64;
-    for (idx, st) in tris.iter().enumerate() {
-        let st = st.piece();
-        if st.xmax < rx0 || st.xmin > rx1 {
-            continue;
-        }
-        let (lo, hi) = (st.ymin.max(top), st.ymax.min(bottom));
-        if !(lo <= hi) {
-            continue;
-        }
-        let b0 = ((lo - ry0) / rows).floor().max(0.0) as usize;
-        let b1 = (((hi - ry0) / rows).floor().max(0.0) as usize).min(nbands.saturating_sub(1));
-        for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-            bin.push(idx as u32);
-        }
+        bins.iter_mut().for_each(Vec::clear);
     }
     Setup {
         surfs,
         depth_planes,
-        tris,
         bins,
         region,
         band_rows,
+        bounds,
+        id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
     }
 }
 
-/// Depth planes and projected pieces of `surfs`, whose first index is `base`.
-fn project(view: &View, surfs: &[Surf], base: usize) -> (Vec<[f64; 3]>, Vec<ScreenTri>) {
-    let mut tris = Vec::with_capacity(surfs.len()); // Most surfaces make one piece.
+/// Depth planes of `surfs`, whose first index is `base`, and the bins of their pieces (per
+/// band, the surfaces' indices in increasing order).
+fn project(
+    view: &View,
+    bounds: &Bounds,
+    surfs: &[Surf],
+    base: usize,
+) -> (Vec<[f64; 3]>, Vec<Vec<u32>>) {
     let mut depth_planes = Vec::with_capacity(surfs.len());
-    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
-    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
+    let mut tris = Vec::with_capacity(2);
     for (si, s) in surfs.iter().enumerate() {
         depth_planes.push(depth_plane(view, s));
-        let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
-        let poly: &[Vec3] = if cam.iter().all(|c| c.z >= view.near) {
-            &cam
-        } else if cam.iter().all(|c| c.z < view.near) {
-            continue; // Wholly behind the near plane.
-        } else {
-            clip_near(&cam, view.near, &mut clipped);
-            &clipped
-        };
-        if poly.len() < 3 {
-            continue;
-        }
-        let mut r = [DVec2::ZERO; 4];
-        for (o, c) in r.iter_mut().zip(poly) {
-            *o = view.raster_from_camera(*c);
-        }
-        // Fan the (convex) clipped polygon into triangles sharing r[0].
-        for k in 1..poly.len() - 1 {
-            let v = [r[0], r[k], r[k + 1]];
-            let Some(st) = screen_tri((base + si) as u32, v) else {
-                continue;
-            };
-            let b = st.piece();
-            if b.xmax < vx0 || b.xmin > vx1 || b.ymax < vy0 || b.ymin > vy1 {
-                continue; // Off the viewport.
+        let si = (base + si) as u32;
+        tris.clear();
+        pieces(view, s, si, &mut clipped, &mut tris);
+        // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
+        // their ranges meet; a band between two of them would be listed in any case).
+        let mut range: Option<(usize, usize)> = None;
+        for st in &tris {
+            if let Some((b0, b1)) = bounds.bands(st.bbox()) {
+                range = Some(range.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
             }
-            tris.push(st);
+        }
+        if let Some((b0, b1)) = range {
+            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                bin.push(si);
+            }
         }
     }
-    (depth_planes, tris)
+    (depth_planes, bins)
+}
+
+/// The projected pieces of surface `s` (index `si`) that lie on the viewport, appended to
+/// `out`: the whole triangle, or the fan of its near-clipped polygon.
+#[inline]
+fn pieces(view: &View, s: &Surf, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec<ScreenTri>) {
+    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
+    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
+    let poly: &[Vec3] = if cam.iter().all(|c| c.z >= view.near) {
+        &cam
+    } else if cam.iter().all(|c| c.z < view.near) {
+        return; // Wholly behind the near plane.
+    } else {
+        clip_near(&cam, view.near, clipped);
+        clipped
+    };
+    if poly.len() < 3 {
+        return;
+    }
+    let mut r = [DVec2::ZERO; 4];
+    for (o, c) in r.iter_mut().zip(poly) {
+        *o = view.raster_from_camera(*c);
+    }
+    // Fan the (convex) clipped polygon into triangles sharing r[0].
+    for k in 1..poly.len() - 1 {
+        let v = [r[0], r[k], r[k + 1]];
+        let Some(st) = screen_tri(si, v) else {
+            continue;
+        };
+        let (xmin, xmax, ymin, ymax) = st.bbox();
+        if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
+            continue; // Off the viewport.
+        }
+        out.push(st);
+    }
 }
 
 /// The plane of 1/depth (perspective) or depth (parallel) over raster space.
