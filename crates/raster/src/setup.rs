@@ -26,11 +26,6 @@ pub struct Surf {
     pub ng: Vec3,
     pub plane_d: f32,
     pub normals: [Vec3; 3],
-    // Barycentric solve: for q = P − p0, (b1, b2) = inv · (q·e1, q·e2).
-    d00: f32,
-    d01: f32,
-    d11: f32,
-    inv_den: f32,
 }
 
 impl Surf {
@@ -64,20 +59,17 @@ impl Surf {
             ng,
             plane_d: ng.dot(p[0]),
             normals,
-            d00,
-            d01,
-            d11,
-            inv_den: 1.0 / den,
         })
     }
 
     /// Barycentric coordinates (b0, b1, b2) of a point of the plane, clamped into the triangle.
     #[inline]
     pub fn bary_clamped(&self, p: Vec3) -> Vec3 {
+        let (d00, d01, d11, inv_den) = bary_terms(self.e1, self.e2);
         let q = p - self.p0;
         let (d20, d21) = (q.dot(self.e1), q.dot(self.e2));
-        let b1 = (self.d11 * d20 - self.d01 * d21) * self.inv_den;
-        let b2 = (self.d00 * d21 - self.d01 * d20) * self.inv_den;
+        let b1 = (d11 * d20 - d01 * d21) * inv_den;
+        let b2 = (d00 * d21 - d01 * d20) * inv_den;
         let b = Vec3::new(1.0 - b1 - b2, b1, b2);
         if b.min_element() >= 0.0 && b.is_finite() {
             return b;
@@ -104,6 +96,16 @@ impl Surf {
     pub fn centroid(&self) -> Vec3 {
         self.p0 + (self.e1 + self.e2) / 3.0
     }
+}
+
+/// The barycentric solve's terms of edges `e1`, `e2`: for q = P − p0,
+/// (b1, b2) = inv · (q·e1, q·e2) with `(d00, d01, d11, 1/den)`. Computed where they are used
+/// (the same arithmetic every time, so the same bits as if they were stored).
+#[inline(always)]
+fn bary_terms(e1: Vec3, e2: Vec3) -> (f32, f32, f32, f32) {
+    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let den = d00 * d11 - d01 * d01;
+    (d00, d01, d11, 1.0 / den)
 }
 
 /// One projected triangle (a whole surface or a piece of a near-clipped one) as the setup
