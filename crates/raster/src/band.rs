@@ -624,11 +624,13 @@ fn rasterise_tile(
     start.clear();
     start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
+    // The last surface's barycentric terms: neighbouring pixels are mostly the same surface.
+    let mut bary = (u32::MAX, [0.0f32; 4]);
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
         let px = x0 + pix % width;
         let py = y0 + pix / width;
-        frags.push(fragment(cx, diffs, px, py, surf, mask));
+        frags.push(fragment(cx, diffs, px, py, surf, mask, &mut bary));
     }
     for k in 0..npix {
         start[k + 1] += start[k];
@@ -644,7 +646,8 @@ fn rasterise_tile(
     Ok(())
 }
 
-/// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`.
+/// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
+/// `bary` caches the barycentric terms of the last surface seen.
 fn fragment(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
@@ -652,6 +655,7 @@ fn fragment(
     py: u32,
     surf: u32,
     mask: u64,
+    bary: &mut (u32, [f32; 4]),
 ) -> Frag {
     let (view, n) = (cx.view, cx.n);
     let s = &cx.setup.surfs[surf as usize];
@@ -688,7 +692,10 @@ fn fragment(
     } else {
         (s.centroid(), Vec3::ZERO, Vec3::ZERO)
     };
-    let b = s.bary_clamped(p);
+    if bary.0 != surf {
+        *bary = (surf, s.bary_terms());
+    }
+    let b = s.bary_clamped_with(bary.1, p);
     if !p.is_finite() {
         p = s.point(b);
     }

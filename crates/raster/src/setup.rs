@@ -62,10 +62,17 @@ impl Surf {
         })
     }
 
-    /// Barycentric coordinates (b0, b1, b2) of a point of the plane, clamped into the triangle.
+    /// The barycentric solve's terms `(d00, d01, d11, 1/den)` (see [`Surf::bary_clamped_with`]).
     #[inline]
-    pub fn bary_clamped(&self, p: Vec3) -> Vec3 {
+    pub fn bary_terms(&self) -> [f32; 4] {
         let (d00, d01, d11, inv_den) = bary_terms(self.e1, self.e2);
+        [d00, d01, d11, inv_den]
+    }
+
+    /// Barycentric coordinates (b0, b1, b2) of a point of the plane, clamped into the triangle,
+    /// from this surface's [`Surf::bary_terms`].
+    #[inline]
+    pub fn bary_clamped_with(&self, [d00, d01, d11, inv_den]: [f32; 4], p: Vec3) -> Vec3 {
         let q = p - self.p0;
         let (d20, d21) = (q.dot(self.e1), q.dot(self.e2));
         let b1 = (d11 * d20 - d01 * d21) * inv_den;
