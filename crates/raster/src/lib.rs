@@ -384,6 +384,15 @@ impl<'b> Work<'b> {
 }
 
 impl Ctx<'_> {
+    fn raster(&self) -> band::Raster<'_> {
+        band::Raster {
+            setup: self.setup,
+            view: self.view,
+            layer_fig: self.layer_fig,
+            n: self.n,
+        }
+    }
+
     fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
         if self.times.is_some() {
             w.clock = thread_cpu_ns();
@@ -404,10 +413,7 @@ impl Ctx<'_> {
         out: &mut passes::BandOut,
     ) -> Result<(), RenderError> {
         let r = band::rasterise(
-            self.setup,
-            self.view,
-            self.layer_fig,
-            self.n,
+            &self.raster(),
             b,
             tile,
             &mut w.raster,
@@ -448,15 +454,7 @@ impl Ctx<'_> {
             &mut w.cols,
         )?;
         lap(self.times, |s| &s.fog, &mut w.clock);
-        let r = passes::resolve(
-            self.scene,
-            self.view,
-            self.setup,
-            frags,
-            self.layer_fig,
-            self.n,
-            out,
-        );
+        let r = passes::resolve(self.scene, &self.raster(), frags, out);
         lap(self.times, |s| &s.resolve, &mut w.clock);
         r
     }
