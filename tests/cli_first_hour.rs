@@ -175,6 +175,11 @@ fn on_a_terminal_colour_is_on_unless_no_color_and_a_render_says_what_it_wrote() 
         .find(|l| l.contains("wrote 1 file, t.png in "))
         .unwrap_or_else(|| panic!("no summary line in {shown:?}"));
     assert!(line.trim_end().ends_with(" s"), "{line:?}");
+    // A frame done in well under half a second draws no progress bar at all.
+    assert!(
+        !shown.contains("bands"),
+        "a bar for a 32×24 frame: {shown:?}"
+    );
     // … and nothing but the scene's own line when piped.
     let r = d
         .soltex(&["render", "s.stx", "-o", "p.png", "--size", "32x24"])

@@ -4,7 +4,7 @@
 
 use crate::cli::{AovArg, BatchArgs, Compression, Display, FormatArg, RenderArgs, ViewArgs};
 use crate::farm::Begin;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use soltex_image::{DisplayMode, OutputOptions, PngCompression};
 use soltex_raster::{Aov, RenderError, RenderOptions};
 use soltex_scene::{Budget, Scene, TextureFns};
@@ -15,9 +15,13 @@ use soltex_script::{
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::stop::note;
+
+/// How long a render runs before its progress bar appears on a terminal.
+const PROGRESS_DELAY: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// A line the script prints (`writeln`), each of its lines with its control and bidi
 /// characters escaped: a scene cannot send the terminal escape sequences. (A rendered
@@ -215,8 +219,10 @@ impl Host for RenderHost {
         let path = units[0].path.clone();
         self.plan
             .status(&format!("frame {frame}: rendering {}", path.display()));
+        // The bar is drawn only once the render has taken PROGRESS_DELAY: a frame done sooner
+        // leaves the terminal with its summary line alone, not a bar flashed and cleared.
         let bar = self.progress.then(|| {
-            let bar = ProgressBar::new(1);
+            let bar = ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::hidden());
             bar.set_style(
                 ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} bands, eta {eta}")
                     .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -224,8 +230,16 @@ impl Host for RenderHost {
             bar.set_message(path.display().to_string());
             bar
         });
+        let started = Instant::now();
+        let shown = AtomicBool::new(false);
         let report = |done: usize, total: usize| {
             if let Some(bar) = &bar {
+                if !shown.load(Ordering::Relaxed)
+                    && started.elapsed() >= PROGRESS_DELAY
+                    && !shown.swap(true, Ordering::Relaxed)
+                {
+                    bar.set_draw_target(ProgressDrawTarget::stderr());
+                }
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);
             }
