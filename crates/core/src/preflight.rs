@@ -147,23 +147,16 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
             ));
         };
         let farm = &args.farm;
-        let named: Vec<&str> = [
-            (farm.tiles.is_some(), "--tiles"),
-            (farm.region.is_some(), "--region"),
-            (farm.shard.is_some(), "--shard"),
-            (farm.skip_existing, "--skip-existing"),
-            (farm.progress.is_some(), "--progress"),
-        ]
-        .into_iter()
-        .filter_map(|(on, flag)| on.then_some(flag))
-        .collect();
-        if !named.is_empty() {
-            return Err(usage(format!(
-                "error: `-o -` streams one whole image to standard output; {} need output \
-                 files",
-                named.join(", ")
-            )));
-        }
+        refuse_file_flags(
+            "image",
+            &[
+                (farm.tiles.is_some(), "--tiles"),
+                (farm.region.is_some(), "--region"),
+                (farm.shard.is_some(), "--shard"),
+                (farm.skip_existing, "--skip-existing"),
+                (farm.progress.is_some(), "--progress"),
+            ],
+        )?;
         let format = format_of(format);
         refuse_terminal(format)?;
         check_format_flags(format, &args.job.output_opts, given)?;
@@ -184,6 +177,27 @@ pub fn check_render(args: &RenderArgs, given: &dyn Fn(&str) -> bool) -> Result<T
         rendered: format!("error: {e}"),
     })?;
     Ok(Target::Files(format))
+}
+
+/// The flags of `flags` that were given.
+fn flags_on<'a>(flags: &[(bool, &'a str)]) -> Vec<&'a str> {
+    flags
+        .iter()
+        .filter_map(|&(on, flag)| on.then_some(flag))
+        .collect()
+}
+
+/// `-o -` (one whole `what` to standard output) refused with any of `flags` given: they need
+/// output files.
+fn refuse_file_flags(what: &str, flags: &[(bool, &str)]) -> Result<(), Failure> {
+    let named = flags_on(flags);
+    if named.is_empty() {
+        return Ok(());
+    }
+    Err(usage(format!(
+        "error: `-o -` streams one whole {what} to standard output; {} need output files",
+        named.join(", ")
+    )))
 }
 
 /// `-o -` refused on a terminal: the bytes would garble it.
@@ -238,20 +252,13 @@ pub fn check_stitch(args: &StitchArgs, given: &dyn Fn(&str) -> bool) -> Result<T
                 "error: `-o -` streams a frame assembled from tiles, and needs --tiles",
             ));
         }
-        let named: Vec<&str> = [
-            (args.skip_existing, "--skip-existing"),
-            (args.remove_tiles, "--remove-tiles"),
-        ]
-        .into_iter()
-        .filter_map(|(on, flag)| on.then_some(flag))
-        .collect();
-        if !named.is_empty() {
-            return Err(usage(format!(
-                "error: `-o -` streams one whole frame to standard output; {} need output \
-                 files",
-                named.join(", ")
-            )));
-        }
+        refuse_file_flags(
+            "frame",
+            &[
+                (args.skip_existing, "--skip-existing"),
+                (args.remove_tiles, "--remove-tiles"),
+            ],
+        )?;
         refuse_terminal(format_of(format))?;
         Target::Stdout(format_of(format))
     } else {
@@ -320,10 +327,7 @@ pub fn check_frames(args: &FramesArgs, given: &dyn Fn(&str) -> bool) -> Result<(
 /// What `batch` checks about its flags before any scene runs: `--aov` and `--half` are EXR's.
 pub fn check_batch(args: &BatchArgs) -> Result<(), Failure> {
     if args.format == FormatArg::Png {
-        let exr_only: Vec<&str> = [(!args.aov.is_empty(), "--aov"), (args.half, "--half")]
-            .into_iter()
-            .filter_map(|(on, flag)| on.then_some(flag))
-            .collect();
+        let exr_only = flags_on(&[(!args.aov.is_empty(), "--aov"), (args.half, "--half")]);
         if !exr_only.is_empty() {
             return Err(usage(format!(
                 "error: {} need{} EXR outputs: PNG has neither extra layers nor 16-bit floats\n  \
