@@ -309,11 +309,13 @@ pub fn render(
     let ctx = Ctx {
         scene,
         textures,
-        view: &view,
-        setup: &setup,
-        layer_fig: &layer_fig,
+        raster: band::Raster {
+            setup: &setup,
+            view: &view,
+            layer_fig: &layer_fig,
+            n,
+        },
         prep: &prep,
-        n,
         times: opts.stage_times,
     };
     let allowance = memory::per_worker_bytes(scene, opts.region, band_rows);
@@ -348,11 +350,9 @@ pub fn render(
 struct Ctx<'a> {
     scene: &'a Scene,
     textures: Option<&'a dyn TextureFns>,
-    view: &'a view::View,
-    setup: &'a setup::Setup,
-    layer_fig: &'a [bool],
+    /// The setup, view, layer figures and samples per side the rasteriser and resolve read.
+    raster: band::Raster<'a>,
     prep: &'a tables::Prep,
-    n: u32,
     times: Option<&'a StageTimes>,
 }
 
@@ -384,20 +384,11 @@ impl<'b> Work<'b> {
 }
 
 impl Ctx<'_> {
-    fn raster(&self) -> band::Raster<'_> {
-        band::Raster {
-            setup: self.setup,
-            view: self.view,
-            layer_fig: self.layer_fig,
-            n: self.n,
-        }
-    }
-
     fn band(&self, b: usize, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
         if self.times.is_some() {
             w.clock = thread_cpu_ns();
         }
-        for tile in setup::tiles(self.setup.band_rect(b)) {
+        for tile in setup::tiles(self.raster.setup.band_rect(b)) {
             self.tile(b, tile, w, out)?;
         }
         Ok(())
@@ -413,7 +404,7 @@ impl Ctx<'_> {
         out: &mut passes::BandOut,
     ) -> Result<(), RenderError> {
         let r = band::rasterise(
-            &self.raster(),
+            &self.raster,
             b,
             tile,
             &mut w.raster,
@@ -421,7 +412,7 @@ impl Ctx<'_> {
             &mut w.growth,
         );
         if let Err(e) = r {
-            let rect = self.setup.band_rect(b);
+            let rect = self.raster.setup.band_rect(b);
             return Err(RenderError::OutOfMemory(format!(
                 "out of memory in the fragment lists of rows {}–{} (a fragment per surface seen in each pixel): this band {e}",
                 rect.y0,
@@ -438,13 +429,13 @@ impl Ctx<'_> {
         texture::texture_pass(
             self.scene,
             self.textures,
-            &self.setup.surfs,
+            &self.raster.setup.surfs,
             self.prep,
             &mut frags.frags,
             &mut w.tex,
         )?;
         lap(self.times, |s| &s.texture, &mut w.clock);
-        passes::lighting(self.scene, self.view, &mut frags.frags);
+        passes::lighting(self.scene, self.raster.view, &mut frags.frags);
         lap(self.times, |s| &s.lighting, &mut w.clock);
         passes::fog(
             self.scene,
@@ -454,7 +445,7 @@ impl Ctx<'_> {
             &mut w.cols,
         )?;
         lap(self.times, |s| &s.fog, &mut w.clock);
-        let r = passes::resolve(self.scene, &self.raster(), frags, out);
+        let r = passes::resolve(self.scene, &self.raster, frags, out);
         lap(self.times, |s| &s.resolve, &mut w.clock);
         r
     }
