@@ -819,6 +819,10 @@ fn stitch_and_frames_check_outputs_before_the_scene_runs() {
         &["-o", "x.png", "--from", "gone/t.png", "--tiles", "2"],
         "`gone` (--from): no such folder",
     );
+    stitch(
+        &["-o", "x.png", "--from", "t.png"],
+        "--from `t.png` names tiles to assemble, and without --tiles there are none",
+    );
     let frames = |more: &[&str], says: &str| {
         let mut all = vec!["frames", "s.stx", "--size", "32x24", "--missing"];
         all.extend_from_slice(more);
