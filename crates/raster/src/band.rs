@@ -623,15 +623,10 @@ fn rasterise_tile(
     frags.reserve_exact(scratch.pix.len());
     start.clear();
     start.resize(npix + 1, 0);
-    let diffs = view.ray_differentials();
-    // The last surface's barycentric terms: neighbouring pixels are mostly the same surface.
-    let mut bary = (u32::MAX, [0.0f32; 4]);
-    for &(pix, surf, mask) in &scratch.pix {
+    for &(pix, _, _) in &scratch.pix {
         start[pix as usize + 1] += 1;
-        let px = x0 + pix % width;
-        let py = y0 + pix / width;
-        frags.push(fragment(cx, diffs, px, py, surf, mask, &mut bary));
     }
+    crate::attrs::fragments(cx, (x0, y0, width), &scratch.pix, frags);
     for k in 0..npix {
         start[k + 1] += start[k];
     }
@@ -646,9 +641,32 @@ fn rasterise_tile(
     Ok(())
 }
 
+/// The raster point of pixel (px, py) at the centroid of the samples of `mask` (n × n per
+/// pixel).
+#[inline(always)]
+pub(crate) fn centroid(px: u32, py: u32, mask: u64, n: u32) -> (f64, f64) {
+    if mask == full_mask(n) {
+        return (px as f64 + 0.5, py as f64 + 0.5);
+    }
+    let count = mask.count_ones();
+    let (mut cx, mut cy) = (0.0f64, 0.0f64);
+    let mut m = mask;
+    while m != 0 {
+        let b = m.trailing_zeros();
+        m &= m - 1;
+        cx += (b % n) as f64 + 0.5;
+        cy += (b / n) as f64 + 0.5;
+    }
+    (
+        px as f64 + cx / (count as f64 * n as f64),
+        py as f64 + cy / (count as f64 * n as f64),
+    )
+}
+
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
-/// `bary` caches the barycentric terms of the last surface seen.
-fn fragment(
+/// `bary` caches the barycentric terms of the last surface seen. The reference for the
+/// lanes of `attrs`, and their path for the rare fragments (see there).
+pub(crate) fn fragment(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
     px: u32,
@@ -660,22 +678,7 @@ fn fragment(
     let (view, n) = (cx.view, cx.n);
     let s = &cx.setup.surfs[surf as usize];
     let count = mask.count_ones();
-    let (sx, sy) = if mask == full_mask(n) {
-        (px as f64 + 0.5, py as f64 + 0.5)
-    } else {
-        let (mut cx, mut cy) = (0.0f64, 0.0f64);
-        let mut m = mask;
-        while m != 0 {
-            let b = m.trailing_zeros();
-            m &= m - 1;
-            cx += (b % n) as f64 + 0.5;
-            cy += (b / n) as f64 + 0.5;
-        }
-        (
-            px as f64 + cx / (count as f64 * n as f64),
-            py as f64 + cy / (count as f64 * n as f64),
-        )
-    };
+    let (sx, sy) = centroid(px, py, mask, n);
 
     // Ray–plane intersection: P(x, y) = o + t·dir with t = (d − n·o)/(n·dir).
     let (o, dir) = view.ray(sx, sy);

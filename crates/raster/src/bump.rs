@@ -26,17 +26,17 @@ use wide::{f32x8, i32x8};
 /// Fragments per chunk (the lane count).
 const L: usize = 8;
 
-/// Three coordinates of eight vectors.
+/// Three coordinates of eight vectors (also the fragment attributes' lanes, `attrs`).
 #[derive(Clone, Copy)]
-struct V3 {
-    x: f32x8,
-    y: f32x8,
-    z: f32x8,
+pub(crate) struct V3 {
+    pub(crate) x: f32x8,
+    pub(crate) y: f32x8,
+    pub(crate) z: f32x8,
 }
 
 impl V3 {
     #[inline(always)]
-    fn splat(v: Vec3) -> V3 {
+    pub(crate) fn splat(v: Vec3) -> V3 {
         V3 {
             x: f32x8::splat(v.x),
             y: f32x8::splat(v.y),
@@ -46,7 +46,7 @@ impl V3 {
 
     /// Gathers `get(frag)` for the chunk's fragments.
     #[inline(always)]
-    fn gather(frags: &[Frag], idx: &[usize; L], get: impl Fn(&Frag) -> Vec3) -> V3 {
+    pub(crate) fn gather(frags: &[Frag], idx: &[usize; L], get: impl Fn(&Frag) -> Vec3) -> V3 {
         let (mut x, mut y, mut z) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
         for (l, &i) in idx.iter().enumerate() {
             let v = get(&frags[i]);
@@ -60,7 +60,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn lane(&self, l: usize) -> Vec3 {
+    pub(crate) fn lane(&self, l: usize) -> Vec3 {
         Vec3::new(
             self.x.as_array()[l],
             self.y.as_array()[l],
@@ -69,7 +69,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn set_lane(&mut self, l: usize, v: Vec3) {
+    pub(crate) fn set_lane(&mut self, l: usize, v: Vec3) {
         self.x.as_mut_array()[l] = v.x;
         self.y.as_mut_array()[l] = v.y;
         self.z.as_mut_array()[l] = v.z;
@@ -77,13 +77,13 @@ impl V3 {
 
     /// As `Vec3::dot`: (x·x' + y·y') + z·z'.
     #[inline(always)]
-    fn dot(self, o: V3) -> f32x8 {
+    pub(crate) fn dot(self, o: V3) -> f32x8 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
 
     /// As `Vec3::cross`.
     #[inline(always)]
-    fn cross(self, o: V3) -> V3 {
+    pub(crate) fn cross(self, o: V3) -> V3 {
         V3 {
             x: self.y * o.z - o.y * self.z,
             y: self.z * o.x - o.z * self.x,
@@ -92,7 +92,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn scale(self, s: f32x8) -> V3 {
+    pub(crate) fn scale(self, s: f32x8) -> V3 {
         V3 {
             x: self.x * s,
             y: self.y * s,
@@ -101,7 +101,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn add(self, o: V3) -> V3 {
+    pub(crate) fn add(self, o: V3) -> V3 {
         V3 {
             x: self.x + o.x,
             y: self.y + o.y,
@@ -110,7 +110,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn sub(self, o: V3) -> V3 {
+    pub(crate) fn sub(self, o: V3) -> V3 {
         V3 {
             x: self.x - o.x,
             y: self.y - o.y,
@@ -121,7 +121,7 @@ impl V3 {
     /// As `Vec3::try_normalize`: `v · (1/|v|)`, and the mask of the lanes where that
     /// reciprocal is finite and positive (the others are left to the caller).
     #[inline(always)]
-    fn try_normalize(self) -> (V3, f32x8) {
+    pub(crate) fn try_normalize(self) -> (V3, f32x8) {
         let rcp = f32x8::ONE / self.dot(self).sqrt();
         let ok = finite(rcp) & rcp.simd_gt(f32x8::ZERO);
         (self.scale(rcp), ok)
@@ -130,7 +130,7 @@ impl V3 {
 
 /// Lanes that are neither infinite nor NaN.
 #[inline(always)]
-fn finite(v: f32x8) -> f32x8 {
+pub(crate) fn finite(v: f32x8) -> f32x8 {
     v.abs().simd_lt(f32x8::splat(f32::INFINITY))
 }
 

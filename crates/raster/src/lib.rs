@@ -75,6 +75,7 @@ pub use error::RenderError;
 mod memory;
 pub use memory::{HARD_MEMORY_LIMIT, estimate_memory, estimate_render_memory};
 
+mod attrs;
 mod band;
 mod bump;
 mod passes;

@@ -1,0 +1,279 @@
+//! Fragment attributes eight at a time: the ray–plane point, dP/dx, dP/dy, the barycentric
+//! normal and the depth of a tile's fragments, in `wide::f32x8` lanes. Knows nothing about
+//! sampling (the entries come grouped from `band`) nor about shading.
+//!
+//! **Same bits as the scalar [`band::fragment`](crate::band::fragment).** Every lane runs the
+//! scalar code's IEEE operations in its order (glam's `Vec3` is scalar: `dot` is
+//! `(x·x' + y·y') + z·z'`, `a + b·t` rounds the product then the sum; no fused multiply-add,
+//! nothing reassociated), and divisions and square roots are correctly rounded in both. The
+//! f64 part (the centroid of the samples and `View::ray`) stays scalar per lane. Branches the
+//! scalar code takes for every ordinary fragment — the facing side, the normal's fallback, the
+//! flip of a normal pointing away from the face — are lane selects with the scalar
+//! comparisons. A lane that would take any rare branch (no finite intersection, a point
+//! outside the triangle that needs the clamped barycentrics, a non-finite point, derivatives
+//! to bound) is recomputed by the scalar function, so a fragment's attributes do not depend on
+//! the lanes beside it (tested: `lanes_are_the_scalar_fragment`).
+
+use crate::band::{Frag, Raster, centroid, fragment};
+use crate::bump::{V3, finite};
+use glam::Vec3;
+use wide::f32x8;
+
+/// Lanes per batch.
+const L: usize = 8;
+
+/// Appends to `frags` the fragments of `entries` (pixel in the tile `(x0, y0, width)`,
+/// surface, mask), in that order.
+pub fn fragments(
+    cx: &Raster<'_>,
+    (x0, y0, width): (u32, u32, u32),
+    entries: &[(u32, u32, u64)],
+    frags: &mut Vec<Frag>,
+) {
+    let diffs = cx.view.ray_differentials();
+    let mut bary = (u32::MAX, [0.0f32; 4]);
+    for chunk in entries.chunks(L) {
+        batch(cx, diffs, (x0, y0, width), chunk, frags, &mut bary);
+    }
+}
+
+/// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
+/// lanes, which are not written).
+#[inline(always)]
+fn batch(
+    cx: &Raster<'_>,
+    diffs: (Vec3, Vec3, Vec3, Vec3),
+    (x0, y0, width): (u32, u32, u32),
+    chunk: &[(u32, u32, u64)],
+    frags: &mut Vec<Frag>,
+    bary: &mut (u32, [f32; 4]),
+) {
+    let (view, n) = (cx.view, cx.n);
+    let at = |l: usize| chunk[l.min(chunk.len() - 1)];
+    // Per lane: the surface's data and the ray through the centroid (f64, scalar).
+    let mut g = [[0.0f32; L]; 28];
+    let mut fig_face = [(0u32, 0u32); L];
+    for l in 0..L {
+        let (pix, surf, mask) = at(l);
+        let s = &cx.setup.surfs[surf as usize];
+        let (sx, sy) = centroid(x0 + pix % width, y0 + pix / width, mask, n);
+        let (o, dir) = view.ray(sx, sy);
+        let vs = [
+            s.ng,
+            s.p0,
+            s.e1,
+            s.e2,
+            s.normals[0],
+            s.normals[1],
+            s.normals[2],
+        ];
+        for (k, v) in vs.iter().chain([&o, &dir]).enumerate() {
+            g[3 * k][l] = v.x;
+            g[3 * k + 1][l] = v.y;
+            g[3 * k + 2][l] = v.z;
+        }
+        g[27][l] = s.plane_d;
+        fig_face[l] = (s.fig, s.face);
+    }
+    let v3 = |k: usize| V3 {
+        x: f32x8::from(g[3 * k]),
+        y: f32x8::from(g[3 * k + 1]),
+        z: f32x8::from(g[3 * k + 2]),
+    };
+    let (ng, p0, e1, e2) = (v3(0), v3(1), v3(2), v3(3));
+    let (n0, n1, n2) = (v3(4), v3(5), v3(6));
+    let (o, dir) = (v3(7), v3(8));
+    let plane_d = f32x8::from(g[27]);
+    let (dox, ddx, doy, ddy) = diffs;
+    let (dox, ddx, doy, ddy) = (
+        V3::splat(dox),
+        V3::splat(ddx),
+        V3::splat(doy),
+        V3::splat(ddy),
+    );
+    let zero = f32x8::ZERO;
+
+    // Ray–plane intersection and its derivatives, as `band::fragment`.
+    let ndir = ng.dot(dir);
+    let t = (plane_d - ng.dot(o)) / ndir;
+    let mut common = finite(t) & ndir.abs().simd_gt(f32x8::splat(1e-12));
+    let p = o.add(dir.scale(t));
+    let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
+    let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
+    let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
+    let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
+
+    // Barycentrics (`Surf::bary_terms`, then `bary_clamped_with`'s unclamped case).
+    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let inv_den = f32x8::ONE / (d00 * d11 - d01 * d01);
+    let q = p.sub(p0);
+    let (d20, d21) = (q.dot(e1), q.dot(e2));
+    let b1 = (d11 * d20 - d01 * d21) * inv_den;
+    let b2 = (d00 * d21 - d01 * d20) * inv_den;
+    let b0 = f32x8::ONE - b1 - b2;
+    common = common
+        & finite(b0)
+        & finite(b1)
+        & finite(b2)
+        & b0.simd_ge(zero)
+        & b1.simd_ge(zero)
+        & b2.simd_ge(zero)
+        & finite(p.x)
+        & finite(p.y)
+        & finite(p.z);
+
+    // Derivatives within the bound need no clamp.
+    let eye = V3::splat(view.eye);
+    let to_eye = eye.sub(p);
+    let limit2 = f32x8::splat(1e12) * to_eye.dot(to_eye).max(f32x8::ONE);
+    for d in [dpdx, dpdy] {
+        common = common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
+    }
+
+    let ni = n0.scale(b0).add(n1.scale(b1)).add(n2.scale(b2));
+    // Two-sided: `View::to_eye`, then the side of every normal.
+    let te = if view.perspective {
+        let rcp = f32x8::ONE / to_eye.dot(to_eye).sqrt();
+        let ok = finite(rcp) & rcp.simd_gt(zero);
+        select(ok, to_eye.scale(rcp), V3::splat(-view.forward))
+    } else {
+        V3::splat(-view.forward)
+    };
+    let side = ng
+        .dot(te)
+        .simd_lt(zero)
+        .select(f32x8::splat(-1.0), f32x8::ONE);
+    let ng_f = ng.scale(side);
+    let nis = ni.scale(side);
+    let rcp = f32x8::ONE / nis.dot(nis).sqrt();
+    let ok = finite(rcp) & rcp.simd_gt(zero);
+    let nrm = select(ok, nis.scale(rcp), ng_f);
+    let nrm = select(nrm.dot(ng_f).simd_lt(f32x8::splat(-0.999)), ng_f, nrm);
+    let depth = p.sub(eye).dot(V3::splat(view.forward));
+
+    let common = common.to_array();
+    let depth = depth.to_array();
+    let nn = (n * n) as f32;
+    for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
+        if common[l] == 0.0 {
+            let (px, py) = (x0 + pix % width, y0 + pix / width);
+            frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
+            continue;
+        }
+        let nrm = nrm.lane(l);
+        frags.push(Frag {
+            surf,
+            fig: fig_face[l].0,
+            face: fig_face[l].1,
+            mask,
+            coverage: mask.count_ones() as f32 / nn,
+            depth: depth[l],
+            p: p.lane(l),
+            n: nrm,
+            ns: nrm,
+            dpdx: dpdx.lane(l),
+            dpdy: dpdy.lane(l),
+            ..Frag::default()
+        });
+    }
+}
+
+/// Per lane: `a` where `m` is set, else `b`.
+#[inline(always)]
+fn select(m: f32x8, a: V3, b: V3) -> V3 {
+    V3 {
+        x: m.select(a.x, b.x),
+        y: m.select(a.y, b.y),
+        z: m.select(a.z, b.z),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::region::Region;
+    use crate::setup;
+    use crate::tests::{pixel_camera, sphere_scene};
+    use crate::view::View;
+    use soltex_scene::Scene;
+
+    /// Every surface in pixels near its projected centroid (the lanes' path) and in pixels
+    /// scattered over the image (mostly outside it: the clamped barycentrics, the scalar
+    /// path), with full, single-sample and mixed masks; lanes against the scalar function,
+    /// bit for bit.
+    fn lanes_match(scene: &Scene, n: u32) -> usize {
+        let (w, h) = (scene.settings.width, scene.settings.height);
+        let view = View::new(&scene.camera, w, h).unwrap();
+        let setup = setup::build(scene, &view, Region::full(w, h), setup::BAND_ROWS, 1);
+        let layer = vec![false; scene.figures.len()];
+        let cx = Raster {
+            setup: &setup,
+            view: &view,
+            layer_fig: &layer,
+            n,
+        };
+        let full = if n * n >= 64 {
+            u64::MAX
+        } else {
+            (1 << (n * n)) - 1
+        };
+        let masks = [
+            full,
+            1,
+            1 << (n * n - 1),
+            full & 0x5a5a_5a5a_5a5a_5a5a,
+            full >> 1,
+        ];
+        let mut entries = Vec::new();
+        let mut seed = 0x2545_f491u32;
+        for (si, s) in setup.surfs.iter().enumerate() {
+            let c = view.raster_from_camera(view.camera_from_world(s.centroid()));
+            let near = (
+                c.x.clamp(0.0, (w - 1) as f64) as u32,
+                c.y.clamp(0.0, (h - 1) as f64) as u32,
+            );
+            for (k, &mask) in masks.iter().enumerate() {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let far = ((seed >> 8) % w, (seed >> 20) % h);
+                for (x, y) in [near, far] {
+                    if mask != 0 && (k == 0 || (x, y) == far || si % 3 == 0) {
+                        entries.push((y * w + x, si as u32, mask));
+                    }
+                }
+            }
+        }
+        let mut got = Vec::new();
+        fragments(&cx, (0, 0, w), &entries, &mut got);
+        assert_eq!(got.len(), entries.len());
+        let diffs = view.ray_differentials();
+        let mut bary = (u32::MAX, [0.0f32; 4]);
+        let bits = |f: &Frag| {
+            let v = [f.p, f.n, f.ns, f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
+            (
+                f.surf,
+                f.fig,
+                f.face,
+                f.mask,
+                f.coverage.to_bits(),
+                f.depth.to_bits(),
+                v,
+            )
+        };
+        for (e, g) in entries.iter().zip(&got) {
+            let want = fragment(&cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
+            assert_eq!(bits(g), bits(&want), "entry {e:?}");
+        }
+        entries.len()
+    }
+
+    #[test]
+    fn lanes_are_the_scalar_fragment() {
+        let scene = sphere_scene(97, 61, 2);
+        assert!(lanes_match(&scene, 2) > 1000);
+        let mut scene = sphere_scene(80, 60, 3);
+        scene.camera = pixel_camera(80, 60);
+        scene.camera.eye = glam::Vec3::new(30.0, 80.0, -100.0);
+        assert!(lanes_match(&scene, 3) > 1000);
+        assert!(lanes_match(&sphere_scene(50, 40, 8), 8) > 1000);
+    }
+}
