@@ -26,6 +26,34 @@ const L: usize = 8;
 /// surface, mask), in that order.
 pub fn fragments(
     cx: &Raster<'_>,
+    tile: (u32, u32, u32),
+    entries: &[(u32, u32, u64)],
+    frags: &mut Vec<Frag>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        // Safety: the CPU supports avx2 and fma (checked just above).
+        return unsafe { fragments_avx2(cx, tile, entries, frags) };
+    }
+    fragments_in(cx, tile, entries, frags)
+}
+
+/// [`fragments`] compiled with AVX2 (the same operations, each rounding as in the baseline
+/// copy: Rust never fuses a multiply and an add by itself).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fragments_avx2(
+    cx: &Raster<'_>,
+    tile: (u32, u32, u32),
+    entries: &[(u32, u32, u64)],
+    frags: &mut Vec<Frag>,
+) {
+    fragments_in(cx, tile, entries, frags)
+}
+
+#[inline(always)]
+fn fragments_in(
+    cx: &Raster<'_>,
     (x0, y0, width): (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
@@ -242,9 +270,12 @@ mod tests {
                 }
             }
         }
-        let mut got = Vec::new();
+        // The copy the CPU picks, and the baseline copy.
+        let (mut got, mut base) = (Vec::new(), Vec::new());
         fragments(&cx, (0, 0, w), &entries, &mut got);
+        fragments_in(&cx, (0, 0, w), &entries, &mut base);
         assert_eq!(got.len(), entries.len());
+        assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
         let mut bary = (u32::MAX, [0.0f32; 4]);
         let bits = |f: &Frag| {
@@ -259,9 +290,10 @@ mod tests {
                 v,
             )
         };
-        for (e, g) in entries.iter().zip(&got) {
+        for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
             let want = fragment(&cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
             assert_eq!(bits(g), bits(&want), "entry {e:?}");
+            assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
         }
         entries.len()
     }
