@@ -153,7 +153,7 @@ fn wrap<const ROUND: bool>(v: f32x8) -> f32x8 {
 }
 
 /// The texture space's map from world points to texture coordinates, in lanes.
-struct TexMap {
+pub(crate) struct TexMap {
     cols: [V3; 3],
     translation: V3,
     min: V3,
@@ -162,7 +162,7 @@ struct TexMap {
 }
 
 impl TexMap {
-    fn new(ts: &TextureSpace) -> TexMap {
+    pub(crate) fn new(ts: &TextureSpace) -> TexMap {
         let m: Affine3A = ts.init_from_world;
         TexMap {
             cols: [
@@ -183,6 +183,31 @@ impl TexMap {
             x: wrap::<ROUND>((q.x.abs() - self.min.x) * self.inv_extent.x),
             y: wrap::<ROUND>((q.y.abs() - self.min.y) * self.inv_extent.y),
             z: wrap::<ROUND>((q.z.abs() - self.min.z) * self.inv_extent.z),
+        }
+    }
+
+    /// `texture::tex_coord` of eight world points, the same bits (signed zeros included):
+    /// glam's affine map `((a·x + b·y) + c·z) + t`, then `wrap` with `f32::clamp`'s
+    /// comparisons (the bump step's [`wrap`] may turn −0 into +0, which its heights ignore).
+    #[inline(always)]
+    pub(crate) fn tex_coord(&self, p: V3) -> V3 {
+        let q = self.point(p);
+        let wrap = |v: f32x8| {
+            let kept = v
+                .simd_lt(f32x8::ZERO)
+                .select(f32x8::ZERO, v.simd_gt(f32x8::ONE).select(f32x8::ONE, v));
+            let inside = v.simd_ge(f32x8::splat(-FACE_TOLERANCE))
+                & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
+            if inside.all() {
+                return kept;
+            }
+            let frac = v - lanes::floor_in::<false>(v);
+            inside.select(kept, finite(v).select(frac, f32x8::ZERO))
+        };
+        V3 {
+            x: wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
+            y: wrap((q.y.abs() - self.min.y) * self.inv_extent.y),
+            z: wrap((q.z.abs() - self.min.z) * self.inv_extent.z),
         }
     }
 
@@ -700,6 +725,53 @@ mod tests {
                 g.ns,
                 f.p
             );
+        }
+    }
+
+    /// The material pass's t in lanes is `tex_coord`, bit for bit: ordinary points, points on
+    /// and just outside the box's faces, far outside it, non-finite ones, and coordinates that
+    /// underflow to −0 (a huge extent).
+    #[test]
+    fn lane_tex_coord_is_the_scalar_one() {
+        let mut spaces = vec![space()];
+        spaces.push(TextureSpace {
+            min: Vec3::new(1.0, 0.0, -3.0),
+            extent: Vec3::new(1e38, 1.0, 2.0),
+            init_from_world: Affine3A::IDENTITY,
+            table_size: None,
+        });
+        let mut pts: Vec<Vec3> = fragments(96).iter().map(|f| f.p).collect();
+        let below = 1.0f32 - f32::EPSILON / 2.0;
+        pts.extend([
+            Vec3::new(1.0, 0.0, 3.0),
+            Vec3::new(below, -0.0, -3.0),
+            Vec3::new(-below, 1.0, 5.0),
+            Vec3::new(1.0, 1.0001, 1.0002),
+            Vec3::new(f32::NAN, f32::INFINITY, -1e30),
+            Vec3::new(-10.0, -20.0, 40.0),
+            Vec3::new(20.0, 5.0, 40.0002),
+            Vec3::new(1e-30, -0.99999, 3.0001),
+        ]);
+        for ts in &spaces {
+            let map = TexMap::new(ts);
+            for c in pts.chunks(L) {
+                let idx: [usize; L] = std::array::from_fn(|l| l.min(c.len() - 1));
+                let lanes = V3::gather(
+                    &c.iter()
+                        .map(|&p| Frag {
+                            p,
+                            ..Frag::default()
+                        })
+                        .collect::<Vec<_>>(),
+                    &idx,
+                    |f| f.p,
+                );
+                let t = map.tex_coord(lanes);
+                for (l, &p) in c.iter().enumerate() {
+                    let (a, b) = (t.lane(l).to_array(), tex_coord(ts, p).to_array());
+                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?}");
+                }
+            }
         }
     }
 

@@ -3,6 +3,7 @@
 //! transparency composite and resolve. Knows nothing about rasterisation (see `band`).
 
 use crate::band::{BandFrags, Frag, Raster};
+use crate::bump::{TexMap, V3};
 use crate::setup::depth_at;
 use crate::view::View;
 use crate::{Aov, RenderError};
@@ -13,7 +14,7 @@ use soltex_scene::{Refl, Scene, TextureFns};
 /// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
 /// `init_text`, its world coordinates (the figure's object coordinates as drawn).
 pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
-    for f in frags {
+    for f in frags.iter_mut() {
         let fig = &scene.figures[f.fig as usize];
         f.color = fig.color;
         let r = fig
@@ -38,10 +39,31 @@ pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
                 f.trans = false;
             }
         }
-        f.t = match &fig.texture {
-            Some(ts) => crate::texture::tex_coord(ts, f.p),
-            None => f.p,
+        // Replaced below where the figure has a texture space.
+        f.t = f.p;
+    }
+    // t eight fragments at a time where eight in a row belong to one textured figure (the
+    // same bits as `tex_coord`, see `TexMap::tex_coord`), else one by one.
+    let mut map: Option<(u32, TexMap)> = None;
+    for chunk in frags.chunks_mut(8) {
+        let fig = chunk[0].fig;
+        let ts = scene.figures[fig as usize].texture.as_ref();
+        let Some(ts) = ts.filter(|_| chunk.len() == 8 && chunk.iter().all(|f| f.fig == fig)) else {
+            for f in chunk.iter_mut() {
+                if let Some(ts) = &scene.figures[f.fig as usize].texture {
+                    f.t = crate::texture::tex_coord(ts, f.p);
+                }
+            }
+            continue;
         };
+        if map.as_ref().is_none_or(|m| m.0 != fig) {
+            map = Some((fig, TexMap::new(ts)));
+        }
+        let Some((_, m)) = &map else { continue };
+        let t = m.tex_coord(V3::gather(&*chunk, &std::array::from_fn(|l| l), |f| f.p));
+        for (l, f) in chunk.iter_mut().enumerate() {
+            f.t = t.lane(l);
+        }
     }
 }
 
