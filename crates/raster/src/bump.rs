@@ -100,6 +100,16 @@ impl V3 {
         }
     }
 
+    /// Component by component (as `Vec3 * Vec3`).
+    #[inline(always)]
+    pub(crate) fn mul(self, o: V3) -> V3 {
+        V3 {
+            x: self.x * o.x,
+            y: self.y * o.y,
+            z: self.z * o.z,
+        }
+    }
+
     #[inline(always)]
     pub(crate) fn add(self, o: V3) -> V3 {
         V3 {

@@ -9,6 +9,7 @@ use crate::view::View;
 use crate::{Aov, RenderError};
 use glam::Vec3;
 use soltex_scene::{Refl, Scene, TextureFns};
+use wide::f32x8;
 
 /// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
 /// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
@@ -79,20 +80,93 @@ pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
             Some((d, l.color))
         })
         .collect();
-    for f in frags {
-        let c = f.color;
-        let n = f.ns;
-        let v = view.to_eye(f.p);
-        let mut i = scene.ambient * c;
-        for &(l, lc) in &lights {
-            i += lc * c * n.dot(l).max(0.0);
-            if f.w != 0.0
-                && let Some(m) = (l + v).try_normalize()
-            {
-                i += f.w * lc * n.dot(m).max(0.0).powf(f.nexp);
-            }
+    let mut chunks = frags.chunks_exact_mut(8);
+    for chunk in &mut chunks {
+        lit8(scene, view, &lights, chunk);
+    }
+    for f in chunks.into_remainder() {
+        f.lit = lit(scene, view, &lights, f);
+    }
+}
+
+/// The colour of one fragment after [`lighting`] (`lights`: (L, colour) per light).
+fn lit(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], f: &Frag) -> Vec3 {
+    let c = f.color;
+    let n = f.ns;
+    let v = view.to_eye(f.p);
+    let mut i = scene.ambient * c;
+    for &(l, lc) in lights {
+        i += lc * c * n.dot(l).max(0.0);
+        if f.w != 0.0
+            && let Some(m) = (l + v).try_normalize()
+        {
+            i += f.w * lc * n.dot(m).max(0.0).powf(f.nexp);
         }
-        f.lit = i;
+    }
+    i
+}
+
+/// [`lit`] of eight fragments in lanes, the same operations in the same order (so the same
+/// bits; `powf` stays the library's, per lane). A lane where `max(0, N·L)` or `max(0, N·M)`
+/// meets a zero or a NaN (where `f32::max`'s choice of zero sign is the compiler's) is
+/// computed by [`lit`] instead.
+fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag]) {
+    let zero = f32x8::ZERO;
+    let idx: [usize; 8] = std::array::from_fn(|l| l);
+    let c = V3::gather(chunk, &idx, |f| f.color);
+    let n = V3::gather(chunk, &idx, |f| f.ns);
+    let v = if view.perspective {
+        // `View::to_eye`: (eye − P).normalize_or(−forward).
+        let (t, ok) = V3::splat(view.eye)
+            .sub(V3::gather(chunk, &idx, |f| f.p))
+            .try_normalize();
+        select(ok, t, V3::splat(-view.forward))
+    } else {
+        V3::splat(-view.forward)
+    };
+    let w = f32x8::from(std::array::from_fn::<f32, 8, _>(|l| chunk[l].w));
+    let nexp: [f32; 8] = std::array::from_fn(|l| chunk[l].nexp);
+    let mut i = V3::splat(scene.ambient).mul(c);
+    let mut scalar = zero.simd_ne(zero);
+    for &(l, lc) in lights {
+        let (l, lc) = (V3::splat(l), V3::splat(lc));
+        let d = n.dot(l);
+        scalar |= !(d.simd_gt(zero) | d.simd_lt(zero));
+        i = i.add(lc.mul(c).scale(d.simd_gt(zero).select(d, zero)));
+        let (m, ok) = l.add(v).try_normalize();
+        let on = ok & w.simd_ne(zero);
+        if on.any() {
+            let e = n.dot(m);
+            scalar |= on & !(e.simd_gt(zero) | e.simd_lt(zero));
+            let e = e.simd_gt(zero).select(e, zero).to_array();
+            let run = on.to_array();
+            let pw = f32x8::from(std::array::from_fn::<f32, 8, _>(|k| {
+                if run[k] != 0.0 {
+                    e[k].powf(nexp[k])
+                } else {
+                    0.0
+                }
+            }));
+            i = select(on, i.add(lc.scale(w).scale(pw)), i);
+        }
+    }
+    let scalar = scalar.to_array();
+    for (k, f) in chunk.iter_mut().enumerate() {
+        f.lit = if scalar[k] != 0.0 {
+            lit(scene, view, lights, f)
+        } else {
+            i.lane(k)
+        };
+    }
+}
+
+/// Per lane: `a` where `m` is set, else `b`.
+#[inline(always)]
+fn select(m: f32x8, a: V3, b: V3) -> V3 {
+    V3 {
+        x: m.select(a.x, b.x),
+        y: m.select(a.y, b.y),
+        z: m.select(a.z, b.z),
     }
 }
 
@@ -263,4 +337,71 @@ pub fn resolve(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tests::{pixel_camera, sphere_scene};
+    use soltex_scene::Light;
+
+    /// Lit fragments in lanes against [`lit`], bit for bit: varied normals, points, W and n,
+    /// among them W = 0, normals perpendicular to a light (N·L = ±0), a NaN normal, and a
+    /// point at the eye; perspective and parallel views, a chunk and a remainder.
+    #[test]
+    fn lit_lanes_are_the_scalar_lit() {
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        for parallel in [false, true] {
+            let mut scene = sphere_scene(64, 48, 1);
+            if parallel {
+                scene.camera = pixel_camera(64, 48);
+            }
+            scene.lights.push(Light {
+                number: 2,
+                color: Vec3::new(0.3, 0.5, 0.9),
+                direction: Vec3::new(0.0, 0.0, 1.0),
+            });
+            let view = View::new(&scene.camera, 64, 48).unwrap();
+            let mut frags: Vec<Frag> = (0..203)
+                .map(|k| {
+                    let mut ns = Vec3::new(next(), next(), next()).normalize();
+                    match k % 13 {
+                        3 => ns = Vec3::X, // ⟂ the second light: N·L = 0
+                        5 => ns = Vec3::new(f32::NAN, 0.0, 1.0),
+                        _ => {}
+                    }
+                    Frag {
+                        p: if k % 17 == 4 {
+                            view.eye
+                        } else {
+                            Vec3::new(next(), next(), next()) * 80.0
+                        },
+                        ns,
+                        color: Vec3::new(next(), next(), next()).abs(),
+                        w: if k % 4 == 0 { 0.0 } else { next().abs() },
+                        nexp: 1.0 + 40.0 * next().abs(),
+                        ..Frag::default()
+                    }
+                })
+                .collect();
+            let lights: Vec<(Vec3, Vec3)> = scene
+                .lights
+                .iter()
+                .filter_map(|l| Some(((-l.direction).try_normalize()?, l.color)))
+                .collect();
+            let want: Vec<Vec3> = frags
+                .iter()
+                .map(|f| lit(&scene, &view, &lights, f))
+                .collect();
+            lighting(&scene, &view, &mut frags);
+            for (f, w) in frags.iter().zip(&want) {
+                let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                assert_eq!(bits(f.lit), bits(*w), "{f:?}");
+            }
+        }
+    }
 }
