@@ -17,7 +17,9 @@
 //! the triangle because triangles are convex; a full pixel's centroid is its centre), by
 //! intersecting the ray through that raster point with the triangle's plane — exact
 //! perspective-correct interpolation — and interpolating the vertex normals barycentrically.
-//! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection.
+//! dP/dx and dP/dy are the analytic derivatives of that ray–plane intersection. They are
+//! computed eight fragments at a time by `attrs`, whose lanes give the bits of the scalar
+//! [`fragment`] (its reference, and its path for the rare fragments).
 //!
 //! **A pixel is a function of its absolute coordinates only.** A band is a rectangle of the
 //! full frame (rows of the rendered region, its columns only); every sample position, span
