@@ -26,17 +26,17 @@ use wide::{f32x8, i32x8};
 /// Fragments per chunk (the lane count).
 const L: usize = 8;
 
-/// Three coordinates of eight vectors.
+/// Three coordinates of eight vectors (also the fragment attributes' lanes, `attrs`).
 #[derive(Clone, Copy)]
-struct V3 {
-    x: f32x8,
-    y: f32x8,
-    z: f32x8,
+pub(crate) struct V3 {
+    pub(crate) x: f32x8,
+    pub(crate) y: f32x8,
+    pub(crate) z: f32x8,
 }
 
 impl V3 {
     #[inline(always)]
-    fn splat(v: Vec3) -> V3 {
+    pub(crate) fn splat(v: Vec3) -> V3 {
         V3 {
             x: f32x8::splat(v.x),
             y: f32x8::splat(v.y),
@@ -46,7 +46,7 @@ impl V3 {
 
     /// Gathers `get(frag)` for the chunk's fragments.
     #[inline(always)]
-    fn gather(frags: &[Frag], idx: &[usize; L], get: impl Fn(&Frag) -> Vec3) -> V3 {
+    pub(crate) fn gather(frags: &[Frag], idx: &[usize; L], get: impl Fn(&Frag) -> Vec3) -> V3 {
         let (mut x, mut y, mut z) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
         for (l, &i) in idx.iter().enumerate() {
             let v = get(&frags[i]);
@@ -60,7 +60,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn lane(&self, l: usize) -> Vec3 {
+    pub(crate) fn lane(&self, l: usize) -> Vec3 {
         Vec3::new(
             self.x.as_array()[l],
             self.y.as_array()[l],
@@ -69,7 +69,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn set_lane(&mut self, l: usize, v: Vec3) {
+    pub(crate) fn set_lane(&mut self, l: usize, v: Vec3) {
         self.x.as_mut_array()[l] = v.x;
         self.y.as_mut_array()[l] = v.y;
         self.z.as_mut_array()[l] = v.z;
@@ -77,13 +77,13 @@ impl V3 {
 
     /// As `Vec3::dot`: (x·x' + y·y') + z·z'.
     #[inline(always)]
-    fn dot(self, o: V3) -> f32x8 {
+    pub(crate) fn dot(self, o: V3) -> f32x8 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
 
     /// As `Vec3::cross`.
     #[inline(always)]
-    fn cross(self, o: V3) -> V3 {
+    pub(crate) fn cross(self, o: V3) -> V3 {
         V3 {
             x: self.y * o.z - o.y * self.z,
             y: self.z * o.x - o.z * self.x,
@@ -92,7 +92,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn scale(self, s: f32x8) -> V3 {
+    pub(crate) fn scale(self, s: f32x8) -> V3 {
         V3 {
             x: self.x * s,
             y: self.y * s,
@@ -100,8 +100,18 @@ impl V3 {
         }
     }
 
+    /// Component by component (as `Vec3 * Vec3`).
     #[inline(always)]
-    fn add(self, o: V3) -> V3 {
+    pub(crate) fn mul(self, o: V3) -> V3 {
+        V3 {
+            x: self.x * o.x,
+            y: self.y * o.y,
+            z: self.z * o.z,
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn add(self, o: V3) -> V3 {
         V3 {
             x: self.x + o.x,
             y: self.y + o.y,
@@ -110,7 +120,7 @@ impl V3 {
     }
 
     #[inline(always)]
-    fn sub(self, o: V3) -> V3 {
+    pub(crate) fn sub(self, o: V3) -> V3 {
         V3 {
             x: self.x - o.x,
             y: self.y - o.y,
@@ -121,7 +131,7 @@ impl V3 {
     /// As `Vec3::try_normalize`: `v · (1/|v|)`, and the mask of the lanes where that
     /// reciprocal is finite and positive (the others are left to the caller).
     #[inline(always)]
-    fn try_normalize(self) -> (V3, f32x8) {
+    pub(crate) fn try_normalize(self) -> (V3, f32x8) {
         let rcp = f32x8::ONE / self.dot(self).sqrt();
         let ok = finite(rcp) & rcp.simd_gt(f32x8::ZERO);
         (self.scale(rcp), ok)
@@ -130,7 +140,7 @@ impl V3 {
 
 /// Lanes that are neither infinite nor NaN.
 #[inline(always)]
-fn finite(v: f32x8) -> f32x8 {
+pub(crate) fn finite(v: f32x8) -> f32x8 {
     v.abs().simd_lt(f32x8::splat(f32::INFINITY))
 }
 
@@ -153,7 +163,7 @@ fn wrap<const ROUND: bool>(v: f32x8) -> f32x8 {
 }
 
 /// The texture space's map from world points to texture coordinates, in lanes.
-struct TexMap {
+pub(crate) struct TexMap {
     cols: [V3; 3],
     translation: V3,
     min: V3,
@@ -162,7 +172,7 @@ struct TexMap {
 }
 
 impl TexMap {
-    fn new(ts: &TextureSpace) -> TexMap {
+    pub(crate) fn new(ts: &TextureSpace) -> TexMap {
         let m: Affine3A = ts.init_from_world;
         TexMap {
             cols: [
@@ -183,6 +193,31 @@ impl TexMap {
             x: wrap::<ROUND>((q.x.abs() - self.min.x) * self.inv_extent.x),
             y: wrap::<ROUND>((q.y.abs() - self.min.y) * self.inv_extent.y),
             z: wrap::<ROUND>((q.z.abs() - self.min.z) * self.inv_extent.z),
+        }
+    }
+
+    /// `texture::tex_coord` of eight world points, the same bits (signed zeros included):
+    /// glam's affine map `((a·x + b·y) + c·z) + t`, then `wrap` with `f32::clamp`'s
+    /// comparisons (the bump step's [`wrap`] may turn −0 into +0, which its heights ignore).
+    #[inline(always)]
+    pub(crate) fn tex_coord(&self, p: V3) -> V3 {
+        let q = self.point(p);
+        let wrap = |v: f32x8| {
+            let kept = v
+                .simd_lt(f32x8::ZERO)
+                .select(f32x8::ZERO, v.simd_gt(f32x8::ONE).select(f32x8::ONE, v));
+            let inside = v.simd_ge(f32x8::splat(-FACE_TOLERANCE))
+                & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
+            if inside.all() {
+                return kept;
+            }
+            let frac = v - lanes::floor_in::<false>(v);
+            inside.select(kept, finite(v).select(frac, f32x8::ZERO))
+        };
+        V3 {
+            x: wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
+            y: wrap((q.y.abs() - self.min.y) * self.inv_extent.y),
+            z: wrap((q.z.abs() - self.min.z) * self.inv_extent.z),
         }
     }
 
@@ -700,6 +735,53 @@ mod tests {
                 g.ns,
                 f.p
             );
+        }
+    }
+
+    /// The material pass's t in lanes is `tex_coord`, bit for bit: ordinary points, points on
+    /// and just outside the box's faces, far outside it, non-finite ones, and coordinates that
+    /// underflow to −0 (a huge extent).
+    #[test]
+    fn lane_tex_coord_is_the_scalar_one() {
+        let mut spaces = vec![space()];
+        spaces.push(TextureSpace {
+            min: Vec3::new(1.0, 0.0, -3.0),
+            extent: Vec3::new(1e38, 1.0, 2.0),
+            init_from_world: Affine3A::IDENTITY,
+            table_size: None,
+        });
+        let mut pts: Vec<Vec3> = fragments(96).iter().map(|f| f.p).collect();
+        let below = 1.0f32 - f32::EPSILON / 2.0;
+        pts.extend([
+            Vec3::new(1.0, 0.0, 3.0),
+            Vec3::new(below, -0.0, -3.0),
+            Vec3::new(-below, 1.0, 5.0),
+            Vec3::new(1.0, 1.0001, 1.0002),
+            Vec3::new(f32::NAN, f32::INFINITY, -1e30),
+            Vec3::new(-10.0, -20.0, 40.0),
+            Vec3::new(20.0, 5.0, 40.0002),
+            Vec3::new(1e-30, -0.99999, 3.0001),
+        ]);
+        for ts in &spaces {
+            let map = TexMap::new(ts);
+            for c in pts.chunks(L) {
+                let idx: [usize; L] = std::array::from_fn(|l| l.min(c.len() - 1));
+                let lanes = V3::gather(
+                    &c.iter()
+                        .map(|&p| Frag {
+                            p,
+                            ..Frag::default()
+                        })
+                        .collect::<Vec<_>>(),
+                    &idx,
+                    |f| f.p,
+                );
+                let t = map.tex_coord(lanes);
+                for (l, &p) in c.iter().enumerate() {
+                    let (a, b) = (t.lane(l).to_array(), tex_coord(ts, p).to_array());
+                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?}");
+                }
+            }
         }
     }
 
