@@ -33,7 +33,7 @@
 //! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
-use crate::setup::{Piece, ScreenTri, Setup, inside};
+use crate::setup::{Piece, ScreenTri, Setup, SurfCache, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
@@ -436,7 +436,7 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
 
 /// What every tile of a frame is rasterised against.
 pub struct Raster<'a> {
-    pub setup: &'a Setup,
+    pub setup: &'a Setup<'a>,
     pub view: &'a View,
     /// Per figure: whether its surfaces are layer surfaces (may be transparent).
     pub layer_fig: &'a [bool],
@@ -510,12 +510,12 @@ fn rasterise_tile(
     let mut any_layer = false;
     for &ti in bin {
         let surf = pieces[ti as usize].surf;
-        if layer_fig[setup.surfs[surf as usize].fig as usize] {
+        if layer_fig[setup.fig(surf) as usize] {
             any_layer = true;
             continue;
         }
         let st = &pieces[ti as usize].piece();
-        let plane = &setup.depth_planes[st.surf as usize];
+        let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
         for_spans(st, view, rect, n, |sp| {
@@ -570,11 +570,11 @@ fn rasterise_tile(
         scratch.acc.resize(npix, 0);
         for &ti in bin {
             let surf = pieces[ti as usize].surf;
-            if !layer_fig[setup.surfs[surf as usize].fig as usize] {
+            if !layer_fig[setup.fig(surf) as usize] {
                 continue;
             }
             let st = &pieces[ti as usize].piece();
-            let plane = &setup.depth_planes[st.surf as usize];
+            let plane = &st.plane;
             let (zd, zs) = (&scratch.zd, &scratch.zs);
             let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);
             touched.clear();
@@ -624,8 +624,8 @@ fn rasterise_tile(
     start.clear();
     start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
-    // The last surface's barycentric terms: neighbouring pixels are mostly the same surface.
-    let mut bary = (u32::MAX, [0.0f32; 4]);
+    // The last surface and its barycentric terms: neighbouring pixels are mostly the same surface.
+    let mut bary = SurfCache::default();
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
         let px = x0 + pix % width;
@@ -647,7 +647,7 @@ fn rasterise_tile(
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
-/// `bary` caches the barycentric terms of the last surface seen.
+/// `bary` caches the last surface seen and its barycentric terms.
 fn fragment(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
@@ -655,10 +655,10 @@ fn fragment(
     py: u32,
     surf: u32,
     mask: u64,
-    bary: &mut (u32, [f32; 4]),
+    bary: &mut SurfCache,
 ) -> Frag {
     let (view, n) = (cx.view, cx.n);
-    let s = &cx.setup.surfs[surf as usize];
+    let (s, terms) = bary.get(cx.setup, surf);
     let count = mask.count_ones();
     let (sx, sy) = if mask == full_mask(n) {
         (px as f64 + 0.5, py as f64 + 0.5)
@@ -692,10 +692,7 @@ fn fragment(
     } else {
         (s.centroid(), Vec3::ZERO, Vec3::ZERO)
     };
-    if bary.0 != surf {
-        *bary = (surf, s.bary_terms());
-    }
-    let b = s.bary_clamped_with(bary.1, p);
+    let b = s.bary_clamped_with(terms, p);
     if !p.is_finite() {
         p = s.point(b);
     }

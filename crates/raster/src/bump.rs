@@ -15,7 +15,7 @@
 
 use crate::RenderError;
 use crate::band::Frag;
-use crate::setup::Surf;
+use crate::setup::Surfs;
 use crate::tables::{Prep, Table};
 use crate::texspace::{FACE_TOLERANCE, K_RELIEF, box_side_in_world, check_finite};
 use glam::{Affine3A, Vec3};
@@ -224,7 +224,7 @@ pub struct Scratch {
 /// What every chunk of one run shares.
 #[derive(Clone, Copy)]
 struct Run<'a> {
-    surfs: &'a [Surf],
+    surfs: &'a Surfs<'a>,
     run: &'a [u32],
     /// The per-figure footprint (DX, DY), else the fragments' own derivatives.
     footprint: Option<(Vec3, Vec3)>,
@@ -241,7 +241,7 @@ struct Run<'a> {
 #[derive(Clone, Copy)]
 pub struct Ctx<'a> {
     pub scene: &'a Scene,
-    pub surfs: &'a [Surf],
+    pub surfs: &'a Surfs<'a>,
     pub prep: &'a Prep,
     pub fig: usize,
     pub ts: &'a TextureSpace,
@@ -561,7 +561,7 @@ mod tests {
         let map = TexMap::new(ts);
         let scale = box_side_in_world(ts);
         let r = Run {
-            surfs: &[],
+            surfs: &Surfs::default(),
             run,
             footprint: None,
             map: &map,

@@ -72,12 +72,10 @@ fn estimate(
     let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
     let frame = pixels.saturating_mul(16 + 4 * channels);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    // Per triangle: its surface and depth plane, and about two band-bin entries (a surface
-    // index each), twice over while the per-thread bins are appended to the first part's.
-    // The projected pieces are not kept: each band projects its own again.
-    let setup_bytes = tris.saturating_mul(
-        (std::mem::size_of::<setup::Surf>() + std::mem::size_of::<[f64; 3]>() + 16) as u64,
-    );
+    // Per triangle: about two band-bin entries (a surface index each), twice over while the
+    // per-thread bins are appended to the first part's. Nothing else: surfaces are read from
+    // the scene's meshes by index and each band projects its own pieces again (per worker).
+    let setup_bytes = tris.saturating_mul(16);
     // The texture functions' working set, per worker (the compiled code's registers).
     let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
     let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);
@@ -95,14 +93,22 @@ fn estimate(
         .saturating_add(tables)
 }
 
-/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample
-/// and [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their
-/// lists grow, `band::Growth`).
+/// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample,
+/// [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their lists
+/// grow, `band::Growth`) and the band's projected pieces (two bin entries per triangle,
+/// spread over the bands).
 pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
-    let band_pixels = w.min(setup::TILE_COLS as u64) * band_rows.clamp(1, h.max(1) as u32) as u64;
-    band_pixels.saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
+    let rows = band_rows.clamp(1, h.max(1) as u32) as u64;
+    let band_pixels = w.min(setup::TILE_COLS as u64) * rows;
+    let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
+    let nbands = h.div_ceil(rows).max(1);
+    let pieces =
+        tris.saturating_mul(2) / nbands * (std::mem::size_of::<setup::ScreenTri>() as u64 + 4);
+    band_pixels
+        .saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
+        .saturating_add(pieces)
 }
 
 /// The one memory check of a render: charges [`estimate_render_memory`] of `scene` with

@@ -178,7 +178,7 @@ pub fn resolve(
                 let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
                 for (i, f) in fr.iter().enumerate() {
                     if f.mask >> smp & 1 == 1 {
-                        let d = depth_at(view, &setup.depth_planes[f.surf as usize], sx, sy);
+                        let d = depth_at(view, &setup.depth_plane(view, f.surf), sx, sy);
                         order.push((d as f32, f.surf, i));
                     }
                 }

@@ -3,7 +3,7 @@
 //! Independent of the scanline core, so each checks the other. Knows nothing about shading.
 
 use crate::RenderError;
-use crate::setup::{Surf, surfaces};
+use crate::setup::{Surf, Surfs};
 use crate::view::View;
 use glam::{Vec3, Vec3A};
 use obvhs::BvhBuildParams;
@@ -23,23 +23,28 @@ pub struct Pick {
 }
 
 /// A BVH over the scene's surfaces.
-pub(crate) struct SceneBvh {
-    surfs: Vec<Surf>,
+pub(crate) struct SceneBvh<'a> {
+    surfs: Surfs<'a>,
+    /// Per BVH triangle, its surface's index in `surfs`.
+    ids: Vec<u32>,
     tris: Vec<Triangle>,
     bvh: Option<obvhs::cwbvh::CwBvh>,
 }
 
-impl SceneBvh {
-    pub(crate) fn new(scene: &Scene) -> SceneBvh {
-        let surfs = surfaces(scene);
-        let tris: Vec<Triangle> = surfs
-            .iter()
-            .map(|s| Triangle {
-                v0: Vec3A::from(s.p0),
-                v1: Vec3A::from(s.p0 + s.e1),
-                v2: Vec3A::from(s.p0 + s.e2),
-            })
-            .collect();
+impl<'a> SceneBvh<'a> {
+    pub(crate) fn new(scene: &'a Scene) -> SceneBvh<'a> {
+        let surfs = Surfs::new(scene);
+        let (mut ids, mut tris) = (Vec::new(), Vec::new());
+        for i in 0..surfs.len() {
+            if let Some(s) = surfs.get(i) {
+                ids.push(i as u32);
+                tris.push(Triangle {
+                    v0: Vec3A::from(s.p0),
+                    v1: Vec3A::from(s.p0 + s.e1),
+                    v2: Vec3A::from(s.p0 + s.e2),
+                });
+            }
+        }
         let bvh = (!tris.is_empty()).then(|| {
             build_cwbvh_from_tris(
                 &tris,
@@ -47,7 +52,12 @@ impl SceneBvh {
                 &mut Duration::default(),
             )
         });
-        SceneBvh { surfs, tris, bvh }
+        SceneBvh {
+            surfs,
+            ids,
+            tris,
+            bvh,
+        }
     }
 
     /// Nearest hit of the ray through raster point (x, y) beyond the near plane:
@@ -67,15 +77,15 @@ impl SceneBvh {
                 .and_then(|&i| tris.get(i as usize))
                 .map_or(f32::INFINITY, |t| t.intersect(r))
         }) {
-            let s = *idx.get(hit.primitive_id as usize)? as usize;
-            Some((s, hit.t))
+            let k = *idx.get(hit.primitive_id as usize)? as usize;
+            Some((*self.ids.get(k)? as usize, hit.t))
         } else {
             None
         }
     }
 
-    pub(crate) fn surf(&self, i: usize) -> &Surf {
-        &self.surfs[i]
+    pub(crate) fn surf(&self, i: usize) -> Surf {
+        self.surfs.get(i).unwrap_or_default()
     }
 }
 

@@ -1,9 +1,10 @@
-//! Triangle setup, done once per frame: the world-space surface table (one entry per
-//! triangle of every figure, in (figure, triangle) order), near-plane clipping in camera
-//! space, projection to raster space, edge equations and the binning of the surfaces into
-//! bands of rows of the rendered region by the pieces they project to. The pieces are not
-//! kept: a band projects its surfaces again when it is drawn ([`Setup::band_pieces`]). Knows
-//! nothing about samples, fragments or shading.
+//! Triangle setup, done once per frame: the surface table (one index per triangle of every
+//! figure, in (figure, triangle) order, each surface derived from the scene's mesh when it is
+//! asked for, [`Surfs`]), near-plane clipping in camera space, projection to raster space,
+//! edge equations and the binning of the surfaces into bands of rows of the rendered region
+//! by the pieces they project to. Neither the pieces nor the surfaces are kept: a band
+//! projects its surfaces again when it is drawn ([`Setup::band_pieces`]), with their depth
+//! planes. Knows nothing about samples, fragments or shading.
 //!
 //! Projection always uses the full frame's view; a region only decides which bands exist
 //! and which pieces each band lists, never where a piece lies.
@@ -11,11 +12,12 @@
 use crate::region::Region;
 use crate::view::View;
 use glam::{DVec2, Vec3};
-use soltex_scene::Scene;
+use soltex_scene::{Figure, Scene};
 
-/// One world-space triangle of one figure. Its index in the surface table orders ties:
-/// surfaces are listed by (figure, triangle), so comparing indices compares (figure, triangle).
-#[derive(Clone, Copy, Debug)]
+/// One world-space triangle of one figure, as [`Surfs`] derives it from the scene's mesh.
+/// Its index in the surface table orders ties: surfaces are numbered by (figure, triangle),
+/// so comparing indices compares (figure, triangle).
+#[derive(Clone, Copy, Debug, Default)]
 pub struct Surf {
     pub fig: u32,
     pub face: u32,
@@ -28,8 +30,21 @@ pub struct Surf {
     pub normals: [Vec3; 3],
 }
 
-impl Surf {
-    fn new(fig: u32, face: u32, p: [Vec3; 3], n: [Vec3; 3]) -> Option<Surf> {
+/// The part of a [`Surf`] that projection and depth need: no vertex normals.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Geom {
+    pub p0: Vec3,
+    pub e1: Vec3,
+    pub e2: Vec3,
+    pub ng: Vec3,
+    pub plane_d: f32,
+}
+
+impl Geom {
+    /// The plane and edges of triangle `p`, or `None` when it has no area (or no
+    /// barycentric solve).
+    #[inline]
+    fn new(p: [Vec3; 3]) -> Option<Geom> {
         let e1 = p[1] - p[0];
         let e2 = p[2] - p[0];
         let c = e1.cross(e2);
@@ -43,7 +58,97 @@ impl Surf {
         if !(den.is_finite() && den > 0.0) {
             return None;
         }
-        let normals = n.map(|v| {
+        Some(Geom {
+            p0: p[0],
+            e1,
+            e2,
+            ng,
+            plane_d: ng.dot(p[0]),
+        })
+    }
+}
+
+/// The surface table, derived from the scene's meshes on demand instead of stored: surface
+/// `i` is triangle `i − start[f]` of figure `f` (the last `f` with `start[f] ≤ i`). A
+/// triangle with a NaN/infinite or missing vertex, or no area, has an index but no surface
+/// ([`Surfs::get`] is `None`); it is never binned, so never drawn. Every derivation is the
+/// same arithmetic, so a surface is the same bits each time it is asked for.
+#[derive(Clone, Debug, Default)]
+pub struct Surfs<'a> {
+    figures: &'a [Figure],
+    /// Per figure, the index of its first triangle; then the total.
+    start: Vec<u32>,
+}
+
+impl<'a> Surfs<'a> {
+    /// The table of `scene`'s triangles (at most `u32::MAX − 1`: `u32::MAX` means "no
+    /// surface" to the rasteriser; the memory check refuses such a scene long before).
+    pub fn new(scene: &'a Scene) -> Surfs<'a> {
+        let mut start = Vec::with_capacity(scene.figures.len() + 1);
+        let mut total = 0u64;
+        start.push(0);
+        for f in &scene.figures {
+            total = (total + f.mesh.tris.len() as u64).min(u32::MAX as u64 - 1);
+            start.push(total as u32);
+        }
+        Surfs {
+            figures: &scene.figures,
+            start,
+        }
+    }
+
+    /// Indices in the table (surfaces and skipped triangles).
+    pub fn len(&self) -> usize {
+        self.start.last().map_or(0, |&n| n as usize)
+    }
+
+    /// Figure and triangle of index `i`.
+    #[inline]
+    fn locate(&self, i: u32) -> Option<(usize, usize)> {
+        if i as usize >= self.len() {
+            return None;
+        }
+        // start[0] = 0 ≤ i, so the point is ≥ 1.
+        let f = self.start.partition_point(|&s| s <= i) - 1;
+        Some((f, (i - self.start[f]) as usize))
+    }
+
+    /// The figure of surface `i` (0 for an index outside the table).
+    #[inline]
+    pub fn fig(&self, i: u32) -> u32 {
+        self.locate(i).map_or(0, |(f, _)| f as u32)
+    }
+
+    /// The mesh triangle's vertices and its plane, or `None` for a skipped triangle.
+    #[inline]
+    fn corners(&self, i: u32) -> Option<(usize, [u32; 3], u32, Geom)> {
+        let (f, t) = self.locate(i)?;
+        let m = &self.figures.get(f)?.mesh;
+        let tri = m.tris.get(t)?;
+        let get = |k: u32| m.positions.get(k as usize).copied();
+        let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
+        if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+            return None; // NaN/inf vertices are skipped, never drawn.
+        }
+        Some((f, tri.v, tri.face, Geom::new([a, b, c])?))
+    }
+
+    /// Surface `i`'s plane and edges (no normals), or `None` for a skipped triangle.
+    #[inline]
+    pub(crate) fn geom(&self, i: u32) -> Option<Geom> {
+        self.corners(i).map(|(_, _, _, g)| g)
+    }
+
+    /// Surface `i` with its unit vertex normals, or `None` for a skipped triangle (or an
+    /// index outside the table).
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<Surf> {
+        let i = u32::try_from(i).ok()?;
+        let (f, v, face, g) = self.corners(i)?;
+        let m = &self.figures.get(f)?.mesh;
+        let nrm = |k: u32| m.normals.get(k as usize).copied().unwrap_or(Vec3::ZERO);
+        let ng = g.ng;
+        let normals = [nrm(v[0]), nrm(v[1]), nrm(v[2])].map(|v| {
             if v.is_finite() {
                 v.normalize_or(ng)
             } else {
@@ -51,17 +156,19 @@ impl Surf {
             }
         });
         Some(Surf {
-            fig,
+            fig: f as u32,
             face,
-            p0: p[0],
-            e1,
-            e2,
+            p0: g.p0,
+            e1: g.e1,
+            e2: g.e2,
             ng,
-            plane_d: ng.dot(p[0]),
+            plane_d: g.plane_d,
             normals,
         })
     }
+}
 
+impl Surf {
     /// The barycentric solve's terms `(d00, d01, d11, 1/den)` (see [`Surf::bary_clamped_with`]).
     #[inline]
     pub fn bary_terms(&self) -> [f32; 4] {
@@ -105,6 +212,38 @@ impl Surf {
     }
 }
 
+/// The last surface a run of fragments asked for, derived once with its barycentric terms:
+/// neighbouring pixels mostly show the same surface.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfCache {
+    id: u32,
+    surf: Surf,
+    terms: [f32; 4],
+}
+
+impl Default for SurfCache {
+    fn default() -> Self {
+        SurfCache {
+            id: u32::MAX,
+            surf: Surf::default(),
+            terms: [0.0; 4],
+        }
+    }
+}
+
+impl SurfCache {
+    /// Surface `i` of `setup` and its [`Surf::bary_terms`].
+    #[inline]
+    pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> (Surf, [f32; 4]) {
+        if self.id != i {
+            self.surf = setup.surf(i);
+            self.terms = self.surf.bary_terms();
+            self.id = i;
+        }
+        (self.surf, self.terms)
+    }
+}
+
 /// The barycentric solve's terms of edges `e1`, `e2`: for q = P − p0,
 /// (b1, b2) = inv · (q·e1, q·e2) with `(d00, d01, d11, 1/den)`. Computed where they are used
 /// (the same arithmetic every time, so the same bits as if they were stored).
@@ -115,20 +254,22 @@ fn bary_terms(e1: Vec3, e2: Vec3) -> (f32, f32, f32, f32) {
     (d00, d01, d11, 1.0 / den)
 }
 
-/// One projected triangle (a whole surface or a piece of a near-clipped one) as the setup
-/// keeps it: its surface and its three raster vertices, 56 bytes. The edge equations and the
-/// bounding box are derived from the vertices where they are used ([`ScreenTri::piece`]),
+/// One projected triangle (a whole surface or a piece of a near-clipped one) of a band: its
+/// surface, its three raster vertices and its surface's depth plane, 80 bytes. Only a band's
+/// own pieces are held, while it is drawn ([`Setup::band_pieces`]). The edge equations and
+/// the bounding box are derived from the vertices where they are used ([`ScreenTri::piece`]),
 /// by the same arithmetic every time, so they are the same bits as if they were stored.
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
     pub surf: u32,
     v: [DVec2; 3],
+    /// The depth plane of the surface (see [`Piece`]).
+    plane: [f64; 3],
 }
 
 /// A [`ScreenTri`] ready to sample: three edge equations `A·x + B·y + C ≥ 0` inside
-/// (oriented so) and its raster bounding box. The depth plane is per surface
-/// ([`Setup::depth_planes`]). Perspective: `1/depth = qa·x + qb·y + qc`; parallel:
-/// `depth = qa·x + qb·y + qc`.
+/// (oriented so), its raster bounding box and its surface's depth plane. Perspective:
+/// `1/depth = qa·x + qb·y + qc`; parallel: `depth = qa·x + qb·y + qc`.
 #[derive(Clone, Copy, Debug)]
 pub struct Piece {
     pub surf: u32,
@@ -137,6 +278,7 @@ pub struct Piece {
     pub xmax: f64,
     pub ymin: f64,
     pub ymax: f64,
+    pub plane: [f64; 3],
 }
 
 impl ScreenTri {
@@ -189,15 +331,16 @@ impl ScreenTri {
             xmax,
             ymin,
             ymax,
+            plane: self.plane,
         }
     }
 }
 
-/// Everything the bands need, built once.
-pub struct Setup {
-    pub surfs: Vec<Surf>,
-    /// Per surface: the depth plane (see [`ScreenTri`]).
-    pub depth_planes: Vec<[f64; 3]>,
+/// Everything the bands need, built once: the bins. Surfaces are read from the scene's
+/// meshes by index ([`Surfs`]) and depth planes derived per band, so the frame keeps no
+/// per-triangle table but the bins' indices.
+pub struct Setup<'a> {
+    pub surfs: Surfs<'a>,
     /// Per band: indices into `surfs` of the surfaces with a projected piece that may cover a
     /// sample of the band, in increasing order. The pieces themselves are not kept: the band
     /// that draws them projects them again ([`Setup::band_pieces`]), by the same arithmetic.
@@ -213,7 +356,29 @@ pub struct Setup {
     pub id: u64,
 }
 
-impl Setup {
+impl Setup<'_> {
+    /// Surface `i`, derived from the mesh (a zero surface for an index that has none: the
+    /// bins list only surfaces).
+    #[inline]
+    pub fn surf(&self, i: u32) -> Surf {
+        self.surfs.get(i as usize).unwrap_or_default()
+    }
+
+    /// The figure of surface `i`.
+    #[inline]
+    pub fn fig(&self, i: u32) -> u32 {
+        self.surfs.fig(i)
+    }
+
+    /// The depth plane of surface `i` (see [`Piece`]); the plane `[0, 0, 0]` (behind the
+    /// eye everywhere) for an index that has none.
+    #[inline]
+    pub fn depth_plane(&self, view: &View, i: u32) -> [f64; 3] {
+        self.surfs
+            .geom(i)
+            .map_or([0.0; 3], |g| depth_plane(view, &g))
+    }
+
     /// The pixels of band `b`: all the region's columns, rows
     /// `[y0 + b·band_rows, min(y0 + (b+1)·band_rows, y1))`.
     pub fn band_rect(&self, b: usize) -> Region {
@@ -226,30 +391,39 @@ impl Setup {
     /// The projected pieces of band `b`, in the order the setup used to list them (by
     /// surface, then by the fan of a near-clipped one): each surface of the band's bin is
     /// projected again, and its pieces that reach the band are kept, by the same test that
-    /// binned it.
+    /// binned it, each with its surface's depth plane.
     pub fn band_pieces(&self, view: &View, b: usize, out: &mut Vec<ScreenTri>) {
         out.clear();
         let mut clipped = Vec::with_capacity(4);
-        let mut tmp = Vec::with_capacity(2);
         let Some(bin) = self.bins.get(b) else {
             return;
         };
+        out.reserve(bin.len());
         for &si in bin {
-            let Some(s) = self.surfs.get(si as usize) else {
+            let Some(g) = self.surfs.geom(si) else {
                 continue;
             };
-            tmp.clear();
-            pieces(view, s, si, &mut clipped, &mut tmp);
-            if tmp.len() == 1 {
+            let first = out.len();
+            pieces(view, &g, si, &mut clipped, out);
+            let plane = depth_plane(view, &g);
+            if out.len() - first == 1 {
                 // A single piece was binned by its own bands: it reaches this one.
-                out.push(tmp[0]);
+                out[first].plane = plane;
                 continue;
             }
-            out.extend(tmp.iter().filter(|st| {
-                self.bounds
+            let mut keep = first;
+            for k in first..out.len() {
+                let st = out[k];
+                if self
+                    .bounds
                     .bands(st.bbox())
                     .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
-            }));
+                {
+                    out[keep] = ScreenTri { plane, ..st };
+                    keep += 1;
+                }
+            }
+            out.truncate(keep);
         }
     }
 }
@@ -324,33 +498,6 @@ pub fn depth_at(view: &View, plane: &[f64; 3], x: f64, y: f64) -> f64 {
     if view.perspective { 1.0 / v } else { v }
 }
 
-/// The world-space surface table alone (also used by `pick`).
-pub fn surfaces(scene: &Scene) -> Vec<Surf> {
-    let mut surfs = Vec::new();
-    for (fi, fig) in scene.figures.iter().enumerate() {
-        let m = &fig.mesh;
-        for t in &m.tris {
-            let get = |i: u32| m.positions.get(i as usize).copied();
-            let (Some(a), Some(b), Some(c)) = (get(t.v[0]), get(t.v[1]), get(t.v[2])) else {
-                continue;
-            };
-            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-                continue; // NaN/inf vertices are skipped, never drawn.
-            }
-            let nrm = |i: u32| m.normals.get(i as usize).copied().unwrap_or(Vec3::ZERO);
-            if let Some(s) = Surf::new(
-                fi as u32,
-                t.face,
-                [a, b, c],
-                [nrm(t.v[0]), nrm(t.v[1]), nrm(t.v[2])],
-            ) {
-                surfs.push(s);
-            }
-        }
-    }
-    surfs
-}
-
 /// Clips a camera-space polygon against `z ≥ near` (Sutherland–Hodgman, one plane).
 fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
     out.clear();
@@ -370,47 +517,54 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
     }
 }
 
-/// Builds the surface table, projects and clips every triangle (in parallel over contiguous
-/// chunks of the table, merged in order so the result does not depend on `threads`), and
-/// bins the surfaces whose pieces reach `region` into its bands of `band_rows` rows (at
-/// least 1).
-pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads: usize) -> Setup {
+/// Projects and clips every triangle of the scene (in parallel over contiguous chunks of the
+/// surface table, merged in order so the result does not depend on `threads`), and bins the
+/// surfaces whose pieces reach `region` into its bands of `band_rows` rows (at least 1).
+pub fn build<'a>(
+    scene: &'a Scene,
+    view: &View,
+    region: Region,
+    band_rows: u32,
+    threads: usize,
+) -> Setup<'a> {
     static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let surfs = surfaces(scene);
+    let surfs = Surfs::new(scene);
     let band_rows = band_rows.max(1);
     let bounds = Bounds::new(view, region, band_rows);
     let nbands = bounds.nbands;
-    let chunk = surfs.len().div_ceil(threads.max(1)).max(1024);
-    type Part = (Vec<[f64; 3]>, Vec<Vec<u32>>);
-    let parts: Vec<Part> = if surfs.len() <= chunk {
-        vec![project(view, &bounds, &surfs, 0)]
+    let total = surfs.len();
+    let chunk = total.div_ceil(threads.max(1)).max(1024);
+    let parts: Vec<Vec<Vec<u32>>> = if total <= chunk {
+        vec![project(view, &bounds, &surfs, 0..total)]
     } else {
-        let nchunks = surfs.len().div_ceil(chunk);
+        let nchunks = total.div_ceil(chunk);
         soltex_scene::pool::map(nchunks, nchunks, |c| {
-            let part = &surfs[c * chunk..((c + 1) * chunk).min(surfs.len())];
-            project(view, &bounds, part, c * chunk)
+            project(
+                view,
+                &bounds,
+                &surfs,
+                c * chunk..((c + 1) * chunk).min(total),
+            )
         })
     };
-    // The first part's tables become the merged ones and the others are appended, each
-    // dropped once copied: with one part (one thread or a small scene) nothing is copied.
+    // The first part's bins become the merged ones, each grown once to its final length,
+    // and the others are appended, each dropped once copied: with one part (one thread or a
+    // small scene) nothing is copied.
     let mut parts = parts.into_iter();
-    let (mut depth_planes, mut bins) = parts.next().unwrap_or_default();
-    depth_planes.reserve_exact(surfs.len() - depth_planes.len().min(surfs.len()));
+    let mut bins = parts.next().unwrap_or_default();
     bins.resize(nbands, Vec::new());
-    for (dp, bs) in parts {
-        depth_planes.extend(dp);
-        for (bin, more) in bins.iter_mut().zip(bs) {
+    let rest: Vec<Vec<Vec<u32>>> = parts.collect();
+    for (b, bin) in bins.iter_mut().enumerate() {
+        let more: usize = rest.iter().map(|p| p.get(b).map_or(0, Vec::len)).sum();
+        bin.reserve_exact(more);
+    }
+    for part in rest {
+        for (bin, more) in bins.iter_mut().zip(part) {
             bin.extend(more);
         }
     }
-    if depth_planes.len() != surfs.len() {
-        // A projection worker panicked (it cannot, but never index out of bounds).
-        depth_planes.resize(surfs.len(), [0.0, 0.0, -1.0]);
-        bins.iter_mut().for_each(Vec::clear);
-    }
     Setup {
         surfs,
-        depth_planes,
         bins,
         region,
         band_rows,
@@ -419,23 +573,23 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
     }
 }
 
-/// Depth planes of `surfs`, whose first index is `base`, and the bins of their pieces (per
-/// band, the surfaces' indices in increasing order).
+/// The bins (per band, the surfaces' indices in increasing order) of the surfaces `range`.
 fn project(
     view: &View,
     bounds: &Bounds,
-    surfs: &[Surf],
-    base: usize,
-) -> (Vec<[f64; 3]>, Vec<Vec<u32>>) {
-    let mut depth_planes = Vec::with_capacity(surfs.len());
+    surfs: &Surfs<'_>,
+    range: std::ops::Range<usize>,
+) -> Vec<Vec<u32>> {
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
     let mut tris = Vec::with_capacity(2);
-    for (si, s) in surfs.iter().enumerate() {
-        depth_planes.push(depth_plane(view, s));
-        let si = (base + si) as u32;
+    for si in range {
+        let si = si as u32;
+        let Some(g) = surfs.geom(si) else {
+            continue;
+        };
         tris.clear();
-        pieces(view, s, si, &mut clipped, &mut tris);
+        pieces(view, &g, si, &mut clipped, &mut tris);
         // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
         // their ranges meet; a band between two of them would be listed in any case).
         let mut range: Option<(usize, usize)> = None;
@@ -450,13 +604,16 @@ fn project(
             }
         }
     }
-    (depth_planes, bins)
+    // Exact capacities: the bins are what the frame keeps per triangle.
+    bins.iter_mut().for_each(Vec::shrink_to_fit);
+    bins
 }
 
 /// The projected pieces of surface `s` (index `si`) that lie on the viewport, appended to
-/// `out`: the whole triangle, or the fan of its near-clipped polygon.
+/// `out` (without their depth plane): the whole triangle, or the fan of its near-clipped
+/// polygon.
 #[inline]
-fn pieces(view: &View, s: &Surf, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec<ScreenTri>) {
+fn pieces(view: &View, s: &Geom, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec<ScreenTri>) {
     let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
     let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
     let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
@@ -490,7 +647,7 @@ fn pieces(view: &View, s: &Surf, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec
 }
 
 /// The plane of 1/depth (perspective) or depth (parallel) over raster space.
-fn depth_plane(view: &View, s: &Surf) -> [f64; 3] {
+fn depth_plane(view: &View, s: &Geom) -> [f64; 3] {
     let n = s.ng.as_dvec3();
     let d = s.plane_d as f64;
     let (f, r, u) = (
@@ -526,7 +683,11 @@ fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
     if area == 0.0 || !area.is_finite() {
         return None;
     }
-    Some(ScreenTri { surf, v })
+    Some(ScreenTri {
+        surf,
+        v,
+        plane: [0.0; 3],
+    })
 }
 
 /// Top-left style tie rule: a sample exactly on an edge belongs to the triangle on one side

@@ -521,8 +521,8 @@ fn scanline_agrees_with_bvh_pick() {
             let ray = bvh.cast(&view, x as f64 + 0.5, y as f64 + 0.5).map(|h| h.0);
             checked += 1;
             if scan != ray {
-                let s = scan.map(|s| (setup.surfs[s].fig, setup.surfs[s].face));
-                let r = ray.map(|s| (setup.surfs[s].fig, setup.surfs[s].face));
+                let s = scan.map(|s| (setup.surf(s as u32).fig, setup.surf(s as u32).face));
+                let r = ray.map(|s| (setup.surf(s as u32).fig, setup.surf(s as u32).face));
                 if s != r {
                     disagree += 1;
                 }

@@ -6,7 +6,7 @@
 use crate::RenderError;
 use crate::band::Frag;
 use crate::bump;
-use crate::setup::Surf;
+use crate::setup::Surfs;
 use crate::tables::{Prep, bumps};
 use soltex_scene::{ModCoulIo, Scene, TextureFns};
 
@@ -31,7 +31,7 @@ pub struct Scratch {
 pub fn texture_pass(
     scene: &Scene,
     textures: Option<&dyn TextureFns>,
-    surfs: &[Surf],
+    surfs: &Surfs<'_>,
     prep: &Prep,
     frags: &mut [Frag],
     sc: &mut Scratch,
