@@ -624,7 +624,8 @@ fn rasterise_tile(
     start.clear();
     start.resize(npix + 1, 0);
     let diffs = view.ray_differentials();
-    // The last surface and its barycentric terms: neighbouring pixels are mostly the same surface.
+    // The tile's recent surfaces and their barycentric terms: neighbouring pixels mostly show
+    // the same surface.
     let mut bary = SurfCache::default();
     for &(pix, surf, mask) in &scratch.pix {
         start[pix as usize + 1] += 1;
@@ -647,7 +648,7 @@ fn rasterise_tile(
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
-/// `bary` caches the last surface seen and its barycentric terms.
+/// `bary` caches the recent surfaces and their barycentric terms.
 fn fragment(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
@@ -658,7 +659,7 @@ fn fragment(
     bary: &mut SurfCache,
 ) -> Frag {
     let (view, n) = (cx.view, cx.n);
-    let (s, terms) = bary.get(cx.setup, surf);
+    let &(ref s, terms) = bary.get(cx.setup, surf);
     let count = mask.count_ones();
     let (sx, sy) = if mask == full_mask(n) {
         (px as f64 + 0.5, py as f64 + 0.5)

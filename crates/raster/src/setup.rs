@@ -212,21 +212,23 @@ impl Surf {
     }
 }
 
-/// The last surface a run of fragments asked for, derived once with its barycentric terms:
-/// neighbouring pixels mostly show the same surface.
-#[derive(Clone, Copy, Debug)]
+/// The surfaces a tile's fragments asked for lately, each derived once with its barycentric
+/// terms: a direct-mapped table by surface index. Neighbouring pixels mostly show the same
+/// surface, and the next row of pixels the same few surfaces again (consecutive triangles of
+/// a mesh row have consecutive indices, so they take different slots).
 pub struct SurfCache {
-    id: u32,
-    surf: Surf,
-    terms: [f32; 4],
+    ids: [u32; SURF_CACHE],
+    entries: [(Surf, [f32; 4]); SURF_CACHE],
 }
+
+/// Slots of a [`SurfCache`] (a power of two).
+const SURF_CACHE: usize = 64;
 
 impl Default for SurfCache {
     fn default() -> Self {
         SurfCache {
-            id: u32::MAX,
-            surf: Surf::default(),
-            terms: [0.0; 4],
+            ids: [u32::MAX; SURF_CACHE],
+            entries: [(Surf::default(), [0.0; 4]); SURF_CACHE],
         }
     }
 }
@@ -234,13 +236,14 @@ impl Default for SurfCache {
 impl SurfCache {
     /// Surface `i` of `setup` and its [`Surf::bary_terms`].
     #[inline]
-    pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> (Surf, [f32; 4]) {
-        if self.id != i {
-            self.surf = setup.surf(i);
-            self.terms = self.surf.bary_terms();
-            self.id = i;
+    pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> &(Surf, [f32; 4]) {
+        let k = i as usize % SURF_CACHE;
+        if self.ids[k] != i {
+            let s = setup.surf(i);
+            self.entries[k] = (s, s.bary_terms());
+            self.ids[k] = i;
         }
-        (self.surf, self.terms)
+        &self.entries[k]
     }
 }
 
