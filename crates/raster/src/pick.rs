@@ -35,15 +35,13 @@ impl<'a> SceneBvh<'a> {
     pub(crate) fn new(scene: &'a Scene) -> SceneBvh<'a> {
         let surfs = Surfs::new(scene);
         let (mut ids, mut tris) = (Vec::new(), Vec::new());
-        for i in 0..surfs.len() {
-            if let Some(s) = surfs.get(i) {
-                ids.push(i as u32);
-                tris.push(Triangle {
-                    v0: Vec3A::from(s.p0),
-                    v1: Vec3A::from(s.p0 + s.e1),
-                    v2: Vec3A::from(s.p0 + s.e2),
-                });
-            }
+        for (i, s) in surfs.iter() {
+            ids.push(i as u32);
+            tris.push(Triangle {
+                v0: Vec3A::from(s.p0),
+                v1: Vec3A::from(s.p0 + s.e1),
+                v2: Vec3A::from(s.p0 + s.e2),
+            });
         }
         let bvh = (!tris.is_empty()).then(|| {
             build_cwbvh_from_tris(

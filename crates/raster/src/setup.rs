@@ -123,14 +123,29 @@ impl<'a> Surfs<'a> {
     #[inline]
     fn corners(&self, i: u32) -> Option<(usize, [u32; 3], u32, Geom)> {
         let (f, t) = self.locate(i)?;
-        let m = &self.figures.get(f)?.mesh;
-        let tri = m.tris.get(t)?;
-        let get = |k: u32| m.positions.get(k as usize).copied();
-        let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
-        if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-            return None; // NaN/inf vertices are skipped, never drawn.
+        let (v, face, g) = tri_geom(&self.figures.get(f)?.mesh, t)?;
+        Some((f, v, face, g))
+    }
+
+    /// Calls `f(i, geom)` for every surface of the indices `range`, in increasing order (the
+    /// figures walked in turn, without looking each index up).
+    #[inline]
+    fn each_geom(&self, range: std::ops::Range<usize>, mut f: impl FnMut(u32, &Geom)) {
+        for (fi, fig) in self.figures.iter().enumerate() {
+            let (s0, s1) = (self.start[fi] as usize, self.start[fi + 1] as usize);
+            let (a, b) = (range.start.max(s0), range.end.min(s1));
+            for i in a..b {
+                if let Some((_, _, g)) = tri_geom(&fig.mesh, i - s0) {
+                    f(i as u32, &g);
+                }
+            }
         }
-        Some((f, tri.v, tri.face, Geom::new([a, b, c])?))
+    }
+
+    /// Every surface with its index, in increasing order (skipped triangles left out, so
+    /// the index is not the position in the iteration).
+    pub fn iter(&self) -> impl Iterator<Item = (usize, Surf)> + '_ {
+        (0..self.len()).filter_map(|i| Some((i, self.get(i)?)))
     }
 
     /// Surface `i`'s plane and edges (no normals), or `None` for a skipped triangle.
@@ -166,6 +181,19 @@ impl<'a> Surfs<'a> {
             normals,
         })
     }
+}
+
+/// Triangle `t` of mesh `m`: its vertex indices, face and plane, or `None` when a vertex
+/// is missing or NaN/infinite (skipped, never drawn) or it has no area.
+#[inline(always)]
+fn tri_geom(m: &soltex_scene::Mesh, t: usize) -> Option<([u32; 3], u32, Geom)> {
+    let tri = m.tris.get(t)?;
+    let get = |k: u32| m.positions.get(k as usize).copied();
+    let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return None;
+    }
+    Some((tri.v, tri.face, Geom::new([a, b, c])?))
 }
 
 impl Surf {
@@ -406,27 +434,19 @@ impl Setup<'_> {
             let Some(g) = self.surfs.geom(si) else {
                 continue;
             };
-            let first = out.len();
-            pieces(view, &g, si, &mut clipped, out);
             let plane = depth_plane(view, &g);
-            if out.len() - first == 1 {
-                // A single piece was binned by its own bands: it reaches this one.
-                out[first].plane = plane;
-                continue;
-            }
-            let mut keep = first;
-            for k in first..out.len() {
-                let st = out[k];
-                if self
-                    .bounds
-                    .bands(st.bbox())
-                    .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
+            pieces(view, &g, si, &mut clipped, |st, bbox| {
+                // A single piece was binned by its own bands: it reaches this one; the
+                // pieces of a clipped surface are tested as the binning tested them.
+                if bbox.1
+                    || self
+                        .bounds
+                        .bands(bbox.0)
+                        .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
                 {
-                    out[keep] = ScreenTri { plane, ..st };
-                    keep += 1;
+                    out.push(ScreenTri { plane, ..st });
                 }
-            }
-            out.truncate(keep);
+            });
         }
     }
 }
@@ -585,49 +605,68 @@ fn project(
 ) -> Vec<Vec<u32>> {
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
-    let mut tris = Vec::with_capacity(2);
-    for si in range {
-        let si = si as u32;
-        let Some(g) = surfs.geom(si) else {
-            continue;
-        };
-        tris.clear();
-        pieces(view, &g, si, &mut clipped, &mut tris);
+    surfs.each_geom(range, |si, g| {
         // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
         // their ranges meet; a band between two of them would be listed in any case).
-        let mut range: Option<(usize, usize)> = None;
-        for st in &tris {
-            if let Some((b0, b1)) = bounds.bands(st.bbox()) {
-                range = Some(range.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+        let mut reach: Option<(usize, usize)> = None;
+        pieces(view, g, si, &mut clipped, |_, (bbox, _)| {
+            if let Some((b0, b1)) = bounds.bands(bbox) {
+                reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+            }
+        });
+        if let Some((b0, b1)) = reach {
+            if b0 == b1 {
+                if let Some(bin) = bins.get_mut(b0) {
+                    bin.push(si);
+                }
+            } else {
+                for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                    bin.push(si);
+                }
             }
         }
-        if let Some((b0, b1)) = range {
-            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-                bin.push(si);
-            }
-        }
-    }
+    });
     // Exact capacities: the bins are what the frame keeps per triangle.
     bins.iter_mut().for_each(Vec::shrink_to_fit);
     bins
 }
 
-/// The projected pieces of surface `s` (index `si`) that lie on the viewport, appended to
-/// `out` (without their depth plane): the whole triangle, or the fan of its near-clipped
-/// polygon.
-#[inline]
-fn pieces(view: &View, s: &Geom, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec<ScreenTri>) {
+/// Calls `f(piece, (bbox, single))` for each projected piece of surface `s` (index `si`)
+/// that lies on the viewport (without its depth plane): the whole triangle, or the fan of
+/// its near-clipped polygon (`single`: the surface was not clipped, so it has this one
+/// piece).
+#[inline(always)]
+fn pieces(
+    view: &View,
+    s: &Geom,
+    si: u32,
+    clipped: &mut Vec<Vec3>,
+    mut f: impl FnMut(ScreenTri, ((f64, f64, f64, f64), bool)),
+) {
     let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
     let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
-    let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
-    let poly: &[Vec3] = if cam.iter().all(|c| c.z >= view.near) {
-        &cam
-    } else if cam.iter().all(|c| c.z < view.near) {
-        return; // Wholly behind the near plane.
-    } else {
-        clip_near(&cam, view.near, clipped);
-        clipped
+    let mut emit = |v: [DVec2; 3], single: bool| {
+        let Some(st) = screen_tri(si, v) else {
+            return;
+        };
+        let bbox = st.bbox();
+        let (xmin, xmax, ymin, ymax) = bbox;
+        if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
+            return; // Off the viewport.
+        }
+        f(st, (bbox, single));
     };
+    let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
+    if cam.iter().all(|c| c.z >= view.near) {
+        // The common case: the whole triangle, one piece.
+        emit(cam.map(|c| view.raster_from_camera(c)), true);
+        return;
+    }
+    if cam.iter().all(|c| c.z < view.near) {
+        return; // Wholly behind the near plane.
+    }
+    clip_near(&cam, view.near, clipped);
+    let poly: &[Vec3] = clipped;
     if poly.len() < 3 {
         return;
     }
@@ -637,15 +676,7 @@ fn pieces(view: &View, s: &Geom, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec
     }
     // Fan the (convex) clipped polygon into triangles sharing r[0].
     for k in 1..poly.len() - 1 {
-        let v = [r[0], r[k], r[k + 1]];
-        let Some(st) = screen_tri(si, v) else {
-            continue;
-        };
-        let (xmin, xmax, ymin, ymax) = st.bbox();
-        if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
-            continue; // Off the viewport.
-        }
-        out.push(st);
+        emit([r[0], r[k], r[k + 1]], false);
     }
 }
 
