@@ -163,13 +163,14 @@ impl<'a> Surfs<'a> {
         let m = &self.figures.get(f)?.mesh;
         let nrm = |k: u32| m.normals.get(k as usize).copied().unwrap_or(Vec3::ZERO);
         let ng = g.ng;
-        let normals = [nrm(v[0]), nrm(v[1]), nrm(v[2])].map(|v| {
+        let unit = |v: Vec3| {
             if v.is_finite() {
                 v.normalize_or(ng)
             } else {
                 ng
             }
-        });
+        };
+        let normals = [unit(nrm(v[0])), unit(nrm(v[1])), unit(nrm(v[2]))];
         Some(Surf {
             fig: f as u32,
             face,
@@ -643,26 +644,25 @@ fn pieces(
     clipped: &mut Vec<Vec3>,
     mut f: impl FnMut(ScreenTri, ((f64, f64, f64, f64), bool)),
 ) {
-    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
-    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
-    let mut emit = |v: [DVec2; 3], single: bool| {
-        let Some(st) = screen_tri(si, v) else {
-            return;
-        };
-        let bbox = st.bbox();
-        let (xmin, xmax, ymin, ymax) = bbox;
-        if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
-            return; // Off the viewport.
-        }
-        f(st, (bbox, single));
-    };
-    let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
-    if cam.iter().all(|c| c.z >= view.near) {
+    let cam = [
+        view.camera_from_world(s.p0),
+        view.camera_from_world(s.p0 + s.e1),
+        view.camera_from_world(s.p0 + s.e2),
+    ];
+    let near = view.near;
+    if cam[0].z >= near && cam[1].z >= near && cam[2].z >= near {
         // The common case: the whole triangle, one piece.
-        emit(cam.map(|c| view.raster_from_camera(c)), true);
+        let r = [
+            view.raster_from_camera(cam[0]),
+            view.raster_from_camera(cam[1]),
+            view.raster_from_camera(cam[2]),
+        ];
+        if let Some(p) = on_viewport(view, si, r) {
+            f(p.0, (p.1, true));
+        }
         return;
     }
-    if cam.iter().all(|c| c.z < view.near) {
+    if cam[0].z < near && cam[1].z < near && cam[2].z < near {
         return; // Wholly behind the near plane.
     }
     clip_near(&cam, view.near, clipped);
@@ -676,8 +676,25 @@ fn pieces(
     }
     // Fan the (convex) clipped polygon into triangles sharing r[0].
     for k in 1..poly.len() - 1 {
-        emit([r[0], r[k], r[k + 1]], false);
+        if let Some(p) = on_viewport(view, si, [r[0], r[k], r[k + 1]]) {
+            f(p.0, (p.1, false));
+        }
     }
+}
+
+/// The piece of raster vertices `v` and its bounding box, if it has an area and meets the
+/// viewport.
+#[inline(always)]
+fn on_viewport(view: &View, si: u32, v: [DVec2; 3]) -> Option<(ScreenTri, (f64, f64, f64, f64))> {
+    let st = screen_tri(si, v)?;
+    let bbox = st.bbox();
+    let (xmin, xmax, ymin, ymax) = bbox;
+    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
+    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
+        return None; // Off the viewport.
+    }
+    Some((st, bbox))
 }
 
 /// The plane of 1/depth (perspective) or depth (parallel) over raster space.
@@ -709,8 +726,9 @@ fn depth_plane(view: &View, s: &Geom) -> [f64; 3] {
     }
 }
 
+#[inline(always)]
 fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
-    if !v.iter().all(|p| p.is_finite()) {
+    if !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite()) {
         return None;
     }
     let area = (v[1] - v[0]).perp_dot(v[2] - v[0]);
