@@ -154,6 +154,23 @@ impl<'a> Surfs<'a> {
         self.corners(i).map(|(_, _, _, g)| g)
     }
 
+    /// [`Surfs::geom`] for increasing indices: `fig` is the figure of the last one (0 at
+    /// first), looked up again only when `i` is past it.
+    #[inline]
+    fn geom_after(&self, fig: &mut usize, i: u32) -> Option<Geom> {
+        let f = *fig;
+        let (s0, s1) = (self.start.get(f).copied(), self.start.get(f + 1).copied());
+        let (f, s0) = match (s0, s1) {
+            (Some(s0), Some(s1)) if s0 <= i && i < s1 => (f, s0),
+            _ => {
+                let (f, _) = self.locate(i)?;
+                *fig = f;
+                (f, self.start[f])
+            }
+        };
+        tri_geom(&self.figures.get(f)?.mesh, (i - s0) as usize).map(|(_, _, g)| g)
+    }
+
     /// Surface `i` with its unit vertex normals, or `None` for a skipped triangle (or an
     /// index outside the table).
     #[inline]
@@ -431,8 +448,9 @@ impl Setup<'_> {
             return;
         };
         out.reserve(bin.len());
+        let mut fig = 0;
         for &si in bin {
-            let Some(g) = self.surfs.geom(si) else {
+            let Some(g) = self.surfs.geom_after(&mut fig, si) else {
                 continue;
             };
             let plane = depth_plane(view, &g);
@@ -492,8 +510,11 @@ impl Bounds {
         if !(lo <= hi) {
             return None;
         }
-        let b0 = ((lo - self.ry0) / self.rows).floor().max(0.0) as usize;
-        let b1 = (((hi - self.ry0) / self.rows).floor().max(0.0) as usize).min(self.nbands - 1);
+        // `x as usize` is `x.floor().max(0.0) as usize` for every x (it truncates toward
+        // zero and saturates, NaN and negatives to 0), without the library call `floor` is
+        // on the baseline x86-64 target.
+        let b0 = ((lo - self.ry0) / self.rows) as usize;
+        let b1 = (((hi - self.ry0) / self.rows) as usize).min(self.nbands - 1);
         Some((b0, b1))
     }
 }
@@ -748,4 +769,113 @@ fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
 pub fn inside(e: &[f64; 3], x: f64, y: f64) -> bool {
     let v = e[0] * x + e[1] * y + e[2];
     v > 0.0 || (v == 0.0 && (e[0] > 0.0 || (e[0] == 0.0 && e[1] > 0.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tests::{figure, scene_with};
+    use soltex_mesh::{Mesh, Tri, r#gen};
+
+    /// A figure of four triangles: good, a NaN vertex, no area, a vertex index out of range.
+    fn awkward() -> Mesh {
+        let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        Mesh {
+            positions: vec![
+                p(0.0, 0.0, 0.0),
+                p(10.0, 0.0, 0.0),
+                p(0.0, 10.0, 0.0),
+                p(f32::NAN, 0.0, 0.0),
+                p(20.0, 0.0, 0.0),
+            ],
+            normals: vec![Vec3::Z, Vec3::new(0.0, 0.0, 2.0), Vec3::NAN],
+            tris: vec![
+                Tri {
+                    v: [0, 1, 2],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 3, 2],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 1, 4],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 1, 9],
+                    face: 1,
+                },
+            ],
+            face_count: 1,
+        }
+    }
+
+    #[test]
+    fn the_table_derives_surfaces_by_index() {
+        let cube = r#gen::cube(10.0).unwrap();
+        let n = cube.tris.len();
+        let figs = vec![
+            figure(cube.clone(), Vec3::ONE),
+            figure(Mesh::default(), Vec3::ONE),
+            figure(awkward(), Vec3::ONE),
+        ];
+        let scene = scene_with(figs, 16, 16, 1);
+        let surfs = Surfs::new(&scene);
+        assert_eq!(surfs.len(), n + 4);
+        // Figures by index, across the empty one; outside the table, nothing.
+        assert_eq!((surfs.fig(0), surfs.fig(n as u32 - 1)), (0, 0));
+        assert_eq!((surfs.fig(n as u32), surfs.fig(n as u32 + 3)), (2, 2));
+        assert!(surfs.get(n + 4).is_none() && surfs.geom(u32::MAX).is_none());
+        // The skipped triangles have an index and no surface.
+        let valid: Vec<usize> = surfs.iter().map(|(i, _)| i).collect();
+        assert_eq!(valid, (0..=n).collect::<Vec<_>>());
+        // A surface is its triangle's plane and edges, with unit normals (the NaN one and a
+        // missing one replaced by the geometric normal).
+        let s = surfs.get(n).unwrap();
+        assert_eq!((s.fig, s.face), (2, 1));
+        assert_eq!(
+            (s.p0, s.e1, s.e2),
+            (Vec3::ZERO, Vec3::X * 10.0, Vec3::Y * 10.0)
+        );
+        assert_eq!((s.ng, s.plane_d), (Vec3::Z, 0.0));
+        assert_eq!(s.normals, [Vec3::Z, Vec3::Z, Vec3::Z]);
+        let t = surfs.get(3).unwrap();
+        let tri = cube.tris[3];
+        let p = |k: usize| cube.positions[tri.v[k] as usize];
+        assert_eq!((t.p0, t.e1, t.e2), (p(0), p(1) - p(0), p(2) - p(0)));
+        // The walk over increasing indices agrees with the lookup of each one.
+        let mut fig = 0;
+        for i in (0..surfs.len() as u32).step_by(3).chain([n as u32 + 1]) {
+            let (a, b) = (surfs.geom_after(&mut fig, i), surfs.geom(i));
+            assert_eq!(
+                a.map(|g| (g.p0, g.e1, g.e2)),
+                b.map(|g| (g.p0, g.e1, g.e2)),
+                "{i}"
+            );
+        }
+    }
+
+    #[test]
+    fn bins_list_surfaces_and_bands_carry_their_planes() {
+        let figs = vec![
+            figure(r#gen::sphere(60.0, 16, 8).unwrap(), Vec3::ONE),
+            figure(awkward(), Vec3::ONE),
+        ];
+        let scene = scene_with(figs, 64, 48, 1);
+        let view = View::new(&scene.camera, 64, 48).unwrap();
+        let setup = build(&scene, &view, Region::full(64, 48), 8, 2);
+        let mut pieces = Vec::new();
+        let mut seen = 0;
+        for b in 0..setup.bins.len() {
+            assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
+            setup.band_pieces(&view, b, &mut pieces);
+            for st in &pieces {
+                assert!(setup.surfs.get(st.surf as usize).is_some());
+                assert_eq!(st.piece().plane, setup.depth_plane(&view, st.surf));
+                seen += 1;
+            }
+        }
+        assert!(seen > 0);
+    }
 }
