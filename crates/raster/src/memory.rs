@@ -96,7 +96,7 @@ fn estimate(
 /// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample,
 /// [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their lists
 /// grow, `band::Growth`) and the band's projected pieces (two bin entries per triangle,
-/// spread over the bands).
+/// spread over the bands; at most one per triangle, when a band holds them all).
 pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
@@ -104,8 +104,8 @@ pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows:
     let band_pixels = w.min(setup::TILE_COLS as u64) * rows;
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let nbands = h.div_ceil(rows).max(1);
-    let pieces =
-        tris.saturating_mul(2) / nbands * (std::mem::size_of::<setup::ScreenTri>() as u64 + 4);
+    let pieces = (tris.saturating_mul(2) / nbands).min(tris)
+        * (std::mem::size_of::<setup::ScreenTri>() as u64 + 4);
     band_pixels
         .saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
         .saturating_add(pieces)
