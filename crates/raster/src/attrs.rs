@@ -16,6 +16,7 @@
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
+use crate::setup::SurfCache;
 use glam::Vec3;
 use wide::f32x8;
 
@@ -59,7 +60,7 @@ fn fragments_in(
     frags: &mut Vec<Frag>,
 ) {
     let diffs = cx.view.ray_differentials();
-    let mut bary = (u32::MAX, [0.0f32; 4]);
+    let mut bary = SurfCache::default();
     for chunk in entries.chunks(L) {
         batch(cx, diffs, (x0, y0, width), chunk, frags, &mut bary);
     }
@@ -74,7 +75,7 @@ fn batch(
     (x0, y0, width): (u32, u32, u32),
     chunk: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
-    bary: &mut (u32, [f32; 4]),
+    bary: &mut SurfCache,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
@@ -83,7 +84,7 @@ fn batch(
     let mut fig_face = [(0u32, 0u32); L];
     for l in 0..L {
         let (pix, surf, mask) = at(l);
-        let s = &cx.setup.surfs[surf as usize];
+        let s = &bary.get(cx.setup, surf).0;
         let (sx, sy) = centroid(x0 + pix % width, y0 + pix / width, mask, n);
         let (o, dir) = view.ray(sx, sy);
         let vs = [
@@ -254,7 +255,7 @@ mod tests {
         ];
         let mut entries = Vec::new();
         let mut seed = 0x2545_f491u32;
-        for (si, s) in setup.surfs.iter().enumerate() {
+        for (si, s) in setup.surfs.iter() {
             let c = view.raster_from_camera(view.camera_from_world(s.centroid()));
             let near = (
                 c.x.clamp(0.0, (w - 1) as f64) as u32,
@@ -277,7 +278,7 @@ mod tests {
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
-        let mut bary = (u32::MAX, [0.0f32; 4]);
+        let mut bary = SurfCache::default();
         let bits = |f: &Frag| {
             let v = [f.p, f.n, f.ns, f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
             (

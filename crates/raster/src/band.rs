@@ -35,7 +35,7 @@
 //! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
-use crate::setup::{Piece, ScreenTri, Setup, inside};
+use crate::setup::{Piece, ScreenTri, Setup, SurfCache, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
@@ -438,7 +438,7 @@ fn depth_key(persp: bool, plane: &[f64; 3], x: f64, y: f64) -> Option<f32> {
 
 /// What every tile of a frame is rasterised against.
 pub struct Raster<'a> {
-    pub setup: &'a Setup,
+    pub setup: &'a Setup<'a>,
     pub view: &'a View,
     /// Per figure: whether its surfaces are layer surfaces (may be transparent).
     pub layer_fig: &'a [bool],
@@ -512,12 +512,12 @@ fn rasterise_tile(
     let mut any_layer = false;
     for &ti in bin {
         let surf = pieces[ti as usize].surf;
-        if layer_fig[setup.surfs[surf as usize].fig as usize] {
+        if layer_fig[setup.fig(surf) as usize] {
             any_layer = true;
             continue;
         }
         let st = &pieces[ti as usize].piece();
-        let plane = &setup.depth_planes[st.surf as usize];
+        let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
         for_spans(st, view, rect, n, |sp| {
@@ -572,11 +572,11 @@ fn rasterise_tile(
         scratch.acc.resize(npix, 0);
         for &ti in bin {
             let surf = pieces[ti as usize].surf;
-            if !layer_fig[setup.surfs[surf as usize].fig as usize] {
+            if !layer_fig[setup.fig(surf) as usize] {
                 continue;
             }
             let st = &pieces[ti as usize].piece();
-            let plane = &setup.depth_planes[st.surf as usize];
+            let plane = &st.plane;
             let (zd, zs) = (&scratch.zd, &scratch.zs);
             let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);
             touched.clear();
@@ -666,7 +666,7 @@ pub(crate) fn centroid(px: u32, py: u32, mask: u64, n: u32) -> (f64, f64) {
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
-/// `bary` caches the barycentric terms of the last surface seen. The reference for the
+/// `bary` caches the recent surfaces and their barycentric terms. The reference for the
 /// lanes of `attrs`, and their path for the rare fragments (see there).
 pub(crate) fn fragment(
     cx: &Raster<'_>,
@@ -675,10 +675,10 @@ pub(crate) fn fragment(
     py: u32,
     surf: u32,
     mask: u64,
-    bary: &mut (u32, [f32; 4]),
+    bary: &mut SurfCache,
 ) -> Frag {
     let (view, n) = (cx.view, cx.n);
-    let s = &cx.setup.surfs[surf as usize];
+    let &(ref s, terms) = bary.get(cx.setup, surf);
     let count = mask.count_ones();
     let (sx, sy) = centroid(px, py, mask, n);
 
@@ -697,10 +697,7 @@ pub(crate) fn fragment(
     } else {
         (s.centroid(), Vec3::ZERO, Vec3::ZERO)
     };
-    if bary.0 != surf {
-        *bary = (surf, s.bary_terms());
-    }
-    let b = s.bary_clamped_with(bary.1, p);
+    let b = s.bary_clamped_with(terms, p);
     if !p.is_finite() {
         p = s.point(b);
     }

@@ -1,9 +1,10 @@
-//! Triangle setup, done once per frame: the world-space surface table (one entry per
-//! triangle of every figure, in (figure, triangle) order), near-plane clipping in camera
-//! space, projection to raster space, edge equations and the binning of the surfaces into
-//! bands of rows of the rendered region by the pieces they project to. The pieces are not
-//! kept: a band projects its surfaces again when it is drawn ([`Setup::band_pieces`]). Knows
-//! nothing about samples, fragments or shading.
+//! Triangle setup, done once per frame: the surface table (one index per triangle of every
+//! figure, in (figure, triangle) order, each surface derived from the scene's mesh when it is
+//! asked for, [`Surfs`]), near-plane clipping in camera space, projection to raster space,
+//! edge equations and the binning of the surfaces into bands of rows of the rendered region
+//! by the pieces they project to. Neither the pieces nor the surfaces are kept: a band
+//! projects its surfaces again when it is drawn ([`Setup::band_pieces`]), with their depth
+//! planes. Knows nothing about samples, fragments or shading.
 //!
 //! Projection always uses the full frame's view; a region only decides which bands exist
 //! and which pieces each band lists, never where a piece lies.
@@ -11,11 +12,12 @@
 use crate::region::Region;
 use crate::view::View;
 use glam::{DVec2, Vec3};
-use soltex_scene::Scene;
+use soltex_scene::{Figure, Scene};
 
-/// One world-space triangle of one figure. Its index in the surface table orders ties:
-/// surfaces are listed by (figure, triangle), so comparing indices compares (figure, triangle).
-#[derive(Clone, Copy, Debug)]
+/// One world-space triangle of one figure, as [`Surfs`] derives it from the scene's mesh.
+/// Its index in the surface table orders ties: surfaces are numbered by (figure, triangle),
+/// so comparing indices compares (figure, triangle).
+#[derive(Clone, Copy, Debug, Default)]
 pub struct Surf {
     pub fig: u32,
     pub face: u32,
@@ -28,8 +30,21 @@ pub struct Surf {
     pub normals: [Vec3; 3],
 }
 
-impl Surf {
-    fn new(fig: u32, face: u32, p: [Vec3; 3], n: [Vec3; 3]) -> Option<Surf> {
+/// The part of a [`Surf`] that projection and depth need: no vertex normals.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Geom {
+    pub p0: Vec3,
+    pub e1: Vec3,
+    pub e2: Vec3,
+    pub ng: Vec3,
+    pub plane_d: f32,
+}
+
+impl Geom {
+    /// The plane and edges of triangle `p`, or `None` when it has no area (or no
+    /// barycentric solve).
+    #[inline]
+    fn new(p: [Vec3; 3]) -> Option<Geom> {
         let e1 = p[1] - p[0];
         let e2 = p[2] - p[0];
         let c = e1.cross(e2);
@@ -43,25 +58,163 @@ impl Surf {
         if !(den.is_finite() && den > 0.0) {
             return None;
         }
-        let normals = n.map(|v| {
-            if v.is_finite() {
-                v.normalize_or(ng)
-            } else {
-                ng
-            }
-        });
-        Some(Surf {
-            fig,
-            face,
+        Some(Geom {
             p0: p[0],
             e1,
             e2,
             ng,
             plane_d: ng.dot(p[0]),
+        })
+    }
+}
+
+/// The surface table, derived from the scene's meshes on demand instead of stored: surface
+/// `i` is triangle `i − start[f]` of figure `f` (the last `f` with `start[f] ≤ i`). A
+/// triangle with a NaN/infinite or missing vertex, or no area, has an index but no surface
+/// ([`Surfs::get`] is `None`); it is never binned, so never drawn. Every derivation is the
+/// same arithmetic, so a surface is the same bits each time it is asked for.
+#[derive(Clone, Debug, Default)]
+pub struct Surfs<'a> {
+    figures: &'a [Figure],
+    /// Per figure, the index of its first triangle; then the total.
+    start: Vec<u32>,
+}
+
+impl<'a> Surfs<'a> {
+    /// The table of `scene`'s triangles (at most `u32::MAX − 1`: `u32::MAX` means "no
+    /// surface" to the rasteriser; the memory check refuses such a scene long before).
+    pub fn new(scene: &'a Scene) -> Surfs<'a> {
+        let mut start = Vec::with_capacity(scene.figures.len() + 1);
+        let mut total = 0u64;
+        start.push(0);
+        for f in &scene.figures {
+            total = (total + f.mesh.tris.len() as u64).min(u32::MAX as u64 - 1);
+            start.push(total as u32);
+        }
+        Surfs {
+            figures: &scene.figures,
+            start,
+        }
+    }
+
+    /// Indices in the table (surfaces and skipped triangles).
+    pub fn len(&self) -> usize {
+        self.start.last().map_or(0, |&n| n as usize)
+    }
+
+    /// Figure and triangle of index `i`.
+    #[inline]
+    fn locate(&self, i: u32) -> Option<(usize, usize)> {
+        if i as usize >= self.len() {
+            return None;
+        }
+        // start[0] = 0 ≤ i, so the point is ≥ 1.
+        let f = self.start.partition_point(|&s| s <= i) - 1;
+        Some((f, (i - self.start[f]) as usize))
+    }
+
+    /// The figure of surface `i` (0 for an index outside the table).
+    #[inline]
+    pub fn fig(&self, i: u32) -> u32 {
+        self.locate(i).map_or(0, |(f, _)| f as u32)
+    }
+
+    /// The mesh triangle's vertices and its plane, or `None` for a skipped triangle.
+    #[inline]
+    fn corners(&self, i: u32) -> Option<(usize, [u32; 3], u32, Geom)> {
+        let (f, t) = self.locate(i)?;
+        let (v, face, g) = tri_geom(&self.figures.get(f)?.mesh, t)?;
+        Some((f, v, face, g))
+    }
+
+    /// Calls `f(i, geom)` for every surface of the indices `range`, in increasing order (the
+    /// figures walked in turn, without looking each index up).
+    #[inline]
+    fn each_geom(&self, range: std::ops::Range<usize>, mut f: impl FnMut(u32, &Geom)) {
+        for (fi, fig) in self.figures.iter().enumerate() {
+            let (s0, s1) = (self.start[fi] as usize, self.start[fi + 1] as usize);
+            let (a, b) = (range.start.max(s0), range.end.min(s1));
+            for i in a..b {
+                if let Some((_, _, g)) = tri_geom(&fig.mesh, i - s0) {
+                    f(i as u32, &g);
+                }
+            }
+        }
+    }
+
+    /// Every surface with its index, in increasing order (skipped triangles left out, so
+    /// the index is not the position in the iteration).
+    pub fn iter(&self) -> impl Iterator<Item = (usize, Surf)> + '_ {
+        (0..self.len()).filter_map(|i| Some((i, self.get(i)?)))
+    }
+
+    /// Surface `i`'s plane and edges (no normals), or `None` for a skipped triangle.
+    #[inline]
+    pub(crate) fn geom(&self, i: u32) -> Option<Geom> {
+        self.corners(i).map(|(_, _, _, g)| g)
+    }
+
+    /// [`Surfs::geom`] for increasing indices: `fig` is the figure of the last one (0 at
+    /// first), looked up again only when `i` is past it.
+    #[inline]
+    fn geom_after(&self, fig: &mut usize, i: u32) -> Option<Geom> {
+        let f = *fig;
+        let (s0, s1) = (self.start.get(f).copied(), self.start.get(f + 1).copied());
+        let (f, s0) = match (s0, s1) {
+            (Some(s0), Some(s1)) if s0 <= i && i < s1 => (f, s0),
+            _ => {
+                let (f, _) = self.locate(i)?;
+                *fig = f;
+                (f, self.start[f])
+            }
+        };
+        tri_geom(&self.figures.get(f)?.mesh, (i - s0) as usize).map(|(_, _, g)| g)
+    }
+
+    /// Surface `i` with its unit vertex normals, or `None` for a skipped triangle (or an
+    /// index outside the table).
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<Surf> {
+        let i = u32::try_from(i).ok()?;
+        let (f, v, face, g) = self.corners(i)?;
+        let m = &self.figures.get(f)?.mesh;
+        let nrm = |k: u32| m.normals.get(k as usize).copied().unwrap_or(Vec3::ZERO);
+        let ng = g.ng;
+        let unit = |v: Vec3| {
+            if v.is_finite() {
+                v.normalize_or(ng)
+            } else {
+                ng
+            }
+        };
+        let normals = [unit(nrm(v[0])), unit(nrm(v[1])), unit(nrm(v[2]))];
+        Some(Surf {
+            fig: f as u32,
+            face,
+            p0: g.p0,
+            e1: g.e1,
+            e2: g.e2,
+            ng,
+            plane_d: g.plane_d,
             normals,
         })
     }
+}
 
+/// Triangle `t` of mesh `m`: its vertex indices, face and plane, or `None` when a vertex
+/// is missing or NaN/infinite (skipped, never drawn) or it has no area.
+#[inline(always)]
+fn tri_geom(m: &soltex_scene::Mesh, t: usize) -> Option<([u32; 3], u32, Geom)> {
+    let tri = m.tris.get(t)?;
+    let get = |k: u32| m.positions.get(k as usize).copied();
+    let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return None;
+    }
+    Some((tri.v, tri.face, Geom::new([a, b, c])?))
+}
+
+impl Surf {
     /// The barycentric solve's terms `(d00, d01, d11, 1/den)` (see [`Surf::bary_clamped_with`]).
     #[inline]
     pub fn bary_terms(&self) -> [f32; 4] {
@@ -105,6 +258,41 @@ impl Surf {
     }
 }
 
+/// The surfaces a tile's fragments asked for lately, each derived once with its barycentric
+/// terms: a direct-mapped table by surface index. Neighbouring pixels mostly show the same
+/// surface, and the next row of pixels the same few surfaces again (consecutive triangles of
+/// a mesh row have consecutive indices, so they take different slots).
+pub struct SurfCache {
+    ids: [u32; SURF_CACHE],
+    entries: [(Surf, [f32; 4]); SURF_CACHE],
+}
+
+/// Slots of a [`SurfCache`] (a power of two).
+const SURF_CACHE: usize = 64;
+
+impl Default for SurfCache {
+    fn default() -> Self {
+        SurfCache {
+            ids: [u32::MAX; SURF_CACHE],
+            entries: [(Surf::default(), [0.0; 4]); SURF_CACHE],
+        }
+    }
+}
+
+impl SurfCache {
+    /// Surface `i` of `setup` and its [`Surf::bary_terms`].
+    #[inline]
+    pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> &(Surf, [f32; 4]) {
+        let k = i as usize % SURF_CACHE;
+        if self.ids[k] != i {
+            let s = setup.surf(i);
+            self.entries[k] = (s, s.bary_terms());
+            self.ids[k] = i;
+        }
+        &self.entries[k]
+    }
+}
+
 /// The barycentric solve's terms of edges `e1`, `e2`: for q = P − p0,
 /// (b1, b2) = inv · (q·e1, q·e2) with `(d00, d01, d11, 1/den)`. Computed where they are used
 /// (the same arithmetic every time, so the same bits as if they were stored).
@@ -115,20 +303,22 @@ fn bary_terms(e1: Vec3, e2: Vec3) -> (f32, f32, f32, f32) {
     (d00, d01, d11, 1.0 / den)
 }
 
-/// One projected triangle (a whole surface or a piece of a near-clipped one) as the setup
-/// keeps it: its surface and its three raster vertices, 56 bytes. The edge equations and the
-/// bounding box are derived from the vertices where they are used ([`ScreenTri::piece`]),
+/// One projected triangle (a whole surface or a piece of a near-clipped one) of a band: its
+/// surface, its three raster vertices and its surface's depth plane, 80 bytes. Only a band's
+/// own pieces are held, while it is drawn ([`Setup::band_pieces`]). The edge equations and
+/// the bounding box are derived from the vertices where they are used ([`ScreenTri::piece`]),
 /// by the same arithmetic every time, so they are the same bits as if they were stored.
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
     pub surf: u32,
     v: [DVec2; 3],
+    /// The depth plane of the surface (see [`Piece`]).
+    plane: [f64; 3],
 }
 
 /// A [`ScreenTri`] ready to sample: three edge equations `A·x + B·y + C ≥ 0` inside
-/// (oriented so) and its raster bounding box. The depth plane is per surface
-/// ([`Setup::depth_planes`]). Perspective: `1/depth = qa·x + qb·y + qc`; parallel:
-/// `depth = qa·x + qb·y + qc`.
+/// (oriented so), its raster bounding box and its surface's depth plane. Perspective:
+/// `1/depth = qa·x + qb·y + qc`; parallel: `depth = qa·x + qb·y + qc`.
 #[derive(Clone, Copy, Debug)]
 pub struct Piece {
     pub surf: u32,
@@ -137,6 +327,7 @@ pub struct Piece {
     pub xmax: f64,
     pub ymin: f64,
     pub ymax: f64,
+    pub plane: [f64; 3],
 }
 
 impl ScreenTri {
@@ -189,15 +380,16 @@ impl ScreenTri {
             xmax,
             ymin,
             ymax,
+            plane: self.plane,
         }
     }
 }
 
-/// Everything the bands need, built once.
-pub struct Setup {
-    pub surfs: Vec<Surf>,
-    /// Per surface: the depth plane (see [`ScreenTri`]).
-    pub depth_planes: Vec<[f64; 3]>,
+/// Everything the bands need, built once: the bins. Surfaces are read from the scene's
+/// meshes by index ([`Surfs`]) and depth planes derived per band, so the frame keeps no
+/// per-triangle table but the bins' indices.
+pub struct Setup<'a> {
+    pub surfs: Surfs<'a>,
     /// Per band: indices into `surfs` of the surfaces with a projected piece that may cover a
     /// sample of the band, in increasing order. The pieces themselves are not kept: the band
     /// that draws them projects them again ([`Setup::band_pieces`]), by the same arithmetic.
@@ -213,7 +405,29 @@ pub struct Setup {
     pub id: u64,
 }
 
-impl Setup {
+impl Setup<'_> {
+    /// Surface `i`, derived from the mesh (a zero surface for an index that has none: the
+    /// bins list only surfaces).
+    #[inline]
+    pub fn surf(&self, i: u32) -> Surf {
+        self.surfs.get(i as usize).unwrap_or_default()
+    }
+
+    /// The figure of surface `i`.
+    #[inline]
+    pub fn fig(&self, i: u32) -> u32 {
+        self.surfs.fig(i)
+    }
+
+    /// The depth plane of surface `i` (see [`Piece`]); the plane `[0, 0, 0]` (behind the
+    /// eye everywhere) for an index that has none.
+    #[inline]
+    pub fn depth_plane(&self, view: &View, i: u32) -> [f64; 3] {
+        self.surfs
+            .geom(i)
+            .map_or([0.0; 3], |g| depth_plane(view, &g))
+    }
+
     /// The pixels of band `b`: all the region's columns, rows
     /// `[y0 + b·band_rows, min(y0 + (b+1)·band_rows, y1))`.
     pub fn band_rect(&self, b: usize) -> Region {
@@ -226,30 +440,32 @@ impl Setup {
     /// The projected pieces of band `b`, in the order the setup used to list them (by
     /// surface, then by the fan of a near-clipped one): each surface of the band's bin is
     /// projected again, and its pieces that reach the band are kept, by the same test that
-    /// binned it.
+    /// binned it, each with its surface's depth plane.
     pub fn band_pieces(&self, view: &View, b: usize, out: &mut Vec<ScreenTri>) {
         out.clear();
         let mut clipped = Vec::with_capacity(4);
-        let mut tmp = Vec::with_capacity(2);
         let Some(bin) = self.bins.get(b) else {
             return;
         };
+        out.reserve(bin.len());
+        let mut fig = 0;
         for &si in bin {
-            let Some(s) = self.surfs.get(si as usize) else {
+            let Some(g) = self.surfs.geom_after(&mut fig, si) else {
                 continue;
             };
-            tmp.clear();
-            pieces(view, s, si, &mut clipped, &mut tmp);
-            if tmp.len() == 1 {
-                // A single piece was binned by its own bands: it reaches this one.
-                out.push(tmp[0]);
-                continue;
-            }
-            out.extend(tmp.iter().filter(|st| {
-                self.bounds
-                    .bands(st.bbox())
-                    .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
-            }));
+            let plane = depth_plane(view, &g);
+            pieces(view, &g, si, &mut clipped, |st, bbox| {
+                // A single piece was binned by its own bands: it reaches this one; the
+                // pieces of a clipped surface are tested as the binning tested them.
+                if bbox.1
+                    || self
+                        .bounds
+                        .bands(bbox.0)
+                        .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
+                {
+                    out.push(ScreenTri { plane, ..st });
+                }
+            });
         }
     }
 }
@@ -294,8 +510,11 @@ impl Bounds {
         if !(lo <= hi) {
             return None;
         }
-        let b0 = ((lo - self.ry0) / self.rows).floor().max(0.0) as usize;
-        let b1 = (((hi - self.ry0) / self.rows).floor().max(0.0) as usize).min(self.nbands - 1);
+        // `x as usize` is `x.floor().max(0.0) as usize` for every x (it truncates toward
+        // zero and saturates, NaN and negatives to 0), without the library call `floor` is
+        // on the baseline x86-64 target.
+        let b0 = ((lo - self.ry0) / self.rows) as usize;
+        let b1 = (((hi - self.ry0) / self.rows) as usize).min(self.nbands - 1);
         Some((b0, b1))
     }
 }
@@ -324,33 +543,6 @@ pub fn depth_at(view: &View, plane: &[f64; 3], x: f64, y: f64) -> f64 {
     if view.perspective { 1.0 / v } else { v }
 }
 
-/// The world-space surface table alone (also used by `pick`).
-pub fn surfaces(scene: &Scene) -> Vec<Surf> {
-    let mut surfs = Vec::new();
-    for (fi, fig) in scene.figures.iter().enumerate() {
-        let m = &fig.mesh;
-        for t in &m.tris {
-            let get = |i: u32| m.positions.get(i as usize).copied();
-            let (Some(a), Some(b), Some(c)) = (get(t.v[0]), get(t.v[1]), get(t.v[2])) else {
-                continue;
-            };
-            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-                continue; // NaN/inf vertices are skipped, never drawn.
-            }
-            let nrm = |i: u32| m.normals.get(i as usize).copied().unwrap_or(Vec3::ZERO);
-            if let Some(s) = Surf::new(
-                fi as u32,
-                t.face,
-                [a, b, c],
-                [nrm(t.v[0]), nrm(t.v[1]), nrm(t.v[2])],
-            ) {
-                surfs.push(s);
-            }
-        }
-    }
-    surfs
-}
-
 /// Clips a camera-space polygon against `z ≥ near` (Sutherland–Hodgman, one plane).
 fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
     out.clear();
@@ -370,47 +562,54 @@ fn clip_near(poly: &[Vec3], near: f32, out: &mut Vec<Vec3>) {
     }
 }
 
-/// Builds the surface table, projects and clips every triangle (in parallel over contiguous
-/// chunks of the table, merged in order so the result does not depend on `threads`), and
-/// bins the surfaces whose pieces reach `region` into its bands of `band_rows` rows (at
-/// least 1).
-pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads: usize) -> Setup {
+/// Projects and clips every triangle of the scene (in parallel over contiguous chunks of the
+/// surface table, merged in order so the result does not depend on `threads`), and bins the
+/// surfaces whose pieces reach `region` into its bands of `band_rows` rows (at least 1).
+pub fn build<'a>(
+    scene: &'a Scene,
+    view: &View,
+    region: Region,
+    band_rows: u32,
+    threads: usize,
+) -> Setup<'a> {
     static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let surfs = surfaces(scene);
+    let surfs = Surfs::new(scene);
     let band_rows = band_rows.max(1);
     let bounds = Bounds::new(view, region, band_rows);
     let nbands = bounds.nbands;
-    let chunk = surfs.len().div_ceil(threads.max(1)).max(1024);
-    type Part = (Vec<[f64; 3]>, Vec<Vec<u32>>);
-    let parts: Vec<Part> = if surfs.len() <= chunk {
-        vec![project(view, &bounds, &surfs, 0)]
+    let total = surfs.len();
+    let chunk = total.div_ceil(threads.max(1)).max(1024);
+    let parts: Vec<Vec<Vec<u32>>> = if total <= chunk {
+        vec![project(view, &bounds, &surfs, 0..total)]
     } else {
-        let nchunks = surfs.len().div_ceil(chunk);
+        let nchunks = total.div_ceil(chunk);
         soltex_scene::pool::map(nchunks, nchunks, |c| {
-            let part = &surfs[c * chunk..((c + 1) * chunk).min(surfs.len())];
-            project(view, &bounds, part, c * chunk)
+            project(
+                view,
+                &bounds,
+                &surfs,
+                c * chunk..((c + 1) * chunk).min(total),
+            )
         })
     };
-    // The first part's tables become the merged ones and the others are appended, each
-    // dropped once copied: with one part (one thread or a small scene) nothing is copied.
+    // The first part's bins become the merged ones, each grown once to its final length,
+    // and the others are appended, each dropped once copied: with one part (one thread or a
+    // small scene) nothing is copied.
     let mut parts = parts.into_iter();
-    let (mut depth_planes, mut bins) = parts.next().unwrap_or_default();
-    depth_planes.reserve_exact(surfs.len() - depth_planes.len().min(surfs.len()));
+    let mut bins = parts.next().unwrap_or_default();
     bins.resize(nbands, Vec::new());
-    for (dp, bs) in parts {
-        depth_planes.extend(dp);
-        for (bin, more) in bins.iter_mut().zip(bs) {
+    let rest: Vec<Vec<Vec<u32>>> = parts.collect();
+    for (b, bin) in bins.iter_mut().enumerate() {
+        let more: usize = rest.iter().map(|p| p.get(b).map_or(0, Vec::len)).sum();
+        bin.reserve_exact(more);
+    }
+    for part in rest {
+        for (bin, more) in bins.iter_mut().zip(part) {
             bin.extend(more);
         }
     }
-    if depth_planes.len() != surfs.len() {
-        // A projection worker panicked (it cannot, but never index out of bounds).
-        depth_planes.resize(surfs.len(), [0.0, 0.0, -1.0]);
-        bins.iter_mut().for_each(Vec::clear);
-    }
     Setup {
         surfs,
-        depth_planes,
         bins,
         region,
         band_rows,
@@ -419,55 +618,76 @@ pub fn build(scene: &Scene, view: &View, region: Region, band_rows: u32, threads
     }
 }
 
-/// Depth planes of `surfs`, whose first index is `base`, and the bins of their pieces (per
-/// band, the surfaces' indices in increasing order).
+/// The bins (per band, the surfaces' indices in increasing order) of the surfaces `range`.
 fn project(
     view: &View,
     bounds: &Bounds,
-    surfs: &[Surf],
-    base: usize,
-) -> (Vec<[f64; 3]>, Vec<Vec<u32>>) {
-    let mut depth_planes = Vec::with_capacity(surfs.len());
+    surfs: &Surfs<'_>,
+    range: std::ops::Range<usize>,
+) -> Vec<Vec<u32>> {
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
-    let mut tris = Vec::with_capacity(2);
-    for (si, s) in surfs.iter().enumerate() {
-        depth_planes.push(depth_plane(view, s));
-        let si = (base + si) as u32;
-        tris.clear();
-        pieces(view, s, si, &mut clipped, &mut tris);
+    surfs.each_geom(range, |si, g| {
         // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
         // their ranges meet; a band between two of them would be listed in any case).
-        let mut range: Option<(usize, usize)> = None;
-        for st in &tris {
-            if let Some((b0, b1)) = bounds.bands(st.bbox()) {
-                range = Some(range.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+        let mut reach: Option<(usize, usize)> = None;
+        pieces(view, g, si, &mut clipped, |_, (bbox, _)| {
+            if let Some((b0, b1)) = bounds.bands(bbox) {
+                reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+            }
+        });
+        if let Some((b0, b1)) = reach {
+            if b0 == b1 {
+                if let Some(bin) = bins.get_mut(b0) {
+                    bin.push(si);
+                }
+            } else {
+                for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
+                    bin.push(si);
+                }
             }
         }
-        if let Some((b0, b1)) = range {
-            for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-                bin.push(si);
-            }
-        }
-    }
-    (depth_planes, bins)
+    });
+    // Exact capacities: the bins are what the frame keeps per triangle.
+    bins.iter_mut().for_each(Vec::shrink_to_fit);
+    bins
 }
 
-/// The projected pieces of surface `s` (index `si`) that lie on the viewport, appended to
-/// `out`: the whole triangle, or the fan of its near-clipped polygon.
-#[inline]
-fn pieces(view: &View, s: &Surf, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec<ScreenTri>) {
-    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
-    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
-    let cam = [s.p0, s.p0 + s.e1, s.p0 + s.e2].map(|p| view.camera_from_world(p));
-    let poly: &[Vec3] = if cam.iter().all(|c| c.z >= view.near) {
-        &cam
-    } else if cam.iter().all(|c| c.z < view.near) {
+/// Calls `f(piece, (bbox, single))` for each projected piece of surface `s` (index `si`)
+/// that lies on the viewport (without its depth plane): the whole triangle, or the fan of
+/// its near-clipped polygon (`single`: the surface was not clipped, so it has this one
+/// piece).
+#[inline(always)]
+fn pieces(
+    view: &View,
+    s: &Geom,
+    si: u32,
+    clipped: &mut Vec<Vec3>,
+    mut f: impl FnMut(ScreenTri, ((f64, f64, f64, f64), bool)),
+) {
+    let cam = [
+        view.camera_from_world(s.p0),
+        view.camera_from_world(s.p0 + s.e1),
+        view.camera_from_world(s.p0 + s.e2),
+    ];
+    let near = view.near;
+    if cam[0].z >= near && cam[1].z >= near && cam[2].z >= near {
+        // The common case: the whole triangle, one piece.
+        let r = [
+            view.raster_from_camera(cam[0]),
+            view.raster_from_camera(cam[1]),
+            view.raster_from_camera(cam[2]),
+        ];
+        if let Some(p) = on_viewport(view, si, r) {
+            f(p.0, (p.1, true));
+        }
+        return;
+    }
+    if cam[0].z < near && cam[1].z < near && cam[2].z < near {
         return; // Wholly behind the near plane.
-    } else {
-        clip_near(&cam, view.near, clipped);
-        clipped
-    };
+    }
+    clip_near(&cam, view.near, clipped);
+    let poly: &[Vec3] = clipped;
     if poly.len() < 3 {
         return;
     }
@@ -477,20 +697,29 @@ fn pieces(view: &View, s: &Surf, si: u32, clipped: &mut Vec<Vec3>, out: &mut Vec
     }
     // Fan the (convex) clipped polygon into triangles sharing r[0].
     for k in 1..poly.len() - 1 {
-        let v = [r[0], r[k], r[k + 1]];
-        let Some(st) = screen_tri(si, v) else {
-            continue;
-        };
-        let (xmin, xmax, ymin, ymax) = st.bbox();
-        if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
-            continue; // Off the viewport.
+        if let Some(p) = on_viewport(view, si, [r[0], r[k], r[k + 1]]) {
+            f(p.0, (p.1, false));
         }
-        out.push(st);
     }
 }
 
+/// The piece of raster vertices `v` and its bounding box, if it has an area and meets the
+/// viewport.
+#[inline(always)]
+fn on_viewport(view: &View, si: u32, v: [DVec2; 3]) -> Option<(ScreenTri, (f64, f64, f64, f64))> {
+    let st = screen_tri(si, v)?;
+    let bbox = st.bbox();
+    let (xmin, xmax, ymin, ymax) = bbox;
+    let (vx0, vx1) = (view.vp_x0 as f64, view.vp_x1 as f64);
+    let (vy0, vy1) = (view.vp_y0 as f64, view.vp_y1 as f64);
+    if xmax < vx0 || xmin > vx1 || ymax < vy0 || ymin > vy1 {
+        return None; // Off the viewport.
+    }
+    Some((st, bbox))
+}
+
 /// The plane of 1/depth (perspective) or depth (parallel) over raster space.
-fn depth_plane(view: &View, s: &Surf) -> [f64; 3] {
+fn depth_plane(view: &View, s: &Geom) -> [f64; 3] {
     let n = s.ng.as_dvec3();
     let d = s.plane_d as f64;
     let (f, r, u) = (
@@ -518,15 +747,20 @@ fn depth_plane(view: &View, s: &Surf) -> [f64; 3] {
     }
 }
 
+#[inline(always)]
 fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
-    if !v.iter().all(|p| p.is_finite()) {
+    if !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite()) {
         return None;
     }
     let area = (v[1] - v[0]).perp_dot(v[2] - v[0]);
     if area == 0.0 || !area.is_finite() {
         return None;
     }
-    Some(ScreenTri { surf, v })
+    Some(ScreenTri {
+        surf,
+        v,
+        plane: [0.0; 3],
+    })
 }
 
 /// Top-left style tie rule: a sample exactly on an edge belongs to the triangle on one side
@@ -535,4 +769,113 @@ fn screen_tri(surf: u32, v: [DVec2; 3]) -> Option<ScreenTri> {
 pub fn inside(e: &[f64; 3], x: f64, y: f64) -> bool {
     let v = e[0] * x + e[1] * y + e[2];
     v > 0.0 || (v == 0.0 && (e[0] > 0.0 || (e[0] == 0.0 && e[1] > 0.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tests::{figure, scene_with};
+    use soltex_mesh::{Mesh, Tri, r#gen};
+
+    /// A figure of four triangles: good, a NaN vertex, no area, a vertex index out of range.
+    fn awkward() -> Mesh {
+        let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        Mesh {
+            positions: vec![
+                p(0.0, 0.0, 0.0),
+                p(10.0, 0.0, 0.0),
+                p(0.0, 10.0, 0.0),
+                p(f32::NAN, 0.0, 0.0),
+                p(20.0, 0.0, 0.0),
+            ],
+            normals: vec![Vec3::Z, Vec3::new(0.0, 0.0, 2.0), Vec3::NAN],
+            tris: vec![
+                Tri {
+                    v: [0, 1, 2],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 3, 2],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 1, 4],
+                    face: 1,
+                },
+                Tri {
+                    v: [0, 1, 9],
+                    face: 1,
+                },
+            ],
+            face_count: 1,
+        }
+    }
+
+    #[test]
+    fn the_table_derives_surfaces_by_index() {
+        let cube = r#gen::cube(10.0).unwrap();
+        let n = cube.tris.len();
+        let figs = vec![
+            figure(cube.clone(), Vec3::ONE),
+            figure(Mesh::default(), Vec3::ONE),
+            figure(awkward(), Vec3::ONE),
+        ];
+        let scene = scene_with(figs, 16, 16, 1);
+        let surfs = Surfs::new(&scene);
+        assert_eq!(surfs.len(), n + 4);
+        // Figures by index, across the empty one; outside the table, nothing.
+        assert_eq!((surfs.fig(0), surfs.fig(n as u32 - 1)), (0, 0));
+        assert_eq!((surfs.fig(n as u32), surfs.fig(n as u32 + 3)), (2, 2));
+        assert!(surfs.get(n + 4).is_none() && surfs.geom(u32::MAX).is_none());
+        // The skipped triangles have an index and no surface.
+        let valid: Vec<usize> = surfs.iter().map(|(i, _)| i).collect();
+        assert_eq!(valid, (0..=n).collect::<Vec<_>>());
+        // A surface is its triangle's plane and edges, with unit normals (the NaN one and a
+        // missing one replaced by the geometric normal).
+        let s = surfs.get(n).unwrap();
+        assert_eq!((s.fig, s.face), (2, 1));
+        assert_eq!(
+            (s.p0, s.e1, s.e2),
+            (Vec3::ZERO, Vec3::X * 10.0, Vec3::Y * 10.0)
+        );
+        assert_eq!((s.ng, s.plane_d), (Vec3::Z, 0.0));
+        assert_eq!(s.normals, [Vec3::Z, Vec3::Z, Vec3::Z]);
+        let t = surfs.get(3).unwrap();
+        let tri = cube.tris[3];
+        let p = |k: usize| cube.positions[tri.v[k] as usize];
+        assert_eq!((t.p0, t.e1, t.e2), (p(0), p(1) - p(0), p(2) - p(0)));
+        // The walk over increasing indices agrees with the lookup of each one.
+        let mut fig = 0;
+        for i in (0..surfs.len() as u32).step_by(3).chain([n as u32 + 1]) {
+            let (a, b) = (surfs.geom_after(&mut fig, i), surfs.geom(i));
+            assert_eq!(
+                a.map(|g| (g.p0, g.e1, g.e2)),
+                b.map(|g| (g.p0, g.e1, g.e2)),
+                "{i}"
+            );
+        }
+    }
+
+    #[test]
+    fn bins_list_surfaces_and_bands_carry_their_planes() {
+        let figs = vec![
+            figure(r#gen::sphere(60.0, 16, 8).unwrap(), Vec3::ONE),
+            figure(awkward(), Vec3::ONE),
+        ];
+        let scene = scene_with(figs, 64, 48, 1);
+        let view = View::new(&scene.camera, 64, 48).unwrap();
+        let setup = build(&scene, &view, Region::full(64, 48), 8, 2);
+        let mut pieces = Vec::new();
+        let mut seen = 0;
+        for b in 0..setup.bins.len() {
+            assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
+            setup.band_pieces(&view, b, &mut pieces);
+            for st in &pieces {
+                assert!(setup.surfs.get(st.surf as usize).is_some());
+                assert_eq!(st.piece().plane, setup.depth_plane(&view, st.surf));
+                seen += 1;
+            }
+        }
+        assert!(seen > 0);
+    }
 }
