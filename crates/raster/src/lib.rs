@@ -319,9 +319,14 @@ pub fn render(
         times: opts.stage_times,
     };
     let allowance = memory::per_worker_bytes(scene, opts.region, band_rows);
-    // The pool reports the topmost failing band's error, whatever the thread count.
-    pool::try_for_each(
-        nbands,
+    // The bands are claimed busiest first (by the surfaces binned in them, the setup's
+    // measure of their work), so that the last ones claimed are short and a worker done
+    // early does not wait long for another's last band: in a small frame of a few dozen
+    // bands, one band of the middle is several per cent of the frame. The pool still
+    // reports the topmost failing band's error, whatever the order and the thread count.
+    let order = busiest_first(&setup.bins);
+    pool::try_for_each_in(
+        &order,
         threads,
         || {
             Work::new(band::Growth {
@@ -344,6 +349,14 @@ pub fn render(
     )?;
     drop(outs);
     Ok(frame)
+}
+
+/// Band indices by decreasing number of binned surfaces, ties by index (deterministic; the
+/// order only decides which worker draws which band, never a pixel).
+fn busiest_first(bins: &[Vec<u32>]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..bins.len()).collect();
+    order.sort_by_key(|&b| (std::cmp::Reverse(bins[b].len()), b));
+    order
 }
 
 /// What every band reads.

@@ -5,10 +5,11 @@
 //! measure the work).
 //!
 //! **Determinism:** which thread runs an item never shows in the result. [`try_for_each`]
-//! reports the error of the *lowest* failing index whatever the thread count: a worker checks
-//! for an earlier failure before it claims, and an item once claimed is always finished, so
-//! every index below a failing one has been claimed and run. [`map`] returns its results in
-//! index order.
+//! reports the error of the *lowest* failing index whatever the thread count, and
+//! [`try_for_each_in`] whatever the order the items are claimed in: after a failure no item
+//! above the lowest failed index is run, every item below it still is (an item once claimed
+//! is always finished), so the lowest index that fails is always run and always reported.
+//! [`map`] returns its results in index order.
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -23,7 +24,9 @@ pub fn threads(requested: usize) -> usize {
 }
 
 /// Runs `work(&mut state, i)` for each `i` in `0..n` on up to `threads` workers (`0`: one per
-/// core; never more than `n`; one runs on the calling thread, no thread spawned). Each worker
+/// core; never more than `n`). One worker is the calling thread and the others are spawned
+/// for the call (with one worker none is): a frame of a few milliseconds makes several
+/// calls, and the caller would otherwise only wait. Each worker
 /// makes its own `state` with `init` (scratch buffers, a budget charge). After the first
 /// error no new item is claimed; the error returned is that of the lowest failing index
 /// (module doc), so it does not depend on the thread count.
@@ -33,28 +36,56 @@ pub fn try_for_each<S, E: Send>(
     init: impl Fn() -> S + Sync,
     work: impl Fn(&mut S, usize) -> Result<(), E> + Sync,
 ) -> Result<(), E> {
+    run(n, |p| p, threads, init, work)
+}
+
+/// [`try_for_each`] over the items `order` lists (each of `0..order.len()` once), claimed in
+/// that order: the caller puts first the items that take longest, so that the last ones
+/// claimed are short and no worker waits long for the others at the end. The error returned
+/// is still that of the lowest failing *index*, whatever the order and the thread count
+/// (module doc).
+pub fn try_for_each_in<S, E: Send>(
+    order: &[usize],
+    threads: usize,
+    init: impl Fn() -> S + Sync,
+    work: impl Fn(&mut S, usize) -> Result<(), E> + Sync,
+) -> Result<(), E> {
+    run(order.len(), |p| order[p], threads, init, work)
+}
+
+/// The pool: positions `0..n` claimed from a counter, `item(position)` run.
+fn run<S, E: Send>(
+    n: usize,
+    item: impl Fn(usize) -> usize + Sync,
+    threads: usize,
+    init: impl Fn() -> S + Sync,
+    work: impl Fn(&mut S, usize) -> Result<(), E> + Sync,
+) -> Result<(), E> {
     let workers = self::threads(threads).clamp(1, n.max(1));
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
+    // The lowest index that failed so far (usize::MAX: none).
+    let lowest = AtomicUsize::new(usize::MAX);
     let first: Mutex<Option<(usize, E)>> = Mutex::new(None);
     let worker = || {
         let mut state = init();
         loop {
-            // Checked before claiming: a claimed item is always finished (module doc).
-            if failed.load(Ordering::Relaxed) {
+            let p = next.fetch_add(1, Ordering::Relaxed);
+            if p >= n {
                 break;
             }
-            let i = next.fetch_add(1, Ordering::Relaxed);
-            if i >= n {
-                break;
+            let i = item(p);
+            // Above a failed index nothing runs; below it everything does (module doc).
+            if failed.load(Ordering::Relaxed) && i > lowest.load(Ordering::Relaxed) {
+                continue;
             }
             if let Err(e) = work(&mut state, i) {
+                lowest.fetch_min(i, Ordering::Relaxed);
                 failed.store(true, Ordering::Relaxed);
                 let mut slot = first.lock().unwrap_or_else(|p| p.into_inner());
                 if slot.as_ref().is_none_or(|(j, _)| i < *j) {
                     *slot = Some((i, e));
                 }
-                break;
             }
         }
     };
@@ -62,9 +93,10 @@ pub fn try_for_each<S, E: Send>(
         worker();
     } else {
         std::thread::scope(|s| {
-            for _ in 0..workers {
+            for _ in 1..workers {
                 s.spawn(worker);
             }
+            worker();
         });
     }
     match first.into_inner().unwrap_or_else(|p| p.into_inner()) {
@@ -128,6 +160,98 @@ mod tests {
             assert_eq!(r, Ok(()));
             assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 1));
             assert!(inits.load(Ordering::Relaxed) <= threads);
+        }
+    }
+
+    #[test]
+    fn in_any_claim_order_every_item_runs_once_and_the_lowest_failing_index_wins() {
+        let n = 60;
+        let orders: [Vec<usize>; 3] = [
+            (0..n).rev().collect(),
+            (0..n).map(|p| (p * 7) % n).collect(),
+            (0..n).collect(),
+        ];
+        for order in &orders {
+            for threads in [1, 2, 5] {
+                let hits: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(0)).collect();
+                let r: Result<(), ()> = try_for_each_in(
+                    order,
+                    threads,
+                    || (),
+                    |(), i| {
+                        hits[i].fetch_add(1, Ordering::Relaxed);
+                        Ok(())
+                    },
+                );
+                assert_eq!(r, Ok(()));
+                assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 1));
+                // Reverse order: the high failing indices are claimed (and fail) first.
+                for _ in 0..10 {
+                    let r = try_for_each_in(
+                        order,
+                        threads,
+                        || (),
+                        |(), i| {
+                            if [13, 40, 57].contains(&i) {
+                                Err(i)
+                            } else {
+                                Ok(())
+                            }
+                        },
+                    );
+                    assert_eq!(r, Err(13), "{threads} threads, order {:?}", &order[..3]);
+                }
+            }
+        }
+        // One worker, exactly: in index order nothing above the failed index runs; in reverse
+        // order everything below the first failure still runs, and its lower failure wins.
+        for (order, expect) in [
+            (&orders[2], (0..=20).collect::<Vec<_>>()),
+            (&orders[0], (0..n).collect()),
+        ] {
+            let ran: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(0)).collect();
+            let r = try_for_each_in(
+                order,
+                1,
+                || (),
+                |(), i| {
+                    ran[i].fetch_add(1, Ordering::Relaxed);
+                    if i == 50 || i == 20 { Err(i) } else { Ok(()) }
+                },
+            );
+            assert_eq!(r, Err(20));
+            let ran: Vec<usize> = (0..n)
+                .filter(|&i| ran[i].load(Ordering::Relaxed) == 1)
+                .collect();
+            assert_eq!(ran, expect);
+        }
+    }
+
+    #[test]
+    fn the_calling_thread_is_one_of_the_workers() {
+        // With one item per worker and each item waiting until every worker has claimed
+        // one, all `threads` workers run at once; one of them is the caller.
+        for threads in [1, 2, 3] {
+            let me = std::thread::current().id();
+            let claimed = AtomicUsize::new(0);
+            let ran_here = AtomicUsize::new(0);
+            let r: Result<(), ()> = try_for_each(
+                threads,
+                threads,
+                || (),
+                |(), _| {
+                    claimed.fetch_add(1, Ordering::SeqCst);
+                    while claimed.load(Ordering::SeqCst) < threads {
+                        std::thread::yield_now();
+                    }
+                    if std::thread::current().id() == me {
+                        ran_here.fetch_add(1, Ordering::SeqCst);
+                    }
+                    Ok(())
+                },
+            );
+            assert_eq!(r, Ok(()));
+            assert_eq!(ran_here.load(Ordering::SeqCst), 1, "{threads} threads");
         }
     }
 
