@@ -96,7 +96,7 @@ impl Imm {
     }
 }
 
-#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum ImmKey {
     Real(u64),
     Int(i64),

@@ -71,7 +71,7 @@ pub fn optimise(f: &mut Function, figure_name: &str) {
 // ---------------------------------------------------------------------------------------------
 // Forward pass.
 
-#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 enum OpKey {
     R(Reg),
     I(ImmKey),
@@ -87,7 +87,12 @@ enum Key {
 
 impl Key {
     fn uses(&self, r: Reg) -> bool {
-        let u = |k: &OpKey| *k == OpKey::R(r);
+        self.uses_any(&|x| x == r)
+    }
+
+    /// Whether an operand is a register for which `hit` holds.
+    fn uses_any(&self, hit: &dyn Fn(Reg) -> bool) -> bool {
+        let u = |k: &OpKey| matches!(k, OpKey::R(r) if hit(*r));
         match self {
             Key::Un(_, a) => u(a),
             Key::Bin(_, a, b) => u(a) || u(b),
@@ -120,7 +125,8 @@ fn key_of(op: &Op) -> Option<Key> {
                     | BinOp::Eq
                     | BinOp::Ne
             );
-            if commutative && format!("{ky:?}") < format!("{kx:?}") {
+            // Any order that tells all keys apart makes a commutative pair's key one.
+            if commutative && ky < kx {
                 std::mem::swap(&mut kx, &mut ky);
             }
             Key::Bin(*b, kx, ky)
@@ -140,19 +146,103 @@ fn key_of(op: &Op) -> Option<Key> {
     })
 }
 
+/// What the forward pass knows at a point of the code. Every change to it is a [`Env::kill`]
+/// of a register followed, perhaps, by a fact about that register (its constant, its copy, the
+/// value it holds), so the facts that do not mention a register in [`Env::log`] are those it
+/// started from: [`Env::meet`] looks up only the others.
 #[derive(Clone, Default, Debug)]
 struct Env {
     consts: HashMap<Reg, Imm>,
     /// dst → src: `dst` currently holds the same value as `src`.
     copies: HashMap<Reg, Reg>,
     cse: HashMap<Key, Reg>,
+    /// The registers killed since this environment was forked (in any order, repeats kept).
+    log: Vec<Reg>,
+    /// Every register a fact of `copies` (as the source) or `cse` (in the key or as the
+    /// value) has mentioned since the pass began, as bits: a superset, never cleared. A
+    /// register not in it has no such fact to kill, so [`Env::kill`] skips the scans (most
+    /// kills are of a temporary's first and only write).
+    mentioned: Regs,
+}
+
+/// A set of registers as bits (registers are small dense indices).
+#[derive(Clone, Default, Debug)]
+struct Regs(Vec<u64>);
+
+impl Regs {
+    fn insert(&mut self, r: Reg) {
+        let (w, b) = (r as usize / 64, r % 64);
+        if w >= self.0.len() {
+            self.0.resize(w + 1, 0);
+        }
+        self.0[w] |= 1 << b;
+    }
+
+    fn contains(&self, r: Reg) -> bool {
+        self.0
+            .get(r as usize / 64)
+            .is_some_and(|w| w & (1 << (r % 64)) != 0)
+    }
 }
 
 impl Env {
+    /// A copy to fold a branch or a loop in, with an empty log.
+    fn fork(&mut self) -> Env {
+        let log = std::mem::take(&mut self.log);
+        let e = self.clone();
+        self.log = log;
+        e
+    }
+
+    /// Takes `other`'s state, with its log appended to this one's (`other` was forked from
+    /// this environment, or from one it took the state of).
+    fn adopt(&mut self, mut other: Env) {
+        let mut log = std::mem::take(&mut self.log);
+        log.append(&mut other.log);
+        *self = other;
+        self.log = log;
+    }
+
     fn kill(&mut self, r: Reg) {
+        self.log.push(r);
         self.consts.remove(&r);
+        if !self.mentioned.contains(r) {
+            // No fact names `r` but, perhaps, its own copy entry.
+            self.copies.remove(&r);
+            return;
+        }
         self.copies.retain(|d, s| *d != r && *s != r);
         self.cse.retain(|k, v| *v != r && !k.uses(r));
+    }
+
+    /// Records `dst` ← copy of `src`.
+    fn copy(&mut self, dst: Reg, src: Reg) {
+        self.mentioned.insert(src);
+        self.copies.insert(dst, src);
+    }
+
+    /// Records that `dst` holds the value `key` names.
+    fn computed(&mut self, key: Key, dst: Reg) {
+        self.mentioned.insert(dst);
+        let mut mention = |k: &OpKey| {
+            if let OpKey::R(r) = k {
+                self.mentioned.insert(*r);
+            }
+        };
+        match &key {
+            Key::Un(_, a) => mention(a),
+            Key::Bin(_, a, b) => {
+                mention(a);
+                mention(b);
+            }
+            Key::Tern(_, a, b, c) => {
+                mention(a);
+                mention(b);
+                mention(c);
+            }
+            Key::Noise(_, a) => a.iter().for_each(mention),
+        }
+        self.cse.insert(key, dst);
     }
 
     fn subst(&self, o: &mut Operand) {
@@ -165,8 +255,43 @@ impl Env {
         }
     }
 
-    /// The facts both environments hold.
-    fn meet(a: &Env, b: &Env) -> Env {
+    /// The facts both environments hold, when both were forked from one environment: a
+    /// fact that mentions no register either of them killed since is in both (the type's
+    /// doc), so only the others are looked up in `b`. The result's log is both logs.
+    fn meet(mut a: Env, mut b: Env) -> Env {
+        #[cfg(test)]
+        let naive = Env::meet_everything(&a, &b);
+        let mut touched = Regs::default();
+        a.log.iter().chain(&b.log).for_each(|&r| touched.insert(r));
+        let t = |r: Reg| touched.contains(r);
+        a.consts
+            .retain(|k, v| !t(*k) || b.consts.get(k).is_some_and(|w| w.key() == v.key()));
+        a.copies
+            .retain(|k, v| !(t(*k) || t(*v)) || b.copies.get(k) == Some(v));
+        a.cse
+            .retain(|k, v| !(t(*v) || k.uses_any(&t)) || b.cse.get(k) == Some(v));
+        a.log.append(&mut b.log);
+        #[cfg(test)]
+        {
+            // Every test that folds a branch checks the lookup above against the whole
+            // intersection.
+            let key = |e: &Env| {
+                let mut c: Vec<_> = e.consts.iter().map(|(k, v)| (*k, v.key())).collect();
+                let mut p: Vec<_> = e.copies.iter().map(|(k, v)| (*k, *v)).collect();
+                let mut x: Vec<_> = e.cse.iter().map(|(k, v)| (format!("{k:?}"), *v)).collect();
+                c.sort_by_key(|e| e.0);
+                p.sort();
+                x.sort();
+                (format!("{c:?}"), p, x)
+            };
+            assert_eq!(key(&a), key(&naive), "meet");
+        }
+        a
+    }
+
+    /// The facts both hold, looked up one by one (the reference of [`Env::meet`]).
+    #[cfg(test)]
+    fn meet_everything(a: &Env, b: &Env) -> Env {
         Env {
             consts: a
                 .consts
@@ -186,6 +311,7 @@ impl Env {
                 .filter(|(k, v)| b.cse.get(k) == Some(v))
                 .map(|(k, v)| (k.clone(), *v))
                 .collect(),
+            ..Env::default()
         }
     }
 }
@@ -338,7 +464,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
             if s != i.dst && env.copies.get(&i.dst) != Some(&s) {
                 env.kill(i.dst);
                 // Copy of a differently typed register (integer → real) is still the same lanes.
-                env.copies.insert(i.dst, s);
+                env.copy(i.dst, s);
             }
         }
         op => {
@@ -355,7 +481,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
                 if f.ty(h) == dst_ty {
                     i.op = Op::Copy(Operand::Reg(h));
                     env.kill(i.dst);
-                    env.copies.insert(i.dst, h);
+                    env.copy(i.dst, h);
                     return;
                 }
             }
@@ -363,7 +489,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
             if let Some(k) = key
                 && !k.uses(i.dst)
             {
-                env.cse.insert(k, i.dst);
+                env.computed(k, i.dst);
             }
         }
     }
@@ -389,13 +515,13 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                         fold_block(f, if c { then_ } else { else_ }, env, out);
                     }
                     cond => {
-                        let mut et = env.clone();
+                        let mut et = env.fork();
                         let mut t = Vec::new();
                         fold_block(f, then_, &mut et, &mut t);
-                        let mut ee = env.clone();
+                        let mut ee = env.fork();
                         let mut e = Vec::new();
                         fold_block(f, else_, &mut ee, &mut e);
-                        *env = Env::meet(&et, &ee);
+                        env.adopt(Env::meet(et, ee));
                         if !(t.is_empty() && e.is_empty()) {
                             out.push(Node::If {
                                 cond,
@@ -419,7 +545,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 for r in &w {
                     env.kill(*r);
                 }
-                let mut eh = env.clone();
+                let mut eh = env.fork();
                 let mut h = Vec::new();
                 fold_block(f, head, &mut eh, &mut h);
                 let mut cond = cond;
@@ -427,7 +553,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 if cond == Operand::bool(false) {
                     // The head runs once and the loop exits.
                     out.extend(h);
-                    *env = eh;
+                    env.adopt(eh);
                     continue;
                 }
                 let mut bd = Vec::new();
@@ -494,7 +620,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 for r in &w {
                     env.kill(*r);
                 }
-                let mut eb = env.clone();
+                let mut eb = env.fork();
                 let mut bd = Vec::new();
                 fold_block(f, body, &mut eb, &mut bd);
                 out.push(Node::For {
