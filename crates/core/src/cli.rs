@@ -346,7 +346,8 @@ pub struct BatchArgs {
     /// scene declares is an error.
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub sets: Vec<String>,
-    /// Worker threads per scene (0 = one per core; default: 0, or 1 with --jobs above 1).
+    /// Worker threads per scene (0 = one per core; default: 1 when scenes render at once,
+    /// else 0).
     #[arg(long)]
     pub threads: Option<usize>,
     /// Print the time of each stage of each scene.
@@ -361,9 +362,11 @@ pub struct BatchArgs {
     /// EXR colour and alpha as 16-bit floats (needs --format exr; AOV layers stay 32-bit).
     #[arg(long)]
     pub half: bool,
-    /// Scenes rendered at once.
-    #[arg(long, default_value_t = 1)]
-    pub jobs: usize,
+    /// Scenes rendered at once (default: one per core, each on one thread; 1 when --threads
+    /// is given). Each has its own --max-memory. The outputs and messages are the same
+    /// whatever the count; the messages come in scene order.
+    #[arg(long)]
+    pub jobs: Option<usize>,
     /// Another folder in which `uses` looks for modules (repeatable).
     #[arg(long = "lib", value_name = "DIR")]
     pub libs: Vec<PathBuf>,

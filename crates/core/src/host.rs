@@ -12,10 +12,11 @@ use soltex_script::{
     ErrorKind, Failure, FrameInfo, Host, HostError, Image, InterpretedTextures, Program, Take,
     TextureProgram,
 };
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crate::stop::note;
@@ -27,10 +28,15 @@ const PROGRESS_DELAY: std::time::Duration = std::time::Duration::from_millis(500
 /// characters escaped: a scene cannot send the terminal escape sequences. (A rendered
 /// warning is printed as it is: the renderer escaped its user text, and its colours stay.)
 fn scene_line(text: &str) {
+    scene_lines(text, &mut |line| note(line));
+}
+
+/// [`scene_line`]'s escaped lines, handed to `out` instead of printed.
+fn scene_lines(text: &str, out: &mut dyn FnMut(String)) {
     for line in text.split('\n') {
         // Tabs stay (a rendered warning quotes source lines with their tabs).
         let shown: Vec<_> = line.split('\t').map(soltex_syntax::diag::escape).collect();
-        note(shown.join("\t"));
+        out(shown.join("\t"));
     }
 }
 
@@ -100,6 +106,10 @@ pub struct RenderHost {
     pub plan: crate::farm::Plan,
     /// `-o -`: the format of the one image written to standard output.
     stdout: Option<soltex_image::Format>,
+    /// When set, the lines the run would print on standard error (the scene's `writeln`,
+    /// warnings, `-v`'s times) are kept here instead, in order: `batch` prints a scene's
+    /// lines together, in scene order, when scenes render at once.
+    pub log: Option<Vec<String>>,
     /// `-o -`: the encoded image, written by the command once the whole run succeeded.
     pub streamed: Option<Vec<u8>>,
     /// Whether an image was encoded for standard output.
@@ -148,6 +158,7 @@ impl RenderHost {
             thumbnail: None,
             plan,
             stdout: None,
+            log: None,
             streamed: None,
             streamed_any: false,
             pending: Ok(Vec::new()),
@@ -211,7 +222,7 @@ impl Host for RenderHost {
         let t_compile = Instant::now();
         let textures = program.map(|p| self.textures(p));
         if self.verbose {
-            note(format_args!(
+            self.note(format_args!(
                 "frame {frame}: compile {:.3} s",
                 t_compile.elapsed().as_secs_f64()
             ));
@@ -298,12 +309,12 @@ impl Host for RenderHost {
                 .iter()
                 .map(|(name, s)| format!("{name} {s:.3} s"))
                 .collect();
-            note(format_args!(
+            self.note(format_args!(
                 "frame {frame}: passes ({}): {}",
                 soltex_raster::StageTimes::LABEL,
                 stages.join(", ")
             ));
-            note(format_args!(
+            self.note(format_args!(
                 "frame {frame}: render {:.3} s, write {:.3} s → {}",
                 (t1 - t0).as_secs_f64(),
                 t1.elapsed().as_secs_f64(),
@@ -317,16 +328,31 @@ impl Host for RenderHost {
         Ok(())
     }
     fn writeln(&mut self, line: &str) {
-        scene_line(line);
+        match &mut self.log {
+            Some(log) => scene_lines(line, &mut |l| log.push(l)),
+            None => scene_line(line),
+        }
     }
     fn warning(&mut self, text: &str) {
-        note(text);
+        self.note(text);
     }
 }
 
 impl RenderHost {
-    fn textures(&self, program: std::sync::Arc<TextureProgram>) -> Box<dyn TextureFns> {
-        evaluator(program, &self.budget, self.interpret, self.verbose)
+    fn textures(&mut self, program: std::sync::Arc<TextureProgram>) -> Box<dyn TextureFns> {
+        let (textures, why) = evaluator_and_why(program, &self.budget, self.interpret);
+        if let (Some(e), true) = (why, self.verbose) {
+            self.note(format_args!("texture functions stay interpreted: {e}"));
+        }
+        textures
+    }
+
+    /// A line on standard error, or in [`RenderHost::log`] when it is kept.
+    fn note(&mut self, line: impl std::fmt::Display) {
+        match &mut self.log {
+            Some(log) => log.push(line.to_string()),
+            None => note(line),
+        }
     }
 }
 
@@ -339,18 +365,26 @@ pub(crate) fn evaluator(
     interpret: bool,
     verbose: bool,
 ) -> Box<dyn TextureFns> {
+    let (textures, why) = evaluator_and_why(program, budget, interpret);
+    if let (Some(e), true) = (why, verbose) {
+        note(format_args!("texture functions stay interpreted: {e}"));
+    }
+    textures
+}
+
+/// [`evaluator`], with the compiler's refusal (when it refused) for the caller to report.
+fn evaluator_and_why(
+    program: std::sync::Arc<TextureProgram>,
+    budget: &Arc<Budget>,
+    interpret: bool,
+) -> (Box<dyn TextureFns>, Option<soltex_shade::ShadeError>) {
     let interpreted = InterpretedTextures::new(program, budget.clone());
     if interpret {
-        return Box::new(interpreted);
+        return (Box::new(interpreted), None);
     }
     match soltex_shade::compile_with_reference(&interpreted) {
-        Ok(compiled) => Box::new(compiled),
-        Err(e) => {
-            if verbose {
-                note(format_args!("texture functions stay interpreted: {e}"));
-            }
-            Box::new(interpreted)
-        }
+        Ok(compiled) => (Box::new(compiled), None),
+        Err(e) => (Box::new(interpreted), Some(e)),
     }
 }
 
@@ -659,27 +693,36 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         Some(bar) => bar.println(line),
         None => note(line),
     };
-    // Scenes claimed by `--jobs` workers; the outcomes come back in scene order.
-    let results = soltex_scene::pool::map(total, args.jobs.max(1), |i| {
+    let (jobs, threads) = batch_workers(args.jobs, args.threads, total);
+    // Scenes rendering at once keep what they print (host::RenderHost::log) and hand it here
+    // with their `ok`/`FAIL` line; it is printed in scene order, as one scene at a time would.
+    let in_order = Mutex::new((0usize, BTreeMap::<usize, Vec<String>>::new()));
+    // Scenes claimed by `jobs` workers; the outcomes come back in scene order.
+    let results = soltex_scene::pool::map(total, jobs, |i| {
         let scene = &scenes[i];
         let t0 = Instant::now();
-        let outcome = if args.contact_sheet_only {
-            existing_output(scene, args)
+        let (outcome, mut lines) = if args.contact_sheet_only {
+            (existing_output(scene, args), Vec::new())
         } else {
-            let threads = args.threads.unwrap_or(if args.jobs > 1 { 1 } else { 0 });
-            render_one(scene, args, threads)
+            render_one(scene, args, threads, jobs > 1)
         };
-        let line = match &outcome {
+        lines.push(match &outcome {
             Ok(_) => format!(
                 "ok    {} ({:.1} s)",
                 scene.display(),
                 t0.elapsed().as_secs_f64()
             ),
             Err(_) => format!("FAIL  {}", scene.display()),
-        };
-        say(line);
-        if let Some(bar) = &bar {
-            bar.inc(1);
+        });
+        let mut guard = in_order.lock().unwrap_or_else(|p| p.into_inner());
+        let (next, ready) = &mut *guard;
+        ready.insert(i, lines);
+        while let Some(lines) = ready.remove(next) {
+            lines.into_iter().for_each(&say);
+            if let Some(bar) = &bar {
+                bar.inc(1);
+            }
+            *next += 1;
         }
         outcome
     });
@@ -727,6 +770,22 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
             rendered: text,
         })
     }
+}
+
+/// How many scenes of a batch render at once, and on how many threads each: `--jobs` and
+/// `--threads` as given; by default one scene per core on one thread each (a frame's serial
+/// parts — the script, compiling its texture functions, the setup, encoding and writing — and
+/// the end of its bands then never leave a core idle, and one thread per frame is the least
+/// work per frame), or all cores for one scene with `--threads` alone. Never more scenes at
+/// once than there are scenes.
+fn batch_workers(jobs: Option<usize>, threads: Option<usize>, scenes: usize) -> (usize, usize) {
+    let jobs = match (jobs, threads) {
+        (Some(j), _) => j.max(1),
+        (None, Some(_)) => 1,
+        (None, None) => soltex_scene::pool::threads(0),
+    }
+    .clamp(1, scenes.max(1));
+    (jobs, threads.unwrap_or(if jobs > 1 { 1 } else { 0 }))
 }
 
 /// What one scene of a batch gave: its caption and first frame's contact-sheet tile, or its
@@ -811,8 +870,25 @@ fn check_batch_sets(scenes: &[PathBuf], args: &BatchArgs) -> Result<(), Failure>
 
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
 /// options and its messages are those of `render` for the same scene. Gives its caption and
-/// first frame's contact-sheet tile.
-fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
+/// first frame's contact-sheet tile, and, when `keep_lines`, the lines it would have printed
+/// (else they are printed as they come and none is given).
+fn render_one(
+    scene: &Path,
+    args: &BatchArgs,
+    threads: usize,
+    keep_lines: bool,
+) -> (SceneOutcome, Vec<String>) {
+    let mut log = keep_lines.then(Vec::new);
+    let outcome = render_one_logged(scene, args, threads, &mut log);
+    (outcome, log.unwrap_or_default())
+}
+
+fn render_one_logged(
+    scene: &Path,
+    args: &BatchArgs,
+    threads: usize,
+    log: &mut Option<Vec<String>>,
+) -> SceneOutcome {
     let mut script = batch_script_args(scene, args);
     let program = Program::load(scene, &crate::script_options(&script)?)?;
     // The --set values this scene has a param for (check_batch_sets saw to the rest).
@@ -855,7 +931,10 @@ fn render_one(scene: &Path, args: &BatchArgs, threads: usize) -> SceneOutcome {
     plan.fingerprint = crate::farm::job_fingerprint(&program, &render_args.job);
     let mut host = RenderHost::new(&render_args, opts.budget.clone(), plan);
     host.thumbnail_width = Some(TILE_WIDTH);
-    let summary = program.run(&opts, &mut host)?;
+    host.log = log.take();
+    let run = program.run(&opts, &mut host);
+    *log = host.log.take();
+    let summary = run?;
     if summary.frames == 0 {
         return Err(crate::no_image(&program));
     }
