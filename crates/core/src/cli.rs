@@ -363,8 +363,8 @@ pub struct BatchArgs {
     #[arg(long)]
     pub half: bool,
     /// Scenes rendered at once (default: one per core, each on one thread; 1 when --threads
-    /// is given). Each has its own --max-memory. The outputs and messages are the same
-    /// whatever the count; the messages come in scene order.
+    /// is given). Each scene has its own --max-memory (without it, its share of the default).
+    /// The outputs are the same whatever the count, and the messages come in scene order.
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Another folder in which `uses` looks for modules (repeatable).

@@ -704,7 +704,7 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         let (outcome, mut lines) = if args.contact_sheet_only {
             (existing_output(scene, args), Vec::new())
         } else {
-            render_one(scene, args, threads, jobs > 1)
+            render_one(scene, args, threads, jobs)
         };
         lines.push(match &outcome {
             Ok(_) => format!(
@@ -813,15 +813,20 @@ fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
     args.output.join(format!("{stem}.{ext}"))
 }
 
-/// The script options of one batched scene, with no `--set`.
-fn batch_script_args(scene: &Path, args: &BatchArgs) -> crate::cli::ScriptArgs {
+/// The script options of one batched scene, with no `--set`, when `jobs` scenes render at
+/// once: without `--max-memory` each gets its share of the default, so that the batch as a
+/// whole holds no more than one run may (SECURITY.md); `--max-memory` is each scene's.
+fn batch_script_args(scene: &Path, args: &BatchArgs, jobs: usize) -> crate::cli::ScriptArgs {
+    let max_memory = args
+        .max_memory
+        .or_else(|| (jobs > 1).then(|| (crate::default_max_memory() / jobs as u64 >> 20).max(1)));
     crate::cli::ScriptArgs {
         scene: scene.to_path_buf(),
         sets: Vec::new(),
         libs: args.libs.clone(),
         allow_read: args.allow_read.clone(),
         limits: crate::cli::LimitArgs {
-            max_memory: args.max_memory,
+            max_memory,
             timeout: Some(args.timeout),
             ..crate::cli::LimitArgs::default()
         },
@@ -837,7 +842,7 @@ fn check_batch_sets(scenes: &[PathBuf], args: &BatchArgs) -> Result<(), Failure>
     }
     let mut declared: Vec<String> = Vec::new();
     for scene in scenes {
-        let script = batch_script_args(scene, args);
+        let script = batch_script_args(scene, args, 1);
         let Ok(opts) = crate::script_options(&script) else {
             continue;
         };
@@ -870,16 +875,16 @@ fn check_batch_sets(scenes: &[PathBuf], args: &BatchArgs) -> Result<(), Failure>
 
 /// Runs one scene of a batch, writing `OUTDIR/<stem>.png` (and numbered later frames). Its
 /// options and its messages are those of `render` for the same scene. Gives its caption and
-/// first frame's contact-sheet tile, and, when `keep_lines`, the lines it would have printed
-/// (else they are printed as they come and none is given).
+/// first frame's contact-sheet tile, and, when other scenes render at once (`jobs` > 1), the
+/// lines it would have printed (else they are printed as they come and none is given).
 fn render_one(
     scene: &Path,
     args: &BatchArgs,
     threads: usize,
-    keep_lines: bool,
+    jobs: usize,
 ) -> (SceneOutcome, Vec<String>) {
-    let mut log = keep_lines.then(Vec::new);
-    let outcome = render_one_logged(scene, args, threads, &mut log);
+    let mut log = (jobs > 1).then(Vec::new);
+    let outcome = render_one_logged(scene, args, threads, jobs, &mut log);
     (outcome, log.unwrap_or_default())
 }
 
@@ -887,9 +892,10 @@ fn render_one_logged(
     scene: &Path,
     args: &BatchArgs,
     threads: usize,
+    jobs: usize,
     log: &mut Option<Vec<String>>,
 ) -> SceneOutcome {
-    let mut script = batch_script_args(scene, args);
+    let mut script = batch_script_args(scene, args, jobs);
     let program = Program::load(scene, &crate::script_options(&script)?)?;
     // The --set values this scene has a param for (check_batch_sets saw to the rest).
     let params = program.params();
@@ -1002,6 +1008,19 @@ mod tests {
 
     fn paths(names: &[&str]) -> Vec<PathBuf> {
         names.iter().map(|n| Path::new("in").join(n)).collect()
+    }
+
+    #[test]
+    fn batch_workers_default_to_a_scene_per_core_on_one_thread_each() {
+        let cores = soltex_scene::pool::threads(0);
+        let one_each = if cores > 1 { 1 } else { 0 };
+        assert_eq!(batch_workers(None, None, 35), (cores, one_each));
+        // --threads alone: one scene at a time, as before.
+        assert_eq!(batch_workers(None, Some(2), 35), (1, 2));
+        // Never more scenes at once than scenes; --jobs 0 counts as 1.
+        assert_eq!(batch_workers(Some(3), None, 2), (2, 1));
+        assert_eq!(batch_workers(Some(0), None, 5), (1, 0));
+        assert_eq!(batch_workers(Some(2), Some(2), 5), (2, 2));
     }
 
     #[test]
