@@ -477,6 +477,50 @@ fn batch_survives_a_broken_scene() {
     );
 }
 
+/// Scenes rendering at once print what they print (`writeln`) with their `ok` line, in scene
+/// order: `a` is slow (a long loop before its image), so `b` and `c` finish first.
+#[test]
+fn batch_prints_each_scenes_lines_in_scene_order_with_scenes_at_once() {
+    let d = Dir::new("batch-order");
+    let scene = |name: &str, loops: u32| {
+        SPHERE.replace(
+            "begin\n",
+            &format!(
+                "    i: integer; x: real;\nbegin\n  for i := 1 to {loops} do x := x + sin(i);\n  \
+                 writeln('scene {name} says');\n"
+            ),
+        )
+    };
+    d.write("in/a.stx", &scene("a", 500_000));
+    d.write("in/b.stx", &scene("b", 1));
+    d.write("in/c.stx", &scene("c", 1));
+    for jobs in ["3", "1"] {
+        let r = d
+            .soltex(&[
+                "batch", "in", "-o", "out", "--size", "32x24", "--jobs", jobs, "-q",
+            ])
+            .ok();
+        let at = |needle: &str| {
+            r.stderr
+                .find(needle)
+                .unwrap_or_else(|| panic!("no `{needle}` in: {}", r.stderr))
+        };
+        let order = [
+            at("scene a says"),
+            at("a.stx ("),
+            at("scene b says"),
+            at("b.stx ("),
+            at("scene c says"),
+            at("c.stx ("),
+        ];
+        assert!(
+            order.windows(2).all(|w| w[0] < w[1]),
+            "--jobs {jobs}: {}",
+            r.stderr
+        );
+    }
+}
+
 /// The scene printed in README.md runs and renders as written.
 #[test]
 fn readme_scene_renders() {
