@@ -819,7 +819,7 @@ fn output_of(scene: &Path, args: &BatchArgs) -> PathBuf {
 fn batch_script_args(scene: &Path, args: &BatchArgs, jobs: usize) -> crate::cli::ScriptArgs {
     let max_memory = args
         .max_memory
-        .or_else(|| (jobs > 1).then(|| (crate::default_max_memory() / jobs as u64 >> 20).max(1)));
+        .or_else(|| (jobs > 1).then(|| ((crate::default_max_memory() / jobs as u64) >> 20).max(1)));
     crate::cli::ScriptArgs {
         scene: scene.to_path_buf(),
         sets: Vec::new(),
