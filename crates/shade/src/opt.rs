@@ -71,7 +71,7 @@ pub fn optimise(f: &mut Function, figure_name: &str) {
 // ---------------------------------------------------------------------------------------------
 // Forward pass.
 
-#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 enum OpKey {
     R(Reg),
     I(ImmKey),
@@ -87,7 +87,12 @@ enum Key {
 
 impl Key {
     fn uses(&self, r: Reg) -> bool {
-        let u = |k: &OpKey| *k == OpKey::R(r);
+        self.uses_any(&|x| x == r)
+    }
+
+    /// Whether an operand is a register for which `hit` holds.
+    fn uses_any(&self, hit: &dyn Fn(Reg) -> bool) -> bool {
+        let u = |k: &OpKey| matches!(k, OpKey::R(r) if hit(*r));
         match self {
             Key::Un(_, a) => u(a),
             Key::Bin(_, a, b) => u(a) || u(b),
@@ -120,7 +125,8 @@ fn key_of(op: &Op) -> Option<Key> {
                     | BinOp::Eq
                     | BinOp::Ne
             );
-            if commutative && format!("{ky:?}") < format!("{kx:?}") {
+            // Any order that tells all keys apart makes a commutative pair's key one.
+            if commutative && ky < kx {
                 std::mem::swap(&mut kx, &mut ky);
             }
             Key::Bin(*b, kx, ky)
@@ -140,19 +146,103 @@ fn key_of(op: &Op) -> Option<Key> {
     })
 }
 
+/// What the forward pass knows at a point of the code. Every change to it is a [`Env::kill`]
+/// of a register followed, perhaps, by a fact about that register (its constant, its copy, the
+/// value it holds), so the facts that do not mention a register in [`Env::log`] are those it
+/// started from: [`Env::meet`] looks up only the others.
 #[derive(Clone, Default, Debug)]
 struct Env {
     consts: HashMap<Reg, Imm>,
     /// dst → src: `dst` currently holds the same value as `src`.
     copies: HashMap<Reg, Reg>,
     cse: HashMap<Key, Reg>,
+    /// The registers killed since this environment was forked (in any order, repeats kept).
+    log: Vec<Reg>,
+    /// Every register a fact of `copies` (as the source) or `cse` (in the key or as the
+    /// value) has mentioned since the pass began, as bits: a superset, never cleared. A
+    /// register not in it has no such fact to kill, so [`Env::kill`] skips the scans (most
+    /// kills are of a temporary's first and only write).
+    mentioned: Regs,
+}
+
+/// A set of registers as bits (registers are small dense indices).
+#[derive(Clone, Default, Debug)]
+struct Regs(Vec<u64>);
+
+impl Regs {
+    fn insert(&mut self, r: Reg) {
+        let (w, b) = (r as usize / 64, r % 64);
+        if w >= self.0.len() {
+            self.0.resize(w + 1, 0);
+        }
+        self.0[w] |= 1 << b;
+    }
+
+    fn contains(&self, r: Reg) -> bool {
+        self.0
+            .get(r as usize / 64)
+            .is_some_and(|w| w & (1 << (r % 64)) != 0)
+    }
 }
 
 impl Env {
+    /// A copy to fold a branch or a loop in, with an empty log.
+    fn fork(&mut self) -> Env {
+        let log = std::mem::take(&mut self.log);
+        let e = self.clone();
+        self.log = log;
+        e
+    }
+
+    /// Takes `other`'s state, with its log appended to this one's (`other` was forked from
+    /// this environment, or from one it took the state of).
+    fn adopt(&mut self, mut other: Env) {
+        let mut log = std::mem::take(&mut self.log);
+        log.append(&mut other.log);
+        *self = other;
+        self.log = log;
+    }
+
     fn kill(&mut self, r: Reg) {
+        self.log.push(r);
         self.consts.remove(&r);
+        if !self.mentioned.contains(r) {
+            // No fact names `r` but, perhaps, its own copy entry.
+            self.copies.remove(&r);
+            return;
+        }
         self.copies.retain(|d, s| *d != r && *s != r);
         self.cse.retain(|k, v| *v != r && !k.uses(r));
+    }
+
+    /// Records `dst` ← copy of `src`.
+    fn copy(&mut self, dst: Reg, src: Reg) {
+        self.mentioned.insert(src);
+        self.copies.insert(dst, src);
+    }
+
+    /// Records that `dst` holds the value `key` names.
+    fn computed(&mut self, key: Key, dst: Reg) {
+        self.mentioned.insert(dst);
+        let mut mention = |k: &OpKey| {
+            if let OpKey::R(r) = k {
+                self.mentioned.insert(*r);
+            }
+        };
+        match &key {
+            Key::Un(_, a) => mention(a),
+            Key::Bin(_, a, b) => {
+                mention(a);
+                mention(b);
+            }
+            Key::Tern(_, a, b, c) => {
+                mention(a);
+                mention(b);
+                mention(c);
+            }
+            Key::Noise(_, a) => a.iter().for_each(mention),
+        }
+        self.cse.insert(key, dst);
     }
 
     fn subst(&self, o: &mut Operand) {
@@ -165,8 +255,43 @@ impl Env {
         }
     }
 
-    /// The facts both environments hold.
-    fn meet(a: &Env, b: &Env) -> Env {
+    /// The facts both environments hold, when both were forked from one environment: a
+    /// fact that mentions no register either of them killed since is in both (the type's
+    /// doc), so only the others are looked up in `b`. The result's log is both logs.
+    fn meet(mut a: Env, mut b: Env) -> Env {
+        #[cfg(test)]
+        let naive = Env::meet_everything(&a, &b);
+        let mut touched = Regs::default();
+        a.log.iter().chain(&b.log).for_each(|&r| touched.insert(r));
+        let t = |r: Reg| touched.contains(r);
+        a.consts
+            .retain(|k, v| !t(*k) || b.consts.get(k).is_some_and(|w| w.key() == v.key()));
+        a.copies
+            .retain(|k, v| !(t(*k) || t(*v)) || b.copies.get(k) == Some(v));
+        a.cse
+            .retain(|k, v| !(t(*v) || k.uses_any(&t)) || b.cse.get(k) == Some(v));
+        a.log.append(&mut b.log);
+        #[cfg(test)]
+        {
+            // Every test that folds a branch checks the lookup above against the whole
+            // intersection.
+            let key = |e: &Env| {
+                let mut c: Vec<_> = e.consts.iter().map(|(k, v)| (*k, v.key())).collect();
+                let mut p: Vec<_> = e.copies.iter().map(|(k, v)| (*k, *v)).collect();
+                let mut x: Vec<_> = e.cse.iter().map(|(k, v)| (format!("{k:?}"), *v)).collect();
+                c.sort_by_key(|e| e.0);
+                p.sort();
+                x.sort();
+                (format!("{c:?}"), p, x)
+            };
+            assert_eq!(key(&a), key(&naive), "meet");
+        }
+        a
+    }
+
+    /// The facts both hold, looked up one by one (the reference of [`Env::meet`]).
+    #[cfg(test)]
+    fn meet_everything(a: &Env, b: &Env) -> Env {
         Env {
             consts: a
                 .consts
@@ -186,6 +311,7 @@ impl Env {
                 .filter(|(k, v)| b.cse.get(k) == Some(v))
                 .map(|(k, v)| (k.clone(), *v))
                 .collect(),
+            ..Env::default()
         }
     }
 }
@@ -338,7 +464,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
             if s != i.dst && env.copies.get(&i.dst) != Some(&s) {
                 env.kill(i.dst);
                 // Copy of a differently typed register (integer → real) is still the same lanes.
-                env.copies.insert(i.dst, s);
+                env.copy(i.dst, s);
             }
         }
         op => {
@@ -355,7 +481,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
                 if f.ty(h) == dst_ty {
                     i.op = Op::Copy(Operand::Reg(h));
                     env.kill(i.dst);
-                    env.copies.insert(i.dst, h);
+                    env.copy(i.dst, h);
                     return;
                 }
             }
@@ -363,7 +489,7 @@ fn fold_inst(f: &mut Function, i: &mut Inst, env: &mut Env) {
             if let Some(k) = key
                 && !k.uses(i.dst)
             {
-                env.cse.insert(k, i.dst);
+                env.computed(k, i.dst);
             }
         }
     }
@@ -389,13 +515,13 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                         fold_block(f, if c { then_ } else { else_ }, env, out);
                     }
                     cond => {
-                        let mut et = env.clone();
+                        let mut et = env.fork();
                         let mut t = Vec::new();
                         fold_block(f, then_, &mut et, &mut t);
-                        let mut ee = env.clone();
+                        let mut ee = env.fork();
                         let mut e = Vec::new();
                         fold_block(f, else_, &mut ee, &mut e);
-                        *env = Env::meet(&et, &ee);
+                        env.adopt(Env::meet(et, ee));
                         if !(t.is_empty() && e.is_empty()) {
                             out.push(Node::If {
                                 cond,
@@ -419,7 +545,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 for r in &w {
                     env.kill(*r);
                 }
-                let mut eh = env.clone();
+                let mut eh = env.fork();
                 let mut h = Vec::new();
                 fold_block(f, head, &mut eh, &mut h);
                 let mut cond = cond;
@@ -427,7 +553,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 if cond == Operand::bool(false) {
                     // The head runs once and the loop exits.
                     out.extend(h);
-                    *env = eh;
+                    env.adopt(eh);
                     continue;
                 }
                 let mut bd = Vec::new();
@@ -494,7 +620,7 @@ fn fold_block(f: &mut Function, b: Block, env: &mut Env, out: &mut Block) {
                 for r in &w {
                     env.kill(*r);
                 }
-                let mut eb = env.clone();
+                let mut eb = env.fork();
                 let mut bd = Vec::new();
                 fold_block(f, body, &mut eb, &mut bd);
                 out.push(Node::For {
@@ -837,258 +963,4 @@ pub fn dce(f: &mut Function) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use soltex_syntax::Span;
-
-    fn eval1(f: &Function, inputs: &[f64], name: &str) -> Vec<f64> {
-        let ins: Vec<Imm> = inputs.iter().map(|v| Imm::Real(*v)).collect();
-        match eval(f, &ins, name, 10_000) {
-            Ok(v) => v.iter().map(Imm::as_f64).collect(),
-            Err(e) => panic!("{e:?}"),
-        }
-    }
-
-    /// BUMP dispatching on the figure name, as DEBUT_TEX does.
-    fn dispatching_bump() -> Function {
-        let mut b = Builder::new("BUMP", Span::default());
-        let l = b.loc(Span::default());
-        let x = b.input(Ty::Real, "x");
-        let res = b.var(Ty::Real, "bump");
-        let name = b.val(Op::FigureName, l);
-        let is_vase = b.bin(BinOp::Eq, name.clone(), Operand::str("VASE  "), l);
-        b.if_(
-            is_vase,
-            l,
-            |b| {
-                let s = b.un(UnOp::Sin, x, l);
-                b.assign(res, s, l);
-            },
-            |b| {
-                let is_murs = b.bin(BinOp::Eq, name, Operand::str("MURS"), l);
-                b.if_(
-                    is_murs,
-                    l,
-                    |b| {
-                        let c = b.un(UnOp::Cos, x, l);
-                        b.assign(res, c, l);
-                    },
-                    |_| {},
-                );
-            },
-        );
-        b.output(res);
-        b.finish().unwrap()
-    }
-
-    #[test]
-    fn figure_names_fold_to_straight_functions() {
-        let f = dispatching_bump();
-        for (name, sins, coss) in [("VASE", 1, 0), ("MURS", 0, 1), ("TABLE", 0, 0)] {
-            let mut g = f.clone();
-            optimise(&mut g, name);
-            let ifs = g
-                .body
-                .iter()
-                .filter(|n| matches!(n, Node::If { .. }))
-                .count();
-            assert_eq!(ifs, 0, "{name}: {:#?}", g.body);
-            assert_eq!(
-                g.count_ops(&|o| matches!(o, Op::Un(UnOp::Sin, _))),
-                sins,
-                "{name}"
-            );
-            assert_eq!(
-                g.count_ops(&|o| matches!(o, Op::Un(UnOp::Cos, _))),
-                coss,
-                "{name}"
-            );
-            for x in [0.0, 0.3, 1.7] {
-                assert_eq!(eval1(&f, &[x], name), eval1(&g, &[x], name), "{name} {x}");
-            }
-        }
-        let mut t = f.clone();
-        optimise(&mut t, "TABLE");
-        assert!(t.inst_count() <= 1, "TABLE returns 0: {:#?}", t.body);
-    }
-
-    #[test]
-    fn cse_and_copy_propagation() {
-        let mut b = Builder::new("f", Span::default());
-        let l = b.fn_loc();
-        let x = b.input(Ty::Real, "x");
-        let v = b.var(Ty::Real, "v");
-        let a1 = b.bin(BinOp::Mul, Operand::real(2.0), x, l);
-        let s1 = b.un(UnOp::Sin, a1, l);
-        b.assign(v, x, l);
-        let a2 = b.bin(BinOp::Mul, v, Operand::real(2.0), l);
-        let s2 = b.un(UnOp::Sin, a2, l);
-        let r = b.bin(BinOp::Add, s1, s2, l);
-        let out = b.var(Ty::Real, "out");
-        b.assign(out, r, l);
-        b.output(out);
-        let f = b.finish().unwrap();
-        let mut g = f.clone();
-        optimise(&mut g, "");
-        assert_eq!(
-            g.count_ops(&|o| matches!(o, Op::Un(UnOp::Sin, _))),
-            1,
-            "{:#?}",
-            g.body
-        );
-        assert_eq!(g.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))), 1);
-        assert!(g.inst_count() <= 4, "{:#?}", g.body);
-        assert_eq!(eval1(&f, &[0.7], ""), eval1(&g, &[0.7], ""));
-    }
-
-    #[test]
-    fn reassigned_variables_are_not_propagated_past_loops() {
-        // v := 1; while v < x do v := v * 2; out := v  — v is not a constant after the loop.
-        let mut b = Builder::new("f", Span::default());
-        let l = b.fn_loc();
-        let x = b.input(Ty::Real, "x");
-        let v = b.var(Ty::Real, "v");
-        b.assign(v, Operand::real(1.0), l);
-        b.while_(
-            l,
-            |b| b.bin(BinOp::Lt, v, x, l),
-            |b| {
-                let d = b.bin(BinOp::Mul, v, Operand::real(2.0), l);
-                b.assign(v, d, l);
-            },
-        );
-        b.output(v);
-        let f = b.finish().unwrap();
-        let mut g = f.clone();
-        optimise(&mut g, "");
-        for x in [0.5, 3.0, 100.0] {
-            assert_eq!(eval1(&f, &[x], ""), eval1(&g, &[x], ""));
-        }
-        assert_eq!(eval1(&g, &[100.0], ""), vec![128.0]);
-    }
-
-    #[test]
-    fn if_meet_keeps_agreed_constants_only() {
-        let mut b = Builder::new("f", Span::default());
-        let l = b.fn_loc();
-        let x = b.input(Ty::Real, "x");
-        let (u, w) = (b.var(Ty::Real, "u"), b.var(Ty::Real, "w"));
-        let c = b.bin(BinOp::Gt, x, Operand::real(0.0), l);
-        b.if_(
-            c,
-            l,
-            |b| {
-                b.assign(u, Operand::real(2.0), l);
-                b.assign(w, Operand::real(1.0), l);
-            },
-            |b| {
-                b.assign(u, Operand::real(2.0), l);
-                b.assign(w, Operand::real(5.0), l);
-            },
-        );
-        let s = b.bin(BinOp::Add, u, w, l);
-        let out = b.var(Ty::Real, "out");
-        b.assign(out, s, l);
-        b.output(out);
-        let f = b.finish().unwrap();
-        let mut g = f.clone();
-        optimise(&mut g, "");
-        for x in [-1.0, 1.0] {
-            assert_eq!(eval1(&f, &[x], ""), eval1(&g, &[x], ""));
-        }
-        // u folded to 2 after the if: the add reads an immediate 2.
-        let has_imm_add = g.count_ops(&|o| {
-            matches!(o, Op::Bin(BinOp::Add, a, b) if *a == Operand::real(2.0) || *b == Operand::real(2.0))
-        });
-        assert_eq!(has_imm_add, 1, "{:#?}", g.body);
-    }
-
-    #[test]
-    fn operations_that_may_fault_survive_dce() {
-        // The interpreter evaluates a dead value too, so what can fault stays; what cannot
-        // (a comparison, a sine of a finite value) goes.
-        let mut b = Builder::new("f", Span::default());
-        let l = b.fn_loc();
-        let x = b.input(Ty::Real, "x");
-        let _dead = b.bin(BinOp::Div, Operand::real(1.0), x, l);
-        let _dead2 = b.bin(BinOp::Div, x, Operand::real(4.0), l);
-        let _dead3 = b.un(UnOp::Sqrt, x, l);
-        let _dead4 = b.bin(BinOp::Lt, x, Operand::real(4.0), l);
-        let _dead5 = b.un(UnOp::Sin, x, l);
-        let _dead6 = b.val(
-            Op::Tern(
-                TernOp::Clamp,
-                x.into(),
-                Operand::real(2.0),
-                Operand::real(1.0),
-            ),
-            l,
-        );
-        let out = b.var(Ty::Real, "out");
-        b.output(out);
-        let mut f = b.finish().unwrap();
-        optimise(&mut f, "");
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Div, ..))), 2);
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
-        assert_eq!(
-            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
-            1
-        );
-        assert_eq!(f.inst_count(), 4, "{:#?}", f.body);
-    }
-
-    #[test]
-    fn faulting_constants_are_not_folded() {
-        // clamp(3, 2, 1), 2^23 · 4 (past what f32 lanes hold exactly), sqrt(-1), a noise
-        // period of -1: left for the run time (or the interpreter) to fault on.
-        let mut b = Builder::new("f", Span::default());
-        let l = b.fn_loc();
-        let out = b.var(Ty::Real, "out");
-        let c = b.val(
-            Op::Tern(
-                TernOp::Clamp,
-                Operand::real(3.0),
-                Operand::real(2.0),
-                Operand::real(1.0),
-            ),
-            l,
-        );
-        let i = b.bin(BinOp::Mul, Operand::int(1 << 23), Operand::int(4), l);
-        let s = b.un(UnOp::Sqrt, Operand::real(-1.0), l);
-        let n = b.val(
-            Op::Noise(
-                NoiseFn::Noise,
-                Box::new([
-                    Operand::real(0.5),
-                    Operand::real(0.5),
-                    Operand::real(0.5),
-                    Operand::int(-1),
-                    Operand::int(0),
-                ]),
-            ),
-            l,
-        );
-        let ok = b.bin(BinOp::Mul, Operand::int(1 << 11), Operand::int(4), l);
-        let w = b.val(Op::Copy(ok), l);
-        for v in [c, s, n, w] {
-            let t = b.bin(BinOp::Add, out, v, l);
-            b.assign(out, t, l);
-        }
-        let _ = i;
-        b.output(out);
-        let mut f = b.finish().unwrap();
-        optimise(&mut f, "");
-        assert_eq!(
-            f.count_ops(&|o| matches!(o, Op::Tern(TernOp::Clamp, ..))),
-            1
-        );
-        assert_eq!(
-            f.count_ops(&|o| matches!(o, Op::Bin(BinOp::Mul, ..))),
-            1,
-            "{:#?}",
-            f.body
-        );
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Un(UnOp::Sqrt, _))), 1);
-        assert_eq!(f.count_ops(&|o| matches!(o, Op::Noise(..))), 1);
-    }
-}
+mod tests;
