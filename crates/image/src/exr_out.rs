@@ -99,54 +99,63 @@ fn encode_frame(
     meta: Option<&Meta>,
 ) -> Result<Vec<u8>, ImageError> {
     validate_frame(frame)?;
-    let names = exr_channel_names(frame);
-    let mut seen = std::collections::HashSet::new();
-    if let Some(dup) = names.iter().find(|n| !seen.insert(n.as_str())) {
-        return Err(ImageError::BadFrame(format!(
-            "channel `{dup}` appears twice"
-        )));
-    }
-    // Where each channel's samples live: (source, stride, offset); source None = rgba.
-    let sources: Vec<(Option<usize>, usize, usize)> = names
+    // Each channel's name and where its samples are, in the file's (sorted) order: the names
+    // are those of `exr_channel_names`.
+    let rgba = frame.rgba.as_flattened();
+    let mut channels: Vec<(String, Plane)> = ["R", "G", "B", "A"]
         .iter()
-        .map(|n| {
-            if let Some(c) = ["R", "G", "B", "A"].iter().position(|x| x == n) {
-                return (None, 4, c);
-            }
-            let (layer, ch) = n.split_once('.').unwrap_or((n, ""));
-            let li = frame
-                .layers
-                .iter()
-                .position(|l| l.name == layer)
-                .unwrap_or(0);
-            let l = &frame.layers[li];
-            let ci = l.channels.iter().position(|c| *c == ch).unwrap_or(0);
-            (Some(li), l.channels.len(), ci)
+        .enumerate()
+        .map(|(c, n)| {
+            let plane = Plane {
+                data: rgba,
+                stride: 4,
+                offset: c,
+            };
+            (n.to_string(), plane)
         })
         .collect();
+    for layer in &frame.layers {
+        for (c, ch) in layer.channels.iter().enumerate() {
+            let plane = Plane {
+                data: &layer.data,
+                stride: layer.channels.len(),
+                offset: c,
+            };
+            channels.push((format!("{}.{ch}", layer.name), plane));
+        }
+    }
+    channels.sort_by(|a, b| a.0.cmp(&b.0));
+    if let Some(dup) = channels.windows(2).find(|w| w[0].0 == w[1].0) {
+        return Err(ImageError::BadFrame(format!(
+            "channel `{}` appears twice",
+            dup[0].0
+        )));
+    }
+    let (names, planes): (Vec<String>, Vec<Plane>) = channels.into_iter().unzip();
     let w = frame.width as usize;
-    let fill = |y: u32, rows: &mut [Vec<f32>]| {
+    let line = |y: u32, block: &mut BlockBuf| {
         let y = (y - region.y0) as usize;
-        for (row, &(src, stride, off)) in rows.iter_mut().zip(&sources) {
-            match src {
-                None => {
-                    for (v, p) in row.iter_mut().zip(&frame.rgba[y * w..(y + 1) * w]) {
-                        *v = p[off];
-                    }
-                }
-                Some(li) => {
-                    let data = &frame.layers[li].data[y * w * stride..(y + 1) * w * stride];
-                    for (v, px) in row.iter_mut().zip(data.chunks(stride)) {
-                        *v = px[off];
-                    }
-                }
-            }
+        for p in &planes {
+            block.channel(
+                &p.data[y * w * p.stride..(y + 1) * w * p.stride],
+                p.stride,
+                p.offset,
+            );
         }
     };
     let mut out = std::io::Cursor::new(Vec::new());
     let spec = Spec::new(region, full, meta, &names, opts)?;
-    write_blocks(&mut out, &spec, Rows::Parallel(&fill))?;
+    write_blocks(&mut out, &spec, Rows::Parallel(&line))?;
     Ok(out.into_inner())
+}
+
+/// One channel of a frame in memory: sample x of (region) row y is
+/// `data[(y * width + x) * stride + offset]`.
+#[derive(Clone, Copy)]
+struct Plane<'a> {
+    data: &'a [f32],
+    stride: usize,
+    offset: usize,
 }
 
 /// Blocks (of 16 rows) compressed at once by [`encode_exr_rows`].
@@ -184,11 +193,15 @@ pub fn encode_exr_rows_to<W: Write + Seek>(
 /// Fills the rows of one absolute row y, channel by channel (stitch reads them from tiles).
 type RowFn<'a> = dyn FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError> + 'a;
 
+/// Writes absolute row y of a frame in memory into a block, channel by channel.
+type LineFn<'a> = dyn Fn(u32, &mut BlockBuf) + Sync + 'a;
+
 /// Where a block's rows come from: a caller producing them in order (stitch), or a frame in
-/// memory whose rows any thread may read (a render), so blocks are also gathered in parallel.
+/// memory whose rows any thread may read (a render), so blocks are also gathered in parallel,
+/// each straight from the frame's buffers into the block's bytes.
 enum Rows<'a> {
     Sequential(&'a mut RowFn<'a>),
-    Parallel(&'a (dyn Fn(u32, &mut [Vec<f32>]) + Sync)),
+    Parallel(&'a LineFn<'a>),
 }
 
 /// One file's header and how its blocks are laid out.
@@ -197,6 +210,8 @@ struct Spec {
     region: Rect,
     /// Per channel (file order): stored as 16-bit float.
     half: Vec<bool>,
+    /// Bytes of one line of a block: every channel's samples.
+    line_bytes: usize,
 }
 
 impl Spec {
@@ -239,60 +254,161 @@ impl Spec {
                 (0, 0),
                 (full.0 as usize, full.1 as usize),
             ));
+        let line_bytes = half.iter().map(|&h| if h { 2 } else { 4 } * w).sum();
         Ok(Spec {
             header,
             region,
             half,
+            line_bytes,
         })
     }
 
-    /// The uncompressed bytes of the block of `height` rows at region row `by`: its lines in
-    /// order, each line its channels in order, each channel's samples native-endian (what
-    /// `UncompressedBlock` holds), the rows read into `rows`.
-    fn block_bytes(
+    /// Whether blocks are ZIP's, which soltex compresses itself ([`zip_words`]).
+    fn zip(&self) -> bool {
+        self.header.compression == Compression::ZIP16
+    }
+
+    /// Fills `block` with the uncompressed block of `height` rows at region row `by`, each row
+    /// written by `line` (its channels in order) through a [`BlockBuf`]: the lines in order,
+    /// each line its channels in order, each sample in order — as 16-bit words for ZIP
+    /// ([`zip_words`]), as native-endian bytes otherwise (what `UncompressedBlock` holds).
+    fn fill_block(
         &self,
         by: usize,
         height: usize,
-        rows: &mut [Vec<f32>],
-        mut fill: impl FnMut(u32, &mut [Vec<f32>]) -> Result<(), ImageError>,
-    ) -> Result<Vec<u8>, ImageError> {
-        let mut data = Vec::with_capacity(height * rows.len() * self.region.width() as usize * 4);
+        block: &mut BlockData,
+        mut line: impl FnMut(u32, &mut BlockBuf) -> Result<(), ImageError>,
+    ) -> Result<(), ImageError> {
+        // Every word or byte is written below: a reused buffer's old contents do not survive.
+        let len = height * self.line_bytes;
+        let target = if self.zip() {
+            block.words.resize(len / 2, 0);
+            Target::Words(&mut block.words)
+        } else {
+            block.bytes.resize(len, 0);
+            Target::Bytes(&mut block.bytes)
+        };
+        let mut buf = BlockBuf {
+            target,
+            half: &self.half,
+            at: 0,
+            channel: 0,
+        };
         for dy in 0..height {
-            fill(self.region.y0 + (by + dy) as u32, rows)?;
-            for (samples, &half) in rows.iter().zip(&self.half) {
-                if half {
-                    for &v in samples {
-                        data.extend_from_slice(&f16::from_f32(v).to_ne_bytes());
-                    }
-                } else {
-                    for &v in samples {
-                        data.extend_from_slice(&v.to_ne_bytes());
-                    }
-                }
-            }
+            line(self.region.y0 + (by + dy) as u32, &mut buf)?;
         }
-        Ok(data)
+        debug_assert_eq!(buf.at, len, "every channel of every line");
+        Ok(())
     }
 
-    /// Compresses one block into the chunk the file holds.
+    /// Compresses one block (`block` from [`Spec::fill_block`]) into the chunk the file holds.
     fn chunk(
         &self,
         headers: &[exr::meta::header::Header],
         index: exr::block::BlockIndex,
-        data: Vec<u8>,
+        block: &mut BlockData,
+        scratch: &mut ZipScratch,
     ) -> exr::error::Result<exr::block::chunk::Chunk> {
         use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
-        if cfg!(target_endian = "little") && self.header.compression == Compression::ZIP16 {
+        if self.zip() {
             let y = index.pixel_position.y() as i32 + self.region.y0 as i32;
             return Ok(Chunk {
                 layer_index: 0,
                 compressed_block: CompressedBlock::ScanLine(CompressedScanLineBlock {
                     y_coordinate: y,
-                    compressed_pixels_le: zip_le(data),
+                    compressed_pixels_le: zip_words(&block.words, scratch),
                 }),
             });
         }
+        let data = std::mem::take(&mut block.bytes);
         exr::block::UncompressedBlock { index, data }.compress_to_chunk(headers)
+    }
+}
+
+/// A block's uncompressed samples: `words` for ZIP, `bytes` otherwise ([`Spec::fill_block`]).
+#[derive(Default)]
+struct BlockData {
+    words: Vec<u16>,
+    bytes: Vec<u8>,
+}
+
+/// Where [`BlockBuf`] writes.
+enum Target<'b> {
+    /// Each sample as little-endian 16-bit words (a 32-bit float: its low half, then its high
+    /// half), so that word i holds the block's little-endian bytes 2i and 2i + 1.
+    Words(&'b mut [u16]),
+    /// Each sample's native-endian bytes.
+    Bytes(&'b mut [u8]),
+}
+
+/// One block's uncompressed samples, written line by line and channel by channel.
+struct BlockBuf<'b> {
+    target: Target<'b>,
+    /// Per channel (file order): stored as 16-bit float.
+    half: &'b [bool],
+    /// Byte offset of the next channel row, and that channel's index.
+    at: usize,
+    channel: usize,
+}
+
+impl BlockBuf<'_> {
+    /// Appends the next channel's row: sample x is `px[x * stride + offset]`, for every x
+    /// below `px.len() / stride`.
+    fn channel(&mut self, px: &[f32], stride: usize, offset: usize) {
+        let half = self.half[self.channel];
+        self.channel = (self.channel + 1) % self.half.len();
+        let len = px.len() / stride * if half { 2 } else { 4 };
+        let at = self.at;
+        self.at += len;
+        match &mut self.target {
+            Target::Words(w) => {
+                // Every sample is 2 or 4 bytes: a row starts at a whole word.
+                let out = &mut w[at / 2..(at + len) / 2];
+                if half {
+                    let samples = px.iter().skip(offset).step_by(stride);
+                    for (v, o) in samples.zip(out.iter_mut()) {
+                        *o = f16::from_f32(*v).to_bits();
+                    }
+                    return;
+                }
+                // A loop per stride, so that each reads its samples at a constant step.
+                match stride {
+                    1 => words_f32::<1>(px, offset, out),
+                    2 => words_f32::<2>(px, offset, out),
+                    3 => words_f32::<3>(px, offset, out),
+                    4 => words_f32::<4>(px, offset, out),
+                    _ => {
+                        let samples = px.iter().skip(offset).step_by(stride);
+                        for (v, o) in samples.zip(out.chunks_exact_mut(2)) {
+                            let b = v.to_bits();
+                            o.copy_from_slice(&[b as u16, (b >> 16) as u16]);
+                        }
+                    }
+                }
+            }
+            Target::Bytes(bytes) => {
+                let out = &mut bytes[at..at + len];
+                let samples = px.iter().skip(offset).step_by(stride);
+                if half {
+                    for (v, o) in samples.zip(out.chunks_exact_mut(2)) {
+                        o.copy_from_slice(&f16::from_f32(*v).to_ne_bytes());
+                    }
+                } else {
+                    for (v, o) in samples.zip(out.chunks_exact_mut(4)) {
+                        o.copy_from_slice(&v.to_ne_bytes());
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Sample `offset` of each group of `S` floats of `px` as two words, low half first.
+fn words_f32<const S: usize>(px: &[f32], offset: usize, out: &mut [u16]) {
+    assert!(offset < S);
+    for (p, o) in px.chunks_exact(S).zip(out.chunks_exact_mut(2)) {
+        let b = p[offset].to_bits();
+        o.copy_from_slice(&[b as u16, (b >> 16) as u16]);
     }
 }
 
@@ -303,51 +419,122 @@ impl Spec {
 /// features zlib-rs dispatches on change how it compares and slides, not what it finds.
 const ZIP_LEVEL: i32 = 1;
 
-/// OpenEXR's ZIP compression of one block's little-endian bytes (as the `exr` crate and
-/// OpenEXR do it, at [`ZIP_LEVEL`]): the bytes split into even and odd halves, each byte
-/// replaced by its difference to the previous one plus 128, then zlib. A block that would not
-/// shrink is stored as it is, as the format says.
-fn zip_le(raw: Vec<u8>) -> Vec<u8> {
-    let n = raw.len();
-    if n == 0 {
-        return raw;
+/// What a thread reuses from block to block: the predicted bytes, deflate's output and
+/// deflate's state (reset for each block, not
+/// allocated and cleared again).
+struct ZipScratch {
+    predicted: Vec<u8>,
+    z: Vec<u8>,
+    deflate: zlib_rs::Deflate,
+}
+
+impl ZipScratch {
+    fn new() -> ZipScratch {
+        let config = zlib_rs::DeflateConfig {
+            level: ZIP_LEVEL,
+            ..zlib_rs::DeflateConfig::default()
+        };
+        ZipScratch {
+            predicted: Vec::new(),
+            z: Vec::new(),
+            deflate: zlib_rs::Deflate::new_with_config(config),
+        }
     }
-    let mut packed = vec![0u8; n];
-    let (even, odd) = packed.split_at_mut(n.div_ceil(2));
-    for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(raw.chunks_exact(2)) {
-        *e = pair[0];
-        *o = pair[1];
+}
+
+/// OpenEXR's ZIP compression of one block (as the `exr` crate and OpenEXR do it, at
+/// [`ZIP_LEVEL`]) from its little-endian bytes, given as words ([`Target::Words`]): the bytes
+/// split into the even-offset half then the odd one, each byte replaced by its difference to
+/// the previous one plus 128, then zlib. A block that would not shrink is stored as it is, as
+/// the format says.
+fn zip_words(words: &[u16], scratch: &mut ZipScratch) -> Vec<u8> {
+    let h = words.len();
+    if h == 0 {
+        return Vec::new();
     }
-    if n % 2 == 1 {
-        even[even.len() - 1] = raw[n - 1];
+    let n = 2 * h;
+    // Split and predictor in one pass over the words: the even half is the words' low bytes,
+    // the odd half their high bytes, so byte i of either half follows the same byte of word
+    // i - 1 (no carried value: the compiler vectorises it). The even half's first byte is
+    // kept as it is; the odd half's follows the even half's last.
+    scratch.predicted.resize(n, 0);
+    let (even, odd) = scratch.predicted[..n].split_at_mut(h);
+    let (lo, hi) = (|w: u16| w as u8, |w: u16| (w >> 8) as u8);
+    let pairs = words[1..].iter().zip(words);
+    for ((e, o), (&w, &prev)) in even[1..].iter_mut().zip(odd[1..].iter_mut()).zip(pairs) {
+        *e = lo(w).wrapping_sub(lo(prev)).wrapping_add(128);
+        *o = hi(w).wrapping_sub(hi(prev)).wrapping_add(128);
     }
-    // The predictor from a second buffer (one pass the compiler vectorises, no carried value).
-    let mut predicted = vec![0u8; n];
-    predicted[0] = packed[0];
-    for (d, w) in predicted[1..].iter_mut().zip(packed.windows(2)) {
-        *d = w[1].wrapping_sub(w[0]).wrapping_add(128);
+    even[0] = lo(words[0]);
+    odd[0] = hi(words[0])
+        .wrapping_sub(lo(words[h - 1]))
+        .wrapping_add(128);
+    let predicted = &scratch.predicted[..n];
+    // One call with room for any input (compress_bound) finishes the stream. Its bytes are
+    // those of a fresh stream: a reset clears what the last block left. The output buffer is
+    // cleared only when it grows.
+    let bound = zlib_rs::compress_bound(n);
+    if scratch.z.len() < bound {
+        scratch.z.resize(bound, 0);
     }
-    let mut z = vec![0u8; zlib_rs::compress_bound(n)];
-    let config = zlib_rs::DeflateConfig {
-        level: ZIP_LEVEL,
-        ..zlib_rs::DeflateConfig::default()
-    };
-    let (compressed, code) = zlib_rs::compress_slice(&mut z, &predicted, config);
-    let len = compressed.len();
-    // compress_bound leaves room for any input, so deflate cannot run short; were it to fail,
-    // the block is stored uncompressed, which is as valid.
-    debug_assert_eq!(code, zlib_rs::ReturnCode::Ok);
-    if code == zlib_rs::ReturnCode::Ok && len < n {
-        z.truncate(len);
-        z
+    let d = &mut scratch.deflate;
+    d.reset();
+    let status = d.compress(predicted, &mut scratch.z, zlib_rs::DeflateFlush::Finish);
+    let len = d.total_out() as usize;
+    // Were deflate to fail, the block is stored uncompressed, which is as valid.
+    debug_assert_eq!(status, Ok(zlib_rs::Status::StreamEnd));
+    if status == Ok(zlib_rs::Status::StreamEnd) && len < n {
+        scratch.z[..len].to_vec()
     } else {
-        raw
+        words.iter().flat_map(|w| w.to_le_bytes()).collect()
     }
+}
+
+/// What a thread keeps between blocks: a block's samples and [`ZipScratch`].
+struct Scratch {
+    block: BlockData,
+    zip: ZipScratch,
+}
+
+/// Buffers above this size are not kept after a block (a very wide frame's), so that a
+/// thread holds at most a few of them between files.
+const KEEP_SCRATCH_BYTES: usize = 4 << 20;
+
+thread_local! {
+    /// Each rayon worker's [`Scratch`], reused from block to block and from file to file, so
+    /// that its buffers are allocated and cleared once, not once a block.
+    static SCRATCH: std::cell::RefCell<Option<Scratch>> = const { std::cell::RefCell::new(None) };
+}
+
+/// `f` with this thread's [`Scratch`] (a fresh one if it is in use: `f` does not run rayon
+/// work, so that does not happen, but nothing here relies on it).
+fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    let fresh = || Scratch {
+        block: BlockData::default(),
+        zip: ZipScratch::new(),
+    };
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut kept) => {
+            let s = kept.get_or_insert_with(fresh);
+            let r = f(s);
+            if s.block.words.capacity() * 2 > KEEP_SCRATCH_BYTES {
+                s.block.words = Vec::new();
+            }
+            for v in [&mut s.block.bytes, &mut s.zip.predicted, &mut s.zip.z] {
+                if v.capacity() > KEEP_SCRATCH_BYTES {
+                    *v = Vec::new();
+                }
+            }
+            r
+        }
+        Err(_) => f(&mut fresh()),
+    })
 }
 
 /// Blocks (of 16 rows) held at once: gathered (in parallel from a frame), compressed in
 /// parallel, then written in order.
 fn write_blocks<W: Write + Seek>(out: W, spec: &Spec, mut rows: Rows) -> Result<(), ImageError> {
+    use exr::block::chunk::Chunk;
     use exr::block::writer::ChunksWriter;
     use rayon::prelude::*;
     let channels = spec.half.len();
@@ -361,13 +548,21 @@ fn write_blocks<W: Write + Seek>(out: W, spec: &Spec, mut rows: Rows) -> Result<
             exr::block::enumerate_ordered_header_block_indices(headers).collect();
         let mut scratch = vec![vec![0.0f32; width]; channels];
         for batch in blocks.chunks(EXR_BATCH_BLOCKS) {
-            let chunks: Vec<Result<exr::block::chunk::Chunk, ImageError>> = match &mut rows {
+            let chunks: Vec<Result<Chunk, ImageError>> = match &mut rows {
                 Rows::Sequential(row) => {
                     let mut data = Vec::with_capacity(batch.len());
                     for (_, b) in batch {
                         let (by, bh) = (b.pixel_position.y(), b.pixel_size.height());
-                        match spec.block_bytes(by, bh, &mut scratch, &mut **row) {
-                            Ok(d) => data.push(d),
+                        let mut bytes = BlockData::default();
+                        let filled = spec.fill_block(by, bh, &mut bytes, |y, block| {
+                            row(y, &mut scratch)?;
+                            for r in &scratch {
+                                block.channel(r, 1, 0);
+                            }
+                            Ok(())
+                        });
+                        match filled {
+                            Ok(()) => data.push(bytes),
                             Err(e) => {
                                 failure = Some(e);
                                 return Err(exr::error::Error::Aborted);
@@ -377,22 +572,25 @@ fn write_blocks<W: Write + Seek>(out: W, spec: &Spec, mut rows: Rows) -> Result<
                     batch
                         .par_iter()
                         .zip(data)
-                        .map(|((_, b), d)| spec.chunk(headers, *b, d).map_err(exr_err))
+                        .map(|((_, b), mut d)| {
+                            with_scratch(|s| spec.chunk(headers, *b, &mut d, &mut s.zip))
+                                .map_err(exr_err)
+                        })
                         .collect()
                 }
-                Rows::Parallel(fill) => batch
+                Rows::Parallel(line) => batch
                     .par_iter()
-                    .map_init(
-                        || vec![vec![0.0f32; width]; channels],
-                        |rows, (_, b)| {
+                    .map(|(_, b)| {
+                        with_scratch(|s| {
                             let (by, bh) = (b.pixel_position.y(), b.pixel_size.height());
-                            let d = spec.block_bytes(by, bh, rows, |y, r| {
-                                fill(y, r);
+                            spec.fill_block(by, bh, &mut s.block, |y, block| {
+                                line(y, block);
                                 Ok(())
                             })?;
-                            spec.chunk(headers, *b, d).map_err(exr_err)
-                        },
-                    )
+                            spec.chunk(headers, *b, &mut s.block, &mut s.zip)
+                                .map_err(exr_err)
+                        })
+                    })
                     .collect(),
             };
             for ((index, _), chunk) in batch.iter().zip(chunks) {
@@ -617,6 +815,134 @@ mod tests {
         assert_eq!(values(&img, "depth.Z"), f.layers[0].data);
         let full = encode_exr(&f, &OutputOptions::default()).unwrap();
         assert!(encode_exr(&f, &opts).unwrap().len() < full.len());
+    }
+
+    /// OpenEXR's ZIP step as the format describes it, from a block's little-endian bytes: split
+    /// into halves, then the predictor over the split bytes, then zlib at [`ZIP_LEVEL`] (the
+    /// reference [`zip_words`]' single pass over words must equal).
+    fn zip_reference(raw: &[u8]) -> Vec<u8> {
+        let n = raw.len();
+        let mut split: Vec<u8> = raw.iter().step_by(2).copied().collect();
+        split.extend(raw.iter().skip(1).step_by(2));
+        let mut predicted = split.clone();
+        for i in 1..n {
+            predicted[i] = split[i].wrapping_sub(split[i - 1]).wrapping_add(128);
+        }
+        let mut z = vec![0u8; zlib_rs::compress_bound(n)];
+        let config = zlib_rs::DeflateConfig {
+            level: ZIP_LEVEL,
+            ..zlib_rs::DeflateConfig::default()
+        };
+        let (out, code) = zlib_rs::compress_slice(&mut z, &predicted, config);
+        assert_eq!(code, zlib_rs::ReturnCode::Ok);
+        if out.len() < n {
+            out.to_vec()
+        } else {
+            raw.to_vec()
+        }
+    }
+
+    fn words_of(raw: &[u8]) -> Vec<u16> {
+        raw.chunks_exact(2)
+            .map(|p| u16::from_le_bytes([p[0], p[1]]))
+            .collect()
+    }
+
+    #[test]
+    fn zip_words_is_the_format_s_split_predictor_and_zlib() {
+        // Smooth (compresses), noisy (stored as it is), tiny, and one scratch reused for all of
+        // them in turn, larger blocks after smaller ones and back.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        };
+        let smooth: Vec<u8> = (0..40_000u32)
+            .flat_map(|i| (100.0 + (i as f32 * 0.01).sin()).to_le_bytes())
+            .collect();
+        let noisy: Vec<u8> = (0..10_000).map(|_| noise()).collect();
+        let blocks = [
+            smooth.clone(),
+            noisy,
+            vec![7, 200],
+            smooth[..4096].to_vec(),
+            smooth,
+        ];
+        let mut scratch = ZipScratch::new();
+        for raw in &blocks {
+            let want = zip_reference(raw);
+            assert_eq!(
+                zip_words(&words_of(raw), &mut scratch),
+                want,
+                "{} bytes",
+                raw.len()
+            );
+        }
+        assert_eq!(
+            zip_words(&words_of(&blocks[1]), &mut scratch),
+            blocks[1],
+            "stored"
+        );
+        assert!(zip_words(&words_of(&blocks[0]), &mut scratch).len() < blocks[0].len() * 9 / 10);
+        assert!(zip_words(&[], &mut scratch).is_empty());
+    }
+
+    #[test]
+    fn incompressible_and_very_wide_blocks_read_back() {
+        // Noise in every channel: ZIP blocks that do not shrink are stored as they are. A frame
+        // 70 000 pixels wide: blocks above KEEP_SCRATCH_BYTES, whose buffers are not kept.
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            f32::from_bits((x as u32 & 0x807f_ffff) | 0x3f00_0000)
+        };
+        for (w, h) in [(61u32, 37u32), (70_000, 3)] {
+            let n = (w * h) as usize;
+            let mut f = Frame::filled(w, h, glam::Vec3::ZERO);
+            for p in f.rgba.iter_mut() {
+                *p = [noise(), noise(), noise(), noise()];
+            }
+            f.layers.push(FrameLayer {
+                name: "normal",
+                channels: &["X", "Y", "Z"],
+                data: (0..n * 3).map(|_| noise()).collect(),
+            });
+            for half in [false, true] {
+                let opts = OutputOptions {
+                    half,
+                    ..OutputOptions::default()
+                };
+                let bytes = encode_exr(&f, &opts).unwrap();
+                let img = read_back(&bytes);
+                for (k, ch) in ["R", "G", "B", "A"].into_iter().enumerate() {
+                    let want: Vec<f32> = f
+                        .rgba
+                        .iter()
+                        .map(|p| {
+                            if half {
+                                f16::from_f32(p[k]).to_f32()
+                            } else {
+                                p[k]
+                            }
+                        })
+                        .collect();
+                    assert_eq!(values(&img, ch), want, "{w}x{h} half {half} {ch}");
+                }
+                let ny: Vec<f32> = f.layers[0]
+                    .data
+                    .iter()
+                    .skip(1)
+                    .step_by(3)
+                    .copied()
+                    .collect();
+                assert_eq!(channel(&img, "normal.Y"), ny, "{w}x{h} half {half}");
+                assert_eq!(bytes, encode_exr(&f, &opts).unwrap(), "deterministic");
+            }
+        }
     }
 
     #[test]
