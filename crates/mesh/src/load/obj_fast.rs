@@ -32,10 +32,15 @@ pub(super) fn parse(bytes: &[u8]) -> Option<Vec<tobj::Model>> {
     if !bytes.is_ascii() {
         return None;
     }
-    let text = std::str::from_utf8(bytes).ok()?;
     let mut st = State::default();
-    for line in text.split('\n') {
-        st.line(line)?;
+    // One pass over the bytes: each line is read where it stands (no line or word is copied
+    // or split out first), numbers and indices as their digits go by.
+    let mut c = Cursor { b: bytes, i: 0 };
+    loop {
+        st.line(&mut c)?;
+        if c.i >= bytes.len() {
+            break;
+        }
     }
     st.pop_model()?;
     Some(st.models)
@@ -59,65 +64,92 @@ struct State {
     dedup: Dedup,
 }
 
+/// Unicode's ASCII white space (`split_whitespace`'s): space, tab, LF, VT, FF, CR.
 fn is_space(b: u8) -> bool {
-    matches!(b, b' ' | b'\t' | b'\n' | b'\x0B' | b'\x0C' | b'\r')
+    b == b' ' || b.wrapping_sub(b'\t') < 5
 }
 
-/// The words of an ASCII line, found byte by byte (no UTF-8 decoding: the file is ASCII).
-fn words(line: &str) -> Words<'_> {
-    Words { line, at: 0 }
+/// A position in the file's bytes. Lines end at `\n`; words are separated by [`is_space`]
+/// bytes, so none runs past the end of its line.
+struct Cursor<'a> {
+    b: &'a [u8],
+    i: usize,
 }
 
-struct Words<'a> {
-    line: &'a str,
-    at: usize,
-}
+impl<'a> Cursor<'a> {
+    /// Past the white space before the next word of this line (not past its `\n`).
+    fn skip_blank(&mut self) {
+        while let Some(&x) = self.b.get(self.i) {
+            if x == b'\n' || !is_space(x) {
+                break;
+            }
+            self.i += 1;
+        }
+    }
 
-impl<'a> Iterator for Words<'a> {
-    type Item = &'a str;
+    /// The next word of this line, if it has one.
+    fn word(&mut self) -> Option<&'a [u8]> {
+        self.skip_blank();
+        let start = self.i;
+        while self.b.get(self.i).is_some_and(|&x| !is_space(x)) {
+            self.i += 1;
+        }
+        (self.i > start).then(|| &self.b[start..self.i])
+    }
 
-    fn next(&mut self) -> Option<&'a str> {
-        let b = self.line.as_bytes();
-        let mut i = self.at;
-        while i < b.len() && is_space(b[i]) {
-            i += 1;
+    /// To the start of the next line (or the end of the file).
+    fn next_line(&mut self) {
+        self.i = match self.b[self.i.min(self.b.len())..]
+            .iter()
+            .position(|&x| x == b'\n')
+        {
+            Some(k) => self.i + k + 1,
+            None => self.b.len(),
+        };
+    }
+
+    /// The next word as `tobj` reads a number (Rust's `f32` parser); `None` if the line has
+    /// no more words or the word is not a number.
+    fn float(&mut self) -> Option<f32> {
+        self.skip_blank();
+        if let Some((v, len)) = short_decimal(&self.b[self.i..]) {
+            let end = self.i + len;
+            if self.b.get(end).is_none_or(|&x| is_space(x)) {
+                self.i = end;
+                return Some(v);
+            }
         }
-        if i == b.len() {
-            self.at = i;
-            return None;
-        }
-        let start = i;
-        while i < b.len() && !is_space(b[i]) {
-            i += 1;
-        }
-        self.at = i;
-        // Both ends are at ASCII bytes (or the end), so they are character boundaries.
-        self.line.get(start..i)
+        std::str::from_utf8(self.word()?).ok()?.parse().ok()
     }
 }
 
 impl State {
-    fn line(&mut self, line: &str) -> Option<()> {
-        let mut w = words(line);
-        match w.next() {
-            None | Some("#") => {}
-            Some("v") => {
-                floats(&mut w, &mut self.pos, 3)?;
-                if w.next().is_some() {
+    /// Reads the line at `c`, leaving `c` at the start of the next one.
+    fn line(&mut self, c: &mut Cursor) -> Option<()> {
+        let start = c.i;
+        match c.word() {
+            None | Some(b"#") => {}
+            Some(b"v") => {
+                floats(c, &mut self.pos, 3)?;
+                if c.word().is_some() {
                     return None; // a weight or colours: tobj's rules
                 }
             }
-            Some("vt") => floats(&mut w, &mut self.texcoord, 2)?,
-            Some("vn") => floats(&mut w, &mut self.normal, 3)?,
-            Some("f") | Some("l") => {
+            Some(b"vt") => floats(c, &mut self.texcoord, 2)?,
+            Some(b"vn") => floats(c, &mut self.normal, 3)?,
+            Some(b"f") | Some(b"l") => {
                 let counts = [
                     self.pos.len() / 3,
                     self.texcoord.len() / 2,
                     self.normal.len() / 3,
                 ];
                 let before = self.corners.len();
-                for word in w {
-                    self.corners.push(corner(word, counts)?);
+                loop {
+                    c.skip_blank();
+                    if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
+                        break;
+                    }
+                    self.corners.push(corner(c, counts)?);
                 }
                 let n = self.corners.len() - before;
                 if n == 0 {
@@ -125,21 +157,23 @@ impl State {
                 }
                 self.arities.push(u32::try_from(n).ok()?);
             }
-            Some("o") | Some("g") => {
+            Some(b"o") | Some(b"g") => {
                 if !self.arities.is_empty() {
                     self.pop_model()?;
                 }
+                let line = line_text(c.b, start)?;
                 let name = line[1..].trim();
                 self.name = (!name.is_empty()).then(|| name.to_string());
             }
-            Some("usemtl") => {
-                let (_, name) = line.split_once(' ')?;
+            Some(b"usemtl") => {
+                let (_, name) = line_text(c.b, start)?.split_once(' ')?;
                 if name.trim().is_empty() {
                     return None;
                 }
             }
             Some(_) => {}
         }
+        c.next_line();
         Some(())
     }
 
@@ -206,58 +240,110 @@ impl State {
     }
 }
 
-/// Exactly `n` numbers from `w` onto `out` (`tobj`'s `parse_floatn`: words after them are
-/// the caller's).
-fn floats<'a>(w: &mut impl Iterator<Item = &'a str>, out: &mut Vec<f32>, n: usize) -> Option<()> {
+/// The line starting at byte `start`, without its `\n`, as text (the file is ASCII).
+fn line_text(b: &[u8], start: usize) -> Option<&str> {
+    let rest = &b[start..];
+    let end = rest.iter().position(|&x| x == b'\n').unwrap_or(rest.len());
+    std::str::from_utf8(&rest[..end]).ok()
+}
+
+/// Exactly `n` numbers from the line onto `out` (`tobj`'s `parse_floatn`: words after them
+/// are the caller's).
+fn floats(c: &mut Cursor, out: &mut Vec<f32>, n: usize) -> Option<()> {
     for _ in 0..n {
-        out.push(w.next()?.parse().ok()?);
+        out.push(c.float()?);
     }
     Some(())
 }
 
-/// One face vertex `v`, `v/vt`, `v//vn` or `v/vt/vn`, negative indices relative to `counts`
-/// (positions, texture coordinates, normals read so far). Only indices `tobj` would take as
-/// they are (1-based, or negative and inside what was read) are accepted here; an index of 0
-/// or one past the start is left to `tobj`. Whether an index is below the counts at the end of
-/// the object is checked then.
-fn corner(word: &str, counts: [usize; 3]) -> Option<Corner> {
-    let mut c = [MISSING; 3];
-    for (k, part) in word.as_bytes().split(|&b| b == b'/').enumerate() {
-        if k >= 3 {
-            return None;
-        }
-        if part.is_empty() {
-            continue;
-        }
-        let x = integer(part)?;
-        let i = if x < 0 { counts[k] as i64 + x } else { x - 1 };
-        if !(0..i64::from(MISSING)).contains(&i) {
-            return None;
-        }
-        c[k] = i as u32;
-    }
-    Some(c)
-}
+/// Powers of ten that are exact in `f32`.
+const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
 
-/// `[+-]digits` as `i64::from_str` reads it; `None` for anything else or above 2^40 (no OBJ
-/// this reader takes has such an index: it is left to `tobj`).
-fn integer(s: &[u8]) -> Option<i64> {
-    let (negative, digits) = match s.split_first()? {
-        (b'-', rest) => (true, rest),
-        (b'+', rest) => (false, rest),
-        _ => (false, s),
+/// The number at the start of `s` if it is a short decimal — `[+-]digits[.digits]` or
+/// `[+-].digits`, at most 2^24 once the point is dropped and at most 10 digits after it —
+/// and how many bytes it takes; `None` for anything else (the caller then asks Rust's
+/// parser). Exactly what Rust's parser gives: with m and 10^k both exact in `f32`, the one
+/// rounding of m / 10^k is the correctly rounded value of the decimal (Clinger's fast path,
+/// which Rust's parser also takes for these; the sign applies after, as there).
+fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
+    let (negative, mut i) = match s.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
     };
-    if digits.is_empty() || digits.len() > 12 {
+    let (mut m, whole) = digits(&s[i..], 0);
+    i += whole;
+    let mut frac = 0;
+    if s.get(i) == Some(&b'.') {
+        (m, frac) = digits(&s[i + 1..], m);
+        i += 1 + frac;
+    }
+    if whole + frac == 0 || whole + frac > 19 || m > 1 << 24 || frac >= POW10.len() {
         return None;
     }
-    let mut x: i64 = 0;
-    for &d in digits {
-        if !d.is_ascii_digit() {
-            return None;
+    let v = m as f32 / POW10[frac];
+    Some((if negative { -v } else { v }, i))
+}
+
+/// The decimal digits at the start of `s` appended to `m` (`m = 10 m + d` for each, wrapping)
+/// and how many there are: the caller bounds that count, so that `m` has not wrapped in
+/// what it takes (at most 19 digits in all).
+#[inline(always)]
+fn digits(s: &[u8], mut m: u64) -> (u64, usize) {
+    let mut n = 0;
+    while let Some(&x) = s.get(n) {
+        let d = x.wrapping_sub(b'0');
+        if d > 9 {
+            break;
         }
-        x = x * 10 + i64::from(d - b'0');
+        m = m.wrapping_mul(10).wrapping_add(u64::from(d));
+        n += 1;
     }
-    Some(if negative { -x } else { x })
+    (m, n)
+}
+
+/// The face vertex at `c` — `v`, `v/vt`, `v//vn` or `v/vt/vn`, read to the end of its word —
+/// negative indices relative to `counts` (positions, texture coordinates, normals read so
+/// far). Only indices `tobj` would take as they are (1-based, or negative and inside what was
+/// read) are accepted here; an index of 0 or one past the start is left to `tobj`, as is any
+/// word with another byte in it. Whether an index is below the counts at the end of the
+/// object is checked then.
+fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
+    let mut out = [MISSING; 3];
+    for (k, slot) in out.iter_mut().enumerate() {
+        // One part: empty, or `[+-]digits` as `i64::from_str` reads it (at most 12 digits:
+        // no OBJ this reader takes has a larger index; it is left to `tobj`).
+        let sign = c.b.get(c.i).filter(|&&x| x == b'-' || x == b'+').copied();
+        c.i += usize::from(sign.is_some());
+        let start = c.i;
+        let mut x: i64 = 0;
+        while let Some(&d) = c.b.get(c.i).filter(|d| d.is_ascii_digit()) {
+            x = x * 10 + i64::from(d - b'0');
+            c.i += 1;
+            if c.i - start > 12 {
+                return None;
+            }
+        }
+        let digits = c.i - start;
+        if digits == 0 && sign.is_some() {
+            return None; // a sign alone
+        }
+        if digits > 0 {
+            let x = if sign == Some(b'-') { -x } else { x };
+            let i = if x < 0 { counts[k] as i64 + x } else { x - 1 };
+            if !(0..i64::from(MISSING)).contains(&i) {
+                return None;
+            }
+            *slot = i as u32;
+        }
+        match c.b.get(c.i) {
+            None => return Some(out),
+            Some(&x) if is_space(x) => return Some(out),
+            Some(b'/') if k < 2 => c.i += 1,
+            _ => return None, // a fourth part, or a byte no index has
+        }
+    }
+    None
 }
 
 /// The vertex numbering of one object: the distinct corners in order of first use. The first

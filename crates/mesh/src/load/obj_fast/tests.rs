@@ -86,9 +86,27 @@ fn check(bytes: &[u8]) -> Result<bool, String> {
 
 fn number(r: &mut Rng, clean: bool, bad: u64) -> String {
     let forms = [
-        "1", "-0.5", "1e3", "+2", ".5", "3.", "-1.25E-2", "0", "-0", "7.000001",
+        "1",
+        "-0.5",
+        "1e3",
+        "+2",
+        ".5",
+        "3.",
+        "-1.25E-2",
+        "0",
+        "-0",
+        "7.000001",
+        "-0.123457",
+        "16.777216",
+        "16.777217",
+        "+.5",
+        "0.0000000001",
+        "0.00000000001",
+        "123456789",
     ];
-    let bad_forms = ["nan", "inf", "x", "1,5", "--1", "", "0x1", "1e", "\\"];
+    let bad_forms = [
+        "nan", "inf", "x", "1,5", "--1", "", "0x1", "1e", "\\", ".", "-", "+", "1.2.3", "1-",
+    ];
     if !clean && r.chance(bad) {
         return r.pick(&bad_forms).to_string();
     }
@@ -104,7 +122,22 @@ fn corner(r: &mut Rng, counts: [usize; 3], clean: bool, bad: u64) -> String {
     let index = |r: &mut Rng, n: usize| -> String {
         if !clean && r.chance(bad) {
             return r
-                .pick(&["0", "-0", "99999", "-99999", "x", "+1", "1.0", ""])
+                .pick(&[
+                    "0",
+                    "-0",
+                    "99999",
+                    "-99999",
+                    "x",
+                    "+1",
+                    "1.0",
+                    "",
+                    "+",
+                    "-",
+                    "1+",
+                    "1-1",
+                    "0000000000001",
+                    "1234567890123",
+                ])
                 .to_string();
         }
         if n == 0 {
@@ -372,4 +405,66 @@ fn the_model_fuzz_corpus_reads_as_tobj_reads_it() {
         n += 1;
     }
     assert!(n > 0, "the corpus {} is empty", dir.display());
+}
+
+#[test]
+fn short_decimals_are_rust_s_f32s() {
+    // Every string of a sign, digits, a point and digits that the fast path takes gives Rust's
+    // f32, bit for bit; the ones it leaves are left whole (and Rust's parser reads them).
+    let mut r = Rng(0x5DEE_CE66_D1CE_4E5B);
+    let mut taken = 0;
+    let digit = |r: &mut Rng| char::from(b'0' + r.below(10) as u8);
+    for _ in 0..300_000 {
+        let mut s = String::new();
+        match r.below(4) {
+            0 => s.push('-'),
+            1 => s.push('+'),
+            _ => {}
+        }
+        for _ in 0..r.below(10) {
+            s.push(digit(&mut r));
+        }
+        if r.chance(80) {
+            s.push('.');
+            for _ in 0..r.below(13) {
+                s.push(digit(&mut r));
+            }
+        }
+        match super::short_decimal(s.as_bytes()) {
+            Some((v, len)) => {
+                assert_eq!(len, s.len(), "{s}: the whole word");
+                let want: f32 = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
+                assert_eq!(v.to_bits(), want.to_bits(), "{s}");
+                taken += 1;
+            }
+            None => {}
+        }
+    }
+    assert!(taken > 50_000, "taken {taken}");
+    for (s, fast) in [
+        ("16777216", true),
+        ("16777217", false),
+        ("1677721.6", true),
+        ("0.0000000001", true),
+        ("0.00000000001", false),
+        ("0000000000000000001", true),
+        ("00000000000000000001", false),
+        ("-0", true),
+        (".5", true),
+        ("5.", true),
+        ("+.5", true),
+        (".", false),
+        ("-", false),
+        ("", false),
+    ] {
+        let got = super::short_decimal(s.as_bytes());
+        assert_eq!(got.is_some(), fast, "{s}");
+        if let Some((v, _)) = got {
+            assert_eq!(v.to_bits(), s.parse::<f32>().unwrap().to_bits(), "{s}");
+        }
+    }
+    assert_eq!(
+        super::short_decimal(b"-0").unwrap().0.to_bits(),
+        (-0.0f32).to_bits()
+    );
 }
