@@ -430,14 +430,11 @@ fn short_decimals_are_rust_s_f32s() {
                 s.push(digit(&mut r));
             }
         }
-        match super::short_decimal(s.as_bytes()) {
-            Some((v, len)) => {
-                assert_eq!(len, s.len(), "{s}: the whole word");
-                let want: f32 = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
-                assert_eq!(v.to_bits(), want.to_bits(), "{s}");
-                taken += 1;
-            }
-            None => {}
+        if let Some((v, len)) = super::short_decimal(s.as_bytes()) {
+            assert_eq!(len, s.len(), "{s}: the whole word");
+            let want: f32 = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
+            assert_eq!(v.to_bits(), want.to_bits(), "{s}");
+            taken += 1;
         }
     }
     assert!(taken > 50_000, "taken {taken}");
