@@ -97,6 +97,11 @@ pub(super) fn meshes_of(path: &Path, models: &[tobj::Model]) -> Result<Mesh, Mes
         fill_normals(&mut mesh, given);
         parts.push(mesh);
     }
+    // One object (the usual file) is the mesh itself: merging it would copy every buffer to
+    // give the same values.
+    if parts.len() == 1 {
+        return Ok(parts.pop().unwrap_or_default());
+    }
     let refs: Vec<&Mesh> = parts.iter().collect();
     Ok(Mesh::merge(&refs))
 }
