@@ -112,7 +112,7 @@ impl<'a> Cursor<'a> {
     /// no more words or the word is not a number.
     fn float(&mut self) -> Option<f32> {
         self.skip_blank();
-        if let Some((v, len)) = short_decimal(&self.b[self.i..]) {
+        if let Some((v, len)) = number(&self.b[self.i..]) {
             let end = self.i + len;
             if self.b.get(end).is_none_or(|&x| is_space(x)) {
                 self.i = end;
@@ -256,50 +256,16 @@ fn floats(c: &mut Cursor, out: &mut Vec<f32>, n: usize) -> Option<()> {
     Some(())
 }
 
-/// Powers of ten that are exact in `f32`.
-const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
-
-/// The number at the start of `s` if it is a short decimal — `[+-]digits[.digits]` or
-/// `[+-].digits`, at most 2^24 once the point is dropped and at most 10 digits after it —
-/// and how many bytes it takes; `None` for anything else (the caller then asks Rust's
-/// parser). Exactly what Rust's parser gives: with m and 10^k both exact in `f32`, the one
-/// rounding of m / 10^k is the correctly rounded value of the decimal (Clinger's fast path,
-/// which Rust's parser also takes for these; the sign applies after, as there).
-fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
-    let (negative, mut i) = match s.first() {
-        Some(b'-') => (true, 1),
-        Some(b'+') => (false, 1),
-        _ => (false, 0),
-    };
-    let (mut m, whole) = digits(&s[i..], 0);
-    i += whole;
-    let mut frac = 0;
-    if s.get(i) == Some(&b'.') {
-        (m, frac) = digits(&s[i + 1..], m);
-        i += 1 + frac;
+/// The finite number at the start of `s` and how many bytes it takes, as Rust's parser reads
+/// it (`fast-float2`, the same correctly rounded algorithm); `None` for anything else — no
+/// number there, or infinities and NaNs, whose spellings and signs the caller leaves to Rust's
+/// parser on the whole word.
+#[inline]
+fn number(s: &[u8]) -> Option<(f32, usize)> {
+    match fast_float2::parse_partial::<f32, _>(s) {
+        Ok((v, len)) if v.is_finite() => Some((v, len)),
+        _ => None,
     }
-    if whole + frac == 0 || whole + frac > 19 || m > 1 << 24 || frac >= POW10.len() {
-        return None;
-    }
-    let v = m as f32 / POW10[frac];
-    Some((if negative { -v } else { v }, i))
-}
-
-/// The decimal digits at the start of `s` appended to `m` (`m = 10 m + d` for each, wrapping)
-/// and how many there are: the caller bounds that count, so that `m` has not wrapped in
-/// what it takes (at most 19 digits in all).
-#[inline(always)]
-fn digits(s: &[u8], mut m: u64) -> (u64, usize) {
-    let mut n = 0;
-    while let Some(&x) = s.get(n) {
-        let d = x.wrapping_sub(b'0');
-        if d > 9 {
-            break;
-        }
-        m = m.wrapping_mul(10).wrapping_add(u64::from(d));
-        n += 1;
-    }
-    (m, n)
 }
 
 /// The face vertex at `c` — `v`, `v/vt`, `v//vn` or `v/vt/vn`, read to the end of its word —

@@ -408,9 +408,9 @@ fn the_model_fuzz_corpus_reads_as_tobj_reads_it() {
 }
 
 #[test]
-fn short_decimals_are_rust_s_f32s() {
-    // Every string of a sign, digits, a point and digits that the fast path takes gives Rust's
-    // f32, bit for bit; the ones it leaves are left whole (and Rust's parser reads them).
+fn numbers_are_rust_s_f32s() {
+    // Every word of a sign, digits, a point, digits and an exponent that `number` reads whole
+    // gives Rust's f32, bit for bit; every word Rust reads as a finite f32, `number` reads whole.
     let mut r = Rng(0x5DEE_CE66_D1CE_4E5B);
     let mut taken = 0;
     let digit = |r: &mut Rng| char::from(b'0' + r.below(10) as u8);
@@ -421,7 +421,7 @@ fn short_decimals_are_rust_s_f32s() {
             1 => s.push('+'),
             _ => {}
         }
-        for _ in 0..r.below(10) {
+        for _ in 0..r.below(12) {
             s.push(digit(&mut r));
         }
         if r.chance(80) {
@@ -430,38 +430,53 @@ fn short_decimals_are_rust_s_f32s() {
                 s.push(digit(&mut r));
             }
         }
-        if let Some((v, len)) = super::short_decimal(s.as_bytes()) {
-            assert_eq!(len, s.len(), "{s}: the whole word");
-            let want: f32 = s.parse().unwrap_or_else(|e| panic!("{s}: {e}"));
-            assert_eq!(v.to_bits(), want.to_bits(), "{s}");
-            taken += 1;
+        if r.chance(10) {
+            s.push(['e', 'E'][r.below(2) as usize]);
+            match r.below(3) {
+                0 => s.push('-'),
+                1 => s.push('+'),
+                _ => {}
+            }
+            for _ in 0..r.below(3) {
+                s.push(digit(&mut r));
+            }
+        }
+        let want = s.parse::<f32>().ok().filter(|v| v.is_finite());
+        match super::number(s.as_bytes()) {
+            Some((v, len)) if len == s.len() => {
+                let want = want.unwrap_or_else(|| panic!("{s}: Rust does not read it"));
+                assert_eq!(v.to_bits(), want.to_bits(), "{s}");
+                taken += 1;
+            }
+            _ => assert!(want.is_none(), "{s}: Rust reads it, `number` does not"),
         }
     }
-    assert!(taken > 50_000, "taken {taken}");
-    for (s, fast) in [
+    assert!(taken > 100_000, "taken {taken}");
+    for (s, whole) in [
         ("16777216", true),
-        ("16777217", false),
-        ("1677721.6", true),
-        ("0.0000000001", true),
-        ("0.00000000001", false),
-        ("0000000000000000001", true),
-        ("00000000000000000001", false),
+        ("16777217", true),
+        ("1e-50", true),
+        ("3.4028236e38", false),
+        ("0.00000000001", true),
         ("-0", true),
         (".5", true),
         ("5.", true),
         ("+.5", true),
+        ("1e", false),
+        ("inf", false),
+        ("-nan", false),
         (".", false),
         ("-", false),
         ("", false),
     ] {
-        let got = super::short_decimal(s.as_bytes());
-        assert_eq!(got.is_some(), fast, "{s}");
+        let got = super::number(s.as_bytes()).filter(|&(_, len)| len == s.len());
+        assert_eq!(got.is_some(), whole, "{s}");
         if let Some((v, _)) = got {
             assert_eq!(v.to_bits(), s.parse::<f32>().unwrap().to_bits(), "{s}");
         }
     }
     assert_eq!(
-        super::short_decimal(b"-0").unwrap().0.to_bits(),
+        super::number(b"-0").unwrap().0.to_bits(),
         (-0.0f32).to_bits()
     );
 }
