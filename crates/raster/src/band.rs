@@ -350,8 +350,66 @@ fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
     let (a, b) = ((sp.c0 + 1).max(sp.k0), (sp.c1 - 1).min(sp.k1));
     if a <= b {
         let (ga, gb) = ((a - kx) as usize, (b - kx) as usize);
-        let mut kh = a as f64 + 0.5;
-        for (d_slot, s_slot) in zd[ga..=gb].iter_mut().zip(&mut zs[ga..=gb]) {
+        let row = Interior {
+            kh: a as f64 + 0.5,
+            inv_n,
+            pa,
+            by,
+            pc,
+            persp,
+            surf,
+        };
+        row.depth(&mut zd[ga..=gb], &mut zs[ga..=gb]);
+    }
+    for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
+        outer_sample(dt, sp, k, right, zd, zs);
+    }
+}
+
+/// The interior samples of one span row (no edge test): the first at `kh·inv_n` with
+/// `kh = k + ½`, depth value `pa·sx + by + pc`, drawn for surface `surf`.
+#[derive(Clone, Copy)]
+struct Interior {
+    kh: f64,
+    inv_n: f64,
+    pa: f64,
+    by: f64,
+    pc: f64,
+    persp: bool,
+    surf: u32,
+}
+
+impl Interior {
+    /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): four at a
+    /// time in SSE2 lanes on x86-64 (part of its baseline), the tail by [`Interior::scalar`].
+    #[inline(always)]
+    fn depth(self, zd: &mut [f32], zs: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let done = self.sse2(zd, zs);
+            let rest = Interior {
+                kh: self.kh + done as f64,
+                ..self
+            };
+            rest.scalar(&mut zd[done..], &mut zs[done..]);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.scalar(zd, zs);
+    }
+
+    /// The reference: sample by sample, `kh` stepped by 1 (exact: `k + ½` with |k| < 2⁵¹).
+    #[inline(always)]
+    fn scalar(self, zd: &mut [f32], zs: &mut [u32]) {
+        let Interior {
+            mut kh,
+            inv_n,
+            pa,
+            by,
+            pc,
+            persp,
+            surf,
+        } = self;
+        for (d_slot, s_slot) in zd.iter_mut().zip(zs) {
             let sx = kh * inv_n;
             kh += 1.0;
             let v = pa * sx + by + pc;
@@ -365,8 +423,68 @@ fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
             }
         }
     }
-    for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
-        outer_sample(dt, sp, k, right, zd, zs);
+
+    /// [`Interior::scalar`] over the first `4·⌊len/4⌋` samples, four per step, and that
+    /// count. The same bits: each lane rounds `kh·inv_n`, then `pa·sx`, `+ by`, `+ pc` in f64
+    /// as the scalar code does (no fused multiply-add), `cvtpd2ps` rounds to nearest as
+    /// `as f32` does, and negating after rounding equals rounding the negation (rounding to
+    /// nearest is symmetric); `v > 0` is the ordered compare (false for NaN); the owner test
+    /// is the scalar one with IEEE `<`/`==` on f32 and an unsigned `<` on the surfaces (both
+    /// sides biased by 2³¹ for the signed compare). Slots are independent, so the lanes
+    /// need no order.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn sse2(self, zd: &mut [f32], zs: &mut [u32]) -> usize {
+        use std::arch::x86_64::*;
+        let len = zd.len().min(zs.len()) / 4 * 4;
+        // Safety: SSE2 is part of the x86-64 baseline; every load and store is of four
+        // slots at `c < len ≤ zd.len(), zs.len()`, `c + 4 ≤ len`, unaligned.
+        unsafe {
+            let inv = _mm_set1_pd(self.inv_n);
+            let (pa, by, pc) = (
+                _mm_set1_pd(self.pa),
+                _mm_set1_pd(self.by),
+                _mm_set1_pd(self.pc),
+            );
+            let four = _mm_set1_pd(4.0);
+            let mut k01 = _mm_set_pd(self.kh + 1.0, self.kh);
+            let mut k23 = _mm_set_pd(self.kh + 3.0, self.kh + 2.0);
+            let zero = _mm_setzero_pd();
+            let neg = _mm_set1_ps(if self.persp { -0.0 } else { 0.0 });
+            let bias = _mm_set1_epi32(i32::MIN);
+            let surf = _mm_set1_epi32(self.surf as i32);
+            let surf_b = _mm_xor_si128(surf, bias);
+            let (pd, ps) = (zd.as_mut_ptr(), zs.as_mut_ptr() as *mut __m128i);
+            let mut c = 0;
+            while c < len {
+                let v01 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(pa, _mm_mul_pd(k01, inv)), by), pc);
+                let v23 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(pa, _mm_mul_pd(k23, inv)), by), pc);
+                k01 = _mm_add_pd(k01, four);
+                k23 = _mm_add_pd(k23, four);
+                // The low 32 bits of each 64-bit compare mask, lanes 0..4.
+                let front = _mm_shuffle_ps::<0x88>(
+                    _mm_castpd_ps(_mm_cmpgt_pd(v01, zero)),
+                    _mm_castpd_ps(_mm_cmpgt_pd(v23, zero)),
+                );
+                let d = _mm_xor_ps(_mm_movelh_ps(_mm_cvtpd_ps(v01), _mm_cvtpd_ps(v23)), neg);
+                let od = _mm_loadu_ps(pd.add(c));
+                let os = _mm_loadu_si128(ps.add(c / 4));
+                let below = _mm_castsi128_ps(_mm_cmplt_epi32(surf_b, _mm_xor_si128(os, bias)));
+                let win = _mm_and_ps(
+                    front,
+                    _mm_or_ps(_mm_cmplt_ps(d, od), _mm_and_ps(_mm_cmpeq_ps(d, od), below)),
+                );
+                if _mm_movemask_ps(win) != 0 {
+                    let nd = _mm_or_ps(_mm_and_ps(win, d), _mm_andnot_ps(win, od));
+                    let wi = _mm_castps_si128(win);
+                    let ns = _mm_or_si128(_mm_and_si128(wi, surf), _mm_andnot_si128(wi, os));
+                    _mm_storeu_ps(pd.add(c), nd);
+                    _mm_storeu_si128(ps.add(c / 4), ns);
+                }
+                c += 4;
+            }
+            len
+        }
     }
 }
 
@@ -744,6 +862,61 @@ pub(crate) fn fragment(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The lanes of `Interior::depth` keep exactly the owners and keys of the scalar loop:
+    /// ties broken by surface (unsigned, across 2³¹), samples at or behind the eye, NaN
+    /// planes, both projections, every tail length.
+    #[test]
+    fn interior_lanes_are_the_scalar_loop() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let keys = [-0.5f32, -0.25, -0.0, 0.0, 0.25, 0.5, 2.0, f32::INFINITY];
+        let surfs = [0u32, 1, 7, 0x7fff_ffff, 0x8000_0000, 0x8000_0001, u32::MAX];
+        let mut differ = 0;
+        for case in 0..4000 {
+            let len = (next() % 23) as usize;
+            let persp = case % 2 == 0;
+            // Planes whose values cross zero inside the row, cross the stored keys, or are NaN.
+            let pa = match next() % 4 {
+                0 => 0.0,
+                1 => 0.25,
+                2 => -0.125,
+                _ => (next() % 1000) as f64 / 997.0 - 0.5,
+            };
+            let pc = if next() % 50 == 0 {
+                f64::NAN
+            } else {
+                (next() % 9) as f64 / 8.0 - 0.5
+            };
+            let row = Interior {
+                kh: (next() % 64) as f64 - 32.5,
+                inv_n: [1.0, 0.5, 0.25, 0.125][(next() % 4) as usize],
+                pa,
+                by: [0.0, 0.125, -0.25][(next() % 3) as usize],
+                pc,
+                persp,
+                surf: surfs[(next() % surfs.len() as u64) as usize],
+            };
+            let zd: Vec<f32> = (0..len).map(|_| keys[(next() % 8) as usize]).collect();
+            let zs: Vec<u32> = (0..len)
+                .map(|_| surfs[(next() % surfs.len() as u64) as usize])
+                .collect();
+            let (mut d1, mut s1) = (zd.clone(), zs.clone());
+            let (mut d2, mut s2) = (zd.clone(), zs.clone());
+            row.scalar(&mut d1, &mut s1);
+            row.depth(&mut d2, &mut s2);
+            let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&d1), &s1), (bits(&d2), &s2), "case {case}");
+            differ += usize::from(bits(&d1) != bits(&zd) || s1 != zs);
+        }
+        // The cases draw something (the test would pass on a loop that never writes).
+        assert!(differ > 1000, "{differ}");
+    }
 
     #[test]
     fn integer_rounding() {
