@@ -647,40 +647,22 @@ fn rasterise_tile(
 
     // Opaque fragments: group each pixel's samples by owner.
     scratch.pix.clear();
-    let full = full_mask(n);
-    let (nu, zs) = (n as usize, &scratch.zs);
-    let wu = width as usize;
-    for ly in 0..rect.height() as usize {
-        for lx in 0..wu {
-            let pix = ly * wu + lx;
-            // The pixel's n sample rows in the grid start at `base + j·wn`.
-            let base = ly * nu * wn + lx * nu;
-            // Common case: one owner (or none) for the whole pixel.
-            let s0 = zs[base];
-            if (0..nu).all(|j| {
-                let r = base + j * wn;
-                zs[r..r + nu].iter().all(|&o| o == s0)
-            }) {
-                if s0 != u32::MAX {
-                    scratch.pix.push((pix as u32, s0, full));
-                }
-                continue;
-            }
-            let first = scratch.pix.len();
-            for j in 0..nu {
-                let r = base + j * wn;
-                for (i, &surf) in zs[r..r + nu].iter().enumerate() {
-                    if surf == u32::MAX {
-                        continue;
-                    }
-                    let bit = 1u64 << (j * nu + i);
-                    match scratch.pix[first..].iter_mut().find(|e| e.1 == surf) {
-                        Some(e) => e.2 |= bit,
-                        None => scratch.pix.push((pix as u32, surf, bit)),
-                    }
-                }
-            }
-        }
+    let grid = Grid {
+        zs: &scratch.zs,
+        width: width as usize,
+        height: rect.height() as usize,
+        wn,
+    };
+    match n {
+        1 => grid.group::<1>(&mut scratch.pix),
+        2 => grid.group::<2>(&mut scratch.pix),
+        3 => grid.group::<3>(&mut scratch.pix),
+        4 => grid.group::<4>(&mut scratch.pix),
+        5 => grid.group::<5>(&mut scratch.pix),
+        6 => grid.group::<6>(&mut scratch.pix),
+        7 => grid.group::<7>(&mut scratch.pix),
+        8 => grid.group::<8>(&mut scratch.pix),
+        _ => unreachable!("render checks the antialiasing 1..=8"),
     }
 
     // Pass 2: layer surfaces keep every sample they cover in front of the opaque one.
@@ -759,6 +741,62 @@ fn rasterise_tile(
     }
     out.rect = rect;
     Ok(())
+}
+
+/// A tile's opaque owners (`zs`, laid out as [`Scratch`] says: `wn` samples a row) over
+/// `width × height` pixels.
+struct Grid<'a> {
+    zs: &'a [u32],
+    width: usize,
+    height: usize,
+    wn: usize,
+}
+
+impl Grid<'_> {
+    /// Appends each pixel's (pixel, owner, mask) entries, pixels in order, owners in the
+    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). A pixel
+    /// with one owner for every sample (or none) is found by one pass of xors over its
+    /// `N × N` owners, which the constant `N` lets the compiler unroll and vectorise.
+    #[inline(never)]
+    fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
+        let (zs, wn) = (self.zs, self.wn);
+        let full = full_mask(N as u32);
+        for ly in 0..self.height {
+            for lx in 0..self.width {
+                let p = ly * self.width + lx;
+                // The pixel's N sample rows in the grid start at `base + j·wn`.
+                let base = ly * N * wn + lx * N;
+                let rows: [&[u32; N]; N] = std::array::from_fn(|j| {
+                    let r = base + j * wn;
+                    zs[r..r + N].try_into().expect("N owners")
+                });
+                let s0 = rows[0][0];
+                let differ = rows
+                    .iter()
+                    .flat_map(|r| r.iter())
+                    .fold(0, |acc, &o| acc | (o ^ s0));
+                if differ == 0 {
+                    if s0 != u32::MAX {
+                        pix.push((p as u32, s0, full));
+                    }
+                    continue;
+                }
+                let first = pix.len();
+                for (j, row) in rows.iter().enumerate() {
+                    for (i, &surf) in row.iter().enumerate() {
+                        if surf == u32::MAX {
+                            continue;
+                        }
+                        let bit = 1u64 << (j * N + i);
+                        match pix[first..].iter_mut().find(|e| e.1 == surf) {
+                            Some(e) => e.2 |= bit,
+                            None => pix.push((p as u32, surf, bit)),
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// The raster point of pixel (px, py) at the centroid of the samples of `mask` (n × n per
