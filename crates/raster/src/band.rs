@@ -653,17 +653,7 @@ fn rasterise_tile(
         height: rect.height() as usize,
         wn,
     };
-    match n {
-        1 => grid.group::<1>(&mut scratch.pix),
-        2 => grid.group::<2>(&mut scratch.pix),
-        3 => grid.group::<3>(&mut scratch.pix),
-        4 => grid.group::<4>(&mut scratch.pix),
-        5 => grid.group::<5>(&mut scratch.pix),
-        6 => grid.group::<6>(&mut scratch.pix),
-        7 => grid.group::<7>(&mut scratch.pix),
-        8 => grid.group::<8>(&mut scratch.pix),
-        _ => unreachable!("render checks the antialiasing 1..=8"),
-    }
+    grid.group_n(n, &mut scratch.pix);
 
     // Pass 2: layer surfaces keep every sample they cover in front of the opaque one.
     scratch.layer.clear();
@@ -753,10 +743,27 @@ struct Grid<'a> {
 }
 
 impl Grid<'_> {
+    /// [`Grid::group`] for `n` samples a side.
+    fn group_n(&self, n: u32, pix: &mut Vec<(u32, u32, u64)>) {
+        match n {
+            1 => self.group::<1>(pix),
+            2 => self.group::<2>(pix),
+            3 => self.group::<3>(pix),
+            4 => self.group::<4>(pix),
+            5 => self.group::<5>(pix),
+            6 => self.group::<6>(pix),
+            7 => self.group::<7>(pix),
+            8 => self.group::<8>(pix),
+            _ => unreachable!("render checks the antialiasing 1..=8"),
+        }
+    }
+
     /// Appends each pixel's (pixel, owner, mask) entries, pixels in order, owners in the
-    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). A pixel
-    /// with one owner for every sample (or none) is found by one pass of xors over its
-    /// `N × N` owners, which the constant `N` lets the compiler unroll and vectorise.
+    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). One
+    /// branch-free pass of xors over the pixel's `N × N` owners (which the constant `N` lets
+    /// the compiler unroll) finds a pixel with one owner (or none) for every sample; in
+    /// another pixel, one pass of compares per distinct owner makes its mask (n ≥ 3; at
+    /// n ≤ 2 the sample-by-sample loop takes fewer instructions, callgrind says).
     #[inline(never)]
     fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn) = (self.zs, self.wn);
@@ -770,6 +777,16 @@ impl Grid<'_> {
                     let r = base + j * wn;
                     zs[r..r + N].try_into().expect("N owners")
                 });
+                // The samples owned by `s`, as mask bits `j·N + i`.
+                let mask_of = |s: u32| {
+                    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
+                        let r = row
+                            .iter()
+                            .enumerate()
+                            .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i));
+                        m | r << (j * N)
+                    })
+                };
                 let s0 = rows[0][0];
                 let differ = rows
                     .iter()
@@ -781,18 +798,36 @@ impl Grid<'_> {
                     }
                     continue;
                 }
-                let first = pix.len();
-                for (j, row) in rows.iter().enumerate() {
-                    for (i, &surf) in row.iter().enumerate() {
-                        if surf == u32::MAX {
-                            continue;
-                        }
-                        let bit = 1u64 << (j * N + i);
-                        match pix[first..].iter_mut().find(|e| e.1 == surf) {
-                            Some(e) => e.2 |= bit,
-                            None => pix.push((p as u32, surf, bit)),
+                if N <= 2 {
+                    // Four samples or fewer: sample by sample (fewer instructions at n = 2).
+                    let first = pix.len();
+                    for (j, row) in rows.iter().enumerate() {
+                        for (i, &surf) in row.iter().enumerate() {
+                            if surf == u32::MAX {
+                                continue;
+                            }
+                            let bit = 1u64 << (j * N + i);
+                            match pix[first..].iter_mut().find(|e| e.1 == surf) {
+                                Some(e) => e.2 |= bit,
+                                None => pix.push((p as u32, surf, bit)),
+                            }
                         }
                     }
+                    continue;
+                }
+                // Owners in the order of their first sample, each with all its samples.
+                let (mut s, mut m, mut left) = (s0, mask_of(s0), full);
+                loop {
+                    if s != u32::MAX {
+                        pix.push((p as u32, s, m));
+                    }
+                    left &= !m;
+                    if left == 0 {
+                        break;
+                    }
+                    let b = left.trailing_zeros() as usize;
+                    s = rows[b / N][b % N];
+                    m = mask_of(s);
                 }
             }
         }
@@ -954,6 +989,72 @@ mod tests {
         }
         // The cases draw something (the test would pass on a loop that never writes).
         assert!(differ > 1000, "{differ}");
+    }
+
+    /// `Grid::group` gives the entries of the sample-by-sample grouping (owners in the order
+    /// of their first sample, no entry for unowned samples) for every n, on grids of few
+    /// owners, so that uniform, mixed and empty pixels all occur.
+    #[test]
+    fn grouping_is_the_sample_by_sample_one() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for n in 1..=8usize {
+            let (width, height) = (5, 3);
+            let wn = width * n;
+            let mut mixed = 0;
+            for _ in 0..40 {
+                let owners = [u32::MAX, 0, 3, 0x8000_0000, 9];
+                let zs: Vec<u32> = (0..wn * height * n)
+                    .map(|g| {
+                        // Runs of one owner along rows, so that whole pixels repeat it.
+                        let pick = if next() % 8 == 0 {
+                            next()
+                        } else {
+                            (g / 7) as u64
+                        };
+                        owners[(pick % owners.len() as u64) as usize]
+                    })
+                    .collect();
+                let mut want = Vec::new();
+                for ly in 0..height {
+                    for lx in 0..width {
+                        let first = want.len();
+                        for j in 0..n {
+                            for i in 0..n {
+                                let o = zs[(ly * n + j) * wn + lx * n + i];
+                                if o == u32::MAX {
+                                    continue;
+                                }
+                                let bit = 1u64 << (j * n + i);
+                                match want[first..]
+                                    .iter_mut()
+                                    .find(|e: &&mut (u32, u32, u64)| e.1 == o)
+                                {
+                                    Some(e) => e.2 |= bit,
+                                    None => want.push(((ly * width + lx) as u32, o, bit)),
+                                }
+                            }
+                        }
+                        mixed += usize::from(want.len() - first > 1);
+                    }
+                }
+                let grid = Grid {
+                    zs: &zs,
+                    width,
+                    height,
+                    wn,
+                };
+                let mut got = Vec::new();
+                grid.group_n(n as u32, &mut got);
+                assert_eq!(got, want, "n = {n}");
+            }
+            assert!(n == 1 || mixed > 0, "n = {n}: no pixel with two owners");
+        }
     }
 
     #[test]
