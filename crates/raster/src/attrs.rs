@@ -164,7 +164,7 @@ fn batch(
     let te = if view.perspective {
         let rcp = f32x8::ONE / to_eye.dot(to_eye).sqrt();
         let ok = finite(rcp) & rcp.simd_gt(zero);
-        select(ok, to_eye.scale(rcp), V3::splat(-view.forward))
+        V3::select(ok, to_eye.scale(rcp), V3::splat(-view.forward))
     } else {
         V3::splat(-view.forward)
     };
@@ -176,8 +176,8 @@ fn batch(
     let nis = ni.scale(side);
     let rcp = f32x8::ONE / nis.dot(nis).sqrt();
     let ok = finite(rcp) & rcp.simd_gt(zero);
-    let nrm = select(ok, nis.scale(rcp), ng_f);
-    let nrm = select(nrm.dot(ng_f).simd_lt(f32x8::splat(-0.999)), ng_f, nrm);
+    let nrm = V3::select(ok, nis.scale(rcp), ng_f);
+    let nrm = V3::select(nrm.dot(ng_f).simd_lt(f32x8::splat(-0.999)), ng_f, nrm);
     let depth = p.sub(eye).dot(V3::splat(view.forward));
 
     let common = common.to_array();
@@ -204,16 +204,6 @@ fn batch(
             dpdy: dpdy.lane(l),
             ..Frag::default()
         });
-    }
-}
-
-/// Per lane: `a` where `m` is set, else `b`.
-#[inline(always)]
-fn select(m: f32x8, a: V3, b: V3) -> V3 {
-    V3 {
-        x: m.select(a.x, b.x),
-        y: m.select(a.y, b.y),
-        z: m.select(a.z, b.z),
     }
 }
 

@@ -35,6 +35,16 @@ pub(crate) struct V3 {
 }
 
 impl V3 {
+    /// Per lane: `a` where `m` is set, else `b`.
+    #[inline(always)]
+    pub(crate) fn select(m: f32x8, a: V3, b: V3) -> V3 {
+        V3 {
+            x: m.select(a.x, b.x),
+            y: m.select(a.y, b.y),
+            z: m.select(a.z, b.z),
+        }
+    }
+
     #[inline(always)]
     pub(crate) fn splat(v: Vec3) -> V3 {
         V3 {

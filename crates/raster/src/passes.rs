@@ -120,7 +120,7 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
         let (t, ok) = V3::splat(view.eye)
             .sub(V3::gather(chunk, &idx, |f| f.p))
             .try_normalize();
-        select(ok, t, V3::splat(-view.forward))
+        V3::select(ok, t, V3::splat(-view.forward))
     } else {
         V3::splat(-view.forward)
     };
@@ -147,7 +147,7 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
                     0.0
                 }
             }));
-            i = select(on, i.add(lc.scale(w).scale(pw)), i);
+            i = V3::select(on, i.add(lc.scale(w).scale(pw)), i);
         }
     }
     let scalar = scalar.to_array();
@@ -157,16 +157,6 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
         } else {
             i.lane(k)
         };
-    }
-}
-
-/// Per lane: `a` where `m` is set, else `b`.
-#[inline(always)]
-fn select(m: f32x8, a: V3, b: V3) -> V3 {
-    V3 {
-        x: m.select(a.x, b.x),
-        y: m.select(a.y, b.y),
-        z: m.select(a.z, b.z),
     }
 }
 
