@@ -265,15 +265,15 @@ pub fn check_stitch(args: &StitchArgs, given: &dyn Fn(&str) -> bool) -> Result<T
         let format = Format::from_path(&args.output).map_err(|e| usage(format!("error: {e}")))?;
         check_agrees(args.format, &args.output, format)?;
         // Untiled, stitch only checks the frames at -o: a --from elsewhere would be ignored.
-        if let (None, Some(from)) = (args.tiles, &args.from) {
-            if *from != args.output {
-                return Err(usage(format!(
-                    "error: --from `{}` names tiles to assemble, and without --tiles there are \
-                     none: an untiled job's frames are its -o, which stitch only checks (add \
-                     --tiles N, or drop --from)",
-                    from.display()
-                )));
-            }
+        if let (None, Some(from)) = (args.tiles, &args.from)
+            && *from != args.output
+        {
+            return Err(usage(format!(
+                "error: --from `{}` names tiles to assemble, and without --tiles there are \
+                 none: an untiled job's frames are its -o, which stitch only checks (add \
+                 --tiles N, or drop --from)",
+                from.display()
+            )));
         }
         check_writable_dir(&soltex_image::atomic::parent_dir(&args.output), "-o")?;
         Target::Files(format)
