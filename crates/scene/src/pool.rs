@@ -12,7 +12,7 @@
 //! [`map`] returns its results in index order.
 
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The worker count for a request: `0` means one per core.
 pub fn threads(requested: usize) -> usize {
@@ -63,7 +63,6 @@ fn run<S, E: Send>(
 ) -> Result<(), E> {
     let workers = self::threads(threads).clamp(1, n.max(1));
     let next = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
     // The lowest index that failed so far (usize::MAX: none).
     let lowest = AtomicUsize::new(usize::MAX);
     let first: Mutex<Option<(usize, E)>> = Mutex::new(None);
@@ -76,12 +75,11 @@ fn run<S, E: Send>(
             }
             let i = item(p);
             // Above a failed index nothing runs; below it everything does (module doc).
-            if failed.load(Ordering::Relaxed) && i > lowest.load(Ordering::Relaxed) {
+            if i > lowest.load(Ordering::Relaxed) {
                 continue;
             }
             if let Err(e) = work(&mut state, i) {
                 lowest.fetch_min(i, Ordering::Relaxed);
-                failed.store(true, Ordering::Relaxed);
                 let mut slot = first.lock().unwrap_or_else(|p| p.into_inner());
                 if slot.as_ref().is_none_or(|(j, _)| i < *j) {
                     *slot = Some((i, e));
