@@ -637,14 +637,8 @@ fn project(
             }
         });
         if let Some((b0, b1)) = reach {
-            if b0 == b1 {
-                if let Some(bin) = bins.get_mut(b0) {
-                    bin.push(si);
-                }
-            } else {
-                for bin in bins.iter_mut().take(b1 + 1).skip(b0) {
-                    bin.push(si);
-                }
+            for bin in bins.get_mut(b0..=b1).unwrap_or_default() {
+                bin.push(si);
             }
         }
     });
