@@ -187,6 +187,22 @@ fn on_a_terminal_colour_is_on_unless_no_color_and_a_render_says_what_it_wrote() 
     assert_eq!(r.stderr, "the script ran\n");
 }
 
+/// `args` is a usage error (exit 2, the clap hint) saying `says`, refused before the scene ran.
+fn refused_before_running(d: &Dir, args: &[&str], says: &str) {
+    let r = d.soltex(args).fails_with(2);
+    assert!(r.stderr.contains(says), "{args:?}:\n{}", r.stderr);
+    assert!(
+        !r.stderr.contains("the script ran"),
+        "{args:?}: the scene ran:\n{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains("For more information, try '--help'."),
+        "{}",
+        r.stderr
+    );
+}
+
 #[test]
 fn outputs_are_checked_before_the_scene_runs() {
     let d = Dir::new("preflight");
@@ -195,18 +211,7 @@ fn outputs_are_checked_before_the_scene_runs() {
     let usage = |args: &[&str], says: &str| {
         let mut all = vec!["render", "s.stx", "--size", "32x24"];
         all.extend_from_slice(args);
-        let r = d.soltex(&all).fails_with(2);
-        assert!(r.stderr.contains(says), "{all:?}:\n{}", r.stderr);
-        assert!(
-            !r.stderr.contains("the script ran"),
-            "{all:?}: the scene ran:\n{}",
-            r.stderr
-        );
-        assert!(
-            r.stderr.contains("For more information, try '--help'."),
-            "{}",
-            r.stderr
-        );
+        refused_before_running(&d, &all, says);
     };
     usage(&["-o", "nowhere/x.png"], "`nowhere` (-o): no such folder");
     d.write("file", "");
@@ -746,20 +751,7 @@ fn stitch_and_frames_check_outputs_before_the_scene_runs() {
     let d = Dir::new("preflight-farm");
     d.write("s.stx", SCENE);
     d.write("file", "");
-    let usage = |args: &[&str], says: &str| {
-        let r = d.soltex(args).fails_with(2);
-        assert!(r.stderr.contains(says), "{args:?}:\n{}", r.stderr);
-        assert!(
-            !r.stderr.contains("the script ran"),
-            "{args:?}: the scene ran:\n{}",
-            r.stderr
-        );
-        assert!(
-            r.stderr.contains("For more information, try '--help'."),
-            "{}",
-            r.stderr
-        );
-    };
+    let usage = |args: &[&str], says: &str| refused_before_running(&d, args, says);
     let stitch = |more: &[&str], says: &str| {
         let mut all = vec!["stitch", "s.stx", "--size", "32x24"];
         all.extend_from_slice(more);

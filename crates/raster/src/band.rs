@@ -941,13 +941,7 @@ mod tests {
     /// planes, both projections, every tail length.
     #[test]
     fn interior_lanes_are_the_scalar_loop() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::tests::xorshift(0x9e37_79b9_7f4a_7c15u64);
         let keys = [-0.5f32, -0.25, -0.0, 0.0, 0.25, 0.5, 2.0, f32::INFINITY];
         let surfs = [0u32, 1, 7, 0x7fff_ffff, 0x8000_0000, 0x8000_0001, u32::MAX];
         let mut differ = 0;
@@ -961,7 +955,7 @@ mod tests {
                 2 => -0.125,
                 _ => (next() % 1000) as f64 / 997.0 - 0.5,
             };
-            let pc = if next() % 50 == 0 {
+            let pc = if next().is_multiple_of(50) {
                 f64::NAN
             } else {
                 (next() % 9) as f64 / 8.0 - 0.5
@@ -996,13 +990,7 @@ mod tests {
     /// owners, so that uniform, mixed and empty pixels all occur.
     #[test]
     fn grouping_is_the_sample_by_sample_one() {
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut next = crate::tests::xorshift(0x2545_f491_4f6c_dd1du64);
         for n in 1..=8usize {
             let (width, height) = (5, 3);
             let wn = width * n;
@@ -1012,7 +1000,7 @@ mod tests {
                 let zs: Vec<u32> = (0..wn * height * n)
                     .map(|g| {
                         // Runs of one owner along rows, so that whole pixels repeat it.
-                        let pick = if next() % 8 == 0 {
+                        let pick = if next().is_multiple_of(8) {
                             next()
                         } else {
                             (g / 7) as u64

@@ -7,6 +7,16 @@ use soltex_mesh::Mesh;
 use soltex_mesh::r#gen;
 use soltex_scene::{Camera, Figure, Light, Projection, Refl, Settings};
 
+/// A xorshift64 stream from `seed` (non-zero): the unit tests' reproducible random numbers.
+pub(crate) fn xorshift(mut seed: u64) -> impl FnMut() -> u64 {
+    move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    }
+}
+
 pub(crate) fn figure(mesh: Mesh, color: Vec3) -> Figure {
     let faces = mesh.face_count as usize;
     Figure {
@@ -734,13 +744,7 @@ fn time_room() {
 
 #[test]
 fn wild_inputs_never_panic() {
-    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-    let mut rnd = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        seed
-    };
+    let mut rnd = xorshift(0x9e37_79b9_7f4a_7c15u64);
     let pick_f = |r: u64| -> f32 {
         match r % 12 {
             0 => f32::NAN,
