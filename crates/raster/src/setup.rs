@@ -40,7 +40,48 @@ pub(crate) struct Geom {
     pub plane_d: f32,
 }
 
+/// The corner and edges of a triangle, all that projection reads ([`pieces`]).
+#[derive(Clone, Copy, Debug)]
+struct Edges {
+    p0: Vec3,
+    e1: Vec3,
+    e2: Vec3,
+}
+
+impl Edges {
+    /// [`Geom::new`]'s edges, under the same conditions, without the normal and plane (the
+    /// binning needs neither): `c.length()` is `c.dot(c).sqrt()` (glam), and for every f32
+    /// `x`, `x.sqrt()` is finite and positive exactly when `x` is, so `len` passes its test
+    /// exactly when `c.dot(c)` does; the barycentric denominator is tested as there.
+    #[inline(always)]
+    fn new(p: [Vec3; 3]) -> Option<Edges> {
+        let e1 = p[1] - p[0];
+        let e2 = p[2] - p[0];
+        let c = e1.cross(e2);
+        let len2 = c.dot(c);
+        if !(len2.is_finite() && len2 > 0.0) {
+            return None;
+        }
+        let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+        let den = d00 * d11 - d01 * d01;
+        if !(den.is_finite() && den > 0.0) {
+            return None;
+        }
+        Some(Edges { p0: p[0], e1, e2 })
+    }
+}
+
 impl Geom {
+    /// The corner and edges (for [`pieces`]).
+    #[inline(always)]
+    fn edges(&self) -> Edges {
+        Edges {
+            p0: self.p0,
+            e1: self.e1,
+            e2: self.e2,
+        }
+    }
+
     /// The plane and edges of triangle `p`, or `None` when it has no area (or no
     /// barycentric solve).
     #[inline]
@@ -127,16 +168,17 @@ impl<'a> Surfs<'a> {
         Some((f, v, face, g))
     }
 
-    /// Calls `f(i, geom)` for every surface of the indices `range`, in increasing order (the
-    /// figures walked in turn, without looking each index up).
+    /// Calls `f(i, edges)` for every surface of the indices `range`, in increasing order (the
+    /// figures walked in turn, without looking each index up): the surfaces
+    /// [`Surfs::geom`] has, with its edges.
     #[inline]
-    fn each_geom(&self, range: std::ops::Range<usize>, mut f: impl FnMut(u32, &Geom)) {
+    fn each_edges(&self, range: std::ops::Range<usize>, mut f: impl FnMut(u32, &Edges)) {
         for (fi, fig) in self.figures.iter().enumerate() {
             let (s0, s1) = (self.start[fi] as usize, self.start[fi + 1] as usize);
             let (a, b) = (range.start.max(s0), range.end.min(s1));
             for i in a..b {
-                if let Some((_, _, g)) = tri_geom(&fig.mesh, i - s0) {
-                    f(i as u32, &g);
+                if let Some(e) = tri_edges(&fig.mesh, i - s0) {
+                    f(i as u32, &e);
                 }
             }
         }
@@ -212,6 +254,18 @@ fn tri_geom(m: &soltex_scene::Mesh, t: usize) -> Option<([u32; 3], u32, Geom)> {
         return None;
     }
     Some((tri.v, tri.face, Geom::new([a, b, c])?))
+}
+
+/// [`tri_geom`]'s vertices' corner and edges, under the same conditions ([`Edges::new`]).
+#[inline(always)]
+fn tri_edges(m: &soltex_scene::Mesh, t: usize) -> Option<Edges> {
+    let tri = m.tris.get(t)?;
+    let get = |k: u32| m.positions.get(k as usize).copied();
+    let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return None;
+    }
+    Edges::new([a, b, c])
 }
 
 impl Surf {
@@ -454,7 +508,7 @@ impl Setup<'_> {
                 continue;
             };
             let plane = depth_plane(view, &g);
-            pieces(view, &g, si, &mut clipped, |st, bbox| {
+            pieces(view, &g.edges(), si, &mut clipped, |st, bbox| {
                 // A single piece was binned by its own bands: it reaches this one; the
                 // pieces of a clipped surface are tested as the binning tested them.
                 if bbox.1
@@ -479,6 +533,10 @@ struct Bounds {
     top: f64,
     bottom: f64,
     rows: f64,
+    /// `1/rows` when `rows` is a power of two (16 by default): then `1/rows` is exact, so
+    /// `x · (1/rows)` and `x / rows` round the same real number once and are the same f64
+    /// for every x; `None`: divide.
+    inv_rows: Option<f64>,
     nbands: usize,
 }
 
@@ -492,6 +550,7 @@ impl Bounds {
             top: ry0.max(view.vp_y0 as f64),
             bottom: ry1.min(view.vp_y1 as f64),
             rows: band_rows as f64,
+            inv_rows: band_rows.is_power_of_two().then(|| 1.0 / band_rows as f64),
             nbands: region.height().div_ceil(band_rows) as usize,
         }
     }
@@ -513,9 +572,11 @@ impl Bounds {
         // `x as usize` is `x.floor().max(0.0) as usize` for every x (it truncates toward
         // zero and saturates, NaN and negatives to 0), without the library call `floor` is
         // on the baseline x86-64 target.
-        let b0 = ((lo - self.ry0) / self.rows) as usize;
-        let b1 = (((hi - self.ry0) / self.rows) as usize).min(self.nbands - 1);
-        Some((b0, b1))
+        let band = |y: f64| match self.inv_rows {
+            Some(inv) => ((y - self.ry0) * inv) as usize,
+            None => ((y - self.ry0) / self.rows) as usize,
+        };
+        Some((band(lo), band(hi).min(self.nbands - 1)))
     }
 }
 
@@ -627,7 +688,7 @@ fn project(
 ) -> Vec<Vec<u32>> {
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
-    surfs.each_geom(range, |si, g| {
+    surfs.each_edges(range, |si, g| {
         // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
         // their ranges meet; a band between two of them would be listed in any case).
         let mut reach: Option<(usize, usize)> = None;
@@ -654,7 +715,7 @@ fn project(
 #[inline(always)]
 fn pieces(
     view: &View,
-    s: &Geom,
+    s: &Edges,
     si: u32,
     clipped: &mut Vec<Vec3>,
     mut f: impl FnMut(ScreenTri, ((f64, f64, f64, f64), bool)),
@@ -847,6 +908,78 @@ mod tests {
                 b.map(|g| (g.p0, g.e1, g.e2)),
                 "{i}"
             );
+        }
+    }
+
+    #[test]
+    fn the_binning_edges_and_band_numbers_are_the_planes_and_divisions() {
+        // Edges::new accepts exactly the triangles Geom::new does, with the same edges.
+        let mut bits = crate::tests::xorshift(7);
+        let mut unit = move || (bits() >> 11) as f64 / (1u64 << 53) as f64;
+        let specials = [
+            0.0,
+            -0.0,
+            1e-30,
+            1e-20,
+            3e19,
+            1e30,
+            f32::MAX,
+            f32::MIN_POSITIVE,
+        ];
+        let mut tried = (0, 0);
+        for k in 0..20_000 {
+            let mut c = || {
+                if k % 3 == 0 {
+                    let sign = if unit() < 0.5 { -1.0 } else { 1.0 };
+                    specials[(unit() * 8.0) as usize % 8] * sign
+                } else {
+                    ((unit() - 0.5) * 10f64.powi((unit() * 40.0) as i32 - 20)) as f32
+                }
+            };
+            let p0 = Vec3::new(c(), c(), c());
+            let (p1, p2) = if k % 5 == 0 {
+                (p0 + Vec3::new(c(), 0.0, 0.0), p0 + Vec3::new(c(), 0.0, 0.0))
+            } else {
+                (Vec3::new(c(), c(), c()), Vec3::new(c(), c(), c()))
+            };
+            let (g, e) = (Geom::new([p0, p1, p2]), Edges::new([p0, p1, p2]));
+            assert_eq!(
+                g.map(|g| (g.p0, g.e1, g.e2)),
+                e.map(|e| (e.p0, e.e1, e.e2)),
+                "{p0} {p1} {p2}"
+            );
+            if g.is_some() {
+                tried.0 += 1
+            } else {
+                tried.1 += 1
+            }
+        }
+        assert!(tried.0 > 1000 && tried.1 > 1000, "{tried:?}");
+        // Band numbers by the reciprocal are the quotients.
+        let view = View::new(
+            &crate::tests::scene_with(Vec::new(), 64, 48, 1).camera,
+            64,
+            48,
+        )
+        .unwrap();
+        for rows in [1, 2, 7, 16, 64] {
+            let b = Bounds::new(&view, Region::new(0, 3, 64, 48), rows);
+            assert_eq!(b.inv_rows.is_some(), rows != 7);
+            let by_division = Bounds {
+                inv_rows: None,
+                ..b
+            };
+            for _ in 0..20_000 {
+                // Near band edges too: whole rows plus or minus an ulp or so.
+                let y = if unit() < 0.3 {
+                    (unit() * 60.0).floor() + (unit() - 0.5) * 1e-13
+                } else {
+                    (unit() - 0.3) * 60.0
+                };
+                let x = unit() * 64.0;
+                let bbox = (x, x + 1.0, y, y + unit() * 20.0);
+                assert_eq!(b.bands(bbox), by_division.bands(bbox), "{rows} {bbox:?}");
+            }
         }
     }
 

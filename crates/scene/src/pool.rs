@@ -156,9 +156,7 @@ fn helper_main(me: Arc<Helper>) {
             }
         };
         // Safety: the caller waits on `job.latch` before its closure goes out of scope.
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe {
-            (*job.work)()
-        }));
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { (*job.work)() }));
         lock(&IDLE).push(me.clone());
         let mut left = lock(&job.latch.left);
         left.0 -= 1;
@@ -200,9 +198,8 @@ fn with_helpers(extra: usize, work: &(dyn Fn() + Sync)) {
     }
     let latch = Arc::new(Latch::default());
     // Safety: only the lifetime is changed; `wait` below outlives every use (see `Work`).
-    let erased: Work = unsafe {
-        std::mem::transmute::<*const (dyn Fn() + Sync + '_), Work>(work as *const _)
-    };
+    let erased: Work =
+        unsafe { std::mem::transmute::<*const (dyn Fn() + Sync + '_), Work>(work as *const _) };
     let wait = Wait(&latch);
     for _ in 0..extra {
         let Some(h) = hire() else { break };
