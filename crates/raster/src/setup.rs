@@ -313,16 +313,18 @@ impl Surf {
 }
 
 /// The surfaces a tile's fragments asked for lately, each derived once with its barycentric
-/// terms: a direct-mapped table by surface index. Neighbouring pixels mostly show the same
-/// surface, and the next row of pixels the same few surfaces again (consecutive triangles of
-/// a mesh row have consecutive indices, so they take different slots).
+/// terms: a direct-mapped table by a hash of the surface index. Neighbouring pixels mostly
+/// show the same surface, and the next row of pixels the same few surfaces again; the hash
+/// (Fibonacci: the top bits of `i · ⌊2³²/φ⌋`) spreads the indices of a mesh's rows, which
+/// differ by a power of two for a generated sphere and took the same slots by `i % slots`.
 pub struct SurfCache {
     ids: [u32; SURF_CACHE],
     entries: [(Surf, [f32; 4]); SURF_CACHE],
 }
 
-/// Slots of a [`SurfCache`] (a power of two).
-const SURF_CACHE: usize = 64;
+/// Slots of a [`SurfCache`]: 2^SURF_CACHE_BITS (28 KiB a tile).
+const SURF_CACHE_BITS: u32 = 8;
+const SURF_CACHE: usize = 1 << SURF_CACHE_BITS;
 
 impl Default for SurfCache {
     fn default() -> Self {
@@ -337,7 +339,7 @@ impl SurfCache {
     /// Surface `i` of `setup` and its [`Surf::bary_terms`].
     #[inline]
     pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> &(Surf, [f32; 4]) {
-        let k = i as usize % SURF_CACHE;
+        let k = (i.wrapping_mul(0x9e37_79b9) >> (32 - SURF_CACHE_BITS)) as usize;
         if self.ids[k] != i {
             let s = setup.surf(i);
             self.entries[k] = (s, s.bary_terms());
