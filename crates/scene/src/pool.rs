@@ -1,4 +1,4 @@
-//! The one worker pool: indexed work items claimed from a shared counter by scoped threads
+//! The one worker pool: indexed work items claimed from a shared counter by the caller and rayon's threads
 //! (the raster's bands and bump-table slices, the triangle setup's chunks, `batch`'s
 //! scenes). Knows nothing about what the work is; deadlines, progress and timing are the
 //! caller's, inside its closure (which runs on the worker thread, so per-thread CPU clocks
@@ -11,15 +11,15 @@
 //! is always finished), so the lowest index that fails is always run and always reported.
 //! [`map`] returns its results in index order.
 //!
-//! **Helpers:** the threads besides the caller are the process's parked helpers, hired for
-//! one call and put back when it ends (spawned only when none is idle): a frame of a few
-//! milliseconds makes two or three calls, and spawning and joining a thread costs
-//! 0.17–0.24 ms on the 2-core machine, plus the page faults of a new thread's fresh heap
-//! (benches/llvmpipe.md, session 7). A call still has its own threads for its whole
-//! duration (a helper runs one call's work at a time), as scoped threads did.
+//! **Threads:** one worker is the calling thread; the others are jobs on rayon's global
+//! pool, whose threads are kept between calls (a frame of a few milliseconds makes two or
+//! three calls, and spawning and joining a thread per call cost 0.17–0.24 ms on the 2-core
+//! machine, plus a new thread's page faults: benches/llvmpipe.md, session 7). So at most
+//! one worker per core besides the caller runs at once, whatever `threads` asks; which
+//! thread runs an item never shows in the result (above).
 
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
 
 /// The worker count for a request: `0` means one per core.
 pub fn threads(requested: usize) -> usize {
@@ -31,9 +31,8 @@ pub fn threads(requested: usize) -> usize {
 }
 
 /// Runs `work(&mut state, i)` for each `i` in `0..n` on up to `threads` workers (`0`: one per
-/// core; never more than `n`). One worker is the calling thread and the others are spawned
-/// for the call (with one worker none is): a frame of a few milliseconds makes several
-/// calls, and the caller would otherwise only wait. Each worker
+/// core; never more than `n`). One worker is the calling thread and the others are jobs on
+/// rayon's pool (with one worker there are none): the caller would otherwise only wait. Each worker
 /// makes its own `state` with `init` (scratch buffers, a budget charge). After the first
 /// error no new item is claimed; the error returned is that of the lowest failing index
 /// (module doc), so it does not depend on the thread count.
@@ -97,124 +96,18 @@ fn run<S, E: Send>(
     if workers == 1 {
         worker();
     } else {
-        with_helpers(workers - 1, &worker);
+        // The other workers are jobs on rayon's pool, whose threads are kept between calls;
+        // the scope returns (or resumes a worker's panic) once every one has finished.
+        rayon::in_place_scope(|s| {
+            for _ in 1..workers {
+                s.spawn(|_| worker());
+            }
+            worker();
+        });
     }
     match first.into_inner().unwrap_or_else(|p| p.into_inner()) {
         Some((_, e)) => Err(e),
         None => Ok(()),
-    }
-}
-
-/// A borrowed worker closure with its lifetime erased, to hand to a helper thread.
-/// [`with_helpers`] does not return (nor unwind) before every helper it gave one to has
-/// finished running it, which is what makes the erasure sound.
-type Work = *const (dyn Fn() + Sync + 'static);
-
-/// What a hired helper is given: the work and the call's latch.
-struct Job {
-    work: Work,
-    latch: Arc<Latch>,
-}
-
-// Safety: `work` points at a `Sync` closure that outlives the job (see [`Work`]), so calling
-// it from another thread is sound; the latch is `Send` itself.
-unsafe impl Send for Job {}
-
-/// A call's count of helpers still running, and the first panic of one of them.
-#[derive(Default)]
-struct Latch {
-    left: Mutex<(usize, Option<Box<dyn std::any::Any + Send>>)>,
-    done: Condvar,
-}
-
-/// A parked helper thread: waits for a job, runs it, goes back to the idle list.
-#[derive(Default)]
-struct Helper {
-    job: Mutex<Option<Job>>,
-    wake: Condvar,
-}
-
-/// The helpers waiting for work (process-wide).
-static IDLE: Mutex<Vec<Arc<Helper>>> = Mutex::new(Vec::new());
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// A helper's life: each job run (a panic caught and handed to the caller), the helper put
-/// back on the idle list, then the call's latch released; nothing of the job is touched
-/// after that.
-fn helper_main(me: Arc<Helper>) {
-    loop {
-        let job = {
-            let mut slot = lock(&me.job);
-            loop {
-                if let Some(job) = slot.take() {
-                    break job;
-                }
-                slot = me.wake.wait(slot).unwrap_or_else(|p| p.into_inner());
-            }
-        };
-        // Safety: the caller waits on `job.latch` before its closure goes out of scope.
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { (*job.work)() }));
-        lock(&IDLE).push(me.clone());
-        let mut left = lock(&job.latch.left);
-        left.0 -= 1;
-        if let Err(p) = r {
-            left.1.get_or_insert(p);
-        }
-        job.latch.done.notify_all();
-        drop(left);
-    }
-}
-
-/// An idle helper, or a new one (`None` when no thread can be started: the caller's workers
-/// then do all the work, claimed from the same counter).
-fn hire() -> Option<Arc<Helper>> {
-    if let Some(h) = lock(&IDLE).pop() {
-        return Some(h);
-    }
-    let h = Arc::new(Helper::default());
-    let me = h.clone();
-    std::thread::Builder::new()
-        .name("soltex-pool".into())
-        .spawn(move || helper_main(me))
-        .ok()?;
-    Some(h)
-}
-
-/// Runs `work` on up to `extra` helpers and on the calling thread at once, and returns when
-/// every copy has finished (a helper's panic is resumed here, after all have finished).
-fn with_helpers(extra: usize, work: &(dyn Fn() + Sync)) {
-    /// Waits for the hired helpers, also when the caller's own `work` unwinds.
-    struct Wait<'l>(&'l Latch);
-    impl Drop for Wait<'_> {
-        fn drop(&mut self) {
-            let mut left = lock(&self.0.left);
-            while left.0 > 0 {
-                left = self.0.done.wait(left).unwrap_or_else(|p| p.into_inner());
-            }
-        }
-    }
-    let latch = Arc::new(Latch::default());
-    // Safety: only the lifetime is changed; `wait` below outlives every use (see `Work`).
-    let erased: Work =
-        unsafe { std::mem::transmute::<*const (dyn Fn() + Sync + '_), Work>(work as *const _) };
-    let wait = Wait(&latch);
-    for _ in 0..extra {
-        let Some(h) = hire() else { break };
-        lock(&latch.left).0 += 1;
-        *lock(&h.job) = Some(Job {
-            work: erased,
-            latch: latch.clone(),
-        });
-        h.wake.notify_one();
-    }
-    work();
-    drop(wait);
-    let panic = lock(&latch.left).1.take();
-    if let Some(p) = panic {
-        std::panic::resume_unwind(p);
     }
 }
 
@@ -369,38 +262,7 @@ mod tests {
     }
 
     #[test]
-    fn helpers_are_kept_between_calls_and_a_helper_panic_reaches_the_caller() {
-        // Two workers that each wait for the other: the second is a helper, and the next
-        // call finds a parked one (other tests may hire some meanwhile, so the ids of a
-        // few calls are looked at, not one).
-        let ids = || {
-            let seen = Mutex::new(Vec::new());
-            let claimed = AtomicUsize::new(0);
-            let r: Result<(), ()> = try_for_each(
-                2,
-                2,
-                || (),
-                |(), _| {
-                    claimed.fetch_add(1, Ordering::SeqCst);
-                    while claimed.load(Ordering::SeqCst) < 2 {
-                        std::thread::yield_now();
-                    }
-                    lock(&seen).push(std::thread::current().id());
-                    Ok(())
-                },
-            );
-            assert_eq!(r, Ok(()));
-            let seen = seen.into_inner().unwrap();
-            assert_eq!(seen.len(), 2);
-            assert!(seen.contains(&std::thread::current().id()));
-            seen.into_iter()
-                .find(|&t| t != std::thread::current().id())
-                .unwrap()
-        };
-        // Thread ids are never reused, so a new thread per call would make 8 distinct ones.
-        let seen: Vec<_> = (0..8).map(|_| ids()).collect();
-        let repeats = (1..seen.len()).any(|i| seen[..i].contains(&seen[i]));
-        assert!(repeats, "a new helper for every call: {seen:?}");
+    fn a_helper_panic_reaches_the_caller_and_the_pool_still_works() {
         // A panic in a helper's item is the caller's, after every worker has stopped.
         let ran = AtomicUsize::new(0);
         let me = std::thread::current().id();
