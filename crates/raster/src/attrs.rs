@@ -16,8 +16,9 @@
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
-use crate::setup::SurfCache;
+use crate::setup::{Setup, SurfCache};
 use glam::Vec3;
+use std::cell::Cell;
 use wide::f32x8;
 
 /// Lanes per batch.
@@ -36,11 +37,12 @@ pub fn fragments(
         // Safety: the CPU supports avx2 and fma (checked just above).
         return unsafe { fragments_avx2(cx, tile, entries, frags) };
     }
-    fragments_in(cx, tile, entries, frags)
+    fragments_in::<false>(cx, tile, entries, frags)
 }
 
 /// [`fragments`] compiled with AVX2 (the same operations, each rounding as in the baseline
-/// copy: Rust never fuses a multiply and an add by itself).
+/// copy: Rust never fuses a multiply and an add by itself; the surfaces' columns are read
+/// with AVX2 gathers, which move bits and compute nothing).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn fragments_avx2(
@@ -49,70 +51,215 @@ unsafe fn fragments_avx2(
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
 ) {
-    fragments_in(cx, tile, entries, frags)
+    fragments_in::<true>(cx, tile, entries, frags)
+}
+
+/// Floats of a [`Slot`]: `ng`, `p0`, `e1`, `e2`, the three vertex normals (x, y, z each),
+/// `plane_d`, the barycentric terms `d00, d01, d11, 1/den` ([`crate::setup::Surf::bary_terms`]).
+const COLS: usize = 26;
+/// Column of `plane_d` and of the first barycentric term in a [`Slot`].
+const PLANE_D: usize = 21;
+const TERMS: usize = 22;
+
+/// One surface as the lanes read it: [`COLS`] floats, then its figure and face (112 bytes).
+#[derive(Clone, Copy, Default)]
+#[repr(C)]
+struct Slot {
+    f: [f32; COLS],
+    fig: u32,
+    face: u32,
+}
+
+/// Slots of a [`Surfaces`] cache (a power of two): more than the surfaces of a tile of the
+/// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
+/// neighbouring indices, so a tile's surfaces rarely share a slot).
+const SLOTS: usize = 1024;
+
+/// A worker's recent surfaces, kept from tile to tile while the setup stays the same
+/// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
+/// time, so a cached surface has the bits of a new one) about once per band, not once per
+/// run of pixels.
+struct Surfaces {
+    setup: u64,
+    ids: Vec<u32>,
+    slots: Vec<Slot>,
+}
+
+impl Surfaces {
+    /// The slot of surface `i`, derived if it is not cached.
+    #[inline(always)]
+    fn slot(&mut self, setup: &Setup<'_>, i: u32) -> usize {
+        let k = i as usize % SLOTS;
+        if self.ids[k] != i {
+            self.fill(setup, i, k);
+        }
+        k
+    }
+
+    #[inline(never)]
+    fn fill(&mut self, setup: &Setup<'_>, i: u32, k: usize) {
+        let s = setup.surf(i);
+        let mut f = [0.0; COLS];
+        for (c, v) in [s.ng, s.p0, s.e1, s.e2].iter().chain(&s.normals).enumerate() {
+            f[3 * c..3 * c + 3].copy_from_slice(&v.to_array());
+        }
+        f[PLANE_D] = s.plane_d;
+        f[TERMS..].copy_from_slice(&s.bary_terms());
+        self.slots[k] = Slot {
+            f,
+            fig: s.fig,
+            face: s.face,
+        };
+        self.ids[k] = i;
+    }
+}
+
+impl Default for Surfaces {
+    fn default() -> Self {
+        Surfaces {
+            setup: u64::MAX,
+            ids: vec![u32::MAX; SLOTS],
+            slots: vec![Slot::default(); SLOTS],
+        }
+    }
+}
+
+thread_local! {
+    /// One cache per worker thread, taken out while a tile uses it (the band's scratch is
+    /// another module's; the cache holds no result, only the surfaces' derived data, so
+    /// which thread drew what never shows).
+    static SURFACES: Cell<Option<Box<Surfaces>>> = const { Cell::new(None) };
 }
 
 #[inline(always)]
-fn fragments_in(
+fn fragments_in<const AVX2: bool>(
     cx: &Raster<'_>,
-    (x0, y0, width): (u32, u32, u32),
+    tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
 ) {
     let diffs = cx.view.ray_differentials();
-    let mut bary = SurfCache::default();
-    for chunk in entries.chunks(L) {
-        batch(cx, diffs, (x0, y0, width), chunk, frags, &mut bary);
+    // The scalar path's own cache, made only when a fragment needs it.
+    let mut bary: Option<Box<SurfCache>> = None;
+    let mut rows = Rows::default();
+    frags.reserve(entries.len());
+    let mut cache = SURFACES.take().unwrap_or_default();
+    if cache.setup != cx.setup.id {
+        cache.ids.fill(u32::MAX);
+        cache.setup = cx.setup.id;
     }
+    for chunk in entries.chunks(L) {
+        batch::<AVX2>(cx, diffs, tile, chunk, frags, &mut cache, &mut rows, &mut bary);
+    }
+    SURFACES.set(Some(cache));
+}
+
+/// The row of the last pixel seen (entries come in pixel order: a division per row, not per
+/// fragment).
+#[derive(Default)]
+struct Rows {
+    start: u32,
+    end: u32,
+    y: u32,
+}
+
+impl Rows {
+    /// (column, row) within the tile of pixel `pix` of a tile `width` wide.
+    #[inline(always)]
+    fn at(&mut self, pix: u32, width: u32) -> (u32, u32) {
+        if !(self.start..self.end).contains(&pix) {
+            self.y = pix / width;
+            self.start = self.y * width;
+            self.end = self.start + width;
+        }
+        (pix - self.start, self.y)
+    }
+}
+
+/// Column `c` of the slots `idx` (`slots`' floats, [`COLS`] a slot).
+#[inline(always)]
+fn column<const AVX2: bool>(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // Safety: `AVX2` is true only in `fragments_avx2` (the CPU has avx2); every index is
+        // a slot below `SLOTS` (`Surfaces::slot`), so each gathered float is in `slots`.
+        return unsafe { gather(slots, idx, c) };
+    }
+    f32x8::from(std::array::from_fn::<f32, L, _>(|l| slots[idx[l]].f[c]))
+}
+
+/// [`column`] by one AVX2 gather.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
+    use std::arch::x86_64::{_mm256_i32gather_ps, _mm256_loadu_si256};
+    const STRIDE: usize = size_of::<Slot>() / 4;
+    let offs: [i32; L] = std::array::from_fn(|l| (idx[l] * STRIDE + c) as i32);
+    debug_assert!(idx.iter().all(|&i| i < slots.len()));
+    // Safety: the caller's (every offset is a float of `slots`).
+    let v = unsafe {
+        let o = _mm256_loadu_si256(offs.as_ptr().cast());
+        _mm256_i32gather_ps::<4>(slots.as_ptr().cast::<f32>(), o)
+    };
+    f32x8::from(unsafe { std::mem::transmute::<_, [f32; L]>(v) })
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
 /// lanes, which are not written).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn batch(
+fn batch<const AVX2: bool>(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
     (x0, y0, width): (u32, u32, u32),
     chunk: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
-    bary: &mut SurfCache,
+    cache: &mut Surfaces,
+    rows: &mut Rows,
+    bary: &mut Option<Box<SurfCache>>,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
-    // Per lane: the surface's data and the ray through the centroid (f64, scalar).
-    let mut g = [[0.0f32; L]; 28];
-    let mut fig_face = [(0u32, 0u32); L];
+    // Per lane: the surface's slot and the raster point of the centroid (f64, scalar), and
+    // `View::ray`'s camera-plane coordinates of it (the same f64 operations, then f32).
+    let (inv_ax, inv_ay) = (1.0 / view.ax, 1.0 / view.ay);
+    let mut idx = [0usize; L];
+    let (mut rx, mut ry) = ([0.0f32; L], [0.0f32; L]);
     for l in 0..L {
         let (pix, surf, mask) = at(l);
-        let s = &bary.get(cx.setup, surf).0;
-        let (sx, sy) = centroid(x0 + pix % width, y0 + pix / width, mask, n);
-        let (o, dir) = view.ray(sx, sy);
-        let vs = [
-            s.ng,
-            s.p0,
-            s.e1,
-            s.e2,
-            s.normals[0],
-            s.normals[1],
-            s.normals[2],
-        ];
-        for (k, v) in vs.iter().chain([&o, &dir]).enumerate() {
-            g[3 * k][l] = v.x;
-            g[3 * k + 1][l] = v.y;
-            g[3 * k + 2][l] = v.z;
-        }
-        g[27][l] = s.plane_d;
-        fig_face[l] = (s.fig, s.face);
+        idx[l] = cache.slot(cx.setup, surf);
+        let (lx, ly) = rows.at(pix, width);
+        let (sx, sy) = centroid(x0 + lx, y0 + ly, mask, n);
+        rx[l] = ((sx - view.bx) * inv_ax) as f32;
+        ry[l] = ((view.by - sy) * inv_ay) as f32;
     }
+    let slots = &cache.slots[..];
     let v3 = |k: usize| V3 {
-        x: f32x8::from(g[3 * k]),
-        y: f32x8::from(g[3 * k + 1]),
-        z: f32x8::from(g[3 * k + 2]),
+        x: column::<AVX2>(slots, &idx, 3 * k),
+        y: column::<AVX2>(slots, &idx, 3 * k + 1),
+        z: column::<AVX2>(slots, &idx, 3 * k + 2),
     };
     let (ng, p0, e1, e2) = (v3(0), v3(1), v3(2), v3(3));
     let (n0, n1, n2) = (v3(4), v3(5), v3(6));
-    let (o, dir) = (v3(7), v3(8));
-    let plane_d = f32x8::from(g[27]);
+    let plane_d = column::<AVX2>(slots, &idx, PLANE_D);
+    let [d00, d01, d11, inv_den] = std::array::from_fn(|k| column::<AVX2>(slots, &idx, TERMS + k));
+    // `View::ray`: `forward + right·cx + up·cy` (perspective, from the eye) or the eye moved
+    // by `right·cx + up·cy` (parallel, along `forward`).
+    let (rx, ry) = (f32x8::from(rx), f32x8::from(ry));
+    let (fwd, right, up) = (
+        V3::splat(view.forward),
+        V3::splat(view.right),
+        V3::splat(view.up),
+    );
+    let (o, dir) = if view.perspective {
+        (V3::splat(view.eye), fwd.add(right.scale(rx)).add(up.scale(ry)))
+    } else {
+        (
+            V3::splat(view.eye).add(right.scale(rx)).add(up.scale(ry)),
+            fwd,
+        )
+    };
     let (dox, ddx, doy, ddy) = diffs;
     let (dox, ddx, doy, ddy) = (
         V3::splat(dox),
@@ -132,9 +279,7 @@ fn batch(
     let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
     let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
 
-    // Barycentrics (`Surf::bary_terms`, then `bary_clamped_with`'s unclamped case).
-    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let inv_den = f32x8::ONE / (d00 * d11 - d01 * d01);
+    // Barycentrics (`Surf::bary_terms`, cached, then `bary_clamped_with`'s unclamped case).
     let q = p.sub(p0);
     let (d20, d21) = (q.dot(e1), q.dot(e2));
     let b1 = (d11 * d20 - d01 * d21) * inv_den;
@@ -186,14 +331,16 @@ fn batch(
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
             let (px, py) = (x0 + pix % width, y0 + pix / width);
+            let bary = bary.get_or_insert_with(Box::default);
             frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
             continue;
         }
         let nrm = nrm.lane(l);
+        let s = &slots[idx[l]];
         frags.push(Frag {
             surf,
-            fig: fig_face[l].0,
-            face: fig_face[l].1,
+            fig: s.fig,
+            face: s.face,
             mask,
             coverage: mask.count_ones() as f32 / nn,
             depth: depth[l],
@@ -202,7 +349,15 @@ fn batch(
             ns: nrm,
             dpdx: dpdx.lane(l),
             dpdy: dpdy.lane(l),
-            ..Frag::default()
+            t: Vec3::ZERO,
+            color: Vec3::ZERO,
+            w: 0.0,
+            nexp: 0.0,
+            tmin: 0.0,
+            tmax: 0.0,
+            m: 0.0,
+            trans: false,
+            lit: Vec3::ZERO,
         });
     }
 }
@@ -264,7 +419,7 @@ mod tests {
         // The copy the CPU picks, and the baseline copy.
         let (mut got, mut base) = (Vec::new(), Vec::new());
         fragments(&cx, (0, 0, w), &entries, &mut got);
-        fragments_in(&cx, (0, 0, w), &entries, &mut base);
+        fragments_in::<false>(&cx, (0, 0, w), &entries, &mut base);
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
