@@ -222,111 +222,157 @@ pub fn resolve(
     out: &mut BandOut,
 ) -> Result<(), RenderError> {
     let Raster {
-        setup,
-        view,
-        layer_fig,
-        n,
+        view, layer_fig, ..
     } = *cx;
     let rect = band.rect;
     let width = rect.width();
-    let nn = (n * n) as usize;
     let bg = scene.background;
-    let trans_t: Vec<f32> = band
-        .frags
-        .iter()
-        .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
-        .collect();
+    // Transmittances only where some fragment is transparent (only layer pixels read them).
+    let trans_t: Vec<f32> = if band.frags.iter().any(|f| f.trans) {
+        band.frags
+            .iter()
+            .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // An empty pixel is the background, transparent; checked once here, not per pixel.
+    let empty_px = bg.is_finite() && out.layers.is_empty();
+    // No pixel needs the per-sample composite when no figure is drawn as layers.
+    let opaque_only = !layer_fig.contains(&true);
     let mut order: Vec<(f32, u32, usize)> = Vec::new();
-    for k in 0..rect.pixels() as usize {
-        let (a, b) = (band.start[k] as usize, band.start[k + 1] as usize);
-        let fr = &band.frags[a..b];
+    let (height, w) = (rect.height() as usize, width as usize);
+    let starts = &band.start[..=rect.pixels() as usize];
+    for ly in 0..height {
         // Absolute pixel coordinates: sample positions and messages never depend on the band.
-        let px = rect.x0 + k as u32 % width;
-        let py = rect.y0 + k as u32 / width;
-        // This pixel's index in the band's rows.
-        let o = (k as u32 / width * out.width + (px - out.x0)) as usize;
-        let (rgb, alpha) = if fr.is_empty() {
-            (bg, 0.0)
-        } else if fr.iter().all(|f| !layer_fig[f.fig as usize]) {
-            let mut c = Vec3::ZERO;
-            let mut cov = 0.0;
-            for f in fr {
-                c += f.lit * f.coverage;
-                cov += f.coverage;
+        let py = rect.y0 + ly as u32;
+        // This row's first pixel in the band's rows.
+        let row = ly * out.width as usize + (rect.x0 - out.x0) as usize;
+        let row_starts = &starts[ly * w..=(ly + 1) * w];
+        for (lx, se) in row_starts.windows(2).enumerate() {
+            let (a, b) = (se[0] as usize, se[1] as usize);
+            let o = row + lx;
+            if a == b && empty_px {
+                out.rgba[o] = [bg.x, bg.y, bg.z, 0.0];
+                continue;
             }
-            (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
-        } else {
-            let mut c = Vec3::ZERO;
-            let mut covered = 0u32;
-            for smp in 0..nn {
-                order.clear();
-                let sx = px as f64 + ((smp as u32 % n) as f64 + 0.5) / n as f64;
-                let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
-                for (i, f) in fr.iter().enumerate() {
-                    if f.mask >> smp & 1 == 1 {
-                        let d = depth_at(view, &setup.depth_plane(view, f.surf), sx, sy);
-                        order.push((d as f32, f.surf, i));
-                    }
+            let fr = &band.frags[a..b];
+            let px = rect.x0 + lx as u32;
+            let (rgb, alpha) = if fr.is_empty() {
+                (bg, 0.0)
+            } else if opaque_only || fr.iter().all(|f| !layer_fig[f.fig as usize]) {
+                let mut c = Vec3::ZERO;
+                let mut cov = 0.0;
+                for f in fr {
+                    c += f.lit * f.coverage;
+                    cov += f.coverage;
                 }
-                if order.is_empty() {
-                    c += bg;
-                    continue;
-                }
-                covered += 1;
-                order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-                let mut acc = Vec3::ZERO;
-                let mut through = 1.0f32;
-                for &(_, _, i) in &order {
-                    let f = &fr[i];
-                    if f.trans {
-                        let t = trans_t[a + i];
-                        acc += f.lit * (through * (1.0 - t));
-                        through *= t;
-                    } else {
-                        acc += f.lit * through;
-                        through = 0.0;
-                        break;
-                    }
-                }
-                c += acc + bg * through;
+                (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
+            } else {
+                let fr = (fr, &trans_t[a.min(trans_t.len())..]);
+                composite_samples(cx, bg, fr, (px, py), &mut order)
+            };
+            // `Vec3::is_finite` without its branches.
+            let inf = f32::INFINITY;
+            if !((rgb.x.abs() < inf) & (rgb.y.abs() < inf) & (rgb.z.abs() < inf)) {
+                return Err(not_finite(scene, fr, px, py));
             }
-            (c / nn as f32, covered as f32 / nn as f32)
-        };
-        if !rgb.is_finite() {
-            let culprit = fr.iter().find(|f| !f.lit.is_finite()).or(fr.first());
-            let name = culprit
-                .map(|f| {
-                    let fig = &scene.figures[f.fig as usize];
-                    if fig.name.is_empty() {
-                        format!("figure #{}", f.fig + 1)
-                    } else {
-                        format!("figure '{}'", fig.name)
-                    }
-                })
-                .unwrap_or_else(|| "the background".to_string());
-            return Err(RenderError::NaN(format!(
-                "a NaN or infinite colour reached pixel ({px}, {py}) from {name}"
-            )));
-        }
-        out.rgba[o] = [rgb.x, rgb.y, rgb.z, alpha];
-        let front = fr.first();
-        for (aov, data) in out.layers.iter_mut() {
-            match aov {
-                Aov::Depth => data[o] = front.map_or(f32::INFINITY, |f| f.depth),
-                Aov::Normal | Aov::Position | Aov::TexCoord => {
-                    let v = front.map_or(Vec3::ZERO, |f| match aov {
-                        Aov::Normal => f.ns,
-                        Aov::Position => f.p,
-                        // t only where the figure has a texture space (Frame's contract).
-                        _ if scene.figures[f.fig as usize].texture.is_some() => f.t,
-                        _ => Vec3::ZERO,
-                    });
-                    data[3 * o..3 * o + 3].copy_from_slice(&v.to_array());
-                }
+            out.rgba[o] = [rgb.x, rgb.y, rgb.z, alpha];
+            if !out.layers.is_empty() {
+                write_aovs(scene, fr.first(), o, &mut out.layers);
             }
         }
     }
     Ok(())
+}
+
+/// A pixel with layer fragments `fr.0` (their transmittances `fr.1`, by the same index where
+/// `trans`): every sample composited on its own, its fragments re-sorted by the exact depth
+/// at the sample (ties by surface), front to back, down to the first opaque one or the
+/// background; the mean colour and the covered share of the samples.
+#[inline(never)]
+fn composite_samples(
+    cx: &Raster<'_>,
+    bg: Vec3,
+    (fr, trans_t): (&[Frag], &[f32]),
+    (px, py): (u32, u32),
+    order: &mut Vec<(f32, u32, usize)>,
+) -> (Vec3, f32) {
+    let (setup, view, n) = (cx.setup, cx.view, cx.n);
+    let nn = (n * n) as usize;
+    let mut c = Vec3::ZERO;
+    let mut covered = 0u32;
+    for smp in 0..nn {
+        order.clear();
+        let sx = px as f64 + ((smp as u32 % n) as f64 + 0.5) / n as f64;
+        let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
+        for (i, f) in fr.iter().enumerate() {
+            if f.mask >> smp & 1 == 1 {
+                let d = depth_at(view, &setup.depth_plane(view, f.surf), sx, sy);
+                order.push((d as f32, f.surf, i));
+            }
+        }
+        if order.is_empty() {
+            c += bg;
+            continue;
+        }
+        covered += 1;
+        order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let mut acc = Vec3::ZERO;
+        let mut through = 1.0f32;
+        for &(_, _, i) in order.iter() {
+            let f = &fr[i];
+            if f.trans {
+                let t = trans_t[i];
+                acc += f.lit * (through * (1.0 - t));
+                through *= t;
+            } else {
+                acc += f.lit * through;
+                through = 0.0;
+                break;
+            }
+        }
+        c += acc + bg * through;
+    }
+    (c / nn as f32, covered as f32 / nn as f32)
+}
+
+/// The error of a pixel whose colour is not finite, naming the figure to blame.
+#[cold]
+fn not_finite(scene: &Scene, fr: &[Frag], px: u32, py: u32) -> RenderError {
+    let culprit = fr.iter().find(|f| !f.lit.is_finite()).or(fr.first());
+    let name = culprit
+        .map(|f| {
+            let fig = &scene.figures[f.fig as usize];
+            if fig.name.is_empty() {
+                format!("figure #{}", f.fig + 1)
+            } else {
+                format!("figure '{}'", fig.name)
+            }
+        })
+        .unwrap_or_else(|| "the background".to_string());
+    RenderError::NaN(format!(
+        "a NaN or infinite colour reached pixel ({px}, {py}) from {name}"
+    ))
+}
+
+/// The AOV layers' values at pixel `o` of the band's rows, from its front fragment.
+fn write_aovs(scene: &Scene, front: Option<&Frag>, o: usize, layers: &mut [(Aov, &mut [f32])]) {
+    for (aov, data) in layers.iter_mut() {
+        match aov {
+            Aov::Depth => data[o] = front.map_or(f32::INFINITY, |f| f.depth),
+            Aov::Normal | Aov::Position | Aov::TexCoord => {
+                let v = front.map_or(Vec3::ZERO, |f| match aov {
+                    Aov::Normal => f.ns,
+                    Aov::Position => f.p,
+                    // t only where the figure has a texture space (Frame's contract).
+                    _ if scene.figures[f.fig as usize].texture.is_some() => f.t,
+                    _ => Vec3::ZERO,
+                });
+                data[3 * o..3 * o + 3].copy_from_slice(&v.to_array());
+            }
+        }
+    }
 }
 
 #[cfg(test)]
