@@ -33,18 +33,18 @@ pub fn fragments(
     frags: &mut Vec<Frag>,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if soltex_noise::lanes::Isa::avx2() {
-        // Safety: the CPU supports avx2 and fma (checked just above).
+    if soltex_noise::lanes::Isa::avx2() && std::arch::is_x86_feature_detected!("popcnt") {
+        // Safety: the CPU supports avx2, fma and popcnt (checked just above).
         return unsafe { fragments_avx2(cx, tile, entries, frags) };
     }
     fragments_in::<false>(cx, tile, entries, frags)
 }
 
-/// [`fragments`] compiled with AVX2 (the same operations, each rounding as in the baseline
+/// [`fragments`] compiled with AVX2 and POPCNT (the same operations, each rounding as in the baseline
 /// copy: Rust never fuses a multiply and an add by itself; the surfaces' columns are read
 /// with AVX2 gathers, which move bits and compute nothing).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt")]
 unsafe fn fragments_avx2(
     cx: &Raster<'_>,
     tile: (u32, u32, u32),
@@ -72,8 +72,9 @@ struct Slot {
 
 /// Slots of a [`Surfaces`] cache (a power of two): more than the surfaces of a tile of the
 /// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
-/// neighbouring indices, so a tile's surfaces rarely share a slot).
-const SLOTS: usize = 1024;
+/// neighbouring indices, so a tile's surfaces rarely share a slot). Unit tests use 16, so
+/// that lanes of one batch often want the same slot.
+const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
 
 /// A worker's recent surfaces, kept from tile to tile while the setup stays the same
 /// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
@@ -86,13 +87,17 @@ struct Surfaces {
 }
 
 impl Surfaces {
-    /// The slot of surface `i`, derived if it is not cached.
+    /// The slot of surface `i` for lane `l` of a batch whose earlier lanes hold the slots
+    /// `taken`: its cached slot, or derived there, or — when an earlier lane of the batch
+    /// reads that slot — derived into lane `l`'s own spare slot past the table.
     #[inline(always)]
-    fn slot(&mut self, setup: &Setup<'_>, i: u32) -> usize {
+    fn slot(&mut self, setup: &Setup<'_>, i: u32, l: usize, taken: &[usize]) -> usize {
         let k = i as usize % SLOTS;
-        if self.ids[k] != i {
-            self.fill(setup, i, k);
+        if self.ids[k] == i {
+            return k;
         }
+        let k = if taken.contains(&k) { SLOTS + l } else { k };
+        self.fill(setup, i, k);
         k
     }
 
@@ -110,7 +115,9 @@ impl Surfaces {
             fig: s.fig,
             face: s.face,
         };
-        self.ids[k] = i;
+        if let Some(id) = self.ids.get_mut(k) {
+            *id = i;
+        }
     }
 }
 
@@ -119,7 +126,7 @@ impl Default for Surfaces {
         Surfaces {
             setup: u64::MAX,
             ids: vec![u32::MAX; SLOTS],
-            slots: vec![Slot::default(); SLOTS],
+            slots: vec![Slot::default(); SLOTS + L],
         }
     }
 }
@@ -182,7 +189,7 @@ fn column<const AVX2: bool>(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8
     #[cfg(target_arch = "x86_64")]
     if AVX2 {
         // Safety: `AVX2` is true only in `fragments_avx2` (the CPU has avx2); every index is
-        // a slot below `SLOTS` (`Surfaces::slot`), so each gathered float is in `slots`.
+        // a slot of `slots` (`Surfaces::slot`), so each gathered float is in `slots`.
         return unsafe { gather(slots, idx, c) };
     }
     f32x8::from(std::array::from_fn::<f32, L, _>(|l| slots[idx[l]].f[c]))
@@ -228,7 +235,7 @@ fn batch<const AVX2: bool>(
     let (mut rx, mut ry) = ([0.0f32; L], [0.0f32; L]);
     for l in 0..L {
         let (pix, surf, mask) = at(l);
-        idx[l] = cache.slot(cx.setup, surf);
+        idx[l] = cache.slot(cx.setup, surf, l, &idx[..l]);
         let (lx, ly) = rows.at(pix, width);
         let (sx, sy) = centroid(x0 + lx, y0 + ly, mask, n);
         rx[l] = ((sx - view.bx) * inv_ax) as f32;
@@ -326,7 +333,13 @@ fn batch<const AVX2: bool>(
     let depth = p.sub(eye).dot(V3::splat(view.forward));
 
     let common = common.to_array();
-    let depth = depth.to_array();
+    // The lanes' results as columns (one store each), read back fragment by fragment.
+    let cols: [[f32; L]; 13] = [
+        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y,
+        dpdy.z,
+    ]
+    .map(f32x8::to_array);
+    let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
     let nn = (n * n) as f32;
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
@@ -335,7 +348,7 @@ fn batch<const AVX2: bool>(
             frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
             continue;
         }
-        let nrm = nrm.lane(l);
+        let nrm = v(l, 4);
         let s = &slots[idx[l]];
         frags.push(Frag {
             surf,
@@ -343,12 +356,12 @@ fn batch<const AVX2: bool>(
             face: s.face,
             mask,
             coverage: mask.count_ones() as f32 / nn,
-            depth: depth[l],
-            p: p.lane(l),
+            depth: cols[0][l],
+            p: v(l, 1),
             n: nrm,
             ns: nrm,
-            dpdx: dpdx.lane(l),
-            dpdy: dpdy.lane(l),
+            dpdx: v(l, 7),
+            dpdy: v(l, 10),
             t: Vec3::ZERO,
             color: Vec3::ZERO,
             w: 0.0,
@@ -416,10 +429,24 @@ mod tests {
                 }
             }
         }
-        // The copy the CPU picks, and the baseline copy.
+        // In pixel order, and with surfaces of one cache slot side by side (lanes of a batch
+        // that want the same slot; the fragments do not depend on the order).
+        let mut clash = entries.clone();
+        clash.sort_by_key(|e| (e.1 as usize % SLOTS, e.1, e.0));
+        let n = entries.len();
+        for entries in [entries, clash] {
+            check_lanes(&cx, &entries, w);
+        }
+        n
+    }
+
+    /// [`fragments`] (the copy the CPU picks) and the baseline copy of `entries` against the
+    /// scalar `fragment`, bit for bit.
+    fn check_lanes(cx: &Raster<'_>, entries: &[(u32, u32, u64)], w: u32) {
+        let view = cx.view;
         let (mut got, mut base) = (Vec::new(), Vec::new());
-        fragments(&cx, (0, 0, w), &entries, &mut got);
-        fragments_in::<false>(&cx, (0, 0, w), &entries, &mut base);
+        fragments(cx, (0, 0, w), entries, &mut got);
+        fragments_in::<false>(cx, (0, 0, w), entries, &mut base);
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
@@ -437,11 +464,10 @@ mod tests {
             )
         };
         for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
-            let want = fragment(&cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
+            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
             assert_eq!(bits(g), bits(&want), "entry {e:?}");
             assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
         }
-        entries.len()
     }
 
     #[test]
