@@ -15,6 +15,24 @@ use wide::f32x8;
 /// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
 /// `init_text`, its world coordinates (the figure's object coordinates as drawn).
 pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        // Safety: the CPU supports avx2 (checked just above).
+        return unsafe { material_avx2(scene, frags, transparency_on) };
+    }
+    material_in(scene, frags, transparency_on)
+}
+
+/// [`material`] compiled with AVX2 (the same operations: t's lanes compare, multiply and
+/// floor, all exact or correctly rounded in either copy).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+    material_in(scene, frags, transparency_on)
+}
+
+#[inline(always)]
+fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
     for f in frags.iter_mut() {
         let fig = &scene.figures[f.fig as usize];
         f.color = fig.color;
@@ -72,6 +90,24 @@ pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
 /// `Lj = −normalize(direction)`, `Mj = normalize(Lj + V)`, V toward the eye, N the shading
 /// normal (already facing the eye). Linear and unclamped.
 pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        // Safety: the CPU supports avx2 (checked just above).
+        return unsafe { lighting_avx2(scene, view, frags) };
+    }
+    lighting_in(scene, view, frags)
+}
+
+/// [`lighting`] compiled with AVX2: the same lane operations in three-operand form (Rust
+/// fuses no multiply and add by itself); the scalar [`lit`] is one copy for both.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lighting_avx2(scene: &Scene, view: &View, frags: &mut [Frag]) {
+    lighting_in(scene, view, frags)
+}
+
+#[inline(always)]
+fn lighting_in(scene: &Scene, view: &View, frags: &mut [Frag]) {
     let lights: Vec<(Vec3, Vec3)> = scene
         .lights
         .iter()
@@ -89,7 +125,10 @@ pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
     }
 }
 
-/// The colour of one fragment after [`lighting`] (`lights`: (L, colour) per light).
+/// The colour of one fragment after [`lighting`] (`lights`: (L, colour) per light). Never
+/// inlined: one compiled copy, whichever copy of the lanes calls it (`f32::max`'s sign of
+/// zero is the compiler's choice).
+#[inline(never)]
 fn lit(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], f: &Frag) -> Vec3 {
     let c = f.color;
     let n = f.ns;
@@ -110,6 +149,7 @@ fn lit(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], f: &Frag) -> Vec3 {
 /// bits; `powf` stays the library's, per lane). A lane where `max(0, N·L)` or `max(0, N·M)`
 /// meets a zero or a NaN (where `f32::max`'s choice of zero sign is the compiler's) is
 /// computed by [`lit`] instead.
+#[inline(always)]
 fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag]) {
     let zero = f32x8::ZERO;
     let idx: [usize; 8] = std::array::from_fn(|l| l);
