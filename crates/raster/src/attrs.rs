@@ -105,7 +105,11 @@ impl Surfaces {
     fn fill(&mut self, setup: &Setup<'_>, i: u32, k: usize) {
         let s = setup.surf(i);
         let mut f = [0.0; COLS];
-        for (c, v) in [s.ng, s.p0, s.e1, s.e2].iter().chain(&s.normals).enumerate() {
+        for (c, v) in [s.ng, s.p0, s.e1, s.e2]
+            .iter()
+            .chain(&s.normals)
+            .enumerate()
+        {
             f[3 * c..3 * c + 3].copy_from_slice(&v.to_array());
         }
         f[PLANE_D] = s.plane_d;
@@ -156,7 +160,9 @@ fn fragments_in<const AVX2: bool>(
         cache.setup = cx.setup.id;
     }
     for chunk in entries.chunks(L) {
-        batch::<AVX2>(cx, diffs, tile, chunk, frags, &mut cache, &mut rows, &mut bary);
+        batch::<AVX2>(
+            cx, diffs, tile, chunk, frags, &mut cache, &mut rows, &mut bary,
+        );
     }
     SURFACES.set(Some(cache));
 }
@@ -200,7 +206,7 @@ fn column<const AVX2: bool>(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
-    use std::arch::x86_64::{_mm256_i32gather_ps, _mm256_loadu_si256};
+    use std::arch::x86_64::{__m256, _mm256_i32gather_ps, _mm256_loadu_si256};
     const STRIDE: usize = size_of::<Slot>() / 4;
     let offs: [i32; L] = std::array::from_fn(|l| (idx[l] * STRIDE + c) as i32);
     debug_assert!(idx.iter().all(|&i| i < slots.len()));
@@ -209,7 +215,7 @@ unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
         let o = _mm256_loadu_si256(offs.as_ptr().cast());
         _mm256_i32gather_ps::<4>(slots.as_ptr().cast::<f32>(), o)
     };
-    f32x8::from(unsafe { std::mem::transmute::<_, [f32; L]>(v) })
+    f32x8::from(unsafe { std::mem::transmute::<__m256, [f32; L]>(v) })
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
@@ -260,7 +266,10 @@ fn batch<const AVX2: bool>(
         V3::splat(view.up),
     );
     let (o, dir) = if view.perspective {
-        (V3::splat(view.eye), fwd.add(right.scale(rx)).add(up.scale(ry)))
+        (
+            V3::splat(view.eye),
+            fwd.add(right.scale(rx)).add(up.scale(ry)),
+        )
     } else {
         (
             V3::splat(view.eye).add(right.scale(rx)).add(up.scale(ry)),
@@ -335,8 +344,7 @@ fn batch<const AVX2: bool>(
     let common = common.to_array();
     // The lanes' results as columns (one store each), read back fragment by fragment.
     let cols: [[f32; L]; 13] = [
-        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y,
-        dpdy.z,
+        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z,
     ]
     .map(f32x8::to_array);
     let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
