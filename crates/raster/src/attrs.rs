@@ -6,7 +6,9 @@
 //! scalar code's IEEE operations in its order (glam's `Vec3` is scalar: `dot` is
 //! `(x·x' + y·y') + z·z'`, `a + b·t` rounds the product then the sum; no fused multiply-add,
 //! nothing reassociated), and divisions and square roots are correctly rounded in both. The
-//! f64 part (the centroid of the samples and `View::ray`) stays scalar per lane. Branches the
+//! f64 part (the centroid of the samples and `View::ray`'s camera-plane point) stays scalar
+//! per lane; the ray's f32 part is in lanes. A surface's data comes from a per-thread cache of
+//! derived surfaces (`Surfaces`), by AVX2 gathers in the AVX2 copy. Branches the
 //! scalar code takes for every ordinary fragment — the facing side, the normal's fallback, the
 //! flip of a normal pointing away from the face — are lane selects with the scalar
 //! comparisons. A lane that would take any rare branch (no finite intersection, a point
