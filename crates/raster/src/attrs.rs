@@ -6,7 +6,9 @@
 //! scalar code's IEEE operations in its order (glam's `Vec3` is scalar: `dot` is
 //! `(x·x' + y·y') + z·z'`, `a + b·t` rounds the product then the sum; no fused multiply-add,
 //! nothing reassociated), and divisions and square roots are correctly rounded in both. The
-//! f64 part (the centroid of the samples and `View::ray`) stays scalar per lane. Branches the
+//! f64 part (the centroid of the samples and `View::ray`'s camera-plane point) stays scalar
+//! per lane; the ray's f32 part is in lanes. A surface's data comes from a per-thread cache of
+//! derived surfaces (`Surfaces`), by AVX2 gathers in the AVX2 copy. Branches the
 //! scalar code takes for every ordinary fragment — the facing side, the normal's fallback, the
 //! flip of a normal pointing away from the face — are lane selects with the scalar
 //! comparisons. A lane that would take any rare branch (no finite intersection, a point
@@ -16,8 +18,9 @@
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
-use crate::setup::SurfCache;
+use crate::setup::{Setup, SurfCache};
 use glam::Vec3;
+use std::cell::Cell;
 use wide::f32x8;
 
 /// Lanes per batch.
@@ -32,87 +35,249 @@ pub fn fragments(
     frags: &mut Vec<Frag>,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if soltex_noise::lanes::Isa::avx2() {
-        // Safety: the CPU supports avx2 and fma (checked just above).
+    if soltex_noise::lanes::Isa::avx2() && std::arch::is_x86_feature_detected!("popcnt") {
+        // Safety: the CPU supports avx2, fma and popcnt (checked just above).
         return unsafe { fragments_avx2(cx, tile, entries, frags) };
     }
-    fragments_in(cx, tile, entries, frags)
+    fragments_in::<false>(cx, tile, entries, frags)
 }
 
-/// [`fragments`] compiled with AVX2 (the same operations, each rounding as in the baseline
-/// copy: Rust never fuses a multiply and an add by itself).
+/// [`fragments`] compiled with AVX2 and POPCNT (the same operations, each rounding as in the baseline
+/// copy: Rust never fuses a multiply and an add by itself; the surfaces' columns are read
+/// with AVX2 gathers, which move bits and compute nothing).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt")]
 unsafe fn fragments_avx2(
     cx: &Raster<'_>,
     tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
 ) {
-    fragments_in(cx, tile, entries, frags)
+    fragments_in::<true>(cx, tile, entries, frags)
+}
+
+/// Floats of a [`Slot`]: `ng`, `p0`, `e1`, `e2`, the three vertex normals (x, y, z each),
+/// `plane_d`, the barycentric terms `d00, d01, d11, 1/den` ([`crate::setup::Surf::bary_terms`]).
+const COLS: usize = 26;
+/// Column of `plane_d` and of the first barycentric term in a [`Slot`].
+const PLANE_D: usize = 21;
+const TERMS: usize = 22;
+
+/// One surface as the lanes read it: [`COLS`] floats, then its figure and face (112 bytes).
+#[derive(Clone, Copy, Default)]
+#[repr(C)]
+struct Slot {
+    f: [f32; COLS],
+    fig: u32,
+    face: u32,
+}
+
+/// Slots of a [`Surfaces`] cache (a power of two): more than the surfaces of a tile of the
+/// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
+/// neighbouring indices, so a tile's surfaces rarely share a slot). Unit tests use 16, so
+/// that lanes of one batch often want the same slot.
+const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
+
+/// A worker's recent surfaces, kept from tile to tile while the setup stays the same
+/// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
+/// time, so a cached surface has the bits of a new one) about once per band, not once per
+/// run of pixels.
+struct Surfaces {
+    setup: u64,
+    ids: Vec<u32>,
+    slots: Vec<Slot>,
+}
+
+impl Surfaces {
+    /// The slot of surface `i` for lane `l` of a batch whose earlier lanes hold the slots
+    /// `taken`: its cached slot, or derived there, or — when an earlier lane of the batch
+    /// reads that slot — derived into lane `l`'s own spare slot past the table.
+    #[inline(always)]
+    fn slot(&mut self, setup: &Setup<'_>, i: u32, l: usize, taken: &[usize]) -> usize {
+        let k = i as usize % SLOTS;
+        if self.ids[k] == i {
+            return k;
+        }
+        let k = if taken.contains(&k) { SLOTS + l } else { k };
+        self.fill(setup, i, k);
+        k
+    }
+
+    #[inline(never)]
+    fn fill(&mut self, setup: &Setup<'_>, i: u32, k: usize) {
+        let s = setup.surf(i);
+        let mut f = [0.0; COLS];
+        for (c, v) in [s.ng, s.p0, s.e1, s.e2]
+            .iter()
+            .chain(&s.normals)
+            .enumerate()
+        {
+            f[3 * c..3 * c + 3].copy_from_slice(&v.to_array());
+        }
+        f[PLANE_D] = s.plane_d;
+        f[TERMS..].copy_from_slice(&s.bary_terms());
+        self.slots[k] = Slot {
+            f,
+            fig: s.fig,
+            face: s.face,
+        };
+        if let Some(id) = self.ids.get_mut(k) {
+            *id = i;
+        }
+    }
+}
+
+impl Default for Surfaces {
+    fn default() -> Self {
+        Surfaces {
+            setup: u64::MAX,
+            ids: vec![u32::MAX; SLOTS],
+            slots: vec![Slot::default(); SLOTS + L],
+        }
+    }
+}
+
+thread_local! {
+    /// One cache per worker thread, taken out while a tile uses it (the band's scratch is
+    /// another module's; the cache holds no result, only the surfaces' derived data, so
+    /// which thread drew what never shows).
+    static SURFACES: Cell<Option<Box<Surfaces>>> = const { Cell::new(None) };
 }
 
 #[inline(always)]
-fn fragments_in(
+fn fragments_in<const AVX2: bool>(
     cx: &Raster<'_>,
-    (x0, y0, width): (u32, u32, u32),
+    tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
 ) {
     let diffs = cx.view.ray_differentials();
-    let mut bary = SurfCache::default();
-    for chunk in entries.chunks(L) {
-        batch(cx, diffs, (x0, y0, width), chunk, frags, &mut bary);
+    // The scalar path's own cache, made only when a fragment needs it.
+    let mut bary: Option<Box<SurfCache>> = None;
+    let mut rows = Rows::default();
+    frags.reserve(entries.len());
+    let mut cache = SURFACES.take().unwrap_or_default();
+    if cache.setup != cx.setup.id {
+        cache.ids.fill(u32::MAX);
+        cache.setup = cx.setup.id;
     }
+    for chunk in entries.chunks(L) {
+        batch::<AVX2>(
+            cx, diffs, tile, chunk, frags, &mut cache, &mut rows, &mut bary,
+        );
+    }
+    SURFACES.set(Some(cache));
+}
+
+/// The row of the last pixel seen (entries come in pixel order: a division per row, not per
+/// fragment).
+#[derive(Default)]
+struct Rows {
+    start: u32,
+    end: u32,
+    y: u32,
+}
+
+impl Rows {
+    /// (column, row) within the tile of pixel `pix` of a tile `width` wide.
+    #[inline(always)]
+    fn at(&mut self, pix: u32, width: u32) -> (u32, u32) {
+        if !(self.start..self.end).contains(&pix) {
+            self.y = pix / width;
+            self.start = self.y * width;
+            self.end = self.start + width;
+        }
+        (pix - self.start, self.y)
+    }
+}
+
+/// Column `c` of the slots `idx` (`slots`' floats, [`COLS`] a slot).
+#[inline(always)]
+fn column<const AVX2: bool>(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // Safety: `AVX2` is true only in `fragments_avx2` (the CPU has avx2); every index is
+        // a slot of `slots` (`Surfaces::slot`), so each gathered float is in `slots`.
+        return unsafe { gather(slots, idx, c) };
+    }
+    f32x8::from(std::array::from_fn::<f32, L, _>(|l| slots[idx[l]].f[c]))
+}
+
+/// [`column`] by one AVX2 gather.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
+    use std::arch::x86_64::{__m256, _mm256_i32gather_ps, _mm256_loadu_si256};
+    const STRIDE: usize = size_of::<Slot>() / 4;
+    let offs: [i32; L] = std::array::from_fn(|l| (idx[l] * STRIDE + c) as i32);
+    debug_assert!(idx.iter().all(|&i| i < slots.len()));
+    // Safety: the caller's (every offset is a float of `slots`).
+    let v = unsafe {
+        let o = _mm256_loadu_si256(offs.as_ptr().cast());
+        _mm256_i32gather_ps::<4>(slots.as_ptr().cast::<f32>(), o)
+    };
+    f32x8::from(unsafe { std::mem::transmute::<__m256, [f32; L]>(v) })
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
 /// lanes, which are not written).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn batch(
+fn batch<const AVX2: bool>(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
     (x0, y0, width): (u32, u32, u32),
     chunk: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
-    bary: &mut SurfCache,
+    cache: &mut Surfaces,
+    rows: &mut Rows,
+    bary: &mut Option<Box<SurfCache>>,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
-    // Per lane: the surface's data and the ray through the centroid (f64, scalar).
-    let mut g = [[0.0f32; L]; 28];
-    let mut fig_face = [(0u32, 0u32); L];
+    // Per lane: the surface's slot and the raster point of the centroid (f64, scalar), and
+    // `View::ray`'s camera-plane coordinates of it (the same f64 operations, then f32).
+    let (inv_ax, inv_ay) = (1.0 / view.ax, 1.0 / view.ay);
+    let mut idx = [0usize; L];
+    let (mut rx, mut ry) = ([0.0f32; L], [0.0f32; L]);
     for l in 0..L {
         let (pix, surf, mask) = at(l);
-        let s = &bary.get(cx.setup, surf).0;
-        let (sx, sy) = centroid(x0 + pix % width, y0 + pix / width, mask, n);
-        let (o, dir) = view.ray(sx, sy);
-        let vs = [
-            s.ng,
-            s.p0,
-            s.e1,
-            s.e2,
-            s.normals[0],
-            s.normals[1],
-            s.normals[2],
-        ];
-        for (k, v) in vs.iter().chain([&o, &dir]).enumerate() {
-            g[3 * k][l] = v.x;
-            g[3 * k + 1][l] = v.y;
-            g[3 * k + 2][l] = v.z;
-        }
-        g[27][l] = s.plane_d;
-        fig_face[l] = (s.fig, s.face);
+        idx[l] = cache.slot(cx.setup, surf, l, &idx[..l]);
+        let (lx, ly) = rows.at(pix, width);
+        let (sx, sy) = centroid(x0 + lx, y0 + ly, mask, n);
+        rx[l] = ((sx - view.bx) * inv_ax) as f32;
+        ry[l] = ((view.by - sy) * inv_ay) as f32;
     }
+    let slots = &cache.slots[..];
     let v3 = |k: usize| V3 {
-        x: f32x8::from(g[3 * k]),
-        y: f32x8::from(g[3 * k + 1]),
-        z: f32x8::from(g[3 * k + 2]),
+        x: column::<AVX2>(slots, &idx, 3 * k),
+        y: column::<AVX2>(slots, &idx, 3 * k + 1),
+        z: column::<AVX2>(slots, &idx, 3 * k + 2),
     };
     let (ng, p0, e1, e2) = (v3(0), v3(1), v3(2), v3(3));
     let (n0, n1, n2) = (v3(4), v3(5), v3(6));
-    let (o, dir) = (v3(7), v3(8));
-    let plane_d = f32x8::from(g[27]);
+    let plane_d = column::<AVX2>(slots, &idx, PLANE_D);
+    let [d00, d01, d11, inv_den] = std::array::from_fn(|k| column::<AVX2>(slots, &idx, TERMS + k));
+    // `View::ray`: `forward + right·cx + up·cy` (perspective, from the eye) or the eye moved
+    // by `right·cx + up·cy` (parallel, along `forward`).
+    let (rx, ry) = (f32x8::from(rx), f32x8::from(ry));
+    let (fwd, right, up) = (
+        V3::splat(view.forward),
+        V3::splat(view.right),
+        V3::splat(view.up),
+    );
+    let (o, dir) = if view.perspective {
+        (
+            V3::splat(view.eye),
+            fwd.add(right.scale(rx)).add(up.scale(ry)),
+        )
+    } else {
+        (
+            V3::splat(view.eye).add(right.scale(rx)).add(up.scale(ry)),
+            fwd,
+        )
+    };
     let (dox, ddx, doy, ddy) = diffs;
     let (dox, ddx, doy, ddy) = (
         V3::splat(dox),
@@ -132,9 +297,7 @@ fn batch(
     let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
     let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
 
-    // Barycentrics (`Surf::bary_terms`, then `bary_clamped_with`'s unclamped case).
-    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let inv_den = f32x8::ONE / (d00 * d11 - d01 * d01);
+    // Barycentrics (`Surf::bary_terms`, cached, then `bary_clamped_with`'s unclamped case).
     let q = p.sub(p0);
     let (d20, d21) = (q.dot(e1), q.dot(e2));
     let b1 = (d11 * d20 - d01 * d21) * inv_den;
@@ -181,28 +344,43 @@ fn batch(
     let depth = p.sub(eye).dot(V3::splat(view.forward));
 
     let common = common.to_array();
-    let depth = depth.to_array();
+    // The lanes' results as columns (one store each), read back fragment by fragment.
+    let cols: [[f32; L]; 13] = [
+        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z,
+    ]
+    .map(f32x8::to_array);
+    let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
     let nn = (n * n) as f32;
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
             let (px, py) = (x0 + pix % width, y0 + pix / width);
+            let bary = bary.get_or_insert_with(Box::default);
             frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
             continue;
         }
-        let nrm = nrm.lane(l);
+        let nrm = v(l, 4);
+        let s = &slots[idx[l]];
         frags.push(Frag {
             surf,
-            fig: fig_face[l].0,
-            face: fig_face[l].1,
+            fig: s.fig,
+            face: s.face,
             mask,
             coverage: mask.count_ones() as f32 / nn,
-            depth: depth[l],
-            p: p.lane(l),
+            depth: cols[0][l],
+            p: v(l, 1),
             n: nrm,
             ns: nrm,
-            dpdx: dpdx.lane(l),
-            dpdy: dpdy.lane(l),
-            ..Frag::default()
+            dpdx: v(l, 7),
+            dpdy: v(l, 10),
+            t: Vec3::ZERO,
+            color: Vec3::ZERO,
+            w: 0.0,
+            nexp: 0.0,
+            tmin: 0.0,
+            tmax: 0.0,
+            m: 0.0,
+            trans: false,
+            lit: Vec3::ZERO,
         });
     }
 }
@@ -261,10 +439,24 @@ mod tests {
                 }
             }
         }
-        // The copy the CPU picks, and the baseline copy.
+        // In pixel order, and with surfaces of one cache slot side by side (lanes of a batch
+        // that want the same slot; the fragments do not depend on the order).
+        let mut clash = entries.clone();
+        clash.sort_by_key(|e| (e.1 as usize % SLOTS, e.1, e.0));
+        let n = entries.len();
+        for entries in [entries, clash] {
+            check_lanes(&cx, &entries, w);
+        }
+        n
+    }
+
+    /// [`fragments`] (the copy the CPU picks) and the baseline copy of `entries` against the
+    /// scalar `fragment`, bit for bit.
+    fn check_lanes(cx: &Raster<'_>, entries: &[(u32, u32, u64)], w: u32) {
+        let view = cx.view;
         let (mut got, mut base) = (Vec::new(), Vec::new());
-        fragments(&cx, (0, 0, w), &entries, &mut got);
-        fragments_in(&cx, (0, 0, w), &entries, &mut base);
+        fragments(cx, (0, 0, w), entries, &mut got);
+        fragments_in::<false>(cx, (0, 0, w), entries, &mut base);
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
@@ -282,11 +474,10 @@ mod tests {
             )
         };
         for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
-            let want = fragment(&cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
+            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
             assert_eq!(bits(g), bits(&want), "entry {e:?}");
             assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
         }
-        entries.len()
     }
 
     #[test]
