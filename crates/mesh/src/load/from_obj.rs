@@ -1,17 +1,18 @@
-//! OBJ files: [`super::obj_fast`] or, for the files it leaves to it, `tobj` parses the bytes in
-//! memory (materials never opened); each polygon is fanned into one face, objects and groups
-//! merged, normals normalised or computed.
+//! OBJ files: [`super::obj_fast`] reads the bytes in memory straight into the mesh or, for the
+//! files it leaves to it, `tobj` parses them (materials never opened) and [`meshes_of`] builds
+//! the mesh: each polygon fanned into one face, objects and groups merged, normals normalised
+//! or computed. The fast reader's meshes are exactly `meshes_of`'s (its tests compare them).
 
 use super::*;
 
 pub(super) fn load_obj(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
-    // The fast reader gives tobj's models for the files it takes; tobj reads the others (and
-    // reports every error), so both paths give the same meshes and messages.
-    let models = match super::obj_fast::parse(bytes) {
-        Some(models) => models,
-        None => tobj_models(path, bytes)?,
-    };
-    meshes_of(path, &models)
+    // The fast reader gives the mesh `meshes_of` builds from tobj's models for the files it
+    // takes; tobj reads the others (and reports every error), so both paths give the same
+    // meshes and messages.
+    match super::obj_fast::parse(bytes) {
+        Some(mesh) => Ok(mesh),
+        None => meshes_of(path, &tobj_models(path, bytes)?),
+    }
 }
 
 /// The file's models as `tobj::load_obj_buf` reads them, with the loader's options.

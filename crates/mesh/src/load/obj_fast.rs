@@ -25,16 +25,20 @@
 //! and 4 per number, plus `tobj`'s output; no hash table unless a position is used with two
 //! different (vt, vn) pairs in one object.
 
+use crate::{MAX_TRIANGLES, Mesh, Tri};
+use glam::Vec3;
 use std::collections::HashMap;
 
-/// Parse `bytes` as `tobj` would, or `None` where `tobj` must (see the module doc).
-pub(super) fn parse(bytes: &[u8]) -> Option<Vec<tobj::Model>> {
+/// The mesh [`super::from_obj::meshes_of`] builds from `tobj`'s models of `bytes`, or `None`
+/// where `tobj` must read the file (see the module doc).
+pub(super) fn parse(bytes: &[u8]) -> Option<Mesh> {
     if !bytes.is_ascii() {
         return None;
     }
     let mut st = State::default();
     // One pass over the bytes: each line is read where it stands (no line or word is copied
-    // or split out first), numbers and indices as their digits go by.
+    // or split out first), numbers and indices as their digits go by, faces numbered and
+    // fanned as they are read.
     let mut c = Cursor { b: bytes, i: 0 };
     loop {
         st.line(&mut c)?;
@@ -42,8 +46,14 @@ pub(super) fn parse(bytes: &[u8]) -> Option<Vec<tobj::Model>> {
             break;
         }
     }
-    st.pop_model()?;
-    Some(st.models)
+    st.end_object()?;
+    // One object (the usual file) is the mesh itself: merging it would copy every buffer to
+    // give the same values.
+    if st.parts.len() == 1 {
+        return st.parts.pop();
+    }
+    let refs: Vec<&Mesh> = st.parts.iter().collect();
+    Some(Mesh::merge(&refs))
 }
 
 /// A face vertex: (v, vt, vn), [`MISSING`] where a part is empty or absent.
@@ -52,16 +62,30 @@ const MISSING: u32 = u32::MAX;
 
 #[derive(Default)]
 struct State {
-    models: Vec<tobj::Model>,
-    pos: Vec<f32>,
-    texcoord: Vec<f32>,
-    normal: Vec<f32>,
-    /// The current object's face vertices and the number of vertices of each face (points
-    /// and lines included: `tobj` counts them when deciding whether an object has ended).
-    corners: Vec<Corner>,
-    arities: Vec<u32>,
-    name: Option<String>,
+    /// The file's `v` and `vn` so far, and how many `vt` (whose values no mesh keeps).
+    pos: Vec<Vec3>,
+    normal: Vec<Vec3>,
+    texcoords: usize,
+    /// The meshes of the objects ended so far (`meshes_of`'s parts).
+    parts: Vec<Mesh>,
+    object: Object,
     dedup: Dedup,
+    /// Triangles of the file so far, against [`MAX_TRIANGLES`].
+    triangles: u64,
+    /// The face line being read (reused).
+    face: Vec<Corner>,
+}
+
+/// The object being read: its distinct corners in order of first use (its vertices, `tobj`'s
+/// `single_index` numbering), its faces fanned from their first vertex.
+#[derive(Default)]
+struct Object {
+    /// Whether it has a face line, points and lines included: `tobj` ends an object at an
+    /// `o` or `g` only then.
+    any_face: bool,
+    verts: Vec<Corner>,
+    tris: Vec<Tri>,
+    face_count: u32,
 }
 
 /// Unicode's ASCII white space (`split_whitespace`'s): space, tab, LF, VT, FF, CR.
@@ -130,40 +154,24 @@ impl State {
         match c.word() {
             None | Some(b"#") => {}
             Some(b"v") => {
-                floats(c, &mut self.pos, 3)?;
+                self.pos.push(vec3(c)?);
                 if c.word().is_some() {
                     return None; // a weight or colours: tobj's rules
                 }
             }
-            Some(b"vt") => floats(c, &mut self.texcoord, 2)?,
-            Some(b"vn") => floats(c, &mut self.normal, 3)?,
-            Some(b"f") | Some(b"l") => {
-                let counts = [
-                    self.pos.len() / 3,
-                    self.texcoord.len() / 2,
-                    self.normal.len() / 3,
-                ];
-                let before = self.corners.len();
-                loop {
-                    c.skip_blank();
-                    if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
-                        break;
-                    }
-                    self.corners.push(corner(c, counts)?);
-                }
-                let n = self.corners.len() - before;
-                if n == 0 {
-                    return None;
-                }
-                self.arities.push(u32::try_from(n).ok()?);
+            Some(b"vt") => {
+                // `tobj` keeps two numbers and ignores the rest; the mesh keeps none.
+                c.float()?;
+                c.float()?;
+                self.texcoords += 1;
             }
+            Some(b"vn") => self.normal.push(vec3(c)?),
+            Some(b"f") | Some(b"l") => self.face_line(c)?,
             Some(b"o") | Some(b"g") => {
-                if !self.arities.is_empty() {
-                    self.pop_model()?;
+                if self.object.any_face {
+                    self.end_object()?;
                 }
-                let line = line_text(c.b, start)?;
-                let name = line[1..].trim();
-                self.name = (!name.is_empty()).then(|| name.to_string());
+                // The name is `tobj`'s model name, which only its own path's messages use.
             }
             Some(b"usemtl") => {
                 let (_, name) = line_text(c.b, start)?.split_once(' ')?;
@@ -177,67 +185,99 @@ impl State {
         Some(())
     }
 
-    /// `tobj`'s `export_faces` for the current object, then a fresh object.
-    fn pop_model(&mut self) -> Option<()> {
-        let mut mesh = tobj::Mesh::default();
-        let mut all_triangles = true;
-        self.dedup.start(self.pos.len() / 3);
-        let (corners, arities) = (
-            std::mem::take(&mut self.corners),
-            std::mem::take(&mut self.arities),
-        );
-        let mut at = 0usize;
-        for &arity in &arities {
-            let face = &corners[at..at + arity as usize];
-            at += arity as usize;
-            if arity < 3 {
-                continue; // points and lines: ignored
+    /// An `f` or `l` line: one face of three or more vertices, numbered and fanned into
+    /// triangles from its first vertex; a point or a line (one or two) only counts as a face
+    /// line of the object.
+    fn face_line(&mut self, c: &mut Cursor) -> Option<()> {
+        let counts = [self.pos.len(), self.texcoords, self.normal.len()];
+        self.face.clear();
+        loop {
+            c.skip_blank();
+            if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
+                break;
             }
-            for c in face {
-                self.add_vertex(&mut mesh, *c)?;
-            }
-            if arity != 3 {
-                all_triangles = false;
-            }
-            mesh.face_arities.push(arity);
+            self.face.push(corner(c, counts)?);
         }
-        if all_triangles {
-            mesh.face_arities = Vec::new();
+        let n = self.face.len();
+        if n == 0 {
+            return None;
         }
-        // The buffers back, emptied, for the next object.
-        (self.corners, self.arities) = (corners, arities);
-        self.corners.clear();
-        self.arities.clear();
-        let name = self
-            .name
-            .clone()
-            .unwrap_or_else(|| "unnamed_object".to_string());
-        self.models.push(tobj::Model::new(mesh, name));
+        u32::try_from(n).ok()?;
+        self.object.any_face = true;
+        if n < 3 {
+            return Some(()); // points and lines: ignored
+        }
+        self.triangles += n as u64 - 2;
+        if self.triangles > MAX_TRIANGLES {
+            return None; // `tobj` reads it, and the loader refuses it by its count
+        }
+        let obj = &mut self.object;
+        obj.face_count += 1;
+        let bound = c.b.len() / 8 + 1;
+        let mut vertex = |k: usize| -> Option<u32> {
+            let corner = self.face[k];
+            let next = u32::try_from(obj.verts.len()).ok()?;
+            let (index, new) = self.dedup.index(corner, next, bound)?;
+            if new {
+                obj.verts.push(corner);
+            }
+            Some(index)
+        };
+        let first = vertex(0)?;
+        let mut prev = vertex(1)?;
+        for k in 2..n {
+            let v = vertex(k)?;
+            obj.tris.push(Tri {
+                v: [first, prev, v],
+                face: obj.face_count,
+            });
+            prev = v;
+        }
         Some(())
     }
 
-    fn add_vertex(&mut self, mesh: &mut tobj::Mesh, c: Corner) -> Option<()> {
-        let next = u32::try_from(mesh.positions.len() / 3).ok()?;
-        let (index, new) = self.dedup.index(c, next);
-        mesh.indices.push(index);
-        if !new {
-            return Some(());
+    /// `tobj`'s `export_faces` and `meshes_of` for the current object: each vertex's
+    /// position and normal, bounds-checked against what has been read by now (as `tobj`
+    /// checks them), the normals filled; then a fresh object.
+    fn end_object(&mut self) -> Option<()> {
+        let obj = std::mem::take(&mut self.object);
+        self.dedup.next_object();
+        let mut positions = Vec::with_capacity(obj.verts.len());
+        let with_normals = !self.normal.is_empty();
+        let mut normals = Vec::with_capacity(if with_normals { obj.verts.len() } else { 0 });
+        // `tobj` gives the normals of the vertices that name one; the loader uses them only
+        // if every vertex does.
+        let mut every_normal = with_normals;
+        for &[v, t, n] in &obj.verts {
+            positions.push(*self.pos.get(v as usize)?);
+            if self.texcoords > 0 && t != MISSING && t as usize >= self.texcoords {
+                return None;
+            }
+            if with_normals && n != MISSING {
+                normals.push(*self.normal.get(n as usize)?);
+            } else {
+                every_normal = false;
+            }
         }
-        let v = c[0] as usize;
-        mesh.positions
-            .extend_from_slice(self.pos.get(v * 3..v * 3 + 3)?);
-        if !self.texcoord.is_empty() && c[1] != MISSING {
-            let t = c[1] as usize;
-            mesh.texcoords
-                .extend_from_slice(self.texcoord.get(t * 2..t * 2 + 2)?);
-        }
-        if !self.normal.is_empty() && c[2] != MISSING {
-            let n = c[2] as usize;
-            mesh.normals
-                .extend_from_slice(self.normal.get(n * 3..n * 3 + 3)?);
-        }
+        let given = (every_normal && !normals.is_empty()).then_some(normals);
+        let mut mesh = Mesh {
+            positions,
+            normals: Vec::new(),
+            tris: obj.tris,
+            face_count: obj.face_count,
+        };
+        super::fill_normals(&mut mesh, given);
+        self.parts.push(mesh);
+        // The corner buffer back, emptied, for the next object.
+        self.object.verts = obj.verts;
+        self.object.verts.clear();
         Some(())
     }
+}
+
+/// Three numbers (`tobj`'s `parse_floatn`: words after them are the caller's).
+fn vec3(c: &mut Cursor) -> Option<Vec3> {
+    Some(Vec3::new(c.float()?, c.float()?, c.float()?))
 }
 
 /// The line starting at byte `start`, without its `\n`, as text (the file is ASCII).
@@ -245,15 +285,6 @@ fn line_text(b: &[u8], start: usize) -> Option<&str> {
     let rest = &b[start..];
     let end = rest.iter().position(|&x| x == b'\n').unwrap_or(rest.len());
     std::str::from_utf8(&rest[..end]).ok()
-}
-
-/// Exactly `n` numbers from the line onto `out` (`tobj`'s `parse_floatn`: words after them
-/// are the caller's).
-fn floats(c: &mut Cursor, out: &mut Vec<f32>, n: usize) -> Option<()> {
-    for _ in 0..n {
-        out.push(c.float()?);
-    }
-    Some(())
 }
 
 /// The finite number at the start of `s` and how many bytes it takes, as Rust's parser reads
@@ -314,53 +345,57 @@ fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
 
 /// The vertex numbering of one object: the distinct corners in order of first use. The first
 /// (vt, vn) seen with each position is kept in arrays indexed by position (stamped with the
-/// object, so nothing is cleared between objects); only a position used with a second pair
-/// goes to a hash table (std's, keyed randomly: crafted files cannot make it slow).
+/// object, so nothing is cleared between objects, and grown as faces name positions: a face
+/// may name one its object reads later); only a position used with a second pair goes to a
+/// hash table (std's, keyed randomly: crafted files cannot make it slow).
 #[derive(Default)]
 struct Dedup {
-    object: u32,
+    /// Objects ended so far; the current one's stamp is one more (so 0 is no object's).
+    ended: u32,
     stamp: Vec<u32>,
     first: Vec<(u32, u32, u32)>,
     extra: HashMap<Corner, u32>,
 }
 
 impl Dedup {
-    fn start(&mut self, positions: usize) {
-        self.object = self.object.wrapping_add(1);
-        if self.object == 0 {
+    fn next_object(&mut self) {
+        self.ended += 1;
+        if self.ended == u32::MAX {
             self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.object = 1;
-        }
-        if self.stamp.len() < positions {
-            self.stamp.resize(positions, 0);
-            self.first.resize(positions, (0, 0, 0));
+            self.ended = 0;
         }
         self.extra = HashMap::new();
     }
 
-    /// The vertex index of `c` and whether it is new (then `next` is its index).
-    fn index(&mut self, c: Corner, next: u32) -> (u32, bool) {
+    /// The vertex index of `c` and whether it is new (then `next` is its index); `None` if
+    /// its position is at or past `bound`, more than the file can hold (`tobj` refuses it).
+    fn index(&mut self, c: Corner, next: u32, bound: usize) -> Option<(u32, bool)> {
         let v = c[0] as usize;
-        let Some(stamp) = self.stamp.get_mut(v) else {
-            // Out of range: a new vertex, which `add_vertex` then refuses.
-            return (next, true);
-        };
-        if *stamp != self.object {
-            *stamp = self.object;
+        if v >= self.stamp.len() {
+            if v >= bound {
+                return None;
+            }
+            let len = (v + 1).max(self.stamp.len() * 2).min(bound);
+            self.stamp.resize(len, 0);
+            self.first.resize(len, (0, 0, 0));
+        }
+        let object = self.ended + 1;
+        if self.stamp[v] != object {
+            self.stamp[v] = object;
             self.first[v] = (c[1], c[2], next);
-            return (next, true);
+            return Some((next, true));
         }
         let (vt, vn, i) = self.first[v];
         if (vt, vn) == (c[1], c[2]) {
-            return (i, false);
+            return Some((i, false));
         }
-        match self.extra.entry(c) {
+        Some(match self.extra.entry(c) {
             std::collections::hash_map::Entry::Occupied(e) => (*e.get(), false),
             std::collections::hash_map::Entry::Vacant(e) => {
                 e.insert(next);
                 (next, true)
             }
-        }
+        })
     }
 }
 

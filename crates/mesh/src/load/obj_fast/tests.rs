@@ -1,9 +1,12 @@
-//! Differential tests of the fast OBJ reader against `tobj`: generated files (clean ones,
+//! Differential tests of the fast OBJ reader against the `tobj` path (`tobj`'s models, then
+//! `meshes_of`), mesh for mesh, bit for bit: generated files (clean ones,
 //! which it must take, and broken ones, which it must take identically or leave to `tobj`)
 //! and every `.obj` in the repository.
 
 use super::parse;
 use crate::load::from_obj::{meshes_of, tobj_models};
+use crate::{Mesh, MeshError};
+use glam::Vec3;
 use std::path::{Path, PathBuf};
 
 /// A small deterministic generator (xorshift64*), so a failure names a seed that repeats.
@@ -27,41 +30,36 @@ impl Rng {
     }
 }
 
-fn same_models(a: &[tobj::Model], b: &[tobj::Model]) -> Result<(), String> {
-    if a.len() != b.len() {
-        return Err(format!("{} models against {}", a.len(), b.len()));
+/// Whether two meshes are the same bit for bit (NaN payloads and the sign of zero included).
+fn same_mesh(a: &Mesh, b: &Mesh) -> Result<(), String> {
+    let bits = |v: &[Vec3]| -> Vec<[u32; 3]> {
+        v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+    };
+    let fields = [
+        ("positions", bits(&a.positions) == bits(&b.positions)),
+        ("normals", bits(&a.normals) == bits(&b.normals)),
+        ("triangles", a.tris == b.tris),
+        ("face count", a.face_count == b.face_count),
+    ];
+    match fields.iter().find(|(_, same)| !same) {
+        Some((what, _)) => Err(format!("{what} differ:\n{a:?}\n{b:?}")),
+        None => Ok(()),
     }
-    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    for (k, (x, y)) in a.iter().zip(b).enumerate() {
-        let (m, n) = (&x.mesh, &y.mesh);
-        let fields = [
-            ("name", x.name == y.name),
-            ("positions", bits(&m.positions) == bits(&n.positions)),
-            ("normals", bits(&m.normals) == bits(&n.normals)),
-            ("texcoords", bits(&m.texcoords) == bits(&n.texcoords)),
-            (
-                "vertex_color",
-                bits(&m.vertex_color) == bits(&n.vertex_color),
-            ),
-            ("indices", m.indices == n.indices),
-            ("face_arities", m.face_arities == n.face_arities),
-            ("normal_indices", m.normal_indices == n.normal_indices),
-            ("texcoord_indices", m.texcoord_indices == n.texcoord_indices),
-            ("material_id", m.material_id == n.material_id),
-        ];
-        if let Some((what, _)) = fields.iter().find(|(_, same)| !same) {
-            return Err(format!("model {k} ('{}'): {what} differ", x.name));
-        }
-    }
-    Ok(())
 }
 
-/// Whether the fast reader agrees with `tobj` on `bytes`: `Some(true)` if it took the file.
+/// The mesh the loader builds from `tobj`'s models (the path every file took before the fast
+/// reader), or its error.
+fn tobj_mesh(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    tobj_models(path, bytes).and_then(|m| meshes_of(path, &m))
+}
+
+/// Whether the fast reader agrees with the `tobj` path on `bytes`: `Some(true)` if it took
+/// the file.
 fn check(bytes: &[u8]) -> Result<bool, String> {
     let path = Path::new("gen.obj");
     // tobj's index arithmetic overflows on some indices before the start (a panic with
     // overflow checks, an error without): those files must be left to it, as before.
-    let Ok(slow) = std::panic::catch_unwind(|| tobj_models(path, bytes)) else {
+    let Ok(slow) = std::panic::catch_unwind(|| tobj_mesh(path, bytes)) else {
         return match parse(bytes) {
             None => Ok(false),
             Some(_) => Err("taken, but tobj panics".into()),
@@ -70,16 +68,9 @@ fn check(bytes: &[u8]) -> Result<bool, String> {
     match parse(bytes) {
         None => Ok(false),
         Some(fast) => {
-            let slow = slow.map_err(|e| format!("taken, but tobj fails: {e}"))?;
-            same_models(&fast, &slow)?;
-            // And what the loader builds from them (fans, checks, normals).
-            let (a, b) = (meshes_of(path, &fast), meshes_of(path, &slow));
-            match (a, b) {
-                // Debug text compares NaN coordinates too.
-                (Ok(a), Ok(b)) if format!("{a:?}") == format!("{b:?}") => Ok(true),
-                (Err(a), Err(b)) if a.to_string() == b.to_string() => Ok(true),
-                (a, b) => Err(format!("meshes differ: {a:?} / {b:?}")),
-            }
+            let slow = slow.map_err(|e| format!("taken, but the tobj path fails: {e}"))?;
+            same_mesh(&fast, &slow)?;
+            Ok(true)
         }
     }
 }
@@ -333,9 +324,9 @@ fn every_obj_in_the_repository_reads_as_tobj_reads_it() {
     for p in &files {
         let bytes = std::fs::read(p).unwrap();
         let fast = crate::load::from_obj::load_obj(p, &bytes);
-        let slow = tobj_models(p, &bytes).and_then(|m| meshes_of(p, &m));
+        let slow = tobj_mesh(p, &bytes);
         match (fast, slow) {
-            (Ok(a), Ok(b)) => assert_eq!(format!("{a:?}"), format!("{b:?}"), "{}", p.display()),
+            (Ok(a), Ok(b)) => same_mesh(&a, &b).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
             (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{}", p.display()),
             (a, b) => panic!("{}: {a:?} / {b:?}", p.display()),
         }
