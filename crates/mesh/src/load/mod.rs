@@ -199,21 +199,24 @@ fn check_indices(path: &Path, tris: &[Tri], vertices: usize, part: &str) -> Resu
 /// Use the file's normals where they are usable (finite, non-zero: normalised), and computed
 /// smooth normals elsewhere or when the file has none.
 fn fill_normals(mesh: &mut Mesh, given: Option<Vec<Vec3>>) {
-    let given = given.filter(|g| g.len() == mesh.positions.len());
-    let needs_computed = given.as_ref().is_none_or(|g| {
-        g.iter()
-            .any(|n| n.normalize_or_zero() == Vec3::ZERO || !n.is_finite())
-    });
-    if needs_computed {
-        mesh.compute_smooth_normals();
-    } else {
-        mesh.normals = vec![Vec3::ZERO; mesh.positions.len()];
-    }
-    if let Some(g) = given {
-        for (n, f) in mesh.normals.iter_mut().zip(g) {
-            let f = f.normalize_or_zero();
-            if f != Vec3::ZERO && f.is_finite() {
-                *n = f;
+    let given = given
+        .filter(|g| g.len() == mesh.positions.len())
+        .map(|g| g.into_iter().map(Vec3::normalize_or_zero).collect());
+    fill_normalised(mesh, given);
+}
+
+/// [`fill_normals`] with the file's normals already through `normalize_or_zero`, one a
+/// vertex: a vector that is zero after it was zero, tiny or not finite, and is not used.
+fn fill_normalised(mesh: &mut Mesh, given: Option<Vec<Vec3>>) {
+    let usable = |n: &Vec3| *n != Vec3::ZERO && n.is_finite();
+    match given {
+        Some(g) if g.iter().all(usable) => mesh.normals = g,
+        given => {
+            mesh.compute_smooth_normals();
+            for (n, f) in mesh.normals.iter_mut().zip(given.iter().flatten()) {
+                if usable(f) {
+                    *n = *f;
+                }
             }
         }
     }

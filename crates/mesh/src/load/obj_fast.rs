@@ -76,16 +76,34 @@ struct State {
     face: Vec<Corner>,
 }
 
-/// The object being read: its distinct corners in order of first use (its vertices, `tobj`'s
-/// `single_index` numbering), its faces fanned from their first vertex.
-#[derive(Default)]
+/// The object being read: its vertices — the distinct corners in order of first use,
+/// `tobj`'s `single_index` numbering — and its faces, fanned from their first vertex.
 struct Object {
     /// Whether it has a face line, points and lines included: `tobj` ends an object at an
     /// `o` or `g` only then.
     any_face: bool,
-    verts: Vec<Corner>,
+    positions: Vec<Vec3>,
+    /// The vertices' normals through `normalize_or_zero`, while every vertex names one.
+    normals: Vec<Vec3>,
+    every_normal: bool,
+    /// The vertices (index, corner) with a part the file gives after their face.
+    later: Vec<(u32, Corner)>,
     tris: Vec<Tri>,
     face_count: u32,
+}
+
+impl Default for Object {
+    fn default() -> Object {
+        Object {
+            any_face: false,
+            positions: Vec::new(),
+            normals: Vec::new(),
+            every_normal: true,
+            later: Vec::new(),
+            tris: Vec::new(),
+            face_count: 0,
+        }
+    }
 }
 
 /// Unicode's ASCII white space (`split_whitespace`'s): space, tab, LF, VT, FF, CR.
@@ -213,13 +231,34 @@ impl State {
         }
         let obj = &mut self.object;
         obj.face_count += 1;
+        let (pos, normal, texcoords) = (&self.pos, &self.normal, self.texcoords);
+        // No position index can reach this: the file has fewer `v` lines (`tobj` refuses it).
         let bound = c.b.len() / 8 + 1;
         let mut vertex = |k: usize| -> Option<u32> {
-            let corner = self.face[k];
-            let next = u32::try_from(obj.verts.len()).ok()?;
+            let corner @ [v, t, n] = self.face[k];
+            let next = u32::try_from(obj.positions.len()).ok()?;
             let (index, new) = self.dedup.index(corner, next, bound)?;
-            if new {
-                obj.verts.push(corner);
+            if !new {
+                return Some(index);
+            }
+            if n == MISSING {
+                obj.every_normal = false;
+            }
+            let read = (v as usize) < pos.len()
+                && (t == MISSING || (t as usize) < texcoords)
+                && (n == MISSING || (n as usize) < normal.len());
+            if read {
+                obj.positions.push(pos[v as usize]);
+                if obj.every_normal {
+                    obj.normals.push(normal[n as usize].normalize_or_zero());
+                }
+            } else {
+                // A part the file gives after the face: filled when the object ends.
+                obj.positions.push(Vec3::ZERO);
+                if obj.every_normal {
+                    obj.normals.push(Vec3::ZERO);
+                }
+                obj.later.push((index, corner));
             }
             Some(index)
         };
@@ -236,41 +275,41 @@ impl State {
         Some(())
     }
 
-    /// `tobj`'s `export_faces` and `meshes_of` for the current object: each vertex's
-    /// position and normal, bounds-checked against what has been read by now (as `tobj`
-    /// checks them), the normals filled; then a fresh object.
+    /// `tobj`'s `export_faces` and `meshes_of` for the current object: the vertices whose
+    /// parts came after their face filled, every index checked against what was read by now
+    /// (as `tobj` checks them), the normals filled (the file's if every vertex has a usable
+    /// one); then a fresh object.
     fn end_object(&mut self) -> Option<()> {
-        let obj = std::mem::take(&mut self.object);
+        let mut obj = std::mem::take(&mut self.object);
         self.dedup.next_object();
-        let mut positions = Vec::with_capacity(obj.verts.len());
-        let with_normals = !self.normal.is_empty();
-        let mut normals = Vec::with_capacity(if with_normals { obj.verts.len() } else { 0 });
-        // `tobj` gives the normals of the vertices that name one; the loader uses them only
-        // if every vertex does.
-        let mut every_normal = with_normals;
-        for &[v, t, n] in &obj.verts {
-            positions.push(*self.pos.get(v as usize)?);
+        for &(k, [v, t, n]) in &obj.later {
+            obj.positions[k as usize] = *self.pos.get(v as usize)?;
             if self.texcoords > 0 && t != MISSING && t as usize >= self.texcoords {
                 return None;
             }
-            if with_normals && n != MISSING {
-                normals.push(*self.normal.get(n as usize)?);
-            } else {
-                every_normal = false;
+            if n != MISSING {
+                // `tobj` gives no normals if the file has none (then the loader computes
+                // them), else the normals of the vertices that name one.
+                if self.normal.is_empty() {
+                    obj.every_normal = false;
+                } else {
+                    let n = *self.normal.get(n as usize)?;
+                    if obj.every_normal {
+                        obj.normals[k as usize] = n.normalize_or_zero();
+                    }
+                }
             }
         }
-        let given = (every_normal && !normals.is_empty()).then_some(normals);
+        // The loader uses the file's normals only if every vertex has one.
+        let given = (obj.every_normal && !obj.positions.is_empty()).then_some(obj.normals);
         let mut mesh = Mesh {
-            positions,
+            positions: obj.positions,
             normals: Vec::new(),
             tris: obj.tris,
             face_count: obj.face_count,
         };
-        super::fill_normals(&mut mesh, given);
+        super::fill_normalised(&mut mesh, given);
         self.parts.push(mesh);
-        // The corner buffer back, emptied, for the next object.
-        self.object.verts = obj.verts;
-        self.object.verts.clear();
         Some(())
     }
 }
@@ -288,15 +327,57 @@ fn line_text(b: &[u8], start: usize) -> Option<&str> {
 }
 
 /// The finite number at the start of `s` and how many bytes it takes, as Rust's parser reads
-/// it (`fast-float2`, the same correctly rounded algorithm); `None` for anything else — no
-/// number there, or infinities and NaNs, whose spellings and signs the caller leaves to Rust's
-/// parser on the whole word.
+/// it ([`short_decimal`], else `fast-float2`, the same correctly rounded algorithm); `None`
+/// for anything else — no number there, or infinities and NaNs, whose spellings and signs the
+/// caller leaves to Rust's parser on the whole word.
 #[inline]
 fn number(s: &[u8]) -> Option<(f32, usize)> {
+    if let Some(short) = short_decimal(s) {
+        return Some(short);
+    }
     match fast_float2::parse_partial::<f32, _>(s) {
         Ok((v, len)) if v.is_finite() => Some((v, len)),
         _ => None,
     }
+}
+
+/// `[+-]digits[.digits]` (at least one digit, no exponent after it) whose digits make an
+/// integer `w ≤ 2^24` and whose point is `e ≤ 10` digits from the end — what OBJ writers
+/// print. Then `w` and `10^e` are exact `f32`s and one correctly rounded division is the
+/// correctly rounded value of the decimal: Clinger's fast path (W. D. Clinger, "How to read
+/// floating point numbers accurately", 1990), the one `fast-float2` takes first, here without
+/// its general set-up. Anything else is `None` (the caller asks `fast-float2`).
+#[inline]
+fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
+    const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
+    let neg = s.first() == Some(&b'-');
+    let mut i = usize::from(neg || s.first() == Some(&b'+'));
+    let mut w: u64 = 0;
+    let mut digits = 0;
+    let mut frac = 0;
+    let mut point = false;
+    while let Some(&x) = s.get(i) {
+        let d = x.wrapping_sub(b'0');
+        if d <= 9 {
+            // Wrapping only past 19 digits, which are refused below.
+            w = w.wrapping_mul(10).wrapping_add(u64::from(d));
+            digits += 1;
+            frac += usize::from(point);
+        } else if x == b'.' && !point {
+            point = true;
+        } else {
+            break;
+        }
+        i += 1;
+    }
+    if digits == 0 || digits > 19 || w > 1 << 24 || frac > 10 {
+        return None;
+    }
+    if matches!(s.get(i), Some(b'e' | b'E')) {
+        return None; // an exponent: `fast-float2` reads the whole number
+    }
+    let v = w as f32 / POW10[frac];
+    Some((if neg { -v } else { v }, i))
 }
 
 /// The face vertex at `c` — `v`, `v/vt`, `v//vn` or `v/vt/vn`, read to the end of its word —
@@ -306,38 +387,45 @@ fn number(s: &[u8]) -> Option<(f32, usize)> {
 /// word with another byte in it. Whether an index is below the counts at the end of the
 /// object is checked then.
 fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
+    let (b, mut i) = (c.b, c.i);
     let mut out = [MISSING; 3];
     for (k, slot) in out.iter_mut().enumerate() {
         // One part: empty, or `[+-]digits` as `i64::from_str` reads it (at most 12 digits:
         // no OBJ this reader takes has a larger index; it is left to `tobj`).
-        let sign = c.b.get(c.i).filter(|&&x| x == b'-' || x == b'+').copied();
-        c.i += usize::from(sign.is_some());
-        let start = c.i;
+        let first = b.get(i).copied();
+        let signed = first == Some(b'-') || first == Some(b'+');
+        i += usize::from(signed);
+        let start = i;
         let mut x: i64 = 0;
-        while let Some(&d) = c.b.get(c.i).filter(|d| d.is_ascii_digit()) {
-            x = x * 10 + i64::from(d - b'0');
-            c.i += 1;
-            if c.i - start > 12 {
-                return None;
+        while let Some(&d) = b.get(i) {
+            let d = d.wrapping_sub(b'0');
+            if d > 9 {
+                break;
             }
+            // Wrapping only past 18 digits, which are refused below.
+            x = x.wrapping_mul(10).wrapping_add(i64::from(d));
+            i += 1;
         }
-        let digits = c.i - start;
-        if digits == 0 && sign.is_some() {
-            return None; // a sign alone
+        let digits = i - start;
+        if digits > 12 || (digits == 0 && signed) {
+            return None; // too long for this reader, or a sign alone
         }
         if digits > 0 {
-            let x = if sign == Some(b'-') { -x } else { x };
+            // `-0` is `0`: refused, as `tobj` refuses it.
+            let x = if first == Some(b'-') { -x } else { x };
             let i = if x < 0 { counts[k] as i64 + x } else { x - 1 };
             if !(0..i64::from(MISSING)).contains(&i) {
                 return None;
             }
             *slot = i as u32;
         }
-        match c.b.get(c.i) {
-            None => return Some(out),
-            Some(&x) if is_space(x) => return Some(out),
-            Some(b'/') if k < 2 => c.i += 1,
-            _ => return None, // a fourth part, or a byte no index has
+        match b.get(i) {
+            Some(b'/') if k < 2 => i += 1,
+            Some(&x) if !is_space(x) => return None, // a fourth part, or a byte no index has
+            _ => {
+                c.i = i;
+                return Some(out);
+            }
         }
     }
     None
