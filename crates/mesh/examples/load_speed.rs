@@ -1,8 +1,8 @@
 //! Timed example: one sphere of about a million triangles written as OBJ (with and without
 //! `vn` lines) and as GLB, each loaded through [`soltex_mesh::load::parse_model`] from memory,
 //! beside `tobj`'s own parse of the same OBJ bytes (what the loader cannot make faster).
-//! Rounds are interleaved and the median CPU time of each is printed, so every ratio comes from
-//! one run.
+//! Rounds are interleaved and the median and the least CPU time of each are printed, so every
+//! ratio comes from one run.
 //!
 //! `cargo run --release -p soltex-mesh --example load_speed [-- ROUNDS [SLICES [CASE]]]`
 //! (SLICES × SLICES/2 × 2 triangles; CASE: run only the case of that name).
@@ -193,6 +193,14 @@ fn main() {
             continue;
         }
         let m = median(&mut times[i]);
-        println!("{name:>22}: {:7.1} ms  ({:.2}× glb)", m * 1e3, m / glb_s);
+        // The fastest round too: on a loaded machine other jobs only ever add time.
+        let (least, glb_least) = (times[i][0], times[0].iter().copied().fold(f64::NAN, f64::min));
+        println!(
+            "{name:>22}: {:7.1} ms  ({:.2}× glb), fastest {:7.1} ms ({:.2}×)",
+            m * 1e3,
+            m / glb_s,
+            least * 1e3,
+            least / glb_least
+        );
     }
 }

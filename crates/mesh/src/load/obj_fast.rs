@@ -152,16 +152,37 @@ impl<'a> Cursor<'a> {
 
     /// The next word as `tobj` reads a number (Rust's `f32` parser); `None` if the line has
     /// no more words or the word is not a number.
+    #[inline]
     fn float(&mut self) -> Option<f32> {
         self.skip_blank();
-        if let Some((v, len)) = number(&self.b[self.i..]) {
-            let end = self.i + len;
-            if self.b.get(end).is_none_or(|&x| is_space(x)) {
-                self.i = end;
+        let rest = &self.b[self.i..];
+        if let Some((v, len)) = number(rest) {
+            if rest.get(len).is_none_or(|&x| is_space(x)) {
+                self.i += len;
                 return Some(v);
             }
         }
+        self.float_word()
+    }
+
+    /// [`Cursor::float`] for what [`number`] does not read whole: Rust's parser on the word.
+    #[cold]
+    fn float_word(&mut self) -> Option<f32> {
         std::str::from_utf8(self.word()?).ok()?.parse().ok()
+    }
+
+    /// The first word of a line, as [`Cursor::word`] reads it, seen directly for the usual
+    /// `v`, `vn` and `f`.
+    #[inline]
+    fn keyword(&mut self) -> Option<&'a [u8]> {
+        let rest = &self.b[self.i..];
+        let len = match rest {
+            [b'v' | b'f', x, ..] if is_space(*x) => 1,
+            [b'v', b'n', x, ..] if is_space(*x) => 2,
+            _ => return self.word(),
+        };
+        self.i += len;
+        Some(&rest[..len])
     }
 }
 
@@ -169,7 +190,7 @@ impl State {
     /// Reads the line at `c`, leaving `c` at the start of the next one.
     fn line(&mut self, c: &mut Cursor) -> Option<()> {
         let start = c.i;
-        match c.word() {
+        match c.keyword() {
             None | Some(b"#") => {}
             Some(b"v") => {
                 self.pos.push(vec3(c)?);
@@ -353,24 +374,28 @@ fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
     let neg = s.first() == Some(&b'-');
     let mut i = usize::from(neg || s.first() == Some(&b'+'));
     let mut w: u64 = 0;
-    let mut digits = 0;
-    let mut frac = 0;
-    let mut point = false;
-    while let Some(&x) = s.get(i) {
-        let d = x.wrapping_sub(b'0');
-        if d <= 9 {
-            // Wrapping only past 19 digits, which are refused below.
+    // The digits before the point, then after it; wrapping only past 19 digits, which are
+    // refused below.
+    let mut digits = |i: &mut usize| {
+        let start = *i;
+        while let Some(&x) = s.get(*i) {
+            let d = x.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
             w = w.wrapping_mul(10).wrapping_add(u64::from(d));
-            digits += 1;
-            frac += usize::from(point);
-        } else if x == b'.' && !point {
-            point = true;
-        } else {
-            break;
+            *i += 1;
         }
+        *i - start
+    };
+    let whole = digits(&mut i);
+    let frac = if s.get(i) == Some(&b'.') {
         i += 1;
-    }
-    if digits == 0 || digits > 19 || w > 1 << 24 || frac > 10 {
+        digits(&mut i)
+    } else {
+        0
+    };
+    if whole + frac == 0 || whole + frac > 19 || w > 1 << 24 || frac > 10 {
         return None;
     }
     if matches!(s.get(i), Some(b'e' | b'E')) {
