@@ -194,7 +194,10 @@ fn main() {
         }
         let m = median(&mut times[i]);
         // The fastest round too: on a loaded machine other jobs only ever add time.
-        let (least, glb_least) = (times[i][0], times[0].iter().copied().fold(f64::NAN, f64::min));
+        let (least, glb_least) = (
+            times[i][0],
+            times[0].iter().copied().fold(f64::NAN, f64::min),
+        );
         println!(
             "{name:>22}: {:7.1} ms  ({:.2}× glb), fastest {:7.1} ms ({:.2}×)",
             m * 1e3,

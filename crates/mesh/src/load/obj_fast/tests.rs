@@ -471,3 +471,151 @@ fn numbers_are_rust_s_f32s() {
         (-0.0f32).to_bits()
     );
 }
+
+#[test]
+fn named_cases_are_taken_and_agree_with_tobj() {
+    let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0.5\nv 2 0 0\nv 2 1 0\n";
+    let cases: &[(&str, String)] = &[
+        ("negative indices", format!("{tri}f -6 -5 -4\nf -5 -3 -4\n")),
+        (
+            "normals on some corners only",
+            format!("{tri}vn 0 0 1\nf 1//1 2//1 3\n"),
+        ),
+        (
+            "normals on every corner, one unusable",
+            format!("{tri}vn 0 0 1\nvn 0 0 0\nf 1//1 2//1 3//2\n"),
+        ),
+        (
+            "one position, two normals (the hash table)",
+            format!("{tri}vn 0 0 1\nvn 0 1 0\nf 1//1 2//1 3//1\nf 1//2 3//2 4//2\n"),
+        ),
+        (
+            "mixed triangles, quads and polygons",
+            format!("{tri}f 1 2 3\nf 1 2 4 3\nf 1 2 5 6 4 3\n"),
+        ),
+        (
+            "groups and objects, normals in one only",
+            format!("{tri}vn 0 0 1\ng a\nf 1//1 2//1 3//1\ng b\nf 2 5 6\no c\nf 4 5 6 3\n"),
+        ),
+        ("an empty object", format!("{tri}o a\no b\nf 1 2 3\ng\n")),
+        (
+            "materials and smoothing",
+            format!(
+                "mtllib a.mtl b.mtl\n{tri}usemtl wood\ns 1\nf 1 2 3\nusemtl  stone \nf 2 5 6\n"
+            ),
+        ),
+        (
+            "comments and blank lines",
+            format!("# a model\n\n{tri}#\n  \t\nf 1 2 3\n# end"),
+        ),
+        (
+            "CRLF",
+            format!("{tri}f 1 2 3\nf 2 5 6\n").replace('\n', "\r\n"),
+        ),
+        (
+            "texture coordinates",
+            format!("{tri}vt 0 0\nvt 1 0 0\nf 1/1 2/2 3/1\nf 1/1/ 2/2 3/1\n"),
+        ),
+        (
+            "points and lines",
+            format!("{tri}l 1 2\nf 1\nf 1 2 3\nl 2 3 4\np 1\n"),
+        ),
+        (
+            "a face before its positions and normals",
+            "f 1//1 2//1 3//2\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 -1\n".into(),
+        ),
+        (
+            "no final newline, tabs and vertical tabs",
+            format!("{tri}f\t1\t2\x0B3\nf 2 5 6"),
+        ),
+    ];
+    for (what, text) in cases {
+        assert_eq!(check(text.as_bytes()), Ok(true), "{what}:\n{text}");
+    }
+}
+
+#[test]
+fn bad_files_are_left_to_tobj_and_name_the_path() {
+    let path = Path::new("models/bad.obj");
+    let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+    let files: Vec<Vec<u8>> = vec![
+        format!("{tri}f 1 2 4\n").into(),
+        format!("{tri}f 1 2 -4\n").into(),
+        format!("{tri}f 1 2 0\n").into(),
+        format!("{tri}vn 0 0 1\nf 1//2 2//1 3//1\n").into(),
+        format!("v 0 zero 0\n{tri}f 1 2 3\n").into(),
+        format!("{tri}f 1 2 3\nvn 1 2\n").into(),
+        format!("{tri}f 1 2 3/x\n").into(),
+        [tri.as_bytes(), b"f 1 2 \xff\n"].concat(),
+    ];
+    for bytes in &files {
+        assert!(parse(bytes).is_none(), "{}", String::from_utf8_lossy(bytes));
+        let fast = crate::load::from_obj::load_obj(path, bytes).unwrap_err();
+        let slow = tobj_mesh(path, bytes).unwrap_err();
+        assert_eq!(fast.to_string(), slow.to_string());
+        assert!(fast.to_string().contains("models/bad.obj"), "{fast}");
+    }
+    // Not ASCII, but a good file: left to tobj, which reads it.
+    let text = format!("{tri}f 1 2 3\n\u{e9}t\u{e9} 1\n");
+    assert!(parse(text.as_bytes()).is_none());
+    let fast = crate::load::from_obj::load_obj(path, text.as_bytes()).unwrap();
+    same_mesh(&fast, &tobj_mesh(path, text.as_bytes()).unwrap()).unwrap();
+}
+
+#[test]
+fn too_many_triangles_are_refused_by_count() {
+    // One polygon of MAX_TRIANGLES + 3 vertices: a triangle over the limit, in 8 MB of text.
+    let mut text = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nf");
+    for _ in 0..crate::MAX_TRIANGLES + 3 {
+        text.push_str(" 1");
+    }
+    assert!(parse(text.as_bytes()).is_none());
+    let e = crate::load::from_obj::load_obj(Path::new("big.obj"), text.as_bytes()).unwrap_err();
+    assert!(matches!(e, MeshError::TooLarge { .. }), "{e}");
+    assert!(e.to_string().contains("big.obj"), "{e}");
+}
+
+#[test]
+fn random_and_mutated_bytes_never_panic_and_agree_with_tobj() {
+    // Bytes drawn mostly from what OBJ text is made of, and small clean files with a few
+    // bytes changed, inserted or removed: no panic, and every file taken is tobj's.
+    let alphabet = b"0123456789 0123456789 //--..\n\n\r\tvvvnttffogle#+";
+    let mut r = Rng(0x0BAD_F00D_5EED_1234);
+    let mut taken = 0;
+    for k in 0..6000u64 {
+        let bytes: Vec<u8> = if k % 2 == 0 {
+            (0..r.below(300))
+                .map(|_| {
+                    if r.chance(3) {
+                        r.below(256) as u8
+                    } else {
+                        alphabet[r.below(alphabet.len() as u64) as usize]
+                    }
+                })
+                .collect()
+        } else {
+            let mut b = file(&mut r, true).into_bytes();
+            for _ in 0..1 + r.below(4) {
+                let at = r.below(b.len() as u64 + 1) as usize;
+                let byte = if r.chance(70) {
+                    alphabet[r.below(alphabet.len() as u64) as usize]
+                } else {
+                    r.below(256) as u8
+                };
+                match r.below(3) {
+                    0 if at < b.len() => b[at] = byte,
+                    1 if at < b.len() => {
+                        b.remove(at);
+                    }
+                    _ => b.insert(at, byte),
+                }
+            }
+            b
+        };
+        match check(&bytes) {
+            Ok(t) => taken += usize::from(t),
+            Err(e) => panic!("case {k}: {e}\n{:?}", String::from_utf8_lossy(&bytes)),
+        }
+    }
+    assert!(taken > 500, "taken {taken}");
+}
