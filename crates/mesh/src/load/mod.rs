@@ -5,13 +5,13 @@
 //! errors naming the path. Knows nothing about scenes or search paths: the caller resolves the
 //! path and decides the sandbox's roots.
 //!
-//! - OBJ: the file's bytes are parsed in memory (by `obj_fast`, which gives exactly what
-//!   `tobj` gives for the files it takes, else by `tobj::load_obj_buf`) with a material loader
-//!   that opens nothing: materials are ignored, so an `mtllib` line never opens a file (not
-//!   even one that is a FIFO). Every polygon is one face, fanned into triangles from its first
-//!   vertex; all objects and groups of the file are merged; vertex normals given by the file
-//!   are normalised, and missing ones computed smooth (area-weighted average of the incident
-//!   triangles).
+//! - OBJ: the file's bytes are parsed in memory (by `obj_fast`, straight into the mesh the
+//!   `tobj` path would give, bit for bit, for the files it takes; else by
+//!   `tobj::load_obj_buf`, with a material loader that opens nothing): materials are
+//!   ignored, so an `mtllib` line never opens a file (not even one that is a FIFO). Every
+//!   polygon is one face, fanned into triangles from its first vertex; all objects and
+//!   groups of the file are merged; vertex normals given by the file are normalised, and
+//!   missing ones computed smooth (area-weighted average of the incident triangles).
 //! - glTF 2.0: every triangle primitive of every mesh reachable from the default scene (or the
 //!   first scene; or, if the file has no scene, every mesh untransformed) with the node
 //!   transforms applied, normals by the inverse transpose. Every triangle is one face.

@@ -1,29 +1,38 @@
-//! A fast reader for the OBJ files `tobj` reads without trouble: it gives exactly the
-//! `tobj::Model`s that `tobj::load_obj_buf` gives under [`super::from_obj`]'s options
-//! (`single_index`, no triangulation, points and lines ignored), or `None` — and then the
+//! A fast reader for the OBJ files `tobj` reads without trouble: it gives exactly the mesh
+//! that [`super::from_obj::meshes_of`] builds from the `tobj::Model`s of
+//! `tobj::load_obj_buf` under `from_obj`'s options (`single_index`, no triangulation, points
+//! and lines ignored), bit for bit, without building those models — or `None`, and then the
 //! caller parses the file with `tobj`, so every error, and every construct this reader does not
 //! take (a `v` with a weight or colours, an index of 0 or out of range, a non-ASCII byte, a
-//! bad number, an empty `usemtl`, an empty face), is `tobj`'s own, message for message. Knows
-//! nothing about meshes beyond `tobj`'s structures; the fanning and checks stay in `from_obj`.
+//! bad number, an empty `usemtl`, an empty face, more than [`MAX_TRIANGLES`] triangles), is
+//! the `tobj` path's own, message for message. Knows nothing about scenes or files.
 //!
-//! What it reproduces of `tobj` 4.0 (`parse_obj_line`, `export_faces`), all tested against it
-//! (`tests.rs`, generated files and every OBJ in the repository):
+//! What it reproduces of `tobj` 4.0 (`parse_obj_line`, `export_faces`) and of `meshes_of`,
+//! all tested against them (`tests.rs`: generated, named, random and mutated files, the model
+//! fuzz corpus and every OBJ in the repository):
 //! - lines split at `\n`, words at Unicode's ASCII white space (`split_whitespace`: space,
 //!   tab, LF, VT, FF, CR); a first word `#` or none skips the line, an unknown one is ignored;
 //!   there are no line continuations (a `\` is a word, as in `tobj`);
 //! - `v x y z` (exactly three words), `vt u v`, `vn x y z` (`tobj` ignores words after the
-//!   second and third), numbers by Rust's `f32` parser;
+//!   second and third), numbers by Rust's `f32` parser (bit for bit: a short decimal by
+//!   Clinger's fast path, the rest by `fast-float2` or Rust's own);
 //! - `f` and `l` alike: one to three `/`-separated parts a vertex, an empty part missing, a
 //!   negative index relative to the counts read so far; one or two vertices make a point or a
 //!   line (ignored, but they still count as faces when an `o` or `g` ends an object);
 //! - `o` and `g` end the current object if it has faces; each object's vertices are the
-//!   distinct (v, vt, vn) triples in order of first use, and positions, texture coordinates
-//!   and normals are bounds-checked when the object ends, against the counts read by then;
+//!   distinct (v, vt, vn) triples in order of first use, numbered as each face is read, the
+//!   face fanned into triangles from its first vertex there and then; a vertex's position and
+//!   normal are copied when it is first used, or, if the file gives them after the face, when
+//!   the object ends — every index is checked against the counts read by then, as `tobj` does;
+//! - each object is one part (its normals the file's, normalised, if every vertex has a
+//!   usable one, else computed smooth as `fill_normals` does), the parts merged;
 //! - `usemtl NAME` changes nothing (no material is ever loaded), `mtllib` opens nothing.
 //!
-//! Memory: the file's words, at most 12 bytes a face vertex (of at least two bytes of text)
-//! and 4 per number, plus `tobj`'s output; no hash table unless a position is used with two
-//! different (vt, vn) pairs in one object.
+//! Memory: the file's positions and normals (12 bytes each), the mesh being built, 16 bytes a
+//! position for the vertex numbering and 12 bytes a face vertex of the current line; no hash
+//! table unless a position is used with two different (vt, vn) pairs in one object. Nothing
+//! grows past what the file's bytes can describe (a position index past a bound of the file's
+//! length, or more than [`MAX_TRIANGLES`] triangles, is left to `tobj`, which refuses it).
 
 use crate::{MAX_TRIANGLES, Mesh, Tri};
 use glam::Vec3;
