@@ -29,7 +29,7 @@
 //! - `usemtl NAME` changes nothing (no material is ever loaded), `mtllib` opens nothing.
 //!
 //! Memory: the file's positions and normals (12 bytes each), the mesh being built, 16 bytes a
-//! position for the vertex numbering and 12 bytes a face vertex of the current line; no hash
+//! position for the vertex numbering; no hash
 //! table unless a position is used with two different (vt, vn) pairs in one object. Nothing
 //! grows past what the file's bytes can describe (a position index past a bound of the file's
 //! length, or more than [`MAX_TRIANGLES`] triangles, is left to `tobj`, which refuses it).
@@ -81,8 +81,6 @@ struct State {
     dedup: Dedup,
     /// Triangles of the file so far, against [`MAX_TRIANGLES`].
     triangles: u64,
-    /// The face line being read (reused).
-    face: Vec<Corner>,
 }
 
 /// The object being read: its vertices — the distinct corners in order of first use,
@@ -238,71 +236,77 @@ impl State {
     /// line of the object.
     fn face_line(&mut self, c: &mut Cursor) -> Option<()> {
         let counts = [self.pos.len(), self.texcoords, self.normal.len()];
-        self.face.clear();
+        // No position index can reach this: the file has fewer `v` lines (`tobj` refuses it).
+        let bound = c.b.len() / 8 + 1;
+        // The first two corners wait for a third to make the line a face: points and lines
+        // number no vertices.
+        let mut waiting = [[MISSING; 3]; 2];
+        let (mut n, mut first, mut prev) = (0, 0, 0);
         loop {
             c.skip_blank();
             if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
                 break;
             }
-            self.face.push(corner(c, counts)?);
+            let corner = corner(c, counts)?;
+            if n < 2 {
+                waiting[n] = corner;
+            } else {
+                if n == 2 {
+                    self.object.face_count += 1;
+                    first = self.vertex(waiting[0], bound)?;
+                    prev = self.vertex(waiting[1], bound)?;
+                }
+                self.triangles += 1;
+                if self.triangles > MAX_TRIANGLES {
+                    return None; // `tobj` reads it, and the loader refuses it by its count
+                }
+                let v = self.vertex(corner, bound)?;
+                self.object.tris.push(Tri {
+                    v: [first, prev, v],
+                    face: self.object.face_count,
+                });
+                prev = v;
+            }
+            n += 1;
         }
-        let n = self.face.len();
         if n == 0 {
             return None;
         }
-        u32::try_from(n).ok()?;
         self.object.any_face = true;
-        if n < 3 {
-            return Some(()); // points and lines: ignored
-        }
-        self.triangles += n as u64 - 2;
-        if self.triangles > MAX_TRIANGLES {
-            return None; // `tobj` reads it, and the loader refuses it by its count
-        }
-        let obj = &mut self.object;
-        obj.face_count += 1;
-        let (pos, normal, texcoords) = (&self.pos, &self.normal, self.texcoords);
-        // No position index can reach this: the file has fewer `v` lines (`tobj` refuses it).
-        let bound = c.b.len() / 8 + 1;
-        let mut vertex = |k: usize| -> Option<u32> {
-            let corner @ [v, t, n] = self.face[k];
-            let next = u32::try_from(obj.positions.len()).ok()?;
-            let (index, new) = self.dedup.index(corner, next, bound)?;
-            if !new {
-                return Some(index);
-            }
-            if n == MISSING {
-                obj.every_normal = false;
-            }
-            let read = (v as usize) < pos.len()
-                && (t == MISSING || (t as usize) < texcoords)
-                && (n == MISSING || (n as usize) < normal.len());
-            if read {
-                obj.positions.push(pos[v as usize]);
-                if obj.every_normal {
-                    obj.normals.push(normal[n as usize].normalize_or_zero());
-                }
-            } else {
-                // A part the file gives after the face: filled when the object ends.
-                obj.positions.push(Vec3::ZERO);
-                if obj.every_normal {
-                    obj.normals.push(Vec3::ZERO);
-                }
-                obj.later.push((index, corner));
-            }
-            Some(index)
-        };
-        let first = vertex(0)?;
-        let mut prev = vertex(1)?;
-        for k in 2..n {
-            let v = vertex(k)?;
-            obj.tris.push(Tri {
-                v: [first, prev, v],
-                face: obj.face_count,
-            });
-            prev = v;
-        }
         Some(())
+    }
+
+    /// The object's vertex index of a face's corner, a new vertex if it is the first use.
+    #[inline]
+    fn vertex(&mut self, corner: Corner, bound: usize) -> Option<u32> {
+        let obj = &mut self.object;
+        let [v, t, n] = corner;
+        let next = u32::try_from(obj.positions.len()).ok()?;
+        let (index, new) = self.dedup.index(corner, next, bound)?;
+        if !new {
+            return Some(index);
+        }
+        if n == MISSING {
+            obj.every_normal = false;
+        }
+        let read = (v as usize) < self.pos.len()
+            && (t == MISSING || (t as usize) < self.texcoords)
+            && (n == MISSING || (n as usize) < self.normal.len());
+        if read {
+            obj.positions.push(self.pos[v as usize]);
+            if obj.every_normal {
+                obj.normals
+                    .push(self.normal[n as usize].normalize_or_zero());
+            }
+        } else {
+            // A part the file gives after the face: filled when the object ends.
+            obj.positions.push(Vec3::ZERO);
+            if obj.every_normal {
+                obj.normals.push(Vec3::ZERO);
+            }
+            obj.later.push((index, corner));
+        }
+        Some(index)
     }
 
     /// `tobj`'s `export_faces` and `meshes_of` for the current object: the vertices whose
