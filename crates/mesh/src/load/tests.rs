@@ -564,3 +564,76 @@ fn a_model_outside_the_sandbox_is_refused_before_its_format() {
     let wide = Sandbox::new([root.clone(), dir.clone()]);
     assert!(load_model(&root.join("link.obj"), &wide).is_ok());
 }
+
+#[test]
+fn fill_normals_normalises_once_and_gives_what_it_gave() {
+    // The rule before normalising once (session 7): a normal is unusable if it normalises to
+    // zero or is not finite; any unusable one means computed normals under the usable ones.
+    fn before(mesh: &mut Mesh, given: Option<Vec<Vec3>>) {
+        let given = given.filter(|g| g.len() == mesh.positions.len());
+        let needs_computed = given.as_ref().is_none_or(|g| {
+            g.iter()
+                .any(|n| n.normalize_or_zero() == Vec3::ZERO || !n.is_finite())
+        });
+        if needs_computed {
+            mesh.compute_smooth_normals();
+        } else {
+            mesh.normals = vec![Vec3::ZERO; mesh.positions.len()];
+        }
+        if let Some(g) = given {
+            for (n, f) in mesh.normals.iter_mut().zip(g) {
+                let f = f.normalize_or_zero();
+                if f != Vec3::ZERO && f.is_finite() {
+                    *n = f;
+                }
+            }
+        }
+    }
+    let specials = [
+        0.0,
+        -0.0,
+        1.0,
+        -3.5,
+        1e-20,
+        1e-40,
+        1e-45,
+        1e19,
+        1e20,
+        3e38,
+        f32::MAX,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+    ];
+    let mut state = 0x1234_5678_9ABC_DEF1u64;
+    let mut pick = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        specials[(state % specials.len() as u64) as usize]
+    };
+    let bits = |m: &Mesh| -> Vec<[u32; 3]> {
+        m.normals
+            .iter()
+            .map(|n| n.to_array().map(f32::to_bits))
+            .collect()
+    };
+    let tetra = load(&data("tetra.obj")).unwrap();
+    for k in 0..3000 {
+        // Mostly usable normals with now and then a special one, and all-special sets.
+        let given: Vec<Vec3> = (0..tetra.positions.len())
+            .map(|_| {
+                if k % 3 == 0 || pick().is_finite() && pick() != 0.0 {
+                    Vec3::new(pick(), pick(), pick())
+                } else {
+                    Vec3::new(1.0, pick().clamp(-2.0, 2.0), 0.5)
+                }
+            })
+            .collect();
+        let given = if k % 50 == 0 { None } else { Some(given) };
+        let (mut a, mut b) = (tetra.clone(), tetra.clone());
+        fill_normals(&mut a, given.clone());
+        before(&mut b, given.clone());
+        assert_eq!(bits(&a), bits(&b), "{given:?}");
+    }
+}
