@@ -163,11 +163,11 @@ impl<'a> Cursor<'a> {
     fn float(&mut self) -> Option<f32> {
         self.skip_blank();
         let rest = &self.b[self.i..];
-        if let Some((v, len)) = number(rest) {
-            if rest.get(len).is_none_or(|&x| is_space(x)) {
-                self.i += len;
-                return Some(v);
-            }
+        if let Some((v, len)) = number(rest)
+            && rest.get(len).is_none_or(|&x| is_space(x))
+        {
+            self.i += len;
+            return Some(v);
         }
         self.float_word()
     }
