@@ -28,11 +28,12 @@
 //!   usable one, else computed smooth as `fill_normals` does), the parts merged;
 //! - `usemtl NAME` changes nothing (no material is ever loaded), `mtllib` opens nothing.
 //!
-//! Memory: the file's positions and normals (12 bytes each), the mesh being built, 16 bytes a
-//! position for the vertex numbering; no hash
-//! table unless a position is used with two different (vt, vn) pairs in one object. Nothing
-//! grows past what the file's bytes can describe (a position index past a bound of the file's
-//! length, or more than [`MAX_TRIANGLES`] triangles, is left to `tobj`, which refuses it).
+//! Memory: the file's positions and normals (12 bytes each), the mesh being built (at most
+//! [`MAX_TRIANGLES`] triangles, so at most three times as many vertices), 16 bytes a position
+//! read for the vertex numbering; no hash table unless a position is used with two different
+//! (vt, vn) pairs in one object or named before the file gives it. A position index past what
+//! the file's length can hold, or more than [`MAX_TRIANGLES`] triangles, is left to `tobj`
+//! (which refuses it) before anything grows.
 
 use crate::{MAX_TRIANGLES, Mesh, Tri};
 use glam::Vec3;
@@ -276,13 +277,17 @@ impl State {
         Some(())
     }
 
-    /// The object's vertex index of a face's corner, a new vertex if it is the first use.
+    /// The object's vertex index of a face's corner, a new vertex if it is the first use;
+    /// `None` for a position at or past `bound`, more than the file can hold.
     #[inline]
     fn vertex(&mut self, corner: Corner, bound: usize) -> Option<u32> {
         let obj = &mut self.object;
         let [v, t, n] = corner;
+        if v as usize >= bound {
+            return None;
+        }
         let next = u32::try_from(obj.positions.len()).ok()?;
-        let (index, new) = self.dedup.index(corner, next, bound)?;
+        let (index, new) = self.dedup.index(corner, next, self.pos.len());
         if !new {
             return Some(index);
         }
@@ -471,9 +476,9 @@ fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
 
 /// The vertex numbering of one object: the distinct corners in order of first use. The first
 /// (vt, vn) seen with each position is kept in arrays indexed by position (stamped with the
-/// object, so nothing is cleared between objects, and grown as faces name positions: a face
-/// may name one its object reads later); only a position used with a second pair goes to a
-/// hash table (std's, keyed randomly: crafted files cannot make it slow).
+/// object, so nothing is cleared between objects, and grown as faces name positions, never
+/// past those read); only a position used with a second pair, or named before the file gives
+/// it, goes to a hash table (std's, keyed randomly: crafted files cannot make it slow).
 #[derive(Default)]
 struct Dedup {
     /// Objects ended so far; the current one's stamp is one more (so 0 is no object's).
@@ -493,35 +498,46 @@ impl Dedup {
         self.extra = HashMap::new();
     }
 
-    /// The vertex index of `c` and whether it is new (then `next` is its index); `None` if
-    /// its position is at or past `bound`, more than the file can hold (`tobj` refuses it).
-    fn index(&mut self, c: Corner, next: u32, bound: usize) -> Option<(u32, bool)> {
+    /// The vertex index of `c` and whether it is new (then `next` is its index); `read` is
+    /// the number of positions read so far, which bounds the arrays: a corner whose position
+    /// comes later in the file is numbered by the hash table alone.
+    fn index(&mut self, c: Corner, next: u32, read: usize) -> (u32, bool) {
         let v = c[0] as usize;
         if v >= self.stamp.len() {
-            if v >= bound {
-                return None;
+            if v >= read {
+                return self.in_table(c, next);
             }
-            let len = (v + 1).max(self.stamp.len() * 2).min(bound);
+            let len = (v + 1).max(self.stamp.len() * 2).min(read);
             self.stamp.resize(len, 0);
             self.first.resize(len, (0, 0, 0));
         }
         let object = self.ended + 1;
         if self.stamp[v] != object {
+            // The first pair seen with this position — unless the table numbered the corner
+            // while its position was still to come.
+            let earlier = (!self.extra.is_empty())
+                .then(|| self.extra.get(&c).copied())
+                .flatten();
             self.stamp[v] = object;
-            self.first[v] = (c[1], c[2], next);
-            return Some((next, true));
+            let (i, new) = earlier.map_or((next, true), |i| (i, false));
+            self.first[v] = (c[1], c[2], i);
+            return (i, new);
         }
         let (vt, vn, i) = self.first[v];
         if (vt, vn) == (c[1], c[2]) {
-            return Some((i, false));
+            return (i, false);
         }
-        Some(match self.extra.entry(c) {
+        self.in_table(c, next)
+    }
+
+    fn in_table(&mut self, c: Corner, next: u32) -> (u32, bool) {
+        match self.extra.entry(c) {
             std::collections::hash_map::Entry::Occupied(e) => (*e.get(), false),
             std::collections::hash_map::Entry::Vacant(e) => {
                 e.insert(next);
                 (next, true)
             }
-        })
+        }
     }
 }
 

@@ -525,6 +525,11 @@ fn named_cases_are_taken_and_agree_with_tobj() {
             "f 1//1 2//1 3//2\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 -1\n".into(),
         ),
         (
+            "corners named before and after their positions are read",
+            "f 1 2 3\nf 3 2 1\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 2 3 1\nv 1 1 1\nf 4 1 -2\n"
+                .into(),
+        ),
+        (
             "no final newline, tabs and vertical tabs",
             format!("{tri}f\t1\t2\x0B3\nf 2 5 6"),
         ),
