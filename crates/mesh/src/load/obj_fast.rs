@@ -1,40 +1,54 @@
-//! A fast reader for the OBJ files `tobj` reads without trouble: it gives exactly the
-//! `tobj::Model`s that `tobj::load_obj_buf` gives under [`super::from_obj`]'s options
-//! (`single_index`, no triangulation, points and lines ignored), or `None` — and then the
+//! A fast reader for the OBJ files `tobj` reads without trouble: it gives exactly the mesh
+//! that [`super::from_obj::meshes_of`] builds from the `tobj::Model`s of
+//! `tobj::load_obj_buf` under `from_obj`'s options (`single_index`, no triangulation, points
+//! and lines ignored), bit for bit, without building those models — or `None`, and then the
 //! caller parses the file with `tobj`, so every error, and every construct this reader does not
 //! take (a `v` with a weight or colours, an index of 0 or out of range, a non-ASCII byte, a
-//! bad number, an empty `usemtl`, an empty face), is `tobj`'s own, message for message. Knows
-//! nothing about meshes beyond `tobj`'s structures; the fanning and checks stay in `from_obj`.
+//! bad number, an empty `usemtl`, an empty face, more than [`MAX_TRIANGLES`] triangles), is
+//! the `tobj` path's own, message for message. Knows nothing about scenes or files.
 //!
-//! What it reproduces of `tobj` 4.0 (`parse_obj_line`, `export_faces`), all tested against it
-//! (`tests.rs`, generated files and every OBJ in the repository):
+//! What it reproduces of `tobj` 4.0 (`parse_obj_line`, `export_faces`) and of `meshes_of`,
+//! all tested against them (`tests.rs`: generated, named, random and mutated files, the model
+//! fuzz corpus and every OBJ in the repository):
 //! - lines split at `\n`, words at Unicode's ASCII white space (`split_whitespace`: space,
 //!   tab, LF, VT, FF, CR); a first word `#` or none skips the line, an unknown one is ignored;
 //!   there are no line continuations (a `\` is a word, as in `tobj`);
 //! - `v x y z` (exactly three words), `vt u v`, `vn x y z` (`tobj` ignores words after the
-//!   second and third), numbers by Rust's `f32` parser;
+//!   second and third), numbers by Rust's `f32` parser (bit for bit: a short decimal by
+//!   Clinger's fast path, the rest by `fast-float2` or Rust's own);
 //! - `f` and `l` alike: one to three `/`-separated parts a vertex, an empty part missing, a
 //!   negative index relative to the counts read so far; one or two vertices make a point or a
 //!   line (ignored, but they still count as faces when an `o` or `g` ends an object);
 //! - `o` and `g` end the current object if it has faces; each object's vertices are the
-//!   distinct (v, vt, vn) triples in order of first use, and positions, texture coordinates
-//!   and normals are bounds-checked when the object ends, against the counts read by then;
+//!   distinct (v, vt, vn) triples in order of first use, numbered as each face is read, the
+//!   face fanned into triangles from its first vertex there and then; a vertex's position and
+//!   normal are copied when it is first used, or, if the file gives them after the face, when
+//!   the object ends — every index is checked against the counts read by then, as `tobj` does;
+//! - each object is one part (its normals the file's, normalised, if every vertex has a
+//!   usable one, else computed smooth as `fill_normals` does), the parts merged;
 //! - `usemtl NAME` changes nothing (no material is ever loaded), `mtllib` opens nothing.
 //!
-//! Memory: the file's words, at most 12 bytes a face vertex (of at least two bytes of text)
-//! and 4 per number, plus `tobj`'s output; no hash table unless a position is used with two
-//! different (vt, vn) pairs in one object.
+//! Memory: the file's positions and normals (12 bytes each), the mesh being built (at most
+//! [`MAX_TRIANGLES`] triangles, so at most three times as many vertices), 16 bytes a position
+//! read for the vertex numbering; no hash table unless a position is used with two different
+//! (vt, vn) pairs in one object or named before the file gives it. A position index past what
+//! the file's length can hold, or more than [`MAX_TRIANGLES`] triangles, is left to `tobj`
+//! (which refuses it) before anything grows.
 
+use crate::{MAX_TRIANGLES, Mesh, Tri};
+use glam::Vec3;
 use std::collections::HashMap;
 
-/// Parse `bytes` as `tobj` would, or `None` where `tobj` must (see the module doc).
-pub(super) fn parse(bytes: &[u8]) -> Option<Vec<tobj::Model>> {
+/// The mesh [`super::from_obj::meshes_of`] builds from `tobj`'s models of `bytes`, or `None`
+/// where `tobj` must read the file (see the module doc).
+pub(super) fn parse(bytes: &[u8]) -> Option<Mesh> {
     if !bytes.is_ascii() {
         return None;
     }
     let mut st = State::default();
     // One pass over the bytes: each line is read where it stands (no line or word is copied
-    // or split out first), numbers and indices as their digits go by.
+    // or split out first), numbers and indices as their digits go by, faces numbered and
+    // fanned as they are read.
     let mut c = Cursor { b: bytes, i: 0 };
     loop {
         st.line(&mut c)?;
@@ -42,8 +56,14 @@ pub(super) fn parse(bytes: &[u8]) -> Option<Vec<tobj::Model>> {
             break;
         }
     }
-    st.pop_model()?;
-    Some(st.models)
+    st.end_object()?;
+    // One object (the usual file) is the mesh itself: merging it would copy every buffer to
+    // give the same values.
+    if st.parts.len() == 1 {
+        return st.parts.pop();
+    }
+    let refs: Vec<&Mesh> = st.parts.iter().collect();
+    Some(Mesh::merge(&refs))
 }
 
 /// A face vertex: (v, vt, vn), [`MISSING`] where a part is empty or absent.
@@ -52,16 +72,46 @@ const MISSING: u32 = u32::MAX;
 
 #[derive(Default)]
 struct State {
-    models: Vec<tobj::Model>,
-    pos: Vec<f32>,
-    texcoord: Vec<f32>,
-    normal: Vec<f32>,
-    /// The current object's face vertices and the number of vertices of each face (points
-    /// and lines included: `tobj` counts them when deciding whether an object has ended).
-    corners: Vec<Corner>,
-    arities: Vec<u32>,
-    name: Option<String>,
+    /// The file's `v` and `vn` so far, and how many `vt` (whose values no mesh keeps).
+    pos: Vec<Vec3>,
+    normal: Vec<Vec3>,
+    texcoords: usize,
+    /// The meshes of the objects ended so far (`meshes_of`'s parts).
+    parts: Vec<Mesh>,
+    object: Object,
     dedup: Dedup,
+    /// Triangles of the file so far, against [`MAX_TRIANGLES`].
+    triangles: u64,
+}
+
+/// The object being read: its vertices — the distinct corners in order of first use,
+/// `tobj`'s `single_index` numbering — and its faces, fanned from their first vertex.
+struct Object {
+    /// Whether it has a face line, points and lines included: `tobj` ends an object at an
+    /// `o` or `g` only then.
+    any_face: bool,
+    positions: Vec<Vec3>,
+    /// The vertices' normals through `normalize_or_zero`, while every vertex names one.
+    normals: Vec<Vec3>,
+    every_normal: bool,
+    /// The vertices (index, corner) with a part the file gives after their face.
+    later: Vec<(u32, Corner)>,
+    tris: Vec<Tri>,
+    face_count: u32,
+}
+
+impl Default for Object {
+    fn default() -> Object {
+        Object {
+            any_face: false,
+            positions: Vec::new(),
+            normals: Vec::new(),
+            every_normal: true,
+            later: Vec::new(),
+            tris: Vec::new(),
+            face_count: 0,
+        }
+    }
 }
 
 /// Unicode's ASCII white space (`split_whitespace`'s): space, tab, LF, VT, FF, CR.
@@ -110,16 +160,37 @@ impl<'a> Cursor<'a> {
 
     /// The next word as `tobj` reads a number (Rust's `f32` parser); `None` if the line has
     /// no more words or the word is not a number.
+    #[inline]
     fn float(&mut self) -> Option<f32> {
         self.skip_blank();
-        if let Some((v, len)) = number(&self.b[self.i..]) {
-            let end = self.i + len;
-            if self.b.get(end).is_none_or(|&x| is_space(x)) {
-                self.i = end;
-                return Some(v);
-            }
+        let rest = &self.b[self.i..];
+        if let Some((v, len)) = number(rest)
+            && rest.get(len).is_none_or(|&x| is_space(x))
+        {
+            self.i += len;
+            return Some(v);
         }
+        self.float_word()
+    }
+
+    /// [`Cursor::float`] for what [`number`] does not read whole: Rust's parser on the word.
+    #[cold]
+    fn float_word(&mut self) -> Option<f32> {
         std::str::from_utf8(self.word()?).ok()?.parse().ok()
+    }
+
+    /// The first word of a line, as [`Cursor::word`] reads it, seen directly for the usual
+    /// `v`, `vn` and `f`.
+    #[inline]
+    fn keyword(&mut self) -> Option<&'a [u8]> {
+        let rest = &self.b[self.i..];
+        let len = match rest {
+            [b'v' | b'f', x, ..] if is_space(*x) => 1,
+            [b'v', b'n', x, ..] if is_space(*x) => 2,
+            _ => return self.word(),
+        };
+        self.i += len;
+        Some(&rest[..len])
     }
 }
 
@@ -127,43 +198,27 @@ impl State {
     /// Reads the line at `c`, leaving `c` at the start of the next one.
     fn line(&mut self, c: &mut Cursor) -> Option<()> {
         let start = c.i;
-        match c.word() {
+        match c.keyword() {
             None | Some(b"#") => {}
             Some(b"v") => {
-                floats(c, &mut self.pos, 3)?;
+                self.pos.push(vec3(c)?);
                 if c.word().is_some() {
                     return None; // a weight or colours: tobj's rules
                 }
             }
-            Some(b"vt") => floats(c, &mut self.texcoord, 2)?,
-            Some(b"vn") => floats(c, &mut self.normal, 3)?,
-            Some(b"f") | Some(b"l") => {
-                let counts = [
-                    self.pos.len() / 3,
-                    self.texcoord.len() / 2,
-                    self.normal.len() / 3,
-                ];
-                let before = self.corners.len();
-                loop {
-                    c.skip_blank();
-                    if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
-                        break;
-                    }
-                    self.corners.push(corner(c, counts)?);
-                }
-                let n = self.corners.len() - before;
-                if n == 0 {
-                    return None;
-                }
-                self.arities.push(u32::try_from(n).ok()?);
+            Some(b"vt") => {
+                // `tobj` keeps two numbers and ignores the rest; the mesh keeps none.
+                c.float()?;
+                c.float()?;
+                self.texcoords += 1;
             }
+            Some(b"vn") => self.normal.push(vec3(c)?),
+            Some(b"f") | Some(b"l") => self.face_line(c)?,
             Some(b"o") | Some(b"g") => {
-                if !self.arities.is_empty() {
-                    self.pop_model()?;
+                if self.object.any_face {
+                    self.end_object()?;
                 }
-                let line = line_text(c.b, start)?;
-                let name = line[1..].trim();
-                self.name = (!name.is_empty()).then(|| name.to_string());
+                // The name is `tobj`'s model name, which only its own path's messages use.
             }
             Some(b"usemtl") => {
                 let (_, name) = line_text(c.b, start)?.split_once(' ')?;
@@ -177,67 +232,130 @@ impl State {
         Some(())
     }
 
-    /// `tobj`'s `export_faces` for the current object, then a fresh object.
-    fn pop_model(&mut self) -> Option<()> {
-        let mut mesh = tobj::Mesh::default();
-        let mut all_triangles = true;
-        self.dedup.start(self.pos.len() / 3);
-        let (corners, arities) = (
-            std::mem::take(&mut self.corners),
-            std::mem::take(&mut self.arities),
-        );
-        let mut at = 0usize;
-        for &arity in &arities {
-            let face = &corners[at..at + arity as usize];
-            at += arity as usize;
-            if arity < 3 {
-                continue; // points and lines: ignored
+    /// An `f` or `l` line: one face of three or more vertices, numbered and fanned into
+    /// triangles from its first vertex; a point or a line (one or two) only counts as a face
+    /// line of the object.
+    fn face_line(&mut self, c: &mut Cursor) -> Option<()> {
+        let counts = [self.pos.len(), self.texcoords, self.normal.len()];
+        // No position index can reach this: the file has fewer `v` lines (`tobj` refuses it).
+        let bound = c.b.len() / 8 + 1;
+        // The first two corners wait for a third to make the line a face: points and lines
+        // number no vertices.
+        let mut waiting = [[MISSING; 3]; 2];
+        let (mut n, mut first, mut prev) = (0, 0, 0);
+        loop {
+            c.skip_blank();
+            if c.b.get(c.i).is_none_or(|&x| x == b'\n') {
+                break;
             }
-            for c in face {
-                self.add_vertex(&mut mesh, *c)?;
+            let corner = corner(c, counts)?;
+            if n < 2 {
+                waiting[n] = corner;
+            } else {
+                if n == 2 {
+                    self.object.face_count += 1;
+                    first = self.vertex(waiting[0], bound)?;
+                    prev = self.vertex(waiting[1], bound)?;
+                }
+                self.triangles += 1;
+                if self.triangles > MAX_TRIANGLES {
+                    return None; // `tobj` reads it, and the loader refuses it by its count
+                }
+                let v = self.vertex(corner, bound)?;
+                self.object.tris.push(Tri {
+                    v: [first, prev, v],
+                    face: self.object.face_count,
+                });
+                prev = v;
             }
-            if arity != 3 {
-                all_triangles = false;
-            }
-            mesh.face_arities.push(arity);
+            n += 1;
         }
-        if all_triangles {
-            mesh.face_arities = Vec::new();
+        if n == 0 {
+            return None;
         }
-        // The buffers back, emptied, for the next object.
-        (self.corners, self.arities) = (corners, arities);
-        self.corners.clear();
-        self.arities.clear();
-        let name = self
-            .name
-            .clone()
-            .unwrap_or_else(|| "unnamed_object".to_string());
-        self.models.push(tobj::Model::new(mesh, name));
+        self.object.any_face = true;
         Some(())
     }
 
-    fn add_vertex(&mut self, mesh: &mut tobj::Mesh, c: Corner) -> Option<()> {
-        let next = u32::try_from(mesh.positions.len() / 3).ok()?;
-        let (index, new) = self.dedup.index(c, next);
-        mesh.indices.push(index);
+    /// The object's vertex index of a face's corner, a new vertex if it is the first use;
+    /// `None` for a position at or past `bound`, more than the file can hold.
+    #[inline]
+    fn vertex(&mut self, corner: Corner, bound: usize) -> Option<u32> {
+        let obj = &mut self.object;
+        let [v, t, n] = corner;
+        if v as usize >= bound {
+            return None;
+        }
+        let next = u32::try_from(obj.positions.len()).ok()?;
+        let (index, new) = self.dedup.index(corner, next, self.pos.len());
         if !new {
-            return Some(());
+            return Some(index);
         }
-        let v = c[0] as usize;
-        mesh.positions
-            .extend_from_slice(self.pos.get(v * 3..v * 3 + 3)?);
-        if !self.texcoord.is_empty() && c[1] != MISSING {
-            let t = c[1] as usize;
-            mesh.texcoords
-                .extend_from_slice(self.texcoord.get(t * 2..t * 2 + 2)?);
+        if n == MISSING {
+            obj.every_normal = false;
         }
-        if !self.normal.is_empty() && c[2] != MISSING {
-            let n = c[2] as usize;
-            mesh.normals
-                .extend_from_slice(self.normal.get(n * 3..n * 3 + 3)?);
+        let read = (v as usize) < self.pos.len()
+            && (t == MISSING || (t as usize) < self.texcoords)
+            && (n == MISSING || (n as usize) < self.normal.len());
+        if read {
+            obj.positions.push(self.pos[v as usize]);
+            if obj.every_normal {
+                obj.normals
+                    .push(self.normal[n as usize].normalize_or_zero());
+            }
+        } else {
+            // A part the file gives after the face: filled when the object ends.
+            obj.positions.push(Vec3::ZERO);
+            if obj.every_normal {
+                obj.normals.push(Vec3::ZERO);
+            }
+            obj.later.push((index, corner));
         }
+        Some(index)
+    }
+
+    /// `tobj`'s `export_faces` and `meshes_of` for the current object: the vertices whose
+    /// parts came after their face filled, every index checked against what was read by now
+    /// (as `tobj` checks them), the normals filled (the file's if every vertex has a usable
+    /// one); then a fresh object.
+    fn end_object(&mut self) -> Option<()> {
+        let mut obj = std::mem::take(&mut self.object);
+        self.dedup.next_object();
+        for &(k, [v, t, n]) in &obj.later {
+            obj.positions[k as usize] = *self.pos.get(v as usize)?;
+            if self.texcoords > 0 && t != MISSING && t as usize >= self.texcoords {
+                return None;
+            }
+            if n != MISSING {
+                // `tobj` gives no normals if the file has none (then the loader computes
+                // them), else the normals of the vertices that name one.
+                if self.normal.is_empty() {
+                    obj.every_normal = false;
+                } else {
+                    let n = *self.normal.get(n as usize)?;
+                    if obj.every_normal {
+                        obj.normals[k as usize] = n.normalize_or_zero();
+                    }
+                }
+            }
+        }
+        // The loader uses the file's normals only if every vertex has one.
+        let given = (obj.every_normal && !obj.positions.is_empty()).then_some(obj.normals);
+        let mut mesh = Mesh {
+            positions: obj.positions,
+            normals: Vec::new(),
+            tris: obj.tris,
+            face_count: obj.face_count,
+        };
+        super::fill_normalised(&mut mesh, given);
+        self.parts.push(mesh);
         Some(())
     }
+}
+
+/// Three numbers (`tobj`'s `parse_floatn`: words after them are the caller's).
+fn vec3(c: &mut Cursor) -> Option<Vec3> {
+    Some(Vec3::new(c.float()?, c.float()?, c.float()?))
 }
 
 /// The line starting at byte `start`, without its `\n`, as text (the file is ASCII).
@@ -247,25 +365,62 @@ fn line_text(b: &[u8], start: usize) -> Option<&str> {
     std::str::from_utf8(&rest[..end]).ok()
 }
 
-/// Exactly `n` numbers from the line onto `out` (`tobj`'s `parse_floatn`: words after them
-/// are the caller's).
-fn floats(c: &mut Cursor, out: &mut Vec<f32>, n: usize) -> Option<()> {
-    for _ in 0..n {
-        out.push(c.float()?);
-    }
-    Some(())
-}
-
 /// The finite number at the start of `s` and how many bytes it takes, as Rust's parser reads
-/// it (`fast-float2`, the same correctly rounded algorithm); `None` for anything else — no
-/// number there, or infinities and NaNs, whose spellings and signs the caller leaves to Rust's
-/// parser on the whole word.
+/// it ([`short_decimal`], else `fast-float2`, the same correctly rounded algorithm); `None`
+/// for anything else — no number there, or infinities and NaNs, whose spellings and signs the
+/// caller leaves to Rust's parser on the whole word.
 #[inline]
 fn number(s: &[u8]) -> Option<(f32, usize)> {
+    if let Some(short) = short_decimal(s) {
+        return Some(short);
+    }
     match fast_float2::parse_partial::<f32, _>(s) {
         Ok((v, len)) if v.is_finite() => Some((v, len)),
         _ => None,
     }
+}
+
+/// `[+-]digits[.digits]` (at least one digit, no exponent after it) whose digits make an
+/// integer `w ≤ 2^24` and whose point is `e ≤ 10` digits from the end — what OBJ writers
+/// print. Then `w` and `10^e` are exact `f32`s and one correctly rounded division is the
+/// correctly rounded value of the decimal: Clinger's fast path (W. D. Clinger, "How to read
+/// floating point numbers accurately", 1990), the one `fast-float2` takes first, here without
+/// its general set-up. Anything else is `None` (the caller asks `fast-float2`).
+#[inline]
+fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
+    const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
+    let neg = s.first() == Some(&b'-');
+    let mut i = usize::from(neg || s.first() == Some(&b'+'));
+    let mut w: u64 = 0;
+    // The digits before the point, then after it; wrapping only past 19 digits, which are
+    // refused below.
+    let mut digits = |i: &mut usize| {
+        let start = *i;
+        while let Some(&x) = s.get(*i) {
+            let d = x.wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            w = w.wrapping_mul(10).wrapping_add(u64::from(d));
+            *i += 1;
+        }
+        *i - start
+    };
+    let whole = digits(&mut i);
+    let frac = if s.get(i) == Some(&b'.') {
+        i += 1;
+        digits(&mut i)
+    } else {
+        0
+    };
+    if whole + frac == 0 || whole + frac > 19 || w > 1 << 24 || frac > 10 {
+        return None;
+    }
+    if matches!(s.get(i), Some(b'e' | b'E')) {
+        return None; // an exponent: `fast-float2` reads the whole number
+    }
+    let v = w as f32 / POW10[frac];
+    Some((if neg { -v } else { v }, i))
 }
 
 /// The face vertex at `c` — `v`, `v/vt`, `v//vn` or `v/vt/vn`, read to the end of its word —
@@ -275,38 +430,45 @@ fn number(s: &[u8]) -> Option<(f32, usize)> {
 /// word with another byte in it. Whether an index is below the counts at the end of the
 /// object is checked then.
 fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
+    let (b, mut i) = (c.b, c.i);
     let mut out = [MISSING; 3];
     for (k, slot) in out.iter_mut().enumerate() {
         // One part: empty, or `[+-]digits` as `i64::from_str` reads it (at most 12 digits:
         // no OBJ this reader takes has a larger index; it is left to `tobj`).
-        let sign = c.b.get(c.i).filter(|&&x| x == b'-' || x == b'+').copied();
-        c.i += usize::from(sign.is_some());
-        let start = c.i;
+        let first = b.get(i).copied();
+        let signed = first == Some(b'-') || first == Some(b'+');
+        i += usize::from(signed);
+        let start = i;
         let mut x: i64 = 0;
-        while let Some(&d) = c.b.get(c.i).filter(|d| d.is_ascii_digit()) {
-            x = x * 10 + i64::from(d - b'0');
-            c.i += 1;
-            if c.i - start > 12 {
-                return None;
+        while let Some(&d) = b.get(i) {
+            let d = d.wrapping_sub(b'0');
+            if d > 9 {
+                break;
             }
+            // Wrapping only past 18 digits, which are refused below.
+            x = x.wrapping_mul(10).wrapping_add(i64::from(d));
+            i += 1;
         }
-        let digits = c.i - start;
-        if digits == 0 && sign.is_some() {
-            return None; // a sign alone
+        let digits = i - start;
+        if digits > 12 || (digits == 0 && signed) {
+            return None; // too long for this reader, or a sign alone
         }
         if digits > 0 {
-            let x = if sign == Some(b'-') { -x } else { x };
+            // `-0` is `0`: refused, as `tobj` refuses it.
+            let x = if first == Some(b'-') { -x } else { x };
             let i = if x < 0 { counts[k] as i64 + x } else { x - 1 };
             if !(0..i64::from(MISSING)).contains(&i) {
                 return None;
             }
             *slot = i as u32;
         }
-        match c.b.get(c.i) {
-            None => return Some(out),
-            Some(&x) if is_space(x) => return Some(out),
-            Some(b'/') if k < 2 => c.i += 1,
-            _ => return None, // a fourth part, or a byte no index has
+        match b.get(i) {
+            Some(b'/') if k < 2 => i += 1,
+            Some(&x) if !is_space(x) => return None, // a fourth part, or a byte no index has
+            _ => {
+                c.i = i;
+                return Some(out);
+            }
         }
     }
     None
@@ -314,46 +476,61 @@ fn corner(c: &mut Cursor, counts: [usize; 3]) -> Option<Corner> {
 
 /// The vertex numbering of one object: the distinct corners in order of first use. The first
 /// (vt, vn) seen with each position is kept in arrays indexed by position (stamped with the
-/// object, so nothing is cleared between objects); only a position used with a second pair
-/// goes to a hash table (std's, keyed randomly: crafted files cannot make it slow).
+/// object, so nothing is cleared between objects, and grown as faces name positions, never
+/// past those read); only a position used with a second pair, or named before the file gives
+/// it, goes to a hash table (std's, keyed randomly: crafted files cannot make it slow).
 #[derive(Default)]
 struct Dedup {
-    object: u32,
+    /// Objects ended so far; the current one's stamp is one more (so 0 is no object's).
+    ended: u32,
     stamp: Vec<u32>,
     first: Vec<(u32, u32, u32)>,
     extra: HashMap<Corner, u32>,
 }
 
 impl Dedup {
-    fn start(&mut self, positions: usize) {
-        self.object = self.object.wrapping_add(1);
-        if self.object == 0 {
+    fn next_object(&mut self) {
+        self.ended += 1;
+        if self.ended == u32::MAX {
             self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.object = 1;
-        }
-        if self.stamp.len() < positions {
-            self.stamp.resize(positions, 0);
-            self.first.resize(positions, (0, 0, 0));
+            self.ended = 0;
         }
         self.extra = HashMap::new();
     }
 
-    /// The vertex index of `c` and whether it is new (then `next` is its index).
-    fn index(&mut self, c: Corner, next: u32) -> (u32, bool) {
+    /// The vertex index of `c` and whether it is new (then `next` is its index); `read` is
+    /// the number of positions read so far, which bounds the arrays: a corner whose position
+    /// comes later in the file is numbered by the hash table alone.
+    fn index(&mut self, c: Corner, next: u32, read: usize) -> (u32, bool) {
         let v = c[0] as usize;
-        let Some(stamp) = self.stamp.get_mut(v) else {
-            // Out of range: a new vertex, which `add_vertex` then refuses.
-            return (next, true);
-        };
-        if *stamp != self.object {
-            *stamp = self.object;
-            self.first[v] = (c[1], c[2], next);
-            return (next, true);
+        if v >= self.stamp.len() {
+            if v >= read {
+                return self.in_table(c, next);
+            }
+            let len = (v + 1).max(self.stamp.len() * 2).min(read);
+            self.stamp.resize(len, 0);
+            self.first.resize(len, (0, 0, 0));
+        }
+        let object = self.ended + 1;
+        if self.stamp[v] != object {
+            // The first pair seen with this position — unless the table numbered the corner
+            // while its position was still to come.
+            let earlier = (!self.extra.is_empty())
+                .then(|| self.extra.get(&c).copied())
+                .flatten();
+            self.stamp[v] = object;
+            let (i, new) = earlier.map_or((next, true), |i| (i, false));
+            self.first[v] = (c[1], c[2], i);
+            return (i, new);
         }
         let (vt, vn, i) = self.first[v];
         if (vt, vn) == (c[1], c[2]) {
             return (i, false);
         }
+        self.in_table(c, next)
+    }
+
+    fn in_table(&mut self, c: Corner, next: u32) -> (u32, bool) {
         match self.extra.entry(c) {
             std::collections::hash_map::Entry::Occupied(e) => (*e.get(), false),
             std::collections::hash_map::Entry::Vacant(e) => {
