@@ -14,8 +14,8 @@
 //!   tab, LF, VT, FF, CR); a first word `#` or none skips the line, an unknown one is ignored;
 //!   there are no line continuations (a `\` is a word, as in `tobj`);
 //! - `v x y z` (exactly three words), `vt u v`, `vn x y z` (`tobj` ignores words after the
-//!   second and third), numbers by Rust's `f32` parser (bit for bit: a short decimal by
-//!   Clinger's fast path, the rest by `fast-float2` or Rust's own);
+//!   second and third), numbers by Rust's `f32` parser (bit for bit: by `fast-float2`, or
+//!   Rust's own);
 //! - `f` and `l` alike: one to three `/`-separated parts a vertex, an empty part missing, a
 //!   negative index relative to the counts read so far; one or two vertices make a point or a
 //!   line (ignored, but they still count as faces when an `o` or `g` ends an object);
@@ -366,61 +366,15 @@ fn line_text(b: &[u8], start: usize) -> Option<&str> {
 }
 
 /// The finite number at the start of `s` and how many bytes it takes, as Rust's parser reads
-/// it ([`short_decimal`], else `fast-float2`, the same correctly rounded algorithm); `None`
+/// it (`fast-float2`, the same correctly rounded algorithm); `None`
 /// for anything else — no number there, or infinities and NaNs, whose spellings and signs the
 /// caller leaves to Rust's parser on the whole word.
 #[inline]
 fn number(s: &[u8]) -> Option<(f32, usize)> {
-    if let Some(short) = short_decimal(s) {
-        return Some(short);
-    }
     match fast_float2::parse_partial::<f32, _>(s) {
         Ok((v, len)) if v.is_finite() => Some((v, len)),
         _ => None,
     }
-}
-
-/// `[+-]digits[.digits]` (at least one digit, no exponent after it) whose digits make an
-/// integer `w ≤ 2^24` and whose point is `e ≤ 10` digits from the end — what OBJ writers
-/// print. Then `w` and `10^e` are exact `f32`s and one correctly rounded division is the
-/// correctly rounded value of the decimal: Clinger's fast path (W. D. Clinger, "How to read
-/// floating point numbers accurately", 1990), the one `fast-float2` takes first, here without
-/// its general set-up. Anything else is `None` (the caller asks `fast-float2`).
-#[inline]
-fn short_decimal(s: &[u8]) -> Option<(f32, usize)> {
-    const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
-    let neg = s.first() == Some(&b'-');
-    let mut i = usize::from(neg || s.first() == Some(&b'+'));
-    let mut w: u64 = 0;
-    // The digits before the point, then after it; wrapping only past 19 digits, which are
-    // refused below.
-    let mut digits = |i: &mut usize| {
-        let start = *i;
-        while let Some(&x) = s.get(*i) {
-            let d = x.wrapping_sub(b'0');
-            if d > 9 {
-                break;
-            }
-            w = w.wrapping_mul(10).wrapping_add(u64::from(d));
-            *i += 1;
-        }
-        *i - start
-    };
-    let whole = digits(&mut i);
-    let frac = if s.get(i) == Some(&b'.') {
-        i += 1;
-        digits(&mut i)
-    } else {
-        0
-    };
-    if whole + frac == 0 || whole + frac > 19 || w > 1 << 24 || frac > 10 {
-        return None;
-    }
-    if matches!(s.get(i), Some(b'e' | b'E')) {
-        return None; // an exponent: `fast-float2` reads the whole number
-    }
-    let v = w as f32 / POW10[frac];
-    Some((if neg { -v } else { v }, i))
 }
 
 /// The face vertex at `c` — `v`, `v/vt`, `v//vn` or `v/vt/vn`, read to the end of its word —
