@@ -51,6 +51,123 @@ pub fn exp(x: f32x8) -> f32x8 {
     x.exp()
 }
 
+/// [`exp`] of `n` chunks, `dst[k] = exp(src[k])`, in 256-bit AVX2 code: the VM's AVX2 copy
+/// runs its `exp` instructions through here (one call per instruction, not per chunk).
+/// `wide` on the baseline target computes `f32x8::exp` as two SSE halves; this is the same
+/// sequence of IEEE operations on one 256-bit register (no fused multiply-add: `wide`'s
+/// `mul_add` without FMA is a multiply then an add; the rounding to an integer by the
+/// converting instruction, as `wide`'s SSE2 `round_ties_even`), so the same bits for every
+/// input (tested on every f32, `exp_avx2_is_wide_exp_on_every_f32`).
+///
+/// # Safety
+/// The CPU must have AVX2; `src` and `dst` must be valid for `n` chunks (they may be equal).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn exp_chunks_avx2(src: *const f32x8, dst: *mut f32x8, n: usize) {
+    for k in 0..n {
+        // Safety: the caller's contract; f32x8 is 32 bytes, aligned to 32.
+        unsafe {
+            let x = core::arch::x86_64::_mm256_load_ps(src.add(k).cast::<f32>());
+            core::arch::x86_64::_mm256_store_ps(dst.add(k).cast::<f32>(), exp256(x));
+        }
+    }
+}
+
+/// `wide`'s `f32x8::exp` (1.7, the baseline target's code path) on a `__m256`, step by step.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn exp256(x: core::arch::x86_64::__m256) -> core::arch::x86_64::__m256 {
+    use core::arch::x86_64::*;
+    let c = _mm256_set1_ps;
+    let mul = |a, b| _mm256_mul_ps(a, b);
+    let add = |a, b| _mm256_add_ps(a, b);
+    let sub = |a, b| _mm256_sub_ps(a, b);
+    // `m.select(a, b)` for masks of whole lanes.
+    let sel = |m, a, b| _mm256_blendv_ps(b, a, m);
+    let lt = |a, b| _mm256_cmp_ps::<_CMP_LT_OS>(a, b);
+    let gt = |a, b| _mm256_cmp_ps::<_CMP_LT_OS>(b, a);
+    let ones = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    let not = |m| _mm256_xor_ps(m, ones);
+    let and = |a, b| _mm256_and_ps(a, b);
+    // vm_pow2n: 2ⁿ for integral n, built in the exponent field (subnormal results apart).
+    let pow2n = |v: __m256| {
+        let a = add(v, add(c(127.0), c(8_388_608.0)));
+        let std = _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_castps_si256(a)));
+        let is_sub = lt(v, c(-126.0));
+        if _mm256_movemask_ps(is_sub) != 0 {
+            let valid = _mm256_cmp_ps::<_CMP_LE_OS>(c(-149.0), v);
+            let shift = _mm256_cvttps_epi32(add(v, c(149.0)));
+            let shift = _mm256_and_si256(shift, _mm256_castps_si256(valid));
+            let mantissa = _mm256_sllv_epi32(_mm256_set1_epi32(1), shift);
+            let sub_result = and(_mm256_castsi256_ps(mantissa), valid);
+            sel(is_sub, sub_result, std)
+        } else {
+            std
+        }
+    };
+    // is_finite: the exponent field is not all ones.
+    let emask = _mm256_set1_epi32(0xFF00_0000_u32 as i32);
+    let shifted = _mm256_slli_epi32::<1>(_mm256_castps_si256(x));
+    let finite = not(_mm256_castsi256_ps(_mm256_cmpeq_epi32(
+        _mm256_and_si256(shifted, emask),
+        emask,
+    )));
+    let neg_underflow = and(lt(x, c(-103.63)), finite);
+    if _mm256_movemask_ps(neg_underflow) == 0xFF {
+        return _mm256_setzero_ps();
+    }
+    let max_r = c(127.0);
+    // round_ties_even by SSE2's conversion: 0x8000_0000 (out of range) keeps the value.
+    let t = mul(x, c(std::f32::consts::LOG2_E));
+    let ti = _mm256_cvtps_epi32(t);
+    let big_int = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+        ti,
+        _mm256_set1_epi32(0x8000_0000_u32 as i32),
+    ));
+    let r = sel(big_int, t, _mm256_cvtepi32_ps(ti));
+    let big = gt(r, max_r);
+    let r_safe = sel(big, max_r, r);
+    let excess = sel(big, sub(r, max_r), _mm256_setzero_ps());
+    let scale = pow2n(excess);
+    // LN2D_HI, LN2D_LO (wide's literals).
+    #[allow(clippy::excessive_precision)]
+    let (ln2_hi, ln2_lo) = (0.693359375_f32, -2.12194440e-4_f32);
+    let x1 = sub(x, mul(r, c(ln2_hi)));
+    let x1 = sub(x1, mul(r, c(ln2_lo)));
+    // wide's polynomial_5 with P0..P5 = 1/2, 1/6, …, 1/5040.
+    let (p0, p1, p2, p3, p4, p5) = (
+        c(1.0 / 2.0),
+        c(1.0 / 6.0),
+        c(1.0 / 24.0),
+        c(1.0 / 120.0),
+        c(1.0 / 720.0),
+        c(1.0 / 5040.0),
+    );
+    let x2 = mul(x1, x1);
+    let x4 = mul(x2, x2);
+    let lo = add(mul(p1, x1), p0);
+    let hi = add(mul(add(mul(p5, x1), p4), x4), lo);
+    let z = add(mul(add(mul(p3, x1), p2), x2), hi);
+    let z = add(mul(z, x2), x1);
+    let n2 = pow2n(r_safe);
+    let z = mul(mul(add(z, c(1.0)), scale), n2);
+    let nan = _mm256_cmp_ps::<_CMP_UNORD_Q>(x, x);
+    let nan_pow = _mm256_castsi256_ps(_mm256_set1_epi32(0x7FC0_0000 | 0x101 & 0x003F_FFFF));
+    let mut result = sel(nan, nan_pow, z);
+    let inf = c(f32::INFINITY);
+    result = sel(and(gt(x, c(88.723)), finite), inf, result);
+    result = sel(neg_underflow, _mm256_setzero_ps(), result);
+    let sign = _mm256_set1_epi32(i32::MIN);
+    let neg = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+        _mm256_and_si256(_mm256_castps_si256(x), sign),
+        sign,
+    ));
+    let not_finite_not_nan = and(not(finite), not(nan));
+    result = sel(and(not_finite_not_nan, not(neg)), inf, result);
+    result = sel(and(not_finite_not_nan, neg), _mm256_setzero_ps(), result);
+    result
+}
+
 /// `ln x` (NaN for x < 0, −∞ at 0). Within 2e-7 of f64 on [1e-3, 1e6] (relative to max(1,|ln x|)).
 #[inline(always)]
 pub fn ln(x: f32x8) -> f32x8 {
@@ -860,5 +977,80 @@ mod tests {
         assert!(
             noise(f32x8::splat(f32::INFINITY), f32x8::ZERO, f32x8::ZERO, 0).to_array()[0].is_nan()
         );
+    }
+
+    /// [`exp_chunks_avx2`] against `wide`'s exp on the bit patterns `bits` (eight chunks at
+    /// a time, as the VM calls it; NaN results compared as NaN).
+    #[cfg(target_arch = "x86_64")]
+    fn exp_avx2_agrees_on(bits: impl Iterator<Item = u32>) {
+        let mut buf = [f32x8::ZERO; 8];
+        let mut out = [f32x8::ZERO; 8];
+        let mut fill = 0;
+        let flush = |buf: &[f32x8; 8], out: &mut [f32x8; 8], n: usize| {
+            // Safety: the caller checked the CPU; 8 chunks each.
+            unsafe { exp_chunks_avx2(buf.as_ptr(), out.as_mut_ptr(), n) };
+            for k in 0..n {
+                let (a, b) = (exp(buf[k]).to_array(), out[k].to_array());
+                for l in 0..8 {
+                    let x = buf[k].to_array()[l];
+                    assert!(
+                        a[l].to_bits() == b[l].to_bits() || (a[l].is_nan() && b[l].is_nan()),
+                        "exp({x:e}) [{:#x}]: wide {:e}, avx2 {:e}",
+                        x.to_bits(),
+                        a[l],
+                        b[l]
+                    );
+                }
+            }
+        };
+        for b in bits {
+            let k = fill / 8;
+            buf[k].as_mut_array()[fill % 8] = f32::from_bits(b);
+            fill += 1;
+            if fill == 64 {
+                flush(&buf, &mut out, 8);
+                fill = 0;
+            }
+        }
+        if fill > 0 {
+            flush(&buf, &mut out, fill.div_ceil(8));
+        }
+    }
+
+    /// The AVX2 exp is wide's, bit for bit: every value of [-110, 100] at a stride, the
+    /// edges (underflow, subnormal results, overflow), signed zeros, infinities and NaNs, and
+    /// chunks mixing them (its all-underflow and subnormal shortcuts are per chunk).
+    #[test]
+    fn exp_avx2_is_wide_exp() {
+        #[cfg(target_arch = "x86_64")]
+        if soltex_noise::lanes::Isa::avx2() {
+            let mut g = Lcg(11);
+            let specials = [
+                0.0f32, -0.0, 1.0, -1.0, 88.72, 88.723, 88.7231, 89.0, -87.3, -87.34, -88.0,
+                -100.0, -103.63, -103.64, -104.0, -150.0, 1e-30, -1e-30, f32::MAX, f32::MIN,
+                f32::INFINITY, f32::NEG_INFINITY, f32::NAN, -f32::NAN,
+            ];
+            let sweep = (0..200_000).map(|i| -110.0 + 210.0 * i as f32 / 200_000.0);
+            let random = (0..100_000).map(|_| g.range(-120.0, 100.0));
+            exp_avx2_agrees_on(
+                specials
+                    .into_iter()
+                    .chain(sweep)
+                    .chain(random)
+                    .map(f32::to_bits)
+                    .chain((0..50_000u32).map(|i| i.wrapping_mul(2_654_435_761))),
+            );
+        }
+    }
+
+    /// Every f32 (a minute in release): `cargo test --release -p soltex-shade
+    /// exp_avx2_is_wide_exp_on_every_f32 -- --ignored`.
+    #[test]
+    #[ignore]
+    fn exp_avx2_is_wide_exp_on_every_f32() {
+        #[cfg(target_arch = "x86_64")]
+        if soltex_noise::lanes::Isa::avx2() {
+            exp_avx2_agrees_on(0..=u32::MAX);
+        }
     }
 }

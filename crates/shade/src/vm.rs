@@ -492,11 +492,20 @@ unsafe fn run_avx2_machine(code: &Code, regs: &mut [f32x8], nchunks: usize) -> R
     run_body::<true>(code, regs, nchunks)
 }
 
-/// The op loops. `p` is the register file's base; `d`, `a`, … register numbers.
+/// The op loops. `p` is the register file's base; `d`, `a`, … register numbers. A full
+/// batch (`n == CHUNKS`, every batch but a call's last) takes a copy of the loop with a
+/// constant trip count, which the compiler unrolls: no counter, compare and branch per chunk
+/// (callgrind: 10 % of photo 22's instructions were those). Same operations, same bits.
 macro_rules! lanes {
     ($p:ident, $n:ident, |$k:ident| $body:expr) => {
-        for $k in 0..$n {
-            $body;
+        if $n == CHUNKS {
+            for $k in 0..CHUNKS {
+                $body;
+            }
+        } else {
+            for $k in 0..$n {
+                $body;
+            }
         }
     };
 }
@@ -606,6 +615,10 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
                 UnOp::Cos => un!(d, a, |x| simd::cos(x)),
                 UnOp::Tan => un!(d, a, |x| simd::tan(x)),
                 UnOp::Atan => un!(d, a, |x| simd::atan(x)),
+                #[cfg(target_arch = "x86_64")]
+                // Safety: `ROUND` is the copy run_batch calls only on AVX2 machines; `at`'s
+                // bounds hold for chunks 0..n of `a` and `d`.
+                UnOp::Exp if ROUND => unsafe { simd::exp_chunks_avx2(at(a, 0), at(d, 0), n) },
                 UnOp::Exp => un!(d, a, |x| simd::exp(x)),
                 UnOp::Ln => un!(d, a, |x| simd::ln(x)),
                 UnOp::Log10 => un!(d, a, |x| simd::log10(x)),
