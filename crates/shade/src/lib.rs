@@ -123,6 +123,7 @@ pub mod opt;
 pub mod regalloc;
 pub mod simd;
 pub mod vm;
+mod vm256;
 
 #[cfg(test)]
 mod difftests;

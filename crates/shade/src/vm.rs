@@ -487,7 +487,7 @@ pub fn run_batch(code: &Code, regs: &mut [f32x8], nchunks: usize, isa: Isa) -> R
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "sse4.1")]
+#[target_feature(enable = "avx2")]
 unsafe fn run_avx2_machine(code: &Code, regs: &mut [f32x8], nchunks: usize) -> Result<(), Fault> {
     run_body::<true>(code, regs, nchunks)
 }
@@ -511,7 +511,7 @@ macro_rules! lanes {
 }
 
 /// `ROUND`: this is the copy for AVX2 machines (SSE4.1's rounding, AVX2's gathers; see
-/// `simd::floor_r`).
+/// `simd::floor_r`; the common instructions on 256-bit registers, vm256.rs).
 #[inline(always)]
 fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Result<(), Fault> {
     let p = regs.as_mut_ptr();
@@ -603,6 +603,15 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
     let mut pc = 0usize;
     let insts = &code.insts[..];
     while pc < insts.len() {
+        #[cfg(target_arch = "x86_64")]
+        if ROUND {
+            // Safety: the `ROUND` copy runs only on AVX2 machines, compiled with AVX2
+            // (run_avx2_machine); `p` and `n` as `at`.
+            if let Some(next) = unsafe { crate::vm256::step(&insts[pc], pc, p, n, &konst) } {
+                pc = next;
+                continue;
+            }
+        }
         match insts[pc] {
             Inst::Copy { d, a } => un!(d, a, |x| x),
             Inst::Un { op, d, a } => match op {
@@ -615,10 +624,6 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
                 UnOp::Cos => un!(d, a, |x| simd::cos(x)),
                 UnOp::Tan => un!(d, a, |x| simd::tan(x)),
                 UnOp::Atan => un!(d, a, |x| simd::atan(x)),
-                #[cfg(target_arch = "x86_64")]
-                // Safety: `ROUND` is the copy run_batch calls only on AVX2 machines; `at`'s
-                // bounds hold for chunks 0..n of `a` and `d`.
-                UnOp::Exp if ROUND => unsafe { simd::exp_chunks_avx2(at(a, 0), at(d, 0), n) },
                 UnOp::Exp => un!(d, a, |x| simd::exp(x)),
                 UnOp::Ln => un!(d, a, |x| simd::ln(x)),
                 UnOp::Log10 => un!(d, a, |x| simd::log10(x)),

@@ -1,0 +1,173 @@
+//! The VM's common instructions on 256-bit AVX registers, for its AVX2 copy (vm.rs
+//! `run_body::<true>`, compiled with `avx2` enabled). `wide::f32x8` on the baseline target is
+//! two SSE halves, so each of its operations is two instructions (and two loads, two stores);
+//! here one. Owns only the lane operations of those instructions; the batch, the registers and
+//! the faults stay vm.rs's.
+//!
+//! Every operation is the IEEE operation `wide` performs on each half, so the bits are the
+//! same: `+ − · /` and comparisons are single instructions in both (a comparison's
+//! signalling flavour changes no result); `Neg` flips the sign bit, `Abs` clears it, `Not`,
+//! `And`, `Or` and `Select` are bitwise as `wide`'s baseline code is (`Select` as its
+//! `n ^ ((n ^ y) & mask)`, whatever the mask's bits); the multiply-add is a multiply then an
+//! add (no FMA). Tested against the baseline copy (tests.rs, `baseline_and_avx2_copies…`).
+//! An instruction this file does not take, or a check that finds a fault, goes to vm.rs's own
+//! code, which does the same work and reports the fault.
+
+#![cfg(target_arch = "x86_64")]
+
+use crate::ir::{BinOp, TernOp, UnOp};
+use crate::vm::{CHUNKS, Inst, R};
+use core::arch::x86_64::*;
+use wide::f32x8;
+
+/// Runs `inst` if it is one of the instructions taken here and returns the next instruction's
+/// index, else `None` (nothing has been written then).
+///
+/// # Safety
+/// The CPU must have AVX2 (the caller is compiled with it enabled); `p` is a register file
+/// valid for every register of `inst` times [`CHUNKS`] (vm.rs `run_batch`'s checks), `n` ≤
+/// [`CHUNKS`].
+#[inline(always)]
+pub(crate) unsafe fn step(
+    inst: &Inst,
+    pc: usize,
+    p: *mut f32x8,
+    n: usize,
+    konst: &impl Fn(R) -> bool,
+) -> Option<usize> {
+    // Safety (every load and store): as vm.rs's `at`; f32x8 is 32 bytes aligned to 32.
+    let at = |r: R, k: usize| unsafe { p.add(r as usize * CHUNKS + k).cast::<f32>() };
+    let ld = |r: R, k: usize| unsafe { _mm256_load_ps(at(r, k)) };
+    let st = |r: R, k: usize, v: __m256| unsafe { _mm256_store_ps(at(r, k), v) };
+    // A full batch takes the loop of constant trip count (vm.rs `lanes!`).
+    macro_rules! each {
+        (|$k:ident| $body:expr) => {
+            if n == CHUNKS {
+                for $k in 0..CHUNKS {
+                    $body;
+                }
+            } else {
+                for $k in 0..n {
+                    $body;
+                }
+            }
+        };
+    }
+    macro_rules! un {
+        ($d:expr, $a:expr, |$x:ident| $e:expr) => {{
+            let (d, a) = ($d, $a);
+            each!(|k| {
+                let $x = ld(a, k);
+                st(d, k, $e)
+            })
+        }};
+    }
+    // Constant registers (the same vector in every chunk) are loaded once, as vm.rs does.
+    macro_rules! bin {
+        ($d:expr, $a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
+            let (d, a, b) = ($d, $a, $b);
+            if konst(b) {
+                let $y = ld(b, 0);
+                each!(|k| {
+                    let $x = ld(a, k);
+                    st(d, k, $e)
+                })
+            } else if konst(a) {
+                let $x = ld(a, 0);
+                each!(|k| {
+                    let $y = ld(b, k);
+                    st(d, k, $e)
+                })
+            } else {
+                each!(|k| {
+                    let $x = ld(a, k);
+                    let $y = ld(b, k);
+                    st(d, k, $e)
+                })
+            }
+        }};
+    }
+    // Safety: AVX2 (the contract) for every intrinsic; `p` valid for `exp`'s chunks.
+    unsafe {
+        let sign = _mm256_set1_ps(-0.0);
+        let ones = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        match *inst {
+            Inst::Copy { d, a } => un!(d, a, |x| x),
+            Inst::Un { op, d, a } => match op {
+                UnOp::Neg => un!(d, a, |x| _mm256_xor_ps(x, sign)),
+                UnOp::Not => un!(d, a, |x| _mm256_xor_ps(x, ones)),
+                UnOp::Abs => un!(d, a, |x| _mm256_andnot_ps(sign, x)),
+                UnOp::Sqr => un!(d, a, |x| _mm256_mul_ps(x, x)),
+                UnOp::Exp => crate::simd::exp_chunks_avx2(
+                    p.add(a as usize * CHUNKS),
+                    p.add(d as usize * CHUNKS),
+                    n,
+                ),
+                _ => return None,
+            },
+            Inst::Bin { op, d, a, b } => match op {
+                BinOp::Add => bin!(d, a, b, |x, y| _mm256_add_ps(x, y)),
+                BinOp::Sub => bin!(d, a, b, |x, y| _mm256_sub_ps(x, y)),
+                BinOp::Mul => bin!(d, a, b, |x, y| _mm256_mul_ps(x, y)),
+                BinOp::Div => bin!(d, a, b, |x, y| _mm256_div_ps(x, y)),
+                BinOp::And => bin!(d, a, b, |x, y| _mm256_and_ps(x, y)),
+                BinOp::Or => bin!(d, a, b, |x, y| _mm256_or_ps(x, y)),
+                BinOp::Lt => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_LT_OS>(x, y)),
+                BinOp::Le => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_LE_OS>(x, y)),
+                BinOp::Gt => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_LT_OS>(y, x)),
+                BinOp::Ge => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_LE_OS>(y, x)),
+                BinOp::Eq => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_EQ_OQ>(x, y)),
+                BinOp::Ne => bin!(d, a, b, |x, y| _mm256_cmp_ps::<_CMP_NEQ_UQ>(x, y)),
+                _ => return None,
+            },
+            Inst::Tern { op, d, a, b, c } => match op {
+                TernOp::MulAdd if konst(a) => {
+                    let x = ld(a, 0);
+                    each!(|k| st(d, k, _mm256_add_ps(_mm256_mul_ps(x, ld(b, k)), ld(c, k))))
+                }
+                TernOp::MulAdd => each!(|k| st(
+                    d,
+                    k,
+                    _mm256_add_ps(_mm256_mul_ps(ld(a, k), ld(b, k)), ld(c, k))
+                )),
+                // wide's bit blend: n ^ ((n ^ y) & mask).
+                TernOp::Select => each!(|k| {
+                    let (m, y, z) = (ld(a, k), ld(b, k), ld(c, k));
+                    st(
+                        d,
+                        k,
+                        _mm256_xor_ps(z, _mm256_and_ps(_mm256_xor_ps(z, y), m)),
+                    )
+                }),
+                _ => return None,
+            },
+            Inst::SkipIfNone { mask, to } => {
+                let mut acc = _mm256_setzero_ps();
+                each!(|k| acc = _mm256_or_ps(acc, ld(mask, k)));
+                // Any lane's sign bit, as wide's `any` (movemask) reads it.
+                if _mm256_movemask_ps(acc) == 0 {
+                    return Some(to as usize);
+                }
+            }
+            Inst::CheckFinite { src, mask, .. } => {
+                // |v| < ∞ is false for NaN and the infinities; a fault is left to vm.rs.
+                let inf = _mm256_set1_ps(f32::INFINITY);
+                let mut acc = _mm256_setzero_ps();
+                each!(|k| {
+                    let fin = _mm256_cmp_ps::<_CMP_LT_OS>(_mm256_andnot_ps(sign, ld(src, k)), inf);
+                    let bad = _mm256_xor_ps(fin, ones);
+                    let bad = match mask {
+                        Some(m) => _mm256_and_ps(bad, ld(m, k)),
+                        None => bad,
+                    };
+                    acc = _mm256_or_ps(acc, bad);
+                });
+                if _mm256_movemask_ps(acc) != 0 {
+                    return None;
+                }
+            }
+            _ => return None,
+        }
+    }
+    Some(pc + 1)
+}
