@@ -67,8 +67,9 @@ pub fn ceil_in<const ROUND: bool>(v: f32x8) -> f32x8 {
 /// Hot loops are compiled twice: for the build's target, and inside a `#[target_feature]`
 /// function for machines with AVX2 and FMA. [`Isa::detect`] says which one this machine
 /// runs (checked once, cached); nothing else decides. Each copy enables the features its own
-/// measurements favour (vm.rs: SSE4.1 code calling AVX2 gathers; bump.rs: `avx2,fma`), and
-/// neither fuses a multiply and an add, so both copies give the same bits (tested).
+/// measurements favour (vm.rs: `avx2`, its common instructions on 256-bit registers; bump.rs:
+/// `avx2,fma`), and neither fuses a multiply and an add, so both copies give the same bits
+/// (tested).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {
     /// Whatever the build's target allows (SSE2 on a default x86-64 build).

@@ -709,6 +709,10 @@ fn int_may_leave_range(op: &Op) -> bool {
 /// construction (`sin`, `atan`, `min`, `clamp`, `frac`… of finite operands are finite).
 fn creates_non_finite(op: &Op) -> bool {
     match op {
+        // A finite f32 plus or minus a constant of magnitude below 2¹⁰⁰ is finite: the exact
+        // sum stays below MAX + 2¹⁰⁰ < 2¹²⁸ − 2¹⁰³, where rounding would reach infinity (a
+        // NaN or infinite operand is carried, `propagates`). The holes' `dx := dx − 1`.
+        Op::Bin(BinOp::Add | BinOp::Sub, a, b) if small_constant(a) || small_constant(b) => false,
         Op::Bin(b, ..) => matches!(
             b,
             BinOp::Add | BinOp::Sub | BinOp::Mul | BinOp::Div | BinOp::Pow
@@ -719,6 +723,15 @@ fn creates_non_finite(op: &Op) -> bool {
         ),
         Op::Tern(t, ..) => !matches!(t, ir::TernOp::Select | ir::TernOp::Clamp),
         Op::Noise(..) => true,
+        _ => false,
+    }
+}
+
+/// An immediate of magnitude below 2¹⁰⁰ (every integer constant the lanes hold).
+fn small_constant(o: &Operand) -> bool {
+    match o {
+        Operand::Imm(Imm::Real(v)) => v.abs() < 2f64.powi(100),
+        Operand::Imm(Imm::Int(_)) => true,
         _ => false,
     }
 }
@@ -753,8 +766,21 @@ fn propagates(op: &Op, k: usize) -> bool {
 /// end; `v := a − b` is checked once, on `v`). An input is checked on entry unless every read
 /// of it is carried (in any block: the interpreter faults only where an operation reads it).
 fn finite_checks(f: &Function) -> FiniteChecks {
+    // A second walk knows which values the first one checks (where they are made, inputs on
+    // entry): past its check such a value is finite, so what it alone feeds is finite too
+    // and needs no check (photo 22's holes: `dx − 1` of a checked `dx`). Reads are the same
+    // in both walks, so the second's checks are a subset of the first's and every value it
+    // takes as finite is checked or, by induction in program order, made of finite values.
+    let first = finite_walk(f, HashSet::new());
+    let checked = first.made.union(&first.inputs).copied().collect();
+    finite_walk(f, checked)
+}
+
+/// One walk of [`finite_checks`]; `checked` are values known finite once made.
+fn finite_walk(f: &Function, checked: HashSet<u32>) -> FiniteChecks {
     #[derive(Default)]
     struct W {
+        checked: HashSet<u32>,
         next_block: usize,
         def_block: HashMap<u32, usize>,
         /// Per register: whether every read so far is carried into a same-block temporary.
@@ -780,7 +806,7 @@ fn finite_checks(f: &Function) -> FiniteChecks {
                             // Carried into a temporary (checked or carried on in turn) or a
                             // variable (checked on every write that may carry one).
                             let p = propagates(&i.op, k);
-                            carried |= p && w.maybe.contains(r);
+                            carried |= p && w.maybe.contains(r) && !w.checked.contains(r);
                             let same = w.inputs.contains(r) || w.def_block.get(r) == Some(&id);
                             use_of(w, *r, p && same);
                         }
@@ -822,7 +848,10 @@ fn finite_checks(f: &Function) -> FiniteChecks {
             }
         }
     }
-    let mut w = W::default();
+    let mut w = W {
+        checked,
+        ..W::default()
+    };
     for &r in &f.inputs {
         if f.ty(r) == Ty::Real {
             w.inputs.insert(r);

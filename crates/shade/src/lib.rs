@@ -1,7 +1,7 @@
 //! soltex-shade: the scene's texture functions compiled to batched SIMD code.
 //!
 //! The texture functions (`BUMP`, `MODIFCOUL`, `FOG` and whatever they call) run for every
-//! shaded fragment — five times each for the bump's central differences — so they are the hot
+//! shaded fragment — four times each for the bump's central differences — so they are the hot
 //! path of a render. This crate turns them into code that processes a whole span of fragments
 //! at once, eight lanes at a time with `wide::f32x8`, the way OSL's batched back end does.
 //!
@@ -91,8 +91,8 @@
 
 //! # AVX2
 //! See vm.rs: the batch loop is compiled for the baseline target and again for machines with
-//! AVX2 (SSE4.1 code that calls AVX2 gathers), selected at run time; full-width AVX needs
-//! `-C target-cpu=x86-64-v3`.
+//! AVX2 (its common instructions on 256-bit registers, vm256.rs; AVX2 gathers), selected at
+//! run time; full-width AVX for `wide`'s own code needs `-C target-cpu=x86-64-v3`.
 //!
 //! # Entry points
 //! [`compile`] takes the script's frozen [`TextureProgram`] (plain data: the checked program,

@@ -1022,6 +1022,20 @@ fn carrying_ops_carry_nan_and_infinity() {
     }
 }
 
+/// codegen's `creates_non_finite`: a finite value plus or minus a constant below 2¹⁰⁰ stays
+/// finite in f32 (so it is not checked), down to the largest finite values; a constant of
+/// 2¹⁰⁴ (one ulp of MAX) does overflow, so the bound is not vacuous.
+#[test]
+fn finite_plus_a_small_constant_is_finite() {
+    let below = 2f32.powi(100).next_down();
+    for a in [f32::MAX, f32::MIN, 3.0e38, -1.0, 0.0, 1e-30] {
+        for c in [below, -below, 1.0, -1.0, 1e30, 0.5] {
+            assert!((a + c).is_finite() && (a - c).is_finite(), "{a:e} ± {c:e}");
+        }
+    }
+    assert!((f32::MAX + 2f32.powi(104)).is_infinite());
+}
+
 /// `vm::Code` is only made by `Code::new`, which refuses parts the VM's unchecked loops could
 /// index out of bounds with; a safe caller cannot reach them otherwise.
 #[test]

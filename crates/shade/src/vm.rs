@@ -16,15 +16,19 @@
 //! `wide` chooses its implementation of `f32x8` at compile time: with the default x86-64 target
 //! it is two SSE halves, with `-C target-cpu=x86-64-v3` (or `-C target-feature=+avx2,+fma`) one
 //! AVX register. The whole batch loop is compiled twice: once for the baseline target and once
-//! inside `#[target_feature(enable = "sse4.1")]` for machines with AVX2 (picked at run time by
-//! `is_x86_feature_detected!("avx2")`, cached, through [`Isa::detect`]). That second copy gets
-//! SSE4.1's rounding (`floor`, `ceil` in one instruction instead of a call per lane) and calls
-//! out to one AVX2 function, Hasard's table reads as gathers (`simd::hasard_r`). It is not
-//! compiled with `avx2` itself: `wide`'s SSE code re-encoded as VEX measured slower on the
-//! sine-heavy table wood (20.5 against 18.6 ns per point, benches/README.md) and no faster
-//! elsewhere. Both copies perform the same IEEE operations in the same order (no fused
-//! multiply-add), so they give the same bits (tested). Full-width 256-bit arithmetic needs the
-//! build flag above, the documented way to build soltex for a known machine
+//! inside `#[target_feature(enable = "avx2")]` for machines with AVX2 (picked at run time by
+//! `is_x86_feature_detected!("avx2")`, cached, through [`Isa::detect`]). In that second copy
+//! the common instructions — arithmetic, comparisons, masks, `Select`, the multiply-add,
+//! `exp`, `SkipIfNone` and `CheckFinite` — run on 256-bit registers (vm256.rs, one instruction
+//! where `wide`'s baseline code has two; callgrind: photo 22's frame 2.25 → 1.35 G
+//! instructions, benches/llvmpipe.md "Session 7, texture functions"); the rest is `wide`'s
+//! code with SSE4.1's rounding (`floor`, `ceil` in one instruction instead of a call per lane)
+//! and Hasard's table reads as AVX2 gathers (`simd::hasard_r`). (Session 3 measured `wide`'s
+//! SSE code re-encoded as VEX slower on the sine-heavy table wood, 20.5 against 18.6 ns per
+//! point, on a loaded machine; with the 256-bit instructions the copy is compiled for AVX2.)
+//! Both copies perform the same IEEE operations in the same order (no fused multiply-add), so
+//! they give the same bits (tested). Full-width 256-bit `wide` code everywhere needs the build
+//! flag above, the documented way to build soltex for a known machine
 //! (`RUSTFLAGS="-C target-cpu=native" cargo build --release`); the default build stays
 //! portable to every x86-64.
 
@@ -458,8 +462,8 @@ impl CodeParts {
 }
 
 /// Which compiled copy of the batch loop runs: soltex's one AVX2 policy
-/// ([`soltex_noise::lanes::Isa`], shared with the renderer's bump step). `Avx2` here is
-/// SSE4.1 code calling AVX2 gathers.
+/// ([`soltex_noise::lanes::Isa`], shared with the renderer's bump step). `Avx2` here is the
+/// copy compiled with `avx2` (vm256.rs's 256-bit instructions, AVX2 gathers).
 pub use soltex_noise::lanes::Isa;
 
 /// Runs `code` over one batch whose inputs are already in `regs` (constants loaded), using
