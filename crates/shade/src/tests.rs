@@ -733,6 +733,54 @@ fn baseline_and_avx2_copies_give_the_same_bits() {
             .collect::<Vec<_>>()
     };
     assert_eq!(wood(vm::Isa::Baseline), wood(vm::Isa::Avx2));
+    // Every instruction vm256.rs runs on 256-bit registers, on values that reach exp's
+    // underflow and overflow edges, in a full and a partial batch.
+    let mut b = Builder::new("all256", Span::default());
+    let l = b.loc(Span::default());
+    let (x, y) = (b.input(Ty::Real, "x"), b.input(Ty::Real, "y"));
+    let v = b.var(Ty::Real, "v");
+    let nx = b.un(UnOp::Neg, x, l);
+    let ax = b.un(UnOp::Abs, nx, l);
+    let sq = b.un(UnOp::Sqr, y, l);
+    let q = b.bin(BinOp::Div, ax, Operand::real(3.0), l);
+    let t = b.bin(BinOp::Mul, q, sq, l);
+    let t = b.bin(BinOp::Add, t, x, l);
+    let t = b.bin(BinOp::Sub, t, Operand::real(60.0), l);
+    let e = b.un(UnOp::Exp, t, l);
+    b.assign(v, e, l);
+    let c1 = b.bin(BinOp::Le, x, y, l);
+    let c2 = b.bin(BinOp::Ge, x, Operand::real(0.5), l);
+    let c3 = b.bin(BinOp::Ne, y, Operand::real(1.0), l);
+    let c4 = b.bin(BinOp::Eq, x, Operand::real(0.25), l);
+    let c = b.bin(BinOp::And, c1, c2, l);
+    let c = b.bin(BinOp::Or, c, c4, l);
+    let c = b.un(UnOp::Not, c, l);
+    let c = b.bin(BinOp::And, c, c3, l);
+    b.if_(
+        c,
+        l,
+        |b| {
+            let w = b.bin(BinOp::Mul, v, Operand::real(0.5), l);
+            let w = b.bin(BinOp::Add, w, y, l);
+            b.assign(v, w, l);
+        },
+        |_| {},
+    );
+    b.output(v);
+    let f = b.finish().unwrap();
+    for n in [64usize, 203] {
+        let pts = points(n, 2, 0.0, 1.0, 5);
+        let xs: Vec<f32> = pts.iter().map(|p| p[0] * 90.0 - 45.0).collect();
+        // exp's argument spans −105..45: zero, subnormal and normal results.
+        let ys: Vec<f32> = pts.iter().map(|p| p[1] * 4.0 - 2.0).collect();
+        let run = |isa| {
+            let mut out = vec![0.0; n];
+            let k = Kernel::compile(&f, "", &opts()).unwrap().with_isa(isa);
+            k.run_soa(&[&xs, &ys], &mut [&mut out]).unwrap();
+            out.iter().map(|h| h.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(run(vm::Isa::Baseline), run(vm::Isa::Avx2), "{n} points");
+    }
 }
 
 #[test]
