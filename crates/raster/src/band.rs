@@ -165,25 +165,62 @@ struct Span {
     on_edge: bool,
 }
 
-/// Calls `f` for every sample row of `tri` that meets the band's rectangle `rect` and the
-/// viewport. The span of a sample row is found from the edge equations at the row's absolute
-/// y and then clipped to the rectangle's columns, so which samples are inside never depends
-/// on the rectangle.
-#[inline]
-fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&Span)) {
-    let nf = n as f64;
-    let inv_n = 1.0 / nf;
-    let ys = (st.ymin.floor().max(0.0) as u32)
-        .max(rect.y0)
-        .max(view.vp_y0);
-    let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
-        .min(rect.y1)
-        .min(view.vp_y1);
-    let kx0 = view.vp_x0.max(rect.x0) as i64 * n as i64;
-    let kx1 = view.vp_x1.min(rect.x1) as i64 * n as i64;
-    for py in ys..ye {
-        for j in 0..n {
-            let sy = py as f64 + (j as f64 + 0.5) * inv_n;
+/// Every sample row of a piece that meets the band's rectangle `rect` and the viewport, as
+/// [`Span`]s, top to bottom. The span of a sample row is found from the edge equations at
+/// the row's absolute y and then clipped to the rectangle's columns, so which samples are
+/// inside never depends on the rectangle. (An iterator, not a callback: a closure would be a
+/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.)
+struct Spans<'a> {
+    st: &'a Piece,
+    n: u32,
+    nf: f64,
+    inv_n: f64,
+    kx0: i64,
+    kx1: i64,
+    /// The next sample row: row `j` of pixel row `py`, up to pixel row `ye` (exclusive).
+    py: u32,
+    j: u32,
+    ye: u32,
+}
+
+impl<'a> Spans<'a> {
+    #[inline(always)]
+    fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
+        let nf = n as f64;
+        let ys = (st.ymin.floor().max(0.0) as u32)
+            .max(rect.y0)
+            .max(view.vp_y0);
+        let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
+            .min(rect.y1)
+            .min(view.vp_y1);
+        Spans {
+            st,
+            n,
+            nf,
+            inv_n: 1.0 / nf,
+            kx0: view.vp_x0.max(rect.x0) as i64 * n as i64,
+            kx1: view.vp_x1.min(rect.x1) as i64 * n as i64,
+            py: ys,
+            j: 0,
+            ye,
+        }
+    }
+}
+
+impl Iterator for Spans<'_> {
+    type Item = Span;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Span> {
+        let (st, nf) = (self.st, self.nf);
+        while self.py < self.ye {
+            let (py, j) = (self.py, self.j);
+            self.j += 1;
+            if self.j == self.n {
+                self.j = 0;
+                self.py += 1;
+            }
+            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
             if sy < st.ymin || sy > st.ymax {
                 continue;
             }
@@ -208,12 +245,12 @@ fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&S
             // on each side are tested exactly.
             let c0 = ceil_i64(xl * nf - 0.5);
             let c1 = floor_i64(xr * nf - 0.5);
-            let k0 = c0.saturating_sub(1).max(kx0);
-            let k1 = c1.saturating_add(1).min(kx1 - 1);
+            let k0 = c0.saturating_sub(1).max(self.kx0);
+            let k1 = c1.saturating_add(1).min(self.kx1 - 1);
             if k0 > k1 {
                 continue;
             }
-            f(&Span {
+            return Some(Span {
                 py,
                 j,
                 sy,
@@ -224,13 +261,14 @@ fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&S
                 on_edge,
             });
         }
+        None
     }
 }
 
 /// Calls `f(grid, pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
 /// rectangle `rect` and the viewport; `grid` is the sample's index in the band's sample grid
 /// (see [`Scratch`]).
-#[inline]
+#[inline(always)]
 fn for_samples(
     st: &Piece,
     view: &View,
@@ -241,7 +279,7 @@ fn for_samples(
     let inv_n = 1.0 / n as f64;
     let width = rect.width();
     let wn = width as usize * n as usize;
-    for_spans(st, view, rect, n, |sp| {
+    for sp in Spans::new(st, view, rect, n) {
         let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
         let row = (sp.py - rect.y0) * width;
         let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
@@ -261,7 +299,7 @@ fn for_samples(
                 pix += 1;
             }
         }
-    });
+    }
 }
 
 /// One opaque piece being drawn into a tile's depth grid: the piece, whether the projection
@@ -284,7 +322,7 @@ impl<'a> DepthTri<'a> {
     /// Which edges an outer sample of a span is tested against: a sample left of the
     /// interior (`k ≤ c0`) lies a whole sample step inside every right-bounding edge (A < 0)
     /// unless it is also `≥ c1`, just as the interior samples do, and an edge with A = 0
-    /// passes every sample of a row `for_spans` kept (it dropped the row, or marked it
+    /// passes every sample of a row [`Spans`] gave (it dropped the row, or marked it
     /// `on_edge`, otherwise); so only the left-bounding edges (A > 0) can reject it, and
     /// mirrored on the right. The edges skipped are ones `inside` would pass: the same
     /// samples are kept. Non-finite equations (huge raster coordinates) test every edge.
@@ -315,8 +353,8 @@ impl<'a> DepthTri<'a> {
 /// edge tests (unless `on_edge`), the outer ones exactly. Same arithmetic, sample for sample,
 /// as [`depth_key`] at `((k + ½)/n, sy)`: the product `plane[1]·sy` is the same whether or
 /// not it is hoisted, and `k + ½` is exact in f64.
-#[inline]
-fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
+#[inline(always)]
+fn depth_span<const AVX2: bool>(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
     let DepthTri {
         st,
         persp,
@@ -359,7 +397,7 @@ fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
             persp,
             surf,
         };
-        row.depth(&mut zd[ga..=gb], &mut zs[ga..=gb]);
+        row.depth::<AVX2>(&mut zd[ga..=gb], &mut zs[ga..=gb]);
     }
     for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
         outer_sample(dt, sp, k, right, zd, zs);
@@ -380,21 +418,36 @@ struct Interior {
 }
 
 impl Interior {
-    /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): four at a
-    /// time in SSE2 lanes on x86-64 (part of its baseline), the tail by [`Interior::scalar`].
+    /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): on x86-64
+    /// eight at a time in AVX2 lanes when `AVX2` (the copy of `rasterise_tile` for machines
+    /// with it), then four at a time in SSE2 lanes (part of the x86-64 baseline), the tail by
+    /// [`Interior::scalar`]; elsewhere by the scalar loop.
     #[inline(always)]
-    fn depth(self, zd: &mut [f32], zs: &mut [u32]) {
+    fn depth<const AVX2: bool>(self, zd: &mut [f32], zs: &mut [u32]) {
         #[cfg(target_arch = "x86_64")]
         {
-            let done = self.sse2(zd, zs);
-            let rest = Interior {
-                kh: self.kh + done as f64,
-                ..self
-            };
-            rest.scalar(&mut zd[done..], &mut zs[done..]);
+            let mut done = 0;
+            if AVX2 {
+                debug_assert!(soltex_noise::lanes::Isa::avx2());
+                // Safety: `AVX2` is set only by `rasterise_tile_avx2` (and the tests), which
+                // run only where the CPU has AVX2.
+                done = unsafe { self.avx2(zd, zs) };
+            }
+            let rest = self.from(done);
+            done += rest.sse2(&mut zd[done..], &mut zs[done..]);
+            self.from(done).scalar(&mut zd[done..], &mut zs[done..]);
         }
         #[cfg(not(target_arch = "x86_64"))]
         self.scalar(zd, zs);
+    }
+
+    /// The row from its `done`-th sample on (`kh + done` is exact: see [`Interior::scalar`]).
+    #[inline(always)]
+    fn from(self, done: usize) -> Interior {
+        Interior {
+            kh: self.kh + done as f64,
+            ..self
+        }
     }
 
     /// The reference: sample by sample, `kh` stepped by 1 (exact: `k + ½` with |k| < 2⁵¹).
@@ -486,6 +539,89 @@ impl Interior {
             len
         }
     }
+
+    /// [`Interior::sse2`] eight samples per step in AVX2 registers (four f64 a register),
+    /// over the first `8·⌊len/8⌋` samples; returns that count. The same operations lane by
+    /// lane (the products and sums in f64 in the scalar order — this copy enables no FMA —,
+    /// `vcvtpd2ps` rounding to nearest, the ordered `>` / `<` / `==` compares, the biased
+    /// signed compare of the surfaces), so the same bits.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn avx2(self, zd: &mut [f32], zs: &mut [u32]) -> usize {
+        use std::arch::x86_64::*;
+        let len = zd.len().min(zs.len()) / 8 * 8;
+        let kh = self.kh;
+        let inv = _mm256_set1_pd(self.inv_n);
+        let (pa, by, pc) = (
+            _mm256_set1_pd(self.pa),
+            _mm256_set1_pd(self.by),
+            _mm256_set1_pd(self.pc),
+        );
+        let eight = _mm256_set1_pd(8.0);
+        let mut k03 = _mm256_set_pd(kh + 3.0, kh + 2.0, kh + 1.0, kh);
+        let mut k47 = _mm256_set_pd(kh + 7.0, kh + 6.0, kh + 5.0, kh + 4.0);
+        let zero = _mm256_setzero_pd();
+        let neg = _mm256_set1_ps(if self.persp { -0.0 } else { 0.0 });
+        let bias = _mm256_set1_epi32(i32::MIN);
+        let surf = _mm256_set1_epi32(self.surf as i32);
+        let surf_b = _mm256_xor_si256(surf, bias);
+        let (pd, ps) = (zd.as_mut_ptr(), zs.as_mut_ptr() as *mut __m256i);
+        let mut c = 0;
+        while c < len {
+            let v03 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k03, inv)), by),
+                pc,
+            );
+            let v47 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k47, inv)), by),
+                pc,
+            );
+            k03 = _mm256_add_pd(k03, eight);
+            k47 = _mm256_add_pd(k47, eight);
+            // The low 32 bits of each 64-bit compare mask: the shuffle takes them per 128-bit
+            // half (samples 0 1 4 5 | 2 3 6 7), the permute puts them in order 0..8.
+            let front = _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(
+                _mm256_shuffle_ps::<0x88>(
+                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v03, zero)),
+                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v47, zero)),
+                ),
+            )));
+            let d = _mm256_xor_ps(
+                _mm256_set_m128(_mm256_cvtpd_ps(v47), _mm256_cvtpd_ps(v03)),
+                neg,
+            );
+            // Safety: eight slots at `c + 8 ≤ len ≤ zd.len(), zs.len()`, unaligned.
+            let od = unsafe { _mm256_loadu_ps(pd.add(c)) };
+            let os = unsafe { _mm256_loadu_si256(ps.add(c / 8)) };
+            let below = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_xor_si256(os, bias), surf_b));
+            let win = _mm256_and_ps(
+                front,
+                _mm256_or_ps(
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(d, od),
+                    _mm256_and_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(d, od), below),
+                ),
+            );
+            if _mm256_movemask_ps(win) != 0 {
+                let nd = _mm256_blendv_ps(od, d, win);
+                let ns = _mm256_castps_si256(_mm256_blendv_ps(
+                    _mm256_castsi256_ps(os),
+                    _mm256_castsi256_ps(surf),
+                    win,
+                ));
+                // Safety: as the loads.
+                unsafe {
+                    _mm256_storeu_ps(pd.add(c), nd);
+                    _mm256_storeu_si256(ps.add(c / 8), ns);
+                }
+            }
+            c += 8;
+        }
+        len
+    }
 }
 
 /// Depth-tests sample column `k` of the span `sp`, an outer one, against the edges whose
@@ -576,7 +712,7 @@ pub fn rasterise(
 ) -> Result<(), OverBudget> {
     // The band's pieces that may reach the tile. A piece whose x-range ends a pixel or more
     // before the tile's first column (or starts a pixel or more after its last) has no
-    // candidate sample in it (`for_spans` widens a span by one sample only), so skipping it
+    // candidate sample in it (`Spans` widens a span by one sample only), so skipping it
     // changes nothing.
     let setup = cx.setup;
     let mut pieces = std::mem::take(&mut scratch.pieces);
@@ -598,8 +734,46 @@ pub fn rasterise(
     r
 }
 
-/// [`rasterise`] over the pieces `bin` of the tile `rect`.
+/// [`rasterise`] over the pieces `bin` of the tile `rect`: the copy compiled with AVX2 on
+/// machines that have it (`soltex_noise::lanes::Isa`, as `attrs` picks its copy), the
+/// baseline one elsewhere. Both run the same IEEE operations (no FMA in either), so they give
+/// the same bits (tested: `interior_lanes_are_the_scalar_loop`).
 fn rasterise_tile(
+    cx: &Raster<'_>,
+    pieces: &[ScreenTri],
+    bin: &[u32],
+    rect: Region,
+    scratch: &mut Scratch,
+    out: &mut BandFrags,
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        // Safety: the CPU supports avx2 (checked just above).
+        return unsafe { rasterise_tile_avx2(cx, pieces, bin, rect, scratch, out, growth) };
+    }
+    rasterise_tile_in::<false>(cx, pieces, bin, rect, scratch, out, growth)
+}
+
+/// [`rasterise_tile_in`] compiled with AVX2 (not FMA: every product and sum rounds as in the
+/// baseline copy).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rasterise_tile_avx2(
+    cx: &Raster<'_>,
+    pieces: &[ScreenTri],
+    bin: &[u32],
+    rect: Region,
+    scratch: &mut Scratch,
+    out: &mut BandFrags,
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
+    rasterise_tile_in::<true>(cx, pieces, bin, rect, scratch, out, growth)
+}
+
+/// The body of [`rasterise_tile`]; `AVX2`: whether the interior samples use AVX2 lanes.
+#[inline(always)]
+fn rasterise_tile_in<const AVX2: bool>(
     cx: &Raster<'_>,
     pieces: &[ScreenTri],
     bin: &[u32],
@@ -638,11 +812,11 @@ fn rasterise_tile(
         let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
-        for_spans(st, view, rect, n, |sp| {
+        for sp in Spans::new(st, view, rect, n) {
             let row = ((sp.py - y0) * n + sp.j) as usize * wn;
             let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
-            depth_span(&dt, sp, zd, zs);
-        });
+            depth_span::<AVX2>(&dt, &sp, zd, zs);
+        }
     }
 
     // Opaque fragments: group each pixel's samples by owner.
@@ -936,7 +1110,14 @@ pub(crate) fn fragment(
 mod tests {
     use super::*;
 
-    /// The lanes of `Interior::depth` keep exactly the owners and keys of the scalar loop:
+    /// `Interior::depth` as the AVX2 copy of `rasterise_tile` compiles it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn interior_avx2(row: Interior, zd: &mut [f32], zs: &mut [u32]) {
+        row.depth::<true>(zd, zs)
+    }
+
+    /// The lanes of `Interior::depth` (both copies) keep exactly the owners and keys of the scalar loop:
     /// ties broken by surface (unsigned, across 2³¹), samples at or behind the eye, NaN
     /// planes, both projections, every tail length.
     #[test]
@@ -946,7 +1127,7 @@ mod tests {
         let surfs = [0u32, 1, 7, 0x7fff_ffff, 0x8000_0000, 0x8000_0001, u32::MAX];
         let mut differ = 0;
         for case in 0..4000 {
-            let len = (next() % 23) as usize;
+            let len = (next() % 37) as usize;
             let persp = case % 2 == 0;
             // Planes whose values cross zero inside the row, cross the stored keys, or are NaN.
             let pa = match next() % 4 {
@@ -976,9 +1157,16 @@ mod tests {
             let (mut d1, mut s1) = (zd.clone(), zs.clone());
             let (mut d2, mut s2) = (zd.clone(), zs.clone());
             row.scalar(&mut d1, &mut s1);
-            row.depth(&mut d2, &mut s2);
+            row.depth::<false>(&mut d2, &mut s2);
             let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!((bits(&d1), &s1), (bits(&d2), &s2), "case {case}");
+            #[cfg(target_arch = "x86_64")]
+            if soltex_noise::lanes::Isa::avx2() {
+                let (mut d3, mut s3) = (zd.clone(), zs.clone());
+                // Safety: the CPU supports avx2 (checked just above).
+                unsafe { interior_avx2(row, &mut d3, &mut s3) };
+                assert_eq!((bits(&d1), &s1), (bits(&d3), &s3), "case {case}, avx2");
+            }
             differ += usize::from(bits(&d1) != bits(&zd) || s1 != zs);
         }
         // The cases draw something (the test would pass on a loop that never writes).
