@@ -39,6 +39,7 @@ use crate::setup::{Piece, ScreenTri, Setup, SurfCache, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
+use wide::u32x4;
 
 /// Bytes per fragment, with what the later passes keep per fragment beside it.
 pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
@@ -933,64 +934,55 @@ impl Grid<'_> {
     }
 
     /// Appends each pixel's (pixel, owner, mask) entries, pixels in order, owners in the
-    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). One
-    /// branch-free pass of xors over the pixel's `N × N` owners (which the constant `N` lets
-    /// the compiler unroll) finds a pixel with one owner (or none) for every sample; in
-    /// another pixel, one pass of compares per distinct owner makes its mask (n ≥ 3; at
-    /// n ≤ 2 the sample-by-sample loop takes fewer instructions, callgrind says).
+    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). An
+    /// owner's mask in a pixel is one pass of compares over its `N × N` owners
+    /// ([`eq_bits`]: four owners a compare at n = 2, 4, 8). At n = 1, 2, 4, 8 the mask of the
+    /// first sample's owner tells a pixel with one owner (or none) for every sample; at the
+    /// other n a branch-free pass of xors does (which the constant `N` lets the compiler
+    /// unroll; cheaper there than the compares one owner at a time). A pixel with several
+    /// owners takes one pass of compares per distinct owner.
     #[inline(never)]
     fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn) = (self.zs, self.wn);
         let full = full_mask(N as u32);
+        // Whether `eq_bits` compares four owners at a time.
+        let lanes = N <= 2 || N % 4 == 0;
         for ly in 0..self.height {
+            // The pixel row's N sample rows, as pixels of N owners each.
+            let sample_rows: [&[[u32; N]]; N] = std::array::from_fn(|j| {
+                let r = (ly * N + j) * wn;
+                zs[r..r + wn].as_chunks::<N>().0
+            });
             for lx in 0..self.width {
                 let p = ly * self.width + lx;
-                // The pixel's N sample rows in the grid start at `base + j·wn`.
-                let base = ly * N * wn + lx * N;
-                let rows: [&[u32; N]; N] = std::array::from_fn(|j| {
-                    let r = base + j * wn;
-                    zs[r..r + N].try_into().expect("N owners")
-                });
+                let rows: [&[u32; N]; N] = std::array::from_fn(|j| &sample_rows[j][lx]);
                 // The samples owned by `s`, as mask bits `j·N + i`.
-                let mask_of = |s: u32| {
-                    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
-                        let r = row
-                            .iter()
-                            .enumerate()
-                            .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i));
-                        m | r << (j * N)
-                    })
-                };
+                let mask_of = |s: u32| eq_bits::<N>(&rows, s);
                 let s0 = rows[0][0];
-                let differ = rows
-                    .iter()
-                    .flat_map(|r| r.iter())
-                    .fold(0, |acc, &o| acc | (o ^ s0));
-                if differ == 0 {
-                    if s0 != u32::MAX {
-                        pix.push((p as u32, s0, full));
-                    }
-                    continue;
-                }
-                if N <= 2 {
-                    // Four samples or fewer: sample by sample (fewer instructions at n = 2).
-                    let first = pix.len();
-                    for (j, row) in rows.iter().enumerate() {
-                        for (i, &surf) in row.iter().enumerate() {
-                            if surf == u32::MAX {
-                                continue;
-                            }
-                            let bit = 1u64 << (j * N + i);
-                            match pix[first..].iter_mut().find(|e| e.1 == surf) {
-                                Some(e) => e.2 |= bit,
-                                None => pix.push((p as u32, surf, bit)),
-                            }
+                let m0 = if lanes {
+                    let m0 = mask_of(s0);
+                    if m0 == full {
+                        if s0 != u32::MAX {
+                            pix.push((p as u32, s0, full));
                         }
+                        continue;
                     }
-                    continue;
-                }
+                    m0
+                } else {
+                    let differ = rows
+                        .iter()
+                        .flat_map(|r| r.iter())
+                        .fold(0, |acc, &o| acc | (o ^ s0));
+                    if differ == 0 {
+                        if s0 != u32::MAX {
+                            pix.push((p as u32, s0, full));
+                        }
+                        continue;
+                    }
+                    mask_of(s0)
+                };
                 // Owners in the order of their first sample, each with all its samples.
-                let (mut s, mut m, mut left) = (s0, mask_of(s0), full);
+                let (mut s, mut m, mut left) = (s0, m0, full);
                 loop {
                     if s != u32::MAX {
                         pix.push((p as u32, s, m));
@@ -1006,6 +998,31 @@ impl Grid<'_> {
             }
         }
     }
+}
+
+/// The samples of a pixel's `N × N` owners `rows` that `s` owns, as mask bits `j·N + i`:
+/// four owners a compare in `wide::u32x4` lanes at `N` = 2 (two rows a compare) and at `N` a
+/// multiple of 4, one at a time otherwise.
+#[inline(always)]
+fn eq_bits<const N: usize>(rows: &[&[u32; N]; N], s: u32) -> u64 {
+    let sv = u32x4::splat(s);
+    let eq4 = |o: [u32; 4]| u64::from(u32x4::new(o).simd_eq(sv).to_bitmask());
+    if N == 2 {
+        return eq4([rows[0][0], rows[0][1], rows[1][0], rows[1][1]]);
+    }
+    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
+        let r = if N % 4 == 0 {
+            (0..N / 4).fold(0u64, |r, c| {
+                let o = std::array::from_fn(|i| row[4 * c + i]);
+                r | eq4(o) << (4 * c)
+            })
+        } else {
+            row.iter()
+                .enumerate()
+                .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i))
+        };
+        m | r << (j * N)
+    })
 }
 
 /// The raster point of pixel (px, py) at the centroid of the samples of `mask` (n × n per
