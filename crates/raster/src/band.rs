@@ -39,6 +39,10 @@ use crate::setup::{Piece, ScreenTri, Setup, SurfCache, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
+use wide::u32x4;
+
+mod interior;
+use interior::Interior;
 
 /// Bytes per fragment, with what the later passes keep per fragment beside it.
 pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
@@ -165,25 +169,62 @@ struct Span {
     on_edge: bool,
 }
 
-/// Calls `f` for every sample row of `tri` that meets the band's rectangle `rect` and the
-/// viewport. The span of a sample row is found from the edge equations at the row's absolute
-/// y and then clipped to the rectangle's columns, so which samples are inside never depends
-/// on the rectangle.
-#[inline]
-fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&Span)) {
-    let nf = n as f64;
-    let inv_n = 1.0 / nf;
-    let ys = (st.ymin.floor().max(0.0) as u32)
-        .max(rect.y0)
-        .max(view.vp_y0);
-    let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
-        .min(rect.y1)
-        .min(view.vp_y1);
-    let kx0 = view.vp_x0.max(rect.x0) as i64 * n as i64;
-    let kx1 = view.vp_x1.min(rect.x1) as i64 * n as i64;
-    for py in ys..ye {
-        for j in 0..n {
-            let sy = py as f64 + (j as f64 + 0.5) * inv_n;
+/// Every sample row of a piece that meets the band's rectangle `rect` and the viewport, as
+/// [`Span`]s, top to bottom. The span of a sample row is found from the edge equations at
+/// the row's absolute y and then clipped to the rectangle's columns, so which samples are
+/// inside never depends on the rectangle. (An iterator, not a callback: a closure would be a
+/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.)
+struct Spans<'a> {
+    st: &'a Piece,
+    n: u32,
+    nf: f64,
+    inv_n: f64,
+    kx0: i64,
+    kx1: i64,
+    /// The next sample row: row `j` of pixel row `py`, up to pixel row `ye` (exclusive).
+    py: u32,
+    j: u32,
+    ye: u32,
+}
+
+impl<'a> Spans<'a> {
+    #[inline(always)]
+    fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
+        let nf = n as f64;
+        let ys = (st.ymin.floor().max(0.0) as u32)
+            .max(rect.y0)
+            .max(view.vp_y0);
+        let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
+            .min(rect.y1)
+            .min(view.vp_y1);
+        Spans {
+            st,
+            n,
+            nf,
+            inv_n: 1.0 / nf,
+            kx0: view.vp_x0.max(rect.x0) as i64 * n as i64,
+            kx1: view.vp_x1.min(rect.x1) as i64 * n as i64,
+            py: ys,
+            j: 0,
+            ye,
+        }
+    }
+}
+
+impl Iterator for Spans<'_> {
+    type Item = Span;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Span> {
+        let (st, nf) = (self.st, self.nf);
+        while self.py < self.ye {
+            let (py, j) = (self.py, self.j);
+            self.j += 1;
+            if self.j == self.n {
+                self.j = 0;
+                self.py += 1;
+            }
+            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
             if sy < st.ymin || sy > st.ymax {
                 continue;
             }
@@ -208,12 +249,12 @@ fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&S
             // on each side are tested exactly.
             let c0 = ceil_i64(xl * nf - 0.5);
             let c1 = floor_i64(xr * nf - 0.5);
-            let k0 = c0.saturating_sub(1).max(kx0);
-            let k1 = c1.saturating_add(1).min(kx1 - 1);
+            let k0 = c0.saturating_sub(1).max(self.kx0);
+            let k1 = c1.saturating_add(1).min(self.kx1 - 1);
             if k0 > k1 {
                 continue;
             }
-            f(&Span {
+            return Some(Span {
                 py,
                 j,
                 sy,
@@ -224,13 +265,14 @@ fn for_spans(st: &Piece, view: &View, rect: Region, n: u32, mut f: impl FnMut(&S
                 on_edge,
             });
         }
+        None
     }
 }
 
 /// Calls `f(grid, pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
 /// rectangle `rect` and the viewport; `grid` is the sample's index in the band's sample grid
 /// (see [`Scratch`]).
-#[inline]
+#[inline(always)]
 fn for_samples(
     st: &Piece,
     view: &View,
@@ -241,7 +283,7 @@ fn for_samples(
     let inv_n = 1.0 / n as f64;
     let width = rect.width();
     let wn = width as usize * n as usize;
-    for_spans(st, view, rect, n, |sp| {
+    for sp in Spans::new(st, view, rect, n) {
         let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
         let row = (sp.py - rect.y0) * width;
         let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
@@ -261,7 +303,7 @@ fn for_samples(
                 pix += 1;
             }
         }
-    });
+    }
 }
 
 /// One opaque piece being drawn into a tile's depth grid: the piece, whether the projection
@@ -284,7 +326,7 @@ impl<'a> DepthTri<'a> {
     /// Which edges an outer sample of a span is tested against: a sample left of the
     /// interior (`k ≤ c0`) lies a whole sample step inside every right-bounding edge (A < 0)
     /// unless it is also `≥ c1`, just as the interior samples do, and an edge with A = 0
-    /// passes every sample of a row `for_spans` kept (it dropped the row, or marked it
+    /// passes every sample of a row [`Spans`] gave (it dropped the row, or marked it
     /// `on_edge`, otherwise); so only the left-bounding edges (A > 0) can reject it, and
     /// mirrored on the right. The edges skipped are ones `inside` would pass: the same
     /// samples are kept. Non-finite equations (huge raster coordinates) test every edge.
@@ -315,8 +357,8 @@ impl<'a> DepthTri<'a> {
 /// edge tests (unless `on_edge`), the outer ones exactly. Same arithmetic, sample for sample,
 /// as [`depth_key`] at `((k + ½)/n, sy)`: the product `plane[1]·sy` is the same whether or
 /// not it is hoisted, and `k + ½` is exact in f64.
-#[inline]
-fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
+#[inline(always)]
+fn depth_span<const AVX2: bool>(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
     let DepthTri {
         st,
         persp,
@@ -359,132 +401,10 @@ fn depth_span(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs: &mut [u32]) {
             persp,
             surf,
         };
-        row.depth(&mut zd[ga..=gb], &mut zs[ga..=gb]);
+        row.depth::<AVX2>(&mut zd[ga..=gb], &mut zs[ga..=gb]);
     }
     for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
         outer_sample(dt, sp, k, right, zd, zs);
-    }
-}
-
-/// The interior samples of one span row (no edge test): the first at `kh·inv_n` with
-/// `kh = k + ½`, depth value `pa·sx + by + pc`, drawn for surface `surf`.
-#[derive(Clone, Copy)]
-struct Interior {
-    kh: f64,
-    inv_n: f64,
-    pa: f64,
-    by: f64,
-    pc: f64,
-    persp: bool,
-    surf: u32,
-}
-
-impl Interior {
-    /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): four at a
-    /// time in SSE2 lanes on x86-64 (part of its baseline), the tail by [`Interior::scalar`].
-    #[inline(always)]
-    fn depth(self, zd: &mut [f32], zs: &mut [u32]) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            let done = self.sse2(zd, zs);
-            let rest = Interior {
-                kh: self.kh + done as f64,
-                ..self
-            };
-            rest.scalar(&mut zd[done..], &mut zs[done..]);
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        self.scalar(zd, zs);
-    }
-
-    /// The reference: sample by sample, `kh` stepped by 1 (exact: `k + ½` with |k| < 2⁵¹).
-    #[inline(always)]
-    fn scalar(self, zd: &mut [f32], zs: &mut [u32]) {
-        let Interior {
-            mut kh,
-            inv_n,
-            pa,
-            by,
-            pc,
-            persp,
-            surf,
-        } = self;
-        for (d_slot, s_slot) in zd.iter_mut().zip(zs) {
-            let sx = kh * inv_n;
-            kh += 1.0;
-            let v = pa * sx + by + pc;
-            if !(v > 0.0) {
-                continue;
-            }
-            let d = if persp { -v as f32 } else { v as f32 };
-            if d < *d_slot || (d == *d_slot && surf < *s_slot) {
-                *d_slot = d;
-                *s_slot = surf;
-            }
-        }
-    }
-
-    /// [`Interior::scalar`] over the first `4·⌊len/4⌋` samples, four per step, and that
-    /// count. The same bits: each lane rounds `kh·inv_n`, then `pa·sx`, `+ by`, `+ pc` in f64
-    /// as the scalar code does (no fused multiply-add), `cvtpd2ps` rounds to nearest as
-    /// `as f32` does, and negating after rounding equals rounding the negation (rounding to
-    /// nearest is symmetric); `v > 0` is the ordered compare (false for NaN); the owner test
-    /// is the scalar one with IEEE `<`/`==` on f32 and an unsigned `<` on the surfaces (both
-    /// sides biased by 2³¹ for the signed compare). Slots are independent, so the lanes
-    /// need no order.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn sse2(self, zd: &mut [f32], zs: &mut [u32]) -> usize {
-        use std::arch::x86_64::*;
-        let len = zd.len().min(zs.len()) / 4 * 4;
-        // Safety: SSE2 is part of the x86-64 baseline; every load and store is of four
-        // slots at `c < len ≤ zd.len(), zs.len()`, `c + 4 ≤ len`, unaligned.
-        unsafe {
-            let inv = _mm_set1_pd(self.inv_n);
-            let (pa, by, pc) = (
-                _mm_set1_pd(self.pa),
-                _mm_set1_pd(self.by),
-                _mm_set1_pd(self.pc),
-            );
-            let four = _mm_set1_pd(4.0);
-            let mut k01 = _mm_set_pd(self.kh + 1.0, self.kh);
-            let mut k23 = _mm_set_pd(self.kh + 3.0, self.kh + 2.0);
-            let zero = _mm_setzero_pd();
-            let neg = _mm_set1_ps(if self.persp { -0.0 } else { 0.0 });
-            let bias = _mm_set1_epi32(i32::MIN);
-            let surf = _mm_set1_epi32(self.surf as i32);
-            let surf_b = _mm_xor_si128(surf, bias);
-            let (pd, ps) = (zd.as_mut_ptr(), zs.as_mut_ptr() as *mut __m128i);
-            let mut c = 0;
-            while c < len {
-                let v01 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(pa, _mm_mul_pd(k01, inv)), by), pc);
-                let v23 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(pa, _mm_mul_pd(k23, inv)), by), pc);
-                k01 = _mm_add_pd(k01, four);
-                k23 = _mm_add_pd(k23, four);
-                // The low 32 bits of each 64-bit compare mask, lanes 0..4.
-                let front = _mm_shuffle_ps::<0x88>(
-                    _mm_castpd_ps(_mm_cmpgt_pd(v01, zero)),
-                    _mm_castpd_ps(_mm_cmpgt_pd(v23, zero)),
-                );
-                let d = _mm_xor_ps(_mm_movelh_ps(_mm_cvtpd_ps(v01), _mm_cvtpd_ps(v23)), neg);
-                let od = _mm_loadu_ps(pd.add(c));
-                let os = _mm_loadu_si128(ps.add(c / 4));
-                let below = _mm_castsi128_ps(_mm_cmplt_epi32(surf_b, _mm_xor_si128(os, bias)));
-                let win = _mm_and_ps(
-                    front,
-                    _mm_or_ps(_mm_cmplt_ps(d, od), _mm_and_ps(_mm_cmpeq_ps(d, od), below)),
-                );
-                if _mm_movemask_ps(win) != 0 {
-                    let nd = _mm_or_ps(_mm_and_ps(win, d), _mm_andnot_ps(win, od));
-                    let wi = _mm_castps_si128(win);
-                    let ns = _mm_or_si128(_mm_and_si128(wi, surf), _mm_andnot_si128(wi, os));
-                    _mm_storeu_ps(pd.add(c), nd);
-                    _mm_storeu_si128(ps.add(c / 4), ns);
-                }
-                c += 4;
-            }
-            len
-        }
     }
 }
 
@@ -576,7 +496,7 @@ pub fn rasterise(
 ) -> Result<(), OverBudget> {
     // The band's pieces that may reach the tile. A piece whose x-range ends a pixel or more
     // before the tile's first column (or starts a pixel or more after its last) has no
-    // candidate sample in it (`for_spans` widens a span by one sample only), so skipping it
+    // candidate sample in it (`Spans` widens a span by one sample only), so skipping it
     // changes nothing.
     let setup = cx.setup;
     let mut pieces = std::mem::take(&mut scratch.pieces);
@@ -598,8 +518,46 @@ pub fn rasterise(
     r
 }
 
-/// [`rasterise`] over the pieces `bin` of the tile `rect`.
+/// [`rasterise`] over the pieces `bin` of the tile `rect`: the copy compiled with AVX2 on
+/// machines that have it (`soltex_noise::lanes::Isa`, as `attrs` picks its copy), the
+/// baseline one elsewhere. Both run the same IEEE operations (no FMA in either), so they give
+/// the same bits (tested: `interior_lanes_are_the_scalar_loop`).
 fn rasterise_tile(
+    cx: &Raster<'_>,
+    pieces: &[ScreenTri],
+    bin: &[u32],
+    rect: Region,
+    scratch: &mut Scratch,
+    out: &mut BandFrags,
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        // Safety: the CPU supports avx2 (checked just above).
+        return unsafe { rasterise_tile_avx2(cx, pieces, bin, rect, scratch, out, growth) };
+    }
+    rasterise_tile_in::<false>(cx, pieces, bin, rect, scratch, out, growth)
+}
+
+/// [`rasterise_tile_in`] compiled with AVX2 (not FMA: every product and sum rounds as in the
+/// baseline copy).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rasterise_tile_avx2(
+    cx: &Raster<'_>,
+    pieces: &[ScreenTri],
+    bin: &[u32],
+    rect: Region,
+    scratch: &mut Scratch,
+    out: &mut BandFrags,
+    growth: &mut Growth<'_>,
+) -> Result<(), OverBudget> {
+    rasterise_tile_in::<true>(cx, pieces, bin, rect, scratch, out, growth)
+}
+
+/// The body of [`rasterise_tile`]; `AVX2`: whether the interior samples use AVX2 lanes.
+#[inline(always)]
+fn rasterise_tile_in<const AVX2: bool>(
     cx: &Raster<'_>,
     pieces: &[ScreenTri],
     bin: &[u32],
@@ -638,11 +596,11 @@ fn rasterise_tile(
         let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
-        for_spans(st, view, rect, n, |sp| {
+        for sp in Spans::new(st, view, rect, n) {
             let row = ((sp.py - y0) * n + sp.j) as usize * wn;
             let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
-            depth_span(&dt, sp, zd, zs);
-        });
+            depth_span::<AVX2>(&dt, &sp, zd, zs);
+        }
     }
 
     // Opaque fragments: group each pixel's samples by owner.
@@ -759,64 +717,57 @@ impl Grid<'_> {
     }
 
     /// Appends each pixel's (pixel, owner, mask) entries, pixels in order, owners in the
-    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). One
-    /// branch-free pass of xors over the pixel's `N × N` owners (which the constant `N` lets
-    /// the compiler unroll) finds a pixel with one owner (or none) for every sample; in
-    /// another pixel, one pass of compares per distinct owner makes its mask (n ≥ 3; at
-    /// n ≤ 2 the sample-by-sample loop takes fewer instructions, callgrind says).
+    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). An
+    /// owner's mask in a pixel is one pass of compares over its `N × N` owners
+    /// ([`eq_bits`]: four owners a compare at n = 2, 4, 8). At n = 1, 2, 4, 8 the mask of the
+    /// first sample's owner tells a pixel with one owner (or none) for every sample; at the
+    /// other n a branch-free pass of xors does (which the constant `N` lets the compiler
+    /// unroll; cheaper there than the compares one owner at a time). A pixel with several
+    /// owners takes one pass of compares per distinct owner.
     #[inline(never)]
     fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn) = (self.zs, self.wn);
         let full = full_mask(N as u32);
+        // Whether `eq_bits` compares four owners at a time.
+        let lanes = N <= 2 || N.is_multiple_of(4);
         for ly in 0..self.height {
+            // The pixel row's N sample rows, as pixels of N owners each.
+            let sample_rows: [&[[u32; N]]; N] = std::array::from_fn(|j| {
+                let r = (ly * N + j) * wn;
+                zs[r..r + wn].as_chunks::<N>().0
+            });
+            // `lx` indexes each of the N sample rows (clippy reads it as indexing the array).
+            #[allow(clippy::needless_range_loop)]
             for lx in 0..self.width {
                 let p = ly * self.width + lx;
-                // The pixel's N sample rows in the grid start at `base + j·wn`.
-                let base = ly * N * wn + lx * N;
-                let rows: [&[u32; N]; N] = std::array::from_fn(|j| {
-                    let r = base + j * wn;
-                    zs[r..r + N].try_into().expect("N owners")
-                });
+                let rows: [&[u32; N]; N] = std::array::from_fn(|j| &sample_rows[j][lx]);
                 // The samples owned by `s`, as mask bits `j·N + i`.
-                let mask_of = |s: u32| {
-                    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
-                        let r = row
-                            .iter()
-                            .enumerate()
-                            .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i));
-                        m | r << (j * N)
-                    })
-                };
+                let mask_of = |s: u32| eq_bits::<N>(&rows, s);
                 let s0 = rows[0][0];
-                let differ = rows
-                    .iter()
-                    .flat_map(|r| r.iter())
-                    .fold(0, |acc, &o| acc | (o ^ s0));
-                if differ == 0 {
-                    if s0 != u32::MAX {
-                        pix.push((p as u32, s0, full));
-                    }
-                    continue;
-                }
-                if N <= 2 {
-                    // Four samples or fewer: sample by sample (fewer instructions at n = 2).
-                    let first = pix.len();
-                    for (j, row) in rows.iter().enumerate() {
-                        for (i, &surf) in row.iter().enumerate() {
-                            if surf == u32::MAX {
-                                continue;
-                            }
-                            let bit = 1u64 << (j * N + i);
-                            match pix[first..].iter_mut().find(|e| e.1 == surf) {
-                                Some(e) => e.2 |= bit,
-                                None => pix.push((p as u32, surf, bit)),
-                            }
+                let m0 = if lanes {
+                    let m0 = mask_of(s0);
+                    if m0 == full {
+                        if s0 != u32::MAX {
+                            pix.push((p as u32, s0, full));
                         }
+                        continue;
                     }
-                    continue;
-                }
+                    m0
+                } else {
+                    let differ = rows
+                        .iter()
+                        .flat_map(|r| r.iter())
+                        .fold(0, |acc, &o| acc | (o ^ s0));
+                    if differ == 0 {
+                        if s0 != u32::MAX {
+                            pix.push((p as u32, s0, full));
+                        }
+                        continue;
+                    }
+                    mask_of(s0)
+                };
                 // Owners in the order of their first sample, each with all its samples.
-                let (mut s, mut m, mut left) = (s0, mask_of(s0), full);
+                let (mut s, mut m, mut left) = (s0, m0, full);
                 loop {
                     if s != u32::MAX {
                         pix.push((p as u32, s, m));
@@ -832,6 +783,31 @@ impl Grid<'_> {
             }
         }
     }
+}
+
+/// The samples of a pixel's `N × N` owners `rows` that `s` owns, as mask bits `j·N + i`:
+/// four owners a compare in `wide::u32x4` lanes at `N` = 2 (two rows a compare) and at `N` a
+/// multiple of 4, one at a time otherwise.
+#[inline(always)]
+fn eq_bits<const N: usize>(rows: &[&[u32; N]; N], s: u32) -> u64 {
+    let sv = u32x4::splat(s);
+    let eq4 = |o: [u32; 4]| u64::from(u32x4::new(o).simd_eq(sv).to_bitmask());
+    if N == 2 {
+        return eq4([rows[0][0], rows[0][1], rows[1][0], rows[1][1]]);
+    }
+    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
+        let r = if N.is_multiple_of(4) {
+            (0..N / 4).fold(0u64, |r, c| {
+                let o = std::array::from_fn(|i| row[4 * c + i]);
+                r | eq4(o) << (4 * c)
+            })
+        } else {
+            row.iter()
+                .enumerate()
+                .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i))
+        };
+        m | r << (j * N)
+    })
 }
 
 /// The raster point of pixel (px, py) at the centroid of the samples of `mask` (n × n per
@@ -935,55 +911,6 @@ pub(crate) fn fragment(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The lanes of `Interior::depth` keep exactly the owners and keys of the scalar loop:
-    /// ties broken by surface (unsigned, across 2³¹), samples at or behind the eye, NaN
-    /// planes, both projections, every tail length.
-    #[test]
-    fn interior_lanes_are_the_scalar_loop() {
-        let mut next = crate::tests::xorshift(0x9e37_79b9_7f4a_7c15u64);
-        let keys = [-0.5f32, -0.25, -0.0, 0.0, 0.25, 0.5, 2.0, f32::INFINITY];
-        let surfs = [0u32, 1, 7, 0x7fff_ffff, 0x8000_0000, 0x8000_0001, u32::MAX];
-        let mut differ = 0;
-        for case in 0..4000 {
-            let len = (next() % 23) as usize;
-            let persp = case % 2 == 0;
-            // Planes whose values cross zero inside the row, cross the stored keys, or are NaN.
-            let pa = match next() % 4 {
-                0 => 0.0,
-                1 => 0.25,
-                2 => -0.125,
-                _ => (next() % 1000) as f64 / 997.0 - 0.5,
-            };
-            let pc = if next().is_multiple_of(50) {
-                f64::NAN
-            } else {
-                (next() % 9) as f64 / 8.0 - 0.5
-            };
-            let row = Interior {
-                kh: (next() % 64) as f64 - 32.5,
-                inv_n: [1.0, 0.5, 0.25, 0.125][(next() % 4) as usize],
-                pa,
-                by: [0.0, 0.125, -0.25][(next() % 3) as usize],
-                pc,
-                persp,
-                surf: surfs[(next() % surfs.len() as u64) as usize],
-            };
-            let zd: Vec<f32> = (0..len).map(|_| keys[(next() % 8) as usize]).collect();
-            let zs: Vec<u32> = (0..len)
-                .map(|_| surfs[(next() % surfs.len() as u64) as usize])
-                .collect();
-            let (mut d1, mut s1) = (zd.clone(), zs.clone());
-            let (mut d2, mut s2) = (zd.clone(), zs.clone());
-            row.scalar(&mut d1, &mut s1);
-            row.depth(&mut d2, &mut s2);
-            let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!((bits(&d1), &s1), (bits(&d2), &s2), "case {case}");
-            differ += usize::from(bits(&d1) != bits(&zd) || s1 != zs);
-        }
-        // The cases draw something (the test would pass on a loop that never writes).
-        assert!(differ > 1000, "{differ}");
-    }
 
     /// `Grid::group` gives the entries of the sample-by-sample grouping (owners in the order
     /// of their first sample, no entry for unowned samples) for every n, on grids of few
