@@ -281,6 +281,7 @@ pub fn resolve(
     // No pixel needs the per-sample composite when no figure is drawn as layers.
     let opaque_only = !layer_fig.contains(&true);
     let mut order: Vec<(f32, u32, usize)> = Vec::new();
+    let mut planes: Vec<[f64; 3]> = Vec::new();
     let (height, w) = (rect.height() as usize, width as usize);
     let starts = &band.start[..=rect.pixels() as usize];
     for ly in 0..height {
@@ -310,7 +311,7 @@ pub fn resolve(
                 (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
             } else {
                 let fr = (fr, &trans_t[a.min(trans_t.len())..]);
-                composite_samples(cx, bg, fr, (px, py), &mut order)
+                composite_samples(cx, bg, fr, (px, py), (&mut order, &mut planes))
             };
             // `Vec3::is_finite` without its branches.
             let inf = f32::INFINITY;
@@ -336,19 +337,22 @@ fn composite_samples(
     bg: Vec3,
     (fr, trans_t): (&[Frag], &[f32]),
     (px, py): (u32, u32),
-    order: &mut Vec<(f32, u32, usize)>,
+    (order, planes): (&mut Vec<(f32, u32, usize)>, &mut Vec<[f64; 3]>),
 ) -> (Vec3, f32) {
     let (setup, view, n) = (cx.setup, cx.view, cx.n);
     let nn = (n * n) as usize;
     let mut c = Vec3::ZERO;
     let mut covered = 0u32;
+    // Each fragment's depth plane, derived once for all its samples (the same values).
+    planes.clear();
+    planes.extend(fr.iter().map(|f| setup.depth_plane(view, f.surf)));
     for smp in 0..nn {
         order.clear();
         let sx = px as f64 + ((smp as u32 % n) as f64 + 0.5) / n as f64;
         let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
         for (i, f) in fr.iter().enumerate() {
             if f.mask >> smp & 1 == 1 {
-                let d = depth_at(view, &setup.depth_plane(view, f.surf), sx, sy);
+                let d = depth_at(view, &planes[i], sx, sy);
                 order.push((d as f32, f.surf, i));
             }
         }
@@ -357,7 +361,8 @@ fn composite_samples(
             continue;
         }
         covered += 1;
-        order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        // Unstable with the index as the last key: the stable sort's order.
+        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
         let mut acc = Vec3::ZERO;
         let mut through = 1.0f32;
         for &(_, _, i) in order.iter() {
