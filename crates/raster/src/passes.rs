@@ -280,8 +280,7 @@ pub fn resolve(
     let empty_px = bg.is_finite() && out.layers.is_empty();
     // No pixel needs the per-sample composite when no figure is drawn as layers.
     let opaque_only = !layer_fig.contains(&true);
-    let mut order: Vec<(f32, u32, usize)> = Vec::new();
-    let mut planes: Vec<[f64; 3]> = Vec::new();
+    let mut layered = Layered::default();
     let (height, w) = (rect.height() as usize, width as usize);
     let starts = &band.start[..=rect.pixels() as usize];
     for ly in 0..height {
@@ -311,7 +310,7 @@ pub fn resolve(
                 (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
             } else {
                 let fr = (fr, &trans_t[a.min(trans_t.len())..]);
-                composite_samples(cx, bg, fr, (px, py), (&mut order, &mut planes))
+                composite_samples(cx, bg, fr, (px, py), &mut layered)
             };
             // `Vec3::is_finite` without its branches.
             let inf = f32::INFINITY;
@@ -327,6 +326,14 @@ pub fn resolve(
     Ok(())
 }
 
+/// [`composite_samples`]'s buffers, reused from pixel to pixel: one sample's fragments as
+/// (depth, surface, index), and each fragment's depth plane.
+#[derive(Default)]
+struct Layered {
+    order: Vec<(f32, u32, usize)>,
+    planes: Vec<[f64; 3]>,
+}
+
 /// A pixel with layer fragments `fr.0` (their transmittances `fr.1`, by the same index where
 /// `trans`): every sample composited on its own, its fragments re-sorted by the exact depth
 /// at the sample (ties by surface), front to back, down to the first opaque one or the
@@ -337,8 +344,9 @@ fn composite_samples(
     bg: Vec3,
     (fr, trans_t): (&[Frag], &[f32]),
     (px, py): (u32, u32),
-    (order, planes): (&mut Vec<(f32, u32, usize)>, &mut Vec<[f64; 3]>),
+    scratch: &mut Layered,
 ) -> (Vec3, f32) {
+    let Layered { order, planes } = scratch;
     let (setup, view, n) = (cx.setup, cx.view, cx.n);
     let nn = (n * n) as usize;
     let mut c = Vec3::ZERO;
