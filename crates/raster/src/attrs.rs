@@ -20,26 +20,26 @@ use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
 use crate::setup::{Setup, SurfCache};
 use glam::Vec3;
-use std::cell::Cell;
 use wide::f32x8;
 
 /// Lanes per batch.
 const L: usize = 8;
 
 /// Appends to `frags` the fragments of `entries` (pixel in the tile `(x0, y0, width)`,
-/// surface, mask), in that order.
+/// surface, mask), in that order; `cache` is the worker's (see [`Surfaces`]).
 pub fn fragments(
     cx: &Raster<'_>,
     tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
+    cache: &mut Surfaces,
 ) {
     #[cfg(target_arch = "x86_64")]
     if soltex_noise::lanes::Isa::avx2() && std::arch::is_x86_feature_detected!("popcnt") {
         // Safety: the CPU supports avx2, fma and popcnt (checked just above).
-        return unsafe { fragments_avx2(cx, tile, entries, frags) };
+        return unsafe { fragments_avx2(cx, tile, entries, frags, cache) };
     }
-    fragments_in::<false>(cx, tile, entries, frags)
+    fragments_in::<false>(cx, tile, entries, frags, cache)
 }
 
 /// [`fragments`] compiled with AVX2 and POPCNT (the same operations, each rounding as in the baseline
@@ -52,8 +52,9 @@ unsafe fn fragments_avx2(
     tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
+    cache: &mut Surfaces,
 ) {
-    fragments_in::<true>(cx, tile, entries, frags)
+    fragments_in::<true>(cx, tile, entries, frags, cache)
 }
 
 /// Floats of a [`Slot`]: `ng`, `p0`, `e1`, `e2`, the three vertex normals (x, y, z each),
@@ -81,8 +82,9 @@ const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
 /// A worker's recent surfaces, kept from tile to tile while the setup stays the same
 /// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
 /// time, so a cached surface has the bits of a new one) about once per band, not once per
-/// run of pixels.
-struct Surfaces {
+/// run of pixels. Held in the worker's `band::Scratch`; it holds no result, only the
+/// surfaces' derived data, so which worker drew what never shows.
+pub struct Surfaces {
     setup: u64,
     ids: Vec<u32>,
     slots: Vec<Slot>,
@@ -137,36 +139,26 @@ impl Default for Surfaces {
     }
 }
 
-thread_local! {
-    /// One cache per worker thread, taken out while a tile uses it (the band's scratch is
-    /// another module's; the cache holds no result, only the surfaces' derived data, so
-    /// which thread drew what never shows).
-    static SURFACES: Cell<Option<Box<Surfaces>>> = const { Cell::new(None) };
-}
-
 #[inline(always)]
 fn fragments_in<const AVX2: bool>(
     cx: &Raster<'_>,
     tile: (u32, u32, u32),
     entries: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
+    cache: &mut Surfaces,
 ) {
     let diffs = cx.view.ray_differentials();
     // The scalar path's own cache, made only when a fragment needs it.
     let mut bary: Option<Box<SurfCache>> = None;
     let mut rows = Rows::default();
     frags.reserve(entries.len());
-    let mut cache = SURFACES.take().unwrap_or_default();
     if cache.setup != cx.setup.id {
         cache.ids.fill(u32::MAX);
         cache.setup = cx.setup.id;
     }
     for chunk in entries.chunks(L) {
-        batch::<AVX2>(
-            cx, diffs, tile, chunk, frags, &mut cache, &mut rows, &mut bary,
-        );
+        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows, &mut bary);
     }
-    SURFACES.set(Some(cache));
 }
 
 /// The row of the last pixel seen (entries come in pixel order: a division per row, not per
@@ -455,8 +447,10 @@ mod tests {
     fn check_lanes(cx: &Raster<'_>, entries: &[(u32, u32, u64)], w: u32) {
         let view = cx.view;
         let (mut got, mut base) = (Vec::new(), Vec::new());
-        fragments(cx, (0, 0, w), entries, &mut got);
-        fragments_in::<false>(cx, (0, 0, w), entries, &mut base);
+        // One cache for both, as a worker's is kept from tile to tile.
+        let mut cache = Surfaces::default();
+        fragments(cx, (0, 0, w), entries, &mut got, &mut cache);
+        fragments_in::<false>(cx, (0, 0, w), entries, &mut base, &mut cache);
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();

@@ -152,6 +152,8 @@ pub struct Scratch {
     touched: Vec<u32>,
     layer: Vec<(u32, u32, u64)>,
     pix: Vec<(u32, u32, u64)>,
+    /// The attributes' cache of recently derived surfaces (kept across tiles and bands).
+    surfaces: crate::attrs::Surfaces,
 }
 
 /// One row of samples of a triangle inside a band: sample row `j` of pixel row `py` at
@@ -676,7 +678,13 @@ fn rasterise_tile_in<const AVX2: bool>(
     for &(pix, _, _) in &scratch.pix {
         start[pix as usize + 1] += 1;
     }
-    crate::attrs::fragments(cx, (x0, y0, width), &scratch.pix, frags);
+    crate::attrs::fragments(
+        cx,
+        (x0, y0, width),
+        &scratch.pix,
+        frags,
+        &mut scratch.surfaces,
+    );
     for k in 0..npix {
         start[k + 1] += start[k];
     }
