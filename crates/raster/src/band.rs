@@ -42,7 +42,9 @@ use soltex_scene::{Charge, OverBudget};
 use wide::u32x4;
 
 mod interior;
+mod spans;
 use interior::Interior;
+use spans::{Span, Spans};
 
 /// Bytes per fragment, with what the later passes keep per fragment beside it.
 pub const FRAG_BYTES: u64 = std::mem::size_of::<Frag>() as u64 + 32;
@@ -156,121 +158,6 @@ pub struct Scratch {
     surfaces: crate::attrs::Surfaces,
 }
 
-/// One row of samples of a triangle inside a band: sample row `j` of pixel row `py` at
-/// height `sy`, candidate sample columns `k0..=k1` (absolute, in sample units). Columns
-/// `k ≤ c0` and `k ≥ c1` (all of them when `on_edge`) must be tested against the edges; the
-/// others lie a whole sample step inside the span, where every edge function is positive.
-struct Span {
-    py: u32,
-    j: u32,
-    sy: f64,
-    k0: i64,
-    k1: i64,
-    c0: i64,
-    c1: i64,
-    on_edge: bool,
-}
-
-/// Every sample row of a piece that meets the band's rectangle `rect` and the viewport, as
-/// [`Span`]s, top to bottom. The span of a sample row is found from the edge equations at
-/// the row's absolute y and then clipped to the rectangle's columns, so which samples are
-/// inside never depends on the rectangle. (An iterator, not a callback: a closure would be a
-/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.)
-struct Spans<'a> {
-    st: &'a Piece,
-    n: u32,
-    nf: f64,
-    inv_n: f64,
-    kx0: i64,
-    kx1: i64,
-    /// The next sample row: row `j` of pixel row `py`, up to pixel row `ye` (exclusive).
-    py: u32,
-    j: u32,
-    ye: u32,
-}
-
-impl<'a> Spans<'a> {
-    #[inline(always)]
-    fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
-        let nf = n as f64;
-        let ys = (st.ymin.floor().max(0.0) as u32)
-            .max(rect.y0)
-            .max(view.vp_y0);
-        let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
-            .min(rect.y1)
-            .min(view.vp_y1);
-        Spans {
-            st,
-            n,
-            nf,
-            inv_n: 1.0 / nf,
-            kx0: view.vp_x0.max(rect.x0) as i64 * n as i64,
-            kx1: view.vp_x1.min(rect.x1) as i64 * n as i64,
-            py: ys,
-            j: 0,
-            ye,
-        }
-    }
-}
-
-impl Iterator for Spans<'_> {
-    type Item = Span;
-
-    #[inline(always)]
-    fn next(&mut self) -> Option<Span> {
-        let (st, nf) = (self.st, self.nf);
-        while self.py < self.ye {
-            let (py, j) = (self.py, self.j);
-            self.j += 1;
-            if self.j == self.n {
-                self.j = 0;
-                self.py += 1;
-            }
-            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
-            if sy < st.ymin || sy > st.ymax {
-                continue;
-            }
-            let (mut xl, mut xr) = (st.xmin, st.xmax);
-            let (mut empty, mut on_edge) = (false, false);
-            for e in &st.edges {
-                let r = e[1] * sy + e[2];
-                if e[0] > 0.0 {
-                    xl = xl.max(-r / e[0]);
-                } else if e[0] < 0.0 {
-                    xr = xr.min(-r / e[0]);
-                } else if r < 0.0 {
-                    empty = true;
-                } else if r == 0.0 {
-                    on_edge = true; // The row runs along a horizontal edge: test every sample.
-                }
-            }
-            if empty || !(xl <= xr) {
-                continue;
-            }
-            // Candidate sample columns, widened by one on each side. Only the two outermost
-            // on each side are tested exactly.
-            let c0 = ceil_i64(xl * nf - 0.5);
-            let c1 = floor_i64(xr * nf - 0.5);
-            let k0 = c0.saturating_sub(1).max(self.kx0);
-            let k1 = c1.saturating_add(1).min(self.kx1 - 1);
-            if k0 > k1 {
-                continue;
-            }
-            return Some(Span {
-                py,
-                j,
-                sy,
-                k0,
-                k1,
-                c0,
-                c1,
-                on_edge,
-            });
-        }
-        None
-    }
-}
-
 /// Calls `f(grid, pixel_in_band, sample, sx, sy)` for every sample of `tri` inside the band's
 /// rectangle `rect` and the viewport; `grid` is the sample's index in the band's sample grid
 /// (see [`Scratch`]).
@@ -374,8 +261,10 @@ fn depth_span<const AVX2: bool>(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs
     let by = plane[1] * sy;
     let (pa, pc) = (plane[0], plane[2]);
     if sp.on_edge {
-        for k in sp.k0..=sp.k1 {
+        let mut k = sp.k0;
+        while k <= sp.k1 {
             outer_sample(dt, sp, k, 0b111, zd, zs);
+            k += 1;
         }
         return;
     }
@@ -388,8 +277,11 @@ fn depth_span<const AVX2: bool>(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs
     // right ones are all `> c0` (testing more edges than needed keeps the same samples).
     let lo = sp.c0.min(sp.k1);
     let m = if lo >= sp.c1 { left | right } else { left };
-    for k in sp.k0..=lo {
+    // Plain loops, not `RangeInclusive` (its end flag; `k ≤ k1 < kx1` cannot overflow).
+    let mut k = sp.k0;
+    while k <= lo {
         outer_sample(dt, sp, k, m, zd, zs);
+        k += 1;
     }
     let (a, b) = ((sp.c0 + 1).max(sp.k0), (sp.c1 - 1).min(sp.k1));
     if a <= b {
@@ -405,8 +297,10 @@ fn depth_span<const AVX2: bool>(dt: &DepthTri<'_>, sp: &Span, zd: &mut [f32], zs
         };
         row.depth::<AVX2>(&mut zd[ga..=gb], &mut zs[ga..=gb]);
     }
-    for k in sp.c1.max(lo + 1).max(sp.k0)..=sp.k1 {
+    let mut k = sp.c1.max(lo + 1).max(sp.k0);
+    while k <= sp.k1 {
         outer_sample(dt, sp, k, right, zd, zs);
+        k += 1;
     }
 }
 
@@ -440,28 +334,6 @@ fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32],
 fn full_mask(n: u32) -> u64 {
     let nn = n * n;
     if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 }
-}
-
-/// ⌈x⌉ and ⌊x⌋ as saturating integers, inline (the baseline x86-64 target has no rounding
-/// instruction, so `f64::ceil` is a library call in the hot loop).
-#[inline(always)]
-fn ceil_i64(x: f64) -> i64 {
-    let i = x as i64;
-    if (i as f64) < x {
-        i.saturating_add(1)
-    } else {
-        i
-    }
-}
-
-#[inline(always)]
-fn floor_i64(x: f64) -> i64 {
-    let i = x as i64;
-    if (i as f64) > x {
-        i.saturating_sub(1)
-    } else {
-        i
-    }
 }
 
 /// A key that orders samples by depth, smaller = nearer, without a division: `−1/depth`
@@ -731,7 +603,8 @@ impl Grid<'_> {
     /// first sample's owner tells a pixel with one owner (or none) for every sample; at the
     /// other n a branch-free pass of xors does (which the constant `N` lets the compiler
     /// unroll; cheaper there than the compares one owner at a time). A pixel with several
-    /// owners takes one pass of compares per distinct owner.
+    /// owners takes one pass of compares per distinct owner, at most `N²` passes (a bound:
+    /// a wrong mask gives wrong entries, never an endless loop).
     #[inline(never)]
     fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn) = (self.zs, self.wn);
@@ -776,7 +649,7 @@ impl Grid<'_> {
                 };
                 // Owners in the order of their first sample, each with all its samples.
                 let (mut s, mut m, mut left) = (s0, m0, full);
-                loop {
+                for _ in 0..N * N {
                     if s != u32::MAX {
                         pix.push((p as u32, s, m));
                     }
@@ -977,26 +850,6 @@ mod tests {
                 assert_eq!(got, want, "n = {n}");
             }
             assert!(n == 1 || mixed > 0, "n = {n}: no pixel with two owners");
-        }
-    }
-
-    #[test]
-    fn integer_rounding() {
-        for x in [
-            -2.5,
-            -2.0,
-            -1.2,
-            -0.0,
-            0.0,
-            0.3,
-            1.0,
-            1.7,
-            1e30,
-            -1e30,
-            f64::NAN,
-        ] {
-            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
-            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
     }
 }

@@ -1,0 +1,177 @@
+//! The sample rows of one piece inside a tile (`band`): for each row, the candidate sample
+//! columns and which of them need an edge test. Knows nothing about depth, owners or
+//! grouping.
+
+use crate::region::Region;
+use crate::setup::Piece;
+use crate::view::View;
+
+/// One row of samples of a triangle inside a band: sample row `j` of pixel row `py` at
+/// height `sy`, candidate sample columns `k0..=k1` (absolute, in sample units). Columns
+/// `k ≤ c0` and `k ≥ c1` (all of them when `on_edge`) must be tested against the edges; the
+/// others lie a whole sample step inside the span, where every edge function is positive.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Span {
+    pub py: u32,
+    pub j: u32,
+    pub sy: f64,
+    pub k0: i64,
+    pub k1: i64,
+    pub c0: i64,
+    pub c1: i64,
+    pub on_edge: bool,
+}
+
+/// Every sample row of a piece that meets the band's rectangle `rect` and the viewport, as
+/// [`Span`]s, top to bottom. The span of a sample row is found from the edge equations at
+/// the row's absolute y and then clipped to the rectangle's columns, so which samples are
+/// inside never depends on the rectangle. (An iterator, not a callback: a closure would be a
+/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.)
+pub(super) struct Spans<'a> {
+    st: &'a Piece,
+    n: u32,
+    nf: f64,
+    inv_n: f64,
+    kx0: i64,
+    kx1: i64,
+    /// The next sample row: row `j` of pixel row `py`, up to pixel row `ye` (exclusive).
+    py: u32,
+    j: u32,
+    ye: u32,
+}
+
+impl<'a> Spans<'a> {
+    #[inline(always)]
+    pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
+        let ys = (st.ymin.floor().max(0.0) as u32)
+            .max(rect.y0)
+            .max(view.vp_y0);
+        let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
+            .min(rect.y1)
+            .min(view.vp_y1);
+        let cols = (view.vp_x0.max(rect.x0), view.vp_x1.min(rect.x1));
+        Self::clipped(st, n, cols, (ys, ye))
+    }
+
+    /// The spans of pixel rows `rows.0..rows.1` within the pixel columns `cols.0..cols.1`.
+    #[inline(always)]
+    fn clipped(st: &'a Piece, n: u32, cols: (u32, u32), rows: (u32, u32)) -> Self {
+        let nf = n as f64;
+        Spans {
+            st,
+            n,
+            nf,
+            inv_n: 1.0 / nf,
+            kx0: cols.0 as i64 * n as i64,
+            kx1: cols.1 as i64 * n as i64,
+            py: rows.0,
+            j: 0,
+            ye: rows.1,
+        }
+    }
+}
+
+impl Iterator for Spans<'_> {
+    type Item = Span;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Span> {
+        let (st, nf) = (self.st, self.nf);
+        while self.py < self.ye {
+            let (py, j) = (self.py, self.j);
+            self.j += 1;
+            if self.j == self.n {
+                self.j = 0;
+                self.py += 1;
+            }
+            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
+            if sy < st.ymin || sy > st.ymax {
+                continue;
+            }
+            let (mut xl, mut xr) = (st.xmin, st.xmax);
+            let (mut empty, mut on_edge) = (false, false);
+            for e in &st.edges {
+                let r = e[1] * sy + e[2];
+                if e[0] > 0.0 {
+                    xl = xl.max(-r / e[0]);
+                } else if e[0] < 0.0 {
+                    xr = xr.min(-r / e[0]);
+                } else if r < 0.0 {
+                    empty = true;
+                } else if r == 0.0 {
+                    on_edge = true; // The row runs along a horizontal edge: test every sample.
+                }
+            }
+            if empty || !(xl <= xr) {
+                continue;
+            }
+            // Candidate sample columns, widened by one on each side. Only the two outermost
+            // on each side are tested exactly.
+            let c0 = ceil_i64(xl * nf - 0.5);
+            let c1 = floor_i64(xr * nf - 0.5);
+            let k0 = c0.saturating_sub(1).max(self.kx0);
+            let k1 = c1.saturating_add(1).min(self.kx1 - 1);
+            if k0 > k1 {
+                continue;
+            }
+            return Some(Span {
+                py,
+                j,
+                sy,
+                k0,
+                k1,
+                c0,
+                c1,
+                on_edge,
+            });
+        }
+        None
+    }
+}
+
+/// ⌈x⌉ and ⌊x⌋ as saturating integers, inline (the baseline x86-64 target has no rounding
+/// instruction, so `f64::ceil` is a library call in the hot loop).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x {
+        i.saturating_add(1)
+    } else {
+        i
+    }
+}
+
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x {
+        i.saturating_sub(1)
+    } else {
+        i
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_rounding() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1.2,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            1.7,
+            1e30,
+            -1e30,
+            f64::NAN,
+        ] {
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+}
