@@ -162,7 +162,7 @@ pub struct Scratch {
 /// rectangle `rect` and the viewport; `grid` is the sample's index in the band's sample grid
 /// (see [`Scratch`]).
 #[inline(always)]
-fn for_samples(
+fn for_samples<const AVX2: bool>(
     st: &Piece,
     view: &View,
     rect: Region,
@@ -172,7 +172,7 @@ fn for_samples(
     let inv_n = 1.0 / n as f64;
     let width = rect.width();
     let wn = width as usize * n as usize;
-    for sp in Spans::new(st, view, rect, n) {
+    for sp in Spans::<AVX2>::new(st, view, rect, n) {
         let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
         let row = (sp.py - rect.y0) * width;
         let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
@@ -470,7 +470,7 @@ fn rasterise_tile_in<const AVX2: bool>(
         let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
         let dt = DepthTri::new(st, persp, plane, inv_n, kx);
-        for sp in Spans::new(st, view, rect, n) {
+        for sp in Spans::<AVX2>::new(st, view, rect, n) {
             let row = ((sp.py - y0) * n + sp.j) as usize * wn;
             let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
             depth_span::<AVX2>(&dt, &sp, zd, zs);
@@ -502,7 +502,7 @@ fn rasterise_tile_in<const AVX2: bool>(
             let (zd, zs) = (&scratch.zd, &scratch.zs);
             let (acc, touched) = (&mut scratch.acc, &mut scratch.touched);
             touched.clear();
-            for_samples(st, view, rect, n, |g, pix, smp, sx, sy| {
+            for_samples::<AVX2>(st, view, rect, n, |g, pix, smp, sx, sy| {
                 let Some(d) = depth_key(persp, plane, sx, sy) else {
                     return;
                 };

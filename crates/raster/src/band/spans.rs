@@ -26,8 +26,10 @@ pub(super) struct Span {
 /// [`Span`]s, top to bottom. The span of a sample row is found from the edge equations at
 /// the row's absolute y and then clipped to the rectangle's columns, so which samples are
 /// inside never depends on the rectangle. (An iterator, not a callback: a closure would be a
-/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.)
-pub(super) struct Spans<'a> {
+/// function of its own, compiled without the AVX2 of `rasterise_tile_avx2`.) `AVX2`: the
+/// span ends are rounded by `f64::ceil`/`floor` (`roundsd`, SSE4.1, which the AVX2 copy
+/// has), elsewhere by [`ceil_i64`]/[`floor_i64`]: the same integers for every f64.
+pub(super) struct Spans<'a, const AVX2: bool> {
     st: &'a Piece,
     n: u32,
     nf: f64,
@@ -40,7 +42,7 @@ pub(super) struct Spans<'a> {
     ye: u32,
 }
 
-impl<'a> Spans<'a> {
+impl<'a, const AVX2: bool> Spans<'a, AVX2> {
     #[inline(always)]
     pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
         let ys = (st.ymin.floor().max(0.0) as u32)
@@ -71,7 +73,7 @@ impl<'a> Spans<'a> {
     }
 }
 
-impl Iterator for Spans<'_> {
+impl<const AVX2: bool> Iterator for Spans<'_, AVX2> {
     type Item = Span;
 
     #[inline(always)]
@@ -107,8 +109,14 @@ impl Iterator for Spans<'_> {
             }
             // Candidate sample columns, widened by one on each side. Only the two outermost
             // on each side are tested exactly.
-            let c0 = ceil_i64(xl * nf - 0.5);
-            let c1 = floor_i64(xr * nf - 0.5);
+            let (c0, c1) = if AVX2 {
+                (
+                    (xl * nf - 0.5).ceil() as i64,
+                    (xr * nf - 0.5).floor() as i64,
+                )
+            } else {
+                (ceil_i64(xl * nf - 0.5), floor_i64(xr * nf - 0.5))
+            };
             let k0 = c0.saturating_sub(1).max(self.kx0);
             let k1 = c1.saturating_add(1).min(self.kx1 - 1);
             if k0 > k1 {
@@ -155,9 +163,26 @@ fn floor_i64(x: f64) -> i64 {
 mod tests {
     use super::*;
 
+    /// `ceil_i64`/`floor_i64` are the rounding and saturating conversion of the AVX2 copy's
+    /// `ceil()`/`floor() as i64`, at ties, signed zeros, the ends of i64 and of f64's
+    /// integers, infinities and NaN.
     #[test]
     fn integer_rounding() {
-        for x in [
+        let big = [
+            4503599627370495.5,
+            4503599627370496.0,
+            9223372036854775807.0,
+            -9223372036854775808.0,
+            1.8446744073709552e19,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            0.5,
+            -0.5,
+            -0.49999999999999994,
+        ];
+        for x in big.into_iter().chain([
             -2.5,
             -2.0,
             -1.2,
@@ -169,7 +194,7 @@ mod tests {
             1e30,
             -1e30,
             f64::NAN,
-        ] {
+        ]) {
             assert_eq!(ceil_i64(x), x.ceil() as i64, "{x}");
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }
