@@ -36,6 +36,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -264,11 +265,12 @@ def criterion_args(args):
 
 
 def run_side(side, exes, cwd, rundir, rnd, args):
-    """One run of one side's executables; returns ({id: ns}, wall s, load at start)."""
+    """One run of one side's executables: ({id: ns}, wall s, CPU s, load at its start)."""
     home = rundir / f"{side}-r{rnd}"
     medians = {}
     load = os.getloadavg()[0]
     t0 = time.monotonic()
+    cpu0 = children_cpu()
     for bench, exe in exes.items():
         log = home.with_name(f"{home.name}-{bench}.log")
         cmd = ["nice", "-n", str(args.nice), str(exe)] + criterion_args(args)
@@ -283,9 +285,16 @@ def run_side(side, exes, cwd, rundir, rnd, args):
             raise Failure(f"{side} round {rnd}: {exe} ran no benchmark matching {args.filter!r}")
         medians.update({f"{bench}: {k}" if len(exes) > 1 else k: v for k, v in found.items()})
     wall = time.monotonic() - t0
-    print(f"round {rnd} {side}: {len(medians)} rows, {wall:.0f} s, load {load:.1f}",
-          file=sys.stderr)
-    return medians, wall, load
+    cpu = children_cpu() - cpu0
+    print(f"round {rnd} {side}: {len(medians)} rows, {wall:.0f} s wall, {cpu:.0f} s CPU, "
+          f"load {load:.1f}", file=sys.stderr)
+    return medians, wall, cpu, load
+
+
+def children_cpu():
+    """User + system CPU seconds of the finished child processes (the bench runs)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def order(rnd, how):
@@ -301,9 +310,13 @@ def report(result):
         for i, r in enumerate(result["rounds"])
     )
     walls = sum(r["wall"][s] for r in result["rounds"] for s in ("old", "new"))
+    cpu = ""
+    if all("cpu" in r for r in result["rounds"]):
+        cpus = sum(r["cpu"][s] for r in result["rounds"] for s in ("old", "new"))
+        cpu = f" ({cpus / 60:.1f} min of CPU)"
     head = (
         f"`{result['command']}` — {len(result['rounds'])} rounds, "
-        f"{result['started']}–{result['ended']} UTC, {walls / 60:.1f} min of runs; "
+        f"{result['started']}–{result['ended']} UTC, {walls / 60:.1f} min of runs{cpu}; "
         f"load average (1 min) at each run's start, old / new: {loads}. Criterion "
         f"medians per iteration; the ratios pair each round's old and new run."
     )
@@ -372,12 +385,12 @@ def main(argv):
               "new": sides["new"][0], "rounds": []}
     print(f"runs in {rundir}", file=sys.stderr)
     for rnd in range(1, args.rounds + 1):
-        entry = {"old": {}, "new": {}, "wall": {}, "load": {}}
+        entry = {"old": {}, "new": {}, "wall": {}, "cpu": {}, "load": {}}
         for side in order(rnd, args.order):
             _, exes, cwd = sides[side]
-            entry[side], entry["wall"][side], entry["load"][side] = run_side(
-                side, exes, cwd, rundir, rnd, args
-            )
+            medians, wall, cpu, load = run_side(side, exes, cwd, rundir, rnd, args)
+            entry[side] = medians
+            entry["wall"][side], entry["cpu"][side], entry["load"][side] = wall, cpu, load
         result["rounds"].append(entry)
         result["ended"] = utc()
         (rundir / "result.json").write_text(json.dumps(result, indent=1) + "\n")

@@ -112,6 +112,23 @@ class Summary(unittest.TestCase):
         text = compare.markdown(rows, "a875e92", "main")
         self.assertEqual(text.splitlines()[2], "| x/aa1 | 2.5 ms | 2 ms | 0.800 | **0.800** |")
 
+    def test_report_of_a_result_json(self):
+        result = {
+            "command": "python3 benches/compare.py a875e92 main", "started": "2026-12-20 22:00",
+            "ended": "2026-12-20 22:07", "old": "a875e92", "new": "main = 1234567",
+            "rounds": [
+                {"old": {"x": 4e6}, "new": {"x": 3e6}, "wall": {"old": 60.0, "new": 60.0},
+                 "cpu": {"old": 90.0, "new": 90.0}, "load": {"old": 1.25, "new": 1.5}},
+                {"old": {"x": 5e6}, "new": {"x": 4e6}, "wall": {"old": 60.0, "new": 60.0},
+                 "cpu": {"old": 90.0, "new": 90.0}, "load": {"old": 1.0, "new": 2.0}},
+            ],
+        }
+        text = compare.report(result)
+        self.assertIn("2 rounds, 2026-12-20 22:00–2026-12-20 22:07 UTC, 4.0 min of runs "
+                      "(6.0 min of CPU)", text)
+        self.assertIn("r1 1.2 / 1.5; r2 1.0 / 2.0", text)
+        self.assertIn("| x | 4.5 ms | 3.5 ms | 0.750, 0.800 | **0.775** |", text)
+
     def test_times(self):
         self.assertEqual(compare.fmt_time(12_345_678.0), "12.3 ms")
         self.assertEqual(compare.fmt_time(2.41e9), "2.41 s")
