@@ -66,26 +66,42 @@ def run_checked(cmd, **kw):
 # Reading criterion's output
 
 
-def read_medians(criterion_home):
-    """Median per iteration (ns) of every benchmark under one CRITERION_HOME, by full id.
+def read_stats(criterion_home):
+    """{full id: {"median": ns, "min": ns}} of every benchmark under one CRITERION_HOME.
 
-    Criterion writes `<dir>/new/benchmark.json` (the id, `full_id`) and `<dir>/new/
-    estimates.json` (`median.point_estimate`, ns) for each benchmark of the run, and copies
-    `new/` to the baseline's folder (`base/` or `--save-baseline`'s name); only `new/` is read.
-    The folder names are the ids made file-name-safe (`/` -> `_`), so the id comes from
-    benchmark.json, not from the path.
+    Criterion writes `<dir>/new/benchmark.json` (the id, `full_id`), `<dir>/new/
+    estimates.json` (`median.point_estimate`: the median time per iteration, ns) and `<dir>/
+    new/sample.json` (each sample's `iters` and total `times`, ns) for each benchmark of the
+    run, and copies `new/` to the baseline's folder (`base/` or `--save-baseline`'s name);
+    only `new/` is read. The folder names are the ids made file-name-safe (`/` -> `_`), so
+    the id comes from benchmark.json, not from the path. "min" is the fastest sample's time
+    per iteration (None without sample.json): on a loaded machine the lower envelope moves
+    less than the median.
     """
-    medians = {}
+    stats = {}
     for bench_json in sorted(Path(criterion_home).rglob("benchmark.json")):
-        if bench_json.parent.name != "new":
+        new = bench_json.parent
+        if new.name != "new":
             continue
         full_id = json.loads(bench_json.read_text())["full_id"]
-        estimates = json.loads((bench_json.parent / "estimates.json").read_text())
-        median = estimates["median"]["point_estimate"]
-        if full_id in medians:
+        estimates = json.loads((new / "estimates.json").read_text())
+        fastest = None
+        if (new / "sample.json").is_file():
+            sample = json.loads((new / "sample.json").read_text())
+            fastest = min(t / n for t, n in zip(sample["times"], sample["iters"]))
+        if full_id in stats:
             raise Failure(f"two benchmarks named {full_id!r} under {criterion_home}")
-        medians[full_id] = float(median)
-    return medians
+        stats[full_id] = {"median": float(estimates["median"]["point_estimate"]), "min": fastest}
+    return stats
+
+
+def collect(home, benches):
+    """read_stats of one run's benches (home/<bench>/), ids prefixed when there are several."""
+    stats = {}
+    for bench in benches:
+        found = read_stats(home / bench)
+        stats.update({f"{bench}: {k}" if len(benches) > 1 else k: v for k, v in found.items()})
+    return stats
 
 
 def bench_executables(cargo_json_lines, benches):
@@ -122,19 +138,20 @@ def fmt_time(ns):
     return f"{ns:.3g} ns"
 
 
-def summarise(rounds):
-    """Rows of the comparison from the per-round medians.
+def summarise(rounds, stat="median"):
+    """Rows of the comparison from the per-round statistics.
 
-    `rounds` is a list, one entry per round, of {"old": {id: ns}, "new": {id: ns}}. Returns
-    a list of dicts (id, old, new, ratios, ratio): `old`/`new` are the medians over the rounds
-    of each side's criterion medians, `ratios` new/old of each round (None where one side has
-    no such row in that round), `ratio` the median of the rounds' ratios.
+    `rounds` is a list, one entry per round, of {"old": {id: stats}, "new": {id: stats}}
+    (stats as read_stats gives them); `stat` is "median" or "min". Returns a list of dicts
+    (id, old, new, ratios, ratio): `old`/`new` are the medians over the rounds of each side's
+    `stat`, `ratios` new/old of each round (None where one side has no such row in that
+    round), `ratio` the median of the rounds' ratios.
     """
     ids = sorted({i for r in rounds for side in ("old", "new") for i in r[side]}, key=natural)
     rows = []
     for full_id in ids:
-        olds = [r["old"].get(full_id) for r in rounds]
-        news = [r["new"].get(full_id) for r in rounds]
+        olds = [(r["old"].get(full_id) or {}).get(stat) for r in rounds]
+        news = [(r["new"].get(full_id) or {}).get(stat) for r in rounds]
         ratios = [n / o if (o and n is not None) else None for o, n in zip(olds, news)]
         known = [x for x in ratios if x is not None]
         rows.append(
@@ -159,9 +176,10 @@ def median_or_none(values):
     return statistics.median(known) if known else None
 
 
-def markdown(rows, old_label, new_label):
+def markdown(rows, old_label, new_label, stat="median"):
+    what = {"median": "median", "min": "fastest"}[stat]
     lines = [
-        f"| what | median old ({old_label}) | median new ({new_label}) "
+        f"| what | {what} old ({old_label}) | {what} new ({new_label}) "
         "| new/old per round | median of ratios |",
         "|---|---|---|---|---|",
     ]
@@ -267,7 +285,6 @@ def criterion_args(args):
 def run_side(side, exes, cwd, rundir, rnd, args):
     """One run of one side's executables: ({id: ns}, wall s, CPU s, load at its start)."""
     home = rundir / f"{side}-r{rnd}"
-    medians = {}
     load = os.getloadavg()[0]
     t0 = time.monotonic()
     cpu0 = children_cpu()
@@ -280,10 +297,9 @@ def run_side(side, exes, cwd, rundir, rnd, args):
         if code != 0:
             tail = "\n".join(log.read_text().strip().splitlines()[-20:])
             raise Failure(f"{side} round {rnd}: {exe} exited with {code} ({log}):\n{tail}")
-        found = read_medians(home / bench)
-        if not found:
+        if not read_stats(home / bench):
             raise Failure(f"{side} round {rnd}: {exe} ran no benchmark matching {args.filter!r}")
-        medians.update({f"{bench}: {k}" if len(exes) > 1 else k: v for k, v in found.items()})
+    medians = collect(home, list(exes))
     wall = time.monotonic() - t0
     cpu = children_cpu() - cpu0
     print(f"round {rnd} {side}: {len(medians)} rows, {wall:.0f} s wall, {cpu:.0f} s CPU, "
@@ -303,8 +319,17 @@ def order(rnd, how):
     return ("old", "new")
 
 
-def report(result):
-    rows = summarise(result["rounds"])
+def report(result, rundir=None):
+    """The markdown of a run: a line on how it ran, the medians' table, the fastest samples'.
+
+    With `rundir`, each run's statistics are read again from its CRITERION_HOME there.
+    """
+    if rundir is not None:
+        benches = result.get("benches", ["frame"])
+        for k, r in enumerate(result["rounds"], 1):
+            for side in ("old", "new"):
+                if (rundir / f"{side}-r{k}").is_dir():
+                    r[side] = collect(rundir / f"{side}-r{k}", benches)
     loads = "; ".join(
         f"r{i + 1} " + " / ".join(f"{r['load'][s]:.1f}" for s in ("old", "new"))
         for i, r in enumerate(result["rounds"])
@@ -320,7 +345,15 @@ def report(result):
         f"load average (1 min) at each run's start, old / new: {loads}. Criterion "
         f"medians per iteration; the ratios pair each round's old and new run."
     )
-    return head + "\n\n" + markdown(rows, result["old"], result["new"]) + "\n"
+    text = head + "\n\n" + markdown(summarise(result["rounds"]), result["old"], result["new"])
+    fastest = summarise(result["rounds"], "min")
+    if any(row["ratio"] is not None for row in fastest):
+        text += (
+            "\n\nThe same runs' fastest samples (criterion's sample.json, the least time per "
+            "iteration of a run's samples):\n\n"
+            + markdown(fastest, result["old"], result["new"], "min")
+        )
+    return text + "\n"
 
 
 def utc():
@@ -353,7 +386,8 @@ def main(argv):
     args = p.parse_args(argv)
 
     if args.report:
-        print(report(json.loads((args.report / "result.json").read_text())), end="")
+        result = json.loads((args.report / "result.json").read_text())
+        print(report(result, args.report), end="")
         return 0
     if not args.old or not args.new:
         p.error("OLD and NEW are needed (or --report RUNDIR)")
@@ -372,6 +406,9 @@ def main(argv):
             exes, cwd = build(repo, work, commit, benches, args.nice)
             label = f"{spec} = {commit[:7]}" if not commit.startswith(spec) else commit[:7]
         sides[side] = (label, exes, cwd)
+    benches = list(sides["old"][1])
+    if sorted(benches) != sorted(sides["new"][1]):
+        raise Failure(f"old has benches {benches}, new {list(sides['new'][1])}")
     if args.build_only:
         for side, (label, exes, _) in sides.items():
             print(f"{side} ({label}): " + ", ".join(str(e) for e in exes.values()))
@@ -382,7 +419,7 @@ def main(argv):
     rundir.mkdir(parents=True)
     command = "python3 benches/compare.py " + " ".join(argv)
     result = {"command": command, "started": utc(), "old": sides["old"][0],
-              "new": sides["new"][0], "rounds": []}
+              "new": sides["new"][0], "benches": benches, "rounds": []}
     print(f"runs in {rundir}", file=sys.stderr)
     for rnd in range(1, args.rounds + 1):
         entry = {"old": {}, "new": {}, "wall": {}, "cpu": {}, "load": {}}

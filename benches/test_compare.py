@@ -43,7 +43,10 @@ def write_bench(home, full_id, folder, median, baseline_median=None):
         est = json.loads(json.dumps(ESTIMATES))
         est["median"]["point_estimate"] = value
         (d / "estimates.json").write_text(json.dumps(est))
-        (d / "sample.json").write_text('{"sampling_mode":"Flat","iters":[1.0],"times":[1.0]}')
+        # Three samples of 2, 4 and 6 iterations; the second is the fastest per iteration.
+        (d / "sample.json").write_text(json.dumps({
+            "sampling_mode": "Linear", "iters": [2.0, 4.0, 6.0],
+            "times": [2 * value * 1.1, 4 * value * 0.9, 6 * value]}))
 
 
 class ReadMedians(unittest.TestCase):
@@ -53,20 +56,25 @@ class ReadMedians(unittest.TestCase):
                         "anchor-orange_767x575_aa1_plain_t2", 12.5e6, baseline_median=99e6)
             write_bench(home, "sphere4M/1280x1024/aa4/t2", "sphere4M_1280x1024_aa4_t2", 2.5e9)
             (Path(home) / "report").mkdir()  # criterion's HTML folder: no benchmark.json
-            got = compare.read_medians(home)
-        self.assertEqual(got, {"anchor-orange/767x575/aa1/plain/t2": 12.5e6,
-                               "sphere4M/1280x1024/aa4/t2": 2.5e9})
+            got = compare.read_stats(home)
+        self.assertEqual(sorted(got), ["anchor-orange/767x575/aa1/plain/t2",
+                                       "sphere4M/1280x1024/aa4/t2"])
+        self.assertEqual(got["anchor-orange/767x575/aa1/plain/t2"]["median"], 12.5e6)
+        self.assertAlmostEqual(got["anchor-orange/767x575/aa1/plain/t2"]["min"], 12.5e6 * 0.9)
+        self.assertEqual(got["sphere4M/1280x1024/aa4/t2"]["median"], 2.5e9)
 
     def test_real_estimates_median(self):
         with tempfile.TemporaryDirectory() as home:
             write_bench(home, "orange_bump/c_compiled_baseline",
                         "orange_bump/c_compiled_baseline", 7016.713130446624)
-            got = compare.read_medians(home)
-        self.assertEqual(got, {"orange_bump/c_compiled_baseline": 7016.713130446624})
+            (Path(home) / "orange_bump/c_compiled_baseline/new/sample.json").unlink()
+            got = compare.read_stats(home)
+        self.assertEqual(got, {"orange_bump/c_compiled_baseline": {
+            "median": 7016.713130446624, "min": None}})
 
     def test_empty_home_reads_nothing(self):
         with tempfile.TemporaryDirectory() as home:
-            self.assertEqual(compare.read_medians(home), {})
+            self.assertEqual(compare.read_stats(home), {})
 
 
 class CargoMessages(unittest.TestCase):
@@ -87,12 +95,18 @@ class CargoMessages(unittest.TestCase):
             compare.bench_executables(lines, ["frame", "texfn"])
 
 
+def st(median, fastest=None):
+    return {"median": median, "min": fastest}
+
+
 class Summary(unittest.TestCase):
     def test_ratios_per_round_and_their_median(self):
         rounds = [
-            {"old": {"a/1280": 100.0, "a/767": 10.0}, "new": {"a/1280": 90.0, "a/767": 11.0}},
-            {"old": {"a/1280": 120.0, "a/767": 10.0}, "new": {"a/1280": 96.0, "a/767": 9.0}},
-            {"old": {"a/1280": 80.0, "a/767": 12.0}, "new": {"a/1280": 76.0}},
+            {"old": {"a/1280": st(100.0), "a/767": st(10.0)},
+             "new": {"a/1280": st(90.0), "a/767": st(11.0)}},
+            {"old": {"a/1280": st(120.0), "a/767": st(10.0)},
+             "new": {"a/1280": st(96.0), "a/767": st(9.0)}},
+            {"old": {"a/1280": st(80.0), "a/767": st(12.0)}, "new": {"a/1280": st(76.0)}},
         ]
         rows = compare.summarise(rounds)
         self.assertEqual([r["id"] for r in rows], ["a/767", "a/1280"])  # natural order
@@ -106,9 +120,11 @@ class Summary(unittest.TestCase):
         self.assertAlmostEqual(a767["ratio"], 1.0)
         self.assertEqual(a767["old"], 10.0)
         self.assertEqual(a767["new"], 10.0)
+        # Without sample.json there is no fastest sample: no ratio, not a zero.
+        self.assertEqual(compare.summarise(rounds, "min")[0]["ratio"], None)
 
     def test_markdown_table(self):
-        rows = compare.summarise([{"old": {"x/aa1": 2.5e6}, "new": {"x/aa1": 2.0e6}}])
+        rows = compare.summarise([{"old": {"x/aa1": st(2.5e6)}, "new": {"x/aa1": st(2.0e6)}}])
         text = compare.markdown(rows, "a875e92", "main")
         self.assertEqual(text.splitlines()[2], "| x/aa1 | 2.5 ms | 2 ms | 0.800 | **0.800** |")
 
@@ -117,10 +133,12 @@ class Summary(unittest.TestCase):
             "command": "python3 benches/compare.py a875e92 main", "started": "2026-12-20 22:00",
             "ended": "2026-12-20 22:07", "old": "a875e92", "new": "main = 1234567",
             "rounds": [
-                {"old": {"x": 4e6}, "new": {"x": 3e6}, "wall": {"old": 60.0, "new": 60.0},
-                 "cpu": {"old": 90.0, "new": 90.0}, "load": {"old": 1.25, "new": 1.5}},
-                {"old": {"x": 5e6}, "new": {"x": 4e6}, "wall": {"old": 60.0, "new": 60.0},
-                 "cpu": {"old": 90.0, "new": 90.0}, "load": {"old": 1.0, "new": 2.0}},
+                {"old": {"x": st(4e6, 3e6)}, "new": {"x": st(3e6, 3e6)},
+                 "wall": {"old": 60.0, "new": 60.0}, "cpu": {"old": 90.0, "new": 90.0},
+                 "load": {"old": 1.25, "new": 1.5}},
+                {"old": {"x": st(5e6, 4e6)}, "new": {"x": st(4e6, 2e6)},
+                 "wall": {"old": 60.0, "new": 60.0}, "cpu": {"old": 90.0, "new": 90.0},
+                 "load": {"old": 1.0, "new": 2.0}},
             ],
         }
         text = compare.report(result)
@@ -128,6 +146,22 @@ class Summary(unittest.TestCase):
                       "(6.0 min of CPU)", text)
         self.assertIn("r1 1.2 / 1.5; r2 1.0 / 2.0", text)
         self.assertIn("| x | 4.5 ms | 3.5 ms | 0.750, 0.800 | **0.775** |", text)
+        self.assertIn("| what | fastest old (a875e92) | fastest new (main = 1234567) |", text)
+        self.assertIn("| x | 3.5 ms | 2.5 ms | 1.000, 0.500 | **0.750** |", text)
+
+    def test_report_reads_the_runs_folders_again(self):
+        with tempfile.TemporaryDirectory() as rundir:
+            rundir = Path(rundir)
+            for side, median in (("old", 20e6), ("new", 15e6)):
+                write_bench(rundir / f"{side}-r1" / "frame", "a/767x575/aa1/plain/t2",
+                            "a_767x575_aa1_plain_t2", median)
+            result = {"command": "c", "started": "s", "ended": "e", "old": "o", "new": "n",
+                      "rounds": [{"old": {}, "new": {}, "wall": {"old": 1, "new": 1},
+                                  "load": {"old": 1, "new": 1}}]}
+            text = compare.report(result, rundir)
+        self.assertIn("| a/767x575/aa1/plain/t2 | 20 ms | 15 ms | 0.750 | **0.750** |", text)
+        self.assertIn("| a/767x575/aa1/plain/t2 | 18 ms | 13.5 ms | 0.750 | **0.750** |", text)
+        self.assertNotIn("min of CPU", text)
 
     def test_times(self):
         self.assertEqual(compare.fmt_time(12_345_678.0), "12.3 ms")
