@@ -4,7 +4,9 @@
 On a shared or noisy machine criterion medians move by 20 % between runs, so a median of
 "before" measured on Monday against "after" measured on Tuesday says little. This script
 builds the criterion bench executables of two git revisions (or takes two already-built
-ones), runs them alternately on a criterion filter (old, new, old, new, ... for N rounds),
+ones), runs them alternately on a criterion filter (by default old, new, new, old, old,
+new, ... for N rounds: a load that rises or falls during the whole run then favours
+neither side; `--order alternate` for old, new, old, new),
 each run with its own CRITERION_HOME so that nothing is compared with or overwritten by
 another run, reads every run's medians from criterion's `new/estimates.json` files and prints
 a markdown table: median old, median new, new/old per round, the median of those ratios.
@@ -340,7 +342,8 @@ def report(result, rundir=None):
         cpus = sum(r["cpu"][s] for r in result["rounds"] for s in ("old", "new"))
         cpu = f" ({cpus / 60:.1f} min of CPU)"
     head = (
-        f"`{result['command']}` — {len(result['rounds'])} rounds, "
+        f"`{result['command']}` — {len(result['rounds'])} rounds "
+        f"({result.get('order', 'alternate')} order), "
         f"{result['started']}–{result['ended']} UTC, {walls / 60:.1f} min of runs{cpu}; "
         f"load average (1 min) at each run's start, old / new: {loads}. Criterion "
         f"medians per iteration; the ratios pair each round's old and new run."
@@ -371,8 +374,8 @@ def main(argv):
     p.add_argument("--filter", default=ISSUE15_FILTER,
                    help="criterion's regex on the ids (default: issue 15's rows of frame.rs)")
     p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--order", choices=["alternate", "abba"], default="alternate",
-                   help="alternate: old then new every round; abba: new first in even rounds")
+    p.add_argument("--order", choices=["abba", "alternate"], default="abba",
+                   help="abba (default): new first in even rounds; alternate: old first always")
     p.add_argument("--warm-up-time", type=float, default=0.3, help="s (criterion option)")
     p.add_argument("--measurement-time", type=float, default=1.0, help="s (criterion option)")
     p.add_argument("--sample-size", type=int, default=10, help="criterion's, at least 10")
@@ -419,7 +422,7 @@ def main(argv):
     rundir.mkdir(parents=True)
     command = "python3 benches/compare.py " + " ".join(argv)
     result = {"command": command, "started": utc(), "old": sides["old"][0],
-              "new": sides["new"][0], "benches": benches, "rounds": []}
+              "new": sides["new"][0], "benches": benches, "order": args.order, "rounds": []}
     print(f"runs in {rundir}", file=sys.stderr)
     for rnd in range(1, args.rounds + 1):
         entry = {"old": {}, "new": {}, "wall": {}, "cpu": {}, "load": {}}

@@ -142,7 +142,7 @@ class Summary(unittest.TestCase):
             ],
         }
         text = compare.report(result)
-        self.assertIn("2 rounds, 2026-12-20 22:00–2026-12-20 22:07 UTC, 4.0 min of runs "
+        self.assertIn("2 rounds (alternate order), 2026-12-20 22:00–2026-12-20 22:07 UTC, 4.0 min of runs "
                       "(6.0 min of CPU)", text)
         self.assertIn("r1 1.2 / 1.5; r2 1.0 / 2.0", text)
         self.assertIn("| x | 4.5 ms | 3.5 ms | 0.750, 0.800 | **0.775** |", text)
@@ -162,6 +162,12 @@ class Summary(unittest.TestCase):
         self.assertIn("| a/767x575/aa1/plain/t2 | 20 ms | 15 ms | 0.750 | **0.750** |", text)
         self.assertIn("| a/767x575/aa1/plain/t2 | 18 ms | 13.5 ms | 0.750 | **0.750** |", text)
         self.assertNotIn("min of CPU", text)
+
+    def test_abba_order(self):
+        self.assertEqual([compare.order(r, "abba") for r in (1, 2, 3)],
+                         [("old", "new"), ("new", "old"), ("old", "new")])
+        self.assertEqual([compare.order(r, "alternate") for r in (1, 2)],
+                         [("old", "new"), ("old", "new")])
 
     def test_times(self):
         self.assertEqual(compare.fmt_time(12_345_678.0), "12.3 ms")
