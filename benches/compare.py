@@ -39,6 +39,7 @@ import json
 import os
 import re
 import resource
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -342,7 +343,7 @@ def report(result, rundir=None):
         cpus = sum(r["cpu"][s] for r in result["rounds"] for s in ("old", "new"))
         cpu = f" ({cpus / 60:.1f} min of CPU)"
     head = (
-        f"`{result['command']}` — {len(result['rounds'])} rounds "
+        f"`{result['command']}` — {len(result['rounds'])} round(s) "
         f"({result.get('order', 'alternate')} order), "
         f"{result['started']}–{result['ended']} UTC, {walls / 60:.1f} min of runs{cpu}; "
         f"load average (1 min) at each run's start, old / new: {loads}. Criterion "
@@ -420,7 +421,7 @@ def main(argv):
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     rundir = work / "runs" / stamp
     rundir.mkdir(parents=True)
-    command = "python3 benches/compare.py " + " ".join(argv)
+    command = "python3 benches/compare.py " + shlex.join(argv)
     result = {"command": command, "started": utc(), "old": sides["old"][0],
               "new": sides["new"][0], "benches": benches, "order": args.order, "rounds": []}
     print(f"runs in {rundir}", file=sys.stderr)

@@ -142,7 +142,7 @@ class Summary(unittest.TestCase):
             ],
         }
         text = compare.report(result)
-        self.assertIn("2 rounds (alternate order), 2026-12-20 22:00–2026-12-20 22:07 UTC, 4.0 min of runs "
+        self.assertIn("2 round(s) (alternate order), 2026-12-20 22:00–2026-12-20 22:07 UTC, 4.0 min of runs "
                       "(6.0 min of CPU)", text)
         self.assertIn("r1 1.2 / 1.5; r2 1.0 / 2.0", text)
         self.assertIn("| x | 4.5 ms | 3.5 ms | 0.750, 0.800 | **0.775** |", text)
