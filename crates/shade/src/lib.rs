@@ -122,6 +122,7 @@ pub mod lower;
 pub mod opt;
 pub mod regalloc;
 pub mod simd;
+mod simd256;
 pub mod vm;
 mod vm256;
 

@@ -312,10 +312,10 @@ pub fn int_div(a: f32x8, b: f32x8) -> f32x8 {
 
 /// The report's `Has` table in f32, and the same entries in the order the Y and Z lookups walk
 /// them (`HAS_Y[k] = Has(y(k))`, `HAS_Z[k] = Has(z(k))`), so each lookup is one load.
-struct HasTables {
-    x: [f32; 32],
-    y: [f32; 32],
-    z: [f32; 32],
+pub(crate) struct HasTables {
+    pub(crate) x: [f32; 32],
+    pub(crate) y: [f32; 32],
+    pub(crate) z: [f32; 32],
 }
 
 const fn has_tables() -> HasTables {
@@ -335,7 +335,8 @@ const fn has_tables() -> HasTables {
     t
 }
 
-static HAS_T: HasTables = has_tables();
+/// The tables (also read by simd256.rs's Hasard).
+pub(crate) static HAS_T: HasTables = has_tables();
 
 /// Cell of one scaled coordinate: (cell number mod 32 as i32, fraction). Non-finite input gives
 /// a NaN fraction (which propagates) and cell 0.

@@ -19,11 +19,12 @@
 //! inside `#[target_feature(enable = "avx2")]` for machines with AVX2 (picked at run time by
 //! `is_x86_feature_detected!("avx2")`, cached, through [`Isa::detect`]). In that second copy
 //! the common instructions — arithmetic, comparisons, masks, `Select`, the multiply-add,
-//! `exp`, `SkipIfNone` and `CheckFinite` — run on 256-bit registers (vm256.rs, one instruction
-//! where `wide`'s baseline code has two; callgrind: photo 22's frame 2.25 → 1.35 G
-//! instructions, benches/llvmpipe.md "Session 7, texture functions"); the rest is `wide`'s
-//! code with SSE4.1's rounding (`floor`, `ceil` in one instruction instead of a call per lane)
-//! and Hasard's table reads as AVX2 gathers (`simd::hasard_r`). (Session 3 measured `wide`'s
+//! `exp`, `sin`, `cos`, Hasard (with AVX2 gathers), `SkipIfNone` and `CheckFinite` — run on
+//! 256-bit registers (vm256.rs, simd256.rs: one instruction where `wide`'s baseline code has
+//! two; callgrind: photo 22's frame 2.25 → 1.35 G instructions, benches/llvmpipe.md "Session
+//! 7, texture functions"; photo 20's bump, "Session 8, texture functions"); the rest is
+//! `wide`'s code with SSE4.1's rounding (`floor`, `ceil` in one instruction instead of a call
+//! per lane). (Session 3 measured `wide`'s
 //! SSE code re-encoded as VEX slower on the sine-heavy table wood, 20.5 against 18.6 ns per
 //! point, on a loaded machine; with the 256-bit instructions the copy is compiled for AVX2.)
 //! Both copies perform the same IEEE operations in the same order (no fused multiply-add), so

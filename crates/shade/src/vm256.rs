@@ -9,7 +9,9 @@
 //! signalling flavour changes no result); `Neg` flips the sign bit, `Abs` clears it, `Not`,
 //! `And`, `Or` and `Select` are bitwise as `wide`'s baseline code is (`Select` as its
 //! `n ^ ((n ^ y) & mask)`, whatever the mask's bits); the multiply-add is a multiply then an
-//! add (no FMA). Tested against the baseline copy (tests.rs, `baseline_and_avx2_copies…`).
+//! add (no FMA). `exp` is simd.rs's `exp_chunks_avx2`; `sin`, `cos` and Hasard simd256.rs's,
+//! each one call per instruction over the chunks. Tested against the baseline copy (tests.rs,
+//! `baseline_and_avx2_copies…`).
 //! An instruction this file does not take, or a check that finds a fault, goes to vm.rs's own
 //! code, which does the same work and reports the fault.
 
@@ -103,6 +105,16 @@ pub(crate) unsafe fn step(
                     p.add(d as usize * CHUNKS),
                     n,
                 ),
+                UnOp::Sin => crate::simd256::sin_cos_chunks_avx2::<false>(
+                    p.add(a as usize * CHUNKS),
+                    p.add(d as usize * CHUNKS),
+                    n,
+                ),
+                UnOp::Cos => crate::simd256::sin_cos_chunks_avx2::<true>(
+                    p.add(a as usize * CHUNKS),
+                    p.add(d as usize * CHUNKS),
+                    n,
+                ),
                 _ => return None,
             },
             Inst::Bin { op, d, a, b } => match op {
@@ -141,6 +153,14 @@ pub(crate) unsafe fn step(
                 }),
                 _ => return None,
             },
+            Inst::Hasard { d, x, y, z, rep } => crate::simd256::hasard_chunks_avx2(
+                p.add(x as usize * CHUNKS),
+                p.add(y as usize * CHUNKS),
+                p.add(z as usize * CHUNKS),
+                p.add(rep as usize * CHUNKS),
+                p.add(d as usize * CHUNKS),
+                n,
+            ),
             Inst::SkipIfNone { mask, to } => {
                 let mut acc = _mm256_setzero_ps();
                 each!(|k| acc = _mm256_or_ps(acc, ld(mask, k)));
