@@ -3,7 +3,8 @@
 //! coordinates of the four offset points P ± ΔU·U, P ± ΔV·V, one structure-of-arrays height
 //! call (`TextureFns::bump_soa`) per block of [`BLOCK`] fragments of one figure in a band,
 //! then the perturbed normals. The lane code is compiled twice, for the baseline target and
-//! with `avx2,fma` (picked at run time; measured no faster or slower than an SSE4.1 copy).
+//! with `avx2,fma` (picked at run time; measured no faster or slower than an SSE4.1 copy);
+//! in the AVX2 copy the offsets stage is bump/avx.rs's, on 256-bit registers with gathers.
 //!
 //! Lanes are independent (no operation mixes them, no fused multiply-add), so a fragment's
 //! result does not depend on which lane or chunk it falls in, nor on which copy runs. The
@@ -22,6 +23,9 @@ use glam::{Affine3A, Vec3};
 use soltex_noise::lanes;
 use soltex_scene::{Scene, TextureFns, TextureSpace};
 use wide::{f32x8, i32x8};
+
+#[cfg(target_arch = "x86_64")]
+mod avx;
 
 /// Fragments per chunk (the lane count).
 const L: usize = 8;
@@ -374,6 +378,10 @@ unsafe fn stage_avx2(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage
 #[inline(always)]
 fn stage_body<const ROUND: bool>(r: &Run, frags: &mut [Frag], sc: &mut Scratch, stage: Stage) {
     match stage {
+        // The AVX2 copy's offsets on 256-bit registers (bump/avx.rs, the same bits).
+        #[cfg(target_arch = "x86_64")]
+        // Safety: the `ROUND` copy runs only inside `stage_avx2`, on a CPU with AVX2.
+        Stage::Offsets if ROUND => unsafe { avx::offsets(r, frags, sc) },
         Stage::Offsets => offsets::<ROUND>(r, frags, sc),
         Stage::Table(t) => table_heights::<ROUND>(t, sc),
         Stage::Normals => normals(r, frags, sc),
@@ -603,12 +611,22 @@ mod tests {
 
     /// Runs the offsets and normals of one block in the copy `avx2` (baseline when false).
     fn run_copy(frags: &mut [Frag], run: &[u32], ts: &TextureSpace, avx2: bool) -> Scratch {
+        run_copy_with(frags, run, ts, avx2, None)
+    }
+
+    fn run_copy_with(
+        frags: &mut [Frag],
+        run: &[u32],
+        ts: &TextureSpace,
+        avx2: bool,
+        footprint: Option<(Vec3, Vec3)>,
+    ) -> Scratch {
         let map = TexMap::new(ts);
         let scale = box_side_in_world(ts);
         let r = Run {
             surfs: &Surfs::default(),
             run,
-            footprint: None,
+            footprint,
             map: &map,
             dmin: f32x8::splat(1e-6 * scale),
             dmax: f32x8::splat(scale),
@@ -688,22 +706,44 @@ mod tests {
             return; // Nothing to compare on this CPU.
         }
         let ts = space();
-        let base = fragments(101);
-        let run: Vec<u32> = (0..base.len() as u32).rev().collect();
-        let (mut a, mut b) = (base.clone(), base);
-        let (sa, sb) = (
-            run_copy(&mut a, &run, &ts, false),
-            run_copy(&mut b, &run, &ts, true),
-        );
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&sa.x), bits(&sb.x));
-        assert_eq!(bits(&sa.y), bits(&sb.y));
-        assert_eq!(bits(&sa.z), bits(&sb.z));
-        for (fa, fb) in a.iter().zip(&b) {
-            assert_eq!(
-                fa.ns.to_array().map(f32::to_bits),
-                fb.ns.to_array().map(f32::to_bits)
-            );
+        // Points spread in and far out of the box (chunks of mixed wraps), points near its
+        // centre (chunks wholly inside), a short last chunk; each with the fragments' own
+        // derivatives and with a per-figure footprint.
+        let mut sets = vec![fragments(101), fragments(1003)];
+        let mut near = fragments(517);
+        let centre = ts
+            .init_from_world
+            .inverse()
+            .transform_point3(ts.min + ts.extent * 0.5);
+        for f in &mut near {
+            f.p = centre + f.p * 0.05;
+        }
+        sets.push(near);
+        let mut huge = fragments(64);
+        for (i, f) in huge.iter_mut().enumerate() {
+            f.p *= [1e6, 1e30, f32::INFINITY, 1.0][i % 4];
+        }
+        sets.push(huge);
+        let foot = Some((Vec3::new(0.3, -0.1, 0.2), Vec3::new(-0.05, 0.25, 0.1)));
+        for base in sets {
+            for footprint in [None, foot] {
+                let run: Vec<u32> = (0..base.len() as u32).rev().collect();
+                let (mut a, mut b) = (base.clone(), base.clone());
+                let (sa, sb) = (
+                    run_copy_with(&mut a, &run, &ts, false, footprint),
+                    run_copy_with(&mut b, &run, &ts, true, footprint),
+                );
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&sa.x), bits(&sb.x));
+                assert_eq!(bits(&sa.y), bits(&sb.y));
+                assert_eq!(bits(&sa.z), bits(&sb.z));
+                for (fa, fb) in a.iter().zip(&b) {
+                    assert_eq!(
+                        fa.ns.to_array().map(f32::to_bits),
+                        fb.ns.to_array().map(f32::to_bits)
+                    );
+                }
+            }
         }
     }
 

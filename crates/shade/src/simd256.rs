@@ -55,7 +55,11 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
     #[allow(clippy::excessive_precision)]
     let dp3 = 3.77489497744594108E-8_f32 * 2.0;
     #[allow(clippy::excessive_precision)]
-    let (p0s, p1s, p2s) = (-1.6666654611E-1_f32, 8.3321608736E-3_f32, -1.9515295891E-4_f32);
+    let (p0s, p1s, p2s) = (
+        -1.6666654611E-1_f32,
+        8.3321608736E-3_f32,
+        -1.9515295891E-4_f32,
+    );
     #[allow(clippy::excessive_precision)]
     let (p0c, p1c, p2c) = (
         4.166664568298827E-2_f32,
@@ -87,7 +91,10 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
     let x4 = mul(x2, x2);
     // polynomial_2!(x2, …) = x4·P2 + (x2·P1 + P0).
     let s = add(
-        mul(add(mul(x4, c(p2s)), add(mul(x2, c(p1s)), c(p0s))), mul(x, x2)),
+        mul(
+            add(mul(x4, c(p2s)), add(mul(x2, c(p1s)), c(p0s))),
+            mul(x, x2),
+        ),
         x,
     );
     let co = add(
@@ -175,7 +182,12 @@ fn hasard256(x: __m256, y: __m256, z: __m256, rep: __m256) -> __m256 {
     let (y0, dy) = cell(mul(y, s));
     let (z0, dz) = cell(mul(z, s));
     let t = &crate::simd::HAS_T;
-    let next = |k: __m256i| _mm256_and_si256(_mm256_add_epi32(k, _mm256_set1_epi32(1)), _mm256_set1_epi32(31));
+    let next = |k: __m256i| {
+        _mm256_and_si256(
+            _mm256_add_epi32(k, _mm256_set1_epi32(1)),
+            _mm256_set1_epi32(31),
+        )
+    };
     // Safety: every index is in 0..32 (masked above) and each table has 32 entries.
     let g = |tab: &[f32; 32], k: __m256i| unsafe { _mm256_i32gather_ps::<4>(tab.as_ptr(), k) };
     let (hx0, hx1) = (g(&t.x, x0), g(&t.x, next(x0)));
@@ -231,9 +243,17 @@ mod tests {
                 for l in 0..8 {
                     let x = buf[k].to_array()[l];
                     let (a, b) = (ws.to_array()[l], s[k].to_array()[l]);
-                    assert!(same(a, b), "sin({x:e}) [{:#x}]: wide {a:e}, avx2 {b:e}", x.to_bits());
+                    assert!(
+                        same(a, b),
+                        "sin({x:e}) [{:#x}]: wide {a:e}, avx2 {b:e}",
+                        x.to_bits()
+                    );
                     let (a, b) = (wc.to_array()[l], c[k].to_array()[l]);
-                    assert!(same(a, b), "cos({x:e}) [{:#x}]: wide {a:e}, avx2 {b:e}", x.to_bits());
+                    assert!(
+                        same(a, b),
+                        "cos({x:e}) [{:#x}]: wide {a:e}, avx2 {b:e}",
+                        x.to_bits()
+                    );
                 }
             }
         };
@@ -295,7 +315,12 @@ mod tests {
         ];
         for k in 0..200 {
             let v = k as f32 * q;
-            specials.extend([v, -v, f32::from_bits(v.to_bits() + 1), f32::from_bits(v.to_bits().wrapping_sub(1))]);
+            specials.extend([
+                v,
+                -v,
+                f32::from_bits(v.to_bits() + 1),
+                f32::from_bits(v.to_bits().wrapping_sub(1)),
+            ]);
         }
         let sweep = (0..400_000).map(|k| -1000.0 + 2000.0 * k as f32 / 400_000.0);
         let random: Vec<f32> = (0..100_000).map(|_| g.range(-1e6, 1e6)).collect();
@@ -369,7 +394,9 @@ mod tests {
             }
             for ch in cols[3].iter_mut().take(n) {
                 *ch = if round % 3 == 0 {
-                    f32x8::new(std::array::from_fn(|_| reps[g.bits() as usize % reps.len()]))
+                    f32x8::new(std::array::from_fn(|_| {
+                        reps[g.bits() as usize % reps.len()]
+                    }))
                 } else {
                     f32x8::splat(reps[round % reps.len()])
                 };

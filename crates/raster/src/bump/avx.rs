@@ -1,0 +1,379 @@
+//! The bump step's offsets stage (`bump::offsets`) on 256-bit AVX registers, for the AVX2
+//! copy: the tangent frames, steps and the four offset points' texture coordinates of eight
+//! fragments a chunk, with the fragments' P, N, dP/dx, dP/dy read by AVX2 gathers. Owns
+//! nothing else; the baseline copy, the heights and the normals stay in bump.rs.
+//!
+//! `wide::f32x8` in a baseline build is two SSE halves even inside a `#[target_feature]`
+//! function, so bump.rs's lane code runs every operation twice (callgrind, photo 20 at aa 4:
+//! the offsets stage 55.6 M instructions, 1 515 a chunk). Here each is one instruction on one
+//! register and is the same IEEE operation in the same order as bump.rs's (`wide`'s
+//! `max`/`min` with a non-NaN right operand are `maxps`/`minps`, its selects are bit blends
+//! of whole-lane masks, `f32::floor` is `roundps`; no fused multiply-add), so the same bits
+//! (bump.rs's test `avx2_copy_gives_the_same_bits_as_the_baseline` compares the two copies).
+//! The rare lanes that take a scalar path there take the same scalar code here.
+
+use super::{Chunk, L, Run, Scratch, V3};
+use crate::band::Frag;
+use crate::texspace::FACE_TOLERANCE;
+use core::arch::x86_64::*;
+use glam::Vec3;
+use wide::f32x8;
+
+type F = __m256;
+
+/// Three coordinates of eight vectors, on 256-bit registers (bump.rs's `V3`).
+#[derive(Clone, Copy)]
+struct W3 {
+    x: F,
+    y: F,
+    z: F,
+}
+
+// Safety (every intrinsic below): these functions are inlined only into `offsets`, whose
+// contract is that it runs inside bump.rs's `stage_avx2` (`#[target_feature(enable =
+// "avx2,fma")]`, called when the CPU has both); no fused multiply-add is written.
+#[inline(always)]
+fn splat(v: f32) -> F {
+    unsafe { _mm256_set1_ps(v) }
+}
+#[inline(always)]
+fn add(a: F, b: F) -> F {
+    unsafe { _mm256_add_ps(a, b) }
+}
+#[inline(always)]
+fn sub(a: F, b: F) -> F {
+    unsafe { _mm256_sub_ps(a, b) }
+}
+#[inline(always)]
+fn mul(a: F, b: F) -> F {
+    unsafe { _mm256_mul_ps(a, b) }
+}
+#[inline(always)]
+fn and(a: F, b: F) -> F {
+    unsafe { _mm256_and_ps(a, b) }
+}
+#[inline(always)]
+fn or(a: F, b: F) -> F {
+    unsafe { _mm256_or_ps(a, b) }
+}
+/// `wide`'s `a.max(b)` for a `b` that is not NaN.
+#[inline(always)]
+fn max(a: F, b: F) -> F {
+    unsafe { _mm256_max_ps(a, b) }
+}
+/// `wide`'s `a.min(b)` for a `b` that is not NaN.
+#[inline(always)]
+fn min(a: F, b: F) -> F {
+    unsafe { _mm256_min_ps(a, b) }
+}
+#[inline(always)]
+fn le(a: F, b: F) -> F {
+    unsafe { _mm256_cmp_ps::<_CMP_LE_OS>(a, b) }
+}
+#[inline(always)]
+fn lt(a: F, b: F) -> F {
+    unsafe { _mm256_cmp_ps::<_CMP_LT_OS>(a, b) }
+}
+#[inline(always)]
+fn eq(a: F, b: F) -> F {
+    unsafe { _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b) }
+}
+/// `m.select(a, b)` for a mask of whole lanes.
+#[inline(always)]
+fn sel(m: F, a: F, b: F) -> F {
+    unsafe { _mm256_blendv_ps(b, a, m) }
+}
+#[inline(always)]
+fn bits(m: F) -> i32 {
+    unsafe { _mm256_movemask_ps(m) }
+}
+#[inline(always)]
+fn abs(v: F) -> F {
+    unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), v) }
+}
+/// bump.rs's `finite`: |v| < ∞.
+#[inline(always)]
+fn finite(v: F) -> F {
+    lt(abs(v), splat(f32::INFINITY))
+}
+#[inline(always)]
+fn to_wide(v: F) -> f32x8 {
+    let mut a = [0.0f32; L];
+    // Safety: eight f32 are stored into an array of eight.
+    unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) };
+    f32x8::from(a)
+}
+#[inline(always)]
+fn from_wide(v: f32x8) -> F {
+    // Safety: eight f32 are loaded from an array of eight.
+    unsafe { _mm256_loadu_ps(v.as_array().as_ptr()) }
+}
+
+impl W3 {
+    #[inline(always)]
+    fn splat(v: Vec3) -> W3 {
+        W3 {
+            x: splat(v.x),
+            y: splat(v.y),
+            z: splat(v.z),
+        }
+    }
+    #[inline(always)]
+    fn from_v3(v: V3) -> W3 {
+        W3 {
+            x: from_wide(v.x),
+            y: from_wide(v.y),
+            z: from_wide(v.z),
+        }
+    }
+    #[inline(always)]
+    fn to_v3(self) -> V3 {
+        V3 {
+            x: to_wide(self.x),
+            y: to_wide(self.y),
+            z: to_wide(self.z),
+        }
+    }
+    /// As `V3::dot`: (x·x' + y·y') + z·z'.
+    #[inline(always)]
+    fn dot(self, o: W3) -> F {
+        add(add(mul(self.x, o.x), mul(self.y, o.y)), mul(self.z, o.z))
+    }
+    /// As `V3::cross`.
+    #[inline(always)]
+    fn cross(self, o: W3) -> W3 {
+        W3 {
+            x: sub(mul(self.y, o.z), mul(o.y, self.z)),
+            y: sub(mul(self.z, o.x), mul(o.z, self.x)),
+            z: sub(mul(self.x, o.y), mul(o.x, self.y)),
+        }
+    }
+    #[inline(always)]
+    fn scale(self, s: F) -> W3 {
+        W3 {
+            x: mul(self.x, s),
+            y: mul(self.y, s),
+            z: mul(self.z, s),
+        }
+    }
+    #[inline(always)]
+    fn add(self, o: W3) -> W3 {
+        W3 {
+            x: add(self.x, o.x),
+            y: add(self.y, o.y),
+            z: add(self.z, o.z),
+        }
+    }
+    #[inline(always)]
+    fn sub(self, o: W3) -> W3 {
+        W3 {
+            x: sub(self.x, o.x),
+            y: sub(self.y, o.y),
+            z: sub(self.z, o.z),
+        }
+    }
+    /// As `V3::try_normalize`.
+    #[inline(always)]
+    fn try_normalize(self) -> (W3, F) {
+        // Safety: as above.
+        let rcp = unsafe { _mm256_div_ps(splat(1.0), _mm256_sqrt_ps(self.dot(self))) };
+        let ok = and(finite(rcp), lt(splat(0.0), rcp));
+        (self.scale(rcp), ok)
+    }
+}
+
+/// The chunk's `Vec3` field at byte offset `off` of each fragment `idx[l]`: AVX2 gathers
+/// when every index is in `frags` and the element offsets fit an i32, else bump.rs's
+/// checked loads (which fail as they do there on a bad index).
+#[inline(always)]
+fn gather(frags: &[Frag], idx: &[usize; L], off: usize, get: impl Fn(&Frag) -> Vec3) -> W3 {
+    const STRIDE: usize = size_of::<Frag>() / 4;
+    let fits = frags.len() < (i32::MAX as usize - 16) / STRIDE;
+    if !(fits && idx.iter().all(|&i| i < frags.len())) {
+        return W3::from_v3(V3::gather(frags, idx, get));
+    }
+    let vi: [i32; L] = idx.map(|i| (i * STRIDE + off / 4) as i32);
+    let base = frags.as_ptr().cast::<f32>();
+    // Safety: Frag's size and the field offset are multiples of 4 (f32 fields; checked
+    // below at compile time), every index is below frags.len() (just checked), so each lane
+    // reads the f32 at `base + 4·(i·STRIDE + off/4 + c)`, c < 3, inside fragment i's Vec3.
+    unsafe {
+        let v = _mm256_loadu_si256(vi.as_ptr().cast());
+        let one = _mm256_set1_epi32(1);
+        let vy = _mm256_add_epi32(v, one);
+        let vz = _mm256_add_epi32(vy, one);
+        W3 {
+            x: _mm256_i32gather_ps::<4>(base, v),
+            y: _mm256_i32gather_ps::<4>(base, vy),
+            z: _mm256_i32gather_ps::<4>(base, vz),
+        }
+    }
+}
+
+const _: () = assert!(size_of::<Frag>() % 4 == 0);
+const P_AT: usize = core::mem::offset_of!(Frag, p);
+const N_AT: usize = core::mem::offset_of!(Frag, n);
+const DPDX_AT: usize = core::mem::offset_of!(Frag, dpdx);
+const DPDY_AT: usize = core::mem::offset_of!(Frag, dpdy);
+const _: () = assert!(P_AT % 4 == 0 && N_AT % 4 == 0 && DPDX_AT % 4 == 0 && DPDY_AT % 4 == 0);
+
+/// bump.rs's `wrap::<true>` (`texture::wrap` on eight lanes).
+#[inline(always)]
+fn wrap(v: F) -> F {
+    let inside = and(
+        le(splat(-FACE_TOLERANCE), v),
+        le(v, splat(1.0 + FACE_TOLERANCE)),
+    );
+    let fin = finite(v);
+    let m = bits(inside);
+    if m == 0xFF {
+        return kept(v);
+    }
+    // Safety: as above.
+    let fl = unsafe { _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(v) };
+    let frac = sub(v, fl);
+    if m == 0 && bits(fin) == 0xFF {
+        return frac;
+    }
+    sel(inside, kept(v), sel(fin, frac, splat(0.0)))
+}
+
+/// Closures are functions of their own, compiled without AVX2 (their intrinsics then
+/// become calls): what `offsets` computes more than once is these `#[inline(always)]`
+/// functions instead.
+#[inline(always)]
+fn kept(v: F) -> F {
+    min(max(v, splat(0.0)), splat(1.0))
+}
+
+/// The linear part of the texture map (bump.rs's `TexMap::vector`).
+#[inline(always)]
+fn vector(cols: &[W3; 3], v: W3) -> W3 {
+    cols[0]
+        .scale(v.x)
+        .add(cols[1].scale(v.y))
+        .add(cols[2].scale(v.z))
+}
+
+/// bump.rs's step along `a`: twice the pixel footprint, within [dmin, dmax].
+#[inline(always)]
+fn step(dx: W3, dy: W3, a: W3, dmin: F, dmax: F) -> F {
+    let (ex, ey) = (dx.dot(a), dy.dot(a));
+    // Safety: as above.
+    let d = mul(splat(2.0), unsafe {
+        _mm256_sqrt_ps(add(mul(ex, ex), mul(ey, ey)))
+    });
+    sel(finite(d), min(max(d, dmin), dmax), dmax)
+}
+
+/// `texture::tex_coord_init` along one axis.
+#[inline(always)]
+fn coord(q: F, mn: F, inv: F) -> F {
+    wrap(mul(sub(abs(q), mn), inv))
+}
+
+/// bump.rs's `offsets`, the same results bit for bit (see the module doc).
+///
+/// # Safety
+/// The CPU must have AVX2 and the caller must be compiled with it (bump.rs's `stage_avx2`).
+#[inline(always)]
+pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
+    let run = r.run;
+    let nchunks = run.len().div_ceil(L);
+    let npts = nchunks * 4 * L;
+    for col in [&mut sc.x, &mut sc.y, &mut sc.z, &mut sc.heights] {
+        // Every element is written before it is read: only the length matters.
+        col.resize(npts, 0.0);
+    }
+    sc.chunks.clear();
+    let m = r.map;
+    let cols = [
+        W3::from_v3(m.cols[0]),
+        W3::from_v3(m.cols[1]),
+        W3::from_v3(m.cols[2]),
+    ];
+    let tr = W3::from_v3(m.translation);
+    let (mn, inv) = (W3::from_v3(m.min), W3::from_v3(m.inv_extent));
+    let (dmin, dmax) = (from_wide(r.dmin), from_wide(r.dmax));
+    let foot = match r.footprint {
+        Some((a, b)) => Some((W3::splat(a), W3::splat(b))),
+        None => None,
+    };
+    for c in 0..nchunks {
+        // The chunk's fragments; a short last chunk repeats its last fragment.
+        let idx: [usize; L] = std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)] as usize);
+        let p = gather(frags, &idx, P_AT, |f| f.p);
+        let n = gather(frags, &idx, N_AT, |f| f.n);
+        let dpdx = gather(frags, &idx, DPDX_AT, |f| f.dpdx);
+        let (dx, dy) = match foot {
+            Some(ab) => ab,
+            None => (dpdx, gather(frags, &idx, DPDY_AT, |f| f.dpdy)),
+        };
+        // The tangent Dp: dP/dx when usable, else a triangle edge.
+        let mut dp = dpdx;
+        let mut cr = dp.cross(n);
+        let d2 = dp.dot(dp);
+        let zero = splat(0.0);
+        let unusable = or(
+            le(
+                cr.dot(cr),
+                mul(splat(1e-12), max(d2, splat(f32::MIN_POSITIVE))),
+            ),
+            and(and(eq(dp.x, zero), eq(dp.y, zero)), eq(dp.z, zero)),
+        );
+        let um = bits(unusable);
+        if um != 0 {
+            let mut w = dp.to_v3();
+            for l in (0..L).filter(|&l| um & (1 << l) != 0) {
+                let e1 = r
+                    .surfs
+                    .get(frags[idx[l]].surf as usize)
+                    .map_or(Vec3::ZERO, |s| s.e1);
+                w.set_lane(l, e1);
+            }
+            dp = W3::from_v3(w);
+            cr = dp.cross(n);
+        }
+        // Report §II-1.1: U = normalize(Dp × N), V = N × U; any perpendicular when Dp × N
+        // cannot be normalised.
+        let (mut u, ok) = cr.try_normalize();
+        let okm = bits(ok);
+        if okm != 0xFF {
+            let (mut w, nn) = (u.to_v3(), n.to_v3());
+            for l in (0..L).filter(|&l| okm & (1 << l) == 0) {
+                w.set_lane(l, nn.lane(l).any_orthonormal_vector());
+            }
+            u = W3::from_v3(w);
+        }
+        let v = n.cross(u);
+        // Steps: twice the distance between two pixels, measured on the surface along U and
+        // V (report §II-1.3), from the per-pixel derivatives or the per-figure estimate.
+        let (du, dv) = (step(dx, dy, u, dmin, dmax), step(dx, dy, v, dmin, dmax));
+        // P ± ΔU·U, P ± ΔV·V in the figure's initial coordinates: P mapped once, the
+        // displacements through the linear part.
+        let q = vector(&cols, p).add(tr);
+        let (qu, qv) = (vector(&cols, u.scale(du)), vector(&cols, v.scale(dv)));
+        for (k, q) in [q.add(qu), q.sub(qu), q.add(qv), q.sub(qv)]
+            .into_iter()
+            .enumerate()
+        {
+            let at = (4 * c + k) * L;
+            for (col, t) in [
+                (&mut sc.x, coord(q.x, mn.x, inv.x)),
+                (&mut sc.y, coord(q.y, mn.y, inv.y)),
+                (&mut sc.z, coord(q.z, mn.z, inv.z)),
+            ] {
+                let dst = &mut col[at..at + L];
+                // Safety: `dst` holds eight f32.
+                unsafe { _mm256_storeu_ps(dst.as_mut_ptr(), t) };
+            }
+        }
+        sc.chunks.push(Chunk {
+            n: n.to_v3(),
+            u: u.to_v3(),
+            v: v.to_v3(),
+            du: to_wide(du),
+            dv: to_wide(dv),
+        });
+    }
+}
