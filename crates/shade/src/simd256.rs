@@ -51,6 +51,7 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
     let sel = |m, a, b| _mm256_blendv_ps(b, a, m);
     // wide's literals, as its constants write them (f32 arithmetic).
     let dp1 = 0.78515625_f32 * 2.0;
+    #[allow(clippy::excessive_precision)]
     let dp2 = 2.4187564849853515625E-4_f32 * 2.0;
     #[allow(clippy::excessive_precision)]
     let dp3 = 3.77489497744594108E-8_f32 * 2.0;

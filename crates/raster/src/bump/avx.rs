@@ -210,12 +210,17 @@ fn gather(frags: &[Frag], idx: &[usize; L], off: usize, get: impl Fn(&Frag) -> V
     }
 }
 
-const _: () = assert!(size_of::<Frag>() % 4 == 0);
+const _: () = assert!(size_of::<Frag>().is_multiple_of(4));
 const P_AT: usize = core::mem::offset_of!(Frag, p);
 const N_AT: usize = core::mem::offset_of!(Frag, n);
 const DPDX_AT: usize = core::mem::offset_of!(Frag, dpdx);
 const DPDY_AT: usize = core::mem::offset_of!(Frag, dpdy);
-const _: () = assert!(P_AT % 4 == 0 && N_AT % 4 == 0 && DPDX_AT % 4 == 0 && DPDY_AT % 4 == 0);
+const _: () = assert!(
+    P_AT.is_multiple_of(4)
+        && N_AT.is_multiple_of(4)
+        && DPDX_AT.is_multiple_of(4)
+        && DPDY_AT.is_multiple_of(4)
+);
 
 /// bump.rs's `wrap::<true>` (`texture::wrap` on eight lanes).
 #[inline(always)]
@@ -295,6 +300,8 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
     let tr = W3::from_v3(m.translation);
     let (mn, inv) = (W3::from_v3(m.min), W3::from_v3(m.inv_extent));
     let (dmin, dmax) = (from_wide(r.dmin), from_wide(r.dmax));
+    // Not `Option::map`: a closure would be compiled without AVX2 (see `kept`).
+    #[allow(clippy::manual_map)]
     let foot = match r.footprint {
         Some((a, b)) => Some((W3::splat(a), W3::splat(b))),
         None => None,
