@@ -481,6 +481,26 @@ pub fn write_unit(
     soltex_image::atomic::write_atomic(path, &bytes)
 }
 
+/// [`write_unit`], also giving the picture's 8-bit RGBA conversion (`to_rgba_image`'s) where
+/// the PNG writer made it anyway: an 8-bit PNG whose region starts at the frame's origin
+/// (the dither's key is the same). `None` otherwise (an EXR, a 16-bit PNG): the caller
+/// converts it itself if it needs it.
+pub fn write_unit_rgba8(
+    path: &Path,
+    picture: &Frame,
+    opts: &OutputOptions,
+    meta: &Meta,
+) -> Result<Option<image::RgbaImage>, soltex_image::ImageError> {
+    if Format::from_path(path)? != Format::Png || picture.origin != (meta.region.x0, meta.region.y0)
+    {
+        return write_unit(path, picture, opts, meta).map(|()| None);
+    }
+    soltex_image::atomic::check_directory(path)?;
+    let (bytes, rgba) = soltex_image::tile::encode_png_meta_rgba8(picture, opts, meta)?;
+    soltex_image::atomic::write_atomic(path, &bytes)?;
+    Ok(rgba)
+}
+
 /// Whether the frame file at `path` is up to date: it exists and carries `fingerprint` for
 /// frame `frame`, whole.
 pub fn frame_is_current(path: &Path, frame: u32, fingerprint: &str) -> bool {

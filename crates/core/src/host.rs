@@ -278,6 +278,13 @@ impl Host for RenderHost {
         };
         let (w, h) = (scene.settings.width, scene.settings.height);
         let io = |e: soltex_image::ImageError| HostError::new(ErrorKind::Io, format!("error: {e}"));
+        // A batched scene's first frame gives its contact-sheet tile, from the 8-bit picture
+        // its PNG was written from where there is one (each pixel converted once).
+        let tile_width = match (self.thumbnail_width, &self.thumbnail, pictures.as_slice()) {
+            (Some(width), None, [_]) => Some(width),
+            _ => None,
+        };
+        let mut rgba8 = None;
         for (unit, picture) in units.iter().zip(&pictures) {
             let meta = self.plan.meta(frame, w, h, unit.rect);
             match self.stdout {
@@ -294,14 +301,19 @@ impl Host for RenderHost {
                     self.streamed = Some(bytes.map_err(io)?);
                     self.streamed_any = true;
                 }
+                None if tile_width.is_some() => {
+                    rgba8 = crate::farm::write_unit_rgba8(&unit.path, picture, &output, &meta)
+                        .map_err(io)?;
+                }
                 None => crate::farm::write_unit(&unit.path, picture, &output, &meta).map_err(io)?,
             }
             self.plan.unit_done();
         }
-        if let (Some(width), None, [picture]) =
-            (self.thumbnail_width, &self.thumbnail, pictures.as_slice())
-        {
-            self.thumbnail = Some(soltex_image::thumbnail(picture, &output, width));
+        if let (Some(width), [picture]) = (tile_width, pictures.as_slice()) {
+            self.thumbnail = Some(match &rgba8 {
+                Some(rgba8) => soltex_image::thumbnail_of(rgba8, width),
+                None => soltex_image::thumbnail(picture, &output, width),
+            });
         }
         if self.verbose {
             let stages: Vec<String> = times
@@ -704,7 +716,12 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
         let (outcome, mut lines) = if args.contact_sheet_only {
             (existing_output(scene, args), Vec::new())
         } else {
-            render_one(scene, args, threads, jobs)
+            render_one(
+                scene,
+                args,
+                tail_threads(i, total, jobs, threads, args.threads),
+                jobs,
+            )
         };
         lines.push(match &outcome {
             Ok(_) => format!(
@@ -776,8 +793,8 @@ pub fn batch(args: &BatchArgs) -> Result<(), Failure> {
 /// `--threads` as given; by default one scene per core on one thread each (a frame's serial
 /// parts — the script, compiling its texture functions, the setup, encoding and writing — and
 /// the end of its bands then never leave a core idle, and one thread per frame is the least
-/// work per frame), or all cores for one scene with `--threads` alone. Never more scenes at
-/// once than there are scenes.
+/// work per frame; the last scenes take every core, see [`tail_threads`]), or all cores for
+/// one scene with `--threads` alone. Never more scenes at once than there are scenes.
 fn batch_workers(jobs: Option<usize>, threads: Option<usize>, scenes: usize) -> (usize, usize) {
     let jobs = match (jobs, threads) {
         (Some(j), _) => j.max(1),
@@ -786,6 +803,25 @@ fn batch_workers(jobs: Option<usize>, threads: Option<usize>, scenes: usize) -> 
     }
     .clamp(1, scenes.max(1));
     (jobs, threads.unwrap_or(if jobs > 1 { 1 } else { 0 }))
+}
+
+/// The threads of scene `i` of `total` when `jobs` render at once on `threads` each: the last
+/// `jobs` scenes (claimed when at most `jobs - 1` others remain) render on `jobs` threads
+/// unless `--threads` was given (`given`), so that a core whose worker finds no scene left
+/// helps with the bands of the last ones instead of waiting for them (the scenes are claimed
+/// in order; the output does not depend on the thread count).
+fn tail_threads(
+    i: usize,
+    total: usize,
+    jobs: usize,
+    threads: usize,
+    given: Option<usize>,
+) -> usize {
+    if given.is_none() && jobs > 1 && i + jobs >= total {
+        jobs
+    } else {
+        threads
+    }
 }
 
 /// What one scene of a batch gave: its caption and first frame's contact-sheet tile, or its
@@ -1008,6 +1044,19 @@ mod tests {
 
     fn paths(names: &[&str]) -> Vec<PathBuf> {
         names.iter().map(|n| Path::new("in").join(n)).collect()
+    }
+
+    #[test]
+    fn only_the_last_scenes_of_a_batch_take_every_core() {
+        // 35 scenes, 2 at once on 1 thread each: the last two on 2.
+        let t: Vec<usize> = (0..35).map(|i| tail_threads(i, 35, 2, 1, None)).collect();
+        assert_eq!(&t[..33], &[1; 33][..]);
+        assert_eq!(&t[33..], &[2, 2]);
+        // --threads given, or one scene at a time: as asked.
+        assert!((0..35).all(|i| tail_threads(i, 35, 2, 1, Some(1)) == 1));
+        assert!((0..35).all(|i| tail_threads(i, 35, 1, 0, None) == 0));
+        // Fewer scenes than workers: all of them.
+        assert_eq!(tail_threads(0, 1, 2, 1, None), 2);
     }
 
     #[test]

@@ -46,6 +46,7 @@ mod error;
 mod exr_out;
 mod font;
 mod png_out;
+mod resize;
 mod sheet;
 pub mod tile;
 pub mod transfer;
@@ -53,7 +54,7 @@ pub mod transfer;
 pub use error::ImageError;
 pub use exr_out::encode_exr;
 pub use png_out::{encode_png, encode_rgba8_png};
-pub use sheet::{contact_sheet, thumbnail, to_rgba_image};
+pub use sheet::{contact_sheet, thumbnail, thumbnail_of, to_rgba_image};
 pub use transfer::{srgb_oetf, to_rgba8, to_rgba16};
 
 use soltex_raster::Frame;

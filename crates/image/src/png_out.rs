@@ -226,6 +226,39 @@ pub fn encode_png_meta(
     encode(frame, opts, (meta.region.x0, meta.region.y0), Some(meta))
 }
 
+/// [`encode_png_meta`] for an 8-bit PNG, also giving the frame's 8-bit RGBA picture (alpha
+/// 255, as [`crate::to_rgba_image`] gives it for a frame at `frame.origin`): each row is
+/// converted once, for both (the contact sheet's tile of a batched scene is scaled from it).
+/// The PNG's bytes are [`encode_png_meta`]'s: the RGB codes of a row with alpha are those
+/// without ([`png_row`]); dithering is keyed by the region's position, as there. `None` for
+/// the picture where a 16-bit PNG is asked for (then only the PNG is encoded).
+pub fn encode_png_meta_rgba8(
+    frame: &Frame,
+    opts: &OutputOptions,
+    meta: &Meta,
+) -> Result<(Vec<u8>, Option<image::RgbaImage>), ImageError> {
+    if opts.depth != 8 {
+        return encode_png_meta(frame, opts, meta).map(|png| (png, None));
+    }
+    crate::tile::check_meta(frame, meta)?;
+    validate_frame(frame)?;
+    let origin = (meta.region.x0, meta.region.y0);
+    let mut w = PngRowWriter::new(frame.width, frame.height, opts, Some(meta))?;
+    let mut rgba = vec![0u8; frame.width as usize * frame.height as usize * 4];
+    let mut row = vec![0u8; w.row_bytes];
+    for (y, line) in rgba.chunks_exact_mut(frame.width as usize * 4).enumerate() {
+        png_row(frame, y as u32, origin, opts, true, line);
+        for (o, p) in row.chunks_exact_mut(3).zip(line.chunks_exact(4)) {
+            o.copy_from_slice(&p[..3]);
+        }
+        w.write_row_bytes(&row)?;
+    }
+    let png = w.finish()?;
+    let picture = image::RgbaImage::from_raw(frame.width, frame.height, rgba)
+        .unwrap_or_else(|| image::RgbaImage::new(frame.width, frame.height));
+    Ok((png, Some(picture)))
+}
+
 /// Encodes an 8-bit sRGB picture (e.g. a [`crate::contact_sheet`]) as PNG bytes, `Fast`
 /// deflate as frames: RGB when every alpha is 255 (a sheet always is), RGBA otherwise.
 pub fn encode_rgba8_png(img: &image::RgbaImage) -> Result<Vec<u8>, ImageError> {
@@ -366,6 +399,50 @@ mod tests {
         let bytes = encode_rgba8_png(&img).unwrap();
         assert_eq!(chunks(&bytes)[0].1[9], 6, "RGBA");
         assert_eq!(image::load_from_memory(&bytes).unwrap().to_rgba8(), img);
+    }
+
+    /// The PNG and picture given together are [`encode_png_meta`]'s bytes and
+    /// [`crate::to_rgba_image`]'s picture, with and without dithering, whole and as a region
+    /// (the picture then dithered by the region's position, as the frame's origin says).
+    #[test]
+    fn png_and_picture_at_once_are_each_alone() {
+        use crate::tile::{Meta, Rect};
+        let whole = ramps();
+        for dither in [0, 4] {
+            let opts = OutputOptions {
+                dither,
+                ..OutputOptions::default()
+            };
+            let r = Rect {
+                x0: 3,
+                y0: 2,
+                x1: whole.width - 1,
+                y1: whole.height,
+            };
+            let part = whole
+                .crop(soltex_raster::Region::new(r.x0, r.y0, r.x1, r.y1))
+                .unwrap();
+            for (frame, region) in [(&whole, Rect::full(whole.width, whole.height)), (&part, r)] {
+                let meta = Meta {
+                    full: (whole.width, whole.height),
+                    region,
+                    frame: 1,
+                    fingerprint: "f".into(),
+                };
+                let (png, picture) = encode_png_meta_rgba8(frame, &opts, &meta).unwrap();
+                assert!(png == encode_png_meta(frame, &opts, &meta).unwrap());
+                assert!(picture.unwrap() == crate::to_rgba_image(frame, &opts));
+            }
+            let deep = OutputOptions { depth: 16, ..opts };
+            let meta = Meta {
+                full: (whole.width, whole.height),
+                region: Rect::full(whole.width, whole.height),
+                frame: 1,
+                fingerprint: "f".into(),
+            };
+            let (png, picture) = encode_png_meta_rgba8(&whole, &deep, &meta).unwrap();
+            assert!(png == encode_png_meta(&whole, &deep, &meta).unwrap() && picture.is_none());
+        }
     }
 
     #[test]

@@ -15,8 +15,8 @@
 
 use crate::OutputOptions;
 use crate::font::{GLYPH_H, GLYPH_W, dot};
+use crate::resize::triangle_resize;
 use crate::transfer::to_rgba8;
-use image::imageops::{FilterType, resize};
 use image::{Rgba, RgbaImage};
 use soltex_raster::Frame;
 
@@ -41,7 +41,13 @@ pub fn to_rgba_image(frame: &Frame, opts: &OutputOptions) -> RgbaImage {
 /// wide (0 is taken as 1) keeping the aspect ratio, exactly as [`contact_sheet`] scales it, so
 /// a batch keeps only small tiles in memory instead of re-reading the files it wrote.
 pub fn thumbnail(frame: &Frame, opts: &OutputOptions, width: u32) -> RgbaImage {
-    scale(&to_rgba_image(frame, opts), width.max(1))
+    thumbnail_of(&to_rgba_image(frame, opts), width)
+}
+
+/// [`thumbnail`] of a frame already converted by [`to_rgba_image`] (e.g. by
+/// [`crate::tile::encode_png_meta_rgba8`] while writing it).
+pub fn thumbnail_of(picture: &RgbaImage, width: u32) -> RgbaImage {
+    scale(picture, width.max(1))
 }
 
 /// Lays `tiles` out in a grid of `columns` columns (0 is taken as 1), each scaled to
@@ -82,7 +88,8 @@ fn scale(img: &RgbaImage, width: u32) -> RgbaImage {
     let h = (u64::from(img.height()) * u64::from(width) + u64::from(img.width()) / 2)
         / u64::from(img.width());
     let h = h.clamp(1, u64::from(u32::MAX)) as u32;
-    resize(img, width, h, FilterType::Triangle)
+    // `image::imageops::resize(img, width, h, FilterType::Triangle)`, byte for byte.
+    triangle_resize(img, width, h)
 }
 
 /// The characters of `label` that fit in `width` pixels; a label cut short ends in "..".

@@ -29,7 +29,7 @@ use crate::ImageError;
 pub use crate::exr_out::{
     encode_exr_meta, encode_exr_rows, encode_exr_rows_to, exr_channel_half, exr_channel_names,
 };
-pub use crate::png_out::{PngRowWriter, encode_png_meta};
+pub use crate::png_out::{PngRowWriter, encode_png_meta, encode_png_meta_rgba8};
 use soltex_raster::Frame;
 use std::io::{BufRead, Seek};
 use std::path::Path;

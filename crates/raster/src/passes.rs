@@ -180,8 +180,10 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
             scalar |= on & !(e.simd_gt(zero) | e.simd_lt(zero));
             let e = e.simd_gt(zero).select(e, zero).to_array();
             let run = on.to_array();
+            // max(0, N·M) = +0 (N·M < 0: a zero or NaN N·M went to `scalar` above) with
+            // n > 0 is +0 without the call: pow(+0, y) = +0 for y > 0 (C99 F.9.4.4).
             let pw = f32x8::from(std::array::from_fn::<f32, 8, _>(|k| {
-                if run[k] != 0.0 {
+                if run[k] != 0.0 && !(e[k] == 0.0 && nexp[k] > 0.0) {
                     e[k].powf(nexp[k])
                 } else {
                     0.0
@@ -261,21 +263,10 @@ pub fn resolve(
     band: &BandFrags,
     out: &mut BandOut,
 ) -> Result<(), RenderError> {
-    let Raster {
-        view, layer_fig, ..
-    } = *cx;
+    let Raster { layer_fig, .. } = *cx;
     let rect = band.rect;
     let width = rect.width();
     let bg = scene.background;
-    // Transmittances only where some fragment is transparent (only layer pixels read them).
-    let trans_t: Vec<f32> = if band.frags.iter().any(|f| f.trans) {
-        band.frags
-            .iter()
-            .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
-            .collect()
-    } else {
-        Vec::new()
-    };
     // An empty pixel is the background, transparent; checked once here, not per pixel.
     let empty_px = bg.is_finite() && out.layers.is_empty();
     // No pixel needs the per-sample composite when no figure is drawn as layers.
@@ -309,7 +300,6 @@ pub fn resolve(
                 }
                 (c + bg * (1.0 - cov).max(0.0), cov.min(1.0))
             } else {
-                let fr = (fr, &trans_t[a.min(trans_t.len())..]);
                 composite_samples(cx, bg, fr, (px, py), &mut layered)
             };
             // `Vec3::is_finite` without its branches.
@@ -327,41 +317,71 @@ pub fn resolve(
 }
 
 /// [`composite_samples`]'s buffers, reused from pixel to pixel: one sample's fragments as
-/// (depth, surface, index), and each fragment's depth plane.
+/// sort keys (depth, surface, index in one `u128`), each fragment's depth plane and
+/// transmittance, and the samples' offsets in the pixel.
 #[derive(Default)]
 struct Layered {
-    order: Vec<(f32, u32, usize)>,
+    order: Vec<u128>,
     planes: Vec<[f64; 3]>,
+    trans: Vec<f32>,
+    /// `(k + 0.5) / n` for k in 0..n, for `n` (0: not yet computed).
+    offsets: (u32, Vec<f64>),
 }
 
-/// A pixel with layer fragments `fr.0` (their transmittances `fr.1`, by the same index where
-/// `trans`): every sample composited on its own, its fragments re-sorted by the exact depth
-/// at the sample (ties by surface), front to back, down to the first opaque one or the
-/// background; the mean colour and the covered share of the samples.
+/// The sort key of a fragment at a sample: `d` by `f32::total_cmp`'s order, then the surface,
+/// then the index, as one integer (so the unsigned order of keys is that lexicographic order).
+#[inline]
+fn sample_key(d: f32, surf: u32, i: usize) -> u128 {
+    // `f32::total_cmp`'s key (a signed integer), shifted to an unsigned one of the same order.
+    let b = d.to_bits() as i32;
+    let ord = (b ^ ((((b >> 31) as u32) >> 1) as i32)) as u32 ^ 0x8000_0000;
+    (u128::from(ord) << 64) | (u128::from(surf) << 32) | i as u128
+}
+
+/// A pixel with layer fragments `fr`: every sample composited on its own, its fragments
+/// re-sorted by the exact depth at the sample (ties by surface), front to back, down to the
+/// first opaque one or the background; the mean colour and the covered share of the samples.
+/// A transparent fragment's transmittance ([`transmittance`]) is computed once per pixel.
 #[inline(never)]
 fn composite_samples(
     cx: &Raster<'_>,
     bg: Vec3,
-    (fr, trans_t): (&[Frag], &[f32]),
+    fr: &[Frag],
     (px, py): (u32, u32),
     scratch: &mut Layered,
 ) -> (Vec3, f32) {
-    let Layered { order, planes } = scratch;
+    let Layered {
+        order,
+        planes,
+        trans,
+        offsets,
+    } = scratch;
     let (setup, view, n) = (cx.setup, cx.view, cx.n);
     let nn = (n * n) as usize;
+    if offsets.0 != n {
+        *offsets = (n, (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect());
+    }
+    let offs = &offsets.1;
     let mut c = Vec3::ZERO;
     let mut covered = 0u32;
     // Each fragment's depth plane, derived once for all its samples (the same values).
     planes.clear();
     planes.extend(fr.iter().map(|f| setup.depth_plane(view, f.surf)));
+    trans.clear();
+    trans.extend(
+        fr.iter()
+            .map(|f| if f.trans { transmittance(f, view) } else { 0.0 }),
+    );
+    let (pxf, pyf) = (px as f64, py as f64);
     for smp in 0..nn {
         order.clear();
-        let sx = px as f64 + ((smp as u32 % n) as f64 + 0.5) / n as f64;
-        let sy = py as f64 + ((smp as u32 / n) as f64 + 0.5) / n as f64;
+        // `px + ((smp % n) + 0.5) / n`, the same operations.
+        let sx = pxf + offs[smp % n as usize];
+        let sy = pyf + offs[smp / n as usize];
         for (i, f) in fr.iter().enumerate() {
             if f.mask >> smp & 1 == 1 {
                 let d = depth_at(view, &planes[i], sx, sy);
-                order.push((d as f32, f.surf, i));
+                order.push(sample_key(d as f32, f.surf, i));
             }
         }
         if order.is_empty() {
@@ -369,14 +389,15 @@ fn composite_samples(
             continue;
         }
         covered += 1;
-        // Unstable with the index as the last key: the stable sort's order.
-        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+        // Keys are distinct (the index is part of them): any sort gives the one order.
+        order.sort_unstable();
         let mut acc = Vec3::ZERO;
         let mut through = 1.0f32;
-        for &(_, _, i) in order.iter() {
+        for &k in order.iter() {
+            let i = k as u32 as usize;
             let f = &fr[i];
             if f.trans {
-                let t = trans_t[i];
+                let t = trans[i];
                 acc += f.lit * (through * (1.0 - t));
                 through *= t;
             } else {
@@ -433,6 +454,39 @@ mod tests {
     use super::*;
     use crate::tests::{pixel_camera, sphere_scene};
     use soltex_scene::Light;
+
+    /// The keys' unsigned order is (depth by `total_cmp`, surface, index): over signed
+    /// zeros, infinities, NaNs, subnormals and equal depths.
+    #[test]
+    fn sample_keys_sort_as_the_tuples() {
+        let ds = [
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::NAN,
+            f32::MIN_POSITIVE / 2.0,
+            -f32::MIN_POSITIVE / 2.0,
+            3.5e7,
+            1.0 + f32::EPSILON,
+        ];
+        let mut items = Vec::new();
+        for (k, &d) in ds.iter().enumerate() {
+            for surf in [0u32, 7, u32::MAX] {
+                items.push((d, surf, items.len() * 3 % 37 + k));
+            }
+        }
+        for a in &items {
+            for b in &items {
+                let want = a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2));
+                let got = sample_key(a.0, a.1, a.2).cmp(&sample_key(b.0, b.1, b.2));
+                assert_eq!(got, want, "{a:?} {b:?}");
+            }
+        }
+    }
 
     /// Lit fragments in lanes against [`lit`], bit for bit: varied normals, points, W and n,
     /// among them W = 0, normals perpendicular to a light (N·L = ±0), a NaN normal, and a
