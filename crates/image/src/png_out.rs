@@ -269,14 +269,18 @@ pub fn encode_rgba8_png(img: &image::RgbaImage) -> Result<Vec<u8>, ImageError> {
             img.height()
         )));
     }
-    let alpha = img.pixels().any(|p| p[3] != 255);
+    let raw = img.as_raw();
+    let alpha = raw.chunks_exact(4).any(|p| p[3] != 255);
     let opts = OutputOptions::default();
     let mut w = PngRowWriter::with_alpha(img.width(), img.height(), &opts, None, alpha)?;
-    let mut row = Vec::with_capacity(w.row_bytes);
-    for line in img.as_raw().chunks(img.width() as usize * 4) {
-        row.clear();
-        for p in line.chunks_exact(4) {
-            row.extend_from_slice(if alpha { p } else { &p[..3] });
+    let mut row = vec![0u8; w.row_bytes];
+    for line in raw.chunks(img.width() as usize * 4) {
+        if alpha {
+            w.write_row_bytes(line)?;
+            continue;
+        }
+        for (o, p) in row.chunks_exact_mut(3).zip(line.chunks_exact(4)) {
+            o.copy_from_slice(&p[..3]);
         }
         w.write_row_bytes(&row)?;
     }

@@ -18,6 +18,7 @@ use crate::font::{GLYPH_H, GLYPH_W, dot};
 use crate::resize::triangle_resize;
 use crate::transfer::to_rgba8;
 use image::{Rgba, RgbaImage};
+use std::borrow::Cow;
 use soltex_raster::Frame;
 
 /// Space around and between cells.
@@ -56,9 +57,16 @@ pub fn thumbnail_of(picture: &RgbaImage, width: u32) -> RgbaImage {
 pub fn contact_sheet(tiles: &[(String, RgbaImage)], columns: u32, tile_width: u32) -> RgbaImage {
     let columns = columns.max(1);
     let tile_width = tile_width.max(1);
-    let scaled: Vec<RgbaImage> = tiles
+    // A tile already `tile_width` wide (a batch's thumbnail) is used as it is, not copied.
+    let scaled: Vec<Cow<RgbaImage>> = tiles
         .iter()
-        .map(|(_, img)| scale(img, tile_width))
+        .map(|(_, img)| {
+            if img.width() == tile_width && img.height() > 0 {
+                Cow::Borrowed(img)
+            } else {
+                Cow::Owned(scale(img, tile_width))
+            }
+        })
         .collect();
     let tallest = scaled.iter().map(|t| t.height()).max().unwrap_or(0);
     let cell_h = tallest + LABEL_H;
@@ -71,10 +79,27 @@ pub fn contact_sheet(tiles: &[(String, RgbaImage)], columns: u32, tile_width: u3
         let (col, row) = (i as u32 % columns, i as u32 / columns);
         let x0 = GUTTER + col * (tile_width + GUTTER);
         let y0 = GUTTER + row * (cell_h + GUTTER);
-        image::imageops::replace(&mut sheet, tile, i64::from(x0), i64::from(y0));
+        paste(&mut sheet, tile, x0, y0);
         draw_label(&mut sheet, label, x0, y0 + tallest + 2, tile_width);
     }
     sheet
+}
+
+/// `image::imageops::replace(sheet, tile, x0, y0)` for a corner at or right of and below the
+/// sheet's origin, a row at a time: the tile's pixels inside the sheet replace the sheet's.
+fn paste(sheet: &mut RgbaImage, tile: &RgbaImage, x0: u32, y0: u32) {
+    let (sw, sh) = sheet.dimensions();
+    if x0 >= sw || y0 >= sh {
+        return;
+    }
+    let w = tile.width().min(sw - x0) as usize * 4;
+    let rows = tile.height().min(sh - y0) as usize;
+    let (tline, sline) = (tile.width() as usize * 4, sw as usize * 4);
+    let (src, dst) = (tile.as_raw(), &mut **sheet);
+    for r in 0..rows {
+        let at = (y0 as usize + r) * sline + x0 as usize * 4;
+        dst[at..at + w].copy_from_slice(&src[r * tline..r * tline + w]);
+    }
 }
 
 /// `img` resized to `width` wide, its height keeping the aspect ratio (at least 1 pixel).
@@ -198,6 +223,19 @@ mod tests {
         // Nothing bright in the gutters.
         for y in 0..sheet.height() {
             assert_eq!(*sheet.get_pixel(1, y), SHEET_BACKGROUND);
+        }
+    }
+
+    /// `paste` is `image`'s `replace` inside, at the edges and past them.
+    #[test]
+    fn paste_is_replace() {
+        let tile = RgbaImage::from_fn(7, 5, |x, y| Rgba([x as u8 * 30, y as u8 * 40, 9, 255]));
+        for (x0, y0) in [(0, 0), (3, 2), (8, 6), (9, 1), (2, 7), (10, 8), (40, 0)] {
+            let mut want = RgbaImage::from_pixel(10, 8, SHEET_BACKGROUND);
+            image::imageops::replace(&mut want, &tile, i64::from(x0), i64::from(y0));
+            let mut got = RgbaImage::from_pixel(10, 8, SHEET_BACKGROUND);
+            paste(&mut got, &tile, x0, y0);
+            assert_eq!(got, want, "at ({x0}, {y0})");
         }
     }
 
