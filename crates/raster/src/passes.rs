@@ -180,10 +180,8 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
             scalar |= on & !(e.simd_gt(zero) | e.simd_lt(zero));
             let e = e.simd_gt(zero).select(e, zero).to_array();
             let run = on.to_array();
-            // max(0, N·M) = +0 (N·M < 0: a zero or NaN N·M went to `scalar` above) with
-            // n > 0 is +0 without the call: pow(+0, y) = +0 for y > 0 (C99 F.9.4.4).
             let pw = f32x8::from(std::array::from_fn::<f32, 8, _>(|k| {
-                if run[k] != 0.0 && !(e[k] == 0.0 && nexp[k] > 0.0) {
+                if run[k] != 0.0 {
                     e[k].powf(nexp[k])
                 } else {
                     0.0
