@@ -59,14 +59,8 @@ fn taps(src: u32, dst: u32) -> Vec<Taps> {
 /// The crate's `FloatNearest(clamp(t, 0, 255))` as `u8`.
 #[inline]
 fn to_u8(t: f32) -> u8 {
-    let t = if t < 0.0 {
-        0.0
-    } else if t > 255.0 {
-        255.0
-    } else {
-        t
-    };
-    t.round() as u8
+    // `clamp` as the crate's `utils::clamp`: below 0 → 0, above 255 → 255, else (NaN too) t.
+    t.clamp(0.0, 255.0).round() as u8
 }
 
 /// `img` scaled to `width`×`height` with the triangle filter: the bytes of

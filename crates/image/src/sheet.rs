@@ -18,8 +18,8 @@ use crate::font::{GLYPH_H, GLYPH_W, dot};
 use crate::resize::triangle_resize;
 use crate::transfer::to_rgba8;
 use image::{Rgba, RgbaImage};
-use std::borrow::Cow;
 use soltex_raster::Frame;
+use std::borrow::Cow;
 
 /// Space around and between cells.
 pub const GUTTER: u32 = 4;
