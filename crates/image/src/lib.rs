@@ -46,7 +46,6 @@ mod error;
 mod exr_out;
 mod font;
 mod png_out;
-mod resize;
 mod sheet;
 pub mod tile;
 pub mod transfer;

@@ -15,8 +15,8 @@
 
 use crate::OutputOptions;
 use crate::font::{GLYPH_H, GLYPH_W, dot};
-use crate::resize::triangle_resize;
 use crate::transfer::to_rgba8;
+use image::imageops::{FilterType, resize};
 use image::{Rgba, RgbaImage};
 use soltex_raster::Frame;
 use std::borrow::Cow;
@@ -113,8 +113,7 @@ fn scale(img: &RgbaImage, width: u32) -> RgbaImage {
     let h = (u64::from(img.height()) * u64::from(width) + u64::from(img.width()) / 2)
         / u64::from(img.width());
     let h = h.clamp(1, u64::from(u32::MAX)) as u32;
-    // `image::imageops::resize(img, width, h, FilterType::Triangle)`, byte for byte.
-    triangle_resize(img, width, h)
+    resize(img, width, h, FilterType::Triangle)
 }
 
 /// The characters of `label` that fit in `width` pixels; a label cut short ends in "..".
