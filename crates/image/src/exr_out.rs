@@ -31,6 +31,8 @@ use exr::prelude::{Compression, IntegerBounds, LineOrder, SampleType, SmallVec, 
 use soltex_raster::Frame;
 use std::io::{Seek, Write};
 
+mod deflate;
+
 fn encode_err(message: String) -> ImageError {
     ImageError::Encode {
         format: "EXR",
@@ -412,41 +414,19 @@ fn words_f32<const S: usize>(px: &[f32], offset: usize, out: &mut [u16]) {
     }
 }
 
-/// Deflate effort of ZIP blocks: zlib-rs's level 1 (zlib-ng's "quick" strategy: one hash
-/// probe, static Huffman codes) costs 0.64× the instructions of miniz's level 1, which is itself
-/// 3.4× as fast as the level 4 the `exr` crate uses; files about 8 % larger than level 4's
-/// (photo 35 with four AOVs, benches/README.md). Its output depends on the bytes only: the CPU
-/// features zlib-rs dispatches on change how it compares and slides, not what it finds.
-const ZIP_LEVEL: i32 = 1;
-
-/// What a thread reuses from block to block: the predicted bytes, deflate's output and
-/// deflate's state (reset for each block, not
-/// allocated and cleared again).
+/// What a thread reuses from block to block: the predicted bytes, the deflated ones and the
+/// encoder's tokens.
+#[derive(Default)]
 struct ZipScratch {
     predicted: Vec<u8>,
     z: Vec<u8>,
-    deflate: zlib_rs::Deflate,
+    deflate: deflate::Deflater,
 }
 
-impl ZipScratch {
-    fn new() -> ZipScratch {
-        let config = zlib_rs::DeflateConfig {
-            level: ZIP_LEVEL,
-            ..zlib_rs::DeflateConfig::default()
-        };
-        ZipScratch {
-            predicted: Vec::new(),
-            z: Vec::new(),
-            deflate: zlib_rs::Deflate::new_with_config(config),
-        }
-    }
-}
-
-/// OpenEXR's ZIP compression of one block (as the `exr` crate and OpenEXR do it, at
-/// [`ZIP_LEVEL`]) from its little-endian bytes, given as words ([`Target::Words`]): the bytes
-/// split into the even-offset half then the odd one, each byte replaced by its difference to
-/// the previous one plus 128, then zlib. A block that would not shrink is stored as it is, as
-/// the format says.
+/// OpenEXR's ZIP compression of one block from its little-endian bytes, given as words
+/// ([`Target::Words`]): the bytes split into the even-offset half then the odd one, each byte
+/// replaced by its difference to the previous one plus 128, then zlib ([`deflate`]). A block
+/// that would not shrink is stored as it is, as the format says.
 fn zip_words(words: &[u16], scratch: &mut ZipScratch) -> Vec<u8> {
     let h = words.len();
     if h == 0 {
@@ -469,21 +449,10 @@ fn zip_words(words: &[u16], scratch: &mut ZipScratch) -> Vec<u8> {
     odd[0] = hi(words[0])
         .wrapping_sub(lo(words[h - 1]))
         .wrapping_add(128);
-    let predicted = &scratch.predicted[..n];
-    // One call with room for any input (compress_bound) finishes the stream. Its bytes are
-    // those of a fresh stream: a reset clears what the last block left. The output buffer is
-    // cleared only when it grows.
-    let bound = zlib_rs::compress_bound(n);
-    if scratch.z.len() < bound {
-        scratch.z.resize(bound, 0);
-    }
-    let d = &mut scratch.deflate;
-    d.reset();
-    let status = d.compress(predicted, &mut scratch.z, zlib_rs::DeflateFlush::Finish);
-    let len = d.total_out() as usize;
-    // Were deflate to fail, the block is stored uncompressed, which is as valid.
-    debug_assert_eq!(status, Ok(zlib_rs::Status::StreamEnd));
-    if status == Ok(zlib_rs::Status::StreamEnd) && len < n {
+    let len = scratch
+        .deflate
+        .zlib(&scratch.predicted[..n], &mut scratch.z);
+    if len < n {
         scratch.z[..len].to_vec()
     } else {
         words.iter().flat_map(|w| w.to_le_bytes()).collect()
@@ -511,7 +480,7 @@ thread_local! {
 fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
     let fresh = || Scratch {
         block: BlockData::default(),
-        zip: ZipScratch::new(),
+        zip: ZipScratch::default(),
     };
     SCRATCH.with(|cell| match cell.try_borrow_mut() {
         Ok(mut kept) => {
@@ -817,10 +786,10 @@ mod tests {
         assert!(encode_exr(&f, &opts).unwrap().len() < full.len());
     }
 
-    /// OpenEXR's ZIP step as the format describes it, from a block's little-endian bytes: split
-    /// into halves, then the predictor over the split bytes, then zlib at [`ZIP_LEVEL`] (the
-    /// reference [`zip_words`]' single pass over words must equal).
-    fn zip_reference(raw: &[u8]) -> Vec<u8> {
+    /// OpenEXR's ZIP predictor as the format describes it, from a block's little-endian
+    /// bytes: split into halves, then each byte of the split bytes less the previous one, plus
+    /// 128 (what [`zip_words`]' single pass over words must equal before deflate).
+    fn predicted_reference(raw: &[u8]) -> Vec<u8> {
         let n = raw.len();
         let mut split: Vec<u8> = raw.iter().step_by(2).copied().collect();
         split.extend(raw.iter().skip(1).step_by(2));
@@ -828,18 +797,19 @@ mod tests {
         for i in 1..n {
             predicted[i] = split[i].wrapping_sub(split[i - 1]).wrapping_add(128);
         }
-        let mut z = vec![0u8; zlib_rs::compress_bound(n)];
-        let config = zlib_rs::DeflateConfig {
-            level: ZIP_LEVEL,
-            ..zlib_rs::DeflateConfig::default()
-        };
-        let (out, code) = zlib_rs::compress_slice(&mut z, &predicted, config);
-        assert_eq!(code, zlib_rs::ReturnCode::Ok);
-        if out.len() < n {
-            out.to_vec()
-        } else {
-            raw.to_vec()
-        }
+        predicted
+    }
+
+    /// A zlib stream inflated by zlib-rs and by miniz_oxide, which must agree (the `exr`
+    /// crate's reader, zune-inflate, reads every file the tests write).
+    fn inflate(z: &[u8], n: usize) -> Vec<u8> {
+        let mut out = vec![0u8; n + 1];
+        let config = zlib_rs::InflateConfig::default();
+        let (got, code) = zlib_rs::decompress_slice(&mut out, z, config);
+        assert_eq!(code, zlib_rs::ReturnCode::Ok, "zlib-rs inflates it");
+        let miniz = miniz_oxide::inflate::decompress_to_vec_zlib(z).expect("miniz inflates it");
+        assert_eq!(got, &miniz[..], "zlib-rs and miniz_oxide agree");
+        miniz
     }
 
     fn words_of(raw: &[u8]) -> Vec<u16> {
@@ -849,7 +819,7 @@ mod tests {
     }
 
     #[test]
-    fn zip_words_is_the_format_s_split_predictor_and_zlib() {
+    fn zip_words_is_the_format_s_split_predictor_then_zlib() {
         // Smooth (compresses), noisy (stored as it is), tiny, and one scratch reused for all of
         // them in turn, larger blocks after smaller ones and back.
         let mut x = 0x2545_f491_4f6c_dd1du64;
@@ -859,8 +829,13 @@ mod tests {
             x ^= x << 17;
             x as u8
         };
+        // A render's rows: stretches of one value (a background) between a smooth curve.
         let smooth: Vec<u8> = (0..40_000u32)
-            .flat_map(|i| (100.0 + (i as f32 * 0.01).sin()).to_le_bytes())
+            .map(|i| match (i / 500) % 2 {
+                0 => 0.25f32,
+                _ => 100.0 + (i as f32 * 0.01).sin(),
+            })
+            .flat_map(f32::to_le_bytes)
             .collect();
         let noisy: Vec<u8> = (0..10_000).map(|_| noise()).collect();
         let blocks = [
@@ -870,15 +845,19 @@ mod tests {
             smooth[..4096].to_vec(),
             smooth,
         ];
-        let mut scratch = ZipScratch::new();
-        for raw in &blocks {
-            let want = zip_reference(raw);
-            assert_eq!(
-                zip_words(&words_of(raw), &mut scratch),
-                want,
-                "{} bytes",
-                raw.len()
-            );
+        let mut scratch = ZipScratch::default();
+        for (k, raw) in blocks.iter().enumerate() {
+            let z = zip_words(&words_of(raw), &mut scratch);
+            if z.len() >= raw.len() {
+                assert_eq!(z, *raw, "stored as it is");
+                assert!(
+                    k == 1 || raw.len() < 16,
+                    "only noise or a tiny block is stored"
+                );
+                continue;
+            }
+            let want = predicted_reference(raw);
+            assert_eq!(inflate(&z, raw.len()), want, "{} bytes", raw.len());
         }
         assert_eq!(
             zip_words(&words_of(&blocks[1]), &mut scratch),
