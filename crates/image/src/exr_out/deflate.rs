@@ -10,8 +10,8 @@
 //! a run of one byte (zero) or of two alternating ones (a sample's two bytes in a half), and
 //! the previous row of the same channel is further back than deflate's 32 KiB window at any
 //! width above 1 000 pixels with four AOVs. So the only match tried is at distance 2, which
-//! also covers runs (distance 1): 8 positions are compared at once, and where no 4 bytes
-//! repeat, 5 literals are taken at once. The mantissa's low bytes are noise whatever the
+//! also covers runs (distance 1): 16 positions are compared at once, and where no 4 bytes
+//! repeat, 13 literals are taken at once. The mantissa's low bytes are noise whatever the
 //! encoder; what compresses them is the Huffman code, so every block has its own (dynamic)
 //! codes where zlib's level 1 uses the static ones.
 //!
@@ -30,6 +30,8 @@
 /// shorter ones follow the channels' statistics (a block's 16 rows hold 14 channels' halves):
 /// at 64 KiB to 256 KiB the files differ by 0.2 %.
 const BLOCK_IN: usize = 128 << 10;
+
+use wide::u8x16;
 
 /// The distance every match is at (see the module doc).
 const DIST: usize = 2;
@@ -118,8 +120,14 @@ impl Default for Freq {
     }
 }
 
-fn load64(d: &[u8], i: usize) -> u64 {
-    u64::from_le_bytes(d[i..i + 8].try_into().expect("8 bytes"))
+/// Bit k of the result: `data[p + k]` equals `data[p + k - DIST]`, for k in 0..16 (SSE2 on
+/// x86-64, `wide`'s portable code elsewhere: the same bits).
+#[inline(always)]
+fn equal_mask(data: &[u8], p: usize) -> u32 {
+    let w = &data[p - DIST..p + 16];
+    let cur = u8x16::new(w[DIST..].try_into().expect("16 bytes"));
+    let prev = u8x16::new(w[..16].try_into().expect("16 bytes"));
+    cur.simd_eq(prev).to_bitmask()
 }
 
 /// The tokens of `data[start..end]` (matches may look back before `start`, never past `end`)
@@ -131,30 +139,26 @@ fn tokens(data: &[u8], start: usize, end: usize, tokens: &mut Vec<Token>, freq: 
     if p < DIST {
         p = DIST.min(end);
     }
-    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-    const HIGH: u64 = 0x8080_8080_8080_8080;
-    while p + 8 <= end {
-        // Byte k of x is zero where data[p + k] == data[p + k - DIST]; m has bit 8k + 7 set
-        // where bytes k..k + 4 are (k ≤ 4: the 8 bytes hold such a run).
-        let x = load64(data, p) ^ load64(data, p - DIST);
-        let zero = !(((x & LOW7) + LOW7) | x) & HIGH;
-        let m = zero & (zero >> 8) & (zero >> 16) & (zero >> 24);
+    while p + 16 <= end {
+        // Bit k of m: bytes k..k + 4 repeat (k ≤ 12: the 16 bytes hold such a run).
+        let eq = equal_mask(data, p);
+        let m = eq & (eq >> 1) & (eq >> 2) & (eq >> 3) & 0x1fff;
         if m == 0 {
-            p += 5;
+            p += 13;
             continue;
         }
-        p += (m.trailing_zeros() / 8) as usize;
-        // A match of 4 bytes at least: extend it 8 bytes at a time.
+        p += m.trailing_zeros() as usize;
+        // A match of 4 bytes at least: extend it 16 bytes at a time.
         let max = (end - p).min(MAX_MATCH);
         let mut len = 4;
         while len < max {
-            if p + len + 8 <= end {
-                let x = load64(data, p + len) ^ load64(data, p + len - DIST);
-                if x == 0 {
-                    len += 8;
+            if p + len + 16 <= end {
+                let eq = equal_mask(data, p + len);
+                if eq == 0xffff {
+                    len += 16;
                     continue;
                 }
-                len += (x.trailing_zeros() / 8) as usize;
+                len += (!eq).trailing_zeros() as usize;
                 break;
             }
             if data[p + len] != data[p + len - DIST] {
