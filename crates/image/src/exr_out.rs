@@ -18,7 +18,7 @@
 //! for the repeats a render's floats have after the predictor (runs and two-byte patterns)
 //! and codes the rest with each block's own Huffman codes. Any inflater reads it (the `exr`
 //! crate's, zlib's in OpenEXR); against zlib-rs's level 1, which it replaced, photo 35 with
-//! four AOVs encodes in 0.63× the instructions, into files 3 % larger (RGBA alone: 1 %
+//! four AOVs encodes in half the instructions, into files 3 % larger (RGBA alone: 1 %
 //! smaller). PIZ and RLE are the `exr` crate's encoders. Blocks are gathered in batches,
 //! compressed in parallel on rayon's pool (each block's bytes depend on its own pixels only),
 //! then written in increasing line order, so the bytes never depend on the thread count.

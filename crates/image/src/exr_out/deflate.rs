@@ -16,7 +16,7 @@
 //! codes where zlib's level 1 uses the static ones.
 //!
 //! Photo 35 at 1 280 × 1 024 with four AOVs: 0.30 of the raw size, 3 % above zlib-rs's level 1
-//! and 11 % above libdeflate's, in 0.60× zlib-rs's instructions (12.5 an input byte, Adler-32
+//! and 11 % above libdeflate's, in 0.45× zlib-rs's instructions (9.5 an input byte, Adler-32
 //! included; benches/llvmpipe.md, "Session 8, EXR").
 //!
 //! # Output
