@@ -18,7 +18,7 @@
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
-use crate::setup::{Setup, SurfCache};
+use crate::setup::{Setup, Surf};
 use glam::Vec3;
 use wide::f32x8;
 
@@ -73,6 +73,27 @@ struct Slot {
     face: u32,
 }
 
+impl Slot {
+    /// The surface and its barycentric terms, as [`Surfaces::fill`] stored them (the same
+    /// bits: the floats are copied, never recomputed). What the scalar path of a rare lane
+    /// reads.
+    fn surf(&self) -> (Surf, [f32; 4]) {
+        let f = &self.f;
+        let v = |c: usize| Vec3::new(f[3 * c], f[3 * c + 1], f[3 * c + 2]);
+        let surf = Surf {
+            fig: self.fig,
+            face: self.face,
+            ng: v(0),
+            p0: v(1),
+            e1: v(2),
+            e2: v(3),
+            normals: [v(4), v(5), v(6)],
+            plane_d: f[PLANE_D],
+        };
+        (surf, std::array::from_fn(|k| f[TERMS + k]))
+    }
+}
+
 /// Slots of a [`Surfaces`] cache (a power of two): more than the surfaces of a tile of the
 /// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
 /// neighbouring indices, so a tile's surfaces rarely share a slot). Unit tests use 16, so
@@ -82,8 +103,9 @@ const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
 /// A worker's recent surfaces, kept from tile to tile while the setup stays the same
 /// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
 /// time, so a cached surface has the bits of a new one) about once per band, not once per
-/// run of pixels. Held in the worker's `band::Scratch`; it holds no result, only the
-/// surfaces' derived data, so which worker drew what never shows.
+/// run of pixels. The one cache of derived surfaces: a lane that takes the scalar path reads
+/// its surface from its slot too ([`Slot::surf`]). Held in the worker's `band::Scratch`; it
+/// holds no result, only the surfaces' derived data, so which worker drew what never shows.
 pub struct Surfaces {
     setup: u64,
     ids: Vec<u32>,
@@ -148,8 +170,6 @@ fn fragments_in<const AVX2: bool>(
     cache: &mut Surfaces,
 ) {
     let diffs = cx.view.ray_differentials();
-    // The scalar path's own cache, made only when a fragment needs it.
-    let mut bary: Option<Box<SurfCache>> = None;
     let mut rows = Rows::default();
     frags.reserve(entries.len());
     if cache.setup != cx.setup.id {
@@ -157,7 +177,7 @@ fn fragments_in<const AVX2: bool>(
         cache.setup = cx.setup.id;
     }
     for chunk in entries.chunks(L) {
-        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows, &mut bary);
+        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows);
     }
 }
 
@@ -214,7 +234,6 @@ unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
 /// lanes, which are not written).
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn batch<const AVX2: bool>(
     cx: &Raster<'_>,
@@ -224,7 +243,6 @@ fn batch<const AVX2: bool>(
     frags: &mut Vec<Frag>,
     cache: &mut Surfaces,
     rows: &mut Rows,
-    bary: &mut Option<Box<SurfCache>>,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
@@ -346,8 +364,16 @@ fn batch<const AVX2: bool>(
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
             let (px, py) = (x0 + pix % width, y0 + pix / width);
-            let bary = bary.get_or_insert_with(Box::default);
-            frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
+            // The lane's slot holds its surface until the batch is done.
+            frags.push(fragment(
+                cx,
+                diffs,
+                px,
+                py,
+                surf,
+                mask,
+                &slots[idx[l]].surf(),
+            ));
             continue;
         }
         let nrm = v(l, 4);
@@ -454,7 +480,6 @@ mod tests {
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
-        let mut bary = SurfCache::default();
         let bits = |f: &Frag| {
             let v = [f.p, f.n, f.ns, f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
             (
@@ -468,7 +493,9 @@ mod tests {
             )
         };
         for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
-            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
+            // The reference derives its surface afresh, without the cache.
+            let s = cx.setup.surf(e.1);
+            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &(s, s.bary_terms()));
             assert_eq!(bits(g), bits(&want), "entry {e:?}");
             assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
         }

@@ -35,7 +35,7 @@
 //! deep for `--max-memory` fails instead of allocating.
 
 use crate::region::Region;
-use crate::setup::{Piece, ScreenTri, Setup, SurfCache, inside};
+use crate::setup::{Piece, ScreenTri, Setup, Surf, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
@@ -841,8 +841,8 @@ pub(crate) fn centroid(px: u32, py: u32, mask: u64, n: u32) -> (f64, f64) {
 }
 
 /// Attributes of surface `surf` in pixel (px, py) at the centroid of the samples of `mask`;
-/// `bary` caches the recent surfaces and their barycentric terms. The reference for the
-/// lanes of `attrs`, and their path for the rare fragments (see there).
+/// `cached` is the surface and its barycentric terms (from `attrs::Surfaces`). The reference
+/// for the lanes of `attrs`, and their path for the rare fragments (see there).
 pub(crate) fn fragment(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
@@ -850,10 +850,10 @@ pub(crate) fn fragment(
     py: u32,
     surf: u32,
     mask: u64,
-    bary: &mut SurfCache,
+    cached: &(Surf, [f32; 4]),
 ) -> Frag {
     let (view, n) = (cx.view, cx.n);
-    let &(ref s, terms) = bary.get(cx.setup, surf);
+    let &(ref s, terms) = cached;
     let count = mask.count_ones();
     let (sx, sy) = centroid(px, py, mask, n);
 

@@ -72,16 +72,6 @@ impl Edges {
 }
 
 impl Geom {
-    /// The corner and edges (for [`pieces`]).
-    #[inline(always)]
-    fn edges(&self) -> Edges {
-        Edges {
-            p0: self.p0,
-            e1: self.e1,
-            e2: self.e2,
-        }
-    }
-
     /// The plane and edges of triangle `p`, or `None` when it has no area (or no
     /// barycentric solve).
     #[inline]
@@ -196,10 +186,12 @@ impl<'a> Surfs<'a> {
         self.corners(i).map(|(_, _, _, g)| g)
     }
 
-    /// [`Surfs::geom`] for increasing indices: `fig` is the figure of the last one (0 at
-    /// first), looked up again only when `i` is past it.
+    /// The finite vertices of triangle `i` for increasing indices (`None`: a vertex missing
+    /// or NaN/infinite, or `i` outside the table): `fig` is the figure of the last one (0 at
+    /// first), looked up again only when `i` is past it. [`Edges::new`] and [`Geom::new`] of
+    /// them are [`tri_edges`]' and [`tri_geom`]'s.
     #[inline]
-    fn geom_after(&self, fig: &mut usize, i: u32) -> Option<Geom> {
+    fn corners_after(&self, fig: &mut usize, i: u32) -> Option<[Vec3; 3]> {
         let f = *fig;
         let (s0, s1) = (self.start.get(f).copied(), self.start.get(f + 1).copied());
         let (f, s0) = match (s0, s1) {
@@ -210,7 +202,22 @@ impl<'a> Surfs<'a> {
                 (f, self.start[f])
             }
         };
-        tri_geom(&self.figures.get(f)?.mesh, (i - s0) as usize).map(|(_, _, g)| g)
+        tri_corners(&self.figures.get(f)?.mesh, (i - s0) as usize)
+    }
+
+    /// Calls `f(corners)` for the finite vertices of every triangle of the indices `range`
+    /// (the figures walked in turn; skipped triangles left out, as [`tri_corners`]).
+    #[inline]
+    fn each_corners(&self, range: std::ops::Range<usize>, mut f: impl FnMut([Vec3; 3])) {
+        for (fi, fig) in self.figures.iter().enumerate() {
+            let (s0, s1) = (self.start[fi] as usize, self.start[fi + 1] as usize);
+            let (a, b) = (range.start.max(s0), range.end.min(s1));
+            for i in a..b {
+                if let Some(p) = tri_corners(&fig.mesh, i - s0) {
+                    f(p);
+                }
+            }
+        }
     }
 
     /// Surface `i` with its unit vertex normals, or `None` for a skipped triangle (or an
@@ -268,6 +275,18 @@ fn tri_edges(m: &soltex_scene::Mesh, t: usize) -> Option<Edges> {
     Edges::new([a, b, c])
 }
 
+/// [`tri_edges`]' vertices, under the same conditions but the area.
+#[inline(always)]
+fn tri_corners(m: &soltex_scene::Mesh, t: usize) -> Option<[Vec3; 3]> {
+    let tri = m.tris.get(t)?;
+    let get = |k: u32| m.positions.get(k as usize).copied();
+    let (a, b, c) = (get(tri.v[0])?, get(tri.v[1])?, get(tri.v[2])?);
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return None;
+    }
+    Some([a, b, c])
+}
+
 impl Surf {
     /// The barycentric solve's terms `(d00, d01, d11, 1/den)` (see [`Surf::bary_clamped_with`]).
     #[inline]
@@ -309,43 +328,6 @@ impl Surf {
     #[inline]
     pub fn centroid(&self) -> Vec3 {
         self.p0 + (self.e1 + self.e2) / 3.0
-    }
-}
-
-/// The surfaces a tile's fragments asked for lately, each derived once with its barycentric
-/// terms: a direct-mapped table by a hash of the surface index. Neighbouring pixels mostly
-/// show the same surface, and the next row of pixels the same few surfaces again; the hash
-/// (Fibonacci: the top bits of `i · ⌊2³²/φ⌋`) spreads the indices of a mesh's rows, which
-/// differ by a power of two for a generated sphere and took the same slots by `i % slots`.
-pub struct SurfCache {
-    ids: [u32; SURF_CACHE],
-    entries: [(Surf, [f32; 4]); SURF_CACHE],
-}
-
-/// Slots of a [`SurfCache`]: 2^SURF_CACHE_BITS (28 KiB a tile).
-const SURF_CACHE_BITS: u32 = 8;
-const SURF_CACHE: usize = 1 << SURF_CACHE_BITS;
-
-impl Default for SurfCache {
-    fn default() -> Self {
-        SurfCache {
-            ids: [u32::MAX; SURF_CACHE],
-            entries: [(Surf::default(), [0.0; 4]); SURF_CACHE],
-        }
-    }
-}
-
-impl SurfCache {
-    /// Surface `i` of `setup` and its [`Surf::bary_terms`].
-    #[inline]
-    pub fn get(&mut self, setup: &Setup<'_>, i: u32) -> &(Surf, [f32; 4]) {
-        let k = (i.wrapping_mul(0x9e37_79b9) >> (32 - SURF_CACHE_BITS)) as usize;
-        if self.ids[k] != i {
-            let s = setup.surf(i);
-            self.entries[k] = (s, s.bary_terms());
-            self.ids[k] = i;
-        }
-        &self.entries[k]
     }
 }
 
@@ -446,9 +428,12 @@ impl ScreenTri {
 /// per-triangle table but the bins' indices.
 pub struct Setup<'a> {
     pub surfs: Surfs<'a>,
-    /// Per band: indices into `surfs` of the surfaces with a projected piece that may cover a
-    /// sample of the band, in increasing order. The pieces themselves are not kept: the band
-    /// that draws them projects them again ([`Setup::band_pieces`]), by the same arithmetic.
+    /// Per band, in increasing order: the groups of [`GROUP`] consecutive surfaces (group `g`
+    /// is the indices `g·GROUP .. (g+1)·GROUP`) of which some projected piece may cover a
+    /// sample of the band, and maybe a few more (a group's box is a bound of its pieces). The
+    /// pieces themselves are not kept: the band that draws them projects its groups'
+    /// surfaces again ([`Setup::band_pieces`]), by the same arithmetic, and keeps the pieces
+    /// that reach it.
     pub bins: Vec<Vec<u32>>,
     /// The rendered region (absolute pixels of the full frame).
     pub region: Region,
@@ -493,35 +478,47 @@ impl Setup<'_> {
         Region::new(r.x0, y0, r.x1, y1)
     }
 
-    /// The projected pieces of band `b`, in the order the setup used to list them (by
-    /// surface, then by the fan of a near-clipped one): each surface of the band's bin is
-    /// projected again, and its pieces that reach the band are kept, by the same test that
-    /// binned it, each with its surface's depth plane.
+    /// The projected pieces of band `b`, by surface, then by the fan of a near-clipped one:
+    /// each surface of the band's groups is projected again, and its pieces that reach the
+    /// band are kept, by the binning's test of a piece ([`Bounds::bands`]), each with its
+    /// surface's depth plane. The same pieces whatever the groups: a group is listed in every
+    /// band one of its pieces reaches ([`project`]), so a listed group's surface that reaches
+    /// no piece here adds nothing.
     pub fn band_pieces(&self, view: &View, b: usize, out: &mut Vec<ScreenTri>) {
         out.clear();
         let mut clipped = Vec::with_capacity(4);
         let Some(bin) = self.bins.get(b) else {
             return;
         };
-        out.reserve(bin.len());
-        let mut fig = 0;
-        for &si in bin {
-            let Some(g) = self.surfs.geom_after(&mut fig, si) else {
-                continue;
-            };
-            let plane = depth_plane(view, &g);
-            pieces(view, &g.edges(), si, &mut clipped, |st, bbox| {
-                // A single piece was binned by its own bands: it reaches this one; the
-                // pieces of a clipped surface are tested as the binning tested them.
-                if bbox.1
-                    || self
+        out.reserve(bin.len() * GROUP);
+        let (mut fig, total) = (0, self.surfs.len());
+        for &g in bin {
+            let g = g as usize * GROUP;
+            for si in g..(g + GROUP).min(total) {
+                let si = si as u32;
+                let Some(p) = self.surfs.corners_after(&mut fig, si) else {
+                    continue;
+                };
+                let Some(e) = Edges::new(p) else {
+                    continue;
+                };
+                let first = out.len();
+                pieces(view, &e, si, &mut clipped, |st, (bbox, _)| {
+                    if self
                         .bounds
-                        .bands(bbox.0)
+                        .bands(bbox)
                         .is_some_and(|(b0, b1)| b0 <= b && b <= b1)
-                {
-                    out.push(ScreenTri { plane, ..st });
+                    {
+                        out.push(st);
+                    }
+                });
+                if out.len() > first {
+                    // `Geom::new` accepts exactly what `Edges::new` does (tested), with the
+                    // same edges: the plane of the pieces' surface.
+                    let plane = Geom::new(p).map_or([0.0; 3], |g| depth_plane(view, &g));
+                    out[first..].iter_mut().for_each(|st| st.plane = plane);
                 }
-            });
+            }
         }
     }
 }
@@ -641,7 +638,11 @@ pub fn build<'a>(
     let bounds = Bounds::new(view, region, band_rows);
     let nbands = bounds.nbands;
     let total = surfs.len();
-    let chunk = total.div_ceil(threads.max(1)).max(1024);
+    // Whole groups per chunk, so that a group's box is made by one chunk.
+    let chunk = total
+        .div_ceil(threads.max(1))
+        .max(1024)
+        .next_multiple_of(GROUP);
     let parts: Vec<Vec<Vec<u32>>> = if total <= chunk {
         vec![project(view, &bounds, &surfs, 0..total)]
     } else {
@@ -681,7 +682,17 @@ pub fn build<'a>(
     }
 }
 
-/// The bins (per band, the surfaces' indices in increasing order) of the surfaces `range`.
+/// Surfaces per group of the bins (a power of two). A mesh's consecutive triangles are
+/// neighbours, mostly (a generated sphere's 32 are a sixty-fourth of a row around it): the
+/// group's box rarely reaches more bands than its triangles do.
+pub(crate) const GROUP: usize = 32;
+
+/// The bins (per band, the groups in increasing order) of the surfaces `range` (whole groups:
+/// `range.start` is a multiple of [`GROUP`]). A group is binned by the box of its triangles'
+/// vertices ([`box_bands`]): every band one of its pieces reaches, and a few more perhaps.
+/// When the box cannot be bounded so (it reaches the near plane, or holds huge numbers), by
+/// the pieces themselves: the bands the pieces of its surfaces reach, as the binning tests a
+/// piece.
 fn project(
     view: &View,
     bounds: &Bounds,
@@ -690,24 +701,101 @@ fn project(
 ) -> Vec<Vec<u32>> {
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
-    surfs.each_edges(range, |si, g| {
-        // The bands any of its pieces reaches (the pieces of one surface share a vertex, so
-        // their ranges meet; a band between two of them would be listed in any case).
-        let mut reach: Option<(usize, usize)> = None;
-        pieces(view, g, si, &mut clipped, |_, (bbox, _)| {
-            if let Some((b0, b1)) = bounds.bands(bbox) {
-                reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+    debug_assert!(range.start.is_multiple_of(GROUP));
+    for g0 in range.clone().step_by(GROUP) {
+        let group = g0..(g0 + GROUP).min(range.end);
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        surfs.each_corners(group.clone(), |p| {
+            for v in p {
+                lo = lo.min(v);
+                hi = hi.max(v);
             }
+        });
+        if !(lo.x <= hi.x) {
+            continue; // No triangle with finite vertices.
+        }
+        let reach = box_bands(view, bounds, lo, hi).unwrap_or_else(|| {
+            let mut reach: Option<(usize, usize)> = None;
+            surfs.each_edges(group.clone(), |si, e| {
+                pieces(view, e, si, &mut clipped, |_, (bbox, _)| {
+                    if let Some((b0, b1)) = bounds.bands(bbox) {
+                        reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+                    }
+                });
+            });
+            reach
         });
         if let Some((b0, b1)) = reach {
             for bin in bins.get_mut(b0..=b1).unwrap_or_default() {
-                bin.push(si);
+                bin.push((g0 / GROUP) as u32);
             }
         }
-    });
-    // Exact capacities: the bins are what the frame keeps per triangle.
+    }
+    // Exact capacities: the bins are what the frame keeps of its triangles.
     bins.iter_mut().for_each(Vec::shrink_to_fit);
     bins
+}
+
+/// The bands the pieces of triangles with vertices in the box `lo..=hi` may reach: a band
+/// range that holds every band [`Bounds::bands`] gives one of their pieces (`Some(None)`:
+/// none), or `None` when the box cannot tell (it reaches the near plane, or its numbers are
+/// not finite).
+///
+/// Why it holds: [`pieces`] projects a vertex `q` (`p0 + (p1 − p0)` in f32, within a few ulps
+/// of the mesh vertex) by `View::camera_from_world` in f32, whose result differs from the exact
+/// `axis · (v − eye)` of the mesh vertex `v` by less than `err` (below: 2⁻²⁴ per rounding,
+/// a dozen roundings at most, each of a term at most `(|v| + |eye|)·|axis|₁`, taken 8× over).
+/// The exact camera coordinates of the box's points lie in the box `clo..chi` of its corners'
+/// (a linear map, bounded per axis by the corners' coordinates), so each computed one lies in
+/// that box widened by `err`. Its z being at least the near plane, each triangle is one piece
+/// (not clipped), whose raster coordinates `(ax·x + bx·z)/z`, `(−ay·y + by·z)/z` (f64, of the
+/// f32 camera coordinates: rounding relative 2⁻⁵² of the terms) lie within the extremes of
+/// `x/z` and `y/z` over the widened box (at its corners, z > 0), widened by the terms'
+/// magnitude times 10⁻⁷. The piece's bounding box lies in that, and a larger bounding box
+/// gives a larger band range ([`Bounds::bands`] is monotone in each bound), so the range
+/// holds the piece's.
+fn box_bands(view: &View, bounds: &Bounds, lo: Vec3, hi: Vec3) -> Option<Option<(usize, usize)>> {
+    let (lo, hi, eye) = (lo.as_dvec3(), hi.as_dvec3(), view.eye.as_dvec3());
+    let size = lo.abs().max(hi.abs()).max_element() + eye.abs().max_element() + 1.0;
+    let mut clo = [0.0f64; 3];
+    let mut chi = [0.0f64; 3];
+    for (k, axis) in [view.right, view.up, view.forward].iter().enumerate() {
+        let a = axis.as_dvec3();
+        let (mut l, mut h) = (0.0, 0.0);
+        for c in 0..3 {
+            let (u, v) = (a[c] * (lo[c] - eye[c]), a[c] * (hi[c] - eye[c]));
+            l += u.min(v);
+            h += u.max(v);
+        }
+        let err = 8.0 * 12.0 * f32::EPSILON as f64 * size * (a.abs().element_sum() + 1.0);
+        clo[k] = l - err;
+        chi[k] = h + err;
+    }
+    if !(clo.iter().chain(&chi).all(|c| c.is_finite()) && clo[2] >= view.near as f64) {
+        return None;
+    }
+    // The range of `scale · x/z + offset` over the box's x and z (z > 0), or of
+    // `scale · x + offset` in parallel projection, widened for the f64 rounding.
+    let range = |k: usize, scale: f64, offset: f64| {
+        let (r0, r1) = if view.perspective {
+            let (z0, z1) = (clo[2], chi[2]);
+            (
+                (clo[k] / z0).min(clo[k] / z1),
+                (chi[k] / z0).max(chi[k] / z1),
+            )
+        } else {
+            (clo[k], chi[k])
+        };
+        let (a, b) = (scale * r0 + offset, scale * r1 + offset);
+        let slack = 1e-7 * (scale.abs() * r0.abs().max(r1.abs()) + offset.abs() + 1.0);
+        (a.min(b) - slack, a.max(b) + slack)
+    };
+    let (xmin, xmax) = range(0, view.ax, view.bx);
+    let (ymin, ymax) = range(1, -view.ay, view.by);
+    if !(xmin.is_finite() && xmax.is_finite() && ymin.is_finite() && ymax.is_finite()) {
+        return None;
+    }
+    Some(bounds.bands((xmin, xmax, ymin, ymax)))
 }
 
 /// Calls `f(piece, (bbox, single))` for each projected piece of surface `s` (index `si`)
@@ -829,182 +917,4 @@ pub fn inside(e: &[f64; 3], x: f64, y: f64) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::tests::{figure, scene_with};
-    use soltex_mesh::{Mesh, Tri, r#gen};
-
-    /// A figure of four triangles: good, a NaN vertex, no area, a vertex index out of range.
-    fn awkward() -> Mesh {
-        let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
-        Mesh {
-            positions: vec![
-                p(0.0, 0.0, 0.0),
-                p(10.0, 0.0, 0.0),
-                p(0.0, 10.0, 0.0),
-                p(f32::NAN, 0.0, 0.0),
-                p(20.0, 0.0, 0.0),
-            ],
-            normals: vec![Vec3::Z, Vec3::new(0.0, 0.0, 2.0), Vec3::NAN],
-            tris: vec![
-                Tri {
-                    v: [0, 1, 2],
-                    face: 1,
-                },
-                Tri {
-                    v: [0, 3, 2],
-                    face: 1,
-                },
-                Tri {
-                    v: [0, 1, 4],
-                    face: 1,
-                },
-                Tri {
-                    v: [0, 1, 9],
-                    face: 1,
-                },
-            ],
-            face_count: 1,
-        }
-    }
-
-    #[test]
-    fn the_table_derives_surfaces_by_index() {
-        let cube = r#gen::cube(10.0).unwrap();
-        let n = cube.tris.len();
-        let figs = vec![
-            figure(cube.clone(), Vec3::ONE),
-            figure(Mesh::default(), Vec3::ONE),
-            figure(awkward(), Vec3::ONE),
-        ];
-        let scene = scene_with(figs, 16, 16, 1);
-        let surfs = Surfs::new(&scene);
-        assert_eq!(surfs.len(), n + 4);
-        // Figures by index, across the empty one; outside the table, nothing.
-        assert_eq!((surfs.fig(0), surfs.fig(n as u32 - 1)), (0, 0));
-        assert_eq!((surfs.fig(n as u32), surfs.fig(n as u32 + 3)), (2, 2));
-        assert!(surfs.get(n + 4).is_none() && surfs.geom(u32::MAX).is_none());
-        // The skipped triangles have an index and no surface.
-        let valid: Vec<usize> = surfs.iter().map(|(i, _)| i).collect();
-        assert_eq!(valid, (0..=n).collect::<Vec<_>>());
-        // A surface is its triangle's plane and edges, with unit normals (the NaN one and a
-        // missing one replaced by the geometric normal).
-        let s = surfs.get(n).unwrap();
-        assert_eq!((s.fig, s.face), (2, 1));
-        assert_eq!(
-            (s.p0, s.e1, s.e2),
-            (Vec3::ZERO, Vec3::X * 10.0, Vec3::Y * 10.0)
-        );
-        assert_eq!((s.ng, s.plane_d), (Vec3::Z, 0.0));
-        assert_eq!(s.normals, [Vec3::Z, Vec3::Z, Vec3::Z]);
-        let t = surfs.get(3).unwrap();
-        let tri = cube.tris[3];
-        let p = |k: usize| cube.positions[tri.v[k] as usize];
-        assert_eq!((t.p0, t.e1, t.e2), (p(0), p(1) - p(0), p(2) - p(0)));
-        // The walk over increasing indices agrees with the lookup of each one.
-        let mut fig = 0;
-        for i in (0..surfs.len() as u32).step_by(3).chain([n as u32 + 1]) {
-            let (a, b) = (surfs.geom_after(&mut fig, i), surfs.geom(i));
-            assert_eq!(
-                a.map(|g| (g.p0, g.e1, g.e2)),
-                b.map(|g| (g.p0, g.e1, g.e2)),
-                "{i}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_binning_edges_and_band_numbers_are_the_planes_and_divisions() {
-        // Edges::new accepts exactly the triangles Geom::new does, with the same edges.
-        let mut bits = crate::tests::xorshift(7);
-        let mut unit = move || (bits() >> 11) as f64 / (1u64 << 53) as f64;
-        let specials = [
-            0.0,
-            -0.0,
-            1e-30,
-            1e-20,
-            3e19,
-            1e30,
-            f32::MAX,
-            f32::MIN_POSITIVE,
-        ];
-        let mut tried = (0, 0);
-        for k in 0..20_000 {
-            let mut c = || {
-                if k % 3 == 0 {
-                    let sign = if unit() < 0.5 { -1.0 } else { 1.0 };
-                    specials[(unit() * 8.0) as usize % 8] * sign
-                } else {
-                    ((unit() - 0.5) * 10f64.powi((unit() * 40.0) as i32 - 20)) as f32
-                }
-            };
-            let p0 = Vec3::new(c(), c(), c());
-            let (p1, p2) = if k % 5 == 0 {
-                (p0 + Vec3::new(c(), 0.0, 0.0), p0 + Vec3::new(c(), 0.0, 0.0))
-            } else {
-                (Vec3::new(c(), c(), c()), Vec3::new(c(), c(), c()))
-            };
-            let (g, e) = (Geom::new([p0, p1, p2]), Edges::new([p0, p1, p2]));
-            assert_eq!(
-                g.map(|g| (g.p0, g.e1, g.e2)),
-                e.map(|e| (e.p0, e.e1, e.e2)),
-                "{p0} {p1} {p2}"
-            );
-            if g.is_some() {
-                tried.0 += 1
-            } else {
-                tried.1 += 1
-            }
-        }
-        assert!(tried.0 > 1000 && tried.1 > 1000, "{tried:?}");
-        // Band numbers by the reciprocal are the quotients.
-        let view = View::new(
-            &crate::tests::scene_with(Vec::new(), 64, 48, 1).camera,
-            64,
-            48,
-        )
-        .unwrap();
-        for rows in [1, 2, 7, 16, 64] {
-            let b = Bounds::new(&view, Region::new(0, 3, 64, 48), rows);
-            assert_eq!(b.inv_rows.is_some(), rows != 7);
-            let by_division = Bounds {
-                inv_rows: None,
-                ..b
-            };
-            for _ in 0..20_000 {
-                // Near band edges too: whole rows plus or minus an ulp or so.
-                let y = if unit() < 0.3 {
-                    (unit() * 60.0).floor() + (unit() - 0.5) * 1e-13
-                } else {
-                    (unit() - 0.3) * 60.0
-                };
-                let x = unit() * 64.0;
-                let bbox = (x, x + 1.0, y, y + unit() * 20.0);
-                assert_eq!(b.bands(bbox), by_division.bands(bbox), "{rows} {bbox:?}");
-            }
-        }
-    }
-
-    #[test]
-    fn bins_list_surfaces_and_bands_carry_their_planes() {
-        let figs = vec![
-            figure(r#gen::sphere(60.0, 16, 8).unwrap(), Vec3::ONE),
-            figure(awkward(), Vec3::ONE),
-        ];
-        let scene = scene_with(figs, 64, 48, 1);
-        let view = View::new(&scene.camera, 64, 48).unwrap();
-        let setup = build(&scene, &view, Region::full(64, 48), 8, 2);
-        let mut pieces = Vec::new();
-        let mut seen = 0;
-        for b in 0..setup.bins.len() {
-            assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
-            setup.band_pieces(&view, b, &mut pieces);
-            for st in &pieces {
-                assert!(setup.surfs.get(st.surf as usize).is_some());
-                assert_eq!(st.piece().plane, setup.depth_plane(&view, st.surf));
-                seen += 1;
-            }
-        }
-        assert!(seen > 0);
-    }
-}
+mod tests;
