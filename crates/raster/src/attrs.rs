@@ -98,7 +98,16 @@ impl Slot {
 /// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
 /// neighbouring indices, so a tile's surfaces rarely share a slot). Unit tests use 16, so
 /// that lanes of one batch often want the same slot.
-const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
+const SLOTS_BITS: u32 = if cfg!(test) { 4 } else { 10 };
+const SLOTS: usize = 1 << SLOTS_BITS;
+
+/// The slot of surface `i`: a Fibonacci hash (the top bits of `i · ⌊2³²/φ⌋`), which spreads
+/// the indices of a mesh's rows of triangles; a generated sphere's rows are a power of two
+/// apart, and took the same slots by `i % SLOTS` where a row of pixels crosses two rows.
+#[inline(always)]
+fn slot_of(i: u32) -> usize {
+    (i.wrapping_mul(0x9e37_79b9) >> (32 - SLOTS_BITS)) as usize
+}
 
 /// A worker's recent surfaces, kept from tile to tile while the setup stays the same
 /// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
@@ -118,7 +127,7 @@ impl Surfaces {
     /// reads that slot — derived into lane `l`'s own spare slot past the table.
     #[inline(always)]
     fn slot(&mut self, setup: &Setup<'_>, i: u32, l: usize, taken: &[usize]) -> usize {
-        let k = i as usize % SLOTS;
+        let k = slot_of(i);
         if self.ids[k] == i {
             return k;
         }
@@ -460,7 +469,7 @@ mod tests {
         // In pixel order, and with surfaces of one cache slot side by side (lanes of a batch
         // that want the same slot; the fragments do not depend on the order).
         let mut clash = entries.clone();
-        clash.sort_by_key(|e| (e.1 as usize % SLOTS, e.1, e.0));
+        clash.sort_by_key(|e| (slot_of(e.1), e.1, e.0));
         let n = entries.len();
         for entries in [entries, clash] {
             check_lanes(&cx, &entries, w);

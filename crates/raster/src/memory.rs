@@ -72,13 +72,12 @@ fn estimate(
     let channels: u64 = aovs.iter().map(|a| a.channels() as u64).sum();
     let frame = pixels.saturating_mul(16 + 4 * channels);
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
-    // Per triangle: about two band-bin entries (a surface index each), twice over while the
-    // per-thread bins are appended to the first part's (one part with one thread). Nothing
-    // else: surfaces are read from the scene's meshes by index and each band projects its own
-    // pieces again (per worker). The 4M-triangle sphere at 1280×1024 aa 4 (benches/llvmpipe.md)
-    // adds 66 MiB at one thread and 87 MiB at two to the process's peak; this estimate says 64
-    // and 108.
-    let setup_bytes = tris.saturating_mul(if threads > 1 { 16 } else { 8 });
+    // Per group of `setup::GROUP` triangles: about two band-bin entries (a group index each),
+    // twice over while the per-thread bins are appended to the first part's (one part with
+    // one thread). Nothing else: surfaces are read from the scene's meshes by index and each
+    // band projects its own pieces again (per worker).
+    let groups = tris.div_ceil(setup::GROUP as u64);
+    let setup_bytes = groups.saturating_mul(if threads > 1 { 16 } else { 8 });
     // The texture functions' working set, per worker (the compiled code's registers).
     let texture_ws = textures.map_or(0, |t| t.working_set_bytes());
     let per_worker = per_worker_bytes(scene, region, band_rows).saturating_add(texture_ws);

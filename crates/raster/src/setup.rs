@@ -46,6 +46,8 @@ struct Edges {
     p0: Vec3,
     e1: Vec3,
     e2: Vec3,
+    /// `e1 × e2` (for [`Geom::from_edges`]).
+    c: Vec3,
 }
 
 impl Edges {
@@ -67,11 +69,30 @@ impl Edges {
         if !(den.is_finite() && den > 0.0) {
             return None;
         }
-        Some(Edges { p0: p[0], e1, e2 })
+        Some(Edges {
+            p0: p[0],
+            e1,
+            e2,
+            c,
+        })
     }
 }
 
 impl Geom {
+    /// [`Geom::new`] of the vertices `e` was made of (which it accepts: see [`Edges::new`]),
+    /// from `e`'s edges and cross product, by the same operations.
+    #[inline(always)]
+    fn from_edges(e: &Edges) -> Geom {
+        let ng = e.c / e.c.length();
+        Geom {
+            p0: e.p0,
+            e1: e.e1,
+            e2: e.e2,
+            ng,
+            plane_d: ng.dot(e.p0),
+        }
+    }
+
     /// The plane and edges of triangle `p`, or `None` when it has no area (or no
     /// barycentric solve).
     #[inline]
@@ -205,19 +226,29 @@ impl<'a> Surfs<'a> {
         tri_corners(&self.figures.get(f)?.mesh, (i - s0) as usize)
     }
 
-    /// Calls `f(corners)` for the finite vertices of every triangle of the indices `range`
-    /// (the figures walked in turn; skipped triangles left out, as [`tri_corners`]).
+    /// The box of the vertices of the triangles `range` (`lo > hi` when none has a number):
+    /// a NaN coordinate is ignored, and an infinite one makes the box infinite. It holds every
+    /// vertex of every triangle [`tri_corners`] has.
     #[inline]
-    fn each_corners(&self, range: std::ops::Range<usize>, mut f: impl FnMut([Vec3; 3])) {
+    fn vertex_box(&self, range: std::ops::Range<usize>) -> (Vec3, Vec3) {
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
         for (fi, fig) in self.figures.iter().enumerate() {
             let (s0, s1) = (self.start[fi] as usize, self.start[fi + 1] as usize);
             let (a, b) = (range.start.max(s0), range.end.min(s1));
-            for i in a..b {
-                if let Some(p) = tri_corners(&fig.mesh, i - s0) {
-                    f(p);
+            let m = &fig.mesh;
+            let tris = m.tris.get(a.saturating_sub(s0)..b.saturating_sub(s0));
+            for tri in tris.unwrap_or_default() {
+                for k in tri.v {
+                    if let Some(&v) = m.positions.get(k as usize) {
+                        // `v.min(lo)` is `if v < lo { v } else { lo }` per component (glam):
+                        // a NaN of `v` keeps `lo`, which is never NaN.
+                        lo = v.min(lo);
+                        hi = v.max(hi);
+                    }
                 }
             }
         }
+        (lo, hi)
     }
 
     /// Surface `i` with its unit vertex normals, or `None` for a skipped triangle (or an
@@ -515,7 +546,7 @@ impl Setup<'_> {
                 if out.len() > first {
                     // `Geom::new` accepts exactly what `Edges::new` does (tested), with the
                     // same edges: the plane of the pieces' surface.
-                    let plane = Geom::new(p).map_or([0.0; 3], |g| depth_plane(view, &g));
+                    let plane = depth_plane(view, &Geom::from_edges(&e));
                     out[first..].iter_mut().for_each(|st| st.plane = plane);
                 }
             }
@@ -704,15 +735,9 @@ fn project(
     debug_assert!(range.start.is_multiple_of(GROUP));
     for g0 in range.clone().step_by(GROUP) {
         let group = g0..(g0 + GROUP).min(range.end);
-        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
-        surfs.each_corners(group.clone(), |p| {
-            for v in p {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-        });
-        if !(lo.x <= hi.x) {
-            continue; // No triangle with finite vertices.
+        let (lo, hi) = surfs.vertex_box(group.clone());
+        if !(lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z) {
+            continue; // No vertex with a number.
         }
         let reach = box_bands(view, bounds, lo, hi).unwrap_or_else(|| {
             let mut reach: Option<(usize, usize)> = None;

@@ -191,6 +191,7 @@ fn every_surface_pieces(setup: &Setup<'_>, view: &View, b: usize) -> Vec<ScreenT
             p0: g.p0,
             e1: g.e1,
             e2: g.e2,
+            c: g.e1.cross(g.e2),
         };
         pieces(view, &e, si, &mut clipped, |st, (bbox, _)| {
             if setup
@@ -219,7 +220,8 @@ fn piece_bits(p: &[ScreenTri]) -> Vec<(u32, [u64; 6], [u64; 3])> {
 }
 
 /// A soup of `n` triangles, vertices with coordinates of every magnitude from 10⁻⁶ to 10⁷
-/// around `centre` (most small enough to be seen, some huge, some across the near plane).
+/// around `centre` (most small enough to be seen, some huge, some across the near plane,
+/// some with a NaN).
 fn soup(n: usize, centre: Vec3, seed: u64) -> Mesh {
     let mut bits = crate::tests::xorshift(seed);
     let mut unit = move || (bits() >> 11) as f32 / (1u64 << 53) as f32;
@@ -229,9 +231,11 @@ fn soup(n: usize, centre: Vec3, seed: u64) -> Mesh {
             .powf(unit() * 13.0 - 6.0)
             .min(if k % 4 == 0 { 1e7 } else { 30.0 });
         let c = centre + Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5) * 60.0;
-        for _ in 0..3 {
+        for j in 0..3 {
             let d = Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5) * scale;
-            positions.push(c + d);
+            // Now and then a vertex with a NaN coordinate: its triangle is skipped.
+            let nan = if (k + j) % 11 == 0 { f32::NAN } else { 0.0 };
+            positions.push(c + d + Vec3::new(0.0, nan, 0.0));
         }
     }
     let tris = (0..n as u32)
@@ -291,7 +295,15 @@ fn group_bins_give_every_band_the_pieces_of_surface_bins() {
                 assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
                 setup.band_pieces(&view, b, &mut got);
                 let want = every_surface_pieces(&setup, &view, b);
-                assert_eq!(piece_bits(&got), piece_bits(&want), "band {b} of {region}");
+                let (got_bits, want_bits) = (piece_bits(&got), piece_bits(&want));
+                let first = got_bits.iter().zip(&want_bits).position(|(g, w)| g != w);
+                assert!(
+                    got_bits == want_bits,
+                    "band {b} of {region}: {} pieces for {}, first difference {:?}",
+                    got.len(),
+                    want.len(),
+                    first.map(|k| (&got_bits[k], &want_bits[k]))
+                );
                 seen += got.len();
                 clipped += got.windows(2).filter(|p| p[0].surf == p[1].surf).count();
             }
