@@ -139,16 +139,15 @@ impl Surfaces {
     #[inline(never)]
     fn fill(&mut self, setup: &Setup<'_>, i: u32, k: usize) {
         let s = setup.surf(i);
-        let mut f = [0.0; COLS];
-        for (c, v) in [s.ng, s.p0, s.e1, s.e2]
-            .iter()
-            .chain(&s.normals)
-            .enumerate()
-        {
-            f[3 * c..3 * c + 3].copy_from_slice(&v.to_array());
-        }
-        f[PLANE_D] = s.plane_d;
-        f[TERMS..].copy_from_slice(&s.bary_terms());
+        let [d00, d01, d11, inv_den] = s.bary_terms();
+        let [n0, n1, n2] = s.normals;
+        // The columns in `COLS` order, written in place (no slice copies).
+        let f = [
+            s.ng.x, s.ng.y, s.ng.z, s.p0.x, s.p0.y, s.p0.z, s.e1.x, s.e1.y, s.e1.z, s.e2.x, s.e2.y,
+            s.e2.z, n0.x, n0.y, n0.z, n1.x, n1.y, n1.z, n2.x, n2.y, n2.z, s.plane_d, d00, d01, d11,
+            inv_den,
+        ];
+        const { assert!(PLANE_D == 21 && TERMS == 22 && COLS == 26) };
         self.slots[k] = Slot {
             f,
             fig: s.fig,

@@ -461,7 +461,8 @@ pub struct Setup<'a> {
     pub surfs: Surfs<'a>,
     /// Per band, in increasing order: the groups of [`GROUP`] consecutive surfaces (group `g`
     /// is the indices `g·GROUP .. (g+1)·GROUP`) of which some projected piece may cover a
-    /// sample of the band, and maybe a few more (a group's box is a bound of its pieces). The
+    /// sample of the band, and maybe a few more (a group's box is a bound of its pieces), and
+    /// single surfaces (`SINGLE | i`, those of groups of large triangles: see [`project`]). The
     /// pieces themselves are not kept: the band that draws them projects its groups'
     /// surfaces again ([`Setup::band_pieces`]), by the same arithmetic, and keeps the pieces
     /// that reach it.
@@ -523,9 +524,15 @@ impl Setup<'_> {
         };
         out.reserve(bin.len() * GROUP);
         let (mut fig, total) = (0, self.surfs.len());
-        for &g in bin {
-            let g = g as usize * GROUP;
-            for si in g..(g + GROUP).min(total) {
+        for &entry in bin {
+            let surfaces = if entry & SINGLE != 0 && total <= SINGLE as usize {
+                let si = (entry & !SINGLE) as usize;
+                si..si + 1
+            } else {
+                let g = entry as usize * GROUP;
+                g..(g + GROUP).min(total)
+            };
+            for si in surfaces {
                 let si = si as u32;
                 let Some(p) = self.surfs.corners_after(&mut fig, si) else {
                     continue;
@@ -714,16 +721,24 @@ pub fn build<'a>(
 }
 
 /// Surfaces per group of the bins (a power of two). A mesh's consecutive triangles are
-/// neighbours, mostly (a generated sphere's 32 are a sixty-fourth of a row around it): the
+/// neighbours, mostly (a generated sphere's 16 are a 128th of a row around it): the
 /// group's box rarely reaches more bands than its triangles do.
-pub(crate) const GROUP: usize = 32;
+pub(crate) const GROUP: usize = 16;
 
-/// The bins (per band, the groups in increasing order) of the surfaces `range` (whole groups:
-/// `range.start` is a multiple of [`GROUP`]). A group is binned by the box of its triangles'
-/// vertices ([`box_bands`]): every band one of its pieces reaches, and a few more perhaps.
-/// When the box cannot be bounded so (it reaches the near plane, or holds huge numbers), by
-/// the pieces themselves: the bands the pieces of its surfaces reach, as the binning tests a
-/// piece.
+/// A group whose box reaches more bands than this is binned surface by surface instead (a
+/// bin entry `SINGLE | i` is surface `i` alone, in the bands its own pieces reach): large
+/// triangles, each of many bands, would otherwise be projected again in every band of the
+/// group's.
+const GROUP_BANDS: usize = 2;
+const SINGLE: u32 = 1 << 31;
+
+/// The bins (per band, the groups and single surfaces in increasing order of their indices)
+/// of the surfaces `range` (whole groups: `range.start` is a multiple of [`GROUP`]). A group
+/// is binned by the box of its triangles' vertices ([`box_bands`]): every band one of its
+/// pieces reaches, and a few more perhaps. A group whose box reaches more than
+/// [`GROUP_BANDS`] bands, or cannot be bounded so (it reaches the near plane, or holds huge
+/// numbers), is binned surface by surface, each in the bands its pieces reach, as the binning
+/// tests a piece.
 fn project(
     view: &View,
     bounds: &Bounds,
@@ -733,28 +748,50 @@ fn project(
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bounds.nbands];
     let mut clipped = Vec::with_capacity(4);
     debug_assert!(range.start.is_multiple_of(GROUP));
+    // Single surfaces are told from groups by the top bit: only while no index has it.
+    let singles = surfs.len() <= SINGLE as usize;
     for g0 in range.clone().step_by(GROUP) {
         let group = g0..(g0 + GROUP).min(range.end);
         let (lo, hi) = surfs.vertex_box(group.clone());
         if !(lo.x <= hi.x && lo.y <= hi.y && lo.z <= hi.z) {
             continue; // No vertex with a number.
         }
-        let reach = box_bands(view, bounds, lo, hi).unwrap_or_else(|| {
-            let mut reach: Option<(usize, usize)> = None;
-            surfs.each_edges(group.clone(), |si, e| {
-                pieces(view, e, si, &mut clipped, |_, (bbox, _)| {
-                    if let Some((b0, b1)) = bounds.bands(bbox) {
-                        reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
-                    }
+        let reach = box_bands(view, bounds, lo, hi);
+        let tight = reach.is_some_and(|r| r.is_none_or(|(b0, b1)| b1 - b0 < GROUP_BANDS));
+        if tight || !singles {
+            let reach = reach.unwrap_or_else(|| {
+                let mut reach: Option<(usize, usize)> = None;
+                surfs.each_edges(group.clone(), |si, e| {
+                    pieces(view, e, si, &mut clipped, |_, (bbox, _)| {
+                        if let Some((b0, b1)) = bounds.bands(bbox) {
+                            reach =
+                                Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+                        }
+                    });
                 });
+                reach
             });
-            reach
-        });
-        if let Some((b0, b1)) = reach {
-            for bin in bins.get_mut(b0..=b1).unwrap_or_default() {
-                bin.push((g0 / GROUP) as u32);
+            if let Some((b0, b1)) = reach {
+                for bin in bins.get_mut(b0..=b1).unwrap_or_default() {
+                    bin.push((g0 / GROUP) as u32);
+                }
             }
+            continue;
         }
+        // Each surface of the group in the bands its own pieces reach.
+        surfs.each_edges(group.clone(), |si, e| {
+            let mut reach: Option<(usize, usize)> = None;
+            pieces(view, e, si, &mut clipped, |_, (bbox, _)| {
+                if let Some((b0, b1)) = bounds.bands(bbox) {
+                    reach = Some(reach.map_or((b0, b1), |(a0, a1)| (a0.min(b0), a1.max(b1))));
+                }
+            });
+            if let Some((b0, b1)) = reach {
+                for bin in bins.get_mut(b0..=b1).unwrap_or_default() {
+                    bin.push(si | SINGLE);
+                }
+            }
+        });
     }
     // Exact capacities: the bins are what the frame keeps of its triangles.
     bins.iter_mut().for_each(Vec::shrink_to_fit);

@@ -167,7 +167,7 @@ fn bins_list_surfaces_and_bands_carry_their_planes() {
     let mut pieces = Vec::new();
     let mut seen = 0;
     for b in 0..setup.bins.len() {
-        assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
+        assert!(setup.bins[b].windows(2).all(|w| first(w[0]) < first(w[1])));
         setup.band_pieces(&view, b, &mut pieces);
         for st in &pieces {
             assert!(setup.surfs.get(st.surf as usize).is_some());
@@ -176,6 +176,15 @@ fn bins_list_surfaces_and_bands_carry_their_planes() {
         }
     }
     assert!(seen > 0);
+}
+
+/// The first surface index of a bin entry.
+fn first(entry: u32) -> u32 {
+    if entry & SINGLE != 0 {
+        entry & !SINGLE
+    } else {
+        entry * GROUP as u32
+    }
 }
 
 /// What a band drew before the bins held groups: every surface's pieces that reach the band
@@ -280,7 +289,7 @@ fn group_bins_give_every_band_the_pieces_of_surface_bins() {
     s.camera = crate::tests::pixel_camera(80, 64);
     s.camera.eye = Vec3::new(10.0, 30.0, -100.0);
     scenes.push(s);
-    let (mut seen, mut clipped) = (0, 0);
+    let (mut seen, mut clipped, mut singles, mut groups) = (0, 0, 0, 0);
     for scene in &scenes {
         let (w, h) = (scene.settings.width, scene.settings.height);
         let view = View::new(&scene.camera, w, h).unwrap();
@@ -292,7 +301,9 @@ fn group_bins_give_every_band_the_pieces_of_surface_bins() {
             let setup = build(scene, &view, region, rows, threads);
             let mut got = Vec::new();
             for b in 0..setup.bins.len() {
-                assert!(setup.bins[b].windows(2).all(|w| w[0] < w[1]));
+                assert!(setup.bins[b].windows(2).all(|w| first(w[0]) < first(w[1])));
+                singles += setup.bins[b].iter().filter(|&&e| e & SINGLE != 0).count();
+                groups += setup.bins[b].iter().filter(|&&e| e & SINGLE == 0).count();
                 setup.band_pieces(&view, b, &mut got);
                 let want = every_surface_pieces(&setup, &view, b);
                 let (got_bits, want_bits) = (piece_bits(&got), piece_bits(&want));
@@ -312,5 +323,9 @@ fn group_bins_give_every_band_the_pieces_of_surface_bins() {
     assert!(
         seen > 10_000 && clipped > 10,
         "{seen} pieces, {clipped} fans"
+    );
+    assert!(
+        singles > 100 && groups > 100,
+        "{singles} single surfaces, {groups} groups"
     );
 }
