@@ -75,7 +75,9 @@ fn estimate(
     // Per group of `setup::GROUP` triangles: about two band-bin entries (a group index each),
     // twice over while the per-thread bins are appended to the first part's (one part with
     // one thread). Nothing else: surfaces are read from the scene's meshes by index and each
-    // band projects its own pieces again (per worker).
+    // band projects its own pieces again (per worker). The 4M-triangle sphere at 1280×1024
+    // aa 4 (benches/llvmpipe.md, session 8) adds 52.2 MB at one thread and 83.8 MB at two to
+    // the process's peak; this estimate says 57.7 and 94.4.
     let groups = tris.div_ceil(setup::GROUP as u64);
     let setup_bytes = groups.saturating_mul(if threads > 1 { 16 } else { 8 });
     // The texture functions' working set, per worker (the compiled code's registers).
@@ -97,8 +99,9 @@ fn estimate(
 
 /// A worker's band buffers as [`estimate_memory`] counts them: the depth buffer per sample,
 /// [`band::FRAGS_PER_PIXEL`] fragments per pixel (deeper pixels are charged as their lists
-/// grow, `band::Growth`) and the band's projected pieces (two bin entries per triangle,
-/// spread over the bands; at most one per triangle, when a band holds them all).
+/// grow, `band::Growth`) and the band's projected pieces: six times a band's share of the
+/// triangles, at most one per triangle (a generated sphere's busiest band, by its poles,
+/// holds five times the average: measured, benches/llvmpipe.md, session 8).
 pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows: u32) -> u64 {
     let (w, h) = region_size(scene, region);
     let aa = scene.settings.antialias.clamp(1, 8) as u64;
@@ -106,7 +109,7 @@ pub(crate) fn per_worker_bytes(scene: &Scene, region: Option<Region>, band_rows:
     let band_pixels = w.min(setup::TILE_COLS as u64) * rows;
     let tris: u64 = scene.figures.iter().map(|f| f.mesh.tris.len() as u64).sum();
     let nbands = h.div_ceil(rows).max(1);
-    let pieces = (tris.saturating_mul(2) / nbands).min(tris)
+    let pieces = (tris.saturating_mul(6) / nbands).min(tris)
         * (std::mem::size_of::<setup::ScreenTri>() as u64 + 4);
     band_pixels
         .saturating_mul(aa * aa * 8 + band::FRAGS_PER_PIXEL * band::FRAG_BYTES / 4 + 4)
