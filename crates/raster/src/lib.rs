@@ -8,7 +8,9 @@
 //!    order, so a surface's index *is* its tie-break key. Each is clipped in camera space
 //!    against a near plane (10⁻³ of the eye–interest distance), projected, turned into three
 //!    edge equations (two-sided: nothing is culled) and binned into bands of 16 rows (of the
-//!    region rendered; [`RenderOptions::band_rows`] changes the height).
+//!    region rendered; [`RenderOptions::band_rows`] changes the height): groups of 16
+//!    consecutive triangles by the projection of their box, large triangles one by one; each
+//!    band projects its groups' triangles again and keeps the pieces that reach it.
 //!    Triangles with NaN/infinite vertices or no area are skipped.
 //! 2. **Bands, in parallel**: `threads` workers of the pool (`soltex_scene::pool`) claim bands
 //!    from an atomic counter.
@@ -325,7 +327,11 @@ pub fn render(
     // early does not wait long for another's last band: in a small frame of a few dozen
     // bands, one band of the middle is several per cent of the frame. The pool still
     // reports the topmost failing band's error, whatever the order and the thread count.
-    let order = busiest_first(&setup.bins);
+    let order = busiest_first(
+        &(0..nbands)
+            .map(|b| setup.band_surfaces(b))
+            .collect::<Vec<_>>(),
+    );
     pool::try_for_each_in(
         &order,
         threads,
@@ -352,11 +358,11 @@ pub fn render(
     Ok(frame)
 }
 
-/// Band indices by decreasing number of binned surfaces, ties by index (deterministic; the
+/// Band indices by decreasing number of binned surfaces (`Setup::band_surfaces`), ties by index (deterministic; the
 /// order only decides which worker draws which band, never a pixel).
-fn busiest_first(bins: &[Vec<u32>]) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..bins.len()).collect();
-    order.sort_by_key(|&b| (std::cmp::Reverse(bins[b].len()), b));
+fn busiest_first(surfaces: &[usize]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..surfaces.len()).collect();
+    order.sort_by_key(|&b| (std::cmp::Reverse(surfaces[b]), b));
     order
 }
 

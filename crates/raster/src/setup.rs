@@ -501,6 +501,22 @@ impl Setup<'_> {
             .map_or([0.0; 3], |g| depth_plane(view, &g))
     }
 
+    /// The surfaces binned in band `b` (a group's counted whole): the measure of its work
+    /// by which the bands are claimed.
+    pub fn band_surfaces(&self, b: usize) -> usize {
+        let bin = self.bins.get(b).map_or(&[][..], Vec::as_slice);
+        let total = self.surfs.len();
+        bin.iter()
+            .map(|&e| {
+                if e & SINGLE != 0 && total <= SINGLE as usize {
+                    1
+                } else {
+                    GROUP.min(total.saturating_sub(e as usize * GROUP))
+                }
+            })
+            .sum()
+    }
+
     /// The pixels of band `b`: all the region's columns, rows
     /// `[y0 + b·band_rows, min(y0 + (b+1)·band_rows, y1))`.
     pub fn band_rect(&self, b: usize) -> Region {
