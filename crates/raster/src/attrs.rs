@@ -18,7 +18,7 @@
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
-use crate::setup::{Setup, SurfCache};
+use crate::setup::{Setup, Surf};
 use glam::Vec3;
 use wide::f32x8;
 
@@ -73,17 +73,48 @@ struct Slot {
     face: u32,
 }
 
+impl Slot {
+    /// The surface and its barycentric terms, as [`Surfaces::fill`] stored them (the same
+    /// bits: the floats are copied, never recomputed). What the scalar path of a rare lane
+    /// reads.
+    fn surf(&self) -> (Surf, [f32; 4]) {
+        let f = &self.f;
+        let v = |c: usize| Vec3::new(f[3 * c], f[3 * c + 1], f[3 * c + 2]);
+        let surf = Surf {
+            fig: self.fig,
+            face: self.face,
+            ng: v(0),
+            p0: v(1),
+            e1: v(2),
+            e2: v(3),
+            normals: [v(4), v(5), v(6)],
+            plane_d: f[PLANE_D],
+        };
+        (surf, std::array::from_fn(|k| f[TERMS + k]))
+    }
+}
+
 /// Slots of a [`Surfaces`] cache (a power of two): more than the surfaces of a tile of the
 /// orange at 767×575 (a direct-mapped table by index; neighbouring triangles of a mesh have
 /// neighbouring indices, so a tile's surfaces rarely share a slot). Unit tests use 16, so
 /// that lanes of one batch often want the same slot.
-const SLOTS: usize = if cfg!(test) { 16 } else { 1024 };
+const SLOTS_BITS: u32 = if cfg!(test) { 4 } else { 10 };
+const SLOTS: usize = 1 << SLOTS_BITS;
+
+/// The slot of surface `i`: a Fibonacci hash (the top bits of `i · ⌊2³²/φ⌋`), which spreads
+/// the indices of a mesh's rows of triangles; a generated sphere's rows are a power of two
+/// apart, and took the same slots by `i % SLOTS` where a row of pixels crosses two rows.
+#[inline(always)]
+fn slot_of(i: u32) -> usize {
+    (i.wrapping_mul(0x9e37_79b9) >> (32 - SLOTS_BITS)) as usize
+}
 
 /// A worker's recent surfaces, kept from tile to tile while the setup stays the same
 /// (`setup.id`): each is derived from the mesh ([`Setup::surf`], the same function every
 /// time, so a cached surface has the bits of a new one) about once per band, not once per
-/// run of pixels. Held in the worker's `band::Scratch`; it holds no result, only the
-/// surfaces' derived data, so which worker drew what never shows.
+/// run of pixels. The one cache of derived surfaces: a lane that takes the scalar path reads
+/// its surface from its slot too ([`Slot::surf`]). Held in the worker's `band::Scratch`; it
+/// holds no result, only the surfaces' derived data, so which worker drew what never shows.
 pub struct Surfaces {
     setup: u64,
     ids: Vec<u32>,
@@ -96,7 +127,7 @@ impl Surfaces {
     /// reads that slot — derived into lane `l`'s own spare slot past the table.
     #[inline(always)]
     fn slot(&mut self, setup: &Setup<'_>, i: u32, l: usize, taken: &[usize]) -> usize {
-        let k = i as usize % SLOTS;
+        let k = slot_of(i);
         if self.ids[k] == i {
             return k;
         }
@@ -108,16 +139,15 @@ impl Surfaces {
     #[inline(never)]
     fn fill(&mut self, setup: &Setup<'_>, i: u32, k: usize) {
         let s = setup.surf(i);
-        let mut f = [0.0; COLS];
-        for (c, v) in [s.ng, s.p0, s.e1, s.e2]
-            .iter()
-            .chain(&s.normals)
-            .enumerate()
-        {
-            f[3 * c..3 * c + 3].copy_from_slice(&v.to_array());
-        }
-        f[PLANE_D] = s.plane_d;
-        f[TERMS..].copy_from_slice(&s.bary_terms());
+        let [d00, d01, d11, inv_den] = s.bary_terms();
+        let [n0, n1, n2] = s.normals;
+        // The columns in `COLS` order, written in place (no slice copies).
+        let f = [
+            s.ng.x, s.ng.y, s.ng.z, s.p0.x, s.p0.y, s.p0.z, s.e1.x, s.e1.y, s.e1.z, s.e2.x, s.e2.y,
+            s.e2.z, n0.x, n0.y, n0.z, n1.x, n1.y, n1.z, n2.x, n2.y, n2.z, s.plane_d, d00, d01, d11,
+            inv_den,
+        ];
+        const { assert!(PLANE_D == 21 && TERMS == 22 && COLS == 26) };
         self.slots[k] = Slot {
             f,
             fig: s.fig,
@@ -148,8 +178,6 @@ fn fragments_in<const AVX2: bool>(
     cache: &mut Surfaces,
 ) {
     let diffs = cx.view.ray_differentials();
-    // The scalar path's own cache, made only when a fragment needs it.
-    let mut bary: Option<Box<SurfCache>> = None;
     let mut rows = Rows::default();
     frags.reserve(entries.len());
     if cache.setup != cx.setup.id {
@@ -157,7 +185,7 @@ fn fragments_in<const AVX2: bool>(
         cache.setup = cx.setup.id;
     }
     for chunk in entries.chunks(L) {
-        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows, &mut bary);
+        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows);
     }
 }
 
@@ -214,7 +242,6 @@ unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
 /// lanes, which are not written).
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn batch<const AVX2: bool>(
     cx: &Raster<'_>,
@@ -224,7 +251,6 @@ fn batch<const AVX2: bool>(
     frags: &mut Vec<Frag>,
     cache: &mut Surfaces,
     rows: &mut Rows,
-    bary: &mut Option<Box<SurfCache>>,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
@@ -346,8 +372,16 @@ fn batch<const AVX2: bool>(
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
             let (px, py) = (x0 + pix % width, y0 + pix / width);
-            let bary = bary.get_or_insert_with(Box::default);
-            frags.push(fragment(cx, diffs, px, py, surf, mask, bary));
+            // The lane's slot holds its surface until the batch is done.
+            frags.push(fragment(
+                cx,
+                diffs,
+                px,
+                py,
+                surf,
+                mask,
+                &slots[idx[l]].surf(),
+            ));
             continue;
         }
         let nrm = v(l, 4);
@@ -434,7 +468,7 @@ mod tests {
         // In pixel order, and with surfaces of one cache slot side by side (lanes of a batch
         // that want the same slot; the fragments do not depend on the order).
         let mut clash = entries.clone();
-        clash.sort_by_key(|e| (e.1 as usize % SLOTS, e.1, e.0));
+        clash.sort_by_key(|e| (slot_of(e.1), e.1, e.0));
         let n = entries.len();
         for entries in [entries, clash] {
             check_lanes(&cx, &entries, w);
@@ -454,7 +488,6 @@ mod tests {
         assert_eq!(got.len(), entries.len());
         assert_eq!(base.len(), entries.len());
         let diffs = view.ray_differentials();
-        let mut bary = SurfCache::default();
         let bits = |f: &Frag| {
             let v = [f.p, f.n, f.ns, f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
             (
@@ -468,7 +501,9 @@ mod tests {
             )
         };
         for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
-            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &mut bary);
+            // The reference derives its surface afresh, without the cache.
+            let s = cx.setup.surf(e.1);
+            let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &(s, s.bary_terms()));
             assert_eq!(bits(g), bits(&want), "entry {e:?}");
             assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
         }
