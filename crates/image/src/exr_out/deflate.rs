@@ -539,6 +539,38 @@ mod tests {
         assert!(len < noisy.len() + 2000, "noise stays near its size: {len}");
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Any mix of runs, two-byte patterns and noise, of any length (across the 16-byte
+        /// scan, the 13-literal skip and block ends), inflates back to itself.
+        #[test]
+        fn any_segments_inflate_to_their_input(
+            segs in proptest::collection::vec((0u8..4, proptest::prelude::any::<[u8; 2]>(), 0usize..3000), 0..80),
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let mut x = seed | 1;
+            let mut data = Vec::new();
+            for (kind, pair, len) in segs {
+                for i in 0..len {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    data.push(match kind {
+                        0 => pair[0],
+                        1 => pair[i % 2],
+                        2 => x as u8,
+                        _ => if x % 5 == 0 { x as u8 } else { pair[0] },
+                    });
+                }
+            }
+            let mut d = Deflater::default();
+            let mut z = Vec::new();
+            let len = d.zlib(&data, &mut z);
+            proptest::prop_assert!(len <= bound(data.len()));
+            proptest::prop_assert_eq!(inflate(&z[..len], data.len() + 1), data);
+        }
+    }
+
     #[test]
     fn code_lengths_are_complete_and_limited() {
         let mut freq = [0u32; 286];
