@@ -597,6 +597,17 @@ mod tests {
     use soltex_raster::Layer as FrameLayer;
     use std::io::Cursor;
 
+    /// A xorshift generator (Marsaglia's 13/7/17): the tests' noise, here and in
+    /// `deflate`'s tests. `seed` must not be 0.
+    pub(super) fn xorshift(mut x: u64) -> impl FnMut() -> u64 {
+        move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        }
+    }
+
     fn frame_with_layers() -> Frame {
         let (w, h) = (7u32, 5u32);
         let n = (w * h) as usize;
@@ -828,13 +839,8 @@ mod tests {
     fn zip_words_is_the_format_s_split_predictor_then_zlib() {
         // Smooth (compresses), noisy (stored as it is), tiny, and one scratch reused for all of
         // them in turn, larger blocks after smaller ones and back.
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let mut noise = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x as u8
-        };
+        let mut next = xorshift(0x2545_f491_4f6c_dd1d);
+        let mut noise = || next() as u8;
         // A render's rows: stretches of one value (a background) between a smooth curve.
         let smooth: Vec<u8> = (0..40_000u32)
             .map(|i| match (i / 500) % 2 {
@@ -878,13 +884,8 @@ mod tests {
     fn incompressible_and_very_wide_blocks_read_back() {
         // Noise in every channel: ZIP blocks that do not shrink are stored as they are. A frame
         // 70 000 pixels wide: blocks above KEEP_SCRATCH_BYTES, whose buffers are not kept.
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut noise = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            f32::from_bits((x as u32 & 0x807f_ffff) | 0x3f00_0000)
-        };
+        let mut next = xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut noise = || f32::from_bits((next() as u32 & 0x807f_ffff) | 0x3f00_0000);
         for (w, h) in [(61u32, 37u32), (70_000, 3)] {
             let n = (w * h) as usize;
             let mut f = Frame::filled(w, h, glam::Vec3::ZERO);

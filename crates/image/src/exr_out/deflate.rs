@@ -470,6 +470,7 @@ fn codes(lens: &[u8], codes: &mut [u16]) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::xorshift;
     use super::*;
 
     fn inflate(z: &[u8], n: usize) -> Vec<u8> {
@@ -484,13 +485,8 @@ mod tests {
 
     #[test]
     fn streams_inflate_to_their_input() {
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let mut noise = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x as u8
-        };
+        let mut next = xorshift(0x2545_f491_4f6c_dd1d);
+        let mut noise = || next() as u8;
         let noisy: Vec<u8> = (0..300_000).map(|_| noise()).collect();
         // Runs (longer than a match), two-byte patterns, noise between, a skewed alphabet
         // (long codes, limited to 15 bits), across block boundaries.
@@ -548,18 +544,16 @@ mod tests {
             segs in proptest::collection::vec((0u8..4, proptest::prelude::any::<[u8; 2]>(), 0usize..3000), 0..80),
             seed in proptest::prelude::any::<u64>(),
         ) {
-            let mut x = seed | 1;
+            let mut next = xorshift(seed | 1);
             let mut data = Vec::new();
             for (kind, pair, len) in segs {
                 for i in 0..len {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
+                    let x = next();
                     data.push(match kind {
                         0 => pair[0],
                         1 => pair[i % 2],
                         2 => x as u8,
-                        _ => if x % 5 == 0 { x as u8 } else { pair[0] },
+                        _ => if x.is_multiple_of(5) { x as u8 } else { pair[0] },
                     });
                 }
             }
