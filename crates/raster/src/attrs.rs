@@ -15,6 +15,11 @@
 //! outside the triangle that needs the clamped barycentrics, a non-finite point, derivatives
 //! to bound) is recomputed by the scalar function, so a fragment's attributes do not depend on
 //! the lanes beside it (tested: `lanes_are_the_scalar_fragment`).
+//!
+//! dP/dx and dP/dy are read only by the texture pass (the bump step): a frame without it
+//! turns them off for its tiles ([`derivatives`]), and the lanes then neither compute nor
+//! bound them (a lane's other attributes do not depend on them; its `dpdx`/`dpdy` are zero,
+//! or the scalar function's where a rare branch sends the lane there).
 
 use crate::band::{Frag, Raster, centroid, fragment};
 use crate::bump::{V3, finite};
@@ -24,6 +29,19 @@ use wide::f32x8;
 
 /// Lanes per batch.
 const L: usize = 8;
+
+thread_local! {
+    /// Whether this thread's [`fragments`] compute dP/dx and dP/dy (see [`derivatives`]).
+    static DERIVATIVES: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+}
+
+/// Turns the derivatives of this thread's later [`fragments`] on or off and returns the
+/// previous setting. The renderer turns them off for a tile whose passes never read them
+/// (no texture pass) and back on after it; on by default, so a caller that never asks gets
+/// every attribute.
+pub fn derivatives(on: bool) -> bool {
+    DERIVATIVES.with(|d| d.replace(on))
+}
 
 /// Appends to `frags` the fragments of `entries` (pixel in the tile `(x0, y0, width)`,
 /// surface, mask), in that order; `cache` is the worker's (see [`Surfaces`]).
@@ -184,8 +202,14 @@ fn fragments_in<const AVX2: bool>(
         cache.ids.fill(u32::MAX);
         cache.setup = cx.setup.id;
     }
-    for chunk in entries.chunks(L) {
-        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+    if DERIVATIVES.with(std::cell::Cell::get) {
+        for chunk in entries.chunks(L) {
+            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+        }
+    } else {
+        for chunk in entries.chunks(L) {
+            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+        }
     }
 }
 
@@ -241,9 +265,9 @@ unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
-/// lanes, which are not written).
+/// lanes, which are not written); `DERIVS`: with dP/dx and dP/dy (else zero in the lanes).
 #[inline(always)]
-fn batch<const AVX2: bool>(
+fn batch<const AVX2: bool, const DERIVS: bool>(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
     (x0, y0, width): (u32, u32, u32),
@@ -296,24 +320,13 @@ fn batch<const AVX2: bool>(
             fwd,
         )
     };
-    let (dox, ddx, doy, ddy) = diffs;
-    let (dox, ddx, doy, ddy) = (
-        V3::splat(dox),
-        V3::splat(ddx),
-        V3::splat(doy),
-        V3::splat(ddy),
-    );
     let zero = f32x8::ZERO;
 
-    // Ray–plane intersection and its derivatives, as `band::fragment`.
+    // Ray–plane intersection, as `band::fragment`.
     let ndir = ng.dot(dir);
     let t = (plane_d - ng.dot(o)) / ndir;
     let mut common = finite(t) & ndir.abs().simd_gt(f32x8::splat(1e-12));
     let p = o.add(dir.scale(t));
-    let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
-    let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
-    let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
-    let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
 
     // Barycentrics (`Surf::bary_terms`, cached, then `bary_clamped_with`'s unclamped case).
     let q = p.sub(p0);
@@ -332,13 +345,29 @@ fn batch<const AVX2: bool>(
         & finite(p.y)
         & finite(p.z);
 
-    // Derivatives within the bound need no clamp.
     let eye = V3::splat(view.eye);
     let to_eye = eye.sub(p);
-    let limit2 = f32x8::splat(1e12) * to_eye.dot(to_eye).max(f32x8::ONE);
-    for d in [dpdx, dpdy] {
-        common = common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
-    }
+    // The derivatives (as `band::fragment`); within the bound they need no clamp.
+    let (dpdx, dpdy) = if DERIVS {
+        let (dox, ddx, doy, ddy) = diffs;
+        let (dox, ddx, doy, ddy) = (
+            V3::splat(dox),
+            V3::splat(ddx),
+            V3::splat(doy),
+            V3::splat(ddy),
+        );
+        let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
+        let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
+        let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
+        let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
+        let limit2 = f32x8::splat(1e12) * to_eye.dot(to_eye).max(f32x8::ONE);
+        for d in [dpdx, dpdy] {
+            common = common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
+        }
+        (dpdx, dpdy)
+    } else {
+        (V3::splat(Vec3::ZERO), V3::splat(Vec3::ZERO))
+    };
 
     let ni = n0.scale(b0).add(n1.scale(b1)).add(n2.scale(b2));
     // Two-sided: `View::to_eye`, then the side of every normal.
@@ -363,11 +392,21 @@ fn batch<const AVX2: bool>(
 
     let common = common.to_array();
     // The lanes' results as columns (one store each), read back fragment by fragment.
-    let cols: [[f32; L]; 13] = [
-        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z,
-    ]
-    .map(f32x8::to_array);
+    let cols: [[f32; L]; 7] = [depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z].map(f32x8::to_array);
     let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
+    // Without derivatives these are never read: the zero columns are not stored.
+    let dcols: [[f32; L]; 6] = if DERIVS {
+        [dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z].map(f32x8::to_array)
+    } else {
+        [[0.0; L]; 6]
+    };
+    let dv = |l: usize, c: usize| {
+        if DERIVS {
+            Vec3::new(dcols[c][l], dcols[c + 1][l], dcols[c + 2][l])
+        } else {
+            Vec3::ZERO
+        }
+    };
     let nn = (n * n) as f32;
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
@@ -396,8 +435,8 @@ fn batch<const AVX2: bool>(
             p: v(l, 1),
             n: nrm,
             ns: nrm,
-            dpdx: v(l, 7),
-            dpdy: v(l, 10),
+            dpdx: dv(l, 0),
+            dpdy: dv(l, 3),
             t: Vec3::ZERO,
             color: Vec3::ZERO,
             w: 0.0,
@@ -500,13 +539,42 @@ mod tests {
                 v,
             )
         };
-        for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
+        // Without derivatives: both copies again, on the same cache.
+        let (mut got_nd, mut base_nd) = (Vec::new(), Vec::new());
+        let was = derivatives(false);
+        fragments(cx, (0, 0, w), entries, &mut got_nd, &mut cache);
+        fragments_in::<false>(cx, (0, 0, w), entries, &mut base_nd, &mut cache);
+        derivatives(was);
+        assert_eq!(got_nd.len(), entries.len());
+        assert_eq!(base_nd.len(), entries.len());
+        let (mut zero, mut scalar) = (0, 0);
+        for (k, e) in entries.iter().enumerate() {
             // The reference derives its surface afresh, without the cache.
             let s = cx.setup.surf(e.1);
             let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &(s, s.bary_terms()));
-            assert_eq!(bits(g), bits(&want), "entry {e:?}");
-            assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
+            assert_eq!(bits(&got[k]), bits(&want), "entry {e:?}");
+            assert_eq!(bits(&base[k]), bits(&want), "entry {e:?}, baseline copy");
+            // Every other attribute the same bits; the derivatives zero in the lanes, the
+            // scalar function's on its path.
+            let no_d = |f: &Frag| {
+                let mut f = *f;
+                (f.dpdx, f.dpdy) = (Vec3::ZERO, Vec3::ZERO);
+                bits(&f)
+            };
+            for f in [&got_nd[k], &base_nd[k]] {
+                assert_eq!(no_d(f), no_d(&want), "entry {e:?}, no derivatives");
+                let d = [f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
+                if d == [Vec3::ZERO, Vec3::ZERO].map(|v| v.to_array().map(f32::to_bits)) {
+                    zero += 1;
+                } else {
+                    let wd = [want.dpdx, want.dpdy].map(|v| v.to_array().map(f32::to_bits));
+                    assert_eq!(d, wd, "entry {e:?}, no derivatives");
+                    scalar += 1;
+                }
+            }
         }
+        // Most fragments take the lanes (and lose their derivatives).
+        assert!(zero > scalar, "{zero} lanes, {scalar} scalar");
     }
 
     #[test]

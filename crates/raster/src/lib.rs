@@ -423,6 +423,8 @@ impl Ctx<'_> {
         w: &mut Work,
         out: &mut passes::BandOut,
     ) -> Result<(), RenderError> {
+        // dP/dx and dP/dy only for the texture pass (attrs' lanes skip them otherwise).
+        let derivs = attrs::derivatives(self.texture_pass_runs());
         let r = band::rasterise(
             &self.raster,
             b,
@@ -431,6 +433,7 @@ impl Ctx<'_> {
             &mut w.frags,
             &mut w.growth,
         );
+        attrs::derivatives(derivs);
         if let Err(e) = r {
             let rect = self.raster.setup.band_rect(b);
             return Err(RenderError::OutOfMemory(format!(
@@ -443,9 +446,25 @@ impl Ctx<'_> {
         self.shade(w, out)
     }
 
+    /// Whether [`texture::texture_pass`] does anything in this frame (its own early return:
+    /// texture functions, and the texture or the `MODIFCOUL` switch on): the only reader of
+    /// the fragments' derivatives, and with the texture-coordinate AOV of their t.
+    fn texture_pass_runs(&self) -> bool {
+        let f = &self.scene.flags;
+        self.textures
+            .is_some_and(|t| f.texture || (f.modcoul && t.has_modcoul()))
+    }
+
     fn shade(&self, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
         let frags = &mut w.frags;
-        passes::material(self.scene, &mut frags.frags, self.scene.flags.transparency);
+        let with_t =
+            self.texture_pass_runs() || out.layers.iter().any(|(a, _)| *a == Aov::TexCoord);
+        passes::material(
+            self.scene,
+            &mut frags.frags,
+            self.scene.flags.transparency,
+            with_t,
+        );
         texture::texture_pass(
             self.scene,
             self.textures,

@@ -12,27 +12,29 @@ use soltex_scene::{Refl, Scene, TextureFns};
 use wide::f32x8;
 
 /// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
-/// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
-/// `init_text`, its world coordinates (the figure's object coordinates as drawn).
-pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+/// transparency parameters, and (`with_t`: when a later pass reads it, the texture pass or a
+/// texture-coordinate AOV) the texture coordinate t (SPEC §7.1) or, for a figure without
+/// `init_text`, its world coordinates (the figure's object coordinates as drawn). Without
+/// `with_t`, t keeps the value the fragment came with.
+pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
     #[cfg(target_arch = "x86_64")]
     if soltex_noise::lanes::Isa::avx2() {
         // Safety: the CPU supports avx2 (checked just above).
-        return unsafe { material_avx2(scene, frags, transparency_on) };
+        return unsafe { material_avx2(scene, frags, transparency_on, with_t) };
     }
-    material_in(scene, frags, transparency_on)
+    material_in(scene, frags, transparency_on, with_t)
 }
 
 /// [`material`] compiled with AVX2 (the same operations: t's lanes compare, multiply and
 /// floor, all exact or correctly rounded in either copy).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
-    material_in(scene, frags, transparency_on)
+unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
+    material_in(scene, frags, transparency_on, with_t)
 }
 
 #[inline(always)]
-fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
     for f in frags.iter_mut() {
         let fig = &scene.figures[f.fig as usize];
         f.color = fig.color;
@@ -59,7 +61,12 @@ fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
             }
         }
         // Replaced below where the figure has a texture space.
-        f.t = f.p;
+        if with_t {
+            f.t = f.p;
+        }
+    }
+    if !with_t {
+        return;
     }
     // t eight fragments at a time where eight in a row belong to one textured figure (the
     // same bits as `tex_coord`, see `TexMap::tex_coord`), else one by one.
