@@ -21,7 +21,7 @@
 //! bound them (a lane's other attributes do not depend on them; its `dpdx`/`dpdy` are zero,
 //! or the scalar function's where a rare branch sends the lane there).
 
-use crate::band::{Frag, Raster, centroid, fragment};
+use crate::band::{Frag, Raster, fragment};
 use crate::bump::{V3, finite};
 use crate::setup::{Setup, Surf};
 use glam::Vec3;
@@ -197,6 +197,7 @@ fn fragments_in<const AVX2: bool>(
 ) {
     let diffs = cx.view.ray_differentials();
     let mut rows = Rows::default();
+    let lines = Lines::new(cx.n);
     frags.reserve(entries.len());
     if cache.setup != cx.setup.id {
         cache.ids.fill(u32::MAX);
@@ -204,12 +205,69 @@ fn fragments_in<const AVX2: bool>(
     }
     if DERIVATIVES.with(std::cell::Cell::get) {
         for chunk in entries.chunks(L) {
-            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, &mut rows, &lines);
         }
     } else {
         for chunk in entries.chunks(L) {
-            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, &mut rows, &lines);
         }
+    }
+}
+
+/// Bit planes of the samples' columns and rows in a pixel: bit `b` of a mask is column
+/// `b % n`, row `b / n`, and `cols[j]` holds the samples whose column has bit `j` set (so
+/// Σ column = Σ_j 2^j · |mask ∩ cols[j]|; n ≤ 8, three planes), for [`Lines::centroid`].
+struct Lines {
+    n: u32,
+    full: u64,
+    cols: [u64; 3],
+    rows: [u64; 3],
+}
+
+impl Lines {
+    fn new(n: u32) -> Lines {
+        let nn = n * n;
+        let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+        let (mut cols, mut rows) = ([0u64; 3], [0u64; 3]);
+        for b in 0..nn.min(64) {
+            for j in 0..3 {
+                if (b % n) >> j & 1 == 1 {
+                    cols[j] |= 1 << b;
+                }
+                if (b / n) >> j & 1 == 1 {
+                    rows[j] |= 1 << b;
+                }
+            }
+        }
+        Lines {
+            n,
+            full,
+            cols,
+            rows,
+        }
+    }
+
+    /// [`band::centroid`](crate::band::centroid) of `mask` in pixel (px, py), the same
+    /// bits without a loop over the samples (nor its divisions by n): the sums
+    /// Σ (b % n + 0.5) and Σ (b / n + 0.5) there are halves of small integers, which its f64
+    /// additions hold exactly in any order, so they are counted here by bit planes.
+    #[inline(always)]
+    fn centroid(&self, px: u32, py: u32, mask: u64) -> (f64, f64) {
+        if mask == self.full {
+            return (px as f64 + 0.5, py as f64 + 0.5);
+        }
+        let count = mask.count_ones();
+        let sum = |w: &[u64; 3]| {
+            (mask & w[0]).count_ones()
+                + 2 * (mask & w[1]).count_ones()
+                + 4 * (mask & w[2]).count_ones()
+        };
+        let (cx, cy) = (
+            f64::from(2 * sum(&self.cols) + count) * 0.5,
+            f64::from(2 * sum(&self.rows) + count) * 0.5,
+        );
+        let d = count as f64 * self.n as f64;
+        (px as f64 + cx / d, py as f64 + cy / d)
     }
 }
 
@@ -275,6 +333,7 @@ fn batch<const AVX2: bool, const DERIVS: bool>(
     frags: &mut Vec<Frag>,
     cache: &mut Surfaces,
     rows: &mut Rows,
+    lines: &Lines,
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
@@ -287,7 +346,7 @@ fn batch<const AVX2: bool, const DERIVS: bool>(
         let (pix, surf, mask) = at(l);
         idx[l] = cache.slot(cx.setup, surf, l, &idx[..l]);
         let (lx, ly) = rows.at(pix, width);
-        let (sx, sy) = centroid(x0 + lx, y0 + ly, mask, n);
+        let (sx, sy) = lines.centroid(x0 + lx, y0 + ly, mask);
         rx[l] = ((sx - view.bx) * inv_ax) as f32;
         ry[l] = ((view.by - sy) * inv_ay) as f32;
     }
@@ -575,6 +634,41 @@ mod tests {
         }
         // Most fragments take the lanes (and lose their derivatives).
         assert!(zero > scalar, "{zero} lanes, {scalar} scalar");
+    }
+
+    /// The centroid by counts is `band::centroid`, bit for bit: every mask for n ≤ 4,
+    /// scattered ones up to 8 (the full and the empty mask among them).
+    #[test]
+    fn centroid_by_counts_is_the_centroid() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        for n in 1..=8u32 {
+            let lines = Lines::new(n);
+            let nn = n * n;
+            let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+            let mut masks: Vec<u64> = if nn <= 16 {
+                (0..=full).collect()
+            } else {
+                (0..20_000)
+                    .map(|_| {
+                        seed ^= seed << 13;
+                        seed ^= seed >> 7;
+                        seed ^= seed << 17;
+                        seed & full & (seed >> 3 | seed << 5)
+                    })
+                    .collect()
+            };
+            masks.extend([0, full, 1, full >> 1, full & !1]);
+            for mask in masks {
+                for (px, py) in [(0u32, 0u32), (7, 3), (1279, 1023), (u32::MAX, 40_000)] {
+                    let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
+                    assert_eq!(
+                        bits(lines.centroid(px, py, mask)),
+                        bits(crate::band::centroid(px, py, mask, n)),
+                        "n {n} mask {mask:#x} pixel ({px}, {py})"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
