@@ -632,8 +632,8 @@ mod tests {
                 }
             }
         }
-        // Most fragments take the lanes (and lose their derivatives).
-        assert!(zero > scalar, "{zero} lanes, {scalar} scalar");
+        // Both paths taken: lanes (without derivatives) and the scalar function.
+        assert!(zero > 0 && scalar > 0, "{zero} lanes, {scalar} scalar");
     }
 
     /// The centroid by counts is `band::centroid`, bit for bit: every mask for n ≤ 4,

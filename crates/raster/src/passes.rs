@@ -53,12 +53,9 @@ fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t:
                 f.m = t.m;
                 f.trans = transparency_on;
             }
-            None => {
-                f.tmin = 0.0;
-                f.tmax = 0.0;
-                f.m = 0.0;
-                f.trans = false;
-            }
+            // The values every fragment comes with (`Frag::default()`'s, in `attrs` and
+            // `band::fragment` alike): nothing to write.
+            None => debug_assert!(f.tmin == 0.0 && f.tmax == 0.0 && f.m == 0.0 && !f.trans),
         }
         // Replaced below where the figure has a texture space.
         if with_t {
@@ -285,11 +282,20 @@ pub fn resolve(
         // This row's first pixel in the band's rows.
         let row = ly * out.width as usize + (rect.x0 - out.x0) as usize;
         let row_starts = &starts[ly * w..=(ly + 1) * w];
-        for (lx, se) in row_starts.windows(2).enumerate() {
-            let (a, b) = (se[0] as usize, se[1] as usize);
+        let mut lx = 0;
+        while lx < w {
+            let (a, b) = (row_starts[lx] as usize, row_starts[lx + 1] as usize);
             let o = row + lx;
             if a == b && empty_px {
-                out.rgba[o] = [bg.x, bg.y, bg.z, 0.0];
+                // A run of empty pixels (the same start), written in one fill.
+                let end = lx
+                    + 1
+                    + row_starts[lx + 2..]
+                        .iter()
+                        .take_while(|&&s| s as usize == a)
+                        .count();
+                out.rgba[o..row + end].fill([bg.x, bg.y, bg.z, 0.0]);
+                lx = end;
                 continue;
             }
             let fr = &band.frags[a..b];
@@ -316,6 +322,7 @@ pub fn resolve(
             if !out.layers.is_empty() {
                 write_aovs(scene, fr.first(), o, &mut out.layers);
             }
+            lx += 1;
         }
     }
     Ok(())
