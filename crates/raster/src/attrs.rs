@@ -205,11 +205,11 @@ fn fragments_in<const AVX2: bool>(
     }
     if DERIVATIVES.with(std::cell::Cell::get) {
         for chunk in entries.chunks(L) {
-            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, &mut rows, &lines);
+            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, (&mut rows, &lines));
         }
     } else {
         for chunk in entries.chunks(L) {
-            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, &mut rows, &lines);
+            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, (&mut rows, &lines));
         }
     }
 }
@@ -332,8 +332,7 @@ fn batch<const AVX2: bool, const DERIVS: bool>(
     chunk: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
     cache: &mut Surfaces,
-    rows: &mut Rows,
-    lines: &Lines,
+    (rows, lines): (&mut Rows, &Lines),
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
