@@ -15,8 +15,13 @@
 //! outside the triangle that needs the clamped barycentrics, a non-finite point, derivatives
 //! to bound) is recomputed by the scalar function, so a fragment's attributes do not depend on
 //! the lanes beside it (tested: `lanes_are_the_scalar_fragment`).
+//!
+//! dP/dx and dP/dy are read only by the texture pass (the bump step): a frame without it
+//! turns them off for its tiles ([`derivatives`]), and the lanes then neither compute nor
+//! bound them (a lane's other attributes do not depend on them; its `dpdx`/`dpdy` are zero,
+//! or the scalar function's where a rare branch sends the lane there).
 
-use crate::band::{Frag, Raster, centroid, fragment};
+use crate::band::{Frag, Raster, fragment};
 use crate::bump::{V3, finite};
 use crate::setup::{Setup, Surf};
 use glam::Vec3;
@@ -24,6 +29,19 @@ use wide::f32x8;
 
 /// Lanes per batch.
 const L: usize = 8;
+
+thread_local! {
+    /// Whether this thread's [`fragments`] compute dP/dx and dP/dy (see [`derivatives`]).
+    static DERIVATIVES: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+}
+
+/// Turns the derivatives of this thread's later [`fragments`] on or off and returns the
+/// previous setting. The renderer turns them off for a tile whose passes never read them
+/// (no texture pass) and back on after it; on by default, so a caller that never asks gets
+/// every attribute.
+pub fn derivatives(on: bool) -> bool {
+    DERIVATIVES.with(|d| d.replace(on))
+}
 
 /// Appends to `frags` the fragments of `entries` (pixel in the tile `(x0, y0, width)`,
 /// surface, mask), in that order; `cache` is the worker's (see [`Surfaces`]).
@@ -179,13 +197,77 @@ fn fragments_in<const AVX2: bool>(
 ) {
     let diffs = cx.view.ray_differentials();
     let mut rows = Rows::default();
+    let lines = Lines::new(cx.n);
     frags.reserve(entries.len());
     if cache.setup != cx.setup.id {
         cache.ids.fill(u32::MAX);
         cache.setup = cx.setup.id;
     }
-    for chunk in entries.chunks(L) {
-        batch::<AVX2>(cx, diffs, tile, chunk, frags, cache, &mut rows);
+    if DERIVATIVES.with(std::cell::Cell::get) {
+        for chunk in entries.chunks(L) {
+            batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, (&mut rows, &lines));
+        }
+    } else {
+        for chunk in entries.chunks(L) {
+            batch::<AVX2, false>(cx, diffs, tile, chunk, frags, cache, (&mut rows, &lines));
+        }
+    }
+}
+
+/// Bit planes of the samples' columns and rows in a pixel: bit `b` of a mask is column
+/// `b % n`, row `b / n`, and `cols[j]` holds the samples whose column has bit `j` set (so
+/// Σ column = Σ_j 2^j · |mask ∩ cols[j]|; n ≤ 8, three planes), for [`Lines::centroid`].
+struct Lines {
+    n: u32,
+    full: u64,
+    cols: [u64; 3],
+    rows: [u64; 3],
+}
+
+impl Lines {
+    fn new(n: u32) -> Lines {
+        let nn = n * n;
+        let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+        let (mut cols, mut rows) = ([0u64; 3], [0u64; 3]);
+        for b in 0..nn.min(64) {
+            for j in 0..3 {
+                if (b % n) >> j & 1 == 1 {
+                    cols[j] |= 1 << b;
+                }
+                if (b / n) >> j & 1 == 1 {
+                    rows[j] |= 1 << b;
+                }
+            }
+        }
+        Lines {
+            n,
+            full,
+            cols,
+            rows,
+        }
+    }
+
+    /// [`band::centroid`](crate::band::centroid) of `mask` in pixel (px, py), the same
+    /// bits without a loop over the samples (nor its divisions by n): the sums
+    /// Σ (b % n + 0.5) and Σ (b / n + 0.5) there are halves of small integers, which its f64
+    /// additions hold exactly in any order, so they are counted here by bit planes.
+    #[inline(always)]
+    fn centroid(&self, px: u32, py: u32, mask: u64) -> (f64, f64) {
+        if mask == self.full {
+            return (px as f64 + 0.5, py as f64 + 0.5);
+        }
+        let count = mask.count_ones();
+        let sum = |w: &[u64; 3]| {
+            (mask & w[0]).count_ones()
+                + 2 * (mask & w[1]).count_ones()
+                + 4 * (mask & w[2]).count_ones()
+        };
+        let (cx, cy) = (
+            f64::from(2 * sum(&self.cols) + count) * 0.5,
+            f64::from(2 * sum(&self.rows) + count) * 0.5,
+        );
+        let d = count as f64 * self.n as f64;
+        (px as f64 + cx / d, py as f64 + cy / d)
     }
 }
 
@@ -241,16 +323,16 @@ unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
-/// lanes, which are not written).
+/// lanes, which are not written); `DERIVS`: with dP/dx and dP/dy (else zero in the lanes).
 #[inline(always)]
-fn batch<const AVX2: bool>(
+fn batch<const AVX2: bool, const DERIVS: bool>(
     cx: &Raster<'_>,
     diffs: (Vec3, Vec3, Vec3, Vec3),
     (x0, y0, width): (u32, u32, u32),
     chunk: &[(u32, u32, u64)],
     frags: &mut Vec<Frag>,
     cache: &mut Surfaces,
-    rows: &mut Rows,
+    (rows, lines): (&mut Rows, &Lines),
 ) {
     let (view, n) = (cx.view, cx.n);
     let at = |l: usize| chunk[l.min(chunk.len() - 1)];
@@ -263,7 +345,7 @@ fn batch<const AVX2: bool>(
         let (pix, surf, mask) = at(l);
         idx[l] = cache.slot(cx.setup, surf, l, &idx[..l]);
         let (lx, ly) = rows.at(pix, width);
-        let (sx, sy) = centroid(x0 + lx, y0 + ly, mask, n);
+        let (sx, sy) = lines.centroid(x0 + lx, y0 + ly, mask);
         rx[l] = ((sx - view.bx) * inv_ax) as f32;
         ry[l] = ((view.by - sy) * inv_ay) as f32;
     }
@@ -296,24 +378,13 @@ fn batch<const AVX2: bool>(
             fwd,
         )
     };
-    let (dox, ddx, doy, ddy) = diffs;
-    let (dox, ddx, doy, ddy) = (
-        V3::splat(dox),
-        V3::splat(ddx),
-        V3::splat(doy),
-        V3::splat(ddy),
-    );
     let zero = f32x8::ZERO;
 
-    // Ray–plane intersection and its derivatives, as `band::fragment`.
+    // Ray–plane intersection, as `band::fragment`.
     let ndir = ng.dot(dir);
     let t = (plane_d - ng.dot(o)) / ndir;
     let mut common = finite(t) & ndir.abs().simd_gt(f32x8::splat(1e-12));
     let p = o.add(dir.scale(t));
-    let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
-    let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
-    let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
-    let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
 
     // Barycentrics (`Surf::bary_terms`, cached, then `bary_clamped_with`'s unclamped case).
     let q = p.sub(p0);
@@ -332,13 +403,29 @@ fn batch<const AVX2: bool>(
         & finite(p.y)
         & finite(p.z);
 
-    // Derivatives within the bound need no clamp.
     let eye = V3::splat(view.eye);
     let to_eye = eye.sub(p);
-    let limit2 = f32x8::splat(1e12) * to_eye.dot(to_eye).max(f32x8::ONE);
-    for d in [dpdx, dpdy] {
-        common = common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
-    }
+    // The derivatives (as `band::fragment`); within the bound they need no clamp.
+    let (dpdx, dpdy) = if DERIVS {
+        let (dox, ddx, doy, ddy) = diffs;
+        let (dox, ddx, doy, ddy) = (
+            V3::splat(dox),
+            V3::splat(ddx),
+            V3::splat(doy),
+            V3::splat(ddy),
+        );
+        let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
+        let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
+        let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
+        let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
+        let limit2 = f32x8::splat(1e12) * to_eye.dot(to_eye).max(f32x8::ONE);
+        for d in [dpdx, dpdy] {
+            common = common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
+        }
+        (dpdx, dpdy)
+    } else {
+        (V3::splat(Vec3::ZERO), V3::splat(Vec3::ZERO))
+    };
 
     let ni = n0.scale(b0).add(n1.scale(b1)).add(n2.scale(b2));
     // Two-sided: `View::to_eye`, then the side of every normal.
@@ -363,11 +450,21 @@ fn batch<const AVX2: bool>(
 
     let common = common.to_array();
     // The lanes' results as columns (one store each), read back fragment by fragment.
-    let cols: [[f32; L]; 13] = [
-        depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z,
-    ]
-    .map(f32x8::to_array);
+    let cols: [[f32; L]; 7] = [depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z].map(f32x8::to_array);
     let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
+    // Without derivatives these are never read: the zero columns are not stored.
+    let dcols: [[f32; L]; 6] = if DERIVS {
+        [dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z].map(f32x8::to_array)
+    } else {
+        [[0.0; L]; 6]
+    };
+    let dv = |l: usize, c: usize| {
+        if DERIVS {
+            Vec3::new(dcols[c][l], dcols[c + 1][l], dcols[c + 2][l])
+        } else {
+            Vec3::ZERO
+        }
+    };
     let nn = (n * n) as f32;
     for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
         if common[l] == 0.0 {
@@ -396,8 +493,8 @@ fn batch<const AVX2: bool>(
             p: v(l, 1),
             n: nrm,
             ns: nrm,
-            dpdx: v(l, 7),
-            dpdy: v(l, 10),
+            dpdx: dv(l, 0),
+            dpdy: dv(l, 3),
             t: Vec3::ZERO,
             color: Vec3::ZERO,
             w: 0.0,
@@ -500,12 +597,76 @@ mod tests {
                 v,
             )
         };
-        for ((e, g), b) in entries.iter().zip(&got).zip(&base) {
+        // Without derivatives: both copies again, on the same cache.
+        let (mut got_nd, mut base_nd) = (Vec::new(), Vec::new());
+        let was = derivatives(false);
+        fragments(cx, (0, 0, w), entries, &mut got_nd, &mut cache);
+        fragments_in::<false>(cx, (0, 0, w), entries, &mut base_nd, &mut cache);
+        derivatives(was);
+        assert_eq!(got_nd.len(), entries.len());
+        assert_eq!(base_nd.len(), entries.len());
+        let (mut zero, mut scalar) = (0, 0);
+        for (k, e) in entries.iter().enumerate() {
             // The reference derives its surface afresh, without the cache.
             let s = cx.setup.surf(e.1);
             let want = fragment(cx, diffs, e.0 % w, e.0 / w, e.1, e.2, &(s, s.bary_terms()));
-            assert_eq!(bits(g), bits(&want), "entry {e:?}");
-            assert_eq!(bits(b), bits(&want), "entry {e:?}, baseline copy");
+            assert_eq!(bits(&got[k]), bits(&want), "entry {e:?}");
+            assert_eq!(bits(&base[k]), bits(&want), "entry {e:?}, baseline copy");
+            // Every other attribute the same bits; the derivatives zero in the lanes, the
+            // scalar function's on its path.
+            let no_d = |f: &Frag| {
+                let mut f = *f;
+                (f.dpdx, f.dpdy) = (Vec3::ZERO, Vec3::ZERO);
+                bits(&f)
+            };
+            for f in [&got_nd[k], &base_nd[k]] {
+                assert_eq!(no_d(f), no_d(&want), "entry {e:?}, no derivatives");
+                let d = [f.dpdx, f.dpdy].map(|v| v.to_array().map(f32::to_bits));
+                if d == [Vec3::ZERO, Vec3::ZERO].map(|v| v.to_array().map(f32::to_bits)) {
+                    zero += 1;
+                } else {
+                    let wd = [want.dpdx, want.dpdy].map(|v| v.to_array().map(f32::to_bits));
+                    assert_eq!(d, wd, "entry {e:?}, no derivatives");
+                    scalar += 1;
+                }
+            }
+        }
+        // Both paths taken: lanes (without derivatives) and the scalar function.
+        assert!(zero > 0 && scalar > 0, "{zero} lanes, {scalar} scalar");
+    }
+
+    /// The centroid by counts is `band::centroid`, bit for bit: every mask for n ≤ 4,
+    /// scattered ones up to 8 (the full and the empty mask among them).
+    #[test]
+    fn centroid_by_counts_is_the_centroid() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        for n in 1..=8u32 {
+            let lines = Lines::new(n);
+            let nn = n * n;
+            let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+            let mut masks: Vec<u64> = if nn <= 16 {
+                (0..=full).collect()
+            } else {
+                (0..20_000)
+                    .map(|_| {
+                        seed ^= seed << 13;
+                        seed ^= seed >> 7;
+                        seed ^= seed << 17;
+                        seed & full & (seed >> 3 | seed << 5)
+                    })
+                    .collect()
+            };
+            masks.extend([0, full, 1, full >> 1, full & !1]);
+            for mask in masks {
+                for (px, py) in [(0u32, 0u32), (7, 3), (1279, 1023), (u32::MAX, 40_000)] {
+                    let bits = |(x, y): (f64, f64)| (x.to_bits(), y.to_bits());
+                    assert_eq!(
+                        bits(lines.centroid(px, py, mask)),
+                        bits(crate::band::centroid(px, py, mask, n)),
+                        "n {n} mask {mask:#x} pixel ({px}, {py})"
+                    );
+                }
+            }
         }
     }
 

@@ -12,27 +12,29 @@ use soltex_scene::{Refl, Scene, TextureFns};
 use wide::f32x8;
 
 /// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
-/// transparency parameters, and the texture coordinate t (SPEC §7.1) or, for a figure without
-/// `init_text`, its world coordinates (the figure's object coordinates as drawn).
-pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+/// transparency parameters, and (`with_t`: when a later pass reads it, the texture pass or a
+/// texture-coordinate AOV) the texture coordinate t (SPEC §7.1) or, for a figure without
+/// `init_text`, its world coordinates (the figure's object coordinates as drawn). Without
+/// `with_t`, t keeps the value the fragment came with.
+pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
     #[cfg(target_arch = "x86_64")]
     if soltex_noise::lanes::Isa::avx2() {
         // Safety: the CPU supports avx2 (checked just above).
-        return unsafe { material_avx2(scene, frags, transparency_on) };
+        return unsafe { material_avx2(scene, frags, transparency_on, with_t) };
     }
-    material_in(scene, frags, transparency_on)
+    material_in(scene, frags, transparency_on, with_t)
 }
 
 /// [`material`] compiled with AVX2 (the same operations: t's lanes compare, multiply and
 /// floor, all exact or correctly rounded in either copy).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
-    material_in(scene, frags, transparency_on)
+unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
+    material_in(scene, frags, transparency_on, with_t)
 }
 
 #[inline(always)]
-fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
+fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
     for f in frags.iter_mut() {
         let fig = &scene.figures[f.fig as usize];
         f.color = fig.color;
@@ -51,15 +53,17 @@ fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool) {
                 f.m = t.m;
                 f.trans = transparency_on;
             }
-            None => {
-                f.tmin = 0.0;
-                f.tmax = 0.0;
-                f.m = 0.0;
-                f.trans = false;
-            }
+            // The values every fragment comes with (`Frag::default()`'s, in `attrs` and
+            // `band::fragment` alike): nothing to write.
+            None => debug_assert!(f.tmin == 0.0 && f.tmax == 0.0 && f.m == 0.0 && !f.trans),
         }
         // Replaced below where the figure has a texture space.
-        f.t = f.p;
+        if with_t {
+            f.t = f.p;
+        }
+    }
+    if !with_t {
+        return;
     }
     // t eight fragments at a time where eight in a row belong to one textured figure (the
     // same bits as `tex_coord`, see `TexMap::tex_coord`), else one by one.
@@ -278,11 +282,20 @@ pub fn resolve(
         // This row's first pixel in the band's rows.
         let row = ly * out.width as usize + (rect.x0 - out.x0) as usize;
         let row_starts = &starts[ly * w..=(ly + 1) * w];
-        for (lx, se) in row_starts.windows(2).enumerate() {
-            let (a, b) = (se[0] as usize, se[1] as usize);
+        let mut lx = 0;
+        while lx < w {
+            let (a, b) = (row_starts[lx] as usize, row_starts[lx + 1] as usize);
             let o = row + lx;
             if a == b && empty_px {
-                out.rgba[o] = [bg.x, bg.y, bg.z, 0.0];
+                // A run of empty pixels (the same start), written in one fill.
+                let end = lx
+                    + 1
+                    + row_starts[lx + 2..]
+                        .iter()
+                        .take_while(|&&s| s as usize == a)
+                        .count();
+                out.rgba[o..row + end].fill([bg.x, bg.y, bg.z, 0.0]);
+                lx = end;
                 continue;
             }
             let fr = &band.frags[a..b];
@@ -309,6 +322,7 @@ pub fn resolve(
             if !out.layers.is_empty() {
                 write_aovs(scene, fr.first(), o, &mut out.layers);
             }
+            lx += 1;
         }
     }
     Ok(())
