@@ -4,7 +4,8 @@
 //! call (`TextureFns::bump_soa`) per block of [`BLOCK`] fragments of one figure in a band,
 //! then the perturbed normals. The lane code is compiled twice, for the baseline target and
 //! with `avx2,fma` (picked at run time; measured no faster or slower than an SSE4.1 copy);
-//! in the AVX2 copy the offsets stage is bump/avx.rs's, on 256-bit registers with gathers.
+//! in the AVX2 copy the offsets and normals stages are bump/avx.rs's, on 256-bit registers
+//! (the offsets with gathers).
 //!
 //! Lanes are independent (no operation mixes them, no fused multiply-add), so a fragment's
 //! result does not depend on which lane or chunk it falls in, nor on which copy runs. The
@@ -268,6 +269,8 @@ pub struct Scratch {
     z: Vec<f32>,
     heights: Vec<f32>,
     chunks: Vec<Chunk>,
+    /// Whether the last normals stage found every height finite.
+    finite: bool,
 }
 
 /// What every chunk of one run shares.
@@ -334,14 +337,21 @@ pub fn bump_run(
         let r = Run { run: block, ..r };
         dispatch(&r, frags, sc, Stage::Offsets);
         match prep.table_of(fig) {
-            Some(table) => dispatch(&r, frags, sc, Stage::Table(table)),
+            Some(table) => {
+                dispatch(&r, frags, sc, Stage::Table(table));
+                dispatch(&r, frags, sc, Stage::Normals);
+            }
             None => {
                 tex.bump_soa(fig, &sc.x, &sc.y, &sc.z, &mut sc.heights)
                     .map_err(RenderError::Texture)?;
-                check_finite(scene, fig, &sc.x, &sc.y, &sc.z, &sc.heights)?;
+                // The normals stage notes whether every height was finite; the first that is
+                // not is then reported (the render stops: the normals written are dropped).
+                dispatch(&r, frags, sc, Stage::Normals);
+                if !sc.finite {
+                    check_finite(scene, fig, &sc.x, &sc.y, &sc.z, &sc.heights)?;
+                }
             }
         }
-        dispatch(&r, frags, sc, Stage::Normals);
     }
     Ok(())
 }
@@ -384,7 +394,11 @@ fn stage_body<const ROUND: bool>(r: &Run, frags: &mut [Frag], sc: &mut Scratch, 
         Stage::Offsets if ROUND => unsafe { avx::offsets(r, frags, sc) },
         Stage::Offsets => offsets::<ROUND>(r, frags, sc),
         Stage::Table(t) => table_heights::<ROUND>(t, sc),
-        Stage::Normals => normals(r, frags, sc),
+        // The AVX2 copy's normals on 256-bit registers (bump/avx.rs, the same bits).
+        #[cfg(target_arch = "x86_64")]
+        // Safety: as the offsets.
+        Stage::Normals if ROUND => sc.finite = unsafe { avx::normals(r, frags, sc) },
+        Stage::Normals => sc.finite = normals(r, frags, sc),
     }
 }
 
@@ -521,9 +535,9 @@ fn offsets<const ROUND: bool>(r: &Run, frags: &[Frag], sc: &mut Scratch) {
     }
 }
 
-/// The perturbed normals from the heights (report §II-1.2).
+/// The perturbed normals from the heights (report §II-1.2); whether every height is finite.
 #[inline(always)]
-fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) {
+fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool {
     let run = r.run;
     let two = f32x8::splat(2.0);
     for (c, ch) in sc.chunks.iter().enumerate() {
@@ -543,14 +557,20 @@ fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) {
             f.ns = if m[l] != 0.0 {
                 ns.lane(l)
             } else {
-                // Overflow: the limit of an infinitely steep relief is the tangent −g.
-                let (g, d) = (g.lane(l), d.lane(l));
-                (-g).try_normalize()
-                    .filter(|_| d != Vec3::ZERO)
-                    .unwrap_or(f.n)
+                steep(g.lane(l), d.lane(l), f.n)
             };
         }
     }
+    sc.heights.iter().fold(true, |ok, h| ok & h.is_finite())
+}
+
+/// A lane whose tilted normal `d = n − k·g` cannot be normalised (it overflowed): the limit
+/// of an infinitely steep relief is the tangent −g (n itself when there is no tilt).
+#[inline(never)]
+fn steep(g: Vec3, d: Vec3, n: Vec3) -> Vec3 {
+    (-g).try_normalize()
+        .filter(|_| d != Vec3::ZERO)
+        .unwrap_or(n)
 }
 
 #[cfg(test)]
@@ -744,6 +764,94 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// The normals stage of the two copies on heights that make the tilted normal overflow
+    /// (the scalar path of the steep lanes), that are NaN or infinite (the `finite` flag), or
+    /// ordinary, chunk by chunk mixed: the same normals bit for bit, the same flag.
+    #[test]
+    fn normals_copies_agree_on_extreme_heights() {
+        if !lanes::Isa::avx2() {
+            return; // Nothing to compare on this CPU.
+        }
+        let ts = space();
+        let map = TexMap::new(&ts);
+        let scale = box_side_in_world(&ts);
+        let base = fragments(203);
+        let run: Vec<u32> = (0..base.len() as u32).collect();
+        let r = Run {
+            surfs: &Surfs::default(),
+            run: &run,
+            footprint: None,
+            map: &map,
+            dmin: f32x8::splat(1e-6 * scale),
+            dmax: f32x8::splat(scale),
+            k: f32x8::splat(K_RELIEF * scale),
+        };
+        let extreme = [
+            3.0e38f32,
+            -3.0e38,
+            f32::MAX,
+            f32::MIN,
+            1e30,
+            0.0,
+            -0.0,
+            0.25,
+        ];
+        for pattern in 0..4 {
+            let (mut a, mut b) = (base.clone(), base.clone());
+            let mut sa = Scratch::default();
+            stage_body::<false>(&r, &mut a, &mut sa, Stage::Offsets);
+            for (i, h) in sa.heights.iter_mut().enumerate() {
+                *h = match pattern {
+                    0 => extreme[(i * 7 + i / 5) % extreme.len()],
+                    1 => (i as f32 * 0.37).sin(),
+                    2 if i == 150 => f32::NAN,
+                    3 if i == 611 => f32::NEG_INFINITY,
+                    _ => extreme[i % 3],
+                };
+            }
+            let mut sb = Scratch {
+                x: sa.x.clone(),
+                y: sa.y.clone(),
+                z: sa.z.clone(),
+                heights: sa.heights.clone(),
+                chunks: Vec::new(),
+                finite: false,
+            };
+            sb.chunks = sa
+                .chunks
+                .iter()
+                .map(|c| Chunk {
+                    n: c.n,
+                    u: c.u,
+                    v: c.v,
+                    du: c.du,
+                    dv: c.dv,
+                })
+                .collect();
+            stage_body::<false>(&r, &mut a, &mut sa, Stage::Normals);
+            // Safety: the CPU has AVX2 (checked above).
+            unsafe { stage_avx2(&r, &mut b, &mut sb, Stage::Normals) };
+            assert_eq!(sa.finite, pattern < 2, "pattern {pattern}");
+            assert_eq!(sb.finite, sa.finite, "pattern {pattern}");
+            let mut steep = 0;
+            for (fa, fb) in a.iter().zip(&b) {
+                assert_eq!(
+                    fa.ns.to_array().map(f32::to_bits),
+                    fb.ns.to_array().map(f32::to_bits),
+                    "pattern {pattern}"
+                );
+                // An overflowing lane keeps its normal (`steep`): nothing else gives n exactly.
+                steep += usize::from(fa.ns == fa.n);
+            }
+            // The overflowing pattern sends lanes through the scalar path, the others not.
+            assert_eq!(
+                steep > 0,
+                pattern != 1,
+                "pattern {pattern}: {steep} steep lanes"
+            );
         }
     }
 

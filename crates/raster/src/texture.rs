@@ -43,6 +43,24 @@ pub fn texture_pass(
     if !(scene.flags.texture || modcoul) || frags.is_empty() {
         return Ok(());
     }
+    let cx = FigCtx {
+        scene,
+        textures,
+        tex,
+        modcoul,
+        surfs,
+        prep,
+    };
+    // One figure in the band (the usual case: a single object, or bands that one figure
+    // covers): its run is every fragment in band order, what the grouping below would give,
+    // without the counting sort's two more passes over the 176-byte fragments (callgrind,
+    // photo 20 at aa 4: the grouping was 10.7 M instructions).
+    let first = frags[0].fig;
+    if frags.iter().all(|f| f.fig == first) {
+        sc.order.clear();
+        sc.order.extend(0..frags.len() as u32);
+        return cx.figure(first as usize, &sc.order, frags, &mut sc.bump, &mut sc.io);
+    }
     // The fragments grouped by figure, in band order within a figure: a counting sort
     // (figures are few; a comparison sort reading `fig` through the index cost 4 % of a
     // frame with several figures).
@@ -66,25 +84,51 @@ pub fn texture_pass(
     }
     for fig in 0..nfig {
         let run = &sc.order[sc.start[fig] as usize..sc.start[fig + 1] as usize];
-        if run.is_empty() {
-            continue;
+        if !run.is_empty() {
+            cx.figure(fig, run, frags, &mut sc.bump, &mut sc.io)?;
         }
-        if let Some((ts, tex)) = bumps(scene, textures, fig) {
+    }
+    Ok(())
+}
+
+/// What the texture pass of one band reads, whichever figure it treats.
+struct FigCtx<'a> {
+    scene: &'a Scene,
+    textures: Option<&'a dyn TextureFns>,
+    tex: &'a dyn TextureFns,
+    /// `MODIFCOUL` is on and the scene defines one.
+    modcoul: bool,
+    surfs: &'a Surfs<'a>,
+    prep: &'a Prep,
+}
+
+impl FigCtx<'_> {
+    /// Bump, then `MODIFCOUL`, on the fragments `run` of figure `fig` (not empty).
+    fn figure(
+        &self,
+        fig: usize,
+        run: &[u32],
+        frags: &mut [Frag],
+        bump_sc: &mut bump::Scratch,
+        io: &mut Vec<ModCoulIo>,
+    ) -> Result<(), RenderError> {
+        let scene = self.scene;
+        if let Some((ts, tex)) = bumps(scene, self.textures, fig) {
             let cx = bump::Ctx {
                 scene,
-                surfs,
-                prep,
+                surfs: self.surfs,
+                prep: self.prep,
                 fig,
                 ts,
                 tex,
             };
-            bump::bump_run(&cx, run, frags, &mut sc.bump)?;
+            bump::bump_run(&cx, run, frags, bump_sc)?;
         }
-        if modcoul && tex.modcoul_acts_on(fig) {
-            modcoul_run(scene, tex, fig, run, frags, &mut sc.io)?;
+        if self.modcoul && self.tex.modcoul_acts_on(fig) {
+            modcoul_run(scene, self.tex, fig, run, frags, io)?;
         }
+        Ok(())
     }
-    Ok(())
 }
 
 /// `MODIFCOUL` on one figure's fragments (SPEC §7.4): it may change colour, W, n and the

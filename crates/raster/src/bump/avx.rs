@@ -1,7 +1,8 @@
-//! The bump step's offsets stage (`bump::offsets`) on 256-bit AVX registers, for the AVX2
-//! copy: the tangent frames, steps and the four offset points' texture coordinates of eight
-//! fragments a chunk, with the fragments' P, N, dP/dx, dP/dy read by AVX2 gathers. Owns
-//! nothing else; the baseline copy, the heights and the normals stay in bump.rs.
+//! The bump step's offsets and normals stages (`bump::offsets`, `bump::normals`) on 256-bit
+//! AVX registers, for the AVX2 copy: the tangent frames, steps and the four offset points'
+//! texture coordinates of eight fragments a chunk, with the fragments' P, N, dP/dx, dP/dy
+//! read by AVX2 gathers; then the perturbed normals from the heights. Owns nothing else; the
+//! baseline copy, the heights and the scalar paths of rare lanes stay in bump.rs.
 //!
 //! `wide::f32x8` in a baseline build is two SSE halves even inside a `#[target_feature]`
 //! function, so bump.rs's lane code runs every operation twice (callgrind, photo 20 at aa 4:
@@ -9,7 +10,8 @@
 //! register and is the same IEEE operation in the same order as bump.rs's (`wide`'s
 //! `max`/`min` with a non-NaN right operand are `maxps`/`minps`, its selects are bit blends
 //! of whole-lane masks, `f32::floor` is `roundps`; no fused multiply-add), so the same bits
-//! (bump.rs's test `avx2_copy_gives_the_same_bits_as_the_baseline` compares the two copies).
+//! (bump.rs's tests `avx2_copy_gives_the_same_bits_as_the_baseline` and
+//! `normals_copies_agree_on_extreme_heights` compare the two copies).
 //! The rare lanes that take a scalar path there take the same scalar code here.
 
 use super::{Chunk, L, Run, Scratch, V3};
@@ -383,4 +385,68 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
             dv: to_wide(dv),
         });
     }
+}
+
+/// The chunk's four heights (+U, −U, +V, −V) at `heights[32c + 8k + lane]`.
+#[inline(always)]
+fn heights(h: &[f32], c: usize, k: usize) -> F {
+    let at = (4 * c + k) * L;
+    let src = &h[at..at + L];
+    // Safety: `src` holds eight f32.
+    unsafe { _mm256_loadu_ps(src.as_ptr()) }
+}
+
+/// bump.rs's `normals`, the same results bit for bit: the central differences, the tilted
+/// normal and its normalisation on 256-bit registers (the same IEEE operations in the same
+/// order), the rare lanes that overflow through the same scalar code. Returns whether every
+/// height of the block is finite (bump.rs reports the first one that is not).
+///
+/// # Safety
+/// As [`offsets`].
+#[inline(always)]
+pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool {
+    let run = r.run;
+    let (two, k, inf) = (splat(2.0), from_wide(r.k), splat(f32::INFINITY));
+    // Any lane of any height that is NaN or infinite: |h| < ∞ fails (unordered counts).
+    let mut bad = splat(0.0);
+    for (c, ch) in sc.chunks.iter().enumerate() {
+        // Not `array::map`: a closure would be compiled without AVX2 (see `kept`).
+        let (h0, h1) = (heights(&sc.heights, c, 0), heights(&sc.heights, c, 1));
+        let (h2, h3) = (heights(&sc.heights, c, 2), heights(&sc.heights, c, 3));
+        for h in [h0, h1, h2, h3] {
+            // Safety: as above.
+            bad = or(bad, unsafe { _mm256_cmp_ps::<_CMP_NLT_UQ>(abs(h), inf) });
+        }
+        let (u, v, n) = (W3::from_v3(ch.u), W3::from_v3(ch.v), W3::from_v3(ch.n));
+        // Central differences along U and V (report §II-1.2).
+        // Safety: as above.
+        let fu = unsafe { _mm256_div_ps(sub(h0, h1), mul(two, from_wide(ch.du))) };
+        let fv = unsafe { _mm256_div_ps(sub(h2, h3), mul(two, from_wide(ch.dv))) };
+        let g = u.scale(fu).add(v.scale(fv));
+        let d = n.sub(g.scale(k));
+        let (ns, ok) = d.try_normalize();
+        let okm = bits(ok);
+        let mut out = [[0.0f32; L]; 3];
+        for (o, v) in out.iter_mut().zip([ns.x, ns.y, ns.z]) {
+            // Safety: eight f32 are stored into an array of eight.
+            unsafe { _mm256_storeu_ps(o.as_mut_ptr(), v) };
+        }
+        let lanes = L.min(run.len() - c * L);
+        if okm == 0xFF {
+            for l in 0..lanes {
+                frags[run[c * L + l] as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+            }
+            continue;
+        }
+        let (g, d) = (g.to_v3(), d.to_v3());
+        for l in 0..lanes {
+            let f = &mut frags[run[c * L + l] as usize];
+            f.ns = if okm & (1 << l) != 0 {
+                Vec3::new(out[0][l], out[1][l], out[2][l])
+            } else {
+                super::steep(g.lane(l), d.lane(l), f.n)
+            };
+        }
+    }
+    bits(bad) == 0
 }
