@@ -612,7 +612,7 @@ fn run_body<const ROUND: bool>(code: &Code, regs: &mut [f32x8], n: usize) -> Res
         if ROUND {
             // Safety: the `ROUND` copy runs only on AVX2 machines, compiled with AVX2
             // (run_avx2_machine); `p` and `n` as `at`.
-            if let Some(next) = unsafe { crate::vm256::step(&insts[pc], pc, p, n, &konst) } {
+            if let Some(next) = unsafe { crate::vm256::step(insts, pc, p, n, &konst) } {
                 pc = next;
                 continue;
             }

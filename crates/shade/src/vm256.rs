@@ -22,21 +22,23 @@ use crate::vm::{CHUNKS, Inst, R};
 use core::arch::x86_64::*;
 use wide::f32x8;
 
-/// Runs `inst` if it is one of the instructions taken here and returns the next instruction's
-/// index, else `None` (nothing has been written then).
+/// Runs `insts[pc]` if it is one of the instructions taken here and returns the next
+/// instruction's index, else `None` (nothing has been written then). A run of `CheckFinite`
+/// with one mask (a function's checks of its inputs) is taken in one pass.
 ///
 /// # Safety
-/// The CPU must have AVX2 (the caller is compiled with it enabled); `p` is a register file
-/// valid for every register of `inst` times [`CHUNKS`] (vm.rs `run_batch`'s checks), `n` ≤
-/// [`CHUNKS`].
+/// The CPU must have AVX2 (the caller is compiled with it enabled); `pc < insts.len()`; `p`
+/// is a register file valid for every register of `insts` times [`CHUNKS`] (vm.rs
+/// `run_batch`'s checks), `n` ≤ [`CHUNKS`].
 #[inline(always)]
 pub(crate) unsafe fn step(
-    inst: &Inst,
+    insts: &[Inst],
     pc: usize,
     p: *mut f32x8,
     n: usize,
     konst: &impl Fn(R) -> bool,
 ) -> Option<usize> {
+    let inst = &insts[pc];
     // Safety (every load and store): as vm.rs's `at`; f32x8 is 32 bytes aligned to 32.
     let at = |r: R, k: usize| unsafe { p.add(r as usize * CHUNKS + k).cast::<f32>() };
     let ld = |r: R, k: usize| unsafe { _mm256_load_ps(at(r, k)) };
@@ -169,6 +171,43 @@ pub(crate) unsafe fn step(
                     return Some(to as usize);
                 }
             }
+            Inst::CheckFinite { src, mask, .. }
+                if matches!(insts.get(pc + 1),
+                    Some(Inst::CheckFinite { mask: m, .. }) if *m == mask) =>
+            {
+                // Two or three checks with the same mask, one pass over the chunks: a lane is
+                // bad when |v| < ∞ fails (NaN or an infinity) for any of them. A fault is left
+                // to vm.rs, which runs the checks one by one from the first and reports the
+                // first that fails, as without the fusion.
+                let src2 = match insts[pc + 1] {
+                    Inst::CheckFinite { src, .. } => src,
+                    _ => src,
+                };
+                let (src3, next) = match insts.get(pc + 2) {
+                    Some(&Inst::CheckFinite { src, mask: m, .. }) if m == mask => (src, pc + 3),
+                    // Checking the first register twice changes nothing.
+                    _ => (src, pc + 2),
+                };
+                let inf = _mm256_set1_ps(f32::INFINITY);
+                let mut acc = _mm256_setzero_ps();
+                each!(|k| {
+                    macro_rules! bad {
+                        ($r:expr) => {
+                            _mm256_cmp_ps::<_CMP_NLT_UQ>(_mm256_andnot_ps(sign, ld($r, k)), inf)
+                        };
+                    }
+                    let bad = _mm256_or_ps(_mm256_or_ps(bad!(src), bad!(src2)), bad!(src3));
+                    let bad = match mask {
+                        Some(m) => _mm256_and_ps(bad, ld(m, k)),
+                        None => bad,
+                    };
+                    acc = _mm256_or_ps(acc, bad);
+                });
+                if _mm256_movemask_ps(acc) != 0 {
+                    return None;
+                }
+                return Some(next);
+            }
             Inst::CheckFinite { src, mask, .. } => {
                 // |v| < ∞ is false for NaN and the infinities; a fault is left to vm.rs.
                 let inf = _mm256_set1_ps(f32::INFINITY);
@@ -190,4 +229,93 @@ pub(crate) unsafe fn step(
         }
     }
     Some(pc + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::vm::{self, CHUNKS, CodeParts, Inst, Isa};
+    use soltex_syntax::Span;
+    use wide::f32x8;
+
+    /// Registers 0–2 checked, 3 and 4 masks; `insts` over them.
+    fn code(insts: Vec<Inst>) -> vm::Code {
+        vm::Code::new(CodeParts {
+            name: "checks".into(),
+            insts,
+            nregs: 5,
+            consts: vec![],
+            inputs: vec![0, 1, 2, 3, 4],
+            outputs: vec![0],
+            is_const: vec![false; 5],
+            inputs_needed: vec![true; 5],
+            outputs_written: vec![false],
+            iter_reg: None,
+            locs: vec![Span::default(); 4],
+            loop_limit: 10,
+        })
+        .unwrap()
+    }
+
+    fn check(src: u32, mask: Option<u32>, loc: u32) -> Inst {
+        Inst::CheckFinite { src, mask, loc }
+    }
+
+    /// Runs of `CheckFinite` (taken in one pass in the AVX2 copy) fault as the baseline copy's
+    /// one-by-one checks do: the same check (its location), the same first lane, for a bad
+    /// value in any register, lane and chunk, masked in or out, on full and short batches.
+    #[test]
+    fn fused_finite_checks_fault_as_the_baseline() {
+        if Isa::detect() != Isa::Avx2 {
+            return; // Nothing to compare on this CPU.
+        }
+        let programs = [
+            vec![check(0, None, 0), check(1, None, 1), check(2, None, 2)],
+            vec![check(0, None, 0), check(1, None, 1)],
+            vec![
+                check(2, Some(3), 0),
+                check(0, Some(3), 1),
+                check(1, Some(3), 2),
+            ],
+            // Different masks: not one run.
+            vec![
+                check(0, Some(3), 0),
+                check(1, Some(4), 1),
+                check(2, Some(4), 2),
+            ],
+            vec![check(1, None, 0), check(2, Some(4), 1), check(0, None, 3)],
+        ];
+        let bad = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+        let mut faults = 0;
+        for insts in programs {
+            let c = code(insts);
+            for nchunks in [CHUNKS, 3] {
+                for (case, &(reg, at)) in [(0, 5), (1, 0), (2, 63), (1, 17), (2, 30), (0, 9)]
+                    .iter()
+                    .enumerate()
+                {
+                    let mut regs = vec![f32x8::splat(0.5); c.file_len()];
+                    let flat: &mut [f32] = bytemuck::cast_slice_mut(&mut regs);
+                    // Mask 3 set on even lanes, mask 4 on lanes ≥ 20.
+                    for i in 0..vm::BATCH {
+                        let on = |b: bool| if b { f32::from_bits(u32::MAX) } else { 0.0 };
+                        flat[3 * vm::BATCH + i] = on(i % 2 == 0);
+                        flat[4 * vm::BATCH + i] = on(i >= 20);
+                    }
+                    flat[reg * vm::BATCH + at] = bad[case % 3];
+                    // A second bad value later in another register: the first still wins.
+                    flat[((reg + 1) % 3) * vm::BATCH + (at + 7) % vm::BATCH] = f32::NAN;
+                    let run = |isa| {
+                        let mut r = regs.clone();
+                        vm::run_batch(&c, &mut r, nchunks, isa)
+                    };
+                    let want = run(Isa::Baseline);
+                    faults += usize::from(want.is_err());
+                    assert_eq!(run(Isa::Avx2), want, "{:?} {nchunks} {reg} {at}", c.insts);
+                }
+            }
+            let mut regs = vec![f32x8::splat(0.5); c.file_len()];
+            assert_eq!(vm::run_batch(&c, &mut regs, CHUNKS, Isa::Avx2), Ok(()));
+        }
+        assert!(faults > 30, "{faults} faulting cases");
+    }
 }

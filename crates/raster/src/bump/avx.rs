@@ -184,23 +184,62 @@ impl W3 {
     }
 }
 
-/// The chunk's `Vec3` field at byte offset `off` of each fragment `idx[l]`: AVX2 gathers
-/// when every index is in `frags` and the element offsets fit an i32, else bump.rs's
-/// checked loads (which fail as they do there on a bad index).
+/// f32s per fragment record.
+const STRIDE: usize = size_of::<Frag>() / 4;
+
+/// Chunk `c`'s fragments: `run[c·8 + l]`, a short last chunk repeating its last fragment.
 #[inline(always)]
-fn gather(frags: &[Frag], idx: &[usize; L], off: usize, get: impl Fn(&Frag) -> Vec3) -> W3 {
-    const STRIDE: usize = size_of::<Frag>() / 4;
-    let fits = frags.len() < (i32::MAX as usize - 16) / STRIDE;
-    if !(fits && idx.iter().all(|&i| i < frags.len())) {
-        return W3::from_v3(V3::gather(frags, idx, get));
+fn lanes_of(run: &[u32], c: usize) -> [u32; L] {
+    std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)])
+}
+
+/// The element offsets `i·STRIDE` (in f32s from `frags`' start) of chunk `c`'s fragments
+/// for the AVX2 gathers, when every index is in `frags` and the offsets fit an i32; else
+/// `None` (bump.rs's checked loads, which fail as they do there on a bad index). A full
+/// chunk's eight indices are loaded, checked and scaled on one register.
+#[inline(always)]
+fn elements(frags: &[Frag], run: &[u32], c: usize) -> Option<__m256i> {
+    if frags.is_empty() || frags.len() >= (i32::MAX as usize - 16) / STRIDE {
+        return None;
     }
-    let vi: [i32; L] = idx.map(|i| (i * STRIDE + off / 4) as i32);
+    // Safety (the intrinsics): as above; the loads read eight u32.
+    unsafe {
+        let v = match run.get(c * L..c * L + L) {
+            Some(full) => _mm256_loadu_si256(full.as_ptr().cast()),
+            None => _mm256_loadu_si256(lanes_of(run, c).as_ptr().cast()),
+        };
+        // Every index ≤ len − 1, unsigned (len − 1 < 2³¹ here).
+        let last = _mm256_set1_epi32((frags.len() - 1) as i32);
+        let inside = _mm256_cmpeq_epi32(_mm256_max_epu32(v, last), last);
+        if _mm256_movemask_epi8(inside) != -1 {
+            return None;
+        }
+        // i < len < (2³¹ − 17) / STRIDE: i·STRIDE + 3 + the field offset fits an i32.
+        Some(_mm256_mullo_epi32(v, _mm256_set1_epi32(STRIDE as i32)))
+    }
+}
+
+/// The chunk's `Vec3` field at byte offset `off`: AVX2 gathers at the element offsets `at`
+/// ([`elements`]), else bump.rs's checked loads of the fragments `lanes_of(run, c)`.
+#[inline(always)]
+fn gather(
+    frags: &[Frag],
+    at: Option<__m256i>,
+    run: &[u32],
+    c: usize,
+    off: usize,
+    get: impl Fn(&Frag) -> Vec3,
+) -> W3 {
+    let Some(at) = at else {
+        let idx = lanes_of(run, c).map(|i| i as usize);
+        return W3::from_v3(V3::gather(frags, &idx, get));
+    };
     let base = frags.as_ptr().cast::<f32>();
     // Safety: Frag's size and the field offset are multiples of 4 (f32 fields; checked
-    // below at compile time), every index is below frags.len() (just checked), so each lane
+    // below at compile time), every index is below frags.len() (`elements`), so each lane
     // reads the f32 at `base + 4·(i·STRIDE + off/4 + c)`, c < 3, inside fragment i's Vec3.
     unsafe {
-        let v = _mm256_loadu_si256(vi.as_ptr().cast());
+        let v = _mm256_add_epi32(at, _mm256_set1_epi32((off / 4) as i32));
         let one = _mm256_set1_epi32(1);
         let vy = _mm256_add_epi32(v, one);
         let vz = _mm256_add_epi32(vy, one);
@@ -310,13 +349,13 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
     };
     for c in 0..nchunks {
         // The chunk's fragments; a short last chunk repeats its last fragment.
-        let idx: [usize; L] = std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)] as usize);
-        let p = gather(frags, &idx, P_AT, |f| f.p);
-        let n = gather(frags, &idx, N_AT, |f| f.n);
-        let dpdx = gather(frags, &idx, DPDX_AT, |f| f.dpdx);
+        let at = elements(frags, run, c);
+        let p = gather(frags, at, run, c, P_AT, |f| f.p);
+        let n = gather(frags, at, run, c, N_AT, |f| f.n);
+        let dpdx = gather(frags, at, run, c, DPDX_AT, |f| f.dpdx);
         let (dx, dy) = match foot {
             Some(ab) => ab,
-            None => (dpdx, gather(frags, &idx, DPDY_AT, |f| f.dpdy)),
+            None => (dpdx, gather(frags, at, run, c, DPDY_AT, |f| f.dpdy)),
         };
         // The tangent Dp: dP/dx when usable, else a triangle edge.
         let mut dp = dpdx;
@@ -332,11 +371,11 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
         );
         let um = bits(unusable);
         if um != 0 {
-            let mut w = dp.to_v3();
+            let (mut w, idx) = (dp.to_v3(), lanes_of(run, c));
             for l in (0..L).filter(|&l| um & (1 << l) != 0) {
                 let e1 = r
                     .surfs
-                    .get(frags[idx[l]].surf as usize)
+                    .get(frags[idx[l] as usize].surf as usize)
                     .map_or(Vec3::ZERO, |s| s.e1);
                 w.set_lane(l, e1);
             }
