@@ -17,6 +17,8 @@ pub use crate::texspace::tex_coord;
 #[derive(Default)]
 pub struct Scratch {
     order: Vec<u32>,
+    /// 0, 1, 2, …: the run of a band of one figure.
+    identity: Vec<u32>,
     /// Per figure: where its fragments start in `order` (and the fill cursor).
     start: Vec<u32>,
     next: Vec<u32>,
@@ -57,9 +59,13 @@ pub fn texture_pass(
     // photo 20 at aa 4: the grouping was 10.7 M instructions).
     let first = frags[0].fig;
     if frags.iter().all(|f| f.fig == first) {
-        sc.order.clear();
-        sc.order.extend(0..frags.len() as u32);
-        return cx.figure(first as usize, &sc.order, frags, &mut sc.bump, &mut sc.io);
+        // `identity` holds 0, 1, 2, … (kept between bands, grown when a band is longer).
+        let n = frags.len();
+        if sc.identity.len() < n {
+            sc.identity = (0..n as u32).collect();
+        }
+        let run = &sc.identity[..n];
+        return cx.figure(first as usize, run, frags, &mut sc.bump, &mut sc.io);
     }
     // The fragments grouped by figure, in band order within a figure: a counting sort
     // (figures are few; a comparison sort reading `fig` through the index cost 4 % of a

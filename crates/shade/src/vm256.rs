@@ -302,8 +302,11 @@ mod tests {
                         flat[4 * vm::BATCH + i] = on(i >= 20);
                     }
                     flat[reg * vm::BATCH + at] = bad[case % 3];
-                    // A second bad value later in another register: the first still wins.
-                    flat[((reg + 1) % 3) * vm::BATCH + (at + 7) % vm::BATCH] = f32::NAN;
+                    // In odd cases a second bad value in another register (the first
+                    // failing check still wins); in the others the bad value is alone.
+                    if case % 2 == 1 {
+                        flat[((reg + 1) % 3) * vm::BATCH + (at + 7) % vm::BATCH] = f32::NAN;
+                    }
                     let run = |isa| {
                         let mut r = regs.clone();
                         vm::run_batch(&c, &mut r, nchunks, isa)

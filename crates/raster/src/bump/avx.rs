@@ -472,8 +472,17 @@ pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool 
         }
         let lanes = L.min(run.len() - c * L);
         if okm == 0xFF {
-            for l in 0..lanes {
-                frags[run[c * L + l] as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+            let chunk = &run[c * L..c * L + lanes];
+            if lanes == L && elements(frags, run, c).is_some() {
+                for (l, &i) in chunk.iter().enumerate() {
+                    // Safety: every index of the chunk is below frags.len() (`elements`).
+                    let f = unsafe { frags.get_unchecked_mut(i as usize) };
+                    f.ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+                }
+            } else {
+                for (l, &i) in chunk.iter().enumerate() {
+                    frags[i as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+                }
             }
             continue;
         }
