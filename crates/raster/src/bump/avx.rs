@@ -1,7 +1,8 @@
-//! The bump step's offsets stage (`bump::offsets`) on 256-bit AVX registers, for the AVX2
-//! copy: the tangent frames, steps and the four offset points' texture coordinates of eight
-//! fragments a chunk, with the fragments' P, N, dP/dx, dP/dy read by AVX2 gathers. Owns
-//! nothing else; the baseline copy, the heights and the normals stay in bump.rs.
+//! The bump step's offsets and normals stages (`bump::offsets`, `bump::normals`) on 256-bit
+//! AVX registers, for the AVX2 copy: the tangent frames, steps and the four offset points'
+//! texture coordinates of eight fragments a chunk, with the fragments' P, N, dP/dx, dP/dy
+//! read by AVX2 gathers; then the perturbed normals from the heights. Owns nothing else; the
+//! baseline copy, the heights and the scalar paths of rare lanes stay in bump.rs.
 //!
 //! `wide::f32x8` in a baseline build is two SSE halves even inside a `#[target_feature]`
 //! function, so bump.rs's lane code runs every operation twice (callgrind, photo 20 at aa 4:
@@ -9,7 +10,8 @@
 //! register and is the same IEEE operation in the same order as bump.rs's (`wide`'s
 //! `max`/`min` with a non-NaN right operand are `maxps`/`minps`, its selects are bit blends
 //! of whole-lane masks, `f32::floor` is `roundps`; no fused multiply-add), so the same bits
-//! (bump.rs's test `avx2_copy_gives_the_same_bits_as_the_baseline` compares the two copies).
+//! (bump.rs's tests `avx2_copy_gives_the_same_bits_as_the_baseline` and
+//! `normals_copies_agree_on_extreme_heights` compare the two copies).
 //! The rare lanes that take a scalar path there take the same scalar code here.
 
 use super::{Chunk, L, Run, Scratch, V3};
@@ -182,23 +184,62 @@ impl W3 {
     }
 }
 
-/// The chunk's `Vec3` field at byte offset `off` of each fragment `idx[l]`: AVX2 gathers
-/// when every index is in `frags` and the element offsets fit an i32, else bump.rs's
-/// checked loads (which fail as they do there on a bad index).
+/// f32s per fragment record.
+const STRIDE: usize = size_of::<Frag>() / 4;
+
+/// Chunk `c`'s fragments: `run[c·8 + l]`, a short last chunk repeating its last fragment.
 #[inline(always)]
-fn gather(frags: &[Frag], idx: &[usize; L], off: usize, get: impl Fn(&Frag) -> Vec3) -> W3 {
-    const STRIDE: usize = size_of::<Frag>() / 4;
-    let fits = frags.len() < (i32::MAX as usize - 16) / STRIDE;
-    if !(fits && idx.iter().all(|&i| i < frags.len())) {
-        return W3::from_v3(V3::gather(frags, idx, get));
+fn lanes_of(run: &[u32], c: usize) -> [u32; L] {
+    std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)])
+}
+
+/// The element offsets `i·STRIDE` (in f32s from `frags`' start) of chunk `c`'s fragments
+/// for the AVX2 gathers, when every index is in `frags` and the offsets fit an i32; else
+/// `None` (bump.rs's checked loads, which fail as they do there on a bad index). A full
+/// chunk's eight indices are loaded, checked and scaled on one register.
+#[inline(always)]
+fn elements(frags: &[Frag], run: &[u32], c: usize) -> Option<__m256i> {
+    if frags.is_empty() || frags.len() >= (i32::MAX as usize - 16) / STRIDE {
+        return None;
     }
-    let vi: [i32; L] = idx.map(|i| (i * STRIDE + off / 4) as i32);
+    // Safety (the intrinsics): as above; the loads read eight u32.
+    unsafe {
+        let v = match run.get(c * L..c * L + L) {
+            Some(full) => _mm256_loadu_si256(full.as_ptr().cast()),
+            None => _mm256_loadu_si256(lanes_of(run, c).as_ptr().cast()),
+        };
+        // Every index ≤ len − 1, unsigned (len − 1 < 2³¹ here).
+        let last = _mm256_set1_epi32((frags.len() - 1) as i32);
+        let inside = _mm256_cmpeq_epi32(_mm256_max_epu32(v, last), last);
+        if _mm256_movemask_epi8(inside) != -1 {
+            return None;
+        }
+        // i < len < (2³¹ − 17) / STRIDE: i·STRIDE + 3 + the field offset fits an i32.
+        Some(_mm256_mullo_epi32(v, _mm256_set1_epi32(STRIDE as i32)))
+    }
+}
+
+/// The chunk's `Vec3` field at byte offset `off`: AVX2 gathers at the element offsets `at`
+/// ([`elements`]), else bump.rs's checked loads of the fragments `lanes_of(run, c)`.
+#[inline(always)]
+fn gather(
+    frags: &[Frag],
+    at: Option<__m256i>,
+    run: &[u32],
+    c: usize,
+    off: usize,
+    get: impl Fn(&Frag) -> Vec3,
+) -> W3 {
+    let Some(at) = at else {
+        let idx = lanes_of(run, c).map(|i| i as usize);
+        return W3::from_v3(V3::gather(frags, &idx, get));
+    };
     let base = frags.as_ptr().cast::<f32>();
     // Safety: Frag's size and the field offset are multiples of 4 (f32 fields; checked
-    // below at compile time), every index is below frags.len() (just checked), so each lane
+    // below at compile time), every index is below frags.len() (`elements`), so each lane
     // reads the f32 at `base + 4·(i·STRIDE + off/4 + c)`, c < 3, inside fragment i's Vec3.
     unsafe {
-        let v = _mm256_loadu_si256(vi.as_ptr().cast());
+        let v = _mm256_add_epi32(at, _mm256_set1_epi32((off / 4) as i32));
         let one = _mm256_set1_epi32(1);
         let vy = _mm256_add_epi32(v, one);
         let vz = _mm256_add_epi32(vy, one);
@@ -308,13 +349,13 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
     };
     for c in 0..nchunks {
         // The chunk's fragments; a short last chunk repeats its last fragment.
-        let idx: [usize; L] = std::array::from_fn(|l| run[(c * L + l).min(run.len() - 1)] as usize);
-        let p = gather(frags, &idx, P_AT, |f| f.p);
-        let n = gather(frags, &idx, N_AT, |f| f.n);
-        let dpdx = gather(frags, &idx, DPDX_AT, |f| f.dpdx);
+        let at = elements(frags, run, c);
+        let p = gather(frags, at, run, c, P_AT, |f| f.p);
+        let n = gather(frags, at, run, c, N_AT, |f| f.n);
+        let dpdx = gather(frags, at, run, c, DPDX_AT, |f| f.dpdx);
         let (dx, dy) = match foot {
             Some(ab) => ab,
-            None => (dpdx, gather(frags, &idx, DPDY_AT, |f| f.dpdy)),
+            None => (dpdx, gather(frags, at, run, c, DPDY_AT, |f| f.dpdy)),
         };
         // The tangent Dp: dP/dx when usable, else a triangle edge.
         let mut dp = dpdx;
@@ -330,11 +371,11 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
         );
         let um = bits(unusable);
         if um != 0 {
-            let mut w = dp.to_v3();
+            let (mut w, idx) = (dp.to_v3(), lanes_of(run, c));
             for l in (0..L).filter(|&l| um & (1 << l) != 0) {
                 let e1 = r
                     .surfs
-                    .get(frags[idx[l]].surf as usize)
+                    .get(frags[idx[l] as usize].surf as usize)
                     .map_or(Vec3::ZERO, |s| s.e1);
                 w.set_lane(l, e1);
             }
@@ -383,4 +424,77 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
             dv: to_wide(dv),
         });
     }
+}
+
+/// The chunk's four heights (+U, −U, +V, −V) at `heights[32c + 8k + lane]`.
+#[inline(always)]
+fn heights(h: &[f32], c: usize, k: usize) -> F {
+    let at = (4 * c + k) * L;
+    let src = &h[at..at + L];
+    // Safety: `src` holds eight f32.
+    unsafe { _mm256_loadu_ps(src.as_ptr()) }
+}
+
+/// bump.rs's `normals`, the same results bit for bit: the central differences, the tilted
+/// normal and its normalisation on 256-bit registers (the same IEEE operations in the same
+/// order), the rare lanes that overflow through the same scalar code. Returns whether every
+/// height of the block is finite (bump.rs reports the first one that is not).
+///
+/// # Safety
+/// As [`offsets`].
+#[inline(always)]
+pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool {
+    let run = r.run;
+    let (two, k, inf) = (splat(2.0), from_wide(r.k), splat(f32::INFINITY));
+    // Any lane of any height that is NaN or infinite: |h| < ∞ fails (unordered counts).
+    let mut bad = splat(0.0);
+    for (c, ch) in sc.chunks.iter().enumerate() {
+        // Not `array::map`: a closure would be compiled without AVX2 (see `kept`).
+        let (h0, h1) = (heights(&sc.heights, c, 0), heights(&sc.heights, c, 1));
+        let (h2, h3) = (heights(&sc.heights, c, 2), heights(&sc.heights, c, 3));
+        for h in [h0, h1, h2, h3] {
+            // Safety: as above.
+            bad = or(bad, unsafe { _mm256_cmp_ps::<_CMP_NLT_UQ>(abs(h), inf) });
+        }
+        let (u, v, n) = (W3::from_v3(ch.u), W3::from_v3(ch.v), W3::from_v3(ch.n));
+        // Central differences along U and V (report §II-1.2).
+        // Safety: as above.
+        let fu = unsafe { _mm256_div_ps(sub(h0, h1), mul(two, from_wide(ch.du))) };
+        let fv = unsafe { _mm256_div_ps(sub(h2, h3), mul(two, from_wide(ch.dv))) };
+        let g = u.scale(fu).add(v.scale(fv));
+        let d = n.sub(g.scale(k));
+        let (ns, ok) = d.try_normalize();
+        let okm = bits(ok);
+        let mut out = [[0.0f32; L]; 3];
+        for (o, v) in out.iter_mut().zip([ns.x, ns.y, ns.z]) {
+            // Safety: eight f32 are stored into an array of eight.
+            unsafe { _mm256_storeu_ps(o.as_mut_ptr(), v) };
+        }
+        let lanes = L.min(run.len() - c * L);
+        if okm == 0xFF {
+            let chunk = &run[c * L..c * L + lanes];
+            if lanes == L && elements(frags, run, c).is_some() {
+                for (l, &i) in chunk.iter().enumerate() {
+                    // Safety: every index of the chunk is below frags.len() (`elements`).
+                    let f = unsafe { frags.get_unchecked_mut(i as usize) };
+                    f.ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+                }
+            } else {
+                for (l, &i) in chunk.iter().enumerate() {
+                    frags[i as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
+                }
+            }
+            continue;
+        }
+        let (g, d) = (g.to_v3(), d.to_v3());
+        for l in 0..lanes {
+            let f = &mut frags[run[c * L + l] as usize];
+            f.ns = if okm & (1 << l) != 0 {
+                Vec3::new(out[0][l], out[1][l], out[2][l])
+            } else {
+                super::steep(g.lane(l), d.lane(l), f.n)
+            };
+        }
+    }
+    bits(bad) == 0
 }
