@@ -17,7 +17,7 @@
 //! the lanes beside it (tested: `lanes_are_the_scalar_fragment`).
 //!
 //! dP/dx and dP/dy are read only by the texture pass (the bump step): a frame without it
-//! turns them off for its tiles ([`derivatives`]), and the lanes then neither compute nor
+//! turns them off (`Raster::derivatives`), and the lanes then neither compute nor
 //! bound them (a lane's other attributes do not depend on them; its `dpdx`/`dpdy` are zero,
 //! or the scalar function's where a rare branch sends the lane there).
 
@@ -29,19 +29,6 @@ use wide::f32x8;
 
 /// Lanes per batch.
 const L: usize = 8;
-
-thread_local! {
-    /// Whether this thread's [`fragments`] compute dP/dx and dP/dy (see [`derivatives`]).
-    static DERIVATIVES: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
-}
-
-/// Turns the derivatives of this thread's later [`fragments`] on or off and returns the
-/// previous setting. The renderer turns them off for a tile whose passes never read them
-/// (no texture pass) and back on after it; on by default, so a caller that never asks gets
-/// every attribute.
-pub fn derivatives(on: bool) -> bool {
-    DERIVATIVES.with(|d| d.replace(on))
-}
 
 /// Appends to `frags` the fragments of `entries` (pixel in the tile `(x0, y0, width)`,
 /// surface, mask), in that order; `cache` is the worker's (see [`Surfaces`]).
@@ -203,7 +190,7 @@ fn fragments_in<const AVX2: bool>(
         cache.ids.fill(u32::MAX);
         cache.setup = cx.setup.id;
     }
-    if DERIVATIVES.with(std::cell::Cell::get) {
+    if cx.derivatives {
         for chunk in entries.chunks(L) {
             batch::<AVX2, true>(cx, diffs, tile, chunk, frags, cache, (&mut rows, &lines));
         }
@@ -531,6 +518,7 @@ mod tests {
             view: &view,
             layer_fig: &layer,
             n,
+            derivatives: true,
         };
         let full = if n * n >= 64 {
             u64::MAX
@@ -599,10 +587,12 @@ mod tests {
         };
         // Without derivatives: both copies again, on the same cache.
         let (mut got_nd, mut base_nd) = (Vec::new(), Vec::new());
-        let was = derivatives(false);
-        fragments(cx, (0, 0, w), entries, &mut got_nd, &mut cache);
-        fragments_in::<false>(cx, (0, 0, w), entries, &mut base_nd, &mut cache);
-        derivatives(was);
+        let nd = Raster {
+            derivatives: false,
+            ..*cx
+        };
+        fragments(&nd, (0, 0, w), entries, &mut got_nd, &mut cache);
+        fragments_in::<false>(&nd, (0, 0, w), entries, &mut base_nd, &mut cache);
         assert_eq!(got_nd.len(), entries.len());
         assert_eq!(base_nd.len(), entries.len());
         let (mut zero, mut scalar) = (0, 0);

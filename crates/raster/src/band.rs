@@ -356,6 +356,9 @@ pub struct Raster<'a> {
     pub layer_fig: &'a [bool],
     /// Samples per pixel side.
     pub n: u32,
+    /// Whether the fragments get dP/dx and dP/dy: only the texture pass reads them, so a
+    /// frame without it leaves them out of `attrs`' lanes (zero there; see `attrs`).
+    pub derivatives: bool,
 }
 
 /// Rasterises the tile `rect` of band `band` (all or part of `setup.band_rect(band)`) into
@@ -445,6 +448,7 @@ fn rasterise_tile_in<const AVX2: bool>(
         view,
         layer_fig,
         n,
+        ..
     } = *cx;
     let (x0, y0, width) = (rect.x0, rect.y0, rect.width());
     let npix = rect.pixels() as usize;

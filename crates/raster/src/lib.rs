@@ -317,6 +317,7 @@ pub fn render(
             view: &view,
             layer_fig: &layer_fig,
             n,
+            derivatives: texture::runs(scene, textures),
         },
         prep: &prep,
         times: opts.stage_times,
@@ -423,8 +424,6 @@ impl Ctx<'_> {
         w: &mut Work,
         out: &mut passes::BandOut,
     ) -> Result<(), RenderError> {
-        // dP/dx and dP/dy only for the texture pass (attrs' lanes skip them otherwise).
-        let derivs = attrs::derivatives(self.texture_pass_runs());
         let r = band::rasterise(
             &self.raster,
             b,
@@ -433,7 +432,6 @@ impl Ctx<'_> {
             &mut w.frags,
             &mut w.growth,
         );
-        attrs::derivatives(derivs);
         if let Err(e) = r {
             let rect = self.raster.setup.band_rect(b);
             return Err(RenderError::OutOfMemory(format!(
@@ -446,19 +444,10 @@ impl Ctx<'_> {
         self.shade(w, out)
     }
 
-    /// Whether [`texture::texture_pass`] does anything in this frame (its own early return:
-    /// texture functions, and the texture or the `MODIFCOUL` switch on): the only reader of
-    /// the fragments' derivatives, and with the texture-coordinate AOV of their t.
-    fn texture_pass_runs(&self) -> bool {
-        let f = &self.scene.flags;
-        self.textures
-            .is_some_and(|t| f.texture || (f.modcoul && t.has_modcoul()))
-    }
-
     fn shade(&self, w: &mut Work, out: &mut passes::BandOut) -> Result<(), RenderError> {
         let frags = &mut w.frags;
-        let with_t =
-            self.texture_pass_runs() || out.layers.iter().any(|(a, _)| *a == Aov::TexCoord);
+        // The texture coordinate t: for the texture pass and the texcoord AOV only.
+        let with_t = self.raster.derivatives || out.layers.iter().any(|(a, _)| *a == Aov::TexCoord);
         passes::material(
             self.scene,
             &mut frags.frags,

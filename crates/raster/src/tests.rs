@@ -510,6 +510,7 @@ fn scanline_agrees_with_bvh_pick() {
             view: &view,
             layer_fig: &layer,
             n: 1,
+            derivatives: true,
         };
         band::rasterise(
             &cx,
@@ -605,6 +606,7 @@ fn time_sphere() {
             view: &view,
             layer_fig: &layer,
             n: 4,
+            derivatives: true,
         };
         band::rasterise(
             &cx,

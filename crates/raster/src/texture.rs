@@ -26,6 +26,14 @@ pub struct Scratch {
     io: Vec<ModCoulIo>,
 }
 
+/// Whether [`texture_pass`] does anything in a frame of `scene`: texture functions, and the
+/// texture or the `MODIFCOUL` switch on. It is the only reader of the fragments' dP/dx and
+/// dP/dy, which the rasteriser leaves out otherwise (`band::Raster::derivatives`).
+pub fn runs(scene: &Scene, textures: Option<&dyn TextureFns>) -> bool {
+    let f = &scene.flags;
+    textures.is_some_and(|t| f.texture || (f.modcoul && t.has_modcoul()))
+}
+
 /// The texture pass: bump (when `settexture` is on and the figure has a texture space and a
 /// height function), then `MODIFCOUL` (when `setmodcoul` is on and the scene defines one).
 /// Fragments are grouped by figure and each texture function is called once per figure per
@@ -41,10 +49,10 @@ pub fn texture_pass(
     let Some(tex) = textures else {
         return Ok(());
     };
-    let modcoul = scene.flags.modcoul && tex.has_modcoul();
-    if !(scene.flags.texture || modcoul) || frags.is_empty() {
+    if !runs(scene, textures) || frags.is_empty() {
         return Ok(());
     }
+    let modcoul = scene.flags.modcoul && tex.has_modcoul();
     let cx = FigCtx {
         scene,
         textures,
