@@ -314,17 +314,42 @@ pub fn resolve(
     Ok(())
 }
 
-/// [`composite_samples`]'s buffers, reused from pixel to pixel: one sample's fragments as
-/// sort keys (depth, surface, index in one `u128`), each fragment's depth plane and
-/// transmittance, and the samples' offsets in the pixel.
+/// [`composite_samples`]'s buffers, reused from pixel to pixel (and through a band): the
+/// pixel's fragments as compact records, one sample's transparent keys, the samples' offsets
+/// and a small cache of depth planes by surface (a surface is in several neighbouring pixels).
 #[derive(Default)]
 struct Layered {
-    order: Vec<u128>,
-    planes: Vec<[f64; 3]>,
-    trans: Vec<f32>,
+    /// Per fragment of the pixel, what the per-sample walk reads of it.
+    layers: Vec<Layer>,
+    /// The pixel's fragments by nearest depth, when that is every sample's order.
+    order: Vec<u32>,
+    /// One sample's transparent fragments in front of its nearest opaque one so far, as sort
+    /// keys in increasing order.
+    front: Vec<u128>,
     /// `(k + 0.5) / n` for k in 0..n, for `n` (0: not yet computed).
     offsets: (u32, Vec<f64>),
+    /// Depth planes by surface, direct-mapped on the surface's low bits (tag `u64::MAX`:
+    /// empty), filled on first use.
+    plane_cache: Vec<(u64, [f64; 3])>,
 }
+
+/// What [`composite_samples`] reads of a fragment (72 bytes, not the 176 of a [`Frag`]).
+#[derive(Clone, Copy)]
+struct Layer {
+    plane: [f64; 3],
+    /// The depth at every sample of the pixel lies in `[lo, hi]` ([`depth_range`]).
+    lo: f64,
+    hi: f64,
+    mask: u64,
+    surf: u32,
+    /// The transmittance ([`transmittance`]) of a transparent fragment, else 0.
+    t: f32,
+    lit: Vec3,
+    trans: bool,
+}
+
+/// Entries of [`Layered::plane_cache`] (a power of two).
+const PLANE_CACHE: usize = 1024;
 
 /// The sort key of a fragment at a sample: `d` by `f32::total_cmp`'s order, then the surface,
 /// then the index, as one integer (so the unsigned order of keys is that lexicographic order).
@@ -337,9 +362,15 @@ fn sample_key(d: f32, surf: u32, i: usize) -> u128 {
 }
 
 /// A pixel with layer fragments `fr`: every sample composited on its own, its fragments
-/// re-sorted by the exact depth at the sample (ties by surface), front to back, down to the
-/// first opaque one or the background; the mean colour and the covered share of the samples.
-/// A transparent fragment's transmittance ([`transmittance`]) is computed once per pixel.
+/// ordered by the exact depth at the sample (ties by surface, then index: [`sample_key`]),
+/// front to back, `C = T·C_behind + (1 − T)·C_layer`, down to the first opaque one or the
+/// background; the mean colour and the covered share of the samples. A transparent
+/// fragment's transmittance is computed once per pixel.
+///
+/// A sample's walk in key order stops at its nearest opaque fragment, so only the
+/// transparent keys below the nearest opaque key are kept, in order (inserted one by one):
+/// the fragments a sort of all the sample's keys would walk, in the same order, so the same
+/// operations and the same bits.
 #[inline(never)]
 fn composite_samples(
     cx: &Raster<'_>,
@@ -349,64 +380,195 @@ fn composite_samples(
     scratch: &mut Layered,
 ) -> (Vec3, f32) {
     let Layered {
+        layers,
         order,
-        planes,
-        trans,
+        front,
         offsets,
+        plane_cache,
     } = scratch;
     let (setup, view, n) = (cx.setup, cx.view, cx.n);
-    let nn = (n * n) as usize;
+    let (nu, nn) = (n as usize, (n * n) as usize);
     if offsets.0 != n {
         *offsets = (n, (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect());
     }
-    let offs = &offsets.1;
+    if plane_cache.is_empty() {
+        plane_cache.resize(PLANE_CACHE, (u64::MAX, [0.0; 3]));
+    }
+    // Sample `smp`'s position: `px + ((smp % n) + 0.5) / n`, `py + ((smp / n) + 0.5) / n`, the
+    // same operations (n ≤ 8: `antialias` is checked to be in 1..8 before any band renders).
+    let (pxf, pyf) = (px as f64, py as f64);
+    let mut at = [(0.0f64, 0.0f64); 64];
+    for (j, &oy) in offsets.1.iter().enumerate() {
+        for (i, &ox) in offsets.1.iter().enumerate() {
+            at[(j * nu + i) & 63] = (pxf + ox, pyf + oy);
+        }
+    }
+    let xr = (pxf + offsets.1[0], pxf + offsets.1[nu - 1]);
+    let yr = (pyf + offsets.1[0], pyf + offsets.1[nu - 1]);
+    // Each fragment's depth plane, derived once for all its samples (and cached by surface
+    // across pixels: the same values), and the rest of its compact record.
+    layers.clear();
+    let mut ranged = true;
+    for f in fr {
+        let slot = &mut plane_cache[f.surf as usize & (PLANE_CACHE - 1)];
+        if slot.0 != u64::from(f.surf) {
+            *slot = (u64::from(f.surf), setup.depth_plane(view, f.surf));
+        }
+        let (lo, hi) = depth_range(view, &slot.1, xr, yr).unwrap_or_else(|| {
+            ranged = false;
+            (0.0, 0.0)
+        });
+        layers.push(Layer {
+            plane: slot.1,
+            lo,
+            hi,
+            mask: f.mask,
+            surf: f.surf,
+            t: if f.trans { transmittance(f, view) } else { 0.0 },
+            lit: f.lit,
+            trans: f.trans,
+        });
+    }
     let mut c = Vec3::ZERO;
     let mut covered = 0u32;
-    // Each fragment's depth plane, derived once for all its samples (the same values).
-    planes.clear();
-    planes.extend(fr.iter().map(|f| setup.depth_plane(view, f.surf)));
-    trans.clear();
-    trans.extend(
-        fr.iter()
-            .map(|f| if f.trans { transmittance(f, view) } else { 0.0 }),
-    );
-    let (pxf, pyf) = (px as f64, py as f64);
-    for smp in 0..nn {
-        order.clear();
-        // `px + ((smp % n) + 0.5) / n`, the same operations.
-        let sx = pxf + offs[smp % n as usize];
-        let sy = pyf + offs[smp / n as usize];
-        for (i, f) in fr.iter().enumerate() {
-            if f.mask >> smp & 1 == 1 {
-                let d = depth_at(view, &planes[i], sx, sy);
-                order.push(sample_key(d as f32, f.surf, i));
+    let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
+    if ranged && one_order(layers, order, all) {
+        // Every sample's fragments in the pixel's one order: the same walk without depths.
+        for smp in 0..nn {
+            let bit = 1u64 << smp;
+            let mut acc = Vec3::ZERO;
+            let mut through = 1.0f32;
+            let mut any = false;
+            for &i in order.iter() {
+                let l = &layers[i as usize];
+                if l.mask & bit == 0 {
+                    continue;
+                }
+                any = true;
+                if l.trans {
+                    acc += l.lit * (through * (1.0 - l.t));
+                    through *= l.t;
+                } else {
+                    acc += l.lit * through;
+                    through = 0.0;
+                    break;
+                }
             }
+            if !any {
+                c += bg;
+                continue;
+            }
+            covered += 1;
+            c += acc + bg * through;
         }
-        if order.is_empty() {
+        return (c / nn as f32, covered as f32 / nn as f32);
+    }
+    for (smp, &(sx, sy)) in at.iter().enumerate().take(nn) {
+        // The nearest opaque fragment's key (`u128::MAX`: none so far; no key is that large,
+        // its index being below 2³²−1) and the transparent keys below it.
+        let mut stop = u128::MAX;
+        front.clear();
+        for (i, l) in layers.iter().enumerate() {
+            if l.mask >> smp & 1 == 0 {
+                continue;
+            }
+            let d = depth_at(view, &l.plane, sx, sy);
+            let k = sample_key(d as f32, l.surf, i);
+            if k >= stop {
+                continue;
+            }
+            if !l.trans {
+                stop = k;
+                continue;
+            }
+            // Insertion in increasing order (few keys: usually one or none).
+            front.push(k);
+            let mut j = front.len() - 1;
+            while j > 0 && front[j - 1] > k {
+                front[j] = front[j - 1];
+                j -= 1;
+            }
+            front[j] = k;
+        }
+        // Any fragment covering the sample set `stop` or was kept in `front`.
+        if stop == u128::MAX && front.is_empty() {
             c += bg;
             continue;
         }
         covered += 1;
-        // Keys are distinct (the index is part of them): any sort gives the one order.
-        order.sort_unstable();
         let mut acc = Vec3::ZERO;
         let mut through = 1.0f32;
-        for &k in order.iter() {
-            let i = k as u32 as usize;
-            let f = &fr[i];
-            if f.trans {
-                let t = trans[i];
-                acc += f.lit * (through * (1.0 - t));
-                through *= t;
-            } else {
-                acc += f.lit * through;
-                through = 0.0;
+        for &k in front.iter() {
+            if k > stop {
                 break;
             }
+            let l = &layers[k as u32 as usize];
+            acc += l.lit * (through * (1.0 - l.t));
+            through *= l.t;
+        }
+        if stop != u128::MAX {
+            acc += layers[stop as u32 as usize].lit * through;
+            through = 0.0;
         }
         c += acc + bg * through;
     }
     (c / nn as f32, covered as f32 / nn as f32)
+}
+
+/// The depths of plane `plane` over a pixel's samples, whose columns span `xr` and rows
+/// `yr`: `(lo, hi)` such that [`depth_at`] at any sample, rounded to `f32`, is within a
+/// relative 10⁻⁹ of `[lo, hi]`, and both are positive normal `f32` values; `None` where that
+/// is not sure (a plane crossing zero in the pixel, NaNs, a sum that cancels too much).
+///
+/// `v = a·x + b·y + c` is affine, so its values at the samples lie between those at the
+/// four extreme samples, and the depth (`1/v`, or `v` for a parallel view) is monotonic in
+/// `v` where `v > 0`. Each computed `v` is within `3·2⁻⁵³·(|a·x| + |b·y| + |c|)` of the exact
+/// one; asking that sum to be at most 10⁶·v bounds the relative error by 4·10⁻¹⁰.
+#[inline]
+fn depth_range(view: &View, plane: &[f64; 3], xr: (f64, f64), yr: (f64, f64)) -> Option<(f64, f64)> {
+    let v = |x: f64, y: f64| plane[0] * x + plane[1] * y + plane[2];
+    let vs = [v(xr.0, yr.0), v(xr.1, yr.0), v(xr.0, yr.1), v(xr.1, yr.1)];
+    // NaN fails the test.
+    if !vs.iter().all(|&v| v > 0.0) {
+        return None;
+    }
+    let vmin = vs[0].min(vs[1]).min(vs[2]).min(vs[3]);
+    let vmax = vs[0].max(vs[1]).max(vs[2]).max(vs[3]);
+    let sum = plane[0].abs() * xr.0.abs().max(xr.1.abs())
+        + plane[1].abs() * yr.0.abs().max(yr.1.abs())
+        + plane[2].abs();
+    if !(sum <= vmin * 1e6) {
+        return None;
+    }
+    let (lo, hi) = if view.perspective {
+        (1.0 / vmax, 1.0 / vmin)
+    } else {
+        (vmin, vmax)
+    };
+    (lo >= 2.0 * f64::from(f32::MIN_POSITIVE) && hi <= 0.5 * f64::from(f32::MAX))
+        .then_some((lo, hi))
+}
+
+/// Puts the pixel's fragments in `order` by nearest depth and tells whether, at every sample
+/// (of the `all` mask), the fragments covering it are in that order in [`sample_key`]'s:
+/// true when each two fragments that share a sample have depth ranges apart by a relative
+/// 10⁻⁶ (so their `f32` depths differ at every sample, in that order, whatever the surfaces
+/// and indices; see [`depth_range`] for the ranges' error). Fragments sharing no sample may
+/// be in any order.
+fn one_order(layers: &[Layer], order: &mut Vec<u32>, all: u64) -> bool {
+    order.clear();
+    order.extend(0..layers.len() as u32);
+    order.sort_unstable_by(|&a, &b| layers[a as usize].lo.total_cmp(&layers[b as usize].lo));
+    for (p, &a) in order.iter().enumerate() {
+        let la = &layers[a as usize];
+        for &b in &order[p + 1..] {
+            let lb = &layers[b as usize];
+            if la.mask & lb.mask & all != 0 && !(lb.lo > la.hi * (1.0 + 1e-6)) {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 /// The error of a pixel whose colour is not finite, naming the figure to blame.
