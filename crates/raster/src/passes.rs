@@ -376,8 +376,26 @@ fn composite_samples(
     cx: &Raster<'_>,
     bg: Vec3,
     fr: &[Frag],
+    at: (u32, u32),
+    scratch: &mut Layered,
+) -> (Vec3, f32) {
+    let (setup, view) = (cx.setup, cx.view);
+    composite_with(view, cx.n, bg, fr, at, scratch, |surf| {
+        setup.depth_plane(view, surf)
+    })
+}
+
+/// [`composite_samples`] with surface `s`'s depth plane given by `plane_of(s)` (the set-up's
+/// [`crate::setup::Setup::depth_plane`]; a test's own planes).
+#[inline(always)]
+fn composite_with(
+    view: &View,
+    n: u32,
+    bg: Vec3,
+    fr: &[Frag],
     (px, py): (u32, u32),
     scratch: &mut Layered,
+    plane_of: impl Fn(u32) -> [f64; 3],
 ) -> (Vec3, f32) {
     let Layered {
         layers,
@@ -386,7 +404,6 @@ fn composite_samples(
         offsets,
         plane_cache,
     } = scratch;
-    let (setup, view, n) = (cx.setup, cx.view, cx.n);
     let (nu, nn) = (n as usize, (n * n) as usize);
     if offsets.0 != n {
         *offsets = (n, (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect());
@@ -394,15 +411,8 @@ fn composite_samples(
     if plane_cache.is_empty() {
         plane_cache.resize(PLANE_CACHE, (u64::MAX, [0.0; 3]));
     }
-    // Sample `smp`'s position: `px + ((smp % n) + 0.5) / n`, `py + ((smp / n) + 0.5) / n`, the
-    // same operations (n ≤ 8: `antialias` is checked to be in 1..8 before any band renders).
+    // The extreme samples' positions (see `at` below).
     let (pxf, pyf) = (px as f64, py as f64);
-    let mut at = [(0.0f64, 0.0f64); 64];
-    for (j, &oy) in offsets.1.iter().enumerate() {
-        for (i, &ox) in offsets.1.iter().enumerate() {
-            at[(j * nu + i) & 63] = (pxf + ox, pyf + oy);
-        }
-    }
     let xr = (pxf + offsets.1[0], pxf + offsets.1[nu - 1]);
     let yr = (pyf + offsets.1[0], pyf + offsets.1[nu - 1]);
     // Each fragment's depth plane, derived once for all its samples (and cached by surface
@@ -412,7 +422,7 @@ fn composite_samples(
     for f in fr {
         let slot = &mut plane_cache[f.surf as usize & (PLANE_CACHE - 1)];
         if slot.0 != u64::from(f.surf) {
-            *slot = (u64::from(f.surf), setup.depth_plane(view, f.surf));
+            *slot = (u64::from(f.surf), plane_of(f.surf));
         }
         let (lo, hi) = depth_range(view, &slot.1, xr, yr).unwrap_or_else(|| {
             ranged = false;
@@ -432,36 +442,17 @@ fn composite_samples(
     let mut c = Vec3::ZERO;
     let mut covered = 0u32;
     let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
-    if ranged && one_order(layers, order, all) {
-        // Every sample's fragments in the pixel's one order: the same walk without depths.
-        for smp in 0..nn {
-            let bit = 1u64 << smp;
-            let mut acc = Vec3::ZERO;
-            let mut through = 1.0f32;
-            let mut any = false;
-            for &i in order.iter() {
-                let l = &layers[i as usize];
-                if l.mask & bit == 0 {
-                    continue;
-                }
-                any = true;
-                if l.trans {
-                    acc += l.lit * (through * (1.0 - l.t));
-                    through *= l.t;
-                } else {
-                    acc += l.lit * through;
-                    through = 0.0;
-                    break;
-                }
-            }
-            if !any {
-                c += bg;
-                continue;
-            }
-            covered += 1;
-            c += acc + bg * through;
-        }
+    if ranged && layers.len() <= 64 && one_order(layers, order, all) {
+        let (c, covered) = walk_in_order(layers, order, nn, bg);
         return (c / nn as f32, covered as f32 / nn as f32);
+    }
+    // Sample `smp`'s position: `px + ((smp % n) + 0.5) / n`, `py + ((smp / n) + 0.5) / n`, the
+    // same operations (n ≤ 8: `antialias` is checked to be in 1..8 before any band renders).
+    let mut at = [(0.0f64, 0.0f64); 64];
+    for (j, &oy) in offsets.1.iter().enumerate() {
+        for (i, &ox) in offsets.1.iter().enumerate() {
+            at[(j * nu + i) & 63] = (pxf + ox, pyf + oy);
+        }
     }
     for (smp, &(sx, sy)) in at.iter().enumerate().take(nn) {
         // The nearest opaque fragment's key (`u128::MAX`: none so far; no key is that large,
@@ -515,6 +506,53 @@ fn composite_samples(
     (c / nn as f32, covered as f32 / nn as f32)
 }
 
+/// [`composite_samples`]' sums `(Σ colour, covered samples)` where every sample's fragments
+/// are in `order` (at most 64 of them): each sample's walk front to back without depths. A
+/// sample's result depends only on which fragments cover it, so a run of samples covered
+/// by the same ones reuses it (`c` still adds it sample by sample, as the walk would).
+fn walk_in_order(layers: &[Layer], order: &[u32], nn: usize, bg: Vec3) -> (Vec3, u32) {
+    // Per sample, the positions in `order` of the fragments covering it.
+    let mut cover = [0u64; 64];
+    let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
+    for (p, &i) in order.iter().enumerate() {
+        let mut m = layers[i as usize].mask & all;
+        while m != 0 {
+            cover[m.trailing_zeros() as usize & 63] |= 1 << p;
+            m &= m - 1;
+        }
+    }
+    let mut c = Vec3::ZERO;
+    let mut covered = 0u32;
+    let mut last = (0u64, Vec3::ZERO);
+    for &pat in cover.iter().take(nn) {
+        if pat == 0 {
+            c += bg;
+            continue;
+        }
+        covered += 1;
+        if pat != last.0 {
+            let mut acc = Vec3::ZERO;
+            let mut through = 1.0f32;
+            let mut m = pat;
+            while m != 0 {
+                let l = &layers[order[m.trailing_zeros() as usize] as usize];
+                m &= m - 1;
+                if l.trans {
+                    acc += l.lit * (through * (1.0 - l.t));
+                    through *= l.t;
+                } else {
+                    acc += l.lit * through;
+                    through = 0.0;
+                    break;
+                }
+            }
+            last = (pat, acc + bg * through);
+        }
+        c += last.1;
+    }
+    (c, covered)
+}
+
 /// The depths of plane `plane` over a pixel's samples, whose columns span `xr` and rows
 /// `yr`: `(lo, hi)` such that [`depth_at`] at any sample, rounded to `f32`, is within a
 /// relative 10⁻⁹ of `[lo, hi]`, and both are positive normal `f32` values; `None` where that
@@ -525,7 +563,12 @@ fn composite_samples(
 /// `v` where `v > 0`. Each computed `v` is within `3·2⁻⁵³·(|a·x| + |b·y| + |c|)` of the exact
 /// one; asking that sum to be at most 10⁶·v bounds the relative error by 4·10⁻¹⁰.
 #[inline]
-fn depth_range(view: &View, plane: &[f64; 3], xr: (f64, f64), yr: (f64, f64)) -> Option<(f64, f64)> {
+fn depth_range(
+    view: &View,
+    plane: &[f64; 3],
+    xr: (f64, f64),
+    yr: (f64, f64),
+) -> Option<(f64, f64)> {
     let v = |x: f64, y: f64| plane[0] * x + plane[1] * y + plane[2];
     let vs = [v(xr.0, yr.0), v(xr.1, yr.0), v(xr.0, yr.1), v(xr.1, yr.1)];
     // NaN fails the test.
@@ -646,6 +689,152 @@ mod tests {
                 assert_eq!(got, want, "{a:?} {b:?}");
             }
         }
+    }
+
+    /// The per-sample composite as it was written first: at each sample every covering
+    /// fragment's key, all of them sorted, walked front to back. [`composite_with`] must give
+    /// its bits.
+    fn composite_by_sorting(
+        view: &View,
+        n: u32,
+        bg: Vec3,
+        fr: &[Frag],
+        (px, py): (u32, u32),
+        plane_of: &dyn Fn(u32) -> [f64; 3],
+    ) -> (Vec3, f32) {
+        let nn = (n * n) as usize;
+        let offs: Vec<f64> = (0..n).map(|k| (k as f64 + 0.5) / n as f64).collect();
+        let trans: Vec<f32> = fr
+            .iter()
+            .map(|f| if f.trans { transmittance(f, view) } else { 0.0 })
+            .collect();
+        let (mut c, mut covered) = (Vec3::ZERO, 0u32);
+        for smp in 0..nn {
+            let sx = px as f64 + offs[smp % n as usize];
+            let sy = py as f64 + offs[smp / n as usize];
+            let mut order: Vec<u128> = fr
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| f.mask >> smp & 1 == 1)
+                .map(|(i, f)| {
+                    sample_key(depth_at(view, &plane_of(f.surf), sx, sy) as f32, f.surf, i)
+                })
+                .collect();
+            if order.is_empty() {
+                c += bg;
+                continue;
+            }
+            covered += 1;
+            order.sort_unstable();
+            let (mut acc, mut through) = (Vec3::ZERO, 1.0f32);
+            for &k in &order {
+                let i = k as u32 as usize;
+                if fr[i].trans {
+                    acc += fr[i].lit * (through * (1.0 - trans[i]));
+                    through *= trans[i];
+                } else {
+                    acc += fr[i].lit * through;
+                    through = 0.0;
+                    break;
+                }
+            }
+            c += acc + bg * through;
+        }
+        (c / nn as f32, covered as f32 / nn as f32)
+    }
+
+    /// [`composite_with`] against [`composite_by_sorting`], bit for bit, over random pixels
+    /// of layers: well apart, crossing inside the pixel, equal (ties by surface and index),
+    /// a few ulps apart, behind the eye, NaN and zero planes, shared surfaces; 1 to 8 samples
+    /// a side, perspective and parallel views. Both of `composite_with`'s paths are taken.
+    #[test]
+    fn composite_is_the_sorted_walk() {
+        let mut rnd = crate::tests::xorshift(0x5eed_c0de);
+        let mut unit = move || (rnd() >> 11) as f64 / (1u64 << 53) as f64;
+        let (mut fast, mut slow) = (0, 0);
+        for parallel in [false, true] {
+            let mut scene = sphere_scene(64, 48, 1);
+            if parallel {
+                scene.camera = pixel_camera(64, 48);
+            }
+            let view = View::new(&scene.camera, 64, 48).unwrap();
+            for case in 0..3000 {
+                let n = [1u32, 2, 3, 4, 8][case % 5];
+                let nn = n * n;
+                let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
+                let (px, py) = ((unit() * 64.0) as u32, (unit() * 48.0) as u32);
+                // Up to 6 surfaces, each a plane through a depth at the pixel's centre.
+                let nsurf = 1 + (unit() * 6.0) as u32;
+                let base = 50.0 + 200.0 * unit();
+                let planes: Vec<[f64; 3]> = (0..nsurf)
+                    .map(|s| {
+                        let kind = (unit() * 10.0) as u32;
+                        let d = match kind {
+                            0 => base,                                 // equal depths
+                            1 => base * (1.0 + 1e-7 * unit()),         // a few f32 ulps
+                            _ => base + 100.0 * unit() * f64::from(s), // apart
+                        };
+                        let slope = if kind == 2 { 0.5 } else { 1e-3 } * (unit() - 0.5);
+                        let (a, b) = if view.perspective {
+                            (slope / (d * d), -slope / (d * d))
+                        } else {
+                            (slope * d, -slope * d)
+                        };
+                        let v0 = if view.perspective { 1.0 / d } else { d };
+                        let (cx, cy) = (px as f64 + 0.5, py as f64 + 0.5);
+                        match (unit() * 40.0) as u32 {
+                            0 => [f64::NAN, 0.0, 1.0],
+                            1 => [0.0; 3],
+                            2 => [a, b, -v0 - a * cx - b * cy],
+                            _ => [a, b, v0 - a * cx - b * cy],
+                        }
+                    })
+                    .collect();
+                let k = 1 + (unit() * 7.0) as usize;
+                let fr: Vec<Frag> = (0..k)
+                    .map(|_| {
+                        let full = unit() < 0.5;
+                        let mask = if full {
+                            all
+                        } else {
+                            (unit() * all as f64) as u64 & all
+                        };
+                        let ns =
+                            Vec3::new(unit() as f32 - 0.5, unit() as f32 - 0.5, -1.0).normalize();
+                        Frag {
+                            surf: (unit() * nsurf as f64) as u32,
+                            mask,
+                            trans: unit() < 0.6,
+                            tmin: unit() as f32,
+                            tmax: unit() as f32,
+                            m: 0.5 + 3.0 * unit() as f32,
+                            ns,
+                            p: Vec3::new(unit() as f32, unit() as f32, unit() as f32) * 40.0,
+                            lit: Vec3::new(unit() as f32, unit() as f32, unit() as f32) * 2.0,
+                            ..Frag::default()
+                        }
+                    })
+                    .collect();
+                let plane_of = |s: u32| planes[s as usize];
+                let bg = Vec3::new(0.1, 0.2, 0.3);
+                let want = composite_by_sorting(&view, n, bg, &fr, (px, py), &plane_of);
+                let mut scratch = Layered::default();
+                let got = composite_with(&view, n, bg, &fr, (px, py), &mut scratch, plane_of);
+                let bits = |(c, a): (Vec3, f32)| (c.to_array().map(f32::to_bits), a.to_bits());
+                assert_eq!(
+                    bits(got),
+                    bits(want),
+                    "case {case} parallel {parallel}: {fr:?}"
+                );
+                let ranged = scratch.layers.iter().all(|l| l.hi > 0.0);
+                if ranged && fr.len() <= 64 && one_order(&scratch.layers, &mut Vec::new(), all) {
+                    fast += 1;
+                } else {
+                    slow += 1;
+                }
+            }
+        }
+        assert!(fast > 1000 && slow > 1000, "fast {fast}, slow {slow}");
     }
 
     /// Lit fragments in lanes against [`lit`], bit for bit: varied normals, points, W and n,
