@@ -82,6 +82,8 @@ mod band;
 mod bump;
 mod passes;
 mod pick;
+pub mod schedule;
+pub use schedule::Schedule;
 mod setup;
 mod tables;
 mod texspace;
@@ -152,6 +154,9 @@ pub struct RenderOptions<'a> {
     pub band_rows: Option<u32>,
     /// The run's memory and time; `None`: [`HARD_MEMORY_LIMIT`] and no deadline.
     pub budget: Option<&'a Budget>,
+    /// When given, the render records its schedule there: per band its worker, CPU time and
+    /// work, the serial stages ([`Schedule`], for the scaling analysis; changes no pixel).
+    pub schedule: Option<&'a Schedule>,
 }
 
 /// Time spent in each stage of a render, in nanoseconds. `setup` is wall time (it runs on
@@ -230,6 +235,7 @@ pub fn render(
 ) -> Result<Frame, RenderError> {
     let st = &scene.settings;
     let (width, height) = (st.width, st.height);
+    let mut stamp = Stamp::new(opts.schedule);
     if !(1..=8).contains(&st.antialias) {
         return Err(RenderError::BadSetting(format!(
             "antialias({}) is outside 1..8",
@@ -255,11 +261,14 @@ pub fn render(
     };
     let n = st.antialias;
     let pixels = region.pixels() as usize;
+    let admit_ns = stamp.lap();
 
     let t_setup = std::time::Instant::now();
     let prep = tables::prepare(scene, textures, &view, opts.threads)?;
+    let tables_ns = stamp.lap();
     let threads = pool::threads(opts.threads);
     let setup = setup::build(scene, &view, region, band_rows, threads);
+    let setup_ns = stamp.lap();
     if let Some(times) = opts.stage_times {
         let ns = t_setup.elapsed().as_nanos().min(u64::MAX as u128) as u64;
         times.setup.fetch_add(ns, Ordering::Relaxed);
@@ -332,30 +341,109 @@ pub fn render(
             .map(|b| setup.band_surfaces(b))
             .collect::<Vec<_>>(),
     );
-    pool::try_for_each_in(
+    let frame_ns = stamp.lap();
+    let loop_start = std::time::Instant::now();
+    let workers = AtomicUsize::new(0);
+    let claims: Vec<usize> = if opts.schedule.is_some() {
+        let mut c = vec![0; nbands];
+        order.iter().enumerate().for_each(|(p, &b)| c[b] = p);
+        c
+    } else {
+        Vec::new()
+    };
+    let r = pool::try_for_each_in(
         &order,
         threads,
         || {
-            Work::new(band::Growth {
+            let mut w = Work::new(band::Growth {
                 charge: budget.charge(0).ok(),
                 allowance,
-            })
+            });
+            w.worker = workers.fetch_add(1, Ordering::Relaxed);
+            w
         },
         |w, b| {
             let Some(mut out) = outs[b].lock().ok().and_then(|mut g| g.take()) else {
                 return Ok(());
             };
             budget.check_time().map_err(RenderError::Timeout)?;
+            let start = opts
+                .schedule
+                .map(|_| (thread_cpu_ns(), loop_start.elapsed(), w.fragments));
             ctx.band(b, w, &mut out)?;
+            if let (Some(s), Some((cpu0, wall0, frags0))) = (opts.schedule, start) {
+                let rect = setup.band_rect(b);
+                let ns = |d: std::time::Duration| d.as_nanos().min(u64::MAX as u128) as u64;
+                s.lock().bands.push(schedule::BandRecord {
+                    band: b,
+                    claim: claims[b],
+                    worker: w.worker,
+                    rows: (rect.y0, rect.y1),
+                    surfaces: setup.band_surfaces(b),
+                    entries: setup.bins[b].len(),
+                    fragments: w.fragments - frags0,
+                    cpu_ns: thread_cpu_ns().saturating_sub(cpu0),
+                    start_ns: ns(wall0),
+                    end_ns: ns(loop_start.elapsed()),
+                });
+            }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = opts.progress {
                 p(d, nbands);
             }
             Ok(())
         },
-    )?;
+    );
+    let bands_wall = stamp.lap().1;
+    r?;
     drop(outs);
+    if let Some(s) = opts.schedule {
+        let finish = stamp.lap();
+        let mut log = s.lock();
+        log.workers = workers.load(Ordering::Relaxed);
+        log.serial = schedule::Serial {
+            admit: admit_ns,
+            tables: tables_ns,
+            setup: setup_ns,
+            frame: frame_ns,
+            bands_wall,
+            finish,
+        };
+    }
     Ok(frame)
+}
+
+/// The caller's CPU and wall clocks between the stages of `render`, when a schedule is
+/// recorded (else every lap is zero and no clock is read).
+struct Stamp {
+    on: bool,
+    cpu: u64,
+    wall: std::time::Instant,
+}
+
+impl Stamp {
+    fn new(schedule: Option<&Schedule>) -> Stamp {
+        let on = schedule.is_some();
+        Stamp {
+            on,
+            cpu: if on { thread_cpu_ns() } else { 0 },
+            wall: std::time::Instant::now(),
+        }
+    }
+
+    /// (CPU ns, wall ns) since the last lap.
+    fn lap(&mut self) -> (u64, u64) {
+        if !self.on {
+            return (0, 0);
+        }
+        let (cpu, wall) = (thread_cpu_ns(), std::time::Instant::now());
+        let d = (
+            cpu.saturating_sub(self.cpu),
+            (wall - self.wall).as_nanos().min(u64::MAX as u128) as u64,
+        );
+        (self.cpu, self.wall) = (cpu, wall);
+        d
+    }
 }
 
 /// Band indices by decreasing number of binned surfaces (`Setup::band_surfaces`), ties by index (deterministic; the
@@ -387,6 +475,10 @@ struct Work<'b> {
     growth: band::Growth<'b>,
     /// This thread's CPU time at the last [`lap`] (when timing is on).
     clock: u64,
+    /// Which worker this is (in the order they started) and the fragments it has made: for
+    /// the [`Schedule`].
+    worker: usize,
+    fragments: u64,
 }
 
 impl<'b> Work<'b> {
@@ -399,6 +491,8 @@ impl<'b> Work<'b> {
             cols: Vec::new(),
             growth,
             clock: 0,
+            worker: 0,
+            fragments: 0,
         }
     }
 }
@@ -410,6 +504,7 @@ impl Ctx<'_> {
         }
         for tile in setup::tiles(self.raster.setup.band_rect(b)) {
             self.tile(b, tile, w, out)?;
+            w.fragments += w.frags.frags.len() as u64;
         }
         Ok(())
     }
