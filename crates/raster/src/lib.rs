@@ -291,6 +291,11 @@ pub fn render(
         full: (width, height),
     };
     frame.layers = opts.aovs.iter().map(|a| a.layer(pixels)).collect();
+    huge_pages(&mut frame.rgba);
+    frame
+        .layers
+        .iter_mut()
+        .for_each(|l| huge_pages(&mut l.data));
     let nbands = setup.bins.len();
     let band_px = band_rows as usize * region.width() as usize;
 
@@ -443,6 +448,38 @@ impl Stamp {
         );
         (self.cpu, self.wall) = (cpu, wall);
         d
+    }
+}
+
+/// Asks the kernel to back the 2 MiB-aligned part of a large zeroed buffer (a frame's RGBA
+/// or an AOV layer, not yet touched) with transparent huge pages where it allows them
+/// (`MADV_HUGEPAGE`; Linux's default THP mode honours it): the bands then take one page
+/// fault per 2 MiB of their rows, not one per 4 KiB. Only the kernel's way of mapping the
+/// pages changes, never a byte of them. Measured on the 2-core VM (benches/llvmpipe.md,
+/// session 9, scaling): writing a fresh 50 MB buffer costs 39–48 ms of CPU with 4 KiB pages
+/// and 9–12 ms with huge ones, 201 MB 173–207 / 31–40 ms (a 2048×1536 frame's bands: −11 %
+/// of their least CPU), but 805 MB 660–910 / 460–1240 ms: a first huge frame that large can
+/// wait for the kernel to compact memory, so buffers over 256 MiB (and under 32 MiB, where
+/// it does not matter) are left as they are, as on other systems and when the kernel refuses.
+fn huge_pages<T>(buf: &mut [T]) {
+    const HUGE: usize = 2 << 20;
+    let bytes = std::mem::size_of_val(buf);
+    if !(16 * HUGE..=128 * HUGE).contains(&bytes) {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        let at = buf.as_mut_ptr() as usize;
+        let (start, end) = (at.next_multiple_of(HUGE), (at + bytes) / HUGE * HUGE);
+        if start < end {
+            // Safety: `[start, end)` lies inside `buf`'s allocation (its bounds rounded
+            // inwards to 2 MiB), which we borrow mutably; MADV_HUGEPAGE only changes how the
+            // kernel backs those pages and preserves their contents (zeros here). Its result
+            // is ignored: a refusal leaves 4 KiB pages.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
     }
 }
 

@@ -243,4 +243,43 @@ mod tests {
         assert_eq!(simulate(&[4, 1, 1], 2), 4);
         assert_eq!(simulate(&[4, 1, 1], 1), 6);
     }
+
+    #[test]
+    fn every_band_is_recorded_once_and_the_frame_is_the_same() {
+        let scene = crate::tests::sphere_scene(97, 61, 2);
+        let plain = crate::render(&scene, None, &crate::RenderOptions::default()).unwrap();
+        for (threads, rows) in [(1, None), (2, None), (3, Some(7))] {
+            let sched = Schedule::default();
+            let opts = crate::RenderOptions {
+                threads,
+                band_rows: rows,
+                schedule: Some(&sched),
+                ..crate::RenderOptions::default()
+            };
+            assert!(crate::render(&scene, None, &opts).unwrap() == plain);
+            let bands = sched.bands();
+            let rows = rows.unwrap_or(16);
+            assert_eq!(bands.len(), 61usize.div_ceil(rows as usize));
+            let mut seen: Vec<usize> = bands.iter().map(|b| b.band).collect();
+            seen.sort_unstable();
+            assert_eq!(seen, (0..bands.len()).collect::<Vec<_>>());
+            for (p, b) in bands.iter().enumerate() {
+                assert_eq!(b.claim, p);
+                assert_eq!(
+                    b.rows,
+                    (b.band as u32 * rows, ((b.band as u32 + 1) * rows).min(61))
+                );
+                assert!(b.worker < sched.workers() && sched.workers() <= threads);
+                assert!(b.start_ns <= b.end_ns);
+            }
+            // Claimed busiest first, by binned surfaces.
+            assert!(bands.windows(2).all(|w| w[0].surfaces >= w[1].surfaces));
+            assert!(bands.iter().map(|b| b.fragments).sum::<u64>() > 0);
+            let per: u64 = sched.per_worker().iter().map(|w| w.1).sum();
+            assert_eq!(per, bands.iter().map(|b| b.cpu_ns).sum::<u64>());
+            let bound = sched.bound();
+            assert!((1.0..=threads as f64 + 1e-9).contains(&bound), "{bound}");
+            assert!(sched.report(true, 2).contains("simulated 2-worker bounds"));
+        }
+    }
 }
