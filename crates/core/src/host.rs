@@ -257,11 +257,13 @@ impl Host for RenderHost {
         };
         let t0 = Instant::now();
         let times = soltex_raster::StageTimes::default();
+        let schedule = soltex_raster::Schedule::default();
         let opts = RenderOptions {
             threads: self.threads,
             aovs: self.aovs.clone(),
             progress: Some(&report),
             stage_times: self.verbose.then_some(&times),
+            schedule: self.verbose.then_some(&schedule),
             budget: Some(&self.budget),
             ..RenderOptions::default()
         };
@@ -325,6 +327,12 @@ impl Host for RenderHost {
                 "frame {frame}: passes ({}): {}",
                 soltex_raster::StageTimes::LABEL,
                 stages.join(", ")
+            ));
+            // The schedule of the (last) unit's render: how well its bands shared the
+            // workers, in thread CPU time (benches/llvmpipe.md, session 9, scaling).
+            self.note(format_args!(
+                "frame {frame}: schedule (thread CPU time): {}",
+                schedule.summary()
             ));
             self.note(format_args!(
                 "frame {frame}: render {:.3} s, write {:.3} s → {}",

@@ -235,6 +235,9 @@ pub fn render(
 ) -> Result<Frame, RenderError> {
     let st = &scene.settings;
     let (width, height) = (st.width, st.height);
+    if let Some(s) = opts.schedule {
+        *s.lock() = schedule::Log::default();
+    }
     let mut stamp = Stamp::new(opts.schedule);
     if !(1..=8).contains(&st.antialias) {
         return Err(RenderError::BadSetting(format!(

@@ -63,7 +63,7 @@ impl Serial {
 }
 
 /// A render's schedule (see the module doc); give it in [`crate::RenderOptions::schedule`].
-/// One render per `Schedule`: a second render's records replace the first's.
+/// It holds the last render's: each render clears it first.
 #[derive(Debug, Default)]
 pub struct Schedule {
     pub(crate) log: Mutex<Log>,
@@ -120,6 +120,23 @@ impl Schedule {
         let sum: u64 = w.iter().map(|w| w.1).sum();
         let max = w.iter().map(|w| w.1).max().unwrap_or(0);
         (serial + sum as f64) / (serial + max as f64).max(1.0)
+    }
+
+    /// One line: bands, workers, the bands' and the serial stages' CPU, the busiest worker's
+    /// and the bound of the schedule run (`soltex render -v`).
+    pub fn summary(&self) -> String {
+        let bands = self.bands();
+        let w = self.per_worker();
+        format!(
+            "{} bands on {} workers, bands {:.3} s (largest {:.2} ms), serial {:.2} ms, busiest worker {:.3} s: bound {:.2}",
+            bands.len(),
+            w.len(),
+            bands.iter().map(|b| b.cpu_ns).sum::<u64>() as f64 * 1e-9,
+            bands.iter().map(|b| b.cpu_ns).max().unwrap_or(0) as f64 * 1e-6,
+            self.serial().cpu_ns() as f64 * 1e-6,
+            w.iter().map(|w| w.1).max().unwrap_or(0) as f64 * 1e-9,
+            self.bound()
+        )
     }
 
     /// A report of the schedule: serial stages, workers, bands (when `bands`), the bound run
@@ -248,8 +265,9 @@ mod tests {
     fn every_band_is_recorded_once_and_the_frame_is_the_same() {
         let scene = crate::tests::sphere_scene(97, 61, 2);
         let plain = crate::render(&scene, None, &crate::RenderOptions::default()).unwrap();
-        for (threads, rows) in [(1, None), (2, None), (3, Some(7))] {
-            let sched = Schedule::default();
+        // One schedule for every render: each render's records replace the last one's.
+        let sched = Schedule::default();
+        for (threads, rows) in [(3, Some(7)), (1, None), (2, None)] {
             let opts = crate::RenderOptions {
                 threads,
                 band_rows: rows,
@@ -280,6 +298,11 @@ mod tests {
             let bound = sched.bound();
             assert!((1.0..=threads as f64 + 1e-9).contains(&bound), "{bound}");
             assert!(sched.report(true, 2).contains("simulated 2-worker bounds"));
+            assert!(
+                sched
+                    .summary()
+                    .starts_with(&format!("{} bands on ", bands.len()))
+            );
         }
     }
 }
