@@ -82,6 +82,8 @@ mod band;
 mod bump;
 mod passes;
 mod pick;
+pub mod schedule;
+pub use schedule::Schedule;
 mod setup;
 mod tables;
 mod texspace;
@@ -152,6 +154,9 @@ pub struct RenderOptions<'a> {
     pub band_rows: Option<u32>,
     /// The run's memory and time; `None`: [`HARD_MEMORY_LIMIT`] and no deadline.
     pub budget: Option<&'a Budget>,
+    /// When given, the render records its schedule there: per band its worker, CPU time and
+    /// work, the serial stages ([`Schedule`], for the scaling analysis; changes no pixel).
+    pub schedule: Option<&'a Schedule>,
 }
 
 /// Time spent in each stage of a render, in nanoseconds. `setup` is wall time (it runs on
@@ -230,6 +235,10 @@ pub fn render(
 ) -> Result<Frame, RenderError> {
     let st = &scene.settings;
     let (width, height) = (st.width, st.height);
+    if let Some(s) = opts.schedule {
+        *s.lock() = schedule::Log::default();
+    }
+    let mut stamp = Stamp::new(opts.schedule);
     if !(1..=8).contains(&st.antialias) {
         return Err(RenderError::BadSetting(format!(
             "antialias({}) is outside 1..8",
@@ -255,11 +264,14 @@ pub fn render(
     };
     let n = st.antialias;
     let pixels = region.pixels() as usize;
+    let admit_ns = stamp.lap();
 
     let t_setup = std::time::Instant::now();
     let prep = tables::prepare(scene, textures, &view, opts.threads)?;
+    let tables_ns = stamp.lap();
     let threads = pool::threads(opts.threads);
     let setup = setup::build(scene, &view, region, band_rows, threads);
+    let setup_ns = stamp.lap();
     if let Some(times) = opts.stage_times {
         let ns = t_setup.elapsed().as_nanos().min(u64::MAX as u128) as u64;
         times.setup.fetch_add(ns, Ordering::Relaxed);
@@ -282,6 +294,11 @@ pub fn render(
         full: (width, height),
     };
     frame.layers = opts.aovs.iter().map(|a| a.layer(pixels)).collect();
+    huge_pages(&mut frame.rgba);
+    frame
+        .layers
+        .iter_mut()
+        .for_each(|l| huge_pages(&mut l.data));
     let nbands = setup.bins.len();
     let band_px = band_rows as usize * region.width() as usize;
 
@@ -333,30 +350,141 @@ pub fn render(
             .map(|b| setup.band_surfaces(b))
             .collect::<Vec<_>>(),
     );
-    pool::try_for_each_in(
+    let frame_ns = stamp.lap();
+    let loop_start = std::time::Instant::now();
+    let workers = AtomicUsize::new(0);
+    let claims: Vec<usize> = if opts.schedule.is_some() {
+        let mut c = vec![0; nbands];
+        order.iter().enumerate().for_each(|(p, &b)| c[b] = p);
+        c
+    } else {
+        Vec::new()
+    };
+    let r = pool::try_for_each_in(
         &order,
         threads,
         || {
-            Work::new(band::Growth {
+            let mut w = Work::new(band::Growth {
                 charge: budget.charge(0).ok(),
                 allowance,
-            })
+            });
+            w.worker = workers.fetch_add(1, Ordering::Relaxed);
+            w
         },
         |w, b| {
             let Some(mut out) = outs[b].lock().ok().and_then(|mut g| g.take()) else {
                 return Ok(());
             };
             budget.check_time().map_err(RenderError::Timeout)?;
+            let start = opts
+                .schedule
+                .map(|_| (thread_cpu_ns(), loop_start.elapsed(), w.fragments));
             ctx.band(b, w, &mut out)?;
+            if let (Some(s), Some((cpu0, wall0, frags0))) = (opts.schedule, start) {
+                let rect = setup.band_rect(b);
+                let ns = |d: std::time::Duration| d.as_nanos().min(u64::MAX as u128) as u64;
+                s.lock().bands.push(schedule::BandRecord {
+                    band: b,
+                    claim: claims[b],
+                    worker: w.worker,
+                    rows: (rect.y0, rect.y1),
+                    surfaces: setup.band_surfaces(b),
+                    entries: setup.bins[b].len(),
+                    fragments: w.fragments - frags0,
+                    cpu_ns: thread_cpu_ns().saturating_sub(cpu0),
+                    start_ns: ns(wall0),
+                    end_ns: ns(loop_start.elapsed()),
+                });
+            }
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = opts.progress {
                 p(d, nbands);
             }
             Ok(())
         },
-    )?;
+    );
+    let bands_wall = stamp.lap().1;
+    r?;
     drop(outs);
+    if let Some(s) = opts.schedule {
+        let finish = stamp.lap();
+        let mut log = s.lock();
+        log.workers = workers.load(Ordering::Relaxed);
+        log.serial = schedule::Serial {
+            admit: admit_ns,
+            tables: tables_ns,
+            setup: setup_ns,
+            frame: frame_ns,
+            bands_wall,
+            finish,
+        };
+    }
     Ok(frame)
+}
+
+/// The caller's CPU and wall clocks between the stages of `render`, when a schedule is
+/// recorded (else every lap is zero and no clock is read).
+struct Stamp {
+    on: bool,
+    cpu: u64,
+    wall: std::time::Instant,
+}
+
+impl Stamp {
+    fn new(schedule: Option<&Schedule>) -> Stamp {
+        let on = schedule.is_some();
+        Stamp {
+            on,
+            cpu: if on { thread_cpu_ns() } else { 0 },
+            wall: std::time::Instant::now(),
+        }
+    }
+
+    /// (CPU ns, wall ns) since the last lap.
+    fn lap(&mut self) -> (u64, u64) {
+        if !self.on {
+            return (0, 0);
+        }
+        let (cpu, wall) = (thread_cpu_ns(), std::time::Instant::now());
+        let d = (
+            cpu.saturating_sub(self.cpu),
+            (wall - self.wall).as_nanos().min(u64::MAX as u128) as u64,
+        );
+        (self.cpu, self.wall) = (cpu, wall);
+        d
+    }
+}
+
+/// Asks the kernel to back the 2 MiB-aligned part of a large zeroed buffer (a frame's RGBA
+/// or an AOV layer, not yet touched) with transparent huge pages where it allows them
+/// (`MADV_HUGEPAGE`; Linux's default THP mode honours it): the bands then take one page
+/// fault per 2 MiB of their rows, not one per 4 KiB. Only the kernel's way of mapping the
+/// pages changes, never a byte of them. Measured on the 2-core VM (benches/llvmpipe.md,
+/// session 9, scaling): writing a fresh 50 MB buffer costs 39–48 ms of CPU with 4 KiB pages
+/// and 9–12 ms with huge ones, 201 MB 173–207 / 31–40 ms (a 2048×1536 frame's bands: −11 %
+/// of their least CPU), but 805 MB 660–910 / 460–1240 ms: a first huge frame that large can
+/// wait for the kernel to compact memory, so buffers over 256 MiB (and under 32 MiB, where
+/// it does not matter) are left as they are, as on other systems and when the kernel refuses.
+fn huge_pages<T>(buf: &mut [T]) {
+    const HUGE: usize = 2 << 20;
+    let bytes = std::mem::size_of_val(buf);
+    if !(16 * HUGE..=128 * HUGE).contains(&bytes) {
+        return;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        let at = buf.as_mut_ptr() as usize;
+        let (start, end) = (at.next_multiple_of(HUGE), (at + bytes) / HUGE * HUGE);
+        if start < end {
+            // Safety: `[start, end)` lies inside `buf`'s allocation (its bounds rounded
+            // inwards to 2 MiB), which we borrow mutably; MADV_HUGEPAGE only changes how the
+            // kernel backs those pages and preserves their contents (zeros here). Its result
+            // is ignored: a refusal leaves 4 KiB pages.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
 }
 
 /// Band indices by decreasing number of binned surfaces (`Setup::band_surfaces`), ties by index (deterministic; the
@@ -388,6 +516,10 @@ struct Work<'b> {
     growth: band::Growth<'b>,
     /// This thread's CPU time at the last [`lap`] (when timing is on).
     clock: u64,
+    /// Which worker this is (in the order they started) and the fragments it has made: for
+    /// the [`Schedule`].
+    worker: usize,
+    fragments: u64,
 }
 
 impl<'b> Work<'b> {
@@ -400,6 +532,8 @@ impl<'b> Work<'b> {
             cols: Vec::new(),
             growth,
             clock: 0,
+            worker: 0,
+            fragments: 0,
         }
     }
 }
@@ -411,6 +545,7 @@ impl Ctx<'_> {
         }
         for tile in setup::tiles(self.raster.setup.band_rect(b)) {
             self.tile(b, tile, w, out)?;
+            w.fragments += w.frags.frags.len() as u64;
         }
         Ok(())
     }
