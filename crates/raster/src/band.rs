@@ -42,8 +42,10 @@ use soltex_scene::{Charge, OverBudget};
 use wide::u32x4;
 
 mod interior;
+mod runs;
 mod spans;
 use interior::Interior;
+use runs::Runs;
 use spans::{Span, Spans};
 
 /// Bytes per fragment, with what the later passes keep per fragment beside it.
@@ -172,11 +174,29 @@ fn for_samples<const AVX2: bool>(
     let inv_n = 1.0 / n as f64;
     let width = rect.width();
     let wn = width as usize * n as usize;
+    let kx = rect.x0 as i64 * n as i64;
+    // The same samples in the same order by exact runs, where they are the spans' coverage.
+    if let Some(runs) = Runs::new(st, view, rect, n) {
+        for r in runs {
+            let row = (r.py - rect.y0) * width;
+            let grid_row = ((r.py - rect.y0) * n + r.j) as usize * wn;
+            let (mut pix, mut i) = (row + (r.k0 as u32 / n - rect.x0), r.k0 as u32 % n);
+            for k in r.k0..=r.k1 {
+                let sx = (k as f64 + 0.5) * inv_n;
+                f(grid_row + (k - kx) as usize, pix, r.j * n + i, sx, r.sy);
+                i += 1;
+                if i == n {
+                    i = 0;
+                    pix += 1;
+                }
+            }
+        }
+        return;
+    }
     for sp in Spans::<AVX2>::new(st, view, rect, n) {
         let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
         let row = (sp.py - rect.y0) * width;
         let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
-        let kx = rect.x0 as i64 * n as i64;
         // Pixel (in the band) and sub-column of sample column k, stepped without
         // divisions (integers: exact; sx below is computed from k, never stepped).
         let (mut pix, mut i) = (row + (k0 as u32 / n - rect.x0), k0 as u32 % n);
@@ -238,6 +258,47 @@ impl<'a> DepthTri<'a> {
             right,
             finite: st.edges.iter().flatten().all(|c| c.is_finite()),
         }
+    }
+}
+
+/// Draws the opaque piece `st` into the tile's depth grid (`zd`/`zs`, laid out as
+/// [`Scratch`] says: `wn` samples a row, column 0 is sample column `kx`): by exact runs of
+/// covered samples, all depth-tested in lanes, where they are the spans' coverage (see
+/// `band::runs`), by spans elsewhere. Both draw the same samples with the same depth keys.
+#[inline(always)]
+fn depth_piece<const AVX2: bool>(
+    st: &Piece,
+    persp: bool,
+    (view, rect, n, kx, wn): (&View, Region, u32, i64, usize),
+    zd: &mut [f32],
+    zs: &mut [u32],
+) {
+    let plane = &st.plane;
+    let inv_n = 1.0 / n as f64;
+    if let Some(runs) = Runs::new(st, view, rect, n) {
+        for r in runs {
+            let row = ((r.py - rect.y0) * n + r.j) as usize * wn;
+            let (ga, gb) = (row + (r.k0 - kx) as usize, row + (r.k1 - kx) as usize);
+            // `depth_span`'s interior and outer samples' arithmetic: `(k + ½)·(1/n)`, then
+            // `plane[0]·sx + plane[1]·sy + plane[2]`, `plane[1]·sy` hoisted (the same product).
+            let run = Interior {
+                kh: r.k0 as f64 + 0.5,
+                inv_n,
+                pa: plane[0],
+                by: plane[1] * r.sy,
+                pc: plane[2],
+                persp,
+                surf: st.surf,
+            };
+            run.depth::<AVX2>(&mut zd[ga..=gb], &mut zs[ga..=gb]);
+        }
+        return;
+    }
+    let dt = DepthTri::new(st, persp, plane, inv_n, kx);
+    for sp in Spans::<AVX2>::new(st, view, rect, n) {
+        let row = ((sp.py - rect.y0) * n + sp.j) as usize * wn;
+        let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
+        depth_span::<AVX2>(&dt, &sp, zd, zs);
     }
 }
 
@@ -457,7 +518,6 @@ fn rasterise_tile_in<const AVX2: bool>(
     scratch.zd.resize(npix * nn, f32::INFINITY);
     scratch.zs.clear();
     scratch.zs.resize(npix * nn, u32::MAX);
-    let inv_n = 1.0 / n as f64;
     let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
@@ -467,14 +527,8 @@ fn rasterise_tile_in<const AVX2: bool>(
             continue;
         }
         let st = &pieces[ti as usize].piece();
-        let plane = &st.plane;
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
-        let dt = DepthTri::new(st, persp, plane, inv_n, kx);
-        for sp in Spans::<AVX2>::new(st, view, rect, n) {
-            let row = ((sp.py - y0) * n + sp.j) as usize * wn;
-            let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
-            depth_span::<AVX2>(&dt, &sp, zd, zs);
-        }
+        depth_piece::<AVX2>(st, persp, (view, rect, n, kx, wn), zd, zs);
     }
 
     // Opaque fragments: group each pixel's samples by owner.

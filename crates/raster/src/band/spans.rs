@@ -45,19 +45,13 @@ pub(super) struct Spans<'a, const AVX2: bool> {
 impl<'a, const AVX2: bool> Spans<'a, AVX2> {
     #[inline(always)]
     pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
-        let ys = (st.ymin.floor().max(0.0) as u32)
-            .max(rect.y0)
-            .max(view.vp_y0);
-        let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
-            .min(rect.y1)
-            .min(view.vp_y1);
-        let cols = (view.vp_x0.max(rect.x0), view.vp_x1.min(rect.x1));
-        Self::clipped(st, n, cols, (ys, ye))
+        let (cols, rows) = clip(st, view, rect);
+        Self::clipped(st, n, cols, rows)
     }
 
     /// The spans of pixel rows `rows.0..rows.1` within the pixel columns `cols.0..cols.1`.
     #[inline(always)]
-    fn clipped(st: &'a Piece, n: u32, cols: (u32, u32), rows: (u32, u32)) -> Self {
+    pub(super) fn clipped(st: &'a Piece, n: u32, cols: (u32, u32), rows: (u32, u32)) -> Self {
         let nf = n as f64;
         Spans {
             st,
@@ -71,6 +65,21 @@ impl<'a, const AVX2: bool> Spans<'a, AVX2> {
             ye: rows.1,
         }
     }
+}
+
+/// The pixel columns `cols.0..cols.1` and rows `rows.0..rows.1` of the tile `rect` (and the
+/// viewport) whose samples a piece may cover: its rows from ⌊ymin⌋ to ⌈ymax⌉, all the tile's
+/// columns. Shared by [`Spans`] and `band::runs`, so both visit the same sample rows.
+#[inline(always)]
+pub(super) fn clip(st: &Piece, view: &View, rect: Region) -> ((u32, u32), (u32, u32)) {
+    let ys = (st.ymin.floor().max(0.0) as u32)
+        .max(rect.y0)
+        .max(view.vp_y0);
+    let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
+        .min(rect.y1)
+        .min(view.vp_y1);
+    let cols = (view.vp_x0.max(rect.x0), view.vp_x1.min(rect.x1));
+    (cols, (ys, ye))
 }
 
 impl<const AVX2: bool> Iterator for Spans<'_, AVX2> {
@@ -140,7 +149,7 @@ impl<const AVX2: bool> Iterator for Spans<'_, AVX2> {
 /// ⌈x⌉ and ⌊x⌋ as saturating integers, inline (the baseline x86-64 target has no rounding
 /// instruction, so `f64::ceil` is a library call in the hot loop).
 #[inline(always)]
-fn ceil_i64(x: f64) -> i64 {
+pub(super) fn ceil_i64(x: f64) -> i64 {
     let i = x as i64;
     if (i as f64) < x {
         i.saturating_add(1)
@@ -150,7 +159,7 @@ fn ceil_i64(x: f64) -> i64 {
 }
 
 #[inline(always)]
-fn floor_i64(x: f64) -> i64 {
+pub(super) fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
     if (i as f64) > x {
         i.saturating_sub(1)

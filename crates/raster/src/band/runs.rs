@@ -1,0 +1,287 @@
+//! Exact runs of covered samples (`band`): for each sample row of a piece, the first and last
+//! sample column that passes every edge test, found by a short monotone search from the
+//! previous row's ends — no division, no rounding of span ends, no outer-sample tests. Knows
+//! nothing about depth, owners or grouping.
+//!
+//! **Why a run is exact.** Along one sample row the computed edge value
+//! `(A·sx + B·sy) + C` is a monotone function of `sx` (each rounding is monotone and `B·sy`,
+//! `C` are fixed), non-decreasing for a left-bounding edge (A > 0), non-increasing for a
+//! right-bounding one (A < 0), constant for A = 0. So the samples a left edge keeps
+//! ([`inside`]: `v ≥ 0`, its tie flag is set) are a suffix of the row, those a right edge keeps
+//! (`v > 0`) a prefix, and a horizontal edge keeps all or none: the covered samples are one
+//! run `[L, R]`, and a search that steps from any guess until the test flips finds `L` and
+//! `R` exactly. The guess (the previous row's ends, stepped by their last change) only decides
+//! how many tests the search takes.
+//!
+//! **Why a run is the span path's coverage** (`band::spans`, `depth_span`, `for_samples`):
+//! there a sample is drawn iff it is a candidate of its row's span and it lies in the span's
+//! interior (`c0 < k < c1`, untested) or passes the edges tested. For the pieces [`Runs::new`]
+//! accepts the two agree, by a rounding bound: with |x|, |y| ≤ X, Y (≤ 2²⁰), an edge's value
+//! and a span end are computed within ε = 17·2⁻⁵³·(|A|·X + |B|·Y + |C|) of the exact ones (in
+//! the value's units; ε/|A| in x), and `Runs::new` asks for each non-horizontal edge
+//! `|A|/n > 2⁻⁴⁶·(|A|·X + |B|·Y + |C|)`, a margin of more than 7ε between a sample a whole
+//! step (1/n) inside (or outside) an edge and the edge. So (1) every interior sample passes
+//! every edge test, (2) a sample left of `c0 − 1` (right of `c1 + 1`) fails the edge that set
+//! the span end, and the column range [`Runs`] searches is the union of all candidate ranges
+//! (`⌈xmin·n − ½⌉ − 1 ..= ⌊xmax·n − ½⌋ + 1`, the same arithmetic as a span's with the box
+//! for the edges); (3) the span path drops a row whose ends cross (`xl > xr`) — a sample can
+//! pass both edges there only if the row's true width is below 2ε/|A|, i.e. the row lies
+//! within `2ε/|A|·H²/(2·area)` of the piece's top or bottom vertex, and `Runs::new` asks the
+//! first and last sample rows to be 64 times as far (a vertex on or next to a sample row
+//! takes the span path). A row with a horizontal edge is the same in both: `A·sx` is ±0 so
+//! the value is the span path's `B·sy + C` bit for bit. Pieces outside these bounds (huge or
+//! non-finite coordinates, near-horizontal edges of tiny |A|, a vertex on a sample row) take
+//! the span path. Checked on random pieces by `runs_are_the_span_coverage` (band's tests).
+
+use super::spans::{ceil_i64, clip, floor_i64};
+use crate::region::Region;
+use crate::setup::{Piece, inside};
+use crate::view::View;
+use wide::f64x4;
+
+/// One row's covered samples: sample row `j` of pixel row `py` at height `sy`, columns
+/// `k0..=k1` (absolute, in sample units), every one of them inside.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Run {
+    pub py: u32,
+    pub j: u32,
+    pub sy: f64,
+    pub k0: i64,
+    pub k1: i64,
+}
+
+/// The runs of a piece in a tile, top to bottom (the sample rows of [`super::spans::Spans`]).
+pub(super) struct Runs<'a> {
+    st: &'a Piece,
+    n: u32,
+    inv_n: f64,
+    /// The left-bounding edges (A > 0) as lanes `[A₀, A₀, A₁, A₁]` (and B, C), tested at two
+    /// columns `[k − 1, k, k − 1, k]` at once; the right-bounding ones (A < 0) likewise at
+    /// `[k, k + 1, k, k + 1]`. A side with one edge repeats the pass-everything edge
+    /// `(0, 0, 1)` (its value is 1 at every sample).
+    left: [f64x4; 3],
+    right: [f64x4; 3],
+    /// The horizontal edge (A = ±0), if any: at most one, as the area is not zero.
+    flat: Option<[f64; 3]>,
+    /// The columns searched (see the module's (2)), clipped to the tile.
+    ka: i64,
+    kb: i64,
+    py: u32,
+    j: u32,
+    ye: u32,
+    /// The last row's run and its change from the row before (`None` after an empty row).
+    last: Option<(i64, i64)>,
+    step: (i64, i64),
+}
+
+/// 2⁻⁴⁶: the margin factor of [`Runs::new`] (see the module).
+const TOL: f64 = 1.0 / 70_368_744_177_664.0;
+/// The coordinates the bound holds for.
+const LIMIT: f64 = 1_048_576.0;
+
+impl<'a> Runs<'a> {
+    /// The runs of `st` in the tile `rect` (and the viewport), or `None` when the piece is
+    /// outside the bounds under which they are the span path's coverage (see the module).
+    #[inline(always)]
+    pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Option<Self> {
+        let (cols, rows) = clip(st, view, rect);
+        Self::clipped(st, n, cols, rows)
+    }
+
+    /// [`Runs::new`] within the pixel columns `cols.0..cols.1` and rows `rows.0..rows.1`.
+    #[inline(always)]
+    pub(super) fn clipped(
+        st: &'a Piece,
+        n: u32,
+        cols: (u32, u32),
+        rows: (u32, u32),
+    ) -> Option<Self> {
+        let (nf, inv_n) = (n as f64, 1.0 / n as f64);
+        // Bounds of |sx|, |sy| over the samples searched (a column range a sample and a half
+        // beyond the box; the rows within it).
+        let x = st.xmin.abs().max(st.xmax.abs()) + 2.0;
+        let y = st.ymin.abs().max(st.ymax.abs()) + 2.0;
+        if !(x <= LIMIT && y <= LIMIT) {
+            return None;
+        }
+        const PASS: [f64; 3] = [0.0, 0.0, 1.0];
+        let (mut left, mut right) = ([PASS; 2], [PASS; 2]);
+        let (mut nl, mut nr) = (0, 0);
+        let mut flat = None;
+        // The largest x-error bound of a span end over the edges, in units of TOL.
+        let mut spread = 0.0f64;
+        for e in &st.edges {
+            if !e.iter().all(|c| c.is_finite()) {
+                return None;
+            }
+            if e[0] > 0.0 && nl < 2 {
+                left[nl] = *e;
+                nl += 1;
+            } else if e[0] < 0.0 && nr < 2 {
+                right[nr] = *e;
+                nr += 1;
+            } else if e[0] == 0.0 && flat.is_none() {
+                flat = Some(*e);
+                continue;
+            } else {
+                return None;
+            }
+            let a = e[0].abs();
+            let s = a * x + e[1].abs() * y + e[2].abs();
+            if !(a * inv_n > TOL * s) {
+                return None;
+            }
+            spread = spread.max(s / a);
+        }
+        // (3): the first and last sample rows keep away from the top and bottom vertices.
+        let (e0, e1) = (&st.edges[0], &st.edges[1]);
+        let area2 = (e0[0] * e1[1] - e1[0] * e0[1]).abs();
+        let h = st.ymax - st.ymin;
+        let top = (ceil_i64(st.ymin * nf - 0.5) as f64 + 0.5) * inv_n - st.ymin;
+        let bottom = st.ymax - (floor_i64(st.ymax * nf - 0.5) as f64 + 0.5) * inv_n;
+        if !(top.min(bottom) * area2 > 64.0 * TOL * spread * h * h) {
+            return None;
+        }
+        let kx0 = cols.0 as i64 * n as i64;
+        let kx1 = cols.1 as i64 * n as i64;
+        let ka = ceil_i64(st.xmin * nf - 0.5).saturating_sub(1).max(kx0);
+        let kb = floor_i64(st.xmax * nf - 0.5).saturating_add(1).min(kx1 - 1);
+        // No column in the tile: no row (the spans have none either).
+        let ye = if ka <= kb { rows.1 } else { rows.0 };
+        let lanes = |e: &[[f64; 3]; 2]| -> [f64x4; 3] {
+            std::array::from_fn(|c| f64x4::new([e[0][c], e[0][c], e[1][c], e[1][c]]))
+        };
+        Some(Runs {
+            st,
+            n,
+            inv_n,
+            left: lanes(&left),
+            right: lanes(&right),
+            flat,
+            ka,
+            kb,
+            py: rows.0,
+            j: 0,
+            ye,
+            last: None,
+            step: (0, 0),
+        })
+    }
+
+    /// The run of the row at `sy`: `(L, R)`, empty when `L > R`.
+    #[inline(always)]
+    fn run(&self, sy: f64) -> (i64, i64) {
+        let inv_n = self.inv_n;
+        let (ka, kb) = (self.ka, self.kb);
+        if let Some(e) = &self.flat {
+            // A = ±0: the value is B·sy + C at every sample (see the module).
+            if !inside(e, (ka as f64 + 0.5) * inv_n, sy) {
+                return (1, 0);
+            }
+        }
+        let (gl, gr) = match self.last {
+            Some((l, r)) => (l + self.step.0, r + self.step.1),
+            None => self.guess(sy),
+        };
+        // Each lane is `inside`'s sum `(A·sx + B·sy) + C` at `sx = (k + ½)·(1/n)`, bit for
+        // bit (`k + ½ ± 1` is exact); left edges keep `v ≥ 0` (their tie flag is set: A > 0),
+        // right ones `v > 0`.
+        let (inv, syv) = (f64x4::splat(inv_n), f64x4::splat(sy));
+        let [la, lb, lc] = self.left;
+        let [ra, rb, rc] = self.right;
+        let (lt, rt) = (lb * syv, rb * syv);
+        // Bits 0, 2: the left edges at column l − 1; bits 1, 3: at l. Both edges: `0b0101`
+        // (l − 1 kept), `0b1010` (l kept).
+        let left_at = |l: i64| {
+            let kh = f64x4::splat(l as f64 + 0.5) + f64x4::new([-1.0, 0.0, -1.0, 0.0]);
+            (la * (kh * inv) + lt + lc).simd_ge(f64x4::ZERO).to_bitmask()
+        };
+        // Bits 0, 2: the right edges at column r; bits 1, 3: at r + 1.
+        let right_at = |r: i64| {
+            let kh = f64x4::splat(r as f64 + 0.5) + f64x4::new([0.0, 1.0, 0.0, 1.0]);
+            (ra * (kh * inv) + rt + rc).simd_gt(f64x4::ZERO).to_bitmask()
+        };
+        // L: the first column of [ka, kb] that the left edges keep (kb + 1 if none).
+        let mut l = gl.clamp(ka, kb);
+        loop {
+            let m = left_at(l);
+            if m & 0b1010 != 0b1010 {
+                l += 1;
+                if l > kb {
+                    return (l, kb);
+                }
+            } else if m & 0b0101 == 0b0101 && l > ka {
+                l -= 1;
+            } else {
+                break;
+            }
+        }
+        // R: the last column of [l, kb] that the right edges keep (l − 1 if none).
+        let mut r = gr.clamp(l, kb);
+        loop {
+            let m = right_at(r);
+            if m & 0b0101 != 0b0101 {
+                r -= 1;
+                if r < l {
+                    return (l, r);
+                }
+            } else if m & 0b1010 == 0b1010 && r < kb {
+                r += 1;
+            } else {
+                break;
+            }
+        }
+        (l, r)
+    }
+
+    /// A first guess of a row's run (its cost only): the span ends from the edge equations.
+    #[cold]
+    fn guess(&self, sy: f64) -> (i64, i64) {
+        let st = self.st;
+        let (mut xl, mut xr) = (st.xmin, st.xmax);
+        for e in &st.edges {
+            let r = e[1] * sy + e[2];
+            if e[0] > 0.0 {
+                xl = xl.max(-r / e[0]);
+            } else if e[0] < 0.0 {
+                xr = xr.min(-r / e[0]);
+            }
+        }
+        let nf = self.n as f64;
+        (ceil_i64(xl * nf - 0.5), floor_i64(xr * nf - 0.5))
+    }
+}
+
+impl Iterator for Runs<'_> {
+    type Item = Run;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<Run> {
+        let st = self.st;
+        while self.py < self.ye {
+            let (py, j) = (self.py, self.j);
+            self.j += 1;
+            if self.j == self.n {
+                self.j = 0;
+                self.py += 1;
+            }
+            // The sample rows and their filter of `Spans::next`, the same arithmetic.
+            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
+            if sy < st.ymin || sy > st.ymax {
+                continue;
+            }
+            let (k0, k1) = self.run(sy);
+            if k0 > k1 {
+                self.last = None;
+                continue;
+            }
+            self.step = match self.last {
+                Some((l, r)) => (k0 - l, k1 - r),
+                None => (0, 0),
+            };
+            self.last = Some((k0, k1));
+            return Some(Run { py, j, sy, k0, k1 });
+        }
+        None
+    }
+}
