@@ -169,6 +169,20 @@ fn for_samples<const AVX2: bool>(
     view: &View,
     rect: Region,
     n: u32,
+    f: impl FnMut(usize, u32, u32, f64, f64),
+) {
+    for_samples_in::<AVX2>(st, rect, n, spans::clip(st, view, rect), true, f)
+}
+
+/// [`for_samples`] over the pixel columns and rows `clip` (see [`spans::clip`]); by exact
+/// runs if `runs` and the piece allows, by spans otherwise (the reference of the tests).
+#[inline(always)]
+fn for_samples_in<const AVX2: bool>(
+    st: &Piece,
+    rect: Region,
+    n: u32,
+    (cols, rows): ((u32, u32), (u32, u32)),
+    runs: bool,
     mut f: impl FnMut(usize, u32, u32, f64, f64),
 ) {
     let inv_n = 1.0 / n as f64;
@@ -176,7 +190,7 @@ fn for_samples<const AVX2: bool>(
     let wn = width as usize * n as usize;
     let kx = rect.x0 as i64 * n as i64;
     // The same samples in the same order by exact runs, where they are the spans' coverage.
-    if let Some(runs) = Runs::new(st, view, rect, n) {
+    if let Some(runs) = runs.then(|| Runs::clipped(st, n, cols, rows)).flatten() {
         for r in runs {
             let row = (r.py - rect.y0) * width;
             let grid_row = ((r.py - rect.y0) * n + r.j) as usize * wn;
@@ -193,7 +207,7 @@ fn for_samples<const AVX2: bool>(
         }
         return;
     }
-    for sp in Spans::<AVX2>::new(st, view, rect, n) {
+    for sp in Spans::<AVX2>::clipped(st, n, cols, rows) {
         let (k0, k1, c0, c1, sy, j) = (sp.k0, sp.k1, sp.c0, sp.c1, sp.sy, sp.j);
         let row = (sp.py - rect.y0) * width;
         let grid_row = ((sp.py - rect.y0) * n + j) as usize * wn;
@@ -262,20 +276,23 @@ impl<'a> DepthTri<'a> {
 }
 
 /// Draws the opaque piece `st` into the tile's depth grid (`zd`/`zs`, laid out as
-/// [`Scratch`] says: `wn` samples a row, column 0 is sample column `kx`): by exact runs of
-/// covered samples, all depth-tested in lanes, where they are the spans' coverage (see
-/// `band::runs`), by spans elsewhere. Both draw the same samples with the same depth keys.
+/// [`Scratch`] says: `wn` samples a row, column 0 is sample column `kx`) over the pixel
+/// columns and rows of [`spans::clip`]: by exact runs of covered samples, all depth-tested
+/// in lanes, if `runs` and they are the spans' coverage (see `band::runs`), by spans
+/// otherwise (the reference of the tests). Both draw the same samples with the same keys.
 #[inline(always)]
 fn depth_piece<const AVX2: bool>(
     st: &Piece,
     persp: bool,
-    (view, rect, n, kx, wn): (&View, Region, u32, i64, usize),
+    (rect, n, kx, wn): (Region, u32, i64, usize),
+    (cols, rows): ((u32, u32), (u32, u32)),
+    runs: bool,
     zd: &mut [f32],
     zs: &mut [u32],
 ) {
     let plane = &st.plane;
     let inv_n = 1.0 / n as f64;
-    if let Some(runs) = Runs::new(st, view, rect, n) {
+    if let Some(runs) = runs.then(|| Runs::clipped(st, n, cols, rows)).flatten() {
         for r in runs {
             let row = ((r.py - rect.y0) * n + r.j) as usize * wn;
             let (ga, gb) = (row + (r.k0 - kx) as usize, row + (r.k1 - kx) as usize);
@@ -295,7 +312,7 @@ fn depth_piece<const AVX2: bool>(
         return;
     }
     let dt = DepthTri::new(st, persp, plane, inv_n, kx);
-    for sp in Spans::<AVX2>::new(st, view, rect, n) {
+    for sp in Spans::<AVX2>::clipped(st, n, cols, rows) {
         let row = ((sp.py - rect.y0) * n + sp.j) as usize * wn;
         let (zd, zs) = (&mut zd[row..row + wn], &mut zs[row..row + wn]);
         depth_span::<AVX2>(&dt, &sp, zd, zs);
@@ -528,7 +545,8 @@ fn rasterise_tile_in<const AVX2: bool>(
         }
         let st = &pieces[ti as usize].piece();
         let (zd, zs) = (&mut scratch.zd, &mut scratch.zs);
-        depth_piece::<AVX2>(st, persp, (view, rect, n, kx, wn), zd, zs);
+        let clip = spans::clip(st, view, rect);
+        depth_piece::<AVX2>(st, persp, (rect, n, kx, wn), clip, true, zd, zs);
     }
 
     // Opaque fragments: group each pixel's samples by owner.
@@ -842,6 +860,9 @@ pub(crate) fn fragment(
         ..Frag::default()
     }
 }
+
+#[cfg(test)]
+mod runs_tests;
 
 #[cfg(test)]
 mod tests {

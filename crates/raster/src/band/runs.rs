@@ -15,10 +15,10 @@
 //!
 //! **Why a run is the span path's coverage** (`band::spans`, `depth_span`, `for_samples`):
 //! there a sample is drawn iff it is a candidate of its row's span and it lies in the span's
-//! interior (`c0 < k < c1`, untested) or passes the edges tested. For the pieces [`Runs::new`]
+//! interior (`c0 < k < c1`, untested) or passes the edges tested. For the pieces [`Runs::clipped`]
 //! accepts the two agree, by a rounding bound: with |x|, |y| ≤ X, Y (≤ 2²⁰), an edge's value
 //! and a span end are computed within ε = 17·2⁻⁵³·(|A|·X + |B|·Y + |C|) of the exact ones (in
-//! the value's units; ε/|A| in x), and `Runs::new` asks for each non-horizontal edge
+//! the value's units; ε/|A| in x), and `Runs::clipped` asks for each non-horizontal edge
 //! `|A|/n > 2⁻⁴⁶·(|A|·X + |B|·Y + |C|)`, a margin of more than 7ε between a sample a whole
 //! step (1/n) inside (or outside) an edge and the edge. So (1) every interior sample passes
 //! every edge test, (2) a sample left of `c0 − 1` (right of `c1 + 1`) fails the edge that set
@@ -26,17 +26,15 @@
 //! (`⌈xmin·n − ½⌉ − 1 ..= ⌊xmax·n − ½⌋ + 1`, the same arithmetic as a span's with the box
 //! for the edges); (3) the span path drops a row whose ends cross (`xl > xr`) — a sample can
 //! pass both edges there only if the row's true width is below 2ε/|A|, i.e. the row lies
-//! within `2ε/|A|·H²/(2·area)` of the piece's top or bottom vertex, and `Runs::new` asks the
+//! within `2ε/|A|·H²/(2·area)` of the piece's top or bottom vertex, and `Runs::clipped` asks the
 //! first and last sample rows to be 64 times as far (a vertex on or next to a sample row
 //! takes the span path). A row with a horizontal edge is the same in both: `A·sx` is ±0 so
 //! the value is the span path's `B·sy + C` bit for bit. Pieces outside these bounds (huge or
 //! non-finite coordinates, near-horizontal edges of tiny |A|, a vertex on a sample row) take
 //! the span path. Checked on random pieces by `runs_are_the_span_coverage` (band's tests).
 
-use super::spans::{ceil_i64, clip, floor_i64};
-use crate::region::Region;
+use super::spans::{ceil_i64, floor_i64};
 use crate::setup::{Piece, inside};
-use crate::view::View;
 use wide::f64x4;
 
 /// One row's covered samples: sample row `j` of pixel row `py` at height `sy`, columns
@@ -74,21 +72,15 @@ pub(super) struct Runs<'a> {
     step: (i64, i64),
 }
 
-/// 2⁻⁴⁶: the margin factor of [`Runs::new`] (see the module).
+/// 2⁻⁴⁶: the margin factor of [`Runs::clipped`] (see the module).
 const TOL: f64 = 1.0 / 70_368_744_177_664.0;
 /// The coordinates the bound holds for.
 const LIMIT: f64 = 1_048_576.0;
 
 impl<'a> Runs<'a> {
-    /// The runs of `st` in the tile `rect` (and the viewport), or `None` when the piece is
-    /// outside the bounds under which they are the span path's coverage (see the module).
-    #[inline(always)]
-    pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Option<Self> {
-        let (cols, rows) = clip(st, view, rect);
-        Self::clipped(st, n, cols, rows)
-    }
-
-    /// [`Runs::new`] within the pixel columns `cols.0..cols.1` and rows `rows.0..rows.1`.
+    /// The runs of `st` within the pixel columns `cols.0..cols.1` and rows `rows.0..rows.1`
+    /// (see [`super::spans::clip`]), or `None` when the piece is outside the bounds under
+    /// which they are the span path's coverage (see the module).
     #[inline(always)]
     pub(super) fn clipped(
         st: &'a Piece,
@@ -201,9 +193,13 @@ impl<'a> Runs<'a> {
             let kh = f64x4::splat(r as f64 + 0.5) + f64x4::new([0.0, 1.0, 0.0, 1.0]);
             (ra * (kh * inv) + rt + rc).simd_gt(f64x4::ZERO).to_bitmask()
         };
+        // Each search moves one way (the tests are monotone), so it takes at most
+        // `kb − ka + 1` steps; the bound makes a wrong lane give a wrong run, not an endless
+        // loop.
+        let steps = kb - ka + 2;
         // L: the first column of [ka, kb] that the left edges keep (kb + 1 if none).
-        let mut l = gl.clamp(ka, kb);
-        loop {
+        let mut l = gl.max(ka).min(kb);
+        for _ in 0..steps {
             let m = left_at(l);
             if m & 0b1010 != 0b1010 {
                 l += 1;
@@ -217,8 +213,8 @@ impl<'a> Runs<'a> {
             }
         }
         // R: the last column of [l, kb] that the right edges keep (l − 1 if none).
-        let mut r = gr.clamp(l, kb);
-        loop {
+        let mut r = gr.max(l).min(kb);
+        for _ in 0..steps {
             let m = right_at(r);
             if m & 0b0101 != 0b0101 {
                 r -= 1;

@@ -43,12 +43,6 @@ pub(super) struct Spans<'a, const AVX2: bool> {
 }
 
 impl<'a, const AVX2: bool> Spans<'a, AVX2> {
-    #[inline(always)]
-    pub(super) fn new(st: &'a Piece, view: &View, rect: Region, n: u32) -> Self {
-        let (cols, rows) = clip(st, view, rect);
-        Self::clipped(st, n, cols, rows)
-    }
-
     /// The spans of pixel rows `rows.0..rows.1` within the pixel columns `cols.0..cols.1`.
     #[inline(always)]
     pub(super) fn clipped(st: &'a Piece, n: u32, cols: (u32, u32), rows: (u32, u32)) -> Self {
@@ -72,13 +66,18 @@ impl<'a, const AVX2: bool> Spans<'a, AVX2> {
 /// columns. Shared by [`Spans`] and `band::runs`, so both visit the same sample rows.
 #[inline(always)]
 pub(super) fn clip(st: &Piece, view: &View, rect: Region) -> ((u32, u32), (u32, u32)) {
-    let ys = (st.ymin.floor().max(0.0) as u32)
-        .max(rect.y0)
-        .max(view.vp_y0);
+    let vp = Region::new(view.vp_x0, view.vp_y0, view.vp_x1, view.vp_y1);
+    clip_in(st, vp, rect)
+}
+
+/// [`clip`] with the viewport `vp`.
+#[inline(always)]
+pub(super) fn clip_in(st: &Piece, vp: Region, rect: Region) -> ((u32, u32), (u32, u32)) {
+    let ys = (st.ymin.floor().max(0.0) as u32).max(rect.y0).max(vp.y0);
     let ye = ((st.ymax.ceil().max(0.0) as u32).saturating_add(1))
         .min(rect.y1)
-        .min(view.vp_y1);
-    let cols = (view.vp_x0.max(rect.x0), view.vp_x1.min(rect.x1));
+        .min(vp.y1);
+    let cols = (vp.x0.max(rect.x0), vp.x1.min(rect.x1));
     (cols, (ys, ye))
 }
 
