@@ -19,8 +19,9 @@ pub(super) struct Interior {
 impl Interior {
     /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): on x86-64
     /// eight at a time in AVX2 lanes when `AVX2` (the copy of `rasterise_tile` for machines
-    /// with it), then four at a time in SSE2 lanes (part of the x86-64 baseline), the tail by
-    /// [`Interior::scalar`]; elsewhere by the scalar loop.
+    /// with it; its last step masked, so nothing is left), otherwise four at a time in SSE2
+    /// lanes (part of the x86-64 baseline), the tail by [`Interior::scalar`]; elsewhere by the
+    /// scalar loop.
     #[inline(always)]
     pub(super) fn depth<const AVX2: bool>(self, zd: &mut [f32], zs: &mut [u32]) {
         #[cfg(target_arch = "x86_64")]
@@ -140,7 +141,7 @@ impl Interior {
     }
 
     /// [`Interior::sse2`] eight samples per step in AVX2 registers (four f64 a register),
-    /// over the first `8·⌊len/8⌋` samples; returns that count. The same operations lane by
+    /// the last `len mod 8` in one more step with masked loads and stores; returns `len`. The same operations lane by
     /// lane (the products and sums in f64 in the scalar order — this copy enables no FMA —,
     /// `vcvtpd2ps` rounding to nearest, the ordered `>` / `<` / `==` compares, the biased
     /// signed compare of the surfaces), so the same bits.
@@ -219,7 +220,57 @@ impl Interior {
             }
             c += 8;
         }
-        len
+        // The last `rest < 8` samples in one more step of the same lanes, the loads and the
+        // stores masked to them (a masked-out lane is neither read nor written).
+        let total = zd.len().min(zs.len());
+        let rest = total - len;
+        if rest > 0 {
+            let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            let keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(rest as i32), lane);
+            let v03 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k03, inv)), by),
+                pc,
+            );
+            let v47 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k47, inv)), by),
+                pc,
+            );
+            let front = _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(
+                _mm256_shuffle_ps::<0x88>(
+                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v03, zero)),
+                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v47, zero)),
+                ),
+            )));
+            let d = _mm256_xor_ps(
+                _mm256_set_m128(_mm256_cvtpd_ps(v47), _mm256_cvtpd_ps(v03)),
+                neg,
+            );
+            // Safety: the lanes of `keep` are the slots `len..total`, within both slices.
+            let od = unsafe { _mm256_maskload_ps(pd.add(len), keep) };
+            let os = unsafe { _mm256_maskload_epi32(ps.add(len / 8) as *const i32, keep) };
+            let below = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_xor_si256(os, bias), surf_b));
+            let win = _mm256_and_ps(
+                _mm256_and_ps(front, _mm256_castsi256_ps(keep)),
+                _mm256_or_ps(
+                    _mm256_cmp_ps::<_CMP_LT_OQ>(d, od),
+                    _mm256_and_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(d, od), below),
+                ),
+            );
+            if _mm256_movemask_ps(win) != 0 {
+                let nd = _mm256_blendv_ps(od, d, win);
+                let ns = _mm256_castps_si256(_mm256_blendv_ps(
+                    _mm256_castsi256_ps(os),
+                    _mm256_castsi256_ps(surf),
+                    win,
+                ));
+                // Safety: as the loads.
+                unsafe {
+                    _mm256_maskstore_ps(pd.add(len), keep, nd);
+                    _mm256_maskstore_epi32(ps.add(len / 8) as *mut i32, keep, ns);
+                }
+            }
+        }
+        total
     }
 }
 

@@ -186,43 +186,49 @@ impl<'a> Runs<'a> {
         // (l − 1 kept), `0b1010` (l kept).
         let left_at = |l: i64| {
             let kh = f64x4::splat(l as f64 + 0.5) + f64x4::new([-1.0, 0.0, -1.0, 0.0]);
-            (la * (kh * inv) + lt + lc).simd_ge(f64x4::ZERO).to_bitmask()
+            (la * (kh * inv) + lt + lc)
+                .simd_ge(f64x4::ZERO)
+                .to_bitmask()
         };
         // Bits 0, 2: the right edges at column r; bits 1, 3: at r + 1.
         let right_at = |r: i64| {
             let kh = f64x4::splat(r as f64 + 0.5) + f64x4::new([0.0, 1.0, 0.0, 1.0]);
-            (ra * (kh * inv) + rt + rc).simd_gt(f64x4::ZERO).to_bitmask()
+            (ra * (kh * inv) + rt + rc)
+                .simd_gt(f64x4::ZERO)
+                .to_bitmask()
         };
-        // Each search moves one way (the tests are monotone), so it takes at most
-        // `kb − ka + 1` steps; the bound makes a wrong lane give a wrong run, not an endless
-        // loop.
-        let steps = kb - ka + 2;
+        // Each search moves one way (the tests are monotone): at most `kb − ka + 1` steps.
+        // The moves back are counted, so that a wrong lane gives a wrong run, not an endless
+        // loop (forth alone ends at the range's end).
+        let steps = kb - ka + 1;
         // L: the first column of [ka, kb] that the left edges keep (kb + 1 if none).
-        let mut l = gl.max(ka).min(kb);
-        for _ in 0..steps {
+        let (mut l, mut back) = (gl.max(ka).min(kb), steps);
+        loop {
             let m = left_at(l);
             if m & 0b1010 != 0b1010 {
                 l += 1;
                 if l > kb {
                     return (l, kb);
                 }
-            } else if m & 0b0101 == 0b0101 && l > ka {
+            } else if m & 0b0101 == 0b0101 && l > ka && back > 0 {
                 l -= 1;
+                back -= 1;
             } else {
                 break;
             }
         }
         // R: the last column of [l, kb] that the right edges keep (l − 1 if none).
-        let mut r = gr.max(l).min(kb);
-        for _ in 0..steps {
+        let (mut r, mut forth) = (gr.max(l).min(kb), steps);
+        loop {
             let m = right_at(r);
             if m & 0b0101 != 0b0101 {
                 r -= 1;
                 if r < l {
                     return (l, r);
                 }
-            } else if m & 0b1010 == 0b1010 && r < kb {
+            } else if m & 0b1010 == 0b1010 && r < kb && forth > 0 {
                 r += 1;
+                forth -= 1;
             } else {
                 break;
             }

@@ -92,9 +92,8 @@ impl<F: FnMut() -> u64> Gen<F> {
     fn triangle(&mut self, n: u32) -> [DVec2; 3] {
         let kind = (self.next)() % 4;
         let a = self.vertex(n, kind);
-        let near = |g: &mut Self, r: f64| {
-            a + DVec2::new(g.unit() * 2.0 - 1.0, g.unit() * 2.0 - 1.0) * r
-        };
+        let near =
+            |g: &mut Self, r: f64| a + DVec2::new(g.unit() * 2.0 - 1.0, g.unit() * 2.0 - 1.0) * r;
         match (self.next)() % 6 {
             0 | 1 => [a, self.vertex(n, kind), self.vertex(n, kind)],
             2 => [a, near(self, 3.0), near(self, 3.0)],
@@ -147,11 +146,8 @@ fn runs_are_the_span_coverage() {
         case += 1;
         let n = 1 + (case % 8) as u32;
         // The tile: the whole W × H, or a part of it (clipping columns and rows).
-        let rect = if case % 3 == 0 {
-            let (x0, y0) = (
-                (g.next)() as u32 % (W / 2),
-                (g.next)() as u32 % (H / 2),
-            );
+        let rect = if case.is_multiple_of(3) {
+            let (x0, y0) = ((g.next)() as u32 % (W / 2), (g.next)() as u32 % (H / 2));
             let (x1, y1) = (
                 x0 + 1 + (g.next)() as u32 % (W - x0),
                 y0 + 1 + (g.next)() as u32 % (H - y0),
@@ -164,7 +160,7 @@ fn runs_are_the_span_coverage() {
         let wn = rect.width() as usize * n as usize;
         let len = rect.pixels() as usize * (n * n) as usize;
         let kx = rect.x0 as i64 * n as i64;
-        let persp = case % 2 == 0;
+        let persp = case.is_multiple_of(2);
         let (mut zd_s, mut zs_s) = (vec![f32::INFINITY; len], vec![u32::MAX; len]);
         let (mut zd_r, mut zs_r) = (zd_s.clone(), zs_s.clone());
         let (mut zd_a, mut zs_a) = (zd_s.clone(), zs_s.clone());
@@ -172,7 +168,7 @@ fn runs_are_the_span_coverage() {
         let mut prev: Option<[DVec2; 3]> = None;
         for t in 0..1 + (g.next)() % 4 {
             let v = match prev {
-                Some(p) if (g.next)() % 2 == 0 => {
+                Some(p) if (g.next)().is_multiple_of(2) => {
                     let kind = (g.next)() % 4;
                     [p[1], p[0], g.vertex(n, kind)]
                 }
@@ -198,7 +194,11 @@ fn runs_are_the_span_coverage() {
                             st.edges.iter().all(|e| inside(e, sx, r.sy))
                         })
                         .collect();
-                    assert_eq!(kept, (r.k0..=r.k1).collect::<Vec<_>>(), "case {case}: {v:?}");
+                    assert_eq!(
+                        kept,
+                        (r.k0..=r.k1).collect::<Vec<_>>(),
+                        "case {case}: {v:?}"
+                    );
                     runs_seen += 1;
                 }
             }
@@ -222,16 +222,30 @@ fn runs_are_the_span_coverage() {
             for_samples_in::<false>(&st, rect, n, clip, true, |g, p, s, x, y| {
                 got.push((g, p, s, x.to_bits(), y.to_bits()))
             });
-            assert_eq!(got, want, "case {case}, piece {t}: {v:?}, n = {n}, {rect:?}");
+            assert_eq!(
+                got, want,
+                "case {case}, piece {t}: {v:?}, n = {n}, {rect:?}"
+            );
             drawn += want.len() as u64;
         }
         let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!((bits(&zd_r), &zs_r), (bits(&zd_s), &zs_s), "case {case}, n = {n}");
-        assert_eq!((bits(&zd_a), &zs_a), (bits(&zd_s), &zs_s), "case {case}, avx2");
+        assert_eq!(
+            (bits(&zd_r), &zs_r),
+            (bits(&zd_s), &zs_s),
+            "case {case}, n = {n}"
+        );
+        assert_eq!(
+            (bits(&zd_a), &zs_a),
+            (bits(&zd_s), &zs_s),
+            "case {case}, avx2"
+        );
     }
     eprintln!("{by_runs} of {pieces} pieces by runs, {runs_seen} runs, {drawn} samples");
     // Most pieces take the runs, and they draw (a test of a path that never runs or never
     // draws would pass on anything).
     assert!(by_runs * 10 > pieces * 6, "{by_runs} of {pieces} by runs");
-    assert!(runs_seen > 500_000 && drawn > 5_000_000, "{runs_seen} runs, {drawn} samples");
+    assert!(
+        runs_seen > 500_000 && drawn > 5_000_000,
+        "{runs_seen} runs, {drawn} samples"
+    );
 }
