@@ -74,6 +74,9 @@ pub(super) struct Runs<'a> {
 
 /// 2⁻⁴⁶: the margin factor of [`Runs::clipped`] (see the module).
 const TOL: f64 = 1.0 / 70_368_744_177_664.0;
+/// The sample rows a piece spans at least to take the runs (callgrind, see benches/llvmpipe.md
+/// "Session 9, rasteriser").
+const MIN_ROWS: f64 = 4.0;
 /// The coordinates the bound holds for.
 const LIMIT: f64 = 1_048_576.0;
 
@@ -89,6 +92,11 @@ impl<'a> Runs<'a> {
         rows: (u32, u32),
     ) -> Option<Self> {
         let (nf, inv_n) = (n as f64, 1.0 / n as f64);
+        // A piece of few sample rows is cheaper by spans (these checks and a first guess cost
+        // about two spans): the 1M-triangle sphere's smallest pieces, not the orange's.
+        if !((st.ymax - st.ymin) * nf >= MIN_ROWS) {
+            return None;
+        }
         // Bounds of |sx|, |sy| over the samples searched (a column range a sample and a half
         // beyond the box; the rows within it).
         let x = st.xmin.abs().max(st.xmax.abs()) + 2.0;
