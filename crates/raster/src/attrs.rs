@@ -21,7 +21,7 @@
 //! bound them (a lane's other attributes do not depend on them; its `dpdx`/`dpdy` are zero,
 //! or the scalar function's where a rare branch sends the lane there).
 
-use crate::band::{Frag, Raster, fragment};
+use crate::band::{Frag, Raster, fragment, full_mask};
 use crate::bump::{V3, finite};
 use crate::setup::{Setup, Surf};
 use glam::Vec3;
@@ -214,7 +214,7 @@ struct Lines {
 impl Lines {
     fn new(n: u32) -> Lines {
         let nn = n * n;
-        let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+        let full = full_mask(n);
         let (mut cols, mut rows) = ([0u64; 3], [0u64; 3]);
         for b in 0..nn.min(64) {
             for j in 0..3 {
@@ -633,7 +633,7 @@ mod tests {
         for n in 1..=8u32 {
             let lines = Lines::new(n);
             let nn = n * n;
-            let full = if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 };
+            let full = full_mask(n);
             let mut masks: Vec<u64> = if nn <= 16 {
                 (0..=full).collect()
             } else {

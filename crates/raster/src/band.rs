@@ -409,7 +409,7 @@ fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32],
 
 /// The mask of all n×n samples.
 #[inline]
-fn full_mask(n: u32) -> u64 {
+pub(crate) fn full_mask(n: u32) -> u64 {
     let nn = n * n;
     if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 }
 }

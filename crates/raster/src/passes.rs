@@ -2,7 +2,7 @@
 //! material → texture (bump, then `MODIFCOUL`, in `texture.rs`) → lighting → fog →
 //! transparency composite and resolve. Knows nothing about rasterisation (see `band`).
 
-use crate::band::{BandFrags, Frag, Raster};
+use crate::band::{BandFrags, Frag, Raster, full_mask};
 use crate::bump::{TexMap, V3};
 use crate::setup::depth_at;
 use crate::view::View;
@@ -455,9 +455,9 @@ fn composite_with(
     }
     let mut c = Vec3::ZERO;
     let mut covered = 0u32;
-    let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
+    let all = full_mask(n);
     if ranged && layers.len() <= 64 && one_order(layers, order, all) {
-        let (c, covered) = walk_in_order(layers, order, nn, bg);
+        let (c, covered) = walk_in_order(layers, order, (nn, all), bg);
         return (c / nn as f32, covered as f32 / nn as f32);
     }
     // Sample `smp`'s position: `px + ((smp % n) + 0.5) / n`, `py + ((smp / n) + 0.5) / n`, the
@@ -523,11 +523,16 @@ fn composite_with(
 /// [`composite_samples`]' sums `(Σ colour, covered samples)` where every sample's fragments
 /// are in `order` (at most 64 of them): each sample's walk front to back without depths. A
 /// sample's result depends only on which fragments cover it, so a run of samples covered
-/// by the same ones reuses it (`c` still adds it sample by sample, as the walk would).
-fn walk_in_order(layers: &[Layer], order: &[u32], nn: usize, bg: Vec3) -> (Vec3, u32) {
+/// by the same ones reuses it (`c` still adds it sample by sample, as the walk would);
+/// `(nn, all)`: the pixel's samples and their mask.
+fn walk_in_order(
+    layers: &[Layer],
+    order: &[u32],
+    (nn, all): (usize, u64),
+    bg: Vec3,
+) -> (Vec3, u32) {
     // Per sample, the positions in `order` of the fragments covering it.
     let mut cover = [0u64; 64];
-    let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
     for (p, &i) in order.iter().enumerate() {
         let mut m = layers[i as usize].mask & all;
         while m != 0 {
@@ -774,8 +779,7 @@ mod tests {
             let view = View::new(&scene.camera, 64, 48).unwrap();
             for case in 0..3000 {
                 let n = [1u32, 2, 3, 4, 8][case % 5];
-                let nn = n * n;
-                let all = if nn == 64 { u64::MAX } else { (1u64 << nn) - 1 };
+                let all = full_mask(n);
                 let (px, py) = ((unit() * 64.0) as u32, (unit() * 48.0) as u32);
                 // Up to 6 surfaces, each a plane through a depth at the pixel's centre.
                 let nsurf = 1 + (unit() * 6.0) as u32;
