@@ -190,7 +190,10 @@ fn for_samples_in<const AVX2: bool>(
     let wn = width as usize * n as usize;
     let kx = rect.x0 as i64 * n as i64;
     // The same samples in the same order by exact runs, where they are the spans' coverage.
-    if let Some(runs) = runs.then(|| Runs::clipped(st, n, cols, rows)).flatten() {
+    if let Some(runs) = runs
+        .then(|| Runs::<AVX2>::clipped(st, n, cols, rows))
+        .flatten()
+    {
         for r in runs {
             let row = (r.py - rect.y0) * width;
             let grid_row = ((r.py - rect.y0) * n + r.j) as usize * wn;
@@ -292,7 +295,10 @@ fn depth_piece<const AVX2: bool>(
 ) {
     let plane = &st.plane;
     let inv_n = 1.0 / n as f64;
-    if let Some(runs) = runs.then(|| Runs::clipped(st, n, cols, rows)).flatten() {
+    if let Some(runs) = runs
+        .then(|| Runs::<AVX2>::clipped(st, n, cols, rows))
+        .flatten()
+    {
         for r in runs {
             let row = ((r.py - rect.y0) * n + r.j) as usize * wn;
             let (ga, gb) = (row + (r.k0 - kx) as usize, row + (r.k1 - kx) as usize);

@@ -141,8 +141,8 @@ impl Interior {
     }
 
     /// [`Interior::sse2`] eight samples per step in AVX2 registers (four f64 a register),
-    /// the last `len mod 8` in one more step with masked loads and stores; returns `len`. The same operations lane by
-    /// lane (the products and sums in f64 in the scalar order — this copy enables no FMA —,
+    /// the last `len mod 8` in one more step of the same [`Lanes8::step`] with masked loads
+    /// and stores; returns `len`. The same operations lane by lane (the products and sums in f64 in the scalar order — this copy enables no FMA —,
     /// `vcvtpd2ps` rounding to nearest, the ordered `>` / `<` / `==` compares, the biased
     /// signed compare of the surfaces), so the same bits.
     ///
@@ -153,25 +153,113 @@ impl Interior {
     #[inline]
     unsafe fn avx2(self, zd: &mut [f32], zs: &mut [u32]) -> usize {
         use std::arch::x86_64::*;
-        let len = zd.len().min(zs.len()) / 8 * 8;
+        let total = zd.len().min(zs.len());
+        let len = total / 8 * 8;
         let kh = self.kh;
-        let inv = _mm256_set1_pd(self.inv_n);
-        let (pa, by, pc) = (
-            _mm256_set1_pd(self.pa),
-            _mm256_set1_pd(self.by),
-            _mm256_set1_pd(self.pc),
-        );
+        let surf = _mm256_set1_epi32(self.surf as i32);
+        let bias = _mm256_set1_epi32(i32::MIN);
+        let lanes = Lanes8 {
+            inv: _mm256_set1_pd(self.inv_n),
+            pa: _mm256_set1_pd(self.pa),
+            by: _mm256_set1_pd(self.by),
+            pc: _mm256_set1_pd(self.pc),
+            neg: _mm256_set1_ps(if self.persp { -0.0 } else { 0.0 }),
+            bias,
+            surf,
+            surf_b: _mm256_xor_si256(surf, bias),
+            surf_s: self.surf as i32,
+        };
         let eight = _mm256_set1_pd(8.0);
         let mut k03 = _mm256_set_pd(kh + 3.0, kh + 2.0, kh + 1.0, kh);
         let mut k47 = _mm256_set_pd(kh + 7.0, kh + 6.0, kh + 5.0, kh + 4.0);
-        let zero = _mm256_setzero_pd();
-        let neg = _mm256_set1_ps(if self.persp { -0.0 } else { 0.0 });
-        let bias = _mm256_set1_epi32(i32::MIN);
-        let surf = _mm256_set1_epi32(self.surf as i32);
-        let surf_b = _mm256_xor_si256(surf, bias);
-        let (pd, ps) = (zd.as_mut_ptr(), zs.as_mut_ptr() as *mut __m256i);
+        let (pd, ps) = (zd.as_mut_ptr(), zs.as_mut_ptr() as *mut i32);
+        let all = _mm256_set1_epi32(-1);
         let mut c = 0;
         while c < len {
+            // Safety: eight slots at `c + 8 ≤ len ≤ zd.len(), zs.len()`.
+            unsafe { lanes.step::<false>(k03, k47, pd.add(c), ps.add(c), all) };
+            k03 = _mm256_add_pd(k03, eight);
+            k47 = _mm256_add_pd(k47, eight);
+            c += 8;
+        }
+        let rest = total - len;
+        if rest > 0 && total >= 8 {
+            // The last `rest < 8` samples: one more plain step over the last eight slots,
+            // which re-tests `8 − rest` slots of the step before. Re-testing is a no-op: a
+            // slot this row won holds `(d, surf)`, which neither `d < d` nor `surf < surf`
+            // beats, and one it lost holds the same winner as before. (No masked store: on
+            // this AMD CPU `vmaskmovps` to memory costs ~20 plain stores, benches/llvmpipe.md
+            // "Session 10, runs".)
+            let c = total - 8;
+            let kc = kh + c as f64;
+            let k03 = _mm256_set_pd(kc + 3.0, kc + 2.0, kc + 1.0, kc);
+            let k47 = _mm256_set_pd(kc + 7.0, kc + 6.0, kc + 5.0, kc + 4.0);
+            // Safety: eight slots at `c + 8 = total ≤ zd.len(), zs.len()`.
+            unsafe { lanes.step::<false>(k03, k47, pd.add(c), ps.add(c), all) };
+        } else if rest > 0 {
+            // A row of fewer than eight samples: one step masked to them (a masked-out lane
+            // is neither read nor written).
+            let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            let keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(rest as i32), lane);
+            // Safety: the lanes of `keep` are the slots `0..total`, within both slices.
+            unsafe { lanes.step::<true>(k03, k47, pd, ps, keep) };
+        }
+        total
+    }
+}
+
+/// The constants of [`Interior::avx2`]'s lanes: `1/n`, the plane, the sign of the keys, the
+/// surface and its biased copy (see [`Interior::sse2`]).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Lanes8 {
+    inv: std::arch::x86_64::__m256d,
+    pa: std::arch::x86_64::__m256d,
+    by: std::arch::x86_64::__m256d,
+    pc: std::arch::x86_64::__m256d,
+    neg: std::arch::x86_64::__m256,
+    bias: std::arch::x86_64::__m256i,
+    surf: std::arch::x86_64::__m256i,
+    surf_b: std::arch::x86_64::__m256i,
+    /// The surface as one lane.
+    surf_s: i32,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes8 {
+    /// One step of [`Interior::avx2`]: the eight samples at `kh` = `k03`, `k47` against the
+    /// slots at `pd`/`ps`. `MASKED`: only the lanes set in `keep` are loaded, drawn and
+    /// stored (the row's tail); otherwise all eight, `keep` unused. Inlined into
+    /// [`Interior::avx2`], so compiled with its AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2; `pd`, `ps` must be valid for reads and writes of the eight
+    /// slots (of the lanes of `keep` if `MASKED`), unaligned.
+    #[inline(always)]
+    unsafe fn step<const MASKED: bool>(
+        &self,
+        k03: std::arch::x86_64::__m256d,
+        k47: std::arch::x86_64::__m256d,
+        pd: *mut f32,
+        ps: *mut i32,
+        keep: std::arch::x86_64::__m256i,
+    ) {
+        use std::arch::x86_64::*;
+        let Lanes8 {
+            inv,
+            pa,
+            by,
+            pc,
+            neg,
+            bias,
+            surf,
+            surf_b,
+            ..
+        } = *self;
+        // Safety (of every intrinsic below): the CPU supports AVX2 (the caller's contract);
+        // the loads and stores are of the slots it names.
+        unsafe {
+            let zero = _mm256_setzero_pd();
             let v03 = _mm256_add_pd(
                 _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k03, inv)), by),
                 pc,
@@ -180,11 +268,9 @@ impl Interior {
                 _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k47, inv)), by),
                 pc,
             );
-            k03 = _mm256_add_pd(k03, eight);
-            k47 = _mm256_add_pd(k47, eight);
             // The low 32 bits of each 64-bit compare mask: the shuffle takes them per 128-bit
             // half (samples 0 1 4 5 | 2 3 6 7), the permute puts them in order 0..8.
-            let front = _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(
+            let mut front = _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(
                 _mm256_shuffle_ps::<0x88>(
                     _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v03, zero)),
                     _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v47, zero)),
@@ -194,9 +280,18 @@ impl Interior {
                 _mm256_set_m128(_mm256_cvtpd_ps(v47), _mm256_cvtpd_ps(v03)),
                 neg,
             );
-            // Safety: eight slots at `c + 8 ≤ len ≤ zd.len(), zs.len()`, unaligned.
-            let od = unsafe { _mm256_loadu_ps(pd.add(c)) };
-            let os = unsafe { _mm256_loadu_si256(ps.add(c / 8)) };
+            let (od, os) = if MASKED {
+                front = _mm256_and_ps(front, _mm256_castsi256_ps(keep));
+                (
+                    _mm256_maskload_ps(pd, keep),
+                    _mm256_maskload_epi32(ps, keep),
+                )
+            } else {
+                (
+                    _mm256_loadu_ps(pd),
+                    _mm256_loadu_si256(ps as *const __m256i),
+                )
+            };
             let below = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_xor_si256(os, bias), surf_b));
             let win = _mm256_and_ps(
                 front,
@@ -205,72 +300,32 @@ impl Interior {
                     _mm256_and_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(d, od), below),
                 ),
             );
-            if _mm256_movemask_ps(win) != 0 {
+            let mut w = _mm256_movemask_ps(win) as u32;
+            if w == 0 {
+                return;
+            }
+            if MASKED {
+                // The winning lanes one by one (`win` is within `keep`): on this CPU cheaper
+                // than `vmaskmovps` / `vpmaskmovd` stores.
+                let mut keys = [0f32; 8];
+                _mm256_storeu_ps(keys.as_mut_ptr(), d);
+                while w != 0 {
+                    let i = w.trailing_zeros() as usize;
+                    *pd.add(i) = keys[i];
+                    *ps.add(i) = self.surf_s;
+                    w &= w - 1;
+                }
+            } else {
                 let nd = _mm256_blendv_ps(od, d, win);
                 let ns = _mm256_castps_si256(_mm256_blendv_ps(
                     _mm256_castsi256_ps(os),
                     _mm256_castsi256_ps(surf),
                     win,
                 ));
-                // Safety: as the loads.
-                unsafe {
-                    _mm256_storeu_ps(pd.add(c), nd);
-                    _mm256_storeu_si256(ps.add(c / 8), ns);
-                }
-            }
-            c += 8;
-        }
-        // The last `rest < 8` samples in one more step of the same lanes, the loads and the
-        // stores masked to them (a masked-out lane is neither read nor written).
-        let total = zd.len().min(zs.len());
-        let rest = total - len;
-        if rest > 0 {
-            let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-            let keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(rest as i32), lane);
-            let v03 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k03, inv)), by),
-                pc,
-            );
-            let v47 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(pa, _mm256_mul_pd(k47, inv)), by),
-                pc,
-            );
-            let front = _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(
-                _mm256_shuffle_ps::<0x88>(
-                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v03, zero)),
-                    _mm256_castpd_ps(_mm256_cmp_pd::<_CMP_GT_OQ>(v47, zero)),
-                ),
-            )));
-            let d = _mm256_xor_ps(
-                _mm256_set_m128(_mm256_cvtpd_ps(v47), _mm256_cvtpd_ps(v03)),
-                neg,
-            );
-            // Safety: the lanes of `keep` are the slots `len..total`, within both slices.
-            let od = unsafe { _mm256_maskload_ps(pd.add(len), keep) };
-            let os = unsafe { _mm256_maskload_epi32(ps.add(len / 8) as *const i32, keep) };
-            let below = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_xor_si256(os, bias), surf_b));
-            let win = _mm256_and_ps(
-                _mm256_and_ps(front, _mm256_castsi256_ps(keep)),
-                _mm256_or_ps(
-                    _mm256_cmp_ps::<_CMP_LT_OQ>(d, od),
-                    _mm256_and_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(d, od), below),
-                ),
-            );
-            if _mm256_movemask_ps(win) != 0 {
-                let nd = _mm256_blendv_ps(od, d, win);
-                let ns = _mm256_castps_si256(_mm256_blendv_ps(
-                    _mm256_castsi256_ps(os),
-                    _mm256_castsi256_ps(surf),
-                    win,
-                ));
-                // Safety: as the loads.
-                unsafe {
-                    _mm256_maskstore_ps(pd.add(len), keep, nd);
-                    _mm256_maskstore_epi32(ps.add(len / 8) as *mut i32, keep, ns);
-                }
+                _mm256_storeu_ps(pd, nd);
+                _mm256_storeu_si256(ps as *mut __m256i, ns);
             }
         }
-        total
     }
 }
 

@@ -33,7 +33,7 @@
 //! non-finite coordinates, near-horizontal edges of tiny |A|, a vertex on a sample row) take
 //! the span path. Checked on random pieces by `runs_are_the_span_coverage` (band's tests).
 
-use super::spans::{ceil_i64, floor_i64};
+use super::spans::{Ends, SampleRows, ceil_i64, end_columns, floor_i64, span_ends};
 use crate::setup::{Piece, inside};
 use wide::f64x4;
 
@@ -49,24 +49,25 @@ pub(super) struct Run {
 }
 
 /// The runs of a piece in a tile, top to bottom (the sample rows of [`super::spans::Spans`]).
-pub(super) struct Runs<'a> {
+/// `AVX2`: the edge tests in one AVX2 register (the copy of `rasterise_tile` for machines
+/// with it), elsewhere in `wide`'s f64×4 (two SSE2 registers on the x86-64 baseline): the
+/// same operations lane by lane, so the same runs.
+pub(super) struct Runs<'a, const AVX2: bool> {
     st: &'a Piece,
-    n: u32,
+    nf: f64,
     inv_n: f64,
     /// The left-bounding edges (A > 0) as lanes `[A₀, A₀, A₁, A₁]` (and B, C), tested at two
     /// columns `[k − 1, k, k − 1, k]` at once; the right-bounding ones (A < 0) likewise at
     /// `[k, k + 1, k, k + 1]`. A side with one edge repeats the pass-everything edge
     /// `(0, 0, 1)` (its value is 1 at every sample).
-    left: [f64x4; 3],
-    right: [f64x4; 3],
+    left: [[f64; 4]; 3],
+    right: [[f64; 4]; 3],
     /// The horizontal edge (A = ±0), if any: at most one, as the area is not zero.
     flat: Option<[f64; 3]>,
     /// The columns searched (see the module's (2)), clipped to the tile.
     ka: i64,
     kb: i64,
-    py: u32,
-    j: u32,
-    ye: u32,
+    rows: SampleRows,
     /// The last row's run and its change from the row before (`None` after an empty row).
     last: Option<(i64, i64)>,
     step: (i64, i64),
@@ -80,7 +81,7 @@ const MIN_ROWS: f64 = 4.0;
 /// The coordinates the bound holds for.
 const LIMIT: f64 = 1_048_576.0;
 
-impl<'a> Runs<'a> {
+impl<'a, const AVX2: bool> Runs<'a, AVX2> {
     /// The runs of `st` within the pixel columns `cols.0..cols.1` and rows `rows.0..rows.1`
     /// (see [`super::spans::clip`]), or `None` when the piece is outside the bounds under
     /// which they are the span path's coverage (see the module).
@@ -148,21 +149,19 @@ impl<'a> Runs<'a> {
         let kb = floor_i64(st.xmax * nf - 0.5).saturating_add(1).min(kx1 - 1);
         // No column in the tile: no row (the spans have none either).
         let ye = if ka <= kb { rows.1 } else { rows.0 };
-        let lanes = |e: &[[f64; 3]; 2]| -> [f64x4; 3] {
-            std::array::from_fn(|c| f64x4::new([e[0][c], e[0][c], e[1][c], e[1][c]]))
+        let lanes = |e: &[[f64; 3]; 2]| -> [[f64; 4]; 3] {
+            std::array::from_fn(|c| [e[0][c], e[0][c], e[1][c], e[1][c]])
         };
         Some(Runs {
             st,
-            n,
+            nf,
             inv_n,
             left: lanes(&left),
             right: lanes(&right),
             flat,
             ka,
             kb,
-            py: rows.0,
-            j: 0,
-            ye,
+            rows: SampleRows::new(n, (rows.0, ye)),
             last: None,
             step: (0, 0),
         })
@@ -171,115 +170,158 @@ impl<'a> Runs<'a> {
     /// The run of the row at `sy`: `(L, R)`, empty when `L > R`.
     #[inline(always)]
     fn run(&self, sy: f64) -> (i64, i64) {
-        let inv_n = self.inv_n;
-        let (ka, kb) = (self.ka, self.kb);
         if let Some(e) = &self.flat {
             // A = ±0: the value is B·sy + C at every sample (see the module).
-            if !inside(e, (ka as f64 + 0.5) * inv_n, sy) {
+            if !inside(e, (self.ka as f64 + 0.5) * self.inv_n, sy) {
                 return (1, 0);
             }
         }
-        let (gl, gr) = match self.last {
+        let guess = match self.last {
             Some((l, r)) => (l + self.step.0, r + self.step.1),
             None => self.guess(sy),
         };
-        // Each lane is `inside`'s sum `(A·sx + B·sy) + C` at `sx = (k + ½)·(1/n)`, bit for
-        // bit (`k + ½ ± 1` is exact); left edges keep `v ≥ 0` (their tie flag is set: A > 0),
-        // right ones `v > 0`.
-        let (inv, syv) = (f64x4::splat(inv_n), f64x4::splat(sy));
-        let [la, lb, lc] = self.left;
-        let [ra, rb, rc] = self.right;
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            debug_assert!(soltex_noise::lanes::Isa::avx2());
+            // Safety: `AVX2` is set only by `rasterise_tile_avx2` (and the tests), which run
+            // only where the CPU has AVX2.
+            return unsafe { self.search_avx2(sy, guess) };
+        }
+        self.search_wide(sy, guess)
+    }
+
+    /// [`search`] with the edge tests in `wide`'s f64×4. Each lane is `inside`'s sum
+    /// `(A·sx + B·sy) + C` at `sx = (k + ½)·(1/n)`, bit for bit (`k + ½ ± 1` is exact); left
+    /// edges keep `v ≥ 0` (their tie flag is set: A > 0), right ones `v > 0`.
+    #[inline(always)]
+    fn search_wide(&self, sy: f64, guess: (i64, i64)) -> (i64, i64) {
+        let (inv, syv) = (f64x4::splat(self.inv_n), f64x4::splat(sy));
+        let [la, lb, lc] = self.left.map(f64x4::new);
+        let [ra, rb, rc] = self.right.map(f64x4::new);
         let (lt, rt) = (lb * syv, rb * syv);
-        // Bits 0, 2: the left edges at column l − 1; bits 1, 3: at l. Both edges: `0b0101`
-        // (l − 1 kept), `0b1010` (l kept).
         let left_at = |l: i64| {
-            let kh = f64x4::splat(l as f64 + 0.5) + f64x4::new([-1.0, 0.0, -1.0, 0.0]);
+            let kh = f64x4::splat(l as f64 + 0.5) + f64x4::new(LEFT_COLS);
             (la * (kh * inv) + lt + lc)
                 .simd_ge(f64x4::ZERO)
                 .to_bitmask()
         };
-        // Bits 0, 2: the right edges at column r; bits 1, 3: at r + 1.
         let right_at = |r: i64| {
-            let kh = f64x4::splat(r as f64 + 0.5) + f64x4::new([0.0, 1.0, 0.0, 1.0]);
+            let kh = f64x4::splat(r as f64 + 0.5) + f64x4::new(RIGHT_COLS);
             (ra * (kh * inv) + rt + rc)
                 .simd_gt(f64x4::ZERO)
                 .to_bitmask()
         };
-        // Each search moves one way (the tests are monotone): at most `kb − ka + 1` steps.
-        // The moves back are counted, so that a wrong lane gives a wrong run, not an endless
-        // loop (forth alone ends at the range's end).
-        let steps = kb - ka + 1;
-        // L: the first column of [ka, kb] that the left edges keep (kb + 1 if none).
-        let (mut l, mut back) = (gl.max(ka).min(kb), steps);
-        loop {
-            let m = left_at(l);
-            if m & 0b1010 != 0b1010 {
-                l += 1;
-                if l > kb {
-                    return (l, kb);
-                }
-            } else if m & 0b0101 == 0b0101 && l > ka && back > 0 {
-                l -= 1;
-                back -= 1;
-            } else {
-                break;
-            }
-        }
-        // R: the last column of [l, kb] that the right edges keep (l − 1 if none).
-        let (mut r, mut forth) = (gr.max(l).min(kb), steps);
-        loop {
-            let m = right_at(r);
-            if m & 0b0101 != 0b0101 {
-                r -= 1;
-                if r < l {
-                    return (l, r);
-                }
-            } else if m & 0b1010 == 0b1010 && r < kb && forth > 0 {
-                r += 1;
-                forth -= 1;
-            } else {
-                break;
-            }
-        }
-        (l, r)
+        search((self.ka, self.kb), guess, left_at, right_at)
     }
 
-    /// A first guess of a row's run (its cost only): the span ends from the edge equations.
-    #[cold]
+    /// [`Runs::search_wide`] in one AVX2 register a test: the same products and sums in the
+    /// same order (this copy enables no FMA), the ordered `≥` / `>` compares (no lane is NaN:
+    /// the edges are finite), `vmovmskpd` giving lane i as bit i as `to_bitmask` does.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn search_avx2(&self, sy: f64, guess: (i64, i64)) -> (i64, i64) {
+        use std::arch::x86_64::*;
+        // Safety: each load reads the four f64 of one array of `self`, unaligned.
+        let load = |v: &[f64; 4]| unsafe { _mm256_loadu_pd(v.as_ptr()) };
+        let (inv, syv) = (_mm256_set1_pd(self.inv_n), _mm256_set1_pd(sy));
+        let [la, lb, lc] = [0, 1, 2].map(|c| load(&self.left[c]));
+        let [ra, rb, rc] = [0, 1, 2].map(|c| load(&self.right[c]));
+        let (lt, rt) = (_mm256_mul_pd(lb, syv), _mm256_mul_pd(rb, syv));
+        let (lcols, rcols) = (load(&LEFT_COLS), load(&RIGHT_COLS));
+        let value = |a, t, c, k: i64, cols| {
+            let kh = _mm256_add_pd(_mm256_set1_pd(k as f64 + 0.5), cols);
+            _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(a, _mm256_mul_pd(kh, inv)), t),
+                c,
+            )
+        };
+        let zero = _mm256_setzero_pd();
+        let left_at = |l: i64| {
+            let v = value(la, lt, lc, l, lcols);
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(v, zero)) as u32
+        };
+        let right_at = |r: i64| {
+            let v = value(ra, rt, rc, r, rcols);
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(v, zero)) as u32
+        };
+        search((self.ka, self.kb), guess, left_at, right_at)
+    }
+
+    /// A first guess of a row's run (its cost only): the span's end columns. Inline (not a
+    /// cold call: the call's spills cost a third of it on the 1M-triangle sphere, whose
+    /// pieces have few rows) and in this copy's rounding.
+    #[inline(always)]
     fn guess(&self, sy: f64) -> (i64, i64) {
-        let st = self.st;
-        let (mut xl, mut xr) = (st.xmin, st.xmax);
-        for e in &st.edges {
-            let r = e[1] * sy + e[2];
-            if e[0] > 0.0 {
-                xl = xl.max(-r / e[0]);
-            } else if e[0] < 0.0 {
-                xr = xr.min(-r / e[0]);
-            }
-        }
-        let nf = self.n as f64;
-        (ceil_i64(xl * nf - 0.5), floor_i64(xr * nf - 0.5))
+        let Ends { xl, xr, .. } = span_ends(self.st, sy);
+        end_columns::<AVX2>(xl, xr, self.nf)
     }
 }
 
-impl Iterator for Runs<'_> {
+/// The column offsets of the left edges' lanes (see [`Runs`]'s `left`) and the right ones'.
+const LEFT_COLS: [f64; 4] = [-1.0, 0.0, -1.0, 0.0];
+const RIGHT_COLS: [f64; 4] = [0.0, 1.0, 0.0, 1.0];
+
+/// The run `(L, R)` of a row within the columns `ka..=kb`, searched from `guess`:
+/// `left_at(l)` has bits 0, 2 set where the left edges keep column `l − 1` and bits 1, 3
+/// where they keep `l` (both edges: `0b0101`, `0b1010`); `right_at(r)` bits 0, 2 for column
+/// `r`, bits 1, 3 for `r + 1`. Empty when `L > R`.
+#[inline(always)]
+fn search(
+    (ka, kb): (i64, i64),
+    (gl, gr): (i64, i64),
+    left_at: impl Fn(i64) -> u32,
+    right_at: impl Fn(i64) -> u32,
+) -> (i64, i64) {
+    // Each search moves one way (the tests are monotone): at most `kb − ka + 1` steps.
+    // The moves back are counted, so that a wrong lane gives a wrong run, not an endless
+    // loop (forth alone ends at the range's end).
+    let steps = kb - ka + 1;
+    // L: the first column of [ka, kb] that the left edges keep (kb + 1 if none).
+    let (mut l, mut back) = (gl.max(ka).min(kb), steps);
+    loop {
+        let m = left_at(l);
+        if m & 0b1010 != 0b1010 {
+            l += 1;
+            if l > kb {
+                return (l, kb);
+            }
+        } else if m & 0b0101 == 0b0101 && l > ka && back > 0 {
+            l -= 1;
+            back -= 1;
+        } else {
+            break;
+        }
+    }
+    // R: the last column of [l, kb] that the right edges keep (l − 1 if none).
+    let (mut r, mut forth) = (gr.max(l).min(kb), steps);
+    loop {
+        let m = right_at(r);
+        if m & 0b0101 != 0b0101 {
+            r -= 1;
+            if r < l {
+                return (l, r);
+            }
+        } else if m & 0b1010 == 0b1010 && r < kb && forth > 0 {
+            r += 1;
+            forth -= 1;
+        } else {
+            break;
+        }
+    }
+    (l, r)
+}
+
+impl<const AVX2: bool> Iterator for Runs<'_, AVX2> {
     type Item = Run;
 
     #[inline(always)]
     fn next(&mut self) -> Option<Run> {
-        let st = self.st;
-        while self.py < self.ye {
-            let (py, j) = (self.py, self.j);
-            self.j += 1;
-            if self.j == self.n {
-                self.j = 0;
-                self.py += 1;
-            }
-            // The sample rows and their filter of `Spans::next`, the same arithmetic.
-            let sy = py as f64 + (j as f64 + 0.5) * self.inv_n;
-            if sy < st.ymin || sy > st.ymax {
-                continue;
-            }
+        // The sample rows of `Spans::next` (the same walk and filter).
+        while let Some((py, j, sy)) = self.rows.next(self.st) {
             let (k0, k1) = self.run(sy);
             if k0 > k1 {
                 self.last = None;

@@ -3,6 +3,7 @@
 //! shared edges, vertices on and next to sample centres, n = 1..8, tiles that clip), and each
 //! run the brute-force set of samples that pass every edge test.
 
+use super::runs::Run;
 use super::*;
 use glam::DVec2;
 
@@ -45,6 +46,14 @@ unsafe fn depth_piece_avx2(
     zs: &mut [u32],
 ) {
     depth_piece::<true>(st, persp, grid, clip, true, zd, zs)
+}
+
+/// The runs of `Runs::<true>` (the AVX2 copy's edge tests), as `rasterise_tile_avx2`
+/// compiles them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn runs_avx2(st: &Piece, n: u32, clip: ((u32, u32), (u32, u32))) -> Option<Vec<Run>> {
+    Runs::<true>::clipped(st, n, clip.0, clip.1).map(|r| r.collect())
 }
 
 /// Random raster triangles of the kinds that stress a coverage rule, near the tile
@@ -141,6 +150,7 @@ fn runs_are_the_span_coverage() {
         next: crate::tests::xorshift(0x5851_f42d_4c95_7f2du64),
     };
     let (mut pieces, mut by_runs, mut drawn, mut runs_seen) = (0u64, 0u64, 0u64, 0u64);
+    let mut avx2_runs = 0u64;
     let mut case = 0u64;
     while pieces < 100_000 {
         case += 1;
@@ -181,27 +191,18 @@ fn runs_are_the_span_coverage() {
             };
             pieces += 1;
             let clip = spans::clip_in(&st, vp, rect);
-            let ok = Runs::clipped(&st, n, clip.0, clip.1);
+            let ok = Runs::<false>::clipped(&st, n, clip.0, clip.1).map(|r| r.collect());
             by_runs += u64::from(ok.is_some());
-            // Each run is exactly its row's samples in the searched range that pass `inside`.
-            if let Some(runs) = ok {
-                let (c0, c1) = (clip.0.0 as i64 * n as i64, clip.0.1 as i64 * n as i64);
-                for r in runs {
-                    let kept: Vec<i64> = (c0..c1)
-                        .filter(|&k| {
-                            // `outer_sample`'s sample position: (k + ½)·(1/n).
-                            let sx = (k as f64 + 0.5) * (1.0 / n as f64);
-                            st.edges.iter().all(|e| inside(e, sx, r.sy))
-                        })
-                        .collect();
-                    assert_eq!(
-                        kept,
-                        (r.k0..=r.k1).collect::<Vec<_>>(),
-                        "case {case}: {v:?}"
-                    );
-                    runs_seen += 1;
-                }
+            // Both copies' runs, each exactly its row's samples in the searched range that
+            // pass `inside`.
+            #[cfg(target_arch = "x86_64")]
+            if soltex_noise::lanes::Isa::avx2() {
+                // Safety: the CPU supports avx2 (checked just above).
+                let avx2 = unsafe { runs_avx2(&st, n, clip) };
+                assert_eq!(avx2.is_some(), ok.is_some(), "case {case}: {v:?}");
+                avx2_runs += check_runs(&st, n, clip, avx2.unwrap_or_default(), case, v);
             }
+            runs_seen += check_runs(&st, n, clip, ok.unwrap_or_default(), case, v);
             let grid = (rect, n, kx, wn);
             depth_piece::<false>(&st, persp, grid, clip, false, &mut zd_s, &mut zs_s);
             depth_piece::<false>(&st, persp, grid, clip, true, &mut zd_r, &mut zs_r);
@@ -240,7 +241,13 @@ fn runs_are_the_span_coverage() {
             "case {case}, avx2"
         );
     }
-    eprintln!("{by_runs} of {pieces} pieces by runs, {runs_seen} runs, {drawn} samples");
+    eprintln!(
+        "{by_runs} of {pieces} pieces by runs, {runs_seen} runs ({avx2_runs} in AVX2), {drawn} samples"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if soltex_noise::lanes::Isa::avx2() {
+        assert_eq!(avx2_runs, runs_seen);
+    }
     // Most pieces take the runs, and they draw (a test of a path that never runs or never
     // draws would pass on anything).
     assert!(by_runs * 10 > pieces * 6, "{by_runs} of {pieces} by runs");
@@ -248,4 +255,32 @@ fn runs_are_the_span_coverage() {
         runs_seen > 500_000 && drawn > 5_000_000,
         "{runs_seen} runs, {drawn} samples"
     );
+}
+
+/// Checks that each of `runs` is exactly its row's samples in the tile's columns `clip.0`
+/// that pass every `inside` test; the number of runs.
+fn check_runs(
+    st: &Piece,
+    n: u32,
+    clip: ((u32, u32), (u32, u32)),
+    runs: Vec<Run>,
+    case: u64,
+    v: [DVec2; 3],
+) -> u64 {
+    let (c0, c1) = (clip.0.0 as i64 * n as i64, clip.0.1 as i64 * n as i64);
+    for r in &runs {
+        let kept: Vec<i64> = (c0..c1)
+            .filter(|&k| {
+                // `outer_sample`'s sample position: (k + ½)·(1/n).
+                let sx = (k as f64 + 0.5) * (1.0 / n as f64);
+                st.edges.iter().all(|e| inside(e, sx, r.sy))
+            })
+            .collect();
+        assert_eq!(
+            kept,
+            (r.k0..=r.k1).collect::<Vec<_>>(),
+            "case {case}: {v:?}"
+        );
+    }
+    runs.len() as u64
 }
