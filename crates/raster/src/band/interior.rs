@@ -19,7 +19,7 @@ pub(super) struct Interior {
 impl Interior {
     /// Depth-tests the samples against `zd`/`zs` (equal lengths, the row's slots): on x86-64
     /// eight at a time in AVX2 lanes when `AVX2` (the copy of `rasterise_tile` for machines
-    /// with it; its last step masked, so nothing is left), otherwise four at a time in SSE2
+    /// with it; nothing is left for the others), otherwise four at a time in SSE2
     /// lanes (part of the x86-64 baseline), the tail by [`Interior::scalar`]; elsewhere by the
     /// scalar loop.
     #[inline(always)]
@@ -141,10 +141,11 @@ impl Interior {
     }
 
     /// [`Interior::sse2`] eight samples per step in AVX2 registers (four f64 a register),
-    /// the last `len mod 8` in one more step of the same [`Lanes8::step`] with masked loads
-    /// and stores; returns `len`. The same operations lane by lane (the products and sums in f64 in the scalar order — this copy enables no FMA —,
-    /// `vcvtpd2ps` rounding to nearest, the ordered `>` / `<` / `==` compares, the biased
-    /// signed compare of the surfaces), so the same bits.
+    /// all of them ([`Lanes8::step`]: the last `len mod 8` by a plain step over the last
+    /// eight slots, or for a row of fewer than eight by one masked step); returns their
+    /// number. The same operations lane by lane (the products and sums in f64 in the scalar
+    /// order — this copy enables no FMA —, `vcvtpd2ps` rounding to nearest, the ordered `>` /
+    /// `<` / `==` compares, the biased signed compare of the surfaces), so the same bits.
     ///
     /// # Safety
     /// The CPU must support AVX2.
