@@ -39,11 +39,13 @@ use crate::setup::{Piece, ScreenTri, Setup, Surf, inside};
 use crate::view::View;
 use glam::Vec3;
 use soltex_scene::{Charge, OverBudget};
-use wide::u32x4;
 
+mod group;
 mod interior;
 mod runs;
 mod spans;
+use group::Grid;
+pub(crate) use group::full_mask;
 use interior::Interior;
 use runs::Runs;
 use spans::{Span, Spans};
@@ -407,11 +409,15 @@ fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32],
     }
 }
 
-/// The mask of all n×n samples.
-#[inline]
-pub(crate) fn full_mask(n: u32) -> u64 {
-    let nn = n * n;
-    if nn >= 64 { u64::MAX } else { (1u64 << nn) - 1 }
+/// Sets `v` to `len` copies of `value`, by the compiler's vector store loop. `value` passes
+/// through `black_box` so that a byte-uniform one (`u32::MAX`, 0) does not become a call of
+/// `memset`, which glibc makes a `rep stosb` for a tile's buffer: the same stores, but
+/// callgrind — the instruction counts of `benches/llvmpipe.md` — counts that one instruction
+/// a byte, the loop one per 32 bytes.
+#[inline(always)]
+fn fill<T: Copy>(v: &mut Vec<T>, len: usize, value: T) {
+    v.clear();
+    v.resize(len, std::hint::black_box(value));
 }
 
 /// A key that orders samples by depth, smaller = nearer, without a division: `−1/depth`
@@ -535,10 +541,8 @@ fn rasterise_tile_in<const AVX2: bool>(
     let persp = view.perspective;
     // Pass 1: the opaque depth buffer (of depth keys), over the band's sample grid.
     let wn = width as usize * n as usize;
-    scratch.zd.clear();
-    scratch.zd.resize(npix * nn, f32::INFINITY);
-    scratch.zs.clear();
-    scratch.zs.resize(npix * nn, u32::MAX);
+    fill(&mut scratch.zd, npix * nn, f32::INFINITY);
+    fill(&mut scratch.zs, npix * nn, u32::MAX);
     let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
@@ -561,13 +565,12 @@ fn rasterise_tile_in<const AVX2: bool>(
         height: rect.height() as usize,
         wn,
     };
-    grid.group_n(n, &mut scratch.pix);
+    grid.group_n::<AVX2>(n, &mut scratch.pix);
 
     // Pass 2: layer surfaces keep every sample they cover in front of the opaque one.
     scratch.layer.clear();
     if any_layer {
-        scratch.acc.clear();
-        scratch.acc.resize(npix, 0);
+        fill(&mut scratch.acc, npix, 0);
         for &ti in bin {
             let surf = pieces[ti as usize].surf;
             if !layer_fig[setup.fig(surf) as usize] {
@@ -621,8 +624,7 @@ fn rasterise_tile_in<const AVX2: bool>(
     let BandFrags { start, frags, .. } = out;
     frags.clear();
     frags.reserve_exact(scratch.pix.len());
-    start.clear();
-    start.resize(npix + 1, 0);
+    fill(start, npix + 1, 0);
     for &(pix, _, _) in &scratch.pix {
         start[pix as usize + 1] += 1;
     }
@@ -645,126 +647,6 @@ fn rasterise_tile_in<const AVX2: bool>(
     }
     out.rect = rect;
     Ok(())
-}
-
-/// A tile's opaque owners (`zs`, laid out as [`Scratch`] says: `wn` samples a row) over
-/// `width × height` pixels.
-struct Grid<'a> {
-    zs: &'a [u32],
-    width: usize,
-    height: usize,
-    wn: usize,
-}
-
-impl Grid<'_> {
-    /// [`Grid::group`] for `n` samples a side.
-    fn group_n(&self, n: u32, pix: &mut Vec<(u32, u32, u64)>) {
-        match n {
-            1 => self.group::<1>(pix),
-            2 => self.group::<2>(pix),
-            3 => self.group::<3>(pix),
-            4 => self.group::<4>(pix),
-            5 => self.group::<5>(pix),
-            6 => self.group::<6>(pix),
-            7 => self.group::<7>(pix),
-            8 => self.group::<8>(pix),
-            _ => unreachable!("render checks the antialiasing 1..=8"),
-        }
-    }
-
-    /// Appends each pixel's (pixel, owner, mask) entries, pixels in order, owners in the
-    /// order of their first sample; `N` samples a side (`N` is the frame's n, ≤ 8). An
-    /// owner's mask in a pixel is one pass of compares over its `N × N` owners
-    /// ([`eq_bits`]: four owners a compare at n = 2, 4, 8). At n = 1, 2, 4, 8 the mask of the
-    /// first sample's owner tells a pixel with one owner (or none) for every sample; at the
-    /// other n a branch-free pass of xors does (which the constant `N` lets the compiler
-    /// unroll; cheaper there than the compares one owner at a time). A pixel with several
-    /// owners takes one pass of compares per distinct owner, at most `N²` passes (a bound:
-    /// a wrong mask gives wrong entries, never an endless loop).
-    #[inline(never)]
-    fn group<const N: usize>(&self, pix: &mut Vec<(u32, u32, u64)>) {
-        let (zs, wn) = (self.zs, self.wn);
-        let full = full_mask(N as u32);
-        // Whether `eq_bits` compares four owners at a time.
-        let lanes = N <= 2 || N.is_multiple_of(4);
-        for ly in 0..self.height {
-            // The pixel row's N sample rows, as pixels of N owners each.
-            let sample_rows: [&[[u32; N]]; N] = std::array::from_fn(|j| {
-                let r = (ly * N + j) * wn;
-                zs[r..r + wn].as_chunks::<N>().0
-            });
-            // `lx` indexes each of the N sample rows (clippy reads it as indexing the array).
-            #[allow(clippy::needless_range_loop)]
-            for lx in 0..self.width {
-                let p = ly * self.width + lx;
-                let rows: [&[u32; N]; N] = std::array::from_fn(|j| &sample_rows[j][lx]);
-                // The samples owned by `s`, as mask bits `j·N + i`.
-                let mask_of = |s: u32| eq_bits::<N>(&rows, s);
-                let s0 = rows[0][0];
-                let m0 = if lanes {
-                    let m0 = mask_of(s0);
-                    if m0 == full {
-                        if s0 != u32::MAX {
-                            pix.push((p as u32, s0, full));
-                        }
-                        continue;
-                    }
-                    m0
-                } else {
-                    let differ = rows
-                        .iter()
-                        .flat_map(|r| r.iter())
-                        .fold(0, |acc, &o| acc | (o ^ s0));
-                    if differ == 0 {
-                        if s0 != u32::MAX {
-                            pix.push((p as u32, s0, full));
-                        }
-                        continue;
-                    }
-                    mask_of(s0)
-                };
-                // Owners in the order of their first sample, each with all its samples.
-                let (mut s, mut m, mut left) = (s0, m0, full);
-                for _ in 0..N * N {
-                    if s != u32::MAX {
-                        pix.push((p as u32, s, m));
-                    }
-                    left &= !m;
-                    if left == 0 {
-                        break;
-                    }
-                    let b = left.trailing_zeros() as usize;
-                    s = rows[b / N][b % N];
-                    m = mask_of(s);
-                }
-            }
-        }
-    }
-}
-
-/// The samples of a pixel's `N × N` owners `rows` that `s` owns, as mask bits `j·N + i`:
-/// four owners a compare in `wide::u32x4` lanes at `N` = 2 (two rows a compare) and at `N` a
-/// multiple of 4, one at a time otherwise.
-#[inline(always)]
-fn eq_bits<const N: usize>(rows: &[&[u32; N]; N], s: u32) -> u64 {
-    let sv = u32x4::splat(s);
-    let eq4 = |o: [u32; 4]| u64::from(u32x4::new(o).simd_eq(sv).to_bitmask());
-    if N == 2 {
-        return eq4([rows[0][0], rows[0][1], rows[1][0], rows[1][1]]);
-    }
-    rows.iter().enumerate().fold(0u64, |m, (j, row)| {
-        let r = if N.is_multiple_of(4) {
-            (0..N / 4).fold(0u64, |r, c| {
-                let o = std::array::from_fn(|i| row[4 * c + i]);
-                r | eq4(o) << (4 * c)
-            })
-        } else {
-            row.iter()
-                .enumerate()
-                .fold(0u64, |r, (i, &o)| r | (u64::from(o == s) << i))
-        };
-        m | r << (j * N)
-    })
 }
 
 /// The raster point of pixel (px, py) at the centroid of the samples of `mask` (n × n per
@@ -867,68 +749,3 @@ pub(crate) fn fragment(
 
 #[cfg(test)]
 mod runs_tests;
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// `Grid::group` gives the entries of the sample-by-sample grouping (owners in the order
-    /// of their first sample, no entry for unowned samples) for every n, on grids of few
-    /// owners, so that uniform, mixed and empty pixels all occur.
-    #[test]
-    fn grouping_is_the_sample_by_sample_one() {
-        let mut next = crate::tests::xorshift(0x2545_f491_4f6c_dd1du64);
-        for n in 1..=8usize {
-            let (width, height) = (5, 3);
-            let wn = width * n;
-            let mut mixed = 0;
-            for _ in 0..40 {
-                let owners = [u32::MAX, 0, 3, 0x8000_0000, 9];
-                let zs: Vec<u32> = (0..wn * height * n)
-                    .map(|g| {
-                        // Runs of one owner along rows, so that whole pixels repeat it.
-                        let pick = if next().is_multiple_of(8) {
-                            next()
-                        } else {
-                            (g / 7) as u64
-                        };
-                        owners[(pick % owners.len() as u64) as usize]
-                    })
-                    .collect();
-                let mut want = Vec::new();
-                for ly in 0..height {
-                    for lx in 0..width {
-                        let first = want.len();
-                        for j in 0..n {
-                            for i in 0..n {
-                                let o = zs[(ly * n + j) * wn + lx * n + i];
-                                if o == u32::MAX {
-                                    continue;
-                                }
-                                let bit = 1u64 << (j * n + i);
-                                match want[first..]
-                                    .iter_mut()
-                                    .find(|e: &&mut (u32, u32, u64)| e.1 == o)
-                                {
-                                    Some(e) => e.2 |= bit,
-                                    None => want.push(((ly * width + lx) as u32, o, bit)),
-                                }
-                            }
-                        }
-                        mixed += usize::from(want.len() - first > 1);
-                    }
-                }
-                let grid = Grid {
-                    zs: &zs,
-                    width,
-                    height,
-                    wn,
-                };
-                let mut got = Vec::new();
-                grid.group_n(n as u32, &mut got);
-                assert_eq!(got, want, "n = {n}");
-            }
-            assert!(n == 1 || mixed > 0, "n = {n}: no pixel with two owners");
-        }
-    }
-}
