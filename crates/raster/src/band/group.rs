@@ -89,66 +89,135 @@ impl Grid<'_> {
         let (zs, wn, width) = (self.zs, self.wn, self.width);
         assert_eq!(wn, width * N, "a sample row of the grid is its pixel row's");
         let full = full_mask(N as u32);
-        // Whether `eq_bits` compares several owners at a time.
-        let lanes = N <= 2 || N.is_multiple_of(4);
         for ly in 0..self.height {
             // The pixel row's N sample rows: sample (i, j) of pixel `lx` is
             // `block[j·wn + lx·N + i]`.
             let block = &zs[ly * N * wn..(ly + 1) * N * wn];
             pix.reserve(width);
-            for lx in 0..width {
-                let p = (ly * width + lx) as u32;
-                let at = lx * N;
-                // Safety: for `j < N` the N owners from `j·wn + at` end at
-                // `j·wn + (lx + 1)·N ≤ (N − 1)·wn + wn = block.len()` (`lx < width`,
-                // `wn = width·N`, asserted above); no bounds check per pixel.
-                let rows: [&[u32; N]; N] = std::array::from_fn(|j| unsafe {
-                    &*block.as_ptr().add(j * wn + at).cast::<[u32; N]>()
-                });
-                // The samples owned by `s`, as mask bits `j·N + i`.
-                let mask_of = |s: u32| eq_bits::<N, AVX2>(&rows, s);
-                let s0 = rows[0][0];
-                let m0 = if lanes {
-                    let m0 = mask_of(s0);
-                    if m0 == full {
+            let p0 = (ly * width) as u32;
+            let mut lx = 0;
+            while lx < width {
+                // Two pixels a step in the AVX2 copy at n = 4 while both have one owner (or
+                // none) for all 16 samples (one test tells); a pixel at a time otherwise.
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 && N == 4 && lx + 2 <= width {
+                    // Safety: `AVX2` is set only in `Grid::group_avx2` (the CPU has AVX2);
+                    // `(lx + 2)·4 ≤ width·4 = wn` and `block` holds 4 sample rows of `wn`.
+                    if unsafe { uniform_pair_avx2(block, wn, lx * 4) } {
+                        let (s0, s1) = (block[lx * 4], block[lx * 4 + 4]);
+                        let p = p0 + lx as u32;
                         if s0 != u32::MAX {
                             pix.push((p, s0, full));
                         }
-                        continue;
-                    }
-                    m0
-                } else {
-                    let differ = rows
-                        .iter()
-                        .flat_map(|r| r.iter())
-                        .fold(0, |acc, &o| acc | (o ^ s0));
-                    if differ == 0 {
-                        if s0 != u32::MAX {
-                            pix.push((p, s0, full));
+                        if s1 != u32::MAX {
+                            pix.push((p + 1, s1, full));
                         }
+                        lx += 2;
                         continue;
                     }
-                    mask_of(s0)
-                };
-                // Owners in the order of their first sample, each with all its samples.
-                let (mut s, mut m, mut left) = (s0, m0, full);
-                for _ in 0..N * N {
-                    if s != u32::MAX {
-                        pix.push((p, s, m));
-                    }
-                    left &= !m;
-                    if left == 0 {
-                        break;
-                    }
-                    // Sample `b`'s owner, read from `block` (not `rows`: a constant index into
-                    // `rows` lets it live in registers).
-                    let b = left.trailing_zeros() as usize;
-                    s = block[b / N * wn + at + b % N];
-                    m = mask_of(s);
                 }
+                // Safety: `lx < width`, `wn = width·N` (asserted), `block` is `N` rows of `wn`.
+                unsafe { self.pixel::<N, AVX2>(block, p0, lx, pix) };
+                lx += 1;
             }
         }
     }
+
+    /// Appends pixel `lx`'s entries (see [`Grid::group`]): `block` is its pixel row's `N`
+    /// sample rows, `p0` the row's first pixel.
+    ///
+    /// # Safety
+    /// `lx < width`, `wn = width·N` and `block.len() = N·wn`.
+    #[inline(always)]
+    unsafe fn pixel<const N: usize, const AVX2: bool>(
+        &self,
+        block: &[u32],
+        p0: u32,
+        lx: usize,
+        pix: &mut Vec<(u32, u32, u64)>,
+    ) {
+        let wn = self.wn;
+        debug_assert!(lx < self.width && wn == self.width * N && block.len() == N * wn);
+        let full = full_mask(N as u32);
+        // Whether `eq_bits` compares several owners at a time.
+        let lanes = N <= 2 || N.is_multiple_of(4);
+        let p = p0 + lx as u32;
+        let at = lx * N;
+        // Safety: for `j < N` the N owners from `j·wn + at` end at
+        // `j·wn + (lx + 1)·N ≤ (N − 1)·wn + wn = block.len()` (the caller's promise);
+        // no bounds check per pixel.
+        let rows: [&[u32; N]; N] = std::array::from_fn(|j| unsafe {
+            &*block.as_ptr().add(j * wn + at).cast::<[u32; N]>()
+        });
+        // The samples owned by `s`, as mask bits `j·N + i`.
+        let mask_of = |s: u32| eq_bits::<N, AVX2>(&rows, s);
+        let s0 = rows[0][0];
+        let m0 = if lanes {
+            let m0 = mask_of(s0);
+            if m0 == full {
+                if s0 != u32::MAX {
+                    pix.push((p, s0, full));
+                }
+                return;
+            }
+            m0
+        } else {
+            let differ = rows
+                .iter()
+                .flat_map(|r| r.iter())
+                .fold(0, |acc, &o| acc | (o ^ s0));
+            if differ == 0 {
+                if s0 != u32::MAX {
+                    pix.push((p, s0, full));
+                }
+                return;
+            }
+            mask_of(s0)
+        };
+        // Owners in the order of their first sample, each with all its samples.
+        let (mut s, mut m, mut left) = (s0, m0, full);
+        for _ in 0..N * N {
+            if s != u32::MAX {
+                pix.push((p, s, m));
+            }
+            left &= !m;
+            if left == 0 {
+                break;
+            }
+            // Sample `b`'s owner, read from `block` (not `rows`: a constant index into
+            // `rows` lets it live in registers).
+            let b = left.trailing_zeros() as usize;
+            s = block[b / N * wn + at + b % N];
+            m = mask_of(s);
+        }
+    }
+}
+
+/// Whether both pixels of n = 4 whose samples start at column `at` of the 4 sample rows
+/// `block` (`wn` samples a row) have one owner each in all their 16 samples: each sample row
+/// of both pixels in one 256-bit register (the first pixel in the low 128 bits), compared
+/// (`vpcmpeqd`) with each half's first owner (`vpshufd` of row 0), the four rows' results
+/// and-ed, and all eight columns equal (`vmovmskps`).
+///
+/// # Safety
+/// The CPU must support AVX2; `at + 8 ≤ wn` and `block.len() ≥ 4·wn`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn uniform_pair_avx2(block: &[u32], wn: usize, at: usize) -> bool {
+    use std::arch::x86_64::*;
+    debug_assert!(at + 8 <= wn && block.len() >= 4 * wn);
+    // Safety: rows `j < 4` are read at `j·wn + at .. j·wn + at + 8 ≤ 4·wn ≤ block.len()`.
+    let row =
+        |j: usize| unsafe { _mm256_loadu_si256(block.as_ptr().add(j * wn + at) as *const __m256i) };
+    let r0 = row(0);
+    let first = _mm256_shuffle_epi32::<0>(r0);
+    let eq = |r: __m256i| _mm256_cmpeq_epi32(r, first);
+    let all = _mm256_and_si256(
+        _mm256_and_si256(eq(r0), eq(row(1))),
+        _mm256_and_si256(eq(row(2)), eq(row(3))),
+    );
+    _mm256_movemask_ps(_mm256_castsi256_ps(all)) == 0xff
 }
 
 /// The samples of a pixel's `N × N` owners `rows` that `s` owns, as mask bits `j·N + i`:
