@@ -63,7 +63,8 @@ impl Grid<'_> {
         self.group::<N, false>(pix)
     }
 
-    /// [`Grid::group`] compiled with AVX2 (its masks by [`eq_bits_avx2`] at n = 4 and 8).
+    /// [`Grid::group`] compiled with AVX2 (its masks by [`eq_bits_avx2`] at n = 4 and 8, two
+    /// whole pixels a step by [`uniform_pair_avx2`] at n = 4).
     ///
     /// # Safety
     /// The CPU must support AVX2.
@@ -83,7 +84,8 @@ impl Grid<'_> {
     /// the other n a branch-free pass of xors does (which the constant `N` lets the compiler
     /// unroll; cheaper there than the compares one owner at a time). A pixel with several
     /// owners takes one pass of compares per distinct owner, at most `N²` passes (a bound:
-    /// a wrong mask gives wrong entries, never an endless loop).
+    /// a wrong mask gives wrong entries, never an endless loop). The AVX2 copy at n = 4 first
+    /// tests two pixels at once and steps over both if each has one owner (or none).
     #[inline(always)]
     fn group<const N: usize, const AVX2: bool>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn, width) = (self.zs, self.wn, self.width);
