@@ -413,7 +413,8 @@ fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32],
 /// through `black_box` so that a byte-uniform one (`u32::MAX`, 0) does not become a call of
 /// `memset`, which glibc makes a `rep stosb` for a tile's buffer: the same stores, but
 /// callgrind — the instruction counts of `benches/llvmpipe.md` — counts that one instruction
-/// a byte, the loop one per 32 bytes.
+/// a byte, the loop one per 32 bytes (on hardware both store about 32 bytes a cycle: this
+/// changes the count far more than the time).
 #[inline(always)]
 fn fill<T: Copy>(v: &mut Vec<T>, len: usize, value: T) {
     v.clear();
