@@ -90,7 +90,6 @@ impl Grid<'_> {
     fn group<const N: usize, const AVX2: bool>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         let (zs, wn, width) = (self.zs, self.wn, self.width);
         assert_eq!(wn, width * N, "a sample row of the grid is its pixel row's");
-        let full = full_mask(N as u32);
         for ly in 0..self.height {
             // The pixel row's N sample rows: sample (i, j) of pixel `lx` is
             // `block[j·wn + lx·N + i]`.
@@ -107,7 +106,7 @@ impl Grid<'_> {
                     // `(lx + 2)·4 ≤ width·4 = wn` and `block` holds 4 sample rows of `wn`.
                     if unsafe { uniform_pair_avx2(block, wn, lx * 4) } {
                         let (s0, s1) = (block[lx * 4], block[lx * 4 + 4]);
-                        let p = p0 + lx as u32;
+                        let (p, full) = (p0 + lx as u32, full_mask(4));
                         if s0 != u32::MAX {
                             pix.push((p, s0, full));
                         }
