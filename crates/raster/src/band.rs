@@ -415,18 +415,6 @@ fn outer_sample(dt: &DepthTri<'_>, sp: &Span, k: i64, edges: u8, zd: &mut [f32],
     }
 }
 
-/// Sets `v` to `len` copies of `value`, by the compiler's vector store loop. `value` passes
-/// through `black_box` so that a byte-uniform one (`u32::MAX`, 0) does not become a call of
-/// `memset`, which glibc makes a `rep stosb` for a tile's buffer: the same stores, but
-/// callgrind — the instruction counts of `benches/llvmpipe.md` — counts that one instruction
-/// a byte, the loop one per 32 bytes (on hardware both store about 32 bytes a cycle: this
-/// changes the count far more than the time).
-#[inline(always)]
-fn fill<T: Copy>(v: &mut Vec<T>, len: usize, value: T) {
-    v.clear();
-    v.resize(len, std::hint::black_box(value));
-}
-
 /// A key that orders samples by depth, smaller = nearer, without a division: `−1/depth`
 /// in perspective (the plane gives 1/depth), the depth itself in parallel projection.
 /// `None` at or behind the eye.
@@ -548,8 +536,10 @@ fn rasterise_tile_in<const AVX2: bool>(
     let persp = view.perspective;
     // Pass 1: the opaque depth buffer (of depth keys), over the band's sample grid.
     let wn = width as usize * n as usize;
-    fill(&mut scratch.zd, npix * nn, f32::INFINITY);
-    fill(&mut scratch.zs, npix * nn, u32::MAX);
+    scratch.zd.clear();
+    scratch.zd.resize(npix * nn, f32::INFINITY);
+    scratch.zs.clear();
+    scratch.zs.resize(npix * nn, u32::MAX);
     let kx = x0 as i64 * n as i64;
     let mut any_layer = false;
     for &ti in bin {
@@ -577,7 +567,8 @@ fn rasterise_tile_in<const AVX2: bool>(
     // Pass 2: layer surfaces keep every sample they cover in front of the opaque one.
     scratch.layer.clear();
     if any_layer {
-        fill(&mut scratch.acc, npix, 0);
+        scratch.acc.clear();
+        scratch.acc.resize(npix, 0);
         for &ti in bin {
             let surf = pieces[ti as usize].surf;
             if !layer_fig[setup.fig(surf) as usize] {
@@ -631,7 +622,8 @@ fn rasterise_tile_in<const AVX2: bool>(
     let BandFrags { start, frags, .. } = out;
     frags.clear();
     frags.reserve_exact(scratch.pix.len());
-    fill(start, npix + 1, 0);
+    start.clear();
+    start.resize(npix + 1, 0);
     for &(pix, _, _) in &scratch.pix {
         start[pix as usize + 1] += 1;
     }
