@@ -23,7 +23,10 @@
 
 use crate::band::{Frag, Raster, fragment, full_mask};
 use crate::bump::{V3, finite};
+#[cfg(target_arch = "x86_64")]
+use crate::lanes256;
 use crate::setup::{Setup, Surf};
+use crate::view::View;
 use glam::Vec3;
 use wide::f32x8;
 
@@ -280,33 +283,27 @@ impl Rows {
     }
 }
 
-/// Column `c` of the slots `idx` (`slots`' floats, [`COLS`] a slot).
+/// Column `c` of the slots `idx` (`slots`' floats, [`COLS`] a slot), for the baseline copy.
 #[inline(always)]
-fn column<const AVX2: bool>(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
-    #[cfg(target_arch = "x86_64")]
-    if AVX2 {
-        // Safety: `AVX2` is true only in `fragments_avx2` (the CPU has avx2); every index is
-        // a slot of `slots` (`Surfaces::slot`), so each gathered float is in `slots`.
-        return unsafe { gather(slots, idx, c) };
-    }
+fn column(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
     f32x8::from(std::array::from_fn::<f32, L, _>(|l| slots[idx[l]].f[c]))
 }
 
-/// [`column`] by one AVX2 gather.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn gather(slots: &[Slot], idx: &[usize; L], c: usize) -> f32x8 {
-    use std::arch::x86_64::{__m256, _mm256_i32gather_ps, _mm256_loadu_si256};
-    const STRIDE: usize = size_of::<Slot>() / 4;
-    let offs: [i32; L] = std::array::from_fn(|l| (idx[l] * STRIDE + c) as i32);
-    debug_assert!(idx.iter().all(|&i| i < slots.len()));
-    // Safety: the caller's (every offset is a float of `slots`).
-    let v = unsafe {
-        let o = _mm256_loadu_si256(offs.as_ptr().cast());
-        _mm256_i32gather_ps::<4>(slots.as_ptr().cast::<f32>(), o)
-    };
-    f32x8::from(unsafe { std::mem::transmute::<__m256, [f32; L]>(v) })
+/// What the lanes of one batch give: per lane whether it took no rare branch (bit `l` of
+/// `common`), the depth, P and N (`cols`: depth, p.x, p.y, p.z, n.x, n.y, n.z) and, with
+/// derivatives, dP/dx and dP/dy (`dcols`, else zero).
+struct Lanes {
+    common: u32,
+    cols: [[f32; L]; 7],
+    dcols: [[f32; L]; 6],
+}
+
+/// A batch's per-lane inputs: the surfaces' slots and the camera-plane point of each lane's
+/// centroid (`View::ray`'s `cx`, `cy`).
+struct Inputs {
+    idx: [usize; L],
+    rx: [f32; L],
+    ry: [f32; L],
 }
 
 /// One batch of at most [`L`] entries (a short batch repeats its last entry in the spare
@@ -326,29 +323,109 @@ fn batch<const AVX2: bool, const DERIVS: bool>(
     // Per lane: the surface's slot and the raster point of the centroid (f64, scalar), and
     // `View::ray`'s camera-plane coordinates of it (the same f64 operations, then f32).
     let (inv_ax, inv_ay) = (1.0 / view.ax, 1.0 / view.ay);
-    let mut idx = [0usize; L];
-    let (mut rx, mut ry) = ([0.0f32; L], [0.0f32; L]);
+    let mut inp = Inputs {
+        idx: [0usize; L],
+        rx: [0.0f32; L],
+        ry: [0.0f32; L],
+    };
     for l in 0..L {
         let (pix, surf, mask) = at(l);
-        idx[l] = cache.slot(cx.setup, surf, l, &idx[..l]);
+        inp.idx[l] = cache.slot(cx.setup, surf, l, &inp.idx[..l]);
         let (lx, ly) = rows.at(pix, width);
         let (sx, sy) = lines.centroid(x0 + lx, y0 + ly, mask);
-        rx[l] = ((sx - view.bx) * inv_ax) as f32;
-        ry[l] = ((view.by - sy) * inv_ay) as f32;
+        inp.rx[l] = ((sx - view.bx) * inv_ax) as f32;
+        inp.ry[l] = ((view.by - sy) * inv_ay) as f32;
     }
     let slots = &cache.slots[..];
+    #[cfg(target_arch = "x86_64")]
+    let out = if AVX2 {
+        // Safety: `AVX2` is true only in `fragments_avx2` (the CPU has avx2); every index is
+        // a slot of `slots` (`Surfaces::slot`).
+        unsafe { avx::lanes::<DERIVS>(lanes256::Avx2::assume(), view, diffs, slots, &inp) }
+    } else {
+        lanes::<DERIVS>(view, diffs, slots, &inp)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let out = lanes::<DERIVS>(view, diffs, slots, &inp);
+    let Lanes {
+        common,
+        cols,
+        dcols,
+    } = out;
+    let idx = &inp.idx;
+    let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
+    let dv = |l: usize, c: usize| {
+        if DERIVS {
+            Vec3::new(dcols[c][l], dcols[c + 1][l], dcols[c + 2][l])
+        } else {
+            Vec3::ZERO
+        }
+    };
+    let nn = (n * n) as f32;
+    for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
+        if common >> l & 1 == 0 {
+            let (px, py) = (x0 + pix % width, y0 + pix / width);
+            // The lane's slot holds its surface until the batch is done.
+            frags.push(fragment(
+                cx,
+                diffs,
+                px,
+                py,
+                surf,
+                mask,
+                &slots[idx[l]].surf(),
+            ));
+            continue;
+        }
+        let nrm = v(l, 4);
+        let s = &slots[idx[l]];
+        frags.push(Frag {
+            surf,
+            fig: s.fig,
+            face: s.face,
+            mask,
+            coverage: mask.count_ones() as f32 / nn,
+            depth: cols[0][l],
+            p: v(l, 1),
+            n: nrm,
+            ns: nrm,
+            dpdx: dv(l, 0),
+            dpdy: dv(l, 3),
+            t: Vec3::ZERO,
+            color: Vec3::ZERO,
+            w: 0.0,
+            nexp: 0.0,
+            tmin: 0.0,
+            tmax: 0.0,
+            m: 0.0,
+            trans: false,
+            lit: Vec3::ZERO,
+        });
+    }
+}
+
+/// The lanes of one batch in `wide::f32x8` (the baseline copy, and the reference of
+/// `avx::lanes`): `band::fragment`'s operations in its order.
+#[inline(always)]
+fn lanes<const DERIVS: bool>(
+    view: &View,
+    diffs: (Vec3, Vec3, Vec3, Vec3),
+    slots: &[Slot],
+    inp: &Inputs,
+) -> Lanes {
+    let idx = &inp.idx;
     let v3 = |k: usize| V3 {
-        x: column::<AVX2>(slots, &idx, 3 * k),
-        y: column::<AVX2>(slots, &idx, 3 * k + 1),
-        z: column::<AVX2>(slots, &idx, 3 * k + 2),
+        x: column(slots, idx, 3 * k),
+        y: column(slots, idx, 3 * k + 1),
+        z: column(slots, idx, 3 * k + 2),
     };
     let (ng, p0, e1, e2) = (v3(0), v3(1), v3(2), v3(3));
     let (n0, n1, n2) = (v3(4), v3(5), v3(6));
-    let plane_d = column::<AVX2>(slots, &idx, PLANE_D);
-    let [d00, d01, d11, inv_den] = std::array::from_fn(|k| column::<AVX2>(slots, &idx, TERMS + k));
+    let plane_d = column(slots, idx, PLANE_D);
+    let [d00, d01, d11, inv_den] = std::array::from_fn(|k| column(slots, idx, TERMS + k));
     // `View::ray`: `forward + right·cx + up·cy` (perspective, from the eye) or the eye moved
     // by `right·cx + up·cy` (parallel, along `forward`).
-    let (rx, ry) = (f32x8::from(rx), f32x8::from(ry));
+    let (rx, ry) = (f32x8::from(inp.rx), f32x8::from(inp.ry));
     let (fwd, right, up) = (
         V3::splat(view.forward),
         V3::splat(view.right),
@@ -435,63 +512,130 @@ fn batch<const AVX2: bool, const DERIVS: bool>(
     let nrm = V3::select(nrm.dot(ng_f).simd_lt(f32x8::splat(-0.999)), ng_f, nrm);
     let depth = p.sub(eye).dot(V3::splat(view.forward));
 
-    let common = common.to_array();
-    // The lanes' results as columns (one store each), read back fragment by fragment.
-    let cols: [[f32; L]; 7] = [depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z].map(f32x8::to_array);
-    let v = |l: usize, c: usize| Vec3::new(cols[c][l], cols[c + 1][l], cols[c + 2][l]);
-    // Without derivatives these are never read: the zero columns are not stored.
-    let dcols: [[f32; L]; 6] = if DERIVS {
-        [dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z].map(f32x8::to_array)
-    } else {
-        [[0.0; L]; 6]
-    };
-    let dv = |l: usize, c: usize| {
-        if DERIVS {
-            Vec3::new(dcols[c][l], dcols[c + 1][l], dcols[c + 2][l])
+    Lanes {
+        common: common.to_bitmask(),
+        // The lanes' results as columns (one store each), read back fragment by fragment.
+        cols: [depth, p.x, p.y, p.z, nrm.x, nrm.y, nrm.z].map(f32x8::to_array),
+        // Without derivatives these are never read: the zero columns are not stored.
+        dcols: if DERIVS {
+            [dpdx.x, dpdx.y, dpdx.z, dpdy.x, dpdy.y, dpdy.z].map(f32x8::to_array)
         } else {
-            Vec3::ZERO
+            [[0.0; L]; 6]
+        },
+    }
+}
+
+/// [`lanes`] on 256-bit registers, for the AVX2 copy.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{COLS, Inputs, L, Lanes, PLANE_D, Slot, TERMS};
+    use crate::lanes256::{Avx2, W3, finite};
+    use crate::view::View;
+    use glam::Vec3;
+
+    /// [`super::lanes`], each `f32x8` operation the one AVX instruction that is its IEEE
+    /// operation (see lanes256.rs), in the same order; the surfaces' columns by gathers.
+    ///
+    /// # Safety
+    /// Every index of `inp.idx` is a slot of `slots`.
+    #[inline(always)]
+    pub(super) unsafe fn lanes<const DERIVS: bool>(
+        k: Avx2,
+        view: &View,
+        diffs: (Vec3, Vec3, Vec3, Vec3),
+        slots: &[Slot],
+        inp: &Inputs,
+    ) -> Lanes {
+        const STRIDE: usize = size_of::<Slot>() / 4;
+        const { assert!(STRIDE * (super::SLOTS + L) < i32::MAX as usize && COLS < STRIDE) };
+        debug_assert!(inp.idx.iter().all(|&i| i < slots.len()));
+        let offs = k.offsets(&std::array::from_fn(|l| (inp.idx[l] * STRIDE) as i32));
+        let base = slots.as_ptr().cast::<f32>();
+        // Safety: the caller's (every offset is a slot of `slots`, `c` a float of it).
+        let column = |c: usize| unsafe { k.gather(base.add(c), offs) };
+        let v3 = |c: usize| W3 {
+            x: column(3 * c),
+            y: column(3 * c + 1),
+            z: column(3 * c + 2),
+        };
+        let (ng, p0, e1, e2) = (v3(0), v3(1), v3(2), v3(3));
+        let (n0, n1, n2) = (v3(4), v3(5), v3(6));
+        let plane_d = column(PLANE_D);
+        let [d00, d01, d11, inv_den] = std::array::from_fn(|c| column(TERMS + c));
+        let (rx, ry) = (k.load(&inp.rx), k.load(&inp.ry));
+        let (fwd, right, up) = (k.w3(view.forward), k.w3(view.right), k.w3(view.up));
+        let (o, dir) = if view.perspective {
+            (k.w3(view.eye), fwd.add(right.scale(rx)).add(up.scale(ry)))
+        } else {
+            (k.w3(view.eye).add(right.scale(rx)).add(up.scale(ry)), fwd)
+        };
+        let (zero, one) = (k.zero(), k.splat(1.0));
+
+        let ndir = ng.dot(dir);
+        let t = (plane_d - ng.dot(o)) / ndir;
+        let mut common = finite(t) & ndir.abs().simd_gt(k.splat(1e-12));
+        let p = o.add(dir.scale(t));
+
+        let q = p.sub(p0);
+        let (d20, d21) = (q.dot(e1), q.dot(e2));
+        let b1 = (d11 * d20 - d01 * d21) * inv_den;
+        let b2 = (d00 * d21 - d01 * d20) * inv_den;
+        let b0 = one - b1 - b2;
+        common = common
+            & finite(b0)
+            & finite(b1)
+            & finite(b2)
+            & b0.simd_ge(zero)
+            & b1.simd_ge(zero)
+            & b2.simd_ge(zero)
+            & finite(p.x)
+            & finite(p.y)
+            & finite(p.z);
+
+        let eye = k.w3(view.eye);
+        let to_eye = eye.sub(p);
+        let mut dcols = [[0.0; L]; 6];
+        if DERIVS {
+            let (dox, ddx, doy, ddy) = diffs;
+            let (dox, ddx, doy, ddy) = (k.w3(dox), k.w3(ddx), k.w3(doy), k.w3(ddy));
+            let dtdx = -(ng.dot(dox) + t * ng.dot(ddx)) / ndir;
+            let dtdy = -(ng.dot(doy) + t * ng.dot(ddy)) / ndir;
+            let dpdx = dox.add(ddx.scale(t)).add(dir.scale(dtdx));
+            let dpdy = doy.add(ddy.scale(t)).add(dir.scale(dtdy));
+            // `wide`'s `max` with a right operand that is not NaN.
+            let limit2 = k.splat(1e12) * to_eye.dot(to_eye).max_not_nan(one);
+            for d in [dpdx, dpdy] {
+                common =
+                    common & finite(d.x) & finite(d.y) & finite(d.z) & d.dot(d).simd_le(limit2);
+            }
+            let [[a, b, c], [d, e, f]] = [dpdx.to_arrays(), dpdy.to_arrays()];
+            dcols = [a, b, c, d, e, f];
         }
-    };
-    let nn = (n * n) as f32;
-    for (l, &(pix, surf, mask)) in chunk.iter().enumerate() {
-        if common[l] == 0.0 {
-            let (px, py) = (x0 + pix % width, y0 + pix / width);
-            // The lane's slot holds its surface until the batch is done.
-            frags.push(fragment(
-                cx,
-                diffs,
-                px,
-                py,
-                surf,
-                mask,
-                &slots[idx[l]].surf(),
-            ));
-            continue;
+
+        let ni = n0.scale(b0).add(n1.scale(b1)).add(n2.scale(b2));
+        let back = k.w3(-view.forward);
+        let te = if view.perspective {
+            let rcp = one / to_eye.dot(to_eye).sqrt();
+            let ok = finite(rcp) & rcp.simd_gt(zero);
+            W3::select(ok, to_eye.scale(rcp), back)
+        } else {
+            back
+        };
+        let side = ng.dot(te).simd_lt(zero).select(k.splat(-1.0), one);
+        let ng_f = ng.scale(side);
+        let nis = ni.scale(side);
+        let rcp = one / nis.dot(nis).sqrt();
+        let ok = finite(rcp) & rcp.simd_gt(zero);
+        let nrm = W3::select(ok, nis.scale(rcp), ng_f);
+        let nrm = W3::select(nrm.dot(ng_f).simd_lt(k.splat(-0.999)), ng_f, nrm);
+        let depth = p.sub(eye).dot(k.w3(view.forward));
+
+        let ([px, py, pz], [nx, ny, nz]) = (p.to_arrays(), nrm.to_arrays());
+        Lanes {
+            common: common.bitmask(),
+            cols: [depth.to_array(), px, py, pz, nx, ny, nz],
+            dcols,
         }
-        let nrm = v(l, 4);
-        let s = &slots[idx[l]];
-        frags.push(Frag {
-            surf,
-            fig: s.fig,
-            face: s.face,
-            mask,
-            coverage: mask.count_ones() as f32 / nn,
-            depth: cols[0][l],
-            p: v(l, 1),
-            n: nrm,
-            ns: nrm,
-            dpdx: dv(l, 0),
-            dpdy: dv(l, 3),
-            t: Vec3::ZERO,
-            color: Vec3::ZERO,
-            w: 0.0,
-            nexp: 0.0,
-            tmin: 0.0,
-            tmax: 0.0,
-            m: 0.0,
-            trans: false,
-            lit: Vec3::ZERO,
-        });
     }
 }
 
@@ -623,6 +767,110 @@ mod tests {
         }
         // Both paths taken: lanes (without derivatives) and the scalar function.
         assert!(zero > 0 && scalar > 0, "{zero} lanes, {scalar} scalar");
+    }
+
+    /// A vector of [`testing::value`]s.
+    #[cfg(target_arch = "x86_64")]
+    fn wild3(r: &mut impl FnMut() -> u64, wild: f64, scale: f32) -> Vec3 {
+        use crate::lanes256::testing::value;
+        Vec3::new(
+            value(r, wild, scale),
+            value(r, wild, scale),
+            value(r, wild, scale),
+        )
+    }
+
+    /// The AVX2 copy's lanes against the baseline copy's, bit for bit (every NaN as one: see
+    /// `lanes256::testing::nan_bits`), every output of every lane (also of the lanes that the
+    /// scalar path recomputes, and the mask saying which):
+    /// real surfaces and rays through their centroids, then with a share of their floats,
+    /// the rays, the view and its differentials replaced by NaN, ±∞, ±0, subnormals, huge
+    /// values and random bits; perspective and parallel views, with and without derivatives.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lanes_are_the_baseline_lanes() {
+        use crate::lanes256::testing::{has_avx2, nan_bits, value};
+        if !has_avx2() {
+            return;
+        }
+        type Diffs = (Vec3, Vec3, Vec3, Vec3);
+        #[target_feature(enable = "avx2,fma,popcnt")]
+        unsafe fn avx2<const D: bool>(v: &View, d: Diffs, s: &[Slot], inp: &Inputs) -> Lanes {
+            // Safety: the test runs only on a CPU with AVX2; every index is a slot of `s`.
+            unsafe { avx::lanes::<D>(lanes256::Avx2::assume(), v, d, s, inp) }
+        }
+        let (w, h) = (64, 48);
+        let scene = sphere_scene(w, h, 1);
+        let views = [
+            View::new(&scene.camera, w, h).unwrap(),
+            View::new(&pixel_camera(w, h), w, h).unwrap(),
+        ];
+        let setups =
+            views.map(|v| setup::build(&scene, &v, Region::full(w, h), setup::BAND_ROWS, 1));
+        let nsurf = setups[0].surfs.len() as u64;
+        let mut r = crate::tests::xorshift(0x1234_5678_9abc_def1);
+        let mut cache = Surfaces::default();
+        let (mut common, mut rare) = (0u32, 0u32);
+        for case in 0..20_000 {
+            let wild = [0.0, 0.0, 0.01, 0.3][case % 4];
+            let (mut view, setup) = (views[case / 4 % 2], &setups[case / 4 % 2]);
+            for k in 0..cache.slots.len() {
+                cache.fill(setup, (r() % nsurf) as u32, k);
+                for f in cache.slots[k].f.iter_mut() {
+                    if wild > 0.0 && r().is_multiple_of(8) {
+                        *f = value(&mut r, 1.0, 100.0);
+                    }
+                }
+            }
+            let idx: [usize; L] =
+                std::array::from_fn(|_| (r() % cache.slots.len() as u64) as usize);
+            // Each lane's ray through its surface's centroid, moved by up to a few pixels.
+            let (mut rx, mut ry) = ([0.0f32; L], [0.0f32; L]);
+            for l in 0..L {
+                let (s, _) = cache.slots[idx[l]].surf();
+                let c = view.raster_from_camera(view.camera_from_world(s.centroid()));
+                let (sx, sy) = (c.x + value(&mut r, 0.0, 3.0) as f64, c.y);
+                rx[l] = ((sx - view.bx) * (1.0 / view.ax)) as f32;
+                ry[l] = ((view.by - sy) * (1.0 / view.ay)) as f32;
+                if wild > 0.0 && r().is_multiple_of(4) {
+                    (rx[l], ry[l]) = (value(&mut r, wild, 2.0), value(&mut r, wild, 2.0));
+                }
+            }
+            let mut diffs = view.ray_differentials();
+            if wild > 0.0 && r().is_multiple_of(4) {
+                view.eye = wild3(&mut r, wild, 200.0);
+                view.forward = wild3(&mut r, wild, 1.0);
+                diffs.1 = wild3(&mut r, wild, 0.1);
+                diffs.2 = wild3(&mut r, wild, 0.1);
+            }
+            let inp = Inputs { idx, rx, ry };
+            let bits = |o: &Lanes| {
+                let f =
+                    |c: &[[f32; L]]| c.iter().flatten().map(|&v| nan_bits(v)).collect::<Vec<_>>();
+                (o.common, f(&o.cols), f(&o.dcols))
+            };
+            let slots = &cache.slots[..];
+            let (want, want_nd) = (
+                lanes::<true>(&view, diffs, slots, &inp),
+                lanes::<false>(&view, diffs, slots, &inp),
+            );
+            // Safety: every index is a slot.
+            let (got, got_nd) = unsafe {
+                (
+                    avx2::<true>(&view, diffs, slots, &inp),
+                    avx2::<false>(&view, diffs, slots, &inp),
+                )
+            };
+            assert_eq!(bits(&got), bits(&want), "case {case}");
+            assert_eq!(bits(&got_nd), bits(&want_nd), "case {case}, no derivatives");
+            common += want.common.count_ones();
+            rare += L as u32 - want.common.count_ones();
+        }
+        // Both kinds of lanes, many of each.
+        assert!(
+            common > 20_000 && rare > 20_000,
+            "{common} common, {rare} rare"
+        );
     }
 
     /// The centroid by counts is `band::centroid`, bit for bit: every mask for n ≤ 4,

@@ -80,6 +80,7 @@ pub use memory::{HARD_MEMORY_LIMIT, estimate_memory, estimate_render_memory};
 mod attrs;
 mod band;
 mod bump;
+mod lanes256;
 mod passes;
 mod pick;
 pub mod schedule;
