@@ -341,6 +341,20 @@ mod avx {
         (i.to_arrays(), scalar.bitmask())
     }
 
+    /// `TexMap::tex_coord`'s `wrap` of one coordinate (a function, not a closure: a closure
+    /// here was compiled without AVX, and its intrinsics were calls).
+    #[inline(always)]
+    fn wrap(k: Avx2, v: F8) -> F8 {
+        let (zero, one) = (k.zero(), k.splat(1.0));
+        let kept = v.simd_lt(zero).select(zero, v.simd_gt(one).select(one, v));
+        let inside = v.simd_ge(k.splat(-FACE_TOLERANCE)) & v.simd_le(k.splat(1.0 + FACE_TOLERANCE));
+        if inside.bitmask() == 0xff {
+            return kept;
+        }
+        let frac = v - v.floor();
+        inside.select(kept, finite(v).select(frac, zero))
+    }
+
     /// bump.rs's `TexMap` (the texture space's map from world points to t) on 256-bit
     /// registers.
     pub(super) struct TexMap {
@@ -381,21 +395,10 @@ mod avx {
                 .add(b.scale(p.y))
                 .add(c.scale(p.z))
                 .add(self.translation);
-            let (zero, one) = (k.zero(), k.splat(1.0));
-            let wrap = |v: F8| {
-                let kept = v.simd_lt(zero).select(zero, v.simd_gt(one).select(one, v));
-                let inside =
-                    v.simd_ge(k.splat(-FACE_TOLERANCE)) & v.simd_le(k.splat(1.0 + FACE_TOLERANCE));
-                if inside.bitmask() == 0xff {
-                    return kept;
-                }
-                let frac = v - v.floor();
-                inside.select(kept, finite(v).select(frac, zero))
-            };
             let t = W3 {
-                x: wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
-                y: wrap((q.y.abs() - self.min.y) * self.inv_extent.y),
-                z: wrap((q.z.abs() - self.min.z) * self.inv_extent.z),
+                x: wrap(k, (q.x.abs() - self.min.x) * self.inv_extent.x),
+                y: wrap(k, (q.y.abs() - self.min.y) * self.inv_extent.y),
+                z: wrap(k, (q.z.abs() - self.min.z) * self.inv_extent.z),
             };
             let [x, y, z] = t.to_arrays();
             for (l, f) in chunk.iter_mut().enumerate() {
