@@ -1,6 +1,10 @@
 //! Fragment attributes eight at a time: the ray–plane point, dP/dx, dP/dy, the barycentric
-//! normal and the depth of a tile's fragments, in `wide::f32x8` lanes. Knows nothing about
-//! sampling (the entries come grouped from `band`) nor about shading.
+//! normal and the depth of a tile's fragments, in `wide::f32x8` lanes (the baseline copy,
+//! [`lanes`]) or, in the AVX2 copy, the same operations on 256-bit registers (`avx::lanes`,
+//! on lanes256.rs's `F8`: `wide` is two SSE halves there, about a quarter of its
+//! instructions register moves; tested against the baseline lanes on random and extreme
+//! inputs). Knows nothing about sampling (the entries come grouped from `band`) nor about
+//! shading.
 //!
 //! **Same bits as the scalar [`band::fragment`](crate::band::fragment).** Every lane runs the
 //! scalar code's IEEE operations in its order (glam's `Vec3` is scalar: `dot` is
