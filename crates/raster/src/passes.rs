@@ -4,12 +4,18 @@
 
 use crate::band::{BandFrags, Frag, Raster, full_mask};
 use crate::bump::{TexMap, V3};
+#[cfg(target_arch = "x86_64")]
+use crate::lanes256::Avx2;
 use crate::setup::depth_at;
 use crate::view::View;
 use crate::{Aov, RenderError};
 use glam::Vec3;
 use soltex_scene::{Refl, Scene, TextureFns};
 use wide::f32x8;
+
+/// The AVX2 copies of `lit8` and of the material pass's t, on 256-bit registers.
+#[cfg(target_arch = "x86_64")]
+mod avx;
 
 /// Initial material of every fragment: the figure's colour, the face's W and n, the figure's
 /// transparency parameters, and (`with_t`: when a later pass reads it, the texture pass or a
@@ -22,19 +28,24 @@ pub fn material(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t
         // Safety: the CPU supports avx2 (checked just above).
         return unsafe { material_avx2(scene, frags, transparency_on, with_t) };
     }
-    material_in(scene, frags, transparency_on, with_t)
+    material_in::<false>(scene, frags, transparency_on, with_t)
 }
 
 /// [`material`] compiled with AVX2 (the same operations: t's lanes compare, multiply and
-/// floor, all exact or correctly rounded in either copy).
+/// floor, all exact or correctly rounded in either copy; on 256-bit registers, `avx::TexMap`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn material_avx2(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
-    material_in(scene, frags, transparency_on, with_t)
+    material_in::<true>(scene, frags, transparency_on, with_t)
 }
 
 #[inline(always)]
-fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t: bool) {
+fn material_in<const AVX2: bool>(
+    scene: &Scene,
+    frags: &mut [Frag],
+    transparency_on: bool,
+    with_t: bool,
+) {
     for f in frags.iter_mut() {
         let fig = &scene.figures[f.fig as usize];
         f.color = fig.color;
@@ -68,6 +79,8 @@ fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t:
     // t eight fragments at a time where eight in a row belong to one textured figure (the
     // same bits as `tex_coord`, see `TexMap::tex_coord`), else one by one.
     let mut map: Option<(u32, TexMap)> = None;
+    #[cfg(target_arch = "x86_64")]
+    let mut map256: Option<(u32, avx::TexMap)> = None;
     for chunk in frags.chunks_mut(8) {
         let fig = chunk[0].fig;
         let ts = scene.figures[fig as usize].texture.as_ref();
@@ -79,6 +92,17 @@ fn material_in(scene: &Scene, frags: &mut [Frag], transparency_on: bool, with_t:
             }
             continue;
         };
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            if map256.as_ref().is_none_or(|m| m.0 != fig) {
+                // Safety: `AVX2` is true only in `material_avx2` (the CPU has avx2).
+                map256 = Some((fig, avx::TexMap::new(unsafe { Avx2::assume() }, ts)));
+            }
+            if let Some((_, m)) = &map256 {
+                m.tex_coords(chunk);
+            }
+            continue;
+        }
         if map.as_ref().is_none_or(|m| m.0 != fig) {
             map = Some((fig, TexMap::new(ts)));
         }
@@ -99,19 +123,19 @@ pub fn lighting(scene: &Scene, view: &View, frags: &mut [Frag]) {
         // Safety: the CPU supports avx2 (checked just above).
         return unsafe { lighting_avx2(scene, view, frags) };
     }
-    lighting_in(scene, view, frags)
+    lighting_in::<false>(scene, view, frags)
 }
 
-/// [`lighting`] compiled with AVX2: the same lane operations in three-operand form (Rust
-/// fuses no multiply and add by itself); the scalar [`lit`] is one copy for both.
+/// [`lighting`] compiled with AVX2: the same lane operations on 256-bit registers
+/// ([`avx::lit8`]); the scalar [`lit`] is one copy for both.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn lighting_avx2(scene: &Scene, view: &View, frags: &mut [Frag]) {
-    lighting_in(scene, view, frags)
+    lighting_in::<true>(scene, view, frags)
 }
 
 #[inline(always)]
-fn lighting_in(scene: &Scene, view: &View, frags: &mut [Frag]) {
+fn lighting_in<const AVX2: bool>(scene: &Scene, view: &View, frags: &mut [Frag]) {
     let lights: Vec<(Vec3, Vec3)> = scene
         .lights
         .iter()
@@ -122,7 +146,16 @@ fn lighting_in(scene: &Scene, view: &View, frags: &mut [Frag]) {
         .collect();
     let mut chunks = frags.chunks_exact_mut(8);
     for chunk in &mut chunks {
-        lit8(scene, view, &lights, chunk);
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // Safety: `AVX2` is true only in `lighting_avx2` (the CPU has avx2).
+            let k = unsafe { Avx2::assume() };
+            let lanes = avx::lit8(k, scene, view, &lights, chunk);
+            store_lit8(scene, view, &lights, chunk, lanes);
+            continue;
+        }
+        let lanes = lit8(scene, view, &lights, chunk);
+        store_lit8(scene, view, &lights, chunk, lanes);
     }
     for f in chunks.into_remainder() {
         f.lit = lit(scene, view, &lights, f);
@@ -149,12 +182,35 @@ fn lit(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], f: &Frag) -> Vec3 {
     i
 }
 
+/// What [`lit8`] gives for eight fragments: the colours (x, y, z columns) and, bit `l`,
+/// the lanes that [`lit`] computes instead.
+type Lit8 = ([[f32; 8]; 3], u32);
+
+/// Writes a chunk's colours: the lanes', or [`lit`]'s for the lanes it must compute.
+#[inline(always)]
+fn store_lit8(
+    scene: &Scene,
+    view: &View,
+    lights: &[(Vec3, Vec3)],
+    chunk: &mut [Frag],
+    lanes: Lit8,
+) {
+    let ([x, y, z], scalar) = lanes;
+    for (k, f) in chunk.iter_mut().enumerate() {
+        f.lit = if scalar >> k & 1 != 0 {
+            lit(scene, view, lights, f)
+        } else {
+            Vec3::new(x[k], y[k], z[k])
+        };
+    }
+}
+
 /// [`lit`] of eight fragments in lanes, the same operations in the same order (so the same
 /// bits; `powf` stays the library's, per lane). A lane where `max(0, N·L)` or `max(0, N·M)`
 /// meets a zero or a NaN (where `f32::max`'s choice of zero sign is the compiler's) is
-/// computed by [`lit`] instead.
+/// to be computed by [`lit`] instead (the mask returned).
 #[inline(always)]
-fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag]) {
+fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &[Frag]) -> Lit8 {
     let zero = f32x8::ZERO;
     let idx: [usize; 8] = std::array::from_fn(|l| l);
     let c = V3::gather(chunk, &idx, |f| f.color);
@@ -194,14 +250,7 @@ fn lit8(scene: &Scene, view: &View, lights: &[(Vec3, Vec3)], chunk: &mut [Frag])
             i = V3::select(on, i.add(lc.scale(w).scale(pw)), i);
         }
     }
-    let scalar = scalar.to_array();
-    for (k, f) in chunk.iter_mut().enumerate() {
-        f.lit = if scalar[k] != 0.0 {
-            lit(scene, view, lights, f)
-        } else {
-            i.lane(k)
-        };
-    }
+    ([i.x, i.y, i.z].map(f32x8::to_array), scalar.to_bitmask())
 }
 
 /// `FOG(point, eye, colour)` over every fragment of the band, one batch (SPEC §7.5).
