@@ -177,6 +177,23 @@ fn wrap<const ROUND: bool>(v: f32x8) -> f32x8 {
     inside.select(kept(), fin.select(frac, f32x8::ZERO))
 }
 
+/// `texture::wrap` on eight lanes with `f32::clamp`'s comparisons (−0 stays −0), for
+/// [`TexMap::tex_coord`]. A function, not a closure: a closure is compiled on its own, without
+/// the AVX2 copy's features.
+#[inline(always)]
+fn clamp_wrap(v: f32x8) -> f32x8 {
+    let kept = v
+        .simd_lt(f32x8::ZERO)
+        .select(f32x8::ZERO, v.simd_gt(f32x8::ONE).select(f32x8::ONE, v));
+    let inside =
+        v.simd_ge(f32x8::splat(-FACE_TOLERANCE)) & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
+    if inside.all() {
+        return kept;
+    }
+    let frac = v - lanes::floor_in::<false>(v);
+    inside.select(kept, finite(v).select(frac, f32x8::ZERO))
+}
+
 /// The texture space's map from world points to texture coordinates, in lanes.
 pub(crate) struct TexMap {
     cols: [V3; 3],
@@ -184,6 +201,9 @@ pub(crate) struct TexMap {
     min: V3,
     /// 1 / extent, per axis (as `texture::tex_coord_init` multiplies).
     inv_extent: V3,
+    /// The CPU has AVX2: [`TexMap::tex_coord`] runs bump/avx.rs's copy.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    avx2: bool,
 }
 
 impl TexMap {
@@ -198,6 +218,7 @@ impl TexMap {
             translation: V3::splat(m.translation.into()),
             min: V3::splat(ts.min),
             inv_extent: V3::splat(ts.extent.recip()),
+            avx2: lanes::Isa::avx2(),
         }
     }
 
@@ -214,25 +235,28 @@ impl TexMap {
     /// `texture::tex_coord` of eight world points, the same bits (signed zeros included):
     /// glam's affine map `((a·x + b·y) + c·z) + t`, then `wrap` with `f32::clamp`'s
     /// comparisons (the bump step's [`wrap`] may turn −0 into +0, which its heights ignore).
+    /// On a CPU with AVX2, bump/avx.rs's copy on 256-bit registers (the same operations;
+    /// inlined into the AVX2 copy of the material pass, its one caller), else
+    /// [`TexMap::tex_coord_wide`].
     #[inline(always)]
     pub(crate) fn tex_coord(&self, p: V3) -> V3 {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // Safety: `avx2` is set only on a CPU with AVX2 (`TexMap::new`).
+            return unsafe { avx::tex_coord(self, p) };
+        }
+        self.tex_coord_wide(p)
+    }
+
+    /// [`TexMap::tex_coord`] in `wide`'s lanes (the baseline copy, and the AVX2 copy's
+    /// reference in the tests).
+    #[inline(always)]
+    fn tex_coord_wide(&self, p: V3) -> V3 {
         let q = self.point(p);
-        let wrap = |v: f32x8| {
-            let kept = v
-                .simd_lt(f32x8::ZERO)
-                .select(f32x8::ZERO, v.simd_gt(f32x8::ONE).select(f32x8::ONE, v));
-            let inside = v.simd_ge(f32x8::splat(-FACE_TOLERANCE))
-                & v.simd_le(f32x8::splat(1.0 + FACE_TOLERANCE));
-            if inside.all() {
-                return kept;
-            }
-            let frac = v - lanes::floor_in::<false>(v);
-            inside.select(kept, finite(v).select(frac, f32x8::ZERO))
-        };
         V3 {
-            x: wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
-            y: wrap((q.y.abs() - self.min.y) * self.inv_extent.y),
-            z: wrap((q.z.abs() - self.min.z) * self.inv_extent.z),
+            x: clamp_wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
+            y: clamp_wrap((q.y.abs() - self.min.y) * self.inv_extent.y),
+            z: clamp_wrap((q.z.abs() - self.min.z) * self.inv_extent.z),
         }
     }
 
@@ -896,9 +920,10 @@ mod tests {
         }
     }
 
-    /// The material pass's t in lanes is `tex_coord`, bit for bit: ordinary points, points on
-    /// and just outside the box's faces, far outside it, non-finite ones, and coordinates that
-    /// underflow to −0 (a huge extent).
+    /// The material pass's t in lanes is `tex_coord`, bit for bit, in both copies (`wide`'s
+    /// and bump/avx.rs's): ordinary points, points on and just outside the box's faces, far
+    /// outside it, non-finite ones, coordinates that underflow to −0 (a huge extent), and a
+    /// chunk wholly inside the box.
     #[test]
     fn lane_tex_coord_is_the_scalar_one() {
         let mut spaces = vec![space()];
@@ -920,8 +945,19 @@ mod tests {
             Vec3::new(20.0, 5.0, 40.0002),
             Vec3::new(1e-30, -0.99999, 3.0001),
         ]);
-        for ts in &spaces {
-            let map = TexMap::new(ts);
+        // A chunk wholly inside the first box (the wraps' fast path).
+        let ts0 = space();
+        let centre = ts0
+            .init_from_world
+            .inverse()
+            .transform_point3(ts0.min + ts0.extent * 0.5);
+        pts.extend((0..L).map(|l| centre + Vec3::new(l as f32, -(l as f32), 0.5 * l as f32)));
+        for (ts, avx2) in spaces.iter().flat_map(|ts| [(ts, false), (ts, true)]) {
+            if avx2 && !lanes::Isa::avx2() {
+                continue; // No AVX2 copy to test on this CPU.
+            }
+            let mut map = TexMap::new(ts);
+            map.avx2 = avx2;
             for c in pts.chunks(L) {
                 let idx: [usize; L] = std::array::from_fn(|l| l.min(c.len() - 1));
                 let lanes = V3::gather(
@@ -937,7 +973,7 @@ mod tests {
                 let t = map.tex_coord(lanes);
                 for (l, &p) in c.iter().enumerate() {
                     let (a, b) = (t.lane(l).to_array(), tex_coord(ts, p).to_array());
-                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?}");
+                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?} {avx2}");
                 }
             }
         }

@@ -318,7 +318,7 @@ pub(crate) struct HasTables {
     pub(crate) z: [f32; 32],
 }
 
-const fn has_tables() -> HasTables {
+pub(crate) const fn has_tables() -> HasTables {
     let mut t = HasTables {
         x: [0.0; 32],
         y: [0.0; 32],
@@ -335,7 +335,7 @@ const fn has_tables() -> HasTables {
     t
 }
 
-/// The tables (also read by simd256.rs's Hasard).
+/// The tables (simd256.rs's Hasard reads a padded copy, built from `has_tables`).
 pub(crate) static HAS_T: HasTables = has_tables();
 
 /// Cell of one scaled coordinate: (cell number mod 32 as i32, fraction). Non-finite input gives

@@ -37,18 +37,68 @@ pub unsafe fn sin_cos_chunks_avx2<const COS: bool>(src: *const f32x8, dst: *mut 
 
 /// `wide`'s `f32x8::sin_cos` (1.7, Agner Fog's `vectormath_trig.h`, the SSE2 code path),
 /// returning the sine, or the cosine when `COS`.
+///
+/// A chunk whose eight |v| are all below 2²⁴ (finite, not NaN: the usual case) takes a
+/// shorter path with the same bits: there the quadrant t = |v|·2/π < 2²⁴ converts exactly,
+/// so the out-of-range blends (`big`, NaN, ≥ 2³¹, more than 2²⁵ quadrants, v not finite)
+/// all keep their first operand and are left out.
 #[target_feature(enable = "avx2")]
 #[inline]
 fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
     let c = _mm256_set1_ps;
     let ci = _mm256_set1_epi32;
     let mul = |a, b| _mm256_mul_ps(a, b);
-    let add = |a, b| _mm256_add_ps(a, b);
-    let sub = |a, b| _mm256_sub_ps(a, b);
     let f = _mm256_castsi256_ps;
     let i = _mm256_castps_si256;
     // `m.select(a, b)` for masks of whole lanes.
     let sel = |m, a, b| _mm256_blendv_ps(b, a, m);
+    let two_over_pi = 2.0 / core::f32::consts::PI;
+    let xa = _mm256_and_ps(v, f(ci(i32::MAX)));
+    // Ordered: false for NaN.
+    let small = _mm256_cmp_ps::<_CMP_LT_OQ>(xa, c(16_777_216.0));
+    if _mm256_movemask_ps(small) == 0xFF {
+        // |t| < 2²⁴: the conversion rounds t to the nearest integer exactly as below, and
+        // converting it back is exact, so y and q are the general path's.
+        let ti = _mm256_cvtps_epi32(mul(xa, c(two_over_pi)));
+        let (s, co) = sin_cos_poly(xa, _mm256_cvtepi32_ps(ti));
+        return sin_cos_pick::<COS>(s, co, ti, v);
+    }
+    // is_finite: the exponent field is not all ones.
+    let emask = ci(0xFF00_0000_u32 as i32);
+    let finite = |x: __m256| {
+        let e = _mm256_and_si256(_mm256_slli_epi32::<1>(i(x)), emask);
+        _mm256_xor_si256(_mm256_cmpeq_epi32(e, emask), ci(-1))
+    };
+    // Quadrant: round_ties_even by SSE2's conversion (0x8000_0000, out of range, keeps the
+    // value), then round_int (NaN lanes zeroed, ≥ 2³¹ flipped to i32::MAX).
+    let t = mul(xa, c(two_over_pi));
+    let ti = _mm256_cvtps_epi32(t);
+    let big = f(_mm256_cmpeq_epi32(ti, ci(0x8000_0000_u32 as i32)));
+    let y = sel(big, t, _mm256_cvtepi32_ps(ti));
+    let non_nan = _mm256_and_ps(y, _mm256_cmp_ps::<_CMP_EQ_OQ>(y, y));
+    let flip = i(_mm256_cmp_ps::<_CMP_GE_OS>(y, c(2_147_483_648.0)));
+    let q = _mm256_xor_si256(flip, _mm256_cvtps_epi32(non_nan));
+    let (s, co) = sin_cos_poly(xa, y);
+    let overflow = f(_mm256_and_si256(
+        _mm256_cmpgt_epi32(q, ci(0x200_0000)),
+        finite(xa),
+    ));
+    let s = sel(overflow, _mm256_setzero_ps(), s);
+    let co = sel(overflow, c(1.0), co);
+    let r = sin_cos_pick::<COS>(s, co, q, v);
+    // sin/cos(±∞) = sin/cos(NaN) = NaN.
+    sel(f(finite(v)), r, c(f32::NAN))
+}
+
+/// [`sin_cos256`]'s reduction of |v| by the quadrant y and its two polynomials: (sin, cos)
+/// of the reduced argument.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn sin_cos_poly(xa: __m256, y: __m256) -> (__m256, __m256) {
+    let c = _mm256_set1_ps;
+    let mul = |a, b| _mm256_mul_ps(a, b);
+    let add = |a, b| _mm256_add_ps(a, b);
+    let sub = |a, b| _mm256_sub_ps(a, b);
     // wide's literals, as its constants write them (f32 arithmetic).
     let dp1 = 0.78515625_f32 * 2.0;
     #[allow(clippy::excessive_precision)]
@@ -67,23 +117,6 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
         -1.388731625493765E-3_f32,
         2.443315711809948E-5_f32,
     );
-    let two_over_pi = 2.0 / core::f32::consts::PI;
-    // is_finite: the exponent field is not all ones.
-    let emask = ci(0xFF00_0000_u32 as i32);
-    let finite = |x: __m256| {
-        let e = _mm256_and_si256(_mm256_slli_epi32::<1>(i(x)), emask);
-        _mm256_xor_si256(_mm256_cmpeq_epi32(e, emask), ci(-1))
-    };
-    let xa = _mm256_and_ps(v, f(ci(i32::MAX)));
-    // Quadrant: round_ties_even by SSE2's conversion (0x8000_0000, out of range, keeps the
-    // value), then round_int (NaN lanes zeroed, ≥ 2³¹ flipped to i32::MAX).
-    let t = mul(xa, c(two_over_pi));
-    let ti = _mm256_cvtps_epi32(t);
-    let big = f(_mm256_cmpeq_epi32(ti, ci(0x8000_0000_u32 as i32)));
-    let y = sel(big, t, _mm256_cvtepi32_ps(ti));
-    let non_nan = _mm256_and_ps(y, _mm256_cmp_ps::<_CMP_EQ_OQ>(y, y));
-    let flip = i(_mm256_cmp_ps::<_CMP_GE_OS>(y, c(2_147_483_648.0)));
-    let q = _mm256_xor_si256(flip, _mm256_cvtps_epi32(non_nan));
     // x = ((xa − y·DP1) − y·DP2) − y·DP3.
     let x = sub(xa, mul(y, c(dp1)));
     let x = sub(x, mul(y, c(dp2)));
@@ -102,18 +135,23 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
         mul(add(mul(x4, c(p2c)), add(mul(x2, c(p1c)), c(p0c))), x4),
         sub(c(1.0), mul(c(0.5), x2)),
     );
+    (s, co)
+}
+
+/// [`sin_cos256`]'s choice by the quadrant q between the polynomials, and the sign.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn sin_cos_pick<const COS: bool>(s: __m256, co: __m256, q: __m256i, v: __m256) -> __m256 {
+    let ci = _mm256_set1_epi32;
+    let f = _mm256_castsi256_ps;
+    let i = _mm256_castps_si256;
+    let sel = |m, a, b| _mm256_blendv_ps(b, a, m);
     let one = ci(1);
     let swap = f(_mm256_xor_si256(
         _mm256_cmpeq_epi32(_mm256_and_si256(q, one), _mm256_setzero_si256()),
         ci(-1),
     ));
-    let overflow = f(_mm256_and_si256(
-        _mm256_cmpgt_epi32(q, ci(0x200_0000)),
-        finite(xa),
-    ));
-    let s = sel(overflow, _mm256_setzero_ps(), s);
-    let co = sel(overflow, c(1.0), co);
-    let r = if COS {
+    if COS {
         // cos: swap ? s : c, sign ((q + 1) & 2) << 30.
         let r = sel(swap, s, co);
         let sign = _mm256_slli_epi32::<30>(_mm256_and_si256(_mm256_add_epi32(q, one), ci(2)));
@@ -122,14 +160,13 @@ fn sin_cos256<const COS: bool>(v: __m256) -> __m256 {
         // sin: swap ? c : s, sign flipped by ((q << 30) ^ v)'s sign bit.
         let r = sel(swap, co, s);
         let sign = _mm256_xor_si256(_mm256_slli_epi32::<30>(q), i(v));
-        _mm256_xor_ps(r, _mm256_and_ps(f(sign), c(-0.0)))
-    };
-    // sin/cos(±∞) = sin/cos(NaN) = NaN.
-    sel(f(finite(v)), r, c(f32::NAN))
+        _mm256_xor_ps(r, _mm256_and_ps(f(sign), _mm256_set1_ps(-0.0)))
+    }
 }
 
 /// `dst[k] = hasard(x[k], y[k], z[k], rep[k])` for `n` chunks: simd.rs's `hasard` (the
-/// report's Hasard, §I-2), the same bits.
+/// report's Hasard, §I-2), the same bits. `rep_const`: `rep` holds the same vector in every
+/// chunk (a constant register), whose scale is then computed once.
 ///
 /// # Safety
 /// The CPU must have AVX2; every pointer must be valid for `n` chunks (`dst` may equal any
@@ -140,6 +177,7 @@ pub unsafe fn hasard_chunks_avx2(
     y: *const f32x8,
     z: *const f32x8,
     rep: *const f32x8,
+    rep_const: bool,
     dst: *mut f32x8,
     n: usize,
 ) {
@@ -147,27 +185,56 @@ pub unsafe fn hasard_chunks_avx2(
         // Safety: the caller's contract; f32x8 is 32 bytes, aligned to 32.
         unsafe { _mm256_load_ps(p.add(k).cast::<f32>()) }
     };
+    if rep_const && n > 0 {
+        let s = hasard_scale(ld(rep, 0));
+        for k in 0..n {
+            let h = hasard256(ld(x, k), ld(y, k), ld(z, k), s);
+            // Safety: as `ld`.
+            unsafe { _mm256_store_ps(dst.add(k).cast::<f32>(), h) };
+        }
+        return;
+    }
     for k in 0..n {
-        let h = hasard256(ld(x, k), ld(y, k), ld(z, k), ld(rep, k));
+        let h = hasard256(ld(x, k), ld(y, k), ld(z, k), hasard_scale(ld(rep, k)));
         // Safety: as `ld`.
         unsafe { _mm256_store_ps(dst.add(k).cast::<f32>(), h) };
     }
 }
 
-/// simd.rs's `hasard_with` with its AVX2 gathers, on 256-bit registers.
+/// Hasard's scale of the coordinates: 32 · rep, rep 0 read as 1.
 #[target_feature(enable = "avx2")]
 #[inline]
-fn hasard256(x: __m256, y: __m256, z: __m256, rep: __m256) -> __m256 {
+fn hasard_scale(rep: __m256) -> __m256 {
+    let c = _mm256_set1_ps;
+    let rep = _mm256_blendv_ps(
+        rep,
+        c(1.0),
+        _mm256_cmp_ps::<_CMP_EQ_OQ>(rep, _mm256_setzero_ps()),
+    );
+    _mm256_mul_ps(c(32.0), rep)
+}
+
+/// simd.rs's Hasard tables (X, Y, Z) with entry 0 repeated at 32: the entry after cell k is
+/// entry k + 1 for every k in 0..32.
+static HAS_T33: [[f32; 33]; 3] = {
+    let t = crate::simd::has_tables();
+    let mut p = [[0.0f32; 33]; 3];
+    let mut k = 0;
+    while k < 33 {
+        p[0][k] = t.x[k % 32];
+        p[1][k] = t.y[k % 32];
+        p[2][k] = t.z[k % 32];
+        k += 1;
+    }
+    p
+};
+
+/// simd.rs's `hasard_with` with its AVX2 gathers, on 256-bit registers (`s`: [`hasard_scale`]).
+#[target_feature(enable = "avx2")]
+#[inline]
+fn hasard256(x: __m256, y: __m256, z: __m256, s: __m256) -> __m256 {
     let c = _mm256_set1_ps;
     let mul = |a, b| _mm256_mul_ps(a, b);
-    // `m.select(a, b)` (whole-lane masks).
-    let sel = |m, a, b| _mm256_blendv_ps(b, a, m);
-    let rep = sel(
-        _mm256_cmp_ps::<_CMP_EQ_OQ>(rep, _mm256_setzero_ps()),
-        c(1.0),
-        rep,
-    );
-    let s = mul(c(32.0), rep);
     // has_cell: (⌊v⌋ mod 32, v − ⌊v⌋); cell 0 where |⌊v⌋| ≥ 2³¹ (or NaN).
     let cell = |v: __m256| {
         let fl = _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(v);
@@ -182,18 +249,19 @@ fn hasard256(x: __m256, y: __m256, z: __m256, rep: __m256) -> __m256 {
     let (x0, dx) = cell(mul(x, s));
     let (y0, dy) = cell(mul(y, s));
     let (z0, dz) = cell(mul(z, s));
-    let t = &crate::simd::HAS_T;
-    let next = |k: __m256i| {
-        _mm256_and_si256(
-            _mm256_add_epi32(k, _mm256_set1_epi32(1)),
-            _mm256_set1_epi32(31),
+    let t = &HAS_T33;
+    // Entry k and entry (k + 1) mod 32, the latter read one entry further on in the padded
+    // table (no wrap to compute).
+    // Safety: every index is in 0..32 (masked above) and each table has 33 entries.
+    let g = |tab: &[f32; 33], k: __m256i| unsafe {
+        (
+            _mm256_i32gather_ps::<4>(tab.as_ptr(), k),
+            _mm256_i32gather_ps::<4>(tab.as_ptr().add(1), k),
         )
     };
-    // Safety: every index is in 0..32 (masked above) and each table has 32 entries.
-    let g = |tab: &[f32; 32], k: __m256i| unsafe { _mm256_i32gather_ps::<4>(tab.as_ptr(), k) };
-    let (hx0, hx1) = (g(&t.x, x0), g(&t.x, next(x0)));
-    let (hy0, hy1) = (g(&t.y, y0), g(&t.y, next(y0)));
-    let (hz0, hz1) = (g(&t.z, z0), g(&t.z, next(z0)));
+    let (hx0, hx1) = g(&t[0], x0);
+    let (hy0, hy1) = g(&t[1], y0);
+    let (hz0, hz1) = g(&t[2], z0);
     let lerp = |a, b, w| _mm256_add_ps(a, mul(_mm256_sub_ps(b, a), w));
     // Along X, as the report writes it (§I-2), then Y, then Z.
     let ax = lerp(hx0, hx1, dx);
@@ -410,6 +478,7 @@ mod tests {
                     cols[1].as_ptr(),
                     cols[2].as_ptr(),
                     cols[3].as_ptr(),
+                    round % 3 != 0,
                     out.as_mut_ptr(),
                     n,
                 )

@@ -160,6 +160,7 @@ pub(crate) unsafe fn step(
                 p.add(y as usize * CHUNKS),
                 p.add(z as usize * CHUNKS),
                 p.add(rep as usize * CHUNKS),
+                konst(rep),
                 p.add(d as usize * CHUNKS),
                 n,
             ),
@@ -171,64 +172,94 @@ pub(crate) unsafe fn step(
                     return Some(to as usize);
                 }
             }
-            Inst::CheckFinite { src, mask, .. }
-                if matches!(insts.get(pc + 1),
-                    Some(Inst::CheckFinite { mask: m, .. }) if *m == mask) =>
-            {
-                // Two or three checks with the same mask, one pass over the chunks: a lane is
-                // bad when |v| < ∞ fails (NaN or an infinity) for any of them. A fault is left
-                // to vm.rs, which runs the checks one by one from the first and reports the
-                // first that fails, as without the fusion.
-                let src2 = match insts[pc + 1] {
-                    Inst::CheckFinite { src, .. } => src,
-                    _ => src,
+            Inst::CheckFinite { src, mask, .. } => {
+                // A run of up to three checks with the same mask (a function's checks of its
+                // inputs; a single check is the run of one) in one pass over the chunks: a lane
+                // is bad when |v| < ∞ fails (NaN or an infinity) for any of them. A fault is
+                // left to vm.rs, which runs the checks one by one from the first and reports
+                // the first that fails, as without the fusion.
+                let more = |j: usize| match insts.get(pc + j) {
+                    Some(&Inst::CheckFinite { src, mask: m, .. }) if m == mask => Some(src),
+                    _ => None,
                 };
-                let (src3, next) = match insts.get(pc + 2) {
-                    Some(&Inst::CheckFinite { src, mask: m, .. }) if m == mask => (src, pc + 3),
-                    // Checking the first register twice changes nothing.
-                    _ => (src, pc + 2),
+                let (src2, src3, next) = match more(1) {
+                    None => (src, src, pc + 1),
+                    Some(s2) => match more(2) {
+                        None => (s2, s2, pc + 2),
+                        Some(s3) => (s2, s3, pc + 3),
+                    },
                 };
-                let inf = _mm256_set1_ps(f32::INFINITY);
-                let mut acc = _mm256_setzero_ps();
-                each!(|k| {
-                    macro_rules! bad {
-                        ($r:expr) => {
-                            _mm256_cmp_ps::<_CMP_NLT_UQ>(_mm256_andnot_ps(sign, ld($r, k)), inf)
-                        };
-                    }
-                    let bad = _mm256_or_ps(_mm256_or_ps(bad!(src), bad!(src2)), bad!(src3));
-                    let bad = match mask {
-                        Some(m) => _mm256_and_ps(bad, ld(m, k)),
-                        None => bad,
-                    };
-                    acc = _mm256_or_ps(acc, bad);
-                });
-                if _mm256_movemask_ps(acc) != 0 {
+                let bad = match next - pc {
+                    1 => finite_run(p, n, [src], mask),
+                    2 => finite_run(p, n, [src, src2], mask),
+                    _ => finite_run(p, n, [src, src2, src3], mask),
+                };
+                if bad {
                     return None;
                 }
                 return Some(next);
-            }
-            Inst::CheckFinite { src, mask, .. } => {
-                // |v| < ∞ is false for NaN and the infinities; a fault is left to vm.rs.
-                let inf = _mm256_set1_ps(f32::INFINITY);
-                let mut acc = _mm256_setzero_ps();
-                each!(|k| {
-                    let fin = _mm256_cmp_ps::<_CMP_LT_OS>(_mm256_andnot_ps(sign, ld(src, k)), inf);
-                    let bad = _mm256_xor_ps(fin, ones);
-                    let bad = match mask {
-                        Some(m) => _mm256_and_ps(bad, ld(m, k)),
-                        None => bad,
-                    };
-                    acc = _mm256_or_ps(acc, bad);
-                });
-                if _mm256_movemask_ps(acc) != 0 {
-                    return None;
-                }
             }
             _ => return None,
         }
     }
     Some(pc + 1)
+}
+
+/// Whether some lane of `srcs` (a run of `CheckFinite` with one `mask`) is NaN or infinite
+/// where `mask` is set (every lane for `None`): |v| < ∞ fails. One loop for runs of one, two
+/// or three registers, each register read once a chunk, the mask's case chosen outside it; a
+/// full batch takes the loop of constant trip count (vm.rs `lanes!`).
+///
+/// # Safety
+/// As [`step`].
+#[inline(always)]
+unsafe fn finite_run<const N: usize>(
+    p: *mut f32x8,
+    n: usize,
+    srcs: [R; N],
+    mask: Option<R>,
+) -> bool {
+    // Safety (every load): as vm.rs's `at`; f32x8 is 32 bytes aligned to 32. AVX2: the
+    // caller's contract. Macros, not closures: a closure is compiled on its own, without the
+    // caller's AVX2.
+    unsafe {
+        macro_rules! ld {
+            ($r:expr, $k:expr) => {
+                _mm256_load_ps(p.add($r as usize * CHUNKS + $k).cast::<f32>())
+            };
+        }
+        let (sign, inf) = (_mm256_set1_ps(-0.0), _mm256_set1_ps(f32::INFINITY));
+        macro_rules! bad {
+            ($k:expr) => {{
+                let mut b = _mm256_setzero_ps();
+                for &r in &srcs {
+                    let v = _mm256_andnot_ps(sign, ld!(r, $k));
+                    b = _mm256_or_ps(b, _mm256_cmp_ps::<_CMP_NLT_UQ>(v, inf));
+                }
+                b
+            }};
+        }
+        macro_rules! scan {
+            ($n:expr) => {{
+                let mut acc = _mm256_setzero_ps();
+                match mask {
+                    Some(m) => {
+                        for k in 0..$n {
+                            acc = _mm256_or_ps(acc, _mm256_and_ps(bad!(k), ld!(m, k)));
+                        }
+                    }
+                    None => {
+                        for k in 0..$n {
+                            acc = _mm256_or_ps(acc, bad!(k));
+                        }
+                    }
+                }
+                acc
+            }};
+        }
+        let acc = if n == CHUNKS { scan!(CHUNKS) } else { scan!(n) };
+        _mm256_movemask_ps(acc) != 0
+    }
 }
 
 #[cfg(test)]

@@ -1,8 +1,9 @@
 //! The bump step's offsets and normals stages (`bump::offsets`, `bump::normals`) on 256-bit
 //! AVX registers, for the AVX2 copy: the tangent frames, steps and the four offset points'
 //! texture coordinates of eight fragments a chunk, with the fragments' P, N, dP/dx, dP/dy
-//! read by AVX2 gathers; then the perturbed normals from the heights. Owns nothing else; the
-//! baseline copy, the heights and the scalar paths of rare lanes stay in bump.rs.
+//! read by AVX2 gathers; then the perturbed normals from the heights; and the material
+//! pass's texture coordinates t (`TexMap::tex_coord`). Owns nothing else; the baseline copy,
+//! the heights and the scalar paths of rare lanes stay in bump.rs.
 //!
 //! `wide::f32x8` in a baseline build is two SSE halves even inside a `#[target_feature]`
 //! function, so bump.rs's lane code runs every operation twice (callgrind, photo 20 at aa 4:
@@ -11,10 +12,11 @@
 //! `max`/`min` with a non-NaN right operand are `maxps`/`minps`, its selects are bit blends
 //! of whole-lane masks, `f32::floor` is `roundps`; no fused multiply-add), so the same bits
 //! (bump.rs's tests `avx2_copy_gives_the_same_bits_as_the_baseline` and
-//! `normals_copies_agree_on_extreme_heights` compare the two copies).
+//! `normals_copies_agree_on_extreme_heights` compare the two copies,
+//! `lane_tex_coord_is_the_scalar_one` both copies of t with the scalar `tex_coord`).
 //! The rare lanes that take a scalar path there take the same scalar code here.
 
-use super::{Chunk, L, Run, Scratch, V3};
+use super::{Chunk, L, Run, Scratch, TexMap, V3};
 use crate::band::Frag;
 use crate::texspace::FACE_TOLERANCE;
 use core::arch::x86_64::*;
@@ -31,9 +33,10 @@ struct W3 {
     z: F,
 }
 
-// Safety (every intrinsic below): these functions are inlined only into `offsets`, whose
-// contract is that it runs inside bump.rs's `stage_avx2` (`#[target_feature(enable =
-// "avx2,fma")]`, called when the CPU has both); no fused multiply-add is written.
+// Safety (every intrinsic below): these functions are inlined only into `offsets` and
+// `normals`, whose contract is that they run inside bump.rs's `stage_avx2`
+// (`#[target_feature(enable = "avx2,fma")]`, called when the CPU has both), and into
+// `tex_coord` (`#[target_feature(enable = "avx2")]`); no fused multiply-add is written.
 #[inline(always)]
 fn splat(v: f32) -> F {
     unsafe { _mm256_set1_ps(v) }
@@ -347,6 +350,9 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
         Some((a, b)) => Some((W3::splat(a), W3::splat(b))),
         None => None,
     };
+    let cols_ok = [&sc.x, &sc.y, &sc.z].iter().all(|col| col.len() >= npts);
+    assert!(cols_ok, "the columns were just resized to {npts}");
+    let dst = [sc.x.as_mut_ptr(), sc.y.as_mut_ptr(), sc.z.as_mut_ptr()];
     for c in 0..nchunks {
         // The chunk's fragments; a short last chunk repeats its last fragment.
         let at = elements(frags, run, c);
@@ -401,20 +407,15 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
         // displacements through the linear part.
         let q = vector(&cols, p).add(tr);
         let (qu, qv) = (vector(&cols, u.scale(du)), vector(&cols, v.scale(dv)));
-        for (k, q) in [q.add(qu), q.sub(qu), q.add(qv), q.sub(qv)]
-            .into_iter()
-            .enumerate()
-        {
-            let at = (4 * c + k) * L;
-            for (col, t) in [
-                (&mut sc.x, coord(q.x, mn.x, inv.x)),
-                (&mut sc.y, coord(q.y, mn.y, inv.y)),
-                (&mut sc.z, coord(q.z, mn.z, inv.z)),
-            ] {
-                let dst = &mut col[at..at + L];
-                // Safety: `dst` holds eight f32.
-                unsafe { _mm256_storeu_ps(dst.as_mut_ptr(), t) };
-            }
+        // The four points' coordinates straight into the columns (no bounds check per
+        // store: the columns hold `npts` = 32 · nchunks f32, checked once above).
+        let at = 4 * c * L;
+        // Safety: at + 4·L ≤ npts ≤ each column's length (`cols_ok`).
+        unsafe {
+            store_point(&dst, at, q.add(qu), &mn, &inv);
+            store_point(&dst, at + L, q.sub(qu), &mn, &inv);
+            store_point(&dst, at + 2 * L, q.add(qv), &mn, &inv);
+            store_point(&dst, at + 3 * L, q.sub(qv), &mn, &inv);
         }
         sc.chunks.push(Chunk {
             n: n.to_v3(),
@@ -423,6 +424,66 @@ pub(super) unsafe fn offsets(r: &Run, frags: &[Frag], sc: &mut Scratch) {
             du: to_wide(du),
             dv: to_wide(dv),
         });
+    }
+}
+
+/// Stores the texture coordinates of the eight points `q` (figure's initial coordinates) at
+/// `dst[axis][at..at + 8]`.
+///
+/// # Safety
+/// Each of the three columns must hold at least `at + 8` f32.
+#[inline(always)]
+unsafe fn store_point(dst: &[*mut f32; 3], at: usize, q: W3, mn: &W3, inv: &W3) {
+    // Safety: the caller's contract (AVX2: as above).
+    unsafe {
+        _mm256_storeu_ps(dst[0].add(at), coord(q.x, mn.x, inv.x));
+        _mm256_storeu_ps(dst[1].add(at), coord(q.y, mn.y, inv.y));
+        _mm256_storeu_ps(dst[2].add(at), coord(q.z, mn.z, inv.z));
+    }
+}
+
+/// `frags[idx[l]].ns = (ns.x[l], ns.y[l], ns.z[l])` for the eight lanes: x and y interleaved
+/// in pairs and stored eight bytes at a time, z one lane at a time (16 stores, no round trip
+/// through memory).
+///
+/// # Safety
+/// AVX2 (as above); `idx` holds eight indices, each below the length of the fragments at
+/// `frags`.
+#[inline(always)]
+unsafe fn store_normals(frags: *mut Frag, idx: &[u32], ns: W3) {
+    // Safety: the caller's contract; `ns` is three f32 in a row (glam's `Vec3` is
+    // `repr(C)`), written with unaligned stores.
+    unsafe {
+        let halves = [
+            (
+                _mm256_castps256_ps128(ns.x),
+                _mm256_castps256_ps128(ns.y),
+                _mm256_castps256_ps128(ns.z),
+            ),
+            (
+                _mm256_extractf128_ps::<1>(ns.x),
+                _mm256_extractf128_ps::<1>(ns.y),
+                _mm256_extractf128_ps::<1>(ns.z),
+            ),
+        ];
+        for (h, (x, y, z)) in halves.into_iter().enumerate() {
+            let at = |l: usize| {
+                (&raw mut (*frags.add(idx[4 * h + l] as usize)).ns).cast::<f32>()
+            };
+            let (lo, hi) = (
+                _mm_castps_pd(_mm_unpacklo_ps(x, y)),
+                _mm_castps_pd(_mm_unpackhi_ps(x, y)),
+            );
+            let (p0, p1, p2, p3) = (at(0), at(1), at(2), at(3));
+            _mm_store_sd(p0.cast::<f64>(), lo);
+            _mm_storeh_pd(p1.cast::<f64>(), lo);
+            _mm_store_sd(p2.cast::<f64>(), hi);
+            _mm_storeh_pd(p3.cast::<f64>(), hi);
+            p0.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<0>(z));
+            p1.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<1>(z));
+            p2.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<2>(z));
+            p3.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<3>(z));
+        }
     }
 }
 
@@ -465,24 +526,21 @@ pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool 
         let d = n.sub(g.scale(k));
         let (ns, ok) = d.try_normalize();
         let okm = bits(ok);
+        let lanes = L.min(run.len() - c * L);
+        if okm == 0xFF && lanes == L && elements(frags, run, c).is_some() {
+            // Safety: the chunk is full and every index of it is below frags.len()
+            // (`elements`).
+            unsafe { store_normals(frags.as_mut_ptr(), &run[c * L..c * L + L], ns) };
+            continue;
+        }
         let mut out = [[0.0f32; L]; 3];
         for (o, v) in out.iter_mut().zip([ns.x, ns.y, ns.z]) {
             // Safety: eight f32 are stored into an array of eight.
             unsafe { _mm256_storeu_ps(o.as_mut_ptr(), v) };
         }
-        let lanes = L.min(run.len() - c * L);
         if okm == 0xFF {
-            let chunk = &run[c * L..c * L + lanes];
-            if lanes == L && elements(frags, run, c).is_some() {
-                for (l, &i) in chunk.iter().enumerate() {
-                    // Safety: every index of the chunk is below frags.len() (`elements`).
-                    let f = unsafe { frags.get_unchecked_mut(i as usize) };
-                    f.ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
-                }
-            } else {
-                for (l, &i) in chunk.iter().enumerate() {
-                    frags[i as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
-                }
+            for (l, &i) in run[c * L..c * L + lanes].iter().enumerate() {
+                frags[i as usize].ns = Vec3::new(out[0][l], out[1][l], out[2][l]);
             }
             continue;
         }
@@ -497,4 +555,46 @@ pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool 
         }
     }
     bits(bad) == 0
+}
+
+/// bump.rs's `clamp_wrap`: `f32::clamp`'s comparisons for the lanes inside the box (−0 stays
+/// −0), the fractional part outside, 0 for NaN and the infinities.
+#[inline(always)]
+fn clamp_wrap(v: F) -> F {
+    let (zero, one) = (splat(0.0), splat(1.0));
+    let kept = sel(lt(v, zero), zero, sel(lt(one, v), one, v));
+    let inside = and(
+        le(splat(-FACE_TOLERANCE), v),
+        le(v, splat(1.0 + FACE_TOLERANCE)),
+    );
+    if bits(inside) == 0xFF {
+        return kept;
+    }
+    // Safety: as above.
+    let fl = unsafe { _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(v) };
+    sel(inside, kept, sel(finite(v), sub(v, fl), zero))
+}
+
+/// bump.rs's `TexMap::tex_coord_wide` (the material pass's t) on 256-bit registers, the same
+/// bits: the affine map `((a·x + b·y) + c·z) + t`, `(|q| − min) · (1/E)` and the wrap, each
+/// operation one instruction where `wide`'s baseline code has two (callgrind, photo 20 at
+/// aa 4: the `wide` copy's wrap, a closure compiled without AVX2, cost 9.0 M instructions).
+/// Its floor is `roundps`, equal to the baseline's for the lanes it is used on (finite, outside
+/// [−10⁻⁴, 1 + 10⁻⁴], so no signed zero).
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) fn tex_coord(m: &TexMap, p: V3) -> V3 {
+    let cols = [
+        W3::from_v3(m.cols[0]),
+        W3::from_v3(m.cols[1]),
+        W3::from_v3(m.cols[2]),
+    ];
+    let q = vector(&cols, W3::from_v3(p)).add(W3::from_v3(m.translation));
+    let (mn, inv) = (W3::from_v3(m.min), W3::from_v3(m.inv_extent));
+    W3 {
+        x: clamp_wrap(mul(sub(abs(q.x), mn.x), inv.x)),
+        y: clamp_wrap(mul(sub(abs(q.y), mn.y), inv.y)),
+        z: clamp_wrap(mul(sub(abs(q.z), mn.z), inv.z)),
+    }
+    .to_v3()
 }
