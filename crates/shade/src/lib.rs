@@ -790,31 +790,46 @@ impl TextureFns for CompiledTextures {
             n,
             |base, len, l| {
                 let colors = cell.borrow();
-                for j in 0..FOG_IO.0 {
-                    if !l.used(j) {
-                        continue;
-                    }
-                    for i in 0..len {
-                        let (p, c) = (points[base + i], colors[base + i]);
-                        let v = match j {
-                            0..3 => p[j],
-                            3..6 => eye[j - 3],
-                            _ => c[j - 6],
-                        };
-                        l.set(j, i, v);
+                let (pts, cols) = (&points[base..base + len], &colors[base..base + len]);
+                // Column by column, only the inputs the code reads, each a loop of its own
+                // over the batch (as `modifcoul`'s; a loop over the lanes with a `match` on the
+                // input inside was most of photo 28's fog: 151 M instructions at aa 4).
+                macro_rules! col {
+                    ($j:expr, $src:expr, |$f:ident| $e:expr) => {
+                        if l.used($j) {
+                            for (d, $f) in l.column_mut($j).iter_mut().zip($src) {
+                                *d = $e;
+                            }
+                        }
+                    };
+                }
+                col!(0, pts, |p| p.x);
+                col!(1, pts, |p| p.y);
+                col!(2, pts, |p| p.z);
+                for j in 3..6 {
+                    if l.used(j) {
+                        l.column_mut(j).iter_mut().take(len).for_each(|d| *d = eye[j - 3]);
                     }
                 }
+                col!(6, cols, |c| c.x);
+                col!(7, cols, |c| c.y);
+                col!(8, cols, |c| c.z);
             },
             |base, len, l| {
                 let mut colors = cell.borrow_mut();
-                for j in 0..FOG_IO.1 {
-                    if !l.used(j) {
-                        continue;
-                    }
-                    for i in 0..len {
-                        colors[base + i][j] = l.get(j, i);
-                    }
+                let span = &mut colors[base..base + len];
+                macro_rules! col {
+                    ($j:expr, |$c:ident, $v:ident| $e:expr) => {
+                        if l.used($j) {
+                            for ($c, $v) in span.iter_mut().zip(l.column($j)) {
+                                $e = *$v;
+                            }
+                        }
+                    };
                 }
+                col!(0, |c, v| c.x);
+                col!(1, |c, v| c.y);
+                col!(2, |c, v| c.z);
             },
             |base, len, fault| match &self.reference {
                 Some(r) => r.fog(
