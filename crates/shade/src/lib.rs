@@ -808,7 +808,10 @@ impl TextureFns for CompiledTextures {
                 col!(2, pts, |p| p.z);
                 for j in 3..6 {
                     if l.used(j) {
-                        l.column_mut(j).iter_mut().take(len).for_each(|d| *d = eye[j - 3]);
+                        l.column_mut(j)
+                            .iter_mut()
+                            .take(len)
+                            .for_each(|d| *d = eye[j - 3]);
                     }
                 }
                 col!(6, cols, |c| c.x);

@@ -467,9 +467,7 @@ unsafe fn store_normals(frags: *mut Frag, idx: &[u32], ns: W3) {
             ),
         ];
         for (h, (x, y, z)) in halves.into_iter().enumerate() {
-            let at = |l: usize| {
-                (&raw mut (*frags.add(idx[4 * h + l] as usize)).ns).cast::<f32>()
-            };
+            let at = |l: usize| (&raw mut (*frags.add(idx[4 * h + l] as usize)).ns).cast::<f32>();
             let (lo, hi) = (
                 _mm_castps_pd(_mm_unpacklo_ps(x, y)),
                 _mm_castps_pd(_mm_unpackhi_ps(x, y)),
@@ -479,10 +477,18 @@ unsafe fn store_normals(frags: *mut Frag, idx: &[u32], ns: W3) {
             _mm_storeh_pd(p1.cast::<f64>(), lo);
             _mm_store_sd(p2.cast::<f64>(), hi);
             _mm_storeh_pd(p3.cast::<f64>(), hi);
-            p0.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<0>(z));
-            p1.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<1>(z));
-            p2.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<2>(z));
-            p3.add(2).cast::<i32>().write_unaligned(_mm_extract_ps::<3>(z));
+            p0.add(2)
+                .cast::<i32>()
+                .write_unaligned(_mm_extract_ps::<0>(z));
+            p1.add(2)
+                .cast::<i32>()
+                .write_unaligned(_mm_extract_ps::<1>(z));
+            p2.add(2)
+                .cast::<i32>()
+                .write_unaligned(_mm_extract_ps::<2>(z));
+            p3.add(2)
+                .cast::<i32>()
+                .write_unaligned(_mm_extract_ps::<3>(z));
         }
     }
 }
