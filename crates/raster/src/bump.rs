@@ -201,9 +201,6 @@ pub(crate) struct TexMap {
     min: V3,
     /// 1 / extent, per axis (as `texture::tex_coord_init` multiplies).
     inv_extent: V3,
-    /// The CPU has AVX2: [`TexMap::tex_coord`] runs bump/avx.rs's copy.
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    avx2: bool,
 }
 
 impl TexMap {
@@ -218,7 +215,6 @@ impl TexMap {
             translation: V3::splat(m.translation.into()),
             min: V3::splat(ts.min),
             inv_extent: V3::splat(ts.extent.recip()),
-            avx2: lanes::Isa::avx2(),
         }
     }
 
@@ -235,23 +231,10 @@ impl TexMap {
     /// `texture::tex_coord` of eight world points, the same bits (signed zeros included):
     /// glam's affine map `((a·x + b·y) + c·z) + t`, then `wrap` with `f32::clamp`'s
     /// comparisons (the bump step's [`wrap`] may turn −0 into +0, which its heights ignore).
-    /// On a CPU with AVX2, bump/avx.rs's copy on 256-bit registers (the same operations;
-    /// inlined into the AVX2 copy of the material pass, its one caller), else
-    /// [`TexMap::tex_coord_wide`].
+    /// The material pass's AVX2 copy has its own on 256-bit registers (passes/avx.rs's
+    /// `TexMap`), tested against this one.
     #[inline(always)]
     pub(crate) fn tex_coord(&self, p: V3) -> V3 {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // Safety: `avx2` is set only on a CPU with AVX2 (`TexMap::new`).
-            return unsafe { avx::tex_coord(self, p) };
-        }
-        self.tex_coord_wide(p)
-    }
-
-    /// [`TexMap::tex_coord`] in `wide`'s lanes (the baseline copy, and the AVX2 copy's
-    /// reference in the tests).
-    #[inline(always)]
-    fn tex_coord_wide(&self, p: V3) -> V3 {
         let q = self.point(p);
         V3 {
             x: clamp_wrap((q.x.abs() - self.min.x) * self.inv_extent.x),
@@ -920,8 +903,7 @@ mod tests {
         }
     }
 
-    /// The material pass's t in lanes is `tex_coord`, bit for bit, in both copies (`wide`'s
-    /// and bump/avx.rs's): ordinary points, points on and just outside the box's faces, far
+    /// The material pass's t in lanes is `tex_coord`, bit for bit: ordinary points, points on and just outside the box's faces, far
     /// outside it, non-finite ones, coordinates that underflow to −0 (a huge extent), and a
     /// chunk wholly inside the box.
     #[test]
@@ -952,12 +934,8 @@ mod tests {
             .inverse()
             .transform_point3(ts0.min + ts0.extent * 0.5);
         pts.extend((0..L).map(|l| centre + Vec3::new(l as f32, -(l as f32), 0.5 * l as f32)));
-        for (ts, avx2) in spaces.iter().flat_map(|ts| [(ts, false), (ts, true)]) {
-            if avx2 && !lanes::Isa::avx2() {
-                continue; // No AVX2 copy to test on this CPU.
-            }
-            let mut map = TexMap::new(ts);
-            map.avx2 = avx2;
+        for ts in &spaces {
+            let map = TexMap::new(ts);
             for c in pts.chunks(L) {
                 let idx: [usize; L] = std::array::from_fn(|l| l.min(c.len() - 1));
                 let lanes = V3::gather(
@@ -973,7 +951,7 @@ mod tests {
                 let t = map.tex_coord(lanes);
                 for (l, &p) in c.iter().enumerate() {
                     let (a, b) = (t.lane(l).to_array(), tex_coord(ts, p).to_array());
-                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?} {avx2}");
+                    assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "at {p:?}");
                 }
             }
         }

@@ -1,9 +1,8 @@
 //! The bump step's offsets and normals stages (`bump::offsets`, `bump::normals`) on 256-bit
 //! AVX registers, for the AVX2 copy: the tangent frames, steps and the four offset points'
 //! texture coordinates of eight fragments a chunk, with the fragments' P, N, dP/dx, dP/dy
-//! read by AVX2 gathers; then the perturbed normals from the heights; and the material
-//! pass's texture coordinates t (`TexMap::tex_coord`). Owns nothing else; the baseline copy,
-//! the heights and the scalar paths of rare lanes stay in bump.rs.
+//! read by AVX2 gathers; then the perturbed normals from the heights. Owns nothing else; the
+//! baseline copy, the heights and the scalar paths of rare lanes stay in bump.rs.
 //!
 //! `wide::f32x8` in a baseline build is two SSE halves even inside a `#[target_feature]`
 //! function, so bump.rs's lane code runs every operation twice (callgrind, photo 20 at aa 4:
@@ -12,11 +11,10 @@
 //! `max`/`min` with a non-NaN right operand are `maxps`/`minps`, its selects are bit blends
 //! of whole-lane masks, `f32::floor` is `roundps`; no fused multiply-add), so the same bits
 //! (bump.rs's tests `avx2_copy_gives_the_same_bits_as_the_baseline` and
-//! `normals_copies_agree_on_extreme_heights` compare the two copies,
-//! `lane_tex_coord_is_the_scalar_one` both copies of t with the scalar `tex_coord`).
+//! `normals_copies_agree_on_extreme_heights` compare the two copies).
 //! The rare lanes that take a scalar path there take the same scalar code here.
 
-use super::{Chunk, L, Run, Scratch, TexMap, V3};
+use super::{Chunk, L, Run, Scratch, V3};
 use crate::band::Frag;
 use crate::texspace::FACE_TOLERANCE;
 use core::arch::x86_64::*;
@@ -35,8 +33,8 @@ struct W3 {
 
 // Safety (every intrinsic below): these functions are inlined only into `offsets` and
 // `normals`, whose contract is that they run inside bump.rs's `stage_avx2`
-// (`#[target_feature(enable = "avx2,fma")]`, called when the CPU has both), and into
-// `tex_coord` (`#[target_feature(enable = "avx2")]`); no fused multiply-add is written.
+// (`#[target_feature(enable = "avx2,fma")]`, called when the CPU has both); no fused
+// multiply-add is written.
 #[inline(always)]
 fn splat(v: f32) -> F {
     unsafe { _mm256_set1_ps(v) }
@@ -561,46 +559,4 @@ pub(super) unsafe fn normals(r: &Run, frags: &mut [Frag], sc: &Scratch) -> bool 
         }
     }
     bits(bad) == 0
-}
-
-/// bump.rs's `clamp_wrap`: `f32::clamp`'s comparisons for the lanes inside the box (−0 stays
-/// −0), the fractional part outside, 0 for NaN and the infinities.
-#[inline(always)]
-fn clamp_wrap(v: F) -> F {
-    let (zero, one) = (splat(0.0), splat(1.0));
-    let kept = sel(lt(v, zero), zero, sel(lt(one, v), one, v));
-    let inside = and(
-        le(splat(-FACE_TOLERANCE), v),
-        le(v, splat(1.0 + FACE_TOLERANCE)),
-    );
-    if bits(inside) == 0xFF {
-        return kept;
-    }
-    // Safety: as above.
-    let fl = unsafe { _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(v) };
-    sel(inside, kept, sel(finite(v), sub(v, fl), zero))
-}
-
-/// bump.rs's `TexMap::tex_coord_wide` (the material pass's t) on 256-bit registers, the same
-/// bits: the affine map `((a·x + b·y) + c·z) + t`, `(|q| − min) · (1/E)` and the wrap, each
-/// operation one instruction where `wide`'s baseline code has two (callgrind, photo 20 at
-/// aa 4: the `wide` copy's wrap, a closure compiled without AVX2, cost 9.0 M instructions).
-/// Its floor is `roundps`, equal to the baseline's for the lanes it is used on (finite, outside
-/// [−10⁻⁴, 1 + 10⁻⁴], so no signed zero).
-#[target_feature(enable = "avx2")]
-#[inline]
-pub(super) fn tex_coord(m: &TexMap, p: V3) -> V3 {
-    let cols = [
-        W3::from_v3(m.cols[0]),
-        W3::from_v3(m.cols[1]),
-        W3::from_v3(m.cols[2]),
-    ];
-    let q = vector(&cols, W3::from_v3(p)).add(W3::from_v3(m.translation));
-    let (mn, inv) = (W3::from_v3(m.min), W3::from_v3(m.inv_extent));
-    W3 {
-        x: clamp_wrap(mul(sub(abs(q.x), mn.x), inv.x)),
-        y: clamp_wrap(mul(sub(abs(q.y), mn.y), inv.y)),
-        z: clamp_wrap(mul(sub(abs(q.z), mn.z), inv.z)),
-    }
-    .to_v3()
 }
