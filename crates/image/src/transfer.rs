@@ -12,6 +12,9 @@
 use crate::{DisplayMode, OutputOptions};
 use soltex_raster::Frame;
 
+mod srgb8;
+use srgb8::Srgb8;
+
 /// The exact piecewise sRGB opto-electronic transfer function (IEC 61966-2-1) for a linear
 /// value in [0, 1]: `12.92·v` up to 0.0031308, `1.055·v^(1/2.4) − 0.055` above.
 pub fn srgb_oetf(v: f64) -> f64 {
@@ -91,69 +94,6 @@ fn pixel(frame: &Frame, i: usize) -> [f32; 4] {
     frame.rgba.get(i).copied().unwrap_or([0.0; 4])
 }
 
-/// `quantise(display_value(c, Srgb), _, _, 0, 255)` — the 8-bit sRGB code of a linear value
-/// without dithering, the default PNG — by table instead of a `powf` per channel, with the
-/// same result for every f32 (tested).
-///
-/// The code is a non-decreasing step function of c. `start[k]` is the least f32 whose code
-/// is k (found once by bisection over the ordered bit patterns of positive floats, using the
-/// exact function); `bucket[b]` is the code at the start of the bits-range `b << 16`, so a
-/// lookup is a table read and at most a few comparisons with the next `start` values.
-struct Srgb8 {
-    /// `start[k]`, k = 1…255: the least f32 whose code is k; `start[256]` = +∞ (no code 256).
-    start: [f32; 257],
-    bucket: Box<[u8; BUCKETS]>,
-}
-
-/// Bits of 1.0: every c ≥ 1.0 is code 255, every c ≤ 0 (and NaN) code 0.
-const ONE_BITS: u32 = 0x3f80_0000;
-const BUCKET_SHIFT: u32 = 16;
-/// Buckets of the bit patterns of [+0, 1).
-const BUCKETS: usize = (ONE_BITS >> BUCKET_SHIFT) as usize;
-
-impl Srgb8 {
-    fn exact(c: f32) -> u8 {
-        quantise(display_value(c, DisplayMode::Srgb), 0, 0, 0, 255) as u8
-    }
-
-    fn new() -> Srgb8 {
-        let mut start = [f32::INFINITY; 257];
-        start[0] = 0.0;
-        for (k, s) in start.iter_mut().enumerate().take(256).skip(1) {
-            // The least positive bit pattern whose code reaches k.
-            let (mut lo, mut hi) = (0u32, ONE_BITS);
-            while lo < hi {
-                let mid = lo + (hi - lo) / 2;
-                if u32::from(Self::exact(f32::from_bits(mid))) >= k as u32 {
-                    hi = mid;
-                } else {
-                    lo = mid + 1;
-                }
-            }
-            *s = f32::from_bits(lo);
-        }
-        let mut bucket = Box::new([0u8; BUCKETS]);
-        for (b, k) in bucket.iter_mut().enumerate() {
-            *k = Self::exact(f32::from_bits((b as u32) << BUCKET_SHIFT));
-        }
-        Srgb8 { start, bucket }
-    }
-
-    /// A bucket spans 2^16 bit patterns, less than 0.9 of a code anywhere in [0, 1) (its width
-    /// is 2⁻⁷ of its value, and v·d(code)/dv ≤ 255·1.055/2.4 < 113), so it holds at most one
-    /// step: one comparison finds the code (tested for every bucket).
-    #[inline]
-    fn code(&self, c: f32) -> u8 {
-        let bits = c.to_bits();
-        if bits >= ONE_BITS {
-            // 1.0 and above (255); the sign bit (negative values, −0) and NaN (0).
-            return if c >= 1.0 { 255 } else { 0 };
-        }
-        let k = self.bucket[(bits >> BUCKET_SHIFT) as usize];
-        k + u8::from(c >= self.start[usize::from(k) + 1])
-    }
-}
-
 fn srgb8() -> &'static Srgb8 {
     static T: std::sync::OnceLock<Srgb8> = std::sync::OnceLock::new();
     T.get_or_init(Srgb8::new)
@@ -216,12 +156,21 @@ pub fn png_row(
     let pixels = (start..start + w).map(|i| pixel(frame, i));
     if opts.depth == 8 {
         if let Some(t) = table(opts, 255) {
-            for (o, p) in out.chunks_exact_mut(channels).zip(pixels) {
-                o[0] = t.code(p[0]);
-                o[1] = t.code(p[1]);
-                o[2] = t.code(p[2]);
-                if alpha {
-                    o[3] = 255;
+            match frame.rgba.get(start..start + w) {
+                // The row as a slice, a pixel's three codes without bounds checks (and eight
+                // pixels at a time on AVX2 machines): `srgb8.rs`.
+                Some(src) if alpha => t.row::<4>(src, out),
+                Some(src) => t.row::<3>(src, out),
+                // A frame shorter than its size: transparent black past its end.
+                None => {
+                    for (o, p) in out.chunks_exact_mut(channels).zip(pixels) {
+                        o[0] = t.code(p[0]);
+                        o[1] = t.code(p[1]);
+                        o[2] = t.code(p[2]);
+                        if alpha {
+                            o[3] = 255;
+                        }
+                    }
                 }
             }
             return;
@@ -295,51 +244,6 @@ mod tests {
             assert!(v > last);
             last = v;
         }
-    }
-
-    /// The table gives the exact function's code for every f32 tried: both sides of every
-    /// step, a sweep of bit patterns over (0, 1], the first and last pattern of every bucket
-    /// (so no bucket holds two steps), and the special values.
-    #[test]
-    fn srgb8_table_is_the_exact_function() {
-        let t = Srgb8::new();
-        let mut vals = vec![
-            0.0f32,
-            -0.0,
-            -1.0,
-            1.0,
-            1.0f32.next_down(),
-            2.0,
-            f32::NAN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::MIN_POSITIVE,
-            1e-45,
-        ];
-        for &s in &t.start[1..] {
-            vals.extend([s, s.next_down(), s.next_up()]);
-        }
-        vals.extend((0..ONE_BITS).step_by(4099).map(f32::from_bits));
-        for b in 0..BUCKETS as u32 {
-            vals.push(f32::from_bits(b << BUCKET_SHIFT));
-            vals.push(f32::from_bits(((b + 1) << BUCKET_SHIFT) - 1));
-            let (first, last) = (
-                Srgb8::exact(f32::from_bits(b << BUCKET_SHIFT)),
-                Srgb8::exact(f32::from_bits(((b + 1) << BUCKET_SHIFT) - 1)),
-            );
-            assert!(last - first <= 1, "bucket {b} holds codes {first}..={last}");
-        }
-        for c in vals {
-            assert_eq!(
-                t.code(c),
-                Srgb8::exact(c),
-                "code of {c:e} ({:#x})",
-                c.to_bits()
-            );
-        }
-        // Every code is reached, in order.
-        assert!(t.start.windows(2).all(|w| w[0] < w[1]));
-        assert_eq!(t.start[256], f32::INFINITY);
     }
 
     #[test]
