@@ -16,7 +16,7 @@
 use crate::OutputOptions;
 use crate::font::{GLYPH_H, GLYPH_W, dot};
 use crate::transfer::to_rgba8;
-use image::imageops::{FilterType, resize};
+use image::imageops::resize;
 use image::{Rgba, RgbaImage};
 use soltex_raster::Frame;
 use std::borrow::Cow;
@@ -113,7 +113,39 @@ fn scale(img: &RgbaImage, width: u32) -> RgbaImage {
     let h = (u64::from(img.height()) * u64::from(width) + u64::from(img.width()) / 2)
         / u64::from(img.width());
     let h = h.clamp(1, u64::from(u32::MAX)) as u32;
-    resize(img, width, h, FilterType::Triangle)
+    // Neither fails for an RGBA buffer of its own size; `image`'s resize if one ever did.
+    resize_u8x4(img, width, h, None)
+        .unwrap_or_else(|| resize(img, width, h, image::imageops::FilterType::Triangle))
+}
+
+/// `img` resized to `width`×`height` by the triangle (bilinear) filter, its support scaled by
+/// the ratio as `image`'s Triangle resize has it, in `fast_image_resize`'s fixed-point SIMD
+/// convolution (on `cpu`, for the tests, else the best this machine has; the bytes are the
+/// same on each, tested). Within one code of `image`'s Triangle resize (tested), about a ninth
+/// of its instructions (benches/llvmpipe.md, "Session 10, batch"). Alpha is not premultiplied:
+/// a frame's picture is opaque.
+fn resize_u8x4(
+    img: &RgbaImage,
+    width: u32,
+    height: u32,
+    cpu: Option<fast_image_resize::CpuExtensions>,
+) -> Option<RgbaImage> {
+    use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer, images};
+    let src = images::ImageRef::new(img.width(), img.height(), img.as_raw(), PixelType::U8x4);
+    let mut dst = images::Image::new(width, height, PixelType::U8x4);
+    let opts = ResizeOptions::new()
+        .resize_alg(ResizeAlg::Convolution(FilterType::Bilinear))
+        .use_alpha(false);
+    let mut resizer = Resizer::new();
+    if let Some(cpu) = cpu {
+        if !cpu.is_supported() {
+            return None;
+        }
+        // Safety: this machine has `cpu` (checked just above).
+        unsafe { resizer.set_cpu_extensions(cpu) };
+    }
+    resizer.resize(&src.ok()?, &mut dst, &opts).ok()?;
+    RgbaImage::from_raw(width, height, dst.into_vec())
 }
 
 /// The characters of `label` that fit in `width` pixels; a label cut short ends in "..".
@@ -260,6 +292,57 @@ mod tests {
         // A tile already at the sheet's width is used as it is.
         let sheet = contact_sheet(&[("g".to_string(), t.clone())], 1, 16);
         assert_eq!(*sheet.get_pixel(GUTTER, GUTTER), *t.get_pixel(0, 0));
+    }
+
+    /// The tiles' resize is `image`'s Triangle resize to within one code per channel, on
+    /// pictures of edges, gradients and noise, down by the batch's ratio and by odd ones (the
+    /// sheet changed by at most one code in session 10), and gives the same bytes on every CPU
+    /// path `fast_image_resize` has here, so the sheet does not depend on the machine.
+    #[test]
+    fn the_resize_is_the_triangle_filter_to_one_code_on_every_cpu_path() {
+        use fast_image_resize::CpuExtensions;
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let noise = RgbaImage::from_fn(97, 61, |_, _| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            let b = seed.to_le_bytes();
+            Rgba([b[0], b[1], b[2], 255])
+        });
+        let pattern = RgbaImage::from_fn(767, 575, |x, y| {
+            let edge = if (x / 40 + y / 30) % 2 == 0 { 250 } else { 5 };
+            Rgba([edge, (x * 255 / 766) as u8, ((x * y) % 251) as u8, 255])
+        });
+        for (img, width) in [(&pattern, 256), (&pattern, 100), (&noise, 40), (&noise, 13)] {
+            let got = scale(img, width);
+            let want = resize(
+                img,
+                width,
+                got.height(),
+                image::imageops::FilterType::Triangle,
+            );
+            let worst = got
+                .as_raw()
+                .iter()
+                .zip(want.as_raw())
+                .map(|(a, b)| a.abs_diff(*b))
+                .max();
+            assert!(worst <= Some(1), "{width}: off by {worst:?}");
+            #[cfg(target_arch = "x86_64")]
+            let paths = [
+                CpuExtensions::None,
+                CpuExtensions::Sse4_1,
+                CpuExtensions::Avx2,
+            ];
+            #[cfg(not(target_arch = "x86_64"))]
+            let paths = [CpuExtensions::None];
+            for cpu in paths {
+                if let Some(other) = resize_u8x4(img, width, got.height(), Some(cpu)) {
+                    assert!(other == got, "{cpu:?} at width {width}");
+                }
+            }
+        }
+        assert_eq!(scale(&pattern, 256).dimensions(), (256, 192));
     }
 
     #[test]

@@ -160,7 +160,10 @@ impl Srgb8 {
                 } else {
                     let w = _mm256_shuffle_epi8(w, rgb);
                     _mm_storeu_si128(dst as *mut __m128i, _mm256_castsi256_si128(w));
-                    _mm_storeu_si128(dst.add(12) as *mut __m128i, _mm256_extracti128_si256::<1>(w));
+                    _mm_storeu_si128(
+                        dst.add(12) as *mut __m128i,
+                        _mm256_extracti128_si256::<1>(w),
+                    );
                 }
             }
             i += 8;
@@ -241,7 +244,14 @@ mod tests {
         for &s in &t.start[1..256] {
             v.extend([s, s.next_down(), s.next_up(), -s]);
         }
-        for b in [BUCKETS as u32, BUCKETS as u32 + 1, 0x7f80, 0x7fff, 0x8000, 0xbf80] {
+        for b in [
+            BUCKETS as u32,
+            BUCKETS as u32 + 1,
+            0x7f80,
+            0x7fff,
+            0x8000,
+            0xbf80,
+        ] {
             v.push(f32::from_bits(b << BUCKET_SHIFT));
             v.push(f32::from_bits((b << BUCKET_SHIFT) | 0xffff));
         }
@@ -269,7 +279,11 @@ mod tests {
     /// Rows of `vals` as pixels (the fourth channel a value too, ignored), every width from 1
     /// to 41 and one long row, converted by `row` as RGB and as RGBA: each byte is the exact
     /// function's code of its channel, alpha 255, and nothing past the row is written.
-    fn check_rows(vals: &[f32], row3: &dyn Fn(&[[f32; 4]], &mut [u8]), row4: &dyn Fn(&[[f32; 4]], &mut [u8])) {
+    fn check_rows(
+        vals: &[f32],
+        row3: &dyn Fn(&[[f32; 4]], &mut [u8]),
+        row4: &dyn Fn(&[[f32; 4]], &mut [u8]),
+    ) {
         let pixels: Vec<[f32; 4]> = vals
             .chunks(4)
             .map(|c| [c[0], c[1 % c.len()], c[2 % c.len()], c[3 % c.len()]])
@@ -294,7 +308,10 @@ mod tests {
                             assert_eq!(out[x * n + 3], 255);
                         }
                     }
-                    assert!(out[row.len() * n..].iter().all(|&b| b == 0xa5), "past the row");
+                    assert!(
+                        out[row.len() * n..].iter().all(|&b| b == 0xa5),
+                        "past the row"
+                    );
                 }
             }
         }
