@@ -276,14 +276,13 @@ mod tests {
             .collect()
     }
 
+    /// A row converter under test: pixels in, bytes out.
+    type RowFn<'a> = dyn Fn(&[[f32; 4]], &mut [u8]) + 'a;
+
     /// Rows of `vals` as pixels (the fourth channel a value too, ignored), every width from 1
     /// to 41 and one long row, converted by `row` as RGB and as RGBA: each byte is the exact
     /// function's code of its channel, alpha 255, and nothing past the row is written.
-    fn check_rows(
-        vals: &[f32],
-        row3: &dyn Fn(&[[f32; 4]], &mut [u8]),
-        row4: &dyn Fn(&[[f32; 4]], &mut [u8]),
-    ) {
+    fn check_rows(vals: &[f32], row3: &RowFn, row4: &RowFn) {
         let pixels: Vec<[f32; 4]> = vals
             .chunks(4)
             .map(|c| [c[0], c[1 % c.len()], c[2 % c.len()], c[3 % c.len()]])
