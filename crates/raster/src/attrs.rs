@@ -773,17 +773,6 @@ mod tests {
         assert!(zero > 0 && scalar > 0, "{zero} lanes, {scalar} scalar");
     }
 
-    /// A vector of [`testing::value`]s.
-    #[cfg(target_arch = "x86_64")]
-    fn wild3(r: &mut impl FnMut() -> u64, wild: f64, scale: f32) -> Vec3 {
-        use crate::lanes256::testing::value;
-        Vec3::new(
-            value(r, wild, scale),
-            value(r, wild, scale),
-            value(r, wild, scale),
-        )
-    }
-
     /// The AVX2 copy's lanes against the baseline copy's, bit for bit (every NaN as one: see
     /// `lanes256::testing::nan_bits`), every output of every lane (also of the lanes that the
     /// scalar path recomputes, and the mask saying which):
@@ -793,7 +782,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_lanes_are_the_baseline_lanes() {
-        use crate::lanes256::testing::{has_avx2, nan_bits, value};
+        use crate::lanes256::testing::{has_avx2, nan_bits, value, wild3};
         if !has_avx2() {
             return;
         }

@@ -339,6 +339,15 @@ pub(crate) mod testing {
         ((b >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) as f32 * scale
     }
 
+    /// A vector of three [`value`]s.
+    pub(crate) fn wild3(r: &mut impl FnMut() -> u64, wild: f64, scale: f32) -> glam::Vec3 {
+        glam::Vec3::new(
+            value(r, wild, scale),
+            value(r, wild, scale),
+            value(r, wild, scale),
+        )
+    }
+
     /// The bits of `v`, every NaN as one: which NaN an operation on a NaN returns is not
     /// the IEEE operation's result but the instruction's choice (x86 passes on its first
     /// operand's), and LLVM may swap the operands of `+` and `×` in either copy, so neither

@@ -165,17 +165,6 @@ mod tests {
     use crate::bump::{TexMap, V3};
     use crate::tests::{pixel_camera, sphere_scene};
 
-    /// A vector of [`testing::value`]s.
-    #[cfg(target_arch = "x86_64")]
-    fn wild3(r: &mut impl FnMut() -> u64, wild: f64, scale: f32) -> Vec3 {
-        use crate::lanes256::testing::value;
-        Vec3::new(
-            value(r, wild, scale),
-            value(r, wild, scale),
-            value(r, wild, scale),
-        )
-    }
-
     /// The AVX2 copy of [`lit8`] against the baseline copy, bit for bit (every NaN as one:
     /// see `lanes256::testing::nan_bits`), the colours of
     /// every lane (also those [`lit`] recomputes) and the mask of those: ordinary chunks
@@ -185,7 +174,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_lit8_is_the_baseline_lit8() {
-        use crate::lanes256::testing::{has_avx2, nan_bits, value};
+        use crate::lanes256::testing::{has_avx2, nan_bits, value, wild3};
         if !has_avx2() {
             return;
         }
@@ -265,7 +254,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_tex_coords_are_the_baseline() {
-        use crate::lanes256::testing::{has_avx2, nan_bits};
+        use crate::lanes256::testing::{has_avx2, nan_bits, wild3};
         use glam::{Affine3A, Vec3A};
         use soltex_scene::TextureSpace;
         if !has_avx2() {
