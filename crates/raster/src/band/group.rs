@@ -25,36 +25,29 @@ impl Grid<'_> {
     /// [`Grid::group`] for `n` samples a side; `AVX2`: the copy for machines with AVX2
     /// (`band::rasterise_tile_avx2`, and the tests, run it only there).
     pub(super) fn group_n<const AVX2: bool>(&self, n: u32, pix: &mut Vec<(u32, u32, u64)>) {
+        match n {
+            1 => self.group_copy::<1, AVX2>(pix),
+            2 => self.group_copy::<2, AVX2>(pix),
+            3 => self.group_copy::<3, AVX2>(pix),
+            4 => self.group_copy::<4, AVX2>(pix),
+            5 => self.group_copy::<5, AVX2>(pix),
+            6 => self.group_copy::<6, AVX2>(pix),
+            7 => self.group_copy::<7, AVX2>(pix),
+            8 => self.group_copy::<8, AVX2>(pix),
+            _ => unreachable!("render checks the antialiasing 1..=8"),
+        }
+    }
+
+    /// [`Grid::group`] for `N` in the copy `AVX2` asks for.
+    #[inline(always)]
+    fn group_copy<const N: usize, const AVX2: bool>(&self, pix: &mut Vec<(u32, u32, u64)>) {
         #[cfg(target_arch = "x86_64")]
         if AVX2 {
             debug_assert!(soltex_noise::lanes::Isa::avx2());
-            // Safety: `AVX2` is set only where the CPU has AVX2 (see above).
-            unsafe {
-                match n {
-                    1 => self.group_avx2::<1>(pix),
-                    2 => self.group_avx2::<2>(pix),
-                    3 => self.group_avx2::<3>(pix),
-                    4 => self.group_avx2::<4>(pix),
-                    5 => self.group_avx2::<5>(pix),
-                    6 => self.group_avx2::<6>(pix),
-                    7 => self.group_avx2::<7>(pix),
-                    8 => self.group_avx2::<8>(pix),
-                    _ => unreachable!("render checks the antialiasing 1..=8"),
-                }
-            }
-            return;
+            // Safety: `AVX2` is set only where the CPU has AVX2 (see `group_n`).
+            return unsafe { self.group_avx2::<N>(pix) };
         }
-        match n {
-            1 => self.group_base::<1>(pix),
-            2 => self.group_base::<2>(pix),
-            3 => self.group_base::<3>(pix),
-            4 => self.group_base::<4>(pix),
-            5 => self.group_base::<5>(pix),
-            6 => self.group_base::<6>(pix),
-            7 => self.group_base::<7>(pix),
-            8 => self.group_base::<8>(pix),
-            _ => unreachable!("render checks the antialiasing 1..=8"),
-        }
+        self.group_base::<N>(pix)
     }
 
     /// [`Grid::group`] in the baseline copy.
@@ -153,28 +146,20 @@ impl Grid<'_> {
         // The samples owned by `s`, as mask bits `j·N + i`.
         let mask_of = |s: u32| eq_bits::<N, AVX2>(&rows, s);
         let s0 = rows[0][0];
-        let m0 = if lanes {
-            let m0 = mask_of(s0);
-            if m0 == full {
-                if s0 != u32::MAX {
-                    pix.push((p, s0, full));
-                }
-                return;
-            }
-            m0
-        } else {
-            let differ = rows
+        // Without the lanes, the pass of xors tells a pixel of one owner before any mask.
+        let uniform = !lanes
+            && rows
                 .iter()
                 .flat_map(|r| r.iter())
-                .fold(0, |acc, &o| acc | (o ^ s0));
-            if differ == 0 {
-                if s0 != u32::MAX {
-                    pix.push((p, s0, full));
-                }
-                return;
+                .fold(0, |acc, &o| acc | (o ^ s0))
+                == 0;
+        let m0 = if uniform { full } else { mask_of(s0) };
+        if m0 == full {
+            if s0 != u32::MAX {
+                pix.push((p, s0, full));
             }
-            mask_of(s0)
-        };
+            return;
+        }
         // Owners in the order of their first sample, each with all its samples.
         let (mut s, mut m, mut left) = (s0, m0, full);
         for _ in 0..N * N {
